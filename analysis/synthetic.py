@@ -1,0 +1,182 @@
+"""Tiny session logs written straight with the `mcap` writer, following docs/log-format.md.
+
+For tests of the analysis (and for trying the report without the simulator): each log holds
+the channels the analysis reads (`/session`, `/phase`, `/teach/kinesthetic`, `/teach/gui`,
+`/skill`, `/survey`) as JSON messages on channels with JSON Schemas. The numbers here are
+made up by the caller; nothing in this module is data from the paper.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+from ckf.skill import CKeyframe, Provenance, Skill
+
+TASKS = ("platter", "pour", "box")
+
+
+def _schema(title: str) -> bytes:
+    return json.dumps({"$schema": "https://json-schema.org/draft/2020-12/schema", "title": title,
+                       "type": "object",
+                       "properties": {"t_mono": {"type": "number"}, "t_wall": {"type": "number"}},
+                       "required": ["t_mono", "t_wall"], "additionalProperties": True}).encode()
+
+
+def toy_skill(task: str, n: int = 2, size: float = 0.05, name: str | None = None,
+              offset: float = 0.0) -> Skill:
+    """A small valid skill for a task (boxes along x, identity orientation)."""
+    kfs = [CKeyframe(center=[0.4 + 0.05 * i + offset, 0.0, 0.2], rotation=[1, 0, 0, 0],
+                     half_extents=[size, size, size], orientation=[1, 0, 0, 0],
+                     hand="closed" if i < n - 1 else "open") for i in range(n)]
+    return Skill(name or f"{task}-skill", task, tuple(kfs), Provenance(kind="learned"))
+
+
+@dataclass
+class ConditionSpec:
+    """What happened in one condition of a synthetic session."""
+
+    condition: str
+    teaching_time_s: float | None = 120.0
+    difficulty: float | None = 3
+    n_demonstrations: int = 3
+    n_gui_edits: int = 0
+    skill: Skill | None | str = "auto"   # "auto": a toy skill; None: no /skill final message
+    pre_edit_skill: Skill | None | str = "auto"  # K-GUI only
+    locked: bool = False
+    comments: str | None = None
+
+
+@dataclass
+class SessionSpec:
+    participant: str
+    order: Sequence[str]
+    conditions: list[ConditionSpec] = field(default_factory=list)  # in order; may be fewer than 3
+    preference: Any = "KG"
+    comments: Any = "ok"
+    tasks: Sequence[str] = TASKS
+
+
+class _LogWriter:
+    def __init__(self, path: Path):
+        from mcap.writer import Writer
+        self._f = open(path, "wb")
+        self.w = Writer(self._f, chunk_size=4096)
+        self.w.start(profile="", library="ckf-study analysis.synthetic")
+        self.channels: dict[str, int] = {}
+        self.t = 0.0
+        self.t0 = 1_700_000_000.0
+
+    def put(self, topic: str, msg: dict, dt: float = 1.0) -> None:
+        if topic not in self.channels:
+            sid = self.w.register_schema(topic.strip("/").replace("/", "_"), "jsonschema",
+                                         _schema(topic))
+            self.channels[topic] = self.w.register_channel(topic, "json", sid)
+        self.t += dt
+        body = {"t_mono": self.t, "t_wall": self.t0 + self.t, **msg}
+        ns = int((self.t0 + self.t) * 1e9)
+        self.w.add_message(self.channels[topic], ns, json.dumps(body).encode(), ns)
+
+    def close(self, finish: bool = True) -> None:
+        if finish:
+            self.w.finish()
+        self._f.close()
+
+
+def write_session(folder: str | Path, spec: SessionSpec, finish: bool = True) -> Path:
+    """Write `<folder>/<participant>/session.mcap` (and the skill JSON files) for a spec."""
+    pdir = Path(folder) / spec.participant
+    pdir.mkdir(parents=True, exist_ok=True)
+    path = pdir / "session.mcap"
+    log = _LogWriter(path)
+    log.put("/session", {"event": "start", "participant": spec.participant,
+                         "protocol": {"name": "synthetic"}, "protocol_path": "synthetic.toml",
+                         "protocol_sha256": "0" * 64,
+                         "assignment": {"order": list(spec.order), "order_index": 0,
+                                        "tasks": list(spec.tasks), "method": "synthetic"},
+                         "software": {"analysis.synthetic": "1"}, "simulated": True})
+    log.put("/phase", {"event": "enter", "phase": "introduction", "condition": None,
+                       "position": None, "task": None})
+    for c in spec.conditions:
+        pos = list(spec.order).index(c.condition) + 1
+        task = spec.tasks[pos - 1]
+        base = {"condition": c.condition, "position": pos, "task": task}
+        log.put("/phase", {"event": "enter", "phase": "teaching", **base})
+        if c.condition in ("K", "KG"):
+            for d in range(c.n_demonstrations):
+                kin = {"condition": c.condition, "task": task, "demonstration": d}
+                log.put("/teach/kinesthetic", {"event": "demonstration_started", **kin})
+                for _ in range(2):
+                    log.put("/teach/kinesthetic", {"event": "keyframe_recorded", **kin,
+                                                   "keyframe": {"position": [0.4, 0, 0.2],
+                                                                "orientation": [1, 0, 0, 0],
+                                                                "hand": "open"},
+                                                   "qpos": [0.0] * 6, "hand": "open"})
+                log.put("/teach/kinesthetic", {"event": "demonstration_ended", **kin})
+        skill = toy_skill(task) if isinstance(c.skill, str) else c.skill
+        if c.condition == "KG":
+            pre = toy_skill(task, size=0.03) if isinstance(c.pre_edit_skill, str) else c.pre_edit_skill
+            if pre is not None:
+                log.put("/skill", {"reason": "pre_edit", **base, "skill": pre.to_dict(),
+                                   "skill_hash": pre.content_hash()})
+        for i in range(c.n_gui_edits):
+            kf = (skill or toy_skill(task)).keyframes[0]
+            log.put("/teach/gui", {"event": "selected", "condition": c.condition, "task": task,
+                                   "index": 0, "keyframe": kf.to_dict()})
+            log.put("/teach/gui", {"event": "resized", "condition": c.condition, "task": task,
+                                   "index": 0, "keyframe": kf.to_dict()})
+        if skill is not None:
+            log.put("/skill", {"reason": "final", **base, "skill": skill.to_dict(),
+                               "skill_hash": skill.content_hash()})
+            skill.save(pdir / f"{pos}_{c.condition}_{task}.json", overwrite=True)
+        exit_msg = {"event": "exit", "phase": "teaching", **base, "locked": c.locked}
+        if c.teaching_time_s is not None:
+            exit_msg["teaching_time_s"] = c.teaching_time_s
+        log.put("/phase", exit_msg, dt=c.teaching_time_s or 1.0)
+        log.put("/survey", {"instrument": "difficulty", "condition": c.condition,
+                            "question_id": "difficulty", "question": "How difficult was it?",
+                            "answer": c.difficulty})
+        if c.comments is not None:
+            log.put("/survey", {"instrument": "comments", "condition": c.condition,
+                                "question_id": "condition_comments", "question": "Comments?",
+                                "answer": c.comments})
+    if len(spec.conditions) == len(spec.order):
+        log.put("/phase", {"event": "enter", "phase": "final_survey", "condition": None,
+                           "position": None, "task": None})
+        log.put("/survey", {"instrument": "preference", "condition": None,
+                            "question_id": "preference",
+                            "question": "If you had to teach another task to the robot, which "
+                                        "mode of teaching would you choose?",
+                            "answer": spec.preference})
+        log.put("/survey", {"instrument": "comments", "condition": None, "question_id": "pros_cons",
+                            "question": "Pros and cons of each mode?", "answer": spec.comments})
+        log.put("/session", {"event": "end", "participant": spec.participant})
+    log.close(finish=finish)
+    return path
+
+
+ORDERS = (("K", "G", "KG"), ("K", "KG", "G"), ("G", "K", "KG"), ("G", "KG", "K"),
+          ("KG", "K", "G"), ("KG", "G", "K"))
+
+
+def write_study(folder: str | Path, n: int = 6, seed: int = 0) -> list[Path]:
+    """n complete synthetic sessions with random (seeded) times, ratings and preferences."""
+    import numpy as np
+    rng = np.random.default_rng(seed)
+    paths = []
+    for i in range(n):
+        order = ORDERS[i % len(ORDERS)]
+        conds = []
+        for c in order:
+            t = float(rng.uniform(60, 400)) + (100 if c == "KG" else 0)
+            task = TASKS[order.index(c)]
+            conds.append(ConditionSpec(
+                condition=c, teaching_time_s=round(t, 1), difficulty=int(rng.integers(1, 8)),
+                n_demonstrations=0 if c == "G" else int(rng.integers(2, 5)),
+                n_gui_edits=0 if c == "K" else int(rng.integers(1, 4)),
+                skill=toy_skill(task, n=2, size=float(rng.uniform(0.01, 0.1)), offset=0.001 * i)))
+        pref = ["K", "G", "KG"][int(rng.choice(3, p=[0.3, 0.1, 0.6]))]
+        paths.append(write_session(folder, SessionSpec(f"P{i + 1:02d}", order, conds, pref)))
+    return paths
