@@ -1,0 +1,33 @@
+"""`study protocol check FILE`: validate a study protocol, naming the line and field of every error."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("protocol", help="check a study protocol (TOML)")
+    sub = p.add_subparsers(dest="protocol_command", metavar="ACTION")
+    c = sub.add_parser("check", help="validate a protocol file and list every problem")
+    c.add_argument("file", help="the protocol TOML file, e.g. protocols/kurenkov2015.toml")
+    c.set_defaults(func=run)
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+def run(args: argparse.Namespace) -> int:
+    from study.protocol import check_protocol, load_protocol
+
+    issues = check_protocol(args.file)
+    if issues:
+        for issue in issues:
+            print(f"{args.file}:{issue}", file=sys.stderr)
+        print(f"{args.file}: {len(issues)} problem(s)", file=sys.stderr)
+        return 1
+    proto = load_protocol(args.file)
+    print(f"{args.file}: OK: study '{proto.name}', conditions {', '.join(proto.condition_ids)}, "
+          f"tasks {', '.join(proto.tasks)}, practice '{proto.practice_task}', "
+          f"{proto.teaching_limit_s / 60:g} min per condition (warning at {proto.warning_s / 60:g}), "
+          f"surveys: after each condition {', '.join(proto.surveys_after_condition) or 'none'}; "
+          f"final {', '.join(proto.surveys_final) or 'none'}")
+    return 0

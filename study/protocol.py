@@ -1,0 +1,356 @@
+"""Study protocols: TOML files (see `protocols/kurenkov2015.toml`), loaded and validated.
+
+`load_protocol(path)` returns a `Protocol` or raises `ProtocolError` listing every problem;
+`check_protocol(path)` returns the list of `Issue`s (line, field, message) without raising.
+Line numbers come from finding each key's line in the TOML text (tomllib gives none).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import re
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from study import survey
+
+MODES = ("kinesthetic", "gui", "kgui")
+#: The study's tasks (ckf.tasks builds their scenes); used when ckf.tasks is not importable.
+KNOWN_TASKS = ("practice", "platter", "pour", "box")
+COUNTERBALANCE_METHODS = ("auto", "full", "latin")
+DEFAULT_PROTOCOL = Path(__file__).resolve().parent.parent / "protocols" / "kurenkov2015.toml"
+
+
+@dataclasses.dataclass(frozen=True)
+class Issue:
+    line: int | None
+    field: str
+    message: str
+
+    def __str__(self) -> str:
+        where = f"line {self.line}" if self.line else "(no line)"
+        return f"{where}: {self.field}: {self.message}"
+
+
+class ProtocolError(ValueError):
+    def __init__(self, path: str, issues: list[Issue]):
+        self.path, self.issues = path, issues
+        super().__init__(f"{path}: {len(issues)} problem(s):\n" + "\n".join(f"  {path}:{i}" for i in issues))
+
+
+@dataclasses.dataclass(frozen=True)
+class Condition:
+    id: str
+    name: str
+    mode: str  # "kinesthetic" | "gui" | "kgui"
+    description: str = ""
+    instructions: str = ""
+
+
+@dataclasses.dataclass(frozen=True)
+class Protocol:
+    name: str
+    title: str
+    participants: int | None
+    introduction: str
+    conditions: tuple[Condition, ...]
+    tasks: tuple[str, ...]
+    task_descriptions: dict
+    counterbalance_method: str
+    counterbalance_seed: int
+    practice_task: str
+    practice_description: str
+    practice_timed: bool
+    practice_instructions: dict
+    teaching_limit_s: float
+    warning_s: float
+    tick_s: float
+    surveys_after_condition: tuple[str, ...]
+    surveys_final: tuple[str, ...]
+    raw: dict
+    path: str = ""
+    sha256: str = ""
+
+    @property
+    def condition_ids(self) -> tuple[str, ...]:
+        return tuple(c.id for c in self.conditions)
+
+    def condition(self, cid: str) -> Condition:
+        for c in self.conditions:
+            if c.id == cid:
+                return c
+        raise KeyError(f"protocol {self.name!r} has no condition {cid!r}")
+
+    def instruments(self, scope: str) -> list[survey.Instrument]:
+        names = self.surveys_after_condition if scope == "condition" else self.surveys_final
+        return [survey.get_instrument(n, self.condition_ids) for n in names]
+
+    def to_dict(self) -> dict:
+        return self.raw
+
+
+def known_tasks() -> tuple[str, ...]:
+    try:  # the robot engineer's registry, when present
+        from ckf import tasks as _tasks  # type: ignore
+        names = getattr(_tasks, "TASKS", None) or getattr(_tasks, "TASK_NAMES", None)
+        if names:
+            return tuple(sorted(set(names) | set(KNOWN_TASKS)))
+    except Exception:
+        pass
+    return KNOWN_TASKS
+
+
+# -- line numbers ------------------------------------------------------------------------------
+_HEADER = re.compile(r"^\s*(\[\[?)\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
+_KEY = re.compile(r"^\s*([A-Za-z0-9_\-\".]+)\s*=")
+
+
+def _split_key(key: str) -> list[str]:
+    return [p.strip().strip('"') for p in key.split(".")]
+
+
+def key_lines(text: str) -> dict[tuple, int]:
+    """Map key paths (('conditions', 1, 'mode'), ('timing', 'warning_s'), ...) to 1-based lines."""
+    lines: dict[tuple, int] = {}
+    table: tuple = ()
+    array_counts: dict[tuple, int] = {}
+    in_multiline = None
+    for n, line in enumerate(text.splitlines(), 1):
+        if in_multiline:
+            if line.count(in_multiline) % 2 == 1:
+                in_multiline = None
+            continue
+        m = _HEADER.match(line)
+        if m and not _KEY.match(line):
+            parts = tuple(_split_key(m.group(2)))
+            if m.group(1) == "[[":
+                idx = array_counts.get(parts, -1) + 1
+                array_counts[parts] = idx
+                table = parts + (idx,)
+            else:
+                # a sub-table of the last element of an array of tables
+                resolved: tuple = ()
+                for p in parts:
+                    resolved = resolved + (p,)
+                    if resolved in array_counts:
+                        resolved = resolved + (array_counts[resolved],)
+                table = resolved
+            lines.setdefault(table, n)
+            continue
+        k = _KEY.match(line)
+        if k:
+            path = table + tuple(_split_key(k.group(1)))
+            lines.setdefault(path, n)
+            rest = line[k.end():]
+            for q in ('"""', "'''"):
+                if rest.count(q) % 2 == 1:
+                    in_multiline = q
+    return lines
+
+
+def _line_for(lines: dict[tuple, int], path: tuple) -> int | None:
+    while path:
+        if path in lines:
+            return lines[path]
+        path = path[:-1]
+    return None
+
+
+def _field_name(path: tuple) -> str:
+    out = ""
+    for p in path:
+        out += f"[{p}]" if isinstance(p, int) else (("." if out else "") + p)
+    return out or "(top level)"
+
+
+# -- validation --------------------------------------------------------------------------------
+class _Checker:
+    def __init__(self, lines: dict[tuple, int]):
+        self.lines, self.issues = lines, []
+
+    def err(self, path: tuple, message: str) -> None:
+        self.issues.append(Issue(_line_for(self.lines, path), _field_name(path), message))
+
+    def table(self, data: Any, path: tuple, allowed: dict[str, bool]) -> dict:
+        """Check a table: unknown keys and missing required keys (allowed: key -> required)."""
+        if not isinstance(data, dict):
+            self.err(path, f"expected a table, got {type(data).__name__}")
+            return {}
+        for key in data:
+            if key not in allowed:
+                self.err(path + (key,), f"unknown field (known: {', '.join(allowed)})")
+        for key, required in allowed.items():
+            if required and key not in data:
+                self.err(path, f"missing required field '{key}'")
+        return data
+
+    def typed(self, data: dict, path: tuple, key: str, types: tuple, default: Any = None, what: str = "") -> Any:
+        if key not in data:
+            return default
+        v = data[key]
+        if isinstance(v, bool) and bool not in types:
+            ok = False
+        else:
+            ok = isinstance(v, types)
+        if not ok:
+            self.err(path + (key,), f"expected {what or ' or '.join(t.__name__ for t in types)}, got {v!r}")
+            return default
+        return v
+
+
+def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
+    c = _Checker(lines)
+    top = c.table(data, (), {"study": True, "introduction": False, "conditions": True, "tasks": True,
+                             "counterbalance": False, "practice": True, "timing": True, "surveys": True})
+    out: dict[str, Any] = {}
+
+    st = c.table(top.get("study", {}), ("study",), {"name": True, "title": False, "participants": False})
+    out["name"] = c.typed(st, ("study",), "name", (str,), "")
+    out["title"] = c.typed(st, ("study",), "title", (str,), "")
+    out["participants"] = c.typed(st, ("study",), "participants", (int,), None, "a whole number")
+    if out["participants"] is not None and out["participants"] < 1:
+        c.err(("study", "participants"), "must be at least 1")
+
+    intro = c.table(top.get("introduction", {}), ("introduction",), {"text": False})
+    out["introduction"] = (c.typed(intro, ("introduction",), "text", (str,), "") or "").strip()
+
+    conds = top.get("conditions", [])
+    cond_objs = []
+    if not isinstance(conds, list) or not conds:
+        c.err(("conditions",), "expected one or more [[conditions]] tables")
+        conds = []
+    seen = set()
+    for i, cd in enumerate(conds):
+        p = ("conditions", i)
+        cd = c.table(cd, p, {"id": True, "name": False, "mode": True, "description": False, "instructions": False})
+        cid = c.typed(cd, p, "id", (str,), "")
+        if cid and not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]{0,15}", cid):
+            c.err(p + ("id",), f"{cid!r} is not a short id (letters, digits, '_', starting with a letter)")
+        if cid in seen:
+            c.err(p + ("id",), f"duplicate condition id {cid!r}")
+        seen.add(cid)
+        mode = c.typed(cd, p, "mode", (str,), "")
+        if "mode" in cd and mode not in MODES:
+            c.err(p + ("mode",), f"unknown mode {mode!r}; use one of {', '.join(MODES)}")
+        cond_objs.append(Condition(cid, c.typed(cd, p, "name", (str,), cid) or cid, mode,
+                                   (c.typed(cd, p, "description", (str,), "") or "").strip(),
+                                   (c.typed(cd, p, "instructions", (str,), "") or "").strip()))
+    out["conditions"] = tuple(cond_objs)
+
+    tasks = c.table(top.get("tasks", {}), ("tasks",), {"order": True, "descriptions": False})
+    order = c.typed(tasks, ("tasks",), "order", (list,), [], "a list of task names")
+    known = known_tasks()
+    for j, t in enumerate(order):
+        if not isinstance(t, str) or t not in known:
+            c.err(("tasks", "order"), f"item {j + 1}: unknown task {t!r}; known tasks: {', '.join(known)}")
+    if len(set(map(str, order))) != len(order):
+        c.err(("tasks", "order"), "a task appears twice")
+    if conds and order and len(order) != len(conds):
+        c.err(("tasks", "order"), f"{len(order)} tasks for {len(conds)} conditions: each participant teaches "
+                                  "one task per condition, so give as many tasks as conditions")
+    descs = c.typed(tasks, ("tasks",), "descriptions", (dict,), {}, "a table of task = text")
+    for k, v in descs.items():
+        if not isinstance(v, str):
+            c.err(("tasks", "descriptions", k), "expected text")
+    out["tasks"] = tuple(str(t) for t in order)
+    out["task_descriptions"] = dict(descs)
+
+    cb = c.table(top.get("counterbalance", {}), ("counterbalance",), {"method": False, "seed": False})
+    method = c.typed(cb, ("counterbalance",), "method", (str,), "auto")
+    if method not in COUNTERBALANCE_METHODS:
+        c.err(("counterbalance", "method"), f"unknown method {method!r}; use one of {', '.join(COUNTERBALANCE_METHODS)}")
+    seed = c.typed(cb, ("counterbalance",), "seed", (int,), 0, "a whole number")
+    if seed < 0:
+        c.err(("counterbalance", "seed"), "must be 0 or more")
+    out["counterbalance_method"], out["counterbalance_seed"] = method, seed
+
+    pr = c.table(top.get("practice", {}), ("practice",), {"task": True, "description": False, "timed": False,
+                                                         "instructions": True})
+    ptask = c.typed(pr, ("practice",), "task", (str,), "")
+    if "task" in pr and ptask not in known:
+        c.err(("practice", "task"), f"unknown task {ptask!r}; known tasks: {', '.join(known)}")
+    out["practice_task"] = ptask
+    out["practice_description"] = (c.typed(pr, ("practice",), "description", (str,), "") or "").strip()
+    out["practice_timed"] = c.typed(pr, ("practice",), "timed", (bool,), False, "true or false")
+    instr = c.typed(pr, ("practice",), "instructions", (dict,), {}, "a table of mode = text")
+    for k, v in instr.items():
+        if k not in MODES:
+            c.err(("practice", "instructions", k), f"unknown mode {k!r}; use one of {', '.join(MODES)}")
+        elif not isinstance(v, str) or not v.strip():
+            c.err(("practice", "instructions", k), "expected the text the experimenter reads")
+    if "instructions" in pr:
+        for mode in sorted({cd.mode for cd in cond_objs if cd.mode in MODES}):
+            if mode not in instr:
+                c.err(("practice", "instructions"), f"no practice instructions for mode '{mode}'")
+    out["practice_instructions"] = {k: v.strip() for k, v in instr.items() if isinstance(v, str)}
+
+    tm = c.table(top.get("timing", {}), ("timing",), {"teaching_limit_s": True, "warning_s": True, "tick_s": False})
+    limit = c.typed(tm, ("timing",), "teaching_limit_s", (int, float), 600, "a number of seconds")
+    warn = c.typed(tm, ("timing",), "warning_s", (int, float), 540, "a number of seconds")
+    tick = c.typed(tm, ("timing",), "tick_s", (int, float), 1, "a number of seconds")
+    if limit <= 0:
+        c.err(("timing", "teaching_limit_s"), "must be more than 0")
+    if warn <= 0 or warn >= limit:
+        c.err(("timing", "warning_s"), f"must be more than 0 and less than teaching_limit_s ({limit})")
+    if not 0 < tick <= 5:
+        c.err(("timing", "tick_s"), "must be more than 0 and at most 5 (the log contract's tick interval)")
+    out["teaching_limit_s"], out["warning_s"], out["tick_s"] = float(limit), float(warn), float(tick)
+
+    sv = c.table(top.get("surveys", {}), ("surveys",), {"after_condition": False, "final": False})
+    for key, scope in (("after_condition", "condition"), ("final", "final")):
+        names = c.typed(sv, ("surveys",), key, (list,), [], "a list of instrument names")
+        good = []
+        for j, n in enumerate(names):
+            inst = survey.INSTRUMENTS.get(n) if isinstance(n, str) else None
+            if inst is None:
+                c.err(("surveys", key), f"item {j + 1}: unknown instrument {n!r}; known: {', '.join(survey.INSTRUMENTS)}")
+            elif inst.scope not in (scope, "any"):
+                c.err(("surveys", key), f"item {j + 1}: '{n}' is a {inst.scope} instrument, not for {key}")
+            else:
+                good.append(n)
+        out["surveys_after_condition" if key == "after_condition" else "surveys_final"] = tuple(good)
+    return c.issues, out
+
+
+def parse_protocol(text: str, path: str = "<protocol>") -> tuple[Protocol | None, list[Issue]]:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        m = re.search(r"line (\d+)", str(e))
+        return None, [Issue(int(m.group(1)) if m else None, "(TOML syntax)", str(e))]
+    issues, fields = _validate(data, key_lines(text))
+    if issues:
+        return None, issues
+    proto = Protocol(raw=data, path=str(path), sha256=hashlib.sha256(text.encode()).hexdigest(), **fields)
+    return proto, []
+
+
+def check_protocol(path: str | Path) -> list[Issue]:
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        return [Issue(None, "(file)", f"cannot read {path}: {e.strerror or e}")]
+    return parse_protocol(text, str(path))[1]
+
+
+def load_protocol(path: str | Path | None = None) -> Protocol:
+    path = Path(path) if path else DEFAULT_PROTOCOL
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ProtocolError(str(path), [Issue(None, "(file)", f"cannot read: {e.strerror or e}")]) from None
+    proto, issues = parse_protocol(text, str(path))
+    if issues:
+        raise ProtocolError(str(path), issues)
+    return proto
+
+
+def protocol_from_dict(data: dict, path: str = "", sha256: str = "") -> Protocol:
+    """A Protocol from the dict a session log stores (the TOML as parsed)."""
+    issues, fields = _validate(data, {})
+    if issues:
+        raise ProtocolError(path or "<logged protocol>", issues)
+    return Protocol(raw=data, path=path, sha256=sha256, **fields)
