@@ -1,0 +1,193 @@
+"""The simulated Kinova Jaco arm and three-finger hand (from dm_control), kinematics and IK.
+
+The arm and hand are dm_control's `JacoArm` / `JacoHand` entities; `add_jaco(root)` attaches
+them to an `mjcf.RootElement` at a mount pose. The tool point is the hand's pinch site (between
+the finger tips). `Kinematics` wraps one compiled `MjModel` and ONE reused `MjData` (a new MjData
+per query costs ~0.5 ms) and provides forward kinematics, collision checks and a damped
+least-squares IK for position + orientation with restarts.
+
+The Jaco's `common.xml` disables MuJoCo's `nativeccd`; `add_jaco` enables it again (colliding
+checks go from ~80 to ~30 us).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import warnings
+
+# dm_control probes GLFW at import and warns when there is no display; we never render here.
+if "MUJOCO_GL" not in os.environ and not os.environ.get("DISPLAY"):
+    os.environ["MUJOCO_GL"] = "egl"
+warnings.filterwarnings("ignore", message=".*DISPLAY environment variable.*")
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+ARM_PREFIX = "jaco_arm/"
+HAND_PREFIX = "jaco_arm/jaco_hand/"
+ARM_JOINTS = tuple(f"{ARM_PREFIX}joint_{i}" for i in range(1, 7))
+FINGER_JOINTS = tuple(f"{HAND_PREFIX}finger_{i}" for i in range(1, 4))
+TOOL_SITE = f"{HAND_PREFIX}pinchsite"
+#: Finger joint angles for the two hand states (joint range is 0.15 .. 1.35 rad).
+HAND_QPOS = {"open": 0.2, "closed": 1.1}
+#: Planning bounds for the arm's unlimited joints (1, 4, 5, 6), radians.
+UNLIMITED_RANGE = (-np.pi, np.pi)
+
+
+def add_jaco(root, pos=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0)):
+    """Attach dm_control's Jaco arm + hand to an mjcf root at `pos`; return (arm, hand) entities."""
+    from dm_control.entities.manipulators import kinova
+
+    arm = kinova.JacoArm()
+    hand = kinova.JacoHand(use_pinch_site_as_tcp=True)
+    arm.attach(hand)
+    frame = root.worldbody.attach(arm.mjcf_model)
+    frame.pos = list(pos)
+    frame.quat = list(quat)
+    # common.xml sets nativeccd="disable"; the attached child's option is merged into the root.
+    root.option.flag.nativeccd = "enable"
+    arm.mjcf_model.option.flag.nativeccd = "enable"
+    hand.mjcf_model.option.flag.nativeccd = "enable"
+    return arm, hand
+
+
+def quat_error(target_wxyz: np.ndarray, current_wxyz: np.ndarray) -> np.ndarray:
+    """Rotation vector (world frame) taking the current orientation to the target."""
+    neg = np.empty(4)
+    mujoco.mju_negQuat(neg, current_wxyz)
+    dq = np.empty(4)
+    mujoco.mju_mulQuat(dq, target_wxyz, neg)
+    err = np.empty(3)
+    mujoco.mju_quat2Vel(err, dq, 1.0)
+    return err
+
+
+@dataclasses.dataclass
+class IKResult:
+    qpos: np.ndarray
+    success: bool
+    pos_error: float
+    rot_error: float
+    iterations: int
+
+
+class Kinematics:
+    """FK, IK and collision checks for the arm in one compiled model, with one reused MjData."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData | None = None):
+        self.model = model
+        self.data = data if data is not None else mujoco.MjData(model)
+        self.joint_ids = np.array([model.joint(n).id for n in ARM_JOINTS])
+        self.qpos_adr = np.array([model.jnt_qposadr[j] for j in self.joint_ids])
+        self.dof_adr = np.array([model.jnt_dofadr[j] for j in self.joint_ids])
+        self.finger_adr = np.array([model.jnt_qposadr[model.joint(n).id] for n in FINGER_JOINTS])
+        self.site_id = model.site(TOOL_SITE).id
+        lo = np.empty(6)
+        hi = np.empty(6)
+        for i, j in enumerate(self.joint_ids):
+            if model.jnt_limited[j]:
+                lo[i], hi[i] = model.jnt_range[j]
+            else:
+                lo[i], hi[i] = UNLIMITED_RANGE
+        self.lower, self.upper = lo, hi
+        self._jacp = np.zeros((3, model.nv))
+        self._jacr = np.zeros((3, model.nv))
+        self.n_checks = 0
+
+    # -- state ------------------------------------------------------------------------------
+    def set_qpos(self, q: np.ndarray) -> None:
+        self.data.qpos[self.qpos_adr] = q
+
+    def set_hand(self, state: str) -> None:
+        self.data.qpos[self.finger_adr] = HAND_QPOS[state]
+
+    def wrap(self, q: np.ndarray) -> np.ndarray:
+        """Map unlimited joints into the planning bounds (same physical configuration)."""
+        q = np.array(q, dtype=float)
+        for i in range(6):
+            if not self.model.jnt_limited[self.joint_ids[i]]:
+                q[i] = (q[i] + np.pi) % (2 * np.pi) - np.pi
+        return q
+
+    def within_limits(self, q: np.ndarray) -> bool:
+        return bool(np.all(q >= self.lower - 1e-9) and np.all(q <= self.upper + 1e-9))
+
+    # -- kinematics --------------------------------------------------------------------------
+    def fk(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Tool (pinch site) position and w-x-y-z orientation at arm joint angles q."""
+        self.set_qpos(q)
+        mujoco.mj_kinematics(self.model, self.data)
+        pos = self.data.site_xpos[self.site_id].copy()
+        quat = np.empty(4)
+        mujoco.mju_mat2Quat(quat, self.data.site_xmat[self.site_id])
+        return pos, quat
+
+    def in_collision(self, q: np.ndarray) -> bool:
+        """Whether the arm (and hand) touches the world or itself at q (current hand state)."""
+        d = self.data
+        d.qpos[self.qpos_adr] = q
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_collision(self.model, d)
+        self.n_checks += 1
+        return d.ncon > 0
+
+    def contacts(self, q: np.ndarray) -> list[tuple[str, str]]:
+        """Names of the geom pairs in contact at q (for diagnostics)."""
+        self.in_collision(q)
+        m, d = self.model, self.data
+        return [(m.geom(d.contact[i].geom1).name, m.geom(d.contact[i].geom2).name) for i in range(d.ncon)]
+
+    def ik(self, pos: np.ndarray, quat: np.ndarray, seed_q: np.ndarray, *, max_iter: int = 60,
+           pos_tol: float = 2e-3, rot_tol: float = 0.02, damping: float = 1e-3,
+           rot_weight: float = 0.5) -> IKResult:
+        """Damped least squares from one seed; joint limits enforced by clamping."""
+        m, d = self.model, self.data
+        q = np.array(seed_q, dtype=float)
+        target_pos = np.asarray(pos, float)
+        target_quat = np.asarray(quat, float)
+        cur = np.empty(4)
+        err = np.empty(6)
+        jac = np.empty((6, 6))
+        lam = damping
+        pe = re = np.inf
+        for it in range(max_iter):
+            d.qpos[self.qpos_adr] = q
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            err[:3] = target_pos - d.site_xpos[self.site_id]
+            mujoco.mju_mat2Quat(cur, d.site_xmat[self.site_id])
+            err[3:] = quat_error(target_quat, cur)
+            pe = float(np.linalg.norm(err[:3]))
+            re = float(np.linalg.norm(err[3:]))
+            if pe < pos_tol and re < rot_tol:
+                return IKResult(self.wrap(q), True, pe, re, it)
+            mujoco.mj_jacSite(m, d, self._jacp, self._jacr, self.site_id)
+            jac[:3] = self._jacp[:, self.dof_adr]
+            jac[3:] = rot_weight * self._jacr[:, self.dof_adr]
+            e = err.copy()
+            e[3:] *= rot_weight
+            dq = jac.T @ np.linalg.solve(jac @ jac.T + lam * np.eye(6), e)
+            n = np.linalg.norm(dq)
+            if n > 0.5:
+                dq *= 0.5 / n
+            q = np.clip(q + dq, self.lower - 10, self.upper + 10)
+            # only truly limited joints are clamped; unlimited ones are wrapped at the end
+            for i in (1, 2):
+                q[i] = min(max(q[i], self.lower[i]), self.upper[i])
+        return IKResult(self.wrap(q), False, pe, re, max_iter)
+
+    def ik_multi(self, pos, quat, seeds, **kw) -> IKResult | None:
+        """First successful IK over several seeds, or None."""
+        for s in seeds:
+            r = self.ik(pos, quat, s, **kw)
+            if r.success:
+                return r
+        return None
+
+
+def tool_axes(quat_wxyz) -> np.ndarray:
+    """3x3 matrix whose columns are the tool frame axes in world coordinates."""
+    mat = np.empty(9)
+    mujoco.mju_quat2Mat(mat, np.asarray(quat_wxyz, float))
+    return mat.reshape(3, 3)

@@ -1,0 +1,229 @@
+"""The study's four tasks as plain data: objects, the arm's start pose, where keyframes belong.
+
+Importable without MuJoCo. World frame: metres; the table top is the plane z = 0, the Jaco's
+base stands at the origin and faces +x; quaternions are w-x-y-z. Positions and orientations are
+those of the tool point (the hand's pinch site, between the finger tips).
+
+Tool orientations used here (the tool's z axis is the approach direction, out of the palm):
+  DOWN  - fingers pointing down (grasp from above; place)
+  SIDE  - fingers pointing forward (+x), grasp a cup from the side
+  POUR  - SIDE rolled -100 degrees about +x, so a held cup's top tips towards +y
+  PUSH  - fingers pointing forward and 45 degrees down (pushing a lid over)
+
+Objects with `collides=False` are the ones the hand manipulates (the cup, the lid): the study
+does not simulate grasping (as in the paper, Sec. VI.D), so the planner must not treat them as
+obstacles. Fixed furniture (platter, bowl, box body) collides.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Sequence
+
+#: MuJoCo geometry kinds a scene object may have; size follows MuJoCo's convention
+#: (box: 3 half-extents; cylinder: radius, half-height).
+OBJECT_KINDS = ("box", "cylinder")
+HAND_STATES = ("open", "closed")
+
+#: Table: top surface at z = 0; the slab spans TABLE_X x TABLE_Y.
+TABLE_X = (-0.25, 0.65)
+TABLE_Y = (-0.7, 0.7)
+TABLE_THICKNESS = 0.04
+TABLE_HEIGHT = 0.75  # floor at z = -TABLE_HEIGHT
+
+_S = math.sqrt(0.5)
+DOWN = (0.0, 1.0, 0.0, 0.0)
+SIDE = (_S, 0.0, _S, 0.0)
+# Rx(-100 deg) * SIDE
+_A = math.radians(-100.0) / 2.0
+POUR = (math.cos(_A) * _S, math.sin(_A) * _S, math.cos(_A) * _S, math.sin(_A) * _S)
+PUSH = (math.cos(math.radians(67.5)), 0.0, math.sin(math.radians(67.5)), 0.0)
+
+
+class UnknownTaskError(KeyError):
+    """A task name that is not one of TASKS."""
+
+    def __init__(self, name: str):
+        self.name = name
+        super().__init__(name)
+
+    def __str__(self) -> str:
+        return (f"unknown task {self.name!r}; known tasks: {', '.join(TASKS)} "
+                "(use one of these names)")
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneObject:
+    """A box or cylinder in the world: MuJoCo size convention, centre, w-x-y-z rotation, colour."""
+
+    name: str
+    kind: str
+    size: tuple[float, ...]
+    pos: tuple[float, float, float]
+    quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0)
+    rgba: tuple[float, float, float, float] = (0.6, 0.6, 0.6, 1.0)
+    collides: bool = True
+
+    def __post_init__(self) -> None:
+        if self.kind not in OBJECT_KINDS:
+            raise ValueError(f"object {self.name!r}: kind {self.kind!r} is not one of {OBJECT_KINDS}")
+        n = 3 if self.kind == "box" else 2
+        object.__setattr__(self, "size", tuple(float(x) for x in self.size))
+        if len(self.size) != n or min(self.size) <= 0:
+            raise ValueError(f"object {self.name!r}: a {self.kind} needs {n} positive sizes, got {self.size}")
+        object.__setattr__(self, "pos", tuple(float(x) for x in self.pos))
+        object.__setattr__(self, "quat", tuple(float(x) for x in self.quat))
+        object.__setattr__(self, "rgba", tuple(float(x) for x in self.rgba))
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "kind": self.kind, "size": list(self.size), "pos": list(self.pos),
+                "quat": list(self.quat), "rgba": list(self.rgba), "collides": self.collides}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "SceneObject":
+        return cls(name=d["name"], kind=d["kind"], size=tuple(d["size"]), pos=tuple(d["pos"]),
+                   quat=tuple(d.get("quat", (1.0, 0.0, 0.0, 0.0))),
+                   rgba=tuple(d.get("rgba", (0.6, 0.6, 0.6, 1.0))), collides=bool(d.get("collides", True)))
+
+    def bounding_radius(self) -> float:
+        if self.kind == "box":
+            return math.sqrt(sum(s * s for s in self.size))
+        return math.hypot(self.size[0], self.size[1])
+
+
+@dataclasses.dataclass(frozen=True)
+class NaturalKeyframe:
+    """Where one of the task's keyframes naturally lies.
+
+    position/orientation: a correct tool pose; hand: the hand state after reaching it;
+    spread: half-extents (world axes) of the region where this keyframe may correctly lie, all of
+    it reachable with `orientation` (e.g. the whole platter for the place keyframe).
+    """
+
+    label: str
+    position: tuple[float, float, float]
+    orientation: tuple[float, float, float, float]
+    hand: str
+    spread: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        if self.hand not in HAND_STATES:
+            raise ValueError(f"keyframe {self.label!r}: hand {self.hand!r} not in {HAND_STATES}")
+
+
+@dataclasses.dataclass(frozen=True)
+class TaskSpec:
+    name: str
+    description: str
+    objects: tuple[SceneObject, ...]
+    home_qpos: tuple[float, ...]
+    natural_keyframes: tuple[NaturalKeyframe, ...]
+    #: centre and half-extents (world axes) of the area the task happens in; obstacles go around it
+    area_center: tuple[float, float, float] = (0.45, 0.0, 0.1)
+    area_half_extents: tuple[float, float, float] = (0.2, 0.35, 0.15)
+
+    def object(self, name: str) -> SceneObject:
+        for o in self.objects:
+            if o.name == name:
+                return o
+        raise KeyError(f"task {self.name!r} has no object {name!r}; it has "
+                       + ", ".join(o.name for o in self.objects))
+
+
+# -- objects ---------------------------------------------------------------------------------
+CUP_RADIUS, CUP_HALF_HEIGHT = 0.035, 0.05
+CUP_START = (0.35, -0.25)
+#: Height of the tool point when holding the cup (pinch near the cup's rim).
+GRASP_Z = 0.08
+
+
+def _cup(x: float = CUP_START[0], y: float = CUP_START[1]) -> SceneObject:
+    return SceneObject("cup", "cylinder", (CUP_RADIUS, CUP_HALF_HEIGHT), (x, y, CUP_HALF_HEIGHT),
+                       rgba=(0.85, 0.3, 0.25, 1.0), collides=False)
+
+
+# Start configuration: tool about 35 cm above the table at x = 0.3, pointing down.
+HOME_QPOS = (0.141, 3.109, 4.918, 0.464, -1.582, 2.173)
+
+PLATTER = SceneObject("platter", "cylinder", (0.13, 0.01), (0.5, 0.2, 0.01), rgba=(0.9, 0.9, 0.8, 1.0))
+BOWL = SceneObject("bowl", "cylinder", (0.08, 0.035), (0.5, -0.01, 0.035), rgba=(0.3, 0.5, 0.8, 1.0))
+BOX_BODY = SceneObject("box", "box", (0.08, 0.1, 0.05), (0.5, -0.22, 0.05), rgba=(0.6, 0.45, 0.3, 1.0))
+# the lid stands open, hinged at the box's near (robot-side) top edge; closing pushes it away
+LID = SceneObject("lid", "box", (0.005, 0.1, 0.08), (0.415, -0.22, 0.18), rgba=(0.7, 0.55, 0.35, 1.0),
+                  collides=False)
+EDGE_MARK = SceneObject("edge", "box", (0.02, 0.3, 0.0015), (0.6, 0.0, 0.0015), rgba=(0.2, 0.7, 0.3, 0.6),
+                        collides=False)
+
+_GRASP_SPREAD = (0.01, 0.01, 0.01)
+
+TASKS: dict[str, TaskSpec] = {
+    "practice": TaskSpec(
+        name="practice",
+        description="Place the cup on the edge of the table (anywhere along the marked front edge).",
+        objects=(_cup(), EDGE_MARK),
+        home_qpos=HOME_QPOS,
+        natural_keyframes=(
+            NaturalKeyframe("grasp cup", (CUP_START[0], CUP_START[1], GRASP_Z), DOWN, "closed", _GRASP_SPREAD),
+            NaturalKeyframe("lift", (0.4, -0.1, 0.22), DOWN, "closed", (0.08, 0.1, 0.05)),
+            NaturalKeyframe("place on edge", (0.6, 0.0, GRASP_Z + 0.005), DOWN, "open", (0.015, 0.28, 0.005)),
+        ),
+        area_center=(0.47, 0.0, 0.1),
+        area_half_extents=(0.17, 0.35, 0.15),
+    ),
+    "platter": TaskSpec(
+        name="platter",
+        description="Place the cup anywhere on the platter.",
+        objects=(_cup(), PLATTER),
+        home_qpos=HOME_QPOS,
+        natural_keyframes=(
+            NaturalKeyframe("grasp cup", (CUP_START[0], CUP_START[1], GRASP_Z), DOWN, "closed", _GRASP_SPREAD),
+            NaturalKeyframe("lift", (0.42, -0.02, 0.22), DOWN, "closed", (0.08, 0.1, 0.05)),
+            NaturalKeyframe("place on platter", (0.5, 0.2, 0.02 + GRASP_Z + 0.005), DOWN, "open",
+                            (0.07, 0.07, 0.005)),
+        ),
+        area_center=(0.45, 0.0, 0.1),
+        area_half_extents=(0.18, 0.35, 0.15),
+    ),
+    "pour": TaskSpec(
+        name="pour",
+        description="Pick up the cup and pour from it into the bowl.",
+        objects=(_cup(), BOWL),
+        home_qpos=HOME_QPOS,
+        natural_keyframes=(
+            NaturalKeyframe("grasp cup", (CUP_START[0], CUP_START[1], 0.07), SIDE, "closed", _GRASP_SPREAD),
+            NaturalKeyframe("lift", (0.4, -0.25, 0.22), SIDE, "closed", (0.05, 0.05, 0.04)),
+            NaturalKeyframe("pour into bowl", (0.5, -0.12, 0.2), POUR, "closed", (0.04, 0.03, 0.03)),
+            NaturalKeyframe("upright", (0.48, -0.2, 0.22), SIDE, "closed", (0.05, 0.05, 0.04)),
+        ),
+        area_center=(0.45, -0.15, 0.12),
+        area_half_extents=(0.17, 0.2, 0.15),
+    ),
+    "box": TaskSpec(
+        name="box",
+        description="Close the lid of the box (push the open lid over onto the box).",
+        objects=(BOX_BODY, LID),
+        home_qpos=HOME_QPOS,
+        natural_keyframes=(
+            NaturalKeyframe("behind lid", (0.35, -0.22, 0.24), SIDE, "closed", (0.02, 0.07, 0.02)),
+            NaturalKeyframe("push lid over", (0.5, -0.22, 0.24), PUSH, "closed", (0.02, 0.07, 0.02)),
+            NaturalKeyframe("press lid shut", (0.55, -0.22, 0.17), DOWN, "closed", (0.03, 0.07, 0.01)),
+        ),
+        area_center=(0.47, -0.22, 0.12),
+        area_half_extents=(0.15, 0.2, 0.15),
+    ),
+}
+
+
+def get_task(name: str) -> TaskSpec:
+    """The TaskSpec called `name`; UnknownTaskError (a KeyError) listing the known tasks otherwise."""
+    if isinstance(name, TaskSpec):
+        return name
+    try:
+        return TASKS[name]
+    except (KeyError, TypeError):
+        raise UnknownTaskError(str(name)) from None
+
+
+def task_names() -> Sequence[str]:
+    return tuple(TASKS)
