@@ -1,0 +1,138 @@
+"""Counterbalanced condition orders and their assignment to participants.
+
+- `order_set(conditions, method)`: ``"full"`` = all n! permutations (lexicographic in the given
+  condition order); ``"latin"`` = a balanced (Williams) Latin square: n orders for even n, 2n for
+  odd n, each condition once in each position and each condition immediately followed by each other
+  equally often; ``"auto"`` = full for n <= 3, Latin square for n >= 4 (4! = 24 already needs 24
+  participants to balance). A non-zero seed shuffles the list reproducibly.
+- `assign(orders, completed, started)`: the next participant gets the order used least often
+  among COMPLETED sessions; ties go to the order least often among sessions started but not
+  completed (so two people run back to back differ), then to the lowest index. Withdrawn
+  (incomplete) sessions therefore never unbalance the completed set.
+- `scan_sessions(root)`: which orders the sessions under `root` used and whether they completed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import random
+from pathlib import Path
+from typing import Sequence
+
+
+def all_orders(conditions: Sequence[str]) -> list[tuple[str, ...]]:
+    return [tuple(p) for p in itertools.permutations(conditions)]
+
+
+def balanced_latin_square(conditions: Sequence[str]) -> list[tuple[str, ...]]:
+    """Williams design: rows are orders. n rows for even n; for odd n the rows plus their mirrors."""
+    n = len(conditions)
+    if n == 0:
+        return []
+    first = [0]
+    lo, hi = 1, n - 1
+    for j in range(1, n):
+        if j % 2 == 1:
+            first.append(lo)
+            lo += 1
+        else:
+            first.append(hi)
+            hi -= 1
+    rows = [[(x + r) % n for x in first] for r in range(n)]
+    if n % 2 == 1:
+        rows += [list(reversed(row)) for row in rows]
+    return [tuple(conditions[i] for i in row) for row in rows]
+
+
+def resolve_method(n: int, method: str = "auto") -> str:
+    if method == "auto":
+        return "full" if n <= 3 else "latin"
+    if method not in ("full", "latin"):
+        raise ValueError(f"unknown counterbalancing method {method!r}; use auto, full or latin")
+    return method
+
+
+def order_set(conditions: Sequence[str], method: str = "auto", seed: int = 0) -> list[tuple[str, ...]]:
+    m = resolve_method(len(conditions), method)
+    orders = all_orders(conditions) if m == "full" else balanced_latin_square(conditions)
+    if seed:
+        random.Random(seed).shuffle(orders)
+    return orders
+
+
+@dataclasses.dataclass(frozen=True)
+class Assignment:
+    order: tuple[str, ...]
+    order_index: int
+    tasks: tuple[str, ...]
+    method: str
+    seed: int
+    counts: tuple[int, ...]  # completed sessions per order when this one was assigned
+
+    def to_dict(self) -> dict:
+        return {"order": list(self.order), "order_index": self.order_index, "tasks": list(self.tasks),
+                "method": self.method, "seed": self.seed, "completed_counts": list(self.counts)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Assignment":
+        return cls(tuple(d["order"]), int(d.get("order_index", -1)), tuple(d.get("tasks", ())),
+                   str(d.get("method", "")), int(d.get("seed", 0)), tuple(d.get("completed_counts", ())))
+
+
+def choose_order(orders: Sequence[tuple[str, ...]], completed: Sequence[Sequence[str]],
+                 started: Sequence[Sequence[str]] = ()) -> tuple[int, list[int]]:
+    """(index of the next order, completed counts per order); see the module docstring."""
+    index = {tuple(o): i for i, o in enumerate(orders)}
+    done = [0] * len(orders)
+    pending = [0] * len(orders)
+    for o in completed:
+        if tuple(o) in index:
+            done[index[tuple(o)]] += 1
+    for o in started:
+        if tuple(o) in index:
+            pending[index[tuple(o)]] += 1
+    best = min(range(len(orders)), key=lambda i: (done[i], pending[i], i))
+    return best, done
+
+
+@dataclasses.dataclass(frozen=True)
+class SessionSummary:
+    participant: str
+    order: tuple[str, ...] | None
+    completed: bool
+
+
+def scan_sessions(root: str | Path, exclude: str | None = None) -> list[SessionSummary]:
+    """Every participant folder under root with a log: its order and whether it reached 'done'."""
+    from study.log import read_session, segment_paths
+
+    root = Path(root)
+    out = []
+    if not root.is_dir():
+        return out
+    for folder in sorted(p for p in root.iterdir() if p.is_dir()):
+        if folder.name == exclude or not segment_paths(folder):
+            continue
+        try:
+            log = read_session(folder)
+        except Exception:
+            continue
+        order = None
+        for ch, m in log.messages:
+            if ch == "/session" and m.get("event") == "start" and isinstance(m.get("assignment"), dict):
+                order = tuple(m["assignment"].get("order") or ()) or None
+                break
+        done = any(ch == "/phase" and m.get("phase") == "done" and m.get("event") == "enter"
+                   for ch, m in log.messages)
+        out.append(SessionSummary(folder.name, order, done))
+    return out
+
+
+def assign(conditions: Sequence[str], tasks: Sequence[str], sessions: Sequence[SessionSummary] = (),
+           method: str = "auto", seed: int = 0) -> Assignment:
+    orders = order_set(conditions, method, seed)
+    completed = [s.order for s in sessions if s.completed and s.order]
+    started = [s.order for s in sessions if not s.completed and s.order]
+    i, counts = choose_order(orders, completed, started)
+    return Assignment(orders[i], i, tuple(tasks), resolve_method(len(conditions), method), seed, tuple(counts))
