@@ -30,7 +30,7 @@ ARM_JOINTS = tuple(f"{ARM_PREFIX}joint_{i}" for i in range(1, 7))
 FINGER_JOINTS = tuple(f"{HAND_PREFIX}finger_{i}" for i in range(1, 4))
 TOOL_SITE = f"{HAND_PREFIX}pinchsite"
 #: Finger joint angles for the two hand states (joint range is 0.15 .. 1.35 rad).
-HAND_QPOS = {"open": 0.2, "closed": 1.1}
+HAND_QPOS = {"open": 0.5, "closed": 1.1}
 #: Planning bounds for the arm's unlimited joints (1, 4, 5, 6), radians.
 UNLIMITED_RANGE = (-np.pi, np.pi)
 

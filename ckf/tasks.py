@@ -191,7 +191,7 @@ TASKS: dict[str, TaskSpec] = {
         objects=(_cup(), BOWL),
         home_qpos=HOME_QPOS,
         natural_keyframes=(
-            NaturalKeyframe("grasp cup", (CUP_START[0], CUP_START[1], 0.07), SIDE, "closed", _GRASP_SPREAD),
+            NaturalKeyframe("grasp cup", (CUP_START[0], CUP_START[1], 0.095), SIDE, "closed", _GRASP_SPREAD),
             NaturalKeyframe("lift", (0.4, -0.25, 0.22), SIDE, "closed", (0.05, 0.05, 0.04)),
             NaturalKeyframe("pour into bowl", (0.5, -0.12, 0.2), POUR, "closed", (0.04, 0.03, 0.03)),
             NaturalKeyframe("upright", (0.48, -0.2, 0.22), SIDE, "closed", (0.05, 0.05, 0.04)),

@@ -1,0 +1,526 @@
+"""Plan a c-keyframe skill with OMPL and MuJoCo collision checks; replay it in MuJoCo.
+
+For each c-keyframe in order (Kurenkov et al., Sec. IV):
+  1. fast geometric test: can the wrist reach any point of the box with this orientation at all?
+     If not -> OUTSIDE_WORKSPACE, without a single IK call;
+  2. sample positions in the oriented box, IK (DLS, ckf.robot) to the keyframe's orientation
+     (0.02 rad tolerance), keep the solutions that are collision-free with the hand both as it
+     travels and as it will be after the keyframe's hand action -> a few goal configurations,
+     else NO_COLLISION_FREE_IK (bounded: at most `max_ik_attempts` IK calls);
+  3. OMPL RRTConnect from the current configuration to `ob.GoalStates` of those solutions,
+     MuJoCo collision checking (arm vs world and itself) in one reused MjData; the budget is a
+     number of collision checks (deterministic), with a wall-clock cap -> PLANNER_TIMEOUT;
+  4. simplify with `og.PathSimplifier(si)`, time the path, apply the hand action, continue.
+
+Deterministic for a given seed: position samples and IK seeds come from numpy generators seeded
+by (seed, keyframe index), OMPL's global seed is set before each query and a fresh planner and
+simplifier are allocated for it, and budgets are counted in collision checks, not seconds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Any, Sequence
+
+import numpy as np
+
+from ckf import robot
+from ckf.scenes import Scene, build_scene
+from ckf.skill import CKeyframe, Skill
+from ckf.tasks import TaskSpec
+
+OUTSIDE_WORKSPACE = "outside_workspace"
+NO_COLLISION_FREE_IK = "no_collision_free_ik"
+PLANNER_TIMEOUT = "planner_timeout"
+START_IN_COLLISION = "start_in_collision"
+NOT_ATTEMPTED = "not_attempted"
+FAILURE_REASONS = (OUTSIDE_WORKSPACE, NO_COLLISION_FREE_IK, PLANNER_TIMEOUT, START_IN_COLLISION)
+
+#: Joint speed limits used to time trajectories (rad/s): large joints 36 deg/s, small 48 deg/s,
+#: the Jaco's actuator limits in dm_control.
+JOINT_SPEED = np.deg2rad([36.0, 36.0, 36.0, 48.0, 48.0, 48.0])
+#: Trajectories are timed at this fraction of the limits, leaving the controller room to correct.
+SPEED_FRACTION = 0.6
+HAND_ACTION_S = 0.5
+MIN_SEGMENT_S = 0.05
+
+_ompl = None
+
+
+def _ompl_modules():
+    global _ompl
+    if _ompl is None:
+        from ompl import base as ob
+        from ompl import geometric as og
+        from ompl import util as ou
+
+        ou.setLogLevel(ou.LOG_NONE)
+        _ompl = (ob, og, ou)
+    return _ompl
+
+
+@dataclasses.dataclass
+class KeyframeOutcome:
+    index: int
+    success: bool
+    reason: str = ""
+    reason_detail: str = ""
+    goal_position: list[float] | None = None
+    ik_solutions: int = 0
+    planning_time_s: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"index": self.index, "success": self.success, "reason": self.reason,
+                "reason_detail": self.reason_detail,
+                "goal_position": None if self.goal_position is None else [float(x) for x in self.goal_position],
+                "ik_solutions": int(self.ik_solutions), "planning_time_s": float(self.planning_time_s)}
+
+
+@dataclasses.dataclass
+class Plan:
+    success: bool
+    keyframes: list[KeyframeOutcome]
+    times: np.ndarray
+    qpos: np.ndarray
+    hand_events: list[tuple[float, str]]
+    planning_time_s: float
+    start_qpos: np.ndarray | None = None
+    task: str = ""
+    seed: int = 0
+    keyframe_times: list[float] = dataclasses.field(default_factory=list)
+
+    @property
+    def failed_keyframe(self) -> int | None:
+        for k in self.keyframes:
+            if not k.success:
+                return k.index
+        return None
+
+    @property
+    def reason(self) -> str:
+        for k in self.keyframes:
+            if not k.success:
+                return k.reason
+        return ""
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.times[-1]) if len(self.times) else 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "success": bool(self.success),
+            "task": self.task,
+            "seed": int(self.seed),
+            "failed_keyframe": self.failed_keyframe,
+            "reason": self.reason,
+            "keyframes": [k.to_dict() for k in self.keyframes],
+            "times": [float(t) for t in self.times],
+            "qpos": [[float(x) for x in q] for q in self.qpos],
+            "hand_events": [[float(t), s] for t, s in self.hand_events],
+            "keyframe_times": [float(t) for t in self.keyframe_times],
+            "planning_time_s": float(self.planning_time_s),
+        }
+
+    def summary(self) -> str:
+        if self.success:
+            return (f"plan ok: {len(self.keyframes)} keyframes, {self.duration_s:.1f} s of motion, "
+                    f"planned in {1e3 * self.planning_time_s:.0f} ms")
+        k = self.keyframes[self.failed_keyframe]
+        return f"plan failed at keyframe {k.index + 1}: {k.reason} ({k.reason_detail})"
+
+
+@dataclasses.dataclass
+class PlannerConfig:
+    n_goals: int = 3                 # collision-free IK solutions to collect per keyframe
+    max_ik_attempts: int = 40        # IK calls before giving up (NO_COLLISION_FREE_IK)
+    ik_max_iter: int = 60
+    pos_tol: float = 2e-3
+    rot_tol: float = 0.02            # the "small tolerance" on the keyframe's orientation (rad)
+    max_checks: int = 12000          # collision-check budget of one RRTConnect query
+    max_time_s: float = 1.0          # wall-clock cap on one query (safety net only)
+    simplify_checks: int = 1500      # collision-check budget of the simplifier
+    resolution: float = 0.002        # motion-check resolution, fraction of the space's extent
+    reach_margin: float = 0.01       # metres added to the arm's reach bound
+
+
+class Planner:
+    """OMPL set-up bound to one Scene (its model, its one MjData)."""
+
+    def __init__(self, scene: Scene, config: PlannerConfig | None = None):
+        ob, og, ou = _ompl_modules()
+        self.scene = scene
+        self.config = config or PlannerConfig()
+        self.kin = scene.kin
+        kin = self.kin
+        space = ob.RealVectorStateSpace(6)
+        bounds = ob.RealVectorBounds(6)
+        for i in range(6):
+            bounds.setLow(i, float(kin.lower[i]))
+            bounds.setHigh(i, float(kin.upper[i]))
+        space.setBounds(bounds)
+        self.space = space
+        self.ss = og.SimpleSetup(space)
+        self.si = self.ss.getSpaceInformation()
+        self._budget = 0
+        data, model = scene.data, scene.model
+        adr = [int(a) for a in kin.qpos_adr]
+        contiguous = adr == list(range(adr[0], adr[0] + 6))
+        a0 = adr[0]
+        qpos = data.qpos
+        import mujoco
+        kinematics, collision = mujoco.mj_kinematics, mujoco.mj_collision
+        counter = self
+
+        if contiguous:
+            def valid(s) -> bool:
+                qpos[a0:a0 + 6] = (s[0], s[1], s[2], s[3], s[4], s[5])
+                kinematics(model, data)
+                collision(model, data)
+                counter.n_checks += 1
+                return data.ncon == 0
+        else:  # pragma: no cover - the Jaco's joints are contiguous in every scene we build
+            def valid(s) -> bool:
+                qpos[adr] = (s[0], s[1], s[2], s[3], s[4], s[5])
+                kinematics(model, data)
+                collision(model, data)
+                counter.n_checks += 1
+                return data.ncon == 0
+        self._valid = valid
+        self.n_checks = 0
+        self.ss.setStateValidityChecker(valid)
+        self.si.setStateValidityCheckingResolution(self.config.resolution)
+        # (no ss.setup() here: SimpleSetup.setup() without a goal crashes)
+        self._init_reach()
+
+    # -- geometry ------------------------------------------------------------------------------
+    def _init_reach(self) -> None:
+        """Wrist point (origin of the last arm link) and a provable upper bound on its reach."""
+        import mujoco
+        m, d = self.scene.model, self.scene.data
+        kin = self.kin
+        kin.fk(self.scene.home_qpos)
+        b6 = m.body("jaco_arm/b_6").id
+        b2 = m.body("jaco_arm/b_2").id
+        site_mat = d.site_xmat[kin.site_id].reshape(3, 3)
+        # offset of the wrist point from the tool point, in the tool frame (constant)
+        self.wrist_offset_tool = site_mat.T @ (d.xpos[b6] - d.site_xpos[kin.site_id])
+        # shoulder: joint 2 lies on joint 1's axis (up to 2 mm); chain lengths b_2 -> b_6
+        self.shoulder = np.array([d.xpos[m.body("jaco_arm/b_1").id][0],
+                                  d.xpos[m.body("jaco_arm/b_1").id][1], d.xpos[b2][2]])
+        length = 0.0
+        for name in ("jaco_arm/b_3", "jaco_arm/b_4", "jaco_arm/b_5", "jaco_arm/b_6"):
+            length += float(np.linalg.norm(m.body_pos[m.body(name).id]))
+        off_axis = float(np.linalg.norm(d.xpos[b2][:2] - self.shoulder[:2]))
+        self.reach = length + off_axis + self.config.reach_margin
+        mujoco.mj_forward(m, d)
+
+    def wrist_points(self, kf: CKeyframe, points: np.ndarray) -> np.ndarray:
+        return points + kf.orientation_matrix @ self.wrist_offset_tool
+
+    def box_distance(self, kf: CKeyframe) -> float:
+        """Distance from the shoulder to the nearest wrist point the box allows."""
+        centre = kf.center + kf.orientation_matrix @ self.wrist_offset_tool
+        local = (self.shoulder - centre) @ kf.rotation_matrix
+        nearest = np.clip(local, -kf.half_extents, kf.half_extents)
+        return float(np.linalg.norm(local - nearest))
+
+    def reachable_mask(self, kf: CKeyframe, points: np.ndarray) -> np.ndarray:
+        w = self.wrist_points(kf, points)
+        return np.linalg.norm(w - self.shoulder, axis=1) <= self.reach
+
+    # -- one keyframe ---------------------------------------------------------------------------
+    def goal_configurations(self, kf: CKeyframe, current: np.ndarray, travel_hand: str,
+                            rng: np.random.Generator) -> tuple[list[np.ndarray], str, list[float] | None]:
+        """Collision-free IK solutions inside the keyframe's box; (solutions, detail, a goal point)."""
+        cfg = self.config
+        kin = self.kin
+        quat = np.asarray(kf.orientation, float)
+        solutions: list[np.ndarray] = []
+        first_point = None
+        converged = 0
+        attempts = 0
+        batch = max(cfg.max_ik_attempts, 8)
+        points = kf.sample(batch, rng)
+        points = np.vstack([kf.center[None, :], points])  # try the centre first
+        points = points[self.reachable_mask(kf, points)]
+        seeds_random = rng.uniform(kin.lower, kin.upper, size=(cfg.max_ik_attempts, 6))
+        for j, p in enumerate(points):
+            if attempts >= cfg.max_ik_attempts or len(solutions) >= cfg.n_goals:
+                break
+            seed_list = (current,) if j % 2 == 0 else (seeds_random[attempts % len(seeds_random)],)
+            if j % 2 == 0 and solutions:
+                seed_list = (seeds_random[attempts % len(seeds_random)],)
+            for sq in seed_list:
+                attempts += 1
+                r = kin.ik(p, quat, sq, max_iter=cfg.ik_max_iter, pos_tol=cfg.pos_tol, rot_tol=cfg.rot_tol)
+                if not r.success:
+                    continue
+                converged += 1
+                kin.set_hand(kf.hand)
+                free_after = not kin.in_collision(r.qpos)
+                kin.set_hand(travel_hand)
+                if free_after and not kin.in_collision(r.qpos):
+                    if all(np.abs(r.qpos - s).max() > 1e-3 for s in solutions):
+                        solutions.append(r.qpos)
+                        if first_point is None:
+                            first_point = [float(x) for x in p]
+        if len(points) == 0:
+            detail = "no sampled point of the box is within the arm's reach"
+        elif converged == 0:
+            detail = f"IK did not converge in {attempts} attempts (position or orientation unreachable)"
+        else:
+            detail = f"{converged} of {attempts} IK solutions, {len(solutions)} collision-free"
+        return solutions, detail, first_point
+
+    def _state(self, q):
+        s = self.space.allocState()
+        for i in range(6):
+            s[i] = float(q[i])
+        return s
+
+    def plan_segment(self, start: np.ndarray, goals: Sequence[np.ndarray], seed: int) -> np.ndarray | None:
+        """RRTConnect start -> any goal, simplified; waypoints (n, 6) or None on budget exhaustion."""
+        ob, og, ou = _ompl_modules()
+        cfg = self.config
+        ou.RNG.setSeed(int(seed) % (2**31 - 2) + 1)
+        ss = self.ss
+        ss.clear()
+        ss.clearStartStates()
+        ss.setStartState(self._state(start))
+        gs = ob.GoalStates(self.si)
+        for g in goals:
+            gs.addState(self._state(g))
+        ss.setGoal(gs)
+        planner = og.RRTConnect(self.si)
+        ss.setPlanner(planner)
+        ss.setup()
+        start_checks = self.n_checks
+        deadline = time.perf_counter() + cfg.max_time_s
+
+        def stop() -> bool:
+            return self.n_checks - start_checks > cfg.max_checks or time.perf_counter() > deadline
+
+        ss.solve(ob.PlannerTerminationCondition(stop))
+        if not ss.haveExactSolutionPath():
+            return None
+        path = ss.getSolutionPath()
+        if path.getStateCount() > 2:
+            simp = og.PathSimplifier(self.si)
+            sc = self.n_checks
+            sdeadline = time.perf_counter() + cfg.max_time_s / 4
+
+            def stop_s() -> bool:
+                return self.n_checks - sc > cfg.simplify_checks or time.perf_counter() > sdeadline
+
+            simp.simplify(path, ob.PlannerTerminationCondition(stop_s))
+        n = path.getStateCount()
+        out = np.empty((n, 6))
+        for i in range(n):
+            s = path.getState(i)
+            out[i] = [s[j] for j in range(6)]
+        return out
+
+
+def _time_path(waypoints: np.ndarray, t0: float) -> tuple[np.ndarray, np.ndarray]:
+    """Interpolated (times, qpos) at most 0.05 rad apart per joint, at joint speed limits."""
+    times = [t0]
+    qs = [waypoints[0]]
+    t = t0
+    for a, b in zip(waypoints[:-1], waypoints[1:]):
+        delta = b - a
+        dur = max(float(np.max(np.abs(delta) / (SPEED_FRACTION * JOINT_SPEED))), MIN_SEGMENT_S)
+        n = max(1, int(math.ceil(np.max(np.abs(delta)) / 0.05)))
+        for k in range(1, n + 1):
+            qs.append(a + delta * (k / n))
+            times.append(t + dur * (k / n))
+        t += dur
+    return np.array(times), np.array(qs)
+
+
+def _as_scene(scene_or_task) -> Scene:
+    if isinstance(scene_or_task, Scene):
+        return scene_or_task
+    return build_scene(scene_or_task)
+
+
+_PLANNERS: dict[int, Planner] = {}
+
+
+def get_planner(scene: Scene, config: PlannerConfig | None = None) -> Planner:
+    """One Planner per Scene (cached on the scene), rebuilt if the config changes."""
+    p = getattr(scene, "_planner", None)
+    if p is None or (config is not None and p.config != config):
+        p = Planner(scene, config)
+        scene._planner = p
+    return p
+
+
+def plan_skill(skill: Skill, scene_or_task: Scene | TaskSpec | str | None = None, *,
+               start_qpos: Sequence[float] | None = None, seed: int = 0,
+               config: PlannerConfig | None = None, start_hand: str = "open") -> Plan:
+    """Plan through the skill's c-keyframes in order; stops at the first that fails."""
+    t_start = time.perf_counter()
+    scene = _as_scene(scene_or_task if scene_or_task is not None else skill.task)
+    planner = get_planner(scene, config)
+    kin = scene.kin
+    current = kin.wrap(np.asarray(scene.home_qpos if start_qpos is None else start_qpos, float))
+    hand = start_hand
+    outcomes: list[KeyframeOutcome] = []
+    times = np.array([0.0])
+    qpos = current[None, :].copy()
+    hand_events: list[tuple[float, str]] = []
+    keyframe_times: list[float] = []
+    t_now = 0.0
+    kin.set_hand(hand)
+    if kin.in_collision(current):
+        pairs = sorted({f"{a}-{b}" for a, b in kin.contacts(current)})[:3]
+        outcomes.append(KeyframeOutcome(0, False, START_IN_COLLISION,
+                                        "start configuration collides: " + ", ".join(pairs)))
+        return _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start, current, seed, False)
+
+    for i, kf in enumerate(skill.keyframes):
+        t_kf = time.perf_counter()
+        rng = np.random.default_rng([int(seed), i])
+        dist = planner.box_distance(kf)
+        if dist > planner.reach:
+            outcomes.append(KeyframeOutcome(
+                i, False, OUTSIDE_WORKSPACE,
+                f"the nearest point of the box is {dist - planner.reach + planner.config.reach_margin:.2f} m "
+                f"beyond the arm's reach with this hand orientation",
+                [float(x) for x in kf.center], 0, time.perf_counter() - t_kf))
+            break
+        kin.set_hand(hand)
+        goals, detail, goal_point = planner.goal_configurations(kf, current, hand, rng)
+        if not goals:
+            reason = OUTSIDE_WORKSPACE if "reach" in detail else NO_COLLISION_FREE_IK
+            outcomes.append(KeyframeOutcome(i, False, reason, detail, [float(x) for x in kf.center], 0,
+                                            time.perf_counter() - t_kf))
+            break
+        # order goals by joint distance from the current configuration (short motions first)
+        goals.sort(key=lambda g: float(np.max(np.abs(g - current) / JOINT_SPEED)))
+        kin.set_hand(hand)
+        path = planner.plan_segment(current, goals, seed * 1000 + i)
+        if path is None:
+            outcomes.append(KeyframeOutcome(
+                i, False, PLANNER_TIMEOUT,
+                f"RRTConnect found no path within {planner.config.max_checks} collision checks "
+                f"to {len(goals)} goal configurations", goal_point, len(goals), time.perf_counter() - t_kf))
+            break
+        seg_t, seg_q = _time_path(path, t_now)
+        times = np.concatenate([times, seg_t[1:]])
+        qpos = np.vstack([qpos, seg_q[1:]])
+        t_now = float(times[-1])
+        current = path[-1].copy()
+        keyframe_times.append(t_now)
+        gpos, _ = kin.fk(current)
+        if kf.hand != hand:
+            hand_events.append((t_now, kf.hand))
+            hand = kf.hand
+            t_now += HAND_ACTION_S
+            times = np.append(times, t_now)
+            qpos = np.vstack([qpos, current])
+        outcomes.append(KeyframeOutcome(i, True, "", "", [float(x) for x in gpos], len(goals),
+                                        time.perf_counter() - t_kf))
+    success = len(outcomes) == len(skill.keyframes) and all(o.success for o in outcomes)
+    return _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start,
+                   np.asarray(scene.home_qpos if start_qpos is None else start_qpos, float), seed, success)
+
+
+def _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start, start, seed, success) -> Plan:
+    return Plan(success=success, keyframes=outcomes, times=np.asarray(times, float),
+                qpos=np.asarray(qpos, float), hand_events=hand_events,
+                planning_time_s=time.perf_counter() - t_start, start_qpos=np.asarray(start, float),
+                task=scene.task.name, seed=int(seed), keyframe_times=keyframe_times)
+
+
+# -- execution ----------------------------------------------------------------------------------
+@dataclasses.dataclass
+class Execution:
+    times: np.ndarray
+    tool_positions: np.ndarray
+    hand_states: list[str]
+    final_qpos: np.ndarray
+    max_tracking_error: float
+    keyframe_tool_positions: list[list[float]]
+    collisions: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"times": self.times.tolist(), "tool_positions": self.tool_positions.tolist(),
+                "hand_states": self.hand_states, "final_qpos": self.final_qpos.tolist(),
+                "max_tracking_error": self.max_tracking_error,
+                "keyframe_tool_positions": self.keyframe_tool_positions, "collisions": self.collisions}
+
+
+def execute(plan: Plan, scene: Scene, *, record_every: int = 10, settle_s: float = 0.5) -> Execution:
+    """Replay the plan in MuJoCo through the arm's velocity actuators (and the fingers').
+
+    A joint-space tracking controller: ctrl = reference velocity + 5 * position error, clipped
+    to the actuator limits. Returns the tool path, the hand state over time, the final qpos.
+    """
+    import mujoco
+
+    m, d = scene.model, scene.data
+    kin = scene.kin
+    arm_act = [m.actuator(n).id for n in robot.ARM_JOINTS]
+    finger_act = [m.actuator(n).id for n in robot.FINGER_JOINTS]
+    mujoco.mj_resetData(m, d)
+    start = plan.qpos[0] if len(plan.qpos) else scene.home_qpos
+    kin.set_qpos(start)
+    hand = "open"
+    kin.set_hand(hand)
+    mujoco.mj_forward(m, d)
+    dt = m.opt.timestep
+    t_end = plan.duration_s + settle_s
+    n_steps = int(math.ceil(t_end / dt))
+    events = list(plan.hand_events)
+    rec_t, rec_p, rec_h = [], [], []
+    kf_pos: list[list[float]] = []
+    kf_times = list(plan.keyframe_times)
+    max_err = 0.0
+    collisions = 0
+    lo = m.actuator_ctrlrange[arm_act, 0]
+    hi = m.actuator_ctrlrange[arm_act, 1]
+    flo = m.actuator_ctrlrange[finger_act, 0]
+    fhi = m.actuator_ctrlrange[finger_act, 1]
+    for step in range(n_steps):
+        t = step * dt
+        while events and events[0][0] <= t:
+            hand = events.pop(0)[1]
+        q_ref = np.array([np.interp(t, plan.times, plan.qpos[:, j]) for j in range(6)])
+        q_next = np.array([np.interp(t + dt, plan.times, plan.qpos[:, j]) for j in range(6)])
+        q = d.qpos[kin.qpos_adr]
+        err = q_ref - q
+        max_err = max(max_err, float(np.abs(err).max()))
+        d.ctrl[arm_act] = np.clip((q_next - q_ref) / dt + 20.0 * err, lo, hi)
+        d.qfrc_applied[kin.dof_adr] = d.qfrc_bias[kin.dof_adr]  # gravity compensation
+        target = robot.HAND_QPOS[hand]
+        d.ctrl[finger_act] = np.clip(5.0 * (target - d.qpos[kin.finger_adr]), flo, fhi)
+        mujoco.mj_step(m, d)
+        while kf_times and t >= kf_times[0]:
+            kf_times.pop(0)
+            kf_pos.append([float(x) for x in d.site_xpos[kin.site_id]])
+        if step % record_every == 0:
+            rec_t.append(t)
+            rec_p.append(d.site_xpos[kin.site_id].copy())
+            rec_h.append(hand)
+            if d.ncon:
+                collisions += 1
+    return Execution(np.array(rec_t), np.array(rec_p), rec_h, d.qpos[kin.qpos_adr].copy(), max_err, kf_pos,
+                     collisions)
+
+
+def skill_from_natural(task: TaskSpec | str, *, scale: float = 1.0, name: str | None = None) -> Skill:
+    """A skill through the task's natural keyframes, boxes = their spread times `scale`."""
+    from ckf.skill import Provenance
+    from ckf.tasks import get_task
+
+    task = get_task(task)
+    kfs = [CKeyframe(center=np.array(k.position), rotation=np.array([1.0, 0, 0, 0]),
+                     half_extents=np.maximum(np.array(k.spread) * scale, 1e-4),
+                     orientation=np.array(k.orientation), hand=k.hand)
+           for k in task.natural_keyframes]
+    return Skill(name or f"{task.name}-natural", task.name, tuple(kfs),
+                 Provenance(kind="created", source="ckf.planning.skill_from_natural", method=f"scale={scale}"))
