@@ -165,44 +165,18 @@ def read_messages(folder: str | Path) -> _Messages:
 
 
 def _from_session_log(log: Any) -> _Messages:
-    """Adapt a `study.log.SessionLog` (duck-typed) to (topic, message) pairs."""
-    msgs: list[tuple[str, dict]] = []
-    source = None
-    for name in ("messages", "records", "events"):
-        if hasattr(log, name):
-            source = getattr(log, name)
-            break
-    if source is None and hasattr(log, "iter_messages"):
-        source = log.iter_messages()
-    if callable(source):
-        source = source()
-    for m in source or ():
-        if isinstance(m, tuple) and len(m) >= 2:
-            topic, body = m[0], m[-1]
-        elif isinstance(m, dict):
-            topic, body = m.get("topic") or m.get("channel"), m.get("message", m.get("data", m))
-        else:
-            topic = getattr(m, "topic", None) or getattr(m, "channel", None)
-            body = getattr(m, "message", None) or getattr(m, "data", None) or getattr(m, "msg", None)
-        if isinstance(body, (bytes, str)):
-            body = json.loads(body)
-        if topic is not None and isinstance(body, dict):
-            msgs.append((str(topic), body))
+    """Adapt a `study.log.SessionLog` to (topic, message) pairs plus what was lost."""
+    msgs = [(str(ch), m) for ch, m in getattr(log, "messages", []) if isinstance(m, dict)]
     problems: list[str] = []
-    for name in ("problems", "lost", "warnings", "salvage", "damage"):
-        val = getattr(log, name, None)
-        if not val:
-            continue
-        if isinstance(val, str):
-            problems.append(val)
-        elif isinstance(val, dict):
-            problems.extend(f"{k}: {v}" for k, v in val.items())
-        else:
-            try:
-                problems.extend(str(v) for v in val)
-            except TypeError:
-                problems.append(str(val))
-    return _Messages(msgs, problems, fatal=not msgs and bool(problems))
+    for seg in getattr(log, "segments", []):
+        if not getattr(seg, "ok", True):
+            problems.append(seg.describe() if hasattr(seg, "describe") else str(seg))
+    missing = getattr(log, "missing", [])
+    if missing:
+        i, ch, fields = missing[0]
+        problems.append(f"{len(missing)} message(s) lack required fields, e.g. {ch} missing "
+                        f"{', '.join(fields)}")
+    return _Messages(msgs, problems, fatal=not msgs)
 
 
 def _read_segments(folder: Path) -> _Messages:
