@@ -59,7 +59,7 @@ def compose(task: TaskSpec | str, obstacles: Iterable[SceneObject] = ()):
         _add_object(objects, obj)
     obs = root.worldbody.add("body", name="obstacles")
     for i, obj in enumerate(obstacles):
-        _add_object(obs, obj, prefix="obstacle/")
+        _add_object(obs, obj, prefix="obstacle_")
     # the base stands 1 mm above the table so that it does not touch it
     robot.add_jaco(root, pos=(0.0, 0.0, 0.001))
     root.worldbody.add("camera", name="overview", pos=[1.6, -1.2, 1.0], xyaxes=[0.6, 0.8, 0, -0.35, 0.26, 0.9])
