@@ -10,8 +10,8 @@ What is computed (all from the data given, never from the paper):
 - repeated-measures ANOVA (statsmodels AnovaRM, complete cases) with partial eta^2 =
   F df1 / (F df1 + df2);
 - pairwise Wilcoxon signed-rank tests (scipy), Holm-corrected (statsmodels multipletests), with
-  r = z / sqrt(n) (z from the two-sided p value, signed by the direction of the median
-  difference) and a bootstrap 95 % CI of the median paired difference;
+  r = z / sqrt(n) (z from the two-sided p value, signed + when the first mode's values are
+  higher: W+ > W-) and a bootstrap 95 % CI of the median paired difference;
 - preference: counts per mode, chi-square goodness of fit against equal preference (scipy)
   with Cohen's w = sqrt(chi2 / N) and Cramer's V = w / sqrt(k - 1), and an exact multinomial
   test (all outcomes enumerated);
@@ -239,7 +239,7 @@ def paired_wilcoxon(x: Sequence[float], y: Sequence[float], name: str, seed: int
     r = sps.wilcoxon(x, y)
     res.statistic, res.p_value = float(r.statistic), float(r.pvalue)
     z = float(sps.norm.isf(res.p_value / 2)) if res.p_value > 0 else math.inf
-    sign = np.sign(np.median(d)) or np.sign(d.sum()) or 1.0
+    sign = _direction(d)
     res.effect_size = float(sign * z / math.sqrt(len(d)))
     res.details["z"] = float(sign * z)
     rng = np.random.default_rng(seed)
@@ -248,6 +248,13 @@ def paired_wilcoxon(x: Sequence[float], y: Sequence[float], name: str, seed: int
     res.ci95_of = (f"median of the paired differences (first minus second; percentile bootstrap, "
                    f"{N_BOOT} resamples, seed {seed})")
     return res
+
+
+def _direction(d: np.ndarray) -> float:
+    """+1 when the positive differences carry more rank weight (W+ > W-), -1 when less, else 0."""
+    nz = d[d != 0]
+    ranks = sps.rankdata(np.abs(nz))
+    return float(np.sign(ranks[nz > 0].sum() - ranks[nz < 0].sum()))
 
 
 def _excluded(table: pd.DataFrame, wide: pd.DataFrame) -> list[str]:
