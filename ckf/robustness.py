@@ -1,0 +1,238 @@
+"""Robustness of c-keyframe skills: plan each in every stored test environment (paper Sec. VI.D).
+
+`evaluate(skill)` plans the skill in its task's 15 environments and reports per-environment
+success and failure reason; `evaluate_many(skills)` does many skills at once (the analysis' whole
+robustness table). Work is split by environment: a worker builds an environment's scene once
+and plans every skill for it. Parallel with joblib (loky processes), or on a Dask distributed
+cluster when given `scheduler=` (an address such as "tcp://10.0.0.5:8786", or a Client or
+LocalCluster object). Deterministic: the planning seed of (skill, environment) is derived from
+`seed` and the environment's index only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from typing import Any, Iterable, Sequence
+
+from ckf.environments import Environment, load_environments
+from ckf.skill import Skill
+from ckf.tasks import TaskSpec, get_task
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvironmentResult:
+    environment: str
+    success: bool
+    reason: str = ""
+    failed_keyframe: int | None = None
+    detail: str = ""
+    planning_time_s: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class RobustnessResult:
+    skill: str
+    skill_hash: str
+    task: str
+    seed: int
+    results: tuple[EnvironmentResult, ...]
+
+    @property
+    def successes(self) -> int:
+        return sum(r.success for r in self.results)
+
+    @property
+    def total(self) -> int:
+        return len(self.results)
+
+    @property
+    def rate(self) -> float:
+        return self.successes / self.total if self.total else 0.0
+
+    def __str__(self) -> str:
+        return f"{self.successes}/{self.total}"
+
+    def outcomes(self) -> list[tuple[str, bool, str]]:
+        return [(r.environment, r.success, r.reason) for r in self.results]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"skill": self.skill, "skill_hash": self.skill_hash, "task": self.task, "seed": self.seed,
+                "successes": self.successes, "total": self.total,
+                "results": [r.to_dict() for r in self.results]}
+
+    def table(self) -> str:
+        lines = [f"{'environment':14s} {'result':8s} reason"]
+        for r in self.results:
+            why = "" if r.success else f"{r.reason} at keyframe {(r.failed_keyframe or 0) + 1}: {r.detail}"
+            lines.append(f"{r.environment:14s} {'ok' if r.success else 'FAIL':8s} {why}")
+        lines.append(f"total: {self.successes}/{self.total}")
+        return "\n".join(lines)
+
+
+def planning_seed(seed: int, env_index: int) -> int:
+    return int(seed) * 1009 + int(env_index)
+
+
+# -- the work unit (runs in a worker process) ----------------------------------------------------
+_SCENES: dict[tuple, Any] = {}
+
+
+def _scene_for(task: str, env: Environment):
+    from ckf.scenes import build_scene
+
+    key = (task, env.name, tuple(o.to_dict().__repr__() for o in env.obstacles))
+    scene = _SCENES.get(key)
+    if scene is None:
+        if len(_SCENES) > 64:
+            _SCENES.clear()
+        scene = build_scene(task, env.obstacles)
+        _SCENES[key] = scene
+    return scene
+
+
+def _run_chunk(task: str, env_dict: dict, env_index: int, skill_dicts: list[dict], seed: int) -> list[dict]:
+    from ckf.environments import Environment
+    from ckf.planning import plan_skill
+
+    env = Environment.from_dict(env_dict, task)
+    scene = _scene_for(task, env)
+    out = []
+    for sd in skill_dicts:
+        skill = Skill.from_dict(sd, "<evaluate>")
+        plan = plan_skill(skill, scene, seed=planning_seed(seed, env_index))
+        fk = plan.failed_keyframe
+        detail = "" if fk is None else plan.keyframes[-1].reason_detail
+        out.append(EnvironmentResult(env.name, plan.success, plan.reason, fk, detail,
+                                     plan.planning_time_s).to_dict())
+    return out
+
+
+# -- drivers -----------------------------------------------------------------------------------
+def _resolve_task(skills: Sequence[Skill], task: str | TaskSpec | None) -> str:
+    if task is not None:
+        return get_task(task).name
+    names = {s.task for s in skills}
+    if len(names) != 1:
+        raise ValueError(f"skills are for different tasks ({', '.join(sorted(names))}); pass task=")
+    return get_task(names.pop()).name
+
+
+def evaluate_many(skills: Iterable[Skill], task: str | TaskSpec | None = None,
+                  environments: Sequence[Environment] | None = None, *, n_jobs: int = -1,
+                  scheduler: Any = None, seed: int = 0, progress: bool = False,
+                  chunk_skills: int = 8) -> list[RobustnessResult]:
+    """Evaluate several skills; one RobustnessResult per skill, in order.
+
+    With task=None each skill is evaluated in its own task's environments.
+    """
+    skills = list(skills)
+    if not skills:
+        return []
+    if task is None and environments is None and len({s.task for s in skills}) > 1:
+        by_task: dict[str, list[int]] = {}
+        for i, s in enumerate(skills):
+            by_task.setdefault(get_task(s.task).name, []).append(i)
+        results: list[RobustnessResult | None] = [None] * len(skills)
+        for t, idx in by_task.items():
+            for i, r in zip(idx, evaluate_many([skills[i] for i in idx], t, None, n_jobs=n_jobs,
+                                               scheduler=scheduler, seed=seed, progress=progress,
+                                               chunk_skills=chunk_skills)):
+                results[i] = r
+        return results  # type: ignore[return-value]
+    tname = _resolve_task(skills, task)
+    envs = list(environments) if environments is not None else load_environments(tname)
+    skill_dicts = [s.to_dict() for s in skills]
+    jobs = []
+    for ei, env in enumerate(envs):
+        for start in range(0, len(skill_dicts), chunk_skills):
+            jobs.append((ei, start, (tname, env.to_dict(), ei, skill_dicts[start:start + chunk_skills], int(seed))))
+    outputs = _run_jobs(jobs, n_jobs, scheduler, progress, desc=f"evaluating {tname}")
+    per_skill: list[list[EnvironmentResult | None]] = [[None] * len(envs) for _ in skills]
+    for (ei, start, _), res in zip(jobs, outputs):
+        for k, d in enumerate(res):
+            per_skill[start + k][ei] = EnvironmentResult(**d)
+    return [RobustnessResult(s.name, s.content_hash(), tname, int(seed), tuple(per_skill[i]))  # type: ignore[arg-type]
+            for i, s in enumerate(skills)]
+
+
+def evaluate(skill: Skill, task: str | TaskSpec | None = None,
+             environments: Sequence[Environment] | None = None, *, n_jobs: int = -1,
+             scheduler: Any = None, seed: int = 0, progress: bool = False) -> RobustnessResult:
+    """Plan the skill in each environment; per-environment success and failure reason."""
+    return evaluate_many([skill], task, environments, n_jobs=n_jobs, scheduler=scheduler, seed=seed,
+                         progress=progress, chunk_skills=1)[0]
+
+
+def _bar(total: int, progress: bool, desc: str):
+    if not progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="env", file=sys.stderr, leave=False)
+
+
+def _run_jobs(jobs: list, n_jobs: int, scheduler: Any, progress: bool, desc: str) -> list:
+    bar = _bar(len(jobs), progress, desc)
+    try:
+        if scheduler is not None:
+            return _run_dask(jobs, scheduler, bar)
+        from joblib import cpu_count
+
+        workers = cpu_count() if n_jobs in (None, -1) else max(1, int(n_jobs))
+        workers = min(workers, len(jobs))
+        if workers <= 1:
+            out = []
+            for _, _, args in jobs:
+                out.append(_run_chunk(*args))
+                if bar is not None:
+                    bar.update(1)
+            return out
+        from joblib import Parallel, delayed
+
+        par = Parallel(n_jobs=workers, backend="loky", return_as="generator")
+        out = []
+        for res in par(delayed(_run_chunk)(*args) for _, _, args in jobs):
+            out.append(res)
+            if bar is not None:
+                bar.update(1)
+        return out
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _run_dask(jobs: list, scheduler: Any, bar) -> list:
+    from dask.distributed import Client, as_completed
+
+    own = False
+    if isinstance(scheduler, Client):
+        client = scheduler
+    elif isinstance(scheduler, str):
+        client = Client(scheduler, set_as_default=False)
+        own = True
+    else:  # a cluster object (LocalCluster, ...)
+        client = Client(scheduler, set_as_default=False)
+        own = True
+    try:
+        futures = [client.submit(_run_chunk, *args, pure=False) for _, _, args in jobs]
+        index = {f.key: i for i, f in enumerate(futures)}
+        out: list = [None] * len(futures)
+        for fut in as_completed(futures):
+            out[index[fut.key]] = fut.result()
+            if bar is not None:
+                bar.update(1)
+        return out
+    finally:
+        if own:
+            client.close()
+
+
+def timed_evaluate_many(skills, **kw) -> tuple[list[RobustnessResult], float]:
+    t = time.perf_counter()
+    r = evaluate_many(skills, **kw)
+    return r, time.perf_counter() - t
