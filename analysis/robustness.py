@@ -86,7 +86,13 @@ def environment_key(task: str) -> str:
     except ImportError:
         envs = None
     found = False
-    if envs is not None:
+    if envs is not None and callable(getattr(envs, "data_path", None)):
+        try:   # the stored environment file: its bytes are the set
+            parts.append(hashlib.sha256(Path(envs.data_path(task)).read_bytes()).hexdigest()[:16])
+            found = True
+        except Exception:  # noqa: BLE001 - try the other ways below
+            pass
+    if envs is not None and not found:
         for name in ("environment_set_hash", "environments_hash", "set_hash", "content_hash",
                      "version_hash", "fingerprint"):
             fn = getattr(envs, name, None)
