@@ -1,0 +1,230 @@
+"""The teaching plugins on the sim side, driven by Studio messages directly (no browser)."""
+
+from __future__ import annotations
+
+import json
+
+import mujoco
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco.studio")
+
+from mujoco.studio import launch_thread, messages, viewer_handle  # noqa: E402
+
+from study.teach import app, scene  # noqa: E402
+from study.teach.bridge import TeachContext  # noqa: E402
+from study.teach.local_session import LocalSession  # noqa: E402
+from study.teach.messages import TeachActionEvent, TeachSnapshot  # noqa: E402
+
+
+def read_log(path):
+    from mcap.reader import make_reader
+
+    out = []
+    with open(path, "rb") as f:
+        for _schema, channel, message in make_reader(f).iter_messages():
+            out.append((channel.topic, json.loads(message.data)))
+    return out
+
+
+class Rig:
+    def __init__(self, tmp_path, condition):
+        self.session = LocalSession("T01", tmp_path, condition=condition, task="practice")
+        self.ctx = TeachContext(self.session)
+        self.viewer_ep, sim_ep = launch_thread.make_thread_endpoints()
+        self.sims = app.sim_plugins(self.ctx)
+        self.handle = viewer_handle.ViewerHandle(sim_ep, sim_plugins=self.sims)
+        self.handle.dispatch(messages.LoadModelEvent(path=""))
+        self.sync()
+
+    @property
+    def tm(self) -> scene.TeachModel:
+        return self.ctx.tm
+
+    def act(self, action, index=-1, values=(), text="", syncs=1):
+        self.viewer_ep.send_to_sim(TeachActionEvent(action, index, tuple(values), text))
+        self.sync(syncs)
+
+    def sync(self, n=1):
+        for _ in range(n):
+            self.handle.sync()
+
+    def drag_mocap(self, mocap_id, pos, quat=None):
+        """What the viewer sends while a mocap body is dragged: a StateEvent with mocap poses."""
+        d = mujoco.MjData(self.handle.model)
+        d.mocap_pos[:] = self.handle.data.mocap_pos
+        d.mocap_quat[:] = self.handle.data.mocap_quat
+        d.mocap_pos[mocap_id] = pos
+        if quat is not None:
+            d.mocap_quat[mocap_id] = quat
+        sig = int(mujoco.mjtState.mjSTATE_MOCAP_POS) | int(mujoco.mjtState.mjSTATE_MOCAP_QUAT)
+        self.viewer_ep.send_to_sim(messages.StateEvent.from_data(self.handle.model, d, sig))
+        self.sync()
+
+    def snapshots(self):
+        return [s for s in self.viewer_ep.get_sim_snapshots() if isinstance(s, TeachSnapshot)]
+
+    def close(self):
+        self.handle.close()
+        self.session.close()
+        return read_log(self.session.log.path)
+
+
+def test_kinesthetic_drag_record_hand_end(tmp_path):
+    rig = Rig(tmp_path, "K")
+    tm, d = rig.tm, rig.handle.data
+    wrist = tm.model.body(scene.WRIST_BODY).id
+    start = d.xpos[wrist].copy()
+    rig.act("new_demo")
+    for i in range(1, 16):  # drag the handle 12 cm along +y, as the mouse would
+        rig.drag_mocap(tm.handle_mocap, start + [0, 0.008 * i, 0])
+    rig.sync(20)
+    moved = d.xpos[wrist] - start
+    assert moved[1] > 0.08, moved
+    tool, _ = tm.tool_pose(d)
+    rig.act("record_keyframe")
+    rig.act("toggle_hand", syncs=5)
+    assert d.qpos[tm.finger_qpos_adr].mean() > 0.8  # fingers closing
+    rig.act("record_keyframe")
+    rig.act("end_demo")
+    st = rig.session.state()
+    assert st["demonstrations"] == [2] and not st["demo_open"] and st["hand"] == "closed"
+    log = rig.close()
+    kin = [m for t, m in log if t == "/teach/kinesthetic"]
+    events = [m["event"] for m in kin]
+    assert events == ["demonstration_started", "keyframe_recorded", "hand", "keyframe_recorded",
+                      "demonstration_ended"]
+    rec = kin[1]
+    assert np.allclose(rec["keyframe"]["position"], tool, atol=0.01)
+    assert rec["keyframe"]["hand"] == "open" and kin[3]["keyframe"]["hand"] == "closed"
+    assert len(rec["qpos"]) == 6 and rec["condition"] == "K" and rec["demonstration"] == 0
+    assert any(t == "/robot/state" for t, _ in log)
+
+
+def test_gui_create_move_resize_rotate_reorder_delete_hand(tmp_path):
+    rig = Rig(tmp_path, "G")
+    rig.act("gui_create")
+    rig.act("gui_create")
+    st = rig.session.state()
+    assert len(st["keyframes"]) == 2 and st["selected"] == 1
+    rig.act("gui_select", 0)
+    rig.act("gui_set", 0, ("size", 12.0, 8.0, 4.0))
+    assert np.allclose(rig.session.keyframes[0].half_extents, [0.06, 0.04, 0.02])
+    rig.act("gui_set", 0, ("center", 0.4, -0.2, 0.1))
+    # the slot follows the session's c-keyframe
+    assert np.allclose(rig.handle.data.mocap_pos[rig.tm.slot_mocap[0]], [0.4, -0.2, 0.1])
+    # a drag of the selected box: several StateEvents, then a pause -> one "moved" edit
+    for i in range(1, 6):
+        rig.drag_mocap(rig.tm.slot_mocap[0], [0.4 + 0.01 * i, -0.2, 0.1])
+    assert np.allclose(rig.session.keyframes[0].center, [0.4, -0.2, 0.1])  # still dragging
+    import time
+    time.sleep(0.4)
+    rig.sync(2)
+    assert np.allclose(rig.session.keyframes[0].center, [0.45, -0.2, 0.1], atol=1e-6)
+    # rotate by drag: 90 degrees about z, the hand orientation turns with the box
+    q = np.array([np.cos(np.pi / 4), 0, 0, np.sin(np.pi / 4)])
+    rig.drag_mocap(rig.tm.slot_mocap[0], [0.45, -0.2, 0.1], q)
+    time.sleep(0.4)
+    rig.sync(2)
+    k = rig.session.keyframes[0]
+    assert np.allclose(k.rotation, q, atol=1e-6)
+    assert not np.allclose(k.orientation, [0, 1, 0, 0], atol=1e-3)
+    rig.act("gui_hand", 0)
+    assert rig.session.keyframes[0].hand == "closed"
+    rig.act("gui_down", 0)
+    assert rig.session.keyframes[1].hand == "closed" and rig.session.state()["selected"] == 1
+    rig.act("gui_delete", 0)
+    assert len(rig.session.keyframes) == 1
+    snaps = rig.snapshots()
+    assert snaps and len(snaps[-1].state["keyframes"]) == 1
+    log = rig.close()
+    gui = [m["event"] for t, m in log if t == "/teach/gui"]
+    assert gui == ["created", "created", "selected", "resized", "moved", "moved", "rotated", "hand_toggled",
+                   "reordered", "deleted"]
+    resized = next(m for t, m in log if t == "/teach/gui" and m["event"] == "resized")
+    assert np.allclose(resized["keyframe"]["half_extents"], [0.06, 0.04, 0.02])
+    assert any(t == "/skill" and m["reason"] == "edit" for t, m in log)
+
+
+def test_preview_plans_and_animates(tmp_path):
+    rig = Rig(tmp_path, "G")
+    rig.act("gui_create")
+    rig.act("gui_set", 0, ("center", 0.4, 0.0, 0.2))
+    rig.act("gui_create")
+    rig.act("gui_set", 1, ("center", 3.0, 0.0, 0.2))  # out of reach
+    rig.act("preview")
+    assert rig.session.state()["preview"]["status"] == "planning"
+    editor = next(p for p in rig.sims if type(p).__name__ == "GuiEditorSim")
+    editor.wait_preview(60)
+    home = rig.handle.data.qpos[rig.tm.arm_qpos_adr].copy()
+    rig.sync(30)
+    pv = rig.session.state()["preview"]
+    assert pv["status"] == "done" and pv["success"] is False
+    failed = [o for o in pv["keyframes"] if not o["success"]]
+    assert failed[0]["index"] == 1 and failed[0]["reason"]
+    assert rig.ctx.playback is not None  # the arm is animating through the plan
+    assert not np.allclose(rig.handle.data.qpos[rig.tm.arm_qpos_adr], home)
+    log = rig.close()
+    pre = [m for t, m in log if t == "/preview"]
+    assert [m["event"] for m in pre] == ["request", "result"]
+    assert pre[1]["plan"]["keyframes"][1]["success"] is False
+
+
+def test_kgui_learns_then_opens_editor(tmp_path):
+    rig = Rig(tmp_path, "KG")
+    tm = rig.tm
+    for demo in range(2):
+        rig.act("new_demo")
+        for target in ([0.0, 0.0, 0.0], [0.0, 0.08, -0.05]):
+            wrist = rig.handle.data.xpos[tm.model.body(scene.WRIST_BODY).id].copy()
+            rig.drag_mocap(tm.handle_mocap, wrist + target)
+            rig.sync(30)
+            rig.act("record_keyframe")
+        rig.act("end_demo")
+    assert rig.session.state()["mode"] == "kinesthetic"
+    assert len(rig.session.keyframes) >= 1
+    rig.act("open_in_editor")
+    st = rig.session.state()
+    assert st["mode"] == "gui" and len(st["keyframes"]) >= 1
+    log = rig.close()
+    reasons = [m["reason"] for t, m in log if t == "/skill"]
+    assert "learned" in reasons and "pre_edit" in reasons
+
+
+def test_experimenter_and_survey(tmp_path):
+    rig = Rig(tmp_path, "G")
+    rig.act("note", text="participant asks about the arrows")
+    rig.act("pause")
+    assert rig.session.state()["paused"]
+    rig.act("gui_create")
+    assert rig.session.state()["keyframes"] == []  # paused: teaching is locked
+    rig.act("resume")
+    rig.act("next")
+    st = rig.session.state()
+    assert st["phase"] == "survey" and st["survey"]
+    q = st["survey"][0]
+    rig.act("survey_answer", values=(q["id"], 3))
+    assert rig.session.state()["survey"] == []
+    log = rig.close()
+    ex = [m["event"] for t, m in log if t == "/experimenter"]
+    assert ex == ["note", "pause", "resume", "next"]
+    sv = [m for t, m in log if t == "/survey"]
+    assert sv[0]["answer"] == 3 and sv[0]["instrument"] == "difficulty"
+    assert any(t == "/phase" and m["event"] == "exit" and m["phase"] == "teaching" for t, m in log)
+
+
+def test_lock_at_ten_minutes(tmp_path):
+    now = [0.0]
+    session = LocalSession("T02", tmp_path, condition="G", task="practice", clock=lambda: now[0])
+    now[0] = 9 * 60 + 1
+    session.tick()
+    assert session.state()["warning"] and not session.state()["locked"]
+    now[0] = 10 * 60 + 1
+    session.tick()
+    st = session.state()
+    assert st["locked"] and st["mode"] == "" and st["phase"] == "survey"
+    assert session.gui_created() == -1
+    session.close()
+    timer = [m["event"] for t, m in read_log(session.log.path) if t == "/timer"]
+    assert "warning" in timer and "locked" in timer
