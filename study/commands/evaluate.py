@@ -1,0 +1,60 @@
+"""`study evaluate SKILL.json [--task T]`: plan a skill in the task's test environments."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "evaluate", help="robustness of a skill: plan it in the task's 15 test environments",
+        description="Plan the skill in each stored test environment of its task (or --task) and "
+                    "print one line per environment and the total, e.g. 11/15.")
+    p.add_argument("skill", metavar="SKILL.json", help="a skill file written by Skill.save / the GUI")
+    p.add_argument("--task", default=None, help="task whose environments to use (default: the skill's own)")
+    p.add_argument("--jobs", type=int, default=-1, metavar="N", help="worker processes (default: all cores)")
+    p.add_argument("--scheduler", default=None, metavar="ADDR",
+                   help="run on a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786")
+    p.add_argument("--seed", type=int, default=0, help="planning seed (default 0)")
+    p.add_argument("--json", action="store_true", help="print the result as JSON instead of a table")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ckf.skill import Skill, SkillFormatError
+    from ckf.tasks import UnknownTaskError, get_task
+
+    try:
+        skill = Skill.load(args.skill)
+    except (SkillFormatError, FileNotFoundError) as e:
+        print(f"study evaluate: {e}", file=sys.stderr)
+        return 2
+    task_name = args.task or skill.task
+    try:
+        task = get_task(task_name)
+    except UnknownTaskError as e:
+        where = "--task" if args.task else f"{args.skill}: field 'task'"
+        print(f"study evaluate: {where}: {e}", file=sys.stderr)
+        return 2
+    if not skill.keyframes:
+        print(f"study evaluate: {args.skill}: field 'keyframes': the skill has no c-keyframes. "
+              "Fix: add at least one c-keyframe", file=sys.stderr)
+        return 2
+    from ckf.environments import EnvironmentDataError
+    from ckf.robustness import evaluate
+
+    try:
+        result = evaluate(skill, task, n_jobs=args.jobs, scheduler=args.scheduler, seed=args.seed,
+                          progress=not args.no_progress)
+    except EnvironmentDataError as e:
+        print(f"study evaluate: {e}", file=sys.stderr)
+        return 2
+    if args.json:
+        print(json.dumps(result.to_dict(), indent=2))
+    else:
+        print(f"skill '{skill.name}' ({len(skill)} c-keyframes) in the {task.name} test environments:")
+        print(result.table())
+    return 0
