@@ -32,7 +32,7 @@ Public API (everything a front end needs)::
                                      #   selected, demonstrations, current_demonstration, editor_open,
                                      #   questions (list of dicts), answers, preview_pending, done
     runner.subscribe(fn)             # fn(notice) for every notice, incl. background preview results
-    runner.phase, runner.done, runner.folder, runner.assignment, runner.skill
+    runner.phase, runner.done, runner.folder, runner.assignment, runner.skill, runner.segment
     runner.close()                   # flush and close the log (also done on reaching "done")
 
 Events (dataclasses below): Next, KeyframeRecorded(position, orientation, hand=None, qpos=None),
@@ -470,6 +470,11 @@ class Runner:
     @property
     def step(self) -> Step:
         return self.steps[self.step_i]
+
+    @property
+    def segment(self) -> int:
+        """Index of the log segment this run writes (0: session.mcap, k: session.k.mcap)."""
+        return self._writer.segment
 
     @property
     def phase(self) -> str:

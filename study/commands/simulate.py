@@ -1,0 +1,69 @@
+"""`study simulate`: run simulated participants through the real session runner into MCAP logs."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("simulate", help="simulate a study with scripted participants")
+    p.add_argument("--participants", type=int, default=10, help="how many participants (S01, S02, ...)")
+    p.add_argument("--out", default="sessions/sim", help="output folder (one sub-folder per participant)")
+    p.add_argument("--seed", type=int, default=0, help="seed: the same seed gives the same sessions")
+    p.add_argument("--protocol", default=None, help="protocol TOML (default protocols/kurenkov2015.toml)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted simulation: skip complete sessions, resume interrupted ones")
+    p.add_argument("--no-preview", action="store_true", help="teachers never ask the planner for a preview")
+    p.add_argument("--wall-delay", type=float, default=0.0, help=argparse.SUPPRESS)  # seconds per action (tests)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from study.log import segment_paths, read_session
+    from study.protocol import ProtocolError, load_protocol
+    from study.runner import SessionExists
+    from study.simulated import participant_ids, simulate_participant
+    from pathlib import Path
+
+    if args.participants < 1:
+        print("--participants must be at least 1", file=sys.stderr)
+        return 2
+    try:
+        protocol = load_protocol(args.protocol)
+    except ProtocolError as e:
+        print(e, file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    ids = participant_ids(args.participants)
+    existing = [pid for pid in ids if (out / pid).exists() and any((out / pid).iterdir())]
+    if existing and not args.resume:
+        print(f"{out} already has sessions for {', '.join(existing)}; nothing was changed. Use --resume to "
+              "continue them, or choose another --out.", file=sys.stderr)
+        return 1
+    done = resumed = started = 0
+    bar = tqdm(ids, desc="simulating", unit="participant", file=sys.stderr)
+    for index, pid in enumerate(bar):
+        bar.set_postfix_str(pid)
+        folder = out / pid
+        resume = False
+        if segment_paths(folder):
+            log = read_session(folder)
+            if any(ch == "/phase" and m.get("phase") == "done" for ch, m in log.messages):
+                done += 1
+                continue
+            resume = True
+        try:
+            simulate_participant(pid, index, str(out), args.seed, protocol=protocol, resume=resume,
+                                 preview=not args.no_preview, wall_delay=args.wall_delay)
+        except SessionExists as e:
+            print(e, file=sys.stderr)
+            return 1
+        resumed += resume
+        started += not resume
+    bar.close()
+    print(f"{out}: {started} simulated, {resumed} resumed, {done} already complete "
+          f"({args.participants} participants, seed {args.seed})")
+    return 0

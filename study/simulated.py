@@ -1,0 +1,336 @@
+"""Simulated participants: scripted teachers driving the real `Runner` with a person's events.
+
+A `Teacher` looks at `runner.view()` and sends the events a person would: it reads the
+introduction, practises, teaches in the condition's mode, answers the surveys. Simulated time
+advances a `SimClock` (the runner's injected clock) by realistic amounts per action, so a
+session takes minutes of session time and milliseconds of wall time.
+
+- kinesthetic: several demonstrations; each keyframe's position is drawn inside the task's
+  natural keyframe `spread` (a careful teacher covers more of it), orientation jittered;
+  sometimes a bad demonstration (a keyframe far off, a wrong hand, a missing keyframe), which a
+  careful teacher may discard.
+- GUI: creates c-keyframes near the natural ones, resizes some (often not enough, as in the
+  paper), moves them, previews a few times and fixes the keyframe a preview says failed.
+- K-GUI: demonstrations, then the editor: enlarges or moves some learned c-keyframes, previews.
+
+`TeacherParams` (skill, resize_care, demonstrations, time_per_action_s, previews, ...) make a
+teacher better or worse; `sample_params(rng)` draws a plausible population.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from study import runner as R
+
+COMMENTS = {
+    "K": ["Kinesthetic seems more intuitive.", "Moving the arm is easy to learn.",
+          "Kinesthetic shows me exactly what is required, but it is hard to be precise."],
+    "G": ["The GUI gives more freedom but it is not that intuitive.", "Hard to move the camera and the boxes in 3D.",
+          "The GUI can be accurate but it is harder to teach with."],
+    "KG": ["Easy to teach at first with the arm, then I could fix what looked wrong in the GUI.",
+           "Working in the GUI lets me tweak what I showed kinesthetically.",
+           "Combining both took longer but I trust the result more."],
+}
+
+
+class SimClock:
+    """A fake monotonic clock the teacher advances."""
+
+    def __init__(self, t: float = 0.0):
+        self.t = float(t)
+
+    def __call__(self) -> float:
+        return self.t
+
+    def advance(self, dt: float) -> None:
+        self.t += max(0.0, float(dt))
+
+
+@dataclasses.dataclass(frozen=True)
+class TeacherParams:
+    skill: float = 0.7  # 0..1: precision of poses, fewer bad demonstrations
+    resize_care: float = 0.4  # 0..1: how often and how far GUI boxes are enlarged to the true spread
+    demonstrations: int = 4  # kinesthetic demonstrations (K-GUI uses one fewer)
+    time_per_action_s: float = 15.0  # mean simulated seconds per action
+    previews: int = 1  # at most this many previews per condition
+    bad_demo_rate: float = 0.15  # chance a demonstration has a mistake (scaled by 1 - skill)
+    edit_rate: float = 0.6  # K-GUI: share of learned c-keyframes edited
+    preference: str | None = None  # final answer; None: drawn from the paper's proportions
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def sample_params(rng: np.random.Generator) -> TeacherParams:
+    return TeacherParams(
+        skill=float(np.clip(rng.beta(4, 2), 0.05, 0.98)),
+        resize_care=float(np.clip(rng.beta(2, 2.5), 0.0, 1.0)),
+        demonstrations=int(rng.integers(2, 7)),
+        time_per_action_s=float(rng.uniform(8.0, 30.0)),
+        previews=int(rng.integers(0, 3)),
+        bad_demo_rate=float(rng.uniform(0.05, 0.35)),
+        edit_rate=float(rng.uniform(0.3, 0.9)),
+    )
+
+
+class _Stop(Exception):
+    """Teaching ended under the teacher's feet (time locked)."""
+
+
+class Teacher:
+    def __init__(self, params: TeacherParams, rng: np.random.Generator, clock: SimClock,
+                 preview: bool = True, wall_delay: float = 0.0):
+        self.p, self.rng, self.clock = params, rng, clock
+        self.preview, self.wall_delay = preview, wall_delay
+        self.warned = False
+
+    # -- helpers --------------------------------------------------------------------------------
+    def _wait(self, runner: R.Runner, mean_s: float) -> None:
+        dt = float(self.rng.lognormal(np.log(max(mean_s, 0.5)), 0.35))
+        self.clock.advance(dt)
+        if self.wall_delay:
+            time.sleep(self.wall_delay)
+        for n in runner.tick():
+            if n.kind == "warning":
+                self.warned = True
+
+    def _act(self, runner: R.Runner, event: Any, think: float | None = None, phase: str | None = None) -> list:
+        """Spend time, then send the event; stop if the phase changed under us (10-min lock)."""
+        phase = phase or runner.phase
+        self._wait(runner, self.p.time_per_action_s if think is None else think)
+        if runner.phase != phase:
+            raise _Stop
+        notices = runner.handle(event)
+        for n in notices:
+            if n.kind == "warning":
+                self.warned = True
+        if runner.phase != phase and not isinstance(event, R.Next):
+            raise _Stop
+        return notices
+
+    def _natural(self, task: str):
+        from ckf.tasks import get_task
+        return get_task(task).natural_keyframes
+
+    def _jitter_quat(self, q, deg: float):
+        rot = Rotation.from_quat(np.asarray(q, float), scalar_first=True)
+        noise = Rotation.from_rotvec(self.rng.normal(0, np.radians(deg), 3))
+        return (noise * rot).as_quat(scalar_first=True).tolist()
+
+    # -- the session ------------------------------------------------------------------------------
+    def run(self, runner: R.Runner) -> None:
+        while not runner.done:
+            v = runner.view()
+            phase = v["phase"]
+            if phase == "introduction":
+                self._wait(runner, 90)
+                runner.handle(R.Next())
+            elif phase in ("practice", "teaching"):
+                self.warned = v["warned"]
+                try:
+                    self._teach(runner, v, practice=(phase == "practice"))
+                except _Stop:
+                    continue
+                if runner.phase == phase:
+                    self._wait(runner, 5)
+                    if runner.phase == phase:
+                        runner.handle(R.Next())
+            elif phase == "survey":
+                self._survey(runner, v)
+            elif phase == "final_survey":
+                self._final(runner, v)
+            else:
+                break
+
+    def _teach(self, runner: R.Runner, v: dict, practice: bool) -> None:
+        mode = v["mode"]
+        if practice:  # a short go at the mode on the practice task
+            self._wait(runner, 60)
+            if mode in ("kinesthetic", "kgui"):
+                self._demonstrations(runner, v["task"], 1)
+            if mode in ("gui", "kgui"):
+                self._gui(runner, v["task"], budget=1, previews=0)
+            return
+        if mode == "kinesthetic":
+            self._demonstrations(runner, v["task"], self.p.demonstrations - v["demonstrations"])
+        elif mode == "gui":
+            self._gui(runner, v["task"], budget=None, previews=self.p.previews)
+        elif mode == "kgui":
+            if not v["editor_open"]:
+                self._demonstrations(runner, v["task"], max(1, self.p.demonstrations - 1) - v["demonstrations"])
+                self._act(runner, R.OpenEditor(), think=10)
+            self._kgui_edits(runner, v["task"])
+
+    # -- kinesthetic ------------------------------------------------------------------------------
+    def _demonstrations(self, runner: R.Runner, task: str, n: int) -> None:
+        nks = self._natural(task)
+        cover = 0.4 + 0.6 * self.p.skill  # how much of each spread the teacher explores
+        for _ in range(max(0, n)):
+            if self.warned:
+                return
+            bad = self.rng.random() < self.p.bad_demo_rate * (1.5 - self.p.skill)
+            bad_kind = self.rng.choice(["far", "hand", "skip"]) if bad else None
+            bad_at = int(self.rng.integers(len(nks)))
+            self._act(runner, R.DemonstrationStarted(), think=10)
+            hand = runner.view()["hand"]
+            for j, nk in enumerate(nks):
+                if bad_kind == "skip" and j == bad_at:
+                    continue
+                pos = np.asarray(nk.position) + self.rng.uniform(-1, 1, 3) * np.asarray(nk.spread) * cover
+                pos += self.rng.normal(0, 0.004 * (1.5 - self.p.skill), 3)
+                want = nk.hand
+                if bad_kind == "far" and j == bad_at:
+                    pos += self.rng.normal(0, 0.12, 3)
+                if bad_kind == "hand" and j == bad_at:
+                    want = "open" if want == "closed" else "closed"
+                if want != hand:
+                    self._act(runner, R.HandToggled(hand=want), think=4)
+                    hand = want
+                quat = self._jitter_quat(nk.orientation, 12 * (1.2 - self.p.skill))
+                self._act(runner, R.KeyframeRecorded(pos.tolist(), quat))
+            if bad and self.rng.random() < self.p.skill:  # noticed the mistake
+                self._act(runner, R.DemonstrationDiscarded(), think=6)
+            else:
+                self._act(runner, R.DemonstrationEnded(), think=6)
+
+    # -- GUI --------------------------------------------------------------------------------------
+    def _resize_target(self, nk) -> list[float] | None:
+        """New half-extents, or None to keep the box as it is (often, as in the paper)."""
+        if self.rng.random() > self.p.resize_care:
+            return None
+        frac = self.rng.uniform(0.2, 1.0) * (0.5 + 0.5 * self.p.resize_care)
+        return np.maximum(np.asarray(nk.spread) * frac, R.DEFAULT_HALF_EXTENT * 0.4).tolist()
+
+    def _gui(self, runner: R.Runner, task: str, budget: int | None, previews: int) -> None:
+        nks = self._natural(task)
+        existing = len(runner.view()["skill"]["keyframes"])
+        for j, nk in enumerate(nks[:budget] if budget else nks):
+            if j < existing:
+                continue
+            if self.warned:
+                break
+            self._act(runner, R.GuiCreate(), think=self.p.time_per_action_s * 0.7)
+            center = np.asarray(nk.position) + self.rng.normal(0, 0.015 * (1.5 - self.p.skill), 3)
+            self._act(runner, R.GuiMove(center.tolist()), think=self.p.time_per_action_s * 1.5)
+            if nk.orientation is not None and self.rng.random() < 0.5 + 0.5 * self.p.skill:
+                self._act(runner, R.GuiRotate(orientation=self._jitter_quat(nk.orientation, 8 * (1.2 - self.p.skill))))
+            if nk.hand != "open":
+                self._act(runner, R.HandToggled(hand=nk.hand), think=4)
+            size = self._resize_target(nk)
+            if size is not None:
+                self._act(runner, R.GuiResize(size), think=self.p.time_per_action_s * 1.2)
+        self._previews(runner, task, previews)
+
+    def _previews(self, runner: R.Runner, task: str, previews: int) -> None:
+        if not self.preview:
+            return
+        nks = self._natural(task)
+        for _ in range(previews):
+            if self.warned or not runner.view()["skill"]["keyframes"]:
+                return
+            notices = self._act(runner, R.PreviewRequest(), think=8)
+            runner.wait_preview()
+            result = next((n.data for n in notices if n.kind == "preview_result"), None)
+            self._wait(runner, 25)  # watching the robot move
+            plan = (result or {}).get("plan") or {}
+            if plan.get("success", True) or self.rng.random() > self.p.skill:
+                return
+            failed = next((k.get("index") for k in plan.get("keyframes", []) if not k.get("success")), None)
+            n_kf = len(runner.view()["skill"]["keyframes"])
+            if failed is None or failed >= n_kf:
+                return
+            target = nks[min(failed, len(nks) - 1)]
+            self._act(runner, R.GuiSelect(failed), think=5)
+            self._act(runner, R.GuiMove((np.asarray(target.position) + self.rng.normal(0, 0.005, 3)).tolist()))
+
+    def _kgui_edits(self, runner: R.Runner, task: str) -> None:
+        nks = self._natural(task)
+        kfs = runner.view()["skill"]["keyframes"]
+        for i, kf in enumerate(kfs):
+            if self.warned:
+                break
+            if self.rng.random() > self.p.edit_rate:
+                continue
+            nk = min(nks, key=lambda n: float(np.linalg.norm(np.asarray(n.position) - kf["center"])))
+            self._act(runner, R.GuiSelect(i), think=6)
+            if self.rng.random() < 0.5:
+                size = self._resize_target(nk)
+                if size is not None:
+                    size = np.maximum(size, kf["half_extents"]).tolist()  # editing enlarges
+                    self._act(runner, R.GuiResize(size), think=self.p.time_per_action_s * 1.2)
+            else:
+                center = np.asarray(kf["center"]) * 0.5 + np.asarray(nk.position) * 0.5
+                self._act(runner, R.GuiMove(center.tolist()), think=self.p.time_per_action_s * 1.5)
+        self._previews(runner, task, self.p.previews)
+
+    # -- surveys ----------------------------------------------------------------------------------
+    def _survey(self, runner: R.Runner, v: dict) -> None:
+        base = {"kinesthetic": 2.8, "gui": 4.6, "kgui": 3.8}.get(v["mode"], 4.0)
+        for q in v["questions"]:
+            if q["id"] in v["answers"]:
+                continue
+            if q["kind"] == "likert":
+                if q["instrument"] == "difficulty":
+                    val = base + (0.5 - self.p.skill) * 2 + self.rng.normal(0, 1.0)
+                    ans = int(np.clip(round(val), q["low"], q["high"]))
+                else:
+                    steps = (q["high"] - q["low"]) // q["step"]
+                    ans = q["low"] + int(self.rng.integers(0, steps + 1)) * q["step"]
+            elif q["kind"] == "choice":
+                ans = str(self.rng.choice(q["choices"]))
+            else:
+                ans = "It was fine."
+            self._wait(runner, 10)
+            runner.handle(R.SurveyAnswer(q["id"], ans))
+        self._wait(runner, 5)
+        runner.handle(R.Next())
+
+    def _final(self, runner: R.Runner, v: dict) -> None:
+        for q in v["questions"]:
+            if q["id"] in v["answers"]:
+                continue
+            if q["kind"] == "choice":
+                choices = q["choices"]
+                pref = self.p.preference
+                if pref not in choices:  # the paper: 7 K-GUI, 3 kinesthetic, 0 GUI
+                    w = np.array([{"KG": 0.65, "K": 0.3, "G": 0.05}.get(c, 0.1) for c in choices])
+                    pref = str(self.rng.choice(choices, p=w / w.sum()))
+                ans = pref
+            elif q["kind"] == "text":
+                picks = [str(self.rng.choice(COMMENTS[c])) for c in ("K", "G", "KG") if c in COMMENTS]
+                ans = " ".join(picks)
+            else:
+                ans = int(self.rng.integers(q["low"], q["high"] + 1))
+            self._wait(runner, 40)
+            runner.handle(R.SurveyAnswer(q["id"], ans))
+        self._wait(runner, 5)
+        runner.handle(R.Next())
+
+
+def participant_ids(n: int) -> list[str]:
+    return [f"S{i + 1:02d}" for i in range(n)]
+
+
+def simulate_participant(pid: str, index: int, out: str, seed: int, *, protocol=None, resume: bool = False,
+                         preview: bool = True, wall_delay: float = 0.0,
+                         params: TeacherParams | None = None) -> R.Runner:
+    """Run (or resume) one simulated participant to the end; returns the closed runner."""
+    rng = np.random.default_rng([seed, index])
+    params = params or sample_params(rng)
+    clock = SimClock()
+    runner = R.Runner(protocol, pid, out, resume=resume, clock=clock, preview="sync" if preview else "off",
+                      simulated={"teacher": params.to_dict(), "seed": seed, "index": index})
+    if resume:  # a fresh stream, so the resumed part does not replay the interrupted one
+        rng = np.random.default_rng([seed, index, runner.segment])
+    teacher = Teacher(params, rng, clock, preview=preview, wall_delay=wall_delay)
+    try:
+        teacher.run(runner)
+    finally:
+        runner.close()
+    return runner
