@@ -337,7 +337,7 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem]]:
     def cond(c: Any) -> dict | None:
         if c not in CONDITIONS:
             return None
-        return per.setdefault(c, {"condition": c, "demos": {}, "discarded": set(),
+        return per.setdefault(c, {"condition": c, "demos": {},
                                   "gui_edits": 0, "final": None, "pre_edit": None, "snapshots": 0,
                                   "difficulty": [], "comments": [], "teaching_time_s": None,
                                   "locked": None, "position": None, "task": None,
@@ -368,10 +368,11 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem]]:
                 continue
             d = m.get("demonstration")
             ev = m.get("event")
+            # in log order: a discarded index can be recorded again (indices are reused)
             if ev == "demonstration_ended":
                 c["demos"][d] = True
             elif ev == "demonstration_discarded":
-                c["discarded"].add(d)
+                c["demos"].pop(d, None)
         elif topic == "/teach/gui":
             c = cond(m.get("condition"))
             if c is not None and m.get("event") not in ("selected", None):
@@ -433,8 +434,7 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem]]:
         task = c["task"] or (tasks[pos - 1] if pos and pos <= len(tasks) else None)
         row = {"participant": participant, "condition": c_name, "position": pos, "order": order_text,
                "task": task, "teaching_time_s": c["teaching_time_s"], "locked": c["locked"],
-               "n_demonstrations": (len([d for d in c["demos"] if d not in c["discarded"]])
-                                    if c_name in ("K", "KG") else 0),
+               "n_demonstrations": len(c["demos"]) if c_name in ("K", "KG") else 0,
                "n_gui_edits": c["gui_edits"], "preference": preference,
                "comments": "; ".join(filter(None, ["; ".join(str(a) for a in map(_answer, c["comments"])
                                                               if a is not None), comments])) or None,

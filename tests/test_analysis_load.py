@@ -250,3 +250,24 @@ def test_real_simulated_sessions(tmp_path):
     assert t[t.condition == "KG"].pre_edit_skill.map(lambda s: isinstance(s, Skill)).all()
     assert t.preference.notna().all()
     assert [p for p in data.problems if p.kind != "no_log"] == []
+
+
+def test_discarded_demonstrations_do_not_count_and_indices_are_reused(tmp_path):
+    log = pytest.importorskip("study.log")
+    w = log.SessionWriter(tmp_path / "P09", background_flush=False)
+    w.write("/session", {"event": "start", "participant": "P09", "protocol": {}, "protocol_path": "x",
+                         "protocol_sha256": "0", "software": {}, "simulated": True,
+                         "assignment": {"order": ["K", "G", "KG"], "order_index": 0,
+                                        "tasks": ["platter", "pour", "box"], "method": "test"}})
+    w.write("/phase", {"event": "enter", "phase": "teaching", "condition": "K", "position": 1,
+                       "task": "platter"})
+    for ev, d in (("demonstration_started", 0), ("demonstration_discarded", 0),
+                  ("demonstration_started", 0), ("demonstration_ended", 0),
+                  ("demonstration_started", 1), ("demonstration_ended", 1),
+                  ("demonstration_discarded", 1), ("demonstration_started", 1),
+                  ("demonstration_ended", 1), ("demonstration_started", 2)):
+        w.write("/teach/kinesthetic", {"event": ev, "condition": "K", "task": "platter",
+                                       "demonstration": d})
+    w.close()
+    r = load.load(tmp_path).table.set_index("condition")
+    assert r.loc["K", "n_demonstrations"] == 2
