@@ -155,8 +155,7 @@ def test_preview_plans_and_animates(tmp_path):
     rig.act("gui_set", 1, ("center", 3.0, 0.0, 0.2))  # out of reach
     rig.act("preview")
     assert rig.session.state()["preview"]["status"] == "planning"
-    editor = next(p for p in rig.sims if type(p).__name__ == "GuiEditorSim")
-    editor.wait_preview(60)
+    rig.session.wait_preview(60)
     home = rig.handle.data.qpos[rig.tm.arm_qpos_adr].copy()
     rig.sync(30)
     pv = rig.session.state()["preview"]
@@ -228,3 +227,68 @@ def test_lock_at_ten_minutes(tmp_path):
     session.close()
     timer = [m["event"] for t, m in read_log(session.log.path) if t == "/timer"]
     assert "warning" in timer and "locked" in timer
+
+
+class RunnerRig(Rig):
+    """The same plugins on the real study runner (study.runner) through RunnerSession."""
+
+    def __init__(self, tmp_path, order):
+        from study.runner import Runner
+        from study.teach.runner_session import RunnerSession
+
+        self.runner = Runner(None, "P91", root=tmp_path, order=order, background_flush=False)
+        self.session = RunnerSession(self.runner)
+        self.ctx = TeachContext(self.session)
+        self.viewer_ep, sim_ep = launch_thread.make_thread_endpoints()
+        self.sims = app.sim_plugins(self.ctx)
+        self.handle = viewer_handle.ViewerHandle(sim_ep, sim_plugins=self.sims)
+        self.handle.dispatch(messages.LoadModelEvent(path=""))
+        self.sync()
+
+    def close(self):
+        self.handle.close()
+        self.session.close()
+        from study.log import read_session
+        return read_session(self.runner.folder).messages
+
+
+def test_runner_backed_kinesthetic_then_gui(tmp_path):
+    rig = RunnerRig(tmp_path, ["K", "G", "KG"])
+    rig.act("next")  # introduction -> practice (kinesthetic)
+    st = rig.session.state()
+    assert st["phase"] == "practice" and st["mode"] == "kinesthetic"
+    tm = rig.tm
+    rig.act("new_demo")
+    wrist = rig.handle.data.xpos[tm.model.body(scene.WRIST_BODY).id].copy()
+    for i in range(1, 8):
+        rig.drag_mocap(tm.handle_mocap, wrist + [0, 0.01 * i, 0])
+    rig.sync(10)
+    rig.act("record_keyframe")
+    rig.act("toggle_hand")
+    rig.act("end_demo")
+    assert rig.session.state()["demonstrations"] == [0] and rig.session.state()["recorded"]
+    rig.act("gui_create")  # rejected in kinesthetic mode: a message, no crash
+    assert "message" in (rig.session.state()["preview"] or {})
+    log = rig.close()
+    kin = [m["event"] for ch, m in log if ch == "/teach/kinesthetic"]
+    assert kin[:2] == ["demonstration_started", "keyframe_recorded"] and "demonstration_ended" in kin
+    assert any(ch == "/robot/state" for ch, _ in log)
+
+
+def test_runner_backed_gui_preview(tmp_path):
+    rig = RunnerRig(tmp_path, ["G", "K", "KG"])
+    rig.act("next")
+    assert rig.session.state()["mode"] == "gui"
+    rig.act("gui_create")
+    rig.act("gui_set", 0, ("size", 10.0, 10.0, 6.0))
+    rig.act("preview")
+    rig.session.wait_preview(60)
+    rig.sync(5)
+    pv = rig.session.state()["preview"]
+    assert pv["status"] == "done", pv
+    assert rig.ctx.playback is not None
+    log = rig.close()
+    gui = [m for ch, m in log if ch == "/teach/gui"]
+    assert [m["event"] for m in gui] == ["created", "resized"]
+    assert np.allclose(gui[1]["keyframe"]["half_extents"], [0.05, 0.05, 0.03])
+    assert [m["event"] for ch, m in log if ch == "/preview"] == ["request", "result"]

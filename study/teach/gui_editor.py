@@ -44,8 +44,6 @@ def quat_from_rpy_deg(rpy) -> np.ndarray:
 class GuiEditorSim(plugin.SimPlugin):
     def __init__(self, ctx: TeachContext):
         self.ctx = ctx
-        self._preview_thread = None
-        self._pending_result = None
         self._dragged: set[int] = set()
 
     # -- actions ----------------------------------------------------------------------------
@@ -88,25 +86,8 @@ class GuiEditorSim(plugin.SimPlugin):
             s.gui_changed(i, "rotated", orientation=quat_from_rpy_deg(v))
 
     def request_preview(self) -> bool:
-        if self._preview_thread is not None and self._preview_thread.is_alive():
-            return False
-        skill = self.ctx.session.preview_requested()
-        if skill is None:
-            return False
-        h = skill.content_hash()
         self.ctx.playback = None
-        self.ctx.planning = True
-        task = self.ctx.session.state()["task"]
-        self._preview_thread = preview.start(skill, task, lambda result: self._done(h, result))
-        return True
-
-    def _done(self, skill_hash: str, result: dict) -> None:
-        self._pending_result = (skill_hash, result)  # picked up on the sim thread
-
-    def wait_preview(self, timeout: float = 30.0) -> None:
-        """Tests: block until the worker finished (its result is applied on the next step)."""
-        if self._preview_thread is not None:
-            self._preview_thread.join(timeout)
+        return bool(self.ctx.session.request_preview())
 
     # -- each step --------------------------------------------------------------------------
     @messages.handler(priority=messages.Priority.USER + 1)
@@ -114,12 +95,9 @@ class GuiEditorSim(plugin.SimPlugin):
         tm = self.ctx.tm
         if tm is None or event.model is not tm.model:
             return
-        if self._pending_result is not None:
-            h, result = self._pending_result
-            self._pending_result = None
-            self.ctx.planning = False
-            self.ctx.session.preview_result(h, result)
-            pb = preview.playback(result)
+        plan = self.ctx.session.take_plan()
+        if plan is not None:
+            pb = preview.playback(plan)
             if pb is not None:
                 pb["t0"] = time.monotonic()
                 self.ctx.playback = pb

@@ -112,6 +112,8 @@ class LocalSession:
         self.survey_questions: list[dict] = []
         self.survey_answers: dict[str, Any] = {}
         self._kg_editing = False
+        self._preview_thread = None
+        self._new_plan: dict | None = None
         self._emit("/session", event="start", participant=participant, protocol=protocol,
                    protocol_path=None, protocol_sha256=None, assignment=None, software={}, simulated=False)
         self.enter_teaching(condition, task, position)
@@ -422,19 +424,36 @@ class LocalSession:
             return True
 
     # -- preview --------------------------------------------------------------------------
-    def preview_requested(self) -> Skill | None:
-        with self.lock:
-            if not self._can_teach("gui"):
-                return None
-            s = self.skill()
-            self.preview = {"status": "planning", "skill_hash": s.content_hash()}
-            self._teach("/preview", event="request", skill_hash=s.content_hash())
-            return s
+    def request_preview(self) -> bool:
+        """Plan the current skill on a worker thread (`study.teach.preview`); logged request/result."""
+        from study.teach import preview
 
-    def preview_result(self, skill_hash: str, plan: dict) -> None:
         with self.lock:
-            self._teach("/preview", event="result", skill_hash=skill_hash, plan=plan)
-            self.preview = {"status": "done", "skill_hash": skill_hash, "plan": plan}
+            if not self._can_teach("gui") or (self._preview_thread is not None and self._preview_thread.is_alive()):
+                return False
+            s = self.skill()
+            h = s.content_hash()
+            self.preview = {"status": "planning", "skill_hash": h}
+            self._teach("/preview", event="request", skill_hash=h)
+
+        def done(plan: dict) -> None:
+            with self.lock:
+                self._teach("/preview", event="result", skill_hash=h, plan=plan)
+                self.preview = {"status": "done", "skill_hash": h, "plan": plan}
+                self._new_plan = plan
+
+        self._preview_thread = preview.start(s, self.task, done)
+        return True
+
+    def take_plan(self) -> dict | None:
+        """The newest plan, once (the sim animates it)."""
+        with self.lock:
+            plan, self._new_plan = self._new_plan, None
+            return plan
+
+    def wait_preview(self, timeout: float = 60.0) -> None:
+        if self._preview_thread is not None:
+            self._preview_thread.join(timeout)
 
     def robot_state(self, qpos, hand: str) -> None:
         if self.phase == "teaching":

@@ -100,7 +100,16 @@ def playback(plan_dict: dict[str, Any]) -> dict[str, Any] | None:
     qpos = plan_dict.get("qpos") or []
     if len(times) < 2 or len(qpos) != len(times):
         return None
-    return {"times": list(times), "qpos": [list(q) for q in qpos], "hands": plan_dict.get("hands") or []}
+    hands = plan_dict.get("hands")
+    if not hands:  # ckf.planning: hand_events [[t, state], ...] -> the state at each time
+        events = sorted((float(t), str(h)) for t, h in plan_dict.get("hand_events") or [])
+        state, j, hands = "open", 0, []
+        for t in times:
+            while j < len(events) and events[j][0] <= t:
+                state = events[j][1]
+                j += 1
+            hands.append(state)
+    return {"times": list(times), "qpos": [list(q) for q in qpos], "hands": hands}
 
 
 def start(skill: Skill, task: str, done: Callable[[dict], None]) -> threading.Thread:
