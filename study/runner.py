@@ -570,7 +570,7 @@ class Runner:
         """Teaching time spent in the current condition (pauses excluded)."""
         if self.phase != "teaching":
             return self._elapsed_before
-        if self._run_start is None or self._paused:
+        if self._run_start is None or self._paused or self._locked:
             return self._elapsed_before
         return self._elapsed_before + ((self.now() if at is None else at) - self._run_start)
 

@@ -1,0 +1,250 @@
+"""The session runner: phases, 9-minute warning and 10-minute lock on a fake clock, teaching modes."""
+
+import json
+
+import numpy as np
+import pytest
+
+from study.ids import InvalidParticipantId, validate_participant_id
+from study.log import read_session
+from study.runner import (DemonstrationDiscarded, DemonstrationEnded, DemonstrationStarted, EventRejected,
+                          GuiCreate, GuiDelete, GuiMove, GuiReorder, GuiResize, GuiRotate, GuiSelect, HandToggled,
+                          KeyframeRecorded, Next, Note, OpenEditor, Pause, PreviewRequest, Resume, RobotState,
+                          Runner, SessionExists, SurveyAnswer)
+
+
+class Clock:
+    def __init__(self):
+        self.t = 100.0
+
+    def __call__(self):
+        return self.t
+
+
+DEMO = [((0.35, -0.25, 0.08), "closed"), ((0.42, -0.02, 0.22), "closed"), ((0.5, 0.2, 0.105), "open")]
+
+
+def demo(r, clock, shift=0.0):
+    r.handle(DemonstrationStarted())
+    for pos, hand in DEMO:
+        clock.t += 10
+        r.handle(KeyframeRecorded([pos[0] + shift, pos[1], pos[2]], [0, 1, 0, 0], hand=hand, qpos=[0.0] * 6))
+    r.handle(DemonstrationEnded())
+
+
+def to_teaching(r, clock, condition=None):
+    r.handle(Next())  # introduction -> practice
+    assert r.phase == "practice"
+    r.handle(Next())
+    assert r.phase == "teaching"
+
+
+@pytest.fixture
+def clock():
+    return Clock()
+
+
+def test_warning_at_9_and_lock_at_10_minutes(tmp_path, clock):
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("K", "G", "KG"))
+    to_teaching(r, clock)
+    t0 = r.now()
+    clock.t += 539
+    assert [n.kind for n in r.tick()] == []
+    clock.t += 1.5
+    assert [n.kind for n in r.tick()] == ["warning"]
+    assert r.phase == "teaching" and r.view()["warned"]
+    clock.t += 59
+    r.tick()
+    assert r.phase == "teaching"
+    clock.t += 5  # past 10 minutes: locked, moved on to the survey
+    kinds = [n.kind for n in r.tick()]
+    assert "locked" in kinds and r.phase == "survey"
+    with pytest.raises(EventRejected):
+        r.handle(KeyframeRecorded([0, 0, 0.2], [1, 0, 0, 0]))
+    r.close()
+    log = read_session(tmp_path / "P01")
+    (warn,) = log.where("/timer", event="warning")
+    (lock,) = log.where("/timer", event="locked")
+    assert warn["t_mono"] == pytest.approx(t0 + 540) and lock["t_mono"] == pytest.approx(t0 + 600)
+    ticks = log.where("/timer", event="tick")
+    assert len(ticks) == 600 and max(b["t_mono"] - a["t_mono"] for a, b in zip(ticks, ticks[1:])) <= 5
+    (exit_,) = log.where("/phase", event="exit", phase="teaching")
+    assert exit_["locked"] is True and exit_["teaching_time_s"] == 600
+
+
+def test_one_jump_past_the_limit(tmp_path, clock):
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("G", "K", "KG"))
+    to_teaching(r, clock)
+    clock.t += 3600
+    with pytest.raises(EventRejected):  # the event comes too late: time was up
+        r.handle(GuiCreate())
+    assert r.phase == "survey"
+    r.close()
+    log = read_session(tmp_path / "P01")
+    assert [m["event"] for m in log.channel("/timer") if m["event"] != "tick"] == ["warning", "locked"]
+
+
+def test_pause_excludes_time(tmp_path, clock):
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("K", "G", "KG"))
+    to_teaching(r, clock)
+    clock.t += 100
+    r.handle(Pause("fire alarm"))
+    clock.t += 1000
+    r.tick()
+    assert r.phase == "teaching" and r.elapsed() == pytest.approx(100)
+    r.handle(Resume())
+    clock.t += 50
+    demo(r, clock)
+    r.handle(Next())
+    r.close()
+    (exit_,) = read_session(tmp_path / "P01").where("/phase", event="exit", phase="teaching")
+    assert exit_["teaching_time_s"] == pytest.approx(180) and exit_["locked"] is False
+
+
+def test_full_session_all_modes(tmp_path, clock):
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("K", "G", "KG"))
+    seen = []
+    r.subscribe(lambda n: seen.append(n.kind))
+    assert r.phase == "introduction" and "teach a simulated robot" in r.view()["instructions"]
+    r.handle(Next())
+    assert r.phase == "practice" and "range of demonstrations" in r.view()["instructions"]
+    demo(r, clock)  # practice is logged but not kept
+    r.handle(Next())
+    # K
+    assert r.view()["task"] == "platter" and r.view()["mode"] == "kinesthetic"
+    with pytest.raises(EventRejected):
+        r.handle(GuiCreate())
+    for s in (0.0, 0.03, -0.03):
+        demo(r, clock, s)
+    r.handle(DemonstrationStarted())
+    r.handle(KeyframeRecorded([0.9, 0.9, 0.5], [1, 0, 0, 0]))
+    r.handle(DemonstrationDiscarded())
+    r.handle(HandToggled())
+    r.handle(RobotState([0.1] * 6, "open"))
+    assert r.view()["demonstrations"] == 3 and len(r.skill) == 3
+    r.handle(Next())
+    with pytest.raises(EventRejected):
+        r.handle(SurveyAnswer("difficulty", 9))
+    r.handle(SurveyAnswer("difficulty", 2))
+    r.handle(Next())
+    # G
+    assert r.phase == "practice" and "entire edge" in r.view()["instructions"]
+    r.handle(Next())
+    assert r.view()["mode"] == "gui" and r.view()["editor_open"]
+    with pytest.raises(EventRejected):
+        r.handle(DemonstrationStarted())
+    r.handle(GuiCreate())
+    kf = r.skill.keyframes[0]
+    assert np.allclose(kf.half_extents, 0.025) and np.allclose(kf.orientation, [0, 1, 0, 0])
+    r.handle(GuiMove([0.4, 0.1, 0.1]))
+    r.handle(GuiResize([0.1, 0.1, 0.02]))
+    r.handle(GuiRotate(rotation=[0.9238795, 0, 0, 0.3826834]))
+    r.handle(HandToggled())
+    r.handle(GuiCreate(center=[0.3, 0.0, 0.2]))
+    r.handle(GuiReorder(1, 0))
+    r.handle(GuiSelect(1))
+    r.handle(GuiCreate())
+    r.handle(GuiDelete(2))
+    with pytest.raises(EventRejected):
+        r.handle(GuiResize([-1, 0.1, 0.1], index=0))
+    with pytest.raises(EventRejected):
+        r.handle(GuiMove([0, 0, 0], index=7))
+    assert [k.hand for k in r.skill] == ["open", "closed"]
+    r.handle(Note("participant asked about the camera"))
+    r.handle(Next())
+    r.handle(Next())  # blank difficulty is logged as null
+    # KG
+    r.handle(Next())
+    assert r.view()["mode"] == "kgui"
+    demo(r, clock)
+    demo(r, clock, 0.04)
+    r.handle(OpenEditor())
+    assert r.view()["editor_open"]
+    with pytest.raises(EventRejected):
+        r.handle(DemonstrationStarted())
+    r.handle(GuiResize([0.08, 0.08, 0.01], index=2))
+    r.handle(Next())
+    r.handle(SurveyAnswer("difficulty", 4))
+    r.handle(Next())
+    assert r.phase == "final_survey"
+    with pytest.raises(EventRejected):
+        r.handle(SurveyAnswer("preference", "X"))
+    r.handle(SurveyAnswer("preference", "KG"))
+    r.handle(SurveyAnswer("comments", "K-GUI was best"))
+    r.handle(Next())
+    assert r.done and "done" in seen and "skill" in seen
+    with pytest.raises(EventRejected):
+        r.handle(Next())
+
+    folder = tmp_path / "P01"
+    log = read_session(folder)
+    assert log.complete and not log.missing
+    phases = [(m["event"], m["phase"]) for m in log.channel("/phase")]
+    assert phases[:2] == [("enter", "introduction"), ("exit", "introduction")]
+    assert phases[-1] == ("enter", "done")
+    assert [m["event"] for m in log.channel("/session")] == ["start", "end"]
+    assert log.channel("/session")[0]["assignment"]["order"] == ["K", "G", "KG"]
+    finals = log.where("/skill", reason="final")
+    assert [(m["condition"], m["position"], m["task"]) for m in finals] == [
+        ("K", 1, "platter"), ("G", 2, "pour"), ("KG", 3, "box")]
+    (pre,) = log.where("/skill", reason="pre_edit")
+    assert pre["skill_hash"] != finals[2]["skill_hash"]
+    assert finals[2]["skill"]["provenance"]["kind"] == "edited"
+    assert finals[2]["skill"]["provenance"]["parent"] == pre["skill_hash"]
+    gui = [m["event"] for m in log.channel("/teach/gui") if m["condition"] == "G"]
+    assert gui == ["created", "moved", "resized", "rotated", "hand_toggled", "created", "reordered", "selected",
+                   "created", "deleted"]
+    kin = log.where("/teach/kinesthetic", condition="K", phase="teaching")
+    assert sum(m["event"] == "keyframe_recorded" for m in kin) == 10
+    assert {m["answer"] for m in log.where("/survey", condition="G")} == {None}
+    assert len(log.channel("/robot/state")) == 1
+    for name in ("1_K_platter", "2_G_pour", "3_KG_box", "3_KG_box_pre_edit"):
+        d = json.loads((folder / f"{name}.json").read_text())
+        assert d["schema"] == "ckf.skill"
+    assert json.loads((folder / "3_KG_box.json").read_text()) == finals[2]["skill"]
+
+
+def test_refuses_existing_participant_and_bad_ids(tmp_path, clock):
+    Runner(None, "P01", tmp_path, clock=clock, preview="off").close()
+    with pytest.raises(SessionExists, match="--resume"):
+        Runner(None, "P01", tmp_path, clock=clock, preview="off")
+    for bad in ("../x", "a/b", "..", "", "P 1", "x" * 65, "-P1", "P1\\"):
+        with pytest.raises(InvalidParticipantId):
+            validate_participant_id(bad)
+    with pytest.raises(InvalidParticipantId, match="path separator"):
+        Runner(None, "../P02", tmp_path, clock=clock)
+    assert validate_participant_id("P01_b-2") == "P01_b-2"
+
+
+def test_preview_through_the_planner(tmp_path, clock):
+    pytest.importorskip("ckf.planning", reason="ckf.planning (issue 3) is not importable yet")
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="thread", order=("G", "K", "KG"))
+    to_teaching(r, clock)
+    results = []
+    r.subscribe(lambda n: results.append(n) if n.kind == "preview_result" else None)
+    r.handle(GuiCreate(center=[0.42, -0.02, 0.22], hand="open"))
+    r.handle(GuiResize([0.05, 0.05, 0.03]))
+    r.handle(PreviewRequest(seed=1))
+    with pytest.raises(EventRejected):
+        r.handle(PreviewRequest())
+    r.wait_preview(60)
+    assert results and results[0].data["plan"] is not None
+    assert isinstance(results[0].data["plan"]["success"], bool)
+    r.close()
+    log = read_session(tmp_path / "P01")
+    req, res = log.channel("/preview")
+    assert req["event"] == "request" and res["event"] == "result" and req["skill_hash"] == res["skill_hash"]
+    assert res["plan"]["keyframes"][0]["index"] == 0
+
+
+def test_preview_off_and_empty_skill(tmp_path, clock):
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("G", "K", "KG"))
+    to_teaching(r, clock)
+    with pytest.raises(EventRejected, match="off"):
+        r.handle(PreviewRequest())
+    r.close()
+    r = Runner(None, "P02", tmp_path, clock=clock, preview="sync", order=("G", "K", "KG"))
+    to_teaching(r, clock)
+    (res,) = [n for n in r.handle(PreviewRequest()) if n.kind == "preview_result"]
+    assert "no c-keyframes" in res.data["error"]
+    r.close()
