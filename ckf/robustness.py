@@ -207,7 +207,7 @@ def _run_jobs(jobs: list, n_jobs: int, scheduler: Any, progress: bool, desc: str
 
 
 def _run_dask(jobs: list, scheduler: Any, bar) -> list:
-    from dask.distributed import Client, as_completed
+    from dask.distributed import Client
 
     own = False
     if isinstance(scheduler, Client):
@@ -220,10 +220,9 @@ def _run_dask(jobs: list, scheduler: Any, bar) -> list:
         own = True
     try:
         futures = [client.submit(_run_chunk, *args, pure=False) for _, _, args in jobs]
-        index = {f.key: i for i, f in enumerate(futures)}
-        out: list = [None] * len(futures)
-        for fut in as_completed(futures):
-            out[index[fut.key]] = fut.result()
+        out: list = []
+        for fut in futures:  # in order; each result as soon as it is there
+            out.append(fut.result())
             if bar is not None:
                 bar.update(1)
         return out

@@ -1,0 +1,136 @@
+"""Planning through c-keyframes with real OMPL and MuJoCo: successes, each failure reason, speed
+of failure, determinism, JSON-safety, execution."""
+
+import json
+import time
+
+import numpy as np
+import pytest
+
+from ckf import planning
+from ckf.planning import (NO_COLLISION_FREE_IK, OUTSIDE_WORKSPACE, PLANNER_TIMEOUT, START_IN_COLLISION,
+                          PlannerConfig, execute, plan_skill, skill_from_natural)
+from ckf.scenes import build_scene
+from ckf.skill import CKeyframe, Skill
+from ckf.tasks import DOWN, SceneObject
+
+
+@pytest.fixture(scope="module")
+def platter():
+    return build_scene("platter")
+
+
+def _kf(center, half=(0.03, 0.03, 0.01), hand="open", orientation=DOWN):
+    return CKeyframe(np.array(center, float), np.array([1.0, 0, 0, 0]), np.array(half, float),
+                     np.array(orientation, float), hand)
+
+
+@pytest.mark.parametrize("task", ["practice", "platter", "pour", "box"])
+def test_natural_skill_succeeds(task):
+    scene = build_scene(task)
+    plan = plan_skill(skill_from_natural(task), scene, seed=0)
+    assert plan.success, plan.summary()
+    assert plan.failed_keyframe is None
+    assert plan.qpos.shape == (len(plan.times), 6)
+    assert np.all(np.diff(plan.times) >= 0)
+    # every keyframe's reached tool position lies in its box (IK tolerance 2 mm)
+    for k, out in zip(plan_skill(skill_from_natural(task), scene, seed=0).keyframes,
+                      skill_from_natural(task).keyframes):
+        assert out.contains(np.array(k.goal_position), tol=3e-3)
+
+
+def test_reachable_box_succeeds_and_path_is_collision_free(platter):
+    skill = Skill("one", "platter", (_kf((0.45, 0.05, 0.15)),))
+    plan = plan_skill(skill, platter, seed=1)
+    assert plan.success
+    pos, _ = platter.tool_pose(plan.qpos[-1])
+    assert skill.keyframes[0].contains(pos, tol=3e-3)
+    platter.kin.set_hand("open")
+    assert not any(platter.kin.in_collision(q) for q in plan.qpos)
+
+
+def test_far_box_fails_fast_outside_workspace(platter):
+    skill = Skill("far", "platter", (_kf((3.0, 0.0, 0.2)),))
+    t = time.perf_counter()
+    plan = plan_skill(skill, platter)
+    assert time.perf_counter() - t < 0.5
+    assert not plan.success and plan.failed_keyframe == 0
+    assert plan.keyframes[0].reason == OUTSIDE_WORKSPACE
+
+
+def test_failure_stops_at_the_failing_keyframe(platter):
+    skill = Skill("two", "platter", (_kf((0.45, 0.05, 0.15)), _kf((0.0, 2.5, 0.2))))
+    plan = plan_skill(skill, platter)
+    assert plan.keyframes[0].success and not plan.keyframes[1].success
+    assert plan.failed_keyframe == 1 and plan.reason == OUTSIDE_WORKSPACE
+
+
+def test_box_inside_obstacle_has_no_collision_free_ik():
+    obst = SceneObject("block", "box", (0.1, 0.1, 0.1), (0.45, 0.2, 0.1))
+    scene = build_scene("platter", [obst])
+    skill = Skill("inside", "platter", (_kf((0.45, 0.2, 0.1), half=(0.02, 0.02, 0.02)),))
+    t = time.perf_counter()
+    plan = plan_skill(skill, scene)
+    assert time.perf_counter() - t < 0.5
+    assert plan.keyframes[0].reason == NO_COLLISION_FREE_IK
+
+
+def test_start_in_collision():
+    obst = SceneObject("pillar", "box", (0.05, 0.05, 0.3), (0.3, 0.0, 0.3))
+    scene = build_scene("platter", [obst])
+    plan = plan_skill(skill_from_natural("platter"), scene)
+    assert not plan.success and plan.reason == START_IN_COLLISION
+
+
+def test_planner_timeout_when_budget_is_tiny():
+    """A wall between start and goal and a 20-check budget: IK goals exist, no path is found."""
+    wall = SceneObject("wall", "box", (0.15, 0.01, 0.2), (0.45, 0.08, 0.2))
+    scene = build_scene("platter", [wall])
+    skill = Skill("one", "platter", (_kf((0.45, 0.2, 0.12), half=(0.02, 0.02, 0.01)),))
+    plan = plan_skill(skill, scene, config=PlannerConfig(max_checks=20), seed=0)
+    assert plan.reason == PLANNER_TIMEOUT
+    assert plan.keyframes[0].ik_solutions >= 1
+    # with the normal budget the same query succeeds: the timeout was the budget's doing
+    assert plan_skill(skill, scene, seed=0).success
+
+
+def test_deterministic_for_a_seed(platter):
+    skill = skill_from_natural("platter", scale=0.5)
+    a = plan_skill(skill, platter, seed=3)
+    b = plan_skill(skill, build_scene("platter"), seed=3)
+    assert a.success and b.success
+    assert np.array_equal(a.qpos, b.qpos) and np.array_equal(a.times, b.times)
+
+
+def test_to_dict_is_json_safe(platter):
+    plan = plan_skill(skill_from_natural("platter"), platter)
+    d = json.loads(json.dumps(plan.to_dict()))
+    assert d["success"] is True and d["failed_keyframe"] is None
+    assert len(d["qpos"]) == len(d["times"])
+    assert [e[1] for e in d["hand_events"]] == ["closed", "open"]
+    fail = plan_skill(Skill("far", "platter", (_kf((3.0, 0.0, 0.2)),)), platter).to_dict()
+    assert json.loads(json.dumps(fail))["keyframes"][0]["reason"] == OUTSIDE_WORKSPACE
+
+
+def test_execute_follows_the_plan(platter):
+    skill = skill_from_natural("platter")
+    plan = plan_skill(skill, platter, seed=0)
+    ex = execute(plan, platter)
+    assert ex.hand_states[-1] == "open" and "closed" in ex.hand_states
+    assert len(ex.keyframe_tool_positions) == len(skill)
+    for p, kf in zip(ex.keyframe_tool_positions, skill.keyframes):
+        assert kf.contains(np.array(p), tol=0.02), (p, kf)
+    assert np.abs(ex.final_qpos - plan.qpos[-1]).max() < 0.05
+
+
+def test_reach_bound_is_safe(platter):
+    """Random configurations never put the wrist beyond the reach bound (no false 'outside')."""
+    pl = planning.get_planner(platter)
+    rng = np.random.default_rng(0)
+    kin = platter.kin
+    b6 = platter.model.body("jaco_arm/b_6").id
+    worst = 0.0
+    for _ in range(2000):
+        kin.fk(rng.uniform(kin.lower, kin.upper))
+        worst = max(worst, float(np.linalg.norm(platter.data.xpos[b6] - pl.shoulder)))
+    assert worst <= pl.reach

@@ -1,0 +1,69 @@
+"""Robustness evaluation: per-environment results, graded outcomes, determinism, joblib, Dask, CLI."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from ckf.environments import load_environments
+from ckf.planning import skill_from_natural
+from ckf.robustness import evaluate, evaluate_many
+
+
+def test_evaluate_generous_vs_tiny():
+    g = evaluate(skill_from_natural("platter"), n_jobs=1)
+    t = evaluate(skill_from_natural("platter", scale=0.05), n_jobs=1)
+    assert g.total == t.total == 15
+    assert g.successes >= 13 and t.successes <= 10
+    assert all(r.reason == "" for r in g.results if r.success)
+    assert all(r.reason for r in t.results if not r.success)
+    d = json.loads(json.dumps(t.to_dict()))
+    assert d["successes"] == t.successes and len(d["results"]) == 15
+    assert str(t) == f"{t.successes}/15"
+
+
+def test_deterministic_and_parallel_matches_serial():
+    envs = load_environments("box")[:6]
+    skills = [skill_from_natural("box", scale=s) for s in (1.0, 0.3)]
+    serial = evaluate_many(skills, "box", envs, n_jobs=1, seed=2)
+    again = evaluate_many(skills, "box", envs, n_jobs=1, seed=2)
+    par = evaluate_many(skills, "box", envs, n_jobs=2, seed=2)
+    assert [r.outcomes() for r in serial] == [r.outcomes() for r in again] == [r.outcomes() for r in par]
+
+
+def test_mixed_tasks_use_their_own_environments():
+    res = evaluate_many([skill_from_natural("pour"), skill_from_natural("practice")],
+                        environments=None, n_jobs=1)
+    assert [r.task for r in res] == ["pour", "practice"]
+    assert res[0].results[0].environment.startswith("pour-")
+
+
+def test_dask_scheduler_gives_same_result():
+    distributed = pytest.importorskip("dask.distributed")
+    envs = load_environments("platter")[:3]
+    skill = skill_from_natural("platter", scale=0.3)
+    local = evaluate(skill, "platter", envs, n_jobs=1)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False,
+                                  dashboard_address=None) as cluster:
+        remote = evaluate(skill, "platter", envs, scheduler=cluster.scheduler_address)
+    assert remote.outcomes() == local.outcomes()
+
+
+def test_cli_evaluate_table_and_errors(tmp_path):
+    path = tmp_path / "skill.json"
+    skill_from_natural("platter").save(path)
+    r = subprocess.run([sys.executable, "-m", "study.cli", "evaluate", str(path), "--task", "platter",
+                        "--jobs", "1"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "platter-01" in r.stdout and "total: " in r.stdout and "/15" in r.stdout
+    bad = subprocess.run([sys.executable, "-m", "study.cli", "evaluate", str(path), "--task", "juggle"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2 and "juggle" in bad.stderr and "platter" in bad.stderr
+    broken = tmp_path / "broken.json"
+    broken.write_text('{"schema": "ckf.skill", "version": 1, "name": "x", "task": "platter"}')
+    r = subprocess.run([sys.executable, "-m", "study.cli", "evaluate", str(broken)], capture_output=True, text=True)
+    assert r.returncode == 2 and "broken.json" in r.stderr and "keyframes" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "study.cli", "environments", "--task", "box"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and "box-15" in r.stdout
