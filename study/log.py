@@ -335,6 +335,8 @@ def _records(data: bytes, report: SegmentReport) -> Iterator[Any]:
             elif rec is not None:
                 yield rec
             if isinstance(rec, Footer):
+                if data[end:end + 8] != MAGIC:
+                    report.errors.append("the file ends without its closing magic bytes (cut after the footer)")
                 report.complete = not report.damaged_regions and not report.errors
                 return
             pos = end

@@ -1,0 +1,149 @@
+"""The session log: real MCAP files written, read back, truncated, damaged, salvaged and repaired."""
+
+import hashlib
+import json
+import time
+
+import pytest
+from mcap.reader import make_reader
+
+from study.log import SessionWriter, export_skill, read_session, repair, segment_paths
+from study.log_schemas import CHANNELS, SCHEMAS
+
+
+def write_some(folder, n=2000, chunk_size=4096, **kw):
+    w = SessionWriter(folder, chunk_size=chunk_size, **kw)
+    for i in range(n):
+        w.write("/timer", {"event": "tick", "condition": "K", "elapsed_s": float(i), "remaining_s": 600.0 - i})
+        if i % 100 == 0:
+            w.write("/teach/gui", {"event": "created", "condition": "G", "task": "pour", "index": i // 100,
+                                   "keyframe": None})
+    w.close()
+    return w.path
+
+
+def test_round_trip_with_schemas_and_zstd(tmp_path):
+    path = write_some(tmp_path)
+    log = read_session(tmp_path)
+    assert log.complete and len(log.messages) == 2020 and not log.missing
+    assert [m["elapsed_s"] for ch, m in log.messages if ch == "/timer"] == [float(i) for i in range(2000)]
+    assert all(isinstance(m["t_mono"], float) and m["t_wall"] > 1e9 for _, m in log.messages)
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert {c.topic for c in summary.channels.values()} == set(CHANNELS)
+        assert {c.message_encoding for c in summary.channels.values()} == {"json"}
+        assert {s.encoding for s in summary.schemas.values()} == {"jsonschema"}
+        assert {ci.compression for ci in summary.chunk_indexes} == {"zstd"}
+        topic = {c.id: c.topic for c in summary.channels.values()}
+        schema = {s.id: json.loads(s.data) for s in summary.schemas.values()}
+        for c in summary.channels.values():
+            assert schema[c.schema_id] == SCHEMAS[c.topic]
+        # MCAP log_time is t_wall in nanoseconds
+        for _, ch, msg in reader.iter_messages():
+            assert msg.log_time == int(json.loads(msg.data)["t_wall"] * 1e9)
+            assert topic[ch.id] == ch.topic
+
+
+def test_unknown_channel_rejected_and_numpy_values(tmp_path):
+    import numpy as np
+    w = SessionWriter(tmp_path)
+    with pytest.raises(ValueError, match="unknown log channel"):
+        w.write("/nope", {})
+    w.write("/robot/state", {"condition": "K", "qpos": np.zeros(6), "hand": "open"})
+    w.close()
+    assert read_session(tmp_path).channel("/robot/state")[0]["qpos"] == [0.0] * 6
+
+
+def test_flushed_within_a_second_while_open(tmp_path):
+    w = SessionWriter(tmp_path, chunk_size=1 << 20)
+    w.write("/experimenter", {"event": "note", "text": "first"})
+    w.write("/experimenter", {"event": "note", "text": "second"})
+    time.sleep(1.0)
+    log = read_session(w.path)  # the writer is still open: no footer yet
+    assert [m["text"] for m in log.channel("/experimenter")] == ["first", "second"]
+    assert log.salvaged and log.segments[0].truncated
+    w.close()
+
+
+def test_truncated_anywhere_reads_a_prefix(tmp_path):
+    path = write_some(tmp_path / "a")
+    data = path.read_bytes()
+    full = read_session(path).messages
+    previous = -1
+    for cut in list(range(0, len(data), max(1, len(data) // 60))) + [len(data) - 1]:
+        f = tmp_path / f"cut{cut}.mcap"
+        f.write_bytes(data[:cut])
+        log = read_session(f)
+        assert log.messages == full[:len(log.messages)]
+        assert len(log.messages) >= previous
+        previous = len(log.messages)
+        assert log.salvaged and ("recovered" in log.report())
+    assert previous > 1900
+
+
+def test_damage_in_the_middle_is_skipped(tmp_path):
+    path = write_some(tmp_path / "a")
+    data = bytearray(path.read_bytes())
+    mid = len(data) // 2
+    data[mid:mid + 64] = b"\xff" * 64
+    f = tmp_path / "damaged.mcap"
+    f.write_bytes(bytes(data))
+    log = read_session(f)
+    seg = log.segments[0]
+    assert seg.damaged_regions and 1800 < len(log.messages) < 2020
+    assert seg.expected_messages == 2020
+    assert "damaged region" in log.report() and "lost" in log.report()
+    elapsed = [m["elapsed_s"] for ch, m in log.messages if ch == "/timer"]
+    assert elapsed[-1] == 1999.0 and elapsed == sorted(elapsed)  # messages after the damage survive
+
+
+def test_garbage_and_empty_files_do_not_crash(tmp_path):
+    (tmp_path / "empty.mcap").write_bytes(b"")
+    (tmp_path / "junk.mcap").write_bytes(b"not an mcap file at all" * 10)
+    for name in ("empty.mcap", "junk.mcap"):
+        log = read_session(tmp_path / name)
+        assert log.messages == [] and log.salvaged
+    with pytest.raises(FileNotFoundError):
+        read_session(tmp_path / "nowhere")
+
+
+def test_repair_writes_a_new_file(tmp_path):
+    path = write_some(tmp_path / "a")
+    data = path.read_bytes()
+    cut = tmp_path / "session.mcap"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    before = hashlib.sha256(cut.read_bytes()).hexdigest()
+    rep = repair(cut)
+    assert rep.destination.endswith("session.repaired.mcap")
+    assert hashlib.sha256(cut.read_bytes()).hexdigest() == before  # original untouched
+    with pytest.raises(FileExistsError):
+        repair(cut)
+    with pytest.raises(ValueError):
+        repair(cut, cut)
+    fixed = read_session(rep.destination)
+    assert fixed.complete and fixed.messages == read_session(cut).messages
+    with open(rep.destination, "rb") as f:  # the seeking reader (footer + summary) works again
+        assert make_reader(f).get_summary().statistics.message_count == rep.messages
+    assert segment_paths(tmp_path) == [cut]  # a repaired copy is not a segment
+
+
+def test_segments_in_order_and_missing_fields(tmp_path):
+    for k in range(3):
+        w = SessionWriter(tmp_path)
+        assert w.segment == k
+        w.write("/experimenter", {"event": "note", "text": f"segment {k}", "extra": {"newer": True}})
+        w.write("/phase", {"event": "enter"})  # lacks phase, condition, ...
+        w.close()
+    assert [p.name for p in segment_paths(tmp_path)] == ["session.mcap", "session.1.mcap", "session.2.mcap"]
+    log = read_session(tmp_path)
+    assert [m["text"] for m in log.channel("/experimenter")] == ["segment 0", "segment 1", "segment 2"]
+    assert len(log.missing) == 3 and "phase" in log.missing[0][2]
+    assert "lack required fields" in log.report()
+
+
+def test_export_skill(tmp_path):
+    from ckf.skill import CKeyframe, Skill
+    s = Skill("s", "pour", (CKeyframe((0.4, 0, 0.2), (1, 0, 0, 0), (0.05, 0.05, 0.05), (0, 1, 0, 0), "open"),))
+    p = export_skill(tmp_path, 2, "KG", "pour", s.to_dict(), pre_edit=True)
+    assert p.name == "2_KG_pour_pre_edit.json" and Skill.load(p) == s
