@@ -1,0 +1,899 @@
+"""Convert a session's MCAP log (docs/log-format.md) into a Rerun recording (docs/replay.md).
+
+`convert(session, save=..., spawn=..., t_from=..., t_to=...)` reads the log with
+`study.log.read_session` (all resume segments, salvaging a truncated file) and logs, on the
+timelines `session` (t_mono, a duration) and `wall_clock` (t_wall, a timestamp):
+
+  world/table/...                  the fixed scene (table, floor), static
+  world/robot/<body>               robot links: Transform3D per /robot/state sample (forward
+                                   kinematics), the body's meshes/primitives static underneath
+  world/<stage>/objects/<name>     the task's objects; <stage> is `<position>_<condition>_<task>`
+                                   (or the task, e.g. `practice`); cleared when the stage changes
+  world/<stage>/demos/<d>/...      recorded keyframes (Points3D), orientation arrows, demo path
+  world/<stage>/skill/boxes        the c-keyframe boxes (Boxes3D, one row per /skill snapshot or
+                   /orientation    /teach/gui event) and the hand orientation arrows
+  world/<stage>/preview/path       planned tool path (LineStrips3D), .../keyframes goals marked
+                                   green (reached) / red (failed)
+  world/preview_robot/<body>       the preview's arm, moving along the plan trajectory
+  status                           TextDocument: phase, condition, task, time left
+  timer/remaining_s, elapsed_s     Scalars
+  events/<channel>                 one TextLog row per message (except /robot/state)
+  events/replay                    warnings of the replay itself (salvaged log, bad messages)
+
+The recording id is fixed per session (participant + the start message), log_time/log_tick are
+off and the batcher flushes only on size, so converting twice gives recordings that
+`rerun rrd compare` finds equal.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+import numpy as np
+
+from study.replay.geometry import SceneGeometry, rgba8, slug, wxyz_to_xyzw
+
+APPLICATION_ID = "ckf-study"
+SESSION_TIMELINE = "session"
+WALL_TIMELINE = "wall_clock"
+TEACHING_LIMIT_S = 600.0
+
+OPEN_RGBA = rgba8((0.25, 0.6, 0.95, 1.0))
+CLOSED_RGBA = rgba8((0.95, 0.55, 0.15, 1.0))
+OK_RGBA = rgba8((0.2, 0.8, 0.3, 1.0))
+FAIL_RGBA = rgba8((0.9, 0.15, 0.15, 1.0))
+UNTRIED_RGBA = rgba8((0.6, 0.6, 0.6, 1.0))
+AXIS_RGBA = np.array([rgba8((0.9, 0.2, 0.2, 1)), rgba8((0.2, 0.8, 0.2, 1)), rgba8((0.2, 0.4, 0.95, 1))])
+DEMO_PALETTE = [rgba8(c) for c in ((0.9, 0.3, 0.6, 1), (0.3, 0.75, 0.75, 1), (0.75, 0.7, 0.2, 1),
+                                   (0.55, 0.4, 0.9, 1), (0.4, 0.8, 0.4, 1), (0.9, 0.5, 0.3, 1))]
+ARROW_LEN = 0.06
+KEYFRAME_ARROW_LEN = 0.03
+
+
+class ReplayError(Exception):
+    """Bad input for the replay: names the path and the fix. The CLI exits with code 2."""
+
+
+@dataclass
+class ReplayResult:
+    path: str
+    recording_id: str
+    saved_to: str | None
+    messages_read: int
+    messages_replayed: int
+    t_range: tuple[float, float] | None
+    salvaged: bool
+    report: str
+    warnings: list[str] = field(default_factory=list)
+    counts: dict[str, int] = field(default_factory=dict)
+    seconds: float = 0.0
+
+    def summary(self) -> str:
+        rng = (f", t_mono {self.t_range[0]:.1f}-{self.t_range[1]:.1f} s" if self.t_range else "")
+        where = f" -> {self.saved_to}" if self.saved_to else " -> viewer"
+        c = self.counts
+        return (f"{self.path}{where}: {self.messages_replayed} of {self.messages_read} messages replayed{rng} "
+                f"in {self.seconds:.1f} s ({c.get('robot_states', 0)} robot states, "
+                f"{c.get('keyframes', 0)} keyframes, {c.get('box_rows', 0)} c-keyframe box updates, "
+                f"{c.get('previews', 0)} previews); recording id {self.recording_id}")
+
+
+# -- helpers ----------------------------------------------------------------------------------
+def _num(x: Any) -> float | None:
+    return float(x) if isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) else None
+
+
+def _vec(x: Any, n: int) -> np.ndarray | None:
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        return None
+    return a if a.shape == (n,) and np.all(np.isfinite(a)) else None
+
+
+def _unit_quat(x: Any) -> np.ndarray | None:
+    q = _vec(x, 4)
+    if q is None or np.linalg.norm(q) < 1e-9:
+        return None
+    return q / np.linalg.norm(q)
+
+
+def _rotmat(q_wxyz: np.ndarray) -> np.ndarray:
+    from study.replay.geometry import quat_matrix
+
+    return quat_matrix(q_wxyz)
+
+
+def _mmss(s: float) -> str:
+    s = max(0.0, s)
+    return f"{int(s // 60)}:{int(s % 60):02d}"
+
+
+def recording_id_for(log, folder: Path) -> str:
+    """A recording id fixed by the session: participant and the log's start message."""
+    start = next((m for ch, m in log.messages if ch == "/session" and m.get("event") == "start"), None)
+    first = start or (log.messages[0][1] if log.messages else {})
+    participant = str((start or {}).get("participant") or folder.name)
+    key = "|".join(str(first.get(k)) for k in ("participant", "t_wall", "t_mono", "protocol_sha256"))
+    h = hashlib.sha256(f"{participant}|{key}".encode()).hexdigest()[:16]
+    return f"{slug(participant)}-{h}"
+
+
+@dataclass
+class _Keyframe:
+    center: np.ndarray
+    rotation: np.ndarray  # wxyz
+    half: np.ndarray
+    orientation: np.ndarray  # wxyz
+    hand: str
+
+    @classmethod
+    def parse(cls, d: Any) -> "_Keyframe | None":
+        if not isinstance(d, dict):
+            return None
+        c, h = _vec(d.get("center"), 3), _vec(d.get("half_extents"), 3)
+        r, o = _unit_quat(d.get("rotation")), _unit_quat(d.get("orientation"))
+        if c is None or h is None:
+            return None
+        return cls(c, r if r is not None else np.array([1.0, 0, 0, 0]), np.abs(h),
+                   o if o is not None else np.array([1.0, 0, 0, 0]), str(d.get("hand") or "open"))
+
+
+class _Stage:
+    def __init__(self, key: str, condition, position, task):
+        self.key, self.condition, self.position, self.task = key, condition, position, task
+        self.root = f"world/{key}"
+        self.skill: list[_Keyframe] = []
+        self.selected: int | None = None
+        self.demos: dict[int, list] = {}
+
+
+class _Out:
+    """rec.log with a time range: before `t_from` only the latest value per entity is kept, and
+    logged at t_from when the range starts; after `t_to` nothing is logged."""
+
+    def __init__(self, rec, t_from: float | None, t_to: float | None):
+        self.rec = rec
+        self.t_from, self.t_to = t_from, t_to
+        self.t = 0.0
+        self.wall = 0.0
+        self.pending: dict[tuple[str, str], Any] = {}
+        self.started = t_from is None
+        self.rows: dict[str, int] = {}
+
+    def at(self, t: float, wall: float) -> None:
+        self.t, self.wall = t, wall
+        if not self.started and self.t_from is not None and t >= self.t_from:
+            self.start(self.t_from, wall - (t - self.t_from))
+
+    def start(self, t: float, wall: float) -> None:
+        self.started = True
+        self._set_time(t, wall)
+        for (path, _), arch in self.pending.items():
+            self._log(path, arch)
+        self.pending.clear()
+        self._set_time(self.t, self.wall)
+
+    @property
+    def in_range(self) -> bool:
+        return self.started and (self.t_to is None or self.t <= self.t_to)
+
+    def _set_time(self, t: float, wall: float) -> None:
+        self.rec.set_time(SESSION_TIMELINE, duration=t)
+        self.rec.set_time(WALL_TIMELINE, timestamp=wall)
+
+    def _log(self, path: str, arch) -> None:
+        self.rec.log(path, arch)
+        kind = type(arch).__name__
+        self.rows[kind] = self.rows.get(kind, 0) + 1
+
+    def log(self, path: str, arch) -> None:
+        if self.in_range:
+            self._set_time(self.t, self.wall)
+            self._log(path, arch)
+        elif not self.started:
+            key = (path, type(arch).__name__)
+            self.pending.pop(key, None)
+            self.pending[key] = arch
+
+    def clear(self, path: str) -> None:
+        import rerun as rr
+
+        if self.in_range:
+            self._set_time(self.t, self.wall)
+            self.rec.log(path, rr.Clear(recursive=True))
+        elif not self.started:
+            for key in [k for k in self.pending if k[0] == path or k[0].startswith(path + "/")]:
+                del self.pending[key]
+
+
+# -- the converter ----------------------------------------------------------------------------
+class _Converter:
+    def __init__(self, log, folder: Path, rec, t_from, t_to, say: Callable[[str], None]):
+        self.log, self.folder, self.rec, self.say = log, folder, rec, say
+        self.t_from, self.t_to = t_from, t_to
+        self.out = _Out(rec, t_from, t_to)
+        self.warnings: list[str] = []
+        self.counts = {"robot_states": 0, "keyframes": 0, "box_rows": 0, "previews": 0, "text_rows": 0}
+        self.stage: _Stage | None = None
+        self.stages: dict[str, _Stage] = {}
+        self.cond_task: dict[str, tuple[int | None, str]] = {}
+        self.status = {"phase": None, "condition": None, "position": None, "task": None, "remaining": None,
+                       "timer": None}
+        # columns gathered for send_columns
+        self.robot_t: list[float] = []
+        self.robot_w: list[float] = []
+        self.robot_q: list[list[float]] = []
+        self.robot_hand: list = []
+        self.robot_before: tuple | None = None  # latest sample before t_from
+        self.text: dict[str, list] = {}
+        self.timer: list[tuple[float, float, float, float]] = []
+        self.ghost: list[tuple[np.ndarray, np.ndarray, np.ndarray, list]] = []  # (t, wall, qpos, hand)
+        self.ghost_clears: list[tuple[float, float]] = []
+        self.replayed = 0
+        self.t_first: float | None = None
+        self.t_last: float | None = None
+        self.wall_offset = 0.0
+        self._geom: SceneGeometry | None = None
+        self._scene = None
+
+    # scene --------------------------------------------------------------------------------
+    def scene(self):
+        if self._scene is None:
+            from ckf.scenes import build_scene
+
+            tasks = [t for t in self.tasks_in_log() if t] or ["practice"]
+            try:
+                self._scene = build_scene(tasks[0])
+            except Exception:
+                self._scene = build_scene("practice")
+            self._geom = SceneGeometry(self._scene.model, self._scene.data)
+        return self._scene
+
+    @property
+    def geom(self) -> SceneGeometry:
+        self.scene()
+        return self._geom
+
+    def tasks_in_log(self) -> list[str]:
+        seen = []
+        for ch, m in self.log.messages:
+            t = m.get("task")
+            if isinstance(t, str) and t not in seen:
+                seen.append(t)
+        return seen
+
+    def warn(self, text: str) -> None:
+        self.warnings.append(text)
+        self.text_row("events/replay", text, "WARN", force=True)
+
+    def text_row(self, path: str, text: str, level: str = "INFO", force: bool = False) -> None:
+        if not (self.out.in_range or force):
+            return
+        self.text.setdefault(path, []).append((self.out.t, self.out.wall, text, level))
+        self.counts["text_rows"] += 1
+
+    # static parts -------------------------------------------------------------------------
+    def log_static(self) -> None:
+        import rerun as rr
+
+        rec = self.rec
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        for p in self.geom.fixed_world(exclude_bodies=("objects", "obstacles")):
+            rec.log(f"world/table/{slug(p.name)}", p.archetype(), static=True)
+        for bg in self.geom.bodies:
+            bg.log_static(rec, "world/robot")
+        rec.log("replay", rr.TextDocument(self.log.report(), media_type="text/plain"), static=True)
+
+    # stages -------------------------------------------------------------------------------
+    def stage_for(self, m: dict, channel: str) -> _Stage | None:
+        cond, task, pos = m.get("condition"), m.get("task"), m.get("position")
+        if isinstance(cond, str) and isinstance(task, str):
+            if pos is None and cond in self.cond_task:
+                pos = self.cond_task[cond][0]
+            self.cond_task[cond] = (pos, task)
+        elif isinstance(cond, str) and cond in self.cond_task:
+            pos, task = self.cond_task[cond]
+        elif cond is None and isinstance(task, str):
+            pass
+        else:
+            return self.stage
+        if channel == "/phase" and m.get("phase") in ("final_survey", "done", "introduction"):
+            return self.stage
+        if isinstance(cond, str):
+            key = f"{pos}_{cond}_{task}" if pos is not None else f"{cond}_{task}"
+        else:
+            key = task
+        key = slug(key)
+        if self.stage is not None and self.stage.key == key:
+            return self.stage
+        if self.stage is not None:
+            self.out.clear(self.stage.root)
+            self.clear_ghost()
+        st = _Stage(key, cond if isinstance(cond, str) else None, pos, task)
+        self.stages[key] = st
+        self.stage = st
+        self.log_objects(st)
+        return st
+
+    def log_objects(self, st: _Stage) -> None:
+        import rerun as rr
+
+        from ckf.tasks import UnknownTaskError, get_task
+
+        try:
+            spec = get_task(st.task)
+        except UnknownTaskError as e:
+            self.warn(f"stage {st.key}: {e}; its objects are not shown")
+            return
+        for o in spec.objects:
+            q = rr.Quaternion(xyzw=wxyz_to_xyzw(o.quat))
+            color = rgba8(o.rgba)
+            if o.kind == "box":
+                arch = rr.Boxes3D(centers=[o.pos], half_sizes=[o.size], quaternions=[q], colors=[color],
+                                  fill_mode="solid", labels=[o.name], show_labels=False)
+            else:
+                arch = rr.Cylinders3D(centers=[o.pos], lengths=[2 * o.size[1]], radii=[o.size[0]], quaternions=[q],
+                                      colors=[color], fill_mode="solid", labels=[o.name], show_labels=False)
+            self.out.log(f"{st.root}/objects/{slug(o.name)}", arch)
+
+    # channel handlers ---------------------------------------------------------------------
+    def handle(self, channel: str, m: dict) -> None:
+        h = getattr(self, "on_" + channel.strip("/").replace("/", "_"), None)
+        if h is None:
+            self.text_row("events/other", f"{channel}: {_brief(m)}")
+            return
+        h(m)
+
+    def on_session(self, m: dict) -> None:
+        ev = m.get("event")
+        if ev == "start":
+            a = m.get("assignment") or {}
+            order, tasks = a.get("order") or [], a.get("tasks") or []
+            for i, (c, t) in enumerate(zip(order, tasks)):
+                self.cond_task.setdefault(c, (i + 1, t))
+            sim = " (simulated)" if m.get("simulated") else ""
+            self.text_row("events/session", f"session start: participant {m.get('participant')}{sim}, "
+                                            f"order {'-'.join(order)}, tasks {', '.join(tasks)}")
+        elif ev == "interrupted":
+            gap = m.get("gap")
+            self.text_row("events/session", f"session interrupted (the log resumes after a gap): {gap}", "WARN")
+        elif ev == "resume":
+            self.text_row("events/session", f"session resumed (segment {m.get('segment')})", "WARN")
+        else:
+            self.text_row("events/session", f"session {ev}")
+
+    def on_phase(self, m: dict) -> None:
+        st = self.stage_for(m, "/phase")
+        ev, ph = m.get("event"), m.get("phase")
+        extra = ""
+        if ev == "exit" and ph == "teaching":
+            tt = _num(m.get("teaching_time_s"))
+            extra = (f": taught {tt:.0f} s" if tt is not None else "") + (" (locked at the limit)" if m.get("locked")
+                                                                          else "")
+        where = ", ".join(f"{k} {m.get(k)}" for k in ("condition", "task") if m.get(k) is not None)
+        self.text_row("events/phase", f"{ev} {ph}" + (f" ({where})" if where else "") + extra)
+        if ev == "enter":
+            self.status.update(phase=ph, condition=m.get("condition"), position=m.get("position"),
+                               task=m.get("task"))
+            if ph != "teaching":
+                self.status["remaining"] = None
+                self.status["timer"] = None
+        elif ev == "exit":
+            self.status["phase"] = f"{ph} (ended)"
+        if ph == "teaching" and ev == "enter":
+            self.status["remaining"] = TEACHING_LIMIT_S
+        self.log_status()
+        del st
+
+    def on_timer(self, m: dict) -> None:
+        self.stage_for(m, "/timer")
+        ev = m.get("event")
+        rem, el = _num(m.get("remaining_s")), _num(m.get("elapsed_s"))
+        if rem is not None or el is not None:
+            if self.out.in_range:
+                self.timer.append((self.out.t, self.out.wall, rem if rem is not None else math.nan,
+                                   el if el is not None else math.nan))
+            self.status["remaining"] = rem
+        self.status["timer"] = ev if ev != "tick" else None
+        level = "WARN" if ev in ("warning", "locked") else "INFO"
+        self.text_row("events/timer", f"timer {ev}" + (f": {_mmss(rem)} left" if rem is not None else ""), level)
+        self.log_status()
+
+    def log_status(self) -> None:
+        import rerun as rr
+
+        s = self.status
+        lines = [f"**Phase:** {s['phase'] or '-'}"]
+        if s["condition"] or s["task"]:
+            pos = f" (condition {s['position']} of 3)" if s["position"] else ""
+            lines.append(f"**Condition:** {s['condition'] or '-'}{pos}  \n**Task:** {s['task'] or '-'}")
+        if s["remaining"] is not None:
+            lines.append(f"**Time left:** {_mmss(s['remaining'])}" + (f" ({s['timer']})" if s["timer"] else ""))
+        self.out.log("status", rr.TextDocument("\n\n".join(lines), media_type=rr.MediaType.MARKDOWN))
+
+    def on_robot_state(self, m: dict) -> None:
+        self.stage_for(m, "/robot/state")
+        q = m.get("qpos")
+        try:
+            qa = np.asarray(q, dtype=float)
+        except (TypeError, ValueError):
+            qa = None
+        if qa is None or qa.shape != (6,) or not np.all(np.isfinite(qa)):
+            self.bad_robot = getattr(self, "bad_robot", 0) + 1
+            return
+        if self.out.in_range:
+            self.robot_t.append(self.out.t)
+            self.robot_w.append(self.out.wall)
+            self.robot_q.append(qa)
+            self.robot_hand.append(m.get("hand"))
+        elif not self.out.started:
+            self.robot_before = (qa, m.get("hand"))
+
+    def on_teach_kinesthetic(self, m: dict) -> None:
+        import rerun as rr
+
+        st = self.stage_for(m, "/teach/kinesthetic")
+        ev = m.get("event")
+        d = m.get("demonstration")
+        d = int(d) if isinstance(d, int) else 0
+        self.text_row("events/teach/kinesthetic", f"{ev.replace('_', ' ') if isinstance(ev, str) else ev}"
+                                                  f" (demonstration {d + 1})"
+                      + (f", hand {m.get('hand')}" if ev == "hand" else ""),
+                      "WARN" if ev == "demonstration_discarded" else "INFO")
+        if st is None:
+            return
+        root = f"{st.root}/demos/{d}"
+        if ev == "demonstration_started":
+            st.demos[d] = []
+            self.out.clear(root)
+        elif ev == "demonstration_discarded":
+            st.demos.pop(d, None)
+            self.out.clear(root)
+        elif ev == "keyframe_recorded":
+            kf = m.get("keyframe") or {}
+            p = _vec(kf.get("position"), 3)
+            if p is None:
+                self.warn(f"keyframe_recorded at t_mono {self.out.t:.1f} s has no position; skipped")
+                return
+            o = _unit_quat(kf.get("orientation"))
+            st.demos.setdefault(d, []).append((p, o if o is not None else np.array([1.0, 0, 0, 0]),
+                                               kf.get("hand") or m.get("hand")))
+            kfs = st.demos[d]
+            if self.out.in_range:
+                self.counts["keyframes"] += 1
+            color = DEMO_PALETTE[d % len(DEMO_PALETTE)]
+            pts = np.array([k[0] for k in kfs])
+            self.out.log(f"{root}/keyframes", rr.Points3D(
+                pts, radii=0.008, colors=[color] * len(kfs),
+                labels=[f"d{d + 1} k{i + 1} {k[2] or ''}".strip() for i, k in enumerate(kfs)], show_labels=False))
+            origins, vectors, colors = _axes(pts, [k[1] for k in kfs], KEYFRAME_ARROW_LEN)
+            self.out.log(f"{root}/orientation", rr.Arrows3D(origins=origins, vectors=vectors, colors=colors,
+                                                             radii=0.002))
+            if len(kfs) > 1:
+                self.out.log(f"{root}/path", rr.LineStrips3D([pts], colors=[color], radii=0.0015))
+
+    def on_teach_gui(self, m: dict) -> None:
+        st = self.stage_for(m, "/teach/gui")
+        ev = m.get("event")
+        idx = m.get("index")
+        idx = int(idx) if isinstance(idx, int) and not isinstance(idx, bool) else None
+        self.text_row("events/teach/gui", f"c-keyframe {idx + 1 if idx is not None else '?'} {ev}"
+                                          + (f" to {m.get('to_index') + 1}" if ev == "reordered"
+                                             and isinstance(m.get("to_index"), int) else ""))
+        if st is None:
+            return
+        kf = _Keyframe.parse(m.get("keyframe"))
+        sk = st.skill
+        ok_idx = idx is not None and 0 <= idx < len(sk)
+        if ev == "created":
+            if kf is None:
+                self.warn(f"gui created at t_mono {self.out.t:.1f} s without a valid keyframe")
+            elif idx is None or not 0 <= idx <= len(sk):
+                sk.append(kf)
+            else:
+                sk.insert(idx, kf)
+            st.selected = idx if idx is not None else len(sk) - 1
+        elif ev == "deleted":
+            if ok_idx:
+                sk.pop(idx)
+            else:
+                self.warn(f"gui deleted c-keyframe {idx} at t_mono {self.out.t:.1f} s: no such c-keyframe "
+                          f"(the skill has {len(sk)})")
+            st.selected = None
+        elif ev == "reordered":
+            to = m.get("to_index")
+            if ok_idx and isinstance(to, int) and 0 <= to < len(sk):
+                sk.insert(to, sk.pop(idx))
+                st.selected = to
+            else:
+                self.warn(f"gui reordered {idx} -> {to} at t_mono {self.out.t:.1f} s: index out of range")
+        elif ev == "selected":
+            st.selected = idx
+        elif kf is not None:  # moved, rotated, resized, hand_toggled
+            if ok_idx:
+                sk[idx] = kf
+            else:
+                self.warn(f"gui {ev} c-keyframe {idx} at t_mono {self.out.t:.1f} s: no such c-keyframe "
+                          f"(the skill has {len(sk)})")
+            st.selected = idx
+        self.log_skill(st)
+
+    def on_skill(self, m: dict) -> None:
+        st = self.stage_for(m, "/skill")
+        reason = m.get("reason")
+        sk = m.get("skill") if isinstance(m.get("skill"), dict) else {}
+        raw = sk.get("keyframes") if isinstance(sk.get("keyframes"), list) else []
+        kfs = [_Keyframe.parse(k) for k in raw]
+        bad = sum(k is None for k in kfs)
+        if bad:
+            self.warn(f"/skill ({reason}) at t_mono {self.out.t:.1f} s: {bad} unreadable c-keyframe(s) skipped")
+        self.text_row("events/skill", f"skill {reason}: {len(raw)} c-keyframes (hash {m.get('skill_hash')})")
+        if st is None:
+            return
+        st.skill = [k for k in kfs if k is not None]
+        st.selected = None
+        self.log_skill(st)
+
+    def log_skill(self, st: _Stage) -> None:
+        import rerun as rr
+
+        sk = st.skill
+        n = len(sk)
+        centers = np.array([k.center for k in sk]).reshape(n, 3)
+        halves = np.array([k.half for k in sk]).reshape(n, 3)
+        quats = [rr.Quaternion(xyzw=wxyz_to_xyzw(k.rotation)) for k in sk]
+        colors = [CLOSED_RGBA if k.hand == "closed" else OPEN_RGBA for k in sk]
+        radii = [0.004 if i == st.selected else 0.0015 for i in range(n)]
+        labels = [f"{i + 1} ({k.hand})" for i, k in enumerate(sk)]
+        self.out.log(f"{st.root}/skill/boxes", rr.Boxes3D(centers=centers, half_sizes=halves, quaternions=quats,
+                                                           colors=colors, radii=radii, labels=labels,
+                                                           fill_mode="majorwireframe"))
+        origins, vectors, acolors = _axes(centers, [k.orientation for k in sk], ARROW_LEN)
+        self.out.log(f"{st.root}/skill/orientation", rr.Arrows3D(origins=origins.reshape(-1, 3),
+                                                                  vectors=vectors.reshape(-1, 3),
+                                                                  colors=acolors.reshape(-1, 4), radii=0.003))
+        if self.out.in_range:
+            self.counts["box_rows"] += 1
+
+    def on_preview(self, m: dict) -> None:
+        import rerun as rr
+
+        st = self.stage_for(m, "/preview")
+        ev = m.get("event")
+        if ev != "result":
+            self.text_row("events/preview", f"preview {ev} (skill {m.get('skill_hash')})")
+            return
+        plan = m.get("plan") if isinstance(m.get("plan"), dict) else None
+        if plan is None:
+            self.text_row("events/preview", f"preview result without a plan: {m.get('error') or 'no plan'}", "WARN")
+            return
+        ok = bool(plan.get("success"))
+        fk = plan.get("failed_keyframe")
+        msg = ("preview ok" if ok else
+               f"preview failed at c-keyframe {fk + 1 if isinstance(fk, int) else '?'}: {plan.get('reason') or ''}")
+        self.text_row("events/preview", msg, "INFO" if ok else "WARN")
+        if st is None:
+            return
+        try:
+            q = np.asarray(plan.get("qpos") or [], dtype=float).reshape(-1, 6)
+            times = np.asarray(plan.get("times") or [], dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            q, times = np.zeros((0, 6)), np.zeros(0)
+        if len(times) != len(q):
+            times = np.arange(len(q)) * 0.1
+        root = f"{st.root}/preview"
+        if len(q):
+            path = self.geom.tool_positions(self.scene().kin, q)
+            self.out.log(f"{root}/path", rr.LineStrips3D([path], colors=[OK_RGBA if ok else FAIL_RGBA], radii=0.003))
+        else:
+            self.out.clear(f"{root}/path")
+        pts, colors, labels = [], [], []
+        for o in plan.get("keyframes") or []:
+            if not isinstance(o, dict):
+                continue
+            i = o.get("index")
+            g = _vec(o.get("goal_position"), 3)
+            if g is None and isinstance(i, int) and 0 <= i < len(st.skill):
+                g = st.skill[i].center
+            if g is None:
+                continue
+            good = bool(o.get("success"))
+            tried = good or (isinstance(fk, int) and i == fk)
+            pts.append(g)
+            colors.append(OK_RGBA if good else FAIL_RGBA if tried else UNTRIED_RGBA)
+            labels.append(f"{(i or 0) + 1}: " + ("ok" if good else (o.get("reason") or "failed")))
+        self.out.log(f"{root}/keyframes", rr.Points3D(np.array(pts).reshape(-1, 3), colors=colors, labels=labels,
+                                                      radii=0.012))
+        if self.out.in_range:
+            self.counts["previews"] += 1
+            if len(q):
+                self.clear_ghost()
+                t0 = times[0]
+                hand_events = plan.get("hand_events") or []
+                hands = _hands_at(times, hand_events)
+                self.ghost.append((self.out.t + (times - t0), self.out.wall + (times - t0), q, hands))
+                end = self.out.t + float(times[-1] - t0) + 1.0
+                self.ghost_clears.append((end, self.out.wall + (end - self.out.t)))
+
+    def clear_ghost(self) -> None:
+        # a new preview or a stage change ends the previous preview's animation now
+        if self.ghost_clears and self.ghost_clears[-1][0] > self.out.t:
+            self.ghost_clears[-1] = (self.out.t, self.out.wall)
+            t, w, q, h = self.ghost[-1]
+            keep = t < self.out.t
+            self.ghost[-1] = (t[keep], w[keep], q[keep], [x for x, k in zip(h, keep) if k])
+
+    def on_survey(self, m: dict) -> None:
+        self.text_row("events/survey", f"{m.get('instrument')} {m.get('question_id')}: {m.get('answer')!r}"
+                                       + (f" ({m.get('condition')})" if m.get("condition") else ""))
+
+    def on_experimenter(self, m: dict) -> None:
+        text = m.get("text")
+        self.text_row("events/experimenter", f"experimenter {m.get('event')}" + (f": {text}" if text else ""))
+
+    # run ----------------------------------------------------------------------------------
+    def run(self) -> None:
+        self.log_static()
+        msgs = self.log.messages
+        last_wall = None
+        for channel, m in msgs:
+            t = _num(m.get("t_mono"))
+            w = _num(m.get("t_wall"))
+            if t is None:
+                t = self.out.t
+            if w is None:
+                w = (last_wall if last_wall is not None else 0.0) + (t - self.out.t)
+            last_wall = w
+            if self.t_to is not None and t > self.t_to:
+                break
+            if self.t_first is None:
+                self.t_first = t
+            self.out.at(t, w)
+            self.t_last = t
+            if self.out.in_range:
+                self.replayed += 1
+            try:
+                self.handle(channel, m)
+            except Exception as e:  # a message this replay cannot draw must not end the replay
+                self.warn(f"{channel} message at t_mono {t:.1f} s could not be shown: {type(e).__name__}: {e}")
+        if not self.out.started:
+            if self.t_from is not None and self.t_last is not None and self.t_from > self.t_last:
+                self.warn(f"--from {self.t_from:g} s is after the log's last message (t_mono {self.t_last:.1f} s): "
+                          "nothing in range")
+            self.out.start(self.t_from if self.t_from is not None else 0.0,
+                           self.out.wall + ((self.t_from or 0.0) - self.out.t))
+        if getattr(self, "bad_robot", 0):
+            self.warn(f"{self.bad_robot} /robot/state message(s) without 6 finite joint angles skipped")
+        if self.log.missing:
+            self.warn(f"{len(self.log.missing)} message(s) lack required fields (e.g. {self.log.missing[0][1]} "
+                      f"missing {', '.join(self.log.missing[0][2])})")
+        if self.log.salvaged:
+            self.out.t = self.t_last if self.t_last is not None else 0.0
+            text = ("the log ends here: it was salvaged (a truncated or damaged file); the replay shows what "
+                    "could be read.\n" + self.log.report())
+            self.warn(text)
+        self.send_robot()
+        self.send_ghost()
+        self.send_columns_text()
+        self.send_timer()
+
+    def send_robot(self) -> None:
+        import rerun as rr
+
+        t, w, q, hand = list(self.robot_t), list(self.robot_w), list(self.robot_q), list(self.robot_hand)
+        t_start = self.t_from if self.t_from is not None else (self.t_first or 0.0)
+        w_start = (self.robot_w[0] - (self.robot_t[0] - t_start)) if self.robot_t else None
+        if not t or t[0] > t_start:
+            q0, h0 = self.robot_before or (np.array(self.scene().home_qpos, float), "open")
+            if w_start is None:
+                w_start = self.out.wall - (self.out.t - t_start)
+            t.insert(0, t_start)
+            w.insert(0, w_start)
+            q.insert(0, q0)
+            hand.insert(0, h0)
+        self.counts["robot_states"] = len(self.robot_t)
+        pos, quat = self.geom.body_poses(self.scene().kin, np.array(q), hand)
+        idx = [rr.TimeColumn(SESSION_TIMELINE, duration=np.array(t)),
+               rr.TimeColumn(WALL_TIMELINE, timestamp=np.array(w))]
+        for b, bg in enumerate(self.geom.bodies):
+            self.rec.send_columns(f"world/robot/{bg.entity}", indexes=idx,
+                                  columns=rr.Transform3D.columns(translation=pos[:, b], quaternion=quat[:, b]))
+
+    def send_ghost(self) -> None:
+        import rerun as rr
+
+        for (t, w, q, hands), (tc, wc) in zip(self.ghost, self.ghost_clears):
+            if not len(t) or (self.t_to is not None and t[0] > self.t_to):
+                continue
+            if self.t_to is not None:
+                keep = t <= self.t_to
+                t, w, q, hands = t[keep], w[keep], q[keep], [h for h, k in zip(hands, keep) if k]
+            self.rec.set_time(SESSION_TIMELINE, duration=float(t[0]))
+            self.rec.set_time(WALL_TIMELINE, timestamp=float(w[0]))
+            for bg in self.geom.bodies:
+                bg.log_static(self.rec, "world/preview_robot", static=False, alpha=110)
+            pos, quat = self.geom.body_poses(self.scene().kin, q, hands)
+            idx = [rr.TimeColumn(SESSION_TIMELINE, duration=t), rr.TimeColumn(WALL_TIMELINE, timestamp=w)]
+            for b, bg in enumerate(self.geom.bodies):
+                self.rec.send_columns(f"world/preview_robot/{bg.entity}", indexes=idx,
+                                      columns=rr.Transform3D.columns(translation=pos[:, b], quaternion=quat[:, b]))
+            if self.t_to is None or tc <= self.t_to:
+                self.rec.set_time(SESSION_TIMELINE, duration=tc)
+                self.rec.set_time(WALL_TIMELINE, timestamp=wc)
+                self.rec.log("world/preview_robot", rr.Clear(recursive=True))
+
+    def send_columns_text(self) -> None:
+        import rerun as rr
+
+        for path in sorted(self.text):
+            rows = self.text[path]
+            idx = [rr.TimeColumn(SESSION_TIMELINE, duration=[r[0] for r in rows]),
+                   rr.TimeColumn(WALL_TIMELINE, timestamp=[r[1] for r in rows])]
+            self.rec.send_columns(path, indexes=idx, columns=rr.TextLog.columns(text=[r[2] for r in rows],
+                                                                                level=[r[3] for r in rows]))
+
+    def send_timer(self) -> None:
+        import rerun as rr
+
+        if not self.timer:
+            return
+        a = np.array(self.timer, dtype=float)
+        idx = [rr.TimeColumn(SESSION_TIMELINE, duration=a[:, 0]), rr.TimeColumn(WALL_TIMELINE, timestamp=a[:, 1])]
+        for col, name in ((2, "remaining_s"), (3, "elapsed_s")):
+            keep = np.isfinite(a[:, col])
+            if keep.any():
+                self.rec.send_columns(f"timer/{name}",
+                                      indexes=[rr.TimeColumn(SESSION_TIMELINE, duration=a[keep, 0]),
+                                               rr.TimeColumn(WALL_TIMELINE, timestamp=a[keep, 1])],
+                                      columns=rr.Scalars.columns(scalars=a[keep, col]))
+        del idx
+
+
+def _axes(origins: np.ndarray, quats: Iterable, length: float):
+    """Arrows along the x, y, z axes of each orientation (w-x-y-z), coloured red/green/blue."""
+    origins = np.asarray(origins, dtype=float).reshape(-1, 3)
+    o, v, c = [], [], []
+    for p, q in zip(origins, quats):
+        R = _rotmat(q)
+        for a in range(3):
+            o.append(p)
+            v.append(R[:, a] * length * (1.0 if a == 2 else 0.6))
+            c.append(AXIS_RGBA[a])
+    return (np.array(o).reshape(-1, 3), np.array(v).reshape(-1, 3), np.array(c, dtype=np.uint8).reshape(-1, 4))
+
+
+def _hands_at(times: np.ndarray, hand_events) -> list:
+    ev = []
+    for e in hand_events:
+        if isinstance(e, (list, tuple)) and len(e) == 2 and _num(e[0]) is not None:
+            ev.append((float(e[0]), e[1]))
+    ev.sort(key=lambda x: x[0])
+    out, j, cur = [], 0, None
+    for t in times:
+        while j < len(ev) and ev[j][0] <= t:
+            cur = ev[j][1]
+            j += 1
+        out.append(cur)
+    return out
+
+
+def _brief(m: dict, limit: int = 160) -> str:
+    s = ", ".join(f"{k}={v!r}" for k, v in m.items() if k not in ("t_mono", "t_wall"))
+    return s if len(s) <= limit else s[:limit - 3] + "..."
+
+
+# -- entry point ------------------------------------------------------------------------------
+def load_session(path: str | Path):
+    """read_session with errors that name the path and the fix (ReplayError)."""
+    from study.log import read_session, segment_paths
+
+    path = Path(path)
+    if not path.exists():
+        raise ReplayError(f"{path}: no such session folder or log file. Fix: give a participant folder "
+                          "holding session.mcap (e.g. sessions/P01) or an .mcap file")
+    if path.is_dir() and not segment_paths(path):
+        others = sorted(p.name for p in path.glob("*.mcap"))
+        hint = f" (it has {', '.join(others)}: pass that file directly)" if others else ""
+        raise ReplayError(f"{path}: no session log in this folder: no session.mcap{hint}. Fix: give the "
+                          "participant's folder, e.g. sessions/P01, or an .mcap file")
+    log = read_session(path)
+    if not log.messages:
+        notmcap = [s for s in log.segments if any("magic" in e for e in s.errors)]
+        if notmcap:
+            raise ReplayError(f"{notmcap[0].path}: not an MCAP file (it does not start with the MCAP magic "
+                              "bytes). Fix: give a session log written by `study session` (session.mcap)")
+        raise ReplayError(f"{path}: no readable messages in the log.\n{log.report()}\nFix: check that this is "
+                          "the right session; an empty or cut-off file cannot be replayed")
+    return log
+
+
+def make_recording(recording_id: str):
+    import rerun as rr
+
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, send_properties=False,
+                             batcher_config=rr.ChunkBatcherConfig(flush_tick=_dt.timedelta(hours=24),
+                                                                  flush_num_bytes=1 << 20, flush_num_rows=4096))
+    rec.set_log_time_enabled(False)
+    rec.set_log_tick_enabled(False)
+    return rec
+
+
+def convert(session: str | Path, *, save: str | Path | None = None, spawn: bool = False,
+            t_from: float | None = None, t_to: float | None = None, recording=None,
+            say: Callable[[str], None] | None = None) -> ReplayResult:
+    """Convert a session log (participant folder or .mcap file) into a Rerun recording.
+
+    save: write an .rrd file (no viewer); spawn: start the viewer and stream to it; recording:
+    log into an existing `rr.RecordingStream` instead (the caller sets its sinks). t_from/t_to:
+    t_mono seconds bounding the replay (the state at t_from, e.g. the boxes so far, is shown at
+    t_from). `say` receives warnings (default: stderr)."""
+    started = time.perf_counter()
+    say = say or (lambda s: print(s, file=sys.stderr))
+    if t_from is not None and t_to is not None and t_to < t_from:
+        raise ReplayError(f"--to {t_to:g} is before --from {t_from:g}. Fix: give --from T1 --to T2 with T1 <= T2")
+    if save is not None:
+        save = Path(save)
+        if save.is_dir():
+            raise ReplayError(f"{save}: is a folder. Fix: give a file name, e.g. {save / 'P01.rrd'}")
+        if not save.parent.exists():
+            raise ReplayError(f"{save.parent}: no such folder for the recording. Fix: create it or choose "
+                              "another --save path")
+    path = Path(session)
+    log = load_session(path)
+    if log.salvaged:
+        say("warning: the log was salvaged; replaying up to where it ends.\n" + log.report())
+    folder = path if path.is_dir() else path.parent
+    rid = recording_id_for(log, folder)
+    rec = recording or make_recording(rid)
+    if recording is None:
+        if save is not None:
+            rec.save(str(save))
+        elif spawn:
+            rec.spawn()
+    conv = _Converter(log, folder, rec, t_from, t_to, say)
+    conv.run()
+    rec.flush()
+    if recording is None:
+        rec.disconnect()
+    for wtext in conv.warnings:
+        if not wtext.startswith("the log ends here"):
+            say("warning: " + wtext)
+    if conv.t_first is not None:
+        lo = max(conv.t_first, t_from) if t_from is not None else conv.t_first
+        hi = conv.t_last if conv.t_last is not None else lo
+        t_range = (lo, hi)
+    else:
+        t_range = None
+    return ReplayResult(path=str(path), recording_id=rid, saved_to=str(save) if save is not None else None,
+                        messages_read=len(log.messages), messages_replayed=conv.replayed, t_range=t_range,
+                        salvaged=log.salvaged, report=log.report(), warnings=conv.warnings,
+                        counts=dict(conv.counts), seconds=time.perf_counter() - started)
+
+
+def parse_time(text: str) -> float:
+    """Seconds from '95', '95.5', '1:35' or '0:01:35'."""
+    s = str(text).strip()
+    try:
+        if ":" in s:
+            parts = [float(p) for p in s.split(":")]
+            if len(parts) > 3 or any(p < 0 for p in parts):
+                raise ValueError
+            v = 0.0
+            for p in parts:
+                v = v * 60 + p
+            return v
+        v = float(s)
+        if not math.isfinite(v):
+            raise ValueError
+        return v
+    except ValueError:
+        raise ReplayError(f"{text!r} is not a time. Fix: give seconds on the session clock (t_mono), e.g. 95, "
+                          "95.5 or 1:35") from None
