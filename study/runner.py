@@ -303,6 +303,27 @@ class Runner:
             self._init_resume(protocol, background_flush)
         else:
             self._init_start(protocol, simulated, order, background_flush)
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Import the learner (scikit-learn) and the planner in the background, so the first
+        demonstration or preview does not freeze the session for seconds."""
+        mods = []
+        if any(c.mode in ("kinesthetic", "kgui") for c in self.protocol.conditions):
+            mods.append("ckf.learn")
+        if self.preview_mode != "off":
+            mods.append("ckf.planning")
+
+        def load() -> None:
+            import importlib
+            for m in mods:
+                try:
+                    importlib.import_module(m)
+                except Exception:
+                    pass
+
+        if mods:
+            threading.Thread(target=load, name="warm-up", daemon=True).start()
 
     # -- session clock ------------------------------------------------------------------------
     def now(self) -> float:

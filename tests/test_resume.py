@@ -1,0 +1,181 @@
+"""Nothing is lost: resume from the log's checkpoints, and a real process killed with SIGKILL."""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from study.log import read_session, segment_paths
+from study.runner import (DemonstrationStarted, GuiCreate, GuiResize, KeyframeRecorded, Next, NothingToResume,
+                          Runner, SurveyAnswer)
+from tests.test_runner import Clock, demo
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def crash(runner, src_root, dst_root):
+    """What a kill -9 leaves: the files as flushed, the writer never finished."""
+    runner._writer.flush()
+    shutil.copytree(src_root, dst_root)
+
+
+def test_resume_teaching_keeps_demonstrations_skill_and_time(tmp_path):
+    clock = Clock()
+    r = Runner(None, "P01", tmp_path / "a", clock=clock, preview="off", order=("K", "G", "KG"))
+    r.handle(Next())
+    r.handle(Next())
+    demo(r, clock)
+    demo(r, clock, 0.03)
+    r.handle(DemonstrationStarted())
+    r.handle(KeyframeRecorded([0.4, 0, 0.2], [0, 1, 0, 0]))  # in progress at the crash: lost
+    clock.t += 140
+    r.tick()
+    skill_hash = r.skill.content_hash()
+    spent = r.elapsed()
+    crash(r, tmp_path / "a", tmp_path / "b")
+
+    clock2 = Clock()
+    clock2.t = 5.0  # a new process: its own monotonic clock
+    r2 = Runner(None, "P01", tmp_path / "b", resume=True, clock=clock2, preview="off")
+    v = r2.view()
+    assert v["phase"] == "teaching" and v["condition"] == "K" and v["demonstrations"] == 2
+    assert v["current_demonstration"] is None
+    assert r2.skill.content_hash() == skill_hash
+    assert spent - 1.0 <= r2.elapsed() <= spent
+    assert r2.now() >= r.now() - 1e-6  # the session clock continues
+    demo(r2, clock2, -0.03)
+    r2.handle(Next())
+    r2.close()
+    r.close()
+    log = read_session(tmp_path / "b" / "P01")
+    assert [p.name for p in segment_paths(tmp_path / "b" / "P01")] == ["session.mcap", "session.1.mcap"]
+    events = [m["event"] for m in log.channel("/session")]
+    assert events == ["start", "resume", "interrupted"]
+    gap = log.where("/session", event="interrupted")[0]["gap"]
+    assert gap["phase"] == "teaching" and gap["demonstrations"] == 2 and gap["demonstration_in_progress_lost"]
+    entered = log.where("/phase", event="enter", phase="teaching")
+    assert entered[-1]["resumed"] is True and entered[-1]["teaching_time_s"] == pytest.approx(r2.elapsed(), abs=31)
+    (exit_,) = log.where("/phase", event="exit", phase="teaching")
+    assert exit_["teaching_time_s"] >= spent - 1.0 + 30
+    t = [m["t_mono"] for _, m in log.messages]
+    assert t == sorted(t)  # monotonic across segments
+
+
+def test_resume_gui_survey_and_practice(tmp_path):
+    clock = Clock()
+    r = Runner(None, "P01", tmp_path / "a", clock=clock, preview="off", order=("G", "K", "KG"))
+    r.handle(Next())
+    r.handle(Next())
+    r.handle(GuiCreate())
+    r.handle(GuiResize([0.1, 0.1, 0.02]))
+    crash(r, tmp_path / "a", tmp_path / "b")
+    r2 = Runner(None, "P01", tmp_path / "b", resume=True, clock=Clock(), preview="off")
+    assert len(r2.skill) == 1 and np.allclose(r2.skill.keyframes[0].half_extents, [0.1, 0.1, 0.02])
+    r2.handle(Next())
+    assert r2.phase == "survey"
+    r2.handle(SurveyAnswer("difficulty", 5))
+    crash(r2, tmp_path / "b", tmp_path / "c")
+    r3 = Runner(None, "P01", tmp_path / "c", resume=True, clock=Clock(), preview="off")
+    assert r3.phase == "survey" and r3.view()["answers"] == {"difficulty": 5}
+    r3.handle(Next())
+    assert r3.phase == "practice"
+    crash(r3, tmp_path / "c", tmp_path / "d")
+    r4 = Runner(None, "P01", tmp_path / "d", resume=True, clock=Clock(), preview="off")
+    assert r4.phase == "practice" and r4.view()["condition"] == "K"  # practice restarts
+    for x in (r, r2, r3, r4):
+        x.close()
+    log = read_session(tmp_path / "d" / "P01")
+    assert [m["answer"] for m in log.channel("/survey")] == [5]  # not asked twice, no blank logged
+    assert (tmp_path / "d" / "P01" / "1_G_platter.json").exists()
+
+
+def test_nothing_to_resume(tmp_path):
+    with pytest.raises(NothingToResume, match="without --resume"):
+        Runner(None, "P09", tmp_path, resume=True, clock=Clock())
+
+
+def _active_segment(out: Path) -> Path | None:
+    files = list(out.glob("*/session*.mcap"))
+    return max(files, key=lambda p: p.stat().st_mtime) if files else None
+
+
+def _state(out: Path) -> dict:
+    """Per participant folder: (done, segments, max teaching elapsed per condition)."""
+    state = {}
+    for folder in sorted(p for p in out.iterdir() if p.is_dir()):
+        log = read_session(folder)
+        elapsed = {}
+        for m in log.channel("/timer"):
+            elapsed[m["condition"]] = max(elapsed.get(m["condition"], 0.0), m["elapsed_s"])
+        done = bool(log.where("/phase", event="enter", phase="done"))
+        state[folder.name] = (done, len(log.segments), elapsed, log)
+    return state
+
+
+@pytest.mark.slow
+def test_kill_minus_nine_at_random_moments(tmp_path):
+    out = tmp_path / "sim"
+    rng = np.random.default_rng(20150)
+    cmd = [sys.executable, "-m", "study.cli", "simulate", "--participants", "2", "--out", str(out), "--seed", "3",
+           "--no-preview", "--wall-delay", "0.01"]
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    kills = []
+    for k in range(3):
+        proc = subprocess.Popen(cmd + (["--resume"] if k else []), cwd=ROOT, env=env,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            deadline = time.time() + 60
+            before = {p: p.stat().st_size for p in out.glob("*/session*.mcap")} if out.exists() else {}
+            while time.time() < deadline:  # wait until this run is writing
+                seg = _active_segment(out) if out.exists() else None
+                if seg and seg.stat().st_size != before.get(seg, -1) and seg.stat().st_size > 0:
+                    break
+                time.sleep(0.02)
+            time.sleep(float(rng.uniform(0.2, 1.6)))
+            for _ in range(2000):  # kill while it is writing (not while it imports or starts up)
+                seg = _active_segment(out)
+                if time.time() - seg.stat().st_mtime < 0.15:
+                    break
+                time.sleep(0.005)
+            assert proc.poll() is None, "the simulation finished before it could be killed"
+            t_kill = time.time()
+            proc.send_signal(signal.SIGKILL)
+            proc.wait(10)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        state = _state(out)
+        # at most the last second is lost: the newest recovered message is from just before the kill
+        last_wall = max(m["t_wall"] for s in state.values() for _, m in s[3].messages)
+        assert last_wall >= t_kill - 1.0, f"kill {k}: newest message {t_kill - last_wall:.2f} s before the kill"
+        interrupted = [pid for pid, s in state.items() if not s[0]]
+        assert len(interrupted) == 1
+        pid = interrupted[0]
+        kills.append((pid, state[pid][1], state[pid][2]))
+        assert state[pid][3].salvaged or state[pid][3].segments[-1].truncated
+
+    done = subprocess.run(cmd + ["--resume"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    state = _state(out)
+    assert sorted(state) == ["S01", "S02"] and all(s[0] for s in state.values())
+    for pid, segments, elapsed in kills:
+        log = state[pid][3]
+        # the interruption is recorded in the segment written after it
+        gaps = log.where("/session", event="interrupted")
+        assert len(gaps) >= 1 and all(g["gap"]["gap_s"] >= 0 for g in gaps)
+        # teaching time already spent is preserved: never less than the last tick before the kill
+        for cond, spent in elapsed.items():
+            exits = log.where("/phase", event="exit", phase="teaching", condition=cond)
+            assert exits and exits[-1]["teaching_time_s"] >= spent - 1e-6
+        # a complete session: 3 conditions with final skills, surveys, done
+        assert len(log.where("/skill", reason="final")) == 3
+        assert {m["condition"] for m in log.where("/survey", instrument="difficulty")} == {"K", "G", "KG"}
+        t = [m["t_mono"] for _, m in log.messages]
+        assert t == sorted(t)
+    assert "already complete" in done.stdout
