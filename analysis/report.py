@@ -135,6 +135,12 @@ def _p(p: Any) -> str:
     return "< 0.001" if p < 0.001 else f"{p:.3f}"
 
 
+def _peq(p: Any) -> str:
+    """'p = 0.012' or 'p < 0.001'."""
+    text = _p(p)
+    return f"p {text}" if text.startswith("<") else f"p = {text}"
+
+
 def _test_line(t: dict | None) -> str:
     if t is None:
         return "not run"
@@ -144,7 +150,7 @@ def _test_line(t: dict | None) -> str:
     df_s = f"({_num(df, 0) if not isinstance(df, list) else ', '.join(_num(d, 0) for d in df)})" if df is not None else ""
     eff = f", {t['effect_size_name']} = {_num(t['effect_size'])}" if t["effect_size"] is not None else ""
     holm = f" (Holm {_p(t['p_adjusted'])})" if t.get("p_adjusted") is not None else ""
-    return (f"{t['name']}: statistic{df_s} = {_num(t['statistic'])}, p = {_p(t['p_value'])}{holm}"
+    return (f"{t['name']}: statistic{df_s} = {_num(t['statistic'])}, {_peq(t['p_value'])}{holm}"
             f"{eff}, n = {t['n']}")
 
 
@@ -308,8 +314,8 @@ def terminal_summary(st: dict, problems: list[Problem], out: Path) -> str:
     ex = stats.find_test(st, "preference: exact")
     pref = "preference: " + ", ".join(f"{MODE_NAMES[c]} {counts[MODE_NAMES[c]]}" for c in TABLE_ORDER)
     if chi and chi["p_value"] is not None:
-        pref += (f"; chi2({chi['df']}) = {chi['statistic']:.2f}, p = {_p(chi['p_value'])}"
-                 f"; exact multinomial p = {_p(ex['p_value'])}")
+        pref += (f"; chi2({chi['df']}) = {chi['statistic']:.2f}, {_peq(chi['p_value'])}"
+                 f"; exact multinomial {_peq(ex['p_value'])}")
     lines.append(pref)
     header = f"{'':22s}" + "".join(f"{MODE_NAMES[c]:>14s}" for c in TABLE_ORDER)
     lines.append(header)
