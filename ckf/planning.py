@@ -250,10 +250,15 @@ class Planner:
         for j, p in enumerate(points):
             if attempts >= cfg.max_ik_attempts or len(solutions) >= cfg.n_goals:
                 break
-            seed_list = (current,) if j % 2 == 0 else (seeds_random[attempts % len(seeds_random)],)
-            if j % 2 == 0 and solutions:
-                seed_list = (seeds_random[attempts % len(seeds_random)],)
-            for sq in seed_list:
+            # seeds: the current configuration first; once a solution exists, warm-start from it
+            # (nearby box points converge in a few steps) alternating with random seeds
+            if j == 0:
+                sq = current
+            elif solutions and j % 2 == 1:
+                sq = solutions[-1]
+            else:
+                sq = seeds_random[attempts % len(seeds_random)]
+            for sq in (sq,):
                 attempts += 1
                 r = kin.ik(p, quat, sq, max_iter=cfg.ik_max_iter, pos_tol=cfg.pos_tol, rot_tol=cfg.rot_tol)
                 if not r.success:
@@ -263,7 +268,7 @@ class Planner:
                 free_after = not kin.in_collision(r.qpos)
                 kin.set_hand(travel_hand)
                 if free_after and not kin.in_collision(r.qpos):
-                    if all(np.abs(r.qpos - s).max() > 1e-3 for s in solutions):
+                    if all(np.abs(r.qpos - s).max() > 1e-2 for s in solutions):
                         solutions.append(r.qpos)
                         if first_point is None:
                             first_point = [float(x) for x in p]

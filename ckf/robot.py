@@ -13,6 +13,7 @@ checks go from ~80 to ~30 us).
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import warnings
 
@@ -141,41 +142,51 @@ class Kinematics:
     def ik(self, pos: np.ndarray, quat: np.ndarray, seed_q: np.ndarray, *, max_iter: int = 60,
            pos_tol: float = 2e-3, rot_tol: float = 0.02, damping: float = 1e-3,
            rot_weight: float = 0.5) -> IKResult:
-        """Damped least squares from one seed; joint limits enforced by clamping."""
+        """Damped least squares from one seed; joints 2 and 3 (the limited ones) are clamped."""
         m, d = self.model, self.data
         q = np.array(seed_q, dtype=float)
         target_pos = np.asarray(pos, float)
         target_quat = np.asarray(quat, float)
         cur = np.empty(4)
+        neg = np.empty(4)
+        dq4 = np.empty(4)
+        rot = np.empty(3)
         err = np.empty(6)
         jac = np.empty((6, 6))
-        lam = damping
-        pe = re = np.inf
+        lam_eye = damping * np.eye(6)
+        jacp, jacr = self._jacp, self._jacr
+        adr, dof, sid = self.qpos_adr, self.dof_adr, self.site_id
+        lo1, hi1, lo2, hi2 = self.lower[1], self.upper[1], self.lower[2], self.upper[2]
+        pos_tol2, rot_tol2 = pos_tol * pos_tol, rot_tol * rot_tol
+        qpos, xpos, xmat = d.qpos, d.site_xpos, d.site_xmat
+        pe2 = re2 = np.inf
         for it in range(max_iter):
-            d.qpos[self.qpos_adr] = q
+            qpos[adr] = q
             mujoco.mj_kinematics(m, d)
+            err[:3] = target_pos - xpos[sid]
+            mujoco.mju_mat2Quat(cur, xmat[sid])
+            mujoco.mju_negQuat(neg, cur)
+            mujoco.mju_mulQuat(dq4, target_quat, neg)
+            mujoco.mju_quat2Vel(rot, dq4, 1.0)
+            err[3:] = rot
+            pe2 = float(err[0] * err[0] + err[1] * err[1] + err[2] * err[2])
+            re2 = float(rot[0] * rot[0] + rot[1] * rot[1] + rot[2] * rot[2])
+            if pe2 < pos_tol2 and re2 < rot_tol2:
+                return IKResult(self.wrap(q), True, math.sqrt(pe2), math.sqrt(re2), it)
             mujoco.mj_comPos(m, d)
-            err[:3] = target_pos - d.site_xpos[self.site_id]
-            mujoco.mju_mat2Quat(cur, d.site_xmat[self.site_id])
-            err[3:] = quat_error(target_quat, cur)
-            pe = float(np.linalg.norm(err[:3]))
-            re = float(np.linalg.norm(err[3:]))
-            if pe < pos_tol and re < rot_tol:
-                return IKResult(self.wrap(q), True, pe, re, it)
-            mujoco.mj_jacSite(m, d, self._jacp, self._jacr, self.site_id)
-            jac[:3] = self._jacp[:, self.dof_adr]
-            jac[3:] = rot_weight * self._jacr[:, self.dof_adr]
-            e = err.copy()
-            e[3:] *= rot_weight
-            dq = jac.T @ np.linalg.solve(jac @ jac.T + lam * np.eye(6), e)
-            n = np.linalg.norm(dq)
-            if n > 0.5:
-                dq *= 0.5 / n
-            q = np.clip(q + dq, self.lower - 10, self.upper + 10)
-            # only truly limited joints are clamped; unlimited ones are wrapped at the end
-            for i in (1, 2):
-                q[i] = min(max(q[i], self.lower[i]), self.upper[i])
-        return IKResult(self.wrap(q), False, pe, re, max_iter)
+            mujoco.mj_jacSite(m, d, jacp, jacr, sid)
+            jac[:3] = jacp[:, dof]
+            jac[3:] = jacr[:, dof]
+            jac[3:] *= rot_weight
+            err[3:] *= rot_weight
+            dq = jac.T @ np.linalg.solve(jac @ jac.T + lam_eye, err)
+            n2 = float(dq @ dq)
+            if n2 > 0.25:
+                dq *= 0.5 / math.sqrt(n2)
+            q += dq
+            q[1] = lo1 if q[1] < lo1 else (hi1 if q[1] > hi1 else q[1])
+            q[2] = lo2 if q[2] < lo2 else (hi2 if q[2] > hi2 else q[2])
+        return IKResult(self.wrap(q), False, math.sqrt(pe2), math.sqrt(re2), max_iter)
 
     def ik_multi(self, pos, quat, seeds, **kw) -> IKResult | None:
         """First successful IK over several seeds, or None."""
