@@ -204,8 +204,11 @@ class Teacher:
         """New half-extents, or None to keep the box as it is (often, as in the paper)."""
         if self.rng.random() > self.p.resize_care:
             return None
-        frac = self.rng.uniform(0.2, 1.0) * (0.5 + 0.5 * self.p.resize_care)
-        return np.maximum(np.asarray(nk.spread) * frac, R.DEFAULT_HALF_EXTENT * 0.4).tolist()
+        frac = self.rng.uniform(0.3, 1.0) * (0.5 + 0.5 * self.p.resize_care)
+        size = np.maximum(np.asarray(nk.spread) * frac, R.DEFAULT_HALF_EXTENT)
+        if np.allclose(size, R.DEFAULT_HALF_EXTENT):  # the default box already covers it
+            return None
+        return size.tolist()
 
     def _gui(self, runner: R.Runner, task: str, budget: int | None, previews: int) -> None:
         nks = self._natural(task)
