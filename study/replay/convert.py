@@ -815,6 +815,25 @@ def load_session(path: str | Path):
     return log
 
 
+def blueprint():
+    """The default layout: the 3D scene, the status and timer beside it, the event log below."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(
+                rrb.Spatial3DView(name="scene", origin="/world"),
+                rrb.Vertical(rrb.TextDocumentView(name="status", origin="/status"),
+                             rrb.TimeSeriesView(name="time left (s)", origin="/timer/remaining_s"),
+                             rrb.TextDocumentView(name="log report", origin="/replay"),
+                             row_shares=[1, 2, 1]),
+                column_shares=[3, 1]),
+            rrb.TextLogView(name="events", origin="/events"),
+            row_shares=[3, 1]),
+        rrb.TimePanel(timeline=SESSION_TIMELINE),
+        collapse_panels=False)
+
+
 def make_recording(recording_id: str):
     import rerun as rr
 
@@ -855,9 +874,9 @@ def convert(session: str | Path, *, save: str | Path | None = None, spawn: bool 
     rec = recording or make_recording(rid)
     if recording is None:
         if save is not None:
-            rec.save(str(save))
+            rec.save(str(save), default_blueprint=blueprint())
         elif spawn:
-            rec.spawn()
+            rec.spawn(default_blueprint=blueprint())
     conv = _Converter(log, folder, rec, t_from, t_to, say)
     conv.run()
     rec.flush()

@@ -174,7 +174,7 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
                 j = int(arg[0])
                 kfs = list(skill.keyframes)
                 gbase = {"condition": cond, "task": task}
-                if not kfs or (cond == "G" and j < len(spec.natural_keyframes)):
+                if not kfs or (cond == "G" and j < 3):
                     nk = spec.natural_keyframes[min(j, len(spec.natural_keyframes) - 1)]
                     kf = CKeyframe(center=list(nk.position), rotation=[1, 0, 0, 0],
                                    half_extents=[0.03, 0.03, 0.03], orientation=list(nk.orientation), hand=nk.hand)

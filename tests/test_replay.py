@@ -1,0 +1,303 @@
+"""study replay: session log -> Rerun recording, read back with rerun.chunk.RrdReader."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rerun")
+
+from study.cli import main  # noqa: E402
+from study.replay.fixtures import write_demo_session  # noqa: E402
+
+RERUN = Path(sys.executable).with_name("rerun")
+
+
+@pytest.fixture(scope="module")
+def home(tmp_path_factory):
+    h = tmp_path_factory.mktemp("home")
+    old = os.environ.get("HOME")
+    os.environ["HOME"] = str(h)  # the rerun CLI writes ~/.config/rerun there
+    yield h
+    if old is None:
+        os.environ.pop("HOME", None)
+    else:
+        os.environ["HOME"] = old
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory, home):
+    root = tmp_path_factory.mktemp("sessions")
+    counts = write_demo_session(root, "P01", teaching_s=30.0, seed=0)
+    return counts
+
+
+@pytest.fixture(scope="module")
+def rrd(session, tmp_path_factory):
+    out = tmp_path_factory.mktemp("rrd") / "P01.rrd"
+    assert main(["replay", str(session.path.parent), "--save", str(out)]) == 0
+    return out
+
+
+class Rec:
+    """What an .rrd holds, per entity: rows, component columns, record batches."""
+
+    def __init__(self, path):
+        from rerun.chunk import RrdReader
+
+        self.rows = defaultdict(int)
+        self.batches = defaultdict(list)
+        self.static = defaultdict(bool)
+        for ch in RrdReader(str(path)).stream():
+            rb = ch.to_record_batch()
+            self.rows[ch.entity_path] += ch.num_rows
+            self.batches[ch.entity_path].append(rb)
+            self.static[ch.entity_path] |= ch.is_static
+
+    def with_column(self, column: str, under: str = "/") -> dict:
+        out = defaultdict(int)
+        for e, rbs in self.batches.items():
+            if e.startswith(under):
+                for rb in rbs:
+                    if column in rb.schema.names:
+                        out[e] += rb.num_rows
+        return dict(out)
+
+    def values(self, entity: str, column: str) -> list:
+        out = []
+        for rb in sorted(self.batches[entity], key=lambda rb: _first_time(rb)):
+            if column in rb.schema.names:
+                times = _times(rb)
+                out += list(zip(times, rb.column(column).to_pylist()))
+        return sorted(out, key=lambda x: x[0])
+
+    def times(self, under: str = "/") -> np.ndarray:
+        ts = [_times(rb) for e, rbs in self.batches.items() if e.startswith(under) for rb in rbs
+              if "session" in rb.schema.names]
+        return np.concatenate(ts) if ts else np.zeros(0)
+
+
+def _times(rb) -> np.ndarray:
+    import pyarrow as pa
+
+    if "session" not in rb.schema.names:
+        return np.full(rb.num_rows, -np.inf)
+    return rb.column("session").cast(pa.int64()).to_numpy(zero_copy_only=False) / 1e9
+
+
+def _first_time(rb) -> float:
+    t = _times(rb)
+    return float(t[0]) if len(t) else -np.inf
+
+
+def test_entities_and_counts(session, rrd):
+    r = Rec(rrd)
+    # c-keyframe boxes: one row per /skill snapshot and per /teach/gui event
+    boxes = {e: n for e, n in r.with_column("Boxes3D:centers", "/world/").items() if e.endswith("/skill/boxes")}
+    assert sum(boxes.values()) == session.skill_snapshots + session.gui_events
+    assert set(boxes) == {"/world/1_K_platter/skill/boxes", "/world/2_G_pour/skill/boxes",
+                          "/world/3_KG_box/skill/boxes"}
+    arrows = {e: n for e, n in r.with_column("Arrows3D:vectors").items() if e.endswith("/skill/orientation")}
+    assert sum(arrows.values()) == sum(boxes.values())
+    # recorded keyframes: one Points3D row per keyframe_recorded, the last row of a demo holds all of them
+    kf = {e: n for e, n in r.with_column("Points3D:positions").items() if "/demos/" in e}
+    assert sum(kf.values()) == session.keyframes
+    last = r.values("/world/1_K_platter/demos/0/keyframes", "Points3D:positions")[-1][1]
+    assert len(last) == 3  # the platter task's three keyframes
+    # robot: every moving link gets one transform per /robot/state (+ the start pose)
+    links = r.with_column("Transform3D:translation", "/world/robot/")
+    assert len(links) >= 10
+    assert set(links.values()) == {session.robot_states + 1}
+    assert any(r.static[e] for e in r.rows if e.startswith("/world/robot/") and e.endswith("/mesh"))
+    # every event (all but the 30 Hz robot state) is a text log row
+    text = r.with_column("TextLog:text", "/events/")
+    text.pop("/events/replay", None)
+    assert sum(text.values()) == session.messages - session.robot_states
+    assert text["/events/teach/gui"] == session.by_channel["/teach/gui"]
+    # scene objects per stage, fixed table, previews, phase and timer
+    for e in ("/world/practice/objects/cup", "/world/1_K_platter/objects/platter", "/world/2_G_pour/objects/bowl",
+              "/world/3_KG_box/objects/lid", "/world/table/table"):
+        assert r.rows[e] >= 1, e
+    paths = {e: n for e, n in r.with_column("LineStrips3D:strips").items() if e.endswith("/preview/path")}
+    assert sum(paths.values()) == session.previews
+    assert r.with_column("Transform3D:translation", "/world/preview_robot/")
+    assert r.rows["/timer/remaining_s"] == session.by_channel["/timer"]
+    assert r.rows["/status"] == session.by_channel["/phase"] + session.by_channel["/timer"]
+    # stage changes clear the previous stage
+    assert r.with_column("Clear:is_recursive").get("/world/1_K_platter") == 1
+
+
+def test_preview_marks_failed_keyframe(rrd):
+    r = Rec(rrd)
+    rows = r.values("/world/1_K_platter/preview/keyframes", "Points3D:labels")
+    assert len(rows) == 2
+    ok_labels, failed_labels = rows[0][1], rows[1][1]
+    assert all(label.endswith("ok") for label in ok_labels)
+    assert "unreachable" in failed_labels[-1]
+
+
+def test_box_rotation_and_deletion(rrd):
+    r = Rec(rrd)
+    rows = r.values("/world/2_G_pour/skill/boxes", "Boxes3D:quaternions")
+    # G: three boxes created, box 1 rotated 20 degrees about z, ... box 2 deleted
+    quats = [q for _, q in rows]
+    rotated = np.array(quats[-1][0])  # x-y-z-w
+    a = np.radians(20) / 2
+    assert np.allclose(rotated, [0, 0, np.sin(a), np.cos(a)], atol=1e-6)
+    sizes = [len(q) for q in quats]
+    assert max(sizes) == 3 and sizes[-1] == 2
+
+
+def test_link_geometry_matches_mujoco():
+    """Body transforms (x-y-z-w) applied to the static geoms reproduce MuJoCo's own geom poses."""
+    from scipy.spatial.transform import Rotation
+
+    from ckf.scenes import build_scene
+    from study.replay.geometry import SceneGeometry
+
+    sc = build_scene("pour")
+    g = SceneGeometry(sc.model, sc.data)
+    q = np.array(sc.home_qpos) + 0.4
+    pos, quat = g.body_poses(sc.kin, q[None], ["closed"])
+    import mujoco
+
+    sc.kin.set_qpos(q)
+    sc.kin.set_hand("closed")
+    mujoco.mj_kinematics(sc.model, sc.data)
+    checked = 0
+    for b, bg in enumerate(g.bodies):
+        R = Rotation.from_quat(quat[0, b])  # scipy's default order is x-y-z-w, as Rerun's
+        for p in bg.primitives:
+            gid = sc.model.geom(p.name).id
+            assert np.allclose(pos[0, b] + R.apply(p.pos), sc.data.geom_xpos[gid], atol=1e-9)
+            checked += 1
+        if bg.mesh_vertices is not None:
+            world = pos[0, b] + R.apply(bg.mesh_vertices.astype(float))
+            gids = [i for i in range(sc.model.ngeom) if sc.model.geom_bodyid[i] == bg.body_id
+                    and sc.model.geom_type[i] == mujoco.mjtGeom.mjGEOM_MESH]
+            # MuJoCo centres each mesh on its geom frame: the mean vertex lies near a geom's origin
+            d = min(np.linalg.norm(world.mean(0) - sc.data.geom_xpos[i]) for i in gids)
+            assert d < 0.1
+            checked += 1
+    assert checked >= 15
+
+
+def test_two_conversions_compare_equal(session, rrd, tmp_path, home):
+    again = tmp_path / "again.rrd"
+    assert main(["replay", str(session.path.parent), "--save", str(again)]) == 0
+    res = subprocess.run([str(RERUN), "rrd", "compare", str(rrd), str(again)], capture_output=True, text=True,
+                         env={**os.environ, "HOME": str(home)}, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+
+
+def test_from_to_restrict_the_range(session, tmp_path):
+    from study.log import read_session
+
+    t_from, t_to = 70.0, 100.0
+    out = tmp_path / "range.rrd"
+    assert main(["replay", str(session.path.parent), "--save", str(out), "--from", "1:10", "--to", str(t_to)]) == 0
+    r = Rec(out)
+    ts = r.times()
+    assert len(ts) and ts.min() >= t_from - 1e-6 and ts.max() <= t_to + 1e-6
+    msgs = read_session(session.path.parent).messages
+    inside = [(ch, m) for ch, m in msgs if t_from <= m["t_mono"] <= t_to]
+    text = r.with_column("TextLog:text", "/events/")
+    text.pop("/events/replay", None)
+    assert sum(text.values()) == sum(ch != "/robot/state" for ch, _ in inside)
+    states = sum(ch == "/robot/state" for ch, _ in inside)
+    links = r.with_column("Transform3D:translation", "/world/robot/")
+    assert set(links.values()) <= {states, states + 1}
+    # the state at --from is shown at --from: the G stage's three boxes created before 70 s
+    rows = r.values("/world/2_G_pour/skill/boxes", "Boxes3D:centers")
+    assert rows and abs(rows[0][0] - t_from) < 1e-6 and len(rows[0][1]) == 3
+
+
+def test_truncated_log_converts_and_says_so(session, tmp_path, capsys):
+    folder = tmp_path / "P09"
+    folder.mkdir()
+    data = session.path.read_bytes()
+    (folder / "session.mcap").write_bytes(data[: len(data) // 2])
+    out = tmp_path / "cut.rrd"
+    assert main(["replay", str(folder), "--save", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "salvaged" in err and "session.mcap" in err
+    r = Rec(out)
+    warn = r.values("/events/replay", "TextLog:text")
+    assert any("the log ends here" in text[0] for _, text in warn)
+    n_text = sum(v for e, v in r.with_column("TextLog:text", "/events/").items() if e != "/events/replay")
+    assert 0 < n_text < session.messages - session.robot_states
+
+
+def test_resumed_session_reads_all_segments(tmp_path):
+    from study.log import SessionWriter
+
+    counts = write_demo_session(tmp_path, "P02", teaching_s=10.0)
+    t0 = counts.t_end + 5
+    w = SessionWriter(counts.path.parent, mono=lambda: t0, wall=lambda: 1.8e9, background_flush=False)
+    w.write("/session", {"event": "resume", "participant": "P02", "segment": 1})
+    w.write("/session", {"event": "interrupted", "participant": "P02", "gap": {"seconds": 5}})
+    for i in range(10):
+        w.write("/robot/state", {"condition": "KG", "qpos": [0.1 * i] * 6, "hand": "open", "t_mono": t0 + i / 30})
+    w.close()
+    out = tmp_path / "resumed.rrd"
+    assert main(["replay", str(counts.path.parent), "--save", str(out)]) == 0
+    r = Rec(out)
+    assert set(r.with_column("Transform3D:translation", "/world/robot/").values()) == {counts.robot_states + 11}
+    levels = [lv for _, lv in r.values("/events/session", "TextLog:level")]
+    assert levels.count(["WARN"]) == 2
+
+
+def test_bad_input_exit_code_2(tmp_path, capsys):
+    missing = tmp_path / "nope"
+    assert main(["replay", str(missing), "--save", str(tmp_path / "x.rrd")]) == 2
+    assert str(missing) in capsys.readouterr().err
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert main(["replay", str(empty), "--save", str(tmp_path / "x.rrd")]) == 2
+    err = capsys.readouterr().err
+    assert str(empty) in err and "no session log" in err and "Fix" in err
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "session.mcap").write_text("this is not an mcap file\n" * 20)
+    assert main(["replay", str(bad), "--save", str(tmp_path / "x.rrd")]) == 2
+    err = capsys.readouterr().err
+    assert "not an MCAP file" in err and "session.mcap" in err
+    assert main(["replay", str(bad), "--save", str(tmp_path / "x.rrd"), "--from", "soon"]) == 2
+    assert "not a time" in capsys.readouterr().err
+    assert not (tmp_path / "x.rrd").exists()
+
+
+def test_simulated_session_if_the_simulator_exists(tmp_path):
+    """A session from the study's simulator (`study simulate`), when it is there."""
+    pytest.importorskip("study.simulated")
+    from study.log import read_session
+
+    res = subprocess.run([sys.executable, "-m", "study.cli", "simulate", "--participants", "1", "--out",
+                          str(tmp_path), "--seed", "0", "--no-preview"], capture_output=True, text=True, timeout=300)
+    if res.returncode != 0:
+        pytest.skip(f"study simulate failed: {res.stderr[-500:]}")
+    folders = sorted(p.parent for p in tmp_path.rglob("session.mcap"))
+    assert folders
+    out = tmp_path / "sim.rrd"
+    assert main(["replay", str(folders[0]), "--save", str(out)]) == 0
+    msgs = read_session(folders[0]).messages
+    n = defaultdict(int)
+    for ch, m in msgs:
+        n[ch] += 1
+        if ch == "/teach/kinesthetic" and m.get("event") == "keyframe_recorded":
+            n["keyframes"] += 1
+    r = Rec(out)
+    boxes = {e: v for e, v in r.with_column("Boxes3D:centers", "/world/").items() if e.endswith("/skill/boxes")}
+    assert sum(boxes.values()) == n["/skill"] + n["/teach/gui"]
+    kf = {e: v for e, v in r.with_column("Points3D:positions").items() if "/demos/" in e}
+    assert sum(kf.values()) == n["keyframes"]
+    text = r.with_column("TextLog:text", "/events/")
+    text.pop("/events/replay", None)
+    assert sum(text.values()) == len(msgs) - n["/robot/state"]
+    assert r.with_column("Transform3D:translation", "/world/robot/")
