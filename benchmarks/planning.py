@@ -69,8 +69,9 @@ def main() -> int:
     for _ in range(3):
         t = time.perf_counter()
         nfree_raw = 0
+        a0 = int(adr[0])  # the arm's joints are contiguous in qpos, as the checker assumes
         for q in qs:
-            d.qpos[adr] = q
+            d.qpos[a0:a0 + 6] = q
             mujoco.mj_kinematics(m, d)
             mujoco.mj_collision(m, d)
             nfree_raw += d.ncon == 0
