@@ -273,6 +273,15 @@ def test_bad_input_exit_code_2(tmp_path, capsys):
     assert not (tmp_path / "x.rrd").exists()
 
 
+@pytest.mark.skipif(sys.platform != "linux", reason="display detection is for Linux")
+def test_no_display_and_no_save_is_a_clear_error(session, monkeypatch, capsys):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["replay", str(session.path.parent)]) == 2  # never spawns a viewer here
+    err = capsys.readouterr().err
+    assert "no display" in err and "--save P01.rrd" in err
+
+
 def test_simulated_session_if_the_simulator_exists(tmp_path):
     """A session from the study's simulator (`study simulate`), when it is there."""
     pytest.importorskip("study.simulated")

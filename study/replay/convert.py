@@ -317,10 +317,13 @@ class _Converter:
         if self.stage is not None:
             self.out.clear(self.stage.root)
             self.clear_ghost()
-        st = _Stage(key, cond if isinstance(cond, str) else None, pos, task)
-        self.stages[key] = st
+        st = self.stages.get(key)
+        if st is None:
+            st = self.stages[key] = _Stage(key, cond if isinstance(cond, str) else None, pos, task)
         self.stage = st
         self.log_objects(st)
+        if st.skill:  # a stage seen before (e.g. messages after a resume): show its boxes again
+            self.log_skill(st, count=False)
         return st
 
     def log_objects(self, st: _Stage) -> None:
@@ -542,7 +545,7 @@ class _Converter:
         st.selected = None
         self.log_skill(st)
 
-    def log_skill(self, st: _Stage) -> None:
+    def log_skill(self, st: _Stage, count: bool = True) -> None:
         import rerun as rr
 
         sk = st.skill
@@ -560,7 +563,7 @@ class _Converter:
         self.out.log(f"{st.root}/skill/orientation", rr.Arrows3D(origins=origins.reshape(-1, 3),
                                                                   vectors=vectors.reshape(-1, 3),
                                                                   colors=acolors.reshape(-1, 4), radii=0.003))
-        if self.out.in_range:
+        if self.out.in_range and count:
             self.counts["box_rows"] += 1
 
     def on_preview(self, m: dict) -> None:
@@ -867,6 +870,10 @@ def convert(session: str | Path, *, save: str | Path | None = None, spawn: bool 
                               "another --save path")
     path = Path(session)
     log = load_session(path)
+    if save is None and recording is None and spawn and not _has_display():
+        raise ReplayError("no display to open the Rerun viewer on (DISPLAY and WAYLAND_DISPLAY are unset). "
+                          f"Fix: write the recording with --save {(path.name if path.is_dir() else path.stem) or 'session'}.rrd and open it "
+                          "where there is a display: rerun FILE.rrd")
     if log.salvaged:
         say("warning: the log was salvaged; replaying up to where it ends.\n" + log.report())
     folder = path if path.is_dir() else path.parent
@@ -879,7 +886,7 @@ def convert(session: str | Path, *, save: str | Path | None = None, spawn: bool 
             rec.spawn(default_blueprint=blueprint())
     conv = _Converter(log, folder, rec, t_from, t_to, say)
     conv.run()
-    rec.flush()
+    rec.flush(timeout_sec=120.0) if (spawn and save is None) else rec.flush()
     if recording is None:
         rec.disconnect()
     for wtext in conv.warnings:
@@ -895,6 +902,14 @@ def convert(session: str | Path, *, save: str | Path | None = None, spawn: bool 
                         messages_read=len(log.messages), messages_replayed=conv.replayed, t_range=t_range,
                         salvaged=log.salvaged, report=log.report(), warnings=conv.warnings,
                         counts=dict(conv.counts), seconds=time.perf_counter() - started)
+
+
+def _has_display() -> bool:
+    import os
+
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def parse_time(text: str) -> float:
