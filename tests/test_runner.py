@@ -248,3 +248,23 @@ def test_preview_off_and_empty_skill(tmp_path, clock):
     (res,) = [n for n in r.handle(PreviewRequest()) if n.kind == "preview_result"]
     assert "no c-keyframes" in res.data["error"]
     r.close()
+
+
+def test_terminal_front_end_runs_a_session(tmp_path, clock):
+    from study.terminal import run_terminal
+
+    r = Runner(None, "T01", tmp_path, clock=clock, preview="off", order=("K", "G", "KG"))
+    script = iter(["help", "n", "n",  # introduction, practice
+                   "demo", "k 0.35 -0.25 0.08", "hand closed", "k 0.5 0.2 0.1", "end", "bogus", "s", "n",
+                   "a difficulty 2", "n",
+                   "n", "new", "size 0.1 0.1 0.02", "n", "a difficulty 9", "a difficulty 5", "n",
+                   "n", "k 0.4 0 0.2", "k 0.5 0.2 0.1", "end", "edit", "n", "n",
+                   "a preference KG", "a comments K-GUI is flexible", "n"])
+    out = []
+    assert run_terminal(r, input_fn=lambda prompt: next(script), print_fn=lambda *a: out.append(" ".join(map(str, a))),
+                        tick_interval=0.05) == 0
+    text = "\n".join(out)
+    assert "unknown command" in text and "session complete" in text and "expected a whole number" in text
+    log = read_session(tmp_path / "T01")
+    assert [m["answer"] for m in log.where("/survey", instrument="difficulty")] == [2, 5, None]
+    assert log.where("/survey", instrument="comments")[0]["answer"] == "K-GUI is flexible"

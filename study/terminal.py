@@ -1,0 +1,166 @@
+"""A plain terminal front end for the session runner (`study session --terminal`).
+
+The experimenter (or participant) types commands at a prompt; each becomes a runner event.
+Kinesthetic keyframes come from the robot front end in a real session; here they are typed as
+numbers (`k x y z [qw qx qy qz]`), which is enough to run a study's protocol end to end without
+a browser (practice, timing, surveys, logging).
+
+    run_terminal(runner, input_fn=input, print_fn=print)  -> exit code
+
+A background thread calls `runner.tick()` so the 9-minute warning and 10-minute lock happen
+while the prompt waits.
+"""
+
+from __future__ import annotations
+
+import shlex
+import threading
+from typing import Callable
+
+from study import runner as R
+
+HELP = """commands:
+  n | next                      go on (finish this phase)
+  a QUESTION ANSWER             answer a survey question (e.g. 'a difficulty 3')
+  note TEXT                     experimenter note      pause / resume   the teaching timer
+  demo | end | discard          start / end / discard a demonstration (kinesthetic)
+  k X Y Z [QW QX QY QZ]         record a keyframe at a position (m), orientation w-x-y-z
+  hand [open|closed]            toggle or set the hand
+  new [X Y Z]                   new c-keyframe (editor)         sel I         select c-keyframe I
+  move X Y Z | size HX HY HZ    move / resize the selected c-keyframe (metres, half-extents)
+  del | order I J | edit        delete / reorder / K-GUI: open the editor
+  preview                       plan the current skill          s | status    show the state
+  help | quit"""
+
+
+def _floats(args: list[str], n: int | tuple[int, ...]) -> list[float]:
+    ns = (n,) if isinstance(n, int) else n
+    if len(args) not in ns:
+        raise ValueError(f"expected {' or '.join(map(str, ns))} numbers")
+    return [float(a) for a in args]
+
+
+def parse_command(line: str) -> object | None:
+    """A runner event for one typed line (None for an empty line); ValueError if unclear."""
+    parts = shlex.split(line)
+    if not parts:
+        return None
+    cmd, args = parts[0].lower(), parts[1:]
+    if cmd in ("n", "next"):
+        return R.Next()
+    if cmd in ("a", "answer"):
+        if len(args) < 1:
+            raise ValueError("usage: a QUESTION ANSWER")
+        return R.SurveyAnswer(args[0], " ".join(args[1:]) if len(args) > 1 else None)
+    if cmd == "note":
+        return R.Note(" ".join(args))
+    if cmd == "pause":
+        return R.Pause(" ".join(args))
+    if cmd == "resume":
+        return R.Resume(" ".join(args))
+    if cmd == "demo":
+        return R.DemonstrationStarted()
+    if cmd == "end":
+        return R.DemonstrationEnded()
+    if cmd == "discard":
+        return R.DemonstrationDiscarded()
+    if cmd == "k":
+        v = _floats(args, (3, 7))
+        return R.KeyframeRecorded(v[:3], v[3:] if len(v) == 7 else [0.0, 1.0, 0.0, 0.0])
+    if cmd == "hand":
+        return R.HandToggled(hand=args[0] if args else None)
+    if cmd == "new":
+        return R.GuiCreate(center=_floats(args, 3) if args else None)
+    if cmd == "sel":
+        return R.GuiSelect(int(args[0]) if args else None)
+    if cmd == "move":
+        return R.GuiMove(_floats(args, 3))
+    if cmd == "size":
+        return R.GuiResize(_floats(args, 3))
+    if cmd == "del":
+        return R.GuiDelete()
+    if cmd == "order":
+        return R.GuiReorder(int(args[0]), int(args[1]))
+    if cmd == "edit":
+        return R.OpenEditor()
+    if cmd == "preview":
+        return R.PreviewRequest()
+    raise ValueError(f"unknown command {cmd!r} (type help)")
+
+
+def describe(view: dict) -> str:
+    lines = [f"== {view['phase']}" + (f": condition {view['condition']} ({view['mode']}), task {view['task']}, "
+                                     f"position {view['position']}" if view["condition"] else "")]
+    if view["phase"] == "teaching":
+        lines.append(f"   time {view['elapsed_s'] / 60:.1f} min, {view['remaining_s'] / 60:.1f} min left"
+                     + (" (paused)" if view["paused"] else ""))
+    if view["skill"] is not None:
+        kfs = view["skill"]["keyframes"]
+        lines.append(f"   {view['demonstrations']} demonstration(s); skill: {len(kfs)} c-keyframe(s)"
+                     + (f"; selected {view['selected']}" if view["selected"] is not None else ""))
+    for q in view["questions"]:
+        ans = view["answers"].get(q["id"], "")
+        scale = (f"[{q['low']}-{q['high']}: {q['labels'][0]} .. {q['labels'][1]}]" if q["kind"] == "likert"
+                 else f"[{' / '.join(q['choices'])}]" if q["kind"] == "choice" else "[text]")
+        lines.append(f"   {q['id']}: {q['text']} {scale} {ans!s}")
+    return "\n".join(lines)
+
+
+def run_terminal(runner: R.Runner, input_fn: Callable[[str], str] = input,
+                 print_fn: Callable[..., None] = print, tick_interval: float = 0.25) -> int:
+    stop = threading.Event()
+
+    def on_notice(n: R.Notice) -> None:
+        if n.kind == "phase":
+            print_fn("\n" + n.data.get("instructions", ""))
+            print_fn(describe(n.data))
+        elif n.kind == "warning":
+            print_fn(f"\n*** {n.data.get('text', 'one minute left')} ***")
+        elif n.kind == "locked":
+            print_fn("\n*** time is up: teaching is locked ***")
+        elif n.kind == "preview_result":
+            plan = n.data.get("plan") or {}
+            print_fn(f"preview: {'success' if plan.get('success') else 'failed'} "
+                     f"{plan.get('reason', '') or n.data.get('error') or ''}")
+        elif n.kind == "done":
+            print_fn(f"session complete; log in {n.data.get('folder')}")
+
+    def ticker() -> None:
+        while not stop.wait(tick_interval):
+            try:
+                runner.tick()
+            except Exception:
+                return
+
+    runner.subscribe(on_notice)
+    print_fn(runner.instructions())
+    print_fn(describe(runner.view()))
+    print_fn("type help for commands")
+    th = threading.Thread(target=ticker, daemon=True)
+    th.start()
+    try:
+        while not runner.done:
+            try:
+                line = input_fn(f"{runner.phase}> ")
+            except EOFError:
+                print_fn("\nend of input: the session is saved; continue it later with --resume")
+                return 1
+            if line.strip().lower() in ("quit", "exit", "q"):
+                print_fn("stopped: the session is saved; continue it later with --resume")
+                return 1
+            if line.strip().lower() in ("help", "?"):
+                print_fn(HELP)
+                continue
+            if line.strip().lower() in ("s", "status"):
+                print_fn(describe(runner.view()))
+                continue
+            try:
+                ev = parse_command(line)
+                if ev is not None:
+                    runner.handle(ev)
+            except (ValueError, IndexError) as e:
+                print_fn(f"  ! {e}")
+        return 0
+    finally:
+        stop.set()
+        runner.close()
