@@ -6,6 +6,7 @@ numbers (`k x y z [qw qx qy qz]`), which is enough to run a study's protocol end
 a browser (practice, timing, surveys, logging).
 
     run_terminal(runner, input_fn=input, print_fn=print)  -> exit code
+    run_session(participant, protocol=None, root="sessions", resume=False)  -> exit code
 
 A background thread calls `runner.tick()` so the 9-minute warning and 10-minute lock happen
 while the prompt waits.
@@ -164,3 +165,19 @@ def run_terminal(runner: R.Runner, input_fn: Callable[[str], str] = input,
     finally:
         stop.set()
         runner.close()
+
+
+def run_session(participant: str, protocol=None, root: str = "sessions", resume: bool = False,
+                input_fn: Callable[[str], str] = input, print_fn: Callable[..., None] = print) -> int:
+    """`study session --terminal`: open (or resume) the participant's session and run it here."""
+    import sys
+
+    try:
+        runner = R.Runner(protocol, participant, root=root, resume=resume)
+    except (R.SessionExists, R.NothingToResume, ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return run_terminal(runner, input_fn=input_fn, print_fn=print_fn)
+
+
+main = run_session
