@@ -238,6 +238,7 @@ class _Converter:
         self.ghost: list[tuple[np.ndarray, np.ndarray, np.ndarray, list]] = []  # (t, wall, qpos, hand)
         self.ghost_clears: list[tuple[float, float]] = []
         self.replayed = 0
+        self.bad_robot = 0
         self.t_first: float | None = None
         self.t_last: float | None = None
         self.wall_offset = 0.0
@@ -374,7 +375,7 @@ class _Converter:
             self.text_row("events/session", f"session {ev}")
 
     def on_phase(self, m: dict) -> None:
-        st = self.stage_for(m, "/phase")
+        self.stage_for(m, "/phase")
         ev, ph = m.get("event"), m.get("phase")
         extra = ""
         if ev == "exit" and ph == "teaching":
@@ -394,7 +395,6 @@ class _Converter:
         if ph == "teaching" and ev == "enter":
             self.status["remaining"] = TEACHING_LIMIT_S
         self.log_status()
-        del st
 
     def on_timer(self, m: dict) -> None:
         self.stage_for(m, "/timer")
@@ -430,7 +430,7 @@ class _Converter:
         except (TypeError, ValueError):
             qa = None
         if qa is None or qa.shape != (6,) or not np.all(np.isfinite(qa)):
-            self.bad_robot = getattr(self, "bad_robot", 0) + 1
+            self.bad_robot += 1
             return
         if self.out.in_range:
             self.robot_t.append(self.out.t)
@@ -673,7 +673,7 @@ class _Converter:
                           "nothing in range")
             self.out.start(self.t_from if self.t_from is not None else 0.0,
                            self.out.wall + ((self.t_from or 0.0) - self.out.t))
-        if getattr(self, "bad_robot", 0):
+        if self.bad_robot:
             self.warn(f"{self.bad_robot} /robot/state message(s) without 6 finite joint angles skipped")
         if self.log.missing:
             self.warn(f"{len(self.log.missing)} message(s) lack required fields (e.g. {self.log.missing[0][1]} "
@@ -749,7 +749,6 @@ class _Converter:
         if not self.timer:
             return
         a = np.array(self.timer, dtype=float)
-        idx = [rr.TimeColumn(SESSION_TIMELINE, duration=a[:, 0]), rr.TimeColumn(WALL_TIMELINE, timestamp=a[:, 1])]
         for col, name in ((2, "remaining_s"), (3, "elapsed_s")):
             keep = np.isfinite(a[:, col])
             if keep.any():
@@ -757,7 +756,6 @@ class _Converter:
                                       indexes=[rr.TimeColumn(SESSION_TIMELINE, duration=a[keep, 0]),
                                                rr.TimeColumn(WALL_TIMELINE, timestamp=a[keep, 1])],
                                       columns=rr.Scalars.columns(scalars=a[keep, col]))
-        del idx
 
 
 def _axes(origins: np.ndarray, quats: Iterable, length: float):
@@ -779,7 +777,7 @@ def _hands_at(times: np.ndarray, hand_events) -> list:
         if isinstance(e, (list, tuple)) and len(e) == 2 and _num(e[0]) is not None:
             ev.append((float(e[0]), e[1]))
     ev.sort(key=lambda x: x[0])
-    out, j, cur = [], 0, None
+    out, j, cur = [], 0, "open"  # a plan starts from the home pose with the hand open
     for t in times:
         while j < len(ev) and ev[j][0] <= t:
             cur = ev[j][1]
