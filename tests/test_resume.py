@@ -122,7 +122,7 @@ def _state(out: Path) -> dict:
 def test_kill_minus_nine_at_random_moments(tmp_path):
     out = tmp_path / "sim"
     rng = np.random.default_rng(20150)
-    cmd = [sys.executable, "-m", "study.cli", "simulate", "--participants", "2", "--out", str(out), "--seed", "3",
+    cmd = [sys.executable, "-m", "study.cli", "simulate", "--participants", "3", "--out", str(out), "--seed", "3",
            "--no-preview", "--wall-delay", "0.01"]
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     kills = []
@@ -137,13 +137,14 @@ def test_kill_minus_nine_at_random_moments(tmp_path):
                 if seg and seg.stat().st_size != before.get(seg, -1) and seg.stat().st_size > 0:
                     break
                 time.sleep(0.02)
-            time.sleep(float(rng.uniform(0.2, 1.6)))
+            time.sleep(float(rng.uniform(0.1, 1.2)))
             for _ in range(2000):  # kill while it is writing (not while it imports or starts up)
                 seg = _active_segment(out)
                 if time.time() - seg.stat().st_mtime < 0.15:
                     break
                 time.sleep(0.005)
-            assert proc.poll() is None, "the simulation finished before it could be killed"
+            if proc.poll() is not None:  # this run finished first: nothing left to interrupt
+                break
             t_kill = time.time()
             proc.send_signal(signal.SIGKILL)
             proc.wait(10)
@@ -155,15 +156,16 @@ def test_kill_minus_nine_at_random_moments(tmp_path):
         last_wall = max(m["t_wall"] for s in state.values() for _, m in s[3].messages)
         assert last_wall >= t_kill - 1.0, f"kill {k}: newest message {t_kill - last_wall:.2f} s before the kill"
         interrupted = [pid for pid, s in state.items() if not s[0]]
-        assert len(interrupted) == 1
-        pid = interrupted[0]
-        kills.append((pid, state[pid][1], state[pid][2]))
-        assert state[pid][3].salvaged or state[pid][3].segments[-1].truncated
+        assert len(interrupted) <= 1  # 0 only if killed between two participants
+        for pid in interrupted:
+            kills.append((pid, state[pid][1], state[pid][2]))
+            assert state[pid][3].salvaged and state[pid][3].segments[-1].truncated
+    assert len(kills) >= 2
 
     done = subprocess.run(cmd + ["--resume"], cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
     state = _state(out)
-    assert sorted(state) == ["S01", "S02"] and all(s[0] for s in state.values())
+    assert sorted(state) == ["S01", "S02", "S03"] and all(s[0] for s in state.values())
     for pid, segments, elapsed in kills:
         log = state[pid][3]
         # the interruption is recorded in the segment written after it
