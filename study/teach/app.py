@@ -22,12 +22,14 @@ DEFAULT_HOST = "127.0.0.1"
 
 
 def plugins(ctx: TeachContext, *, studio_app: bool = True) -> list:
-    from study.teach import experimenter_panel, gui_editor, kgui, kinesthetic, overlay, scene_plugin, survey_panel
+    from study.teach import (experimenter_panel, gui_editor, kgui, kinesthetic, overlay, picking, scene_plugin,
+                             survey_panel)
 
     out: list = []
     if studio_app:
         from mujoco.studio import app as mjapp
         out.append(mjapp.App(mjapp.Config(show_options=False, show_inspector=False, show_status_bar=True)))
+        out.append(picking.ClickSelect())
     out += [
         scene_plugin.TeachScene(ctx),
         kinesthetic.KinestheticSim(ctx), kinesthetic.KinestheticPanel(),
@@ -101,7 +103,8 @@ def launch(ctx: TeachContext, *, host: str = DEFAULT_HOST, port: int = 0, title:
                       "can see and control the session (no authentication, no encryption)", stacklevel=2)
         print(f"WARNING: exposing the teaching GUI on {host} (no authentication).", file=sys.stderr)
     config = viewer_protocol.ViewerConfig(title=title, gfx="web", http_port=port)
-    viewer_plugins, sim = plugin.split_plugins(plugins(ctx))
+    all_plugins = plugins(ctx)
+    viewer_plugins, sim = plugin.split_plugins(all_plugins)
     viewer_cls = _loopback_viewer_class(host)
     port_box: dict = {}
 
@@ -112,6 +115,7 @@ def launch(ctx: TeachContext, *, host: str = DEFAULT_HOST, port: int = 0, title:
 
     handle = launch_thread.launch_thread(target, sim_plugins=sim)
     handle._teach_port_box = port_box  # noqa: SLF001 - read by viewer_port
+    handle.teach_plugins = all_plugins  # for in-process checks (tests)
     handle.dispatch(messages.LoadModelEvent(path=""))
     return handle
 

@@ -51,6 +51,20 @@ class TeachContext:
     #: a running preview: {"times": [...], "qpos": [[...]], "hands": [...], "t0": monotonic}
     playback: dict | None = None
     planning: bool = False
+    _state: dict | None = None
+    #: set by every action; the scene plugin then publishes the new state at once
+    dirty: bool = True
+
+    def state(self) -> dict:
+        """The session's state, computed at most once per sim step (see `invalidate`)."""
+        if self._state is None:
+            self._state = self.session.state()
+        return self._state
+
+    def invalidate(self, action: bool = False) -> None:
+        self._state = None
+        if action:
+            self.dirty = True
 
     def dragging(self, mocap_id: int, window: float = 0.35) -> bool:
         return time.monotonic() - self.last_drag.get(mocap_id, -1e9) < window

@@ -36,6 +36,7 @@ class ExperimenterSim(plugin.SimPlugin):
             s.resume()
         elif event.action == "note" and event.text.strip():
             s.note(event.text.strip())
+        self.ctx.invalidate(action=True)
         return True
 
 
@@ -47,6 +48,13 @@ class ExperimenterPanel(TeachPanelBase):
     @messages.handler
     def on_build_gui(self, _: messages.BuildGuiEvent) -> None:
         st = self.st
+        io = imgui.GetIO()
+        ui.MOUSE[:] = [io.MousePos.x, io.MousePos.y, io.DisplaySize.x, io.DisplaySize.y]
+        ui.FRAMES[0] += 1
+        if imgui.IsMouseDoubleClicked(imgui.MouseButton.Left):
+            ui.FRAMES[1] += 1
+        if io.WantCaptureMouse:
+            ui.FRAMES[2] += 1
         if ui.begin("Session", "experimenter", *PANEL):
             self.build_session_gui(st)
         imgui.End()

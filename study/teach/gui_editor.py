@@ -69,6 +69,7 @@ class GuiEditorSim(plugin.SimPlugin):
             s.gui_hand_toggled(i)
         elif event.action == "preview":
             self.request_preview()
+        self.ctx.invalidate(action=True)
         return True
 
     def _set(self, i: int, values: tuple) -> None:
@@ -104,7 +105,7 @@ class GuiEditorSim(plugin.SimPlugin):
         self._slots(tm, event.data)
 
     def _slots(self, tm: scene.TeachModel, d: mujoco.MjData) -> None:
-        st = self.ctx.session.state()
+        st = self.ctx.state()
         kfs = st["keyframes"]
         sel = st["selected"]
         if st["mode"] == "gui" and 0 <= sel < len(kfs) and sel < scene.POOL:
@@ -116,7 +117,8 @@ class GuiEditorSim(plugin.SimPlugin):
             if sel in self._dragged:
                 self._dragged.discard(sel)
                 self._commit_drag(sel, kfs[sel], d.mocap_pos[m].copy(), d.mocap_quat[m].copy())
-                st = self.ctx.session.state()
+                self.ctx.invalidate(action=True)
+                st = self.ctx.state()
         else:
             self._dragged.clear()
         self._place(tm, d, st["keyframes"], range(len(st["keyframes"])))
@@ -247,6 +249,7 @@ class GuiEditorPanel(TeachPanelBase):
                 imgui.SameLine()
             imgui.PushItemWidth(90)
             changed, new = imgui.InputFloat(f"##{field}_{j}", vals[j], 0.0, 0.0, fmt, flags)
+            ui.remember(f"{field}_{j}")
             imgui.PopItemWidth()
             if changed and abs(new - vals[j]) > 1e-9:
                 vals[j] = new

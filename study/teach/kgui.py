@@ -24,6 +24,7 @@ class KguiSim(plugin.SimPlugin):
         if event.action != "open_in_editor":
             return None
         self.ctx.session.open_in_editor()
+        self.ctx.invalidate(action=True)
         return True
 
 

@@ -43,6 +43,7 @@ class KinestheticSim(plugin.SimPlugin):
             s.demonstration_ended()
         elif event.action == "discard_demo":
             s.demonstration_discarded()
+        self.ctx.invalidate(action=True)
         return True
 
 

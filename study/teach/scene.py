@@ -108,7 +108,23 @@ def build_teach_model(task: str = "practice") -> TeachModel:
             j.damping = [max(float(j.damping[0]), 0.5), *list(j.damping[1:])]
     spec.visual.global_.offwidth = 640
     model = spec.compile()
+    # put the handle's ball between the fingers (the pinch site), where it is not hidden by the
+    # wrist's own geometry and where a person expects to take hold of the hand
+    d = mujoco.MjData(model)
+    d.qpos[[model.jnt_qposadr[model.joint(n).id] for n in robot.ARM_JOINTS]] = _home(task)
+    mujoco.mj_forward(model, d)
+    b = model.body(WRIST_BODY).id
+    offset = d.xmat[b].reshape(3, 3).T @ (d.site_xpos[model.site(robot.TOOL_SITE).id] - d.xpos[b])
+    for g in spec.geoms:
+        if g.name == "teach_handle_geom":
+            g.pos = offset
+    model = spec.compile()
     return _index(task, model)
+
+
+def _home(task: str) -> np.ndarray:
+    from ckf.tasks import get_task
+    return np.array(get_task(task).home_qpos, float)
 
 
 def _index(task: str, model: mujoco.MjModel) -> TeachModel:

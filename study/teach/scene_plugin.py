@@ -26,6 +26,7 @@ from study.teach.messages import TeachSnapshot
 
 FRAME_S = 1.0 / 60.0
 ROBOT_STATE_S = 1.0 / 30.0
+PUBLISH_S = 1.0 / 15.0
 
 
 class TeachScene(plugin.SimPlugin):
@@ -37,6 +38,7 @@ class TeachScene(plugin.SimPlugin):
         self._last_state_json = ""
         self._next_frame = 0.0
         self._next_robot_state = 0.0
+        self._next_publish = 0.0
         self._mocap_prev: np.ndarray | None = None
         self.hold_qpos: np.ndarray | None = None
 
@@ -50,10 +52,12 @@ class TeachScene(plugin.SimPlugin):
     def on_load_model(self, event: messages.LoadModelEvent) -> bool:
         if event.path:
             return False
-        task = self.ctx.session.state()["task"]
-        tm = self.model_for(task)
+        self.ctx.invalidate(action=True)
+        st = self.ctx.state()
+        tm = self.model_for(st["task"])
+        task = st["task"]
         data = mujoco.MjData(tm.model)
-        scene.reset_data(tm, data, hand=self.ctx.session.state()["hand"])
+        scene.reset_data(tm, data, hand=st["hand"])
         self._task = task
         self.ctx.tm = tm
         self.hold_qpos = tm.home_qpos.copy()
@@ -65,6 +69,7 @@ class TeachScene(plugin.SimPlugin):
     @messages.handler
     def on_pre_step(self, event: messages.PreStepEvent) -> None:
         """Mocap poses that differ from what the sim left them at were dragged in the viewer."""
+        self.ctx.invalidate()
         d = event.data
         cur = np.concatenate([d.mocap_pos, d.mocap_quat], axis=1)
         if self._mocap_prev is not None and self._mocap_prev.shape == cur.shape:
@@ -81,7 +86,7 @@ class TeachScene(plugin.SimPlugin):
             self._pace()
             return True
         m, d = event.model, event.data
-        st = self.ctx.session.state()
+        st = self.ctx.state()
         mode = st["mode"]
         hand = st["hand"]
         if mode != self._mode:
@@ -152,7 +157,8 @@ class TeachScene(plugin.SimPlugin):
         d = event.data
         session = self.ctx.session
         session.tick()
-        st = session.state()
+        self.ctx.invalidate()
+        st = self.ctx.state()
         tm = self.ctx.tm
         if tm is not None and event.model is tm.model:
             now = time.monotonic()
@@ -166,7 +172,13 @@ class TeachScene(plugin.SimPlugin):
         self.publish(st)
 
     def publish(self, st: dict | None = None) -> None:
-        snap = TeachSnapshot.of(st if st is not None else self.ctx.session.state())
+        """Send the state when it changed: at once after an action, else at most 15 times a second."""
+        now = time.monotonic()
+        if not self.ctx.dirty and now < self._next_publish:
+            return
+        self.ctx.dirty = False
+        self._next_publish = now + PUBLISH_S
+        snap = TeachSnapshot.of(st if st is not None else self.ctx.state())
         if snap.state_json != self._last_state_json:
             self._last_state_json = snap.state_json
             self.handle.send_to_viewer(snap)

@@ -23,6 +23,7 @@ class SurveySim(plugin.SimPlugin):
             return None
         qid, answer = event.values[0], (event.values[1] if len(event.values) > 1 else None)
         self.ctx.session.survey_answer(qid, answer)
+        self.ctx.invalidate(action=True)
         return True
 
 

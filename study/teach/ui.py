@@ -5,7 +5,18 @@ from __future__ import annotations
 from mujoco.studio.dear_imgui import dear_imgui as imgui
 
 BUTTON_H = 26.0
-FLAGS = None
+#: Screen rectangles (x0, y0, x1, y1) of the widgets drawn in the last frames, by id: lets
+#: tests and scripted checks click the real widgets instead of guessing coordinates.
+RECTS: dict[str, tuple[float, float, float, float]] = {}
+#: [mouse x, mouse y, display width, display height] as the viewer saw them in the last frame
+MOUSE: list[float] = [0.0, 0.0, 0.0, 0.0]
+#: [frames built, left double-clicks seen, frames where ImGui wanted the mouse]
+FRAMES: list[int] = [0, 0, 0]
+
+
+def remember(wid: str) -> None:
+    a, b = imgui.GetItemRectMin(), imgui.GetItemRectMax()
+    RECTS[wid] = (a.x, a.y, b.x, b.y)
 
 
 def window_flags() -> int:
@@ -25,6 +36,7 @@ def button(label: str, wid: str, width: float = 0.0, enabled: bool = True) -> bo
     if not enabled:
         imgui.BeginDisabled(True)
     pressed = imgui.Button(f"{label}###{wid}", imgui.Vec2(width, BUTTON_H))
+    remember(wid)
     if not enabled:
         imgui.EndDisabled()
     return pressed and enabled
