@@ -94,3 +94,11 @@ def test_sim_clock():
     c.advance(5)
     c.advance(-3)
     assert c() == 5
+
+
+def test_resume_moves_aside_a_log_without_a_start(tmp_path, capsys):
+    from study.log import SessionWriter
+    SessionWriter(tmp_path / "S01").close()  # killed before the first record was flushed
+    assert main(["simulate", "--participants", "1", "--out", str(tmp_path), "--no-preview", "--resume"]) == 0
+    assert (tmp_path / "S01.unusable.1" / "session.mcap").exists()
+    assert read_session(tmp_path / "S01").where("/phase", event="enter", phase="done")

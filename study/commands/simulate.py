@@ -54,7 +54,15 @@ def run(args: argparse.Namespace) -> int:
             if any(ch == "/phase" and m.get("phase") == "done" for ch, m in log.messages):
                 done += 1
                 continue
-            resume = True
+            if not any(ch == "/session" and m.get("event") == "start" for ch, m in log.messages):
+                # killed before its first record was flushed: keep the remains, start afresh
+                k = 1
+                while folder.with_name(f"{pid}.unusable.{k}").exists():
+                    k += 1
+                folder.rename(folder.with_name(f"{pid}.unusable.{k}"))
+                print(f"{pid}: the log has no session start; moved it to {pid}.unusable.{k}", file=sys.stderr)
+            else:
+                resume = True
         try:
             simulate_participant(pid, index, str(out), args.seed, protocol=protocol, resume=resume,
                                  preview=not args.no_preview, wall_delay=args.wall_delay)
