@@ -19,7 +19,9 @@ Public API (everything a front end needs)::
                     clock=time.monotonic, wall=time.time,
                     preview="thread",          # "thread" (background planning), "sync", or "off"
                     simulated=None,            # teacher parameters (dict) for simulated sessions
-                    order=None)                # force a condition order (else counterbalanced)
+                    order=None,                # force a condition order (else counterbalanced)
+                    learn_method="paper",      # ckf.learn method for K and K-GUI
+                    background_flush=True)     # the log's 0.5 s flusher thread
     # protocol: a study.protocol.Protocol, a path to a TOML file, or None (protocols/kurenkov2015.toml)
     # Raises SessionExists if the participant already has data (and resume=False),
     # NothingToResume if resume=True but there is no log / the session is complete,
@@ -32,7 +34,12 @@ Public API (everything a front end needs)::
                                      #   selected, demonstrations, current_demonstration, editor_open,
                                      #   questions (list of dicts), answers, preview_pending, done
     runner.subscribe(fn)             # fn(notice) for every notice, incl. background preview results
-    runner.phase, runner.done, runner.folder, runner.assignment, runner.skill, runner.segment
+    runner.phase, runner.done, runner.folder, runner.assignment, runner.skill, runner.segment,
+    runner.participant, runner.protocol, runner.step (Step(phase, position, condition, task)), runner.steps
+    runner.elapsed()                 # teaching seconds spent (pauses excluded); runner.now(): session clock
+    runner.instructions()            # the text to show/read for the current phase
+    runner.default_keyframe()        # the CKeyframe a GuiCreate without values makes
+    runner.wait_preview(timeout)     # block until a background preview is done (tests, scripts)
     runner.close()                   # flush and close the log (also done on reaching "done")
 
 Events (dataclasses below): Next, KeyframeRecorded(position, orientation, hand=None, qpos=None),
