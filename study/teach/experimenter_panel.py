@@ -58,6 +58,11 @@ class ExperimenterPanel(TeachPanelBase):
         if ui.begin("Session", "experimenter", *PANEL):
             self.build_session_gui(st)
         imgui.End()
+        text = st.get("instructions") or ""
+        if text and not st.get("survey"):
+            if ui.begin("Your task", "instructions", 350.0, 30.0, 560.0, 110.0):
+                imgui.TextWrapped(text)
+            imgui.End()
 
     def build_session_gui(self, st: dict) -> None:
         if not st:

@@ -76,8 +76,8 @@ class KinestheticPanel(TeachPanelBase):
 
     def build_panel_gui(self, st: dict) -> None:
         w = PANEL[2] - 20
-        imgui.TextWrapped("Move the arm: double-click the orange ball on the wrist, then hold Ctrl "
-                          "and drag with the right mouse button (move) or left button (rotate).")
+        imgui.TextWrapped("Move the arm: double-click the orange ball between the fingers, then hold "
+                          "Ctrl and drag with the right mouse button (move) or left button (rotate).")
         imgui.Separator()
         demos = st.get("demonstrations", [])
         open_ = st.get("demo_open", False)
