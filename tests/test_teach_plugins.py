@@ -292,3 +292,48 @@ def test_runner_backed_gui_preview(tmp_path):
     assert [m["event"] for m in gui] == ["created", "resized"]
     assert np.allclose(gui[1]["keyframe"]["half_extents"], [0.05, 0.05, 0.03])
     assert [m["event"] for ch, m in log if ch == "/preview"] == ["request", "result"]
+
+
+def test_panels_build_in_every_state():
+    """Each panel's Dear ImGui code runs (balanced Begin/End, valid calls) for typical states."""
+    from mujoco.studio.dear_imgui import dear_imgui as imgui
+
+    from study.teach import experimenter_panel, gui_editor, kgui, kinesthetic, survey_panel
+
+    kf = {"center": [0.4, 0, 0.1], "rotation": [1, 0, 0, 0], "half_extents": [0.05, 0.05, 0.05],
+          "orientation": [0, 1, 0, 0], "hand": "open"}
+    base = {"participant": "P01", "condition": "KG", "task": "practice", "position": 1, "phase": "teaching",
+            "elapsed_s": 545.0, "remaining_s": 55.0, "warning": True, "locked": False, "paused": False,
+            "demonstrations": [2, 3], "demo_open": True, "recorded": [[0.4, 0, 0.1]], "hand": "open",
+            "keyframes": [kf, kf], "selected": 1, "notes": 1, "instructions": "Place the cup.", "survey": []}
+    states = [
+        {**base, "mode": "kinesthetic"},
+        {**base, "mode": "gui", "preview": {"status": "done", "success": False,
+                                            "keyframes": [{"index": 0, "success": True},
+                                                          {"index": 1, "success": False, "reason": "unreachable"}]}},
+        {**base, "mode": "gui", "preview": {"status": "planning"}},
+        {**base, "mode": "", "phase": "survey", "survey": [
+            {"id": "difficulty", "text": "How difficult?", "kind": "likert", "low": 1, "high": 7, "step": 1,
+             "labels": ["easy", "hard"]}]},
+        {**base, "mode": "", "phase": "final_survey", "survey": [
+            {"id": "preference", "text": "Which?", "kind": "choice", "choices": ["K", "G", "KG"]}]},
+        {**base, "mode": "", "phase": "final_survey", "survey": [{"id": "comments", "text": "Say", "kind": "text"}]},
+        {**base, "mode": "", "phase": "teaching", "locked": True},
+        {},
+    ]
+    panels = [experimenter_panel.ExperimenterPanel(), kinesthetic.KinestheticPanel(), kgui.KguiPanel(),
+              gui_editor.GuiEditorPanel(), survey_panel.SurveyPanel()]
+    ctx = imgui.CreateContext()
+    try:
+        io = imgui.GetIO()
+        io.DisplaySize = imgui.Vec2(1200, 768)
+        io.BackendFlags = int(io.BackendFlags) | int(imgui.BackendFlags.RendererHasTextures)
+        for st in states:
+            for p in panels:
+                p.st = st
+            imgui.NewFrame()
+            for p in panels:
+                p.on_build_gui(messages.BuildGuiEvent())
+            imgui.Render()
+    finally:
+        imgui.DestroyContext(ctx)

@@ -1,6 +1,6 @@
 """Kinesthetic teaching: guide the compliant Jaco with the mouse and record keyframes.
 
-The participant double-clicks the orange handle on the wrist, then holds Ctrl and drags with the
+The participant double-clicks the orange ball between the fingers, then holds Ctrl and drags with the
 right mouse button (moves) or the left (rotates); the arm follows (see `scene_plugin`). Buttons:
 New demonstration, Record keyframe, Open/Close hand, End demonstration, Discard demonstration.
 Recorded keyframes are drawn as small markers by `overlay`.
