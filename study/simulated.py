@@ -15,6 +15,16 @@ session takes minutes of session time and milliseconds of wall time.
 
 `TeacherParams` (skill, resize_care, demonstrations, time_per_action_s, previews, ...) make a
 teacher better or worse; `sample_params(rng)` draws a plausible population.
+
+While demonstrating, the teacher guides the arm: the runner receives its joint angles at 30 Hz
+during each move (IK on the task's scene), and the keyframe recorded is where the arm really is.
+
+Survey answers come from what the teacher went through, never from the paper's results: each
+action costs effort (`ACTION_EFFORT`; moving boxes in 3D costs more, and more so for a less
+skilled teacher), difficulty grows with the effort, failed previews and time pressure of that
+condition, and the preferred mode is the least difficult one, weighed against having seen the
+skill work in a preview. A resumed simulated participant remembers only the conditions it
+taught after the resume.
 """
 
 from __future__ import annotations
@@ -37,6 +47,32 @@ COMMENTS = {
            "Working in the GUI lets me tweak what I showed kinesthetically.",
            "Combining both took longer but I trust the result more."],
 }
+
+
+#: Effort (arbitrary units) one action costs a teacher; spatial GUI actions scale with 1.5 - skill.
+#: A GUI move or turn includes the camera work around it; recording a keyframe is a button press
+#: with the arm in hand. These weights are the simulator's assumptions, not measurements.
+ACTION_EFFORT = {
+    "KeyframeRecorded": 0.6, "HandToggled": 0.2, "DemonstrationStarted": 0.2, "DemonstrationEnded": 0.1,
+    "DemonstrationDiscarded": 0.4, "GuiCreate": 0.5, "GuiMove": 3.0, "GuiRotate": 3.0, "GuiResize": 1.5,
+    "GuiSelect": 0.3, "GuiReorder": 0.5, "GuiDelete": 0.3, "PreviewRequest": 0.2, "OpenEditor": 0.2,
+    "FailedPreview": 1.0,
+}
+SPATIAL_GUI_ACTIONS = ("GuiMove", "GuiRotate", "GuiResize")
+#: Effort at which a condition feels 63 % of the way from the easiest to the hardest rating.
+EFFORT_SCALE = 20.0
+#: How often a guided arm's joint angles are logged (the log format asks for at least 30 Hz).
+ROBOT_STATE_HZ = 30
+
+_SCENES: dict = {}
+
+
+def _scene(task: str):
+    """One scene per task per process: building it compiles a MuJoCo model."""
+    if task not in _SCENES:
+        from ckf.scenes import build_scene
+        _SCENES[task] = build_scene(task)
+    return _SCENES[task]
 
 
 class SimClock:
@@ -89,6 +125,9 @@ class Teacher:
         self.p, self.rng, self.clock = params, rng, clock
         self.preview, self.wall_delay = preview, wall_delay
         self.warned = False
+        self.effort = 0.0  # effort spent in the current teaching phase (see _spend)
+        self.experience: dict[str, dict] = {}  # per mode: effort, previews, failures, time pressure
+        self.q: np.ndarray | None = None  # the arm's joint angles while guiding it
 
     # -- helpers --------------------------------------------------------------------------------
     def _wait(self, runner: R.Runner, mean_s: float) -> None:
@@ -107,12 +146,28 @@ class Teacher:
         if runner.phase != phase:
             raise _Stop
         notices = runner.handle(event)
+        if phase == "teaching":
+            self._spend(event)
         for n in notices:
             if n.kind == "warning":
                 self.warned = True
         if runner.phase != phase and not isinstance(event, R.Next):
             raise _Stop
         return notices
+
+    # -- experience: what the surveys are answered from -------------------------------------------
+    def _spend(self, event: Any) -> None:
+        """Add the effort an action costs this teacher. Placing, turning and sizing a box in 3D with
+        a mouse costs more than pressing Record with the arm in hand, and more so for a less
+        skilled teacher (the paper, Sec. VI.B: users struggled most with moving keyframes in 3D)."""
+        cost = ACTION_EFFORT.get(type(event).__name__, 0.0)
+        if type(event).__name__ in SPATIAL_GUI_ACTIONS:
+            cost *= 1.5 - self.p.skill
+        self.effort += cost
+
+    def _experience(self, mode: str) -> dict:
+        return self.experience.setdefault(mode, {"effort": 0.0, "previews": 0, "failed_previews": 0,
+                                                 "warned": False, "minutes": 0.0})
 
     def _natural(self, task: str):
         from ckf.tasks import get_task
@@ -157,6 +212,17 @@ class Teacher:
             if mode in ("gui", "kgui"):
                 self._gui(runner, v["task"], budget=1, previews=0)
             return
+        exp = self._experience(mode)
+        self.effort = 0.0
+        t0 = self.clock()
+        try:
+            self._teach_mode(runner, v, mode)
+        finally:
+            exp["effort"] += self.effort
+            exp["minutes"] += (self.clock() - t0) / 60.0
+            exp["warned"] = exp["warned"] or self.warned
+
+    def _teach_mode(self, runner: R.Runner, v: dict, mode: str) -> None:
         if mode == "kinesthetic":
             self._demonstrations(runner, v["task"], self.p.demonstrations - v["demonstrations"])
         elif mode == "gui":
@@ -178,6 +244,7 @@ class Teacher:
             bad_kind = self.rng.choice(["far", "hand", "skip"]) if bad else None
             bad_at = int(self.rng.integers(len(nks)))
             self._act(runner, R.DemonstrationStarted(), think=10)
+            self.q = None  # each demonstration starts from the home pose
             hand = runner.view()["hand"]
             for j, nk in enumerate(nks):
                 if bad_kind == "skip" and j == bad_at:
@@ -193,11 +260,45 @@ class Teacher:
                     self._act(runner, R.HandToggled(hand=want), think=4)
                     hand = want
                 quat = self._jitter_quat(nk.orientation, 12 * (1.2 - self.p.skill))
-                self._act(runner, R.KeyframeRecorded(pos.tolist(), quat))
+                pos, quat, q = self._guide_arm(runner, task, pos, quat)
+                self._act(runner, R.KeyframeRecorded(pos, quat, qpos=q), think=1.0)
             if bad and self.rng.random() < self.p.skill:  # noticed the mistake
                 self._act(runner, R.DemonstrationDiscarded(), think=6)
             else:
                 self._act(runner, R.DemonstrationEnded(), think=6)
+
+    def _guide_arm(self, runner: R.Runner, task: str, pos: np.ndarray, quat: list[float]):
+        """Move the arm by hand to the pose, as a person does before pressing Record.
+
+        The runner gets the arm's joint angles at 30 Hz during the move (`RobotState`), and the
+        keyframe recorded is where the arm really is: a guided arm can only be where it can be,
+        so an unreachable intended pose becomes the nearest pose IK finds."""
+        phase = runner.phase
+        scene = _scene(task)
+        start = np.asarray(scene.home_qpos if self.q is None else self.q, float)
+        ik = scene.kin.ik(np.asarray(pos, float), np.asarray(quat, float), start)
+        goal = scene.kin.wrap(ik.qpos)
+        reached_pos, reached_quat = scene.tool_pose(goal)
+        self._wait(runner, max(1.0, self.p.time_per_action_s - 2.0))
+        if runner.phase != phase:
+            raise _Stop
+        move_s = float(np.clip(np.linalg.norm(goal - start) / 0.6, 1.0, 4.0))
+        steps = int(move_s * ROBOT_STATE_HZ)
+        hand = runner.view()["hand"]
+        for i in range(1, steps + 1):
+            self.clock.advance(1.0 / ROBOT_STATE_HZ)
+            q = start + (goal - start) * (i / steps)
+            try:
+                runner.handle(R.RobotState(q.tolist(), hand=hand))
+            except R.EventRejected:
+                if runner.phase != phase:  # the time limit locked teaching mid-move
+                    raise _Stop from None
+                raise
+        runner.tick()
+        if runner.phase != phase:
+            raise _Stop
+        self.q = goal
+        return ([float(x) for x in reached_pos], [float(x) for x in reached_quat], goal.tolist())
 
     # -- GUI --------------------------------------------------------------------------------------
     def _resize_target(self, nk) -> list[float] | None:
@@ -242,6 +343,11 @@ class Teacher:
             result = next((n.data for n in notices if n.kind == "preview_result"), None)
             self._wait(runner, 25)  # watching the robot move
             plan = (result or {}).get("plan") or {}
+            if runner.phase == "teaching":
+                exp = self._experience(runner.view()["mode"])
+                exp["previews"] += 1
+                exp["failed_previews"] += not plan.get("success", True)
+                self.effort += 0.0 if plan.get("success", True) else ACTION_EFFORT["FailedPreview"]
             if plan.get("success", True) or self.rng.random() > self.p.skill:
                 return
             failed = next((k.get("index") for k in plan.get("keyframes", []) if not k.get("success")), None)
@@ -274,14 +380,13 @@ class Teacher:
 
     # -- surveys ----------------------------------------------------------------------------------
     def _survey(self, runner: R.Runner, v: dict) -> None:
-        base = {"kinesthetic": 2.8, "gui": 4.6, "kgui": 3.8}.get(v["mode"], 4.0)
         for q in v["questions"]:
             if q["id"] in v["answers"]:
                 continue
             if q["kind"] == "likert":
                 if q["instrument"] == "difficulty":
-                    val = base + (0.5 - self.p.skill) * 2 + self.rng.normal(0, 1.0)
-                    ans = int(np.clip(round(val), q["low"], q["high"]))
+                    val = self._felt_difficulty(v["mode"], q["low"], q["high"])
+                    ans = int(np.clip(round(val + self.rng.normal(0, 0.7)), q["low"], q["high"]))
                 else:
                     steps = (q["high"] - q["low"]) // q["step"]
                     ans = q["low"] + int(self.rng.integers(0, steps + 1)) * q["step"]
@@ -294,6 +399,26 @@ class Teacher:
         self._wait(runner, 5)
         runner.handle(R.Next())
 
+    def _felt_difficulty(self, mode: str, low: int, high: int) -> float:
+        """Difficulty felt: saturates with the effort spent, plus failed previews and time pressure."""
+        e = self.experience.get(mode) or self._experience(mode)
+        felt = 1.0 - np.exp(-e["effort"] / EFFORT_SCALE) + 0.1 * e["failed_previews"] + (0.15 if e["warned"] else 0.0)
+        return low + (high - low) * float(np.clip(felt, 0.0, 1.0))
+
+    def _preferred(self, choices: list[str]) -> str:
+        """The mode this teacher would choose again: the least difficult, weighed against how sure
+        the teacher is the robot learned the right thing (seeing the skill and a preview succeed)."""
+        codes = {"K": "kinesthetic", "G": "gui", "KG": "kgui"}
+        def utility(c: str) -> float:
+            e = self.experience.get(codes.get(c, c))
+            if e is None:
+                return -np.inf
+            sure = 0.0
+            if c in ("G", "KG"):  # the skill was shown; previews tell whether it works
+                sure = 0.15 + 0.1 * min(2, e["previews"] - e["failed_previews"])
+            return -self._felt_difficulty(codes.get(c, c), 0, 1) + sure + self.rng.normal(0, 0.25)
+        return str(max(choices, key=utility))
+
     def _final(self, runner: R.Runner, v: dict) -> None:
         for q in v["questions"]:
             if q["id"] in v["answers"]:
@@ -301,9 +426,8 @@ class Teacher:
             if q["kind"] == "choice":
                 choices = q["choices"]
                 pref = self.p.preference
-                if pref not in choices:  # the paper: 7 K-GUI, 3 kinesthetic, 0 GUI
-                    w = np.array([{"KG": 0.65, "K": 0.3, "G": 0.05}.get(c, 0.1) for c in choices])
-                    pref = str(self.rng.choice(choices, p=w / w.sum()))
+                if pref not in choices:
+                    pref = self._preferred(choices)
                 ans = pref
             elif q["kind"] == "text":
                 picks = [str(self.rng.choice(COMMENTS[c])) for c in ("K", "G", "KG") if c in COMMENTS]
