@@ -30,6 +30,7 @@ from scipy.spatial.transform import Rotation
 from sklearn.cluster import KMeans
 from sklearn.decomposition import PCA
 from sklearn.mixture import GaussianMixture
+from threadpoolctl import threadpool_limits
 
 from ckf.skill import HAND_STATES, CKeyframe, Provenance, Skill, quat_from_matrix
 
@@ -165,6 +166,11 @@ def _cluster(pooled: _Pooled, method: str, k: int, seed: int, n_init: int, time_
         spread = float(np.sqrt(((features - features.mean(axis=0)) ** 2).sum(axis=1).mean()))
         scale = time_weight * max(spread, 1e-3)
         features = np.column_stack([features, pooled.phase * scale])
+    with threadpool_limits(1):  # a few dozen points: a thread pool only costs time (10x on 2 busy cores)
+        return _fit_labels(features, method, k, seed, n_init)
+
+
+def _fit_labels(features: np.ndarray, method: str, k: int, seed: int, n_init: int) -> tuple[np.ndarray, np.ndarray | None]:
     if method == "gmm":
         gmm = GaussianMixture(n_components=k, covariance_type="full", n_init=n_init, random_state=seed,
                               reg_covar=1e-6)

@@ -807,19 +807,10 @@ class Runner:
             return
         from ckf.learn import learn_skill
         try:
-            # a few dozen points: scikit-learn's thread pool only costs time (10x on 2 busy cores)
-            from threadpoolctl import threadpool_limits
-            limit = threadpool_limits(1)
-        except Exception:  # pragma: no cover - threadpoolctl comes with scikit-learn
-            limit = None
-        try:
             skill = learn_skill(t.demonstrations, method=self.learn_method, name=t.skill.name, task=self.step.task)
         except ValueError as e:
             self._log("/experimenter", {"event": "note", "text": f"learning failed: {e}"})
             return
-        finally:
-            if limit is not None:
-                limit.restore_original_limits()
         if skill.content_hash() != t.skill.content_hash() or not t.skill.keyframes:
             t.skill = skill
             self._log_skill("learned")
