@@ -274,6 +274,9 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
     out["practice_task"] = ptask
     out["practice_description"] = (c.typed(pr, ("practice",), "description", (str,), "") or "").strip()
     out["practice_timed"] = c.typed(pr, ("practice",), "timed", (bool,), False, "true or false")
+    if out["practice_timed"] is True:  # the runner times teaching only, as the paper did
+        c.err(("practice", "timed"), "timed practice is not supported: practice is untimed, as in the "
+                                     "paper; write timed = false or remove the key")
     instr = c.typed(pr, ("practice",), "instructions", (dict,), {}, "a table of mode = text")
     for k, v in instr.items():
         if k not in MODES:

@@ -109,3 +109,20 @@ def test_cli(tmp_path, capsys):
     err = capsys.readouterr().err
     assert f"bad.toml:line {_line_of(GOOD, 'teaching_limit_s = 600')}: timing.teaching_limit_s" in err
     assert main(["protocol", "check", str(tmp_path / "missing.toml")]) == 1
+
+
+def test_timed_practice_is_refused_not_ignored(tmp_path):
+    from study.protocol import ProtocolError, load_protocol
+
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "protocols" / "kurenkov2015.toml").read_text().replace("timed = false", "timed = true")
+    p = tmp_path / "timed.toml"
+    p.write_text(text)
+    try:
+        load_protocol(p)
+    except ProtocolError as e:
+        assert "practice.timed" in str(e) and "not supported" in str(e)
+    else:
+        raise AssertionError("a timed practice must be refused, since the runner does not time it")
