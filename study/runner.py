@@ -31,7 +31,9 @@ Public API (everything a front end needs)::
     notices = runner.tick()          # advance timers (call a few times a second; events do it too)
     runner.view()                    # dict: phase, condition, mode, position, task, instructions,
                                      #   elapsed_s, remaining_s, warned, locked, paused, skill (dict),
-                                     #   selected, demonstrations, current_demonstration, editor_open,
+                                     #   selected, demonstrations (count), demonstration_keyframes (the
+                                     #   completed ones: [[{position, orientation, hand}]]),
+                                     #   current_demonstration (its keyframes, or None), editor_open,
                                      #   questions (list of dicts), answers, preview_pending, done
     runner.subscribe(fn)             # fn(notice) for every notice, incl. background preview results
     runner.phase, runner.done, runner.folder, runner.assignment, runner.skill, runner.segment,
@@ -272,6 +274,12 @@ class _Teach:
     pre_edit: Skill | None = None
     edited: bool = False
     selected: int | None = None
+
+
+def _kf_copy(k: dict) -> dict:
+    """A recorded keyframe for `Runner.view()`: a copy, so a front end cannot change the runner's."""
+    return {"position": list(k.get("position") or []), "orientation": list(k.get("orientation") or []),
+            "hand": k.get("hand")}
 
 
 class Runner:
@@ -1012,7 +1020,8 @@ class Runner:
             "skill": t.skill.to_dict() if t else None, "selected": t.selected if t else None,
             "editor_open": t.editor_open if t else False,
             "demonstrations": len(t.demonstrations) if t else 0,
-            "current_demonstration": list(t.current) if t and t.current is not None else None,
+            "demonstration_keyframes": [[_kf_copy(k) for k in d] for d in t.demonstrations] if t else [],
+            "current_demonstration": [_kf_copy(k) for k in t.current] if t and t.current is not None else None,
             "hand": t.hand if t else None,
             "questions": [{"instrument": inst, **q.to_dict()} for inst, q in self._questions_for(s)]
             if s.phase in ("survey", "final_survey") else [],

@@ -268,3 +268,36 @@ def test_terminal_front_end_runs_a_session(tmp_path, clock):
     log = read_session(tmp_path / "T01")
     assert [m["answer"] for m in log.where("/survey", instrument="difficulty")] == [2, 5, None]
     assert log.where("/survey", instrument="comments")[0]["answer"] == "K-GUI is flexible"
+
+
+def test_view_has_the_recorded_keyframes_of_each_demonstration(tmp_path, clock):
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("K", "G", "KG"))
+    to_teaching(r, clock)
+    v = r.view()
+    assert v["demonstration_keyframes"] == [] and v["current_demonstration"] is None
+    demo(r, clock)
+    r.handle(DemonstrationStarted())
+    r.handle(KeyframeRecorded([0.4, 0.1, 0.2], [0, 1, 0, 0], hand="open"))
+    v = r.view()
+    assert v["demonstrations"] == 1
+    (done,) = v["demonstration_keyframes"]
+    assert [k["position"] for k in done] == [list(p) for p, _ in DEMO]
+    assert [k["hand"] for k in done] == [h for _, h in DEMO]
+    assert all(k["orientation"] == [0, 1, 0, 0] for k in done)
+    assert v["current_demonstration"] == [{"position": [0.4, 0.1, 0.2], "orientation": [0, 1, 0, 0], "hand": "open"}]
+    # a copy: changing the view does not change the runner
+    done[0]["position"][0] = 9.0
+    v["current_demonstration"][0]["hand"] = "closed"
+    v2 = r.view()
+    assert v2["demonstration_keyframes"][0][0]["position"][0] == DEMO[0][0][0]
+    assert v2["current_demonstration"][0]["hand"] == "open"
+    r.handle(DemonstrationDiscarded())
+    v3 = r.view()
+    assert v3["current_demonstration"] is None and len(v3["demonstration_keyframes"]) == 1
+    r.handle(Next())  # teaching -> survey: no teaching, no keyframes
+    assert r.view()["demonstration_keyframes"] == []
+    r.close()
+    # the same keyframes are in the log
+    log = read_session(tmp_path / "P01")
+    rec = [m["keyframe"] for m in log.where("/teach/kinesthetic", event="keyframe_recorded")]
+    assert [k["position"] for k in rec[:3]] == [k["position"] for k in v2["demonstration_keyframes"][0]]
