@@ -10,9 +10,10 @@ One job per module:
 - `kgui`: after the demonstrations, the learned skill opens in the GUI editor.
 - `experimenter_panel`, `survey_panel`: the session's status, controls and questionnaires.
 - `bridge`: the only way the plugins reach the session: actions in, state out.
-- `local_session`: a stand-in session used when no `study.runner` is available (tests, demos).
+- `runner_session`: the session: `study.runner.Runner` behind the calls the plugins make.
+- `preview`: a runner plan as an arm animation.
 - `messages`: the Studio messages between the viewer and the sim thread.
 
-The front end holds no state of its own: every action goes to the session (`bridge`), and the
-panels draw what the session's state snapshot says.
+The front end holds no state of its own: every action goes to the runner (`bridge`,
+`runner_session`), which logs it, and the panels draw what the runner's view says.
 """

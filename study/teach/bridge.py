@@ -1,9 +1,9 @@
 """The plugins' one way to the session: `TeachContext` holds the session and the teaching model.
 
-A session is anything with the methods of `TeachSessionProtocol` (the stand-in
-`local_session.LocalSession` has them all; `runner_session.RunnerSession` adapts the study
-runner when it is present). Sim plugins call these methods on the sim thread only; the viewer
-plugins see the session only through `messages.TeachSnapshot` (the result of `state()`).
+The session has the methods of `TeachSessionProtocol`: `runner_session.RunnerSession`, which
+turns each call into an event of the study runner (`study.runner.Runner`) and computes
+`state()` from the runner's view. Sim plugins call these methods on the sim thread only; the
+viewer plugins see the session only through `messages.TeachSnapshot` (the result of `state()`).
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 The participant double-clicks the orange ball between the fingers, then holds Ctrl and drags with the
 right mouse button (moves) or the left (rotates); the arm follows (see `scene_plugin`). Buttons:
 New demonstration, Record keyframe, Open/Close hand, End demonstration, Discard demonstration.
-Recorded keyframes are drawn as small markers by `overlay`.
+Recorded keyframes are drawn as small markers by `overlay`, from the runner's view.
 
 `KinestheticSim` (sim thread) turns the buttons' `TeachActionEvent`s into session calls, reading
 the tool pose from the sim's own data; `KinestheticPanel` (viewer thread) is the panel.
@@ -94,7 +94,7 @@ class KinestheticPanel(TeachPanelBase):
             self.send("toggle_hand")
         if ui.button("End demonstration", "end_demo", w, enabled=open_):
             self.send("end_demo")
-        if ui.button("Discard demonstration", "discard_demo", w, enabled=bool(demos)):
+        if ui.button("Discard demonstration", "discard_demo", w, enabled=open_):
             self.send("discard_demo")
         imgui.Separator()
         imgui.TextUnformatted(f"Hand: {hand}")

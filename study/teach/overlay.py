@@ -3,7 +3,9 @@
 A c-keyframe: a translucent box (blue; orange when selected; red when Preview found it fails)
 and two arrows from its centre for the hand orientation: yellow along the tool's approach axis
 (z), green along its x axis. The box follows its slot body in the viewer's data, so it moves with
-a drag. A recorded kinesthetic keyframe: a small sphere (the current demonstration brighter).
+a drag. A recorded kinesthetic keyframe: a small magenta sphere at the recorded tool position,
+for every keyframe of the phase's demonstrations as the runner's view lists them
+(`recorded` in the state); those of the demonstration in progress are larger and opaque.
 """
 
 from __future__ import annotations
@@ -20,7 +22,8 @@ SELECTED_RGBA = np.array([1.0, 0.6, 0.1, 0.35], np.float32)
 FAILED_RGBA = np.array([0.95, 0.15, 0.1, 0.45], np.float32)
 YELLOW = np.array([1.0, 0.9, 0.1, 1.0], np.float32)
 GREEN = np.array([0.2, 0.85, 0.2, 1.0], np.float32)
-MARKER_RGBA = np.array([0.9, 0.2, 0.8, 0.9], np.float32)
+MARKER_RGBA = np.array([0.9, 0.2, 0.8, 0.95], np.float32)
+DONE_MARKER_RGBA = np.array([0.9, 0.2, 0.8, 0.55], np.float32)
 ARROW_LEN = 0.09
 
 
@@ -89,5 +92,14 @@ class Overlay(TeachPanelBase):
             rgba = FAILED_RGBA if i in failed else SELECTED_RGBA if i == sel else BOX_RGBA
             v.extra_geoms.extend(ckeyframe_geoms(center, rot, k["half_extents"], turn @ quat_mat(k["orientation"]),
                                                  rgba))
-        for p in st.get("recorded", []):
-            v.extra_geoms.append(_geom(int(mujoco.mjtGeom.mjGEOM_SPHERE), [0.012, 0, 0], p, np.eye(3), MARKER_RGBA))
+        v.extra_geoms.extend(marker_geoms(st.get("recorded", [])))
+
+
+def marker_geoms(recorded) -> list[mujoco.MjvGeom]:
+    """Spheres at the recorded keyframes (dicts with "position" and "current")."""
+    out = []
+    for k in recorded:
+        current = bool(k.get("current"))
+        out.append(_geom(int(mujoco.mjtGeom.mjGEOM_SPHERE), [0.014 if current else 0.011, 0, 0], k["position"],
+                         np.eye(3), MARKER_RGBA if current else DONE_MARKER_RGBA))
+    return out

@@ -3,9 +3,13 @@
 Every action becomes one of the runner's typed events (`runner.handle(...)`); the runner decides
 whether it is allowed, logs it and owns the state. A rejected event (`EventRejected`) is shown to
 the participant as a message, never raised into the viewer. The panels' state is computed from
-`runner.view()` on every call; the only things kept here are derived from the runner's notices
-and the log's own content: the positions of the keyframes recorded in this phase (for the
-markers) and the latest preview result (for the animation and the failure message).
+`runner.view()` on every call (the recorded keyframes of each demonstration, drawn as markers,
+come from the view too); the only thing kept here is derived from the runner's notices: the
+latest preview result (for the animation and the failure message), which the log also has.
+
+While the experimenter has paused the teaching timer, teaching actions are refused here with a
+message (the runner pauses only the clock): time spent editing would otherwise not count as
+teaching time.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from study import runner as R
 
 #: the runner's mode names -> the panel shown
 _MODES = {"kinesthetic": "kinesthetic", "gui": "gui", "kgui": "kinesthetic"}
+PAUSED_MESSAGE = "Teaching is paused: the experimenter resumes it with Resume."
 
 
 class RunnerSession:
@@ -26,8 +31,7 @@ class RunnerSession:
         self._lock = threading.Lock()
         self.message = ""
         self._message_t = 0.0
-        self._recorded: list[list[float]] = []
-        self._recorded_key: tuple = ()
+        self._phase_key: tuple = ()
         self._preview: dict | None = None
         self._new_plan: dict | None = None
         runner.subscribe(self._on_notice)
@@ -56,6 +60,13 @@ class RunnerSession:
             self.message, self._message_t = str(e), time.monotonic()
             return False
 
+    def _teach(self, event: Any) -> bool:
+        """A teaching action (kinesthetic, editor, preview): refused while the timer is paused."""
+        if self.runner.view()["paused"]:
+            self.message, self._message_t = PAUSED_MESSAGE, time.monotonic()
+            return False
+        return self._do(event)
+
     def close(self) -> None:
         self.runner.close()
 
@@ -67,18 +78,20 @@ class RunnerSession:
     def state(self) -> dict[str, Any]:
         v = self.runner.view()
         key = (v["phase"], v["position"], v["condition"])
-        if key != self._recorded_key:
-            self._recorded_key, self._recorded = key, []
-            self._preview = None
+        if key != self._phase_key:
+            self._phase_key = key
+            with self._lock:
+                self._preview = None
         teaching = v["phase"] in ("practice", "teaching") and not v["locked"] and not v["done"]
         mode = ""
         if teaching and v["mode"]:
             mode = "gui" if (v["mode"] == "gui" or v["editor_open"]) else _MODES.get(v["mode"], "")
         skill = v.get("skill") or {}
+        completed = v.get("demonstration_keyframes") or []
         current = v.get("current_demonstration")
-        demos = [0] * int(v.get("demonstrations") or 0)
-        if current is not None:
-            demos.append(len(current))
+        demos = [len(d) for d in completed] + ([len(current)] if current is not None else [])
+        recorded = [{**k, "demo": i, "current": False} for i, d in enumerate(completed) for k in d]
+        recorded += [{**k, "demo": len(completed), "current": True} for k in current or []]
         answered = set(v.get("answers") or {})
         msg = self.message if time.monotonic() - self._message_t < 8.0 else ""
         with self._lock:
@@ -94,7 +107,7 @@ class RunnerSession:
             "timed": v["phase"] == "teaching",
             "warning": v["warned"], "locked": v["locked"], "paused": v["paused"],
             "demonstrations": demos, "demo_open": current is not None,
-            "recorded": list(self._recorded), "hand": v.get("hand") or "open",
+            "recorded": recorded, "hand": v.get("hand") or "open",
             "keyframes": skill.get("keyframes", []),
             "selected": v["selected"] if v["selected"] is not None else -1,
             "preview": preview, "notes": 0,
@@ -104,61 +117,58 @@ class RunnerSession:
 
     # -- kinesthetic ----------------------------------------------------------------------
     def demonstration_started(self) -> bool:
-        return self._do(R.DemonstrationStarted())
+        return self._teach(R.DemonstrationStarted())
 
     def keyframe_recorded(self, position, orientation, qpos) -> bool:
-        ok = self._do(R.KeyframeRecorded([float(x) for x in position], [float(x) for x in orientation],
-                                         qpos=[float(x) for x in qpos]))
-        if ok:
-            self._recorded.append([float(x) for x in position])
-        return ok
+        return self._teach(R.KeyframeRecorded([float(x) for x in position], [float(x) for x in orientation],
+                                              qpos=[float(x) for x in qpos]))
 
     def demonstration_ended(self) -> bool:
-        return self._do(R.DemonstrationEnded())
+        return self._teach(R.DemonstrationEnded())
 
     def demonstration_discarded(self) -> bool:
-        return self._do(R.DemonstrationDiscarded())
+        return self._teach(R.DemonstrationDiscarded())
 
     def hand_toggled(self) -> str:
-        self._do(R.HandToggled())
+        self._teach(R.HandToggled())
         return self.runner.view().get("hand") or "open"
 
     def open_in_editor(self) -> bool:
-        return self._do(R.OpenEditor())
+        return self._teach(R.OpenEditor())
 
     # -- GUI ------------------------------------------------------------------------------
     def gui_created(self, keyframe=None) -> int:
-        ok = self._do(R.GuiCreate() if keyframe is None else R.GuiCreate(
+        ok = self._teach(R.GuiCreate() if keyframe is None else R.GuiCreate(
             center=list(keyframe.center), half_extents=list(keyframe.half_extents),
             rotation=list(keyframe.rotation), orientation=list(keyframe.orientation), hand=keyframe.hand))
         return int(self.runner.view()["selected"] or 0) if ok else -1
 
     def gui_selected(self, index: int) -> bool:
-        return self._do(R.GuiSelect(index))
+        return self._do(R.GuiSelect(index))  # selecting changes nothing
 
     def gui_changed(self, index: int, event: str, **changes: Any) -> bool:
         lst = {k: [float(x) for x in v] for k, v in changes.items()}
         if event == "moved":
-            return self._do(R.GuiMove(lst["center"], index=index))
+            return self._teach(R.GuiMove(lst["center"], index=index))
         if event == "resized":
-            return self._do(R.GuiResize(lst["half_extents"], index=index))
+            return self._teach(R.GuiResize(lst["half_extents"], index=index))
         if event == "rotated":
-            return self._do(R.GuiRotate(rotation=lst.get("rotation"), orientation=lst.get("orientation"),
-                                        index=index))
+            return self._teach(R.GuiRotate(rotation=lst.get("rotation"), orientation=lst.get("orientation"),
+                                           index=index))
         raise ValueError(f"unknown change {event!r}")
 
     def gui_deleted(self, index: int) -> bool:
-        return self._do(R.GuiDelete(index))
+        return self._teach(R.GuiDelete(index))
 
     def gui_reordered(self, index: int, to_index: int) -> bool:
-        return self._do(R.GuiReorder(index, to_index))
+        return self._teach(R.GuiReorder(index, to_index))
 
     def gui_hand_toggled(self, index: int) -> bool:
-        return self._do(R.HandToggled(index=index))
+        return self._teach(R.HandToggled(index=index))
 
     # -- preview --------------------------------------------------------------------------
     def request_preview(self) -> bool:
-        return self._do(R.PreviewRequest())
+        return self._teach(R.PreviewRequest())
 
     def take_plan(self) -> dict | None:
         with self._lock:
