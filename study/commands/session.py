@@ -30,18 +30,14 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from study import runner as R
 
-    if args.terminal:
-        try:
-            from study import terminal
-        except ImportError:
-            print("error: the terminal front end (study/terminal.py) is not installed", file=sys.stderr)
-            return 2
-        main = getattr(terminal, "run_session", None) or getattr(terminal, "main", None)
-        if main is None:
-            print("error: study.terminal has no run_session()", file=sys.stderr)
-            return 2
-        return int(main(participant=args.participant, protocol=args.protocol, root=args.root,
-                        resume=args.resume) or 0)
+    if args.terminal:  # no browser, no MuJoCo Studio: commands typed at a prompt (stdin)
+        from study.terminal import run_session
+
+        if args.port or args.host != "127.0.0.1":
+            print("note: --port and --host are for the browser; the terminal front end ignores them",
+                  file=sys.stderr)
+        return int(run_session(participant=args.participant, protocol=args.protocol, root=args.root,
+                               resume=args.resume))
 
     try:
         runner = R.Runner(args.protocol, args.participant, root=args.root, resume=args.resume)
