@@ -144,6 +144,7 @@ class PlannerConfig:
     simplify_checks: int = 1500      # collision-check budget of the simplifier
     resolution: float = 0.002        # motion-check resolution, fraction of the space's extent
     reach_margin: float = 0.01       # metres added to the arm's reach bound
+    direct_first: int = 3            # try straight motions to the first N goals before RRTConnect
 
 
 class Planner:
@@ -192,6 +193,8 @@ class Planner:
         self.n_checks = 0
         self.ss.setStateValidityChecker(valid)
         self.si.setStateValidityCheckingResolution(self.config.resolution)
+        # (no si.setup() either: it changes what the first RRTConnect query does)
+        self._segment = self.config.resolution * space.getMaximumExtent()
         # (no ss.setup() here: SimpleSetup.setup() without a goal crashes)
         self._init_reach()
 
@@ -280,6 +283,27 @@ class Planner:
             detail = f"{converged} of {attempts} IK solutions, {len(solutions)} collision-free"
         return solutions, detail, first_point
 
+    def motion_free(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether the straight joint-space motion a -> b is collision-free (current hand state).
+
+        Like OMPL's DiscreteMotionValidator at the planner's resolution: b, then the interior
+        points in bisection order (a collision is usually found after a few checks); a is assumed
+        valid."""
+        a = np.asarray(a, float)
+        delta = np.asarray(b, float) - a
+        n = int(math.ceil(float(np.linalg.norm(delta)) / self._segment))
+        valid = self._valid
+        if not valid(b):
+            return False
+        if n < 2:
+            return True
+        order = _bisection_order(n)
+        pts = a + np.outer(order / n, delta)
+        for q in pts:
+            if not valid(q):
+                return False
+        return True
+
     def _state(self, q):
         s = self.space.allocState()
         for i in range(6):
@@ -290,6 +314,12 @@ class Planner:
         """RRTConnect start -> any goal, simplified; waypoints (n, 6) or None on budget exhaustion."""
         ob, og, ou = _ompl_modules()
         cfg = self.config
+        if cfg.direct_first:
+            # a straight joint-space motion to one of the goals is often free (lift, place):
+            # one motion check (a few dozen collision checks) instead of an RRTConnect query
+            for g in goals[:cfg.direct_first]:
+                if self.motion_free(start, g):
+                    return np.vstack([np.asarray(start, float), np.asarray(g, float)])
         ou.RNG.setSeed(int(seed) % (2**31 - 2) + 1)
         ss = self.ss
         ss.clear()
@@ -327,6 +357,31 @@ class Planner:
             s = path.getState(i)
             out[i] = [s[j] for j in range(6)]
         return out
+
+
+_BISECTION: dict[int, np.ndarray] = {}
+
+
+def _bisection_order(n: int) -> np.ndarray:
+    """Interior indices 1..n-1 of a segment split in n, midpoints first (as OMPL checks them)."""
+    order = _BISECTION.get(n)
+    if order is None:
+        out: list[int] = []
+        queue = [(1, n - 1)]
+        while queue:
+            nxt = []
+            for lo, hi in queue:
+                if lo > hi:
+                    continue
+                mid = (lo + hi) // 2
+                out.append(mid)
+                nxt.append((lo, mid - 1))
+                nxt.append((mid + 1, hi))
+            queue = nxt
+        order = np.array(out, dtype=float)
+        if len(_BISECTION) < 4096:
+            _BISECTION[n] = order
+    return order
 
 
 def _time_path(waypoints: np.ndarray, t0: float) -> tuple[np.ndarray, np.ndarray]:

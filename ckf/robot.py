@@ -142,7 +142,12 @@ class Kinematics:
     def ik(self, pos: np.ndarray, quat: np.ndarray, seed_q: np.ndarray, *, max_iter: int = 60,
            pos_tol: float = 2e-3, rot_tol: float = 0.02, damping: float = 1e-3,
            rot_weight: float = 0.5) -> IKResult:
-        """Damped least squares from one seed; joints 2 and 3 (the limited ones) are clamped."""
+        """Damped least squares from one seed; joints 2 and 3 (the limited ones) are clamped.
+
+        The hot loop avoids numpy.linalg (its Python-side checks cost more than the 6x6 solve):
+        (J J^T + damping I) is factored and solved with MuJoCo's Cholesky routines, into
+        preallocated buffers.
+        """
         m, d = self.model, self.data
         q = np.array(seed_q, dtype=float)
         target_pos = np.asarray(pos, float)
@@ -153,39 +158,67 @@ class Kinematics:
         rot = np.empty(3)
         err = np.empty(6)
         jac = np.empty((6, 6))
+        jac_t = jac.T
+        a = np.empty((6, 6))
+        y = np.empty(6)
+        dq = np.empty(6)
         lam_eye = damping * np.eye(6)
         jacp, jacr = self._jacp, self._jacr
-        adr, dof, sid = self.qpos_adr, self.dof_adr, self.site_id
+        adr, sid = self.qpos_adr, self.site_id
+        d0 = int(self.dof_adr[0])
+        if list(self.dof_adr) != list(range(d0, d0 + 6)):  # pragma: no cover - contiguous in our scenes
+            raise ValueError("the arm's dofs are expected to be contiguous")
+        a0 = int(adr[0])
+        qsl = slice(a0, a0 + 6) if list(adr) == list(range(a0, a0 + 6)) else adr
         lo1, hi1, lo2, hi2 = self.lower[1], self.upper[1], self.lower[2], self.upper[2]
         pos_tol2, rot_tol2 = pos_tol * pos_tol, rot_tol * rot_tol
         qpos, xpos, xmat = d.qpos, d.site_xpos, d.site_xmat
-        pe2 = re2 = np.inf
+        site_pos, site_mat = xpos[sid], xmat[sid]
+        kinematics, com_pos, jac_site = mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_jacSite
+        mat2quat, neg_quat, mul_quat, quat2vel = (mujoco.mju_mat2Quat, mujoco.mju_negQuat,
+                                                  mujoco.mju_mulQuat, mujoco.mju_quat2Vel)
+        chol_factor, chol_solve, dot = mujoco.mju_cholFactor, mujoco.mju_cholSolve, np.dot
+        pe2 = re2 = math.inf
         for it in range(max_iter):
-            qpos[adr] = q
-            mujoco.mj_kinematics(m, d)
-            err[:3] = target_pos - xpos[sid]
-            mujoco.mju_mat2Quat(cur, xmat[sid])
-            mujoco.mju_negQuat(neg, cur)
-            mujoco.mju_mulQuat(dq4, target_quat, neg)
-            mujoco.mju_quat2Vel(rot, dq4, 1.0)
-            err[3:] = rot
-            pe2 = float(err[0] * err[0] + err[1] * err[1] + err[2] * err[2])
-            re2 = float(rot[0] * rot[0] + rot[1] * rot[1] + rot[2] * rot[2])
+            qpos[qsl] = q
+            kinematics(m, d)
+            ex = target_pos[0] - site_pos[0]
+            ey = target_pos[1] - site_pos[1]
+            ez = target_pos[2] - site_pos[2]
+            mat2quat(cur, site_mat)
+            neg_quat(neg, cur)
+            mul_quat(dq4, target_quat, neg)
+            quat2vel(rot, dq4, 1.0)
+            rx, ry, rz = rot
+            pe2 = ex * ex + ey * ey + ez * ez
+            re2 = rx * rx + ry * ry + rz * rz
             if pe2 < pos_tol2 and re2 < rot_tol2:
                 return IKResult(self.wrap(q), True, math.sqrt(pe2), math.sqrt(re2), it)
-            mujoco.mj_comPos(m, d)
-            mujoco.mj_jacSite(m, d, jacp, jacr, sid)
-            jac[:3] = jacp[:, dof]
-            jac[3:] = jacr[:, dof]
+            com_pos(m, d)
+            jac_site(m, d, jacp, jacr, sid)
+            jac[:3] = jacp[:, d0:d0 + 6]
+            jac[3:] = jacr[:, d0:d0 + 6]
             jac[3:] *= rot_weight
-            err[3:] *= rot_weight
-            dq = jac.T @ np.linalg.solve(jac @ jac.T + lam_eye, err)
-            n2 = float(dq @ dq)
+            err[0], err[1], err[2] = ex, ey, ez
+            err[3], err[4], err[5] = rx * rot_weight, ry * rot_weight, rz * rot_weight
+            dot(jac, jac_t, out=a)
+            a += lam_eye
+            chol_factor(a, 0.0)
+            chol_solve(y, a, err)
+            dot(jac_t, y, out=dq)
+            n2 = float(dot(dq, dq))
             if n2 > 0.25:
                 dq *= 0.5 / math.sqrt(n2)
             q += dq
-            q[1] = lo1 if q[1] < lo1 else (hi1 if q[1] > hi1 else q[1])
-            q[2] = lo2 if q[2] < lo2 else (hi2 if q[2] > hi2 else q[2])
+            q1, q2 = q[1], q[2]
+            if q1 < lo1:
+                q[1] = lo1
+            elif q1 > hi1:
+                q[1] = hi1
+            if q2 < lo2:
+                q[2] = lo2
+            elif q2 > hi2:
+                q[2] = hi2
         return IKResult(self.wrap(q), False, math.sqrt(pe2), math.sqrt(re2), max_iter)
 
     def ik_multi(self, pos, quat, seeds, **kw) -> IKResult | None:

@@ -3,10 +3,17 @@
 `build_scene(task, obstacles=())` returns a `Scene` holding the mjcf root (for the browser GUI
 and the replay: `scene.to_xml()` / `scene.mjcf_root`), the compiled `MjModel`, one `MjData`
 reused for every query, and a `Kinematics` helper for the arm. Obstacles are `SceneObject`s.
+
+Building is cached per process: the task's scene without obstacles is composed with
+dm_control.mjcf once (~0.15 s: the Jaco's XML is parsed into mjcf objects) and kept as an
+`mujoco.MjSpec`; a scene with obstacles copies that spec, adds the obstacle geoms to its
+`obstacles` body and compiles (~8 ms). The compiled model is the same as compiling the composed
+mjcf XML (tested field by field). `Scene.mjcf_root` is composed on first access.
 """
 
 from __future__ import annotations
 
+import threading
 from typing import Iterable
 
 from ckf import robot  # sets MUJOCO_GL before dm_control is imported  # noqa: I001
@@ -69,11 +76,15 @@ def compose(task: TaskSpec | str, obstacles: Iterable[SceneObject] = ()):
 class Scene:
     """A compiled task scene with one reused MjData and the arm's kinematics."""
 
-    def __init__(self, task: TaskSpec, obstacles: tuple[SceneObject, ...], mjcf_root):
+    def __init__(self, task: TaskSpec, obstacles: tuple[SceneObject, ...], mjcf_root=None,
+                 model: mujoco.MjModel | None = None):
         self.task = task
         self.obstacles = tuple(obstacles)
-        self.mjcf_root = mjcf_root
-        self.model = mujoco.MjModel.from_xml_string(mjcf_root.to_xml_string(), mjcf_root.get_assets())
+        self._mjcf_root = mjcf_root
+        if model is None:
+            root = self.mjcf_root
+            model = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+        self.model = model
         self.data = mujoco.MjData(self.model)
         self.kin = robot.Kinematics(self.model, self.data)
         self.arm_joint_names = robot.ARM_JOINTS
@@ -81,6 +92,17 @@ class Scene:
         self.arm_dof_adr = self.kin.dof_adr
         self.home_qpos = np.array(task.home_qpos, dtype=float)
         self.reset()
+
+    @property
+    def mjcf_root(self):
+        """The scene's dm_control mjcf RootElement (composed on first access)."""
+        if self._mjcf_root is None:
+            self._mjcf_root = compose(self.task, self.obstacles)
+        return self._mjcf_root
+
+    @mjcf_root.setter
+    def mjcf_root(self, root) -> None:
+        self._mjcf_root = root
 
     def reset(self, qpos=None, hand: str = "open") -> None:
         mujoco.mj_resetData(self.model, self.data)
@@ -107,7 +129,43 @@ class Scene:
         return f"Scene(task={self.task.name!r}, obstacles={len(self.obstacles)})"
 
 
+_BASE_SPECS: dict[TaskSpec, mujoco.MjSpec] = {}
+_BASE_LOCK = threading.Lock()
+
+
+def _base_spec(task: TaskSpec) -> mujoco.MjSpec:
+    """The task's scene without obstacles as an MjSpec, composed once per process."""
+    with _BASE_LOCK:
+        spec = _BASE_SPECS.get(task)
+        if spec is None:
+            root = compose(task, ())
+            spec = mujoco.MjSpec.from_string(root.to_xml_string(), assets=root.get_assets())
+            _BASE_SPECS[task] = spec
+        return spec
+
+
+def _add_object_spec(body, obj: SceneObject, prefix: str = "") -> None:
+    """`_add_object` for an MjSpec body (same attributes, so the same compiled geom)."""
+    size = [float(x) for x in obj.size] + [0.0] * (3 - len(obj.size))
+    g = body.add_geom(name=prefix + obj.name, type=getattr(mujoco.mjtGeom, "mjGEOM_" + obj.kind.upper()),
+                      size=size, pos=[float(x) for x in obj.pos], quat=[float(x) for x in obj.quat],
+                      rgba=[float(x) for x in obj.rgba])
+    g.contype = g.conaffinity = 1 if obj.collides else 0
+
+
+def compile_scene_model(task: TaskSpec | str, obstacles: Iterable[SceneObject] = ()) -> mujoco.MjModel:
+    """The compiled model of `compose(task, obstacles)`, from the cached base spec (fast)."""
+    task = get_task(task)
+    base = _base_spec(task)
+    with _BASE_LOCK:
+        spec = base.copy()
+    body = spec.body("obstacles")
+    for obj in obstacles:
+        _add_object_spec(body, obj, prefix="obstacle_")
+    return spec.compile()
+
+
 def build_scene(task: TaskSpec | str, obstacles: Iterable[SceneObject] = ()) -> Scene:
     task = get_task(task)
     obstacles = tuple(obstacles)
-    return Scene(task, obstacles, compose(task, obstacles))
+    return Scene(task, obstacles, None, model=compile_scene_model(task, obstacles))

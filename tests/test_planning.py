@@ -83,11 +83,14 @@ def test_start_in_collision():
 
 
 def test_planner_timeout_when_budget_is_tiny():
-    """A wall between start and goal and a 20-check budget: IK goals exist, no path is found."""
+    """A wall between start and goal and a 20-check budget: IK goals exist, no path is found.
+
+    (The straight joint-space motion to the goal swings over this wall, so the direct-motion
+    shortcut is switched off here: this tests RRTConnect's budget.)"""
     wall = SceneObject("wall", "box", (0.15, 0.01, 0.2), (0.45, 0.08, 0.2))
     scene = build_scene("platter", [wall])
     skill = Skill("one", "platter", (_kf((0.45, 0.2, 0.12), half=(0.02, 0.02, 0.01)),))
-    plan = plan_skill(skill, scene, config=PlannerConfig(max_checks=20), seed=0)
+    plan = plan_skill(skill, scene, config=PlannerConfig(max_checks=20, direct_first=0), seed=0)
     assert plan.reason == PLANNER_TIMEOUT
     assert plan.keyframes[0].ik_solutions >= 1
     # with the normal budget the same query succeeds: the timeout was the budget's doing
@@ -134,3 +137,35 @@ def test_reach_bound_is_safe(platter):
         kin.fk(rng.uniform(kin.lower, kin.upper))
         worst = max(worst, float(np.linalg.norm(platter.data.xpos[b6] - pl.shoulder)))
     assert worst <= pl.reach
+
+
+def test_direct_motion_shortcut_and_fallback():
+    """A free straight motion is returned as is (2 waypoints, no RRTConnect); a blocked one
+    falls back to RRTConnect, whose path is collision-free when checked densely."""
+    scene = build_scene("platter")
+    pl = planning.get_planner(scene)
+    start = scene.home_qpos.copy()
+    goal = start + np.array([0.3, 0.1, -0.1, 0.2, 0.0, 0.1])
+    scene.kin.set_hand("open")
+    c0 = pl.n_checks
+    path = pl.plan_segment(start, [goal], seed=0)
+    assert path.shape == (2, 6) and np.allclose(path[0], start) and np.allclose(path[1], goal)
+    assert pl.n_checks - c0 < 200
+    wall = SceneObject("wall", "box", (0.02, 0.3, 0.3), (0.35, 0.0, 0.3))
+    blocked = build_scene("platter", [wall])
+    bp = planning.get_planner(blocked)
+    blocked.kin.set_hand("open")
+    rng = np.random.default_rng(0)
+    k = blocked.kin
+    for _ in range(500):  # a free start and goal whose straight motion crosses the wall
+        a, b = rng.uniform(k.lower, k.upper), rng.uniform(k.lower, k.upper)
+        if not (blocked.in_collision(a) or blocked.in_collision(b)) and not bp.motion_free(a, b):
+            break
+    else:
+        pytest.fail("no blocked straight motion found")
+    assert any(blocked.in_collision(a + t * (b - a)) for t in np.linspace(0, 1, 1000))  # really blocked
+    path = bp.plan_segment(a, [b], seed=0)
+    assert path is not None and len(path) > 2
+    for p, q in zip(path[:-1], path[1:]):
+        for t in np.linspace(0, 1, 50):
+            assert not blocked.in_collision(p + t * (q - p))

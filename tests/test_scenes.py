@@ -42,3 +42,26 @@ def test_obstacles_are_added_and_collide():
     assert s.model.geom("obstacle_pillar").id >= 0
     # the home pose has the tool at (0.3, 0, 0.35): inside the pillar
     assert s.in_collision(s.home_qpos, "open")
+
+
+@pytest.mark.parametrize("task", list(TASKS))
+def test_cached_build_compiles_the_composed_model(task):
+    """build_scene (cached base MjSpec + obstacle geoms) == compiling compose()'s mjcf XML."""
+    from ckf import scenes
+    from ckf.environments import load_environments
+
+    env = load_environments(task)[0]
+    for obstacles in ((), env.obstacles):
+        fast = build_scene(task, obstacles).model
+        root = scenes.compose(task, obstacles)
+        ref = mujoco.MjModel.from_xml_string(root.to_xml_string(), root.get_assets())
+        assert fast.ngeom == ref.ngeom and fast.nbody == ref.nbody
+        for field in dir(ref):
+            value = getattr(ref, field, None)
+            if field.startswith("_") or not isinstance(value, (np.ndarray, bytes)):
+                continue
+            other = getattr(fast, field)
+            if isinstance(value, bytes):
+                assert value == other, field
+            else:
+                assert value.shape == other.shape and np.array_equal(value, other), field
