@@ -389,8 +389,25 @@ def test_runner_backed_gui_preview(tmp_path):
     assert [m["event"] for ch, m in log if ch == "/preview"] == ["request", "result"]
 
 
-def test_panels_build_in_every_state():
-    """Each panel's Dear ImGui code runs (balanced Begin/End, valid calls) for typical states."""
+def test_panels_build_in_every_state(tmp_path):
+    """Each panel's Dear ImGui code runs (balanced Begin/End, valid calls) for typical states.
+
+    In a fresh interpreter: a Dear ImGui context made in a process where a Studio viewer already
+    ran (the browser test) crashes, and Dear ImGui writes imgui.ini into the working folder."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import runpy, sys; sys.path.insert(0, sys.argv[2]); "
+            "runpy.run_path(sys.argv[1])['_build_every_panel_state']()")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    r = subprocess.run([sys.executable, "-c", code, os.path.abspath(__file__), root], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-4000:]
+    assert "panels built: 40" in r.stdout
+
+
+def _build_every_panel_state():
     from mujoco.studio.dear_imgui import dear_imgui as imgui
 
     from study.teach import experimenter_panel, gui_editor, kgui, kinesthetic, survey_panel
@@ -427,12 +444,15 @@ def test_panels_build_in_every_state():
         io = imgui.GetIO()
         io.DisplaySize = imgui.Vec2(1200, 768)
         io.BackendFlags = int(io.BackendFlags) | int(imgui.BackendFlags.RendererHasTextures)
+        built = 0
         for st in states:
             for p in panels:
                 p.st = st
             imgui.NewFrame()
             for p in panels:
                 p.on_build_gui(messages.BuildGuiEvent())
+                built += 1
             imgui.Render()
     finally:
         imgui.DestroyContext(ctx)
+    print(f"panels built: {built}")
