@@ -141,8 +141,13 @@ class Kinematics:
 
     def ik(self, pos: np.ndarray, quat: np.ndarray, seed_q: np.ndarray, *, max_iter: int = 60,
            pos_tol: float = 2e-3, rot_tol: float = 0.02, damping: float = 1e-3,
-           rot_weight: float = 0.5) -> IKResult:
+           rot_weight: float = 0.5, stall_window: int = 10, stall_ratio: float = 0.9) -> IKResult:
         """Damped least squares from one seed; joints 2 and 3 (the limited ones) are clamped.
+
+        Gives up early when the error (position + 0.1 m/rad x orientation) has not shrunk by
+        `1 - stall_ratio` over the last `stall_window` iterations: a call that stalls like this
+        almost never converges later (measured: stalled calls keep >= 10 cm error), and failed
+        calls otherwise run all `max_iter` iterations. `stall_window=0` disables this.
 
         The hot loop avoids numpy.linalg (its Python-side checks cost more than the 6x6 solve):
         (J J^T + damping I) is factored and solved with MuJoCo's Cholesky routines, into
@@ -179,6 +184,8 @@ class Kinematics:
                                                   mujoco.mju_mulQuat, mujoco.mju_quat2Vel)
         chol_factor, chol_solve, dot = mujoco.mju_cholFactor, mujoco.mju_cholSolve, np.dot
         pe2 = re2 = math.inf
+        hist = [math.inf] * max(stall_window, 1)
+        stall2 = stall_ratio * stall_ratio
         for it in range(max_iter):
             qpos[qsl] = q
             kinematics(m, d)
@@ -194,6 +201,12 @@ class Kinematics:
             re2 = rx * rx + ry * ry + rz * rz
             if pe2 < pos_tol2 and re2 < rot_tol2:
                 return IKResult(self.wrap(q), True, math.sqrt(pe2), math.sqrt(re2), it)
+            if stall_window:
+                e2 = pe2 + 0.01 * re2
+                slot = it % stall_window
+                if e2 > stall2 * hist[slot]:
+                    return IKResult(self.wrap(q), False, math.sqrt(pe2), math.sqrt(re2), it + 1)
+                hist[slot] = e2
             com_pos(m, d)
             jac_site(m, d, jacp, jacr, sid)
             jac[:3] = jacp[:, d0:d0 + 6]

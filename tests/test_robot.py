@@ -52,3 +52,16 @@ def test_collision_detects_arm_in_table():
     # reach far down below the table top
     r = s.kin.ik(np.array([0.45, 0.0, -0.05]), np.array(DOWN), s.home_qpos)
     assert s.in_collision(r.qpos, "open")
+
+
+def test_ik_gives_up_early_when_stalled_but_still_converges():
+    """The stall exit cuts failed calls short without changing converged results."""
+    s = build_scene("platter")
+    k = s.kin
+    far = k.ik(np.array([2.0, 0.0, 0.3]), np.array(DOWN), s.home_qpos)
+    assert not far.success and far.iterations < 60
+    full = k.ik(np.array([2.0, 0.0, 0.3]), np.array(DOWN), s.home_qpos, stall_window=0)
+    assert not full.success and full.iterations == 60
+    a = k.ik(np.array([0.45, 0.1, 0.1]), np.array(DOWN), s.home_qpos)
+    b = k.ik(np.array([0.45, 0.1, 0.1]), np.array(DOWN), s.home_qpos, stall_window=0)
+    assert a.success and b.success and np.array_equal(a.qpos, b.qpos)
