@@ -110,6 +110,18 @@ def main() -> int:
         wall = time.perf_counter() - t
         print(f"30 skills x 15 environments (platter, joblib loky, 2 workers): {wall:.1f} s wall, "
               f"{sum(r.successes for r in res)}/{30 * 15} successes")
+        # CPU per evaluation, in this process (the loky workers' CPU is not visible here); load on
+        # a shared machine inflates wall times, much less CPU times
+        t, c = time.perf_counter(), time.process_time()
+        ser = evaluate_many(skills, "platter", n_jobs=1)
+        cpu, swall = time.process_time() - c, time.perf_counter() - t
+        same = [r.outcomes() for r in ser] == [r.outcomes() for r in res]
+        print(f"  serial: {swall:.1f} s wall, CPU {1e3 * cpu / (30 * 15):.1f} ms per skill-environment "
+              f"(incl. building 15 scenes), same outcomes as parallel: {same}")
+        try:
+            print(f"  load average during the run: {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+        except OSError:
+            pass
     return 0
 
 
