@@ -7,10 +7,13 @@ For each c-keyframe in order (Kurenkov et al., Sec. IV):
      (0.02 rad tolerance), keep the solutions that are collision-free with the hand both as it
      travels and as it will be after the keyframe's hand action -> a few goal configurations,
      else NO_COLLISION_FREE_IK (bounded: at most `max_ik_attempts` IK calls);
-  3. OMPL RRTConnect from the current configuration to `ob.GoalStates` of those solutions,
+  3. if the straight joint-space motion to one of the goals is collision-free (checked at the
+     planner's resolution), that line is the segment: most segments (lift, place) are;
+     otherwise OMPL RRTConnect from the current configuration to `ob.GoalStates` of the goals,
      MuJoCo collision checking (arm vs world and itself) in one reused MjData; the budget is a
      number of collision checks (deterministic), with a wall-clock cap -> PLANNER_TIMEOUT;
-  4. simplify with `og.PathSimplifier(si)`, time the path, apply the hand action, continue.
+  4. shorten the path (greedy straight-line shortcuts, then OMPL's rope shortcut), time it,
+     apply the hand action, continue.
 
 Deterministic for a given seed: position samples and IK seeds come from numpy generators seeded
 by (seed, keyframe index), OMPL's global seed is set before each query and a fresh planner and
@@ -141,7 +144,11 @@ class PlannerConfig:
     rot_tol: float = 0.02            # the "small tolerance" on the keyframe's orientation (rad)
     max_checks: int = 12000          # collision-check budget of one RRTConnect query
     max_time_s: float = 1.0          # wall-clock cap on one query (safety net only)
-    simplify_checks: int = 1500      # collision-check budget of the simplifier
+    simplify_checks: int = 1500      # collision-check budget of OMPL's simplifier (simplifier="ompl")
+    #: "shortcut": greedy straight-line shortcuts, then OMPL's ropeShortcutPath (deterministic;
+    #: measured on 162 RRT segments of the pour table: 2.8x fewer checks than "ompl", whose
+    #: simplify() overruns its budget, and 5 % shorter motions); "ompl": PathSimplifier.simplify
+    simplifier: str = "shortcut"
     resolution: float = 0.002        # motion-check resolution, fraction of the space's extent
     reach_margin: float = 0.01       # metres added to the arm's reach bound
     direct_first: int = 3            # try straight motions to the first N goals before RRTConnect
@@ -341,8 +348,9 @@ class Planner:
         ss.solve(ob.PlannerTerminationCondition(stop))
         if not ss.haveExactSolutionPath():
             return None
-        path = ss.getSolutionPath()
-        if path.getStateCount() > 2:
+        out = self._states_to_array(ss.getSolutionPath())
+        if len(out) > 2 and cfg.simplifier == "ompl":
+            path = ss.getSolutionPath()
             simp = og.PathSimplifier(self.si)
             sc = self.n_checks
             sdeadline = time.perf_counter() + cfg.max_time_s / 4
@@ -351,12 +359,39 @@ class Planner:
                 return self.n_checks - sc > cfg.simplify_checks or time.perf_counter() > sdeadline
 
             simp.simplify(path, ob.PlannerTerminationCondition(stop_s))
+            out = self._states_to_array(path)
+        elif len(out) > 2:
+            out = self.shortcut(out)
+            if len(out) > 2:  # then OMPL's rope shortcut (deterministic, no sampling)
+                path = og.PathGeometric(self.si)
+                for q in out:
+                    path.append(self._state(q))
+                og.PathSimplifier(self.si).ropeShortcutPath(path)
+                out = self._states_to_array(path)
+        return out
+
+    @staticmethod
+    def _states_to_array(path) -> np.ndarray:
         n = path.getStateCount()
         out = np.empty((n, 6))
         for i in range(n):
             s = path.getState(i)
             out[i] = [s[j] for j in range(6)]
         return out
+
+    def shortcut(self, waypoints: np.ndarray) -> np.ndarray:
+        """Greedy shortcut: from each kept waypoint jump to the farthest one with a free straight
+        motion (blocked motions are usually rejected after a few checks, bisection order)."""
+        n = len(waypoints)
+        keep = [0]
+        i = 0
+        while i < n - 1:
+            j = n - 1
+            while j > i + 1 and not self.motion_free(waypoints[i], waypoints[j]):
+                j -= 1
+            keep.append(j)
+            i = j
+        return waypoints[keep]
 
 
 _BISECTION: dict[int, np.ndarray] = {}

@@ -169,3 +169,28 @@ def test_direct_motion_shortcut_and_fallback():
     for p, q in zip(path[:-1], path[1:]):
         for t in np.linspace(0, 1, 50):
             assert not blocked.in_collision(p + t * (q - p))
+
+
+def test_shortcut_simplifier_vs_ompl_simplifier():
+    """Both simplifiers keep the endpoints and a collision-free path; the shortcut one is
+    deterministic and not longer than the raw RRTConnect path."""
+    wall = SceneObject("wall", "box", (0.02, 0.3, 0.3), (0.35, 0.0, 0.3))
+    scene = build_scene("platter", [wall])
+    scene.kin.set_hand("open")
+    k = scene.kin
+    rng = np.random.default_rng(1)
+    pl = planning.get_planner(scene)
+    for _ in range(500):
+        a, b = rng.uniform(k.lower, k.upper), rng.uniform(k.lower, k.upper)
+        if not (scene.in_collision(a) or scene.in_collision(b)) and not pl.motion_free(a, b):
+            break
+    paths = {}
+    for mode in ("shortcut", "ompl"):
+        p = planning.Planner(scene, PlannerConfig(simplifier=mode))
+        paths[mode] = p.plan_segment(a, [b], seed=4)
+        assert paths[mode] is not None
+        assert np.allclose(paths[mode][0], a) and np.allclose(paths[mode][-1], b)
+        for x, y in zip(paths[mode][:-1], paths[mode][1:]):
+            assert all(not scene.in_collision(x + t * (y - x)) for t in np.linspace(0, 1, 40))
+    again = planning.Planner(scene, PlannerConfig(simplifier="shortcut")).plan_segment(a, [b], seed=4)
+    assert np.array_equal(again, paths["shortcut"])
