@@ -85,7 +85,14 @@ def test_truncated_anywhere_reads_a_prefix(tmp_path):
 def test_damage_in_the_middle_is_skipped(tmp_path):
     path = write_some(tmp_path / "a")
     data = bytearray(path.read_bytes())
-    mid = len(data) // 2
+    # damage the middle of the chunk nearest the file's middle (not a message index between
+    # chunks, whose loss costs no message: where those fall depends on the flush timing)
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as fh:
+        chunks = make_reader(fh).get_summary().chunk_indexes
+    chunk = min(chunks, key=lambda c: abs(c.chunk_start_offset + c.chunk_length // 2 - len(data) // 2))
+    mid = chunk.chunk_start_offset + chunk.chunk_length // 2
     data[mid:mid + 64] = b"\xff" * 64
     f = tmp_path / "damaged.mcap"
     f.write_bytes(bytes(data))
