@@ -31,7 +31,7 @@ import numpy as np
 
 from ckf import robot
 from ckf.scenes import Scene, build_scene
-from ckf.skill import CKeyframe, Skill
+from ckf.skill import CKeyframe, Skill, angle_between
 from ckf.tasks import TaskSpec
 
 OUTSIDE_WORKSPACE = "outside_workspace"
@@ -143,7 +143,11 @@ class PlannerConfig:
     pos_tol: float = 2e-3
     rot_tol: float = 0.02            # the "small tolerance" on the keyframe's orientation (rad)
     max_checks: int = 12000          # collision-check budget of one RRTConnect query
-    max_time_s: float = 1.0          # wall-clock cap on one query (safety net only)
+    #: wall-clock cap on one query, a safety net against a hung query only: the check budget
+    #: decides (12000 checks take ~0.2 s on an idle core). At 1 s a loaded machine (load 10+ on
+    #: 2 cores is common in CI) cut queries the budget would have let succeed: results depended
+    #: on the load. A query the clock stops says so in its reason_detail.
+    max_time_s: float = 60.0
     simplify_checks: int = 1500      # collision-check budget of OMPL's simplifier (simplifier="ompl")
     #: "shortcut": greedy straight-line shortcuts, then OMPL's ropeShortcutPath (deterministic;
     #: measured on 162 RRT segments of the pour table: 2.8x fewer checks than "ompl", whose
@@ -198,9 +202,16 @@ class Planner:
                 return data.ncon == 0
         self._valid = valid
         self.n_checks = 0
+        self.last_query_checks = 0
+        self.last_stopped_by_clock = False
         self.ss.setStateValidityChecker(valid)
         self.si.setStateValidityCheckingResolution(self.config.resolution)
-        # (no si.setup() either: it changes what the first RRTConnect query does)
+        # Set the space up now, not in the first query's ss.setup(): that first setup draws from
+        # OMPL's seed generator after RNG.setSeed, so the first query of every Planner sampled
+        # differently from all later ones, and a robustness result depended on whether its
+        # skill was the first planned in that environment's scene (worker count, chunking,
+        # what the analysis cache already held).
+        self.si.setup()
         self._segment = self.config.resolution * space.getMaximumExtent()
         # (no ss.setup() here: SimpleSetup.setup() without a goal crashes)
         self._init_reach()
@@ -251,7 +262,13 @@ class Planner:
         solutions: list[np.ndarray] = []
         first_point = None
         converged = 0
+        outside = 0
         attempts = 0
+        # IK stops within pos_tol of the target point, so a target near a face can leave the
+        # tool just outside the box: every solution is checked against the box (and the
+        # orientation against rot_tol) before it counts. A box thinner than pos_tol gets a
+        # tighter IK tolerance so its centre can be reached inside it.
+        pos_tol = min(cfg.pos_tol, 0.9 * float(np.min(kf.half_extents)))
         batch = max(cfg.max_ik_attempts, 8)
         points = kf.sample(batch, rng)
         points = np.vstack([kf.center[None, :], points])  # try the centre first
@@ -270,10 +287,14 @@ class Planner:
                 sq = seeds_random[attempts % len(seeds_random)]
             for sq in (sq,):
                 attempts += 1
-                r = kin.ik(p, quat, sq, max_iter=cfg.ik_max_iter, pos_tol=cfg.pos_tol, rot_tol=cfg.rot_tol)
+                r = kin.ik(p, quat, sq, max_iter=cfg.ik_max_iter, pos_tol=pos_tol, rot_tol=cfg.rot_tol)
                 if not r.success:
                     continue
                 converged += 1
+                tool_pos, tool_quat = kin.fk(r.qpos)
+                if not (kf.contains(tool_pos) and angle_between(tool_quat, quat) <= cfg.rot_tol + 1e-9):
+                    outside += 1
+                    continue
                 kin.set_hand(kf.hand)
                 free_after = not kin.in_collision(r.qpos)
                 kin.set_hand(travel_hand)
@@ -288,6 +309,8 @@ class Planner:
             detail = f"IK did not converge in {attempts} attempts (position or orientation unreachable)"
         else:
             detail = f"{converged} of {attempts} IK solutions, {len(solutions)} collision-free"
+            if outside:
+                detail += f" ({outside} left the box by less than the IK tolerance: not used)"
         return solutions, detail, first_point
 
     def motion_free(self, a: np.ndarray, b: np.ndarray) -> bool:
@@ -346,6 +369,9 @@ class Planner:
             return self.n_checks - start_checks > cfg.max_checks or time.perf_counter() > deadline
 
         ss.solve(ob.PlannerTerminationCondition(stop))
+        self.last_query_checks = self.n_checks - start_checks
+        self.last_stopped_by_clock = (time.perf_counter() > deadline
+                                      and self.last_query_checks <= cfg.max_checks)
         if not ss.haveExactSolutionPath():
             return None
         out = self._states_to_array(ss.getSolutionPath())
@@ -499,10 +525,15 @@ def plan_skill(skill: Skill, scene_or_task: Scene | TaskSpec | str | None = None
         kin.set_hand(hand)
         path = planner.plan_segment(current, goals, seed * 1000 + i)
         if path is None:
-            outcomes.append(KeyframeOutcome(
-                i, False, PLANNER_TIMEOUT,
-                f"RRTConnect found no path within {planner.config.max_checks} collision checks "
-                f"to {len(goals)} goal configurations", goal_point, len(goals), time.perf_counter() - t_kf))
+            if getattr(planner, "last_stopped_by_clock", False):
+                why = (f"RRTConnect stopped by the {planner.config.max_time_s:g} s wall-clock cap after "
+                       f"{planner.last_query_checks} of {planner.config.max_checks} collision checks "
+                       f"(machine too slow: this outcome depends on the load)")
+            else:
+                why = (f"RRTConnect found no path within {planner.config.max_checks} collision checks "
+                       f"to {len(goals)} goal configurations")
+            outcomes.append(KeyframeOutcome(i, False, PLANNER_TIMEOUT, why, goal_point, len(goals),
+                                            time.perf_counter() - t_kf))
             break
         seg_t, seg_q = _time_path(path, t_now)
         times = np.concatenate([times, seg_t[1:]])

@@ -11,7 +11,7 @@ from ckf import planning
 from ckf.planning import (NO_COLLISION_FREE_IK, OUTSIDE_WORKSPACE, PLANNER_TIMEOUT, START_IN_COLLISION,
                           PlannerConfig, execute, plan_skill, skill_from_natural)
 from ckf.scenes import build_scene
-from ckf.skill import CKeyframe, Skill
+from ckf.skill import CKeyframe, Skill, angle_between
 from ckf.tasks import DOWN, SceneObject
 
 
@@ -90,11 +90,14 @@ def test_planner_timeout_when_budget_is_tiny():
     wall = SceneObject("wall", "box", (0.15, 0.01, 0.2), (0.45, 0.08, 0.2))
     scene = build_scene("platter", [wall])
     skill = Skill("one", "platter", (_kf((0.45, 0.2, 0.12), half=(0.02, 0.02, 0.01)),))
-    plan = plan_skill(skill, scene, config=PlannerConfig(max_checks=20, direct_first=0), seed=0)
+    # (seed 1: OMPL checks the budget between iterations, and for some seeds the first
+    # iteration's connect step already reaches a goal)
+    plan = plan_skill(skill, scene, config=PlannerConfig(max_checks=20, direct_first=0), seed=1)
     assert plan.reason == PLANNER_TIMEOUT
     assert plan.keyframes[0].ik_solutions >= 1
+    assert "within 20 collision checks" in plan.keyframes[0].reason_detail
     # with the normal budget the same query succeeds: the timeout was the budget's doing
-    assert plan_skill(skill, scene, seed=0).success
+    assert plan_skill(skill, scene, seed=1, config=PlannerConfig(direct_first=0)).success
 
 
 def test_deterministic_for_a_seed(platter):
@@ -194,3 +197,66 @@ def test_shortcut_simplifier_vs_ompl_simplifier():
             assert all(not scene.in_collision(x + t * (y - x)) for t in np.linspace(0, 1, 40))
     again = planning.Planner(scene, PlannerConfig(simplifier="shortcut")).plan_segment(a, [b], seed=4)
     assert np.array_equal(again, paths["shortcut"])
+
+
+def test_reached_keyframes_lie_inside_their_boxes_with_their_orientation(platter):
+    """IK stops within 2 mm of its target point; a target near a face of a thin box used to leave
+    the tool outside the box (seed 7 here, by 0.6 mm) while the plan reported success."""
+    skill = Skill("thin", "platter", (_kf((0.45, 0.05, 0.15), half=(0.05, 0.05, 0.003)),
+                                      _kf((0.40, -0.1, 0.12), half=(0.05, 0.003, 0.05)),
+                                      _kf((0.45, 0.1, 0.2), half=(0.003, 0.05, 0.05))))
+    reached = 0
+    for seed in range(12):
+        plan = plan_skill(skill, platter, seed=seed)
+        for kf, out in zip(skill.keyframes, plan.keyframes):
+            if out.success:
+                reached += 1
+                assert kf.contains(np.array(out.goal_position)), (seed, out.index, out.goal_position)
+        if plan.success:
+            _, quat = platter.kin.fk(plan.qpos[-1])
+            assert angle_between(quat, skill.keyframes[-1].orientation) <= PlannerConfig().rot_tol + 1e-9
+    assert reached >= 30
+
+
+def test_outcome_does_not_depend_on_machine_speed(monkeypatch):
+    """The check budget decides, not the clock: on a machine where each collision check takes
+    10 ms (the clock advances with the checks) the query needs the same ~100 checks and gets
+    the same outcome. With the old 1 s wall-clock cap seeds 2 and 3 failed there, reported as
+    'no path within 12000 collision checks'."""
+    wall = SceneObject("wall", "box", (0.15, 0.01, 0.2), (0.45, 0.08, 0.2))
+    scene = build_scene("platter", [wall])
+    skill = Skill("one", "platter", (_kf((0.45, 0.2, 0.12), half=(0.02, 0.02, 0.01)),))
+    cfg = PlannerConfig(direct_first=0)
+    normal = [plan_skill(skill, scene, seed=s, config=cfg) for s in range(4)]
+    pl = planning.get_planner(scene, cfg)
+
+    class SlowMachine:
+        @staticmethod
+        def perf_counter():
+            return pl.n_checks * 0.01
+
+    monkeypatch.setattr(planning, "time", SlowMachine)
+    slow = [plan_skill(skill, scene, seed=s, config=cfg) for s in range(4)]
+    assert [p.success for p in slow] == [p.success for p in normal]
+    assert all(np.array_equal(a.qpos, b.qpos) for a, b in zip(slow, normal))
+    # and a query the clock does stop says so
+    monkeypatch.setattr(planning, "time", type("Hung", (), {"perf_counter": staticmethod(
+        lambda: pl.n_checks * 10.0)}))
+    hung = plan_skill(skill, scene, seed=2, config=cfg)
+    assert hung.reason == PLANNER_TIMEOUT and "wall-clock cap" in hung.keyframes[0].reason_detail
+
+
+def test_first_query_of_a_planner_is_like_any_other():
+    """The same (skill, scene, seed) gives the same plan whether it is the first query of a fresh
+    Planner or a later one. The space used to be set up inside the first query, drawing from
+    OMPL's seed generator after the seed was set, so every Planner's first query sampled
+    differently: a robustness result depended on which skill a worker planned first."""
+    wall = SceneObject("wall", "box", (0.15, 0.01, 0.2), (0.45, 0.08, 0.2))
+    skill = Skill("one", "platter", (_kf((0.45, 0.2, 0.12), half=(0.02, 0.02, 0.01)),))
+    cfg = PlannerConfig(direct_first=0)
+    reused = build_scene("platter", [wall])
+    first = [plan_skill(skill, reused, seed=s, config=cfg) for s in range(3)]
+    again = [plan_skill(skill, reused, seed=s, config=cfg) for s in range(3)]
+    fresh = [plan_skill(skill, build_scene("platter", [wall]), seed=s, config=cfg) for s in range(3)]
+    for a, b, c in zip(first, again, fresh):
+        assert a.success and np.array_equal(a.qpos, b.qpos) and np.array_equal(a.qpos, c.qpos)
