@@ -121,10 +121,15 @@ def environment_key(task: str) -> str:
                 break
     try:
         import ckf.robustness as rob  # type: ignore
-        for name in ("VERSION", "EVALUATION_VERSION", "__version__"):
-            if hasattr(rob, name):
-                parts.append(f"e{getattr(rob, name)}")
-                break
+        if callable(getattr(rob, "evaluator_fingerprint", None)):
+            # the planner's code, default config and library versions: a changed planner
+            # must not be served the old planner's results
+            parts.append(f"e{rob.evaluator_fingerprint()}")
+        else:
+            for name in ("VERSION", "EVALUATION_VERSION", "__version__"):
+                if hasattr(rob, name):
+                    parts.append(f"e{getattr(rob, name)}")
+                    break
     except ImportError:
         pass
     if not found:

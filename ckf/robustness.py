@@ -74,6 +74,35 @@ class RobustnessResult:
         return "\n".join(lines)
 
 
+#: Modules whose code decides a planning outcome (with the stored environment file, hashed by
+#: the analysis' cache, and the libraries' versions below).
+_EVALUATOR_MODULES = ("planning", "robot", "scenes", "tasks", "robustness", "skill")
+
+
+def evaluator_fingerprint() -> str:
+    """A hash of everything besides the skill and the environment set that decides an outcome:
+    the source of the planning modules, the default PlannerConfig and the versions of MuJoCo,
+    OMPL and dm_control. Any change gives a new value, so caches keyed by it never serve
+    results of an older planner."""
+    import hashlib
+    import importlib.metadata as md
+    from pathlib import Path
+
+    from ckf.planning import PlannerConfig
+
+    h = hashlib.sha256()
+    here = Path(__file__).parent
+    for name in _EVALUATOR_MODULES:
+        h.update(name.encode() + b"\0" + (here / f"{name}.py").read_bytes())
+    h.update(repr(PlannerConfig()).encode())
+    for dist in ("mujoco", "ompl", "dm_control"):
+        try:
+            h.update(f"{dist}={md.version(dist)}".encode())
+        except md.PackageNotFoundError:
+            h.update(f"{dist}=?".encode())
+    return h.hexdigest()[:16]
+
+
 def planning_seed(seed: int, env_index: int) -> int:
     return int(seed) * 1009 + int(env_index)
 

@@ -106,6 +106,30 @@ def test_cache_is_keyed_by_skill_hash(tmp_path):
     assert n_new == 1
 
 
+def test_cache_is_keyed_by_the_planner_too(tmp_path, monkeypatch):
+    """A changed planner (its code, default config or libraries) must not be served the old
+    planner's results: the key used to hold only the environment file and a VERSION that
+    ckf.robustness never defined."""
+    import dataclasses
+
+    from analysis.robustness import environment_key
+    from ckf import planning
+
+    ev = FakeEvaluator()
+    a = toy_skill("platter", size=0.05)
+    key = environment_key("platter")
+    evaluate_skills([a], tmp_path, evaluator=ev, progress=False)
+
+    @dataclasses.dataclass
+    class BiggerBudget(planning.PlannerConfig):
+        max_checks: int = 50_000
+
+    monkeypatch.setattr(planning, "PlannerConfig", BiggerBudget)
+    assert environment_key("platter") != key
+    _, n_new, n_cached = evaluate_skills([a], tmp_path, evaluator=ev, progress=False)
+    assert (n_new, n_cached) == (1, 0)
+
+
 def test_bad_data_is_reported_not_fatal(tmp_path):
     study = tmp_path / "s"
     write_study(study, 4)
