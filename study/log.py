@@ -5,6 +5,9 @@ Format: docs/log-format.md (the contract). In short: one folder per participant 
 of event, JSON Schemas from `study.log_schemas`, zstd chunks, flushed at least once a second.
 
 Writing:  ``w = SessionWriter(folder, mono=clock_fn); w.write("/phase", {...}); w.close()``.
+  The open segment holds an exclusive `flock`; a second writer for the same folder (e.g. a
+  `--resume` while the session still runs elsewhere) raises `SegmentLocked` instead of
+  interleaving two runs' segments.
   A background thread flushes (closes the open chunk, flushes the file) whenever something is
   unflushed and 0.5 s have passed, so a `kill -9` loses at most the last second;
   `w.flush(sync=True)` also fsyncs (the runner does so on every phase change).
@@ -68,6 +71,37 @@ def next_segment_path(folder: str | Path) -> tuple[int, Path]:
     return k, Path(folder) / f"session.{k}.mcap"
 
 
+class SegmentLocked(RuntimeError):
+    """Another open SessionWriter (usually another process) is writing a segment of this folder."""
+
+
+def _try_lock(f) -> bool:
+    """An exclusive advisory lock on an open file, without waiting; True where locks are unsupported.
+
+    The lock belongs to the open file and goes away with it, also when the process is killed."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover (Windows)
+        return True
+    try:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        return True
+    except BlockingIOError:
+        return False
+    except OSError:  # a file system without locks: do not refuse to log
+        return True
+
+
+def _check_unlocked(folder: Path) -> None:
+    for seg in segment_paths(folder):
+        try:
+            with open(seg, "rb") as f:
+                if not _try_lock(f):
+                    raise SegmentLocked(f"{seg} is being written by another process")
+        except OSError:
+            continue
+
+
 def _json_default(o: Any) -> Any:
     try:
         import numpy as np
@@ -94,8 +128,13 @@ class SessionWriter:
                  flush_interval: float = FLUSH_INTERVAL_S, background_flush: bool = True):
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
+        _check_unlocked(self.folder)  # one writer per participant: no two runs interleave segments
         self.segment, self.path = next_segment_path(self.folder)
-        self._file = open(self.path, "xb")
+        try:
+            self._file = open(self.path, "xb")
+        except FileExistsError:  # another process created this segment a moment ago
+            raise SegmentLocked(f"{self.path} was just created by another process") from None
+        _try_lock(self._file)  # held while this segment is open (released on close or death)
         t0 = time.monotonic()
         self._mono = mono or (lambda: time.monotonic() - t0)
         self._wall = wall

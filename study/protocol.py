@@ -165,6 +165,29 @@ def _field_name(path: tuple) -> str:
     return out or "(top level)"
 
 
+#: What a missing required field looks like, for the fix in the message.
+_EXAMPLES = {
+    "study": "[study] with name = \"my_study\"", "conditions": "[[conditions]] tables (id, mode, instructions)",
+    "tasks": "[tasks] with order = [\"platter\", \"pour\", \"box\"]",
+    "practice": "[practice] with task = \"practice\" and [practice.instructions]",
+    "timing": "[timing] with teaching_limit_s = 600 and warning_s = 540",
+    "surveys": "[surveys] with after_condition = [\"difficulty\"] and final = [\"preference\", \"comments\"]",
+    "name": "name = \"my_study\"", "id": "id = \"K\"", "mode": "mode = \"kinesthetic\" (or \"gui\", \"kgui\")",
+    "order": "order = [\"platter\", \"pour\", \"box\"]", "task": "task = \"practice\"",
+    "instructions": "a [practice.instructions] table with one text per mode, e.g. kinesthetic = \"...\"",
+    "teaching_limit_s": "teaching_limit_s = 600", "warning_s": "warning_s = 540",
+}
+
+
+def _add_hint(path: tuple, key: str) -> str:
+    what = _EXAMPLES.get(key, f"{key} = ...")
+    if not path or "[" in what:
+        return f"add {what}"
+    if isinstance(path[-1], int):
+        return f"add {what} to the [[{_field_name(path[:-1])}]] table number {path[-1] + 1}"
+    return f"add {what} under [{_field_name(path)}]"
+
+
 # -- validation --------------------------------------------------------------------------------
 class _Checker:
     def __init__(self, lines: dict[tuple, int]):
@@ -183,7 +206,7 @@ class _Checker:
                 self.err(path + (key,), f"unknown field (known: {', '.join(allowed)})")
         for key, required in allowed.items():
             if required and key not in data:
-                self.err(path, f"missing required field '{key}'")
+                self.err(path, f"missing required field '{key}'. Fix: {_add_hint(path, key)}")
         return data
 
     def typed(self, data: dict, path: tuple, key: str, types: tuple, default: Any = None, what: str = "") -> Any:
@@ -286,7 +309,8 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
     if "instructions" in pr:
         for mode in sorted({cd.mode for cd in cond_objs if cd.mode in MODES}):
             if mode not in instr:
-                c.err(("practice", "instructions"), f"no practice instructions for mode '{mode}'")
+                c.err(("practice", "instructions"), f"no practice instructions for mode '{mode}'. Fix: add "
+                                                    f"{mode} = \"...\" (the text the experimenter reads) here")
     out["practice_instructions"] = {k: v.strip() for k, v in instr.items() if isinstance(v, str)}
 
     tm = c.table(top.get("timing", {}), ("timing",), {"teaching_limit_s": True, "warning_s": True, "tick_s": False})
@@ -317,13 +341,30 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
     return c.issues, out
 
 
+def _check_descriptions(data: dict, lines: dict[tuple, int]) -> list[Issue]:
+    """A description for a task that is not taught is a typo: the task would show no description.
+    (Checked for TOML files only, so sessions logged before this check still resume.)"""
+    tasks = data.get("tasks") if isinstance(data, dict) else None
+    if not isinstance(tasks, dict) or not isinstance(tasks.get("descriptions"), dict):
+        return []
+    order = tasks.get("order") if isinstance(tasks.get("order"), list) else []
+    c = _Checker(lines)
+    for k in tasks["descriptions"]:
+        if k not in order:
+            c.err(("tasks", "descriptions", k), f"'{k}' is not in tasks.order ({', '.join(map(str, order))}), so "
+                                                "no one sees this description. Fix: name the task as in tasks.order")
+    return c.issues
+
+
 def parse_protocol(text: str, path: str = "<protocol>") -> tuple[Protocol | None, list[Issue]]:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         m = re.search(r"line (\d+)", str(e))
         return None, [Issue(int(m.group(1)) if m else None, "(TOML syntax)", str(e))]
-    issues, fields = _validate(data, key_lines(text))
+    lines = key_lines(text)
+    issues, fields = _validate(data, lines)
+    issues += _check_descriptions(data, lines)
     if issues:
         return None, issues
     proto = Protocol(raw=data, path=str(path), sha256=hashlib.sha256(text.encode()).hexdigest(), **fields)

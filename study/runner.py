@@ -23,7 +23,8 @@ Public API (everything a front end needs)::
                     learn_method="paper",      # ckf.learn method for K and K-GUI
                     background_flush=True)     # the log's 0.5 s flusher thread
     # protocol: a study.protocol.Protocol, a path to a TOML file, or None (protocols/kurenkov2015.toml)
-    # Raises SessionExists if the participant already has data (and resume=False),
+    # Raises SessionExists if the participant already has data (and resume=False), SessionInUse
+    # (a SessionExists) if another process has the participant's session open,
     # NothingToResume if resume=True but there is no log / the session is complete,
     # study.ids.InvalidParticipantId for a bad id.
 
@@ -53,6 +54,12 @@ GuiSelect(index), OpenEditor, PreviewRequest(seed=None), SurveyAnswer(question_i
 Pause, Resume, Note(text), RobotState(qpos, hand=None).
 Gui* events with index=None act on the selected c-keyframe. Events that make no sense in the
 current phase or mode raise `EventRejected` (a ValueError) with the reason; nothing is logged.
+While the experimenter has paused the teaching timer, teaching actions (kinesthetic, editor
+changes, OpenEditor, PreviewRequest) are rejected too (`PAUSED_MESSAGE`): the pause stops the
+clock, so teaching during it would be untimed. GuiSelect (in an open editor), RobotState, Note
+and Next still work.
+A Next that arrives just after the 10-minute lock ended teaching is rejected, so it cannot also
+skip the survey.
 
 Notice kinds: "phase" (data: the view after entering), "warning", "locked", "skill" (skill dict),
 "preview_started", "preview_result" (plan dict or error), "paused", "resumed", "done".
@@ -75,6 +82,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 import platform
 import sys
 import threading
@@ -86,11 +94,12 @@ from ckf.skill import CKeyframe, Provenance, Skill
 from study import survey
 from study.counterbalance import Assignment, assign, scan_sessions
 from study.ids import validate_participant_id
-from study.log import SessionWriter, export_skill, read_session, segment_paths
+from study.log import SegmentLocked, SessionWriter, export_skill, read_session, segment_paths
 from study.protocol import Protocol, load_protocol, protocol_from_dict
 
 DEFAULT_HALF_EXTENT = 0.025  # the GUI's new c-keyframe: a 5 cm cube
 DOWN = (0.0, 1.0, 0.0, 0.0)  # hand pointing down (ckf.tasks.DOWN)
+PAUSED_MESSAGE = "Teaching is paused: the experimenter resumes it with Resume."
 
 
 # -- events ------------------------------------------------------------------------------------
@@ -228,6 +237,10 @@ class SessionExists(RuntimeError):
     """The participant already has data; the message offers --resume."""
 
 
+class SessionInUse(SessionExists):
+    """The participant's session is open in another process (its log segment is locked)."""
+
+
 class NothingToResume(RuntimeError):
     pass
 
@@ -274,6 +287,19 @@ class _Teach:
     pre_edit: Skill | None = None
     edited: bool = False
     selected: int | None = None
+
+
+def _finite(values: Any, what: str, n: int | None = None) -> list[float]:
+    """`values` as a list of finite floats, else EventRejected (checked before any state changes)."""
+    try:
+        out = [float(x) for x in values]
+    except (TypeError, ValueError):
+        raise EventRejected(f"{what}: expected numbers, got {values!r}") from None
+    if n is not None and len(out) != n:
+        raise EventRejected(f"{what}: expected {n} numbers, got {len(out)}")
+    if not all(math.isfinite(x) for x in out):
+        raise EventRejected(f"{what}: contains NaN or infinity: {out}")
+    return out
 
 
 def _kf_copy(k: dict) -> dict:
@@ -366,13 +392,21 @@ class Runner:
         self.steps = build_steps(p, self.assignment.order)
         self._t_offset, self._clock0 = 0.0, self._clock()
         self.simulated = simulated
-        self._writer = SessionWriter(self.folder, mono=self.now, wall=self._wall, background_flush=background_flush)
+        self._writer = self._open_writer(background_flush)
         self._log("/session", {"event": "start", "participant": self.participant, "protocol": p.to_dict(),
                                "protocol_path": p.path, "protocol_sha256": p.sha256,
                                "assignment": self.assignment.to_dict(), "software": software_versions(),
                                "simulated": simulated if simulated else False, "segment": 0})
         self.step_i = 0
         self._enter()
+
+    def _open_writer(self, background_flush: bool) -> SessionWriter:
+        try:
+            return SessionWriter(self.folder, mono=self.now, wall=self._wall, background_flush=background_flush)
+        except SegmentLocked as e:
+            raise SessionInUse(f"participant {self.participant}'s session is open in another process ({e}); "
+                               "nothing was changed. End that session (or wait until it ends), then continue "
+                               "it with --resume.") from None
 
     def _init_resume(self, protocol, background_flush) -> None:
         if not segment_paths(self.folder):
@@ -401,7 +435,7 @@ class Runner:
         self.step_i = next(i for i, s in enumerate(self.steps) if (s.phase, s.position) not in exited)
         step = self.steps[self.step_i]
         self._t_offset, self._clock0 = last_mono, self._clock()
-        self._writer = SessionWriter(self.folder, mono=self.now, wall=self._wall, background_flush=background_flush)
+        self._writer = self._open_writer(background_flush)
         restored = self._restore(step, msgs)
         self._log("/session", {"event": "resume", "participant": self.participant,
                                "protocol": self.protocol.to_dict(), "protocol_path": self.protocol.path,
@@ -660,9 +694,14 @@ class Runner:
             if self.done:
                 raise EventRejected("the session is over")
             start = len(self._notices)
+            step_before = self.step_i
             self._advance()
             if self.done:
                 raise EventRejected("the session is over")
+            if self.step_i != step_before and isinstance(event, Next):
+                # the time limit ended teaching just before this Next arrived: it was meant for the
+                # teaching phase, and must not also skip the survey that follows
+                raise EventRejected(f"teaching time is over: teaching ended on its own; now {self.phase}")
             self._dispatch(event)
             return self._notices[start:]
 
@@ -682,7 +721,7 @@ class Runner:
         elif isinstance(ev, RobotState):
             if phase not in ("practice", "teaching"):
                 raise EventRejected(f"robot state outside teaching (phase {phase})")
-            self._log("/robot/state", {"condition": self.step.condition, "qpos": [float(x) for x in ev.qpos],
+            self._log("/robot/state", {"condition": self.step.condition, "qpos": _finite(ev.qpos, "qpos"),
                                        "hand": ev.hand, "phase": phase})
         elif isinstance(ev, (*KIN_EVENTS, *GUI_EVENTS, HandToggled, OpenEditor, PreviewRequest)):
             if phase not in ("practice", "teaching"):
@@ -690,6 +729,9 @@ class Runner:
                                     f"(phase: {phase})")
             if self._locked:
                 raise EventRejected("teaching time is over (10 minutes)")
+            if self._paused and not (isinstance(ev, GuiSelect) and self._teach.editor_open):
+                # the pause stops the clock; teaching while it is stopped would be untimed teaching
+                raise EventRejected(PAUSED_MESSAGE)
             if isinstance(ev, PreviewRequest):
                 self._preview(ev)
             elif isinstance(ev, OpenEditor):
@@ -768,18 +810,16 @@ class Runner:
                 raise EventRejected("a demonstration is already in progress")
             self._start_demo()
         elif isinstance(ev, KeyframeRecorded):
-            if t.current is None:
-                self._start_demo()
             hand = ev.hand or t.hand
             if hand not in ("open", "closed"):
                 raise EventRejected(f"hand must be 'open' or 'closed', got {hand!r}")
-            kf = {"position": [float(x) for x in ev.position], "orientation": [float(x) for x in ev.orientation],
-                  "hand": hand}
-            if len(kf["position"]) != 3 or len(kf["orientation"]) != 4:
-                raise EventRejected("a keyframe needs a 3-number position and a w-x-y-z orientation")
+            kf = {"position": _finite(ev.position, "keyframe position", 3),
+                  "orientation": _finite(ev.orientation, "keyframe orientation (w-x-y-z)", 4), "hand": hand}
+            qpos = _finite(ev.qpos, "qpos") if ev.qpos is not None else None
+            if t.current is None:  # only once the keyframe is known to be good
+                self._start_demo()
             t.current.append(kf)
-            self._kin_log("keyframe_recorded", keyframe=kf,
-                          qpos=[float(x) for x in ev.qpos] if ev.qpos is not None else None, hand=hand)
+            self._kin_log("keyframe_recorded", keyframe=kf, qpos=qpos, hand=hand)
         elif isinstance(ev, DemonstrationEnded):
             if t.current is None:
                 raise EventRejected("no demonstration in progress")
@@ -790,9 +830,10 @@ class Runner:
             self._kin_log("demonstration_discarded", keyframes=len(t.current))
             t.current = None
         elif isinstance(ev, HandToggled):
-            t.hand = ev.hand or ("closed" if t.hand == "open" else "open")
-            if t.hand not in ("open", "closed"):
-                raise EventRejected(f"hand must be 'open' or 'closed', got {t.hand!r}")
+            hand = ev.hand or ("closed" if t.hand == "open" else "open")
+            if hand not in ("open", "closed"):
+                raise EventRejected(f"hand must be 'open' or 'closed', got {hand!r}")
+            t.hand = hand
             self._kin_log("hand", hand=t.hand)
 
     def _start_demo(self) -> None:

@@ -14,6 +14,7 @@ A blank answer is logged as ``None``; `validate_answer` checks the rest.
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, Sequence
 
 
@@ -117,6 +118,8 @@ def validate_answer(question: Question, answer: Any) -> Any:
             raise ValueError(f"{question.id}: expected a number from {question.low} to {question.high}")
         try:
             value = float(answer)
+            if not math.isfinite(value):
+                raise ValueError
         except (TypeError, ValueError):
             raise ValueError(f"{question.id}: expected a number from {question.low} to {question.high}, "
                              f"got {answer!r}") from None

@@ -38,6 +38,9 @@ def test_optional_instruments():
     assert survey.validate_answer(q, "4") == 4 and survey.validate_answer(q, None) is None
     with pytest.raises(ValueError):
         survey.validate_answer(q, 8)
+    for bad in ("inf", "-inf", "nan", "1e400", float("inf")):  # a clear message, not an OverflowError
+        with pytest.raises(ValueError, match="expected a number from 1 to 7"):
+            survey.validate_answer(q, bad)
 
 
 def test_protocol_with_optional_instruments(tmp_path):
@@ -126,3 +129,19 @@ def test_timed_practice_is_refused_not_ignored(tmp_path):
         assert "practice.timed" in str(e) and "not supported" in str(e)
     else:
         raise AssertionError("a timed practice must be refused, since the runner does not time it")
+
+
+def test_description_of_a_task_not_taught_is_an_error(tmp_path):
+    f = tmp_path / "typo.toml"
+    f.write_text(GOOD.replace('platter = "Place the cup', 'plater = "Place the cup'))
+    (issue,) = check_protocol(f)
+    assert issue.field == "tasks.descriptions.plater" and issue.line == _line_of(f.read_text(), "plater = ")
+    assert "not in tasks.order" in issue.message and "Fix:" in issue.message
+
+
+def test_missing_fields_say_how_to_fix_them(tmp_path):
+    f = tmp_path / "missing.toml"
+    f.write_text(GOOD.replace('mode = "gui"\n', "").replace("[surveys]", "[survey]"))
+    msgs = {i.field: i.message for i in check_protocol(f)}
+    assert 'Fix: add mode = "kinesthetic"' in msgs["conditions[1]"] and "table number 2" in msgs["conditions[1]"]
+    assert "Fix: add [surveys] with after_condition" in msgs["(top level)"]

@@ -181,3 +181,18 @@ def test_kill_minus_nine_at_random_moments(tmp_path):
         t = [m["t_mono"] for _, m in log.messages]
         assert t == sorted(t)
     assert "already complete" in done.stdout
+
+
+def test_resume_refused_while_the_session_is_open_elsewhere(tmp_path):
+    """A second run (e.g. --resume in another terminal) must not write beside a live one."""
+    from study.runner import SessionInUse
+
+    r = Runner(None, "P01", tmp_path, clock=Clock(), preview="off", order=("K", "G", "KG"), background_flush=False)
+    r.handle(Next())
+    with pytest.raises(SessionInUse, match="open in another process"):
+        Runner(None, "P01", tmp_path, resume=True, clock=Clock(), preview="off")
+    assert [p.name for p in segment_paths(tmp_path / "P01")] == ["session.mcap"]  # nothing was written
+    r.close()  # once it has ended (or died), the session can be resumed
+    r2 = Runner(None, "P01", tmp_path, resume=True, clock=Clock(), preview="off", background_flush=False)
+    assert r2.phase == "practice" and r2.segment == 1
+    r2.close()

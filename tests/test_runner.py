@@ -301,3 +301,62 @@ def test_view_has_the_recorded_keyframes_of_each_demonstration(tmp_path, clock):
     log = read_session(tmp_path / "P01")
     rec = [m["keyframe"] for m in log.where("/teach/kinesthetic", event="keyframe_recorded")]
     assert [k["position"] for k in rec[:3]] == [k["position"] for k in v2["demonstration_keyframes"][0]]
+
+
+def test_paused_timer_refuses_teaching_in_the_runner(tmp_path, clock):
+    """The pause rule lives in the runner, so the browser, the terminal and scripts agree."""
+    from study.terminal import run_terminal
+
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("KG", "G", "K"))
+    to_teaching(r, clock)
+    r.handle(Pause())
+    for ev in (DemonstrationStarted(), KeyframeRecorded([0.4, 0, 0.2], [0, 1, 0, 0]), HandToggled(), OpenEditor(),
+               GuiCreate(), PreviewRequest()):
+        with pytest.raises(EventRejected, match="paused"):
+            r.handle(ev)
+    with pytest.raises(EventRejected, match="paused"):
+        r.handle(GuiSelect(None))  # K-GUI: the first editor event would open the editor
+    r.handle(Note("still paused"))
+    r.handle(RobotState([0.0] * 6))
+    v = r.view()
+    assert v["current_demonstration"] is None and not v["editor_open"] and v["skill"]["keyframes"] == []
+    out = []
+    script = iter(["demo", "k 0.4 0 0.2", "new", "quit"])  # the terminal front end gets the same answer
+    run_terminal(r, input_fn=lambda prompt: next(script), print_fn=lambda *a: out.append(" ".join(map(str, a))),
+                 tick_interval=10)
+    assert sum("! Teaching is paused" in line for line in out) == 3
+    log = read_session(tmp_path / "P01")
+    assert not log.channel("/teach/kinesthetic") and not log.channel("/teach/gui") and not log.channel("/skill")
+
+
+def test_next_just_after_the_lock_does_not_skip_the_survey(tmp_path, clock):
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("K", "G", "KG"))
+    to_teaching(r, clock)
+    clock.t += 600.2  # the limit passed between two ticks; the experimenter presses Next now
+    with pytest.raises(EventRejected, match="time is over"):
+        r.handle(Next())
+    assert r.phase == "survey"
+    r.handle(SurveyAnswer("difficulty", 4))
+    r.handle(Next())
+    r.close()
+    log = read_session(tmp_path / "P01")
+    assert [m["answer"] for m in log.channel("/survey")] == [4]
+
+
+def test_bad_keyframes_change_nothing_and_log_nothing(tmp_path, clock):
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("K", "G", "KG"))
+    to_teaching(r, clock)
+    nan, inf = float("nan"), float("inf")
+    for ev in (KeyframeRecorded([nan, 0, 0.2], [0, 1, 0, 0]), KeyframeRecorded([0.4, 0, 0.2], [0, 1, 0, 0], qpos=[inf] * 6),
+               KeyframeRecorded([0.4, 0], [0, 1, 0, 0]), KeyframeRecorded([0.4, 0, 0.2], [0, 1, 0, 0], hand="half"),
+               HandToggled(hand="half"), RobotState([nan] * 6), RobotState(["x"] * 6)):
+        with pytest.raises(EventRejected):
+            r.handle(ev)
+    v = r.view()
+    assert v["current_demonstration"] is None and v["hand"] == "open"
+    r.handle(HandToggled())
+    assert r.view()["hand"] == "closed"
+    r.close()
+    log = read_session(tmp_path / "P01")
+    assert [m["event"] for m in log.channel("/teach/kinesthetic")] == ["hand"]
+    assert not log.channel("/robot/state")

@@ -7,9 +7,8 @@ the participant as a message, never raised into the viewer. The panels' state is
 come from the view too); the only thing kept here is derived from the runner's notices: the
 latest preview result (for the animation and the failure message), which the log also has.
 
-While the experimenter has paused the teaching timer, teaching actions are refused here with a
-message (the runner pauses only the clock): time spent editing would otherwise not count as
-teaching time.
+While the experimenter has paused the teaching timer, the runner refuses teaching actions
+(`runner.PAUSED_MESSAGE`), for every front end alike; the refusal becomes the panel's message.
 """
 
 from __future__ import annotations
@@ -22,7 +21,7 @@ from study import runner as R
 
 #: the runner's mode names -> the panel shown
 _MODES = {"kinesthetic": "kinesthetic", "gui": "gui", "kgui": "kinesthetic"}
-PAUSED_MESSAGE = "Teaching is paused: the experimenter resumes it with Resume."
+PAUSED_MESSAGE = R.PAUSED_MESSAGE
 
 
 class RunnerSession:
@@ -61,10 +60,7 @@ class RunnerSession:
             return False
 
     def _teach(self, event: Any) -> bool:
-        """A teaching action (kinesthetic, editor, preview): refused while the timer is paused."""
-        if self.runner.view()["paused"]:
-            self.message, self._message_t = PAUSED_MESSAGE, time.monotonic()
-            return False
+        """A teaching action (kinesthetic, editor, preview); the runner refuses it while paused."""
         return self._do(event)
 
     def close(self) -> None:
