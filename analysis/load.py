@@ -279,8 +279,37 @@ def load_sessions(folder: str | Path) -> StudyData:
         raise FileNotFoundError(f"{folder}: not a folder")
     pfolders, problems = participant_folders(folder)
     rows: list[dict] = []
-    for pdir in pfolders:
-        prow, pprobs = _session_rows(pdir)
+    per_folder = [(pdir, *_session_rows(pdir)) for pdir in pfolders]
+    # two folders whose logs name the same participant (a copied folder, an id typed twice):
+    # merged, one person's rows would silently stand in for the other's in every paired test.
+    # Both are kept, each under its (unique) folder name, and reported.
+    logged = {pdir: prow[0]["participant"] for pdir, prow, _ in per_folder if prow}
+    final = dict(logged)
+    for _ in range(len(final) + 1):
+        users: dict[str, list[Path]] = {}
+        for pdir, pid in final.items():
+            users.setdefault(pid, []).append(pdir)
+        clash = [pdir for dirs in users.values() if len(dirs) > 1 for pdir in dirs
+                 if final[pdir] != pdir.name]
+        if not clash:
+            break
+        for pdir in clash:
+            final[pdir] = pdir.name
+    for pdir, prow, pprobs in per_folder:
+        pid = logged.get(pdir)
+        if pid is not None and final[pdir] != pid:
+            others = ", ".join(f"{o.name}/" for o, q in logged.items() if q == pid and o != pdir)
+            for r in prow:
+                r["participant"] = final[pdir]
+            for pr in pprobs:
+                if pr.participant == pid:
+                    pr.participant = final[pdir]
+            pprobs.insert(0, Problem("duplicate_participant", f"the log in {pdir.name}/ names "
+                                     f"participant {pid!r}" + (f", as does {others}" if others else
+                                     ", the name of another folder") +
+                                     f"; analysed under the folder name {final[pdir]!r}. Fix: if one "
+                                     "folder is a copy, move it out of the study folder; otherwise "
+                                     "correct the id", final[pdir]))
         rows.extend(prow)
         problems.extend(pprobs)
     if not pfolders:

@@ -271,3 +271,21 @@ def test_discarded_demonstrations_do_not_count_and_indices_are_reused(tmp_path):
     w.close()
     r = load.load(tmp_path).table.set_index("condition")
     assert r.loc["K", "n_demonstrations"] == 2
+
+
+def test_two_folders_logging_the_same_participant_are_kept_apart_and_reported(tmp_path):
+    """A copied folder (or an id typed twice) used to merge silently: the paired tests took one
+    person's row for both and Table I crashed on the duplicate index."""
+    from analysis.stats import complete_cases
+    from analysis.tables import table1
+
+    write_study(tmp_path, 3)
+    shutil.copytree(tmp_path / "P01", tmp_path / "P01_backup")
+    data = load.load(tmp_path)
+    t = data.table
+    assert t.groupby("participant").size().to_dict() == {"P01": 3, "P01_backup": 3, "P02": 3, "P03": 3}
+    assert _kinds(data, "P01_backup") == {"duplicate_participant"}
+    msg = next(str(p) for p in data.problems if p.kind == "duplicate_participant")
+    assert "P01_backup/" in msg and "P01/" in msg and "Fix:" in msg
+    assert len(complete_cases(t, "teaching_time_s")) == 4
+    assert len(table1(t)) == 4 + 3
