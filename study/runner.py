@@ -416,8 +416,10 @@ class Runner:
         msgs = log.messages
         start = next((m for ch, m in msgs if ch == "/session" and m.get("event") == "start"), None)
         if start is None:
-            raise NothingToResume(f"{self.folder}: the log has no session start record; cannot resume "
-                                  f"({log.report()})")
+            raise NothingToResume(f"{self.folder}: the log has no session start record (the session was "
+                                  "interrupted before its first record was saved), so there is nothing to "
+                                  f"resume. Fix: move the folder aside (e.g. to {self.folder.name}.unusable) and "
+                                  f"start the participant again without --resume. ({log.report()})")
         if any(ch == "/phase" and m.get("phase") == "done" for ch, m in msgs):
             raise NothingToResume(f"participant {self.participant}'s session is already complete")
         self.protocol = protocol_from_dict(start["protocol"], start.get("protocol_path", ""),
@@ -594,7 +596,8 @@ class Runner:
             extra["teaching_time_s"] = self._elapsed_before
         self._log("/phase", {"event": "enter", "phase": step.phase, **self._ctx(), **extra})
         if resumed and step.phase == "teaching" and self._teach.skill.keyframes:
-            self._log_skill("learned" if self._teach.mode == "kinesthetic" else "edit")
+            # the restored snapshot again, so the new segment is complete; "edit" only if the GUI changed it
+            self._log_skill("edit" if self._teach.edited else "learned")
         self._writer.flush(sync=True)
         if step.phase == "done":
             self._log("/session", {"event": "end", "participant": self.participant})

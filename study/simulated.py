@@ -453,7 +453,15 @@ def simulate_participant(pid: str, index: int, out: str, seed: int, *, protocol=
     clock = SimClock()
     runner = R.Runner(protocol, pid, out, resume=resume, clock=clock, preview="sync" if preview else "off",
                       simulated={"teacher": params.to_dict(), "seed": seed, "index": index})
-    if resume:  # a fresh stream, so the resumed part does not replay the interrupted one
+    if resume:
+        # the same teacher as before the interruption (the log has its parameters and seed), whatever
+        # --seed this run was given; a fresh stream, so the resumed part does not replay the first one
+        logged = runner.simulated if isinstance(runner.simulated, dict) else {}
+        if isinstance(logged.get("teacher"), dict):
+            known = {f.name for f in dataclasses.fields(TeacherParams)}
+            params = TeacherParams(**{k: v for k, v in logged["teacher"].items() if k in known})
+        seed = int(logged.get("seed", seed))
+        index = int(logged.get("index", index))
         rng = np.random.default_rng([seed, index, runner.segment])
     teacher = Teacher(params, rng, clock, preview=preview, wall_delay=wall_delay)
     try:

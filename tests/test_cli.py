@@ -16,6 +16,15 @@ def test_every_command_is_registered():
     assert set(sub.choices) == set(COMMANDS)
 
 
+def test_every_command_says_what_it_does():
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    for name, parser in sub.choices.items():
+        assert parser.description and len(parser.description) > 40, name
+    proto = sub.choices["protocol"]
+    check = next(a for a in proto._actions if a.dest == "protocol_command").choices["check"]
+    assert check.description and "line" in check.description
+
+
 def test_no_command_prints_help_and_fails():
     r = run()
     assert r.returncode == 2 and "demo" in r.stdout and "analyze" in r.stdout

@@ -98,6 +98,10 @@ def test_resume_gui_survey_and_practice(tmp_path):
 def test_nothing_to_resume(tmp_path):
     with pytest.raises(NothingToResume, match="without --resume"):
         Runner(None, "P09", tmp_path, resume=True, clock=Clock())
+    from study.log import SessionWriter
+    SessionWriter(tmp_path / "P10").close()  # killed before the start record was saved
+    with pytest.raises(NothingToResume, match="Fix: move the folder aside"):
+        Runner(None, "P10", tmp_path, resume=True, clock=Clock())
 
 
 def _active_segment(out: Path) -> Path | None:
@@ -196,3 +200,20 @@ def test_resume_refused_while_the_session_is_open_elsewhere(tmp_path):
     r2 = Runner(None, "P01", tmp_path, resume=True, clock=Clock(), preview="off", background_flush=False)
     assert r2.phase == "practice" and r2.segment == 1
     r2.close()
+
+
+def test_resumed_kgui_snapshot_keeps_its_reason(tmp_path):
+    """K-GUI before the editor opened: the restored skill was learned, not edited in the GUI."""
+    clock = Clock()
+    r = Runner(None, "P01", tmp_path / "a", clock=clock, preview="off", order=("KG", "G", "K"))
+    r.handle(Next())
+    r.handle(Next())
+    demo(r, clock)
+    crash(r, tmp_path / "a", tmp_path / "b")
+    r.close()
+    r2 = Runner(None, "P01", tmp_path / "b", resume=True, clock=Clock(), preview="off", background_flush=False)
+    assert not r2.view()["editor_open"] and len(r2.skill) > 0
+    r2.handle(GuiCreate())  # the first GUI event opens the editor: pre_edit, then the edit
+    r2.close()
+    reasons = [m["reason"] for m in read_session(tmp_path / "b" / "P01").channel("/skill")]
+    assert reasons == ["learned", "learned", "pre_edit", "edit"]

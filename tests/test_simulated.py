@@ -102,3 +102,18 @@ def test_resume_moves_aside_a_log_without_a_start(tmp_path, capsys):
     assert main(["simulate", "--participants", "1", "--out", str(tmp_path), "--no-preview", "--resume"]) == 0
     assert (tmp_path / "S01.unusable.1" / "session.mcap").exists()
     assert read_session(tmp_path / "S01").where("/phase", event="enter", phase="done")
+
+
+def test_resumed_teacher_is_the_logged_one(tmp_path):
+    """--resume with another --seed continues with the teacher the log names, not a new one."""
+    from study.runner import Next, Runner
+    from study.simulated import TeacherParams, simulate_participant
+
+    params = TeacherParams(preference="G", previews=0)
+    r = Runner(None, "S01", tmp_path, preview="off", background_flush=False,
+               simulated={"teacher": params.to_dict(), "seed": 1, "index": 0})
+    r.handle(Next())
+    r.close()  # interrupted after the introduction
+    simulate_participant("S01", 0, str(tmp_path), 99, resume=True, preview=False)
+    log = read_session(tmp_path / "S01")
+    assert log.where("/survey", instrument="preference")[0]["answer"] == "G"

@@ -7,9 +7,14 @@ import sys
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("protocol", help="check a study protocol (TOML)")
+    p = subparsers.add_parser("protocol", help="check a study protocol (TOML)",
+                              description="Study protocols (TOML, e.g. protocols/kurenkov2015.toml). "
+                                          "`study protocol check FILE` validates one.")
     sub = p.add_subparsers(dest="protocol_command", metavar="ACTION")
-    c = sub.add_parser("check", help="validate a protocol file and list every problem")
+    c = sub.add_parser("check", help="validate a protocol file and list every problem",
+                       description="Validate a study protocol: print every problem as FILE:line N: field: "
+                                   "message (with a fix) and exit 1, or print a summary of the study and "
+                                   "exit 0.")
     c.add_argument("file", help="the protocol TOML file, e.g. protocols/kurenkov2015.toml")
     c.set_defaults(func=run)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])

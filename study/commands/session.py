@@ -14,7 +14,11 @@ import sys
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("session", help="run a participant's session in the browser",
-                       description="Run one participant's teaching session: the runner plus the web GUI.")
+                       description="Run one participant's teaching session through the protocol "
+                                   "(introduction, practice, timed teaching and surveys per condition, in a "
+                                   "counterbalanced order) in the browser GUI, or with --terminal at a text "
+                                   "prompt. Everything is logged to ROOT/PARTICIPANT/session.mcap; existing "
+                                   "data is never overwritten: continue an interrupted session with --resume.")
     p.add_argument("--participant", required=True, help="participant id, e.g. P01")
     p.add_argument("--protocol", default=None, help="protocol TOML (default protocols/kurenkov2015.toml)")
     p.add_argument("--root", default="sessions", help="sessions folder (default: sessions)")

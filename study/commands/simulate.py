@@ -7,7 +7,13 @@ import sys
 
 
 def register(subparsers) -> None:
-    p = subparsers.add_parser("simulate", help="simulate a study with scripted participants")
+    p = subparsers.add_parser(
+        "simulate", help="simulate a study with scripted participants",
+        description="Run N scripted teachers (S01, S02, ...) through the real session runner: each gets a "
+                    "counterbalanced condition order, teaches in every mode, answers the surveys, and is "
+                    "logged exactly like a person (OUT/<id>/session.mcap plus each condition's skill JSON). "
+                    "The same --seed gives the same sessions. Existing sessions are never overwritten: "
+                    "--resume skips complete ones and continues interrupted ones.")
     p.add_argument("--participants", type=int, default=10, help="how many participants (S01, S02, ...)")
     p.add_argument("--out", default="sessions/sim", help="output folder (one sub-folder per participant)")
     p.add_argument("--seed", type=int, default=0, help="seed: the same seed gives the same sessions")
