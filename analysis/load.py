@@ -625,6 +625,14 @@ def load_csv(path: str | Path) -> StudyData:
             problems.append(Problem("no_skill", "no robustness result (env_successes blank); left "
                                     "out of the robustness results", p, c))
             row["env_total"] = None
+        ps, pt = row["pre_edit_env_successes"], row["pre_edit_env_total"]
+        if ps is not None and (pt is None or pt <= 0 or ps < 0 or ps > pt):
+            problems.append(Problem("bad_answer", f"pre_edit_env_successes {ps:g} out of "
+                                    f"pre_edit_env_total {pt} is impossible; the before/after "
+                                    "comparison leaves this row out", p, c))
+            row["pre_edit_env_successes"] = row["pre_edit_env_total"] = None
+        elif ps is None:
+            row["pre_edit_env_total"] = None
         for col in ("n_demonstrations", "n_keyframes", "n_gui_edits"):
             v = num(r[col], col, p, c) if col in raw.columns else None
             row[col] = int(v) if v is not None else None

@@ -214,6 +214,23 @@ def test_csv_problems(tmp_path):
     assert t.loc[("A", "K"), "order"] == "K-G-KG"
 
 
+def test_csv_impossible_pre_edit_count_is_reported_not_used(tmp_path):
+    """An impossible K-GUI pre-edit count (20 of 15) used to enter the before/after comparison."""
+    from analysis.stats import analyze
+
+    p = tmp_path / "r.csv"
+    p.write_text(CSV_HEADER + ",pre_edit_env_successes,pre_edit_env_total\n"
+                 "A,KG,1,platter,100,3,KG,10,15,20,15\n"
+                 "B,KG,1,platter,100,3,KG,9,15,8,15\n"
+                 "C,KG,1,platter,100,3,KG,7,15,6,15\n")
+    data = load.load(p)
+    t = data.table.set_index("participant")
+    assert math.isnan(t.loc["A", "pre_edit_env_successes"]) and math.isnan(t.loc["A", "pre_edit_env_total"])
+    assert any(q.kind == "bad_answer" and q.participant == "A" and "pre_edit" in q.message
+               for q in data.problems)
+    assert analyze(data.table)["kgui_pre_vs_post"]["n"] == 2
+
+
 def test_csv_without_required_columns_says_which(tmp_path):
     p = tmp_path / "r.csv"
     p.write_text("participant,condition\nA,K\n")
