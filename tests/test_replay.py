@@ -310,3 +310,34 @@ def test_simulated_session_if_the_simulator_exists(tmp_path):
     text.pop("/events/replay", None)
     assert sum(text.values()) == len(msgs) - n["/robot/state"]
     assert r.with_column("Transform3D:translation", "/world/robot/")
+
+
+def test_resumed_session_with_a_cut_first_segment(tmp_path, home, capsys):
+    """A cut segment that a resume continued is marked where it was cut; the replay does not 'end' there."""
+    from study.log import SessionWriter, read_session
+
+    counts = write_demo_session(tmp_path, "P03", teaching_s=10.0)
+    data = counts.path.read_bytes()
+    counts.path.write_bytes(data[: len(data) * 2 // 3])
+    cut_at = read_session(counts.path).segments[0].last_t_mono
+    t0 = counts.t_end + 5
+    w = SessionWriter(counts.path.parent, mono=lambda: t0, wall=lambda: 1.8e9, background_flush=False)
+    w.write("/session", {"event": "resume", "participant": "P03", "segment": 1})
+    w.close()
+    out = tmp_path / "cut_resumed.rrd"
+    assert main(["replay", str(counts.path.parent), "--save", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "ends where the readable log ends" not in err and "was cut here" in err
+    warn = Rec(out).values("/events/replay", "TextLog:text")
+    assert not any("the log ends here" in text[0] for _, text in warn)
+    (t, _), = [(t, text) for t, text in warn if "was cut here" in text[0]]
+    assert t == pytest.approx(cut_at, abs=1e-3)
+
+
+def test_parse_time_rejects_typos():
+    from study.replay import ReplayError, parse_time
+
+    assert parse_time("1:35") == 95 and parse_time("0:01:35") == 95 and parse_time("95.5") == 95.5
+    for bad in ("1:75", "-5", "1:-3", "inf", "1:inf", "abc"):
+        with pytest.raises(ReplayError, match="not a time"):
+            parse_time(bad)

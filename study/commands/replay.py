@@ -33,7 +33,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"study replay: {e}", file=sys.stderr)
         return 2
     print(result.summary())
-    if result.salvaged:
+    if result.salvaged and result.ends_salvaged:
         print(f"study replay: {args.session}: the log was salvaged (truncated or damaged); the recording "
               "ends where the readable log ends (see the warning above and events/replay)", file=sys.stderr)
     return 0

@@ -74,6 +74,7 @@ class ReplayResult:
     warnings: list[str] = field(default_factory=list)
     counts: dict[str, int] = field(default_factory=dict)
     seconds: float = 0.0
+    ends_salvaged: bool = False  # the last segment is damaged: the recording ends early
 
     def summary(self) -> str:
         rng = (f", t_mono {self.t_range[0]:.1f}-{self.t_range[1]:.1f} s" if self.t_range else "")
@@ -679,10 +680,18 @@ class _Converter:
             self.warn(f"{len(self.log.missing)} message(s) lack required fields (e.g. {self.log.missing[0][1]} "
                       f"missing {', '.join(self.log.missing[0][2])})")
         if self.log.salvaged:
-            self.out.t = self.t_last if self.t_last is not None else 0.0
-            text = ("the log ends here: it was salvaged (a truncated or damaged file); the replay shows what "
-                    "could be read.\n" + self.log.report())
-            self.warn(text)
+            # an earlier segment cut by an interruption the session was resumed from: say so where
+            # it was cut; only a damaged LAST segment is where the replay ends
+            for seg in self.log.segments[:-1]:
+                if not seg.ok:
+                    self.out.t = seg.last_t_mono if seg.last_t_mono is not None else (self.t_first or 0.0)
+                    self.warn(f"{Path(seg.path).name} was cut here (the session was interrupted, then resumed "
+                              f"in the next segment): {seg.describe()}")
+            if not self.log.segments[-1].ok:
+                self.out.t = self.t_last if self.t_last is not None else 0.0
+                text = ("the log ends here: it was salvaged (a truncated or damaged file); the replay shows "
+                        "what could be read.\n" + self.log.report())
+                self.warn(text)
         self.send_robot()
         self.send_ghost()
         self.send_columns_text()
@@ -873,7 +882,9 @@ def convert(session: str | Path, *, save: str | Path | None = None, spawn: bool 
                           f"Fix: write the recording with --save {(path.name if path.is_dir() else path.stem) or 'session'}.rrd and open it "
                           "where there is a display: rerun FILE.rrd")
     if log.salvaged:
-        say("warning: the log was salvaged; replaying up to where it ends.\n" + log.report())
+        say(("warning: the log was salvaged; replaying up to where it ends.\n" if log_ends_salvaged(log) else
+             "warning: an interrupted segment of this resumed session was salvaged; the replay continues "
+             "with the segments after it.\n") + log.report())
     folder = path if path.is_dir() else path.parent
     rid = recording_id_for(log, folder)
     rec = recording or make_recording(rid)
@@ -899,7 +910,14 @@ def convert(session: str | Path, *, save: str | Path | None = None, spawn: bool 
     return ReplayResult(path=str(path), recording_id=rid, saved_to=str(save) if save is not None else None,
                         messages_read=len(log.messages), messages_replayed=conv.replayed, t_range=t_range,
                         salvaged=log.salvaged, report=log.report(), warnings=conv.warnings,
-                        counts=dict(conv.counts), seconds=time.perf_counter() - started)
+                        counts=dict(conv.counts), seconds=time.perf_counter() - started,
+                        ends_salvaged=log_ends_salvaged(log))
+
+
+def log_ends_salvaged(log) -> bool:
+    """True when the LAST segment is truncated or damaged (the replay ends early), not just an earlier
+    segment that a resume continued."""
+    return bool(log.segments) and not log.segments[-1].ok
 
 
 def _has_display() -> bool:
@@ -916,14 +934,15 @@ def parse_time(text: str) -> float:
     try:
         if ":" in s:
             parts = [float(p) for p in s.split(":")]
-            if len(parts) > 3 or any(p < 0 for p in parts):
+            if (len(parts) > 3 or any(not math.isfinite(p) or p < 0 for p in parts)
+                    or any(p >= 60 for p in parts[1:])):  # '1:75' is a typo, not 135 s
                 raise ValueError
             v = 0.0
             for p in parts:
                 v = v * 60 + p
             return v
         v = float(s)
-        if not math.isfinite(v):
+        if not math.isfinite(v) or v < 0:  # the session clock starts at 0
             raise ValueError
         return v
     except ValueError:
