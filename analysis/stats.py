@@ -240,8 +240,9 @@ def paired_wilcoxon(x: Sequence[float], y: Sequence[float], name: str, seed: int
     res.statistic, res.p_value = float(r.statistic), float(r.pvalue)
     z = float(sps.norm.isf(res.p_value / 2)) if res.p_value > 0 else math.inf
     sign = _direction(d)
-    res.effect_size = float(sign * z / math.sqrt(len(d)))
-    res.details["z"] = float(sign * z)
+    # (+ 0.0: no "r = -0.00" in the report when p is 1, i.e. z = 0)
+    res.effect_size = float(sign * z / math.sqrt(len(d))) + 0.0
+    res.details["z"] = float(sign * z) + 0.0
     rng = np.random.default_rng(seed)
     meds = np.median(d[_boot_rows(rng, len(d))], axis=1)
     res.ci95 = [float(np.percentile(meds, 2.5)), float(np.percentile(meds, 97.5))]

@@ -189,3 +189,12 @@ def test_analyze_is_json_safe_and_complete():
     tot = out["robustness_totals"]["K"]
     assert tot["successes"] == t.loc[t.condition == "K", "env_successes"].sum()
     assert tot["total"] == 120
+
+
+def test_wilcoxon_r_is_not_negative_zero():
+    """p = 1 gives z = 0; with more negative rank weight the report used to print r = -0.00."""
+    from analysis.stats import paired_wilcoxon
+
+    r = paired_wilcoxon([3, 5, 5, 5], [4, 5, 5, 5], "x")
+    assert r.p_value == 1.0 and r.effect_size == 0.0
+    assert math.copysign(1.0, r.effect_size) == 1.0 and math.copysign(1.0, r.details["z"]) == 1.0
