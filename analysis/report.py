@@ -193,7 +193,8 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
     if data.problems:
         b.append(("ul", [str(p) + f" [{p.kind}]" for p in data.problems]))
     else:
-        b.append(("p", "None: every session was complete."))
+        b.append(("p", "None: every session was complete." if data.kind == "sessions"
+                  else "None: every row of the CSV was complete and valid."))
 
     b.append(("h2", "Preference"))
     counts = st["preference_counts"]

@@ -179,6 +179,7 @@ def test_cli_on_a_csv_without_robustness(tmp_path, capsys):
     # platter: P1 G, P2 K, P3 KG, P4 G, P5 K
     g = [(3 * 0 + 5) % 16, (3 * 3 + 5) % 16]
     assert t2.loc["Platter", "GUI"] == pytest.approx(round(100 * sum(g) / 30, 1))
+    assert "every session" not in (out / "report.md").read_text()  # a CSV has rows, not sessions
 
 
 def test_cli_errors_are_messages(tmp_path, capsys):
