@@ -20,10 +20,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=__doc__.split("\n\n")[0] + " Learns and plans a skill, simulates "
                        "a study, analyses it.", formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--task", default="platter", help="task whose example demonstrations to learn from")
-    p.add_argument("--method", default="paper", choices=("paper", "temporal", "gmm"))
-    p.add_argument("--participants", type=int, default=10)
-    p.add_argument("--out", default="sessions/demo", help="folder for the simulated sessions")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--method", default="paper", choices=("paper", "temporal", "gmm"),
+                   help="learning method (see ckf.learn): the paper's k-means + PCA, or a variant")
+    p.add_argument("--participants", type=int, default=10, help="simulated participants (default 10)")
+    p.add_argument("--out", default="sessions/demo",
+                   help="folder for the simulated sessions; existing sessions there are kept and reused")
+    p.add_argument("--seed", type=int, default=0, help="seed for learning, planning and simulation")
     p.add_argument("--jobs", type=int, default=2, help="processes for the robustness evaluation")
     p.add_argument("--learn-only", action="store_true", help="stop after learning and planning the skill")
     p.set_defaults(func=run)
