@@ -72,6 +72,10 @@ def per_mode_figure(table: pd.DataFrame, column: str, ylabel: str, title: str, p
     if column == "env_successes" and table["env_total"].notna().any():
         ax.set_ylim(-0.5, float(table["env_total"].max()) + 0.5)
     ax.grid(axis="y", alpha=0.3)
+    return _save(fig, path)
+
+
+def _save(fig, path: str | Path) -> Path:
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path)
@@ -106,11 +110,7 @@ def robustness_by_skill_figure(table: pd.DataFrame, path: str | Path) -> Path:
                  "participant's skill)", fontsize=10)
     ax.legend(frameon=False, fontsize=8)
     ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def write_figures(table: pd.DataFrame, out: str | Path, robustness: bool = True) -> list[Path]:
