@@ -80,6 +80,14 @@ def find_pixel(viewer, body_id, ux, w=1200.0, h=768.0):
     return tuple(np.mean(hits, axis=0))
 
 
+def _answered(session, page, qid, timeout=2.0):
+    try:
+        return wait_for(lambda: qid not in [q["id"] for q in session.state()["survey"]], timeout,
+                        "the survey answer", page)
+    except AssertionError:
+        return False
+
+
 def test_browser_teaching_end_to_end(tmp_path, monkeypatch):
     from mujoco.studio import ux
     from playwright.sync_api import sync_playwright
@@ -88,20 +96,24 @@ def test_browser_teaching_end_to_end(tmp_path, monkeypatch):
     from study.runner import Runner
     from study.teach import app, scene, ui
     from study.teach.bridge import TeachContext
+    from study.teach.experimenter_panel import ExperimenterPanel
     from study.teach.gui_editor import GuiEditorPanel
     from study.teach.runner_session import RunnerSession
+    from study.teach.scene_plugin import TeachScene
 
     t_start = time.monotonic()
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
-    runner = Runner(None, "P99", root=tmp_path / "sessions", order=["KG", "G", "K"])
+    skew = [0.0]  # the runner's clock runs with the real one; the test moves it on past the time limit
+    runner = Runner(None, "P99", root=tmp_path / "sessions", order=["KG", "G", "K"],
+                    clock=lambda: time.monotonic() + skew[0])
     session = RunnerSession(runner)
     ctx = TeachContext(session)
     stop = threading.Event()
     shots = []
 
-    def shot(page, name):
+    def shot(page, name, scale="device"):
         path = tmp_path / f"{len(shots) + 1:02d}_{name}.png"
-        page.screenshot(path=str(path))
+        page.screenshot(path=str(path), scale=scale)
         shots.append(path)
 
     with app.settings_ini(tmp_path / "studio.ini") as ini:
@@ -111,7 +123,8 @@ def test_browser_teaching_end_to_end(tmp_path, monkeypatch):
                                 daemon=True)
         loop.start()
         viewer = next(p for p in handle.teach_plugins if isinstance(p, GuiEditorPanel)).viewer
-        picker = next(p for p in handle.teach_plugins if type(p).__name__ == "ClickSelect")
+        panel = next(p for p in handle.teach_plugins if isinstance(p, ExperimenterPanel))
+        teach_scene = next(p for p in handle.teach_plugins if isinstance(p, TeachScene))
         try:
             with sync_playwright() as pw:
                 browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
@@ -191,6 +204,58 @@ def test_browser_teaching_end_to_end(tmp_path, monkeypatch):
                     page.wait_for_timeout(1500)  # the arm animates through the plan
                     shot(page, "preview")
                     print(f"{time.monotonic() - t_start:.1f}s preview done")
+
+                    # the experimenter's Next: practice -> teaching, a new task, so a new model, which the
+                    # page's client loads in place; it must show the new task in the panel and take input again
+                    assert session.state()["task"] == "practice"
+                    practice_geoms = viewer.model.geom_pos.copy()
+                    with page.expect_console_message(lambda m: "Model loaded and scene initialized" in m.text,
+                                                     timeout=30000):
+                        click("next")
+                    task = wait_for(lambda: session.state()["phase"] == "teaching" and session.state()["task"],
+                                    10, "the teaching phase", page)
+                    assert task != "practice"
+                    print(f"{time.monotonic() - t_start:.1f}s page reloaded for the task {task}")
+
+                    def same_geoms(a, b):
+                        return a.shape == b.shape and np.allclose(a, b)
+
+                    wait_for(lambda: ctx.tm is teach_scene.model_for(task) and
+                             same_geoms(viewer.model.geom_pos, ctx.tm.model.geom_pos), 10, "the new model in the viewer",
+                             page)
+                    assert not same_geoms(viewer.model.geom_pos, practice_geoms)
+                    page.mouse.move(600, 400)  # input again after the reload (controller)
+                    wait_for(lambda: panel.st.get("task") == task and panel.st.get("phase") == "teaching", 10,
+                             "the panel to show the new task", page)
+                    rem = panel.st["remaining_s"]
+                    assert 590 < rem <= 600 and not panel.st["warning"], rem
+                    click("new_demo")  # the reloaded page's clicks reach the sim
+                    wait_for(lambda: session.state()["demo_open"], 15, "an open demonstration after the reload", page)
+                    shot(page, "teaching", "css")
+
+                    # the remaining time: the warning at 9 minutes, then the lock at 10 moves on to the survey
+                    skew[0] += 9 * 60 + 5 - runner.elapsed()  # 55 s left
+                    wait_for(lambda: panel.st.get("warning") and 40 < panel.st.get("remaining_s", 0) < 56, 10,
+                             "the one-minute warning in the panel", page)
+                    page.wait_for_timeout(800)
+                    shot(page, "one_minute_left", "css")
+                    skew[0] += 60
+                    wait_for(lambda: panel.st.get("phase") == "survey" and panel.st.get("survey"), 10,
+                             "the survey in the panel", page)
+                    q = session.state()["survey"][0]
+                    assert q["id"] == "difficulty" and q["kind"] == "likert"
+                    answer = 5
+                    wid = f"likert_{answer}"
+                    wait_for(lambda: ui.RECTS.get(wid), 10, "the Likert buttons", page)
+                    shot(page, "survey", "css")
+                    for _ in range(3):  # retry if a slow frame lost the click
+                        click(wid)
+                        if _answered(session, page, q["id"]):
+                            break
+                    assert _answered(session, page, q["id"], 10), "the survey answer did not arrive"
+                    page.wait_for_timeout(500)
+                    shot(page, "survey_answered", "css")
+                    print(f"{time.monotonic() - t_start:.1f}s survey answered")
                 finally:
                     browser.close()
         finally:
@@ -212,4 +277,16 @@ def test_browser_teaching_end_to_end(tmp_path, monkeypatch):
     assert any(ch == "/skill" and m["reason"] == "pre_edit" for ch, m in msgs)
     assert not (tmp_path / "home" / ".mujoco.ini").exists()  # settings went to our ini, not HOME
     assert all(p.stat().st_size > 1000 for p in shots) and moved > 0.02
+
+    phases = [(m["event"], m["phase"]) for ch, m in msgs if ch == "/phase"]
+    assert phases == [("enter", "introduction"), ("exit", "introduction"), ("enter", "practice"),
+                      ("exit", "practice"), ("enter", "teaching"), ("exit", "teaching"), ("enter", "survey")], phases
+    (exit_,) = [m for ch, m in msgs if ch == "/phase" and m["event"] == "exit" and m["phase"] == "teaching"]
+    assert exit_["locked"] is True and exit_["task"] == task and exit_["teaching_time_s"] == pytest.approx(600.0)
+    timer = [m["event"] for ch, m in msgs if ch == "/timer" and m["event"] != "tick"]
+    assert timer == ["warning", "locked"], timer
+    nexts = [m["text"] for ch, m in msgs if ch == "/experimenter" and m["event"] == "next"]
+    assert nexts == ["introduction", "practice"]  # the lock, not a Next, ended teaching
+    (sv,) = [m for ch, m in msgs if ch == "/survey"]
+    assert sv["question_id"] == "difficulty" and sv["answer"] == answer and sv["condition"] == "KG"
     print(f"end to end: {time.monotonic() - t_start:.1f} s")
