@@ -127,7 +127,7 @@ def test_entities_and_counts(session, rrd):
     paths = {e: n for e, n in r.with_column("LineStrips3D:strips").items() if e.endswith("/preview/path")}
     assert sum(paths.values()) == session.previews
     assert r.with_column("Transform3D:translation", "/world/preview_robot/")
-    assert r.rows["/timer/remaining_s"] == session.by_channel["/timer"]
+    assert r.with_column("Scalars:scalars", "/timer/")["/timer/remaining_s"] == session.by_channel["/timer"]
     assert r.rows["/status"] == session.by_channel["/phase"] + session.by_channel["/timer"]
     # stage changes clear the previous stage
     assert r.with_column("Clear:is_recursive").get("/world/1_K_platter") == 1
@@ -341,3 +341,119 @@ def test_parse_time_rejects_typos():
     for bad in ("1:75", "-5", "1:-3", "inf", "1:inf", "abc"):
         with pytest.raises(ReplayError, match="not a time"):
             parse_time(bad)
+
+
+def _rows(r: "Rec", entity: str, column: str) -> tuple[np.ndarray, list]:
+    """(times, values) of one component column of an entity, in time order."""
+    rows = r.values(entity, column)
+    return np.array([t for t, _ in rows]), [v for _, v in rows]
+
+
+def _world_point(r: "Rec", entity: str, local: np.ndarray, t: float) -> np.ndarray:
+    """A point given in a recorded body's frame, in the world, from the .rrd's Transform3D at time t
+    (latest at t; quaternions read as x-y-z-w, as Rerun stores them)."""
+    from scipy.spatial.transform import Rotation
+
+    ts, trans = _rows(r, entity, "Transform3D:translation")
+    _, quats = _rows(r, entity, "Transform3D:quaternion")
+    i = int(np.searchsorted(ts, t + 1e-6, side="right")) - 1
+    assert i >= 0, f"{entity} has no transform at {t}"
+    q = np.array(quats[i]).reshape(-1)
+    return np.array(trans[i]).reshape(-1) + Rotation.from_quat(q).apply(local)
+
+
+def test_recorded_arm_preview_arm_and_boxes_match_mujoco(session, rrd):
+    """Read back from the .rrd: the tool point carried by the recorded hand transform is where MuJoCo
+    puts the tool site for the logged joint angles (live arm and the preview's arm), and each link
+    hangs off its parent (consecutive link origins are as far apart as in MuJoCo: no scattered links);
+    the c-keyframe boxes are where the log's keyframes are, with the box rotation (x-y-z-w)."""
+    import mujoco
+
+    from ckf.scenes import build_scene
+    from study.log import read_session
+    from study.replay.geometry import slug
+
+    r = Rec(rrd)
+    sc = build_scene("platter")
+    model, data = sc.model, sc.data
+    site = sc.kin.site_id
+    body = int(model.site_bodyid[site])
+    hand = "/world/robot/" + slug(model.body(body).name.removeprefix("jaco_arm"))
+    local = np.array(model.site_pos[site], dtype=float)
+    assert not np.allclose(local, 0)  # an offset: a wrong quaternion order would move the point
+
+    def mujoco_tool(q, h="open"):
+        sc.kin.set_hand(h)
+        data.qpos[sc.kin.qpos_adr] = q
+        mujoco.mj_kinematics(model, data)
+        return data.site_xpos[site].copy(), data.xpos.copy()
+
+    msgs = read_session(session.path.parent).messages
+    states = [m for ch, m in msgs if ch == "/robot/state"]
+    assert len(states) > 20
+    for m in states[:: max(1, len(states) // 15)]:
+        want, xpos = mujoco_tool(np.array(m["qpos"]), m.get("hand") or "open")
+        got = _world_point(r, hand, local, m["t_mono"])
+        assert np.allclose(got, want, atol=1e-6), (m["t_mono"], got, want)
+        # the chain: every recorded link origin is where MuJoCo has it (links attached, not scattered)
+        for b in range(model.nbody):
+            name = model.body(b).name
+            ent = "/world/robot/" + slug(name.removeprefix("jaco_arm"))
+            if name.startswith("jaco_arm") and r.rows.get(ent):
+                ts, trans = _rows(r, ent, "Transform3D:translation")
+                i = int(np.searchsorted(ts, m["t_mono"] + 1e-6, side="right")) - 1
+                assert np.allclose(np.array(trans[i]).reshape(-1), xpos[b], atol=1e-6), ent
+
+    # the preview's arm follows the plan's joint angles
+    previews = [(m["t_mono"], m["plan"]) for ch, m in msgs if ch == "/preview" and m.get("event") == "result"
+                and isinstance(m.get("plan"), dict) and m["plan"].get("qpos")]
+    assert previews
+    ghost = "/world/preview_robot/" + hand.rsplit("/", 1)[1]
+    t0, plan = previews[0]
+    q = np.array(plan["qpos"], dtype=float)
+    times = np.array(plan["times"], dtype=float)
+    for k in (0, len(q) // 2, len(q) - 1):
+        want, _ = mujoco_tool(q[k])
+        got = _world_point(r, ghost, local, t0 + times[k] - times[0])
+        assert np.allclose(got, want, atol=1e-6)
+    path_t, paths = _rows(r, "/world/1_K_platter/preview/path", "LineStrips3D:strips")
+    tool_path = np.array(paths[0][0]).reshape(-1, 3)
+    assert np.allclose(tool_path[-1], mujoco_tool(q[-1])[0], atol=1e-6)
+
+    # c-keyframe boxes: centres and x-y-z-w rotations of the last /skill snapshot of the stage
+    snaps = [m for ch, m in msgs if ch == "/skill" and m.get("condition") == "K" and m.get("task") == "platter"]
+    last = snaps[-1]["skill"]["keyframes"]
+    bt, centers = _rows(r, "/world/1_K_platter/skill/boxes", "Boxes3D:centers")
+    _, bquats = _rows(r, "/world/1_K_platter/skill/boxes", "Boxes3D:quaternions")
+    i = int(np.searchsorted(bt, snaps[-1]["t_mono"] + 1e-6, side="right")) - 1
+    assert np.allclose(np.array(centers[i]).reshape(-1, 3), [k["center"] for k in last], atol=1e-6)
+    wxyz = np.array([k["rotation"] for k in last], dtype=float)
+    assert np.allclose(np.array(bquats[i]).reshape(-1, 4), wxyz[:, [1, 2, 3, 0]], atol=1e-6)
+
+
+def test_simulated_platter_boxes_sit_on_the_cup_and_platter(tmp_path, home):
+    """In a simulated session (with previews), the K platter skill's first c-keyframe box holds the
+    cup's grasp point and its last the platter's; the timer plot breaks between teaching phases."""
+    pytest.importorskip("study.simulated")
+    from ckf.tasks import get_task
+
+    res = subprocess.run([sys.executable, "-m", "study.cli", "simulate", "--participants", "1", "--out",
+                          str(tmp_path), "--seed", "0"], capture_output=True, text=True, timeout=300)
+    if res.returncode != 0:
+        pytest.skip(f"study simulate failed: {res.stderr[-500:]}")
+    folder = sorted(p.parent for p in tmp_path.rglob("session.mcap"))[0]
+    out = tmp_path / "sim.rrd"
+    assert main(["replay", str(folder), "--save", str(out)]) == 0
+    r = Rec(out)
+    objs = {o.name: np.array(o.pos) for o in get_task("platter").objects}
+    boxes = [e for e in r.with_column("Boxes3D:centers", "/world/") if e.endswith("_K_platter/skill/boxes")]
+    assert boxes
+    _, centers = _rows(r, boxes[0], "Boxes3D:centers")
+    _, halves = _rows(r, boxes[0], "Boxes3D:half_sizes")
+    c, h = np.array(centers[-1]).reshape(-1, 3), np.array(halves[-1]).reshape(-1, 3)
+    for k, name in ((0, "cup"), (len(c) - 1, "platter")):
+        # the box (its half sizes plus the object's radius) spans the object's centre in x and y
+        assert np.all(np.abs(c[k, :2] - objs[name][:2]) <= h[k, :2] + 0.13), (name, c[k], objs[name])
+    # the teaching timer is cleared when each teaching phase ends (3 conditions), so the plot does not
+    # draw a line from one phase's last value up to the next phase's 10:00
+    assert r.with_column("Clear:is_recursive").get("/timer/remaining_s") == 3

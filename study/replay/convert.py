@@ -54,6 +54,9 @@ AXIS_RGBA = np.array([rgba8((0.9, 0.2, 0.2, 1)), rgba8((0.2, 0.8, 0.2, 1)), rgba
 DEMO_PALETTE = [rgba8(c) for c in ((0.9, 0.3, 0.6, 1), (0.3, 0.75, 0.75, 1), (0.75, 0.7, 0.2, 1),
                                    (0.55, 0.4, 0.9, 1), (0.4, 0.8, 0.4, 1), (0.9, 0.5, 0.3, 1))]
 ARROW_LEN = 0.06
+# the default camera: the table and the arm from the front right, not the whole 6 m floor
+EYE_POSITION = (1.25, -0.95, 0.8)
+EYE_TARGET = (0.35, -0.03, 0.12)
 KEYFRAME_ARROW_LEN = 0.03
 
 
@@ -236,6 +239,7 @@ class _Converter:
         self.robot_before: tuple | None = None  # latest sample before t_from
         self.text: dict[str, list] = {}
         self.timer: list[tuple[float, float, float, float]] = []
+        self.timer_breaks: list[tuple[float, float]] = []  # teaching phase ends
         self.ghost: list[tuple[np.ndarray, np.ndarray, np.ndarray, list]] = []  # (t, wall, qpos, hand)
         self.ghost_clears: list[tuple[float, float]] = []
         self.replayed = 0
@@ -395,6 +399,9 @@ class _Converter:
             self.status["phase"] = f"{ph} (ended)"
         if ph == "teaching" and ev == "enter":
             self.status["remaining"] = TEACHING_LIMIT_S
+        if ph == "teaching" and ev == "exit" and self.out.in_range:
+            # the timer plot breaks here: no line from this phase's last value to the next one's 10:00
+            self.timer_breaks.append((self.out.t, self.out.wall))
         self.log_status()
 
     def on_timer(self, m: dict) -> None:
@@ -765,6 +772,10 @@ class _Converter:
                                       indexes=[rr.TimeColumn(SESSION_TIMELINE, duration=a[keep, 0]),
                                                rr.TimeColumn(WALL_TIMELINE, timestamp=a[keep, 1])],
                                       columns=rr.Scalars.columns(scalars=a[keep, col]))
+                for t, w in self.timer_breaks:
+                    self.rec.set_time(SESSION_TIMELINE, duration=t)
+                    self.rec.set_time(WALL_TIMELINE, timestamp=w)
+                    self.rec.log(f"timer/{name}", rr.Clear(recursive=False))
 
 
 def _axes(origins: np.ndarray, quats: Iterable, length: float):
@@ -827,16 +838,24 @@ def load_session(path: str | Path):
 
 def blueprint():
     """The default layout: the 3D scene, the status and timer beside it, the event log below."""
+    import rerun as rr
     import rerun.blueprint as rrb
 
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(
-                rrb.Spatial3DView(name="scene", origin="/world"),
+                rrb.Spatial3DView(name="scene", origin="/world", eye_controls=rrb.EyeControls3D(
+                    position=EYE_POSITION, look_target=EYE_TARGET, eye_up=(0.0, 0.0, 1.0))),
                 rrb.Vertical(rrb.TextDocumentView(name="status", origin="/status"),
-                             rrb.TimeSeriesView(name="time left (s)", origin="/timer/remaining_s"),
+                             rrb.TimeSeriesView(
+                                 name="time left (s)", origin="/timer/remaining_s",
+                                 # the whole 10-minute scale and the last 5 minutes, wherever the cursor is
+                                 axis_y=rrb.ScalarAxis(range=(0.0, TEACHING_LIMIT_S)),
+                                 axis_x=rrb.TimeAxis(view_range=rr.TimeRange(
+                                     start=rr.TimeRangeBoundary.cursor_relative(seconds=-300.0),
+                                     end=rr.TimeRangeBoundary.cursor_relative(seconds=30.0)))),
                              rrb.TextDocumentView(name="log report", origin="/replay"),
-                             row_shares=[1, 2, 1]),
+                             row_shares=[3, 3, 2]),
                 column_shares=[3, 1]),
             rrb.TextLogView(name="events", origin="/events"),
             row_shares=[3, 1]),
