@@ -2,8 +2,13 @@
 
 Opens the teaching GUI of a real runner session (K-GUI first, in its practice phase), moves the
 arm by dragging the wrist handle, records a kinesthetic keyframe, opens the learned skill in the
-GUI editor, creates a c-keyframe, types a size, clicks Preview, and checks those events in the
-MCAP log. Screenshots go to pytest's tmp_path.
+GUI editor, creates a c-keyframe, types a size, clicks Preview; then the experimenter's Next
+(practice -> teaching: a new task, so a new model, which the page's client loads in place),
+checks the panel shows the new task and the remaining time and still takes clicks, moves the
+runner's clock (real time plus a skew the test sets) to the 9-minute warning and past the
+10-minute lock, and answers the difficulty question by clicking its Likert button. Checks those
+events in the MCAP log (phases, the locked teaching exit, the survey answer). One browser session
+for all of it (chromium's start-up is paid once). Screenshots go to pytest's tmp_path.
 
 Widgets are clicked where the panels drew them (`study.teach.ui.RECTS`), and the handle's pixel
 is found with Studio's own picking in the viewer (`ux.Pick`), not guessed.
@@ -111,9 +116,9 @@ def test_browser_teaching_end_to_end(tmp_path, monkeypatch):
     stop = threading.Event()
     shots = []
 
-    def shot(page, name, scale="device"):
+    def shot(page, name):
         path = tmp_path / f"{len(shots) + 1:02d}_{name}.png"
-        page.screenshot(path=str(path), scale=scale)
+        page.screenshot(path=str(path))
         shots.append(path)
 
     with app.settings_ini(tmp_path / "studio.ini") as ini:
@@ -215,7 +220,7 @@ def test_browser_teaching_end_to_end(tmp_path, monkeypatch):
                     task = wait_for(lambda: session.state()["phase"] == "teaching" and session.state()["task"],
                                     10, "the teaching phase", page)
                     assert task != "practice"
-                    print(f"{time.monotonic() - t_start:.1f}s page reloaded for the task {task}")
+                    print(f"{time.monotonic() - t_start:.1f}s new model loaded in the page for the task {task}")
 
                     def same_geoms(a, b):
                         return a.shape == b.shape and np.allclose(a, b)
@@ -231,30 +236,35 @@ def test_browser_teaching_end_to_end(tmp_path, monkeypatch):
                     assert 590 < rem <= 600 and not panel.st["warning"], rem
                     click("new_demo")  # the reloaded page's clicks reach the sim
                     wait_for(lambda: session.state()["demo_open"], 15, "an open demonstration after the reload", page)
-                    shot(page, "teaching", "css")
+                    shot(page, "teaching")
+                    print(f"{time.monotonic() - t_start:.1f}s clicked after the new model")
 
                     # the remaining time: the warning at 9 minutes, then the lock at 10 moves on to the survey
                     skew[0] += 9 * 60 + 5 - runner.elapsed()  # 55 s left
                     wait_for(lambda: panel.st.get("warning") and 40 < panel.st.get("remaining_s", 0) < 56, 10,
                              "the one-minute warning in the panel", page)
-                    page.wait_for_timeout(800)
-                    shot(page, "one_minute_left", "css")
+                    page.wait_for_timeout(500)
+                    shot(page, "one_minute_left")
+                    print(f"{time.monotonic() - t_start:.1f}s one minute left")
                     skew[0] += 60
                     wait_for(lambda: panel.st.get("phase") == "survey" and panel.st.get("survey"), 10,
                              "the survey in the panel", page)
+                    assert panel.st["locked"] and panel.st["mode"] == ""  # "Time is up: teaching is locked."
                     q = session.state()["survey"][0]
                     assert q["id"] == "difficulty" and q["kind"] == "likert"
                     answer = 5
                     wid = f"likert_{answer}"
                     wait_for(lambda: ui.RECTS.get(wid), 10, "the Likert buttons", page)
-                    shot(page, "survey", "css")
+                    page.wait_for_timeout(1000)  # the browser draws the panel a few frames later
+                    shot(page, "survey")
+                    print(f"{time.monotonic() - t_start:.1f}s survey shown")
                     for _ in range(3):  # retry if a slow frame lost the click
                         click(wid)
                         if _answered(session, page, q["id"]):
                             break
                     assert _answered(session, page, q["id"], 10), "the survey answer did not arrive"
-                    page.wait_for_timeout(500)
-                    shot(page, "survey_answered", "css")
+                    page.wait_for_timeout(300)
+                    shot(page, "survey_answered")
                     print(f"{time.monotonic() - t_start:.1f}s survey answered")
                 finally:
                     browser.close()

@@ -167,7 +167,7 @@ class TeachScene(plugin.SimPlugin):
                 session.robot_state(d.qpos[tm.arm_qpos_adr], st["hand"])
             self._mocap_prev = np.concatenate([d.mocap_pos, d.mocap_quat], axis=1).copy()
         if st["task"] != self._task and self._task is not None:
-            self.handle.reload()  # a new task: a new scene (the browser page reloads)
+            self.handle.reload()  # a new task: a new scene (the page's client loads the new model in place)
             return
         self.publish(st)
 
