@@ -235,7 +235,8 @@ def test_browser_teaching_end_to_end(tmp_path, monkeypatch):
                     rem = panel.st["remaining_s"]
                     assert 590 < rem <= 600 and not panel.st["warning"], rem
                     click("new_demo")  # the reloaded page's clicks reach the sim
-                    wait_for(lambda: session.state()["demo_open"], 15, "an open demonstration after the reload", page)
+                    wait_for(lambda: session.state()["demo_open"], 15, "an open demonstration after the new model",
+                             page)
                     shot(page, "teaching")
                     print(f"{time.monotonic() - t_start:.1f}s clicked after the new model")
 
