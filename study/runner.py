@@ -334,6 +334,7 @@ class Runner:
         self._elapsed_before = 0.0
         self._run_start: float | None = None
         self._paused = False
+        self._resume_paused = False  # set by _restore: the interrupted teaching phase was paused
         self._warned = False
         self._locked = False
         self._next_tick = 0.0
@@ -471,7 +472,8 @@ class Runner:
             self._elapsed_before = min(elapsed, self.protocol.teaching_limit_s)
             self._warned = any(m.get("event") == "warning" for m in ticks)
             t = self._resume_teach
-            info.update(teaching_time_s=self._elapsed_before, demonstrations=len(t.demonstrations),
+            self._resume_paused = paused
+            info.update(teaching_time_s=self._elapsed_before, paused=paused, demonstrations=len(t.demonstrations),
                         demonstration_in_progress_lost=t.current is not None,
                         skill_hash=t.skill.content_hash(), editor_open=t.editor_open)
             t.current = None
@@ -598,6 +600,9 @@ class Runner:
         if resumed and step.phase == "teaching" and self._teach.skill.keyframes:
             # the restored snapshot again, so the new segment is complete; "edit" only if the GUI changed it
             self._log_skill("edit" if self._teach.edited else "learned")
+        if resumed and step.phase == "teaching" and self._resume_paused:
+            # interrupted while paused: come back paused; the experimenter resumes when ready
+            self._pause("the session was interrupted while paused; it resumes paused")
         self._writer.flush(sync=True)
         if step.phase == "done":
             self._log("/session", {"event": "end", "participant": self.participant})

@@ -217,3 +217,34 @@ def test_resumed_kgui_snapshot_keeps_its_reason(tmp_path):
     r2.close()
     reasons = [m["reason"] for m in read_session(tmp_path / "b" / "P01").channel("/skill")]
     assert reasons == ["learned", "learned", "pre_edit", "edit"]
+
+
+def test_interrupted_while_paused_resumes_paused(tmp_path):
+    from study.runner import EventRejected, Pause, Resume
+
+    clock = Clock()
+    r = Runner(None, "P01", tmp_path / "a", clock=clock, preview="off", order=("K", "G", "KG"))
+    r.handle(Next())
+    r.handle(Next())
+    demo(r, clock)
+    clock.t += 30
+    r.handle(Pause("participant left the room"))
+    spent = r.elapsed()
+    clock.t += 500  # the crash comes during the pause
+    crash(r, tmp_path / "a", tmp_path / "b")
+
+    clock2 = Clock()
+    r2 = Runner(None, "P01", tmp_path / "b", resume=True, clock=clock2, preview="off")
+    assert r2.view()["paused"] is True and r2.elapsed() == pytest.approx(spent)
+    clock2.t += 300  # nobody there yet: the timer must not run
+    r2.tick()
+    assert r2.elapsed() == pytest.approx(spent)
+    with pytest.raises(EventRejected):
+        r2.handle(DemonstrationStarted())
+    r2.handle(Resume("back"))
+    clock2.t += 20
+    assert r2.elapsed() == pytest.approx(spent + 20)
+    r2.close()
+    r.close()
+    timer = [m["event"] for m in read_session(tmp_path / "b" / "P01").channel("/timer") if m["event"] != "tick"]
+    assert timer[-2:] == ["paused", "resumed"] and timer.count("paused") == 2
