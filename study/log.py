@@ -301,25 +301,18 @@ class SessionLog:
 _VALID_OPCODES = {int(o) for o in Opcode}
 
 
+_RECORD_TYPES = {Opcode.CHUNK: Chunk, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel,
+                 Opcode.METADATA: Metadata, Opcode.STATISTICS: Statistics, Opcode.FOOTER: Footer,
+                 Opcode.DATA_END: DataEnd}
+
+
 def _parse_record(opcode: int, body: bytes):
+    """The record, or None for those the reader does not need (header, indexes, attachments, ...)."""
     stream = ReadDataStream(io.BytesIO(body))
-    if opcode == Opcode.CHUNK:
-        return Chunk.read(stream)
     if opcode == Opcode.MESSAGE:
         return Message.read(stream, len(body))
-    if opcode == Opcode.SCHEMA:
-        return Schema.read(stream)
-    if opcode == Opcode.CHANNEL:
-        return Channel.read(stream)
-    if opcode == Opcode.METADATA:
-        return Metadata.read(stream)
-    if opcode == Opcode.STATISTICS:
-        return Statistics.read(stream)
-    if opcode == Opcode.FOOTER:
-        return Footer.read(stream)
-    if opcode == Opcode.DATA_END:
-        return DataEnd.read(stream)
-    return None  # header, indexes, attachments, summary offsets: not needed
+    record_type = _RECORD_TYPES.get(opcode)
+    return record_type.read(stream) if record_type else None
 
 
 def _chunk_records(chunk: Chunk) -> list:

@@ -12,6 +12,9 @@ import dataclasses
 import time
 from typing import Any, Protocol
 
+from mujoco.studio import messages, plugin
+
+from study.teach.messages import TeachActionEvent
 from study.teach.scene import TeachModel
 
 
@@ -68,3 +71,24 @@ class TeachContext:
 
     def dragging(self, mocap_id: int, window: float = 0.35) -> bool:
         return time.monotonic() - self.last_drag.get(mocap_id, -1e9) < window
+
+
+class ActionSim(plugin.SimPlugin):
+    """The sim side of one panel: runs the panel's `ACTIONS` on the session (`act`), then marks
+    the state dirty so the viewer sees the result at once. Other actions pass on to other panels."""
+
+    ACTIONS: tuple[str, ...] = ()
+
+    def __init__(self, ctx: TeachContext):
+        self.ctx = ctx
+
+    @messages.handler
+    def on_action(self, event: TeachActionEvent) -> bool | None:
+        if event.action not in self.ACTIONS:
+            return None
+        self.act(event, self.ctx.session)
+        self.ctx.invalidate(action=True)
+        return True
+
+    def act(self, event: TeachActionEvent, session: Any) -> None:
+        raise NotImplementedError

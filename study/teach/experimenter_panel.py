@@ -6,11 +6,11 @@ the panel says when teaching is locked (10 minutes). Notes are typed and logged 
 
 from __future__ import annotations
 
-from mujoco.studio import messages, plugin
+from mujoco.studio import messages
 from mujoco.studio.dear_imgui import dear_imgui as imgui
 
 from study.teach import ui
-from study.teach.bridge import TeachContext
+from study.teach.bridge import ActionSim
 from study.teach.kinesthetic import TeachPanelBase
 from study.teach.messages import TeachActionEvent
 
@@ -19,15 +19,10 @@ CONDITION_NAMES = {"K": "Kinesthetic", "G": "GUI", "KG": "K-GUI"}
 PANEL = (10.0, 30.0, 320.0, 212.0)
 
 
-class ExperimenterSim(plugin.SimPlugin):
-    def __init__(self, ctx: TeachContext):
-        self.ctx = ctx
+class ExperimenterSim(ActionSim):
+    ACTIONS = ACTIONS
 
-    @messages.handler
-    def on_action(self, event: TeachActionEvent) -> bool | None:
-        if event.action not in ACTIONS:
-            return None
-        s = self.ctx.session
+    def act(self, event: TeachActionEvent, s) -> None:
         if event.action == "next":
             s.next()
         elif event.action == "pause":
@@ -36,8 +31,6 @@ class ExperimenterSim(plugin.SimPlugin):
             s.resume()
         elif event.action == "note" and event.text.strip():
             s.note(event.text.strip())
-        self.ctx.invalidate(action=True)
-        return True
 
 
 class ExperimenterPanel(TeachPanelBase):

@@ -20,12 +20,12 @@ import time
 
 import mujoco
 import numpy as np
-from mujoco.studio import messages, plugin
+from mujoco.studio import messages
 from mujoco.studio.dear_imgui import dear_imgui as imgui
 from scipy.spatial.transform import Rotation
 
 from study.teach import preview, scene, ui
-from study.teach.bridge import TeachContext
+from study.teach.bridge import ActionSim, TeachContext
 from study.teach.kinesthetic import TeachPanelBase
 from study.teach.messages import TeachActionEvent
 
@@ -41,17 +41,15 @@ def quat_from_rpy_deg(rpy) -> np.ndarray:
     return q if q[0] >= 0 else -q
 
 
-class GuiEditorSim(plugin.SimPlugin):
+class GuiEditorSim(ActionSim):
+    ACTIONS = ACTIONS
+
     def __init__(self, ctx: TeachContext):
-        self.ctx = ctx
+        super().__init__(ctx)
         self._dragged: set[int] = set()
 
     # -- actions ----------------------------------------------------------------------------
-    @messages.handler
-    def on_action(self, event: TeachActionEvent) -> bool | None:
-        if event.action not in ACTIONS:
-            return None
-        s = self.ctx.session
+    def act(self, event: TeachActionEvent, s) -> None:
         i = event.index
         if event.action == "gui_create":
             s.gui_created()
@@ -69,8 +67,6 @@ class GuiEditorSim(plugin.SimPlugin):
             s.gui_hand_toggled(i)
         elif event.action == "preview":
             self.request_preview()
-        self.ctx.invalidate(action=True)
-        return True
 
     def _set(self, i: int, values: tuple) -> None:
         """values = (field, a, b, c): centre in m, size in cm (full sides), rotations in degrees."""

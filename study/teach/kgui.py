@@ -7,25 +7,19 @@ the session ends any open demonstration, logs the learned skill as the pre-edit 
 
 from __future__ import annotations
 
-from mujoco.studio import messages, plugin
+from mujoco.studio import messages
 from mujoco.studio.dear_imgui import dear_imgui as imgui
 
 from study.teach import kinesthetic, ui
-from study.teach.bridge import TeachContext
+from study.teach.bridge import ActionSim
 from study.teach.messages import TeachActionEvent
 
 
-class KguiSim(plugin.SimPlugin):
-    def __init__(self, ctx: TeachContext):
-        self.ctx = ctx
+class KguiSim(ActionSim):
+    ACTIONS = ("open_in_editor",)
 
-    @messages.handler
-    def on_action(self, event: TeachActionEvent) -> bool | None:
-        if event.action != "open_in_editor":
-            return None
-        self.ctx.session.open_in_editor()
-        self.ctx.invalidate(action=True)
-        return True
+    def act(self, event: TeachActionEvent, s) -> None:
+        s.open_in_editor()
 
 
 class KguiPanel(kinesthetic.TeachPanelBase):

@@ -15,21 +15,16 @@ from mujoco.studio import messages, plugin
 from mujoco.studio.dear_imgui import dear_imgui as imgui
 
 from study.teach import ui
-from study.teach.bridge import TeachContext
+from study.teach.bridge import ActionSim
 from study.teach.messages import TeachActionEvent, TeachSnapshot
 
 ACTIONS = ("new_demo", "record_keyframe", "toggle_hand", "end_demo", "discard_demo")
 
 
-class KinestheticSim(plugin.SimPlugin):
-    def __init__(self, ctx: TeachContext):
-        self.ctx = ctx
+class KinestheticSim(ActionSim):
+    ACTIONS = ACTIONS
 
-    @messages.handler
-    def on_action(self, event: TeachActionEvent) -> bool | None:
-        if event.action not in ACTIONS:
-            return None
-        s = self.ctx.session
+    def act(self, event: TeachActionEvent, s) -> None:
         if event.action == "new_demo":
             s.demonstration_started()
         elif event.action == "record_keyframe":
@@ -43,8 +38,6 @@ class KinestheticSim(plugin.SimPlugin):
             s.demonstration_ended()
         elif event.action == "discard_demo":
             s.demonstration_discarded()
-        self.ctx.invalidate(action=True)
-        return True
 
 
 class TeachPanelBase(plugin.ViewerPlugin):

@@ -2,29 +2,23 @@
 
 from __future__ import annotations
 
-from mujoco.studio import messages, plugin
+from mujoco.studio import messages
 from mujoco.studio.dear_imgui import dear_imgui as imgui
 
 from study.teach import ui
-from study.teach.bridge import TeachContext
+from study.teach.bridge import ActionSim
 from study.teach.kinesthetic import TeachPanelBase
 from study.teach.messages import TeachActionEvent
 
 PANEL = (360.0, 200.0, 560.0, 260.0)
 
 
-class SurveySim(plugin.SimPlugin):
-    def __init__(self, ctx: TeachContext):
-        self.ctx = ctx
+class SurveySim(ActionSim):
+    ACTIONS = ("survey_answer",)
 
-    @messages.handler
-    def on_action(self, event: TeachActionEvent) -> bool | None:
-        if event.action != "survey_answer":
-            return None
+    def act(self, event: TeachActionEvent, s) -> None:
         qid, answer = event.values[0], (event.values[1] if len(event.values) > 1 else None)
-        self.ctx.session.survey_answer(qid, answer)
-        self.ctx.invalidate(action=True)
-        return True
+        s.survey_answer(qid, answer)
 
 
 class SurveyPanel(TeachPanelBase):
