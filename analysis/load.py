@@ -10,7 +10,6 @@ a line in `problems`.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import re
 from pathlib import Path
@@ -20,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from ckf.skill import Skill, SkillFormatError
+from study.log import read_session, segment_paths
 
 CONDITIONS = ("K", "G", "KG")
 #: The paper's names of the modes, in the order its Table I uses (GUI, Kinesthetic, K-GUI).
@@ -130,121 +130,20 @@ class _Messages:
 
 
 def session_segments(folder: Path) -> list[Path]:
-    """`session.mcap`, `session.1.mcap`, `session.2.mcap`, ... in order."""
-    segs = []
-    if (folder / "session.mcap").exists():
-        segs.append(folder / "session.mcap")
-    extra = []
-    for p in folder.glob("session.*.mcap"):
-        m = re.fullmatch(r"session\.(\d+)\.mcap", p.name)
-        if m:
-            extra.append((int(m.group(1)), p))
-    return segs + [p for _, p in sorted(extra)]
+    """`session.mcap`, `session.1.mcap`, `session.2.mcap`, ... in order (the study's own rule)."""
+    return segment_paths(folder)
 
 
 def read_messages(folder: str | Path) -> _Messages:
-    """Every decoded message of a participant's log, salvaging damaged files.
-
-    Uses `study.log.read_session` when it exists (the study's own reader); otherwise reads
-    the documented format directly.
-    """
-    folder = Path(folder)
-    try:
-        from study.log import read_session  # type: ignore
-    except ImportError:
-        read_session = None
-    if read_session is not None:
-        try:
-            return _from_session_log(read_session(folder))
-        except Exception as e:  # noqa: BLE001 - fall back, but say so
-            fallback = _read_segments(folder)
-            fallback.problems.insert(0, f"study.log.read_session failed ({type(e).__name__}: {e}); "
-                                        "read the file directly instead")
-            return fallback
-    return _read_segments(folder)
-
-
-def _from_session_log(log: Any) -> _Messages:
-    """Adapt a `study.log.SessionLog` to (topic, message) pairs plus what was lost."""
-    msgs = [(str(ch), m) for ch, m in getattr(log, "messages", []) if isinstance(m, dict)]
-    problems: list[str] = []
-    for seg in getattr(log, "segments", []):
-        if not getattr(seg, "ok", True):
-            problems.append(seg.describe() if hasattr(seg, "describe") else str(seg))
-    missing = getattr(log, "missing", [])
-    if missing:
-        i, ch, fields = missing[0]
-        problems.append(f"{len(missing)} message(s) lack required fields, e.g. {ch} missing "
+    """Every decoded message of a participant's log, salvaging damaged files (`study.log`)."""
+    log = read_session(Path(folder))
+    msgs = [(str(ch), m) for ch, m in log.messages if isinstance(m, dict)]
+    problems = [seg.describe() for seg in log.segments if not seg.ok]
+    if log.missing:
+        i, ch, fields = log.missing[0]
+        problems.append(f"{len(log.missing)} message(s) lack required fields, e.g. {ch} missing "
                         f"{', '.join(fields)}")
     return _Messages(msgs, problems, fatal=not msgs)
-
-
-def _read_segments(folder: Path) -> _Messages:
-    out = _Messages([], [])
-    segs = session_segments(folder)
-    for seg in segs:
-        msgs, probs = _read_one(seg)
-        out.messages.extend(msgs)
-        out.problems.extend(probs)
-    out.fatal = not out.messages
-    return out
-
-
-def _read_one(path: Path) -> tuple[list[tuple[str, dict]], list[str]]:
-    """Stream-read one MCAP segment, chunk by chunk, keeping whatever decodes."""
-    from mcap.records import Channel, Chunk, Footer, Message
-    from mcap.stream_reader import StreamReader, breakup_chunk
-
-    channels: dict[int, str] = {}
-    msgs: list[tuple[str, dict]] = []
-    problems: list[str] = []
-    bad_json = lost_chunks = 0
-    finished = False
-    try:
-        with open(path, "rb") as f:
-            reader = StreamReader(f, emit_chunks=True, record_size_limit=1 << 30)
-            for rec in reader.records:
-                inner = [rec]
-                if isinstance(rec, Chunk):
-                    try:
-                        inner = breakup_chunk(rec, validate_crc=True)
-                    except Exception:  # noqa: BLE001 - a damaged chunk; keep going
-                        lost_chunks += 1
-                        continue
-                for r in inner:
-                    if isinstance(r, Channel):
-                        channels[r.id] = r.topic
-                    elif isinstance(r, Message):
-                        topic = channels.get(r.channel_id)
-                        try:
-                            body = json.loads(r.data)
-                        except (ValueError, UnicodeDecodeError):
-                            bad_json += 1
-                            continue
-                        if topic is None or not isinstance(body, dict):
-                            bad_json += 1
-                            continue
-                        msgs.append((topic, body))
-                    elif isinstance(r, Footer):
-                        finished = True
-    except Exception as e:  # noqa: BLE001 - truncated or damaged: report, keep what we have
-        if not msgs:
-            problems.append(f"{path.name}: unreadable ({type(e).__name__}: {e or 'end of file'})")
-            return msgs, problems
-        problems.append(f"{path.name}: damaged or truncated after {len(msgs)} messages "
-                        f"({type(e).__name__}{': ' + str(e) if str(e) else ''}); the rest is lost")
-    else:
-        if not finished:
-            problems.append(f"{path.name}: ends without a footer (the writer did not finish); "
-                            f"{len(msgs)} messages recovered")
-    if lost_chunks:
-        problems.append(f"{path.name}: {lost_chunks} damaged chunk(s) could not be decompressed "
-                        "and were skipped")
-    if bad_json:
-        problems.append(f"{path.name}: {bad_json} message(s) were not valid JSON and were skipped")
-    msgs.sort(key=lambda tm: (tm[1].get("t_mono") if isinstance(tm[1].get("t_mono"), (int, float))
-                              else math.inf))
-    return msgs, problems
 
 
 # ---------------------------------------------------------------------------------------------
