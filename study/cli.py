@@ -8,17 +8,23 @@ heavy dependencies inside `run`, so `study --help` stays fast.
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import sys
 
 #: Subcommand modules, in the order `study --help` lists them.
-COMMANDS = ("demo", "session", "simulate", "analyze", "evaluate", "environments", "replay", "protocol")
+COMMANDS = ("demo", "session", "simulate", "analyze", "evaluate", "environments", "replay", "export",
+            "protocol")
+
+#: Signals that end a session the way Ctrl-C does: the log is closed, then the process exits.
+STOP_SIGNALS = ("SIGTERM", "SIGHUP")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="study",
         description="ckf-study: teach c-keyframe skills, run counterbalanced studies, analyse them.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         try:
@@ -31,14 +37,130 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def version() -> str:
+    """The installed ckf-study version (the source tree's pyproject version when not installed)."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as _v
+
+    try:
+        return _v("ckf-study")
+    except PackageNotFoundError:
+        import tomllib
+        from pathlib import Path
+
+        try:
+            with open(Path(__file__).resolve().parents[1] / "pyproject.toml", "rb") as f:
+                return str(tomllib.load(f)["project"]["version"])
+        except (OSError, KeyError, ValueError):
+            return "unknown"
+
+
+class Stopped(KeyboardInterrupt):
+    """SIGTERM or SIGHUP: raised in the main thread so the same clean-up as Ctrl-C runs."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+#: Exceptions that are the user's input, not our bug: (module, class name). Each says the file,
+#: field and fix in its message, so the CLI prints the message and never a traceback.
+#: (ckf and study have no common error base class yet; this table is the one place naming them.)
+USER_ERRORS = (
+    ("ckf.skill", "SkillFormatError"), ("ckf.environments", "EnvironmentDataError"),
+    ("ckf.learn", "LearningError"), ("ckf.tasks", "UnknownTaskError"), ("study.protocol", "ProtocolError"),
+    ("study.ids", "InvalidParticipantId"), ("study.log", "SegmentLocked"), ("study.runner", "SessionExists"),
+    ("study.runner", "NothingToResume"), ("study.runner", "EventRejected"),
+    ("study.replay.convert", "ReplayError"), ("study.export.errors", "ExportError"),
+)
+
+
+def user_errors() -> tuple[type[BaseException], ...]:
+    """The known error classes among the modules loaded so far (an error of a module never
+    imported cannot have been raised)."""
+    found = []
+    for module, name in USER_ERRORS:
+        cls = getattr(sys.modules.get(module), name, None)
+        if isinstance(cls, type) and issubclass(cls, BaseException):
+            found.append(cls)
+    return tuple(found)
+
+
+#: Attributes of a command's arguments that name where it writes.
+OUTPUT_ARGS = ("out", "root", "save", "output")
+
+
+def describe_os_error(e: OSError, args) -> str:
+    """One message for a failed read or write: which folder or file, what happened, what to do."""
+    from pathlib import Path
+
+    path = e.filename
+    if path is None:  # a write() on a full disk names no file: name the command's output instead
+        path = next((getattr(args, a) for a in OUTPUT_ARGS if getattr(args, a, None)), None)
+    where = str(path) if path is not None else "the output folder"
+    folder = str(Path(where).parent) if path is not None and not Path(where).is_dir() else where
+    code = e.errno
+    if code == errno.ENOSPC or code == getattr(errno, "EDQUOT", -1):
+        return (f"{where}: no space left on the disk holding {folder}. Everything written before is kept; "
+                "free some space, then run the same command again (with --resume for a session)")
+    if code in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return (f"{where}: cannot write here ({e.strerror or 'permission denied'}). Fix: choose a folder you "
+                f"can write to (e.g. another --out/--root), or change the permissions of {folder}")
+    if code == errno.ENOENT:
+        return f"{where}: no such file or folder. Fix: check the path, or create the folder {folder}"
+    if code == errno.ENOTDIR:
+        return f"{where}: a part of this path is a file, not a folder. Fix: choose another path"
+    if code == errno.EISDIR:
+        return f"{where}: is a folder, not a file. Fix: give a file name inside it"
+    return f"{where}: {e.strerror or e}. Fix: check the disk and the path, then run the command again"
+
+
+def _install_stop_handlers() -> dict:
+    """Turn SIGTERM/SIGHUP into `Stopped` (a KeyboardInterrupt). Returns the previous handlers."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+
+    def stop(signum, frame):
+        # a second signal while the log is being closed must not cut the close short
+        for name in STOP_SIGNALS:
+            if hasattr(signal, name):
+                signal.signal(getattr(signal, name), signal.SIG_IGN)
+        raise Stopped(signum)
+
+    previous = {}
+    for name in STOP_SIGNALS:
+        if hasattr(signal, name):
+            sig = getattr(signal, name)
+            previous[sig] = signal.signal(sig, stop)
+    return previous
+
+
+def _restore_handlers(previous: dict) -> None:
+    import signal
+
+    for sig, handler in previous.items():
+        signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    previous = _install_stop_handlers()
     try:
         return int(args.func(args) or 0)
+    except Stopped as e:
+        import signal
+
+        name = signal.Signals(e.signum).name
+        print(f"stopped by {name}: what was logged is kept and closed; continue a session with --resume",
+              file=sys.stderr)
+        return 128 + e.signum
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
@@ -47,7 +169,14 @@ def main(argv: list[str] | None = None) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except OSError as e:
+        print(f"study {args.command}: {describe_os_error(e, args)}", file=sys.stderr)
+        return 1
+    except user_errors() as e:
+        print(f"study {args.command}: {e}", file=sys.stderr)
+        return 2
     finally:
+        _restore_handlers(previous)
         _silence_nanobind_exit_noise()
 
 

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import re
 
-#: Letters, digits, '_' and '-', starting with a letter or digit, at most 64 characters.
-ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
+#: Letters, digits, '_' and '-', starting with a letter or digit, at most 64 characters. Matched
+#: with `fullmatch`: `$` alone would also match before a trailing newline ("P01\n").
+ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
 
 
 class InvalidParticipantId(ValueError):
@@ -22,7 +23,7 @@ def validate_participant_id(pid: object) -> str:
         raise InvalidParticipantId(
             f"participant id {pid!r} contains a path separator or '..'; use letters, digits, '_' "
             "and '-' only, e.g. P01")
-    if not ID_PATTERN.match(pid):
+    if not ID_PATTERN.fullmatch(pid):
         raise InvalidParticipantId(
             f"participant id {pid!r} is not allowed: use 1-64 letters, digits, '_' or '-', "
             "starting with a letter or digit (e.g. P01)")

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from study.commands import options
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -16,12 +18,11 @@ def register(subparsers) -> None:
     p.add_argument("--out", metavar="DIR", default=None,
                    help="report folder (default: PATH/report for a folder, "
                         "<csv folder>/<csv name>_report for a CSV)")
-    p.add_argument("--jobs", type=int, default=1, metavar="N",
-                   help="processes for the robustness evaluation (default 1)")
+    options.add_jobs(p, "processes for the robustness evaluation")
     p.add_argument("--no-robustness", action="store_true",
                    help="do not evaluate skills in the test environments")
     p.add_argument("--seed", type=int, default=0, help="seed for evaluation and bootstrap (default 0)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    options.add_progress(p)
     p.set_defaults(func=run)
 
 
@@ -36,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         rep = build_report(path, args.out, n_jobs=max(1, args.jobs),
-                           robustness=not args.no_robustness, progress=not args.no_progress,
+                           robustness=not args.no_robustness, progress=options.show_bar(args),
                            seed=args.seed)
     except (ValueError, FileNotFoundError) as e:
         print(f"study analyze: {e}", file=sys.stderr)

@@ -14,6 +14,8 @@ from __future__ import annotations
 import argparse
 import time
 
+from study.commands import options
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="learn a skill, simulate a 10-participant study, analyse it",
@@ -26,7 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", default="sessions/demo",
                    help="folder for the simulated sessions; existing sessions there are kept and reused")
     p.add_argument("--seed", type=int, default=0, help="seed for learning, planning and simulation")
-    p.add_argument("--jobs", type=int, default=2, help="processes for the robustness evaluation")
+    options.add_jobs(p, "processes for the robustness evaluation")
+    options.add_progress(p)
     p.add_argument("--learn-only", action="store_true", help="stop after learning and planning the skill")
     p.set_defaults(func=run)
 
@@ -49,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
           f"{'success' if plan.success else 'failed'} in {plan.planning_time_s * 1000:.0f} ms")
     for k in plan.keyframes:
         print(f"   c-keyframe {k.index + 1}: {'reached' if k.success else 'FAILED: ' + k.reason}")
-    rob = evaluate(skill, args.task, n_jobs=args.jobs, seed=args.seed)
+    rob = evaluate(skill, args.task, n_jobs=args.jobs, seed=args.seed, progress=options.show_bar(args))
     print(f"   robustness: {rob.successes}/{rob.total} test environments")
     if args.learn_only:
         return 0
@@ -58,11 +61,13 @@ def run(args: argparse.Namespace) -> int:
 
     print(f"\n3. Simulating a {args.participants}-participant study into {args.out}/")
     rc = study_main(["simulate", "--participants", str(args.participants), "--out", args.out,
-                     "--seed", str(args.seed), "--resume"])
+                     "--seed", str(args.seed), "--resume"]
+                    + (["--no-progress"] if args.no_progress else []))
     if rc:
         return rc
     print(f"\n4. Analysing {args.out}/")
-    rc = study_main(["analyze", args.out, "--jobs", str(args.jobs), "--seed", str(args.seed)])
+    rc = study_main(["analyze", args.out, "--jobs", str(args.jobs), "--seed", str(args.seed)]
+                    + (["--no-progress"] if args.no_progress else []))
     print(f"\ndemo finished in {time.perf_counter() - t0:.0f} s. Replay a session with "
           f"`study replay {args.out}/S01`.")
     return rc

@@ -6,6 +6,8 @@ import argparse
 import json
 import sys
 
+from study.commands import options
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -14,12 +16,12 @@ def register(subparsers) -> None:
                     "print one line per environment and the total, e.g. 11/15.")
     p.add_argument("skill", metavar="SKILL.json", help="a skill file written by Skill.save / the GUI")
     p.add_argument("--task", default=None, help="task whose environments to use (default: the skill's own)")
-    p.add_argument("--jobs", type=int, default=-1, metavar="N", help="worker processes (default: all cores)")
+    options.add_jobs(p)
     p.add_argument("--scheduler", default=None, metavar="ADDR",
                    help="run on a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786")
     p.add_argument("--seed", type=int, default=0, help="planning seed (default 0)")
     p.add_argument("--json", action="store_true", help="print the result as JSON instead of a table")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    options.add_progress(p)
     p.set_defaults(func=run)
 
 
@@ -48,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         result = evaluate(skill, task, n_jobs=args.jobs, scheduler=args.scheduler, seed=args.seed,
-                          progress=not args.no_progress)
+                          progress=options.show_bar(args))
     except EnvironmentDataError as e:
         print(f"study evaluate: {e}", file=sys.stderr)
         return 2

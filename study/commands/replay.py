@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from study.commands import options
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -19,6 +21,7 @@ def register(subparsers) -> None:
     p.add_argument("--from", dest="t_from", metavar="T", default=None,
                    help="start at T (seconds on the session clock t_mono, or m:ss); the state so far is shown")
     p.add_argument("--to", dest="t_to", metavar="T", default=None, help="end at T (seconds or m:ss)")
+    options.add_progress(p)  # the conversion draws no bar yet; accepted so every long command takes it
     p.set_defaults(func=run)
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from study.commands import options
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -21,13 +23,12 @@ def register(subparsers) -> None:
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted simulation: skip complete sessions, resume interrupted ones")
     p.add_argument("--no-preview", action="store_true", help="teachers never ask the planner for a preview")
+    options.add_progress(p)
     p.add_argument("--wall-delay", type=float, default=0.0, help=argparse.SUPPRESS)  # seconds per action (tests)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     from study.log import segment_paths, read_session
     from study.protocol import ProtocolError, load_protocol
     from study.runner import SessionExists
@@ -50,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
               "continue them, or choose another --out.", file=sys.stderr)
         return 1
     done = resumed = started = 0
-    bar = tqdm(ids, desc="simulating", unit="participant", file=sys.stderr)
+    bar = options.progress(ids, desc="simulating", unit="participant", enabled=not args.no_progress)
     for index, pid in enumerate(bar):
         bar.set_postfix_str(pid)
         folder = out / pid
