@@ -108,7 +108,8 @@ class LineProgress:
         if not self._closed:
             self._closed = True
             self.postfix = ""
-            print(self._line(), file=self.stream, flush=True)
+            if self.n:
+                print(self._line(), file=self.stream, flush=True)
 
 
 class NoProgress(LineProgress):

@@ -1,0 +1,371 @@
+"""A session timeline -> an MCAP file of Foxglove's well-known messages, for Foxglove's 3D panel.
+
+The message classes and their schemas are the official ones in `foxglove-sdk`
+(`foxglove.messages`, protobuf), written with the sdk's own MCAP writer; nothing here copies a
+schema. Topics (docs/foxglove.md):
+
+  /robot/model       SceneUpdate      the arm's link meshes, one entity per link in frame robot/<link>
+  /robot/transforms  FrameTransforms  world -> robot/<link> per /robot/state sample (forward
+                                      kinematics of the logged joint angles, study.replay.geometry)
+  /scene/world       SceneUpdate      table and floor, and the current stage's task objects
+  /skill/boxes       SceneUpdate      the c-keyframe boxes and their hand-orientation arrows
+  /demos/keyframes   SceneUpdate      recorded keyframes of the current stage, per demonstration
+  /preview/plan      SceneUpdate      the last preview's tool path and its keyframe goals
+  /events            Log              one line per session event (everything but /robot/state)
+
+Every SceneUpdate carries the whole current state of its topic (a delete-all, then the
+entities), so a player that seeks and shows only the last message per topic shows the truth.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from study.export.errors import ExportError
+from study.export.timeline import (Box, DemonstrationCleared, KeyframeRecorded, LogLine, PreviewResult,
+                                   RobotState, SessionTimeline, SkillSnapshot, StageEntered)
+
+WORLD = "world"
+TOPICS = ("/robot/model", "/robot/transforms", "/scene/world", "/skill/boxes", "/demos/keyframes",
+          "/preview/plan", "/events")
+OPEN_RGBA = (0.25, 0.6, 0.95, 1.0)
+CLOSED_RGBA = (0.95, 0.55, 0.15, 1.0)
+OK_RGBA = (0.2, 0.8, 0.3, 1.0)
+FAIL_RGBA = (0.9, 0.15, 0.15, 1.0)
+UNTRIED_RGBA = (0.6, 0.6, 0.6, 1.0)
+AXIS_RGBA = ((0.9, 0.2, 0.2, 1.0), (0.2, 0.8, 0.2, 1.0), (0.2, 0.4, 0.95, 1.0))
+DEMO_PALETTE = ((0.9, 0.3, 0.6, 1), (0.3, 0.75, 0.75, 1), (0.75, 0.7, 0.2, 1), (0.55, 0.4, 0.9, 1),
+                (0.4, 0.8, 0.4, 1), (0.9, 0.5, 0.3, 1))
+BOX_ALPHA = 0.3
+ARROW_LEN = 0.06
+KEYFRAME_ARROW_LEN = 0.03
+#: An arrow points along its pose's +x: these turn +x onto the x, y and z axes of an orientation.
+_TO_AXIS = (Rotation.identity(), Rotation.from_euler("z", 90, degrees=True),
+            Rotation.from_euler("y", -90, degrees=True))
+
+
+def link_frame(entity: str) -> str:
+    """The Foxglove frame id of a robot link (its FrameTransform child and its entity's frame_id)."""
+    return f"robot/{entity}"
+
+
+@dataclass
+class ExportResult:
+    path: str
+    messages: dict[str, int] = field(default_factory=dict)
+    t_range: tuple[float, float] | None = None
+    time_ns: tuple[int, int] | None = None
+
+    def summary(self) -> str:
+        n = sum(self.messages.values())
+        span = (f", {self.t_range[1] - self.t_range[0]:.1f} s of session time" if self.t_range else "")
+        per = ", ".join(f"{k} {v}" for k, v in self.messages.items() if v)
+        return f"{self.path}: {n} Foxglove messages{span} ({per})"
+
+
+# -- message builders -------------------------------------------------------------------------
+def _fx():
+    import foxglove.messages as fm
+
+    return fm
+
+
+def timestamp(ns: int):
+    return _fx().Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
+
+
+def color(rgba, alpha: float | None = None):
+    r, g, b, a = (float(x) for x in rgba)
+    return _fx().Color(r=r, g=g, b=b, a=a if alpha is None else alpha)
+
+
+def pose(position, quat_wxyz=(1.0, 0.0, 0.0, 0.0)):
+    fm = _fx()
+    w, x, y, z = (float(v) for v in quat_wxyz)
+    px, py, pz = (float(v) for v in position)
+    return fm.Pose(position=fm.Vector3(x=px, y=py, z=pz), orientation=fm.Quaternion(x=x, y=y, z=z, w=w))
+
+
+def _vec3(v):
+    x, y, z = (float(a) for a in v)
+    return _fx().Vector3(x=x, y=y, z=z)
+
+
+def axis_arrows(origin, quat_wxyz, length: float, diameter: float) -> list:
+    """Three arrows along the x (red), y (green), z (blue, longer) axes of an orientation."""
+    fm = _fx()
+    base = Rotation.from_quat(quat_wxyz, scalar_first=True)
+    out = []
+    for a in range(3):
+        q = (base * _TO_AXIS[a]).as_quat(scalar_first=True)
+        ln = length * (1.0 if a == 2 else 0.6)
+        out.append(fm.ArrowPrimitive(pose=pose(origin, q), shaft_length=ln * 0.75, shaft_diameter=diameter,
+                                     head_length=ln * 0.25, head_diameter=diameter * 2.5, color=color(AXIS_RGBA[a])))
+    return out
+
+
+def primitive_shapes(p) -> dict[str, list]:
+    """A study.replay.geometry.Primitive as Foxglove primitives (a capsule: a cylinder and two spheres)."""
+    fm = _fx()
+    rgba = tuple(float(c) / 255.0 for c in p.rgba)
+    if p.kind == "box":
+        return {"cubes": [fm.CubePrimitive(pose=pose(p.pos, p.quat_wxyz), size=_vec3(2 * p.size), color=color(rgba))]}
+    if p.kind == "ellipsoid":
+        return {"spheres": [fm.SpherePrimitive(pose=pose(p.pos, p.quat_wxyz), size=_vec3(2 * p.size),
+                                               color=color(rgba))]}
+    r, half = float(p.size[0]), float(p.size[1])
+    cyl = fm.CylinderPrimitive(pose=pose(p.pos, p.quat_wxyz), size=_vec3((2 * r, 2 * r, 2 * half)), bottom_scale=1.0,
+                               top_scale=1.0, color=color(rgba))
+    if p.kind == "cylinder":
+        return {"cylinders": [cyl]}
+    R = Rotation.from_quat(p.quat_wxyz, scalar_first=True).as_matrix()
+    ends = [np.asarray(p.pos) + s * R[:, 2] * half for s in (-1.0, 1.0)]
+    return {"cylinders": [cyl], "spheres": [fm.SpherePrimitive(pose=pose(e), size=_vec3((2 * r,) * 3), color=color(rgba))
+                                            for e in ends]}
+
+
+def _merge(into: dict[str, list], more: dict[str, list]) -> None:
+    for k, v in more.items():
+        into.setdefault(k, []).extend(v)
+
+
+def entity(ns: int, eid: str, frame: str = WORLD, *, frame_locked: bool = False, metadata: dict | None = None,
+           **prims):
+    fm = _fx()
+    kv = [fm.KeyValuePair(key=str(k), value=str(v)) for k, v in (metadata or {}).items()]
+    return fm.SceneEntity(timestamp=timestamp(ns), frame_id=frame, id=eid, frame_locked=frame_locked, metadata=kv,
+                          **prims)
+
+
+def scene_update(ns: int, entities: list, replace_all: bool = True):
+    """A SceneUpdate holding a topic's whole state: delete everything on the topic, then the entities."""
+    fm = _fx()
+    deletions = [fm.SceneEntityDeletion(timestamp=timestamp(ns), type=fm.SceneEntityDeletionType.All)] if replace_all else []
+    return fm.SceneUpdate(deletions=deletions, entities=entities)
+
+
+def robot_model(geom, ns: int):
+    """One entity per robot link, in the link's frame: its meshes as triangle lists, its primitives."""
+    fm = _fx()
+    ents = []
+    for bg in geom.bodies:
+        prims: dict[str, list] = {}
+        if bg.mesh_vertices is not None:
+            v = bg.mesh_vertices.astype(float)
+            rgba = tuple(float(c) / 255.0 for c in bg.mesh_colors[0])
+            prims["triangles"] = [fm.TriangleListPrimitive(
+                pose=pose((0, 0, 0)), points=[fm.Point3(x=float(a), y=float(b), z=float(c)) for a, b, c in v],
+                color=color(rgba), indices=[int(i) for i in bg.mesh_triangles.reshape(-1)])]
+        for p in bg.primitives:
+            _merge(prims, primitive_shapes(p))
+        ents.append(entity(ns, f"link/{bg.entity}", link_frame(bg.entity), frame_locked=True,
+                           metadata={"mujoco_body": bg.name}, **prims))
+    return scene_update(ns, ents)
+
+
+def world_scene(geom, task: str | None, ns: int):
+    """The fixed world (table, floor) and the task's objects."""
+    from ckf.tasks import UnknownTaskError, get_task
+
+    fixed: dict[str, list] = {}
+    for p in geom.fixed_world(exclude_bodies=("objects", "obstacles")):
+        _merge(fixed, primitive_shapes(p))
+    ents = [entity(ns, "table", **fixed)]
+    if task is not None:
+        try:
+            spec = get_task(task)
+        except UnknownTaskError:
+            spec = None
+        fm = _fx()
+        for o in spec.objects if spec is not None else ():
+            if o.kind == "box":
+                prims = {"cubes": [fm.CubePrimitive(pose=pose(o.pos, o.quat), size=_vec3(2 * np.asarray(o.size)),
+                                                    color=color(o.rgba))]}
+            else:
+                r, half = float(o.size[0]), float(o.size[1])
+                prims = {"cylinders": [fm.CylinderPrimitive(pose=pose(o.pos, o.quat),
+                                                            size=_vec3((2 * r, 2 * r, 2 * half)), bottom_scale=1.0,
+                                                            top_scale=1.0, color=color(o.rgba))]}
+            ents.append(entity(ns, f"object/{o.name}", metadata={"task": task, "object": o.name}, **prims))
+    return scene_update(ns, ents)
+
+
+def skill_boxes(boxes: tuple[Box, ...], ns: int, stage: str):
+    """Each c-keyframe: its box (blue open hand, orange closed), the hand's axes at its centre, a label."""
+    fm = _fx()
+    ents = []
+    for i, b in enumerate(boxes):
+        rgba = CLOSED_RGBA if b.hand == "closed" else OPEN_RGBA
+        cube = fm.CubePrimitive(pose=pose(b.center, b.rotation), size=_vec3(2 * np.asarray(b.half_extents)),
+                                color=color(rgba, BOX_ALPHA))
+        label = fm.TextPrimitive(pose=pose(np.asarray(b.center) + [0, 0, b.half_extents[2] + 0.02]), billboard=True,
+                                 font_size=14.0, scale_invariant=True, color=color(rgba), text=f"{i + 1} ({b.hand})")
+        ents.append(entity(ns, f"ckf/{i}", cubes=[cube], arrows=axis_arrows(b.center, b.orientation, ARROW_LEN, 0.006),
+                           texts=[label], metadata={"stage": stage, "index": i, "hand": b.hand}))
+    return scene_update(ns, ents)
+
+
+def demo_keyframes(demos: dict[int, list[KeyframeRecorded]], ns: int, stage: str):
+    fm = _fx()
+    ents = []
+    for d, kfs in sorted(demos.items()):
+        if not kfs:
+            continue
+        rgba = DEMO_PALETTE[d % len(DEMO_PALETTE)]
+        spheres = [fm.SpherePrimitive(pose=pose(k.position), size=_vec3((0.016,) * 3), color=color(rgba)) for k in kfs]
+        arrows = [a for k in kfs for a in axis_arrows(k.position, k.orientation, KEYFRAME_ARROW_LEN, 0.003)]
+        lines = ([fm.LinePrimitive(type=fm.LinePrimitiveLineType.LineStrip, pose=pose((0, 0, 0)), thickness=0.003,
+                                   points=[fm.Point3(x=k.position[0], y=k.position[1], z=k.position[2]) for k in kfs],
+                                   color=color(rgba))] if len(kfs) > 1 else [])
+        ents.append(entity(ns, f"demo/{d}", spheres=spheres, arrows=arrows, lines=lines,
+                           metadata={"stage": stage, "demonstration": d, "keyframes": len(kfs)}))
+    return scene_update(ns, ents)
+
+
+def preview_plan(pr: PreviewResult | None, path: np.ndarray | None, ns: int):
+    fm = _fx()
+    if pr is None:
+        return scene_update(ns, [])
+    ents = []
+    if path is not None and len(path) > 1:
+        ents.append(entity(ns, "preview/path", lines=[fm.LinePrimitive(
+            type=fm.LinePrimitiveLineType.LineStrip, pose=pose((0, 0, 0)), thickness=0.004,
+            points=[fm.Point3(x=float(a), y=float(b), z=float(c)) for a, b, c in path],
+            color=color(OK_RGBA if pr.success else FAIL_RGBA))], metadata={"success": pr.success}))
+    goals = [g for g in pr.goals if g.position is not None]
+    if goals:
+        ents.append(entity(ns, "preview/goals", spheres=[
+            fm.SpherePrimitive(pose=pose(g.position), size=_vec3((0.024,) * 3),
+                               color=color(OK_RGBA if g.success else FAIL_RGBA if g.tried else UNTRIED_RGBA))
+            for g in goals], metadata={"goals": ";".join(f"{g.index + 1}:{'ok' if g.success else g.reason or 'failed'}"
+                                                          for g in goals)}))
+    return scene_update(ns, ents)
+
+
+def frame_transforms(ns: int, entities: list[str], pos: np.ndarray, quat_xyzw: np.ndarray):
+    fm = _fx()
+    ts = timestamp(ns)
+    return fm.FrameTransforms(transforms=[
+        fm.FrameTransform(timestamp=ts, parent_frame_id=WORLD, child_frame_id=link_frame(e), translation=_vec3(p),
+                          rotation=fm.Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))
+        for e, p, q in zip(entities, pos, quat_xyzw)])
+
+
+LEVELS = {"info": "Info", "warning": "Warning", "error": "Error"}
+
+
+def log_line(r: LogLine):
+    fm = _fx()
+    return fm.Log(timestamp=timestamp(r.time_ns), level=getattr(fm.LogLevel, LEVELS.get(r.level, "Info")),
+                  message=r.text, name=r.channel)
+
+
+# -- the export -------------------------------------------------------------------------------
+def _scene_for(tasks: list[str]):
+    from ckf.scenes import build_scene
+    from study.replay.geometry import SceneGeometry
+
+    for t in [*tasks, "practice"]:
+        try:
+            scene = build_scene(t)
+            return scene, SceneGeometry(scene.model, scene.data)
+        except (KeyError, ValueError):
+            continue
+    raise ExportError("no task scene could be built for this session. Fix: check that ckf-study is installed whole")
+
+
+def check_output(out: Path, overwrite: bool) -> None:
+    if out.is_dir():
+        raise ExportError(f"{out}: is a folder. Fix: give a file name, e.g. {out / 'session.foxglove.mcap'}")
+    if not out.parent.is_dir():
+        raise ExportError(f"{out.parent}: no such folder for the export. Fix: create it or choose another OUT path")
+    if out.exists() and not overwrite:
+        raise ExportError(f"{out}: exists; nothing was changed. Fix: choose another OUT path, or pass --overwrite")
+    from study.log import SEGMENT_RE
+
+    if SEGMENT_RE.match(out.name):
+        raise ExportError(f"{out}: that is a session log's own name; an export there would become a log segment. "
+                              "Fix: choose another name, e.g. session.foxglove.mcap")
+
+
+def export_foxglove(timeline: SessionTimeline, out: str | Path, *, overwrite: bool = False,
+                    progress: Callable[[int], None] | None = None) -> ExportResult:
+    """Write `timeline` to `out` as Foxglove messages. The file appears only when complete."""
+    import foxglove
+    from foxglove.channels import FrameTransformsChannel, LogChannel, SceneUpdateChannel
+
+    out = Path(out)
+    check_output(out, overwrite)
+    scene, geom = _scene_for(timeline.tasks)
+    entities = [bg.entity for bg in geom.bodies]
+    records = timeline.records
+    robot = [r for r in records if isinstance(r, RobotState)]
+    if robot:  # forward kinematics of every logged joint state at once (study.replay.geometry)
+        q = np.array([r.qpos for r in robot])
+        pos, quat = geom.body_poses(scene.kin, q, [r.hand for r in robot])
+    home_pos, home_quat = geom.body_poses(scene.kin, np.array([scene.home_qpos], float), ["open"])
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    result = ExportResult(str(out), {t: 0 for t in TOPICS})
+    ctx = foxglove.Context()
+    writer = foxglove.open_mcap(tmp, allow_overwrite=True, context=ctx)
+    try:
+        ch = {t: (FrameTransformsChannel if t == "/robot/transforms" else LogChannel if t == "/events"
+                  else SceneUpdateChannel)(t, context=ctx) for t in TOPICS}
+
+        def put(topic: str, msg, ns: int) -> None:
+            ch[topic].log(msg, log_time=ns)
+            result.messages[topic] += 1
+
+        ns0 = records[0].time_ns if records else 0
+        writer.write_metadata("session", {k: v for k, v in timeline.metadata.items() if v})
+        writer.write_metadata("export", {"exporter": "study export foxglove", "frames": f"{WORLD}, " + ", ".join(
+            link_frame(e) for e in entities), "time": "log_time = the session's timeline (docs/foxglove.md)"})
+        put("/robot/model", robot_model(geom, ns0), ns0)
+        put("/scene/world", world_scene(geom, None, ns0), ns0)
+        if not robot or robot[0].time_ns > ns0:
+            put("/robot/transforms", frame_transforms(ns0, entities, home_pos[0], home_quat[0]), ns0)
+        stage, demos, ri = None, {}, 0
+        for n, r in enumerate(records):
+            ns = r.time_ns
+            if isinstance(r, RobotState):
+                put("/robot/transforms", frame_transforms(ns, entities, pos[ri], quat[ri]), ns)
+                ri += 1
+            elif isinstance(r, LogLine):
+                put("/events", log_line(r), ns)
+            elif isinstance(r, StageEntered):
+                stage, demos = r.key, {}
+                put("/scene/world", world_scene(geom, r.task, ns), ns)
+                put("/skill/boxes", scene_update(ns, []), ns)
+                put("/demos/keyframes", scene_update(ns, []), ns)
+                put("/preview/plan", scene_update(ns, []), ns)
+            elif isinstance(r, SkillSnapshot):
+                put("/skill/boxes", skill_boxes(r.boxes, ns, r.stage), ns)
+            elif isinstance(r, DemonstrationCleared):
+                demos.pop(r.demonstration, None)
+                put("/demos/keyframes", demo_keyframes(demos, ns, r.stage), ns)
+            elif isinstance(r, KeyframeRecorded):
+                demos.setdefault(r.demonstration, []).append(r)
+                put("/demos/keyframes", demo_keyframes(demos, ns, r.stage), ns)
+            elif isinstance(r, PreviewResult):
+                path = geom.tool_positions(scene.kin, np.array(r.qpos)) if r.qpos else None
+                put("/preview/plan", preview_plan(r, path, ns), ns)
+            if progress is not None:
+                progress(1)
+        writer.close()
+        tmp.replace(out)
+    except BaseException:
+        try:
+            writer.close()
+        finally:
+            tmp.unlink(missing_ok=True)
+        raise
+    if records:
+        result.t_range = (records[0].t, records[-1].t)
+        result.time_ns = (records[0].time_ns, records[-1].time_ns)
+    return result
