@@ -6,6 +6,13 @@ Everything here is plain data plus geometry; it knows nothing of robots, planner
 
 Conventions: metres, world frame; quaternions are w-x-y-z (MuJoCo's order); boxes are given by
 centre, rotation (box frame -> world) and half-extents along the box's own x, y, z axes.
+
+Skill files are UTF-8 JSON. `Skill.load` checks these limits before it parses, so no file can
+exhaust memory or the stack, and every malformed file raises one `SkillFormatError` naming the
+file, the field (or line) and the fix: at most MAX_FILE_BYTES (4 MiB) of a regular file, nesting at
+most MAX_NESTING (32) arrays/objects deep, numbers of at most MAX_NUMBER_DIGITS (40) digits, at most
+MAX_KEYFRAMES (1000) c-keyframes; every number finite, centres within MAX_CENTER_DISTANCE (10 m) of
+the origin, half-extents in (0, MAX_HALF_EXTENT = 2 m].
 """
 
 from __future__ import annotations
@@ -15,6 +22,7 @@ import datetime as _dt
 import hashlib
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
@@ -32,6 +40,11 @@ MAX_HALF_EXTENT = 2.0
 MAX_CENTER_DISTANCE = 10.0
 #: Quaternions whose norm is within this of 1 are normalised silently; others are rejected.
 QUAT_NORM_TOLERANCE = 0.05
+#: Limits a skill file must keep, checked before parsing (see the module docstring).
+MAX_FILE_BYTES = 4 * 1024 * 1024
+MAX_NESTING = 32
+MAX_NUMBER_DIGITS = 40
+MAX_KEYFRAMES = 1000
 
 
 class SkillFormatError(ValueError):
@@ -43,18 +56,51 @@ class SkillFormatError(ValueError):
 
 
 def _vector(value: Any, n: int, where: str, field: str) -> np.ndarray:
+    if isinstance(value, (str, bytes, dict)) or (isinstance(value, (list, tuple))
+                                                  and any(isinstance(v, (bool, str)) for v in value)):
+        raise SkillFormatError(where, field, f"expected {n} numbers, got {_show(value)}",
+                               f"write a list of {n} numbers, e.g. [0.5, 0.0, 0.2]")
     try:
         arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise SkillFormatError(where, field, f"expected {n} numbers, got {value!r}",
-                               f"write a list of {n} numbers") from None
+    except (TypeError, ValueError, OverflowError):
+        raise SkillFormatError(where, field, f"expected {n} numbers, got {_show(value)}",
+                               f"write a list of {n} numbers (each of at most {MAX_NUMBER_DIGITS} digits)") from None
     if arr.shape != (n,):
         raise SkillFormatError(where, field, f"expected {n} numbers, got shape {arr.shape}",
                                f"write a list of exactly {n} numbers")
     if not np.all(np.isfinite(arr)):
-        raise SkillFormatError(where, field, f"contains NaN or infinity: {arr.tolist()}",
-                               "replace it with finite numbers")
+        raise SkillFormatError(where, field, f"contains NaN, infinity or a number too large: {arr.tolist()}",
+                               "replace it with finite numbers in metres")
     return arr
+
+
+def _show(value: Any, limit: int = 80) -> str:
+    """A short repr for an error message (a huge value must not flood the terminal)."""
+    try:
+        s = repr(value)
+    except (ValueError, RecursionError):  # e.g. an int over Python's str-conversion digit limit
+        s = f"<{type(value).__name__}>"
+    return s if len(s) <= limit else s[:limit - 3] + "..."
+
+
+def _text_field(value: Any, where: str, field: str, fix: str) -> str:
+    if not isinstance(value, str):
+        raise SkillFormatError(where, field, f"expected text, got {type(value).__name__} {_show(value)}", fix)
+    return value
+
+
+def _depth(value: Any) -> int:
+    """How deep lists/dicts nest in `value` (iteratively: a deep value cannot overflow the stack)."""
+    best, stack = 0, [(value, 1)]
+    while stack:
+        v, d = stack.pop()
+        if isinstance(v, dict):
+            v = list(v.values())
+        if isinstance(v, (list, tuple)):
+            best = max(best, d)
+            if d <= MAX_NESTING:
+                stack.extend((x, d + 1) for x in v)
+    return best
 
 
 def _unit_quaternion(value: Any, where: str, field: str) -> np.ndarray:
@@ -104,8 +150,8 @@ class CKeyframe:
                                    "give half-extents in metres (half the box's side), not cm or mm")
         r = _unit_quaternion(self.rotation, where, prefix + "rotation")
         o = _unit_quaternion(self.orientation, where, prefix + "orientation")
-        if self.hand not in HAND_STATES:
-            raise SkillFormatError(where, prefix + "hand", f"unknown hand state {self.hand!r}",
+        if not isinstance(self.hand, str) or self.hand not in HAND_STATES:
+            raise SkillFormatError(where, prefix + "hand", f"unknown hand state {_show(self.hand)}",
                                    "write \"open\" or \"closed\"")
         object.__setattr__(self, "center", _frozen(c))
         object.__setattr__(self, "half_extents", _frozen(h))
@@ -222,11 +268,20 @@ class Provenance:
                                    "write provenance as {\"kind\": \"created\", ...} or leave it out")
         unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
         if unknown:
-            raise SkillFormatError(where, f"provenance.{sorted(unknown)[0]}", "unknown field",
+            raise SkillFormatError(where, f"provenance.{_show(sorted(map(str, unknown))[0])}", "unknown field",
                                    "remove it; known fields: kind, source, created, method, parent, details")
+        for key in ("kind", "source", "created", "method", "parent"):
+            if key in d:
+                _text_field(d[key], where, f"provenance.{key}", "write it as a JSON string, or leave it out")
+        if not isinstance(d.get("details", {}), dict):
+            raise SkillFormatError(where, "provenance.details", f"expected an object, got {_show(d['details'])}",
+                                   "write details as a JSON object, or leave it out")
+        if _depth(d.get("details", {})) > MAX_NESTING - 3:
+            raise SkillFormatError(where, "provenance.details", f"nested more than {MAX_NESTING - 3} levels deep",
+                                   "flatten it, or leave details out")
         p = cls(**d)
         if p.kind not in PROVENANCE_KINDS:
-            raise SkillFormatError(where, "provenance.kind", f"unknown kind {p.kind!r}",
+            raise SkillFormatError(where, "provenance.kind", f"unknown kind {_show(p.kind)}",
                                    "write one of " + ", ".join(PROVENANCE_KINDS))
         return p
 
@@ -283,13 +338,13 @@ class Skill:
             raise SkillFormatError(where, "(top level)", "expected a JSON object",
                                    "the file must hold one skill object as written by Skill.save")
         if d.get("schema", SCHEMA) != SCHEMA:
-            raise SkillFormatError(where, "schema", f"{d.get('schema')!r} is not a skill file",
+            raise SkillFormatError(where, "schema", f"{_show(d.get('schema'))} is not a skill file",
                                    f"write \"schema\": \"{SCHEMA}\"")
         if "version" not in d:
             raise SkillFormatError(where, "version", "missing",
                                    f"add \"version\": {SCHEMA_VERSION}")
-        if d["version"] != SCHEMA_VERSION:
-            raise SkillFormatError(where, "version", f"unknown schema version {d['version']!r}",
+        if isinstance(d["version"], bool) or d["version"] != SCHEMA_VERSION:
+            raise SkillFormatError(where, "version", f"unknown schema version {_show(d['version'])}",
                                    f"this ckf reads version {SCHEMA_VERSION}; upgrade ckf-study or "
                                    "convert the file")
         for key in ("name", "task", "keyframes"):
@@ -298,17 +353,31 @@ class Skill:
         if not isinstance(d["keyframes"], list):
             raise SkillFormatError(where, "keyframes", "expected a list",
                                    "write keyframes as a list of c-keyframe objects")
+        if len(d["keyframes"]) > MAX_KEYFRAMES:
+            raise SkillFormatError(where, "keyframes", f"{len(d['keyframes'])} c-keyframes, more than the "
+                                   f"limit of {MAX_KEYFRAMES}", "split the skill, or check that this is a skill file")
+        name = _text_field(d["name"], where, "name", "write the skill's name as a JSON string")
+        task = _text_field(d["task"], where, "task", "write the task's name as a JSON string, e.g. \"platter\"")
         kfs = tuple(CKeyframe.from_dict(k, where, f"keyframes[{i}].") for i, k in enumerate(d["keyframes"]))
         prov = Provenance.from_dict(d.get("provenance", {}), where)
-        return cls(str(d["name"]), str(d["task"]), kfs, prov)
+        return cls(name, task, kfs, prov)
 
     @classmethod
     def from_json(cls, text: str, where: str = "<string>") -> "Skill":
+        if not isinstance(text, str):
+            raise SkillFormatError(where, "(file)", f"expected JSON text, got {type(text).__name__}",
+                                   "pass the file's text (or use Skill.load with its path)")
+        _check_limits(text, where)
         try:
-            d = json.loads(text)  # NaN/Infinity parse, then fail validation naming their field
+            # NaN/Infinity parse, then fail validation naming their field; long integers are
+            # floats (inf if too large) so no int-to-float conversion can overflow later
+            d = json.loads(text, parse_int=_parse_int)
         except json.JSONDecodeError as e:
             raise SkillFormatError(where, f"(line {e.lineno}, column {e.colno})", f"not valid JSON: {e.msg}",
                                    "fix the JSON syntax") from None
+        except (ValueError, RecursionError) as e:  # the limits above make these unreachable; belt and braces
+            raise SkillFormatError(where, "(file)", f"cannot be parsed: {type(e).__name__}",
+                                   "write the skill as plain JSON as Skill.save does") from None
         return cls.from_dict(d, where)
 
     def save(self, path: str | Path, overwrite: bool = False) -> Path:
@@ -324,12 +393,32 @@ class Skill:
 
     @classmethod
     def load(cls, path: str | Path) -> "Skill":
+        """Read a skill file: FileNotFoundError if there is none, SkillFormatError for anything else wrong."""
         path = Path(path)
+        where = str(path)
         try:
-            text = path.read_text()
-        except FileNotFoundError:
-            raise FileNotFoundError(f"{path}: no such skill file") from None
-        return cls.from_json(text, str(path))
+            if not path.exists():
+                raise FileNotFoundError(f"{path}: no such skill file")
+            if not path.is_file():
+                raise SkillFormatError(where, "(file)", "is not a regular file (a folder, device or pipe)",
+                                       "give the path of a skill .json file")
+            with open(path, "rb") as f:
+                data = f.read(MAX_FILE_BYTES + 1)
+        except (FileNotFoundError, SkillFormatError):
+            raise
+        except OSError as e:
+            raise SkillFormatError(where, "(file)", f"cannot be read: {e.strerror or e}",
+                                   "check the path and the file's permissions") from None
+        if len(data) > MAX_FILE_BYTES:
+            raise SkillFormatError(where, "(file)", f"is larger than {MAX_FILE_BYTES // (1024 * 1024)} MiB",
+                                   "check that this is a skill file; skills are a few KiB")
+        try:
+            text = data.decode("utf-8-sig")
+        except UnicodeDecodeError as e:
+            line = data[:e.start].count(b"\n") + 1
+            raise SkillFormatError(where, f"(line {line}, byte {e.start})", "is not UTF-8 text",
+                                   "save the file as UTF-8 JSON (as Skill.save writes it)") from None
+        return cls.from_json(text, where)
 
     def summary(self) -> str:
         """One line a c-keyframe: centre, size (full side lengths), hand."""
@@ -340,6 +429,39 @@ class Skill:
             s = " x ".join(f"{200 * x:.1f}" for x in k.half_extents)
             lines.append(f"  {i + 1:2d}. centre [{c}] m   size {s} cm   hand {k.hand}")
         return "\n".join(lines)
+
+
+_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.S)
+_LONG_NUMBER = re.compile(r"\d{%d,}" % (MAX_NUMBER_DIGITS + 1))
+
+
+def _line_at(text: str, pos: int) -> int:
+    return text.count("\n", 0, pos) + 1
+
+
+def _check_limits(text: str, where: str) -> None:
+    """Size, nesting and number length, checked on the text before json.loads sees it."""
+    if len(text) > MAX_FILE_BYTES:
+        raise SkillFormatError(where, "(file)", f"is longer than {MAX_FILE_BYTES} characters",
+                               "check that this is a skill file; skills are a few KiB")
+    # strings blanked to same-length filler, so brackets and digits inside them do not count
+    bare = _STRING.sub(lambda m: '"' + " " * (len(m.group()) - 2) + '"', text)
+    long = _LONG_NUMBER.search(bare)
+    if long:
+        raise SkillFormatError(where, f"(line {_line_at(text, long.start())})",
+                               f"a number of {len(long.group())} digits (the limit is {MAX_NUMBER_DIGITS})",
+                               "write coordinates in metres with ordinary precision, e.g. 0.25")
+    depth = 0
+    for m in re.finditer(r"[\[\]{}]", bare):
+        depth += 1 if m.group() in "[{" else -1
+        if depth > MAX_NESTING:
+            raise SkillFormatError(where, f"(line {_line_at(text, m.start())})",
+                                   f"arrays/objects nested more than {MAX_NESTING} deep",
+                                   "a skill nests 4 levels (skill, keyframes, c-keyframe, numbers): check the file")
+
+
+def _parse_int(s: str) -> int | float:
+    return int(s) if len(s) <= 18 else float(s)
 
 
 def identity_quaternion() -> np.ndarray:
