@@ -1,0 +1,72 @@
+"""SIGTERM and SIGHUP close the session log as Ctrl-C does: real `study` processes, real signals, and
+the MCAP read back with its footer (a complete file), then resumed to the end."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+
+from study.log import read_session
+
+
+def start(*args, **kw) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.Popen([sys.executable, "-m", "study.cli", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env, **kw)
+
+
+def wait_for_log(folder: Path, proc: subprocess.Popen, min_bytes: int = 2000, timeout: float = 60.0) -> None:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        log = folder / "session.mcap"
+        if log.exists() and log.stat().st_size >= min_bytes:
+            return
+        if proc.poll() is not None:
+            pytest.fail(f"study ended before its log grew: {proc.stderr.read()}")
+        time.sleep(0.1)
+    proc.kill()
+    pytest.fail("the session log never appeared")
+
+
+def assert_complete(path: Path) -> None:
+    with open(path, "rb") as f:
+        summary = make_reader(f).get_summary()  # seeks to the footer: fails on a file without one
+    assert summary is not None and summary.statistics.message_count > 0
+    assert all(seg.ok for seg in read_session(path.parent).segments)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_signal_closes_a_simulated_session_and_resume_finishes_it(tmp_path, sig):
+    out = tmp_path / "sim"
+    p = start("simulate", "--participants", "1", "--out", str(out), "--wall-delay", "0.02", "--no-preview")
+    wait_for_log(out / "S01", p)
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 128 + sig, err
+    assert "Traceback" not in err and f"stopped by {signal.Signals(sig).name}" in err and "--resume" in err
+    assert_complete(out / "S01" / "session.mcap")
+    log = read_session(out / "S01")
+    assert not any(ch == "/phase" and m.get("phase") == "done" for ch, m in log.messages)  # really cut short
+    r = subprocess.run([sys.executable, "-m", "study.cli", "simulate", "--participants", "1", "--out", str(out),
+                        "--resume", "--no-preview", "--no-progress"], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    log = read_session(out / "S01")
+    assert any(ch == "/phase" and m.get("phase") == "done" for ch, m in log.messages)
+
+
+def test_sigterm_closes_a_terminal_session(tmp_path):
+    p = start("session", "--participant", "P01", "--terminal", "--root", str(tmp_path), stdin=subprocess.PIPE)
+    wait_for_log(tmp_path / "P01", p, min_bytes=1)
+    time.sleep(1.0)  # let it reach the prompt (it waits for a command on stdin)
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 128 + signal.SIGTERM, err
+    assert "Traceback" not in err
+    assert_complete(tmp_path / "P01" / "session.mcap")
