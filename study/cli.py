@@ -90,6 +90,21 @@ def user_errors() -> tuple[type[BaseException], ...]:
 OUTPUT_ARGS = ("out", "root", "save", "output")
 
 
+def as_os_error(e: BaseException) -> OSError | None:
+    """An OSError from an error whose text carries Rust's "(os error N)", with the "path: P" it names."""
+    import re
+
+    text = str(e)
+    m = re.search(r"\(os error (\d+)\)", text)
+    if m is None:
+        return None
+    code = int(m.group(1))
+    path = re.search(r"path: (\S.*?)\s*$", text)
+    import os
+
+    return OSError(code, os.strerror(code), path.group(1) if path else None)
+
+
 def describe_os_error(e: OSError, args) -> str:
     """One message for a failed read or write: which folder or file, what happened, what to do."""
     from pathlib import Path
@@ -100,6 +115,10 @@ def describe_os_error(e: OSError, args) -> str:
     where = str(path) if path is not None else "the output folder"
     folder = str(Path(where).parent) if path is not None and not Path(where).is_dir() else where
     code = e.errno
+    if code is None:
+        parsed = as_os_error(e)
+        code = parsed.errno if parsed is not None else None
+        e = parsed or e
     if code == errno.ENOSPC or code == getattr(errno, "EDQUOT", -1):
         return (f"{where}: no space left on the disk holding {folder}. Everything written before is kept; "
                 "free some space, then run the same command again (with --resume for a session)")
@@ -171,6 +190,12 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     except OSError as e:
         print(f"study {args.command}: {describe_os_error(e, args)}", file=sys.stderr)
+        return 1
+    except RuntimeError as e:  # Rust-backed writers (rerun, foxglove) report OS errors as RuntimeError
+        os_error = as_os_error(e)
+        if os_error is None:
+            raise
+        print(f"study {args.command}: {describe_os_error(os_error, args)}", file=sys.stderr)
         return 1
     except user_errors() as e:
         print(f"study {args.command}: {e}", file=sys.stderr)

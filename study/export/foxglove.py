@@ -19,6 +19,7 @@ entities), so a player that seeks and shows only the last message per topic show
 
 from __future__ import annotations
 
+import logging
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,6 +33,8 @@ from study.export.timeline import (Box, DemonstrationCleared, KeyframeRecorded, 
                                    RobotState, SessionTimeline, SkillSnapshot, StageEntered)
 
 WORLD = "world"
+#: The sdk logger that reports a failed message write (e.g. a full disk).
+SINK_LOGGER = "foxglove.log_sink_set"
 TOPICS = ("/robot/model", "/robot/transforms", "/scene/world", "/skill/boxes", "/demos/keyframes",
           "/preview/plan", "/events")
 OPEN_RGBA = (0.25, 0.6, 0.95, 1.0)
@@ -294,6 +297,40 @@ def check_output(out: Path, overwrite: bool) -> None:
                               "Fix: choose another name, e.g. session.foxglove.mcap")
 
 
+class _SinkFailures(logging.Filter):
+    """The sdk logs (not raises) a failed message write, once per message: keep the first, silence the rest."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.first: str | None = None
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        text = record.getMessage()
+        if "error logging message" in text:
+            self.first = self.first or text
+            return False
+        return True
+
+    def check(self) -> None:
+        if self.first is not None:
+            raise RuntimeError(f"McapError: {self.first}")
+
+
+def _write_failure(out: Path, e: BaseException) -> str:
+    """The sdk's writer reports I/O failures without an errno: say what most likely happened."""
+    import shutil
+
+    try:
+        free = shutil.disk_usage(out.parent).free
+    except OSError:
+        free = None
+    if free is not None and free < 16 * 1024 * 1024:
+        return (f"{out}: no space left on the disk holding {out.parent} (only {free // 1024} KiB free); nothing was "
+                "written and the session log is untouched. Fix: free some space or choose another OUT path")
+    return (f"{out}: could not be written ({e}); nothing was written and the session log is untouched. "
+            f"Fix: check that {out.parent} is writable and has free space")
+
+
 def export_foxglove(timeline: SessionTimeline, out: str | Path, *, overwrite: bool = False,
                     progress: Callable[[int], None] | None = None) -> ExportResult:
     """Write `timeline` to `out` as Foxglove messages. The file appears only when complete."""
@@ -313,6 +350,8 @@ def export_foxglove(timeline: SessionTimeline, out: str | Path, *, overwrite: bo
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     result = ExportResult(str(out), {t: 0 for t in TOPICS})
     ctx = foxglove.Context()
+    failures = _SinkFailures()
+    logging.getLogger(SINK_LOGGER).addFilter(failures)
     writer = foxglove.open_mcap(tmp, allow_overwrite=True, context=ctx)
     try:
         ch = {t: (FrameTransformsChannel if t == "/robot/transforms" else LogChannel if t == "/events"
@@ -357,13 +396,22 @@ def export_foxglove(timeline: SessionTimeline, out: str | Path, *, overwrite: bo
                 put("/preview/plan", preview_plan(r, path, ns), ns)
             if progress is not None:
                 progress(1)
+            if n % 1000 == 999:  # a failed write (a full disk) shows here, not thousands of records later
+                writer.flush()
+                failures.check()
         writer.close()
+        failures.check()
         tmp.replace(out)
-    except BaseException:
+    except BaseException as e:
         try:
             writer.close()
+        except RuntimeError:
+            pass  # the first error is the one to report
         finally:
             tmp.unlink(missing_ok=True)
+            logging.getLogger(SINK_LOGGER).removeFilter(failures)
+        if isinstance(e, RuntimeError) and ("FoxgloveError" in str(e) or "McapError" in str(e)):
+            raise ExportError(_write_failure(out, e)) from None
         raise
     if records:
         result.t_range = (records[0].t, records[-1].t)
