@@ -8,7 +8,7 @@ import pytest
 from mcap.reader import make_reader
 
 from study.log import SessionWriter, export_skill, read_session, repair, segment_paths
-from study.log_schemas import CHANNELS, SCHEMAS
+from study.log.records import CHANNELS, SCHEMAS
 
 
 def write_some(folder, n=2000, chunk_size=4096, **kw):
@@ -39,9 +39,14 @@ def test_round_trip_with_schemas_and_zstd(tmp_path):
         schema = {s.id: json.loads(s.data) for s in summary.schemas.values()}
         for c in summary.channels.values():
             assert schema[c.schema_id] == SCHEMAS[c.topic]
-        # MCAP log_time is t_wall in nanoseconds
+        # MCAP log_time = publish_time = the clock's epoch + t_mono, in nanoseconds
+        (clock,) = [m.metadata for m in reader.iter_metadata() if m.name == "clock"]
+        epoch = float(clock["epoch_unix_s"])
+        assert clock["kind"] == "wall"
         for _, ch, msg in reader.iter_messages():
-            assert msg.log_time == int(json.loads(msg.data)["t_wall"] * 1e9)
+            m = json.loads(msg.data)
+            assert msg.log_time == msg.publish_time == round((epoch + m["t_mono"]) * 1e9)
+            assert abs(msg.log_time / 1e9 - m["t_wall"]) < 0.05  # a person's session: the wall clock
             assert topic[ch.id] == ch.topic
 
 

@@ -1,0 +1,716 @@
+"""SessionHistory: the one fold of a session's records, which every reader of a log takes.
+
+``h = SessionHistory.read(folder_or_file)`` reads every segment (salvaging damage), decodes each
+message once into its typed record (study.log.records) and folds them, in log order, into:
+the participant, the recorded protocol (a study.protocol.Protocol), the assignment and order, the
+simulated flag; per condition (by position) its practice and teaching runs (phase times,
+demonstrations with their keyframes, skill snapshots with reasons, GUI edits, previews, the timer,
+locks, pauses, resumes) and its survey answers; the final survey; the resumes and the segments'
+salvage reports; and the time-ordered list of records for replays and exports.
+
+`SessionHistory.read_ends(folder)` reads only a session's start and end (for counting the orders
+in use: O(1) records per session, however long the sessions are).
+
+Demonstration indices (docs/log-format.md): numbered from 0 within one phase of one condition
+(practice and teaching count separately). A teaching phase never reuses an index, also across a
+resume (the demonstration in progress at the interruption is "lost"); a practice phase that a
+resume restarts starts again from 0, and the history keeps the earlier attempt apart.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any, Iterable
+
+from study.log.reader import SegmentEnds, SessionLog, read_ends, read_session
+from study.log.records import (ExperimenterRecord, GuiRecord, KinestheticRecord, PhaseRecord, PreviewRecord,
+                               Record, RobotStateRecord, SessionRecord, SkillRecord, SurveyRecord, TimerRecord,
+                               decode)
+
+TEACHING_CHANNELS = ("/teach/kinesthetic", "/teach/gui", "/skill", "/robot/state", "/preview")
+
+
+@dataclasses.dataclass
+class Demonstration:
+    """One kinesthetic demonstration: its keyframes ({position, orientation, hand}) and how it ended."""
+
+    index: int | None
+    t_start: float | None
+    keyframes: list[dict] = dataclasses.field(default_factory=list)
+    qpos: list = dataclasses.field(default_factory=list)  # per keyframe, or None
+    t_end: float | None = None
+    status: str = "in_progress"  # "ended", "discarded", "in_progress" or "lost" (interrupted by a resume)
+
+    @property
+    def completed(self) -> bool:
+        """Ended with at least one keyframe: one the learner used."""
+        return self.status == "ended" and bool(self.keyframes)
+
+
+@dataclasses.dataclass(frozen=True)
+class SkillSnapshot:
+    t_mono: float | None
+    reason: str | None
+    skill: dict
+    skill_hash: str | None
+    phase: str | None
+
+    def load(self):
+        """The snapshot as a ckf.skill.Skill (raises ckf.skill's error for a malformed one)."""
+        from ckf.skill import Skill
+
+        return Skill.from_dict(self.skill, "log")
+
+
+@dataclasses.dataclass(frozen=True)
+class Pause:
+    t_paused: float | None
+    t_resumed: float | None  # None: still paused where the log ends
+    elapsed_s: float | None
+
+
+@dataclasses.dataclass
+class PhaseRun:
+    """One practice or teaching phase of one condition, as the log tells it."""
+
+    phase: str
+    position: int | None
+    condition: str | None
+    task: str | None = None
+    enters: list[PhaseRecord] = dataclasses.field(default_factory=list)
+    exit: PhaseRecord | None = None
+    demonstrations: list[Demonstration] = dataclasses.field(default_factory=list)
+    hand: str = "open"
+    gui: list[GuiRecord] = dataclasses.field(default_factory=list)
+    skills: list[SkillSnapshot] = dataclasses.field(default_factory=list)
+    previews: list[PreviewRecord] = dataclasses.field(default_factory=list)
+    preview_results: list[PreviewRecord] = dataclasses.field(default_factory=list)
+    robot_states: int = 0
+    timer: list[TimerRecord] = dataclasses.field(default_factory=list)
+    pauses: list[Pause] = dataclasses.field(default_factory=list)
+    last_activity: float | None = None  # t_mono of the last teaching message (not the timer)
+    earlier_attempts: list["PhaseRun"] = dataclasses.field(default_factory=list)  # a restarted practice
+
+    # -- phase times ------------------------------------------------------------------------------
+    @property
+    def entered(self) -> bool:
+        return bool(self.enters)
+
+    @property
+    def exited(self) -> bool:
+        return self.exit is not None
+
+    @property
+    def t_enter(self) -> float | None:
+        return self.enters[0].t_mono if self.enters else None
+
+    @property
+    def t_exit(self) -> float | None:
+        return self.exit.t_mono if self.exit else None
+
+    @property
+    def resumed(self) -> bool:
+        return any(e.resumed for e in self.enters)
+
+    # -- demonstrations ---------------------------------------------------------------------------
+    @property
+    def current(self) -> Demonstration | None:
+        d = self.demonstrations[-1] if self.demonstrations else None
+        return d if d is not None and d.status == "in_progress" else None
+
+    @property
+    def completed_demonstrations(self) -> list[Demonstration]:
+        return [d for d in self.demonstrations if d.completed]
+
+    @property
+    def keyframes(self) -> int:
+        """Keyframes recorded in this run (in every demonstration, kept or not)."""
+        return sum(len(d.keyframes) for d in self.demonstrations)
+
+    @property
+    def next_demonstration_index(self) -> int:
+        """The index the next demonstration gets (indices are never reused within a teaching run)."""
+        idx = [d.index for d in self.demonstrations if isinstance(d.index, int)]
+        return max(idx) + 1 if idx else 0
+
+    # -- skill ------------------------------------------------------------------------------------
+    @property
+    def skill(self) -> SkillSnapshot | None:
+        """The latest snapshot (the state to rebuild on resume)."""
+        return self.skills[-1] if self.skills else None
+
+    def snapshot(self, reason: str) -> SkillSnapshot | None:
+        """The last snapshot with this reason ("learned", "edit", "pre_edit", "final")."""
+        return next((s for s in reversed(self.skills) if s.reason == reason), None)
+
+    @property
+    def final_skill(self) -> SkillSnapshot | None:
+        return self.snapshot("final")
+
+    @property
+    def pre_edit_skill(self) -> SkillSnapshot | None:
+        return self.snapshot("pre_edit")
+
+    @property
+    def editor_opened(self) -> bool:
+        return self.pre_edit_skill is not None
+
+    @property
+    def edited(self) -> bool:
+        return any(s.reason == "edit" for s in self.skills)
+
+    @property
+    def gui_edits(self) -> list[GuiRecord]:
+        """Skill-changing GUI events (all but selections)."""
+        return [g for g in self.gui if g.event not in ("selected", None)]
+
+    # -- timer ------------------------------------------------------------------------------------
+    @property
+    def warned(self) -> bool:
+        return any(t.event == "warning" for t in self.timer)
+
+    @property
+    def locked(self) -> bool:
+        """The teaching limit ended this run (the exit says so, or the timer locked)."""
+        if self.exit is not None and self.exit.locked is not None:
+            return bool(self.exit.locked)
+        return any(t.event == "locked" for t in self.timer)
+
+    @property
+    def paused(self) -> bool:
+        """Paused where the log ends (the last pause has no resume)."""
+        return bool(self.pauses) and self.pauses[-1].t_resumed is None
+
+    @property
+    def elapsed_s(self) -> float:
+        """The largest elapsed time the timer logged (0 before the first tick)."""
+        return max((t.elapsed_s for t in self.timer if t.elapsed_s is not None), default=0.0)
+
+    def time_spent(self, limit_s: float | None = None) -> float:
+        """Teaching time, pauses excluded: the exit's figure when the run ended; otherwise (an interrupted
+        run) the last timer value plus the activity after the last tick unless paused, capped at the limit."""
+        if self.exit is not None and self.exit.teaching_time_s is not None:
+            return self.exit.teaching_time_s
+        spent = self.elapsed_s
+        if self.timer and not self.paused and self.last_activity is not None:
+            t_tick = self.timer[-1].t_mono
+            if t_tick is not None and self.last_activity > t_tick:
+                spent += self.last_activity - t_tick
+        return min(spent, limit_s) if limit_s is not None else spent
+
+    @property
+    def teaching_time_s(self) -> float | None:
+        """The time the exit recorded (None when the run did not end)."""
+        return self.exit.teaching_time_s if self.exit is not None else None
+
+
+@dataclasses.dataclass
+class SurveyAnswers:
+    """Answers of one survey (a condition's, or the final one), every instrument."""
+
+    records: list[SurveyRecord] = dataclasses.field(default_factory=list)
+
+    def add(self, r: SurveyRecord) -> None:
+        self.records.append(r)
+
+    @property
+    def by_instrument(self) -> dict[str, dict[str, Any]]:
+        """{instrument: {question_id: answer}}; a question answered twice (a resumed survey) keeps the last."""
+        out: dict[str, dict[str, Any]] = {}
+        for r in self.records:
+            out.setdefault(r.instrument or "", {})[r.question_id or ""] = r.answer
+        return out
+
+    @property
+    def by_question(self) -> dict[str, Any]:
+        """{question_id: answer} over all instruments (the last answer)."""
+        return {r.question_id or "": r.answer for r in self.records}
+
+    def answer(self, instrument: str, question_id: str | None = None, default: Any = None) -> Any:
+        """The last answer to a question of an instrument (to its only or last question when no id is given)."""
+        got = [r for r in self.records if r.instrument == instrument
+               and (question_id is None or r.question_id == question_id)]
+        return got[-1].answer if got else default
+
+    def answered(self, instrument: str) -> bool:
+        return any(r.instrument == instrument for r in self.records)
+
+    @property
+    def instruments(self) -> list[str]:
+        return list(dict.fromkeys(r.instrument or "" for r in self.records))
+
+
+@dataclasses.dataclass
+class ConditionHistory:
+    """One condition of the participant's order: its practice, its teaching and its survey."""
+
+    position: int
+    condition: str
+    task: str | None
+    practice: PhaseRun
+    teaching: PhaseRun
+    survey: SurveyAnswers = dataclasses.field(default_factory=SurveyAnswers)
+    survey_enters: list[PhaseRecord] = dataclasses.field(default_factory=list)
+    survey_exit: PhaseRecord | None = None
+    mode: str | None = None  # from the recorded protocol
+
+    def run(self, phase: str) -> PhaseRun:
+        return self.practice if phase == "practice" else self.teaching
+
+    # the measures the analysis takes, named as it names them
+    @property
+    def reached(self) -> bool:
+        return self.teaching.entered
+
+    @property
+    def teaching_time_s(self) -> float | None:
+        return self.teaching.teaching_time_s
+
+    @property
+    def locked(self) -> bool:
+        return self.teaching.locked
+
+    @property
+    def final_skill(self) -> SkillSnapshot | None:
+        return self.teaching.final_skill
+
+    @property
+    def pre_edit_skill(self) -> SkillSnapshot | None:
+        return self.teaching.pre_edit_skill
+
+    @property
+    def demonstrations(self) -> list[Demonstration]:
+        """The teaching run's completed demonstrations."""
+        return self.teaching.completed_demonstrations
+
+    @property
+    def previews(self) -> int:
+        return len(self.teaching.previews)
+
+
+@dataclasses.dataclass(frozen=True)
+class Resume:
+    """A resumed run: its segment, when it started, and the gap it found (the /session interrupted record)."""
+
+    segment: int | None
+    t_mono: float | None
+    t_wall: float | None
+    gap: dict
+
+
+@dataclasses.dataclass(frozen=True)
+class SessionEnds:
+    """A session's start and whether it ended, read without the records between (`read_ends`)."""
+
+    path: str
+    participant: str | None
+    start: SessionRecord | None
+    order: tuple[str, ...] | None
+    completed: bool
+    records_read: int
+
+
+class SessionHistory:
+    """The folded history of one session (see the module docstring). Build it with `read` or `fold`."""
+
+    def __init__(self, path: str = "") -> None:
+        self.path = path
+        self.log: SessionLog | None = None
+        self.records: list[Record] = []
+        self.problems: list[str] = []
+        self.start: SessionRecord | None = None
+        self.end: SessionRecord | None = None
+        self.resumes: list[Resume] = []
+        self.phases: list[PhaseRecord] = []
+        self.conditions: list[ConditionHistory] = []
+        self.final_survey = SurveyAnswers()
+        self.final_survey_enters: list[PhaseRecord] = []
+        self.notes: list[ExperimenterRecord] = []
+        self.experimenter: list[ExperimenterRecord] = []
+        self.protocol = None
+        self.protocol_error: str = ""
+        self.assignment = None
+        self._current: PhaseRecord | None = None
+        self._by_position: dict[int, ConditionHistory] = {}
+
+    # -- construction -----------------------------------------------------------------------------
+    @classmethod
+    def read(cls, path: str | Path) -> "SessionHistory":
+        """Read and fold a participant folder (all segments) or one .mcap file; FileNotFoundError if none."""
+        log = read_session(path)
+        h = cls.fold(log.messages, str(path))
+        h.log = log
+        return h
+
+    @classmethod
+    def fold(cls, messages: Iterable[tuple[str, dict]], path: str = "") -> "SessionHistory":
+        """Fold raw (channel, message) pairs in log order (no file needed: for tests and live views)."""
+        h = cls(path)
+        for channel, m in messages:
+            h._add(decode(channel, m, h.problems))
+        h._finish()
+        return h
+
+    @classmethod
+    def read_ends(cls, path: str | Path) -> SessionEnds:
+        """The start record and whether the session completed, reading O(1) records per session; falls
+        back to reading the last segment in full when it has no summary (its writer was killed)."""
+        ends: SegmentEnds = read_ends(path)
+        completed = ends.ended
+        if completed is None:
+            from study.log.paths import segment_paths
+            from study.log.reader import read_segment
+
+            p = Path(path)
+            files = segment_paths(p) if p.is_dir() else [p]
+            msgs, _, _ = read_segment(files[-1])
+            ends.records_read += len(msgs)
+            recs = [decode(ch, m) for ch, m in msgs]
+            completed = any((isinstance(r, SessionRecord) and r.event == "end")
+                            or (isinstance(r, PhaseRecord) and r.event == "enter" and r.phase == "done")
+                            for r in recs)
+        start = decode("/session", ends.start) if ends.start is not None else None
+        order = None
+        if isinstance(start, SessionRecord) and isinstance(start.assignment, dict):
+            order = tuple(str(c) for c in start.assignment.get("order") or ()) or None
+        return SessionEnds(str(path), start.participant if isinstance(start, SessionRecord) else None,
+                           start if isinstance(start, SessionRecord) else None, order, bool(completed),
+                           ends.records_read)
+
+    # -- the fold ---------------------------------------------------------------------------------
+    def _add(self, r: Record) -> None:
+        self.records.append(r)
+        handler = _HANDLERS.get(type(r))
+        if handler is not None:
+            handler(self, r)
+
+    def _on_session(self, r: SessionRecord) -> None:
+        if r.event == "start" and self.start is None:
+            self.start = r
+            self._set_design(r)
+        elif r.event == "resume":
+            if self.start is None:  # the start was lost: the resume carries the same fields
+                self._set_design(r)
+            for c in self.conditions:  # the demonstration in progress at the interruption is lost
+                for run in (c.practice, c.teaching):
+                    if run.current is not None:
+                        run.current.status = "lost"
+            self.resumes.append(Resume(r.segment, r.t_mono, r.t_wall, {}))
+        elif r.event == "interrupted":
+            gap = r.gap if isinstance(r.gap, dict) else {}
+            if self.resumes and not self.resumes[-1].gap:
+                last = self.resumes[-1]
+                self.resumes[-1] = Resume(last.segment, last.t_mono, last.t_wall, gap)
+            else:
+                self.resumes.append(Resume(r.segment, r.t_mono, r.t_wall, gap))
+        elif r.event == "end":
+            self.end = r
+
+    def _set_design(self, r: SessionRecord) -> None:
+        from study.counterbalance import Assignment
+
+        if isinstance(r.assignment, dict) and self.assignment is None:
+            try:
+                self.assignment = Assignment.from_dict(r.assignment)
+            except (KeyError, TypeError, ValueError) as e:
+                self.problems.append(f"/session assignment unreadable ({type(e).__name__}: {e})")
+        if isinstance(r.protocol, dict) and self.protocol is None:
+            from study.protocol import ProtocolError, protocol_from_dict
+
+            try:
+                self.protocol = protocol_from_dict(r.protocol, r.protocol_path or "", r.protocol_sha256 or "")
+            except ProtocolError as e:
+                self.protocol_error = str(e)
+            except Exception as e:  # a protocol the validator chokes on must not stop the reading
+                self.protocol_error = f"{type(e).__name__}: {e}"
+        if self.assignment is not None:
+            for i, cid in enumerate(self.assignment.order):
+                task = self.assignment.tasks[i] if i < len(self.assignment.tasks) else None
+                self._condition(i + 1, cid, task)
+
+    def _condition(self, position: int | None, cid: str | None, task: str | None = None) -> ConditionHistory | None:
+        if position is None and cid is not None:
+            found = [c for c in self.conditions if c.condition == cid]
+            if len(found) == 1:
+                return found[0]
+            if self._current is not None and self._current.condition == cid:
+                position = self._current.position
+        if not isinstance(position, int) or cid is None:
+            return None
+        c = self._by_position.get(position)
+        if c is None:
+            c = ConditionHistory(position, cid, task, PhaseRun("practice", position, cid),
+                                 PhaseRun("teaching", position, cid, task))
+            self._by_position[position] = c
+            self.conditions = [self._by_position[k] for k in sorted(self._by_position)]
+        if task and c.teaching.task is None:
+            c.task = c.teaching.task = task
+        return c
+
+    def _on_phase(self, r: PhaseRecord) -> None:
+        self.phases.append(r)
+        if r.event == "enter":
+            self._current = r
+        if r.phase in ("practice", "teaching", "survey"):
+            c = self._condition(r.position, r.condition, r.task if r.phase != "practice" else None)
+            if c is None:
+                return
+            if r.phase == "survey":
+                (c.survey_enters.append(r) if r.event == "enter" else setattr(c, "survey_exit", r))
+                return
+            run = c.run(r.phase)
+            if r.event == "enter":
+                if r.phase == "practice" and run.enters:  # a resume restarts the practice
+                    fresh = PhaseRun("practice", run.position, run.condition, r.task,
+                                     earlier_attempts=[*run.earlier_attempts, run])
+                    fresh.earlier_attempts[-1].earlier_attempts = []
+                    c.practice = run = fresh
+                run.task = run.task or r.task
+                run.enters.append(r)
+            elif r.event == "exit":
+                run.exit = r
+        elif r.phase == "final_survey" and r.event == "enter":
+            self.final_survey_enters.append(r)
+
+    def _run_for(self, r: Record, phase: str | None, position: int | None = None) -> PhaseRun | None:
+        cur = self._current
+        if phase not in ("practice", "teaching"):
+            phase = cur.phase if cur is not None and cur.phase in ("practice", "teaching") else "teaching"
+        cond = getattr(r, "condition", None)
+        if position is None and cur is not None and cur.condition == cond:
+            position = cur.position
+        c = self._condition(position, cond)
+        return c.run(phase) if c is not None else None
+
+    def _activity(self, run: PhaseRun, r: Record) -> None:
+        if r.t_mono is not None:
+            run.last_activity = r.t_mono if run.last_activity is None else max(run.last_activity, r.t_mono)
+
+    def _on_kinesthetic(self, r: KinestheticRecord) -> None:
+        run = self._run_for(r, r.phase)
+        if run is None:
+            return
+        self._activity(run, r)
+        cur = run.current
+        if r.event == "demonstration_started":
+            if cur is not None:
+                cur.status = "lost"
+            run.demonstrations.append(Demonstration(r.demonstration, r.t_mono))
+        elif r.event == "keyframe_recorded":
+            if cur is None:
+                cur = Demonstration(r.demonstration, r.t_mono)
+                run.demonstrations.append(cur)
+            if isinstance(r.keyframe, dict):
+                cur.keyframes.append(r.keyframe)
+                cur.qpos.append(r.qpos)
+        elif r.event in ("demonstration_ended", "demonstration_discarded"):
+            if cur is not None:
+                cur.status = "ended" if r.event == "demonstration_ended" else "discarded"
+                cur.t_end = r.t_mono
+        elif r.event == "hand" and r.hand in ("open", "closed"):
+            run.hand = r.hand
+
+    def _on_gui(self, r: GuiRecord) -> None:
+        run = self._run_for(r, r.phase)
+        if run is None:
+            return
+        self._activity(run, r)
+        run.gui.append(r)
+        if r.event == "undo" and isinstance(r.skill, dict):
+            run.skills.append(SkillSnapshot(r.t_mono, "edit", r.skill, None, r.phase))
+
+    def _on_skill(self, r: SkillRecord) -> None:
+        run = self._run_for(r, r.phase, r.position)
+        if run is None:
+            return
+        self._activity(run, r)
+        if isinstance(r.skill, dict):
+            run.skills.append(SkillSnapshot(r.t_mono, r.reason, r.skill, r.skill_hash, r.phase))
+
+    def _on_preview(self, r: PreviewRecord) -> None:
+        run = self._run_for(r, r.phase, r.position)
+        if run is None:
+            return
+        self._activity(run, r)
+        (run.previews if r.event == "request" else run.preview_results).append(r)
+
+    def _on_robot(self, r: RobotStateRecord) -> None:
+        run = self._run_for(r, r.phase)
+        if run is None:
+            return
+        self._activity(run, r)
+        run.robot_states += 1
+
+    def _on_timer(self, r: TimerRecord) -> None:
+        run = self._run_for(r, "teaching")
+        if run is None:
+            return
+        run.timer.append(r)
+        if r.event == "paused":
+            run.pauses.append(Pause(r.t_mono, None, r.elapsed_s))
+        elif r.event == "resumed" and run.pauses and run.pauses[-1].t_resumed is None:
+            p = run.pauses[-1]
+            run.pauses[-1] = Pause(p.t_paused, r.t_mono, p.elapsed_s)
+
+    def _on_survey(self, r: SurveyRecord) -> None:
+        if r.condition is None:
+            self.final_survey.add(r)
+            return
+        c = self._condition(r.position, r.condition)
+        if c is not None:
+            c.survey.add(r)
+
+    def _on_experimenter(self, r: ExperimenterRecord) -> None:
+        self.experimenter.append(r)
+        if r.event == "note":
+            self.notes.append(r)
+
+    def _finish(self) -> None:
+        if self.protocol is not None:
+            for c in self.conditions:
+                try:
+                    c.mode = self.protocol.condition(c.condition).mode
+                except KeyError:
+                    c.mode = None
+
+    # -- what readers ask -------------------------------------------------------------------------
+    @property
+    def participant(self) -> str | None:
+        for r in (self.start, *(self._resume_records())):
+            if r is not None and r.participant:
+                return str(r.participant)
+        return None
+
+    def _resume_records(self) -> list[SessionRecord]:
+        return [r for r in self.records if isinstance(r, SessionRecord) and r.event == "resume"]
+
+    @property
+    def design_record(self) -> SessionRecord | None:
+        """The start record, or the first resume's when the start was lost."""
+        return self.start or next(iter(self._resume_records()), None)
+
+    @property
+    def order(self) -> tuple[str, ...]:
+        if self.assignment is not None:
+            return tuple(self.assignment.order)
+        return tuple(c.condition for c in self.conditions)
+
+    @property
+    def tasks(self) -> tuple[str, ...]:
+        if self.assignment is not None:
+            return tuple(self.assignment.tasks)
+        return tuple(c.task or "" for c in self.conditions)
+
+    @property
+    def simulated(self) -> bool | dict:
+        r = self.design_record
+        return (r.simulated or False) if r is not None else False
+
+    @property
+    def software(self) -> dict:
+        r = self.design_record
+        return dict(r.software or {}) if r is not None else {}
+
+    @property
+    def protocol_sha256(self) -> str | None:
+        r = self.design_record
+        return r.protocol_sha256 if r is not None else None
+
+    @property
+    def done(self) -> bool:
+        """The session reached its 'done' phase."""
+        return any(p.phase == "done" and p.event == "enter" for p in self.phases)
+
+    @property
+    def completed(self) -> bool:
+        return self.done or self.end is not None
+
+    @property
+    def last_phase(self) -> PhaseRecord | None:
+        """The last phase entered."""
+        return self._current
+
+    @property
+    def exited(self) -> set[tuple[str, int | None]]:
+        """(phase, position) of every phase left: the runner resumes at the first step not in it."""
+        return {(p.phase, p.position) for p in self.phases if p.event == "exit"}
+
+    def condition(self, key: str | int) -> ConditionHistory | None:
+        """A condition by position (int) or id (str)."""
+        if isinstance(key, int):
+            return self._by_position.get(key)
+        return next((c for c in self.conditions if c.condition == key), None)
+
+    def condition_survey(self, position: int) -> SurveyAnswers:
+        c = self._by_position.get(position)
+        return c.survey if c is not None else SurveyAnswers()
+
+    def survey_answers(self, phase: str, position: int | None = None) -> SurveyAnswers:
+        return self.final_survey if phase == "final_survey" else self.condition_survey(position or 0)
+
+    @property
+    def locks(self) -> list[ConditionHistory]:
+        return [c for c in self.conditions if c.locked]
+
+    @property
+    def pauses(self) -> list[Pause]:
+        return [p for c in self.conditions for p in c.teaching.pauses]
+
+    # time
+    def _times(self, attr: str) -> list[float]:
+        return [getattr(r, attr) for r in self.records if getattr(r, attr) is not None]
+
+    @property
+    def t_first(self) -> float | None:
+        return next((r.t_mono for r in self.records if r.t_mono is not None), None)
+
+    @property
+    def t_last(self) -> float | None:
+        """The latest t_mono in the log (resume continues from here)."""
+        return max(self._times("t_mono"), default=None)
+
+    @property
+    def last_t_wall(self) -> float | None:
+        return max(self._times("t_wall"), default=None)
+
+    def timeline(self) -> list[Record]:
+        """The records in session-clock order (stable: log order among equal times)."""
+        last = 0.0
+        keyed = []
+        for i, r in enumerate(self.records):
+            t = r.t_mono if r.t_mono is not None else last
+            last = t
+            keyed.append((t, i, r))
+        return [r for _, _, r in sorted(keyed, key=lambda k: (k[0], k[1]))]
+
+    # salvage
+    @property
+    def segments(self) -> list:
+        return self.log.segments if self.log is not None else []
+
+    @property
+    def salvaged(self) -> bool:
+        return self.log.salvaged if self.log is not None else False
+
+    @property
+    def missing(self) -> list:
+        return self.log.missing if self.log is not None else []
+
+    @property
+    def metadata(self) -> list:
+        return self.log.metadata if self.log is not None else []
+
+    @property
+    def attachments(self) -> list:
+        return self.log.attachments if self.log is not None else []
+
+    def report(self) -> str:
+        return self.log.report() if self.log is not None else f"{self.path}: {len(self.records)} records"
+
+
+_HANDLERS = {SessionRecord: SessionHistory._on_session, PhaseRecord: SessionHistory._on_phase,
+             KinestheticRecord: SessionHistory._on_kinesthetic, GuiRecord: SessionHistory._on_gui,
+             SkillRecord: SessionHistory._on_skill, PreviewRecord: SessionHistory._on_preview,
+             RobotStateRecord: SessionHistory._on_robot, TimerRecord: SessionHistory._on_timer,
+             SurveyRecord: SessionHistory._on_survey, ExperimenterRecord: SessionHistory._on_experimenter}
