@@ -9,7 +9,8 @@
   among COMPLETED sessions; ties go to the order least often among sessions started but not
   completed (so two people run back to back differ), then to the lowest index. Withdrawn
   (incomplete) sessions therefore never unbalance the completed set.
-- `scan_sessions(root)`: which orders the sessions under `root` used and whether they completed.
+- `scan_sessions(root)`: which orders the sessions under `root` used and whether they completed,
+  from each session's start and end only (O(1) records per session).
 """
 
 from __future__ import annotations
@@ -104,8 +105,11 @@ class SessionSummary:
 
 
 def scan_sessions(root: str | Path, exclude: str | None = None) -> list[SessionSummary]:
-    """Every participant folder under root with a log: its order and whether it reached 'done'."""
-    from study.log import read_session, segment_paths
+    """Every participant folder under root with a log: its order and whether it completed.
+
+    Reads only each session's start and end (`SessionHistory.read_ends`: O(1) records per
+    session), so assigning participant 200 costs as much as participant 2 per folder."""
+    from study.log import SessionHistory, segment_paths
 
     root = Path(root)
     out = []
@@ -115,17 +119,10 @@ def scan_sessions(root: str | Path, exclude: str | None = None) -> list[SessionS
         if folder.name == exclude or not segment_paths(folder):
             continue
         try:
-            log = read_session(folder)
-        except Exception:
+            ends = SessionHistory.read_ends(folder)
+        except Exception:  # an unreadable folder is not a session in use
             continue
-        order = None
-        for ch, m in log.messages:
-            if ch == "/session" and m.get("event") == "start" and isinstance(m.get("assignment"), dict):
-                order = tuple(m["assignment"].get("order") or ()) or None
-                break
-        done = any(ch == "/phase" and m.get("phase") == "done" and m.get("event") == "enter"
-                   for ch, m in log.messages)
-        out.append(SessionSummary(folder.name, order, done))
+        out.append(SessionSummary(folder.name, ends.order, ends.completed))
     return out
 
 

@@ -81,3 +81,30 @@ def test_scan_sessions_reads_real_logs(tmp_path):
     r2.close()
     found = {s.participant: s for s in scan_sessions(tmp_path)}
     assert found["P01"].order == r1.assignment.order and not found["P01"].completed
+
+
+def test_scan_reads_only_each_sessions_ends(tmp_path):
+    """Counting orders reads O(1) records per session: a session of 3,000 records costs what a short one does."""
+    from study.log import SessionHistory
+    from study.runner import Next, RobotState, Runner
+    from tests.test_history import run_session
+    from tests.test_runner import Clock
+
+    run_session(tmp_path, "P01")
+    clock = Clock()
+    r = Runner(None, "P02", tmp_path, clock=clock, preview="off")
+    r.handle(Next())
+    for i in range(3000):
+        clock.t += 1 / 30
+        r.handle(RobotState([0.0] * 6, "open"))
+    r._writer.flush()
+    killed = tmp_path / "P03"  # a copy of P02 as a kill -9 leaves it: no summary to seek to
+    import shutil
+    shutil.copytree(tmp_path / "P02", killed)
+    r.close()
+    found = {s.participant: s for s in scan_sessions(tmp_path)}
+    assert found["P01"].completed and found["P01"].order == ("K", "G", "KG")
+    assert not found["P02"].completed and found["P02"].order == r.assignment.order
+    assert not found["P03"].completed and found["P03"].order == r.assignment.order
+    short, long_ = SessionHistory.read_ends(tmp_path / "P01"), SessionHistory.read_ends(tmp_path / "P02")
+    assert long_.records_read <= short.records_read + 2 < 20
