@@ -173,17 +173,25 @@ def test_log_time_is_the_session_timeline(session, exported):
     events = [(t, m) for topic, t, m, _, _ in msgs if topic == "/events"]
     others = [(ch, m) for ch, m in log.messages if ch != "/robot/state"]
     assert len(events) == len(others)
-    t0_ns, t0 = events[0][0], others[0][1]["t_mono"]
-    for (t, ev), (ch, m) in zip(events, others):
+    with open(folder / "session.mcap", "rb") as f:  # the log's own log_time of each message
+        log_times = [msg.log_time for _, ch, msg in make_reader(f).iter_messages(log_time_order=False)
+                     if ch.topic != "/robot/state"]
+    assert len(log_times) == len(events)
+    for (t, ev), (ch, m), lt in zip(events, others, log_times):
         assert ev.name == ch
-        assert abs((t - t0_ns) / 1e9 - (m["t_mono"] - t0)) < 1e-6
+        assert abs(t - lt) <= 1000  # the same place on the timeline as in the session log (within 1 us)
         assert ev.timestamp.seconds * 10**9 + ev.timestamp.nanos == t
     assert any(ev.level == 3 for _, ev in events)  # a failed preview is a warning
     meta = {}
     with open(exported, "rb") as f:
         for rec in make_reader(f).iter_metadata():
             meta[rec.name] = rec.metadata
-    assert meta["session"]["participant"] == "P01" and meta["session"]["condition_order"] == "K,G,KG"
+    src = meta["export_source"]
+    assert src["participant"] == "P01" and src["condition_order"] == "K,G,KG"
+    # the session log's own metadata (who, protocol, clock) is carried over unchanged
+    with open(folder / "session.mcap", "rb") as f:
+        for rec in make_reader(f).iter_metadata():
+            assert meta[rec.name] == rec.metadata, rec.name
 
 
 def test_simulated_session_exports_its_whole_simulated_length(tmp_path):

@@ -362,7 +362,13 @@ def export_foxglove(timeline: SessionTimeline, out: str | Path, *, overwrite: bo
             result.messages[topic] += 1
 
         ns0 = records[0].time_ns if records else 0
-        writer.write_metadata("session", {k: v for k, v in timeline.metadata.items() if v})
+        # the log's own records of who, what protocol and which clock, then the export's
+        for name, meta in timeline.source_metadata:
+            if name != "export" and meta:
+                writer.write_metadata(name, {str(k): str(v) for k, v in meta.items()})
+        writer.write_metadata("export_source", {k: v for k, v in timeline.metadata.items() if v})
+        for name, media_type, data in timeline.attachments:  # e.g. the protocol TOML the session ran
+            writer.attach(log_time=ns0, create_time=ns0, name=name, media_type=media_type, data=data)
         writer.write_metadata("export", {"exporter": "study export foxglove", "frames": f"{WORLD}, " + ", ".join(
             link_frame(e) for e in entities), "time": "log_time = the session's timeline (docs/foxglove.md)"})
         put("/robot/model", robot_model(geom, ns0), ns0)

@@ -1,14 +1,14 @@
 """A session as a typed, time-ordered timeline: what an export draws, decoded once.
 
 The exporters (study/export/foxglove.py) read only these records, never the log's dicts.
-`read_timeline(path)` is the one place that reads the session log; it folds
-`study.log.read_session` messages into records. (When `study.log.SessionHistory` is merged it
-replaces the body of `read_timeline` and nothing else changes.)
+`read_timeline(path)` is the one place that reads the session log: it takes the typed records of
+`study.log.SessionHistory` (C2) and turns them into what is drawn.
 
 Times: `t` is seconds on the session clock (`t_mono`, continuous across resumes); `time_ns` is
-the record's place on the session's timeline in nanoseconds since the Unix epoch: wall-clock time
-for a person's session, and for a simulated session the session clock from the time the
-session started (so a simulated session lasts as long as the simulated session did).
+the record's place on the session's timeline, exactly the session log's own MCAP log_time:
+epoch + t_mono, where the epoch is the wall-clock time at t_mono = 0 for a person's session and
+a fixed epoch for a simulated one (the log's "clock" metadata), so a simulated session lasts as
+long as the simulated session did.
 """
 
 from __future__ import annotations
@@ -119,6 +119,8 @@ class SessionTimeline:
     metadata: dict[str, str] = field(default_factory=dict)
     report: str = ""
     salvaged: bool = False
+    source_metadata: list[tuple[str, dict]] = field(default_factory=list)  # the log's own MCAP metadata
+    attachments: list[tuple[str, str, bytes]] = field(default_factory=list)  # (name, media type, data)
 
     def of(self, kind: type) -> list:
         return [r for r in self.records if isinstance(r, kind)]
@@ -155,56 +157,88 @@ def _box(d: Any) -> Box | None:
                "closed" if d.get("hand") == "closed" else "open")
 
 
-def _brief(m: dict, limit: int = 200) -> str:
+def _brief(r) -> str:
+    m = r.to_dict()
     s = ", ".join(f"{k}={v!r}" for k, v in m.items() if k not in ("t_mono", "t_wall"))
-    return s if len(s) <= limit else s[:limit - 3] + "..."
+    return s if len(s) <= 200 else s[:197] + "..."
 
 
-def _text(channel: str, m: dict) -> tuple[str, str]:
-    """A line of text and a level for a message (the event log of the export)."""
-    ev = m.get("event")
-    where = ", ".join(f"{k} {m[k]}" for k in ("condition", "task") if m.get(k) is not None)
-    if channel == "/session":
+def _text(r) -> tuple[str, str]:
+    """A line of text and a level for a record (the event log of the export)."""
+    from study.log import records as R
+
+    ev = getattr(r, "event", None)
+    where = ", ".join(f"{k} {getattr(r, k)}" for k in ("condition", "task") if getattr(r, k, None) is not None)
+    if isinstance(r, R.SessionRecord):
         if ev == "start":
-            a = m.get("assignment") if isinstance(m.get("assignment"), dict) else {}
+            a = r.assignment if isinstance(r.assignment, dict) else {}
             order = "-".join(str(x) for x in a.get("order") or [])
-            return (f"session start: participant {m.get('participant')}"
-                    f"{' (simulated)' if m.get('simulated') else ''}, order {order}"), "info"
-        return f"session {ev}" + (f": {m.get('gap')}" if ev == "interrupted" else ""), (
+            return (f"session start: participant {r.participant}{' (simulated)' if r.simulated else ''}, "
+                    f"order {order}"), "info"
+        return f"session {ev}" + (f": {r.gap}" if ev == "interrupted" else ""), (
             "warning" if ev in ("interrupted", "resume") else "info")
-    if channel == "/phase":
-        return f"{ev} {m.get('phase')}" + (f" ({where})" if where else ""), "info"
-    if channel == "/timer":
-        rem = _num(m.get("remaining_s"))
+    if isinstance(r, R.PhaseRecord):
+        return f"{ev} {r.phase}" + (f" ({where})" if where else ""), "info"
+    if isinstance(r, R.TimerRecord):
+        rem = _num(r.remaining_s)
         return (f"timer {ev}" + (f": {int(rem // 60)}:{int(rem % 60):02d} left" if rem is not None else ""),
                 "warning" if ev in ("warning", "locked") else "info")
-    if channel == "/skill":
-        sk = m.get("skill") if isinstance(m.get("skill"), dict) else {}
-        n = len(sk.get("keyframes") or []) if isinstance(sk.get("keyframes"), list) else 0
-        return f"skill {m.get('reason')}: {n} c-keyframes (hash {m.get('skill_hash')})", "info"
-    if channel == "/preview" and ev == "result":
-        plan = m.get("plan") if isinstance(m.get("plan"), dict) else {}
+    if isinstance(r, R.SkillRecord):
+        sk = r.skill if isinstance(r.skill, dict) else {}
+        n = len(sk["keyframes"]) if isinstance(sk.get("keyframes"), list) else 0
+        return f"skill {r.reason}: {n} c-keyframes (hash {r.skill_hash})", "info"
+    if isinstance(r, R.PreviewRecord):
+        if ev != "result":
+            return f"preview {ev} (skill {r.skill_hash})", "info"
+        plan = r.plan if isinstance(r.plan, dict) else {}
         if plan.get("success"):
             return "preview ok", "info"
         fk = plan.get("failed_keyframe")
         return (f"preview failed at c-keyframe {fk + 1 if isinstance(fk, int) else '?'}: "
-                f"{plan.get('reason') or m.get('error') or ''}"), "warning"
-    if channel == "/survey":
-        return f"{m.get('instrument')} {m.get('question_id')}: {m.get('answer')!r}" + (
-            f" ({m.get('condition')})" if m.get("condition") else ""), "info"
-    if channel.startswith("/teach/"):
-        idx = m.get("index")
+                f"{plan.get('reason') or r.error or ''}"), "warning"
+    if isinstance(r, R.SurveyRecord):
+        return f"{r.instrument} {r.question_id}: {r.answer!r}" + (f" ({r.condition})" if r.condition else ""), "info"
+    if isinstance(r, (R.KinestheticRecord, R.GuiRecord)):
+        idx = getattr(r, "index", None)
         n = f" {idx + 1}" if isinstance(idx, int) and not isinstance(idx, bool) else ""
-        d = m.get("demonstration")
+        d = getattr(r, "demonstration", None)
         dem = f" (demonstration {d + 1})" if isinstance(d, int) and not isinstance(d, bool) else ""
-        return f"{channel.rsplit('/', 1)[-1]} {ev}{n}{dem}" + (f" ({where})" if where else ""), (
+        return f"{r.channel.rsplit('/', 1)[-1]} {ev}{n}{dem}" + (f" ({where})" if where else ""), (
             "warning" if ev == "demonstration_discarded" else "info")
-    return f"{channel}: {_brief(m)}", "info"
+    if isinstance(r, R.ExperimenterRecord):
+        return f"experimenter {ev}" + (f": {r.text}" if r.text else ""), "info"
+    return f"{_channel(r)}: {_brief(r)}", "info"
+
+
+def _channel(r) -> str:
+    return r.channel or getattr(r, "channel_name", "") or "?"
+
+
+def _epoch(h) -> float:
+    """Unix seconds at t_mono = 0: the log's own clock (its "clock" metadata), as its log_time uses."""
+    from study.log import SIMULATED_EPOCH
+
+    for name, meta in h.metadata:
+        if name == "clock" and "epoch_unix_s" in meta:
+            try:
+                return float(meta["epoch_unix_s"])
+            except ValueError:
+                break
+    start = h.start
+    if start is not None and start.simulated:
+        return SIMULATED_EPOCH
+    for r in h.records:  # a log older than the clock metadata: wall time at t_mono = 0
+        if _num(r.t_wall) is not None and _num(r.t_mono) is not None:
+            return r.t_wall - r.t_mono
+    return SIMULATED_EPOCH
 
 
 def read_timeline(path: str | Path) -> SessionTimeline:
-    """The session at `path` (participant folder or .mcap) as a SessionTimeline; ExportError if unreadable."""
-    from study.log import read_session, segment_paths
+    """The session at `path` (participant folder or .mcap) as a SessionTimeline; ExportError if unreadable.
+
+    The one place the export reads a log: `study.log.SessionHistory` (C2) decodes and folds it."""
+    from study.log import SessionHistory, segment_paths
+    from study.log import records as R
 
     path = Path(path)
     if not path.exists():
@@ -213,38 +247,34 @@ def read_timeline(path: str | Path) -> SessionTimeline:
     if path.is_dir() and not segment_paths(path):
         raise ExportError(f"{path}: no session log in this folder (no session.mcap). Fix: give the participant's "
                           "folder, e.g. sessions/P01, or an .mcap file")
-    log = read_session(path)
-    if not log.messages:
-        raise ExportError(f"{path}: no readable messages in the log.\n{log.report()}\nFix: check that this is the "
+    h = SessionHistory.read(path)
+    if not h.records:
+        raise ExportError(f"{path}: no readable messages in the log.\n{h.report()}\nFix: check that this is the "
                           "right session; an empty or cut-off file cannot be exported")
-    start = next((m for ch, m in log.messages if ch == "/session" and m.get("event") == "start"), {})
-    simulated = bool(start.get("simulated"))
-    first = log.messages[0][1]
-    t0 = _num(first.get("t_mono")) or 0.0
-    w0 = _num(start.get("t_wall")) if start else None
-    if w0 is not None:
-        w0 -= (_num(start.get("t_mono")) or 0.0) - t0
-    else:
-        w0 = _num(first.get("t_wall")) or 0.0
-    epoch = w0 - t0  # session clock 0 on the Unix timeline
-
-    assignment = start.get("assignment") if isinstance(start.get("assignment"), dict) else {}
+    start = h.start
+    simulated = bool(start is not None and start.simulated)
+    epoch = _epoch(h)
+    assignment = start.assignment if start is not None and isinstance(start.assignment, dict) else {}
     order, tasks = list(assignment.get("order") or []), list(assignment.get("tasks") or [])
     cond_task: dict[str, tuple[int | None, str]] = {c: (i + 1, t) for i, (c, t) in enumerate(zip(order, tasks))}
-    tl = SessionTimeline(str(path), str(start.get("participant") or (path.name if path.is_dir() else path.stem)),
-                         simulated, [])
-    tl.report, tl.salvaged = log.report(), log.salvaged
-    protocol = start.get("protocol") if isinstance(start.get("protocol"), dict) else {}
+    participant = (start.participant if start is not None and start.participant else
+                   (path.name if path.is_dir() else path.stem))
+    tl = SessionTimeline(str(path), str(participant), simulated, [])
+    tl.report, tl.salvaged = h.report(), h.salvaged
+    protocol = start.protocol if start is not None and isinstance(start.protocol, dict) else {}
     tl.metadata = {"participant": tl.participant, "simulated": str(simulated).lower(),
                    "condition_order": ",".join(str(c) for c in order), "tasks": ",".join(str(t) for t in tasks),
                    "protocol_name": str(protocol.get("name", "")),
-                   "protocol_sha256": str(start.get("protocol_sha256", "")), "source": str(path)}
+                   "protocol_sha256": str(start.protocol_sha256 or "") if start is not None else "",
+                   "epoch_unix_s": repr(epoch), "source": str(path)}
+    tl.source_metadata = [(n, dict(m)) for n, m in h.metadata]
+    tl.attachments = list(h.attachments)
     stage: str | None = None
-    t_prev, last_ns = t0, None
+    t_prev = _num(h.records[0].t_mono) or 0.0
 
-    def stage_of(m: dict, channel: str, t: float, ns: int) -> str | None:
+    def stage_of(r, t: float, ns: int) -> str | None:
         nonlocal stage
-        cond, task, pos = m.get("condition"), m.get("task"), m.get("position")
+        cond, task, pos = getattr(r, "condition", None), getattr(r, "task", None), getattr(r, "position", None)
         if isinstance(cond, str) and isinstance(task, str):
             if not isinstance(pos, int) and cond in cond_task:
                 pos = cond_task[cond][0]
@@ -253,7 +283,7 @@ def read_timeline(path: str | Path) -> SessionTimeline:
             pos, task = cond_task[cond]
         elif not (cond is None and isinstance(task, str)):
             return stage
-        if channel == "/phase" and m.get("phase") in ("final_survey", "done", "introduction"):
+        if isinstance(r, R.PhaseRecord) and r.phase in ("final_survey", "done", "introduction"):
             return stage
         key = (f"{pos}_{cond}_{task}" if isinstance(pos, int) else f"{cond}_{task}") if isinstance(cond, str) else task
         if key != stage:
@@ -264,48 +294,46 @@ def read_timeline(path: str | Path) -> SessionTimeline:
                                            pos if isinstance(pos, int) else None))
         return stage
 
-    for channel, m in log.messages:
-        t = _num(m.get("t_mono"))
+    last_ns = None
+    for r in h.records:
+        t = _num(r.t_mono)
         t = t_prev if t is None else t
         t_prev = t
-        wall = _num(m.get("t_wall"))
-        if simulated or wall is None:
-            ns = int(round((epoch + t) * 1e9))
-        else:
-            ns = int(round(wall * 1e9))
-        if last_ns is not None and ns < last_ns:  # a clock step back: keep the timeline ordered
+        ns = max(0, int(round((epoch + t) * 1e9)))  # the log's own log_time: epoch + t_mono
+        if last_ns is not None and ns < last_ns:  # keep the timeline ordered
             ns = last_ns
         last_ns = ns
-        st = stage_of(m, channel, t, ns)
-        ev = m.get("event")
-        if channel == "/robot/state":
-            q = _vec(m.get("qpos"), 6)
+        st = stage_of(r, t, ns)
+        if isinstance(r, R.RobotStateRecord):
+            q = _vec(r.qpos, 6)
             if q is not None:
-                tl.records.append(RobotState(t, ns, q, m.get("hand") if m.get("hand") in ("open", "closed") else None))
+                tl.records.append(RobotState(t, ns, q, r.hand if r.hand in ("open", "closed") else None))
             continue
-        text, level = _text(channel, m)
-        tl.records.append(LogLine(t, ns, channel, level, text))
+        text, level = _text(r)
+        tl.records.append(LogLine(t, ns, _channel(r), level, text))
         if st is None:
             continue
-        if channel == "/skill":
-            sk = m.get("skill") if isinstance(m.get("skill"), dict) else {}
+        if isinstance(r, R.SkillRecord):
+            sk = r.skill if isinstance(r.skill, dict) else {}
             raw = sk.get("keyframes") if isinstance(sk.get("keyframes"), list) else []
             boxes = tuple(b for b in (_box(k) for k in raw) if b is not None)
-            tl.records.append(SkillSnapshot(t, ns, st, str(m.get("reason")), boxes, str(m.get("skill_hash") or "")))
-        elif channel == "/teach/kinesthetic":
-            d = m.get("demonstration")
-            d = d if isinstance(d, int) and not isinstance(d, bool) else 0
-            if ev in ("demonstration_started", "demonstration_discarded"):
+            tl.records.append(SkillSnapshot(t, ns, st, str(r.reason), boxes, str(r.skill_hash or "")))
+        elif isinstance(r, R.GuiRecord) and r.event == "undo" and isinstance(r.skill, dict):
+            raw = r.skill.get("keyframes") if isinstance(r.skill.get("keyframes"), list) else []
+            tl.records.append(SkillSnapshot(t, ns, st, "undo", tuple(b for b in (_box(k) for k in raw) if b), ""))
+        elif isinstance(r, R.KinestheticRecord):
+            d = r.demonstration if isinstance(r.demonstration, int) and not isinstance(r.demonstration, bool) else 0
+            if r.event in ("demonstration_started", "demonstration_discarded"):
                 tl.records.append(DemonstrationCleared(t, ns, st, d))
-            elif ev == "keyframe_recorded":
-                kf = m.get("keyframe") if isinstance(m.get("keyframe"), dict) else {}
+            elif r.event == "keyframe_recorded":
+                kf = r.keyframe if isinstance(r.keyframe, dict) else {}
                 p = _vec(kf.get("position"), 3)
                 if p is not None:
-                    hand = kf.get("hand") or m.get("hand")
+                    hand = kf.get("hand") or r.hand
                     tl.records.append(KeyframeRecorded(t, ns, st, d, p, _quat(kf.get("orientation")),
                                                        "closed" if hand == "closed" else "open"))
-        elif channel == "/preview" and ev == "result" and isinstance(m.get("plan"), dict):
-            plan = m["plan"]
+        elif isinstance(r, R.PreviewRecord) and r.event == "result" and isinstance(r.plan, dict):
+            plan = r.plan
             try:
                 q = np.asarray(plan.get("qpos") or [], dtype=float).reshape(-1, 6)
             except (TypeError, ValueError):
