@@ -58,9 +58,10 @@ def version() -> str:
 class Stopped(KeyboardInterrupt):
     """SIGTERM or SIGHUP: raised in the main thread so the same clean-up as Ctrl-C runs."""
 
-    def __init__(self, signum: int):
+    def __init__(self, signum: int | str):
         super().__init__(signum)
-        self.signum = signum
+        # a library may re-raise it as Stopped("its message"): then the number is in _STOP only
+        self.signum = signum if isinstance(signum, int) else None
 
 
 #: Exceptions that are the user's input, not our bug: (module, class name). Each says the file,
@@ -134,8 +135,42 @@ def describe_os_error(e: OSError, args) -> str:
     return f"{where}: {e.strerror or e}. Fix: check the disk and the path, then run the command again"
 
 
+#: Code a stop signal must not interrupt: the log writer mid-record, the MCAP library, an import.
+CRITICAL_CODE = ("/study/log/", "/mcap/", "importlib", "/study/log.py")
+RETRY_S = 0.05
+#: The stop signal received during this `main` call, if any.
+_STOP: dict[str, int] = {}
+
+
+def _in_critical_section(frame) -> bool:
+    while frame is not None:
+        name = frame.f_code.co_filename.replace("\\", "/")
+        if any(part in name for part in CRITICAL_CODE):
+            return True
+        frame = frame.f_back
+    return False
+
+
+def _close_open_logs() -> None:
+    """Finish every session log still open. A stop can land between a writer's opening and the
+    `try/finally` that closes it (inside `Runner(...)`, or just after it): without this the file
+    would end without its footer. SessionWriter.close is idempotent, so closed ones are untouched."""
+    cls = getattr(sys.modules.get("study.log.writer"), "SessionWriter", None)
+    if cls is None:
+        return
+    import gc
+
+    for obj in gc.get_objects():
+        if isinstance(obj, cls):
+            try:
+                obj.close()
+            except Exception as e:  # a full disk, say: the data before it stays readable
+                print(f"note: could not finish a session log: {e}", file=sys.stderr)
+
+
 def _install_stop_handlers() -> dict:
     """Turn SIGTERM/SIGHUP into `Stopped` (a KeyboardInterrupt). Returns the previous handlers."""
+    import os
     import signal
     import threading
 
@@ -143,10 +178,15 @@ def _install_stop_handlers() -> dict:
         return {}
 
     def stop(signum, frame):
-        # a second signal while the log is being closed must not cut the close short
-        for name in STOP_SIGNALS:
-            if hasattr(signal, name):
-                signal.signal(getattr(signal, name), signal.SIG_IGN)
+        if _in_critical_section(frame):
+            # raising now could cut a log record in half (or an import): ask again in a moment
+            retry = threading.Timer(RETRY_S, os.kill, (os.getpid(), signum))
+            retry.daemon = True
+            retry.start()
+            return
+        # remembered: a library may catch the KeyboardInterrupt and raise its own error instead. A
+        # second signal is handled the same way; the log's own close is critical code, so it waits.
+        _STOP.setdefault("signum", signum)
         raise Stopped(signum)
 
     previous = {}
@@ -171,38 +211,51 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     previous = _install_stop_handlers()
+    _STOP.clear()
     try:
         return int(args.func(args) or 0)
-    except Stopped as e:
-        import signal
+    except BaseException as e:
+        return _ended_by(e, args)
+    finally:
+        _restore_handlers(previous)
+        _silence_nanobind_exit_noise()
 
-        name = signal.Signals(e.signum).name
-        print(f"stopped by {name}: what was logged is kept and closed; continue a session with --resume",
-              file=sys.stderr)
-        return 128 + e.signum
-    except KeyboardInterrupt:
+
+def _ended_by(e: BaseException, args) -> int:
+    """The exit code and one message for what ended a command; unknown errors (our bugs) re-raised."""
+    import signal
+
+    if isinstance(e, SystemExit):
+        raise e
+    signum = _STOP.get("signum")
+    if signum is None and isinstance(e, Stopped) and isinstance(e.signum, int):
+        signum = e.signum
+    if signum is not None:
+        # a stop signal, or whatever a library turned it into (dm_control wraps it in its own error)
+        _close_open_logs()
+        print(f"stopped by {signal.Signals(signum).name}: what was logged is kept and closed; continue a "
+              "session with --resume", file=sys.stderr)
+        return 128 + signum
+    if isinstance(e, KeyboardInterrupt):
+        _close_open_logs()
         print("interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:  # `study environments | head`: the reader left; not an error of ours
+    if isinstance(e, BrokenPipeError):  # `study environments | head`: the reader left; not an error of ours
         import os
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
-    except OSError as e:
+    if isinstance(e, OSError):
         print(f"study {args.command}: {describe_os_error(e, args)}", file=sys.stderr)
         return 1
-    except RuntimeError as e:  # Rust-backed writers (rerun, foxglove) report OS errors as RuntimeError
-        os_error = as_os_error(e)
-        if os_error is None:
-            raise
+    os_error = as_os_error(e) if isinstance(e, RuntimeError) else None
+    if os_error is not None:  # Rust-backed writers (rerun, foxglove) report OS errors as RuntimeError
         print(f"study {args.command}: {describe_os_error(os_error, args)}", file=sys.stderr)
         return 1
-    except user_errors() as e:
+    if isinstance(e, user_errors()):
         print(f"study {args.command}: {e}", file=sys.stderr)
         return 2
-    finally:
-        _restore_handlers(previous)
-        _silence_nanobind_exit_noise()
+    raise e
 
 
 def _silence_nanobind_exit_noise() -> None:

@@ -70,3 +70,16 @@ def test_sigterm_closes_a_terminal_session(tmp_path):
     assert p.returncode == 128 + signal.SIGTERM, err
     assert "Traceback" not in err
     assert_complete(tmp_path / "P01" / "session.mcap")
+
+
+def test_sigterm_right_as_the_log_opens_still_leaves_a_complete_file(tmp_path):
+    # the narrowest window: the writer is open but the runner is still being built (no try/finally yet)
+    for k in range(4):
+        out = tmp_path / f"sim{k}"
+        p = start("simulate", "--participants", "1", "--out", str(out), "--wall-delay", "0.02", "--no-preview")
+        wait_for_log(out / "S01", p, min_bytes=1)
+        time.sleep(0.05 * k)
+        p.send_signal(signal.SIGTERM)
+        _, err = p.communicate(timeout=60)
+        assert p.returncode == 128 + signal.SIGTERM and "Traceback" not in err, err
+        assert_complete(out / "S01" / "session.mcap")
