@@ -129,3 +129,48 @@ def test_edited_records_parent():
     e = s.edited([box(half=(0.2, 0.2, 0.2))])
     assert e.provenance.kind == "edited" and e.provenance.parent == s.content_hash()
     assert e.content_hash() != s.content_hash()
+
+
+# -- issue 15: malformed skill data, each one SkillFormatError naming the field --------------------------
+def _skill_dict(**changes):
+    d = {"schema": "ckf.skill", "version": 1, "name": "s", "task": "platter",
+         "keyframes": [{"center": [0.5, 0.0, 0.2], "rotation": [1, 0, 0, 0], "half_extents": [0.05, 0.05, 0.05],
+                        "orientation": [1, 0, 0, 0], "hand": "open"}]}
+    d.update(changes)
+    return d
+
+
+@pytest.mark.parametrize("changes, field", [
+    ({"name": ["s"]}, "name"), ({"task": 3}, "task"), ({"version": True}, "version"),
+    ({"provenance": {"kind": "created", "source": ["x"]}}, "provenance.source"),
+    ({"provenance": {"kind": "created", "details": []}}, "provenance.details"),
+    ({"provenance": {"kind": ["learned"]}}, "provenance.kind"),
+])
+def test_wrong_types_name_their_field(changes, field):
+    from ckf.skill import SkillFormatError
+
+    with pytest.raises(SkillFormatError) as e:
+        Skill.from_dict(_skill_dict(**changes), "f.json")
+    assert e.value.field == field and "Fix:" in str(e.value)
+
+
+def test_huge_python_numbers_and_deep_details_through_the_api():
+    from ckf.skill import SkillFormatError
+
+    d = _skill_dict()
+    d["keyframes"][0]["center"] = [10**400, 0, 0]
+    with pytest.raises(SkillFormatError, match="keyframes\\[0\\].center"):
+        Skill.from_dict(d, "api")
+    deep: dict = {}
+    node = deep
+    for _ in range(5000):
+        node["x"] = {}
+        node = node["x"]
+    with pytest.raises(SkillFormatError, match="provenance.details"):
+        Skill.from_dict(_skill_dict(provenance={"kind": "created", "details": deep}), "api")
+
+
+def test_a_utf8_bom_is_accepted(tmp_path):
+    p = tmp_path / "bom.json"
+    p.write_bytes(b"\xef\xbb\xbf" + json.dumps(_skill_dict()).encode())
+    assert Skill.load(p).name == "s"
