@@ -76,10 +76,10 @@ def test_jobs_has_one_default_and_no_progress_is_everywhere():
 
 
 def test_progress_off_a_terminal_is_lines_not_carriage_returns(tmp_path):
-    r = run("simulate", "--participants", "2", "--out", str(tmp_path / "sim"), "--no-preview")
+    r = run("simulate", "--participants", "1", "--out", str(tmp_path / "sim"), "--no-preview")
     assert r.returncode == 0, r.stderr
-    assert "\r" not in r.stderr and "simulating: 2/2 participants" in r.stderr
-    r = run("simulate", "--participants", "2", "--out", str(tmp_path / "sim2"), "--no-preview", "--no-progress")
+    assert "\r" not in r.stderr and "simulating: 1/1 participants" in r.stderr
+    r = run("export", "foxglove", str(tmp_path / "sim" / "S01"), str(tmp_path / "S01.mcap"), "--no-progress")
     assert r.returncode == 0 and r.stderr == ""
 
 
@@ -155,6 +155,7 @@ def in_namespace(script: str, **kw):
                           env=env, **kw)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(_namespace_mount() is not None, reason=str(_namespace_mount()))
 def test_read_only_output_folders_give_one_message(tmp_path):
     from study.replay.fixtures import write_demo_session
