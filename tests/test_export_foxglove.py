@@ -18,7 +18,7 @@ from study.replay.fixtures import write_demo_session
 
 TOPIC_SCHEMA = {"/robot/model": "SceneUpdate", "/robot/transforms": "FrameTransforms", "/scene/world": "SceneUpdate",
                 "/skill/boxes": "SceneUpdate", "/demos/keyframes": "SceneUpdate", "/preview/plan": "SceneUpdate",
-                "/events": "Log"}
+                "/preview/robot": "SceneUpdate", "/preview/transforms": "FrameTransforms", "/events": "Log"}
 
 
 def study(*args):
@@ -226,3 +226,42 @@ def test_refuses_to_overwrite_and_names_bad_input(session, exported, tmp_path):
     r = study("export", "foxglove", str(folder), str(tmp_path / "no" / "dir" / "x.mcap"))
     assert r.returncode == 2 and "no such folder" in r.stderr
     assert sorted(p.name for p in folder.iterdir()) == ["session.mcap"]  # the session folder is untouched
+
+
+def test_preview_arm_plays_each_plan_on_the_timeline(session, exported):
+    import mujoco
+
+    from ckf.scenes import build_scene
+
+    folder, counts = session
+    log = read_session(folder)
+    msgs, _ = decode_all(exported)
+    times = [t for _, t, _, _, _ in msgs]
+    assert times == sorted(times)  # written in log_time order, the animation between the records
+    with open(folder / "session.mcap", "rb") as f:
+        result_times = [msg.log_time for _, ch, msg in make_reader(f).iter_messages(log_time_order=False)
+                        if ch.topic == "/preview" and b'"result"' in msg.data]
+    results = [m for ch, m in log.messages if ch == "/preview" and m["event"] == "result"]
+    ghost = [(t, m) for topic, t, m, _, _ in msgs if topic == "/preview/robot"]
+    shown = [t for t, m in ghost if m.entities]
+    assert shown == result_times  # the preview's arm appears as each plan comes back
+    assert all(e.frame_id.startswith("preview/") and e.frame_locked for e in ghost[0][1].entities)
+    frames = [(t, m) for topic, t, m, _, _ in msgs if topic == "/preview/transforms"]
+    scene = build_scene("platter")
+    model, data = scene.model, scene.data
+    body_of = {e.frame_id: dict((kv.key, kv.value) for kv in e.metadata)["mujoco_body"] for e in ghost[0][1].entities}
+    res, t_res = results[0], result_times[0]
+    plan_t = np.array(res["plan"]["times"]) - res["plan"]["times"][0]
+    mine = [(t, m) for t, m in frames if t_res <= t <= t_res + int(plan_t[-1] * 1e9) + 1]
+    assert len(mine) == len(plan_t)
+    for (t, m), q, pt in list(zip(mine, res["plan"]["qpos"], plan_t))[::7]:
+        assert abs((t - t_res) / 1e9 - pt) < 1e-6
+        scene.kin.set_hand("open")  # the fixture's plans keep the hand open
+        data.qpos[scene.kin.qpos_adr] = q
+        mujoco.mj_kinematics(model, data)
+        for tf in m.transforms:
+            b = model.body(body_of[tf.child_frame_id]).id
+            assert np.allclose([tf.translation.x, tf.translation.y, tf.translation.z], data.xpos[b], atol=1e-9)
+    # each animation ends (an empty update) before the next plan comes back
+    for a, b in zip(shown, shown[1:] + [times[-1] + 1]):
+        assert any(a < t <= b and not m.entities for t, m in ghost)

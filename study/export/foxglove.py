@@ -36,7 +36,11 @@ WORLD = "world"
 #: The sdk logger that reports a failed message write (e.g. a full disk).
 SINK_LOGGER = "foxglove.log_sink_set"
 TOPICS = ("/robot/model", "/robot/transforms", "/scene/world", "/skill/boxes", "/demos/keyframes",
-          "/preview/plan", "/events")
+          "/preview/plan", "/preview/robot", "/preview/transforms", "/events")
+TRANSFORM_TOPICS = ("/robot/transforms", "/preview/transforms")
+PREVIEW_ALPHA = 0.35
+#: The preview's arm stays this long at the plan's last pose, then disappears.
+PREVIEW_HOLD_S = 1.0
 OPEN_RGBA = (0.25, 0.6, 0.95, 1.0)
 CLOSED_RGBA = (0.95, 0.55, 0.15, 1.0)
 OK_RGBA = (0.2, 0.8, 0.3, 1.0)
@@ -53,9 +57,10 @@ _TO_AXIS = (Rotation.identity(), Rotation.from_euler("z", 90, degrees=True),
             Rotation.from_euler("y", -90, degrees=True))
 
 
-def link_frame(entity: str) -> str:
-    """The Foxglove frame id of a robot link (its FrameTransform child and its entity's frame_id)."""
-    return f"robot/{entity}"
+def link_frame(entity: str, root: str = "robot") -> str:
+    """The Foxglove frame id of a robot link (its FrameTransform child and its entity's frame_id);
+    root "preview" for the arm that plays a preview's plan."""
+    return f"{root}/{entity}"
 
 
 @dataclass
@@ -113,10 +118,12 @@ def axis_arrows(origin, quat_wxyz, length: float, diameter: float) -> list:
     return out
 
 
-def primitive_shapes(p) -> dict[str, list]:
+def primitive_shapes(p, alpha: float | None = None) -> dict[str, list]:
     """A study.replay.geometry.Primitive as Foxglove primitives (a capsule: a cylinder and two spheres)."""
     fm = _fx()
     rgba = tuple(float(c) / 255.0 for c in p.rgba)
+    if alpha is not None:
+        rgba = (*rgba[:3], alpha)
     if p.kind == "box":
         return {"cubes": [fm.CubePrimitive(pose=pose(p.pos, p.quat_wxyz), size=_vec3(2 * p.size), color=color(rgba))]}
     if p.kind == "ellipsoid":
@@ -153,7 +160,7 @@ def scene_update(ns: int, entities: list, replace_all: bool = True):
     return fm.SceneUpdate(deletions=deletions, entities=entities)
 
 
-def robot_model(geom, ns: int):
+def robot_model(geom, ns: int, root: str = "robot", alpha: float | None = None):
     """One entity per robot link, in the link's frame: its meshes as triangle lists, its primitives."""
     fm = _fx()
     ents = []
@@ -164,10 +171,10 @@ def robot_model(geom, ns: int):
             rgba = tuple(float(c) / 255.0 for c in bg.mesh_colors[0])
             prims["triangles"] = [fm.TriangleListPrimitive(
                 pose=pose((0, 0, 0)), points=[fm.Point3(x=float(a), y=float(b), z=float(c)) for a, b, c in v],
-                color=color(rgba), indices=[int(i) for i in bg.mesh_triangles.reshape(-1)])]
+                color=color(rgba, alpha), indices=[int(i) for i in bg.mesh_triangles.reshape(-1)])]
         for p in bg.primitives:
-            _merge(prims, primitive_shapes(p))
-        ents.append(entity(ns, f"link/{bg.entity}", link_frame(bg.entity), frame_locked=True,
+            _merge(prims, primitive_shapes(p, alpha))
+        ents.append(entity(ns, f"link/{bg.entity}", link_frame(bg.entity, root), frame_locked=True,
                            metadata={"mujoco_body": bg.name}, **prims))
     return scene_update(ns, ents)
 
@@ -251,11 +258,11 @@ def preview_plan(pr: PreviewResult | None, path: np.ndarray | None, ns: int):
     return scene_update(ns, ents)
 
 
-def frame_transforms(ns: int, entities: list[str], pos: np.ndarray, quat_xyzw: np.ndarray):
+def frame_transforms(ns: int, entities: list[str], pos: np.ndarray, quat_xyzw: np.ndarray, root: str = "robot"):
     fm = _fx()
     ts = timestamp(ns)
     return fm.FrameTransforms(transforms=[
-        fm.FrameTransform(timestamp=ts, parent_frame_id=WORLD, child_frame_id=link_frame(e), translation=_vec3(p),
+        fm.FrameTransform(timestamp=ts, parent_frame_id=WORLD, child_frame_id=link_frame(e, root), translation=_vec3(p),
                           rotation=fm.Quaternion(x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])))
         for e, p, q in zip(entities, pos, quat_xyzw)])
 
@@ -335,18 +342,10 @@ def export_foxglove(timeline: SessionTimeline, out: str | Path, *, overwrite: bo
                     progress: Callable[[int], None] | None = None) -> ExportResult:
     """Write `timeline` to `out` as Foxglove messages. The file appears only when complete."""
     import foxglove
-    from foxglove.channels import FrameTransformsChannel, LogChannel, SceneUpdateChannel
 
     out = Path(out)
     check_output(out, overwrite)
     scene, geom = _scene_for(timeline.tasks)
-    entities = [bg.entity for bg in geom.bodies]
-    records = timeline.records
-    robot = [r for r in records if isinstance(r, RobotState)]
-    if robot:  # forward kinematics of every logged joint state at once (study.replay.geometry)
-        q = np.array([r.qpos for r in robot])
-        pos, quat = geom.body_poses(scene.kin, q, [r.hand for r in robot])
-    home_pos, home_quat = geom.body_poses(scene.kin, np.array([scene.home_qpos], float), ["open"])
     tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
     result = ExportResult(str(out), {t: 0 for t in TOPICS})
     ctx = foxglove.Context()
@@ -354,57 +353,7 @@ def export_foxglove(timeline: SessionTimeline, out: str | Path, *, overwrite: bo
     logging.getLogger(SINK_LOGGER).addFilter(failures)
     writer = foxglove.open_mcap(tmp, allow_overwrite=True, context=ctx)
     try:
-        ch = {t: (FrameTransformsChannel if t == "/robot/transforms" else LogChannel if t == "/events"
-                  else SceneUpdateChannel)(t, context=ctx) for t in TOPICS}
-
-        def put(topic: str, msg, ns: int) -> None:
-            ch[topic].log(msg, log_time=ns)
-            result.messages[topic] += 1
-
-        ns0 = records[0].time_ns if records else 0
-        # the log's own records of who, what protocol and which clock, then the export's
-        for name, meta in timeline.source_metadata:
-            if name != "export" and meta:
-                writer.write_metadata(name, {str(k): str(v) for k, v in meta.items()})
-        writer.write_metadata("export_source", {k: v for k, v in timeline.metadata.items() if v})
-        for name, media_type, data in timeline.attachments:  # e.g. the protocol TOML the session ran
-            writer.attach(log_time=ns0, create_time=ns0, name=name, media_type=media_type, data=data)
-        writer.write_metadata("export", {"exporter": "study export foxglove", "frames": f"{WORLD}, " + ", ".join(
-            link_frame(e) for e in entities), "time": "log_time = the session's timeline (docs/foxglove.md)"})
-        put("/robot/model", robot_model(geom, ns0), ns0)
-        put("/scene/world", world_scene(geom, None, ns0), ns0)
-        if not robot or robot[0].time_ns > ns0:
-            put("/robot/transforms", frame_transforms(ns0, entities, home_pos[0], home_quat[0]), ns0)
-        stage, demos, ri = None, {}, 0
-        for n, r in enumerate(records):
-            ns = r.time_ns
-            if isinstance(r, RobotState):
-                put("/robot/transforms", frame_transforms(ns, entities, pos[ri], quat[ri]), ns)
-                ri += 1
-            elif isinstance(r, LogLine):
-                put("/events", log_line(r), ns)
-            elif isinstance(r, StageEntered):
-                stage, demos = r.key, {}
-                put("/scene/world", world_scene(geom, r.task, ns), ns)
-                put("/skill/boxes", scene_update(ns, []), ns)
-                put("/demos/keyframes", scene_update(ns, []), ns)
-                put("/preview/plan", scene_update(ns, []), ns)
-            elif isinstance(r, SkillSnapshot):
-                put("/skill/boxes", skill_boxes(r.boxes, ns, r.stage), ns)
-            elif isinstance(r, DemonstrationCleared):
-                demos.pop(r.demonstration, None)
-                put("/demos/keyframes", demo_keyframes(demos, ns, r.stage), ns)
-            elif isinstance(r, KeyframeRecorded):
-                demos.setdefault(r.demonstration, []).append(r)
-                put("/demos/keyframes", demo_keyframes(demos, ns, r.stage), ns)
-            elif isinstance(r, PreviewResult):
-                path = geom.tool_positions(scene.kin, np.array(r.qpos)) if r.qpos else None
-                put("/preview/plan", preview_plan(r, path, ns), ns)
-            if progress is not None:
-                progress(1)
-            if n % 1000 == 999:  # a failed write (a full disk) shows here, not thousands of records later
-                writer.flush()
-                failures.check()
+        _write(timeline, scene, geom, ctx, writer, result, failures, progress)
         writer.close()
         failures.check()
         tmp.replace(out)
@@ -415,11 +364,120 @@ def export_foxglove(timeline: SessionTimeline, out: str | Path, *, overwrite: bo
             pass  # the first error is the one to report
         finally:
             tmp.unlink(missing_ok=True)
-            logging.getLogger(SINK_LOGGER).removeFilter(failures)
         if isinstance(e, RuntimeError) and ("FoxgloveError" in str(e) or "McapError" in str(e)):
             raise ExportError(_write_failure(out, e)) from None
         raise
+    finally:
+        logging.getLogger(SINK_LOGGER).removeFilter(failures)
+    records = timeline.records
     if records:
         result.t_range = (records[0].t, records[-1].t)
         result.time_ns = (records[0].time_ns, records[-1].time_ns)
     return result
+
+
+def _write(timeline: SessionTimeline, scene, geom, ctx, writer, result: ExportResult, failures: "_SinkFailures",
+           progress: Callable[[int], None] | None) -> None:
+    """Every message in log_time order: the records, and between them the preview arm's animation."""
+    import heapq
+
+    from foxglove.channels import FrameTransformsChannel, LogChannel, SceneUpdateChannel
+
+    entities = [bg.entity for bg in geom.bodies]
+    records = timeline.records
+    robot = [r for r in records if isinstance(r, RobotState)]
+    if robot:  # forward kinematics of every logged joint state at once (study.replay.geometry)
+        pos, quat = geom.body_poses(scene.kin, np.array([r.qpos for r in robot]), [r.hand for r in robot])
+    home_pos, home_quat = geom.body_poses(scene.kin, np.array([scene.home_qpos], float), ["open"])
+    ch = {t: (FrameTransformsChannel if t in TRANSFORM_TOPICS else LogChannel if t == "/events"
+              else SceneUpdateChannel)(t, context=ctx) for t in TOPICS}
+
+    def put(topic: str, msg, ns: int) -> None:
+        ch[topic].log(msg, log_time=ns)
+        result.messages[topic] += 1
+
+    # the preview arm: (ns, seq, topic, make-message) queued ahead and written when the records reach ns
+    pending: list = []
+    seq = [0]
+    ghost_model: list = []  # built once, on the first preview
+
+    def queue(ns: int, topic: str, make) -> None:
+        seq[0] += 1
+        heapq.heappush(pending, (ns, seq[0], topic, make))
+
+    def drain(until_ns: int | None) -> None:
+        while pending and (until_ns is None or pending[0][0] <= until_ns):
+            ns, _, topic, make = heapq.heappop(pending)
+            put(topic, make(ns), ns)
+
+    def end_preview(ns: int) -> None:
+        if pending or result.messages["/preview/robot"]:
+            pending.clear()  # a new preview or stage ends the previous animation now
+            put("/preview/robot", scene_update(ns, []), ns)
+
+    def play_preview(r: PreviewResult, ns: int) -> None:
+        if not r.qpos:
+            return
+        ppos, pquat = geom.body_poses(scene.kin, np.array(r.qpos), list(r.hands) or None)
+        if not ghost_model:
+            ghost_model.append(robot_model(geom, ns, root="preview", alpha=PREVIEW_ALPHA))
+        put("/preview/robot", ghost_model[0], ns)  # the same entities each time: only their ids matter
+        for i, t in enumerate(r.times):
+            queue(ns + int(round(t * 1e9)), "/preview/transforms",
+                  lambda n, i=i: frame_transforms(n, entities, ppos[i], pquat[i], root="preview"))
+        gone = ns + int(round(((r.times[-1] if r.times else 0.0) + PREVIEW_HOLD_S) * 1e9))
+        queue(gone, "/preview/robot", lambda n: scene_update(n, []))
+
+    ns0 = records[0].time_ns if records else 0
+    # the log's own records of who, what protocol and which clock, then the export's
+    for name, meta in timeline.source_metadata:
+        if name != "export" and meta:
+            writer.write_metadata(name, {str(k): str(v) for k, v in meta.items()})
+    writer.write_metadata("export_source", {k: v for k, v in timeline.metadata.items() if v})
+    for name, media_type, data in timeline.attachments:  # e.g. the protocol TOML the session ran
+        writer.attach(log_time=ns0, create_time=ns0, name=name, media_type=media_type, data=data)
+    writer.write_metadata("export", {"exporter": "study export foxglove", "frames": f"{WORLD}, " + ", ".join(
+        link_frame(e) for e in entities), "time": "log_time = the session's timeline (docs/foxglove.md)"})
+    put("/robot/model", robot_model(geom, ns0), ns0)
+    put("/scene/world", world_scene(geom, None, ns0), ns0)
+    if not robot or robot[0].time_ns > ns0:
+        put("/robot/transforms", frame_transforms(ns0, entities, home_pos[0], home_quat[0]), ns0)
+    demos: dict[int, list[KeyframeRecorded]] = {}
+    ri = 0
+    for n, r in enumerate(records):
+        ns = r.time_ns
+        drain(ns)
+        if isinstance(r, RobotState):
+            put("/robot/transforms", frame_transforms(ns, entities, pos[ri], quat[ri]), ns)
+            ri += 1
+        elif isinstance(r, LogLine):
+            put("/events", log_line(r), ns)
+        elif isinstance(r, StageEntered):
+            demos = {}
+            end_preview(ns)
+            put("/scene/world", world_scene(geom, r.task, ns), ns)
+            put("/skill/boxes", scene_update(ns, []), ns)
+            put("/demos/keyframes", scene_update(ns, []), ns)
+            put("/preview/plan", scene_update(ns, []), ns)
+        elif isinstance(r, SkillSnapshot):
+            put("/skill/boxes", skill_boxes(r.boxes, ns, r.stage), ns)
+        elif isinstance(r, DemonstrationCleared):
+            demos.pop(r.demonstration, None)
+            put("/demos/keyframes", demo_keyframes(demos, ns, r.stage), ns)
+        elif isinstance(r, KeyframeRecorded):
+            demos.setdefault(r.demonstration, []).append(r)
+            put("/demos/keyframes", demo_keyframes(demos, ns, r.stage), ns)
+        elif isinstance(r, PreviewResult):
+            path = geom.tool_positions(scene.kin, np.array(r.qpos)) if r.qpos else None
+            end_preview(ns)
+            put("/preview/plan", preview_plan(r, path, ns), ns)
+            play_preview(r, ns)
+        if progress is not None:
+            progress(1)
+        if n % 1000 == 999:  # a failed write (a full disk) shows here, not thousands of records later
+            writer.flush()
+            failures.check()
+    if records:  # the export ends where the session does: a preview still playing is cut there
+        drain(records[-1].time_ns)
+        if pending:
+            end_preview(records[-1].time_ns)

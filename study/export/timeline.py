@@ -98,6 +98,8 @@ class PreviewResult(Record):
     success: bool
     qpos: tuple[tuple[float, ...], ...]  # the planned trajectory's arm joint angles
     goals: tuple[PreviewGoal, ...]
+    times: tuple[float, ...] = ()  # seconds of the trajectory, one per qpos row (from 0)
+    hands: tuple[str, ...] = ()  # the hand ("open"/"closed") at each trajectory sample
 
 
 @dataclass(frozen=True)
@@ -155,6 +157,19 @@ def _box(d: Any) -> Box | None:
         return None
     return Box(c, _quat(d.get("rotation")), tuple(abs(v) for v in h), _quat(d.get("orientation")),
                "closed" if d.get("hand") == "closed" else "open")
+
+
+def _hands_at(times: np.ndarray, hand_events: Any) -> list[str]:
+    """The hand at each trajectory time from a plan's [[t, "open"|"closed"], ...] (it starts open)."""
+    ev = sorted((float(e[0]), e[1]) for e in hand_events if isinstance(e, (list, tuple)) and len(e) == 2
+                and _num(e[0]) is not None and e[1] in ("open", "closed")) if isinstance(hand_events, list) else []
+    out, j, cur = [], 0, "open"
+    for t in times:
+        while j < len(ev) and ev[j][0] <= t:
+            cur = ev[j][1]
+            j += 1
+        out.append(cur)
+    return out
 
 
 def _brief(r) -> str:
@@ -338,7 +353,16 @@ def read_timeline(path: str | Path) -> SessionTimeline:
                 q = np.asarray(plan.get("qpos") or [], dtype=float).reshape(-1, 6)
             except (TypeError, ValueError):
                 q = np.zeros((0, 6))
-            q = q[np.all(np.isfinite(q), axis=1)]
+            try:
+                times = np.asarray(plan.get("times") or [], dtype=float).reshape(-1)
+            except (TypeError, ValueError):
+                times = np.zeros(0)
+            if len(times) != len(q) or not np.all(np.isfinite(times)):
+                times = np.arange(len(q)) * 0.1  # no usable times: a tenth of a second a sample
+            keep = np.all(np.isfinite(q), axis=1)
+            q, times = q[keep], times[keep]
+            times = times - times[0] if len(times) else times
+            hands = _hands_at(times, plan.get("hand_events") or [])
             fk = plan.get("failed_keyframe")
             goals = []
             for o in plan.get("keyframes") or []:
@@ -348,5 +372,6 @@ def read_timeline(path: str | Path) -> SessionTimeline:
                                              good or (isinstance(fk, int) and o["index"] == fk),
                                              str(o.get("reason") or "")))
             tl.records.append(PreviewResult(t, ns, st, bool(plan.get("success")),
-                                            tuple(tuple(float(v) for v in row) for row in q), tuple(goals)))
+                                            tuple(tuple(float(v) for v in row) for row in q), tuple(goals),
+                                            tuple(float(x) for x in times), tuple(hands)))
     return tl
