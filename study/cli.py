@@ -161,7 +161,7 @@ def _close_open_logs() -> None:
     import gc
 
     for obj in gc.get_objects():
-        if isinstance(obj, cls):
+        if issubclass(type(obj), cls):  # type(), not isinstance: a dead weak proxy raises on the latter
             try:
                 obj.close()
             except Exception as e:  # a full disk, say: the data before it stays readable
@@ -213,7 +213,11 @@ def main(argv: list[str] | None = None) -> int:
     previous = _install_stop_handlers()
     _STOP.clear()
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
+        if "signum" in _STOP:  # the command caught the stop itself (the browser session does) and returned
+            _close_open_logs()
+            return 128 + _STOP["signum"]
+        return code
     except BaseException as e:
         return _ended_by(e, args)
     finally:

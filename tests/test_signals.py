@@ -72,6 +72,7 @@ def test_sigterm_closes_a_terminal_session(tmp_path):
     assert_complete(tmp_path / "P01" / "session.mcap")
 
 
+@pytest.mark.slow
 def test_sigterm_right_as_the_log_opens_still_leaves_a_complete_file(tmp_path):
     # the narrowest window: the writer is open but the runner is still being built (no try/finally yet)
     for k in range(4):
@@ -83,3 +84,22 @@ def test_sigterm_right_as_the_log_opens_still_leaves_a_complete_file(tmp_path):
         _, err = p.communicate(timeout=60)
         assert p.returncode == 128 + signal.SIGTERM and "Traceback" not in err, err
         assert_complete(out / "S01" / "session.mcap")
+
+
+def test_sighup_closes_a_browser_session(tmp_path):
+    # the browser front end catches the interrupt itself; the exit code still says which signal
+    p = start("session", "--participant", "P01", "--root", str(tmp_path))
+    t0 = time.monotonic()
+    line = ""
+    while "open http" not in line:
+        line = p.stdout.readline()
+        if not line and p.poll() is not None:
+            pytest.fail(f"the browser session did not start: {p.stderr.read()}")
+        if time.monotonic() - t0 > 90:
+            p.kill()
+            pytest.fail("the browser session never printed its URL")
+    p.send_signal(signal.SIGHUP)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 128 + signal.SIGHUP, err
+    assert "Traceback" not in err
+    assert_complete(tmp_path / "P01" / "session.mcap")
