@@ -73,6 +73,7 @@ USER_ERRORS = (
     ("study.ids", "InvalidParticipantId"), ("study.log", "SegmentLocked"), ("study.runner", "SessionExists"),
     ("study.runner", "NothingToResume"), ("study.runner", "EventRejected"),
     ("study.replay.convert", "ReplayError"), ("study.export.errors", "ExportError"),
+    ("study.log.errors", "LogError"),
 )
 
 
@@ -249,6 +250,10 @@ def _ended_by(e: BaseException, args) -> int:
 
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    if isinstance(e, user_errors()):  # its message names the file and the fix already
+        text = e.strerror if isinstance(e, OSError) and e.strerror else e  # no "[Errno 28]" prefix
+        print(f"study {args.command}: {text}", file=sys.stderr)
+        return 1 if isinstance(e, OSError) else 2  # a log that cannot be written is a disk problem: 1
     if isinstance(e, OSError):
         print(f"study {args.command}: {describe_os_error(e, args)}", file=sys.stderr)
         return 1
@@ -256,9 +261,6 @@ def _ended_by(e: BaseException, args) -> int:
     if os_error is not None:  # Rust-backed writers (rerun, foxglove) report OS errors as RuntimeError
         print(f"study {args.command}: {describe_os_error(os_error, args)}", file=sys.stderr)
         return 1
-    if isinstance(e, user_errors()):
-        print(f"study {args.command}: {e}", file=sys.stderr)
-        return 2
     raise e
 
 

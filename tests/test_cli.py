@@ -194,7 +194,8 @@ cp -r {disk}/sim {tmp_path}/kept
     assert "Traceback" not in r.stderr, r.stderr
     assert [w for w in r.stdout.split() if w.startswith("rc=")] == ["rc=1", "rc=0", "rc=0"], (r.stdout, r.stderr)
     assert "1 resumed" in r.stdout  # the participant cut by the full disk continued from its log
-    assert "no space left on the disk" in r.stderr and f"{disk}/sim" in r.stderr
+    assert "no space left" in r.stderr.lower() and f"{disk}/sim" in r.stderr and "--resume" in r.stderr
+    assert "[Errno" not in r.stderr
     from study.log import read_session
 
     for pid in ("S01", "S02"):
