@@ -2,7 +2,13 @@
 
 Each command module defines `register(subparsers)`, which adds its parser and sets
 `func=run` (a function of the parsed arguments returning an exit code). Modules import their
-heavy dependencies inside `run`, so `study --help` stays fast.
+heavy dependencies inside `run`, so `study --help` stays fast. Shared flags (--jobs,
+--no-progress) and the progress bar come from `study.commands.options`.
+
+`main` is the one guard between the user and a traceback: a known error (USER_ERRORS) prints its
+message (exit 2; 1 for a disk that cannot be written), an OSError names the folder and what to do
+(exit 1), SIGTERM and SIGHUP end the command like Ctrl-C with every session log closed (exit
+128 + N). Only an unknown exception, a bug of ours, shows its traceback.
 """
 
 from __future__ import annotations
@@ -252,6 +258,8 @@ def _ended_by(e: BaseException, args) -> int:
         return 0
     if isinstance(e, user_errors()):  # its message names the file and the fix already
         text = e.strerror if isinstance(e, OSError) and e.strerror else e  # no "[Errno 28]" prefix
+        if isinstance(e, KeyError) and e.args:  # str(KeyError) would quote the message
+            text = e.args[0]
         print(f"study {args.command}: {text}", file=sys.stderr)
         return 1 if isinstance(e, OSError) else 2  # a log that cannot be written is a disk problem: 1
     if isinstance(e, OSError):
