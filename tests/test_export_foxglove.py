@@ -194,15 +194,21 @@ def test_log_time_is_the_session_timeline(session, exported):
             assert meta[rec.name] == rec.metadata, rec.name
 
 
-def test_simulated_session_exports_its_whole_simulated_length(tmp_path):
-    r = study("simulate", "--participants", "1", "--out", str(tmp_path / "sim"), "--no-preview", "--no-progress")
+@pytest.fixture(scope="module")
+def simulated(tmp_path_factory):
+    root = tmp_path_factory.mktemp("simfox")
+    r = study("simulate", "--participants", "1", "--out", str(root / "sim"), "--no-preview", "--no-progress")
     assert r.returncode == 0, r.stderr
+    return root / "sim" / "S01"
+
+
+def test_simulated_session_exports_its_whole_simulated_length(simulated, tmp_path):
     out = tmp_path / "S01.mcap"
-    r = study("export", "foxglove", str(tmp_path / "sim" / "S01"), str(out))
+    r = study("export", "foxglove", str(simulated), str(out))
     assert r.returncode == 0, r.stderr
     assert "\r" not in r.stderr  # stderr is a pipe here: no carriage-return frames
     msgs, summary = decode_all(out)
-    log = read_session(tmp_path / "sim" / "S01")
+    log = read_session(simulated)
     t = [m["t_mono"] for _, m in log.messages]
     span = (summary.statistics.message_end_time - summary.statistics.message_start_time) / 1e9
     assert span > 60 and abs(span - (max(t) - min(t))) < 1e-3
@@ -265,3 +271,18 @@ def test_preview_arm_plays_each_plan_on_the_timeline(session, exported):
     # each animation ends (an empty update) before the next plan comes back
     for a, b in zip(shown, shown[1:] + [times[-1] + 1]):
         assert any(a < t <= b and not m.entities for t, m in ghost)
+
+
+def test_a_truncated_log_exports_what_was_read_and_says_so(simulated, tmp_path):
+    folder = simulated
+    cut = tmp_path / "S01"
+    cut.mkdir()
+    data = (folder / "session.mcap").read_bytes()
+    (cut / "session.mcap").write_bytes(data[: len(data) * 2 // 3])
+    out = tmp_path / "cut.mcap"
+    r = study("export", "foxglove", str(cut), str(out), "--no-progress")
+    assert r.returncode == 0, r.stderr
+    assert "salvaged" in r.stderr and "Traceback" not in r.stderr
+    msgs, _ = decode_all(out)
+    assert any(topic == "/robot/transforms" for topic, *_ in msgs)
+    assert (cut / "session.mcap").read_bytes() == data[: len(data) * 2 // 3]  # the log itself is untouched
