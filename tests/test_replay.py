@@ -295,12 +295,14 @@ def test_simulated_session_if_the_simulator_exists(tmp_path):
     assert folders
     out = tmp_path / "sim.rrd"
     assert main(["replay", str(folders[0]), "--save", str(out)]) == 0
-    msgs = read_session(folders[0]).messages
+    from study.log import SessionHistory
+
+    h = SessionHistory.read(folders[0])
+    msgs = [(x.channel, x) for x in h.records]
     n = defaultdict(int)
-    for ch, m in msgs:
+    for ch, _ in msgs:
         n[ch] += 1
-        if ch == "/teach/kinesthetic" and m.get("event") == "keyframe_recorded":
-            n["keyframes"] += 1
+    n["keyframes"] = sum(run.keyframes for c in h.conditions for run in (c.practice, c.teaching))
     r = Rec(out)
     boxes = {e: v for e, v in r.with_column("Boxes3D:centers", "/world/").items() if e.endswith("/skill/boxes")}
     assert sum(boxes.values()) == n["/skill"] + n["/teach/gui"]
@@ -405,8 +407,10 @@ def test_recorded_arm_preview_arm_and_boxes_match_mujoco(session, rrd):
                 assert np.allclose(np.array(trans[i]).reshape(-1), xpos[b], atol=1e-6), ent
 
     # the preview's arm follows the plan's joint angles
-    previews = [(m["t_mono"], m["plan"]) for ch, m in msgs if ch == "/preview" and m.get("event") == "result"
-                and isinstance(m.get("plan"), dict) and m["plan"].get("qpos")]
+    from study.log import SessionHistory
+
+    previews = [(p.t_mono, p.plan) for c in SessionHistory.read(session.path.parent).conditions
+                for p in c.teaching.preview_results if isinstance(p.plan, dict) and p.plan.get("qpos")]
     assert previews
     ghost = "/world/preview_robot/" + hand.rsplit("/", 1)[1]
     t0, plan = previews[0]
@@ -457,3 +461,32 @@ def test_simulated_platter_boxes_sit_on_the_cup_and_platter(tmp_path, home):
     # the teaching timer is cleared when each teaching phase ends (3 conditions), so the plot does not
     # draw a line from one phase's last value up to the next phase's 10:00
     assert r.with_column("Clear:is_recursive").get("/timer/remaining_s") == 3
+
+
+def test_constants_come_from_the_recorded_protocol(tmp_path, home):
+    """A two-condition study with a 5-minute limit: the status says "of 2", the time left starts at
+    5:00 and the timer plot's scale is 300 s (nothing of the paper's 600 s and "of 3")."""
+    import re
+
+    from study.protocol import load_protocol
+    from study.replay.convert import StudyConstants, load_session
+
+    text = (Path(__file__).resolve().parents[1] / "protocols" / "kurenkov2015.toml").read_text()
+    text = re.sub(r'\[\[conditions\]\]\nid = "KG".*?(?=\[tasks\])', "", text, flags=re.S)
+    text = text.replace('order = ["platter", "pour", "box"]', 'order = ["pour", "box"]')
+    text = text.replace('platter = "Place the cup anywhere on the platter."\n', "")
+    text = text.replace("teaching_limit_s = 600", "teaching_limit_s = 300").replace("warning_s = 540",
+                                                                                     "warning_s = 240")
+    path = tmp_path / "two.toml"
+    path.write_text(text)
+    proto = load_protocol(path)
+    assert proto.condition_ids == ("K", "G")
+    counts = write_demo_session(tmp_path, "P03", teaching_s=10.0, order=("G", "K"), tasks=("pour", "box"),
+                                protocol=proto)
+    h = load_session(counts.path.parent)
+    assert StudyConstants.of(h) == StudyConstants(300.0, 2, "protocol")
+    out = tmp_path / "two.rrd"
+    assert main(["replay", str(counts.path.parent), "--save", str(out)]) == 0
+    status = [t[0] for _, t in Rec(out).values("/status", "TextDocument:text")]
+    assert any("(condition 2 of 2)" in s for s in status) and not any("of 3" in s for s in status)
+    assert any("Time left:** 5:00" in s for s in status) and not any("10:00" in s for s in status)

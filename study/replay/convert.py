@@ -1,8 +1,10 @@
 """Convert a session's MCAP log (docs/log-format.md) into a Rerun recording (docs/replay.md).
 
-`convert(session, save=..., spawn=..., t_from=..., t_to=...)` reads the log with
-`study.log.read_session` (all resume segments, salvaging a truncated file) and logs, on the
-timelines `session` (t_mono, a duration) and `wall_clock` (t_wall, a timestamp):
+`convert(session, save=..., spawn=..., t_from=..., t_to=...)` reads the log once as a
+`study.log.SessionHistory` (all resume segments, salvaging a truncated file), takes every study
+constant (the teaching limit, the number of conditions) from the protocol the session recorded,
+and logs the history's typed records, on the timelines `session` (t_mono, a duration) and
+`wall_clock` (t_wall, a timestamp):
 
   world/table/...                  the fixed scene (table, floor), static
   world/robot/<body>               robot links: Transform3D per /robot/state sample (forward
@@ -38,12 +40,14 @@ from typing import Any, Callable, Iterable
 
 import numpy as np
 
+from study.log.history import SessionHistory
+from study.log.records import (ExperimenterRecord, GuiRecord, KinestheticRecord, PhaseRecord, PreviewRecord, Record,
+                               RobotStateRecord, SessionRecord, SkillRecord, SurveyRecord, TimerRecord)
 from study.replay.geometry import SceneGeometry, rgba8, slug, wxyz_to_xyzw
 
 APPLICATION_ID = "ckf-study"
 SESSION_TIMELINE = "session"
 WALL_TIMELINE = "wall_clock"
-TEACHING_LIMIT_S = 600.0
 
 OPEN_RGBA = rgba8((0.25, 0.6, 0.95, 1.0))
 CLOSED_RGBA = rgba8((0.95, 0.55, 0.15, 1.0))
@@ -120,12 +124,33 @@ def _mmss(s: float) -> str:
     return f"{int(s // 60)}:{int(s % 60):02d}"
 
 
-def recording_id_for(log, folder: Path) -> str:
-    """A recording id fixed by the session: participant and the log's start message."""
-    start = next((m for ch, m in log.messages if ch == "/session" and m.get("event") == "start"), None)
-    first = start or (log.messages[0][1] if log.messages else {})
-    participant = str((start or {}).get("participant") or folder.name)
-    key = "|".join(str(first.get(k)) for k in ("participant", "t_wall", "t_mono", "protocol_sha256"))
+@dataclass(frozen=True)
+class StudyConstants:
+    """What the replay shows that the study defines, from the protocol the session recorded."""
+
+    teaching_limit_s: float | None  # None: neither the protocol nor the timer says
+    conditions: int | None
+    source: str  # "protocol", "timer" (the log's own timer records) or "unknown"
+
+    @classmethod
+    def of(cls, history: SessionHistory) -> "StudyConstants":
+        p = history.protocol
+        if p is not None:
+            return cls(float(p.teaching_limit_s), len(p.conditions), "protocol")
+        n = len(history.order) or None
+        for c in history.conditions:  # the limit a timer record implies: elapsed + remaining
+            for t in c.teaching.timer:
+                if t.elapsed_s is not None and t.remaining_s is not None:
+                    return cls(t.elapsed_s + t.remaining_s, n, "timer")
+        return cls(None, n, "unknown")
+
+
+def recording_id_for(history: SessionHistory, folder: Path) -> str:
+    """A recording id fixed by the session: participant and the log's start record."""
+    start = history.start
+    first = start or (history.records[0] if history.records else None)
+    participant = str((start.participant if start else None) or folder.name)
+    key = "|".join(str(getattr(first, k, None)) for k in ("participant", "t_wall", "t_mono", "protocol_sha256"))
     h = hashlib.sha256(f"{participant}|{key}".encode()).hexdigest()[:16]
     return f"{slug(participant)}-{h}"
 
@@ -220,8 +245,9 @@ class _Out:
 
 # -- the converter ----------------------------------------------------------------------------
 class _Converter:
-    def __init__(self, log, folder: Path, rec, t_from, t_to, say: Callable[[str], None]):
-        self.log, self.folder, self.rec, self.say = log, folder, rec, say
+    def __init__(self, history: SessionHistory, folder: Path, rec, t_from, t_to, say: Callable[[str], None]):
+        self.log, self.folder, self.rec, self.say = history, folder, rec, say
+        self.constants = StudyConstants.of(history)
         self.t_from, self.t_to = t_from, t_to
         self.out = _Out(rec, t_from, t_to)
         self.warnings: list[str] = []
@@ -270,8 +296,8 @@ class _Converter:
 
     def tasks_in_log(self) -> list[str]:
         seen = []
-        for ch, m in self.log.messages:
-            t = m.get("task")
+        for r in self.log.records:
+            t = getattr(r, "task", None)
             if isinstance(t, str) and t not in seen:
                 seen.append(t)
         return seen
@@ -299,8 +325,8 @@ class _Converter:
         rec.log("replay", rr.TextDocument(self.log.report(), media_type="text/plain"), static=True)
 
     # stages -------------------------------------------------------------------------------
-    def stage_for(self, m: dict, channel: str) -> _Stage | None:
-        cond, task, pos = m.get("condition"), m.get("task"), m.get("position")
+    def stage_for(self, m: Record) -> _Stage | None:
+        cond, task, pos = getattr(m, "condition", None), getattr(m, "task", None), getattr(m, "position", None)
         if isinstance(cond, str) and isinstance(task, str):
             if pos is None and cond in self.cond_task:
                 pos = self.cond_task[cond][0]
@@ -311,7 +337,7 @@ class _Converter:
             pass
         else:
             return self.stage
-        if channel == "/phase" and m.get("phase") in ("final_survey", "done", "introduction"):
+        if isinstance(m, PhaseRecord) and m.phase in ("final_survey", "done", "introduction"):
             return self.stage
         if isinstance(cond, str):
             key = f"{pos}_{cond}_{task}" if pos is not None else f"{cond}_{task}"
@@ -354,60 +380,61 @@ class _Converter:
             self.out.log(f"{st.root}/objects/{slug(o.name)}", arch)
 
     # channel handlers ---------------------------------------------------------------------
-    def handle(self, channel: str, m: dict) -> None:
-        h = getattr(self, "on_" + channel.strip("/").replace("/", "_"), None)
+    def handle(self, m: Record) -> None:
+        h = _HANDLERS.get(type(m))
         if h is None:
-            self.text_row("events/other", f"{channel}: {_brief(m)}")
+            self.text_row("events/other", f"{getattr(m, 'channel_name', '') or m.channel}: "
+                                          f"{_brief(getattr(m, 'extra', {}))}")
             return
-        h(m)
+        h(self, m)
 
-    def on_session(self, m: dict) -> None:
-        ev = m.get("event")
+    def on_session(self, m: SessionRecord) -> None:
+        ev = m.event
         if ev == "start":
-            a = m.get("assignment") or {}
+            a = m.assignment or {}
             order, tasks = a.get("order") or [], a.get("tasks") or []
             for i, (c, t) in enumerate(zip(order, tasks)):
                 self.cond_task.setdefault(c, (i + 1, t))
-            sim = " (simulated)" if m.get("simulated") else ""
-            self.text_row("events/session", f"session start: participant {m.get('participant')}{sim}, "
+            sim = " (simulated)" if m.simulated else ""
+            self.text_row("events/session", f"session start: participant {m.participant}{sim}, "
                                             f"order {'-'.join(order)}, tasks {', '.join(tasks)}")
         elif ev == "interrupted":
-            gap = m.get("gap")
+            gap = m.gap
             self.text_row("events/session", f"session interrupted (the log resumes after a gap): {gap}", "WARN")
         elif ev == "resume":
-            self.text_row("events/session", f"session resumed (segment {m.get('segment')})", "WARN")
+            self.text_row("events/session", f"session resumed (segment {m.segment})", "WARN")
         else:
             self.text_row("events/session", f"session {ev}")
 
-    def on_phase(self, m: dict) -> None:
-        self.stage_for(m, "/phase")
-        ev, ph = m.get("event"), m.get("phase")
+    def on_phase(self, m: PhaseRecord) -> None:
+        self.stage_for(m)
+        ev, ph = m.event, m.phase
         extra = ""
         if ev == "exit" and ph == "teaching":
-            tt = _num(m.get("teaching_time_s"))
-            extra = (f": taught {tt:.0f} s" if tt is not None else "") + (" (locked at the limit)" if m.get("locked")
+            tt = _num(m.teaching_time_s)
+            extra = (f": taught {tt:.0f} s" if tt is not None else "") + (" (locked at the limit)" if m.locked
                                                                           else "")
-        where = ", ".join(f"{k} {m.get(k)}" for k in ("condition", "task") if m.get(k) is not None)
+        where = ", ".join(f"{k} {v}" for k, v in (("condition", m.condition), ("task", m.task)) if v is not None)
         self.text_row("events/phase", f"{ev} {ph}" + (f" ({where})" if where else "") + extra)
         if ev == "enter":
-            self.status.update(phase=ph, condition=m.get("condition"), position=m.get("position"),
-                               task=m.get("task"))
+            self.status.update(phase=ph, condition=m.condition, position=m.position,
+                               task=m.task)
             if ph != "teaching":
                 self.status["remaining"] = None
                 self.status["timer"] = None
         elif ev == "exit":
             self.status["phase"] = f"{ph} (ended)"
         if ph == "teaching" and ev == "enter":
-            self.status["remaining"] = TEACHING_LIMIT_S
+            self.status["remaining"] = self.constants.teaching_limit_s
         if ph == "teaching" and ev == "exit" and self.out.in_range:
             # the timer plot breaks here: no line from this phase's last value to the next one's 10:00
             self.timer_breaks.append((self.out.t, self.out.wall))
         self.log_status()
 
-    def on_timer(self, m: dict) -> None:
-        self.stage_for(m, "/timer")
-        ev = m.get("event")
-        rem, el = _num(m.get("remaining_s")), _num(m.get("elapsed_s"))
+    def on_timer(self, m: TimerRecord) -> None:
+        self.stage_for(m)
+        ev = m.event
+        rem, el = _num(m.remaining_s), _num(m.elapsed_s)
         if rem is not None or el is not None:
             if self.out.in_range:
                 self.timer.append((self.out.t, self.out.wall, rem if rem is not None else math.nan,
@@ -424,15 +451,16 @@ class _Converter:
         s = self.status
         lines = [f"**Phase:** {s['phase'] or '-'}"]
         if s["condition"] or s["task"]:
-            pos = f" (condition {s['position']} of 3)" if s["position"] else ""
+            n = self.constants.conditions
+            pos = (f" (condition {s['position']}" + (f" of {n})" if n else ")")) if s["position"] else ""
             lines.append(f"**Condition:** {s['condition'] or '-'}{pos}  \n**Task:** {s['task'] or '-'}")
         if s["remaining"] is not None:
             lines.append(f"**Time left:** {_mmss(s['remaining'])}" + (f" ({s['timer']})" if s["timer"] else ""))
         self.out.log("status", rr.TextDocument("\n\n".join(lines), media_type=rr.MediaType.MARKDOWN))
 
-    def on_robot_state(self, m: dict) -> None:
-        self.stage_for(m, "/robot/state")
-        q = m.get("qpos")
+    def on_robot_state(self, m: RobotStateRecord) -> None:
+        self.stage_for(m)
+        q = m.qpos
         try:
             qa = np.asarray(q, dtype=float)
         except (TypeError, ValueError):
@@ -444,20 +472,20 @@ class _Converter:
             self.robot_t.append(self.out.t)
             self.robot_w.append(self.out.wall)
             self.robot_q.append(qa)
-            self.robot_hand.append(m.get("hand"))
+            self.robot_hand.append(m.hand)
         elif not self.out.started:
-            self.robot_before = (qa, m.get("hand"))
+            self.robot_before = (qa, m.hand)
 
-    def on_teach_kinesthetic(self, m: dict) -> None:
+    def on_teach_kinesthetic(self, m: KinestheticRecord) -> None:
         import rerun as rr
 
-        st = self.stage_for(m, "/teach/kinesthetic")
-        ev = m.get("event")
-        d = m.get("demonstration")
+        st = self.stage_for(m)
+        ev = m.event
+        d = m.demonstration
         d = int(d) if isinstance(d, int) else 0
         self.text_row("events/teach/kinesthetic", f"{ev.replace('_', ' ') if isinstance(ev, str) else ev}"
                                                   f" (demonstration {d + 1})"
-                      + (f", hand {m.get('hand')}" if ev == "hand" else ""),
+                      + (f", hand {m.hand}" if ev == "hand" else ""),
                       "WARN" if ev == "demonstration_discarded" else "INFO")
         if st is None:
             return
@@ -469,14 +497,14 @@ class _Converter:
             st.demos.pop(d, None)
             self.out.clear(root)
         elif ev == "keyframe_recorded":
-            kf = m.get("keyframe") or {}
+            kf = m.keyframe or {}
             p = _vec(kf.get("position"), 3)
             if p is None:
                 self.warn(f"keyframe_recorded at t_mono {self.out.t:.1f} s has no position; skipped")
                 return
             o = _unit_quat(kf.get("orientation"))
             st.demos.setdefault(d, []).append((p, o if o is not None else np.array([1.0, 0, 0, 0]),
-                                               kf.get("hand") or m.get("hand")))
+                                               kf.get("hand") or m.hand))
             kfs = st.demos[d]
             if self.out.in_range:
                 self.counts["keyframes"] += 1
@@ -491,17 +519,24 @@ class _Converter:
             if len(kfs) > 1:
                 self.out.log(f"{root}/path", rr.LineStrips3D([pts], colors=[color], radii=0.0015))
 
-    def on_teach_gui(self, m: dict) -> None:
-        st = self.stage_for(m, "/teach/gui")
-        ev = m.get("event")
-        idx = m.get("index")
+    def on_teach_gui(self, m: GuiRecord) -> None:
+        st = self.stage_for(m)
+        ev = m.event
+        idx = m.index
         idx = int(idx) if isinstance(idx, int) and not isinstance(idx, bool) else None
-        self.text_row("events/teach/gui", f"c-keyframe {idx + 1 if idx is not None else '?'} {ev}"
-                                          + (f" to {m.get('to_index') + 1}" if ev == "reordered"
-                                             and isinstance(m.get("to_index"), int) else ""))
+        self.text_row("events/teach/gui", "undo" if ev == "undo" else f"c-keyframe {idx + 1 if idx is not None else '?'} {ev}"
+                                          + (f" to {m.to_index + 1}" if ev == "reordered"
+                                             and isinstance(m.to_index, int) else ""))
         if st is None:
             return
-        kf = _Keyframe.parse(m.get("keyframe"))
+        if ev == "undo":  # the skill as it was before the undone edit
+            raw = (m.skill or {}).get("keyframes") if isinstance(m.skill, dict) else None
+            if isinstance(raw, list):
+                st.skill = [k for k in map(_Keyframe.parse, raw) if k is not None]
+            st.selected = None
+            self.log_skill(st)
+            return
+        kf = _Keyframe.parse(m.keyframe)
         sk = st.skill
         ok_idx = idx is not None and 0 <= idx < len(sk)
         if ev == "created":
@@ -520,7 +555,7 @@ class _Converter:
                           f"(the skill has {len(sk)})")
             st.selected = None
         elif ev == "reordered":
-            to = m.get("to_index")
+            to = m.to_index
             if ok_idx and isinstance(to, int) and 0 <= to < len(sk):
                 sk.insert(to, sk.pop(idx))
                 st.selected = to
@@ -537,16 +572,16 @@ class _Converter:
             st.selected = idx
         self.log_skill(st)
 
-    def on_skill(self, m: dict) -> None:
-        st = self.stage_for(m, "/skill")
-        reason = m.get("reason")
-        sk = m.get("skill") if isinstance(m.get("skill"), dict) else {}
+    def on_skill(self, m: SkillRecord) -> None:
+        st = self.stage_for(m)
+        reason = m.reason
+        sk = m.skill if isinstance(m.skill, dict) else {}
         raw = sk.get("keyframes") if isinstance(sk.get("keyframes"), list) else []
         kfs = [_Keyframe.parse(k) for k in raw]
         bad = sum(k is None for k in kfs)
         if bad:
             self.warn(f"/skill ({reason}) at t_mono {self.out.t:.1f} s: {bad} unreadable c-keyframe(s) skipped")
-        self.text_row("events/skill", f"skill {reason}: {len(raw)} c-keyframes (hash {m.get('skill_hash')})")
+        self.text_row("events/skill", f"skill {reason}: {len(raw)} c-keyframes (hash {m.skill_hash})")
         if st is None:
             return
         st.skill = [k for k in kfs if k is not None]
@@ -574,17 +609,17 @@ class _Converter:
         if self.out.in_range and count:
             self.counts["box_rows"] += 1
 
-    def on_preview(self, m: dict) -> None:
+    def on_preview(self, m: PreviewRecord) -> None:
         import rerun as rr
 
-        st = self.stage_for(m, "/preview")
-        ev = m.get("event")
+        st = self.stage_for(m)
+        ev = m.event
         if ev != "result":
-            self.text_row("events/preview", f"preview {ev} (skill {m.get('skill_hash')})")
+            self.text_row("events/preview", f"preview {ev} (skill {m.skill_hash})")
             return
-        plan = m.get("plan") if isinstance(m.get("plan"), dict) else None
+        plan = m.plan if isinstance(m.plan, dict) else None
         if plan is None:
-            self.text_row("events/preview", f"preview result without a plan: {m.get('error') or 'no plan'}", "WARN")
+            self.text_row("events/preview", f"preview result without a plan: {m.error or 'no plan'}", "WARN")
             return
         ok = bool(plan.get("success"))
         fk = plan.get("failed_keyframe")
@@ -642,22 +677,21 @@ class _Converter:
             keep = t < self.out.t
             self.ghost[-1] = (t[keep], w[keep], q[keep], [x for x, k in zip(h, keep) if k])
 
-    def on_survey(self, m: dict) -> None:
-        self.text_row("events/survey", f"{m.get('instrument')} {m.get('question_id')}: {m.get('answer')!r}"
-                                       + (f" ({m.get('condition')})" if m.get("condition") else ""))
+    def on_survey(self, m: SurveyRecord) -> None:
+        self.text_row("events/survey", f"{m.instrument} {m.question_id}: {m.answer!r}"
+                                       + (f" ({m.condition})" if m.condition else ""))
 
-    def on_experimenter(self, m: dict) -> None:
-        text = m.get("text")
-        self.text_row("events/experimenter", f"experimenter {m.get('event')}" + (f": {text}" if text else ""))
+    def on_experimenter(self, m: ExperimenterRecord) -> None:
+        text = m.text
+        self.text_row("events/experimenter", f"experimenter {m.event}" + (f": {text}" if text else ""))
 
     # run ----------------------------------------------------------------------------------
     def run(self) -> None:
         self.log_static()
-        msgs = self.log.messages
         last_wall = None
-        for channel, m in msgs:
-            t = _num(m.get("t_mono"))
-            w = _num(m.get("t_wall"))
+        for m in self.log.records:
+            t = _num(m.t_mono)
+            w = _num(m.t_wall)
             if t is None:
                 t = self.out.t
             if w is None:
@@ -672,9 +706,9 @@ class _Converter:
             if self.out.in_range:
                 self.replayed += 1
             try:
-                self.handle(channel, m)
+                self.handle(m)
             except Exception as e:  # a message this replay cannot draw must not end the replay
-                self.warn(f"{channel} message at t_mono {t:.1f} s could not be shown: {type(e).__name__}: {e}")
+                self.warn(f"{getattr(m, 'channel_name', '') or m.channel} message at t_mono {t:.1f} s could not be shown: {type(e).__name__}: {e}")
         if not self.out.started:
             if self.t_from is not None and self.t_last is not None and self.t_from > self.t_last:
                 self.warn(f"--from {self.t_from:g} s is after the log's last message (t_mono {self.t_last:.1f} s): "
@@ -806,15 +840,22 @@ def _hands_at(times: np.ndarray, hand_events) -> list:
     return out
 
 
+_HANDLERS: dict[type, Callable] = {
+    SessionRecord: _Converter.on_session, PhaseRecord: _Converter.on_phase, TimerRecord: _Converter.on_timer,
+    RobotStateRecord: _Converter.on_robot_state, KinestheticRecord: _Converter.on_teach_kinesthetic,
+    GuiRecord: _Converter.on_teach_gui, SkillRecord: _Converter.on_skill, PreviewRecord: _Converter.on_preview,
+    SurveyRecord: _Converter.on_survey, ExperimenterRecord: _Converter.on_experimenter}
+
+
 def _brief(m: dict, limit: int = 160) -> str:
     s = ", ".join(f"{k}={v!r}" for k, v in m.items() if k not in ("t_mono", "t_wall"))
     return s if len(s) <= limit else s[:limit - 3] + "..."
 
 
 # -- entry point ------------------------------------------------------------------------------
-def load_session(path: str | Path):
-    """read_session with errors that name the path and the fix (ReplayError)."""
-    from study.log import read_session, segment_paths
+def load_session(path: str | Path) -> SessionHistory:
+    """The session's history, with errors that name the path and the fix (ReplayError)."""
+    from study.log import LogError, segment_paths
 
     path = Path(path)
     if not path.exists():
@@ -825,8 +866,11 @@ def load_session(path: str | Path):
         hint = f" (it has {', '.join(others)}: pass that file directly)" if others else ""
         raise ReplayError(f"{path}: no session log in this folder: no session.mcap{hint}. Fix: give the "
                           "participant's folder, e.g. sessions/P01, or an .mcap file")
-    log = read_session(path)
-    if not log.messages:
+    try:
+        log = SessionHistory.read(path)
+    except (LogError, OSError) as e:
+        raise ReplayError(f"{e}") from None
+    if not log.records:
         notmcap = [s for s in log.segments if any("magic" in e for e in s.errors)]
         if notmcap:
             raise ReplayError(f"{notmcap[0].path}: not an MCAP file (it does not start with the MCAP magic "
@@ -836,8 +880,9 @@ def load_session(path: str | Path):
     return log
 
 
-def blueprint():
-    """The default layout: the 3D scene, the status and timer beside it, the event log below."""
+def blueprint(teaching_limit_s: float | None = None):
+    """The default layout: the 3D scene, the status and timer beside it, the event log below; the
+    timer's scale is the recorded protocol's teaching limit."""
     import rerun as rr
     import rerun.blueprint as rrb
 
@@ -849,8 +894,9 @@ def blueprint():
                 rrb.Vertical(rrb.TextDocumentView(name="status", origin="/status"),
                              rrb.TimeSeriesView(
                                  name="time left (s)", origin="/timer/remaining_s",
-                                 # the whole 10-minute scale and the last 5 minutes, wherever the cursor is
-                                 axis_y=rrb.ScalarAxis(range=(0.0, TEACHING_LIMIT_S)),
+                                 # the protocol's whole limit and the last 5 minutes, wherever the cursor is
+                                 axis_y=rrb.ScalarAxis(range=(0.0, teaching_limit_s) if teaching_limit_s
+                                                       else None),
                                  axis_x=rrb.TimeAxis(view_range=rr.TimeRange(
                                      start=rr.TimeRangeBoundary.cursor_relative(seconds=-300.0),
                                      end=rr.TimeRangeBoundary.cursor_relative(seconds=30.0)))),
@@ -894,6 +940,7 @@ def convert(session: str | Path, *, save: str | Path | None = None, spawn: bool 
         if not save.parent.exists():
             raise ReplayError(f"{save.parent}: no such folder for the recording. Fix: create it or choose "
                               "another --save path")
+        _check_writable(save)
     path = Path(session)
     log = load_session(path)
     if save is None and recording is None and spawn and not _has_display():
@@ -907,11 +954,12 @@ def convert(session: str | Path, *, save: str | Path | None = None, spawn: bool 
     folder = path if path.is_dir() else path.parent
     rid = recording_id_for(log, folder)
     rec = recording or make_recording(rid)
+    layout = blueprint(StudyConstants.of(log).teaching_limit_s)
     if recording is None:
         if save is not None:
-            rec.save(str(save), default_blueprint=blueprint())
+            rec.save(str(save), default_blueprint=layout)
         elif spawn:
-            rec.spawn(default_blueprint=blueprint())
+            rec.spawn(default_blueprint=layout)
     conv = _Converter(log, folder, rec, t_from, t_to, say)
     conv.run()
     rec.flush(timeout_sec=120.0) if (spawn and save is None) else rec.flush()
@@ -927,10 +975,23 @@ def convert(session: str | Path, *, save: str | Path | None = None, spawn: bool 
     else:
         t_range = None
     return ReplayResult(path=str(path), recording_id=rid, saved_to=str(save) if save is not None else None,
-                        messages_read=len(log.messages), messages_replayed=conv.replayed, t_range=t_range,
+                        messages_read=len(log.records), messages_replayed=conv.replayed, t_range=t_range,
                         salvaged=log.salvaged, report=log.report(), warnings=conv.warnings,
                         counts=dict(conv.counts), seconds=time.perf_counter() - started,
                         ends_salvaged=log_ends_salvaged(log))
+
+
+def _check_writable(save: Path) -> None:
+    """Refuse, before reading anything, a --save path that cannot be written (read-only folder, full disk)."""
+    existed = save.exists()
+    try:
+        with open(save, "ab"):
+            pass
+    except OSError as e:
+        raise ReplayError(f"{save.parent}: cannot write the recording {save.name} there ({e.strerror or e}). "
+                          "Fix: choose a writable --save path") from None
+    if not existed:
+        save.unlink(missing_ok=True)
 
 
 def log_ends_salvaged(log) -> bool:

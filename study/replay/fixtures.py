@@ -40,11 +40,18 @@ class _Clock:
 def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching_s: float = 60.0,
                        robot_hz: float = 30.0, order: tuple = ("K", "G", "KG"),
                        tasks: tuple = ("platter", "pour", "box"), seed: int = 0,
-                       close: bool = True) -> DemoCounts:
-    """Write a complete made-up session; `teaching_s` per condition sets its length."""
+                       close: bool = True, protocol=None) -> DemoCounts:
+    """Write a complete made-up session; `teaching_s` per condition sets its length. `protocol`
+    (a study.protocol.Protocol or a TOML path; default the paper's) is recorded in the start
+    record, and its teaching limit is the timer's."""
     from ckf.skill import CKeyframe, Provenance, Skill
     from ckf.tasks import get_task
     from study.log import SessionWriter
+    from study.protocol import Protocol, load_protocol
+
+    if not isinstance(protocol, Protocol):
+        protocol = load_protocol(protocol or Path(__file__).resolve().parents[2] / "protocols" / "kurenkov2015.toml")
+    limit = float(protocol.teaching_limit_s)
 
     rng = np.random.default_rng(seed)
     clock = _Clock()
@@ -88,8 +95,8 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
                 "qpos": q.tolist(), "hand_events": [[0.0, "open"]], "keyframe_times": [1.0, 2.0, 3.0][:len(kfs)],
                 "planning_time_s": 0.2}
 
-    put("/session", {"event": "start", "participant": participant, "protocol": {"name": "demo"},
-                     "protocol_path": "protocols/demo.toml", "protocol_sha256": "0" * 64,
+    put("/session", {"event": "start", "participant": participant, "protocol": protocol.to_dict(),
+                     "protocol_path": protocol.path, "protocol_sha256": protocol.sha256,
                      "assignment": {"order": list(order), "order_index": 0, "tasks": list(tasks),
                                     "method": "demo"},
                      "software": {"study.replay.fixtures": "1"}, "simulated": True})
@@ -140,7 +147,7 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
             kind, *arg = what.split()
             if kind == "tick":
                 el = clock.t - t_start
-                put("/timer", {"event": "tick", "condition": cond, "elapsed_s": el, "remaining_s": 600.0 - el})
+                put("/timer", {"event": "tick", "condition": cond, "elapsed_s": el, "remaining_s": limit - el})
             elif kind == "demo_start":
                 demos.append([])
                 put("/teach/kinesthetic", {"event": "demonstration_started", "condition": cond, "task": task,
