@@ -213,12 +213,15 @@ def _no_constants(name: str) -> None:
     raise ValueError(f"{name} is not JSON")
 
 
+_DECODER = json.JSONDecoder(parse_constant=_no_constants)
+
+
 def decode_json(data: bytes) -> tuple[dict | None, str]:
     """(message, "") or (None, why it is unreadable): never raises."""
     if len(data) > MAX_MESSAGE_BYTES:
         return None, f"a message of {len(data)} bytes, over the {MAX_MESSAGE_BYTES}-byte limit"
     try:
-        msg = json.loads(data, parse_constant=_no_constants)
+        msg = _DECODER.decode(data.decode("utf-8"))
     except UnicodeDecodeError:
         return None, "not UTF-8 text"
     except RecursionError:
@@ -227,7 +230,7 @@ def decode_json(data: bytes) -> tuple[dict | None, str]:
         return None, f"not JSON ({str(e)[:60]})"
     if not isinstance(msg, dict):
         return None, f"a JSON {type(msg).__name__}, not an object"
-    if _too_deep(msg):
+    if data.count(b"[") + data.count(b"{") > MAX_NESTING and _too_deep(msg):
         return None, f"JSON nested deeper than {MAX_NESTING} levels"
     return msg, ""
 

@@ -356,34 +356,60 @@ def missing_fields(channel: str, message: dict) -> list[str]:
 
 
 # -- decoding ------------------------------------------------------------------------------------
-def _accepts(tp: Any, v: Any) -> bool:
+def _finite_numbers(v: Any) -> bool:
+    """A list of finite numbers (fsum: one C loop; it refuses non-numbers and overflows)."""
+    if type(v) is not list:
+        return False
+    try:
+        return math.isfinite(math.fsum(v))
+    except (TypeError, OverflowError, ValueError):
+        return False
+
+
+def _checker(tp: Any):
+    """A fast predicate for values of a field's type (built once per field)."""
     origin = typing.get_origin(tp)
     if origin in (Union, types.UnionType):
-        return any(_accepts(a, v) for a in typing.get_args(tp))
+        args = typing.get_args(tp)
+        parts = [_checker(a) for a in args if a is not type(None)]
+        if len(parts) == 1:
+            (one,) = parts
+            return (lambda v: v is None or one(v)) if type(None) in args else one
+        return lambda v: (v is None and type(None) in args) or any(p(v) for p in parts)
     if origin is Literal:
-        return isinstance(v, str)  # an event name a newer writer added is kept, not dropped
+        return lambda v: isinstance(v, str)  # an event name a newer writer added is kept, not dropped
     if origin is list:
-        return isinstance(v, list) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
+        return _finite_numbers
     if tp is type(None):
-        return v is None
+        return lambda v: v is None
     if tp is float:
-        return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+        return lambda v: isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
     if tp is int:
-        return isinstance(v, int) and not isinstance(v, bool)
+        return lambda v: isinstance(v, int) and not isinstance(v, bool)
     if tp is bool:
-        return isinstance(v, bool)
+        return lambda v: isinstance(v, bool)
     if tp in (str, dict):
-        return isinstance(v, tp)
-    return True
+        return lambda v: isinstance(v, tp)
+    return lambda v: True
 
 
-_FIELDS: dict[type, list[tuple[str, Any]]] = {}
+def _is_float(tp: Any) -> bool:
+    return tp is float or (typing.get_origin(tp) in (Union, types.UnionType) and float in typing.get_args(tp)
+                           and int not in typing.get_args(tp))
 
 
-def _fields_of(cls: type) -> list[tuple[str, Any]]:
+_FIELDS: dict[type, list[tuple[str, Any, bool]]] = {}
+_KNOWN: dict[type, frozenset] = {}
+_DEFAULTS: dict[type, dict[str, Any]] = {}
+
+
+def _fields_of(cls: type) -> list[tuple[str, Any, bool]]:
     if cls not in _FIELDS:
         hints = _hints(cls)
-        _FIELDS[cls] = [(f.name, hints[f.name]) for f in dataclasses.fields(cls) if not f.metadata.get("internal")]
+        _FIELDS[cls] = [(f.name, _checker(hints[f.name]), _is_float(hints[f.name]))
+                        for f in dataclasses.fields(cls) if not f.metadata.get("internal")]
+        _KNOWN[cls] = frozenset(n for n, _, _ in _FIELDS[cls])
+        _DEFAULTS[cls] = {f.name: f.default for f in dataclasses.fields(cls) if not f.metadata.get("internal")}
     return _FIELDS[cls]
 
 
@@ -395,17 +421,20 @@ def decode(channel: str, message: dict, problems: list[str] | None = None) -> Re
         return UnknownRecord(t_mono=_num(message.get("t_mono")), t_wall=_num(message.get("t_wall")),
                              channel_name=channel, extra=dict(message))
     kwargs: dict[str, Any] = {}
-    for name, tp in _fields_of(cls):
+    for name, ok, is_float in _fields_of(cls):
         if name not in message:
             continue
         v = message[name]
-        if _accepts(tp, v):
-            kwargs[name] = float(v) if tp in (float, float | None) and v is not None else v
+        if ok(v):
+            kwargs[name] = float(v) if is_float and isinstance(v, int) and not isinstance(v, bool) else v
         elif problems is not None:
             problems.append(f"{channel} field {name!r}: unexpected value {str(v)[:60]!r}; read as missing")
-    known = {n for n, _ in _fields_of(cls)}
-    extra = {k: v for k, v in message.items() if k not in known}
-    return cls(**kwargs, extra=extra)
+    known = _KNOWN[cls]
+    rec = object.__new__(cls)  # the fields are checked above: skip the frozen __init__'s per-field setattr
+    rec.__dict__.update(_DEFAULTS[cls])
+    rec.__dict__.update(kwargs)
+    rec.__dict__["extra"] = {k: v for k, v in message.items() if k not in known}
+    return rec
 
 
 def _num(v: Any) -> float | None:
