@@ -4,7 +4,8 @@
 
 Writes a session whose three conditions together teach for --minutes at --hz robot state
 (30 min at 30 Hz is ~54,000 /robot/state messages), converts it to .rrd and prints the time of
-each step and messages per second.
+each step and messages per second, and the time to read the log as a SessionHistory as a ratio
+of the raw salvaging read, both measured in the same run.
 """
 
 from __future__ import annotations
@@ -55,6 +56,23 @@ def main(argv=None) -> int:
     print(f"conversion: {t_conv:.1f} s -> {counts.messages / t_conv:,.0f} messages/s; "
           f"{out.stat().st_size / 1e6:.1f} MB .rrd")
     print(res.summary())
+    # the replay reads the log as a SessionHistory (decode + fold); the raw salvaging read alone is
+    # the baseline, measured here in the same run (medians of 3)
+    import statistics
+
+    from study.log import SessionHistory, read_session
+
+    raw, hist = [], []
+    for _ in range(3):
+        t = time.perf_counter()
+        read_session(counts.path.parent)
+        raw.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        SessionHistory.read(counts.path.parent)
+        hist.append(time.perf_counter() - t)
+    r, h = statistics.median(raw), statistics.median(hist)
+    print(f"reading: raw read_session {r:.2f} s, SessionHistory.read {h:.2f} s (x{h / r:.2f} of the raw read; "
+          f"{h / t_conv:.0%} of the conversion)")
     if not args.keep:
         import shutil
 

@@ -490,3 +490,28 @@ def test_constants_come_from_the_recorded_protocol(tmp_path, home):
     status = [t[0] for _, t in Rec(out).values("/status", "TextDocument:text")]
     assert any("(condition 2 of 2)" in s for s in status) and not any("of 3" in s for s in status)
     assert any("Time left:** 5:00" in s for s in status) and not any("10:00" in s for s in status)
+
+
+def test_read_only_save_folder_is_refused_first(session, tmp_path, capsys):
+    """--save into a folder that cannot be written: exit 2 naming the folder, before any work."""
+    import subprocess as sp
+
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    mounted = False
+    if os.geteuid() == 0:
+        mounted = sp.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(ro)], capture_output=True).returncode == 0
+        if not mounted:
+            pytest.skip("running as root and cannot mount a read-only tmpfs: no read-only folder to test")
+    else:
+        ro.chmod(0o555)
+    try:
+        assert main(["replay", str(session.path.parent), "--save", str(ro / "P01.rrd")]) == 2
+        err = capsys.readouterr().err
+        assert str(ro) in err and "cannot write" in err and "Fix:" in err
+        assert not any(ro.iterdir())
+    finally:
+        if mounted:
+            sp.run(["umount", "-l", str(ro)], capture_output=True)
+        else:
+            ro.chmod(0o755)
