@@ -159,3 +159,20 @@ def test_export_skill(tmp_path):
     s = Skill("s", "pour", (CKeyframe((0.4, 0, 0.2), (1, 0, 0, 0), (0.05, 0.05, 0.05), (0, 1, 0, 0), "open"),))
     p = export_skill(tmp_path, 2, "KG", "pour", s.to_dict(), pre_edit=True)
     assert p.name == "2_KG_pour_pre_edit.json" and Skill.load(p) == s
+
+
+def test_writer_takes_typed_records_as_well_as_dicts(tmp_path):
+    from study.log import SessionHistory
+    from study.log.records import PhaseRecord, TimerRecord
+
+    w = SessionWriter(tmp_path, mono=lambda: 12.5, wall=lambda: 1.8e9, background_flush=False)
+    w.write(PhaseRecord(event="enter", phase="teaching", condition="K", position=1, task="pour"))
+    w.write("/timer", TimerRecord(event="tick", condition="K", elapsed_s=1.0, remaining_s=299.0))
+    w.write("/timer", {"event": "tick", "condition": "K", "elapsed_s": 2.0, "remaining_s": 298.0})
+    w.close()
+    log = read_session(tmp_path)
+    assert log.messages[0] == ("/phase", {"event": "enter", "phase": "teaching", "condition": "K", "position": 1,
+                                          "task": "pour", "t_mono": 12.5, "t_wall": 1.8e9})
+    h = SessionHistory.read(tmp_path)
+    assert [t.elapsed_s for t in h.condition(1).teaching.timer] == [1.0, 2.0]
+    assert h.condition(1).teaching.time_spent(300.0) == 2.0
