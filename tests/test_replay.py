@@ -515,3 +515,58 @@ def test_read_only_save_folder_is_refused_first(session, tmp_path, capsys):
             sp.run(["umount", "-l", str(ro)], capture_output=True)
         else:
             ro.chmod(0o755)
+
+
+def _random_protocol(draw_ids, modes, tasks, limit, warning):
+    import copy
+    import tomllib
+
+    from study.protocol import protocol_from_dict
+
+    raw = tomllib.loads((Path(__file__).resolve().parents[1] / "protocols" / "kurenkov2015.toml").read_text())
+    data = copy.deepcopy(raw)
+    data["study"]["name"] = "random_" + "_".join(draw_ids)
+    data["conditions"] = [{"id": c, "name": f"Mode {c}", "mode": m, "description": f"{m} teaching",
+                           "instructions": f"Teach with {m}."} for c, m in zip(draw_ids, modes)]
+    data["tasks"]["order"] = list(tasks)
+    data["tasks"]["descriptions"] = {t: raw["tasks"]["descriptions"][t] for t in set(tasks)}
+    data["timing"].update(teaching_limit_s=limit, warning_s=warning)
+    return protocol_from_dict(data, "random.toml", "")
+
+
+@pytest.mark.slow
+def test_random_protocols_replay_names_their_conditions_tasks_and_limits(tmp_path_factory, home):
+    """Property: for random valid protocols (2-4 conditions, their modes, tasks, limits) the replay's
+    stages are exactly the protocol's conditions x tasks in the session's order, the status counts
+    "of N" and the time left starts at the protocol's limit."""
+    from hypothesis import assume, given, settings, strategies as st
+
+    from study.protocol import ProtocolError
+
+    ids = st.lists(st.text("ABCDEFGHKLMNPQRSTUVWXYZ", min_size=1, max_size=3), min_size=2, max_size=4, unique=True)
+
+    @settings(max_examples=4, deadline=None, derandomize=True)
+    @given(ids=ids, data=st.data(), limit=st.integers(60, 1200))
+    def check(ids, data, limit):
+        n = len(ids)
+        modes = data.draw(st.lists(st.sampled_from(["kinesthetic", "gui", "kgui"]), min_size=n, max_size=n))
+        tasks = data.draw(st.lists(st.sampled_from(["platter", "pour", "box"]), min_size=n, max_size=n))
+        try:
+            proto = _random_protocol(ids, modes, tasks, limit, limit - 30)
+        except ProtocolError:
+            assume(False)
+        order = tuple(data.draw(st.permutations(ids)))
+        root = tmp_path_factory.mktemp("prop")
+        counts = write_demo_session(root, "P01", teaching_s=12.0, order=order, tasks=tuple(tasks), protocol=proto)
+        out = root / "p.rrd"
+        assert main(["replay", str(counts.path.parent), "--save", str(out)]) == 0
+        r = Rec(out)
+        stages = {e.split("/")[2] for e in r.rows if e.startswith("/world/") and e.count("/") >= 3
+                  and e.split("/")[2] not in ("table", "robot", "preview_robot", "practice")}
+        assert stages == {f"{i + 1}_{c}_{t}" for i, (c, t) in enumerate(zip(order, tasks))}
+        status = [t[0] for _, t in r.values("/status", "TextDocument:text")]
+        assert any(f"(condition {n} of {n})" in s for s in status)
+        assert not any(f" of {k})" in s for s in status for k in range(1, 6) if k != n)
+        assert any(f"Time left:** {limit // 60}:{limit % 60:02d}" in s for s in status)
+
+    check()

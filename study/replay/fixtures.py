@@ -52,6 +52,7 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
     if not isinstance(protocol, Protocol):
         protocol = load_protocol(protocol or Path(__file__).resolve().parents[2] / "protocols" / "kurenkov2015.toml")
     limit = float(protocol.teaching_limit_s)
+    modes = {c.id: c.mode for c in protocol.conditions}
 
     rng = np.random.default_rng(seed)
     clock = _Clock()
@@ -118,14 +119,15 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
         t_stop = t_start + teaching_s
         events: list[tuple[float, str]] = []
         # schedule: kinesthetic first (K, KG), then GUI (G, KG), previews throughout
-        if cond in ("K", "KG"):
+        mode = modes.get(cond, {"K": "kinesthetic", "G": "gui", "KG": "kgui"}.get(cond, "gui"))
+        if mode in ("kinesthetic", "kgui"):
             for d in range(2):
                 events += [(t_start + teaching_s * (0.05 + 0.2 * d), f"demo_start {d}")]
                 for k in range(len(spec.natural_keyframes)):
                     events.append((t_start + teaching_s * (0.07 + 0.2 * d + 0.04 * k), f"kf {d} {k}"))
                 events.append((t_start + teaching_s * (0.2 + 0.2 * d), f"demo_end {d}"))
             events.append((t_start + teaching_s * 0.42, "learned"))
-        if cond in ("G", "KG"):
+        if mode in ("gui", "kgui"):
             for j in range(6):
                 events.append((t_start + teaching_s * (0.45 + 0.06 * j), f"gui {j}"))
         events += [(t_start + teaching_s * 0.5, "preview ok"), (t_start + teaching_s * 0.85, "preview fail")]
@@ -175,13 +177,13 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
                                          orientation=list(nk.orientation), hand=nk.hand))
                 skill = Skill(f"{task}-{cond}", task, tuple(kfs), Provenance(kind="learned", method="kmeans"))
                 snapshot("learned")
-                if cond == "KG":
+                if mode == "kgui":
                     snapshot("pre_edit")
             elif kind == "gui":
                 j = int(arg[0])
                 kfs = list(skill.keyframes)
                 gbase = {"condition": cond, "task": task}
-                if not kfs or (cond == "G" and j < 3):
+                if not kfs or (mode == "gui" and j < 3):
                     nk = spec.natural_keyframes[min(j, len(spec.natural_keyframes) - 1)]
                     kf = CKeyframe(center=list(nk.position), rotation=[1, 0, 0, 0],
                                    half_extents=[0.03, 0.03, 0.03], orientation=list(nk.orientation), hand=nk.hand)
@@ -227,7 +229,7 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
     put("/phase", {"event": "enter", "phase": "final_survey", "condition": None, "position": None, "task": None},
         0.5)
     put("/survey", {"instrument": "preference", "condition": None, "question_id": "preference",
-                    "question": "Which mode of teaching would you choose?", "answer": "KG"}, 3.0)
+                    "question": "Which mode of teaching would you choose?", "answer": order[-1]}, 3.0)
     put("/experimenter", {"event": "note", "text": "participant liked the boxes"}, 1.0)
     put("/session", {"event": "end", "participant": participant}, 1.0)
     counts.t_end = clock.t
