@@ -132,3 +132,15 @@ def test_the_runners_messages_fit_the_generated_schemas(tmp_path):
                                                                                  if v is not None}
             n += 1
     assert n > 100
+
+
+def test_the_format_doc_names_every_channel_event_and_field():
+    """docs/log-format.md stays the contract: every channel, enum value and field of the records is in it."""
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "log-format.md").read_text()
+    for channel, schema in SCHEMAS.items():
+        assert f"`{channel}`" in doc, channel
+        for name, prop in schema["properties"].items():
+            assert f"`{name}`" in doc, f"{channel} field {name} is not in docs/log-format.md"
+            for value in prop.get("enum", []):
+                if value is not None:
+                    assert f'"{value}"' in doc, f"{channel} {name} value {value!r} is not in docs/log-format.md"
