@@ -208,3 +208,16 @@ def test_read_ends_reads_o1_records(tmp_path):
     assert not long_.completed and long_.order == ("G", "KG", "K")
     assert len(SessionHistory.read(tmp_path / "P02").records) > 3000
     assert long_.records_read <= short.records_read + 2 < 20
+
+
+def test_resume_state_helpers(tmp_path):
+    clock = Clock()
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("K", "G", "KG"))
+    _through_k(r, clock)
+    skill = r.skill
+    demos = r.view()["demonstration_keyframes"]
+    r.close()
+    run = SessionHistory.read(tmp_path / "P01").condition(1).teaching
+    assert run.loadable_skill().content_hash() == skill.content_hash()
+    assert [[k["position"] for k in d] for d in run.kept_keyframes] == [[k["position"] for k in d] for d in demos]
+    assert run.next_demonstration_index == 4 and run.hand == "open" and not run.paused and not run.warned

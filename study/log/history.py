@@ -124,6 +124,11 @@ class PhaseRun:
         return [d for d in self.demonstrations if d.completed]
 
     @property
+    def kept_keyframes(self) -> list[list[dict]]:
+        """The completed demonstrations' keyframes, as the learner takes them (what resume rebuilds)."""
+        return [list(d.keyframes) for d in self.completed_demonstrations]
+
+    @property
     def keyframes(self) -> int:
         """Keyframes recorded in this run (in every demonstration, kept or not)."""
         return sum(len(d.keyframes) for d in self.demonstrations)
@@ -139,6 +144,15 @@ class PhaseRun:
     def skill(self) -> SkillSnapshot | None:
         """The latest snapshot (the state to rebuild on resume)."""
         return self.skills[-1] if self.skills else None
+
+    def loadable_skill(self):
+        """The latest snapshot that loads as a ckf.skill.Skill (a damaged one is passed over), or None."""
+        for snap in reversed(self.skills):
+            try:
+                return snap.load()
+            except Exception:
+                continue
+        return None
 
     def snapshot(self, reason: str) -> SkillSnapshot | None:
         """The last snapshot with this reason ("learned", "edit", "pre_edit", "final")."""
