@@ -6,7 +6,7 @@ import shutil
 import pytest
 
 from study.log import SessionHistory, read_session, segment_paths
-from study.log.records import KinestheticRecord, PhaseRecord, SessionRecord
+from study.log.records import SessionRecord
 from study.runner import (DemonstrationDiscarded, DemonstrationStarted, GuiCreate, GuiDelete, GuiMove, GuiResize,
                           KeyframeRecorded, Next, OpenEditor, Pause, Resume, Runner, SurveyAnswer)
 from tests.test_runner import Clock, demo

@@ -4,7 +4,6 @@ hypothesis fuzz of real log files, a 2 MiB tmpfs, a read-only folder."""
 
 import json
 import os
-import shutil
 import struct
 import subprocess
 import tempfile

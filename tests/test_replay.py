@@ -197,20 +197,20 @@ def test_two_conversions_compare_equal(session, rrd, tmp_path, home):
 
 
 def test_from_to_restrict_the_range(session, tmp_path):
-    from study.log import read_session
-
     t_from, t_to = 70.0, 100.0
     out = tmp_path / "range.rrd"
     assert main(["replay", str(session.path.parent), "--save", str(out), "--from", "1:10", "--to", str(t_to)]) == 0
     r = Rec(out)
     ts = r.times()
     assert len(ts) and ts.min() >= t_from - 1e-6 and ts.max() <= t_to + 1e-6
-    msgs = read_session(session.path.parent).messages
-    inside = [(ch, m) for ch, m in msgs if t_from <= m["t_mono"] <= t_to]
+    from study.log import SessionHistory
+    from study.log.records import RobotStateRecord
+
+    inside = [x for x in SessionHistory.read(session.path.parent).records if t_from <= x.t_mono <= t_to]
     text = r.with_column("TextLog:text", "/events/")
     text.pop("/events/replay", None)
-    assert sum(text.values()) == sum(ch != "/robot/state" for ch, _ in inside)
-    states = sum(ch == "/robot/state" for ch, _ in inside)
+    states = sum(isinstance(x, RobotStateRecord) for x in inside)
+    assert sum(text.values()) == len(inside) - states
     links = r.with_column("Transform3D:translation", "/world/robot/")
     assert set(links.values()) <= {states, states + 1}
     # the state at --from is shown at --from: the G stage's three boxes created before 70 s
@@ -285,7 +285,6 @@ def test_no_display_and_no_save_is_a_clear_error(session, monkeypatch, capsys):
 def test_simulated_session_if_the_simulator_exists(tmp_path):
     """A session from the study's simulator (`study simulate`), when it is there."""
     pytest.importorskip("study.simulated")
-    from study.log import read_session
 
     res = subprocess.run([sys.executable, "-m", "study.cli", "simulate", "--participants", "1", "--out",
                           str(tmp_path), "--seed", "0", "--no-preview"], capture_output=True, text=True, timeout=300)
@@ -372,7 +371,6 @@ def test_recorded_arm_preview_arm_and_boxes_match_mujoco(session, rrd):
     import mujoco
 
     from ckf.scenes import build_scene
-    from study.log import read_session
     from study.replay.geometry import slug
 
     r = Rec(rrd)
@@ -390,26 +388,27 @@ def test_recorded_arm_preview_arm_and_boxes_match_mujoco(session, rrd):
         mujoco.mj_kinematics(model, data)
         return data.site_xpos[site].copy(), data.xpos.copy()
 
-    msgs = read_session(session.path.parent).messages
-    states = [m for ch, m in msgs if ch == "/robot/state"]
+    from study.log import SessionHistory
+    from study.log.records import RobotStateRecord
+
+    history = SessionHistory.read(session.path.parent)
+    states = [x for x in history.records if isinstance(x, RobotStateRecord)]
     assert len(states) > 20
     for m in states[:: max(1, len(states) // 15)]:
-        want, xpos = mujoco_tool(np.array(m["qpos"]), m.get("hand") or "open")
-        got = _world_point(r, hand, local, m["t_mono"])
-        assert np.allclose(got, want, atol=1e-6), (m["t_mono"], got, want)
+        want, xpos = mujoco_tool(np.array(m.qpos), m.hand or "open")
+        got = _world_point(r, hand, local, m.t_mono)
+        assert np.allclose(got, want, atol=1e-6), (m.t_mono, got, want)
         # the chain: every recorded link origin is where MuJoCo has it (links attached, not scattered)
         for b in range(model.nbody):
             name = model.body(b).name
             ent = "/world/robot/" + slug(name.removeprefix("jaco_arm"))
             if name.startswith("jaco_arm") and r.rows.get(ent):
                 ts, trans = _rows(r, ent, "Transform3D:translation")
-                i = int(np.searchsorted(ts, m["t_mono"] + 1e-6, side="right")) - 1
+                i = int(np.searchsorted(ts, m.t_mono + 1e-6, side="right")) - 1
                 assert np.allclose(np.array(trans[i]).reshape(-1), xpos[b], atol=1e-6), ent
 
     # the preview's arm follows the plan's joint angles
-    from study.log import SessionHistory
-
-    previews = [(p.t_mono, p.plan) for c in SessionHistory.read(session.path.parent).conditions
+    previews = [(p.t_mono, p.plan) for c in history.conditions
                 for p in c.teaching.preview_results if isinstance(p.plan, dict) and p.plan.get("qpos")]
     assert previews
     ghost = "/world/preview_robot/" + hand.rsplit("/", 1)[1]
@@ -425,11 +424,12 @@ def test_recorded_arm_preview_arm_and_boxes_match_mujoco(session, rrd):
     assert np.allclose(tool_path[-1], mujoco_tool(q[-1])[0], atol=1e-6)
 
     # c-keyframe boxes: centres and x-y-z-w rotations of the last /skill snapshot of the stage
-    snaps = [m for ch, m in msgs if ch == "/skill" and m.get("condition") == "K" and m.get("task") == "platter"]
-    last = snaps[-1]["skill"]["keyframes"]
+    snaps = history.condition("K").teaching.skills
+    assert history.condition("K").task == "platter"
+    last = snaps[-1].skill["keyframes"]
     bt, centers = _rows(r, "/world/1_K_platter/skill/boxes", "Boxes3D:centers")
     _, bquats = _rows(r, "/world/1_K_platter/skill/boxes", "Boxes3D:quaternions")
-    i = int(np.searchsorted(bt, snaps[-1]["t_mono"] + 1e-6, side="right")) - 1
+    i = int(np.searchsorted(bt, snaps[-1].t_mono + 1e-6, side="right")) - 1
     assert np.allclose(np.array(centers[i]).reshape(-1, 3), [k["center"] for k in last], atol=1e-6)
     wxyz = np.array([k["rotation"] for k in last], dtype=float)
     assert np.allclose(np.array(bquats[i]).reshape(-1, 4), wxyz[:, [1, 2, 3, 0]], atol=1e-6)
