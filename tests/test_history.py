@@ -221,3 +221,22 @@ def test_resume_state_helpers(tmp_path):
     assert run.loadable_skill().content_hash() == skill.content_hash()
     assert [[k["position"] for k in d] for d in run.kept_keyframes] == [[k["position"] for k in d] for d in demos]
     assert run.next_demonstration_index == 4 and run.hand == "open" and not run.paused and not run.warned
+
+
+def test_agrees_with_the_analysis_loader_where_it_reads_the_same_thing(tmp_path):
+    """The analysis' former decoder (analysis.load) and SessionHistory on the same log: teaching time,
+    lock, difficulty, preference, order and final skill. (Demonstration and GUI-edit counts are not
+    compared: analysis.load keys demonstrations by condition and index, mixing a condition's practice
+    with its teaching, which number separately; SessionHistory counts the teaching run's.)"""
+    from analysis.load import load_sessions
+
+    run_session(tmp_path)
+    h = SessionHistory.read(tmp_path / "P01")
+    table = load_sessions(tmp_path).table.set_index("condition")
+    for c in h.conditions:
+        row = table.loc[c.condition]
+        assert row["position"] == c.position and row["task"] == c.task and row["order"] == "-".join(h.order)
+        assert row["teaching_time_s"] == pytest.approx(c.teaching_time_s) and bool(row["locked"]) == c.locked
+        assert row["difficulty"] == c.survey.answer("difficulty")
+        assert row["skill_hash"] == c.final_skill.skill_hash
+        assert row["preference"] == h.final_survey.answer("preference")
