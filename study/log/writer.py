@@ -97,8 +97,8 @@ def write_error(folder: Path, path: Path | None, e: OSError, written: int = 0) -
     why = e.strerror or str(e)
     if e.errno == errno.ENOSPC or e.errno == errno.EDQUOT:
         fix = ("the disk is full. Everything flushed before is kept"
-               + (f" in {path}" if path else "") + "; free space on that disk, then continue the session "
-               "with --resume")
+               + (f" in {path}" if path else "") + ". Fix: free space on that disk, then continue the "
+               "session with --resume")
     elif e.errno in (errno.EROFS, errno.EACCES, errno.EPERM):
         fix = "this folder cannot be written. Fix: choose a writable output folder (or fix its permissions)"
     else:
