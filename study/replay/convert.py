@@ -25,11 +25,14 @@ and logs the history's typed records, on the timelines `session` (t_mono, a dura
 The recording id is fixed per session (participant + the start message), log_time/log_tick are
 off and the batcher flushes only on size, so converting twice gives recordings that
 `rerun rrd compare` finds equal.
+
+Beside it: `source` (reading the session, the study constants, the user's times; ReplayError),
+`layout` (blueprint, timelines, the reproducible stream), `ranged` (logging within --from/--to),
+`geometry` (the MuJoCo scene's bodies and meshes).
 """
 
 from __future__ import annotations
 
-import datetime as _dt
 import hashlib
 import math
 import sys
@@ -44,10 +47,16 @@ from study.log.history import SessionHistory
 from study.log.records import (ExperimenterRecord, GuiRecord, KinestheticRecord, PhaseRecord, PreviewRecord, Record,
                                RobotStateRecord, SessionRecord, SkillRecord, SurveyRecord, TimerRecord)
 from study.replay.geometry import SceneGeometry, rgba8, slug, wxyz_to_xyzw
+from study.replay.layout import (APPLICATION_ID, EYE_POSITION, EYE_TARGET, SESSION_TIMELINE, WALL_TIMELINE,
+                                 blueprint, make_recording)
+from study.replay.ranged import RangedOutput
+from study.replay.source import (ReplayError, StudyConstants, check_writable, has_display, load_session,
+                                 parse_time)
 
-APPLICATION_ID = "ckf-study"
-SESSION_TIMELINE = "session"
-WALL_TIMELINE = "wall_clock"
+__all__ = ["APPLICATION_ID", "EYE_POSITION", "EYE_TARGET", "SESSION_TIMELINE", "WALL_TIMELINE", "ReplayError",
+           "ReplayResult", "StudyConstants", "blueprint", "convert", "load_session", "log_ends_salvaged",
+           "make_recording", "parse_time", "recording_id_for"]
+
 
 OPEN_RGBA = rgba8((0.25, 0.6, 0.95, 1.0))
 CLOSED_RGBA = rgba8((0.95, 0.55, 0.15, 1.0))
@@ -58,14 +67,7 @@ AXIS_RGBA = np.array([rgba8((0.9, 0.2, 0.2, 1)), rgba8((0.2, 0.8, 0.2, 1)), rgba
 DEMO_PALETTE = [rgba8(c) for c in ((0.9, 0.3, 0.6, 1), (0.3, 0.75, 0.75, 1), (0.75, 0.7, 0.2, 1),
                                    (0.55, 0.4, 0.9, 1), (0.4, 0.8, 0.4, 1), (0.9, 0.5, 0.3, 1))]
 ARROW_LEN = 0.06
-# the default camera: the table and the arm from the front right, not the whole 6 m floor
-EYE_POSITION = (1.25, -0.95, 0.8)
-EYE_TARGET = (0.35, -0.03, 0.12)
 KEYFRAME_ARROW_LEN = 0.03
-
-
-class ReplayError(Exception):
-    """Bad input for the replay: names the path and the fix. The CLI exits with code 2."""
 
 
 @dataclass
@@ -124,27 +126,6 @@ def _mmss(s: float) -> str:
     return f"{int(s // 60)}:{int(s % 60):02d}"
 
 
-@dataclass(frozen=True)
-class StudyConstants:
-    """What the replay shows that the study defines, from the protocol the session recorded."""
-
-    teaching_limit_s: float | None  # None: neither the protocol nor the timer says
-    conditions: int | None
-    source: str  # "protocol", "timer" (the log's own timer records) or "unknown"
-
-    @classmethod
-    def of(cls, history: SessionHistory) -> "StudyConstants":
-        p = history.protocol
-        if p is not None:
-            return cls(float(p.teaching_limit_s), len(p.conditions), "protocol")
-        n = len(history.order) or None
-        for c in history.conditions:  # the limit a timer record implies: elapsed + remaining
-            for t in c.teaching.timer:
-                if t.elapsed_s is not None and t.remaining_s is not None:
-                    return cls(t.elapsed_s + t.remaining_s, n, "timer")
-        return cls(None, n, "unknown")
-
-
 def recording_id_for(history: SessionHistory, folder: Path) -> str:
     """A recording id fixed by the session: participant and the log's start record."""
     start = history.start
@@ -184,72 +165,13 @@ class _Stage:
         self.demos: dict[int, list] = {}
 
 
-class _Out:
-    """rec.log with a time range: before `t_from` only the latest value per entity is kept, and
-    logged at t_from when the range starts; after `t_to` nothing is logged."""
-
-    def __init__(self, rec, t_from: float | None, t_to: float | None):
-        self.rec = rec
-        self.t_from, self.t_to = t_from, t_to
-        self.t = 0.0
-        self.wall = 0.0
-        self.pending: dict[tuple[str, str], Any] = {}
-        self.started = t_from is None
-        self.rows: dict[str, int] = {}
-
-    def at(self, t: float, wall: float) -> None:
-        self.t, self.wall = t, wall
-        if not self.started and self.t_from is not None and t >= self.t_from:
-            self.start(self.t_from, wall - (t - self.t_from))
-
-    def start(self, t: float, wall: float) -> None:
-        self.started = True
-        self._set_time(t, wall)
-        for (path, _), arch in self.pending.items():
-            self._log(path, arch)
-        self.pending.clear()
-        self._set_time(self.t, self.wall)
-
-    @property
-    def in_range(self) -> bool:
-        return self.started and (self.t_to is None or self.t <= self.t_to)
-
-    def _set_time(self, t: float, wall: float) -> None:
-        self.rec.set_time(SESSION_TIMELINE, duration=t)
-        self.rec.set_time(WALL_TIMELINE, timestamp=wall)
-
-    def _log(self, path: str, arch) -> None:
-        self.rec.log(path, arch)
-        kind = type(arch).__name__
-        self.rows[kind] = self.rows.get(kind, 0) + 1
-
-    def log(self, path: str, arch) -> None:
-        if self.in_range:
-            self._set_time(self.t, self.wall)
-            self._log(path, arch)
-        elif not self.started:
-            key = (path, type(arch).__name__)
-            self.pending.pop(key, None)
-            self.pending[key] = arch
-
-    def clear(self, path: str) -> None:
-        import rerun as rr
-
-        if self.in_range:
-            self._set_time(self.t, self.wall)
-            self.rec.log(path, rr.Clear(recursive=True))
-        elif not self.started:
-            for key in [k for k in self.pending if k[0] == path or k[0].startswith(path + "/")]:
-                del self.pending[key]
-
-
 # -- the converter ----------------------------------------------------------------------------
 class _Converter:
     def __init__(self, history: SessionHistory, folder: Path, rec, t_from, t_to, say: Callable[[str], None]):
         self.log, self.folder, self.rec, self.say = history, folder, rec, say
         self.constants = StudyConstants.of(history)
         self.t_from, self.t_to = t_from, t_to
-        self.out = _Out(rec, t_from, t_to)
+        self.out = RangedOutput(rec, t_from, t_to)
         self.warnings: list[str] = []
         self.counts = {"robot_states": 0, "keyframes": 0, "box_rows": 0, "previews": 0, "text_rows": 0}
         self.stage: _Stage | None = None
@@ -853,73 +775,6 @@ def _brief(m: dict, limit: int = 160) -> str:
 
 
 # -- entry point ------------------------------------------------------------------------------
-def load_session(path: str | Path) -> SessionHistory:
-    """The session's history, with errors that name the path and the fix (ReplayError)."""
-    from study.log import LogError, segment_paths
-
-    path = Path(path)
-    if not path.exists():
-        raise ReplayError(f"{path}: no such session folder or log file. Fix: give a participant folder "
-                          "holding session.mcap (e.g. sessions/P01) or an .mcap file")
-    if path.is_dir() and not segment_paths(path):
-        others = sorted(p.name for p in path.glob("*.mcap"))
-        hint = f" (it has {', '.join(others)}: pass that file directly)" if others else ""
-        raise ReplayError(f"{path}: no session log in this folder: no session.mcap{hint}. Fix: give the "
-                          "participant's folder, e.g. sessions/P01, or an .mcap file")
-    try:
-        log = SessionHistory.read(path)
-    except (LogError, OSError) as e:
-        raise ReplayError(f"{e}") from None
-    if not log.records:
-        notmcap = [s for s in log.segments if any("magic" in e for e in s.errors)]
-        if notmcap:
-            raise ReplayError(f"{notmcap[0].path}: not an MCAP file (it does not start with the MCAP magic "
-                              "bytes). Fix: give a session log written by `study session` (session.mcap)")
-        raise ReplayError(f"{path}: no readable messages in the log.\n{log.report()}\nFix: check that this is "
-                          "the right session; an empty or cut-off file cannot be replayed")
-    return log
-
-
-def blueprint(teaching_limit_s: float | None = None):
-    """The default layout: the 3D scene, the status and timer beside it, the event log below; the
-    timer's scale is the recorded protocol's teaching limit."""
-    import rerun as rr
-    import rerun.blueprint as rrb
-
-    return rrb.Blueprint(
-        rrb.Vertical(
-            rrb.Horizontal(
-                rrb.Spatial3DView(name="scene", origin="/world", eye_controls=rrb.EyeControls3D(
-                    position=EYE_POSITION, look_target=EYE_TARGET, eye_up=(0.0, 0.0, 1.0))),
-                rrb.Vertical(rrb.TextDocumentView(name="status", origin="/status"),
-                             rrb.TimeSeriesView(
-                                 name="time left (s)", origin="/timer/remaining_s",
-                                 # the protocol's whole limit and the last 5 minutes, wherever the cursor is
-                                 axis_y=rrb.ScalarAxis(range=(0.0, teaching_limit_s) if teaching_limit_s
-                                                       else None),
-                                 axis_x=rrb.TimeAxis(view_range=rr.TimeRange(
-                                     start=rr.TimeRangeBoundary.cursor_relative(seconds=-300.0),
-                                     end=rr.TimeRangeBoundary.cursor_relative(seconds=30.0)))),
-                             rrb.TextDocumentView(name="log report", origin="/replay"),
-                             row_shares=[3, 3, 2]),
-                column_shares=[3, 1]),
-            rrb.TextLogView(name="events", origin="/events"),
-            row_shares=[3, 1]),
-        rrb.TimePanel(timeline=SESSION_TIMELINE),
-        collapse_panels=False)
-
-
-def make_recording(recording_id: str):
-    import rerun as rr
-
-    rec = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id, send_properties=False,
-                             batcher_config=rr.ChunkBatcherConfig(flush_tick=_dt.timedelta(hours=24),
-                                                                  flush_num_bytes=1 << 20, flush_num_rows=4096))
-    rec.set_log_time_enabled(False)
-    rec.set_log_tick_enabled(False)
-    return rec
-
-
 def convert(session: str | Path, *, save: str | Path | None = None, spawn: bool = False,
             t_from: float | None = None, t_to: float | None = None, recording=None,
             say: Callable[[str], None] | None = None) -> ReplayResult:
@@ -940,10 +795,10 @@ def convert(session: str | Path, *, save: str | Path | None = None, spawn: bool 
         if not save.parent.exists():
             raise ReplayError(f"{save.parent}: no such folder for the recording. Fix: create it or choose "
                               "another --save path")
-        _check_writable(save)
+        check_writable(save)
     path = Path(session)
     log = load_session(path)
-    if save is None and recording is None and spawn and not _has_display():
+    if save is None and recording is None and spawn and not has_display():
         raise ReplayError("no display to open the Rerun viewer on (DISPLAY and WAYLAND_DISPLAY are unset). "
                           f"Fix: write the recording with --save {(path.name if path.is_dir() else path.stem) or 'session'}.rrd and open it "
                           "where there is a display: rerun FILE.rrd")
@@ -981,50 +836,9 @@ def convert(session: str | Path, *, save: str | Path | None = None, spawn: bool 
                         ends_salvaged=log_ends_salvaged(log))
 
 
-def _check_writable(save: Path) -> None:
-    """Refuse, before reading anything, a --save path that cannot be written (read-only folder, full disk)."""
-    existed = save.exists()
-    try:
-        with open(save, "ab"):
-            pass
-    except OSError as e:
-        raise ReplayError(f"{save.parent}: cannot write the recording {save.name} there ({e.strerror or e}). "
-                          "Fix: choose a writable --save path") from None
-    if not existed:
-        save.unlink(missing_ok=True)
-
-
 def log_ends_salvaged(log) -> bool:
     """True when the LAST segment is truncated or damaged (the replay ends early), not just an earlier
     segment that a resume continued."""
     return bool(log.segments) and not log.segments[-1].ok
 
 
-def _has_display() -> bool:
-    import os
-
-    if sys.platform in ("darwin", "win32"):
-        return True
-    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-def parse_time(text: str) -> float:
-    """Seconds from '95', '95.5', '1:35' or '0:01:35'."""
-    s = str(text).strip()
-    try:
-        if ":" in s:
-            parts = [float(p) for p in s.split(":")]
-            if (len(parts) > 3 or any(not math.isfinite(p) or p < 0 for p in parts)
-                    or any(p >= 60 for p in parts[1:])):  # '1:75' is a typo, not 135 s
-                raise ValueError
-            v = 0.0
-            for p in parts:
-                v = v * 60 + p
-            return v
-        v = float(s)
-        if not math.isfinite(v) or v < 0:  # the session clock starts at 0
-            raise ValueError
-        return v
-    except ValueError:
-        raise ReplayError(f"{text!r} is not a time. Fix: give seconds on the session clock (t_mono), e.g. 95, "
-                          "95.5 or 1:35") from None
