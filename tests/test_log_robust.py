@@ -265,3 +265,14 @@ def test_read_only_folder_is_one_clear_error(read_only_dir):
     from tests.test_runner import Clock
     with pytest.raises(LogWriteError, match="cannot be written"):
         Runner(None, "P01", read_only_dir, clock=Clock(), preview="off")
+
+
+def test_close_of_a_writer_that_failed_to_open_is_a_no_op(tmp_path):
+    """A signal handler may find and close() a writer whose construction raised: nothing happens."""
+    (tmp_path / "afile").write_text("x")
+    w = SessionWriter.__new__(SessionWriter)
+    with pytest.raises(LogWriteError, match="afile") as e:
+        w.__init__(tmp_path / "afile" / "P01")  # a file in the path: the folder cannot be made
+    assert "is a file, not a folder" in str(e.value)
+    w.close()
+    assert w.failed is None and w.path is None

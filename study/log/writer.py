@@ -99,6 +99,8 @@ def write_error(folder: Path, path: Path | None, e: OSError, written: int = 0) -
         fix = ("the disk is full. Everything flushed before is kept"
                + (f" in {path}" if path else "") + ". Fix: free space on that disk, then continue the "
                "session with --resume")
+    elif e.errno in (errno.ENOTDIR, errno.EEXIST):
+        fix = "a part of this path is a file, not a folder. Fix: choose another output folder"
     elif e.errno in (errno.EROFS, errno.EACCES, errno.EPERM):
         fix = "this folder cannot be written. Fix: choose a writable output folder (or fix its permissions)"
     else:
@@ -163,6 +165,10 @@ class SessionWriter:
                  attachments: list[tuple[str, str, bytes]] | None = None, describe: bool = True):
         self.folder = Path(folder)
         self.path: Path | None = None
+        # set first: close() on a writer whose construction failed (found by a signal handler) is a no-op
+        self._lock = threading.RLock()
+        self._closed = True
+        self._failed: LogWriteError | None = None
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
         except OSError as e:
@@ -183,8 +189,6 @@ class SessionWriter:
         self._simulated = simulated
         self._describe = describe
         self._described = False
-        self._lock = threading.RLock()
-        self._failed: LogWriteError | None = None
         self._seq = 0
         self._dirty = False
         self._last_flush = time.monotonic()
