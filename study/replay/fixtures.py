@@ -40,11 +40,19 @@ class _Clock:
 def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching_s: float = 60.0,
                        robot_hz: float = 30.0, order: tuple = ("K", "G", "KG"),
                        tasks: tuple = ("platter", "pour", "box"), seed: int = 0,
-                       close: bool = True) -> DemoCounts:
-    """Write a complete made-up session; `teaching_s` per condition sets its length."""
+                       close: bool = True, protocol=None) -> DemoCounts:
+    """Write a complete made-up session; `teaching_s` per condition sets its length. `protocol`
+    (a study.protocol.Protocol or a TOML path; default the paper's) is recorded in the start
+    record, and its teaching limit is the timer's."""
     from ckf.skill import CKeyframe, Provenance, Skill
     from ckf.tasks import get_task
     from study.log import SessionWriter
+    from study.protocol import Protocol, load_protocol
+
+    if not isinstance(protocol, Protocol):
+        protocol = load_protocol(protocol or Path(__file__).resolve().parents[2] / "protocols" / "kurenkov2015.toml")
+    limit = float(protocol.teaching_limit_s)
+    modes = {c.id: c.mode for c in protocol.conditions}
 
     rng = np.random.default_rng(seed)
     clock = _Clock()
@@ -88,8 +96,8 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
                 "qpos": q.tolist(), "hand_events": [[0.0, "open"]], "keyframe_times": [1.0, 2.0, 3.0][:len(kfs)],
                 "planning_time_s": 0.2}
 
-    put("/session", {"event": "start", "participant": participant, "protocol": {"name": "demo"},
-                     "protocol_path": "protocols/demo.toml", "protocol_sha256": "0" * 64,
+    put("/session", {"event": "start", "participant": participant, "protocol": protocol.to_dict(),
+                     "protocol_path": protocol.path, "protocol_sha256": protocol.sha256,
                      "assignment": {"order": list(order), "order_index": 0, "tasks": list(tasks),
                                     "method": "demo"},
                      "software": {"study.replay.fixtures": "1"}, "simulated": True})
@@ -111,14 +119,15 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
         t_stop = t_start + teaching_s
         events: list[tuple[float, str]] = []
         # schedule: kinesthetic first (K, KG), then GUI (G, KG), previews throughout
-        if cond in ("K", "KG"):
+        mode = modes.get(cond, {"K": "kinesthetic", "G": "gui", "KG": "kgui"}.get(cond, "gui"))
+        if mode in ("kinesthetic", "kgui"):
             for d in range(2):
                 events += [(t_start + teaching_s * (0.05 + 0.2 * d), f"demo_start {d}")]
                 for k in range(len(spec.natural_keyframes)):
                     events.append((t_start + teaching_s * (0.07 + 0.2 * d + 0.04 * k), f"kf {d} {k}"))
                 events.append((t_start + teaching_s * (0.2 + 0.2 * d), f"demo_end {d}"))
             events.append((t_start + teaching_s * 0.42, "learned"))
-        if cond in ("G", "KG"):
+        if mode in ("gui", "kgui"):
             for j in range(6):
                 events.append((t_start + teaching_s * (0.45 + 0.06 * j), f"gui {j}"))
         events += [(t_start + teaching_s * 0.5, "preview ok"), (t_start + teaching_s * 0.85, "preview fail")]
@@ -140,7 +149,7 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
             kind, *arg = what.split()
             if kind == "tick":
                 el = clock.t - t_start
-                put("/timer", {"event": "tick", "condition": cond, "elapsed_s": el, "remaining_s": 600.0 - el})
+                put("/timer", {"event": "tick", "condition": cond, "elapsed_s": el, "remaining_s": limit - el})
             elif kind == "demo_start":
                 demos.append([])
                 put("/teach/kinesthetic", {"event": "demonstration_started", "condition": cond, "task": task,
@@ -168,13 +177,13 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
                                          orientation=list(nk.orientation), hand=nk.hand))
                 skill = Skill(f"{task}-{cond}", task, tuple(kfs), Provenance(kind="learned", method="kmeans"))
                 snapshot("learned")
-                if cond == "KG":
+                if mode == "kgui":
                     snapshot("pre_edit")
             elif kind == "gui":
                 j = int(arg[0])
                 kfs = list(skill.keyframes)
                 gbase = {"condition": cond, "task": task}
-                if not kfs or (cond == "G" and j < 3):
+                if not kfs or (mode == "gui" and j < 3):
                     nk = spec.natural_keyframes[min(j, len(spec.natural_keyframes) - 1)]
                     kf = CKeyframe(center=list(nk.position), rotation=[1, 0, 0, 0],
                                    half_extents=[0.03, 0.03, 0.03], orientation=list(nk.orientation), hand=nk.hand)
@@ -220,7 +229,7 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
     put("/phase", {"event": "enter", "phase": "final_survey", "condition": None, "position": None, "task": None},
         0.5)
     put("/survey", {"instrument": "preference", "condition": None, "question_id": "preference",
-                    "question": "Which mode of teaching would you choose?", "answer": "KG"}, 3.0)
+                    "question": "Which mode of teaching would you choose?", "answer": order[-1]}, 3.0)
     put("/experimenter", {"event": "note", "text": "participant liked the boxes"}, 1.0)
     put("/session", {"event": "end", "participant": participant}, 1.0)
     counts.t_end = clock.t
