@@ -78,7 +78,8 @@ USER_ERRORS = (
     ("ckf.learn", "LearningError"), ("ckf.tasks", "UnknownTaskError"), ("study.protocol", "ProtocolError"),
     ("study.ids", "InvalidParticipantId"), ("study.log", "SegmentLocked"), ("study.runner", "SessionExists"),
     ("study.runner", "NothingToResume"), ("study.runner", "EventRejected"),
-    ("study.replay.convert", "ReplayError"), ("study.export.errors", "ExportError"),
+    ("study.replay.source", "ReplayError"), ("study.replay.convert", "ReplayError"),
+    ("study.export.errors", "ExportError"),
     ("study.log.errors", "LogError"),
 )
 
@@ -89,7 +90,7 @@ def user_errors() -> tuple[type[BaseException], ...]:
     found = []
     for module, name in USER_ERRORS:
         cls = getattr(sys.modules.get(module), name, None)
-        if isinstance(cls, type) and issubclass(cls, BaseException):
+        if isinstance(cls, type) and issubclass(cls, BaseException) and cls not in found:
             found.append(cls)
     return tuple(found)
 
