@@ -143,9 +143,15 @@ def _namespace_mount() -> str | None:
 
     if not shutil.which("unshare"):
         return "no unshare(1) on this machine"
-    r = subprocess.run(["unshare", "-rm", "sh", "-c", "mount -t tmpfs -o size=64k tmpfs /mnt"], capture_output=True,
-                       text=True)
+    try:
+        r = subprocess.run(["unshare", "-rm", "sh", "-c", "mount -t tmpfs -o size=64k tmpfs /mnt"],
+                           capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.TimeoutExpired) as e:
+        return f"cannot run unshare: {e}"
     return None if r.returncode == 0 else f"cannot mount a tmpfs in a user namespace: {r.stderr.strip()}"
+
+
+NO_MOUNT = _namespace_mount()
 
 
 def in_namespace(script: str, **kw):
@@ -156,7 +162,7 @@ def in_namespace(script: str, **kw):
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(_namespace_mount() is not None, reason=str(_namespace_mount()))
+@pytest.mark.skipif(NO_MOUNT is not None, reason=str(NO_MOUNT))
 def test_read_only_output_folders_give_one_message(tmp_path):
     from study.replay.fixtures import write_demo_session
 
@@ -173,13 +179,16 @@ $STUDY export foxglove {tmp_path}/src/P01 {ro}/P01.mcap; echo "rc=$?"
     r = in_namespace(script, cwd=tmp_path)
     assert "Traceback" not in r.stderr, r.stderr
     assert r.stdout.count("rc=1") + r.stdout.count("rc=2") == 5, (r.stdout, r.stderr)
-    for folder in (f"{ro}/sim", f"{ro}/P01", f"{ro}/report", f"{ro}/P01.rrd", f"{ro}/P01.mcap"):
-        assert folder in r.stderr, (folder, r.stderr)
-    assert r.stderr.count("Read-only file system") >= 4
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 5, lines  # one message a command
+    for line, names in zip(lines, [("sim",), ("P01",), ("report",), ("P01.rrd",), ("P01.mcap",)]):
+        assert str(ro) in line and all(n in line for n in names), line  # names the folder (and file)
+        assert "Read-only file system" in line, line
+        assert "Fix" in line or "choose" in line, line  # and what to do
 
 
 @pytest.mark.slow
-@pytest.mark.skipif(_namespace_mount() is not None, reason=str(_namespace_mount()))
+@pytest.mark.skipif(NO_MOUNT is not None, reason=str(NO_MOUNT))
 def test_full_disk_keeps_what_was_written_and_resume_finishes(tmp_path):
     disk = tmp_path / "disk"
     disk.mkdir()
