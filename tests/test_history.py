@@ -240,3 +240,20 @@ def test_agrees_with_the_analysis_loader_where_it_reads_the_same_thing(tmp_path)
         assert row["difficulty"] == c.survey.answer("difficulty")
         assert row["skill_hash"] == c.final_skill.skill_hash
         assert row["preference"] == h.final_survey.answer("preference")
+
+
+def test_undo_snapshots_are_marked():
+    skill = {"name": "s", "task": "pour", "keyframes": []}
+    h = SessionHistory.fold([
+        ("/session", {"event": "start", "participant": "X", "t_mono": 0.0, "t_wall": 1.0,
+                      "assignment": {"order": ["G"], "tasks": ["pour"]}}),
+        ("/phase", {"event": "enter", "phase": "teaching", "condition": "G", "position": 1, "task": "pour",
+                    "t_mono": 1.0}),
+        ("/skill", {"reason": "edit", "condition": "G", "position": 1, "task": "pour", "skill": skill,
+                    "skill_hash": "a", "t_mono": 2.0}),
+        ("/teach/gui", {"event": "undo", "condition": "G", "task": "pour", "index": None, "skill": skill,
+                        "t_mono": 3.0}),
+    ])
+    snaps = h.condition(1).teaching.skills
+    assert [(s.reason, s.undo, s.skill_hash) for s in snaps] == [("edit", False, "a"), ("edit", True, None)]
+    assert [e.event for e in h.condition(1).teaching.gui_edits] == ["undo"]

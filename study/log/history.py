@@ -55,6 +55,7 @@ class SkillSnapshot:
     skill: dict
     skill_hash: str | None
     phase: str | None
+    undo: bool = False  # the skill a /teach/gui "undo" record carries (reason "edit", no hash)
 
     def load(self):
         """The snapshot as a ckf.skill.Skill (raises ckf.skill's error for a malformed one)."""
@@ -532,7 +533,7 @@ class SessionHistory:
         self._activity(run, r)
         run.gui.append(r)
         if r.event == "undo" and isinstance(r.skill, dict):
-            run.skills.append(SkillSnapshot(r.t_mono, "edit", r.skill, None, r.phase))
+            run.skills.append(SkillSnapshot(r.t_mono, "edit", r.skill, None, r.phase, undo=True))
 
     def _on_skill(self, r: SkillRecord) -> None:
         run = self._run_for(r, r.phase, r.position)
