@@ -9,7 +9,8 @@ once a second.
 - `study.log.writer.SessionWriter`: writes one segment (accepts dicts or records).
 - `study.log.reader.read_session`: raw messages of all segments, salvaging truncation and damage.
 - `study.log.repair.repair`: a damaged file's salvage into a NEW file.
-- `study.log.history.SessionHistory`: the one fold of a session that every reader takes.
+- `study.log.history.SessionHistory`: the one fold of a session that every reader takes; what it
+  folds into (PhaseRun, Demonstration, SkillSnapshot, SurveyAnswers, ...) is `study.log.runs`.
 - `study.log.skill_files`: the skill JSON files beside the log.
 """
 
