@@ -394,8 +394,10 @@ def _checker(tp: Any):
 
 
 def _is_float(tp: Any) -> bool:
-    return tp is float or (typing.get_origin(tp) in (Union, types.UnionType) and float in typing.get_args(tp)
-                           and int not in typing.get_args(tp))
+    """A float field (or float | None): an integer in the JSON reads as a float. Not for mixed fields
+    such as a survey answer, where 3 stays 3."""
+    return tp is float or (typing.get_origin(tp) in (Union, types.UnionType)
+                           and set(typing.get_args(tp)) == {float, type(None)})
 
 
 _FIELDS: dict[type, list[tuple[str, Any, bool]]] = {}
