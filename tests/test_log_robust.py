@@ -276,3 +276,22 @@ def test_close_of_a_writer_that_failed_to_open_is_a_no_op(tmp_path):
     assert "is a file, not a folder" in str(e.value)
     w.close()
     assert w.failed is None and w.path is None
+
+
+def test_replay_cli_on_a_malformed_log_says_what_it_skipped(tmp_path, capsys, monkeypatch):
+    from study.cli import main
+
+    monkeypatch.setenv("HOME", str(tmp_path))
+    folder = tmp_path / "P01"
+    folder.mkdir()
+    raw_log(folder / "session.mcap", [("/session", GOOD), ("/experimenter", b"[" * 5000),
+                                      ("/experimenter", b"\xff\xfe"), ("/phase", b'{"event": "enter"')])
+    assert main(["replay", str(folder), "--save", str(tmp_path / "P01.rrd")]) == 0
+    err = capsys.readouterr().err
+    assert "session.mcap" in err and "3 unreadable message(s) dropped" in err and "Traceback" not in err
+    empty = tmp_path / "E01"
+    empty.mkdir()
+    raw_log(empty / "session.mcap", [("/experimenter", b"\xff")])
+    assert main(["replay", str(empty), "--save", str(tmp_path / "E01.rrd")]) == 2
+    err = capsys.readouterr().err
+    assert "no readable messages" in err and "E01" in err and "Fix:" in err
