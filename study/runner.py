@@ -35,7 +35,8 @@ Public API (everything a front end needs)::
                                      #   selected, demonstrations (count), demonstration_keyframes (the
                                      #   completed ones: [[{position, orientation, hand}]]),
                                      #   current_demonstration (its keyframes, or None), editor_open,
-                                     #   questions (list of dicts), answers, preview_pending, done
+                                     #   questions (list of dicts), answers, preview_pending, done,
+                                     #   can_undo (GuiUndo would restore an earlier skill)
     runner.subscribe(fn)             # fn(notice) for every notice, incl. background preview results
     runner.phase, runner.done, runner.folder, runner.assignment, runner.skill, runner.segment,
     runner.participant, runner.protocol, runner.step (Step(phase, position, condition, task)), runner.steps
@@ -50,7 +51,7 @@ DemonstrationStarted, DemonstrationEnded, DemonstrationDiscarded, HandToggled(ha
 GuiCreate(center=None, half_extents=None, rotation=None, orientation=None, hand=None, index=None),
 GuiMove(center, index=None), GuiRotate(rotation=None, orientation=None, index=None),
 GuiResize(half_extents, index=None), GuiDelete(index=None), GuiReorder(index, to_index),
-GuiSelect(index), OpenEditor, PreviewRequest(seed=None), SurveyAnswer(question_id, answer),
+GuiSelect(index), GuiUndo, OpenEditor, PreviewRequest(seed=None), SurveyAnswer(question_id, answer),
 Pause, Resume, Note(text), RobotState(qpos, hand=None).
 Gui* events with index=None act on the selected c-keyframe. Events that make no sense in the
 current phase or mode raise `EventRejected` (a ValueError) with the reason; nothing is logged.
@@ -183,6 +184,11 @@ class GuiSelect:
 
 
 @dataclasses.dataclass(frozen=True)
+class GuiUndo:
+    """Restore the skill as it was before the last skill-changing GUI edit of this condition."""
+
+
+@dataclasses.dataclass(frozen=True)
 class OpenEditor:
     """K-GUI: learn from the demonstrations so far and open the skill in the editor."""
 
@@ -219,7 +225,7 @@ class RobotState:
     hand: str | None = None
 
 
-GUI_EVENTS = (GuiCreate, GuiMove, GuiRotate, GuiResize, GuiDelete, GuiReorder, GuiSelect)
+GUI_EVENTS = (GuiCreate, GuiMove, GuiRotate, GuiResize, GuiDelete, GuiReorder, GuiSelect, GuiUndo)
 KIN_EVENTS = (KeyframeRecorded, DemonstrationStarted, DemonstrationEnded, DemonstrationDiscarded)
 
 
@@ -287,6 +293,7 @@ class _Teach:
     pre_edit: Skill | None = None
     edited: bool = False
     selected: int | None = None
+    undo: list = dataclasses.field(default_factory=list)  # (skill, edited) before each GUI edit
 
 
 def _finite(values: Any, what: str, n: int | None = None) -> list[float]:
@@ -488,7 +495,7 @@ class Runner:
     def _replay_teach(self, step: Step, msgs: list) -> _Teach:
         t = self._new_teach(step)
         c = step.condition
-        started = False
+        started = undoing = False
         for ch, m in msgs:
             if ch == "/phase" and m.get("phase") == "teaching" and m.get("position") == step.position and m.get("event") == "enter":
                 started = True
@@ -511,16 +518,23 @@ class Runner:
                     t.hand = m["hand"]
                 if isinstance(m.get("demonstration"), int):
                     t.demo_counter = max(t.demo_counter, m["demonstration"] + 1)
+            elif ch == "/teach/gui" and m.get("event") == "undo":
+                undoing = True
             elif ch == "/skill" and isinstance(m.get("skill"), dict):
                 try:
                     sk = Skill.from_dict(m["skill"], "log")
                 except Exception:
                     continue
-                t.skill = sk
                 if m.get("reason") == "pre_edit":
                     t.pre_edit, t.editor_open = sk, True
                 elif m.get("reason") == "edit":
-                    t.edited = True
+                    if undoing and t.undo:
+                        _, t.edited = t.undo.pop()
+                    elif sk.content_hash() != t.skill.content_hash():  # (a resume re-logs its snapshot)
+                        t.undo.append((t.skill, t.edited))
+                        t.edited = True
+                    undoing = False
+                t.skill = sk
         return t
 
     # -- plumbing -------------------------------------------------------------------------------
@@ -589,10 +603,14 @@ class Runner:
             self._teach = None
         if not resumed:
             self._answers = {}
+        # the lock, the warning and a pause belong to the teaching phase they happened in: never
+        # carried into the next phase (a locked or paused condition must not lock the next practice)
+        self._locked, self._paused = False, False
+        if step.phase != "teaching":
+            self._warned = False
         if step.phase == "teaching":
             if not resumed:
                 self._elapsed_before, self._warned = 0.0, False
-            self._locked, self._paused = False, False
             self._run_start = self.now()
             self._next_tick = (int(self._elapsed_before / self.protocol.tick_s) + 1) * self.protocol.tick_s
             extra["teaching_time_s"] = self._elapsed_before
@@ -736,7 +754,7 @@ class Runner:
                 raise EventRejected(f"{type(ev).__name__} is only possible while teaching or practising "
                                     f"(phase: {phase})")
             if self._locked:
-                raise EventRejected("teaching time is over (10 minutes)")
+                raise EventRejected(f"teaching time is over ({self.protocol.teaching_limit_s / 60:g} minutes)")
             if self._paused and not (isinstance(ev, GuiSelect) and self._teach.editor_open):
                 # the pause stops the clock; teaching while it is stopped would be untimed teaching
                 raise EventRejected(PAUSED_MESSAGE)
@@ -905,6 +923,9 @@ class Runner:
         t = self._teach
         if t.mode == "kinesthetic":
             raise EventRejected("kinesthetic teaching has no editor")
+        if isinstance(ev, GuiUndo):
+            self._undo()
+            return
         if not t.editor_open:  # K-GUI: the first edit opens the editor
             self._open_editor()
         kfs = list(t.skill.keyframes)
@@ -969,6 +990,7 @@ class Runner:
             if isinstance(e, EventRejected):
                 raise
             raise EventRejected(str(e)) from None
+        t.undo.append((t.skill, t.edited))
         if t.mode == "kgui" and not t.edited:
             t.skill = t.skill.edited(kfs, source="gui")
         else:
@@ -979,9 +1001,20 @@ class Runner:
                       to_index=ev.to_index if isinstance(ev, GuiReorder) else None)
         self._log_skill("edit")
 
-    def _gui_log(self, event: str, index: int | None, kf: CKeyframe | None, to_index: int | None = None) -> None:
+    def _undo(self) -> None:
+        t = self._teach
+        if not t.undo:
+            raise EventRejected("nothing to undo: no GUI edit of this skill yet")
+        t.skill, t.edited = t.undo.pop()
+        if t.selected is not None and t.selected >= len(t.skill.keyframes):
+            t.selected = None
+        self._gui_log("undo", None, None, skill=t.skill.to_dict())
+        self._log_skill("edit")
+
+    def _gui_log(self, event: str, index: int | None, kf: CKeyframe | None, to_index: int | None = None,
+                 **extra: Any) -> None:
         msg = {"event": event, "condition": self.step.condition, "task": self.step.task, "index": index,
-               "keyframe": kf.to_dict() if kf is not None else None, "phase": self.phase}
+               "keyframe": kf.to_dict() if kf is not None else None, "phase": self.phase, **extra}
         if to_index is not None:
             msg["to_index"] = to_index
         self._log("/teach/gui", msg)
@@ -1067,7 +1100,7 @@ class Runner:
             "elapsed_s": el, "remaining_s": max(0.0, lim - el) if s.phase == "teaching" else None,
             "warned": self._warned, "locked": self._locked, "paused": self._paused,
             "skill": t.skill.to_dict() if t else None, "selected": t.selected if t else None,
-            "editor_open": t.editor_open if t else False,
+            "editor_open": t.editor_open if t else False, "can_undo": bool(t and t.undo),
             "demonstrations": len(t.demonstrations) if t else 0,
             "demonstration_keyframes": [[_kf_copy(k) for k in d] for d in t.demonstrations] if t else [],
             "current_demonstration": [_kf_copy(k) for k in t.current] if t and t.current is not None else None,

@@ -248,3 +248,28 @@ def test_interrupted_while_paused_resumes_paused(tmp_path):
     r.close()
     timer = [m["event"] for m in read_session(tmp_path / "b" / "P01").channel("/timer") if m["event"] != "tick"]
     assert timer[-2:] == ["paused", "resumed"] and timer.count("paused") == 2
+
+
+def test_gui_undo_stack_survives_a_resume(tmp_path):
+    from study.runner import GuiMove, GuiUndo
+    clock = Clock()
+    r = Runner(None, "P01", tmp_path / "a", clock=clock, preview="off", order=("G", "K", "KG"))
+    r.handle(Next())
+    r.handle(Next())
+    r.handle(GuiCreate(center=[0.4, 0.0, 0.1]))
+    r.handle(GuiMove([0.5, 0.1, 0.1], index=0))
+    r.handle(GuiMove([0.6, 0.1, 0.1], index=0))
+    r.handle(GuiUndo())
+    crash(r, tmp_path / "a", tmp_path / "b")
+    r.close()
+    for _ in range(2):  # resumed twice: the re-logged snapshot of a resume is not an edit to undo
+        r2 = Runner(None, "P01", tmp_path / "b", clock=clock, preview="off", resume=True)
+        assert r2.phase == "teaching" and r2.view()["can_undo"] is True
+        assert r2.view()["skill"]["keyframes"][0]["center"] == [0.5, 0.1, 0.1]
+        r2.close()
+    r2 = Runner(None, "P01", tmp_path / "b", clock=clock, preview="off", resume=True)
+    r2.handle(GuiUndo())
+    assert r2.view()["skill"]["keyframes"][0]["center"] == [0.4, 0.0, 0.1]
+    r2.handle(GuiUndo())
+    assert r2.view()["skill"]["keyframes"] == [] and not r2.view()["can_undo"]
+    r2.close()

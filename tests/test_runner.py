@@ -8,7 +8,7 @@ import pytest
 from study.ids import InvalidParticipantId, validate_participant_id
 from study.log import read_session
 from study.runner import (DemonstrationDiscarded, DemonstrationEnded, DemonstrationStarted, EventRejected,
-                          GuiCreate, GuiDelete, GuiMove, GuiReorder, GuiResize, GuiRotate, GuiSelect, HandToggled,
+                          GuiCreate, GuiDelete, GuiMove, GuiReorder, GuiResize, GuiRotate, GuiSelect, GuiUndo, HandToggled,
                           KeyframeRecorded, Next, Note, OpenEditor, Pause, PreviewRequest, Resume, RobotState,
                           Runner, SessionExists, SurveyAnswer)
 
@@ -360,3 +360,92 @@ def test_bad_keyframes_change_nothing_and_log_nothing(tmp_path, clock):
     log = read_session(tmp_path / "P01")
     assert [m["event"] for m in log.channel("/teach/kinesthetic")] == ["hand"]
     assert not log.channel("/robot/state")
+
+
+def test_gui_undo_restores_the_skill_before_the_last_edit(tmp_path, clock):
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("G", "K", "KG"))
+    to_teaching(r, clock)
+    assert r.view()["can_undo"] is False
+    with pytest.raises(EventRejected, match="nothing to undo"):
+        r.handle(GuiUndo())
+    r.handle(GuiCreate(center=[0.4, 0.0, 0.1]))
+    r.handle(GuiSelect(0))  # selecting is not an edit
+    r.handle(GuiMove([0.5, 0.1, 0.1]))
+    r.handle(GuiResize([0.05, 0.05, 0.05]))
+    r.handle(HandToggled())
+    r.handle(GuiCreate())
+    assert r.view()["can_undo"] is True
+    states = []
+    for _ in range(5):
+        r.handle(GuiUndo())
+        states.append([(k["center"], k["half_extents"], k["hand"]) for k in r.view()["skill"]["keyframes"]])
+    assert states[0] == [([0.5, 0.1, 0.1], [0.05] * 3, "closed")]
+    assert states[1] == [([0.5, 0.1, 0.1], [0.05] * 3, "open")]
+    assert states[2] == [([0.5, 0.1, 0.1], [0.025] * 3, "open")]
+    assert states[3] == [([0.4, 0.0, 0.1], [0.025] * 3, "open")]
+    assert states[4] == [] and r.view()["can_undo"] is False and r.view()["selected"] is None
+    with pytest.raises(EventRejected):
+        r.handle(GuiUndo())
+    r.handle(GuiCreate())
+    r.handle(Next())
+    r.close()
+    log = read_session(tmp_path / "P01")
+    undos = log.where("/teach/gui", event="undo")
+    assert len(undos) == 5 and undos[0]["skill"]["keyframes"][0]["hand"] == "closed" and undos[-1]["skill"]["keyframes"] == []
+    assert len(log.where("/skill", reason="final")[0]["skill"]["keyframes"]) == 1
+
+
+def test_gui_undo_is_per_condition_and_not_in_kinesthetic(tmp_path, clock):
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("KG", "K", "G"))
+    to_teaching(r, clock)
+    demo(r, clock)
+    with pytest.raises(EventRejected):  # K-GUI: nothing edited yet (the editor is not even open)
+        r.handle(GuiUndo())
+    assert not r.view()["editor_open"]
+    learned = r.view()["skill"]
+    r.handle(GuiResize([0.1, 0.1, 0.1], index=0))
+    r.handle(GuiUndo())
+    assert r.view()["skill"]["keyframes"] == learned["keyframes"]
+    r.handle(GuiResize([0.1, 0.1, 0.1], index=0))
+    r.handle(Next())
+    r.handle(SurveyAnswer("difficulty", 3))
+    r.handle(Next())
+    assert r.phase == "practice" and r.view()["can_undo"] is False
+    r.handle(Next())
+    with pytest.raises(EventRejected, match="no editor"):
+        r.handle(GuiUndo())
+    r.close()
+
+
+def test_a_locked_condition_leaves_the_next_practice_usable(tmp_path, clock):
+    """Issue 10: after the lock, the next condition's practice said 'teaching is locked'."""
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("G", "K", "KG"))
+    to_teaching(r, clock)
+    r.handle(GuiCreate())
+    clock.t += 601
+    kinds = [n.kind for n in r.tick()]
+    assert "locked" in kinds and r.phase == "survey"
+    assert r.view()["locked"] is False and r.view()["warned"] is False
+    r.handle(SurveyAnswer("difficulty", 5))
+    r.handle(Next())
+    assert r.phase == "practice" and r.view()["mode"] == "kinesthetic"
+    v = r.view()
+    assert v["locked"] is False and v["warned"] is False and "locked" not in v["instructions"].lower()
+    demo(r, clock)  # practice works
+    assert r.view()["demonstrations"] == 1
+    r.handle(Next())
+    assert r.phase == "teaching" and not r.view()["locked"]
+    demo(r, clock)
+    r.close()
+
+
+def test_next_while_paused_leaves_the_next_practice_usable(tmp_path, clock):
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("G", "K", "KG"))
+    to_teaching(r, clock)
+    r.handle(Pause())
+    r.handle(Next())
+    assert r.phase == "survey" and r.view()["paused"] is False
+    r.handle(Next())
+    assert r.phase == "practice"
+    demo(r, clock)
+    r.close()
