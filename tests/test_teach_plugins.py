@@ -325,7 +325,7 @@ def test_lock_at_ten_minutes(tmp_path):
     now[0] = 10 * 60 + 1
     session.tick()
     st = session.state()
-    assert st["locked"] and st["mode"] == "" and st["phase"] == "survey"
+    assert not st["locked"] and st["mode"] == "" and st["phase"] == "survey"  # the lock ends with its teaching phase (C1)
     assert session.gui_created() == -1
     assert st["survey"] and st["survey"][0]["id"] == "difficulty"
     session.close()

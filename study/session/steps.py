@@ -1,0 +1,46 @@
+"""The session's steps: introduction, then practice, teaching and survey per condition, then the end.
+
+A participant's steps follow from the protocol and the counterbalanced condition order; the
+task at position i is the protocol's `tasks.order[i]`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Sequence
+
+from study import survey
+from study.protocol import Protocol
+
+PHASES = ("introduction", "practice", "teaching", "survey", "final_survey", "done")
+TEACHING_PHASES = ("practice", "teaching")
+SURVEY_PHASES = ("survey", "final_survey")
+
+
+@dataclasses.dataclass(frozen=True)
+class Step:
+    phase: str
+    position: int | None = None
+    condition: str | None = None
+    task: str | None = None
+
+
+def build_steps(protocol: Protocol, order: Sequence[str]) -> list[Step]:
+    steps = [Step("introduction")]
+    for i, cid in enumerate(order):
+        task = protocol.tasks[i]
+        steps += [Step("practice", i + 1, cid, protocol.practice_task), Step("teaching", i + 1, cid, task),
+                  Step("survey", i + 1, cid, task)]
+    return steps + [Step("final_survey"), Step("done")]
+
+
+def mode_of(protocol: Protocol, step: Step) -> str | None:
+    return protocol.condition(step.condition).mode if step.condition else None
+
+
+def questions_for(protocol: Protocol, step: Step) -> list[tuple[str, survey.Question]]:
+    """(instrument name, question) of the survey at this step (after a condition, or the final one)."""
+    if step.phase not in SURVEY_PHASES:
+        return []
+    scope = "condition" if step.phase == "survey" else "final"
+    return [(inst.name, q) for inst in protocol.instruments(scope) for q in inst.questions]

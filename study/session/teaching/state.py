@@ -1,0 +1,38 @@
+"""What is being taught in one practice or teaching phase: the demonstrations, the editor, the skill.
+
+K keeps demonstrations and the skill learned from them; G starts with the editor open on an
+empty skill; K-GUI takes demonstrations until the editor opens on the learned skill
+(`pre_edit`). `skill` is the skill as it is now, whatever the mode.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from ckf.skill import Provenance, Skill
+from study.session.steps import Step
+from study.session.teaching.editor import Editor
+from study.session.teaching.kinesthetic import Demonstrations
+
+
+@dataclasses.dataclass
+class Teaching:
+    mode: str  # "kinesthetic" | "gui" | "kgui"
+    learned: Skill  # the skill before the editor (empty, or learned from the demonstrations)
+    demos: Demonstrations = dataclasses.field(default_factory=Demonstrations)
+    editor: Editor | None = None  # None until the editor is open (G: from the start)
+    pre_edit: Skill | None = None  # K-GUI: the learned skill as the editor opened
+
+    @property
+    def skill(self) -> Skill:
+        return self.editor.skill if self.editor is not None else self.learned
+
+    @property
+    def editor_open(self) -> bool:
+        return self.editor is not None
+
+
+def new_teaching(participant: str, step: Step, mode: str) -> Teaching:
+    name = f"{participant}_{step.position}_{step.condition}_{step.task}"
+    skill = Skill(name, step.task, (), Provenance(kind="created", source=mode, created=Provenance.now()))
+    return Teaching(mode=mode, learned=skill, editor=Editor(skill) if mode == "gui" else None)

@@ -1,0 +1,62 @@
+"""What a front end shows: the runner's state as one plain dict (copies, so nothing leaks back).
+
+Keys (C1: keys may be added, never removed or renamed): participant, phase, condition, mode,
+position, task, order, instructions, elapsed_s, remaining_s, limit_s, warned, locked, paused,
+skill, selected, editor_open, can_undo, demonstrations, demonstration_keyframes,
+current_demonstration, hand, questions, answers, preview_pending, done, feedback.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from study.session.steps import questions_for
+
+if TYPE_CHECKING:
+    from study.session.phases import Runner
+
+
+def _kf_copy(k: dict) -> dict:
+    return {"position": list(k.get("position") or []), "orientation": list(k.get("orientation") or []),
+            "hand": k.get("hand")}
+
+
+def instructions(runner: "Runner") -> str:
+    s, p = runner.step, runner.protocol
+    if s.phase == "introduction":
+        return p.introduction
+    if s.phase == "practice":
+        return f"{p.practice_description}\n\n{p.practice_instructions.get(runner.mode(), '')}".strip()
+    if s.phase == "teaching":
+        c = p.condition(s.condition)
+        return f"{p.task_descriptions.get(s.task, s.task)}\n\n{c.instructions}".strip()
+    if s.phase in ("survey", "final_survey"):
+        return "Please answer the questions."
+    return "Thank you: the session is complete."
+
+
+def build_view(runner: "Runner") -> dict[str, Any]:
+    s, t, timer = runner.step, runner.teaching, runner.timer
+    teaching = s.phase == "teaching"
+    el = runner.elapsed() if teaching else 0.0
+    ed = t.editor if t else None
+    cond = runner.protocol.condition(s.condition) if s.condition else None
+    return {
+        "participant": runner.participant, "phase": s.phase, "condition": s.condition, "mode": runner.mode(),
+        "position": s.position, "task": s.task, "order": list(runner.assignment.order),
+        "instructions": instructions(runner),
+        "elapsed_s": el, "remaining_s": max(0.0, timer.limit_s - el) if teaching else None,
+        "limit_s": timer.limit_s if teaching else None,
+        "warned": timer.warned and teaching, "locked": timer.locked and teaching, "paused": timer.paused and teaching,
+        "skill": t.skill.to_dict() if t else None, "selected": ed.selected if ed else None,
+        "editor_open": t.editor_open if t else False, "can_undo": bool(ed and ed.can_undo),
+        "demonstrations": len(t.demos.done) if t else 0,
+        "demonstration_keyframes": [[_kf_copy(k) for k in d] for d in t.demos.done] if t else [],
+        "current_demonstration": [_kf_copy(k) for k in t.demos.current]
+        if t and t.demos.current is not None else None,
+        "hand": t.demos.hand if t else None,
+        "questions": [{"instrument": inst, **q.to_dict()} for inst, q in questions_for(runner.protocol, s)],
+        "answers": dict(runner.answers), "preview_pending": runner.previewer.pending is not None,
+        "done": runner.done,
+        "feedback": getattr(cond, "feedback", "none") if cond else "none",
+    }
