@@ -3,12 +3,19 @@
 `load_protocol(path)` returns a `Protocol` or raises `ProtocolError` listing every problem;
 `check_protocol(path)` returns the list of `Issue`s (line, field, message) without raising.
 Line numbers come from finding each key's line in the TOML text (tomllib gives none).
+
+The check refuses what the runner cannot run (a protocol that passes it runs): times that are
+not finite positive numbers of seconds, a warning not before the limit, a tick interval outside
+[MIN_TICK_S, MAX_TICK_S], condition ids that are empty, not safe in a file name or duplicated
+(also when differing only in case), a file that is not UTF-8 text, larger than MAX_FILE_BYTES or
+nested deeper than TOML's parser allows, and numbers too large to be meant.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 import re
 import tomllib
 from pathlib import Path
@@ -21,6 +28,15 @@ MODES = ("kinesthetic", "gui", "kgui")
 KNOWN_TASKS = ("practice", "platter", "pour", "box")
 COUNTERBALANCE_METHODS = ("auto", "full", "latin")
 DEFAULT_PROTOCOL = Path(__file__).resolve().parent.parent / "protocols" / "kurenkov2015.toml"
+#: Live feedback a condition can show while teaching (issue 13): none, or the training-scene robustness.
+FEEDBACK = ("none", "robustness")
+#: Limits of what the runner can run (see the module docstring).
+MAX_FILE_BYTES = 1_000_000
+MIN_TICK_S, MAX_TICK_S = 0.1, 5.0  # the log contract's tick interval is at most 5 s
+MAX_TEACHING_LIMIT_S = 24 * 3600.0
+MAX_SEED = 2**63 - 1
+MAX_FULL_ORDERS_CONDITIONS = 6  # "full" counterbalancing of 7 conditions would be 5,040 orders
+CONDITION_ID = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,15}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -47,6 +63,7 @@ class Condition:
     mode: str  # "kinesthetic" | "gui" | "kgui"
     description: str = ""
     instructions: str = ""
+    feedback: str = "none"  # one of FEEDBACK: what the teaching page shows after each edit
 
 
 @dataclasses.dataclass(frozen=True)
@@ -247,19 +264,26 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
     seen = set()
     for i, cd in enumerate(conds):
         p = ("conditions", i)
-        cd = c.table(cd, p, {"id": True, "name": False, "mode": True, "description": False, "instructions": False})
+        cd = c.table(cd, p, {"id": True, "name": False, "mode": True, "description": False, "instructions": False,
+                             "feedback": False})
         cid = c.typed(cd, p, "id", (str,), "")
-        if cid and not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]{0,15}", cid):
-            c.err(p + ("id",), f"{cid!r} is not a short id (letters, digits, '_', starting with a letter)")
-        if cid in seen:
-            c.err(p + ("id",), f"duplicate condition id {cid!r}")
-        seen.add(cid)
+        if "id" in cd and isinstance(cd["id"], str) and not CONDITION_ID.fullmatch(cid):
+            c.err(p + ("id",), f"{cid!r} is not a short id: use 1-16 letters, digits or '_', starting with a "
+                               "letter (it names the condition's skill files), e.g. id = \"K\"")
+        if cid and cid.lower() in seen:
+            c.err(p + ("id",), f"duplicate condition id {cid!r} (ids must differ also when case is ignored: "
+                               "they name files). Fix: give each condition its own id")
+        seen.add(cid.lower())
+        feedback = c.typed(cd, p, "feedback", (str,), "none")
+        if feedback not in FEEDBACK:
+            c.err(p + ("feedback",), f"unknown feedback {feedback!r}; use one of {', '.join(map(repr, FEEDBACK))}")
+            feedback = "none"
         mode = c.typed(cd, p, "mode", (str,), "")
         if "mode" in cd and mode not in MODES:
             c.err(p + ("mode",), f"unknown mode {mode!r}; use one of {', '.join(MODES)}")
         cond_objs.append(Condition(cid, c.typed(cd, p, "name", (str,), cid) or cid, mode,
                                    (c.typed(cd, p, "description", (str,), "") or "").strip(),
-                                   (c.typed(cd, p, "instructions", (str,), "") or "").strip()))
+                                   (c.typed(cd, p, "instructions", (str,), "") or "").strip(), feedback))
     out["conditions"] = tuple(cond_objs)
 
     tasks = c.table(top.get("tasks", {}), ("tasks",), {"order": True, "descriptions": False})
@@ -285,8 +309,12 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
     if method not in COUNTERBALANCE_METHODS:
         c.err(("counterbalance", "method"), f"unknown method {method!r}; use one of {', '.join(COUNTERBALANCE_METHODS)}")
     seed = c.typed(cb, ("counterbalance",), "seed", (int,), 0, "a whole number")
-    if seed < 0:
-        c.err(("counterbalance", "seed"), "must be 0 or more")
+    if not 0 <= seed <= MAX_SEED:
+        c.err(("counterbalance", "seed"), f"must be a whole number from 0 to {MAX_SEED}")
+        seed = 0
+    if method == "full" and len(cond_objs) > MAX_FULL_ORDERS_CONDITIONS:
+        c.err(("counterbalance", "method"), f"\"full\" counterbalancing of {len(cond_objs)} conditions needs "
+                                            f"{len(cond_objs)}! orders. Fix: method = \"latin\" (or \"auto\")")
     out["counterbalance_method"], out["counterbalance_seed"] = method, seed
 
     pr = c.table(top.get("practice", {}), ("practice",), {"task": True, "description": False, "timed": False,
@@ -314,16 +342,13 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
     out["practice_instructions"] = {k: v.strip() for k, v in instr.items() if isinstance(v, str)}
 
     tm = c.table(top.get("timing", {}), ("timing",), {"teaching_limit_s": True, "warning_s": True, "tick_s": False})
-    limit = c.typed(tm, ("timing",), "teaching_limit_s", (int, float), 600, "a number of seconds")
-    warn = c.typed(tm, ("timing",), "warning_s", (int, float), 540, "a number of seconds")
-    tick = c.typed(tm, ("timing",), "tick_s", (int, float), 1, "a number of seconds")
-    if limit <= 0:
-        c.err(("timing", "teaching_limit_s"), "must be more than 0")
-    if warn <= 0 or warn >= limit:
-        c.err(("timing", "warning_s"), f"must be more than 0 and less than teaching_limit_s ({limit})")
-    if not 0 < tick <= 5:
-        c.err(("timing", "tick_s"), "must be more than 0 and at most 5 (the log contract's tick interval)")
-    out["teaching_limit_s"], out["warning_s"], out["tick_s"] = float(limit), float(warn), float(tick)
+    limit = _seconds(c, tm, "teaching_limit_s", 600.0, 0.0, MAX_TEACHING_LIMIT_S, "teaching_limit_s = 600")
+    warn = _seconds(c, tm, "warning_s", 540.0, 0.0, MAX_TEACHING_LIMIT_S, "warning_s = 540")
+    tick = _seconds(c, tm, "tick_s", 1.0, MIN_TICK_S, MAX_TICK_S, "tick_s = 1")
+    if limit is not None and warn is not None and warn >= limit:
+        c.err(("timing", "warning_s"), f"the warning ({warn:g} s) must come before the end of teaching "
+                                       f"(teaching_limit_s = {limit:g}). Fix: e.g. warning_s = {limit * 0.9:g}")
+    out["teaching_limit_s"], out["warning_s"], out["tick_s"] = limit or 600.0, warn or 540.0, tick or 1.0
 
     sv = c.table(top.get("surveys", {}), ("surveys",), {"after_condition": False, "final": False})
     for key, scope in (("after_condition", "condition"), ("final", "final")):
@@ -339,6 +364,25 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
                 good.append(n)
         out["surveys_after_condition" if key == "after_condition" else "surveys_final"] = tuple(good)
     return c.issues, out
+
+
+def _seconds(c: _Checker, table: dict, key: str, default: float, low: float, high: float, example: str) -> float | None:
+    """A [timing] value in seconds: a finite number in (low, high] (low itself for the tick), else an
+    issue and None. Non-finite values (nan, inf) and huge integers are refused here, not at run time."""
+    path = ("timing", key)
+    v = c.typed(table, ("timing",), key, (int, float), default, "a number of seconds")
+    if v is None or (key in table and not isinstance(table[key], (int, float))) or isinstance(table.get(key), bool):
+        return None
+    try:
+        x = float(v)
+    except OverflowError:
+        x = math.inf
+    ok_low = x >= low if key == "tick_s" else x > low
+    if not math.isfinite(x) or not ok_low or x > high:
+        bound = f"at least {low:g}" if key == "tick_s" else f"more than {low:g}"
+        c.err(path, f"must be a finite number of seconds, {bound} and at most {high:g}; got {v!r}. Fix: e.g. {example}")
+        return None
+    return x
 
 
 def _check_descriptions(data: dict, lines: dict[tuple, int]) -> list[Issue]:
@@ -357,11 +401,20 @@ def _check_descriptions(data: dict, lines: dict[tuple, int]) -> list[Issue]:
 
 
 def parse_protocol(text: str, path: str = "<protocol>") -> tuple[Protocol | None, list[Issue]]:
+    if len(text) > MAX_FILE_BYTES:
+        return None, [Issue(None, "(file)", f"{len(text):,} characters is more than a protocol needs (limit "
+                                            f"{MAX_FILE_BYTES:,}). Fix: is this the right file?")]
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         m = re.search(r"line (\d+)", str(e))
-        return None, [Issue(int(m.group(1)) if m else None, "(TOML syntax)", str(e))]
+        return None, [Issue(int(m.group(1)) if m else None, "(TOML syntax)",
+                            f"{e}. Fix: correct the TOML syntax there (https://toml.io)")]
+    except RecursionError:
+        return None, [Issue(None, "(TOML syntax)", "values nested too deeply (arrays or tables inside each other "
+                                                   "hundreds of levels deep). Fix: a protocol needs no such nesting")]
+    except ValueError as e:  # e.g. an integer of thousands of digits ("Exceeds the limit ... digits")
+        return None, [Issue(None, "(TOML syntax)", f"a value cannot be read: {e}. Fix: use ordinary numbers")]
     lines = key_lines(text)
     issues, fields = _validate(data, lines)
     issues += _check_descriptions(data, lines)
@@ -371,21 +424,40 @@ def parse_protocol(text: str, path: str = "<protocol>") -> tuple[Protocol | None
     return proto, []
 
 
+def read_text(path: Path) -> tuple[str | None, list[Issue]]:
+    """The file as UTF-8 text, or the issue saying why it cannot be (missing, a folder, too large,
+    not text)."""
+    try:
+        if path.is_dir():
+            return None, [Issue(None, "(file)", "is a folder, not a protocol file. Fix: name the .toml file")]
+        with open(path, "rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
+    except OSError as e:
+        return None, [Issue(None, "(file)", f"cannot read: {e.strerror or e}. Fix: check the path and permissions")]
+    if len(raw) > MAX_FILE_BYTES:
+        return None, [Issue(None, "(file)", f"more than {MAX_FILE_BYTES:,} bytes: not a protocol. Fix: is this "
+                                            "the right file?")]
+    try:
+        return raw.decode("utf-8"), []
+    except UnicodeDecodeError as e:
+        line = raw[:e.start].count(b"\n") + 1
+        return None, [Issue(line, "(file)", f"not UTF-8 text (byte {e.start}: {raw[e.start:e.start + 1]!r}). "
+                                            "Fix: save the protocol as UTF-8 text")]
+
+
 def check_protocol(path: str | Path) -> list[Issue]:
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as e:
-        return [Issue(None, "(file)", f"cannot read {path}: {e.strerror or e}")]
+    text, issues = read_text(path)
+    if text is None:
+        return issues
     return parse_protocol(text, str(path))[1]
 
 
 def load_protocol(path: str | Path | None = None) -> Protocol:
     path = Path(path) if path else DEFAULT_PROTOCOL
-    try:
-        text = path.read_text()
-    except OSError as e:
-        raise ProtocolError(str(path), [Issue(None, "(file)", f"cannot read: {e.strerror or e}")]) from None
+    text, issues = read_text(path)
+    if text is None:
+        raise ProtocolError(str(path), issues)
     proto, issues = parse_protocol(text, str(path))
     if issues:
         raise ProtocolError(str(path), issues)
@@ -394,6 +466,8 @@ def load_protocol(path: str | Path | None = None) -> Protocol:
 
 def protocol_from_dict(data: dict, path: str = "", sha256: str = "") -> Protocol:
     """A Protocol from the dict a session log stores (the TOML as parsed)."""
+    if not isinstance(data, dict):
+        raise ProtocolError(path or "<logged protocol>", [Issue(None, "(top level)", "expected a table")])
     issues, fields = _validate(data, {})
     if issues:
         raise ProtocolError(path or "<logged protocol>", issues)

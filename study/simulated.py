@@ -38,14 +38,17 @@ from scipy.spatial.transform import Rotation
 
 from study import runner as R
 
+#: Comments a simulated teacher writes about each teaching mode it used (by mode, so any
+#: protocol's conditions get them; a condition's comment is prefixed with its name when the
+#: protocol has two conditions of one mode).
 COMMENTS = {
-    "K": ["Kinesthetic seems more intuitive.", "Moving the arm is easy to learn.",
-          "Kinesthetic shows me exactly what is required, but it is hard to be precise."],
-    "G": ["The GUI gives more freedom but it is not that intuitive.", "Hard to move the camera and the boxes in 3D.",
-          "The GUI can be accurate but it is harder to teach with."],
-    "KG": ["Easy to teach at first with the arm, then I could fix what looked wrong in the GUI.",
-           "Working in the GUI lets me tweak what I showed kinesthetically.",
-           "Combining both took longer but I trust the result more."],
+    "kinesthetic": ["Kinesthetic seems more intuitive.", "Moving the arm is easy to learn.",
+                    "Kinesthetic shows me exactly what is required, but it is hard to be precise."],
+    "gui": ["The GUI gives more freedom but it is not that intuitive.", "Hard to move the camera and the boxes in 3D.",
+            "The GUI can be accurate but it is harder to teach with."],
+    "kgui": ["Easy to teach at first with the arm, then I could fix what looked wrong in the GUI.",
+             "Working in the GUI lets me tweak what I showed kinesthetically.",
+             "Combining both took longer but I trust the result more."],
 }
 
 
@@ -97,7 +100,7 @@ class TeacherParams:
     previews: int = 1  # at most this many previews per condition
     bad_demo_rate: float = 0.15  # chance a demonstration has a mistake (scaled by 1 - skill)
     edit_rate: float = 0.6  # K-GUI: share of learned c-keyframes edited
-    preference: str | None = None  # final answer; None: drawn from the paper's proportions
+    preference: str | None = None  # final answer; None: the condition this teacher found best (_preferred)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -126,7 +129,7 @@ class Teacher:
         self.preview, self.wall_delay = preview, wall_delay
         self.warned = False
         self.effort = 0.0  # effort spent in the current teaching phase (see _spend)
-        self.experience: dict[str, dict] = {}  # per mode: effort, previews, failures, time pressure
+        self.experience: dict[str, dict] = {}  # per condition id: effort, previews, failures, time pressure
         self.q: np.ndarray | None = None  # the arm's joint angles while guiding it
 
     # -- helpers --------------------------------------------------------------------------------
@@ -165,8 +168,8 @@ class Teacher:
             cost *= 1.5 - self.p.skill
         self.effort += cost
 
-    def _experience(self, mode: str) -> dict:
-        return self.experience.setdefault(mode, {"effort": 0.0, "previews": 0, "failed_previews": 0,
+    def _experience(self, condition: str) -> dict:
+        return self.experience.setdefault(condition, {"effort": 0.0, "previews": 0, "failed_previews": 0,
                                                  "warned": False, "minutes": 0.0})
 
     def _natural(self, task: str):
@@ -212,7 +215,7 @@ class Teacher:
             if mode in ("gui", "kgui"):
                 self._gui(runner, v["task"], budget=1, previews=0)
             return
-        exp = self._experience(mode)
+        exp = self._experience(v["condition"])
         self.effort = 0.0
         t0 = self.clock()
         try:
@@ -344,7 +347,7 @@ class Teacher:
             self._wait(runner, 25)  # watching the robot move
             plan = (result or {}).get("plan") or {}
             if runner.phase == "teaching":
-                exp = self._experience(runner.view()["mode"])
+                exp = self._experience(runner.view()["condition"])
                 exp["previews"] += 1
                 exp["failed_previews"] += not plan.get("success", True)
                 self.effort += 0.0 if plan.get("success", True) else ACTION_EFFORT["FailedPreview"]
@@ -385,8 +388,10 @@ class Teacher:
                 continue
             if q["kind"] == "likert":
                 if q["instrument"] == "difficulty":
-                    val = self._felt_difficulty(v["mode"], q["low"], q["high"])
+                    val = self._felt_difficulty(v["condition"], q["low"], q["high"])
                     ans = int(np.clip(round(val + self.rng.normal(0, 0.7)), q["low"], q["high"]))
+                elif q["instrument"] in ("nasa_tlx", "sus"):
+                    ans = self._workload_answer(v["condition"], q)
                 else:
                     steps = (q["high"] - q["low"]) // q["step"]
                     ans = q["low"] + int(self.rng.integers(0, steps + 1)) * q["step"]
@@ -399,25 +404,49 @@ class Teacher:
         self._wait(runner, 5)
         runner.handle(R.Next())
 
-    def _felt_difficulty(self, mode: str, low: int, high: int) -> float:
+    def _workload_answer(self, condition: str, q: dict) -> int:
+        """A NASA-TLX or SUS item from the same experience as the difficulty rating: workload items
+        (and SUS's negatively worded, even items) rise with the felt difficulty, SUS's positive items
+        fall with it; TLX "performance" (perfect .. failure) follows the failed previews."""
+        felt = self._felt_difficulty(condition, 0, 1)
+        if q["id"] == "tlx_performance":
+            e = self._experience(condition)
+            felt = min(1.0, 0.2 + 0.25 * e["failed_previews"] + (0.2 if e["warned"] else 0.0))
+        if q["id"].startswith("sus_") and int(q["id"][4:]) % 2 == 1:
+            felt = 1.0 - felt
+        raw = q["low"] + (q["high"] - q["low"]) * felt + self.rng.normal(0, 0.1 * (q["high"] - q["low"]))
+        steps = round((np.clip(raw, q["low"], q["high"]) - q["low"]) / q["step"])
+        return int(q["low"] + steps * q["step"])
+
+    def _felt_difficulty(self, condition: str, low: int, high: int) -> float:
         """Difficulty felt: saturates with the effort spent, plus failed previews and time pressure."""
-        e = self.experience.get(mode) or self._experience(mode)
+        e = self.experience.get(condition) or self._experience(condition)
         felt = 1.0 - np.exp(-e["effort"] / EFFORT_SCALE) + 0.1 * e["failed_previews"] + (0.15 if e["warned"] else 0.0)
         return low + (high - low) * float(np.clip(felt, 0.0, 1.0))
 
-    def _preferred(self, choices: list[str]) -> str:
-        """The mode this teacher would choose again: the least difficult, weighed against how sure
-        the teacher is the robot learned the right thing (seeing the skill and a preview succeed)."""
-        codes = {"K": "kinesthetic", "G": "gui", "KG": "kgui"}
+    def _preferred(self, choices: list[str], protocol) -> str:
+        """The condition this teacher would choose again: the least difficult, weighed against how
+        sure the teacher is the robot learned the right thing (seeing the skill and a preview succeed)."""
+        modes = {c.id: c.mode for c in protocol.conditions}
+
         def utility(c: str) -> float:
-            e = self.experience.get(codes.get(c, c))
+            e = self.experience.get(c)
             if e is None:
                 return -np.inf
             sure = 0.0
-            if c in ("G", "KG"):  # the skill was shown; previews tell whether it works
+            if modes.get(c) in ("gui", "kgui"):  # the skill was shown; previews tell whether it works
                 sure = 0.15 + 0.1 * min(2, e["previews"] - e["failed_previews"])
-            return -self._felt_difficulty(codes.get(c, c), 0, 1) + sure + self.rng.normal(0, 0.25)
+            return -self._felt_difficulty(c, 0, 1) + sure + self.rng.normal(0, 0.25)
         return str(max(choices, key=utility))
+
+    def _comments(self, protocol) -> str:
+        modes = [c.mode for c in protocol.conditions]
+        picks = []
+        for c in protocol.conditions:
+            if c.mode in COMMENTS:
+                text = str(self.rng.choice(COMMENTS[c.mode]))
+                picks.append(f"{c.name}: {text}" if modes.count(c.mode) > 1 else text)
+        return " ".join(picks)
 
     def _final(self, runner: R.Runner, v: dict) -> None:
         for q in v["questions"]:
@@ -427,11 +456,10 @@ class Teacher:
                 choices = q["choices"]
                 pref = self.p.preference
                 if pref not in choices:
-                    pref = self._preferred(choices)
+                    pref = self._preferred(choices, runner.protocol)
                 ans = pref
             elif q["kind"] == "text":
-                picks = [str(self.rng.choice(COMMENTS[c])) for c in ("K", "G", "KG") if c in COMMENTS]
-                ans = " ".join(picks)
+                ans = self._comments(runner.protocol)
             else:
                 ans = int(self.rng.integers(q["low"], q["high"] + 1))
             self._wait(runner, 40)
