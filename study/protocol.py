@@ -268,15 +268,15 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
                              "feedback": False})
         cid = c.typed(cd, p, "id", (str,), "")
         if "id" in cd and isinstance(cd["id"], str) and not CONDITION_ID.fullmatch(cid):
-            c.err(p + ("id",), f"{cid!r} is not a short id: use 1-16 letters, digits or '_', starting with a "
-                               "letter (it names the condition's skill files), e.g. id = \"K\"")
+            c.err(p + ("id",), f"{cid!r} is not a short id (it names the condition's skill files). Fix: use 1-16 "
+                               "letters, digits or '_', starting with a letter, e.g. id = \"K\"")
         if cid and cid.lower() in seen:
             c.err(p + ("id",), f"duplicate condition id {cid!r} (ids must differ also when case is ignored: "
                                "they name files). Fix: give each condition its own id")
         seen.add(cid.lower())
         feedback = c.typed(cd, p, "feedback", (str,), "none")
         if feedback not in FEEDBACK:
-            c.err(p + ("feedback",), f"unknown feedback {feedback!r}; use one of {', '.join(map(repr, FEEDBACK))}")
+            c.err(p + ("feedback",), f"unknown feedback {feedback!r}. Fix: use one of {', '.join(map(repr, FEEDBACK))}")
             feedback = "none"
         mode = c.typed(cd, p, "mode", (str,), "")
         if "mode" in cd and mode not in MODES:

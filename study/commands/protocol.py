@@ -30,7 +30,9 @@ def run(args: argparse.Namespace) -> int:
         print(f"{args.file}: {len(issues)} problem(s)", file=sys.stderr)
         return 1
     proto = load_protocol(args.file)
-    print(f"{args.file}: OK: study '{proto.name}', conditions {', '.join(proto.condition_ids)}, "
+    conds = ", ".join(f"{c.id} ({c.mode}{', feedback ' + c.feedback if c.feedback != 'none' else ''})"
+                      for c in proto.conditions)
+    print(f"{args.file}: OK: study '{proto.name}', conditions {conds}, "
           f"tasks {', '.join(proto.tasks)}, practice '{proto.practice_task}', "
           f"{proto.teaching_limit_s / 60:g} min per condition (warning at {proto.warning_s / 60:g}), "
           f"surveys: after each condition {', '.join(proto.surveys_after_condition) or 'none'}; "
