@@ -18,7 +18,10 @@ import shlex
 import threading
 from typing import Callable
 
+from pathlib import Path
+
 from study import runner as R
+from study.session.storage import storage_problem
 
 HELP = """commands:
   n | next                      go on (finish this phase)
@@ -161,10 +164,16 @@ def run_terminal(runner: R.Runner, input_fn: Callable[[str], str] = input,
                     runner.handle(ev)
             except (ValueError, IndexError) as e:
                 print_fn(f"  ! {e}")
+            except OSError as e:  # the log cannot be written (full or read-only disk): stop cleanly
+                print_fn(storage_problem(runner.folder, e))
+                return 1
         return 0
     finally:
         stop.set()
-        runner.close()
+        try:
+            runner.close()
+        except OSError as e:
+            print_fn(storage_problem(runner.folder, e))
 
 
 def run_session(participant: str, protocol=None, root: str = "sessions", resume: bool = False,
@@ -176,6 +185,9 @@ def run_session(participant: str, protocol=None, root: str = "sessions", resume:
         runner = R.Runner(protocol, participant, root=root, resume=resume)
     except (R.SessionExists, R.NothingToResume, ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:  # read-only or full disk before the session started
+        print(storage_problem(Path(root) / participant, e), file=sys.stderr)
         return 2
     return run_terminal(runner, input_fn=input_fn, print_fn=print_fn)
 

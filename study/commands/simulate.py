@@ -32,6 +32,7 @@ def run(args: argparse.Namespace) -> int:
     from study.protocol import ProtocolError, load_protocol
     from study.runner import SessionExists
     from study.simulated import participant_ids, simulate_participant
+    from study.session.storage import storage_problem
     from pathlib import Path
 
     if args.participants < 1:
@@ -44,7 +45,11 @@ def run(args: argparse.Namespace) -> int:
         return 2
     out = Path(args.out)
     ids = participant_ids(args.participants)
-    existing = [pid for pid in ids if (out / pid).exists() and any((out / pid).iterdir())]
+    if out.exists() and not out.is_dir():
+        print(f"error: --out {out} is a file, not a folder; nothing was written. Fix: choose a folder",
+              file=sys.stderr)
+        return 2
+    existing = [pid for pid in ids if (out / pid).is_dir() and any((out / pid).iterdir())]
     if existing and not args.resume:
         print(f"{out} already has sessions for {', '.join(existing)}; nothing was changed. Use --resume to "
               "continue them, or choose another --out.", file=sys.stderr)
@@ -74,6 +79,10 @@ def run(args: argparse.Namespace) -> int:
                                  preview=not args.no_preview, wall_delay=args.wall_delay)
         except SessionExists as e:
             print(e, file=sys.stderr)
+            return 1
+        except OSError as e:  # read-only or full disk: one message naming the folder, nothing lost
+            bar.close()
+            print(storage_problem(folder, e, "the same command and --resume"), file=sys.stderr)
             return 1
         resumed += resume
         started += not resume
