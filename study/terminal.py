@@ -8,7 +8,7 @@ a browser (practice, timing, surveys, logging).
     run_terminal(runner, input_fn=input, print_fn=print)  -> exit code
     run_session(participant, protocol=None, root="sessions", resume=False)  -> exit code
 
-A background thread calls `runner.tick()` so the 9-minute warning and 10-minute lock happen
+A background thread calls `runner.tick()` so the protocol's warning and time limit happen
 while the prompt waits.
 """
 

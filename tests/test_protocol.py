@@ -1,5 +1,6 @@
 """The study protocol: the paper's TOML, validation that names the line and field of every error."""
 
+import re
 from pathlib import Path
 
 import pytest
@@ -145,3 +146,42 @@ def test_missing_fields_say_how_to_fix_them(tmp_path):
     msgs = {i.field: i.message for i in check_protocol(f)}
     assert 'Fix: add mode = "kinesthetic"' in msgs["conditions[1]"] and "table number 2" in msgs["conditions[1]"]
     assert "Fix: add [surveys] with after_condition" in msgs["(top level)"]
+
+
+PROTOCOLS = sorted((Path(__file__).resolve().parent.parent / "protocols").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", PROTOCOLS, ids=lambda p: p.name)
+def test_every_shipped_protocol_passes_and_names_todays_buttons(path):
+    assert check_protocol(path) == []
+    p = load_protocol(path)
+    for c in p.conditions:  # the Studio front end's buttons are gone (issue 10)
+        for retired in (r"\bRecord\b(?! keyframe)", r"\bpress Hand\b", r"\bNew\b(?! demonstration)",
+                        r"\bpress Edit\b(?! the keyframes)"):
+            assert not re.search(retired, c.instructions, re.I), (c.id, retired)
+        if c.mode in ("kinesthetic", "kgui"):
+            assert "New demonstration" in c.instructions and "Record keyframe" in c.instructions
+        if c.mode == "gui":
+            assert "Create keyframe" in c.instructions and "Preview" in c.instructions
+
+
+def test_feedback_option(tmp_path):
+    two = load_protocol(Path(DEFAULT_PROTOCOL).parent / "robustness-feedback.toml")
+    assert {c.id: c.feedback for c in two.conditions} == {"G": "none", "GF": "robustness", "KG": "none",
+                                                          "KGF": "robustness"}
+    assert {c.feedback for c in load_protocol().conditions} == {"none"}  # the default
+    bad = tmp_path / "bad.toml"
+    bad.write_text(GOOD.replace('mode = "gui"', 'mode = "gui"\nfeedback = "live"', 1))
+    (issue,) = check_protocol(bad)
+    assert issue.field == "conditions[1].feedback" and "robustness" in issue.message and issue.line
+    # recorded in the log through the protocol, and shown to the front end
+    from study.log import read_session
+    from study.runner import Next, Runner
+    r = Runner(two, "P01", tmp_path / "s", preview="off", order=("GF", "G", "KG", "KGF"), background_flush=False)
+    r.handle(Next())
+    assert r.view()["feedback"] == "robustness"
+    r.handle(Next())
+    assert r.phase == "teaching" and r.view()["feedback"] == "robustness"
+    r.close()
+    (start,) = read_session(tmp_path / "s" / "P01").where("/session", event="start")
+    assert start["protocol"]["conditions"][1]["feedback"] == "robustness"
