@@ -8,7 +8,7 @@ import pytest
 from mcap.reader import make_reader
 
 from study.log import SessionWriter, export_skill, read_session, repair, segment_paths
-from study.log_schemas import CHANNELS, SCHEMAS
+from study.log.records import CHANNELS, SCHEMAS
 
 
 def write_some(folder, n=2000, chunk_size=4096, **kw):
@@ -39,9 +39,14 @@ def test_round_trip_with_schemas_and_zstd(tmp_path):
         schema = {s.id: json.loads(s.data) for s in summary.schemas.values()}
         for c in summary.channels.values():
             assert schema[c.schema_id] == SCHEMAS[c.topic]
-        # MCAP log_time is t_wall in nanoseconds
+        # MCAP log_time = publish_time = the clock's epoch + t_mono, in nanoseconds
+        (clock,) = [m.metadata for m in reader.iter_metadata() if m.name == "clock"]
+        epoch = float(clock["epoch_unix_s"])
+        assert clock["kind"] == "wall"
         for _, ch, msg in reader.iter_messages():
-            assert msg.log_time == int(json.loads(msg.data)["t_wall"] * 1e9)
+            m = json.loads(msg.data)
+            assert msg.log_time == msg.publish_time == round((epoch + m["t_mono"]) * 1e9)
+            assert abs(msg.log_time / 1e9 - m["t_wall"]) < 0.05  # a person's session: the wall clock
             assert topic[ch.id] == ch.topic
 
 
@@ -154,3 +159,20 @@ def test_export_skill(tmp_path):
     s = Skill("s", "pour", (CKeyframe((0.4, 0, 0.2), (1, 0, 0, 0), (0.05, 0.05, 0.05), (0, 1, 0, 0), "open"),))
     p = export_skill(tmp_path, 2, "KG", "pour", s.to_dict(), pre_edit=True)
     assert p.name == "2_KG_pour_pre_edit.json" and Skill.load(p) == s
+
+
+def test_writer_takes_typed_records_as_well_as_dicts(tmp_path):
+    from study.log import SessionHistory
+    from study.log.records import PhaseRecord, TimerRecord
+
+    w = SessionWriter(tmp_path, mono=lambda: 12.5, wall=lambda: 1.8e9, background_flush=False)
+    w.write(PhaseRecord(event="enter", phase="teaching", condition="K", position=1, task="pour"))
+    w.write("/timer", TimerRecord(event="tick", condition="K", elapsed_s=1.0, remaining_s=299.0))
+    w.write("/timer", {"event": "tick", "condition": "K", "elapsed_s": 2.0, "remaining_s": 298.0})
+    w.close()
+    log = read_session(tmp_path)
+    assert log.messages[0] == ("/phase", {"event": "enter", "phase": "teaching", "condition": "K", "position": 1,
+                                          "task": "pour", "t_mono": 12.5, "t_wall": 1.8e9})
+    h = SessionHistory.read(tmp_path)
+    assert [t.elapsed_s for t in h.condition(1).teaching.timer] == [1.0, 2.0]
+    assert h.condition(1).teaching.time_spent(300.0) == 2.0
