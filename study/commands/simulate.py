@@ -28,7 +28,7 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from study.log import segment_paths, read_session
+    from study.log import SessionHistory, segment_paths
     from study.protocol import ProtocolError, load_protocol
     from study.runner import SessionExists
     from study.simulated import participant_ids, simulate_participant
@@ -61,11 +61,11 @@ def run(args: argparse.Namespace) -> int:
         folder = out / pid
         resume = False
         if segment_paths(folder):
-            log = read_session(folder)
-            if any(ch == "/phase" and m.get("phase") == "done" for ch, m in log.messages):
+            ends = SessionHistory.read_ends(folder)  # the start and the end only, not every record
+            if ends.completed:
                 done += 1
                 continue
-            if not any(ch == "/session" and m.get("event") == "start" for ch, m in log.messages):
+            if ends.start is None and SessionHistory.read(folder).design_record is None:
                 # killed before its first record was flushed: keep the remains, start afresh
                 k = 1
                 while folder.with_name(f"{pid}.unusable.{k}").exists():
