@@ -33,6 +33,7 @@ HELP = """commands:
   new [X Y Z]                   new c-keyframe (editor)         sel I         select c-keyframe I
   move X Y Z | size HX HY HZ    move / resize the selected c-keyframe (metres, half-extents)
   del | order I J | edit        delete / reorder / K-GUI: open the editor
+  undo                          take back the last editor change
   preview                       plan the current skill          s | status    show the state
   help | quit"""
 
@@ -87,6 +88,8 @@ def parse_command(line: str) -> object | None:
         return R.GuiReorder(int(args[0]), int(args[1]))
     if cmd == "edit":
         return R.OpenEditor()
+    if cmd == "undo":
+        return R.GuiUndo()
     if cmd == "preview":
         return R.PreviewRequest()
     raise ValueError(f"unknown command {cmd!r} (type help)")

@@ -92,3 +92,14 @@ def test_timer_pause_excludes_time_and_resume_continues_ticks():
     assert t.advance(500.0) == [] and t.elapsed(500.0) == pytest.approx(110.5)
     t.resume(500.0)
     assert [r.elapsed_s for r in t.advance(502.0)] == [111, 112]
+
+
+def test_the_view_has_exactly_the_typed_keys(tmp_path):
+    from study.runner import Next, Runner
+    from study.session.view import View
+
+    r = Runner(None, "P01", tmp_path, preview="off", background_flush=False, order=("G", "K", "KG"))
+    for _ in range(3):
+        assert set(r.view()) == set(View.__annotations__)
+        r.handle(Next())
+    r.close()

@@ -1,5 +1,7 @@
 """Simulated participants: complete, deterministic sessions through the real runner and CLI."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -117,3 +119,33 @@ def test_resumed_teacher_is_the_logged_one(tmp_path):
     simulate_participant("S01", 0, str(tmp_path), 99, resume=True, preview=False)
     log = read_session(tmp_path / "S01")
     assert log.where("/survey", instrument="preference")[0]["answer"] == "G"
+
+
+PROTOCOL_FILES = sorted((Path(__file__).resolve().parent.parent / "protocols").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", PROTOCOL_FILES, ids=lambda p: p.stem)
+def test_every_shipped_protocol_simulates_end_to_end(tmp_path, capsys, path):
+    """`study simulate --protocol X` for every protocol in protocols/ (issue 11 item 5)."""
+    from study.log import SessionHistory
+    from study.protocol import load_protocol
+
+    proto = load_protocol(path)
+    n = len(proto.conditions)
+    out = tmp_path / "sim"
+    assert main(["simulate", "--protocol", str(path), "--participants", str(n), "--out", str(out), "--seed", "2",
+                 "--no-preview"]) == 0
+    orders = set()
+    for pid in [f"S{i + 1:02d}" for i in range(n)]:
+        h = SessionHistory.read(out / pid)
+        assert h.done and h.protocol.name == proto.name
+        orders.add(h.order)
+        assert [c.task for c in h.conditions] == list(proto.tasks)
+        for c in h.conditions:
+            assert c.final_skill is not None and c.teaching_time_s <= proto.teaching_limit_s
+            assert set(c.survey.instruments) == set(proto.surveys_after_condition)
+            if "nasa_tlx" in proto.surveys_after_condition:
+                tlx = c.survey.by_instrument["nasa_tlx"]
+                assert len(tlx) == 6 and all(0 <= v <= 100 and v % 5 == 0 for v in tlx.values())
+        assert h.final_survey.answer("preference") in proto.condition_ids
+    assert len(orders) == n  # counterbalanced: n participants, n different orders

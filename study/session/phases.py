@@ -34,6 +34,8 @@ from study.session.teaching import kinesthetic as K
 from study.session.teaching.state import Teaching, new_teaching
 from study.session.timer import TeachingTimer
 
+#: Teaching events that still work while the timer is paused (they change nothing that is timed).
+ALLOWED_WHILE_PAUSED = frozenset({GuiSelect})
 DEFAULT_HALF_EXTENT = 0.025  # the GUI's new c-keyframe: a 5 cm cube
 DOWN = (0.0, 1.0, 0.0, 0.0)  # hand pointing down (ckf.tasks.DOWN)
 
@@ -370,7 +372,7 @@ class Runner:
                                 f"(phase: {self.phase})")
         if self.timer.locked:
             raise EventRejected(f"teaching time is over ({self.protocol.teaching_limit_s / 60:g} minutes)")
-        if self.timer.paused and not (isinstance(ev, GuiSelect) and self.teaching.editor_open):
+        if self.timer.paused and not (type(ev) in ALLOWED_WHILE_PAUSED and self.teaching.editor_open):
             # the pause stops the clock; teaching while it is stopped would be untimed teaching
             raise EventRejected(PAUSED_MESSAGE)
         return self.teaching
@@ -485,7 +487,7 @@ class Runner:
     def _edit(self, ev: Any) -> None:
         t = self.teaching
         if not t.editor_open:
-            if isinstance(ev, GuiUndo):  # K-GUI before the editor: nothing was edited
+            if type(ev) is GuiUndo:  # K-GUI before the editor: nothing was edited
                 raise EventRejected("nothing to undo: no GUI edit of this skill yet")
             self._open_editor()  # K-GUI: the first edit opens the editor
         out = E.apply(t.editor, ev, default=self.default_keyframe(), kgui=t.mode == "kgui")

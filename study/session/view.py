@@ -8,12 +8,44 @@ current_demonstration, hand, questions, answers, preview_pending, done, feedback
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypedDict
 
 from study.session.steps import questions_for
 
 if TYPE_CHECKING:
     from study.session.phases import Runner
+
+
+class View(TypedDict):
+    """The view's keys and types (C1: keys may be added, never removed or renamed)."""
+
+    participant: str
+    phase: str  # introduction | practice | teaching | survey | final_survey | done
+    condition: str | None
+    mode: str | None  # kinesthetic | gui | kgui
+    position: int | None
+    task: str | None
+    order: list[str]
+    instructions: str
+    elapsed_s: float  # teaching time spent (0 outside teaching)
+    remaining_s: float | None
+    limit_s: float | None  # the protocol's teaching limit (teaching only)
+    warned: bool
+    locked: bool
+    paused: bool
+    skill: dict | None  # Skill.to_dict()
+    selected: int | None
+    editor_open: bool
+    can_undo: bool
+    demonstrations: int
+    demonstration_keyframes: list[list[dict]]
+    current_demonstration: list[dict] | None
+    hand: str | None
+    questions: list[dict]
+    answers: dict[str, Any]
+    preview_pending: bool
+    done: bool
+    feedback: str  # the condition's feedback option: "none" | "robustness"
 
 
 def _kf_copy(k: dict) -> dict:
@@ -35,7 +67,7 @@ def instructions(runner: "Runner") -> str:
     return "Thank you: the session is complete."
 
 
-def build_view(runner: "Runner") -> dict[str, Any]:
+def build_view(runner: "Runner") -> View:
     s, t, timer = runner.step, runner.teaching, runner.timer
     teaching = s.phase == "teaching"
     el = runner.elapsed() if teaching else 0.0
