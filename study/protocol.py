@@ -216,11 +216,13 @@ class _Checker:
     def table(self, data: Any, path: tuple, allowed: dict[str, bool]) -> dict:
         """Check a table: unknown keys and missing required keys (allowed: key -> required)."""
         if not isinstance(data, dict):
-            self.err(path, f"expected a table, got {type(data).__name__}")
+            self.err(path, f"expected a table, got {type(data).__name__} {data!r:.40}. Fix: write it as a "
+                           f"[{_field_name(path)}] table (see protocols/kurenkov2015.toml)")
             return {}
         for key in data:
             if key not in allowed:
-                self.err(path + (key,), f"unknown field (known: {', '.join(allowed)})")
+                self.err(path + (key,), f"unknown field. Fix: remove it, or check its spelling (known here: "
+                                        f"{', '.join(allowed)})")
         for key, required in allowed.items():
             if required and key not in data:
                 self.err(path, f"missing required field '{key}'. Fix: {_add_hint(path, key)}")
@@ -235,7 +237,8 @@ class _Checker:
         else:
             ok = isinstance(v, types)
         if not ok:
-            self.err(path + (key,), f"expected {what or ' or '.join(t.__name__ for t in types)}, got {v!r}")
+            want = what or ' or '.join(t.__name__ for t in types)
+            self.err(path + (key,), f"expected {want}, got {v!r:.60}. Fix: write {key} as {want}")
             return default
         return v
 
@@ -251,7 +254,7 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
     out["title"] = c.typed(st, ("study",), "title", (str,), "")
     out["participants"] = c.typed(st, ("study",), "participants", (int,), None, "a whole number")
     if out["participants"] is not None and out["participants"] < 1:
-        c.err(("study", "participants"), "must be at least 1")
+        c.err(("study", "participants"), "must be at least 1. Fix: the number of participants planned, e.g. 12")
 
     intro = c.table(top.get("introduction", {}), ("introduction",), {"text": False})
     out["introduction"] = (c.typed(intro, ("introduction",), "text", (str,), "") or "").strip()
@@ -259,7 +262,8 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
     conds = top.get("conditions", [])
     cond_objs = []
     if not isinstance(conds, list) or not conds:
-        c.err(("conditions",), "expected one or more [[conditions]] tables")
+        c.err(("conditions",), "expected one or more [[conditions]] tables. Fix: add a [[conditions]] table "
+                               "(id, mode, instructions) per condition")
         conds = []
     seen = set()
     for i, cd in enumerate(conds):
@@ -280,7 +284,7 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
             feedback = "none"
         mode = c.typed(cd, p, "mode", (str,), "")
         if "mode" in cd and mode not in MODES:
-            c.err(p + ("mode",), f"unknown mode {mode!r}; use one of {', '.join(MODES)}")
+            c.err(p + ("mode",), f"unknown mode {mode!r}. Fix: use one of {', '.join(MODES)}")
         cond_objs.append(Condition(cid, c.typed(cd, p, "name", (str,), cid) or cid, mode,
                                    (c.typed(cd, p, "description", (str,), "") or "").strip(),
                                    (c.typed(cd, p, "instructions", (str,), "") or "").strip(), feedback))
@@ -291,26 +295,27 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
     known = known_tasks()
     for j, t in enumerate(order):
         if not isinstance(t, str) or t not in known:
-            c.err(("tasks", "order"), f"item {j + 1}: unknown task {t!r}; known tasks: {', '.join(known)}")
+            c.err(("tasks", "order"), f"item {j + 1}: unknown task {t!r}. Fix: use known tasks: {', '.join(known)}")
     if len(set(map(str, order))) != len(order):
-        c.err(("tasks", "order"), "a task appears twice")
+        c.err(("tasks", "order"), "a task appears twice. Fix: each position teaches its own task; list each once")
     if conds and order and len(order) != len(conds):
         c.err(("tasks", "order"), f"{len(order)} tasks for {len(conds)} conditions: each participant teaches "
                                   "one task per condition, so give as many tasks as conditions")
     descs = c.typed(tasks, ("tasks",), "descriptions", (dict,), {}, "a table of task = text")
     for k, v in descs.items():
         if not isinstance(v, str):
-            c.err(("tasks", "descriptions", k), "expected text")
+            c.err(("tasks", "descriptions", k), "expected text. Fix: write the task's description in quotes")
     out["tasks"] = tuple(str(t) for t in order)
     out["task_descriptions"] = dict(descs)
 
     cb = c.table(top.get("counterbalance", {}), ("counterbalance",), {"method": False, "seed": False})
     method = c.typed(cb, ("counterbalance",), "method", (str,), "auto")
     if method not in COUNTERBALANCE_METHODS:
-        c.err(("counterbalance", "method"), f"unknown method {method!r}; use one of {', '.join(COUNTERBALANCE_METHODS)}")
+        c.err(("counterbalance", "method"), f"unknown method {method!r}. Fix: use one of "
+                                            f"{', '.join(COUNTERBALANCE_METHODS)}")
     seed = c.typed(cb, ("counterbalance",), "seed", (int,), 0, "a whole number")
     if not 0 <= seed <= MAX_SEED:
-        c.err(("counterbalance", "seed"), f"must be a whole number from 0 to {MAX_SEED}")
+        c.err(("counterbalance", "seed"), f"must be a whole number from 0 to {MAX_SEED}. Fix: e.g. seed = 2015")
         seed = 0
     if method == "full" and len(cond_objs) > MAX_FULL_ORDERS_CONDITIONS:
         c.err(("counterbalance", "method"), f"\"full\" counterbalancing of {len(cond_objs)} conditions needs "
@@ -321,19 +326,20 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
                                                          "instructions": True})
     ptask = c.typed(pr, ("practice",), "task", (str,), "")
     if "task" in pr and ptask not in known:
-        c.err(("practice", "task"), f"unknown task {ptask!r}; known tasks: {', '.join(known)}")
+        c.err(("practice", "task"), f"unknown task {ptask!r}. Fix: use a known task: {', '.join(known)}")
     out["practice_task"] = ptask
     out["practice_description"] = (c.typed(pr, ("practice",), "description", (str,), "") or "").strip()
     out["practice_timed"] = c.typed(pr, ("practice",), "timed", (bool,), False, "true or false")
     if out["practice_timed"] is True:  # the runner times teaching only, as the paper did
         c.err(("practice", "timed"), "timed practice is not supported: practice is untimed, as in the "
-                                     "paper; write timed = false or remove the key")
+                                     "paper. Fix: write timed = false or remove the key")
     instr = c.typed(pr, ("practice",), "instructions", (dict,), {}, "a table of mode = text")
     for k, v in instr.items():
         if k not in MODES:
-            c.err(("practice", "instructions", k), f"unknown mode {k!r}; use one of {', '.join(MODES)}")
+            c.err(("practice", "instructions", k), f"unknown mode {k!r}. Fix: use one of {', '.join(MODES)}")
         elif not isinstance(v, str) or not v.strip():
-            c.err(("practice", "instructions", k), "expected the text the experimenter reads")
+            c.err(("practice", "instructions", k), "expected the text the experimenter reads. Fix: write it in "
+                                                   "quotes (or triple quotes for several lines)")
     if "instructions" in pr:
         for mode in sorted({cd.mode for cd in cond_objs if cd.mode in MODES}):
             if mode not in instr:
@@ -357,9 +363,11 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
         for j, n in enumerate(names):
             inst = survey.INSTRUMENTS.get(n) if isinstance(n, str) else None
             if inst is None:
-                c.err(("surveys", key), f"item {j + 1}: unknown instrument {n!r}; known: {', '.join(survey.INSTRUMENTS)}")
+                c.err(("surveys", key), f"item {j + 1}: unknown instrument {n!r}. Fix: use known instruments: "
+                                        f"{', '.join(survey.INSTRUMENTS)}")
             elif inst.scope not in (scope, "any"):
-                c.err(("surveys", key), f"item {j + 1}: '{n}' is a {inst.scope} instrument, not for {key}")
+                c.err(("surveys", key), f"item {j + 1}: '{n}' is a {inst.scope} instrument, not for {key}. Fix: "
+                                        f"move it to the {'after_condition' if key == 'final' else 'final'} list")
             else:
                 good.append(n)
         out["surveys_after_condition" if key == "after_condition" else "surveys_final"] = tuple(good)
@@ -467,7 +475,8 @@ def load_protocol(path: str | Path | None = None) -> Protocol:
 def protocol_from_dict(data: dict, path: str = "", sha256: str = "") -> Protocol:
     """A Protocol from the dict a session log stores (the TOML as parsed)."""
     if not isinstance(data, dict):
-        raise ProtocolError(path or "<logged protocol>", [Issue(None, "(top level)", "expected a table")])
+        raise ProtocolError(path or "<logged protocol>", [Issue(None, "(top level)", "expected a table. Fix: the "
+                                                                "log's protocol record is damaged")])
     issues, fields = _validate(data, {})
     if issues:
         raise ProtocolError(path or "<logged protocol>", issues)

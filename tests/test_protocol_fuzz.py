@@ -37,11 +37,15 @@ def test_any_bytes_give_issues_not_tracebacks(tmp_path_factory, data):
     f = tmp_path_factory.mktemp("p") / "p.toml"
     f.write_bytes(data)
     issues = check_protocol(f)
-    assert all(i.message for i in issues)
+    assert issues and all("Fix" in i.message for i in issues), issues
+
+
+KEY_LINES = [i for i, line in enumerate(GOOD.splitlines()) if "=" in line and not line.lstrip().startswith("#")]
+RAN: set[str] = set()  # protocols already run to the end (a mutation can give the same text twice)
 
 
 @settings(FUZZ, max_examples=30)
-@given(st.integers(0, len(GOOD.splitlines()) - 1), st.sampled_from(
+@given(st.sampled_from(KEY_LINES), st.sampled_from(
     ["nan", "inf", "-1", "0", "1e400", "9" * 5000, "[" * 2000 + "]" * 2000, '""', "true", "{}", "[]", '"\\xff"',
      "1e-9", '"K"', "'../x'", "[[conditions]]", "[timing]"]))
 def test_a_broken_line_gives_issues_not_tracebacks(tmp_path_factory, line, value):
@@ -51,7 +55,9 @@ def test_a_broken_line_gives_issues_not_tracebacks(tmp_path_factory, line, value
     f = tmp_path_factory.mktemp("p") / "p.toml"
     f.write_text("\n".join(lines))
     issues = check_protocol(f)
-    if not issues:  # accepted: it must run
+    assert all("Fix" in i.message for i in issues), issues
+    if not issues and f.read_text() not in RAN:  # accepted: it must run
+        RAN.add(f.read_text())
         runs_to_the_end(load_protocol(f), tmp_path_factory.mktemp("run"))
 
 
@@ -64,8 +70,8 @@ def test_nasty_fields_are_refused_or_run(tmp_path_factory, d):
         return
     proto, issues = parse_protocol(text, "fuzz.toml")
     assert (proto is None) == bool(issues)
-    for i in issues:
-        assert i.field and i.message
+    for i in issues:  # each names the field and says how to fix it
+        assert i.field and "Fix" in i.message, i
     if proto is not None:
         assert math.isfinite(proto.teaching_limit_s) and 0 < proto.warning_s < proto.teaching_limit_s
         assert proto.tick_s >= 0.1 and all(c.id for c in proto.conditions)
