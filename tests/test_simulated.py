@@ -149,3 +149,17 @@ def test_every_shipped_protocol_simulates_end_to_end(tmp_path, capsys, path):
                 assert len(tlx) == 6 and all(0 <= v <= 100 and v % 5 == 0 for v in tlx.values())
         assert h.final_survey.answer("preference") in proto.condition_ids
     assert len(orders) == n  # counterbalanced: n participants, n different orders
+
+
+def test_simulate_refuses_bad_arguments_and_a_second_protocol_in_one_folder(tmp_path, capsys):
+    out = tmp_path / "sim"
+    for args in (["--seed", "-1"], ["--participants", "0"], ["--participants", "100000"]):
+        assert main(["simulate", "--out", str(out), "--no-preview", *args]) == 2
+        assert "Fix" in capsys.readouterr().err and not out.exists()
+    assert main(["simulate", "--participants", "1", "--out", str(out), "--no-preview"]) == 0
+    capsys.readouterr()
+    two = Path(__file__).resolve().parent.parent / "protocols" / "two-mode.toml"
+    assert main(["simulate", "--participants", "2", "--out", str(out), "--no-preview", "--resume",
+                 "--protocol", str(two)]) == 1
+    err = capsys.readouterr().err
+    assert "another protocol" in err and "kurenkov2015" in err and not (out / "S02").exists()

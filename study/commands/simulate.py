@@ -6,6 +6,9 @@ import argparse
 import sys
 
 
+MAX_PARTICIPANTS = 10_000
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "simulate", help="simulate a study with scripted participants",
@@ -35,8 +38,13 @@ def run(args: argparse.Namespace) -> int:
     from study.session.storage import storage_problem
     from pathlib import Path
 
-    if args.participants < 1:
-        print("--participants must be at least 1", file=sys.stderr)
+    if not 1 <= args.participants <= MAX_PARTICIPANTS:
+        print(f"error: --participants must be from 1 to {MAX_PARTICIPANTS:,}, got {args.participants}. Fix: "
+              "simulate a study's size (e.g. --participants 12)", file=sys.stderr)
+        return 2
+    if not 0 <= args.seed < 2**63:
+        print(f"error: --seed must be a whole number from 0 to 2^63-1, got {args.seed}. Fix: e.g. --seed 1",
+              file=sys.stderr)
         return 2
     try:
         protocol = load_protocol(args.protocol)
@@ -53,6 +61,13 @@ def run(args: argparse.Namespace) -> int:
     if existing and not args.resume:
         print(f"{out} already has sessions for {', '.join(existing)}; nothing was changed. Use --resume to "
               "continue them, or choose another --out.", file=sys.stderr)
+        return 1
+    other = _other_protocol(out, protocol)
+    if other:
+        print(f"error: {out} already holds sessions of another protocol ({other}); simulating "
+              f"'{protocol.name}' ({args.protocol or 'the default protocol'}) there would mix two studies in one "
+              "counterbalancing and one analysis. Nothing was changed. Fix: choose another --out",
+              file=sys.stderr)
         return 1
     done = resumed = started = 0
     bar = tqdm(ids, desc="simulating", unit="participant", file=sys.stderr)
@@ -90,3 +105,22 @@ def run(args: argparse.Namespace) -> int:
     print(f"{out}: {started} simulated, {resumed} resumed, {done} already complete "
           f"({args.participants} participants, seed {args.seed})")
     return 0
+
+
+def _other_protocol(out, protocol) -> str:
+    """The first session under `out` that recorded a different protocol ("S01: 'name'"), or ""."""
+    from study.log import SessionHistory, segment_paths
+
+    if not out.is_dir():
+        return ""
+    for folder in sorted(p for p in out.iterdir() if p.is_dir()):
+        if not segment_paths(folder):
+            continue
+        try:
+            start = SessionHistory.read_ends(folder).start
+        except Exception:  # an unreadable session is reported when it is resumed, not here
+            continue
+        if start is not None and start.protocol_sha256 and start.protocol_sha256 != protocol.sha256:
+            name = (start.protocol or {}).get("study", {}).get("name", "?") if isinstance(start.protocol, dict) else "?"
+            return f"{folder.name}: '{name}', sha256 {start.protocol_sha256[:12]}"
+    return ""
