@@ -55,7 +55,7 @@ Events (dataclasses below): Next, KeyframeRecorded(position, orientation, hand=N
 DemonstrationStarted, DemonstrationEnded, DemonstrationDiscarded, HandToggled(hand=None, index=None),
 GuiCreate(center=None, half_extents=None, rotation=None, orientation=None, hand=None, index=None),
 GuiMove(center, index=None), GuiRotate(rotation=None, orientation=None, index=None),
-GuiResize(half_extents, index=None), GuiDelete(index=None), GuiReorder(index, to_index),
+GuiResize(half_extents, index=None, center=None), GuiDelete(index=None), GuiReorder(index, to_index),
 GuiSelect(index), GuiUndo, OpenEditor, PreviewRequest(seed=None), SurveyAnswer(question_id, answer),
 Pause, Resume, Note(text), RobotState(qpos, hand=None).
 Gui* events with index=None act on the selected c-keyframe. Events that make no sense in the

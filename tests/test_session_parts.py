@@ -103,3 +103,13 @@ def test_the_view_has_exactly_the_typed_keys(tmp_path):
         assert set(r.view()) == set(View.__annotations__)
         r.handle(Next())
     r.close()
+
+
+def test_a_face_drag_is_one_resize_with_its_centre():
+    s = E.apply(E.Editor(empty_skill()), events.GuiCreate(), default=DEFAULT, kgui=False).state
+    out = E.apply(s, events.GuiResize([0.05, 0.025, 0.025], center=[0.425, 0.0, 0.1]), default=DEFAULT, kgui=False)
+    kf = out.state.skill.keyframes[0]
+    assert out.event == "resized" and list(kf.center) == [0.425, 0.0, 0.1] and list(kf.half_extents)[0] == 0.05
+    assert len(out.state.undo) == len(s.undo) + 1  # one drag, one undo step
+    back = E.apply(out.state, events.GuiUndo(), default=DEFAULT, kgui=False).state
+    assert back.skill == s.skill

@@ -104,8 +104,12 @@ class GuiRotate:
 
 @dataclasses.dataclass(frozen=True)
 class GuiResize:
+    """New half-extents; with `center` too when one face was dragged (the opposite face stays put):
+    one drag, one edit."""
+
     half_extents: Sequence[float]
     index: int | None = None
+    center: Sequence[float] | None = None
 
 
 @dataclasses.dataclass(frozen=True)

@@ -116,7 +116,10 @@ def _rotate(s: Editor, ev: GuiRotate, default: CKeyframe, kgui: bool) -> Edit:
 
 
 def _resize(s: Editor, ev: GuiResize, default: CKeyframe, kgui: bool) -> Edit:
-    return _replace_one(s, ev.index, kgui, "resized", half_extents=ev.half_extents)
+    change = {"half_extents": ev.half_extents}
+    if ev.center is not None:  # a face drag: the box grows on one side only
+        change["center"] = ev.center
+    return _replace_one(s, ev.index, kgui, "resized", **change)
 
 
 def _hand(s: Editor, ev: HandToggled, default: CKeyframe, kgui: bool) -> Edit:
