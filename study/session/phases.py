@@ -36,8 +36,7 @@ from study.session.timer import TeachingTimer
 
 #: Teaching events that still work while the timer is paused (they change nothing that is timed).
 ALLOWED_WHILE_PAUSED = frozenset({GuiSelect})
-DEFAULT_HALF_EXTENT = 0.025  # the GUI's new c-keyframe: a 5 cm cube
-DOWN = (0.0, 1.0, 0.0, 0.0)  # hand pointing down (ckf.tasks.DOWN)
+DEFAULT_HALF_EXTENT, DOWN = E.DEFAULT_HALF_EXTENT, E.DOWN
 
 
 def software_versions() -> dict:
@@ -473,16 +472,8 @@ class Runner:
         self._log_skill("pre_edit")
 
     def default_keyframe(self) -> CKeyframe:
-        """The GUI's new c-keyframe: a 5 cm cube in front of the robot, hand pointing down."""
-        center, orientation = (0.45, 0.0, 0.1), DOWN
-        try:
-            from ckf import tasks as ckf_tasks
-            spec = ckf_tasks.get_task(self.step.task)
-            center = tuple(spec.area_center)
-            orientation = tuple(getattr(ckf_tasks, "DOWN", DOWN))
-        except Exception:
-            pass
-        return CKeyframe(center, (1.0, 0.0, 0.0, 0.0), (DEFAULT_HALF_EXTENT,) * 3, orientation, "open")
+        """The GUI's new c-keyframe for this step's task (see teaching.editor.default_keyframe)."""
+        return E.default_keyframe(self.step.task)
 
     def _edit(self, ev: Any) -> None:
         t = self.teaching

@@ -17,6 +17,23 @@ from study.session.events import (EventRejected, GuiCreate, GuiDelete, GuiMove, 
                                   GuiSelect, GuiUndo, HandToggled)
 
 
+DEFAULT_HALF_EXTENT = 0.025  # the GUI's new c-keyframe: a 5 cm cube
+DOWN = (0.0, 1.0, 0.0, 0.0)  # hand pointing down (ckf.tasks.DOWN)
+
+
+def default_keyframe(task: str | None) -> CKeyframe:
+    """The GUI's new c-keyframe: a 5 cm cube at the task area's centre (in front of the robot), hand
+    pointing down."""
+    center, orientation = (0.45, 0.0, 0.1), DOWN
+    try:
+        from ckf import tasks as ckf_tasks
+        center = tuple(ckf_tasks.get_task(task).area_center)
+        orientation = tuple(getattr(ckf_tasks, "DOWN", DOWN))
+    except Exception:  # an unknown task (protocol check refuses those) keeps the fallback
+        pass
+    return CKeyframe(center, (1.0, 0.0, 0.0, 0.0), (DEFAULT_HALF_EXTENT,) * 3, orientation, "open")
+
+
 @dataclasses.dataclass(frozen=True)
 class Editor:
     skill: Skill
