@@ -21,6 +21,7 @@ from typing import Callable
 from pathlib import Path
 
 from study import runner as R
+from study.session.signals import Stopped, stopping_on_signals
 from study.session.storage import storage_problem
 
 HELP = """commands:
@@ -171,6 +172,10 @@ def run_terminal(runner: R.Runner, input_fn: Callable[[str], str] = input,
                 print_fn(storage_problem(runner.folder, e))
                 return 1
         return 0
+    except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM/SIGHUP inside stopping_on_signals()
+        why = e.name if isinstance(e, Stopped) else "Ctrl-C"
+        print_fn(f"\nstopped by {why}: the session is saved; continue it later with --resume")
+        return 130
     finally:
         stop.set()
         try:
@@ -192,7 +197,8 @@ def run_session(participant: str, protocol=None, root: str = "sessions", resume:
     except OSError as e:  # read-only or full disk before the session started
         print(storage_problem(Path(root) / participant, e), file=sys.stderr)
         return 2
-    return run_terminal(runner, input_fn=input_fn, print_fn=print_fn)
+    with stopping_on_signals():
+        return run_terminal(runner, input_fn=input_fn, print_fn=print_fn)
 
 
 main = run_session

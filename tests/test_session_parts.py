@@ -113,3 +113,19 @@ def test_a_face_drag_is_one_resize_with_its_centre():
     assert len(out.state.undo) == len(s.undo) + 1  # one drag, one undo step
     back = E.apply(out.state, events.GuiUndo(), default=DEFAULT, kgui=False).state
     assert back.skill == s.skill
+
+
+def test_a_signal_inside_one_event_stops_right_after_it():
+    import os
+    import signal
+
+    from study.session.signals import Stopped, critical, stopping_on_signals
+
+    done = []
+    with pytest.raises(Stopped) as e:
+        with stopping_on_signals():
+            with critical():
+                os.kill(os.getpid(), signal.SIGTERM)
+                done.append("the whole event")  # not cut short
+    assert done == ["the whole event"] and e.value.name == "SIGTERM"
+    assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL  # restored

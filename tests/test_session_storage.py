@@ -1,6 +1,7 @@
 """A folder that cannot be written (read-only, full disk, a file in the path) gives one clear
 message naming the folder, for `study simulate` and `study session --terminal`; nothing written
-before is lost, and --resume finishes once there is space (issue 15 item 9)."""
+before is lost, and --resume finishes once there is space (issue 15 item 9). SIGTERM and SIGHUP
+close the log as Ctrl-C does (item 11)."""
 
 from __future__ import annotations
 
@@ -79,3 +80,47 @@ def test_full_disk_keeps_what_was_written_and_resumes(tmp_path, capsys):
         assert after.where("/phase", event="enter", phase="done")
         n = len(before.messages)
         assert [m for _, m in after.messages[:n]] == [m for _, m in before.messages]  # nothing lost
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP"])
+def test_sigterm_and_sighup_close_the_log_like_ctrl_c(tmp_path, sig):
+    """Issue 15 item 11: a plain kill left the log without its footer."""
+    import signal
+    import time
+
+    out = tmp_path / "sim"
+    proc = subprocess.Popen(CLI + ["simulate", "--participants", "1", "--out", str(out), "--no-preview",
+                                   "--wall-delay", "0.02"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not list(out.glob("S01/session*.mcap")):
+        time.sleep(0.05)
+    time.sleep(1.0)
+    proc.send_signal(getattr(signal, sig))
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and f"stopped by {sig}" in err and "Traceback" not in err
+    log = read_session(out / "S01")
+    assert log.complete and not log.salvaged  # closed with its footer, nothing to salvage
+    r = subprocess.run(CLI + ["simulate", "--participants", "1", "--out", str(out), "--no-preview", "--resume"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and "1 resumed" in r.stdout, r.stderr
+
+
+@pytest.mark.slow
+def test_terminal_session_closes_its_log_on_sigterm(tmp_path):
+    import signal
+    import time
+
+    proc = subprocess.Popen(CLI + ["session", "--terminal", "--participant", "P01", "--root", str(tmp_path)],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc.stdin.write("next\n")
+    proc.stdin.flush()
+    deadline = time.time() + 60
+    while time.time() < deadline and not list(tmp_path.glob("P01/session*.mcap")):
+        time.sleep(0.05)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "stopped by SIGTERM" in out
+    log = read_session(tmp_path / "P01")
+    assert log.complete and log.where("/phase", event="enter", phase="practice")

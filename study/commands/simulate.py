@@ -29,14 +29,11 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
-    from study.log import SessionHistory, segment_paths
-    from study.protocol import ProtocolError, load_protocol
-    from study.runner import SessionExists
-    from study.simulated import participant_ids, simulate_participant
-    from study.session.storage import storage_problem
     from pathlib import Path
+
+    from study.protocol import ProtocolError, load_protocol
+    from study.session.signals import Stopped, stopping_on_signals
+    from study.simulated import participant_ids
 
     if not 1 <= args.participants <= MAX_PARTICIPANTS:
         print(f"error: --participants must be from 1 to {MAX_PARTICIPANTS:,}, got {args.participants}. Fix: "
@@ -69,6 +66,24 @@ def run(args: argparse.Namespace) -> int:
               "counterbalancing and one analysis. Nothing was changed. Fix: choose another --out",
               file=sys.stderr)
         return 1
+    try:
+        with stopping_on_signals():
+            return _simulate(args, protocol, out, ids)
+    except KeyboardInterrupt as e:  # Ctrl-C, SIGTERM, SIGHUP: the log was closed on the way out
+        why = e.name if isinstance(e, Stopped) else "Ctrl-C"
+        print(f"\nstopped by {why}: every session is saved (the one running was closed); continue with the "
+              "same command and --resume", file=sys.stderr)
+        return 130
+
+
+def _simulate(args, protocol, out, ids) -> int:
+    from tqdm import tqdm
+
+    from study.log import SessionHistory, segment_paths
+    from study.runner import SessionExists
+    from study.session.storage import storage_problem
+    from study.simulated import simulate_participant
+
     done = resumed = started = 0
     bar = tqdm(ids, desc="simulating", unit="participant", file=sys.stderr)
     for index, pid in enumerate(bar):

@@ -27,6 +27,7 @@ from study.session.events import (GUI_EVENTS, KIN_EVENTS, PAUSED_MESSAGE, Demons
                                   GuiSelect, GuiUndo, HandToggled, Next, Note, Notice, OpenEditor, Pause, PreviewRequest,
                                   Resume, RobotState, SessionExists, SessionInUse, SurveyAnswer, finite)
 from study.session.preview import Previewer
+from study.session.signals import critical
 from study.session.resume import ResumePoint, read_resume_point
 from study.session.steps import SURVEY_PHASES, TEACHING_PHASES, Step, build_steps, mode_of, questions_for
 from study.session.teaching import editor as E
@@ -70,10 +71,11 @@ class Runner:
         self._closed = False
         self.answers: dict[str, Any] = {}
         self.teaching: Teaching | None = None
-        if resume:
-            self._init_resume(protocol, background_flush)
-        else:
-            self._init_start(protocol, simulated, order, background_flush)
+        with critical():  # the session's first records are written whole
+            if resume:
+                self._init_resume(protocol, background_flush)
+            else:
+                self._init_start(protocol, simulated, order, background_flush)
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -286,7 +288,7 @@ class Runner:
         return self.timer.elapsed(self.now() if at is None else at)
 
     def tick(self) -> list[Notice]:
-        with self._lock:
+        with critical(), self._lock:
             start = len(self._notices)
             self._advance()
             return self._notices[start:]
@@ -327,7 +329,7 @@ class Runner:
 
     # -- events -----------------------------------------------------------------------------------
     def handle(self, event: Any) -> list[Notice]:
-        with self._lock:
+        with critical(), self._lock:
             if self.done:
                 raise EventRejected("the session is over")
             start = len(self._notices)
@@ -519,7 +521,7 @@ class Runner:
         return V.build_view(self)
 
     def close(self) -> None:
-        with self._lock:
+        with critical(), self._lock:
             if self._closed:
                 return
             self._closed = True

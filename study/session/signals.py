@@ -1,0 +1,68 @@
+"""SIGTERM and SIGHUP end a session command as Ctrl-C does, so the log is closed (with its footer).
+
+A plain `kill`, `timeout` or a closed terminal otherwise ends Python without running `finally`
+blocks, and the log is left without its summary (readable only by salvage). Inside
+`stopping_on_signals()` both signals raise `Stopped` (a KeyboardInterrupt), which the commands
+already handle: the runner's `close()` runs and the session can be resumed. The runner marks each
+event as `critical()`, so a signal never cuts one event's records in half: it is raised right
+after.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from typing import Iterator
+
+SIGNALS = tuple(s for s in (getattr(signal, "SIGTERM", None), getattr(signal, "SIGHUP", None)) if s is not None)
+
+
+class Stopped(KeyboardInterrupt):
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+    @property
+    def name(self) -> str:
+        return signal.Signals(self.signum).name
+
+
+_state = {"depth": 0, "pending": None}
+
+
+@contextlib.contextmanager
+def critical() -> Iterator[None]:
+    """A stretch (one runner event, its log records) a signal must not cut in half: a signal that
+    arrives inside it stops the command right after it instead."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _state["depth"] += 1
+    try:
+        yield
+    finally:
+        _state["depth"] -= 1
+        if _state["depth"] == 0 and _state["pending"] is not None:
+            signum, _state["pending"] = _state["pending"], None
+            raise Stopped(signum)
+
+
+@contextlib.contextmanager
+def stopping_on_signals() -> Iterator[None]:
+    if threading.current_thread() is not threading.main_thread():  # handlers can only be set there
+        yield
+        return
+
+    def handler(signum, frame):
+        if _state["depth"] > 0:
+            _state["pending"] = signum
+            return
+        raise Stopped(signum)
+
+    old = {s: signal.signal(s, handler) for s in SIGNALS}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
