@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from study.log import read_session
 from study.protocol import DEFAULT_PROTOCOL, Protocol, check_protocol, load_protocol, parse_protocol
 from study.simulated import simulate_participant
-from tests.protocol_strategies import mutated_protocols, protocol_toml, valid_protocols
+from tests.protocol_strategies import mutated_protocols, protocol_toml
 
 FUZZ = settings(derandomize=True, deadline=None, max_examples=60, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])

@@ -52,6 +52,9 @@ def software_versions() -> dict:
 
 
 class Runner:
+    """One participant's session: the protocol's phases in the counterbalanced order, every event
+    checked and logged; the public API is described in study/runner.py (contract C1)."""
+
     def __init__(self, protocol: Protocol | str | Path | None, participant: str, root: str | Path = "sessions", *,
                  resume: bool = False, clock: Callable[[], float] = time.monotonic,
                  wall: Callable[[], float] = time.time, preview: str = "thread",
