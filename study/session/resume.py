@@ -107,9 +107,9 @@ def _restore_teaching(point: ResumePoint, participant: str, run: PhaseRun) -> No
 
 
 def _is_undo(s: SkillSnapshot) -> bool:
-    """The snapshot a /teach/gui "undo" record carries (the history files it as an "edit" without a
-    hash); the /skill "edit" snapshot that follows it is the undo's, not a new edit."""
-    return s.reason == "edit" and s.skill_hash is None
+    """The snapshot a /teach/gui "undo" record carries; the /skill "edit" snapshot that follows it
+    is the undo's, not a new edit."""
+    return bool(getattr(s, "undo", False))
 
 
 def _replay_skills(t: Teaching, snapshots: list[SkillSnapshot]) -> None:
