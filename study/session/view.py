@@ -3,7 +3,7 @@
 Keys (C1: keys may be added, never removed or renamed): participant, phase, condition, mode,
 position, task, order, instructions, elapsed_s, remaining_s, limit_s, warned, locked, paused,
 skill, selected, editor_open, can_undo, demonstrations, demonstration_keyframes,
-current_demonstration, hand, questions, answers, preview_pending, done, feedback.
+current_demonstration, hand, questions, answers, preview_pending, done, feedback, condition_name.
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ class View(TypedDict):
     preview_pending: bool
     done: bool
     feedback: str  # the condition's feedback option: "none" | "robustness"
+    condition_name: str | None  # the condition's name in the protocol (shown to participants, not the id)
 
 
 def _kf_copy(k: dict) -> dict:
@@ -91,4 +92,5 @@ def build_view(runner: "Runner") -> View:
         "answers": dict(runner.answers), "preview_pending": runner.previewer.pending is not None,
         "done": runner.done,
         "feedback": getattr(cond, "feedback", "none") if cond else "none",
+        "condition_name": cond.name if cond else None,
     }
