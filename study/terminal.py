@@ -109,7 +109,9 @@ def describe(view: dict) -> str:
     for q in view["questions"]:
         ans = view["answers"].get(q["id"], "")
         scale = (f"[{q['low']}-{q['high']}: {q['labels'][0]} .. {q['labels'][1]}]" if q["kind"] == "likert"
-                 else f"[{' / '.join(q['choices'])}]" if q["kind"] == "choice" else "[text]")
+                 else "[" + " / ".join(f"{c} = {q.get('choice_labels', {}).get(c, c)}" if q.get("choice_labels",
+                                       {}).get(c, c) != c else c for c in q["choices"]) + "]"
+                 if q["kind"] == "choice" else "[text]")
         lines.append(f"   {q['id']}: {q['text']} {scale} {ans!s}")
     return "\n".join(lines)
 

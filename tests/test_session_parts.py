@@ -129,3 +129,18 @@ def test_a_signal_inside_one_event_stops_right_after_it():
                 done.append("the whole event")  # not cut short
     assert done == ["the whole event"] and e.value.name == "SIGTERM"
     assert signal.getsignal(signal.SIGTERM) == signal.SIG_DFL  # restored
+
+
+def test_a_choice_among_conditions_carries_their_names(tmp_path):
+    from study.runner import Next, Runner, SurveyAnswer
+    from study.terminal import describe
+
+    r = Runner(None, "P01", tmp_path, preview="off", background_flush=False, order=("G", "K", "KG"))
+    while r.phase != "final_survey":
+        if r.phase == "survey":
+            r.handle(SurveyAnswer("difficulty", 3))
+        r.handle(Next())
+    (q,) = [q for q in r.view()["questions"] if q["kind"] == "choice"]
+    assert q["choice_labels"] == {"K": "Kinesthetic", "G": "GUI", "KG": "K-GUI"}
+    assert "K = Kinesthetic" in describe(r.view())
+    r.close()

@@ -54,6 +54,16 @@ def _kf_copy(k: dict) -> dict:
             "hand": k.get("hand")}
 
 
+def _question(runner: "Runner", instrument: str, q) -> dict:
+    """A survey question for a front end; a choice among conditions also gets `choice_labels`
+    (condition id -> name), so the page shows "Kinesthetic", not "K"."""
+    d = {"instrument": instrument, **q.to_dict()}
+    if q.kind == "choice":
+        names = {c.id: c.name for c in runner.protocol.conditions}
+        d["choice_labels"] = {c: names.get(c, c) for c in q.choices}
+    return d
+
+
 def instructions(runner: "Runner") -> str:
     s, p = runner.step, runner.protocol
     if s.phase == "introduction":
@@ -88,7 +98,7 @@ def build_view(runner: "Runner") -> View:
         "current_demonstration": [_kf_copy(k) for k in t.demos.current]
         if t and t.demos.current is not None else None,
         "hand": t.demos.hand if t else None,
-        "questions": [{"instrument": inst, **q.to_dict()} for inst, q in questions_for(runner.protocol, s)],
+        "questions": [_question(runner, inst, q) for inst, q in questions_for(runner.protocol, s)],
         "answers": dict(runner.answers), "preview_pending": runner.previewer.pending is not None,
         "done": runner.done,
         "feedback": getattr(cond, "feedback", "none") if cond else "none",
