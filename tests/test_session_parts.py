@@ -144,3 +144,27 @@ def test_a_choice_among_conditions_carries_their_names(tmp_path):
     assert q["choice_labels"] == {"K": "Kinesthetic", "G": "GUI", "KG": "K-GUI"}
     assert "K = Kinesthetic" in describe(r.view())
     r.close()
+
+
+def test_an_earlier_stop_handler_is_kept_and_called():
+    import os
+    import signal
+
+    from study.session.signals import critical, signal_name, stopping_on_signals
+
+    class TheirStop(KeyboardInterrupt):
+        def __init__(self, signum):
+            super().__init__(signum)
+            self.signum = signum
+
+    def theirs(signum, frame):
+        raise TheirStop(signum)
+
+    old = signal.signal(signal.SIGHUP, theirs)
+    try:
+        with pytest.raises(TheirStop) as e:
+            with stopping_on_signals(), critical():
+                os.kill(os.getpid(), signal.SIGHUP)
+        assert signal_name(e.value) == "SIGHUP" and signal.getsignal(signal.SIGHUP) is theirs
+    finally:
+        signal.signal(signal.SIGHUP, old)

@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from study.protocol import ProtocolError, load_protocol
-    from study.session.signals import Stopped, stopping_on_signals
+    from study.session.signals import signal_name, stopping_on_signals
     from study.simulated import participant_ids
 
     if not 1 <= args.participants <= MAX_PARTICIPANTS:
@@ -70,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
         with stopping_on_signals():
             return _simulate(args, protocol, out, ids)
     except KeyboardInterrupt as e:  # Ctrl-C, SIGTERM, SIGHUP: the log was closed on the way out
-        why = e.name if isinstance(e, Stopped) else "Ctrl-C"
+        why = signal_name(e)
         print(f"\nstopped by {why}: every session is saved (the one running was closed); continue with the "
               "same command and --resume", file=sys.stderr)
         return 130

@@ -3,9 +3,10 @@
 A plain `kill`, `timeout` or a closed terminal otherwise ends Python without running `finally`
 blocks, and the log is left without its summary (readable only by salvage). Inside
 `stopping_on_signals()` both signals raise `Stopped` (a KeyboardInterrupt), which the commands
-already handle: the runner's `close()` runs and the session can be resumed. The runner marks each
-event as `critical()`, so a signal never cuts one event's records in half: it is raised right
-after.
+already handle: the runner's `close()` runs and the session can be resumed. A stop handler that
+was installed before (a CLI-wide one) is kept and called to stop; what this module adds is that
+the runner marks each event as `critical()`, so a signal never cuts one event's records in half:
+it takes effect right after.
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ def critical() -> Iterator[None]:
         _state["depth"] -= 1
         if _state["depth"] == 0 and _state["pending"] is not None:
             signum, _state["pending"] = _state["pending"], None
-            raise Stopped(signum)
+            _stop(signum, None)
 
 
 @contextlib.contextmanager
@@ -58,11 +59,34 @@ def stopping_on_signals() -> Iterator[None]:
         if _state["depth"] > 0:
             _state["pending"] = signum
             return
-        raise Stopped(signum)
+        _stop(signum, frame)
 
     old = {s: signal.signal(s, handler) for s in SIGNALS}
+    _previous.update(old)
     try:
         yield
     finally:
         for s, h in old.items():
             signal.signal(s, h)
+            _previous.pop(s, None)
+
+
+_previous: dict = {}
+
+
+def _stop(signum: int, frame) -> None:
+    """Stop now: through the handler that was there before (the CLI's own stop handler, which
+    raises its KeyboardInterrupt), else with `Stopped`."""
+    prev = _previous.get(signum)
+    if callable(prev):
+        prev(signum, frame)
+    raise Stopped(signum)
+
+
+def signal_name(e: BaseException) -> str:
+    """"SIGTERM" for a stop by that signal (any KeyboardInterrupt with a `signum`), else "Ctrl-C"."""
+    signum = getattr(e, "signum", None)
+    try:
+        return signal.Signals(signum).name if isinstance(signum, int) else "Ctrl-C"
+    except ValueError:
+        return "Ctrl-C"
