@@ -300,7 +300,7 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
         c.err(("tasks", "order"), "a task appears twice. Fix: each position teaches its own task; list each once")
     if conds and order and len(order) != len(conds):
         c.err(("tasks", "order"), f"{len(order)} tasks for {len(conds)} conditions: each participant teaches "
-                                  "one task per condition, so give as many tasks as conditions")
+                                  "one task per condition. Fix: give as many tasks as conditions")
     descs = c.typed(tasks, ("tasks",), "descriptions", (dict,), {}, "a table of task = text")
     for k, v in descs.items():
         if not isinstance(v, str):
