@@ -449,3 +449,40 @@ def test_next_while_paused_leaves_the_next_practice_usable(tmp_path, clock):
     assert r.phase == "practice"
     demo(r, clock)
     r.close()
+
+
+def test_terminal_runs_the_two_mode_protocol_with_its_limit_and_instruments(tmp_path, clock):
+    """Another study's protocol (K vs G, 5 minutes, NASA-TLX) at the terminal, undo included."""
+    from pathlib import Path
+
+    from study.protocol import load_protocol
+    from study.terminal import run_terminal
+
+    p = load_protocol(Path(__file__).resolve().parent.parent / "protocols" / "two-mode.toml")
+    r = Runner(p, "T02", tmp_path, clock=clock, preview="off", order=("G", "K"))
+    tlx = [f"a tlx_{k} 50" for k in ("mental", "physical", "temporal", "performance", "effort", "frustration")]
+
+    def later(cmd, dt):
+        def f():
+            clock.t += dt
+            return cmd
+        return f
+
+    script = iter([lambda: "n", lambda: "n",  # introduction, practice
+                   lambda: "new", lambda: "move 0.5 0 0.1", lambda: "undo", lambda: "s",
+                   later("s", 301),  # past the 5-minute limit: locked, on to the survey
+                   lambda: "a difficulty 3", *[lambda c=c: c for c in tlx], lambda: "n",
+                   lambda: "n", lambda: "demo", lambda: "k 0.4 0 0.2", lambda: "end", lambda: "n",
+                   lambda: "a difficulty 2", lambda: "n", lambda: "a preference K", lambda: "n"])
+    out = []
+    assert run_terminal(r, input_fn=lambda prompt: next(script)(), print_fn=lambda *a: out.append(" ".join(map(str, a))),
+                        tick_interval=0.01) == 0
+    text = "\n".join(out)
+    assert "K = Kinesthetic" in text and "session complete" in text
+    log = read_session(tmp_path / "T02")
+    (lock,) = log.where("/timer", event="locked")
+    assert lock["condition"] == "G" and lock["elapsed_s"] == 300
+    assert [m["elapsed_s"] for m in log.where("/timer", event="warning")] == [240]
+    assert len(log.where("/survey", instrument="nasa_tlx", condition="G")) == 6
+    assert log.where("/teach/gui", event="undo")
+    assert log.where("/survey", instrument="preference")[0]["answer"] == "K"
