@@ -250,7 +250,7 @@ def test_browser_teaching_end_to_end(tmp_path, monkeypatch):
                     skew[0] += 60
                     wait_for(lambda: panel.st.get("phase") == "survey" and panel.st.get("survey"), 10,
                              "the survey in the panel", page)
-                    assert panel.st["locked"] and panel.st["mode"] == ""  # "Time is up: teaching is locked."
+                    assert not panel.st["locked"] and panel.st["mode"] == ""  # the lock ends with its teaching phase (C1)
                     q = session.state()["survey"][0]
                     assert q["id"] == "difficulty" and q["kind"] == "likert"
                     answer = 5
