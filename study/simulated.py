@@ -11,7 +11,9 @@ session takes minutes of session time and milliseconds of wall time.
   careful teacher may discard.
 - GUI: creates c-keyframes near the natural ones, resizes some (often not enough, as in the
   paper), moves them, previews a few times and fixes the keyframe a preview says failed.
-- K-GUI: demonstrations, then the editor: enlarges or moves some learned c-keyframes, previews.
+- K-GUI: demonstrations, then the editor: enlarges or moves some learned c-keyframes, previews
+  (with nothing learned, it builds the skill in the editor as in GUI teaching). A discarded
+  demonstration is given again, as a person would.
 
 `TeacherParams` (skill, resize_care, demonstrations, time_per_action_s, previews, ...) make a
 teacher better or worse; `sample_params(rng)` draws a plausible population.
@@ -234,13 +236,19 @@ class Teacher:
             if not v["editor_open"]:
                 self._demonstrations(runner, v["task"], max(1, self.p.demonstrations - 1) - v["demonstrations"])
                 self._act(runner, R.OpenEditor(), think=10)
-            self._kgui_edits(runner, v["task"])
+            if runner.view()["skill"]["keyframes"]:
+                self._kgui_edits(runner, v["task"])
+            else:  # nothing was learned (no demonstration kept): build the skill in the editor
+                self._gui(runner, v["task"], budget=None, previews=self.p.previews)
 
     # -- kinesthetic ------------------------------------------------------------------------------
     def _demonstrations(self, runner: R.Runner, task: str, n: int) -> None:
+        """Give `n` completed demonstrations; a discarded one is given again (at most two extra tries)."""
         nks = self._natural(task)
         cover = 0.4 + 0.6 * self.p.skill  # how much of each spread the teacher explores
-        for _ in range(max(0, n)):
+        completed = attempts = 0
+        while completed < max(0, n) and attempts < max(0, n) + 2:
+            attempts += 1
             if self.warned:
                 return
             bad = self.rng.random() < self.p.bad_demo_rate * (1.5 - self.p.skill)
@@ -269,6 +277,7 @@ class Teacher:
                 self._act(runner, R.DemonstrationDiscarded(), think=6)
             else:
                 self._act(runner, R.DemonstrationEnded(), think=6)
+                completed += 1
 
     def _guide_arm(self, runner: R.Runner, task: str, pos: np.ndarray, quat: list[float]):
         """Move the arm by hand to the pose, as a person does before pressing Record.

@@ -163,3 +163,17 @@ def test_simulate_refuses_bad_arguments_and_a_second_protocol_in_one_folder(tmp_
                  "--protocol", str(two)]) == 1
     err = capsys.readouterr().err
     assert "another protocol" in err and "kurenkov2015" in err and not (out / "S02").exists()
+
+
+def test_no_simulated_condition_ends_with_an_empty_skill(tmp_path):
+    """A teacher redoes a discarded demonstration, and builds the skill in the K-GUI editor when nothing
+    was learned (seed 2 once left an empty K-GUI skill: three demonstrations, all discarded)."""
+    from study.log import SessionHistory
+
+    params = TeacherParams(skill=0.95, bad_demo_rate=1.0, demonstrations=3)  # every mistake noticed
+    simulate_participant("S01", 0, str(tmp_path), 2, preview=False, params=params)
+    h = SessionHistory.read(tmp_path / "S01")
+    for c in h.conditions:
+        assert c.final_skill.skill["keyframes"], c.condition
+        if c.mode in ("kinesthetic", "kgui"):
+            assert any(d.status == "discarded" for d in c.teaching.demonstrations)
