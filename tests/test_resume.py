@@ -273,3 +273,38 @@ def test_gui_undo_stack_survives_a_resume(tmp_path):
     r2.handle(GuiUndo())
     assert r2.view()["skill"]["keyframes"] == [] and not r2.view()["can_undo"]
     r2.close()
+
+
+def test_resume_keeps_the_recorded_protocols_limit_and_warning(tmp_path):
+    """Another study's limits (5 minutes, warning at 4) survive a crash, even if the TOML changes."""
+    from study.protocol import load_protocol
+
+    src = ROOT / "protocols" / "two-mode.toml"
+    mine = tmp_path / "two-mode.toml"
+    mine.write_text(src.read_text())
+    clock = Clock()
+    r = Runner(load_protocol(mine), "P01", tmp_path / "a", clock=clock, preview="off", order=("G", "K"))
+    r.handle(Next())
+    r.handle(Next())
+    r.handle(GuiCreate())
+    clock.t += 250  # past the 4-minute warning
+    r.tick()
+    assert r.view()["warned"] and r.view()["limit_s"] == 300
+    crash(r, tmp_path / "a", tmp_path / "b")
+    r.close()
+    mine.write_text(src.read_text().replace("teaching_limit_s = 300", "teaching_limit_s = 900"))  # edited later
+
+    clock2 = Clock()
+    r2 = Runner(load_protocol(mine), "P01", tmp_path / "b", resume=True, clock=clock2, preview="off")
+    assert r2.protocol.teaching_limit_s == 300 and r2.view()["warned"]
+    assert 249 <= r2.elapsed() <= 250
+    clock2.t += 60
+    kinds = [n.kind for n in r2.tick()]
+    assert "locked" in kinds and "warning" not in kinds and r2.phase == "survey"
+    r2.close()
+    log = read_session(tmp_path / "b" / "P01")
+    assert [m["elapsed_s"] for m in log.where("/timer", event="warning")] == [240]
+    (lock,) = log.where("/timer", event="locked")
+    assert lock["elapsed_s"] == 300
+    (exit_,) = log.where("/phase", event="exit", phase="teaching")
+    assert exit_["teaching_time_s"] == 300 and exit_["locked"] is True
