@@ -8,7 +8,7 @@ a browser (practice, timing, surveys, logging).
     run_terminal(runner, input_fn=input, print_fn=print)  -> exit code
     run_session(participant, protocol=None, root="sessions", resume=False)  -> exit code
 
-A background thread calls `runner.tick()` so the 9-minute warning and 10-minute lock happen
+A background thread calls `runner.tick()` so the protocol's warning and time limit happen
 while the prompt waits.
 """
 
@@ -18,7 +18,11 @@ import shlex
 import threading
 from typing import Callable
 
+from pathlib import Path
+
 from study import runner as R
+from study.session.signals import signal_name, stopping_on_signals
+from study.session.storage import storage_problem
 
 HELP = """commands:
   n | next                      go on (finish this phase)
@@ -30,6 +34,7 @@ HELP = """commands:
   new [X Y Z]                   new c-keyframe (editor)         sel I         select c-keyframe I
   move X Y Z | size HX HY HZ    move / resize the selected c-keyframe (metres, half-extents)
   del | order I J | edit        delete / reorder / K-GUI: open the editor
+  undo                          take back the last editor change
   preview                       plan the current skill          s | status    show the state
   help | quit"""
 
@@ -84,6 +89,8 @@ def parse_command(line: str) -> object | None:
         return R.GuiReorder(int(args[0]), int(args[1]))
     if cmd == "edit":
         return R.OpenEditor()
+    if cmd == "undo":
+        return R.GuiUndo()
     if cmd == "preview":
         return R.PreviewRequest()
     raise ValueError(f"unknown command {cmd!r} (type help)")
@@ -102,7 +109,9 @@ def describe(view: dict) -> str:
     for q in view["questions"]:
         ans = view["answers"].get(q["id"], "")
         scale = (f"[{q['low']}-{q['high']}: {q['labels'][0]} .. {q['labels'][1]}]" if q["kind"] == "likert"
-                 else f"[{' / '.join(q['choices'])}]" if q["kind"] == "choice" else "[text]")
+                 else "[" + " / ".join(f"{c} = {q.get('choice_labels', {}).get(c, c)}" if q.get("choice_labels",
+                                       {}).get(c, c) != c else c for c in q["choices"]) + "]"
+                 if q["kind"] == "choice" else "[text]")
         lines.append(f"   {q['id']}: {q['text']} {scale} {ans!s}")
     return "\n".join(lines)
 
@@ -161,10 +170,20 @@ def run_terminal(runner: R.Runner, input_fn: Callable[[str], str] = input,
                     runner.handle(ev)
             except (ValueError, IndexError) as e:
                 print_fn(f"  ! {e}")
+            except OSError as e:  # the log cannot be written (full or read-only disk): stop cleanly
+                print_fn(storage_problem(runner.folder, e))
+                return 1
         return 0
+    except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM/SIGHUP inside stopping_on_signals()
+        why = signal_name(e)
+        print_fn(f"\nstopped by {why}: the session is saved; continue it later with --resume")
+        return 130
     finally:
         stop.set()
-        runner.close()
+        try:
+            runner.close()
+        except OSError as e:
+            print_fn(storage_problem(runner.folder, e))
 
 
 def run_session(participant: str, protocol=None, root: str = "sessions", resume: bool = False,
@@ -177,7 +196,11 @@ def run_session(participant: str, protocol=None, root: str = "sessions", resume:
     except (R.SessionExists, R.NothingToResume, ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    return run_terminal(runner, input_fn=input_fn, print_fn=print_fn)
+    except OSError as e:  # read-only or full disk before the session started
+        print(storage_problem(Path(root) / participant, e), file=sys.stderr)
+        return 2
+    with stopping_on_signals():
+        return run_terminal(runner, input_fn=input_fn, print_fn=print_fn)
 
 
 main = run_session

@@ -8,7 +8,7 @@ import pytest
 from study.ids import InvalidParticipantId, validate_participant_id
 from study.log import read_session
 from study.runner import (DemonstrationDiscarded, DemonstrationEnded, DemonstrationStarted, EventRejected,
-                          GuiCreate, GuiDelete, GuiMove, GuiReorder, GuiResize, GuiRotate, GuiSelect, HandToggled,
+                          GuiCreate, GuiDelete, GuiMove, GuiReorder, GuiResize, GuiRotate, GuiSelect, GuiUndo, HandToggled,
                           KeyframeRecorded, Next, Note, OpenEditor, Pause, PreviewRequest, Resume, RobotState,
                           Runner, SessionExists, SurveyAnswer)
 
@@ -360,3 +360,129 @@ def test_bad_keyframes_change_nothing_and_log_nothing(tmp_path, clock):
     log = read_session(tmp_path / "P01")
     assert [m["event"] for m in log.channel("/teach/kinesthetic")] == ["hand"]
     assert not log.channel("/robot/state")
+
+
+def test_gui_undo_restores_the_skill_before_the_last_edit(tmp_path, clock):
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("G", "K", "KG"))
+    to_teaching(r, clock)
+    assert r.view()["can_undo"] is False
+    with pytest.raises(EventRejected, match="nothing to undo"):
+        r.handle(GuiUndo())
+    r.handle(GuiCreate(center=[0.4, 0.0, 0.1]))
+    r.handle(GuiSelect(0))  # selecting is not an edit
+    r.handle(GuiMove([0.5, 0.1, 0.1]))
+    r.handle(GuiResize([0.05, 0.05, 0.05]))
+    r.handle(HandToggled())
+    r.handle(GuiCreate())
+    assert r.view()["can_undo"] is True
+    states = []
+    for _ in range(5):
+        r.handle(GuiUndo())
+        states.append([(k["center"], k["half_extents"], k["hand"]) for k in r.view()["skill"]["keyframes"]])
+    assert states[0] == [([0.5, 0.1, 0.1], [0.05] * 3, "closed")]
+    assert states[1] == [([0.5, 0.1, 0.1], [0.05] * 3, "open")]
+    assert states[2] == [([0.5, 0.1, 0.1], [0.025] * 3, "open")]
+    assert states[3] == [([0.4, 0.0, 0.1], [0.025] * 3, "open")]
+    assert states[4] == [] and r.view()["can_undo"] is False and r.view()["selected"] is None
+    with pytest.raises(EventRejected):
+        r.handle(GuiUndo())
+    r.handle(GuiCreate())
+    r.handle(Next())
+    r.close()
+    log = read_session(tmp_path / "P01")
+    undos = log.where("/teach/gui", event="undo")
+    assert len(undos) == 5 and undos[0]["skill"]["keyframes"][0]["hand"] == "closed" and undos[-1]["skill"]["keyframes"] == []
+    assert len(log.where("/skill", reason="final")[0]["skill"]["keyframes"]) == 1
+
+
+def test_gui_undo_is_per_condition_and_not_in_kinesthetic(tmp_path, clock):
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("KG", "K", "G"))
+    to_teaching(r, clock)
+    demo(r, clock)
+    with pytest.raises(EventRejected):  # K-GUI: nothing edited yet (the editor is not even open)
+        r.handle(GuiUndo())
+    assert not r.view()["editor_open"]
+    learned = r.view()["skill"]
+    r.handle(GuiResize([0.1, 0.1, 0.1], index=0))
+    r.handle(GuiUndo())
+    assert r.view()["skill"]["keyframes"] == learned["keyframes"]
+    r.handle(GuiResize([0.1, 0.1, 0.1], index=0))
+    r.handle(Next())
+    r.handle(SurveyAnswer("difficulty", 3))
+    r.handle(Next())
+    assert r.phase == "practice" and r.view()["can_undo"] is False
+    r.handle(Next())
+    with pytest.raises(EventRejected, match="no editor"):
+        r.handle(GuiUndo())
+    r.close()
+
+
+def test_a_locked_condition_leaves_the_next_practice_usable(tmp_path, clock):
+    """Issue 10: after the lock, the next condition's practice said 'teaching is locked'."""
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("G", "K", "KG"))
+    to_teaching(r, clock)
+    r.handle(GuiCreate())
+    clock.t += 601
+    kinds = [n.kind for n in r.tick()]
+    assert "locked" in kinds and r.phase == "survey"
+    assert r.view()["locked"] is False and r.view()["warned"] is False
+    r.handle(SurveyAnswer("difficulty", 5))
+    r.handle(Next())
+    assert r.phase == "practice" and r.view()["mode"] == "kinesthetic"
+    v = r.view()
+    assert v["locked"] is False and v["warned"] is False and "locked" not in v["instructions"].lower()
+    demo(r, clock)  # practice works
+    assert r.view()["demonstrations"] == 1
+    r.handle(Next())
+    assert r.phase == "teaching" and not r.view()["locked"]
+    demo(r, clock)
+    r.close()
+
+
+def test_next_while_paused_leaves_the_next_practice_usable(tmp_path, clock):
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("G", "K", "KG"))
+    to_teaching(r, clock)
+    r.handle(Pause())
+    r.handle(Next())
+    assert r.phase == "survey" and r.view()["paused"] is False
+    r.handle(Next())
+    assert r.phase == "practice"
+    demo(r, clock)
+    r.close()
+
+
+def test_terminal_runs_the_two_mode_protocol_with_its_limit_and_instruments(tmp_path, clock):
+    """Another study's protocol (K vs G, 5 minutes, NASA-TLX) at the terminal, undo included."""
+    from pathlib import Path
+
+    from study.protocol import load_protocol
+    from study.terminal import run_terminal
+
+    p = load_protocol(Path(__file__).resolve().parent.parent / "protocols" / "two-mode.toml")
+    r = Runner(p, "T02", tmp_path, clock=clock, preview="off", order=("G", "K"))
+    tlx = [f"a tlx_{k} 50" for k in ("mental", "physical", "temporal", "performance", "effort", "frustration")]
+
+    def later(cmd, dt):
+        def f():
+            clock.t += dt
+            return cmd
+        return f
+
+    script = iter([lambda: "n", lambda: "n",  # introduction, practice
+                   lambda: "new", lambda: "move 0.5 0 0.1", lambda: "undo", lambda: "s",
+                   later("s", 301),  # past the 5-minute limit: locked, on to the survey
+                   lambda: "a difficulty 3", *[lambda c=c: c for c in tlx], lambda: "n",
+                   lambda: "n", lambda: "demo", lambda: "k 0.4 0 0.2", lambda: "end", lambda: "n",
+                   lambda: "a difficulty 2", lambda: "n", lambda: "a preference K", lambda: "n"])
+    out = []
+    assert run_terminal(r, input_fn=lambda prompt: next(script)(), print_fn=lambda *a: out.append(" ".join(map(str, a))),
+                        tick_interval=0.01) == 0
+    text = "\n".join(out)
+    assert "K = Kinesthetic" in text and "session complete" in text
+    log = read_session(tmp_path / "T02")
+    (lock,) = log.where("/timer", event="locked")
+    assert lock["condition"] == "G" and lock["elapsed_s"] == 300
+    assert [m["elapsed_s"] for m in log.where("/timer", event="warning")] == [240]
+    assert len(log.where("/survey", instrument="nasa_tlx", condition="G")) == 6
+    assert log.where("/teach/gui", event="undo")
+    assert log.where("/survey", instrument="preference")[0]["answer"] == "K"

@@ -1,5 +1,7 @@
 """Simulated participants: complete, deterministic sessions through the real runner and CLI."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -117,3 +119,61 @@ def test_resumed_teacher_is_the_logged_one(tmp_path):
     simulate_participant("S01", 0, str(tmp_path), 99, resume=True, preview=False)
     log = read_session(tmp_path / "S01")
     assert log.where("/survey", instrument="preference")[0]["answer"] == "G"
+
+
+PROTOCOL_FILES = sorted((Path(__file__).resolve().parent.parent / "protocols").glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", PROTOCOL_FILES, ids=lambda p: p.stem)
+def test_every_shipped_protocol_simulates_end_to_end(tmp_path, capsys, path):
+    """`study simulate --protocol X` for every protocol in protocols/ (issue 11 item 5)."""
+    from study.log import SessionHistory
+    from study.protocol import load_protocol
+
+    proto = load_protocol(path)
+    n = len(proto.conditions)
+    out = tmp_path / "sim"
+    assert main(["simulate", "--protocol", str(path), "--participants", str(n), "--out", str(out), "--seed", "2",
+                 "--no-preview"]) == 0
+    orders = set()
+    for pid in [f"S{i + 1:02d}" for i in range(n)]:
+        h = SessionHistory.read(out / pid)
+        assert h.done and h.protocol.name == proto.name
+        orders.add(h.order)
+        assert [c.task for c in h.conditions] == list(proto.tasks)
+        for c in h.conditions:
+            assert c.final_skill is not None and c.teaching_time_s <= proto.teaching_limit_s
+            assert set(c.survey.instruments) == set(proto.surveys_after_condition)
+            if "nasa_tlx" in proto.surveys_after_condition:
+                tlx = c.survey.by_instrument["nasa_tlx"]
+                assert len(tlx) == 6 and all(0 <= v <= 100 and v % 5 == 0 for v in tlx.values())
+        assert h.final_survey.answer("preference") in proto.condition_ids
+    assert len(orders) == n  # counterbalanced: n participants, n different orders
+
+
+def test_simulate_refuses_bad_arguments_and_a_second_protocol_in_one_folder(tmp_path, capsys):
+    out = tmp_path / "sim"
+    for args in (["--seed", "-1"], ["--participants", "0"], ["--participants", "100000"]):
+        assert main(["simulate", "--out", str(out), "--no-preview", *args]) == 2
+        assert "Fix" in capsys.readouterr().err and not out.exists()
+    assert main(["simulate", "--participants", "1", "--out", str(out), "--no-preview"]) == 0
+    capsys.readouterr()
+    two = Path(__file__).resolve().parent.parent / "protocols" / "two-mode.toml"
+    assert main(["simulate", "--participants", "2", "--out", str(out), "--no-preview", "--resume",
+                 "--protocol", str(two)]) == 1
+    err = capsys.readouterr().err
+    assert "another protocol" in err and "kurenkov2015" in err and not (out / "S02").exists()
+
+
+def test_no_simulated_condition_ends_with_an_empty_skill(tmp_path):
+    """A teacher redoes a discarded demonstration, and builds the skill in the K-GUI editor when nothing
+    was learned (seed 2 once left an empty K-GUI skill: three demonstrations, all discarded)."""
+    from study.log import SessionHistory
+
+    params = TeacherParams(skill=0.95, bad_demo_rate=1.0, demonstrations=3)  # every mistake noticed
+    simulate_participant("S01", 0, str(tmp_path), 2, preview=False, params=params)
+    h = SessionHistory.read(tmp_path / "S01")
+    for c in h.conditions:
+        assert c.final_skill.skill["keyframes"], c.condition
+        if c.mode in ("kinesthetic", "kgui"):
+            assert any(d.status == "discarded" for d in c.teaching.demonstrations)

@@ -8,6 +8,9 @@ import sys
 from study.commands import options
 
 
+MAX_PARTICIPANTS = 10_000
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "simulate", help="simulate a study with scripted participants",
@@ -29,14 +32,19 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from study.log import segment_paths, read_session
-    from study.protocol import ProtocolError, load_protocol
-    from study.runner import SessionExists
-    from study.simulated import participant_ids, simulate_participant
     from pathlib import Path
 
-    if args.participants < 1:
-        print("--participants must be at least 1", file=sys.stderr)
+    from study.protocol import ProtocolError, load_protocol
+    from study.session.signals import signal_name, stopping_on_signals
+    from study.simulated import participant_ids
+
+    if not 1 <= args.participants <= MAX_PARTICIPANTS:
+        print(f"error: --participants must be from 1 to {MAX_PARTICIPANTS:,}, got {args.participants}. Fix: "
+              "simulate a study's size (e.g. --participants 12)", file=sys.stderr)
+        return 2
+    if not 0 <= args.seed < 2**63:
+        print(f"error: --seed must be a whole number from 0 to 2^63-1, got {args.seed}. Fix: e.g. --seed 1",
+              file=sys.stderr)
         return 2
     try:
         protocol = load_protocol(args.protocol)
@@ -45,11 +53,40 @@ def run(args: argparse.Namespace) -> int:
         return 2
     out = Path(args.out)
     ids = participant_ids(args.participants)
-    existing = [pid for pid in ids if (out / pid).exists() and any((out / pid).iterdir())]
+    if out.exists() and not out.is_dir():
+        print(f"error: --out {out} is a file, not a folder; nothing was written. Fix: choose a folder",
+              file=sys.stderr)
+        return 2
+    existing = [pid for pid in ids if (out / pid).is_dir() and any((out / pid).iterdir())]
     if existing and not args.resume:
         print(f"{out} already has sessions for {', '.join(existing)}; nothing was changed. Use --resume to "
               "continue them, or choose another --out.", file=sys.stderr)
         return 1
+    other = _other_protocol(out, protocol)
+    if other:
+        print(f"error: {out} already holds sessions of another protocol ({other}); simulating "
+              f"'{protocol.name}' ({args.protocol or 'the default protocol'}) there would mix two studies in one "
+              "counterbalancing and one analysis. Nothing was changed. Fix: choose another --out",
+              file=sys.stderr)
+        return 1
+    try:
+        with stopping_on_signals():
+            return _simulate(args, protocol, out, ids)
+    except KeyboardInterrupt as e:  # Ctrl-C, SIGTERM, SIGHUP: the log was closed on the way out
+        why = signal_name(e)
+        print(f"\nstopped by {why}: every session is saved (the one running was closed); continue with the "
+              "same command and --resume", file=sys.stderr)
+        return 130
+
+
+def _simulate(args, protocol, out, ids) -> int:
+    from tqdm import tqdm
+
+    from study.log import SessionHistory, segment_paths
+    from study.runner import SessionExists
+    from study.session.storage import storage_problem
+    from study.simulated import simulate_participant
+
     done = resumed = started = 0
     bar = options.progress(ids, desc="simulating", unit="participant", enabled=not args.no_progress)
     for index, pid in enumerate(bar):
@@ -57,11 +94,11 @@ def run(args: argparse.Namespace) -> int:
         folder = out / pid
         resume = False
         if segment_paths(folder):
-            log = read_session(folder)
-            if any(ch == "/phase" and m.get("phase") == "done" for ch, m in log.messages):
+            ends = SessionHistory.read_ends(folder)  # the start and the end only, not every record
+            if ends.completed:
                 done += 1
                 continue
-            if not any(ch == "/session" and m.get("event") == "start" for ch, m in log.messages):
+            if ends.start is None and SessionHistory.read(folder).design_record is None:
                 # killed before its first record was flushed: keep the remains, start afresh
                 k = 1
                 while folder.with_name(f"{pid}.unusable.{k}").exists():
@@ -76,9 +113,32 @@ def run(args: argparse.Namespace) -> int:
         except SessionExists as e:
             print(e, file=sys.stderr)
             return 1
+        except OSError as e:  # read-only or full disk: one message naming the folder, nothing lost
+            bar.close()
+            print(storage_problem(folder, e, "the same command and --resume"), file=sys.stderr)
+            return 1
         resumed += resume
         started += not resume
     bar.close()
     print(f"{out}: {started} simulated, {resumed} resumed, {done} already complete "
           f"({args.participants} participants, seed {args.seed})")
     return 0
+
+
+def _other_protocol(out, protocol) -> str:
+    """The first session under `out` that recorded a different protocol ("S01: 'name'"), or ""."""
+    from study.log import SessionHistory, segment_paths
+
+    if not out.is_dir():
+        return ""
+    for folder in sorted(p for p in out.iterdir() if p.is_dir()):
+        if not segment_paths(folder):
+            continue
+        try:
+            start = SessionHistory.read_ends(folder).start
+        except Exception:  # an unreadable session is reported when it is resumed, not here
+            continue
+        if start is not None and start.protocol_sha256 and start.protocol_sha256 != protocol.sha256:
+            name = (start.protocol or {}).get("study", {}).get("name", "?") if isinstance(start.protocol, dict) else "?"
+            return f"{folder.name}: '{name}', sha256 {start.protocol_sha256[:12]}"
+    return ""

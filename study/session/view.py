@@ -1,0 +1,106 @@
+"""What a front end shows: the runner's state as one plain dict (copies, so nothing leaks back).
+
+Keys (C1: keys may be added, never removed or renamed): participant, phase, condition, mode,
+position, task, order, instructions, elapsed_s, remaining_s, limit_s, warned, locked, paused,
+skill, selected, editor_open, can_undo, demonstrations, demonstration_keyframes,
+current_demonstration, hand, questions, answers, preview_pending, done, feedback, condition_name.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, TypedDict
+
+from study.session.steps import questions_for
+
+if TYPE_CHECKING:
+    from study.session.phases import Runner
+
+
+class View(TypedDict):
+    """The view's keys and types (C1: keys may be added, never removed or renamed)."""
+
+    participant: str
+    phase: str  # introduction | practice | teaching | survey | final_survey | done
+    condition: str | None
+    mode: str | None  # kinesthetic | gui | kgui
+    position: int | None
+    task: str | None
+    order: list[str]
+    instructions: str
+    elapsed_s: float  # teaching time spent (0 outside teaching)
+    remaining_s: float | None
+    limit_s: float | None  # the protocol's teaching limit (teaching only)
+    warned: bool
+    locked: bool
+    paused: bool
+    skill: dict | None  # Skill.to_dict()
+    selected: int | None
+    editor_open: bool
+    can_undo: bool
+    demonstrations: int
+    demonstration_keyframes: list[list[dict]]
+    current_demonstration: list[dict] | None
+    hand: str | None
+    questions: list[dict]
+    answers: dict[str, Any]
+    preview_pending: bool
+    done: bool
+    feedback: str  # the condition's feedback option: "none" | "robustness"
+    condition_name: str | None  # the condition's name in the protocol (shown to participants, not the id)
+
+
+def _kf_copy(k: dict) -> dict:
+    return {"position": list(k.get("position") or []), "orientation": list(k.get("orientation") or []),
+            "hand": k.get("hand")}
+
+
+def _question(runner: "Runner", instrument: str, q) -> dict:
+    """A survey question for a front end; a choice among conditions also gets `choice_labels`
+    (condition id -> name), so the page shows "Kinesthetic", not "K"."""
+    d = {"instrument": instrument, **q.to_dict()}
+    if q.kind == "choice":
+        names = {c.id: c.name for c in runner.protocol.conditions}
+        d["choice_labels"] = {c: names.get(c, c) for c in q.choices}
+    return d
+
+
+def instructions(runner: "Runner") -> str:
+    s, p = runner.step, runner.protocol
+    if s.phase == "introduction":
+        return p.introduction
+    if s.phase == "practice":
+        return f"{p.practice_description}\n\n{p.practice_instructions.get(runner.mode(), '')}".strip()
+    if s.phase == "teaching":
+        c = p.condition(s.condition)
+        return f"{p.task_descriptions.get(s.task, s.task)}\n\n{c.instructions}".strip()
+    if s.phase in ("survey", "final_survey"):
+        return "Please answer the questions."
+    return "Thank you: the session is complete."
+
+
+def build_view(runner: "Runner") -> View:
+    s, t, timer = runner.step, runner.teaching, runner.timer
+    teaching = s.phase == "teaching"
+    el = runner.elapsed() if teaching else 0.0
+    ed = t.editor if t else None
+    cond = runner.protocol.condition(s.condition) if s.condition else None
+    return {
+        "participant": runner.participant, "phase": s.phase, "condition": s.condition, "mode": runner.mode(),
+        "position": s.position, "task": s.task, "order": list(runner.assignment.order),
+        "instructions": instructions(runner),
+        "elapsed_s": el, "remaining_s": max(0.0, timer.limit_s - el) if teaching else None,
+        "limit_s": timer.limit_s if teaching else None,
+        "warned": timer.warned and teaching, "locked": timer.locked and teaching, "paused": timer.paused and teaching,
+        "skill": t.skill.to_dict() if t else None, "selected": ed.selected if ed else None,
+        "editor_open": t.editor_open if t else False, "can_undo": bool(ed and ed.can_undo),
+        "demonstrations": len(t.demos.done) if t else 0,
+        "demonstration_keyframes": [[_kf_copy(k) for k in d] for d in t.demos.done] if t else [],
+        "current_demonstration": [_kf_copy(k) for k in t.demos.current]
+        if t and t.demos.current is not None else None,
+        "hand": t.demos.hand if t else None,
+        "questions": [_question(runner, inst, q) for inst, q in questions_for(runner.protocol, s)],
+        "answers": dict(runner.answers), "preview_pending": runner.previewer.pending is not None,
+        "done": runner.done,
+        "feedback": getattr(cond, "feedback", "none") if cond else "none",
+        "condition_name": cond.name if cond else None,
+    }
