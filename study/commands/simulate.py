@@ -80,8 +80,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _simulate(args, protocol, out, ids) -> int:
-    from tqdm import tqdm
-
     from study.log import SessionHistory, segment_paths
     from study.runner import SessionExists
     from study.session.storage import storage_problem
