@@ -73,12 +73,17 @@ class KeyframeOutcome:
     goal_position: list[float] | None = None
     ik_solutions: int = 0
     planning_time_s: float = 0.0
+    #: reached tool orientation (w-x-y-z) and the hand state after the keyframe (reached ones)
+    goal_quat: list[float] | None = None
+    hand: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         return {"index": self.index, "success": self.success, "reason": self.reason,
                 "reason_detail": self.reason_detail,
                 "goal_position": None if self.goal_position is None else [float(x) for x in self.goal_position],
-                "ik_solutions": int(self.ik_solutions), "planning_time_s": float(self.planning_time_s)}
+                "ik_solutions": int(self.ik_solutions), "planning_time_s": float(self.planning_time_s),
+                "goal_quat": None if self.goal_quat is None else [float(x) for x in self.goal_quat],
+                "hand": self.hand}
 
 
 @dataclasses.dataclass
@@ -541,7 +546,7 @@ def plan_skill(skill: Skill, scene_or_task: Scene | TaskSpec | str | None = None
         t_now = float(times[-1])
         current = path[-1].copy()
         keyframe_times.append(t_now)
-        gpos, _ = kin.fk(current)
+        gpos, gquat = kin.fk(current)
         if kf.hand != hand:
             hand_events.append((t_now, kf.hand))
             hand = kf.hand
@@ -549,7 +554,7 @@ def plan_skill(skill: Skill, scene_or_task: Scene | TaskSpec | str | None = None
             times = np.append(times, t_now)
             qpos = np.vstack([qpos, current])
         outcomes.append(KeyframeOutcome(i, True, "", "", [float(x) for x in gpos], len(goals),
-                                        time.perf_counter() - t_kf))
+                                        time.perf_counter() - t_kf, [float(x) for x in gquat], kf.hand))
     success = len(outcomes) == len(skill.keyframes) and all(o.success for o in outcomes)
     return _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start,
                    np.asarray(scene.home_qpos if start_qpos is None else start_qpos, float), seed, success)

@@ -1,7 +1,9 @@
 """Robustness of c-keyframe skills: plan each in every stored test environment (paper Sec. VI.D).
 
 `evaluate(skill)` plans the skill in its task's 15 environments and reports per-environment
-success and failure reason; `evaluate_many(skills)` does many skills at once (the analysis' whole
+planning success (`success`, the paper's measure) and failure reason, and task-valid success
+(`task_done`: planned AND the planned motion does the task AND the boxes' goal region does it,
+see `ckf.task_check`); `evaluate_many(skills)` does many skills at once (the analysis' whole
 robustness table). Work is split by environment: a worker builds an environment's scene once
 and plans every skill for it. Parallel with joblib (loky processes), or on a Dask distributed
 cluster when given `scheduler=` (an address such as "tcp://10.0.0.5:8786", or a Client or
@@ -29,9 +31,20 @@ class EnvironmentResult:
     failed_keyframe: int | None = None
     detail: str = ""
     planning_time_s: float = 0.0
+    #: task-valid success (None: not checked, e.g. a result cached before the check existed)
+    task_done: bool | None = None
+    #: fraction of the goal samples in the boxes that do the task (None: not checked)
+    task_fraction: float | None = None
+    task_reason: str = ""            # "" when done
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "EnvironmentResult":
+        """From to_dict() output; fields it lacks (older results) read as not checked (None)."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in names})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -51,6 +64,18 @@ class RobustnessResult:
         return len(self.results)
 
     @property
+    def task_successes(self) -> int | None:
+        """Environments where the skill plans AND does the task; None if any was not checked."""
+        if any(r.task_done is None for r in self.results):
+            return None
+        return sum(bool(r.task_done) for r in self.results)
+
+    def summary(self) -> str:
+        ts = self.task_successes
+        return (f"plans {self.successes}/{self.total}, does the task "
+                f"{'NA' if ts is None else ts}/{self.total}")
+
+    @property
     def rate(self) -> float:
         return self.successes / self.total if self.total else 0.0
 
@@ -62,21 +87,25 @@ class RobustnessResult:
 
     def to_dict(self) -> dict[str, Any]:
         return {"skill": self.skill, "skill_hash": self.skill_hash, "task": self.task, "seed": self.seed,
-                "successes": self.successes, "total": self.total,
+                "successes": self.successes, "task_successes": self.task_successes, "total": self.total,
                 "results": [r.to_dict() for r in self.results]}
 
     def table(self) -> str:
-        lines = [f"{'environment':14s} {'result':8s} reason"]
+        lines = [f"{'environment':14s} {'plans':6s} {'task':6s} {'region':7s} reason"]
         for r in self.results:
             why = "" if r.success else f"{r.reason} at keyframe {(r.failed_keyframe or 0) + 1}: {r.detail}"
-            lines.append(f"{r.environment:14s} {'ok' if r.success else 'FAIL':8s} {why}")
-        lines.append(f"total: {self.successes}/{self.total}")
+            if r.success and r.task_done is False:
+                why = r.task_reason
+            task = "NA" if r.task_done is None else ("ok" if r.task_done else "FAIL")
+            region = "NA" if r.task_fraction is None else f"{100 * r.task_fraction:.0f} %"
+            lines.append(f"{r.environment:14s} {'ok' if r.success else 'FAIL':6s} {task:6s} {region:7s} {why}")
+        lines.append(f"total: {self.summary()}")
         return "\n".join(lines)
 
 
 #: Modules whose code decides a planning outcome (with the stored environment file, hashed by
 #: the analysis' cache, and the libraries' versions below).
-_EVALUATOR_MODULES = ("planning", "robot", "scenes", "tasks", "robustness", "skill")
+_EVALUATOR_MODULES = ("planning", "robot", "scenes", "tasks", "robustness", "skill", "task_check")
 
 
 def evaluator_fingerprint() -> str:
@@ -124,6 +153,34 @@ def _scene_for(task: str, env: Environment):
     return scene
 
 
+def start_tool_position(scene) -> list[float]:
+    """The tool position at the scene's start pose (where every plan starts)."""
+    pos = getattr(scene, "_start_tool", None)
+    if pos is None:
+        pos, _ = scene.kin.fk(scene.home_qpos)
+        pos = [float(x) for x in pos]
+        scene._start_tool = pos
+    return pos
+
+
+def region_rng(seed: int, env_index: int):
+    """The generator of an environment's goal samples (ckf.task_check.region_fraction)."""
+    import numpy as np
+
+    return np.random.default_rng([planning_seed(seed, env_index), 16])
+
+
+def environment_result(env_name: str, skill: Skill, plan, scene, seed: int, env_index: int) -> EnvironmentResult:
+    """One environment's result from a skill's plan there: planning outcome + task outcome."""
+    from ckf.task_check import assess
+
+    fk = plan.failed_keyframe
+    detail = "" if fk is None else plan.keyframes[-1].reason_detail
+    t = assess(scene.task, skill, plan, start_tool_position(scene), region_rng(seed, env_index))
+    return EnvironmentResult(env_name, plan.success, plan.reason, fk, detail, plan.planning_time_s,
+                             t.done, t.fraction, t.reason)
+
+
 def _run_chunk(task: str, env_dict: dict, env_index: int, skill_dicts: list[dict], seed: int) -> list[dict]:
     from ckf.environments import Environment
     from ckf.planning import plan_skill
@@ -134,10 +191,7 @@ def _run_chunk(task: str, env_dict: dict, env_index: int, skill_dicts: list[dict
     for sd in skill_dicts:
         skill = Skill.from_dict(sd, "<evaluate>")
         plan = plan_skill(skill, scene, seed=planning_seed(seed, env_index))
-        fk = plan.failed_keyframe
-        detail = "" if fk is None else plan.keyframes[-1].reason_detail
-        out.append(EnvironmentResult(env.name, plan.success, plan.reason, fk, detail,
-                                     plan.planning_time_s).to_dict())
+        out.append(environment_result(env.name, skill, plan, scene, seed, env_index).to_dict())
     return out
 
 
@@ -184,7 +238,7 @@ def evaluate_many(skills: Iterable[Skill], task: str | TaskSpec | None = None,
     per_skill: list[list[EnvironmentResult | None]] = [[None] * len(envs) for _ in skills]
     for (ei, start, _), res in zip(jobs, outputs):
         for k, d in enumerate(res):
-            per_skill[start + k][ei] = EnvironmentResult(**d)
+            per_skill[start + k][ei] = EnvironmentResult.from_dict(d)
     return [RobustnessResult(s.name, s.content_hash(), tname, int(seed), tuple(per_skill[i]))  # type: ignore[arg-type]
             for i, s in enumerate(skills)]
 

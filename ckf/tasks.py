@@ -13,6 +13,11 @@ Tool orientations used here (the tool's z axis is the approach direction, out of
 Objects with `collides=False` are the ones the hand manipulates (the cup, the lid): the study
 does not simulate grasping (as in the paper, Sec. VI.D), so the planner must not treat them as
 obstacles. Fixed furniture (platter, bowl, box body) collides.
+
+What each task must achieve is data too (`TaskSpec.goal`, `TaskSpec.grasp`): where the held
+object must end up and how (PlaceGoal, PourGoal, LidGoal), and how the hand picks an object up
+(Grasp: it attaches when the hand closes with the tool point at it, detaches when it opens).
+`ckf.task_check` evaluates these on a sequence of tool poses; this module only states them.
 """
 
 from __future__ import annotations
@@ -113,6 +118,75 @@ class NaturalKeyframe:
 
 
 @dataclasses.dataclass(frozen=True)
+class Grasp:
+    """The hand picks `object` up when it closes with the tool point at the object: within
+    `reach` metres of the object's body (a cylinder: inside its radius + reach, between its base
+    and its top + reach). The object then moves rigidly with the tool until the hand opens."""
+
+    object: str
+    reach: float = 0.015
+
+
+@dataclasses.dataclass(frozen=True)
+class PlaceGoal:
+    """The held `object` (a cylinder) must be released upright on a surface region.
+
+    At the hand's last opening the object's base centre must lie in the region (a disc of
+    `radius` around `center`, or a rectangle of half-sizes `half` around it), its axis within
+    `max_tilt_deg` of vertical, its base between `max_sink` below and `max_drop` above the
+    surface top `surface_z` (dropped from higher it falls over; pushed lower it is forced into
+    the surface). It must not still be in the hand at the end."""
+
+    object: str
+    target: str                     # what the region is, in words ("the platter")
+    center: tuple[float, float]
+    surface_z: float
+    radius: float | None = None
+    half: tuple[float, float] | None = None
+    max_tilt_deg: float = 20.0
+    max_drop: float = 0.03
+    max_sink: float = 0.015
+    kind: str = "place"
+
+
+@dataclasses.dataclass(frozen=True)
+class PourGoal:
+    """The held `object` (a cylinder, open at its top) must be tipped past `min_tilt_deg` with
+    its lip (the lowest point of its rim) over the `target` bowl: within `radius` of the bowl's
+    axis and above its top `top_z`. The first keyframe that tips it that far decides: tipped
+    anywhere else, the contents are spilled."""
+
+    object: str
+    target: str
+    center: tuple[float, float]
+    radius: float
+    top_z: float
+    min_tilt_deg: float = 90.0
+    kind: str = "pour"
+
+
+@dataclasses.dataclass(frozen=True)
+class LidGoal:
+    """The `object` (a lid standing open, hinged along the world y axis at `hinge` = (x, z),
+    extending `length` up from the hinge, `half_width` either side of `center_y`) must end
+    closed. The tool point pushes it: moving from behind the lid (the robot's side) into it
+    within its length (+ `tool_radius`) and width turns it to the tool's angle about the hinge;
+    pushed `falls_shut_deg` past upright it falls shut under its own weight."""
+
+    object: str
+    hinge: tuple[float, float]
+    center_y: float
+    length: float
+    half_width: float
+    falls_shut_deg: float = 10.0
+    tool_radius: float = 0.01
+    kind: str = "close_lid"
+
+
+TaskGoal = PlaceGoal | PourGoal | LidGoal
+
+
+@dataclasses.dataclass(frozen=True)
 class TaskSpec:
     name: str
     description: str
@@ -122,6 +196,9 @@ class TaskSpec:
     #: centre and half-extents (world axes) of the area the task happens in; obstacles go around it
     area_center: tuple[float, float, float] = (0.45, 0.0, 0.1)
     area_half_extents: tuple[float, float, float] = (0.2, 0.35, 0.15)
+    #: what the task must achieve (ckf.task_check checks it) and how objects are picked up
+    goal: TaskGoal | None = None
+    grasp: Grasp | None = None
 
     def object(self, name: str) -> SceneObject:
         for o in self.objects:
@@ -147,7 +224,10 @@ def _cup(x: float = CUP_START[0], y: float = CUP_START[1]) -> SceneObject:
 HOME_QPOS = (0.141, 3.109, 4.918, 0.464, -1.582, 2.173)
 
 PLATTER = SceneObject("platter", "cylinder", (0.13, 0.01), (0.5, 0.2, 0.01), rgba=(0.9, 0.9, 0.8, 1.0))
-BOWL = SceneObject("bowl", "cylinder", (0.08, 0.035), (0.5, -0.01, 0.035), rgba=(0.3, 0.5, 0.8, 1.0))
+# The bowl sits where the natural pour keyframe's tipped cup has its lip (y = -0.12); it stood
+# at y = -0.01 until 2026-12-15, 3-6 cm beside every lip the natural pour region allows, so the
+# natural skill poured next to it (found by the task check, ckf.task_check).
+BOWL = SceneObject("bowl", "cylinder", (0.08, 0.035), (0.5, -0.12, 0.035), rgba=(0.3, 0.5, 0.8, 1.0))
 BOX_BODY = SceneObject("box", "box", (0.08, 0.1, 0.05), (0.5, -0.22, 0.05), rgba=(0.6, 0.45, 0.3, 1.0))
 # the lid stands open, hinged at the box's near (robot-side) top edge; closing pushes it away
 LID = SceneObject("lid", "box", (0.005, 0.1, 0.08), (0.415, -0.22, 0.18), rgba=(0.7, 0.55, 0.35, 1.0),
@@ -170,6 +250,10 @@ TASKS: dict[str, TaskSpec] = {
         ),
         area_center=(0.47, 0.0, 0.1),
         area_half_extents=(0.17, 0.35, 0.15),
+        # the cup's centre on the 4 cm marked strip, or overlapping it by at least half its radius
+        goal=PlaceGoal("cup", "the marked table edge", (EDGE_MARK.pos[0], EDGE_MARK.pos[1]), 0.0,
+                       half=(EDGE_MARK.size[0] + CUP_RADIUS / 2, EDGE_MARK.size[1] + CUP_RADIUS / 2)),
+        grasp=Grasp("cup"),
     ),
     "platter": TaskSpec(
         name="platter",
@@ -184,6 +268,10 @@ TASKS: dict[str, TaskSpec] = {
         ),
         area_center=(0.45, 0.0, 0.1),
         area_half_extents=(0.18, 0.35, 0.15),
+        # the cup's centre (its centre of mass) over the platter, 1 cm inside the rim
+        goal=PlaceGoal("cup", "the platter", (PLATTER.pos[0], PLATTER.pos[1]), PLATTER.pos[2] + PLATTER.size[1],
+                       radius=PLATTER.size[0] - 0.01),
+        grasp=Grasp("cup"),
     ),
     "pour": TaskSpec(
         name="pour",
@@ -198,6 +286,10 @@ TASKS: dict[str, TaskSpec] = {
         ),
         area_center=(0.45, -0.15, 0.12),
         area_half_extents=(0.17, 0.2, 0.15),
+        # the lip inside the bowl's wall (5 mm thick)
+        goal=PourGoal("cup", "the bowl", (BOWL.pos[0], BOWL.pos[1]), BOWL.size[0] - 0.005,
+                      BOWL.pos[2] + BOWL.size[1]),
+        grasp=Grasp("cup"),
     ),
     "box": TaskSpec(
         name="box",
@@ -211,6 +303,8 @@ TASKS: dict[str, TaskSpec] = {
         ),
         area_center=(0.47, -0.22, 0.12),
         area_half_extents=(0.15, 0.2, 0.15),
+        # hinged along the box's near top edge (the lid's mid-plane), 16 cm long
+        goal=LidGoal("lid", (LID.pos[0], LID.pos[2] - LID.size[2]), LID.pos[1], 2 * LID.size[2], LID.size[1]),
     ),
 }
 

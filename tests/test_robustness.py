@@ -57,6 +57,12 @@ def test_cli_evaluate_table_and_errors(tmp_path):
                         "--jobs", "1"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "platter-01" in r.stdout and "total: " in r.stdout and "/15" in r.stdout
+    assert "plans 15/15, does the task 15/15" in r.stdout
+    r = subprocess.run([sys.executable, "-m", "study.cli", "evaluate", str(path), "--jobs", "1", "--json",
+                        "--no-progress"], capture_output=True, text=True)
+    doc = json.loads(r.stdout)
+    assert doc["task_successes"] == 15 and len(doc["results"]) == 15
+    assert all(row["planned"] is True and row["task_done"] is True for row in doc["results"])
     bad = subprocess.run([sys.executable, "-m", "study.cli", "evaluate", str(path), "--task", "juggle"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "juggle" in bad.stderr and "platter" in bad.stderr

@@ -11,7 +11,10 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "evaluate", help="robustness of a skill: plan it in the task's 15 test environments",
         description="Plan the skill in each stored test environment of its task (or --task) and "
-                    "print one line per environment and the total, e.g. 11/15.")
+                    "print one line per environment and the totals, e.g. 'plans 11/15, does the "
+                    "task 9/15': planning success (the paper's measure) and task-valid success "
+                    "(the planned motion does the task, and so do at least 3/4 of the goal "
+                    "samples drawn in its boxes).")
     p.add_argument("skill", metavar="SKILL.json", help="a skill file written by Skill.save / the GUI")
     p.add_argument("--task", default=None, help="task whose environments to use (default: the skill's own)")
     p.add_argument("--jobs", type=int, default=-1, metavar="N", help="worker processes (default: all cores)")
@@ -53,7 +56,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"study evaluate: {e}", file=sys.stderr)
         return 2
     if args.json:
-        print(json.dumps(result.to_dict(), indent=2))
+        doc = result.to_dict()
+        for row in doc["results"]:  # the names an experimenter reads: planned / task_done
+            row["planned"] = row["success"]
+        print(json.dumps(doc, indent=2))
     else:
         print(f"skill '{skill.name}' ({len(skill)} c-keyframes) in the {task.name} test environments:")
         print(result.table())

@@ -1,0 +1,138 @@
+"""The task predicates (ckf.task_check) on hand-made tool poses: rim, tilt, lip, lid, grasp."""
+
+import math
+
+import numpy as np
+import pytest
+
+from ckf import task_check as T
+from ckf.tasks import DOWN, GRASP_Z, PUSH, SIDE, TASKS, get_task
+
+START = (0.3, 0.0, 0.35)  # about the tool position at the home pose
+
+
+def pose(p, q, hand):
+    return T.Pose(np.array(p, float), T.quat_matrix(q), hand)
+
+
+def rot_x(deg):
+    a = math.radians(deg)
+    return np.array([[1, 0, 0], [0, math.cos(a), -math.sin(a)], [0, math.sin(a), math.cos(a)]])
+
+
+def platter_run(dx, z=0.105, hand_at_grasp="closed", release="open"):
+    grasp = pose((0.35, -0.25, GRASP_Z), DOWN, hand_at_grasp)
+    place = pose((0.5 + dx, 0.2, z), DOWN, release)
+    return T.check_poses("platter", START, [grasp, pose((0.42, 0.0, 0.22), DOWN, hand_at_grasp), place])
+
+
+def test_cup_just_inside_and_just_outside_the_rim():
+    rim = TASKS["platter"].goal.radius
+    assert platter_run(rim - 0.005).done
+    out = platter_run(rim + 0.005)
+    assert not out.done and "outside the platter" in out.reason and out.keyframe == 2
+
+
+def test_cup_released_too_high_or_pushed_into_the_platter():
+    assert not platter_run(0.0, z=0.105 + 0.05).done
+    low = platter_run(0.0, z=0.105 - 0.04)
+    assert not low.done and "below" in low.reason
+
+
+def test_hand_never_closing_or_never_opening_does_no_task():
+    never = platter_run(0.0, hand_at_grasp="open")
+    assert not never.done and "never" in never.reason
+    kept = platter_run(0.0, release="closed")
+    assert not kept.done and "still in the hand" in kept.reason
+
+
+def test_grasp_only_when_the_hand_is_at_the_cup():
+    miss = T.check_poses("platter", START, [pose((0.45, -0.25, GRASP_Z), DOWN, "closed"),
+                                            pose((0.5, 0.2, 0.105), DOWN, "open")])
+    assert not miss.done and "cm from the cup" in miss.reason
+
+
+def test_released_upright_vs_tilted():
+    task = get_task("platter")
+    checker = T.PlaceChecker(task, task.goal)
+    cup = task.object("cup")
+    centre = np.array([0.5, 0.2, 0.02 + 0.05])
+    assert checker.judge(cup, centre, np.eye(3), 0).done
+    tilted = checker.judge(cup, centre, rot_x(40), 0)
+    assert not tilted.done and "tilted" in tilted.reason
+
+
+@pytest.mark.parametrize("tilt, poured", [(80, None), (120, True)])
+def test_pour_tilted_80_vs_120_degrees(tilt, poured):
+    task = get_task("pour")
+    cup = task.object("cup")
+    rot = rot_x(-tilt)  # top towards +y
+    lip0 = T.lip_point(cup, np.zeros(3), rot)
+    centre = np.array([0.5, -0.12, 0.16]) - lip0  # lip over the bowl's centre
+    v = T.PourChecker(task, task.goal).judge(cup, centre, rot, 2)
+    assert (v is None) if poured is None else v.done
+
+
+def test_pour_with_the_lip_beside_the_bowl_spills():
+    task = get_task("pour")
+    cup = task.object("cup")
+    rot = rot_x(-110)
+    centre = np.array([0.5, -0.12 - 0.2, 0.16]) - T.lip_point(cup, np.zeros(3), rot)
+    v = T.PourChecker(task, task.goal).judge(cup, centre, rot, 2)
+    assert not v.done and "spilled" in v.reason
+
+
+def test_natural_pour_poses_pour_into_the_bowl():
+    nk = TASKS["pour"].natural_keyframes
+    poses = [pose(k.position, k.orientation, k.hand) for k in nk]
+    assert T.check_poses("pour", START, poses).done
+    away = poses[:2] + [pose(np.array(nk[2].position) + [0, 0.4, 0], nk[2].orientation, "closed")] + poses[3:]
+    v = T.check_poses("pour", START, away)
+    assert not v.done and "spilled" in v.reason
+
+
+def test_lid_open_vs_closed():
+    nk = TASKS["box"].natural_keyframes
+    behind, push, press = (pose(k.position, k.orientation, k.hand) for k in nk)
+    assert T.check_poses("box", START, [behind, push, press]).done
+    # stopping just behind the lid leaves it open
+    short = pose((0.40, -0.22, 0.24), PUSH, "closed")
+    v = T.check_poses("box", START, [behind, short])
+    assert not v.done and "never pushed" in v.reason
+    # pushing only a few degrees leaves it standing
+    nudge = pose((0.425, -0.22, 0.24), PUSH, "closed")
+    v = T.check_poses("box", START, [behind, nudge])
+    assert not v.done and "only" in v.reason
+    # coming over the top from the front does not push it shut
+    over = [pose((0.5, -0.22, 0.40), SIDE, "closed"), push, press]
+    assert not T.check_poses("box", START, over).done
+    # beside the lid (40 cm sideways) does nothing
+    beside = [behind, pose(np.array(nk[1].position) + [0, 0.4, 0], PUSH, "closed")]
+    assert not T.check_poses("box", (0.3, 0.4, 0.35), [pose(np.array(nk[0].position) + [0, 0.4, 0], SIDE,
+                                                               "closed")] + beside[1:]).done
+
+
+def test_practice_edge_strip():
+    grasp = pose((0.35, -0.25, GRASP_Z), DOWN, "closed")
+    on = T.check_poses("practice", START, [grasp, pose((0.6, 0.2, 0.085), DOWN, "open")])
+    off = T.check_poses("practice", START, [grasp, pose((0.5, 0.2, 0.085), DOWN, "open")])
+    assert on.done and not off.done and "off the marked table edge" in off.reason
+
+
+def test_region_fraction_giant_box_scores_below_natural():
+    from ckf.planning import skill_from_natural
+
+    nat = skill_from_natural("platter")
+    giant = nat.__class__("giant", "platter", tuple(k.replace(half_extents=np.array([0.5, 0.5, 0.3]))
+                                                    for k in nat.keyframes))
+    rng = np.random.default_rng(0)
+    assert T.region_fraction("platter", nat, START, rng, 32).fraction == 1.0
+    g = T.region_fraction("platter", giant, START, rng, 32)
+    assert g.fraction < 0.2 and g.reason
+
+
+def test_every_task_states_a_goal_with_a_checker():
+    for t in TASKS.values():
+        assert t.goal is not None and t.goal.kind in T.GOAL_CHECKERS
+        if t.grasp is not None:
+            t.object(t.grasp.object)
