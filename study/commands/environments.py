@@ -13,6 +13,9 @@ def register(subparsers) -> None:
         description="The 15 stored test environments per task: obstacles (kind, size, position) "
                     "and what each one is meant to test.")
     p.add_argument("--task", default=None, help="only this task (default: all)")
+    p.add_argument("--set", choices=("test", "training"), default="test", dest="which",
+                   help="test: the 15 robustness test environments (default); training: the separate "
+                        "set used only for live feedback while teaching")
     p.add_argument("--json", action="store_true", help="print as JSON")
     p.set_defaults(func=run)
 
@@ -28,11 +31,11 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         if args.json:
-            print(json.dumps({t: [e.to_dict() for e in load_environments(t)] for t in tasks}, indent=1))
+            print(json.dumps({t: [e.to_dict() for e in load_environments(t, which=args.which)] for t in tasks}, indent=1))
             return 0
         for t in tasks:
-            envs = load_environments(t)
-            print(f"== {t}: {len(envs)} test environments ==")
+            envs = load_environments(t, which=args.which)
+            print(f"== {t}: {len(envs)} {args.which} environments ==")
             print(describe(envs))
     except EnvironmentDataError as e:
         print(f"study environments: {e}", file=sys.stderr)
