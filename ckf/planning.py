@@ -161,6 +161,11 @@ class PlannerConfig:
     resolution: float = 0.002        # motion-check resolution, fraction of the space's extent
     reach_margin: float = 0.01       # metres added to the arm's reach bound
     direct_first: int = 3            # try straight motions to the first N goals before RRTConnect
+    #: IK seed of a keyframe's first attempt: "current" (the configuration the arm arrives from;
+    #: the paper measure's planner) or "home" (the start pose: a keyframe's goals then do not
+    #: depend on the keyframes before it, so after an edit the incremental evaluator replans
+    #: only the segments that touch the edited keyframe; see ckf.incremental)
+    ik_start: str = "current"
 
 
 class Planner:
@@ -484,15 +489,87 @@ def get_planner(scene: Scene, config: PlannerConfig | None = None) -> Planner:
     return p
 
 
+@dataclasses.dataclass(frozen=True)
+class GoalSet:
+    """The goal configurations of one c-keyframe, or why there are none (reason != "")."""
+
+    goals: tuple[np.ndarray, ...]
+    reason: str
+    detail: str
+    point: list[float] | None
+
+
+@dataclasses.dataclass(frozen=True)
+class Segment:
+    """The motion from a start configuration to the nearest reachable goal (path None: why)."""
+
+    path: np.ndarray | None
+    why: str
+    n_goals: int
+
+
+def keyframe_goals(planner: "Planner", kf: CKeyframe, index: int, seed: int, ik_start: np.ndarray,
+                   travel_hand: str) -> GoalSet:
+    """Step 1-2 for c-keyframe `index`: the reach test, then collision-free IK goals in its box.
+
+    A pure function of its arguments and the scene (numpy generator seeded by (seed, index)),
+    so results can be cached per (c-keyframe, scene) and reused (ckf.incremental)."""
+    rng = np.random.default_rng([int(seed), index])
+    centre = [float(x) for x in kf.center]
+    dist = planner.box_distance(kf)
+    if dist > planner.reach:
+        return GoalSet((), OUTSIDE_WORKSPACE,
+                       f"the nearest point of the box is {dist - planner.reach + planner.config.reach_margin:.2f} m "
+                       f"beyond the arm's reach with this hand orientation", centre)
+    planner.kin.set_hand(travel_hand)
+    goals, detail, goal_point = planner.goal_configurations(kf, ik_start, travel_hand, rng)
+    if not goals:
+        return GoalSet((), OUTSIDE_WORKSPACE if "reach" in detail else NO_COLLISION_FREE_IK, detail, centre)
+    return GoalSet(tuple(goals), "", detail, goal_point)
+
+
+def keyframe_segment(planner: "Planner", goal_set: GoalSet, current: np.ndarray, index: int, seed: int,
+                     hand: str) -> Segment:
+    """Step 3-5: straight motion or RRTConnect from `current` to the goals (nearest first)."""
+    # order goals by joint distance from the current configuration (short motions first)
+    goals = sorted(goal_set.goals, key=lambda g: float(np.max(np.abs(g - current) / JOINT_SPEED)))
+    planner.kin.set_hand(hand)
+    path = planner.plan_segment(current, goals, seed * 1000 + index)
+    if path is not None:
+        return Segment(path, "", len(goals))
+    if getattr(planner, "last_stopped_by_clock", False):
+        why = (f"RRTConnect stopped by the {planner.config.max_time_s:g} s wall-clock cap after "
+               f"{planner.last_query_checks} of {planner.config.max_checks} collision checks "
+               f"(machine too slow: this outcome depends on the load)")
+    else:
+        why = (f"RRTConnect found no path within {planner.config.max_checks} collision checks "
+               f"to {len(goals)} goal configurations")
+    return Segment(None, why, len(goals))
+
+
+GoalsFn = Any    # (planner, kf, index, seed, ik_start, travel_hand) -> GoalSet
+SegmentFn = Any  # (planner, goal_set, current, index, seed, hand) -> Segment
+
+
 def plan_skill(skill: Skill, scene_or_task: Scene | TaskSpec | str | None = None, *,
                start_qpos: Sequence[float] | None = None, seed: int = 0,
                config: PlannerConfig | None = None, start_hand: str = "open") -> Plan:
     """Plan through the skill's c-keyframes in order; stops at the first that fails."""
+    return plan_with(skill, scene_or_task, keyframe_goals, keyframe_segment, start_qpos=start_qpos,
+                     seed=seed, config=config, start_hand=start_hand)
+
+
+def plan_with(skill: Skill, scene_or_task, goals_fn: GoalsFn, segment_fn: SegmentFn, *,
+              start_qpos: Sequence[float] | None = None, seed: int = 0,
+              config: PlannerConfig | None = None, start_hand: str = "open") -> Plan:
+    """plan_skill with the two per-keyframe steps given (the incremental evaluator passes cached
+    ones); with keyframe_goals / keyframe_segment this IS plan_skill."""
     t_start = time.perf_counter()
     scene = _as_scene(scene_or_task if scene_or_task is not None else skill.task)
     planner = get_planner(scene, config)
     kin = scene.kin
     current = kin.wrap(np.asarray(scene.home_qpos if start_qpos is None else start_qpos, float))
+    home = current
     hand = start_hand
     outcomes: list[KeyframeOutcome] = []
     times = np.array([0.0])
@@ -507,39 +584,20 @@ def plan_skill(skill: Skill, scene_or_task: Scene | TaskSpec | str | None = None
                                         "start configuration collides: " + ", ".join(pairs)))
         return _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start, current, seed, False)
 
+    from_home = planner.config.ik_start == "home"
     for i, kf in enumerate(skill.keyframes):
         t_kf = time.perf_counter()
-        rng = np.random.default_rng([int(seed), i])
-        dist = planner.box_distance(kf)
-        if dist > planner.reach:
-            outcomes.append(KeyframeOutcome(
-                i, False, OUTSIDE_WORKSPACE,
-                f"the nearest point of the box is {dist - planner.reach + planner.config.reach_margin:.2f} m "
-                f"beyond the arm's reach with this hand orientation",
-                [float(x) for x in kf.center], 0, time.perf_counter() - t_kf))
-            break
-        kin.set_hand(hand)
-        goals, detail, goal_point = planner.goal_configurations(kf, current, hand, rng)
-        if not goals:
-            reason = OUTSIDE_WORKSPACE if "reach" in detail else NO_COLLISION_FREE_IK
-            outcomes.append(KeyframeOutcome(i, False, reason, detail, [float(x) for x in kf.center], 0,
+        gs = goals_fn(planner, kf, i, seed, home if from_home else current, hand)
+        if not gs.goals:
+            outcomes.append(KeyframeOutcome(i, False, gs.reason, gs.detail, gs.point, 0,
                                             time.perf_counter() - t_kf))
             break
-        # order goals by joint distance from the current configuration (short motions first)
-        goals.sort(key=lambda g: float(np.max(np.abs(g - current) / JOINT_SPEED)))
-        kin.set_hand(hand)
-        path = planner.plan_segment(current, goals, seed * 1000 + i)
-        if path is None:
-            if getattr(planner, "last_stopped_by_clock", False):
-                why = (f"RRTConnect stopped by the {planner.config.max_time_s:g} s wall-clock cap after "
-                       f"{planner.last_query_checks} of {planner.config.max_checks} collision checks "
-                       f"(machine too slow: this outcome depends on the load)")
-            else:
-                why = (f"RRTConnect found no path within {planner.config.max_checks} collision checks "
-                       f"to {len(goals)} goal configurations")
-            outcomes.append(KeyframeOutcome(i, False, PLANNER_TIMEOUT, why, goal_point, len(goals),
+        seg = segment_fn(planner, gs, current, i, seed, hand)
+        if seg.path is None:
+            outcomes.append(KeyframeOutcome(i, False, PLANNER_TIMEOUT, seg.why, gs.point, seg.n_goals,
                                             time.perf_counter() - t_kf))
             break
+        path = seg.path
         seg_t, seg_q = _time_path(path, t_now)
         times = np.concatenate([times, seg_t[1:]])
         qpos = np.vstack([qpos, seg_q[1:]])
@@ -553,7 +611,7 @@ def plan_skill(skill: Skill, scene_or_task: Scene | TaskSpec | str | None = None
             t_now += HAND_ACTION_S
             times = np.append(times, t_now)
             qpos = np.vstack([qpos, current])
-        outcomes.append(KeyframeOutcome(i, True, "", "", [float(x) for x in gpos], len(goals),
+        outcomes.append(KeyframeOutcome(i, True, "", "", [float(x) for x in gpos], seg.n_goals,
                                         time.perf_counter() - t_kf, [float(x) for x in gquat], kf.hand))
     success = len(outcomes) == len(skill.keyframes) and all(o.success for o in outcomes)
     return _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start,
