@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import weakref
 from typing import Any, Sequence
 
 import numpy as np
@@ -168,6 +169,23 @@ class PlannerConfig:
     ik_start: str = "current"
 
 
+_MATRICES: dict[int, tuple[Any, np.ndarray, np.ndarray]] = {}
+
+
+def _matrices(kf: CKeyframe) -> tuple[np.ndarray, np.ndarray]:
+    """(box rotation, tool orientation) matrices of a c-keyframe, computed once per keyframe
+    object (scipy's Rotation took ~14 % of an evaluation when recomputed at every use).
+    Keyed by the object's id, checked through a weak reference (CKeyframe is unhashable)."""
+    hit = _MATRICES.get(id(kf))
+    if hit is not None and hit[0]() is kf:
+        return hit[1], hit[2]
+    if len(_MATRICES) > 4096:
+        _MATRICES.clear()
+    rot, ori = kf.rotation_matrix, kf.orientation_matrix
+    _MATRICES[id(kf)] = (weakref.ref(kf), rot, ori)
+    return rot, ori
+
+
 class Planner:
     """OMPL set-up bound to one Scene (its model, its one MjData)."""
 
@@ -249,12 +267,13 @@ class Planner:
         mujoco.mj_forward(m, d)
 
     def wrist_points(self, kf: CKeyframe, points: np.ndarray) -> np.ndarray:
-        return points + kf.orientation_matrix @ self.wrist_offset_tool
+        return points + _matrices(kf)[1] @ self.wrist_offset_tool
 
     def box_distance(self, kf: CKeyframe) -> float:
         """Distance from the shoulder to the nearest wrist point the box allows."""
-        centre = kf.center + kf.orientation_matrix @ self.wrist_offset_tool
-        local = (self.shoulder - centre) @ kf.rotation_matrix
+        rot, ori = _matrices(kf)
+        centre = kf.center + ori @ self.wrist_offset_tool
+        local = (self.shoulder - centre) @ rot
         nearest = np.clip(local, -kf.half_extents, kf.half_extents)
         return float(np.linalg.norm(local - nearest))
 
@@ -280,7 +299,10 @@ class Planner:
         # tighter IK tolerance so its centre can be reached inside it.
         pos_tol = min(cfg.pos_tol, 0.9 * float(np.min(kf.half_extents)))
         batch = max(cfg.max_ik_attempts, 8)
-        points = kf.sample(batch, rng)
+        rot = _matrices(kf)[0]
+        # = kf.sample(batch, rng) and kf.contains(p) with the box rotation computed once
+        points = kf.center + (rng.uniform(-1.0, 1.0, size=(batch, 3)) * kf.half_extents) @ rot.T
+        half_tol = kf.half_extents + 1e-9
         points = np.vstack([kf.center[None, :], points])  # try the centre first
         points = points[self.reachable_mask(kf, points)]
         seeds_random = rng.uniform(kin.lower, kin.upper, size=(cfg.max_ik_attempts, 6))
@@ -302,7 +324,8 @@ class Planner:
                     continue
                 converged += 1
                 tool_pos, tool_quat = kin.fk(r.qpos)
-                if not (kf.contains(tool_pos) and angle_between(tool_quat, quat) <= cfg.rot_tol + 1e-9):
+                inside = bool(np.all(np.abs((tool_pos - kf.center) @ rot) <= half_tol))
+                if not (inside and angle_between(tool_quat, quat) <= cfg.rot_tol + 1e-9):
                     outside += 1
                     continue
                 kin.set_hand(kf.hand)

@@ -36,6 +36,9 @@ class EnvironmentResult:
     #: fraction of the goal samples in the boxes that do the task (None: not checked)
     task_fraction: float | None = None
     task_reason: str = ""            # "" when done
+    #: the c-keyframe (0-based) the task failed at: planning failure, wrong release/pour/push,
+    #: or where the failing goal samples are most often decided (None: done, or not known)
+    task_keyframe: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -105,7 +108,8 @@ class RobustnessResult:
 
 #: Modules whose code decides a planning outcome (with the stored environment file, hashed by
 #: the analysis' cache, and the libraries' versions below).
-_EVALUATOR_MODULES = ("planning", "robot", "scenes", "tasks", "robustness", "skill", "task_check")
+_EVALUATOR_MODULES = ("planning", "robot", "scenes", "tasks", "robustness", "skill", "task_check",
+                      "environments")
 
 
 def evaluator_fingerprint() -> str:
@@ -178,19 +182,21 @@ def environment_result(env_name: str, skill: Skill, plan, scene, seed: int, env_
     detail = "" if fk is None else plan.keyframes[-1].reason_detail
     t = assess(scene.task, skill, plan, start_tool_position(scene), region_rng(seed, env_index))
     return EnvironmentResult(env_name, plan.success, plan.reason, fk, detail, plan.planning_time_s,
-                             t.done, t.fraction, t.reason)
+                             t.done, t.fraction, t.reason, None if t.done else t.keyframe)
 
 
-def _run_chunk(task: str, env_dict: dict, env_index: int, skill_dicts: list[dict], seed: int) -> list[dict]:
+def _run_chunk(task: str, env_dict: dict, env_index: int, skill_dicts: list[dict], seed: int,
+               config: dict | None = None) -> list[dict]:
     from ckf.environments import Environment
-    from ckf.planning import plan_skill
+    from ckf.planning import PlannerConfig, plan_skill
 
     env = Environment.from_dict(env_dict, task)
     scene = _scene_for(task, env)
+    cfg = PlannerConfig(**config) if config else None
     out = []
     for sd in skill_dicts:
         skill = Skill.from_dict(sd, "<evaluate>")
-        plan = plan_skill(skill, scene, seed=planning_seed(seed, env_index))
+        plan = plan_skill(skill, scene, seed=planning_seed(seed, env_index), config=cfg)
         out.append(environment_result(env.name, skill, plan, scene, seed, env_index).to_dict())
     return out
 
@@ -208,10 +214,11 @@ def _resolve_task(skills: Sequence[Skill], task: str | TaskSpec | None) -> str:
 def evaluate_many(skills: Iterable[Skill], task: str | TaskSpec | None = None,
                   environments: Sequence[Environment] | None = None, *, n_jobs: int = -1,
                   scheduler: Any = None, seed: int = 0, progress: bool = False,
-                  chunk_skills: int = 8) -> list[RobustnessResult]:
+                  chunk_skills: int = 8, config: Any = None) -> list[RobustnessResult]:
     """Evaluate several skills; one RobustnessResult per skill, in order.
 
-    With task=None each skill is evaluated in its own task's environments.
+    With task=None each skill is evaluated in its own task's environments. `config`: a
+    ckf.planning.PlannerConfig (default: the paper measure's planner).
     """
     skills = list(skills)
     if not skills:
@@ -224,16 +231,17 @@ def evaluate_many(skills: Iterable[Skill], task: str | TaskSpec | None = None,
         for t, idx in by_task.items():
             for i, r in zip(idx, evaluate_many([skills[i] for i in idx], t, None, n_jobs=n_jobs,
                                                scheduler=scheduler, seed=seed, progress=progress,
-                                               chunk_skills=chunk_skills)):
+                                               chunk_skills=chunk_skills, config=config)):
                 results[i] = r
         return results  # type: ignore[return-value]
     tname = _resolve_task(skills, task)
     envs = list(environments) if environments is not None else load_environments(tname)
     skill_dicts = [s.to_dict() for s in skills]
+    cfg = dataclasses.asdict(config) if config is not None else None
     jobs = []
     for ei, env in enumerate(envs):
         for start in range(0, len(skill_dicts), chunk_skills):
-            jobs.append((ei, start, (tname, env.to_dict(), ei, skill_dicts[start:start + chunk_skills], int(seed))))
+            jobs.append((ei, start, (tname, env.to_dict(), ei, skill_dicts[start:start + chunk_skills], int(seed), cfg)))
     outputs = _run_jobs(jobs, n_jobs, scheduler, progress, desc=f"evaluating {tname}")
     per_skill: list[list[EnvironmentResult | None]] = [[None] * len(envs) for _ in skills]
     for (ei, start, _), res in zip(jobs, outputs):
@@ -245,10 +253,11 @@ def evaluate_many(skills: Iterable[Skill], task: str | TaskSpec | None = None,
 
 def evaluate(skill: Skill, task: str | TaskSpec | None = None,
              environments: Sequence[Environment] | None = None, *, n_jobs: int = -1,
-             scheduler: Any = None, seed: int = 0, progress: bool = False) -> RobustnessResult:
+             scheduler: Any = None, seed: int = 0, progress: bool = False,
+             config: Any = None) -> RobustnessResult:
     """Plan the skill in each environment; per-environment success and failure reason."""
     return evaluate_many([skill], task, environments, n_jobs=n_jobs, scheduler=scheduler, seed=seed,
-                         progress=progress, chunk_skills=1)[0]
+                         progress=progress, chunk_skills=1, config=config)[0]
 
 
 def _bar(total: int, progress: bool, desc: str):

@@ -19,7 +19,6 @@ that kind through the poses (`register_goal_checker`).
 
 from __future__ import annotations
 
-import collections
 import dataclasses
 import math
 from typing import Sequence
@@ -71,217 +70,281 @@ class RegionResult:
     n_ok: int
     n: int
     reason: str = ""                 # the commonest failure among the samples ("" if none failed)
+    keyframe: int | None = None      # the c-keyframe where that failure is most often decided
 
 
 # -- the held object --------------------------------------------------------------------------
-def _axis_frame(obj: SceneObject) -> tuple[np.ndarray, np.ndarray]:
-    return np.array(obj.pos, float), quat_matrix(obj.quat)
-
-
 def _half_height(obj: SceneObject) -> float:
     return obj.size[1] if obj.kind == "cylinder" else obj.size[2]
 
 
 def _distance_outside(obj: SceneObject, centre: np.ndarray, rot: np.ndarray, p: np.ndarray,
-                      reach: float) -> float:
-    """How far (m) the point p lies outside the object's body grown by `reach` (0 if inside)."""
-    local = rot.T @ (p - centre)
+                      reach: float) -> np.ndarray:
+    """How far (m) each point p[j] lies outside object j's body grown by `reach` (0 if inside);
+    centre/p (n, 3), rot (n, 3, 3)."""
+    local = np.einsum("nji,nj->ni", rot, p - centre)
     if obj.kind == "cylinder":
-        radial = max(0.0, math.hypot(local[0], local[1]) - obj.size[0] - reach)
-        axial = max(0.0, -obj.size[1] - local[2], local[2] - obj.size[1] - reach)
-        return math.hypot(radial, axial)
+        radial = np.maximum(0.0, np.hypot(local[:, 0], local[:, 1]) - obj.size[0] - reach)
+        axial = np.maximum(0.0, np.maximum(-obj.size[1] - local[:, 2], local[:, 2] - obj.size[1] - reach))
+        return np.hypot(radial, axial)
     out = np.maximum(np.abs(local) - np.asarray(obj.size) - reach, 0.0)
-    return float(np.linalg.norm(out))
+    return np.linalg.norm(out, axis=1)
 
 
-def tilt_deg(rot: np.ndarray) -> float:
-    """Angle (degrees) between the object's own z axis and the world's vertical."""
-    return math.degrees(math.acos(max(-1.0, min(1.0, float(rot[2, 2])))))
+def tilt_deg(rot: np.ndarray) -> np.ndarray | float:
+    """Angle (degrees) between the object's own z axis and the world's vertical ((3,3) or (n,3,3))."""
+    t = np.degrees(np.arccos(np.clip(np.asarray(rot)[..., 2, 2], -1.0, 1.0)))
+    return float(t) if np.ndim(t) == 0 else t
 
 
 def lip_point(obj: SceneObject, centre: np.ndarray, rot: np.ndarray) -> np.ndarray:
-    """The lowest point of a cylinder's top rim (where a tipped cup pours from)."""
-    axis = rot[:, 2]
-    top = centre + _half_height(obj) * axis
-    down = np.array([0.0, 0.0, -1.0])
-    perp = down - float(down @ axis) * axis
-    n = float(np.linalg.norm(perp))
-    if n < 1e-9:  # upside down or upright: every rim point is equally low
-        return top
-    return top + obj.size[0] * perp / n
+    """The lowest point of a cylinder's top rim (where a tipped cup pours from); centre (3,) or
+    (n, 3), rot (3, 3) or (n, 3, 3)."""
+    single = np.ndim(centre) == 1
+    c = np.atleast_2d(np.asarray(centre, float))
+    r = np.asarray(rot, float).reshape(-1, 3, 3)
+    axis = r[:, :, 2]
+    top = c + _half_height(obj) * axis
+    perp = np.array([0.0, 0.0, -1.0]) + axis[:, 2:3] * axis  # -z minus its component along the axis
+    n = np.linalg.norm(perp, axis=1, keepdims=True)
+    # upright or upside down: every rim point is equally low, the top centre stands for them
+    lip = np.where(n > 1e-9, top + obj.size[0] * perp / np.maximum(n, 1e-12), top)
+    return lip[0] if single else lip
 
 
 # -- goal checkers (one per goal kind) ---------------------------------------------------------
-class GoalChecker:
-    """Follows one goal through the poses; the World calls the hooks, `verdict` decides."""
+NOT_HELD, NEVER_RELEASED, STILL_HELD = 90, 91, 92
 
-    def __init__(self, task: TaskSpec, goal):
-        self.task, self.goal = task, goal
+
+class GoalChecker:
+    """Follows one goal through the poses of n samples at once; the World calls the hooks.
+
+    Each sample ends with `ok[j]`, or a failure `code[j]` (a key of FAILURES: the reason with
+    its number `value[j]`, and the same without numbers) decided at c-keyframe `kf[j]`."""
+
+    FAILURES: dict[int, tuple[str, str]] = {}
+
+    def __init__(self, task: TaskSpec, goal, n: int = 1):
+        self.task, self.goal, self.n = task, goal, n
+        self.ok = np.zeros(n, bool)
+        self.code = np.zeros(n, int)
+        self.value = np.zeros(n)
+        self.kf = np.full(n, -1)
 
     def on_move(self, a: np.ndarray, b: np.ndarray) -> None:
-        """The tool moved in a straight line from a to b."""
+        """The tools moved in straight lines from a[j] to b[j]."""
 
     def on_keyframe(self, i: int, world: "World") -> None:
-        """The tool reached c-keyframe i (hand action not yet applied)."""
+        """The tools reached c-keyframe i (hand action not yet applied)."""
 
-    def on_release(self, i: int, world: "World") -> None:
-        """The hand opened at c-keyframe i while holding the object."""
+    def on_release(self, i: int, world: "World", mask: np.ndarray) -> None:
+        """The hands of the `mask` samples opened at c-keyframe i while holding the object."""
 
-    def verdict(self, world: "World") -> TaskVerdict:
+    def finish(self, world: "World") -> None:
         raise NotImplementedError
 
+    def _not_held(self, world: "World", mask: np.ndarray) -> None:
+        m = mask & ~world.grasped
+        self.code[m] = NOT_HELD
+        self.value[m] = world.miss_dist[m]
+        self.kf[m] = world.miss_kf[m]
 
-def _not_held_reason(world: "World") -> str:
-    g = world.grasp
-    name = g.object if g else "object"
-    if world.grasped_at is not None:
-        return ""
-    if world.close_misses:
-        i, dist = min(world.close_misses, key=lambda m: m[1])
-        return (f"the hand closed {100 * dist:.0f} cm from the {name} (c-keyframe {i + 1}): "
-                f"it never picked the {name} up")
-    return f"the hand never closed at the {name}: it never picked it up"
+    def text(self, j: int) -> tuple[str, str]:
+        """(reason with numbers, reason without) of sample j's failure."""
+        obj = self.goal.object
+        target = getattr(self.goal, "target", "")
+        c, v, k = int(self.code[j]), float(self.value[j]), int(self.kf[j])
+        if c == NOT_HELD:
+            if k < 0:
+                return (f"the hand never closed at the {obj}: it never picked it up", f"never picked the {obj} up")
+            return (f"the hand closed {100 * v:.0f} cm from the {obj} (c-keyframe {k + 1}): it never "
+                    f"picked the {obj} up", f"never picked the {obj} up")
+        if c == NEVER_RELEASED:
+            return f"the {obj} was never released", f"never released the {obj}"
+        if c == STILL_HELD:
+            return (f"the {obj} is still in the hand at the end (the hand never opens after picking it up)",
+                    f"the {obj} is still in the hand at the end")
+        full, kind = self.FAILURES[c]
+        fmt = dict(obj=obj, target=target, v=v, goal=self.goal)
+        return full.format(**fmt), kind.format(**fmt)
 
 
 class PlaceChecker(GoalChecker):
     goal: PlaceGoal
+    FAILURES = {
+        1: ("released the {obj} {v:.1f} cm outside {target}", "released the {obj} outside {target}"),
+        2: ("released the {obj} {v:.1f} cm off {target}", "released the {obj} off {target}"),
+        3: ("released the {obj} tilted {v:.0f} deg (upright is within {goal.max_tilt_deg:.0f} deg): it falls over",
+            "released the {obj} tilted: it falls over"),
+        4: ("released the {obj} {v:.1f} cm above {target} (at most {goal.max_drop:.2f} m): it falls over",
+            "released the {obj} too high above {target}"),
+        5: ("released the {obj} {v:.1f} cm below the top of {target}: the hand pushes it into the surface",
+            "released the {obj} too low (pushed into {target})"),
+    }
 
-    def __init__(self, task, goal):
-        super().__init__(task, goal)
-        self.last: TaskVerdict | None = None
+    def __init__(self, task, goal, n=1):
+        super().__init__(task, goal, n)
+        self.released = np.zeros(n, bool)
+        self.rel_code = np.zeros(n, int)
+        self.rel_value = np.zeros(n)
+        self.rel_kf = np.full(n, -1)
 
-    def judge(self, obj: SceneObject, centre: np.ndarray, rot: np.ndarray, i: int | None) -> TaskVerdict:
+    def judge_many(self, obj: SceneObject, centre: np.ndarray, rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(failure code, its number) of objects released at centre (n,3) with rot (n,3,3); code 0 = ok."""
         g = self.goal
-        base = centre - _half_height(obj) * rot[:, 2]
-        dx, dy = base[0] - g.center[0], base[1] - g.center[1]
-        name = obj.name
+        base = centre - _half_height(obj) * rot[:, :, 2]
+        dx, dy = base[:, 0] - g.center[0], base[:, 1] - g.center[1]
+        code = np.zeros(len(centre), int)
+        value = np.zeros(len(centre))
+
+        def put(mask, c, v):
+            m = mask & (code == 0)
+            code[m] = c
+            value[m] = v[m] if np.ndim(v) else v
+
         if g.radius is not None:
-            off = math.hypot(dx, dy) - g.radius
-            if off > 0:
-                return TaskVerdict(False, f"released the {name} {100 * off:.1f} cm outside {g.target}", i,
-                                   f"released the {name} outside {g.target}")
+            off = np.hypot(dx, dy) - g.radius
+            put(off > 0, 1, 100 * off)
         if g.half is not None:
-            off = max(abs(dx) - g.half[0], abs(dy) - g.half[1])
-            if off > 0:
-                return TaskVerdict(False, f"released the {name} {100 * off:.1f} cm off {g.target}", i,
-                                   f"released the {name} off {g.target}")
-        tilt = tilt_deg(rot)
-        if tilt > g.max_tilt_deg:
-            return TaskVerdict(False, f"released the {name} tilted {tilt:.0f} deg (upright is within "
-                                      f"{g.max_tilt_deg:.0f} deg): it falls over", i,
-                               f"released the {name} tilted: it falls over")
-        h = base[2] - g.surface_z
-        if h > g.max_drop:
-            return TaskVerdict(False, f"released the {name} {100 * h:.1f} cm above {g.target} "
-                                      f"(at most {100 * g.max_drop:.0f} cm): it falls over", i,
-                               f"released the {name} too high above {g.target}")
-        if h < -g.max_sink:
-            return TaskVerdict(False, f"released the {name} {100 * -h:.1f} cm below the top of "
-                                      f"{g.target}: the hand pushes it into the surface", i,
-                               f"released the {name} too low (pushed into {g.target})")
-        return TaskVerdict(True, "", i)
+            off = np.maximum(np.abs(dx) - g.half[0], np.abs(dy) - g.half[1])
+            put(off > 0, 2, 100 * off)
+        tilt = np.degrees(np.arccos(np.clip(rot[:, 2, 2], -1.0, 1.0)))
+        put(tilt > g.max_tilt_deg, 3, tilt)
+        h = base[:, 2] - g.surface_z
+        put(h > g.max_drop, 4, 100 * h)
+        put(h < -g.max_sink, 5, -100 * h)
+        return code, value
 
-    def on_release(self, i, world):
-        self.last = self.judge(world.obj, world.obj_pos, world.obj_rot, i)
+    def judge(self, obj: SceneObject, centre, rot, i: int | None) -> TaskVerdict:
+        """The verdict on one object released at `centre` with rotation `rot` at keyframe i."""
+        code, value = self.judge_many(obj, np.atleast_2d(centre), np.asarray(rot).reshape(1, 3, 3))
+        self.code[:1], self.value[:1], self.kf[:1] = code[0], value[0], -1 if i is None else i
+        if code[0] == 0:
+            return TaskVerdict(True, "", i)
+        full, kind = self.text(0)
+        return TaskVerdict(False, full, i, kind)
 
-    def verdict(self, world):
-        if world.carried:
-            return TaskVerdict(False, f"the {self.goal.object} is still in the hand at the end "
-                                      "(the hand never opens after picking it up)", None)
-        if self.last is None:
-            why = _not_held_reason(world)
-            return TaskVerdict(False, why or f"the {self.goal.object} was never released", None,
-                               f"never picked the {self.goal.object} up" if why else "")
-        return self.last
+    def on_release(self, i, world, mask):
+        code, value = self.judge_many(world.obj, world.obj_pos[mask], world.obj_rot[mask])
+        self.released[mask] = True
+        self.rel_code[mask], self.rel_value[mask], self.rel_kf[mask] = code, value, i
+
+    def finish(self, world):
+        still = world.carried
+        self.code[still], self.kf[still] = STILL_HELD, -1
+        never = ~still & ~self.released
+        self._not_held(world, never)
+        self.code[never & world.grasped] = NEVER_RELEASED
+        rel = ~still & self.released
+        self.code[rel], self.value[rel], self.kf[rel] = self.rel_code[rel], self.rel_value[rel], self.rel_kf[rel]
+        self.ok = rel & (self.rel_code == 0)
 
 
 class PourChecker(GoalChecker):
     goal: PourGoal
+    FAILURES = {
+        1: ("tipped the {obj} with its lip {v:.1f} cm outside {target}: spilled",
+            "tipped the {obj} with its lip outside {target}"),
+        2: ("tipped the {obj} with its lip {v:.1f} cm below the rim of {target}",
+            "tipped the {obj} with its lip below the rim of {target}"),
+        3: ("never tipped the {obj} past its pouring angle ({goal.min_tilt_deg:.0f} deg; at most {v:.0f} deg)",
+            "never tipped the {obj} far enough to pour"),
+    }
 
-    def __init__(self, task, goal):
-        super().__init__(task, goal)
-        self.decided: TaskVerdict | None = None
-        self.max_tilt = 0.0
+    def __init__(self, task, goal, n=1):
+        super().__init__(task, goal, n)
+        self.decided = np.zeros(n, bool)
+        self.max_tilt = np.zeros(n)
 
-    def judge(self, obj: SceneObject, centre: np.ndarray, rot: np.ndarray, i: int | None) -> TaskVerdict | None:
-        """None while the cup is not tipped past the pouring angle."""
+    def judge_many(self, obj, centre, rot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(tipped past the pouring angle, failure code (0 = poured), number) per object."""
         g = self.goal
-        tilt = tilt_deg(rot)
-        self.max_tilt = max(self.max_tilt, tilt)
-        if tilt < g.min_tilt_deg:
-            return None
+        tilt = np.degrees(np.arccos(np.clip(rot[:, 2, 2], -1.0, 1.0)))
+        tipped = tilt >= g.min_tilt_deg
         lip = lip_point(obj, centre, rot)
-        off = math.hypot(lip[0] - g.center[0], lip[1] - g.center[1]) - g.radius
-        if off > 0:
-            return TaskVerdict(False, f"tipped the {obj.name} {tilt:.0f} deg with its lip "
-                                      f"{100 * off:.1f} cm outside {g.target}: spilled", i,
-                               f"tipped the {obj.name} with its lip outside {g.target}")
-        if lip[2] <= g.top_z:
-            return TaskVerdict(False, f"tipped the {obj.name} with its lip below the rim of {g.target}", i)
-        return TaskVerdict(True, "", i)
+        off = np.hypot(lip[:, 0] - g.center[0], lip[:, 1] - g.center[1]) - g.radius
+        code = np.where(off > 0, 1, np.where(lip[:, 2] <= g.top_z, 2, 0))
+        value = np.where(code == 1, 100 * off, 100 * (g.top_z - lip[:, 2]))
+        return tipped, code, value
+
+    def judge(self, obj, centre, rot, i) -> TaskVerdict | None:
+        """The verdict on one held object at keyframe i; None while it is not tipped far enough."""
+        tipped, code, value = self.judge_many(obj, np.atleast_2d(centre), np.asarray(rot).reshape(1, 3, 3))
+        if not tipped[0]:
+            return None
+        if code[0] == 0:
+            return TaskVerdict(True, "", i)
+        self.code[:1], self.value[:1], self.kf[:1] = code[0], value[0], i
+        full, kind = self.text(0)
+        return TaskVerdict(False, full, i, kind)
 
     def on_keyframe(self, i, world):
-        if self.decided is None and world.carried:
-            self.decided = self.judge(world.obj, world.obj_pos, world.obj_rot, i)
+        m = world.carried & ~self.decided
+        if not m.any():
+            return
+        idx = np.nonzero(m)[0]
+        tilt = np.degrees(np.arccos(np.clip(world.obj_rot[idx, 2, 2], -1.0, 1.0)))
+        self.max_tilt[idx] = np.maximum(self.max_tilt[idx], tilt)
+        tipped, code, value = self.judge_many(world.obj, world.obj_pos[idx], world.obj_rot[idx])
+        t = idx[tipped]
+        self.decided[t] = True
+        self.code[t], self.value[t], self.kf[t] = code[tipped], value[tipped], i
+        self.ok[t] = code[tipped] == 0
 
-    def verdict(self, world):
-        if self.decided is not None:
-            return self.decided
-        why = _not_held_reason(world)
-        if why:
-            return TaskVerdict(False, why, None, f"never picked the {self.goal.object} up")
-        return TaskVerdict(False, f"never tipped the {self.goal.object} past its pouring angle "
-                                  f"({self.goal.min_tilt_deg:.0f} deg; at most {self.max_tilt:.0f} deg)", None,
-                           f"never tipped the {self.goal.object} far enough to pour")
+    def finish(self, world):
+        und = ~self.decided
+        self._not_held(world, und)
+        m = und & world.grasped
+        self.code[m], self.value[m], self.kf[m] = 3, self.max_tilt[m], -1
 
 
 class LidChecker(GoalChecker):
     goal: LidGoal
+    FAILURES = {
+        1: ("the hand never pushed the {obj} from behind (the robot's side)",
+            "the hand never pushed the {obj} from behind"),
+        2: ("pushed the {obj} only {v:.0f} deg past upright (it falls shut past {goal.falls_shut_deg:.0f} deg)",
+            "did not push the {obj} far enough to fall shut"),
+    }
 
-    def __init__(self, task, goal):
-        super().__init__(task, goal)
-        self.angle = 0.0          # degrees from upright towards closed
-        self.closed = False
-        self.behind = True
-        self.touched = False
-        self.closed_at: int | None = None
-        self._kf = 0
+    def __init__(self, task, goal, n=1):
+        super().__init__(task, goal, n)
+        self.angle = np.zeros(n)          # degrees from upright towards closed
+        self.closed = np.zeros(n, bool)
+        self.behind = np.ones(n, bool)
+        self.touched = np.zeros(n, bool)
+        self.closed_at = np.full(n, -1)
 
     def on_keyframe(self, i, world):
-        self._kf = i + 1
-        if self.closed and self.closed_at is None:
-            self.closed_at = i
+        new = self.closed & (self.closed_at < 0)
+        self.closed_at[new] = i
 
     def on_move(self, a, b):
-        if self.closed:
+        if self.closed.all():
             return
         g = self.goal
-        n = max(1, int(math.ceil(float(np.linalg.norm(b - a)) / SWEEP_STEP)))
-        pts = a + np.outer(np.arange(1, n + 1) / n, b - a)
-        dx, dz = pts[:, 0] - g.hinge[0], pts[:, 2] - g.hinge[1]
-        phi = np.degrees(np.arctan2(dx, dz))
-        r = np.hypot(dx, dz)
-        near = (np.abs(pts[:, 1] - g.center_y) <= g.half_width + g.tool_radius) & \
-               (r <= g.length + g.tool_radius) & (r >= 0.02)
-        for k in range(n):
-            if near[k] and self.behind and phi[k] > self.angle:
-                self.angle = float(phi[k])
-                self.touched = True
-                if self.angle >= g.falls_shut_deg:
-                    self.closed = True
-                    self.angle = 90.0
-                    return
-            self.behind = phi[k] <= self.angle + 1e-9
+        steps = int(math.ceil(float(np.max(np.linalg.norm(b - a, axis=1))) / SWEEP_STEP)) or 1
+        for k in range(1, steps + 1):
+            p = a + (k / steps) * (b - a)
+            dx, dz = p[:, 0] - g.hinge[0], p[:, 2] - g.hinge[1]
+            phi = np.degrees(np.arctan2(dx, dz))
+            r = np.hypot(dx, dz)
+            near = (np.abs(p[:, 1] - g.center_y) <= g.half_width + g.tool_radius) & \
+                   (r <= g.length + g.tool_radius) & (r >= 0.02)
+            push = near & self.behind & (phi > self.angle) & ~self.closed
+            self.angle = np.where(push, phi, self.angle)
+            self.touched |= push
+            shut = push & (self.angle >= g.falls_shut_deg)
+            self.closed |= shut
+            self.angle[shut] = 90.0
+            self.behind = np.where(self.closed, self.behind, phi <= self.angle + 1e-9)
 
-    def verdict(self, world):
-        if self.closed:
-            return TaskVerdict(True, "", self.closed_at)
-        g = self.goal
-        if not self.touched:
-            return TaskVerdict(False, f"the hand never pushed the {g.object} from behind (the robot's side)", None)
-        return TaskVerdict(False, f"pushed the {g.object} only {self.angle:.0f} deg past upright "
-                                  f"(it falls shut past {g.falls_shut_deg:.0f} deg)", None,
-                           f"did not push the {g.object} far enough to fall shut")
+    def finish(self, world):
+        self.ok = self.closed.copy()
+        self.kf = np.where(self.closed, self.closed_at, -1)
+        self.code[~self.closed & ~self.touched] = 1
+        m = ~self.closed & self.touched
+        self.code[m], self.value[m] = 2, self.angle[m]
 
 
 GOAL_CHECKERS: dict[str, type[GoalChecker]] = {"place": PlaceChecker, "pour": PourChecker,
@@ -295,59 +358,78 @@ def register_goal_checker(kind: str, cls: type[GoalChecker]) -> None:
 
 # -- the world: the held object following the tool -----------------------------------------------
 class World:
-    """The task's manipulated object and the hand, stepped through tool poses."""
+    """n copies of the task's manipulated object and the hand, stepped through tool poses."""
 
-    def __init__(self, task: TaskSpec, start_position: np.ndarray, start_hand: str = "open"):
-        self.task = task
+    def __init__(self, task: TaskSpec, start_position: np.ndarray, n: int = 1, start_hand: str = "open"):
+        self.task, self.n = task, n
         self.grasp: Grasp | None = task.grasp
         self.obj = task.object(self.grasp.object) if self.grasp else None
         if self.obj is not None:
-            self.obj_pos, self.obj_rot = _axis_frame(self.obj)
-        self.carried = False
-        self.rel_pos = self.rel_rot = None
+            self.obj_pos = np.tile(np.array(self.obj.pos, float), (n, 1))
+            self.obj_rot = np.tile(quat_matrix(self.obj.quat), (n, 1, 1))
+            self.rel_pos = np.zeros((n, 3))
+            self.rel_rot = np.tile(np.eye(3), (n, 1, 1))
+        self.carried = np.zeros(n, bool)
+        self.grasped = np.zeros(n, bool)
+        self.miss_dist = np.full(n, np.inf)
+        self.miss_kf = np.full(n, -1)
         self.hand = start_hand
-        self.tool = np.asarray(start_position, float)
-        self.grasped_at: int | None = None
-        self.close_misses: list[tuple[int, float]] = []
+        self.tool = np.tile(np.asarray(start_position, float), (n, 1))
         if task.goal is None:
             raise ValueError(f"task {task.name!r} states no goal (TaskSpec.goal)")
-        self.checker = GOAL_CHECKERS[task.goal.kind](task, task.goal)
+        self.checker = GOAL_CHECKERS[task.goal.kind](task, task.goal, n)
 
-    def step(self, i: int, pose: Pose) -> None:
-        p, m = np.asarray(pose.position, float), np.asarray(pose.matrix, float)
+    def step(self, i: int, positions: np.ndarray, matrices: np.ndarray, hand: str) -> None:
+        """All n tools reach c-keyframe i at positions (n,3), rotations (n,3,3) or one (3,3)."""
+        p = np.asarray(positions, float).reshape(self.n, 3)
+        m = np.broadcast_to(np.asarray(matrices, float), (self.n, 3, 3))
         self.checker.on_move(self.tool, p)
         self.tool = p
-        if self.carried:
-            self.obj_pos = p + m @ self.rel_pos
-            self.obj_rot = m @ self.rel_rot
+        c = self.carried
+        if c.any():
+            self.obj_pos[c] = p[c] + np.einsum("nij,nj->ni", m[c], self.rel_pos[c])
+            self.obj_rot[c] = m[c] @ self.rel_rot[c]
         self.checker.on_keyframe(i, self)
-        if pose.hand == self.hand:
+        if hand == self.hand:
             return
-        if pose.hand == "closed" and self.obj is not None and not self.carried:
+        if hand == "closed" and self.obj is not None:
+            free = ~c
             dist = _distance_outside(self.obj, self.obj_pos, self.obj_rot, p, self.grasp.reach)
-            if dist <= 0.0:
-                self.carried = True
-                self.grasped_at = i
-                self.rel_pos = m.T @ (self.obj_pos - p)
-                self.rel_rot = m.T @ self.obj_rot
-            else:
-                self.close_misses.append((i, dist))
-        elif pose.hand == "open" and self.carried:
-            self.carried = False
-            self.checker.on_release(i, self)
-        self.hand = pose.hand
+            take = free & (dist <= 0.0)
+            miss = free & ~take & (dist < self.miss_dist)
+            self.miss_dist[miss], self.miss_kf[miss] = dist[miss], i
+            if take.any():
+                self.carried |= take
+                self.grasped |= take
+                mt = np.swapaxes(m[take], 1, 2)
+                self.rel_pos[take] = np.einsum("nij,nj->ni", mt, self.obj_pos[take] - p[take])
+                self.rel_rot[take] = mt @ self.obj_rot[take]
+        elif hand == "open" and c.any():
+            self.carried = np.zeros(self.n, bool)
+            self.checker.on_release(i, self, c)
+        self.hand = hand
 
-    def verdict(self) -> TaskVerdict:
-        return self.checker.verdict(self)
+    def finish(self) -> GoalChecker:
+        self.checker.finish(self)
+        return self.checker
+
+
+def _verdict(checker: GoalChecker, j: int) -> TaskVerdict:
+    k = int(checker.kf[j])
+    kf = None if k < 0 else k
+    if checker.ok[j]:
+        return TaskVerdict(True, "", kf)
+    full, kind = checker.text(j)
+    return TaskVerdict(False, full, kf, kind)
 
 
 def check_poses(task: TaskSpec | str, start_position: Sequence[float], poses: Sequence[Pose],
                 start_hand: str = "open") -> TaskVerdict:
     """Whether the tool moving from `start_position` through `poses` (in order) does the task."""
-    world = World(get_task(task), np.asarray(start_position, float), start_hand)
+    world = World(get_task(task), np.asarray(start_position, float), 1, start_hand)
     for i, pose in enumerate(poses):
-        world.step(i, pose)
-    return world.verdict()
+        world.step(i, np.asarray(pose.position, float)[None], np.asarray(pose.matrix, float)[None], pose.hand)
+    return _verdict(world.finish(), 0)
 
 
 def plan_poses(plan) -> list[Pose]:
@@ -366,29 +448,27 @@ def check_plan(task: TaskSpec | str, plan, start_position: Sequence[float]) -> T
 def region_fraction(task: TaskSpec | str, skill: Skill, start_position: Sequence[float],
                     rng: np.random.Generator, n: int = REGION_SAMPLES) -> RegionResult:
     """Fraction of `n` goal samples (one uniform point in every c-keyframe's box each, with the
-    keyframe's orientation and hand) that do the task."""
+    keyframe's orientation and hand) that do the task; all n followed at once."""
     task = get_task(task)
     kfs = skill.keyframes
     if not kfs or n <= 0:
         return RegionResult(0.0, 0, max(n, 0), "the skill has no c-keyframes")
-    mats = [quat_matrix(k.orientation) for k in kfs]
-    points = [k.sample(n, rng) for k in kfs]
-    ok = 0
-    reasons: collections.Counter[str] = collections.Counter()
-    for j in range(n):
-        v = check_poses(task, start_position, [Pose(points[i][j], mats[i], k.hand) for i, k in enumerate(kfs)])
-        if v.done:
-            ok += 1
-        else:
-            reasons[v.kind or v.reason] += 1
-    reason = ""
-    if reasons:
-        kind, count = reasons.most_common(1)[0]
-        reason = f"{count} of {n} {kind}"
-    return RegionResult(ok / n, ok, n, reason)
-
-
-
+    world = World(task, np.asarray(start_position, float), n)
+    for i, k in enumerate(kfs):
+        world.step(i, k.sample(n, rng), quat_matrix(k.orientation), k.hand)
+    ch = world.finish()
+    ok = int(ch.ok.sum())
+    if ok == n:
+        return RegionResult(1.0, n, n, "", None)
+    fail = ~ch.ok
+    codes, counts = np.unique(ch.code[fail], return_counts=True)
+    top = int(codes[np.argmax(counts)])
+    j = int(np.nonzero(fail & (ch.code == top))[0][0])
+    kfs_top = ch.kf[fail & (ch.code == top)]
+    kfs_top = kfs_top[kfs_top >= 0]
+    worst = int(np.bincount(kfs_top).argmax()) if len(kfs_top) else None
+    _, kind = ch.text(j)
+    return RegionResult(ok / n, ok, n, f"{int(counts.max())} of {n} {kind}", worst)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -399,6 +479,7 @@ class TaskOutcome:
     done: bool
     fraction: float
     reason: str = ""
+    keyframe: int | None = None      # the c-keyframe that failed (0-based), when one did
 
 
 def assess(task: TaskSpec | str, skill: Skill, plan, start_position: Sequence[float],
@@ -406,13 +487,13 @@ def assess(task: TaskSpec | str, skill: Skill, plan, start_position: Sequence[fl
     """The task outcome of a skill's plan in one environment (`rng` draws the goal samples)."""
     region = region_fraction(task, skill, start_position, rng, n)
     if not plan.success:
-        return TaskOutcome(False, region.fraction, f"did not plan ({plan.reason})")
+        return TaskOutcome(False, region.fraction, f"did not plan ({plan.reason})", plan.failed_keyframe)
     v = check_plan(task, plan, start_position)
     if not v.done:
         at = "" if v.keyframe is None else f" at c-keyframe {v.keyframe + 1}"
-        return TaskOutcome(False, region.fraction, f"the planned motion{at}: {v.reason}")
+        return TaskOutcome(False, region.fraction, f"the planned motion{at}: {v.reason}", v.keyframe)
     if region.fraction < REGION_QUORUM:
         return TaskOutcome(False, region.fraction,
                            f"only {region.n_ok} of {region.n} goal samples in the boxes do the task "
-                           f"({region.reason})")
+                           f"({region.reason})", region.keyframe)
     return TaskOutcome(True, region.fraction, "")

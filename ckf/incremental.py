@@ -1,0 +1,141 @@
+"""Robustness evaluation that replans only what an edit changed (issue 13, live feedback).
+
+`IncrementalEvaluator(task).evaluate(skill)` gives the same RobustnessResult as
+`ckf.robustness.evaluate(skill, task, environments, seed=..., config=...)` (a full evaluation;
+only the timing fields differ), but keeps every environment's scene built and, per scene, the
+results of the planner's two per-keyframe steps (`ckf.planning.keyframe_goals`: reach test +
+IK goals; `keyframe_segment`: the motion to them), keyed by everything they depend on:
+
+  goals    (keyframe index, the c-keyframe's box/orientation/hand, seed, IK start, hand before)
+  segment  (that goal key, the configuration the arm starts from)
+
+Both steps are pure functions of their keys and the scene, so a cached result is valid exactly
+while its key matches, and the plan is the one `plan_skill` makes (both go through
+`ckf.planning.plan_with`). After an edit to c-keyframe k, keyframes before k hit the cache.
+With the paper measure's planner (PlannerConfig.ik_start="current") keyframe k+1's IK starts
+from where keyframe k ends, so every keyframe from k on is planned again. With
+ik_start="home" (FEEDBACK_CONFIG) a keyframe's goals do not depend on the keyframes before it:
+only segment k and k+1 are planned again unless the arm then ends elsewhere, and keyframes
+after that reuse their cached goals and segments.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Sequence
+
+import numpy as np
+
+from ckf.environments import Environment, load_environments
+from ckf.planning import (GoalSet, Planner, PlannerConfig, Segment, keyframe_goals, keyframe_segment,
+                          plan_with)
+from ckf.robustness import EnvironmentResult, RobustnessResult, environment_result, planning_seed
+from ckf.skill import CKeyframe, Skill
+from ckf.tasks import TaskSpec, get_task
+
+#: The planner configuration live feedback uses: IK goals seeded from the start pose, so that
+#: an edit replans only the segments that touch the edited c-keyframe.
+FEEDBACK_CONFIG = PlannerConfig(ik_start="home")
+
+
+def keyframe_key(kf: CKeyframe) -> tuple:
+    """Everything of a c-keyframe the planner reads, as bytes (exact equality)."""
+    return (np.asarray(kf.center, float).tobytes(), np.asarray(kf.rotation, float).tobytes(),
+            np.asarray(kf.half_extents, float).tobytes(), np.asarray(kf.orientation, float).tobytes(), kf.hand)
+
+
+@dataclasses.dataclass
+class CacheStats:
+    goal_hits: int = 0
+    goal_misses: int = 0
+    segment_hits: int = 0
+    segment_misses: int = 0
+
+
+class SceneCache:
+    """The per-keyframe planning results of one scene, keyed by their inputs."""
+
+    def __init__(self, max_entries: int = 20000):
+        self.max_entries = max_entries
+        self._goals: dict[tuple, GoalSet] = {}
+        self._segments: dict[tuple, Segment] = {}
+        self._last_goal_key: tuple = ()
+        self.stats = CacheStats()
+
+    def _bound(self) -> None:
+        if len(self._goals) + len(self._segments) > self.max_entries:
+            self._goals.clear()
+            self._segments.clear()
+
+    def goals(self, planner: Planner, kf: CKeyframe, index: int, seed: int, ik_start: np.ndarray,
+              travel_hand: str) -> GoalSet:
+        key = (index, keyframe_key(kf), int(seed), np.asarray(ik_start, float).tobytes(), travel_hand)
+        self._last_goal_key = key
+        hit = self._goals.get(key)
+        if hit is not None:
+            self.stats.goal_hits += 1
+            return hit
+        self.stats.goal_misses += 1
+        self._bound()
+        gs = keyframe_goals(planner, kf, index, seed, ik_start, travel_hand)
+        self._goals[key] = gs
+        return gs
+
+    def segment(self, planner: Planner, goal_set: GoalSet, current: np.ndarray, index: int, seed: int,
+                hand: str) -> Segment:
+        # plan_with calls segment() right after goals() for the same keyframe
+        key = (self._last_goal_key, np.asarray(current, float).tobytes(), hand)
+        hit = self._segments.get(key)
+        if hit is not None:
+            self.stats.segment_hits += 1
+            return hit
+        self.stats.segment_misses += 1
+        seg = keyframe_segment(planner, goal_set, current, index, seed, hand)
+        self._segments[key] = seg
+        return seg
+
+
+class IncrementalEvaluator:
+    """A task's environments with their scenes built once and planning results cached.
+
+    environments: default the task's TRAINING set (feedback must not see the test set);
+    seed/config: as for ckf.robustness.evaluate, whose results this reproduces exactly."""
+
+    def __init__(self, task: str | TaskSpec, environments: Sequence[Environment] | None = None, *,
+                 which: str = "training", seed: int = 0, config: PlannerConfig | None = None):
+        from ckf.scenes import build_scene
+
+        self.task = get_task(task)
+        self.environments = list(environments) if environments is not None else \
+            load_environments(self.task, which=which)
+        self.seed = int(seed)
+        self.config = config or PlannerConfig()
+        self.scenes = [build_scene(self.task, e.obstacles) for e in self.environments]
+        self.caches = [SceneCache() for _ in self.scenes]
+
+    def evaluate(self, skill: Skill) -> RobustnessResult:
+        """The skill's result in every environment (the same as a full evaluation)."""
+        return RobustnessResult(skill.name, skill.content_hash(), self.task.name, self.seed,
+                                tuple(self.evaluate_scene(skill, i) for i in range(len(self.scenes))))
+
+    def evaluate_scene(self, skill: Skill, index: int) -> EnvironmentResult:
+        """One environment's result (scenes are independent: callers may interleave them)."""
+        scene, cache = self.scenes[index], self.caches[index]
+        seed = planning_seed(self.seed, index)
+        plan = plan_with(skill, scene, cache.goals, cache.segment, seed=seed, config=self.config)
+        return environment_result(self.environments[index].name, skill, plan, scene, self.seed, index)
+
+    def stats(self) -> CacheStats:
+        total = CacheStats()
+        for c in self.caches:
+            for f in dataclasses.fields(CacheStats):
+                setattr(total, f.name, getattr(total, f.name) + getattr(c.stats, f.name))
+        return total
+
+
+def timed(fn, *args) -> tuple[object, float, float]:
+    """(result, wall seconds, CPU seconds) of fn(*args)."""
+    t, c = time.perf_counter(), time.process_time()
+    out = fn(*args)
+    return out, time.perf_counter() - t, time.process_time() - c
