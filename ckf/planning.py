@@ -25,12 +25,12 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-import weakref
 from typing import Any, Sequence
 
 import numpy as np
 
 from ckf import robot
+from ckf.kfgeom import matrices as _matrices
 from ckf.scenes import Scene, build_scene
 from ckf.skill import CKeyframe, Skill, angle_between
 from ckf.tasks import TaskSpec
@@ -169,23 +169,6 @@ class PlannerConfig:
     ik_start: str = "current"
 
 
-_MATRICES: dict[int, tuple[Any, np.ndarray, np.ndarray]] = {}
-
-
-def _matrices(kf: CKeyframe) -> tuple[np.ndarray, np.ndarray]:
-    """(box rotation, tool orientation) matrices of a c-keyframe, computed once per keyframe
-    object (scipy's Rotation took ~14 % of an evaluation when recomputed at every use).
-    Keyed by the object's id, checked through a weak reference (CKeyframe is unhashable)."""
-    hit = _MATRICES.get(id(kf))
-    if hit is not None and hit[0]() is kf:
-        return hit[1], hit[2]
-    if len(_MATRICES) > 4096:
-        _MATRICES.clear()
-    rot, ori = kf.rotation_matrix, kf.orientation_matrix
-    _MATRICES[id(kf)] = (weakref.ref(kf), rot, ori)
-    return rot, ori
-
-
 class Planner:
     """OMPL set-up bound to one Scene (its model, its one MjData)."""
 
@@ -301,7 +284,7 @@ class Planner:
         batch = max(cfg.max_ik_attempts, 8)
         rot = _matrices(kf)[0]
         # = kf.sample(batch, rng) and kf.contains(p) with the box rotation computed once
-        points = kf.center + (rng.uniform(-1.0, 1.0, size=(batch, 3)) * kf.half_extents) @ rot.T
+        points = kf.center + (rng.uniform(-1.0, 1.0, size=(batch, 3)) * kf.half_extents) @ rot.T  # = kfgeom.sample
         half_tol = kf.half_extents + 1e-9
         points = np.vstack([kf.center[None, :], points])  # try the centre first
         points = points[self.reachable_mask(kf, points)]

@@ -109,7 +109,7 @@ class RobustnessResult:
 #: Modules whose code decides a planning outcome (with the stored environment file, hashed by
 #: the analysis' cache, and the libraries' versions below).
 _EVALUATOR_MODULES = ("planning", "robot", "scenes", "tasks", "robustness", "skill", "task_check",
-                      "environments")
+                      "environments", "kfgeom")
 
 
 def evaluator_fingerprint() -> str:

@@ -25,6 +25,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ckf import kfgeom
 from ckf.skill import Skill
 from ckf.tasks import Grasp, LidGoal, PlaceGoal, PourGoal, SceneObject, TaskSpec, get_task
 
@@ -455,7 +456,7 @@ def region_fraction(task: TaskSpec | str, skill: Skill, start_position: Sequence
         return RegionResult(0.0, 0, max(n, 0), "the skill has no c-keyframes")
     world = World(task, np.asarray(start_position, float), n)
     for i, k in enumerate(kfs):
-        world.step(i, k.sample(n, rng), quat_matrix(k.orientation), k.hand)
+        world.step(i, kfgeom.sample(k, n, rng), kfgeom.matrices(k)[1], k.hand)
     ch = world.finish()
     ok = int(ch.ok.sum())
     if ok == n:
