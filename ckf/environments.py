@@ -311,6 +311,20 @@ def _clutter(task: TaskSpec, rng: np.random.Generator, name: str) -> SceneObject
     return None
 
 
+def _in_the_goals_way(task: TaskSpec, position) -> bool:
+    """Whether a point lies where the task's goal must move (the lid's closing sweep): a blocker
+    there makes the task impossible for every skill, so such keyframes get no blocker (found by
+    the physics check: 6 of the first 15 box environments had the lid's way shut blocked)."""
+    from ckf.tasks import LidGoal
+
+    g = task.goal
+    if not isinstance(g, LidGoal):
+        return False
+    dx, dz = position[0] - g.hinge[0], position[2] - g.hinge[1]
+    return (dx >= -0.02 and dz >= 0 and float(np.hypot(dx, dz)) <= g.length + 0.05
+            and abs(position[1] - g.center_y) <= g.half_width + 0.05)
+
+
 def _candidate(task: TaskSpec, rng: np.random.Generator, blocked: int | None) -> tuple[list[SceneObject], str]:
     obstacles: list[SceneObject] = []
     note = "clutter only"
@@ -333,13 +347,15 @@ def generate(task: str | TaskSpec, seed: int, n: int = N_ENVIRONMENTS, n_blocked
     Training environments are named `<task>-tNN`, test environments `<task>-NN`."""
     from ckf.planning import plan_skill, skill_from_natural
     from ckf.scenes import build_scene
-    from ckf.task_check import check_plan
+    from ckf.robustness import plan_tool_paths, planning_seed, start_tool_pose
+    from ckf.task_check import check_plan, needs_paths
 
     task = get_task(task)
     rng = np.random.default_rng([int(seed), sorted(TASKS).index(task.name)])
     generous = skill_from_natural(task, scale=1.0)
     tiny = skill_from_natural(task, scale=TINY_SCALE)
-    blockable = [i for i, k in enumerate(task.natural_keyframes) if max(k.spread) > 0.02]
+    blockable = [i for i, k in enumerate(task.natural_keyframes)
+                 if max(k.spread) > 0.02 and not _in_the_goals_way(task, k.position)]
     envs: list[Environment] = []
     tries = 0
     while len(envs) < n:
@@ -351,11 +367,14 @@ def generate(task: str | TaskSpec, seed: int, n: int = N_ENVIRONMENTS, n_blocked
         scene = build_scene(task, obstacles)
         if scene.in_collision(scene.home_qpos, "open"):
             continue
-        plans = [plan_skill(generous, scene, seed=s) for s in (0, 1)]
+        # seeds 0 and 1, and the seed the robustness evaluation (seed 0) plans this slot with
+        seeds = sorted({0, 1, planning_seed(0, len(envs))})
+        plans = [plan_skill(generous, scene, seed=s) for s in seeds]
         if not all(p.success for p in plans):
             continue
-        start, _ = scene.kin.fk(scene.home_qpos)
-        if not all(check_plan(task, p, start).done for p in plans):
+        start = start_tool_pose(scene)
+        if not all(check_plan(task, p, start, obstacles,
+                              plan_tool_paths(scene, p) if needs_paths(task) else None).done for p in plans):
             continue
         if blocked is not None and plan_skill(tiny, scene, seed=0).success:
             continue

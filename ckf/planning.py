@@ -649,11 +649,14 @@ class Execution:
                 "keyframe_tool_positions": self.keyframe_tool_positions, "collisions": self.collisions}
 
 
-def execute(plan: Plan, scene: Scene, *, record_every: int = 10, settle_s: float = 0.5) -> Execution:
+def execute(plan: Plan, scene: Scene, *, record_every: int = 10, settle_s: float = 0.5,
+            step_hook: Any = None) -> Execution:
     """Replay the plan in MuJoCo through the arm's velocity actuators (and the fingers').
 
     A joint-space tracking controller: ctrl = reference velocity + 5 * position error, clipped
     to the actuator limits. Returns the tool path, the hand state over time, the final qpos.
+    `step_hook(t, hand)`, if given, runs before every physics step (after the controls are set):
+    the physics check (ckf.physics_check) welds a grasped object to the hand there.
     """
     import mujoco
 
@@ -693,6 +696,8 @@ def execute(plan: Plan, scene: Scene, *, record_every: int = 10, settle_s: float
         d.qfrc_applied[kin.dof_adr] = d.qfrc_bias[kin.dof_adr]  # gravity compensation
         target = robot.HAND_QPOS[hand]
         d.ctrl[finger_act] = np.clip(5.0 * (target - d.qpos[kin.finger_adr]), flo, fhi)
+        if step_hook is not None:
+            step_hook(t, hand)
         mujoco.mj_step(m, d)
         while kf_times and t >= kf_times[0]:
             kf_times.pop(0)

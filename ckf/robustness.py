@@ -39,6 +39,10 @@ class EnvironmentResult:
     #: the c-keyframe (0-based) the task failed at: planning failure, wrong release/pour/push,
     #: or where the failing goal samples are most often decided (None: done, or not known)
     task_keyframe: int | None = None
+    #: the optional physics check (ckf.physics_check; None: not run): the plan executed in
+    #: MuJoCo with the object welded while grasped and a hinged lid, the task on the end state
+    physics_done: bool | None = None
+    physics_reason: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -73,10 +77,25 @@ class RobustnessResult:
             return None
         return sum(bool(r.task_done) for r in self.results)
 
+    @property
+    def physics_successes(self) -> int | None:
+        """Environments where the executed plan does the task in physics; None if not run."""
+        if not self.results or any(r.physics_done is None for r in self.results):
+            return None
+        return sum(bool(r.physics_done) for r in self.results)
+
+    def disagreements(self) -> list[EnvironmentResult]:
+        """Environments where the kinematic and the physics verdicts on the task differ."""
+        return [r for r in self.results if r.physics_done is not None and r.task_done is not None
+                and bool(r.physics_done) != bool(r.task_done)]
+
     def summary(self) -> str:
         ts = self.task_successes
-        return (f"plans {self.successes}/{self.total}, does the task "
+        text = (f"plans {self.successes}/{self.total}, does the task "
                 f"{'NA' if ts is None else ts}/{self.total}")
+        if self.physics_successes is not None:
+            text += f" (in physics {self.physics_successes}/{self.total})"
+        return text
 
     @property
     def rate(self) -> float:
@@ -90,18 +109,26 @@ class RobustnessResult:
 
     def to_dict(self) -> dict[str, Any]:
         return {"skill": self.skill, "skill_hash": self.skill_hash, "task": self.task, "seed": self.seed,
-                "successes": self.successes, "task_successes": self.task_successes, "total": self.total,
+                "successes": self.successes, "task_successes": self.task_successes,
+                "physics_successes": self.physics_successes, "total": self.total,
                 "results": [r.to_dict() for r in self.results]}
 
     def table(self) -> str:
-        lines = [f"{'environment':14s} {'plans':6s} {'task':6s} {'region':7s} reason"]
+        physics = any(r.physics_done is not None for r in self.results)
+        lines = [f"{'environment':14s} {'plans':6s} {'task':6s} {'region':7s} "
+                 + (f"{'physics':8s} " if physics else "") + "reason"]
         for r in self.results:
             why = "" if r.success else f"{r.reason} at keyframe {(r.failed_keyframe or 0) + 1}: {r.detail}"
             if r.success and r.task_done is False:
                 why = r.task_reason
             task = "NA" if r.task_done is None else ("ok" if r.task_done else "FAIL")
             region = "NA" if r.task_fraction is None else f"{100 * r.task_fraction:.0f} %"
-            lines.append(f"{r.environment:14s} {'ok' if r.success else 'FAIL':6s} {task:6s} {region:7s} {why}")
+            ph = ""
+            if physics:
+                ph = f"{'-' if r.physics_done is None else ('ok' if r.physics_done else 'FAIL'):8s} "
+                if r.success and r.physics_done is not None and bool(r.physics_done) != bool(r.task_done):
+                    why = (why + "; " if why else "") + f"physics: {r.physics_reason or 'does the task'}"
+            lines.append(f"{r.environment:14s} {'ok' if r.success else 'FAIL':6s} {task:6s} {region:7s} {ph}{why}")
         lines.append(f"total: {self.summary()}")
         return "\n".join(lines)
 
@@ -109,7 +136,7 @@ class RobustnessResult:
 #: Modules whose code decides a planning outcome (with the stored environment file, hashed by
 #: the analysis' cache, and the libraries' versions below).
 _EVALUATOR_MODULES = ("planning", "robot", "scenes", "tasks", "robustness", "skill", "task_check",
-                      "environments", "kfgeom")
+                      "environments", "kfgeom", "physics_check")
 
 
 def evaluator_fingerprint() -> str:
@@ -157,14 +184,16 @@ def _scene_for(task: str, env: Environment):
     return scene
 
 
-def start_tool_position(scene) -> list[float]:
-    """The tool position at the scene's start pose (where every plan starts)."""
-    pos = getattr(scene, "_start_tool", None)
-    if pos is None:
-        pos, _ = scene.kin.fk(scene.home_qpos)
-        pos = [float(x) for x in pos]
-        scene._start_tool = pos
-    return pos
+def start_tool_pose(scene):
+    """The tool pose (ckf.task_check.Pose) at the scene's start pose (where every plan starts)."""
+    pose = getattr(scene, "_start_tool", None)
+    if pose is None:
+        from ckf.task_check import Pose, quat_matrix
+
+        pos, quat = scene.kin.fk(scene.home_qpos)
+        pose = Pose(pos, quat_matrix(quat), "open")
+        scene._start_tool = pose
+    return pose
 
 
 def region_rng(seed: int, env_index: int):
@@ -174,19 +203,54 @@ def region_rng(seed: int, env_index: int):
     return np.random.default_rng([planning_seed(seed, env_index), 16])
 
 
+def plan_tool_paths(scene, plan) -> list:
+    """The tool poses (positions (m,3), rotations (m,3,3)) of a plan's trajectory samples, per
+    keyframe segment (for goals whose outcome depends on the path, ckf.task_check.needs_paths)."""
+    import numpy as np
+
+    from ckf.task_check import quat_matrix
+
+    out, prev = [], -1.0
+    for tk in plan.keyframe_times:
+        idx = np.nonzero((plan.times > prev) & (plan.times <= tk))[0]
+        poses = [scene.kin.fk(plan.qpos[j]) for j in idx]
+        out.append((np.array([p for p, _ in poses]).reshape(-1, 3),
+                    np.array([quat_matrix(q) for _, q in poses]).reshape(-1, 3, 3)))
+        prev = tk
+    return out
+
+
 def environment_result(env_name: str, skill: Skill, plan, scene, seed: int, env_index: int) -> EnvironmentResult:
     """One environment's result from a skill's plan there: planning outcome + task outcome."""
-    from ckf.task_check import assess
+    from ckf.task_check import assess, needs_paths
 
     fk = plan.failed_keyframe
     detail = "" if fk is None else plan.keyframes[-1].reason_detail
-    t = assess(scene.task, skill, plan, start_tool_position(scene), region_rng(seed, env_index))
+    paths = plan_tool_paths(scene, plan) if plan.success and needs_paths(scene.task) else None
+    t = assess(scene.task, skill, plan, start_tool_pose(scene), region_rng(seed, env_index),
+               obstacles=scene.obstacles, paths=paths)
     return EnvironmentResult(env_name, plan.success, plan.reason, fk, detail, plan.planning_time_s,
                              t.done, t.fraction, t.reason, None if t.done else t.keyframe)
 
 
+_PHYSICS_SCENES: dict[tuple, Any] = {}
+
+
+def _physics_scene_for(task: str, env: Environment):
+    from ckf.physics_check import physics_scene
+
+    key = (task, env.name, tuple(o.to_dict().__repr__() for o in env.obstacles))
+    scene = _PHYSICS_SCENES.get(key)
+    if scene is None:
+        if len(_PHYSICS_SCENES) > 32:
+            _PHYSICS_SCENES.clear()
+        scene = physics_scene(task, env.obstacles)
+        _PHYSICS_SCENES[key] = scene
+    return scene
+
+
 def _run_chunk(task: str, env_dict: dict, env_index: int, skill_dicts: list[dict], seed: int,
-               config: dict | None = None) -> list[dict]:
+               config: dict | None = None, physics: bool = False) -> list[dict]:
     from ckf.environments import Environment
     from ckf.planning import PlannerConfig, plan_skill
 
@@ -197,7 +261,13 @@ def _run_chunk(task: str, env_dict: dict, env_index: int, skill_dicts: list[dict
     for sd in skill_dicts:
         skill = Skill.from_dict(sd, "<evaluate>")
         plan = plan_skill(skill, scene, seed=planning_seed(seed, env_index), config=cfg)
-        out.append(environment_result(env.name, skill, plan, scene, seed, env_index).to_dict())
+        res = environment_result(env.name, skill, plan, scene, seed, env_index)
+        if physics:
+            from ckf.physics_check import check
+
+            v = check(plan, task, env.obstacles, scene=_physics_scene_for(task, env))
+            res = dataclasses.replace(res, physics_done=v.done, physics_reason=v.reason)
+        out.append(res.to_dict())
     return out
 
 
@@ -214,11 +284,12 @@ def _resolve_task(skills: Sequence[Skill], task: str | TaskSpec | None) -> str:
 def evaluate_many(skills: Iterable[Skill], task: str | TaskSpec | None = None,
                   environments: Sequence[Environment] | None = None, *, n_jobs: int = -1,
                   scheduler: Any = None, seed: int = 0, progress: bool = False,
-                  chunk_skills: int = 8, config: Any = None) -> list[RobustnessResult]:
+                  chunk_skills: int = 8, config: Any = None, physics: bool = False) -> list[RobustnessResult]:
     """Evaluate several skills; one RobustnessResult per skill, in order.
 
     With task=None each skill is evaluated in its own task's environments. `config`: a
-    ckf.planning.PlannerConfig (default: the paper measure's planner).
+    ckf.planning.PlannerConfig (default: the paper measure's planner). `physics`: also run the
+    physics check of every plan (ckf.physics_check; ~1-3 s per environment).
     """
     skills = list(skills)
     if not skills:
@@ -231,7 +302,8 @@ def evaluate_many(skills: Iterable[Skill], task: str | TaskSpec | None = None,
         for t, idx in by_task.items():
             for i, r in zip(idx, evaluate_many([skills[i] for i in idx], t, None, n_jobs=n_jobs,
                                                scheduler=scheduler, seed=seed, progress=progress,
-                                               chunk_skills=chunk_skills, config=config)):
+                                               chunk_skills=chunk_skills, config=config,
+                                               physics=physics)):
                 results[i] = r
         return results  # type: ignore[return-value]
     tname = _resolve_task(skills, task)
@@ -241,7 +313,8 @@ def evaluate_many(skills: Iterable[Skill], task: str | TaskSpec | None = None,
     jobs = []
     for ei, env in enumerate(envs):
         for start in range(0, len(skill_dicts), chunk_skills):
-            jobs.append((ei, start, (tname, env.to_dict(), ei, skill_dicts[start:start + chunk_skills], int(seed), cfg)))
+            jobs.append((ei, start, (tname, env.to_dict(), ei, skill_dicts[start:start + chunk_skills], int(seed), cfg,
+                                  bool(physics))))
     outputs = _run_jobs(jobs, n_jobs, scheduler, progress, desc=f"evaluating {tname}")
     per_skill: list[list[EnvironmentResult | None]] = [[None] * len(envs) for _ in skills]
     for (ei, start, _), res in zip(jobs, outputs):
@@ -254,10 +327,10 @@ def evaluate_many(skills: Iterable[Skill], task: str | TaskSpec | None = None,
 def evaluate(skill: Skill, task: str | TaskSpec | None = None,
              environments: Sequence[Environment] | None = None, *, n_jobs: int = -1,
              scheduler: Any = None, seed: int = 0, progress: bool = False,
-             config: Any = None) -> RobustnessResult:
+             config: Any = None, physics: bool = False) -> RobustnessResult:
     """Plan the skill in each environment; per-environment success and failure reason."""
     return evaluate_many([skill], task, environments, n_jobs=n_jobs, scheduler=scheduler, seed=seed,
-                         progress=progress, chunk_skills=1, config=config)[0]
+                         progress=progress, chunk_skills=1, config=config, physics=physics)[0]
 
 
 def _bar(total: int, progress: bool, desc: str):

@@ -153,8 +153,8 @@ def _add_object_spec(body, obj: SceneObject, prefix: str = "") -> None:
     g.contype = g.conaffinity = 1 if obj.collides else 0
 
 
-def compile_scene_model(task: TaskSpec | str, obstacles: Iterable[SceneObject] = ()) -> mujoco.MjModel:
-    """The compiled model of `compose(task, obstacles)`, from the cached base spec (fast)."""
+def scene_spec(task: TaskSpec | str, obstacles: Iterable[SceneObject] = ()) -> mujoco.MjSpec:
+    """An MjSpec of `compose(task, obstacles)` (a copy of the cached base spec + obstacles)."""
     task = get_task(task)
     base = _base_spec(task)
     with _BASE_LOCK:
@@ -162,7 +162,12 @@ def compile_scene_model(task: TaskSpec | str, obstacles: Iterable[SceneObject] =
     body = spec.body("obstacles")
     for obj in obstacles:
         _add_object_spec(body, obj, prefix="obstacle_")
-    return spec.compile()
+    return spec
+
+
+def compile_scene_model(task: TaskSpec | str, obstacles: Iterable[SceneObject] = ()) -> mujoco.MjModel:
+    """The compiled model of `compose(task, obstacles)`, from the cached base spec (fast)."""
+    return scene_spec(task, obstacles).compile()
 
 
 def build_scene(task: TaskSpec | str, obstacles: Iterable[SceneObject] = ()) -> Scene:

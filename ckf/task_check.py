@@ -6,7 +6,9 @@ moves rigidly with the tool, and detaches when the hand opens. The task's goal
 (`TaskSpec.goal`: PlaceGoal, PourGoal or LidGoal, plain data in `ckf.tasks`) is then checked on
 the poses: where and how the object was released, whether it was tipped with its lip over the
 bowl, whether the lid was pushed past its tipping angle. Between two poses the tool is taken to
-move in a straight line (only the lid cares: it is pushed along that line).
+move in a straight line, or along the plan's own tool path when it is given (only the lid
+cares: it is pushed along the path; the plan check uses the real path, the goal samples of the
+region check a straight line).
 
 `check_poses(task, start, poses)` checks one sequence (e.g. a plan's reached goal poses);
 `region_fraction(task, skill, start, rng, n)` checks `n` sequences drawn uniformly from the
@@ -27,7 +29,8 @@ import numpy as np
 
 from ckf import kfgeom
 from ckf.skill import Skill
-from ckf.tasks import Grasp, LidGoal, PlaceGoal, PourGoal, SceneObject, TaskSpec, get_task
+from ckf.tasks import (DOWN, TOOL_TO_WRIST, Grasp, LidGoal, PlaceGoal, PourGoal, SceneObject, TaskSpec,
+                       get_task)
 
 #: Goal samples drawn per c-keyframe and environment for the region fraction.
 REGION_SAMPLES = 16
@@ -36,6 +39,8 @@ REGION_SAMPLES = 16
 REGION_QUORUM = 0.75
 #: Tool line steps (m) when following a pushed lid between two poses.
 SWEEP_STEP = 0.005
+#: Points of the hand, in the tool frame, from the finger tips to the wrist (they push a lid).
+HAND_POINTS = np.outer(np.linspace(0.0, 1.0, 5), TOOL_TO_WRIST)
 
 
 def quat_matrix(q: Sequence[float]) -> np.ndarray:
@@ -124,6 +129,10 @@ class GoalChecker:
     its number `value[j]`, and the same without numbers) decided at c-keyframe `kf[j]`."""
 
     FAILURES: dict[int, tuple[str, str]] = {}
+    #: whether the constructor takes the scene's obstacles (4th argument)
+    USES_OBSTACLES = False
+    #: whether the path between poses matters (on_move), not only the poses
+    USES_PATH = False
 
     def __init__(self, task: TaskSpec, goal, n: int = 1):
         self.task, self.goal, self.n = task, goal, n
@@ -301,15 +310,20 @@ class PourChecker(GoalChecker):
 
 class LidChecker(GoalChecker):
     goal: LidGoal
+    USES_OBSTACLES = True
+    USES_PATH = True
     FAILURES = {
         1: ("the hand never pushed the {obj} from behind (the robot's side)",
             "the hand never pushed the {obj} from behind"),
         2: ("pushed the {obj} only {v:.0f} deg past upright (it falls shut past {goal.falls_shut_deg:.0f} deg)",
             "did not push the {obj} far enough to fall shut"),
+        3: ("an obstacle stops the {obj} {v:.0f} deg past upright (closed is {goal.closed_deg:.0f}+): "
+            "it cannot close in this scene", "an obstacle stops the {obj} before it is closed"),
     }
 
-    def __init__(self, task, goal, n=1):
+    def __init__(self, task, goal, n=1, obstacles=()):
         super().__init__(task, goal, n)
+        self.limit = lid_limit_deg(goal, obstacles)  # where an obstacle stops the turning lid
         self.angle = np.zeros(n)          # degrees from upright towards closed
         self.closed = np.zeros(n, bool)
         self.behind = np.ones(n, bool)
@@ -321,31 +335,67 @@ class LidChecker(GoalChecker):
         self.closed_at[new] = i
 
     def on_move(self, a, b):
+        """a, b: hand points (n, P, 3) before and after the move (each moving straight)."""
         if self.closed.all():
             return
         g = self.goal
-        steps = int(math.ceil(float(np.max(np.linalg.norm(b - a, axis=1))) / SWEEP_STEP)) or 1
+        if self.behind.ndim == 1:
+            self.behind = np.ones(a.shape[:2], bool)
+        steps = int(math.ceil(float(np.max(np.linalg.norm(b - a, axis=2))) / SWEEP_STEP)) or 1
         for k in range(1, steps + 1):
             p = a + (k / steps) * (b - a)
-            dx, dz = p[:, 0] - g.hinge[0], p[:, 2] - g.hinge[1]
+            dx, dz = p[..., 0] - g.hinge[0], p[..., 2] - g.hinge[1]
             phi = np.degrees(np.arctan2(dx, dz))
             r = np.hypot(dx, dz)
-            near = (np.abs(p[:, 1] - g.center_y) <= g.half_width + g.tool_radius) & \
+            near = (np.abs(p[..., 1] - g.center_y) <= g.half_width + g.tool_radius) & \
                    (r <= g.length + g.tool_radius) & (r >= 0.02)
-            push = near & self.behind & (phi > self.angle) & ~self.closed
-            self.angle = np.where(push, phi, self.angle)
-            self.touched |= push
-            shut = push & (self.angle >= g.falls_shut_deg)
-            self.closed |= shut
-            self.angle[shut] = 90.0
-            self.behind = np.where(self.closed, self.behind, phi <= self.angle + 1e-9)
+            push = near & self.behind & (phi > self.angle[:, None]) & ~self.closed[:, None]
+            if push.any():
+                reach = np.where(push, np.minimum(phi, self.limit), -np.inf).max(axis=1)
+                self.angle = np.maximum(self.angle, reach)
+                self.touched |= push.any(axis=1)
+                shut = ~self.closed & (self.angle >= g.falls_shut_deg)
+                self.closed |= shut
+                self.angle[shut] = min(90.0, self.limit)
+            self.behind = np.where(self.closed[:, None], self.behind, phi <= self.angle[:, None] + 1e-9)
 
     def finish(self, world):
-        self.ok = self.closed.copy()
+        shut = self.closed & (self.angle >= self.goal.closed_deg)
+        self.ok = shut
         self.kf = np.where(self.closed, self.closed_at, -1)
         self.code[~self.closed & ~self.touched] = 1
         m = ~self.closed & self.touched
         self.code[m], self.value[m] = 2, self.angle[m]
+        m = self.closed & ~shut
+        self.code[m], self.value[m] = 3, self.angle[m]
+
+
+def obstacle_aabb(o: SceneObject) -> tuple[np.ndarray, np.ndarray]:
+    """Centre and half-extents of an axis-aligned box around a (rotated) box or cylinder."""
+    rot = quat_matrix(o.quat)
+    local = np.array(o.size if o.kind == "box" else (o.size[0], o.size[0], o.size[1]), float)
+    return np.array(o.pos, float), np.abs(rot) @ local
+
+
+def lid_limit_deg(goal: LidGoal, obstacles: Sequence[SceneObject], grid: int = 9) -> float:
+    """The angle (degrees past upright) at which the turning lid first meets an obstacle, 90 if
+    none is in its way: the smallest angle of an obstacle point (a grid over each obstacle's
+    bounding box in the x-z plane) within the lid's reach and width on its closing side."""
+    limit = 90.0
+    hx, hz = goal.hinge
+    for o in obstacles:
+        if not o.collides:
+            continue
+        c, h = obstacle_aabb(o)
+        if abs(c[1] - goal.center_y) > h[1] + goal.half_width:
+            continue
+        xs = np.linspace(c[0] - h[0], c[0] + h[0], grid) - hx
+        zs = np.linspace(c[2] - h[2], c[2] + h[2], grid) - hz
+        dx, dz = np.meshgrid(xs, zs)
+        inside = (dx >= 0) & (dz >= 0) & (np.hypot(dx, dz) <= goal.length)
+        if inside.any():
+            limit = min(limit, float(np.degrees(np.arctan2(dx[inside], dz[inside])).min()))
+    return limit
 
 
 GOAL_CHECKERS: dict[str, type[GoalChecker]] = {"place": PlaceChecker, "pour": PourChecker,
@@ -361,7 +411,8 @@ def register_goal_checker(kind: str, cls: type[GoalChecker]) -> None:
 class World:
     """n copies of the task's manipulated object and the hand, stepped through tool poses."""
 
-    def __init__(self, task: TaskSpec, start_position: np.ndarray, n: int = 1, start_hand: str = "open"):
+    def __init__(self, task: TaskSpec, start_position: np.ndarray, n: int = 1, start_hand: str = "open",
+                 obstacles: Sequence[SceneObject] = ()):
         self.task, self.n = task, n
         self.grasp: Grasp | None = task.grasp
         self.obj = task.object(self.grasp.object) if self.grasp else None
@@ -375,16 +426,30 @@ class World:
         self.miss_dist = np.full(n, np.inf)
         self.miss_kf = np.full(n, -1)
         self.hand = start_hand
-        self.tool = np.tile(np.asarray(start_position, float), (n, 1))
+        pos, mat = _start(start_position)
+        self.tool = np.tile(pos, (n, 1))
+        self.points = self.tool[:, None, :] + (mat @ HAND_POINTS.T).T[None]
         if task.goal is None:
             raise ValueError(f"task {task.name!r} states no goal (TaskSpec.goal)")
-        self.checker = GOAL_CHECKERS[task.goal.kind](task, task.goal, n)
+        cls = GOAL_CHECKERS[task.goal.kind]
+        # goals that obstacles can get in the way of take them (the lid's sweep)
+        self.checker = cls(task, task.goal, n, obstacles) if cls.USES_OBSTACLES else cls(task, task.goal, n)
 
-    def step(self, i: int, positions: np.ndarray, matrices: np.ndarray, hand: str) -> None:
-        """All n tools reach c-keyframe i at positions (n,3), rotations (n,3,3) or one (3,3)."""
+    def step(self, i: int, positions: np.ndarray, matrices: np.ndarray, hand: str,
+             via: np.ndarray | None = None) -> None:
+        """All n tools reach c-keyframe i at positions (n,3), rotations (n,3,3) or one (3,3);
+        `via` = (positions (m,3), rotations (m,3,3)): the tool poses passed on the way (n = 1 only;
+    else every hand point moves in a straight line)."""
         p = np.asarray(positions, float).reshape(self.n, 3)
         m = np.broadcast_to(np.asarray(matrices, float), (self.n, 3, 3))
-        self.checker.on_move(self.tool, p)
+        if via is not None and self.n == 1 and len(via[0]):
+            for q, r in zip(np.asarray(via[0], float).reshape(-1, 3), np.asarray(via[1], float).reshape(-1, 3, 3)):
+                pts = q[None, None, :] + (r @ HAND_POINTS.T).T[None]
+                self.checker.on_move(self.points, pts)
+                self.points = pts
+        pts = p[:, None, :] + np.einsum("nij,pj->npi", m, HAND_POINTS)
+        self.checker.on_move(self.points, pts)
+        self.points = pts
         self.tool = p
         c = self.carried
         if c.any():
@@ -415,6 +480,13 @@ class World:
         return self.checker
 
 
+def _start(start) -> tuple[np.ndarray, np.ndarray]:
+    """(position, rotation) of a start given as a Pose or a position (then pointing down)."""
+    if isinstance(start, Pose):
+        return np.asarray(start.position, float), np.asarray(start.matrix, float)
+    return np.asarray(start, float), quat_matrix(DOWN)
+
+
 def _verdict(checker: GoalChecker, j: int) -> TaskVerdict:
     k = int(checker.kf[j])
     kf = None if k < 0 else k
@@ -425,11 +497,16 @@ def _verdict(checker: GoalChecker, j: int) -> TaskVerdict:
 
 
 def check_poses(task: TaskSpec | str, start_position: Sequence[float], poses: Sequence[Pose],
-                start_hand: str = "open") -> TaskVerdict:
-    """Whether the tool moving from `start_position` through `poses` (in order) does the task."""
-    world = World(get_task(task), np.asarray(start_position, float), 1, start_hand)
+                start_hand: str = "open", obstacles: Sequence[SceneObject] = (),
+                paths: Sequence[np.ndarray] | None = None) -> TaskVerdict:
+    """Whether the tool moving from `start_position` through `poses` (in order) does the task
+    (in a scene with these obstacles); `paths[i]` = (positions, rotations) of the tool on the
+    way to pose i (else the hand moves straight). `start_position`: a Pose or a position."""
+    world = World(get_task(task), start_position, 1, start_hand, obstacles)
     for i, pose in enumerate(poses):
-        world.step(i, np.asarray(pose.position, float)[None], np.asarray(pose.matrix, float)[None], pose.hand)
+        via = paths[i] if paths is not None and i < len(paths) else None
+        world.step(i, np.asarray(pose.position, float)[None], np.asarray(pose.matrix, float)[None], pose.hand,
+                   via)
     return _verdict(world.finish(), 0)
 
 
@@ -439,22 +516,30 @@ def plan_poses(plan) -> list[Pose]:
             for k in plan.keyframes if k.success]
 
 
-def check_plan(task: TaskSpec | str, plan, start_position: Sequence[float]) -> TaskVerdict:
-    """Whether a successful plan's reached poses do the task (a failed plan does not)."""
+def needs_paths(task: TaskSpec | str) -> bool:
+    """Whether the task's goal depends on the path between poses (a pushed lid), not only on
+    the poses: then check_plan should get the plan's tool paths."""
+    return GOAL_CHECKERS[get_task(task).goal.kind].USES_PATH
+
+
+def check_plan(task: TaskSpec | str, plan, start_position: Sequence[float],
+               obstacles: Sequence[SceneObject] = (), paths: Sequence[np.ndarray] | None = None) -> TaskVerdict:
+    """Whether a successful plan's reached poses (and, given, its tool paths) do the task."""
     if not plan.success:
         return TaskVerdict(False, f"did not plan ({plan.reason})", plan.failed_keyframe)
-    return check_poses(task, start_position, plan_poses(plan))
+    return check_poses(task, start_position, plan_poses(plan), obstacles=obstacles, paths=paths)
 
 
 def region_fraction(task: TaskSpec | str, skill: Skill, start_position: Sequence[float],
-                    rng: np.random.Generator, n: int = REGION_SAMPLES) -> RegionResult:
+                    rng: np.random.Generator, n: int = REGION_SAMPLES,
+                    obstacles: Sequence[SceneObject] = ()) -> RegionResult:
     """Fraction of `n` goal samples (one uniform point in every c-keyframe's box each, with the
     keyframe's orientation and hand) that do the task; all n followed at once."""
     task = get_task(task)
     kfs = skill.keyframes
     if not kfs or n <= 0:
         return RegionResult(0.0, 0, max(n, 0), "the skill has no c-keyframes")
-    world = World(task, np.asarray(start_position, float), n)
+    world = World(task, start_position, n, "open", obstacles)
     for i, k in enumerate(kfs):
         world.step(i, kfgeom.sample(k, n, rng), kfgeom.matrices(k)[1], k.hand)
     ch = world.finish()
@@ -484,12 +569,13 @@ class TaskOutcome:
 
 
 def assess(task: TaskSpec | str, skill: Skill, plan, start_position: Sequence[float],
-           rng: np.random.Generator, n: int = REGION_SAMPLES) -> TaskOutcome:
+           rng: np.random.Generator, n: int = REGION_SAMPLES,
+           obstacles: Sequence[SceneObject] = (), paths: Sequence[np.ndarray] | None = None) -> TaskOutcome:
     """The task outcome of a skill's plan in one environment (`rng` draws the goal samples)."""
-    region = region_fraction(task, skill, start_position, rng, n)
+    region = region_fraction(task, skill, start_position, rng, n, obstacles)
     if not plan.success:
         return TaskOutcome(False, region.fraction, f"did not plan ({plan.reason})", plan.failed_keyframe)
-    v = check_plan(task, plan, start_position)
+    v = check_plan(task, plan, start_position, obstacles, paths)
     if not v.done:
         at = "" if v.keyframe is None else f" at c-keyframe {v.keyframe + 1}"
         return TaskOutcome(False, region.fraction, f"the planned motion{at}: {v.reason}", v.keyframe)

@@ -170,8 +170,10 @@ class LidGoal:
     """The `object` (a lid standing open, hinged along the world y axis at `hinge` = (x, z),
     extending `length` up from the hinge, `half_width` either side of `center_y`) must end
     closed. The tool point pushes it: moving from behind the lid (the robot's side) into it
-    within its length (+ `tool_radius`) and width turns it to the tool's angle about the hinge;
-    pushed `falls_shut_deg` past upright it falls shut under its own weight."""
+    within its length (+ `tool_radius`) and width turns it to the tool's angle about the hinge
+    (the hand is 5 points from the finger tips to the wrist, TOOL_TO_WRIST, any of them pushes);
+    pushed `falls_shut_deg` past upright it falls shut under its own weight, unless an obstacle
+    in its way stops it; it counts as closed from `closed_deg` on."""
 
     object: str
     hinge: tuple[float, float]
@@ -179,7 +181,8 @@ class LidGoal:
     length: float
     half_width: float
     falls_shut_deg: float = 10.0
-    tool_radius: float = 0.01
+    closed_deg: float = 80.0
+    tool_radius: float = 0.05
     kind: str = "close_lid"
 
 
@@ -236,6 +239,11 @@ EDGE_MARK = SceneObject("edge", "box", (0.02, 0.3, 0.0015), (0.6, 0.0, 0.0015), 
                         collides=False)
 
 _GRASP_SPREAD = (0.01, 0.01, 0.01)
+
+#: The wrist point (origin of the Jaco's last arm link) in the tool frame: the hand spans the
+#: segment from the tool point (finger tips) to here (~19 cm). The task check pushes a lid
+#: with points along it; `tests/test_task_check.py` checks it against the arm model.
+TOOL_TO_WRIST = (-0.0024, -0.015, -0.193)
 
 TASKS: dict[str, TaskSpec] = {
     "practice": TaskSpec(
@@ -303,8 +311,9 @@ TASKS: dict[str, TaskSpec] = {
         ),
         area_center=(0.47, -0.22, 0.12),
         area_half_extents=(0.15, 0.2, 0.15),
-        # hinged along the box's near top edge (the lid's mid-plane), 16 cm long
-        goal=LidGoal("lid", (LID.pos[0], LID.pos[2] - LID.size[2]), LID.pos[1], 2 * LID.size[2], LID.size[1]),
+        # hinged along the box's near top edge (the lid's far face, x = 0.42), 16 cm long
+        goal=LidGoal("lid", (LID.pos[0] + LID.size[0], LID.pos[2] - LID.size[2]), LID.pos[1], 2 * LID.size[2],
+                     LID.size[1]),
     ),
 }
 

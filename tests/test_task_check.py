@@ -136,3 +136,25 @@ def test_every_task_states_a_goal_with_a_checker():
         assert t.goal is not None and t.goal.kind in T.GOAL_CHECKERS
         if t.grasp is not None:
             t.object(t.grasp.object)
+
+
+def test_the_hand_segment_matches_the_arm_model():
+    from ckf.planning import get_planner
+    from ckf.scenes import build_scene
+    from ckf.tasks import TOOL_TO_WRIST
+
+    planner = get_planner(build_scene("box"))
+    assert np.allclose(planner.wrist_offset_tool, TOOL_TO_WRIST, atol=1e-3)
+
+
+def test_an_obstacle_in_the_lids_way_keeps_it_from_closing():
+    from ckf.tasks import SceneObject
+
+    nk = TASKS["box"].natural_keyframes
+    poses = [pose(k.position, k.orientation, k.hand) for k in nk]
+    post = SceneObject("post", "box", (0.02, 0.02, 0.05), (0.52, -0.22, 0.15))
+    assert T.check_poses("box", START, poses).done
+    v = T.check_poses("box", START, poses, obstacles=[post])
+    assert not v.done and "obstacle stops the lid" in v.reason
+    beside = SceneObject("beside", "box", (0.02, 0.02, 0.05), (0.52, 0.2, 0.15))
+    assert T.check_poses("box", START, poses, obstacles=[beside]).done

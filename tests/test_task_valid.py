@@ -42,7 +42,9 @@ def test_natural_does_the_task_giant_and_misplaced_do_not(task):
         assert mis.successes == MISPLACED_PLANS[task]
     assert big.task_successes <= 2 and mis.task_successes <= 2
     assert all(r.task_reason for r in big.results + mis.results if not r.task_done)
-    assert all(r.task_fraction < 0.3 for r in big.results)
+    # a giant box's goal region mostly misses the task (a lid is sometimes knocked shut by chance)
+    assert np.mean([r.task_fraction for r in big.results]) < 0.5
+    assert np.mean([r.task_fraction for r in nat.results]) > 0.9
 
 
 @pytest.mark.parametrize("task", ["practice", "platter", "pour"])

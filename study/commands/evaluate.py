@@ -21,6 +21,10 @@ def register(subparsers) -> None:
     p.add_argument("--scheduler", default=None, metavar="ADDR",
                    help="run on a Dask distributed scheduler, e.g. tcp://127.0.0.1:8786")
     p.add_argument("--seed", type=int, default=0, help="planning seed (default 0)")
+    p.add_argument("--physics", action="store_true",
+                   help="also execute each plan in MuJoCo physics (object welded while grasped, hinged lid "
+                        "pushed by the hand) and check the task on the simulated end state; lists where the "
+                        "kinematic and the physics verdicts differ (slow: 1-3 s per environment)")
     p.add_argument("--json", action="store_true", help="print the result as JSON instead of a table")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -51,7 +55,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         result = evaluate(skill, task, n_jobs=args.jobs, scheduler=args.scheduler, seed=args.seed,
-                          progress=not args.no_progress)
+                          progress=not args.no_progress, physics=args.physics)
     except EnvironmentDataError as e:
         print(f"study evaluate: {e}", file=sys.stderr)
         return 2
@@ -63,4 +67,12 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(f"skill '{skill.name}' ({len(skill)} c-keyframes) in the {task.name} test environments:")
         print(result.table())
+        if args.physics:
+            diff = result.disagreements()
+            if not diff:
+                print(f"kinematic and physics verdicts agree in all {result.total} environments")
+            for r in diff:
+                print(f"verdicts differ in {r.environment}: kinematic "
+                      f"{'does the task' if r.task_done else 'fails (' + r.task_reason + ')'}, physics "
+                      f"{'does the task' if r.physics_done else 'fails (' + r.physics_reason + ')'}")
     return 0
