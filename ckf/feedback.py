@@ -28,8 +28,8 @@ from typing import Any, Sequence
 
 from ckf.environments import Environment
 from ckf.incremental import FEEDBACK_CONFIG, IncrementalEvaluator
-from ckf.planning import (NO_COLLISION_FREE_IK, OUTSIDE_WORKSPACE, PLANNER_TIMEOUT, START_IN_COLLISION,
-                          PlannerConfig)
+from ckf.planning import (NO_COLLISION_FREE_IK, NO_KEYFRAMES, OUTSIDE_WORKSPACE, PLANNER_TIMEOUT,
+                          START_IN_COLLISION, PlannerConfig)
 from ckf.robustness import EnvironmentResult, RobustnessResult
 from ckf.skill import Skill
 from ckf.tasks import TaskSpec
@@ -41,6 +41,7 @@ PLANNING_WORDS = {
                           "(enlarge or move the box)",
     PLANNER_TIMEOUT: "no collision-free path into c-keyframe {k} was found (enlarge or move its box)",
     START_IN_COLLISION: "the arm's start pose collides in this scene",
+    NO_KEYFRAMES: "the skill has no c-keyframes",
 }
 
 

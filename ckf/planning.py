@@ -40,7 +40,10 @@ NO_COLLISION_FREE_IK = "no_collision_free_ik"
 PLANNER_TIMEOUT = "planner_timeout"
 START_IN_COLLISION = "start_in_collision"
 NOT_ATTEMPTED = "not_attempted"
-FAILURE_REASONS = (OUTSIDE_WORKSPACE, NO_COLLISION_FREE_IK, PLANNER_TIMEOUT, START_IN_COLLISION)
+#: a skill without c-keyframes: it would "plan" vacuously everywhere (a simulated K-GUI teacher
+#: left one; it scored 15/15), so it fails instead
+NO_KEYFRAMES = "no_keyframes"
+FAILURE_REASONS = (OUTSIDE_WORKSPACE, NO_COLLISION_FREE_IK, PLANNER_TIMEOUT, START_IN_COLLISION, NO_KEYFRAMES)
 
 #: Joint speed limits used to time trajectories (rad/s): large joints 36 deg/s, small 48 deg/s,
 #: the Jaco's actuator limits in dm_control.
@@ -590,6 +593,9 @@ def plan_with(skill: Skill, scene_or_task, goals_fn: GoalsFn, segment_fn: Segmen
                                         "start configuration collides: " + ", ".join(pairs)))
         return _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start, current, seed, False)
 
+    if not skill.keyframes:
+        outcomes.append(KeyframeOutcome(0, False, NO_KEYFRAMES, "the skill has no c-keyframes: nothing to plan"))
+        return _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start, current, seed, False)
     from_home = planner.config.ik_start == "home"
     for i, kf in enumerate(skill.keyframes):
         t_kf = time.perf_counter()

@@ -260,3 +260,12 @@ def test_first_query_of_a_planner_is_like_any_other():
     fresh = [plan_skill(skill, build_scene("platter", [wall]), seed=s, config=cfg) for s in range(3)]
     for a, b, c in zip(first, again, fresh):
         assert a.success and np.array_equal(a.qpos, b.qpos) and np.array_equal(a.qpos, c.qpos)
+
+
+def test_a_skill_without_keyframes_does_not_plan(platter):
+    from ckf.planning import NO_KEYFRAMES
+    from ckf.skill import Skill
+
+    plan = plan_skill(Skill("empty", "platter", ()), platter, seed=0)
+    assert not plan.success and plan.reason == NO_KEYFRAMES and plan.failed_keyframe == 0
+    assert "no c-keyframes" in plan.summary()
