@@ -6,7 +6,8 @@ Prints, with medians (p50) and p90s:
   full          CPU of evaluating a 5-keyframe platter skill in the 15 test scenes on one core
                 (planning + task check), against planning alone in the same run;
   edit          CPU of re-evaluating it after a one-keyframe edit with ckf.incremental, for the
-                measure's planner and FEEDBACK_CONFIG, as a ratio to the full evaluation;
+                measure's planner and FEEDBACK_CONFIG, as a ratio to the full evaluation (full
+                evaluations start with an empty IK memo; edits keep what the evaluator learnt);
   30 x 15       wall of the study's 30 skills x 15 test environments on 2 loky workers (cold:
                 fresh workers; warm: the same call again on the reused workers), serial CPU per
                 evaluation, and whether the outcomes equal those of serial evaluation and (with
@@ -98,7 +99,7 @@ def fixed_costs() -> None:
 def full_and_edit(reps: int, n_edits: int) -> None:
     from ckf.environments import load_environments
     from ckf.incremental import FEEDBACK_CONFIG, IncrementalEvaluator, SceneCache
-    from ckf.planning import PlannerConfig, plan_skill
+    from ckf.planning import PlannerConfig, clear_ik_memo, plan_skill
     from ckf.robustness import environment_result, planning_seed
     from ckf.skill import Skill
 
@@ -118,7 +119,9 @@ def full_and_edit(reps: int, n_edits: int) -> None:
             p = plan_skill(five, sc, seed=planning_seed(0, i))
             environment_result(e.name, five, p, sc, 0, i)
 
-    def cpu(fn):
+    def cpu(fn, cold=True):
+        if cold:  # a new skill: nothing of it memoised (the IK memo would answer repeats)
+            clear_ik_memo()
         c = time.process_time()
         fn()
         return time.process_time() - c
@@ -146,7 +149,7 @@ def full_and_edit(reps: int, n_edits: int) -> None:
             kfs = list(skill.keyframes)
             kfs[i] = kfs[i].replace(center=kfs[i].center + rng.normal(0.0, 0.01, 3))
             skill = Skill("five", "platter", tuple(kfs))
-            edit.append(cpu(lambda: ev.evaluate(skill)))
+            edit.append(cpu(lambda: ev.evaluate(skill), cold=False))
         print(f"incremental, ik_start={config.ik_start!r}: full (empty cache) CPU {ms(cold)}; after a one-keyframe "
               f"edit CPU {ms(edit)}  edit/full {np.median(edit) / np.median(cold):.2f}")
 

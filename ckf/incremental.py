@@ -35,8 +35,10 @@ from ckf.skill import CKeyframe, Skill
 from ckf.tasks import TaskSpec, get_task
 
 #: The planner configuration live feedback uses: IK goals seeded from the start pose, so that
-#: an edit replans only the segments that touch the edited c-keyframe.
-FEEDBACK_CONFIG = PlannerConfig(ik_start="home")
+#: an edit replans only the segments that touch the edited c-keyframe, and goal draws that do
+#: not depend on the scene (goal_seed), so a keyframe's IK calls recur in every scene and are
+#: solved once (ckf.planning._ik's memo). IncrementalEvaluator sets goal_seed to its seed.
+FEEDBACK_CONFIG = PlannerConfig(ik_start="home", goal_seed=0)
 
 
 def keyframe_key(kf: CKeyframe) -> tuple:
@@ -111,6 +113,8 @@ class IncrementalEvaluator:
             load_environments(self.task, which=which)
         self.seed = int(seed)
         self.config = config or PlannerConfig()
+        if self.config.goal_seed is not None and self.config.goal_seed != self.seed:
+            self.config = dataclasses.replace(self.config, goal_seed=self.seed)
         self.scenes = [build_scene(self.task, e.obstacles) for e in self.environments]
         self.caches = [SceneCache() for _ in self.scenes]
 

@@ -170,6 +170,9 @@ class PlannerConfig:
     #: depend on the keyframes before it, so after an edit the incremental evaluator replans
     #: only the segments that touch the edited keyframe; see ckf.incremental)
     ik_start: str = "current"
+    #: seed of the goals' position samples and IK seeds: None = the plan's seed (which differs
+    #: per environment: the paper measure's planner); a number = the same in every scene
+    goal_seed: int | None = None
 
 
 class Planner:
@@ -305,7 +308,7 @@ class Planner:
                 sq = seeds_random[attempts % len(seeds_random)]
             for sq in (sq,):
                 attempts += 1
-                r = kin.ik(p, quat, sq, max_iter=cfg.ik_max_iter, pos_tol=pos_tol, rot_tol=cfg.rot_tol)
+                r = _ik(kin, p, quat, sq, cfg.ik_max_iter, pos_tol, cfg.rot_tol)
                 if not r.success:
                     continue
                 converged += 1
@@ -439,6 +442,33 @@ class Planner:
         return waypoints[keep]
 
 
+_IK_MEMO: dict[tuple, tuple] = {}
+_IK_MEMO_MAX = 200_000
+
+
+def _ik(kin: robot.Kinematics, p: np.ndarray, quat: np.ndarray, seed_q: np.ndarray, max_iter: int,
+        pos_tol: float, rot_tol: float) -> robot.IKResult:
+    """kin.ik, memoised process-wide on its exact inputs. IK depends only on the arm's
+    kinematics, identical in every scene of the study (obstacles are geoms of a fixed body; the
+    finger joints do not move the tool site), so a call repeated in another scene or another
+    evaluation is answered from the memo with the same bits (tested)."""
+    key = (np.asarray(p, float).tobytes(), np.asarray(quat, float).tobytes(),
+           np.asarray(seed_q, float).tobytes(), int(max_iter), float(pos_tol), float(rot_tol))
+    hit = _IK_MEMO.get(key)
+    if hit is not None:
+        return robot.IKResult(hit[0].copy(), *hit[1:])
+    r = kin.ik(p, quat, seed_q, max_iter=max_iter, pos_tol=pos_tol, rot_tol=rot_tol)
+    if len(_IK_MEMO) >= _IK_MEMO_MAX:
+        _IK_MEMO.clear()
+    _IK_MEMO[key] = (r.qpos.copy(), r.success, r.pos_error, r.rot_error, r.iterations)
+    return r
+
+
+def clear_ik_memo() -> None:
+    """Forget memoised IK results (benchmarks measuring a cold evaluation call this)."""
+    _IK_MEMO.clear()
+
+
 _BISECTION: dict[int, np.ndarray] = {}
 
 
@@ -523,7 +553,10 @@ def keyframe_goals(planner: "Planner", kf: CKeyframe, index: int, seed: int, ik_
 
     A pure function of its arguments and the scene (numpy generator seeded by (seed, index)),
     so results can be cached per (c-keyframe, scene) and reused (ckf.incremental)."""
-    rng = np.random.default_rng([int(seed), index])
+    # goal_seed set: the goals' draws do not depend on the environment's planning seed, so the
+    # same IK calls recur in every scene and the IK memo (_ik) answers them after the first
+    base = int(seed) if planner.config.goal_seed is None else int(planner.config.goal_seed)
+    rng = np.random.default_rng([base, index])
     centre = [float(x) for x in kf.center]
     dist = planner.box_distance(kf)
     if dist > planner.reach:

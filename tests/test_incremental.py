@@ -70,7 +70,7 @@ def test_incremental_equals_full_evaluation(task, seq, feedback):
     for edit in seq:
         skill = apply(skill, edit)
         inc = ev.evaluate(skill)
-        full = evaluate(skill, task, ev.environments, n_jobs=1, seed=3, config=config)
+        full = evaluate(skill, task, ev.environments, n_jobs=1, seed=3, config=ev.config)
         assert comparable(inc) == comparable(full)
 
 

@@ -269,3 +269,24 @@ def test_a_skill_without_keyframes_does_not_plan(platter):
     plan = plan_skill(Skill("empty", "platter", ()), platter, seed=0)
     assert not plan.success and plan.reason == NO_KEYFRAMES and plan.failed_keyframe == 0
     assert "no c-keyframes" in plan.summary()
+
+
+def test_ik_is_the_same_in_every_scene_so_the_memo_is_exact():
+    """planning._ik memoises IK process-wide: that is exact only if IK gives the same bits in
+    every scene (obstacles and task objects are geoms of fixed bodies)."""
+    from ckf.environments import load_environments
+    from ckf.tasks import TASKS
+
+    scenes = [build_scene(t) for t in TASKS] + [build_scene("box", load_environments("box")[3].obstacles)]
+    rng = np.random.default_rng(4)
+    kin0 = scenes[0].kin
+    for _ in range(15):
+        target = rng.uniform([0.3, -0.3, 0.1], [0.6, 0.3, 0.35])
+        seed_q = rng.uniform(kin0.lower, kin0.upper)
+        results = [sc.kin.ik(target, np.array(DOWN), seed_q) for sc in scenes]
+        assert all(r.qpos.tobytes() == results[0].qpos.tobytes() and r.iterations == results[0].iterations
+                   for r in results)
+    planning.clear_ik_memo()
+    a = plan_skill(skill_from_natural("pour"), build_scene("pour"), seed=5)
+    b = plan_skill(skill_from_natural("pour"), build_scene("pour"), seed=5)  # answered from the memo
+    assert a.qpos.tobytes() == b.qpos.tobytes()
