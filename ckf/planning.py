@@ -443,7 +443,7 @@ class Planner:
 
 
 _IK_MEMO: dict[tuple, tuple] = {}
-_IK_MEMO_MAX = 200_000
+_IK_MEMO_MAX = 50_000  # ~30 MB at most
 
 
 def _ik(kin: robot.Kinematics, p: np.ndarray, quat: np.ndarray, seed_q: np.ndarray, max_iter: int,

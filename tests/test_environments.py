@@ -175,3 +175,9 @@ def test_fuzz_any_edit_loads_or_gives_a_clear_error(tmp_path, path, value):
         assert "platter.json" in str(e) and "Fix:" in str(e)
     else:
         assert all(isinstance(e, E.Environment) for e in envs)
+
+
+def test_cli_lists_the_training_set():
+    r = subprocess.run([sys.executable, "-m", "study.cli", "environments", "--task", "pour", "--set", "training"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and "pour: 15 training environments" in r.stdout and "pour-t15" in r.stdout
