@@ -8,6 +8,7 @@ The small API the teaching page calls after each edit (G, KG) or finished demons
     r.worst_keyframe, r.worst_reason           # which c-keyframe fails most often, and why
     r.message()                                # the sentence to show
     r.to_dict()                                # what to log (skill hash, per scene, latency)
+    for s in fb.iter_scenes(skill): ...        # the same, one scene at a time (a filling meter)
     fb.environment(r.scenes[i].environment)    # a failing scene's obstacles, to draw
 
 Only the training environments are used (`ckf.environments.load_environments(task,
@@ -134,6 +135,12 @@ class FeedbackEvaluator:
                                   "the skill has no c-keyframes", scenes, 0.0, 0.0)
         result = self.evaluator.evaluate(skill)
         return summarise(result, time.perf_counter() - t, time.process_time() - c)
+
+    def iter_scenes(self, skill: Skill):
+        """SceneFeedback per practice scene as each is evaluated (for a meter that fills in)."""
+        for _, r in self.evaluator.iter_scenes(skill):
+            k, why = _words(r)
+            yield SceneFeedback(r.environment, r.success, bool(r.task_done), k, why)
 
     def environment(self, name: str) -> Environment:
         """A practice scene by name (its obstacles, to draw a failing scene)."""

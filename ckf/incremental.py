@@ -123,6 +123,13 @@ class IncrementalEvaluator:
         return RobustnessResult(skill.name, skill.content_hash(), self.task.name, self.seed,
                                 tuple(self.evaluate_scene(skill, i) for i in range(len(self.scenes))))
 
+    def iter_scenes(self, skill: Skill, order: Sequence[int] | None = None):
+        """(scene index, EnvironmentResult) one scene at a time, so a caller can show the score
+        as it fills in instead of waiting for the slowest scene; `order` picks the order
+        (e.g. the scenes that failed last time first)."""
+        for i in (range(len(self.scenes)) if order is None else order):
+            yield i, self.evaluate_scene(skill, i)
+
     def evaluate_scene(self, skill: Skill, index: int) -> EnvironmentResult:
         """One environment's result (scenes are independent: callers may interleave them)."""
         scene, cache = self.scenes[index], self.caches[index]

@@ -117,3 +117,4 @@ def test_feedback_api_counts_words_and_uses_training_scenes():
     assert "c-keyframe 3" in bad.message().lower() and bad.worst_reason
     assert bad.to_dict()["skill_hash"] == off.content_hash()
     assert fb.environment(bad.failing()[0].environment).obstacles
+    assert [s.task_done for s in fb.iter_scenes(off)] == [s.task_done for s in bad.scenes]
