@@ -496,18 +496,19 @@ def _bisection_order(n: int) -> np.ndarray:
 
 def _time_path(waypoints: np.ndarray, t0: float) -> tuple[np.ndarray, np.ndarray]:
     """Interpolated (times, qpos) at most 0.05 rad apart per joint, at joint speed limits."""
-    times = [t0]
-    qs = [waypoints[0]]
+    times = [np.array([t0])]
+    qs = [np.asarray(waypoints[0], float)[None, :]]
     t = t0
+    speed = SPEED_FRACTION * JOINT_SPEED
     for a, b in zip(waypoints[:-1], waypoints[1:]):
         delta = b - a
-        dur = max(float(np.max(np.abs(delta) / (SPEED_FRACTION * JOINT_SPEED))), MIN_SEGMENT_S)
+        dur = max(float(np.max(np.abs(delta) / speed)), MIN_SEGMENT_S)
         n = max(1, int(math.ceil(np.max(np.abs(delta)) / 0.05)))
-        for k in range(1, n + 1):
-            qs.append(a + delta * (k / n))
-            times.append(t + dur * (k / n))
+        f = np.arange(1, n + 1) / n  # the same doubles as k / n, so the same samples as a loop
+        qs.append(a + delta * f[:, None])
+        times.append(t + dur * f)
         t += dur
-    return np.array(times), np.array(qs)
+    return np.concatenate(times), np.vstack(qs)
 
 
 def _as_scene(scene_or_task) -> Scene:

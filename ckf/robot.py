@@ -92,6 +92,7 @@ class Kinematics:
             else:
                 lo[i], hi[i] = UNLIMITED_RANGE
         self.lower, self.upper = lo, hi
+        self._unlimited = np.array([not model.jnt_limited[j] for j in self.joint_ids])
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
         self.n_checks = 0
@@ -106,9 +107,8 @@ class Kinematics:
     def wrap(self, q: np.ndarray) -> np.ndarray:
         """Map unlimited joints into the planning bounds (same physical configuration)."""
         q = np.array(q, dtype=float)
-        for i in range(6):
-            if not self.model.jnt_limited[self.joint_ids[i]]:
-                q[i] = (q[i] + np.pi) % (2 * np.pi) - np.pi
+        u = self._unlimited
+        q[u] = (q[u] + np.pi) % (2 * np.pi) - np.pi  # elementwise, the same doubles as per joint
         return q
 
     def within_limits(self, q: np.ndarray) -> bool:
