@@ -30,7 +30,14 @@ def main() -> int:
     import mujoco
 
     from ckf.environments import load_environments
-    from ckf.planning import get_planner, plan_skill, skill_from_natural
+    from ckf.planning import clear_ik_memo, get_planner, skill_from_natural
+    from ckf.planning import plan_skill as _plan_skill
+
+    def plan_skill(*a, **kw):
+        # cold IK memo (ckf.planning._ik) for every timed plan, so that figures stay comparable
+        # with those measured before the memo existed (a repeated plan would hit it)
+        clear_ik_memo()
+        return _plan_skill(*a, **kw)
     from ckf.robustness import evaluate_many
     from ckf.scenes import build_scene
     from ckf.skill import CKeyframe, Skill
