@@ -226,7 +226,8 @@ class _Checker:
 def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
     c = _Checker(lines)
     top = c.table(data, (), {"study": True, "introduction": False, "conditions": True, "tasks": True,
-                             "counterbalance": False, "practice": True, "timing": True, "surveys": True})
+                             "counterbalance": False, "practice": True, "timing": True, "surveys": True,
+                             "analysis": False})
     out: dict[str, Any] = {}
 
     st = c.table(top.get("study", {}), ("study",), {"name": True, "title": False, "participants": False})
@@ -338,6 +339,10 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
             else:
                 good.append(n)
         out["surveys_after_condition" if key == "after_condition" else "surveys_final"] = tuple(good)
+    from study import analysis_plan  # the declared analysis plan ([analysis]), its own module
+    for path, message in analysis_plan.problems(top.get("analysis"), len(cond_objs),
+                                                out["surveys_after_condition"] + out["surveys_final"]):
+        c.err(path, message)
     return c.issues, out
 
 
