@@ -1,15 +1,23 @@
 """From session logs (or a tidy CSV) to one tidy table: one row per participant x condition.
 
-`load(path)` takes a folder of sessions (`<folder>/<participant>/session.mcap`, see
-docs/log-format.md) or a CSV (columns in docs/analysis.md) and returns a `StudyData`: the
-table plus a list of `Problem`s, everything that was skipped, missing or repaired and why.
-Nothing is dropped or guessed silently: a value that cannot be read is NaN/None in the table and
-a line in `problems`.
+`load(path, protocol=None)` takes a folder of sessions (`<folder>/<participant>/session.mcap`,
+see docs/log-format.md) or a CSV (columns in docs/analysis.md) and returns a `StudyData`: the
+table, the study `Design` (conditions, tasks, limits, instruments, analysis plan: from the
+protocol the sessions recorded, or from the CSV's contents, or from `protocol`), and a list of
+`Problem`s, everything that was skipped, missing or repaired and why. Nothing is dropped or
+guessed silently: a value that cannot be read is NaN/None in the table and a line in `problems`.
+
+Bad input that leaves nothing to analyse (an empty folder, a CSV without rows or without the
+columns a results CSV needs, a file that is not text) raises `AnalysisInputError` naming the
+file and the fix; a bad row or a bad skill file is a `Problem` and the rest is analysed.
 """
 
 from __future__ import annotations
 
+import csv
 import dataclasses
+import io
+import json
 import math
 import re
 from pathlib import Path
@@ -18,36 +26,42 @@ from typing import Any, Iterable
 import numpy as np
 import pandas as pd
 
+from analysis.design import TLX_SUBSCALES, Design, sus_score, tlx_scores
 from ckf.skill import Skill, SkillFormatError
 from study.log import read_session, segment_paths
 
-CONDITIONS = ("K", "G", "KG")
-#: The paper's names of the modes, in the order its Table I uses (GUI, Kinesthetic, K-GUI).
-MODE_NAMES = {"G": "GUI", "K": "Kinesthetic", "KG": "K-GUI"}
-TABLE_ORDER = ("G", "K", "KG")
-TASK_NAMES = {"platter": "Platter", "pour": "Pour", "box": "Close Box Lid"}
-
-#: Columns of the tidy table, in order (object columns `skill` and `pre_edit_skill` last).
+#: Columns of the tidy table, in order (object columns `skill` and `pre_edit_skill` last);
+#: instrument columns (tlx_*, sus_score) are added after `difficulty` when the design has them.
 COLUMNS = ("participant", "condition", "mode", "position", "order", "task", "teaching_time_s",
            "locked", "n_demonstrations", "n_keyframes", "n_gui_edits", "difficulty", "preference",
            "comments", "env_successes", "env_total", "pre_edit_env_successes", "pre_edit_env_total",
+           "env_task_successes", "pre_edit_env_task_successes",
            "skill_hash", "pre_edit_skill_hash", "source", "skill", "pre_edit_skill")
+INSTRUMENT_COLUMNS = ("tlx_overall",) + tuple(f"tlx_{k}" for k in TLX_SUBSCALES) + ("sus_score",)
+FLOAT_COLUMNS = ("teaching_time_s", "difficulty", "env_successes", "env_total",
+                 "pre_edit_env_successes", "pre_edit_env_total", "env_task_successes",
+                 "pre_edit_env_task_successes") + INSTRUMENT_COLUMNS
+INT_COLUMNS = ("position", "n_demonstrations", "n_keyframes", "n_gui_edits")
 
 #: CSV columns that must be present, and the optional ones the loader understands.
-CSV_REQUIRED = ("participant", "condition", "position", "skill", "teaching_time_s", "difficulty",
-                "preference", "env_successes", "env_total")
-CSV_OPTIONAL = ("order", "locked", "n_demonstrations", "n_keyframes", "n_gui_edits", "comments",
-                "pre_edit_env_successes", "pre_edit_env_total", "skill_hash", "pre_edit_skill_hash",
-                "skill_file", "pre_edit_skill_file")
+CSV_REQUIRED = ("participant", "condition", "position", "skill")
+CSV_OPTIONAL = ("teaching_time_s", "difficulty", "preference", "env_successes", "env_total",
+                "order", "locked", "n_demonstrations", "n_keyframes", "n_gui_edits", "comments",
+                "pre_edit_env_successes", "pre_edit_env_total", "env_task_successes",
+                "pre_edit_env_task_successes", "skill_hash", "pre_edit_skill_hash",
+                "skill_file", "pre_edit_skill_file", "mode", "source", "teaching_limit_s",
+                ) + INSTRUMENT_COLUMNS + tuple(f"sus_{i}" for i in range(1, 11))
+#: the CSV columns holding measures: at least one must be present
+CSV_MEASURES = ("teaching_time_s", "difficulty", "preference", "env_successes") + INSTRUMENT_COLUMNS
 
-_PREFERENCE_WORDS = {
-    "k": "K", "kin": "K", "kinesthetic": "K", "kinaesthetic": "K", "kinesthetic teaching": "K",
-    "g": "G", "gui": "G", "gui teaching": "G",
-    "kg": "KG", "k-gui": "KG", "k gui": "KG", "kgui": "KG", "k+gui": "KG", "kin+gui": "KG",
-    "kinesthetic+gui": "KG", "kinesthetic + gui": "KG", "kinesthetic-gui": "KG",
-    "kinesthetic then gui": "KG", "kinesthetic with gui": "KG", "k-g": "KG",
-    "kinesthetic and gui": "KG", "kinesthetic followed by gui": "KG",
-}
+#: Limits on inputs, enforced before parsing (docs/analysis.md states them)
+MAX_CSV_BYTES = 512 * 1024 * 1024
+MAX_SKILL_BYTES = 4 * 1024 * 1024
+MAX_PROBLEMS_PER_KIND = 10_000
+
+
+class AnalysisInputError(ValueError):
+    """Input that leaves nothing to analyse; the message names the file and the fix."""
 
 
 @dataclasses.dataclass
@@ -66,18 +80,19 @@ class Problem:
     def __str__(self) -> str:
         who = self.participant or "(study)"
         if self.condition:
-            who += f" / {MODE_NAMES.get(self.condition, self.condition)}"
+            who += f" / {self.condition}"
         return f"{who}: {self.message}"
 
 
 @dataclasses.dataclass
 class StudyData:
-    """The tidy table (one row per participant x condition) and the problems found loading it."""
+    """The tidy table (one row per participant x condition), the design and the problems found."""
 
     table: pd.DataFrame
     problems: list[Problem]
     source: Path
     kind: str  # "sessions" or "csv"
+    design: Design | None = None
 
     @property
     def participants(self) -> list[str]:
@@ -87,36 +102,42 @@ class StudyData:
         """The table as written to `tidy.csv`: documented CSV columns, skills as hashes.
 
         Reading this CSV back with `load_csv` gives the same numbers (not the skill objects).
+        Whole-number columns stay integers (pandas' nullable Int64: blank when missing).
         """
         df = self.table.drop(columns=["skill", "pre_edit_skill"]).rename(columns={"task": "skill"})
+        for col in ("env_successes", "env_total", "pre_edit_env_successes", "pre_edit_env_total",
+                    "env_task_successes", "pre_edit_env_task_successes"):
+            if col in df and _whole(df[col]):
+                df[col] = df[col].astype("Int64")
+        if "difficulty" in df and _whole(df["difficulty"]):
+            df["difficulty"] = df["difficulty"].astype("Int64")
         return df
 
 
-def normalize_preference(answer: Any) -> str | None:
-    """'K', 'kinesthetic', 'K-GUI', 'kin+gui', 'GUI', ... -> 'K' / 'G' / 'KG'; None if unknown."""
-    if answer is None or (isinstance(answer, float) and math.isnan(answer)):
-        return None
-    text = re.sub(r"\s+", " ", str(answer).strip().lower())
-    text = text.replace("–", "-").replace("_", "-")
-    if text in _PREFERENCE_WORDS:
-        return _PREFERENCE_WORDS[text]
-    text2 = text.replace(" ", "")
-    for k, v in _PREFERENCE_WORDS.items():
-        if text2 == k.replace(" ", ""):
-            return v
-    return None
+def _whole(s: pd.Series) -> bool:
+    v = pd.to_numeric(s, errors="coerce").dropna()
+    return bool(len(v) == 0 or (np.all(np.isfinite(v)) and np.all(v == np.round(v))
+                                and v.abs().max() < 2 ** 53))
 
 
-def load(path: str | Path) -> StudyData:
-    """A sessions folder or a CSV file -> StudyData."""
+def load(path: str | Path, protocol: Any = None) -> StudyData:
+    """A sessions folder or a CSV file -> StudyData (`protocol`: a Protocol or a TOML path)."""
     path = Path(path)
+    proto = _protocol(protocol)
     if path.is_dir():
-        return load_sessions(path)
-    if path.suffix.lower() in (".csv", ".tsv", ".txt") and path.is_file():
-        return load_csv(path)
+        return load_sessions(path, proto)
+    if path.is_file() and path.suffix.lower() in (".csv", ".tsv", ".txt"):
+        return load_csv(path, proto)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such folder or CSV file")
-    raise ValueError(f"{path}: expected a folder of sessions or a .csv file")
+    raise AnalysisInputError(f"{path}: expected a folder of sessions or a .csv file")
+
+
+def _protocol(protocol: Any):
+    if protocol is None or not isinstance(protocol, (str, Path)):
+        return protocol
+    from study.protocol import load_protocol
+    return load_protocol(protocol)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -150,7 +171,7 @@ def read_messages(folder: str | Path) -> _Messages:
 # Sessions -> rows
 # ---------------------------------------------------------------------------------------------
 def _is_report_folder(p: Path) -> bool:
-    return any((p / n).exists() for n in ("report.md", "stats.json", ".cache"))
+    return any((p / n).exists() for n in ("report.md", "stats.json", ".cache", "power.csv"))
 
 
 def participant_folders(folder: Path) -> tuple[list[Path], list[Problem]]:
@@ -171,18 +192,25 @@ def participant_folders(folder: Path) -> tuple[list[Path], list[Problem]]:
     return found, problems
 
 
-def load_sessions(folder: str | Path) -> StudyData:
+def load_sessions(folder: str | Path, protocol: Any = None) -> StudyData:
     """Every session under `folder` -> StudyData (see module docstring)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise FileNotFoundError(f"{folder}: not a folder")
     pfolders, problems = participant_folders(folder)
-    rows: list[dict] = []
+    if not pfolders:
+        raise AnalysisInputError(f"{folder}: no session.mcap found in it or in its sub-folders; "
+                                 "nothing to analyse. Fix: give the folder `study session` or "
+                                 "`study simulate` wrote (<folder>/<participant>/session.mcap), "
+                                 "or a results CSV")
     per_folder = [(pdir, *_session_rows(pdir)) for pdir in pfolders]
+    design, dproblems = _sessions_design(per_folder, protocol)
+    problems += dproblems
+    rows: list[dict] = []
     # two folders whose logs name the same participant (a copied folder, an id typed twice):
     # merged, one person's rows would silently stand in for the other's in every paired test.
     # Both are kept, each under its (unique) folder name, and reported.
-    logged = {pdir: prow[0]["participant"] for pdir, prow, _ in per_folder if prow}
+    logged = {pdir: prow[0]["participant"] for pdir, prow, _, _ in per_folder if prow}
     final = dict(logged)
     for _ in range(len(final) + 1):
         users: dict[str, list[Path]] = {}
@@ -194,7 +222,7 @@ def load_sessions(folder: str | Path) -> StudyData:
             break
         for pdir in clash:
             final[pdir] = pdir.name
-    for pdir, prow, pprobs in per_folder:
+    for pdir, prow, pprobs, _ in per_folder:
         pid = logged.get(pdir)
         if pid is not None and final[pdir] != pid:
             others = ", ".join(f"{o.name}/" for o, q in logged.items() if q == pid and o != pdir)
@@ -209,23 +237,116 @@ def load_sessions(folder: str | Path) -> StudyData:
                                      f"; analysed under the folder name {final[pdir]!r}. Fix: if one "
                                      "folder is a copy, move it out of the study folder; otherwise "
                                      "correct the id", final[pdir]))
+        prow, more = _fit_design(prow, design)
         rows.extend(prow)
-        problems.extend(pprobs)
-    if not pfolders:
-        problems.append(Problem("no_sessions", f"no session.mcap found under {folder}"))
-    return StudyData(_frame(rows), problems, folder, "sessions")
+        problems.extend(pprobs + more)
+    return StudyData(_frame(rows, design), problems, folder, "sessions", design)
 
 
-def _frame(rows: list[dict]) -> pd.DataFrame:
-    df = pd.DataFrame(rows, columns=list(COLUMNS))
-    for col in ("teaching_time_s", "difficulty", "env_successes", "env_total",
-                "pre_edit_env_successes", "pre_edit_env_total"):
-        df[col] = pd.to_numeric(df[col], errors="coerce").astype(float)
-    for col in ("position", "n_demonstrations", "n_keyframes", "n_gui_edits"):
+def _sessions_design(per_folder: list, protocol: Any) -> tuple[Design, list[Problem]]:
+    """The design from `protocol`, else the protocol the sessions recorded, else what they hold."""
+    from study.protocol import ProtocolError, protocol_from_dict
+
+    problems: list[Problem] = []
+    if protocol is not None:
+        return Design.from_protocol(protocol, f"the protocol given with --protocol "
+                                              f"({Path(protocol.path).name or protocol.name})"), problems
+    found: dict[str, tuple[Any, list[str]]] = {}
+    bad: list[str] = []
+    for pdir, prow, _, start in per_folder:
+        raw = start.get("protocol") if isinstance(start, dict) else None
+        if not isinstance(raw, dict):
+            continue
+        key = start.get("protocol_sha256") or json.dumps(raw, sort_keys=True, default=str)
+        if key in found:
+            found[key][1].append(pdir.name)
+            continue
+        try:
+            proto = protocol_from_dict(raw, str(start.get("protocol_path") or ""), str(key))
+        except (ProtocolError, TypeError, ValueError, KeyError, AttributeError):
+            bad.append(pdir.name)
+            continue
+        found[key] = (proto, [pdir.name])
+    if found:
+        designs = [(Design.from_protocol(p, f"the protocol the sessions recorded ({p.name!r})"), who)
+                   for p, who in found.values()]
+        designs.sort(key=lambda dw: -len(dw[1]))
+        design = designs[0][0]
+        for other, who in designs[1:]:
+            if other.ids != design.ids or other.tasks != design.tasks:
+                problems.append(Problem("mixed_protocols", f"{', '.join(who)} recorded protocol "
+                                        f"{other.name!r} with conditions {', '.join(other.ids)} and "
+                                        f"tasks {', '.join(other.tasks)}; the study is analysed with "
+                                        f"{design.name!r} ({', '.join(design.ids)}), used by most "
+                                        "sessions. Fix: analyse each protocol's sessions in their own "
+                                        "folder"))
+        return design, problems
+    conds, tasks = [], []
+    for _, prow, _, start in per_folder:
+        order = ((start.get("assignment") or {}).get("order") or []) if isinstance(start, dict) else []
+        for c in order if isinstance(order, list) else []:
+            if isinstance(c, str) and c not in conds:
+                conds.append(c)
+        for r in sorted(prow, key=lambda r: r["position"] or 0):
+            if r["condition"] not in conds:
+                conds.append(r["condition"])
+            if r["task"] and r["task"] not in tasks:
+                tasks.append(r["task"])
+    cols = {"difficulty"} | {k for _, prow, _, _ in per_folder for r in prow for k in r
+                             if k in INSTRUMENT_COLUMNS and r[k] is not None}
+    d = Design.from_table(conds, {}, tasks, cols | {"preference"},
+                          source="the conditions and tasks the sessions hold (their logs record "
+                                 "no readable protocol)")
+    return d, problems
+
+
+def _fit_design(rows: list[dict], design: Design) -> tuple[list[dict], list[Problem]]:
+    """Rows of conditions the design does not have become problems; preferences become ids."""
+    out, problems = [], []
+    for r in rows:
+        if r["condition"] not in design.ids:
+            problems.append(Problem("bad_row", f"condition {r['condition']!r} is not one of the "
+                                    f"protocol's ({', '.join(design.ids)}); left out",
+                                    r["participant"], r["condition"]))
+            continue
+        if r.pop("_pre_missing", False) and design.mode(r["condition"]) == "kgui":
+            problems.append(Problem("no_skill", "no pre-edit skill (before the GUI edits); left out "
+                                    "of the before/after comparison", r["participant"], r["condition"]))
+        raw = r.pop("_preference_raw", None)
+        if raw is not None:
+            r["preference"] = design.condition_id(raw)
+            if r["preference"] is None and not any(p.kind == "bad_answer" and "preference" in p.message
+                                                   for p in problems):
+                problems.append(Problem("bad_answer", f"preference answer {raw!r} is not one of the "
+                                        f"conditions ({', '.join(design.ids)}); left out of the "
+                                        "preference test", r["participant"]))
+        out.append(r)
+    order = out[0]["order"].split("-") if out and out[0]["order"] else []
+    for c in order:
+        if c in design.ids and not any(r["condition"] == c for r in out):
+            problems.append(Problem("missing_condition", "condition has no data in the log "
+                                    "(not reached, or lost); left out of the paired tests",
+                                    rows[0]["participant"] if rows else None, c))
+    return out, problems
+
+
+def _frame(rows: list[dict], design: Design | None) -> pd.DataFrame:
+    cols = list(COLUMNS)
+    extra = [c for c in INSTRUMENT_COLUMNS if any(c in r for r in rows) or
+             (design is not None and c in {m.key for m in design.measures()})]
+    if extra:
+        i = cols.index("difficulty") + 1
+        cols = cols[:i] + extra + cols[i:]
+    df = pd.DataFrame(rows, columns=cols)
+    for col in FLOAT_COLUMNS:
+        if col in df:
+            df[col] = pd.to_numeric(df[col], errors="coerce").astype(float)
+    for col in INT_COLUMNS:
         df[col] = pd.to_numeric(df[col], errors="coerce").astype("Int64")
     for col in ("skill", "pre_edit_skill"):
         df[col] = df[col].astype(object)
-    df["mode"] = df["condition"].map(MODE_NAMES)
+    names = {c.id: c.name for c in design.conditions} if design is not None else {}
+    df["mode"] = df["condition"].map(lambda c: names.get(c, c))
     df = df.sort_values(["participant", "position"], kind="stable").reset_index(drop=True)
     return df
 
@@ -240,7 +361,8 @@ def _answer(value: Any) -> Any:
     return value
 
 
-def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem]]:
+def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem], dict]:
+    """One participant's rows (any condition id the log names), problems, and the start message."""
     read = read_messages(pdir)
     name = pdir.name
     problems: list[Problem] = []
@@ -251,7 +373,8 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem]]:
     if read.fatal:
         problems.append(Problem("unreadable_log", "no message could be read from the log; "
                                 "participant left out", participant))
-        return [], problems
+        return [], problems, {}
+    start = next((m for m in starts if m.get("event") == "start"), starts[0] if starts else {})
 
     assignment = next((m.get("assignment") for m in starts if isinstance(m.get("assignment"), dict)), {})
     order = [str(c) for c in assignment.get("order") or []]
@@ -263,11 +386,12 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem]]:
     per: dict[str, dict] = {}
 
     def cond(c: Any) -> dict | None:
-        if c not in CONDITIONS:
+        if not isinstance(c, str) or not c:
             return None
-        return per.setdefault(c, {"condition": c, "demos": {},
+        return per.setdefault(c, {"condition": c, "demos": {}, "kin": False,
                                   "gui_edits": 0, "final": None, "pre_edit": None, "snapshots": 0,
-                                  "difficulty": [], "comments": [], "teaching_time_s": None,
+                                  "difficulty": [], "comments": [], "answers": {},
+                                  "teaching_time_s": None,
                                   "locked": None, "position": None, "task": None,
                                   "entered": False, "exited": False, "last_tick": None})
 
@@ -294,9 +418,11 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem]]:
             c = cond(m.get("condition"))
             if c is None:
                 continue
+            c["kin"] = True
             d = m.get("demonstration")
             ev = m.get("event")
-            # in log order: a discarded index can be recorded again (indices are reused)
+            # in log order: a discarded demonstration leaves the count (its index is never reused,
+            # docs/log-format.md; an old log that reused one is still counted right)
             if ev == "demonstration_ended":
                 c["demos"][d] = True
             elif ev == "demonstration_discarded":
@@ -325,45 +451,37 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem]]:
                 (c["comments"] if c is not None else final_survey["comments"]).append(m.get("answer"))
             elif inst == "preference" and m.get("condition") is None:
                 final_survey["preference"].append(m.get("answer"))
+            elif inst in ("nasa_tlx", "sus") and c is not None and isinstance(m.get("question_id"), str):
+                c["answers"][m["question_id"]] = m.get("answer")   # the last answer given
 
     if not order:
         order = [c for c, _ in sorted(per.items(), key=lambda kv: kv[1]["position"] or 99)]
     order_text = "-".join(order)
 
-    # preference: the last answer given (a resumed session may ask twice)
-    preference = None
+    # preference: the last answer given (a resumed session may ask twice); mapped to a
+    # condition id once the design is known (_fit_design)
+    pref_raw = None
     if not final_survey["preference"]:
         problems.append(Problem("blank_answer", "no preference answer in the log (final survey "
                                 "missing); left out of the preference test", participant))
     else:
-        raw = _answer(final_survey["preference"][-1])
-        if raw is None:
+        pref_raw = _answer(final_survey["preference"][-1])
+        if pref_raw is None:
             problems.append(Problem("blank_answer", "preference question left blank; left out of "
                                     "the preference test", participant))
-        else:
-            preference = normalize_preference(raw)
-            if preference is None:
-                problems.append(Problem("bad_answer", f"preference answer {raw!r} is not a mode "
-                                        "(K, G or KG); left out of the preference test", participant))
     comments = "; ".join(str(a) for a in map(_answer, final_survey["comments"]) if a is not None)
 
     rows = []
-    for c_name in order:
-        if c_name not in per:
-            problems.append(Problem("missing_condition", "condition has no data in the log "
-                                    "(not reached, or lost); left out of the paired tests",
-                                    participant, c_name))
     for c_name, c in per.items():
-        if not order or c_name not in order:
-            if order:
-                problems.append(Problem("bad_row", f"condition {c_name} is not in the participant's "
-                                        f"order {order_text}", participant, c_name))
+        if order and c_name not in order:
+            problems.append(Problem("bad_row", f"condition {c_name} is not in the participant's "
+                                    f"order {order_text}", participant, c_name))
         pos = c["position"] or (order.index(c_name) + 1 if c_name in order else None)
         task = c["task"] or (tasks[pos - 1] if pos and pos <= len(tasks) else None)
         row = {"participant": participant, "condition": c_name, "position": pos, "order": order_text,
                "task": task, "teaching_time_s": c["teaching_time_s"], "locked": c["locked"],
-               "n_demonstrations": len(c["demos"]) if c_name in ("K", "KG") else 0,
-               "n_gui_edits": c["gui_edits"], "preference": preference,
+               "n_demonstrations": len(c["demos"]) if c["kin"] else 0,
+               "n_gui_edits": c["gui_edits"], "preference": None, "_preference_raw": pref_raw,
                "comments": "; ".join(filter(None, ["; ".join(str(a) for a in map(_answer, c["comments"])
                                                               if a is not None), comments])) or None,
                "source": str(pdir)}
@@ -373,61 +491,71 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem]]:
             what = "teaching phase never ended" if not c["exited"] else "teaching exit has no time"
             problems.append(Problem("no_teaching_time", f"{what}{extra}; left out of the "
                                     "teaching-time tests", participant, c_name))
-        diffs = c["difficulty"]
-        difficulty = _answer(diffs[-1]) if diffs else None
-        if not diffs:
-            problems.append(Problem("blank_answer", "no difficulty rating in the log; left out of "
-                                    "the difficulty tests", participant, c_name))
-        elif difficulty is None:
-            problems.append(Problem("blank_answer", "difficulty rating left blank; left out of the "
-                                    "difficulty tests", participant, c_name))
-        else:
-            try:
-                difficulty = float(difficulty)
-                if not math.isfinite(difficulty):
-                    raise ValueError
-            except (TypeError, ValueError):
-                problems.append(Problem("bad_answer", f"difficulty answer {diffs[-1]!r} is not a "
-                                        "number; left out of the difficulty tests", participant, c_name))
-                difficulty = None
-        row["difficulty"] = difficulty
+        row["difficulty"] = _rating(c["difficulty"], "difficulty", participant, c_name, problems)
+        if c["answers"]:
+            tlx = tlx_scores(c["answers"])
+            if any(k.startswith("tlx_") for k in c["answers"]):
+                row.update(tlx)
+                if tlx["tlx_overall"] is None:
+                    problems.append(Problem("blank_answer", "NASA-TLX incomplete (a subscale "
+                                            "blank): no overall score", participant, c_name))
+            if any(k.startswith("sus_") for k in c["answers"]):
+                row["sus_score"] = sus_score(c["answers"])
+                if row["sus_score"] is None:
+                    problems.append(Problem("blank_answer", "SUS incomplete (an item blank): no "
+                                            "score", participant, c_name))
 
-        skill, pre = None, None
         skill = _skill_from(c["final"], participant, c_name, "final skill", problems)
+        pre = None
         if skill is None and c["final"] is None:
             json_path = pdir / f"{pos}_{c_name}_{task}.json" if pos and task else None
             if json_path is not None and json_path.exists():
-                try:
-                    skill = Skill.load(json_path)
+                skill, err = read_skill_file(json_path)
+                if skill is not None:
                     problems.append(Problem("no_skill", f"no final /skill message in the log; "
                                             f"used {json_path.name} beside it", participant, c_name))
-                except (SkillFormatError, OSError) as e:
-                    problems.append(Problem("bad_skill", f"{json_path.name}: {e}", participant, c_name))
+                else:
+                    problems.append(Problem("bad_skill", err, participant, c_name))
             else:
                 snap = (f" ({c['snapshots']} intermediate snapshot(s) not used)"
                         if c["snapshots"] else "")
                 problems.append(Problem("no_skill", f"no final skill{snap}; left out of the "
                                         "robustness results", participant, c_name))
-        if c_name == "KG":
-            pre = _skill_from(c["pre_edit"], participant, c_name, "pre-edit skill", problems)
-            if pre is None and c["pre_edit"] is None:
-                json_path = pdir / f"{pos}_KG_{task}_pre_edit.json" if pos and task else None
-                if json_path is not None and json_path.exists():
-                    try:
-                        pre = Skill.load(json_path)
-                    except (SkillFormatError, OSError):
-                        pre = None
-                if pre is None:
-                    problems.append(Problem("no_skill", "no pre-edit skill (K-GUI before the GUI "
-                                            "edits); left out of the before/after comparison",
-                                            participant, c_name))
+        pre = _skill_from(c["pre_edit"], participant, c_name, "pre-edit skill", problems)
+        if pre is None and c["pre_edit"] is None:
+            json_path = pdir / f"{pos}_{c_name}_{task}_pre_edit.json" if pos and task else None
+            if json_path is not None and json_path.exists():
+                pre, _ = read_skill_file(json_path)
+            row["_pre_missing"] = pre is None   # a problem only for a kgui condition (_fit_design)
         row["skill"] = skill
         row["pre_edit_skill"] = pre
         row["skill_hash"] = skill.content_hash() if skill is not None else None
         row["pre_edit_skill_hash"] = pre.content_hash() if pre is not None else None
         row["n_keyframes"] = len(skill) if skill is not None else None
         rows.append(row)
-    return rows, problems
+    return rows, problems, start if isinstance(start, dict) else {}
+
+
+def _rating(answers: list, what: str, participant: str, condition: str,
+            problems: list[Problem]) -> float | None:
+    value = _answer(answers[-1]) if answers else None
+    if not answers:
+        problems.append(Problem("blank_answer", f"no {what} rating in the log; left out of "
+                                f"the {what} tests", participant, condition))
+        return None
+    if value is None:
+        problems.append(Problem("blank_answer", f"{what} rating left blank; left out of the "
+                                f"{what} tests", participant, condition))
+        return None
+    try:
+        value = float(value)
+        if not math.isfinite(value):
+            raise ValueError
+    except (TypeError, ValueError):
+        problems.append(Problem("bad_answer", f"{what} answer {answers[-1]!r} is not a number; "
+                                f"left out of the {what} tests", participant, condition))
+        return None
+    return value
 
 
 def _skill_from(d: Any, participant: str, condition: str, what: str,
@@ -436,163 +564,339 @@ def _skill_from(d: Any, participant: str, condition: str, what: str,
         return None
     try:
         return Skill.from_dict(d, where=f"{participant} {condition} {what}")
-    except SkillFormatError as e:
+    except (SkillFormatError, ValueError, TypeError, RecursionError, OverflowError) as e:
         problems.append(Problem("bad_skill", f"{what} in the log is invalid: {e}", participant, condition))
         return None
+
+
+def read_skill_file(path: Path, limit: int = MAX_SKILL_BYTES) -> tuple[Skill | None, str]:
+    """(skill, "") or (None, what is wrong and the fix). Reads at most `limit` bytes, regular files only."""
+    try:
+        st = path.stat()
+    except OSError as e:
+        return None, f"{path}: cannot read ({e.strerror or e}). Fix: correct the path"
+    import stat as _stat
+    if not _stat.S_ISREG(st.st_mode):
+        return None, f"{path}: not a regular file (a device, pipe or folder); not read. Fix: name a skill JSON file"
+    if st.st_size > limit:
+        return None, (f"{path}: {st.st_size:,} bytes, over the {limit:,}-byte limit for a skill "
+                      "file; not read. Fix: name the skill JSON `study` saved")
+    try:
+        with open(path, "rb") as f:
+            data = f.read(limit + 1)
+    except OSError as e:
+        return None, f"{path}: cannot read ({e.strerror or e})"
+    if len(data) > limit:
+        return None, f"{path}: over the {limit:,}-byte limit for a skill file; not read"
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        return None, (f"{path}: not UTF-8 text (byte {e.start}); a skill file is JSON. Fix: name "
+                      "the skill JSON `study` saved")
+    try:
+        return Skill.from_json(text, str(path)), ""
+    except (SkillFormatError, ValueError, TypeError, RecursionError, OverflowError) as e:
+        return None, f"{path}: not a valid skill ({type(e).__name__}: {str(e)[:300]})"
 
 
 # ---------------------------------------------------------------------------------------------
 # CSV -> rows
 # ---------------------------------------------------------------------------------------------
-def load_csv(path: str | Path) -> StudyData:
-    """A tidy CSV (columns in docs/analysis.md) -> StudyData.
+def _read_csv_text(path: Path) -> str:
+    try:
+        size = path.stat().st_size
+        if size > MAX_CSV_BYTES:
+            raise AnalysisInputError(f"{path}: {size:,} bytes, over the {MAX_CSV_BYTES:,}-byte "
+                                     "limit for a results CSV. Fix: split the study into several CSVs")
+        data = path.read_bytes()
+    except OSError as e:
+        raise AnalysisInputError(f"{path}: cannot read ({e.strerror or e})") from None
+    if b"\x00" in data[:65536]:
+        raise AnalysisInputError(f"{path}: holds NUL bytes: a binary file, not a CSV. Fix: export "
+                                 "the results as a comma-separated text file")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        line = data[:e.start].count(b"\n") + 1
+        raise AnalysisInputError(f"{path}: line {line}: byte {data[e.start]:#04x} is not UTF-8. Fix: "
+                                 "save the CSV as UTF-8 (e.g. 'CSV UTF-8' in a spreadsheet)") from None
 
-    `skill` is the skill taught (task: platter, pour, box); `condition` is K, G or KG (the
-    mode names Kinesthetic, GUI, K-GUI are accepted too). Blank cells are missing values.
+
+def load_csv(path: str | Path, protocol: Any = None) -> StudyData:
+    """A tidy CSV (columns in docs/analysis.md) -> StudyData, in time linear in the rows.
+
+    `condition` holds the condition ids (or names) of the study; `skill` (or `task`) the task
+    taught. Blank cells are missing values. The design (conditions, tasks, instruments) is the
+    CSV's own unless `protocol` names it.
     """
     path = Path(path)
-    raw = pd.read_csv(path, sep=None if path.suffix.lower() == ".tsv" else ",", engine="python",
-                      dtype=str, keep_default_na=False)
-    raw.columns = [c.strip() for c in raw.columns]
-    if "skill" not in raw.columns and "task" in raw.columns:
-        raw = raw.rename(columns={"task": "skill"})
-    missing = [c for c in CSV_REQUIRED if c not in raw.columns]
-    problems: list[Problem] = []
+    text = _read_csv_text(path)
+    sep = "\t" if path.suffix.lower() == ".tsv" else ","
+    reader = csv.reader(io.StringIO(text), delimiter=sep)
+    try:
+        header = next(reader)
+    except StopIteration:
+        raise AnalysisInputError(f"{path}: empty file: no header, no rows. Fix: a results CSV "
+                                 f"has a header row ({', '.join(CSV_REQUIRED)}, measures...) and "
+                                 "one row per participant x condition") from None
+    except csv.Error as e:
+        raise AnalysisInputError(f"{path}: line 1: {e}") from None
+    header = [h.strip() for h in header]
+    if "skill" not in header and "task" in header:
+        header = ["skill" if h == "task" else h for h in header]
+    missing = [c for c in CSV_REQUIRED if c not in header]
     if missing:
-        raise ValueError(f"{path}: missing column(s) {', '.join(missing)}; a results CSV needs "
-                         f"{', '.join(CSV_REQUIRED)} (see docs/analysis.md)")
-    unknown = [c for c in raw.columns if c not in CSV_REQUIRED + CSV_OPTIONAL + ("mode", "source")]
+        raise AnalysisInputError(f"{path}: missing column(s) {', '.join(missing)}; a results CSV needs "
+                                 f"{', '.join(CSV_REQUIRED)} and at least one measure column "
+                                 f"({', '.join(CSV_MEASURES[:4])}, ...) (see docs/analysis.md)")
+    if not any(c in header for c in CSV_MEASURES):
+        raise AnalysisInputError(f"{path}: no measure column; a results CSV needs at least one of "
+                                 f"{', '.join(CSV_MEASURES)} (see docs/analysis.md)")
+    dup = sorted({h for h in header if header.count(h) > 1})
+    if dup:
+        raise AnalysisInputError(f"{path}: column(s) {', '.join(dup)} appear twice in the header. "
+                                 "Fix: keep one of each")
+    problems: list[Problem] = []
+    unknown = [c for c in header if c not in CSV_REQUIRED + CSV_OPTIONAL]
     if unknown:
-        problems.append(Problem("extra_columns", f"columns not used: {', '.join(unknown)}"))
+        problems.append(Problem("extra_columns", f"{path.name}: columns not used: {', '.join(unknown)}"))
+    width = len(header)
+    cells: list[list[str]] = []
+    lines: list[int] = []
+    try:
+        for rec in reader:
+            line = reader.line_num
+            if not rec or all(not x.strip() for x in rec):
+                continue
+            if len(rec) > width:
+                problems.append(Problem("bad_row", f"{path.name} line {line}: {len(rec)} fields, the "
+                                        f"header has {width}; row skipped. Fix: quote values that "
+                                        "hold the separator"))
+                continue
+            if len(rec) < width:
+                problems.append(Problem("bad_row", f"{path.name} line {line}: {len(rec)} of {width} "
+                                        f"fields; the missing ones ({', '.join(header[len(rec):])}) "
+                                        "are treated as blank", rec[0].strip() or None))
+                rec = rec + [""] * (width - len(rec))
+            cells.append(rec)
+            lines.append(line)
+    except csv.Error as e:
+        raise AnalysisInputError(f"{path}: line {reader.line_num}: {e}. Fix: check the quoting") from None
+    if not cells:
+        raise AnalysisInputError(f"{path}: a header and no rows: nothing to analyse. Fix: one row "
+                                 "per participant x condition")
+    raw = pd.DataFrame(cells, columns=header, dtype=object).apply(lambda s: s.str.strip())
+    raw["_line"] = lines
+    return _csv_table(raw, path, protocol, problems)
 
-    def num(v: str, what: str, p: str, c: str | None) -> float | None:
-        v = (v or "").strip()
-        if not v or v.lower() in ("na", "nan", "none", "null"):
-            return None
-        try:
-            x = float(v)
-        except ValueError:
-            problems.append(Problem("bad_answer", f"{what} {v!r} is not a number; treated as "
-                                    "missing", p, c))
-            return None
-        return x if math.isfinite(x) else None
 
-    rows = []
-    seen = set()
-    prefs: dict[str, set] = {}
-    for i, r in raw.iterrows():
-        line = i + 2
-        p = r["participant"].strip()
-        c_raw = r["condition"].strip()
-        c = c_raw.upper() if c_raw.upper() in CONDITIONS else {
-            v.lower(): k for k, v in MODE_NAMES.items()}.get(c_raw.lower(), normalize_preference(c_raw))
-        if not p or c not in CONDITIONS:
-            problems.append(Problem("bad_row", f"line {line}: participant {p!r}, condition "
-                                    f"{c_raw!r}: not a participant x condition row; skipped", p or None))
+def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Problem]) -> StudyData:
+    name = path.name
+    cols = set(raw.columns)
+    # -- design: the CSV's conditions (ids, or names from a `mode` column), tasks and measures
+    if protocol is not None:
+        design = Design.from_protocol(protocol, f"the protocol given with --protocol "
+                                                f"({Path(protocol.path).name or protocol.name})")
+    else:
+        conds = list(dict.fromkeys(c for c in raw["condition"] if c))
+        names = {}
+        if "mode" in cols:
+            names = dict(raw.loc[raw["mode"] != "", ["condition", "mode"]].drop_duplicates("condition")
+                         .itertuples(index=False, name=None))
+        paper_names = {"kinesthetic": "K", "gui": "G", "k-gui": "KG"}
+        if all(c.lower() in paper_names or c in ("K", "G", "KG") for c in conds):
+            conds = list(dict.fromkeys(paper_names.get(c.lower(), c.upper()) for c in conds))
+        tasks = list(dict.fromkeys(t.lower() for t in raw["skill"] if t))
+        limit = None
+        if "teaching_limit_s" in cols:
+            lim = pd.to_numeric(raw["teaching_limit_s"], errors="coerce").dropna()
+            limit = float(lim.iloc[0]) if len(lim) and np.isfinite(lim.iloc[0]) and lim.iloc[0] > 0 else None
+        design = Design.from_table(conds, names, tasks, cols, limit, f"the contents of {name}")
+    # -- participant and condition
+    cond = raw["condition"].map(design.condition_id)
+    bad = (raw["participant"] == "") | cond.isna()
+    for _, r in raw[bad].iterrows():
+        problems.append(Problem("bad_row", f"{name} line {r['_line']}: participant {r['participant']!r}, "
+                                f"condition {r['condition']!r}: not a participant x condition row of "
+                                f"this study (conditions {', '.join(design.ids)}); skipped",
+                                r["participant"] or None))
+    raw = raw[~bad].copy()
+    raw["condition"] = cond[~bad]
+    dup = raw.duplicated(["participant", "condition"], keep="first")
+    for _, r in raw[dup].iterrows():
+        problems.append(Problem("bad_row", f"{name} line {r['_line']}: a second row for this "
+                                "participant and condition; skipped", r["participant"], r["condition"]))
+    raw = raw[~dup]
+    t = pd.DataFrame({"participant": raw["participant"].to_numpy(),
+                      "condition": raw["condition"].to_numpy()})
+    t["source"] = [f"{name}:{n}" for n in raw["_line"]]
+    lines = raw["_line"].to_numpy()
+
+    def num(col: str, *, integer: bool = False, low: float | None = None,
+            high: float | None = None, what: str = "") -> pd.Series:
+        if col not in raw:
+            return pd.Series(np.nan, index=range(len(raw)))
+        s = raw[col].reset_index(drop=True)
+        blank = s.str.lower().isin(["", "na", "nan", "none", "null"])
+        x = pd.to_numeric(s.where(~blank), errors="coerce")
+        bad = (~blank & x.isna()) | ~np.isfinite(x.fillna(0))
+        rng_bad = pd.Series(False, index=x.index)
+        if low is not None:
+            rng_bad |= x < low
+        if high is not None:
+            rng_bad |= x > high
+        if integer:
+            rng_bad |= x.notna() & (x != np.round(x))
+        for i in np.flatnonzero(bad | rng_bad):
+            if bad.iloc[i]:
+                why = "is not a number"
+            elif high is not None:
+                why = f"is outside {low:g}..{high:g}" + (" or not a whole number" if integer else "")
+            else:
+                why = f"is below {low:g}" + (" or not a whole number" if integer else "")
+            problems.append(Problem("bad_answer", f"{name} line {lines[i]}, column {col}: "
+                                    f"{s.iloc[i]!r} {why}; treated as missing{what}",
+                                    t["participant"].iloc[i], t["condition"].iloc[i]))
+        return x.where(~(bad | rng_bad))
+
+    t["position"] = num("position", integer=True, low=1, high=max(design.k, 1))
+    t["task"] = raw["skill"].str.lower().replace("", None).to_numpy()
+    for col, kw in (("teaching_time_s", dict(low=0)),
+                    ("difficulty", dict(low=1, high=7)),
+                    ("n_demonstrations", dict(low=0, integer=True)),
+                    ("n_keyframes", dict(low=0, integer=True)),
+                    ("n_gui_edits", dict(low=0, integer=True))):
+        if col == "difficulty":
+            m = next((m for m in design.measures() if m.key == "difficulty"), None)
+            if m is not None:
+                kw = dict(low=m.low, high=m.high)
+        t[col] = num(col, **kw)
+    for col in INSTRUMENT_COLUMNS:
+        if col in cols:
+            t[col] = num(col, low=0, high=100)
+    if "sus_score" not in cols and "sus_1" in cols:
+        items = pd.DataFrame({f"sus_{i}": num(f"sus_{i}", low=1, high=5, integer=True)
+                              for i in range(1, 11)})
+        t["sus_score"] = [sus_score(r) for r in items.to_dict("records")]
+    if "tlx_overall" not in cols and all(f"tlx_{k}" in cols for k in TLX_SUBSCALES):
+        t["tlx_overall"] = t[[f"tlx_{k}" for k in TLX_SUBSCALES]].mean(axis=1, skipna=False)
+    for col in ("teaching_time_s", "difficulty"):
+        if col in cols:
+            for i in np.flatnonzero(t[col].isna() & (raw[col].reset_index(drop=True) == "")):
+                kind = "no_teaching_time" if col == "teaching_time_s" else "blank_answer"
+                problems.append(Problem(kind, f"{col} blank; left out of the {col} tests",
+                                        t["participant"].iloc[i], t["condition"].iloc[i]))
+    # -- robustness counts: successes out of a total; impossible pairs are problems
+    for pre in ("", "pre_edit_"):
+        s, tot = num(f"{pre}env_successes", low=0), num(f"{pre}env_total", low=0)
+        ts = num(f"{pre}env_task_successes", low=0)
+        imp = s.notna() & (tot.isna() | (tot <= 0) | (s > tot))
+        for i in np.flatnonzero(imp):
+            problems.append(Problem("bad_answer", f"{name} line {lines[i]}: {pre}env_successes "
+                                    f"{s.iloc[i]:g} out of {pre}env_total {tot.iloc[i]} is impossible; "
+                                    + ("robustness treated as missing" if not pre else
+                                       "the before/after comparison leaves this row out"),
+                                    t["participant"].iloc[i], t["condition"].iloc[i]))
+        s, ts = s.where(~imp), ts.where(~imp & ~(ts > tot))
+        tot = tot.where(s.notna())
+        t[f"{pre}env_successes"], t[f"{pre}env_total"] = s, tot
+        t[f"{pre}env_task_successes"] = ts.where(s.notna())
+        if not pre and "env_successes" in cols:
+            for i in np.flatnonzero(s.isna() & ~imp):
+                problems.append(Problem("no_skill", "no robustness result (env_successes blank); left "
+                                        "out of the robustness results", t["participant"].iloc[i],
+                                        t["condition"].iloc[i]))
+    t["locked"] = (raw["locked"].str.lower().isin(["1", "true", "yes"]).to_numpy()
+                   if "locked" in cols else None)
+    if "locked" in cols:
+        t.loc[(raw["locked"] == "").to_numpy(), "locked"] = None
+    t["comments"] = raw["comments"].replace("", None).to_numpy() if "comments" in cols else None
+    t["order"] = raw["order"].to_numpy() if "order" in cols else ""
+    for col in ("skill_hash", "pre_edit_skill_hash"):
+        t[col] = raw[col].replace("", None).to_numpy() if col in cols else None
+    t["skill"] = None
+    t["pre_edit_skill"] = None
+    t["skill"] = t["skill"].astype(object)
+    t["pre_edit_skill"] = t["pre_edit_skill"].astype(object)
+    for col, key in (("skill_file", "skill"), ("pre_edit_skill_file", "pre_edit_skill")):
+        if col not in cols:
             continue
-        if (p, c) in seen:
-            problems.append(Problem("bad_row", f"line {line}: a second row for this participant "
-                                    "and condition; skipped", p, c))
-            continue
-        seen.add((p, c))
-        row: dict[str, Any] = {"participant": p, "condition": c, "source": f"{path.name}:{line}"}
-        pos = num(r["position"], "position", p, c)
-        row["position"] = int(pos) if pos is not None else None
-        row["task"] = r["skill"].strip().lower() or None
-        row["teaching_time_s"] = num(r["teaching_time_s"], "teaching_time_s", p, c)
-        if row["teaching_time_s"] is None:
-            problems.append(Problem("no_teaching_time", "no teaching time; left out of the "
-                                    "teaching-time tests", p, c))
-        row["difficulty"] = num(r["difficulty"], "difficulty", p, c)
-        if row["difficulty"] is None:
-            problems.append(Problem("blank_answer", "difficulty rating blank; left out of the "
-                                    "difficulty tests", p, c))
-        pref_raw = _answer(r["preference"])
-        pref = normalize_preference(pref_raw)
-        if pref_raw is not None and pref is None:
-            problems.append(Problem("bad_answer", f"preference {pref_raw!r} is not a mode", p, c))
-        prefs.setdefault(p, set()).add(pref)
-        row["preference"] = pref
-        for col in ("env_successes", "env_total", "pre_edit_env_successes", "pre_edit_env_total"):
-            row[col] = num(r[col], col, p, c) if col in raw.columns else None
-        s, t = row["env_successes"], row["env_total"]
-        if s is not None and (t is None or t <= 0 or s < 0 or s > t):
-            problems.append(Problem("bad_answer", f"env_successes {s:g} out of env_total {t} is "
-                                    "impossible; robustness treated as missing", p, c))
-            row["env_successes"] = row["env_total"] = None
-        elif s is None:
-            problems.append(Problem("no_skill", "no robustness result (env_successes blank); left "
-                                    "out of the robustness results", p, c))
-            row["env_total"] = None
-        ps, pt = row["pre_edit_env_successes"], row["pre_edit_env_total"]
-        if ps is not None and (pt is None or pt <= 0 or ps < 0 or ps > pt):
-            problems.append(Problem("bad_answer", f"pre_edit_env_successes {ps:g} out of "
-                                    f"pre_edit_env_total {pt} is impossible; the before/after "
-                                    "comparison leaves this row out", p, c))
-            row["pre_edit_env_successes"] = row["pre_edit_env_total"] = None
-        elif ps is None:
-            row["pre_edit_env_total"] = None
-        for col in ("n_demonstrations", "n_keyframes", "n_gui_edits"):
-            v = num(r[col], col, p, c) if col in raw.columns else None
-            row[col] = int(v) if v is not None else None
-        row["locked"] = (r["locked"].strip().lower() in ("1", "true", "yes")
-                         if "locked" in raw.columns and r["locked"].strip() else None)
-        row["comments"] = _answer(r["comments"]) if "comments" in raw.columns else None
-        row["order"] = r["order"].strip() if "order" in raw.columns else ""
-        for col in ("skill_hash", "pre_edit_skill_hash"):
-            row[col] = _answer(r[col]) if col in raw.columns else None
-        row["skill"] = row["pre_edit_skill"] = None
-        for col, key in (("skill_file", "skill"), ("pre_edit_skill_file", "pre_edit_skill")):
-            f = _answer(r[col]) if col in raw.columns else None
-            if f:
-                fp = (path.parent / f) if not Path(f).is_absolute() else Path(f)
-                try:
-                    row[key] = Skill.load(fp)
-                    row[key.replace("skill", "skill_hash")] = row[key].content_hash()
-                except (SkillFormatError, OSError) as e:
-                    problems.append(Problem("bad_skill", f"{col} {f}: {e}", p, c))
-        rows.append(row)
-
-    for p, vals in prefs.items():
-        vals.discard(None)
-        if len(vals) > 1:
+        files = raw[col].to_numpy()
+        for i in np.flatnonzero(files != ""):
+            f = files[i]
+            fp = Path(f) if Path(f).is_absolute() else path.parent / f
+            skill, err = read_skill_file(fp)
+            if skill is None:
+                problems.append(Problem("bad_skill", f"{name} line {lines[i]}, column {col}: {err}; "
+                                        "left out of the robustness results",
+                                        t["participant"].iloc[i], t["condition"].iloc[i]))
+                continue
+            t.at[i, key] = skill
+            t.at[i, key.replace("skill", "skill_hash")] = skill.content_hash()
+    # -- preference: one per participant; rows that disagree are a problem
+    t["preference"] = None
+    if "preference" in cols:
+        pref_raw = raw["preference"].reset_index(drop=True)
+        pref = pref_raw.map(design.condition_id)
+        for i in np.flatnonzero((pref_raw != "") & pref.isna()):
+            problems.append(Problem("bad_answer", f"{name} line {lines[i]}: preference "
+                                    f"{pref_raw.iloc[i]!r} is not a condition ({', '.join(design.ids)})",
+                                    t["participant"].iloc[i], t["condition"].iloc[i]))
+        t["_pref"] = pref
+        per = t.dropna(subset=["_pref"]).groupby("participant")["_pref"].agg(lambda v: sorted(set(v)))
+        one = per[per.map(len) == 1].map(lambda v: v[0])
+        for p, v in per[per.map(len) > 1].items():
             problems.append(Problem("bad_answer", f"rows disagree on the preference "
-                                    f"({', '.join(sorted(vals))}); left out of the preference test", p))
-            for row in rows:
-                if row["participant"] == p:
-                    row["preference"] = None
-        elif len(vals) == 1:
-            v = next(iter(vals))
-            for row in rows:
-                if row["participant"] == p:
-                    row["preference"] = v
-        else:
+                                    f"({', '.join(v)}); left out of the preference test", p))
+        t["preference"] = t["participant"].map(one).astype(object)
+        t["preference"] = t["preference"].where(t["preference"].notna(), None)
+        for p in sorted(set(t["participant"]) - set(per.index)):
             problems.append(Problem("blank_answer", "preference blank; left out of the preference "
                                     "test", p))
-
-    # orders and positions
-    by_p: dict[str, list[dict]] = {}
-    for row in rows:
-        by_p.setdefault(row["participant"], []).append(row)
-    for p, prow in by_p.items():
-        known = [r for r in prow if r["position"] is not None]
-        derived = "-".join(r["condition"] for r in sorted(known, key=lambda r: r["position"]))
-        for r in prow:
-            if not r["order"]:
-                r["order"] = derived
-        present = {r["condition"] for r in prow}
-        for c in CONDITIONS:
+        t = t.drop(columns="_pref")
+    # -- orders (derived from positions when the CSV has no `order`) and missing conditions
+    known = t.dropna(subset=["position"]).sort_values(["participant", "position"], kind="stable")
+    derived = known.groupby("participant")["condition"].agg("-".join)
+    need = t["order"] == ""
+    t.loc[need, "order"] = t.loc[need, "participant"].map(derived).fillna("")
+    have = t.groupby("participant")["condition"].agg(set)
+    for p, present in have.items():
+        for c in design.ids:
             if c not in present:
                 problems.append(Problem("missing_condition", "no row for this condition; left out "
                                         "of the paired tests", p, c))
-    return StudyData(_frame(rows), problems, path, "csv")
+    rows = t.to_dict("records")
+    return StudyData(_frame(rows, design), _cap(problems), path, "csv", design)
 
 
-def complete_cases(table: pd.DataFrame, column: str, conditions: Iterable[str] = CONDITIONS
-                   ) -> pd.DataFrame:
+def _cap(problems: list[Problem]) -> list[Problem]:
+    """At most MAX_PROBLEMS_PER_KIND of a kind (then one line saying how many more)."""
+    counts: dict[str, int] = {}
+    out = []
+    for p in problems:
+        counts[p.kind] = counts.get(p.kind, 0) + 1
+        if counts[p.kind] <= MAX_PROBLEMS_PER_KIND:
+            out.append(p)
+    for kind, n in counts.items():
+        if n > MAX_PROBLEMS_PER_KIND:
+            out.append(Problem(kind, f"... and {n - MAX_PROBLEMS_PER_KIND} more problem(s) of this kind"))
+    return out
+
+
+def complete_cases(table: pd.DataFrame, column: str, conditions: Iterable[str]) -> pd.DataFrame:
     """participant x condition matrix of `column`, only participants with a value in every condition."""
     conditions = list(conditions)
     sub = table[table["condition"].isin(conditions)]
     wide = sub.pivot_table(index="participant", columns="condition", values=column, aggfunc="first")
     wide = wide.reindex(columns=conditions)
     return wide.dropna().astype(float)
+
+
+def normalize_preference(answer: Any, design: Design | None = None) -> str | None:
+    """A preference answer ('K', 'kinesthetic', 'K-GUI', ...) -> a condition id of the design."""
+    if design is None:
+        from study.protocol import load_protocol
+        design = Design.from_protocol(load_protocol())
+    if answer is None or (isinstance(answer, float) and math.isnan(answer)):
+        return None
+    return design.condition_id(re.sub(r"\s+", " ", str(answer)))

@@ -57,6 +57,7 @@ class SessionSpec:
     preference: Any = "KG"
     comments: Any = "ok"
     tasks: Sequence[str] = TASKS
+    protocol: dict | None = None     # the protocol dict the log records (default: the paper's)
 
 
 class _LogWriter:
@@ -85,15 +86,21 @@ class _LogWriter:
         self._f.close()
 
 
+def _paper_protocol() -> dict:
+    from study.protocol import load_protocol
+    return load_protocol().raw
+
+
 def write_session(folder: str | Path, spec: SessionSpec, finish: bool = True) -> Path:
     """Write `<folder>/<participant>/session.mcap` (and the skill JSON files) for a spec."""
     pdir = Path(folder) / spec.participant
     pdir.mkdir(parents=True, exist_ok=True)
     path = pdir / "session.mcap"
     log = _LogWriter(path)
+    proto = spec.protocol if spec.protocol is not None else _paper_protocol()
     log.put("/session", {"event": "start", "participant": spec.participant,
-                         "protocol": {"name": "synthetic"}, "protocol_path": "synthetic.toml",
-                         "protocol_sha256": "0" * 64,
+                         "protocol": proto, "protocol_path": "synthetic.toml",
+                         "protocol_sha256": "0" * 64 if spec.protocol is None else "1" * 64,
                          "assignment": {"order": list(spec.order), "order_index": 0,
                                         "tasks": list(spec.tasks), "method": "synthetic"},
                          "software": {"analysis.synthetic": "1"}, "simulated": True})

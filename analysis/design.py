@@ -1,0 +1,263 @@
+"""The study design the analysis adapts to: conditions, tasks, limits, instruments, plan, profile.
+
+Everything the analysis needs to know about a study comes from here, and a `Design` comes from
+the protocol the sessions recorded (`Design.from_protocol`), or, for a CSV, from the CSV's own
+contents (`Design.from_table`) or a protocol named with `--protocol`. Nothing about the paper is
+a constant of the analysis: the paper's presentation (its Table I/II column order and task
+names) is the `kurenkov2015` profile, chosen because the protocol is the paper's.
+
+A `Measure` says what one column of the tidy table is: its label, kind (time, Likert item,
+score, count out of a total) and scale (the Likert range and its anchors, the time limit), so
+tests, figures and tables treat every instrument alike.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+from study.analysis_plan import AnalysisPlan
+
+#: NASA-TLX subscales (question id tlx_<key>), in the instrument's order
+TLX_SUBSCALES = ("mental", "physical", "temporal", "performance", "effort", "frustration")
+
+
+@dataclasses.dataclass(frozen=True)
+class ConditionInfo:
+    id: str
+    name: str
+    mode: str = ""
+
+
+@dataclasses.dataclass(frozen=True)
+class Measure:
+    """One analysable column of the tidy table."""
+
+    key: str                       # column name
+    label: str                     # axis / heading text
+    kind: str                      # "time" | "likert" | "score" | "count"
+    low: float | None = None       # scale ends (Likert / score), None when open
+    high: float | None = None
+    anchors: tuple[str, str] = ("", "")
+    instrument: str = ""
+    total_key: str | None = None   # for counts: the column holding "out of"
+
+    @property
+    def ordinal(self) -> bool:
+        return self.kind == "likert"
+
+
+@dataclasses.dataclass(frozen=True)
+class Profile:
+    """How results are presented: column order, condition and task names, table titles."""
+
+    name: str
+    condition_order: tuple[str, ...] = ()      # empty: the protocol's order
+    task_names: dict = dataclasses.field(default_factory=dict)
+    table1_title: str = "Table I: successes per participant and condition"
+    table2_title: str = "Table II: success percentage by task and condition"
+
+
+PAPER_PROFILE = Profile(
+    "kurenkov2015", ("G", "K", "KG"), {"platter": "Platter", "pour": "Pour", "box": "Close Box Lid"},
+    "Table I: constraint robustness per participant and mode (skills taught platter-pour-box)",
+    "Table II: constraint robustness by skill type")
+PROFILES = {"kurenkov2015": PAPER_PROFILE}
+
+
+@dataclasses.dataclass(frozen=True)
+class Design:
+    conditions: tuple[ConditionInfo, ...]
+    tasks: tuple[str, ...]
+    teaching_limit_s: float | None = None
+    warning_s: float | None = None
+    instruments_after: tuple[str, ...] = ("difficulty",)
+    instruments_final: tuple[str, ...] = ("preference", "comments")
+    plan: AnalysisPlan | None = None
+    profile: Profile = Profile("generic")
+    between: str | None = None
+    name: str = ""
+    source: str = ""              # where the design came from, in words (for the report)
+    sha256: str = ""
+
+    # -- names ---------------------------------------------------------------------------------
+    @property
+    def ids(self) -> tuple[str, ...]:
+        return tuple(c.id for c in self.conditions)
+
+    @property
+    def k(self) -> int:
+        return len(self.conditions)
+
+    @property
+    def display_order(self) -> tuple[str, ...]:
+        """Condition ids in the order tables and figures show them (the profile's, else the protocol's)."""
+        order = [c for c in self.profile.condition_order if c in self.ids]
+        return tuple(order + [c for c in self.ids if c not in order])
+
+    def cname(self, cid: str) -> str:
+        return next((c.name for c in self.conditions if c.id == cid), str(cid))
+
+    def mode(self, cid: str) -> str:
+        return next((c.mode for c in self.conditions if c.id == cid), "")
+
+    def task_name(self, task: str) -> str:
+        return self.profile.task_names.get(task, str(task).replace("_", " ").capitalize())
+
+    @property
+    def pairs(self) -> list[tuple[str, str]]:
+        ids = self.ids
+        return [(ids[i], ids[j]) for i in range(len(ids)) for j in range(i + 1, len(ids))]
+
+    def condition_id(self, text: Any) -> str | None:
+        """A condition id from an id or a name as people type them ('kgui', 'K-GUI', 'Kinesthetic')."""
+        if text is None:
+            return None
+        key = _norm(str(text))
+        if not key:
+            return None
+        for c in self.conditions:
+            if key in (_norm(c.id), _norm(c.name)):
+                return c.id
+        if self.profile.name == "kurenkov2015":
+            return _PAPER_ALIASES.get(key) if _PAPER_ALIASES.get(key) in self.ids else None
+        return None
+
+    # -- measures ------------------------------------------------------------------------------
+    def measures(self) -> list[Measure]:
+        """Every within-subject measure this design collects, in report order."""
+        out = [Measure("teaching_time_s", "Teaching time (s)", "time", 0.0, self.teaching_limit_s)]
+        for inst in self.instruments_after:
+            out += instrument_measures(inst)
+        return out
+
+    @property
+    def has_preference(self) -> bool:
+        return "preference" in self.instruments_final
+
+    @property
+    def measure_keys(self) -> list[str]:
+        keys = [m.key for m in self.measures()] + ["env_successes", "env_task_successes"]
+        return keys + (["preference"] if self.has_preference else [])
+
+    def plan_or_default(self) -> AnalysisPlan:
+        if self.plan is not None:
+            return self.plan
+        return AnalysisPlan.default(self.k, self.measure_keys)
+
+    # -- construction --------------------------------------------------------------------------
+    @classmethod
+    def from_protocol(cls, proto: Any, source: str = "") -> "Design":
+        """A study.protocol.Protocol -> Design (the paper's profile when the plan or name says so)."""
+        conds = tuple(ConditionInfo(c.id, c.name or c.id, c.mode) for c in proto.conditions)
+        keys = ["teaching_time_s"] + [m.key for i in proto.surveys_after_condition
+                                      for m in instrument_measures(i)]
+        keys += ["env_successes", "env_task_successes"]
+        keys += ["preference"] if "preference" in proto.surveys_final else []
+        plan = AnalysisPlan.from_protocol(proto.raw, len(conds), keys)
+        prof_name = plan.profile or (proto.name if proto.name in PROFILES else None)
+        return cls(conds, tuple(proto.tasks), float(proto.teaching_limit_s), float(proto.warning_s),
+                   tuple(proto.surveys_after_condition), tuple(proto.surveys_final), plan,
+                   PROFILES.get(prof_name, Profile(prof_name or "generic")), plan.between,
+                   proto.name, source or f"the protocol {proto.name!r}"
+                   + (f" ({Path(proto.path).name})" if proto.path else ""), proto.sha256)
+
+    @classmethod
+    def from_table(cls, conditions: Sequence[str], names: dict[str, str], tasks: Sequence[str],
+                   columns: Iterable[str], limit: float | None = None, source: str = "") -> "Design":
+        """A design read off a CSV's contents: the paper's protocol when it is the paper's design.
+
+        The conditions are the CSV's condition values (in order of first appearance), the tasks its
+        skill values; instruments are the measure columns present (difficulty, tlx_*, sus_*).
+        When the conditions are the paper's (K, G, KG) and the tasks among its three, the paper's
+        protocol supplies names, limit, plan and profile.
+        """
+        cols = set(columns)
+        try:
+            from study.protocol import DEFAULT_PROTOCOL, load_protocol
+            paper = load_protocol(DEFAULT_PROTOCOL)
+        except Exception:  # noqa: BLE001 - no protocol file: a generic design below
+            paper = None
+        if (paper is not None and set(conditions) <= set(paper.condition_ids) and
+                len(set(conditions)) == len(paper.condition_ids) and set(tasks) <= set(paper.tasks)):
+            d = cls.from_protocol(paper, source or "the CSV's contents (the paper's design: "
+                                                   "its conditions and tasks)")
+            after = tuple(i for i in ("difficulty", "nasa_tlx", "sus") if _has_instrument(i, cols))
+            return dataclasses.replace(d, instruments_after=after,
+                                       teaching_limit_s=limit or d.teaching_limit_s)
+        conds = tuple(ConditionInfo(c, names.get(c, c)) for c in conditions)
+        after = tuple(i for i in ("difficulty", "nasa_tlx", "sus") if _has_instrument(i, cols))
+        return cls(conds, tuple(tasks), limit, None, after,
+                   ("preference",) if "preference" in cols else (), None, Profile("generic"),
+                   None, "", source or "the CSV's contents")
+
+    def with_plan(self, raw_protocol: dict | None) -> "Design":
+        return dataclasses.replace(self, plan=AnalysisPlan.from_protocol(raw_protocol, self.k,
+                                                                         self.measure_keys))
+
+
+def instrument_measures(inst: str) -> list[Measure]:
+    """The measures an after-condition instrument adds (study.survey defines the instruments)."""
+    from study import survey
+
+    if inst == "difficulty":
+        q = survey.INSTRUMENTS["difficulty"].questions[0]
+        return [Measure("difficulty", "Difficulty rating", "likert", q.low, q.high, tuple(q.labels),
+                        "difficulty")]
+    if inst == "nasa_tlx":
+        out = [Measure("tlx_overall", "NASA-TLX overall (raw, 0-100)", "score", 0, 100,
+                       ("very low", "very high"), "nasa_tlx")]
+        for q, key in zip(survey.INSTRUMENTS["nasa_tlx"].questions, TLX_SUBSCALES):
+            out.append(Measure(f"tlx_{key}", f"NASA-TLX {key} (0-100)", "score", q.low, q.high,
+                               tuple(q.labels), "nasa_tlx"))
+        return out
+    if inst == "sus":
+        return [Measure("sus_score", "SUS score (0-100)", "score", 0, 100, ("worst", "best"), "sus")]
+    return []
+
+
+def tlx_scores(answers: dict[str, Any]) -> dict[str, float | None]:
+    """Raw TLX: each subscale's answer and their unweighted mean (None if a subscale is missing)."""
+    out: dict[str, float | None] = {}
+    vals = []
+    for key in TLX_SUBSCALES:
+        v = answers.get(f"tlx_{key}")
+        v = float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+        out[f"tlx_{key}"] = v
+        vals.append(v)
+    out["tlx_overall"] = sum(vals) / len(vals) if all(v is not None for v in vals) else None
+    return out
+
+
+def sus_score(answers: dict[str, Any]) -> float | None:
+    """The standard SUS score (Brooke 1996): odd items contribute x - 1, even items 5 - x; x 2.5."""
+    from study import survey
+
+    vals = {k: v for k, v in answers.items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+    return survey.sus_score({k: int(v) for k, v in vals.items()})
+
+
+def _has_instrument(inst: str, cols: set) -> bool:
+    if inst == "difficulty":
+        return "difficulty" in cols
+    if inst == "nasa_tlx":
+        return "tlx_overall" in cols or any(f"tlx_{k}" in cols for k in TLX_SUBSCALES)
+    if inst == "sus":
+        return "sus_score" in cols or "sus_1" in cols
+    return False
+
+
+def _norm(s: str) -> str:
+    return re.sub(r"[\s_\-–+]+", "", s.strip().lower())
+
+
+#: how people write the paper's three modes (normalised: lower case, no spaces, '-', '+', '_')
+_PAPER_ALIASES = {_norm(k): v for k, v in {
+    "k": "K", "kin": "K", "kinesthetic": "K", "kinaesthetic": "K", "kinesthetic teaching": "K",
+    "g": "G", "gui": "G", "gui teaching": "G",
+    "kg": "KG", "k-gui": "KG", "kgui": "KG", "kin+gui": "KG", "kinesthetic+gui": "KG",
+    "kinesthetic-gui": "KG", "kinesthetic then gui": "KG", "kinesthetic with gui": "KG",
+    "k-g": "KG", "kinesthetic and gui": "KG", "kinesthetic followed by gui": "KG",
+}.items()}

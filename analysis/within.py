@@ -1,0 +1,300 @@
+"""Within-subject tests on an (n participants x k conditions) matrix, as a careful analyst runs them.
+
+- `friedman`: scipy's Friedman chi-square; Kendall's W = chi2 / (n (k - 1)) with a percentile
+  bootstrap CI (vectorised: every resample's W from one array expression, ties handled by the
+  general rank-variance form of the statistic, which equals scipy's tie-corrected one);
+- `anova_rm`: pingouin's repeated-measures ANOVA with Mauchly's test and the Greenhouse-Geisser
+  and Huynh-Feldt corrected p (the GG-corrected p is the one reported: it does not depend on a
+  pre-test of sphericity), partial eta^2 with a bootstrap CI;
+- `wilcoxon`: scipy's signed-rank test (zero differences dropped, and said so), the
+  Hodges-Lehmann estimate (median of the Walsh averages) with its exact CI (the Walsh averages at
+  the signed-rank critical value, as R's wilcox.test(conf.int = TRUE)), the matched-pairs
+  rank-biserial correlation with a bootstrap CI;
+- `paired_t`: the paired t test, the mean difference with its t CI, Cohen's d_z with its CI from
+  the noncentral t;
+- `pairs`: every pair of conditions by both, Holm-corrected over the pairs (statsmodels).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+import pandas as pd
+from scipy import optimize
+from scipy import stats as sps
+
+from analysis.results import TestResult
+
+N_BOOT = 2000
+
+
+def _boot_index(n: int, seed: int, n_boot: int = N_BOOT) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, n, size=(n_boot, n))
+
+
+def _pct_ci(values: np.ndarray) -> list[float] | None:
+    v = values[np.isfinite(values)]
+    if len(v) < 0.9 * len(values) or len(v) < 100:
+        return None
+    return [float(np.percentile(v, 2.5)), float(np.percentile(v, 97.5))]
+
+
+# ---------------------------------------------------------------------------------------------
+# Friedman
+# ---------------------------------------------------------------------------------------------
+def friedman_statistic(x: np.ndarray) -> np.ndarray:
+    """Friedman's chi-square (tie-corrected) of (..., n, k) arrays, vectorised over leading axes.
+
+    Q = (k - 1) sum_j (R_j - n (k+1)/2)^2 / sum_ij (r_ij - (k+1)/2)^2, r the within-row ranks:
+    the general form, equal to scipy.stats.friedmanchisquare's tie-corrected statistic.
+    """
+    r = sps.rankdata(x, axis=-1)
+    n, k = x.shape[-2], x.shape[-1]
+    R = r.sum(axis=-2)
+    num = (k - 1) * ((R - n * (k + 1) / 2) ** 2).sum(axis=-1)
+    den = ((r - (k + 1) / 2) ** 2).sum(axis=(-2, -1))
+    with np.errstate(all="ignore"):
+        return np.where(den > 0, num / den, np.nan)
+
+
+def friedman(wide: pd.DataFrame, measure: str, seed: int = 0, excluded: Sequence[str] = ()) -> TestResult:
+    k = wide.shape[1]
+    res = TestResult(name=f"{measure}: Friedman", test="friedman", measure=measure, n=len(wide),
+                     effect_size_name="Kendall's W", df=k - 1,
+                     details={"conditions": list(wide.columns), "excluded_participants": list(excluded)})
+    if len(wide) < 2:
+        res.note = f"needs at least 2 participants with all {k} conditions; has {len(wide)}"
+        return res
+    x = wide.to_numpy(float)
+    if np.all(x == x[:, :1]):
+        res.note = "every participant gave the same value in each condition: no ranks to compare"
+        return res
+    r = sps.friedmanchisquare(*x.T) if k >= 3 else None
+    stat = float(r.statistic) if r is not None else float(friedman_statistic(x))
+    res.statistic = stat
+    res.p_value = float(r.pvalue) if r is not None else float(sps.chi2.sf(stat, k - 1))
+    res.effect_size = stat / (len(x) * (k - 1))
+    boots = friedman_statistic(x[_boot_index(len(x), seed)]) / (len(x) * (k - 1))
+    res.ci95 = _pct_ci(boots)
+    if res.ci95:
+        res.ci95_of = f"Kendall's W (percentile bootstrap, {N_BOOT} resamples of participants, seed {seed})"
+    res.details["mean_ranks"] = dict(zip(map(str, wide.columns), sps.rankdata(x, axis=1).mean(axis=0)))
+    return res
+
+
+# ---------------------------------------------------------------------------------------------
+# Repeated-measures ANOVA (pingouin)
+# ---------------------------------------------------------------------------------------------
+def partial_eta_squared(x: np.ndarray) -> np.ndarray:
+    """SS_conditions / (SS_conditions + SS_error) of (..., n, k) arrays, vectorised."""
+    n, k = x.shape[-2], x.shape[-1]
+    gm = x.mean(axis=(-2, -1), keepdims=True)
+    cm = x.mean(axis=-2, keepdims=True)
+    sm = x.mean(axis=-1, keepdims=True)
+    ss_c = n * ((cm - gm) ** 2).sum(axis=(-2, -1))
+    ss_e = ((x - cm - sm + gm) ** 2).sum(axis=(-2, -1))
+    with np.errstate(all="ignore"):
+        return np.where(ss_c + ss_e > 0, ss_c / (ss_c + ss_e), np.nan)
+
+
+def anova_rm(wide: pd.DataFrame, measure: str, seed: int = 0, excluded: Sequence[str] = ()) -> TestResult:
+    import pingouin as pg
+
+    k = wide.shape[1]
+    res = TestResult(name=f"{measure}: repeated-measures ANOVA", test="anova_rm", measure=measure,
+                     n=len(wide), effect_size_name="partial eta squared",
+                     details={"excluded_participants": list(excluded)})
+    if len(wide) < 3:
+        res.note = f"needs at least 3 participants with all {k} conditions; has {len(wide)}"
+        return res
+    x = wide.to_numpy(float)
+    if np.allclose(x - x.mean(axis=1, keepdims=True), 0):
+        res.note = "F is undefined (no variation within participants)"
+        return res
+    long = wide.reset_index().melt(id_vars="participant", var_name="condition", value_name="y")
+    try:
+        a = pg.rm_anova(data=long, dv="y", within="condition", subject="participant",
+                        correction=True, detailed=True, effsize="np2")
+        eps_hf = float(pg.epsilon(long, dv="y", within="condition", subject="participant",
+                                  correction="hf"))
+    except Exception as e:  # noqa: BLE001 - say why it could not run
+        res.note = f"pingouin.rm_anova failed: {type(e).__name__}: {e}"
+        return res
+    row = a.iloc[0]
+    f, df1, df2 = float(row["F"]), float(row["DF"]), float(a.iloc[1]["DF"])
+    if not math.isfinite(f):
+        res.note = "F is undefined (no variation within participants)"
+        return res
+    p_unc = float(row["p_unc"])
+    eps_gg = float(row["eps"]) if "eps" in row and pd.notna(row["eps"]) else 1.0
+    p_gg = float(row["p_GG_corr"]) if "p_GG_corr" in row and pd.notna(row.get("p_GG_corr")) else p_unc
+    eps_hf = min(1.0, eps_hf) if math.isfinite(eps_hf) else 1.0
+    p_hf = float(sps.f.sf(f, df1 * eps_hf, df2 * eps_hf))
+    res.statistic = f
+    res.df = [df1 * eps_gg, df2 * eps_gg]
+    res.p_value = p_gg
+    res.effect_size = float(row["np2"])
+    res.ci95 = _pct_ci(partial_eta_squared(x[_boot_index(len(x), seed)]))
+    if res.ci95:
+        res.ci95_of = f"partial eta squared (percentile bootstrap, {N_BOOT} resamples, seed {seed})"
+    w = float(row["W_spher"]) if "W_spher" in row and pd.notna(row.get("W_spher")) else None
+    pw = float(row["p_spher"]) if "p_spher" in row and pd.notna(row.get("p_spher")) else None
+    res.details.update({"df_uncorrected": [df1, df2], "p_uncorrected": p_unc,
+                        "epsilon_gg": eps_gg, "p_gg": p_gg, "epsilon_hf": eps_hf, "p_hf": p_hf,
+                        "mauchly_w": w, "mauchly_p": pw})
+    if k == 2:
+        res.note = "2 conditions: sphericity holds trivially (epsilon = 1)"
+    else:
+        res.note = (f"Greenhouse-Geisser corrected (epsilon = {eps_gg:.2f}); Mauchly's W = "
+                    f"{w:.2f}, p = {pw:.3f}; Huynh-Feldt p = {p_hf:.3f}; uncorrected p = {p_unc:.3f}"
+                    if w is not None and pw is not None else
+                    f"Greenhouse-Geisser corrected (epsilon = {eps_gg:.2f}); uncorrected p = {p_unc:.3f}")
+    return res
+
+
+# ---------------------------------------------------------------------------------------------
+# Wilcoxon signed-rank with the Hodges-Lehmann estimate
+# ---------------------------------------------------------------------------------------------
+def signrank_counts(n: int) -> np.ndarray:
+    """Number of sign assignments giving each W+ = 0..n(n+1)/2 (the exact null distribution)."""
+    counts = np.zeros(n * (n + 1) // 2 + 1, dtype=float)
+    counts[0] = 1
+    for i in range(1, n + 1):
+        counts[i:] = counts[i:] + counts[:-i].copy()
+    return counts
+
+
+def hodges_lehmann(d: Sequence[float], level: float = 0.95) -> dict:
+    """HL estimate (median of Walsh averages) and its exact CI at the signed-rank critical value.
+
+    As R's wilcox.test(conf.int = TRUE) for n < 50 without ties: with the Walsh averages sorted,
+    the CI is [w_(c), w_(M + 1 - c)], c = qsignrank(alpha / 2, n) (at least 1), M = n (n + 1) / 2;
+    the achieved confidence is 1 - 2 P(W+ <= c - 1).
+    """
+    d = np.asarray(d, float)
+    n = len(d)
+    i, j = np.triu_indices(n)
+    walsh = np.sort((d[i] + d[j]) / 2)
+    out = {"estimate": float(np.median(walsh)), "ci": None, "achieved_level": None, "n": n}
+    if n < 1:
+        return out
+    cdf = np.cumsum(signrank_counts(n)) / 2.0 ** n
+    alpha = 1 - level
+    c = int(np.searchsorted(cdf, alpha / 2 - 1e-12))   # smallest c with P(W+ <= c) >= alpha/2
+    c = max(c, 1)
+    m = len(walsh)
+    out["ci"] = [float(walsh[c - 1]), float(walsh[m - c])]
+    out["achieved_level"] = float(1 - 2 * cdf[c - 1]) if c - 1 < len(cdf) else None
+    return out
+
+
+def rank_biserial(d: np.ndarray) -> np.ndarray:
+    """Matched-pairs rank-biserial r = (W+ - W-) / (W+ + W-) of (..., n) arrays (zeros dropped)."""
+    d = np.asarray(d, float)
+    absd = np.where(d == 0, np.nan, np.abs(d))
+    r = sps.rankdata(absd, axis=-1, nan_policy="omit") if d.ndim > 1 else sps.rankdata(absd[~np.isnan(absd)])
+    if d.ndim == 1:
+        nz = d[d != 0]
+        wp, wm = r[nz > 0].sum(), r[nz < 0].sum()
+        return np.asarray((wp - wm) / (wp + wm) if wp + wm else np.nan)
+    r = np.where(np.isnan(absd), 0, r)
+    wp = (r * (d > 0)).sum(axis=-1)
+    wm = (r * (d < 0)).sum(axis=-1)
+    with np.errstate(all="ignore"):
+        return np.where(wp + wm > 0, (wp - wm) / (wp + wm), np.nan)
+
+
+def wilcoxon(x: Sequence[float], y: Sequence[float], name: str, measure: str = "", seed: int = 0,
+             details: dict | None = None) -> TestResult:
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    d = x - y
+    nz = d[d != 0]
+    res = TestResult(name=name, test="wilcoxon", measure=measure, n=len(nz),
+                     effect_size_name="rank-biserial r", details=dict(details or {}))
+    res.details.update({"n_pairs": len(d), "n_zero_dropped": int(len(d) - len(nz)),
+                        "n_nonzero": len(nz), "median_difference": float(np.median(d)) if len(d) else None})
+    if len(nz) < 2:
+        res.note = (f"needs at least 2 pairs with a difference; has {len(d)} pairs, {len(nz)} "
+                    "non-zero")
+        return res
+    r = sps.wilcoxon(nz)
+    res.statistic, res.p_value = float(r.statistic), float(r.pvalue)
+    ties = len(np.unique(np.abs(nz))) < len(nz)
+    res.details["method"] = "exact" if len(nz) <= 50 and not ties else "normal approximation"
+    res.effect_size = float(rank_biserial(nz)) + 0.0
+    rb = rank_biserial(nz[_boot_index(len(nz), seed)])
+    res.ci95 = _pct_ci(rb)
+    if res.ci95:
+        res.ci95_of = f"rank-biserial r (percentile bootstrap, {N_BOOT} resamples, seed {seed})"
+    hl = hodges_lehmann(nz)
+    res.estimate, res.estimate_ci = hl["estimate"], hl["ci"]
+    res.estimate_name = "Hodges-Lehmann estimate of the difference (first minus second)"
+    res.details["hl_achieved_level"] = hl["achieved_level"]
+    notes = []
+    if len(d) > len(nz):
+        notes.append(f"{len(d) - len(nz)} of {len(d)} pairs had no difference and were dropped "
+                     f"(n = {len(nz)})")
+    if ties:
+        notes.append("tied differences: normal approximation; the HL interval's level is then approximate")
+    res.note = "; ".join(notes)
+    return res
+
+
+# ---------------------------------------------------------------------------------------------
+# Paired t
+# ---------------------------------------------------------------------------------------------
+def dz_ci(t: float, n: int, level: float = 0.95) -> list[float] | None:
+    """CI of Cohen's d_z by inverting the noncentral t (Cumming & Finch 2001)."""
+    df = n - 1
+    if df < 1 or not math.isfinite(t):
+        return None
+    a = (1 - level) / 2
+
+    def solve(target: float) -> float:
+        f = lambda ncp: sps.nct.cdf(t, df, ncp) - target  # noqa: E731
+        lo, hi = t - 20 - 3 * abs(t), t + 20 + 3 * abs(t)
+        return optimize.brentq(f, lo, hi)
+
+    try:
+        return [solve(1 - a) / math.sqrt(n), solve(a) / math.sqrt(n)]
+    except ValueError:
+        return None
+
+
+def paired_t(x: Sequence[float], y: Sequence[float], name: str, measure: str = "",
+             details: dict | None = None) -> TestResult:
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    d = x - y
+    n = len(d)
+    res = TestResult(name=name, test="ttest", measure=measure, n=n, df=n - 1,
+                     effect_size_name="Cohen's d_z", details=dict(details or {}))
+    if n < 2 or np.std(d) == 0:
+        res.note = f"needs at least 2 pairs whose differences vary; has {n}"
+        return res
+    r = sps.ttest_rel(x, y)
+    res.statistic, res.p_value = float(r.statistic), float(r.pvalue)
+    m, sd = float(d.mean()), float(d.std(ddof=1))
+    h = float(sps.t.ppf(0.975, n - 1)) * sd / math.sqrt(n)
+    res.estimate, res.estimate_ci = m, [m - h, m + h]
+    res.estimate_name = "mean difference (first minus second)"
+    res.effect_size = m / sd
+    res.ci95 = dz_ci(res.statistic, n)
+    res.ci95_of = "Cohen's d_z (noncentral t)" if res.ci95 else None
+    return res
+
+
+# ---------------------------------------------------------------------------------------------
+# Pairs
+# ---------------------------------------------------------------------------------------------
+def holm(results: list[TestResult]) -> None:
+    from statsmodels.stats.multitest import multipletests
+
+    ran = [r for r in results if r.ran]
+    if not ran:
+        return
+    adj = multipletests([r.p_value for r in ran], method="holm")[1]
+    for r, p in zip(ran, adj):
+        r.p_adjusted = float(p)
+        r.details["correction"] = f"Holm over {len(ran)} comparisons"
