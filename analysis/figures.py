@@ -1,9 +1,15 @@
-"""matplotlib (Agg) figures: each shows every participant as well as the summary.
+"""matplotlib (Agg) figures for a paper: every participant and the summary, in PDF, SVG and PNG.
 
-Per-mode figures: one grey line per participant joining their modes, a dot per value, and the
-mean with its t-based 95 % CI (black). The per-skill figure: one dot per skill (its success
-percentage), bars for the pooled percentage per skill x mode (Table II).
-All figures are FIG_SIZE inches at DPI (960 x 600 pixels).
+Each figure is written at two widths, a 3.5 in column (`<name>.png/.pdf/.svg`) and a 7 in page
+width (`<name>_wide.*`), with fonts sized for print (8 pt at column width).
+- Per-condition figures: one grey line per participant joining their conditions, a dot per
+  value; the summary matches the tests: Likert items and bounded scores show the median with
+  the interquartile range on the instrument's full scale with its anchors; times and counts the
+  mean with its t-based 95 % CI. The teaching-time figure draws the time limit and marks the
+  sessions that the limit ended (locked).
+- The per-task robustness figure: pooled success proportion per task x condition (bars) with
+  n and Wilson 95 % CIs (statsmodels), each participant's skill as a dot; task-valid success
+  beside the paper's planning success when the results have it.
 """
 
 from __future__ import annotations
@@ -17,112 +23,180 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from analysis.load import MODE_NAMES, TABLE_ORDER, TASK_NAMES  # noqa: E402
-from analysis.stats import mean_ci  # noqa: E402
+from analysis.design import Design, Measure  # noqa: E402
+from analysis.stats import mean_ci, wilson_ci  # noqa: E402
 from analysis.tables import table2_numeric  # noqa: E402
 
-FIG_SIZE = (8.0, 5.0)
-DPI = 120
-COLORS = {"G": "#4C72B0", "K": "#DD8452", "KG": "#55A868"}
-
-#: file name -> (column, y label, title)
-PER_MODE = {
-    "teaching_time.png": ("teaching_time_s", "Teaching time (s)", "Teaching time per mode"),
-    "difficulty.png": ("difficulty", "Difficulty rating", "Perceived difficulty per mode"),
-    "robustness.png": ("env_successes", "Planning successes (of environments tried)",
-                       "Constraint robustness per mode"),
-}
+WIDTHS = {"": 3.5, "_wide": 7.0}        # file suffix -> width in inches
+HEIGHT_RATIO = 0.75
+DPI = 300
+FORMATS = ("png", "pdf", "svg")
+PALETTE = ("#4C72B0", "#DD8452", "#55A868", "#C44E52", "#8172B3", "#937860", "#DA8BC3")
+RC = {"font.size": 8, "axes.titlesize": 8, "axes.labelsize": 8, "xtick.labelsize": 7,
+      "ytick.labelsize": 7, "legend.fontsize": 7, "svg.fonttype": "none", "pdf.fonttype": 42}
 
 
-def per_mode_figure(table: pd.DataFrame, column: str, ylabel: str, title: str, path: str | Path,
-                    jitter_seed: int = 0) -> Path:
-    fig, ax = plt.subplots(figsize=FIG_SIZE, dpi=DPI)
-    xs = {c: i for i, c in enumerate(TABLE_ORDER)}
-    rng = np.random.default_rng(jitter_seed)
-    wide = table.pivot_table(index="participant", columns="condition", values=column,
-                             aggfunc="first").reindex(columns=list(TABLE_ORDER))
-    jit = {p: rng.uniform(-0.08, 0.08) for p in wide.index}
-    n_people = 0
-    for p, r in wide.iterrows():
-        vals = r.to_numpy(float)
-        if not np.isfinite(vals).any():
-            continue
-        n_people += 1
-        x = np.arange(len(TABLE_ORDER)) + jit[p]
-        ax.plot(x, vals, color="0.6", lw=0.9, alpha=0.7, zorder=1)   # NaN breaks the line
-        ax.scatter(x, vals, c=[COLORS[c] for c in TABLE_ORDER], s=22, alpha=0.85, zorder=2,
-                   edgecolors="white", linewidths=0.4)
-    for c in TABLE_ORDER:
-        v = wide[c].dropna().to_numpy(float)
-        if not len(v):
-            continue
-        m = v.mean()
-        lo, hi = mean_ci(v)
-        if np.isfinite(lo):
-            ax.errorbar(xs[c] + 0.28, m, yerr=[[m - lo], [hi - m]], fmt="o", color="black",
-                        capsize=5, ms=7, zorder=3)
-        else:
-            ax.plot(xs[c] + 0.28, m, "o", color="black", ms=7, zorder=3)
-        ax.annotate(f"{m:.1f}", (xs[c] + 0.34, m), fontsize=8, va="center")
-    ax.set_xticks(range(len(TABLE_ORDER)))
-    ax.set_xticklabels([f"{MODE_NAMES[c]}\n(n={int(wide[c].notna().sum())})" for c in TABLE_ORDER])
-    ax.set_xlim(-0.5, len(TABLE_ORDER) - 0.3)
-    ax.set_ylabel(ylabel)
-    ax.set_title(f"{title}\n(lines: {n_people} participants; black: mean ± 95 % CI)", fontsize=10)
-    if column == "env_successes" and table["env_total"].notna().any():
-        ax.set_ylim(-0.5, float(table["env_total"].max()) + 0.5)
-    ax.grid(axis="y", alpha=0.3)
-    return _save(fig, path)
+def colors(design: Design) -> dict[str, str]:
+    return {c: PALETTE[i % len(PALETTE)] for i, c in enumerate(design.display_order)}
 
 
-def _save(fig, path: str | Path) -> Path:
-    fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path)
+def _save(fig, out: Path, name: str) -> list[Path]:
+    fig.tight_layout(pad=0.3)
+    paths = []
+    for fmt in FORMATS:
+        p = out / f"{name}.{fmt}"
+        fig.savefig(p, dpi=DPI if fmt == "png" else None)
+        paths.append(p)
     plt.close(fig)
-    return path
+    return paths
 
 
-def robustness_by_skill_figure(table: pd.DataFrame, path: str | Path) -> Path:
-    fig, ax = plt.subplots(figsize=FIG_SIZE, dpi=DPI)
-    pooled = table2_numeric(table)
+def per_condition_figure(table: pd.DataFrame, m: Measure, design: Design, out: Path, name: str,
+                         width: float, jitter_seed: int = 0) -> list[Path]:
+    order = list(design.display_order)
+    col = colors(design)
+    with plt.rc_context(RC):
+        fig, ax = plt.subplots(figsize=(width, width * HEIGHT_RATIO))
+        rng = np.random.default_rng(jitter_seed)
+        wide = table.pivot_table(index="participant", columns="condition", values=m.key,
+                                 aggfunc="first").reindex(columns=order)
+        jit = {p: rng.uniform(-0.08, 0.08) for p in wide.index}
+        ordinal = m.kind in ("likert", "score")
+        for p, r in wide.iterrows():
+            vals = r.to_numpy(float)
+            if not np.isfinite(vals).any():
+                continue
+            x = np.arange(len(order)) + jit[p]
+            ax.plot(x, vals, color="0.65", lw=0.6, alpha=0.7, zorder=1)
+            ax.scatter(x, vals, c=[col[c] for c in order], s=10, alpha=0.9, zorder=2,
+                       edgecolors="white", linewidths=0.3)
+        if m.key == "teaching_time_s" and "locked" in table:
+            lk = table[table["locked"].fillna(False).astype(bool) & table[m.key].notna()]
+            for _, r in lk.iterrows():
+                x = order.index(r["condition"]) + jit.get(r["participant"], 0)
+                ax.scatter([x], [r[m.key]], marker="x", color="#C00000", s=22, zorder=4,
+                           label="locked (limit reached)" if _ == lk.index[0] else None)
+        for i, c in enumerate(order):
+            v = wide[c].dropna().to_numpy(float)
+            if not len(v):
+                continue
+            if ordinal:
+                med, q1, q3 = np.median(v), np.percentile(v, 25), np.percentile(v, 75)
+                ax.errorbar(i + 0.27, med, yerr=[[med - q1], [q3 - med]], fmt="s", color="black",
+                            capsize=3, ms=4, zorder=3)
+                ax.annotate(f"{med:g}", (i + 0.37, med), fontsize=6, va="center")
+            else:
+                mu = v.mean()
+                lo, hi = mean_ci(v)
+                if np.isfinite(lo):
+                    ax.errorbar(i + 0.27, mu, yerr=[[mu - lo], [hi - mu]], fmt="o", color="black",
+                                capsize=3, ms=4, zorder=3)
+                else:
+                    ax.plot(i + 0.27, mu, "o", color="black", ms=4, zorder=3)
+                ax.annotate(f"{mu:.0f}" if abs(mu) >= 10 else f"{mu:.1f}", (i + 0.37, mu),
+                            fontsize=6, va="center")
+        ax.set_xticks(range(len(order)))
+        ax.set_xticklabels([f"{design.cname(c)}\n(n={int(wide[c].notna().sum())})" for c in order])
+        ax.set_xlim(-0.5, len(order) - 0.35)
+        summary = "median and IQR" if ordinal else "mean and 95 % CI"
+        ax.set_ylabel(m.label)
+        ax.set_title(f"{m.label}\n{int(wide.notna().any(axis=1).sum())} participants; "
+                     f"black: {summary}", fontsize=7)
+        if m.kind == "likert" and m.low is not None and m.high is not None:
+            ticks = list(range(int(m.low), int(m.high) + 1))
+            labels = [str(t) for t in ticks]
+            labels[0] = f"{ticks[0]} {m.anchors[0]}".strip()
+            labels[-1] = f"{ticks[-1]} {m.anchors[1]}".strip()
+            ax.set_yticks(ticks)
+            ax.set_yticklabels(labels)
+            ax.set_ylim(m.low - 0.5, m.high + 0.5)
+        elif m.kind == "score" and m.low is not None:
+            ax.set_ylim(m.low - 0.04 * (m.high - m.low), m.high + 0.04 * (m.high - m.low))
+        elif m.kind == "count" and m.high:
+            ax.set_ylim(-0.5, m.high + 0.5)
+        if m.key == "teaching_time_s" and design.teaching_limit_s:
+            lim = design.teaching_limit_s
+            ax.axhline(lim, color="#C00000", lw=0.8, ls="--", zorder=0)
+            ax.annotate(f"limit {lim:g} s", (len(order) - 0.4, lim), fontsize=6, color="#C00000",
+                        ha="right", va="bottom")
+            ax.set_ylim(0, lim * 1.08)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(loc="lower right", frameon=False)
+        ax.grid(axis="y", alpha=0.3, lw=0.5)
+        return _save(fig, out, name)
+
+
+def robustness_by_task_figure(table: pd.DataFrame, design: Design, out: Path, name: str,
+                              width: float) -> list[Path]:
+    pooled = table2_numeric(table, design)
     tasks = list(dict.fromkeys(pooled["task"]))
+    order = list(design.display_order)
+    col = colors(design)
+    task_valid = "task_percent" in pooled
     ok = table.dropna(subset=["env_successes", "env_total"])
-    width = 0.26
+    per = (2 if task_valid else 1)
+    width_bar = 0.8 / (len(order) * per)
     rng = np.random.default_rng(0)
-    for j, c in enumerate(TABLE_ORDER):
-        for i, task in enumerate(tasks):
-            x = i + (j - 1) * width
-            r = pooled[(pooled["task"] == task) & (pooled["condition"] == c)].iloc[0]
-            if r["total"]:
-                ax.bar(x, r["percent"], width * 0.9, color=COLORS[c], alpha=0.45,
-                       label=MODE_NAMES[c] if i == 0 else None)
-                ax.annotate(f"{r['percent']:.0f}%", (x, r["percent"] + 1.5), ha="center", fontsize=7)
-            sub = ok[(ok["task"] == task) & (ok["condition"] == c)]
-            pct = 100 * sub["env_successes"] / sub["env_total"]
-            ax.scatter(x + rng.uniform(-0.05, 0.05, len(pct)), pct, color=COLORS[c],
-                       edgecolors="black", linewidths=0.5, s=20, zorder=3)
-    ax.set_xticks(range(len(tasks)))
-    ax.set_xticklabels([TASK_NAMES.get(t, t) for t in tasks])
-    ax.set_ylabel("Planning success (%)")
-    ax.set_ylim(0, 108)
-    ax.set_title("Constraint robustness per skill and mode\n(bars: pooled success; dots: one "
-                 "participant's skill)", fontsize=10)
-    ax.legend(frameon=False, fontsize=8)
-    ax.grid(axis="y", alpha=0.3)
-    return _save(fig, path)
+    with plt.rc_context(RC):
+        fig, ax = plt.subplots(figsize=(width, width * HEIGHT_RATIO))
+        for j, c in enumerate(order):
+            for i, task in enumerate(tasks):
+                r = pooled[(pooled["task"] == task) & (pooled["condition"] == c)].iloc[0]
+                for h, (pre, hatch) in enumerate((("", None), ("task_", "////"))[:per]):
+                    s, t = r[f"{pre}successes"], r[f"{pre}total"]
+                    x = i - 0.4 + width_bar * (j * per + h + 0.5)
+                    if not t:
+                        continue
+                    pct = 100 * s / t
+                    lo, hi = wilson_ci(s, t)
+                    ax.bar(x, pct, width_bar * 0.92, color=col[c] if not hatch else "white",
+                           edgecolor=col[c], hatch=hatch, alpha=0.55 if not hatch else 1.0, lw=0.6,
+                           label=(design.cname(c) + (" (task-valid)" if hatch else "")) if i == 0 else None)
+                    ax.errorbar(x, pct, yerr=[[pct - 100 * lo], [100 * hi - pct]], color="black",
+                                lw=0.6, capsize=1.5)
+                    ax.annotate(f"n={int(r['skills'])}", (x, 1), ha="center", fontsize=5, rotation=90,
+                                va="bottom")
+                    if not hatch:
+                        sub = ok[(ok["task"] == task) & (ok["condition"] == c)]
+                        pct_s = 100 * sub["env_successes"] / sub["env_total"]
+                        ax.scatter(x + rng.uniform(-0.02, 0.02, len(pct_s)), pct_s, color=col[c],
+                                   edgecolors="black", linewidths=0.3, s=7, zorder=3)
+        ax.set_xticks(range(len(tasks)))
+        ax.set_xticklabels([design.task_name(t) for t in tasks])
+        ax.set_ylabel("Success (%) of environments tried")
+        ax.set_ylim(0, 105)
+        ax.set_title("Robustness per task and condition\nbars: pooled, Wilson 95 % CI; dots: one "
+                     "skill" + ("; hatched: task-valid" if task_valid else ""), fontsize=7)
+        ax.legend(frameon=False, ncol=min(3, len(order) * per), loc="upper center",
+                  bbox_to_anchor=(0.5, -0.12))
+        ax.grid(axis="y", alpha=0.3, lw=0.5)
+        return _save(fig, out, name)
 
 
-def write_figures(table: pd.DataFrame, out: str | Path, robustness: bool = True) -> list[Path]:
-    """All figures into `out`; robustness figures only when the table has robustness results."""
+def figure_measures(table: pd.DataFrame, design: Design) -> list[Measure]:
+    """The per-condition figures to draw: the design's measures with data, then robustness."""
+    out = [m for m in design.measures() if m.key in table and table[m.key].notna().any()]
+    tot = table["env_total"].max() if table["env_total"].notna().any() else None
+    for key, label in (("env_successes", "Planning successes"),
+                       ("env_task_successes", "Task-valid successes")):
+        if key in table and table[key].notna().any():
+            out.append(Measure(key, f"{label} (of {tot:g} environments)" if tot else label, "count",
+                               0, float(tot) if tot else None))
+    return out
+
+
+def write_figures(table: pd.DataFrame, design: Design, out: str | Path) -> dict[str, list[Path]]:
+    """Every figure into `out` at both widths; {figure name: files written}."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    has_rob = robustness and bool(table["env_successes"].notna().any())
-    for name, (col, ylabel, title) in PER_MODE.items():
-        if col == "env_successes" and not has_rob:
-            continue
-        paths.append(per_mode_figure(table, col, ylabel, title, out / name))
-    if has_rob:
-        paths.append(robustness_by_skill_figure(table, out / "robustness_by_skill.png"))
-    return paths
+    written: dict[str, list[Path]] = {}
+    for m in figure_measures(table, design):
+        name = {"teaching_time_s": "teaching_time", "env_successes": "robustness",
+                "env_task_successes": "robustness_task"}.get(m.key, m.key)
+        for suffix, w in WIDTHS.items():
+            written[name + suffix] = per_condition_figure(table, m, design, out, name + suffix, w)
+    if table["env_successes"].notna().any():
+        for suffix, w in WIDTHS.items():
+            written["robustness_by_skill" + suffix] = robustness_by_task_figure(
+                table, design, out, "robustness_by_skill" + suffix, w)
+    return written

@@ -1,16 +1,17 @@
 """The report folder: tidy data, Tables I and II, statistics, figures, report.md / report.html.
 
 `build_report(path, out=None, ...)` loads a sessions folder or CSV, evaluates robustness
-(cached), runs the statistics and writes:
+(cached in the user's cache folder, shared by every report), runs the statistics the design and
+its analysis plan call for and writes:
 
-    tidy.csv          one row per participant x condition (the documented CSV columns)
-    table1.csv        Table I: participant x mode successes, Average / SD / Total rows
-    table2.csv        Table II: success percentage by skill x mode
-    environments.csv  per skill x environment robustness rows (when evaluated)
-    stats.json        descriptives, every test (name, statistic, df, p, effect size, n), problems
-    *.png             figures
-    report.md         the findings, figures linked relatively
-    report.html       the same, self-contained (figures embedded as base64)
+    tidy.csv            one row per participant x condition (the documented CSV columns)
+    table1.csv/.tex     Table I (display strings; LaTeX booktabs); table1_counts.csv: integers
+    table2.csv/.tex     Table II: percent and integer counts per task x condition; LaTeX
+    environments.csv    per skill x environment robustness rows (when evaluated)
+    stats.json          design, plan, descriptives, every test (role, APA string), order models
+    <figure>.png/.pdf/.svg and <figure>_wide.*   figures at 3.5 in and 7 in
+    report.md           the findings: primary results first, then secondary and exploratory
+    report.html         the same, self-contained (figures embedded)
 
 Default output folder (`default_out`): `<sessions folder>/report/` for a folder of sessions,
 `<folder of the CSV>/<csv name>_report/` for a CSV. Never a participant's folder.
@@ -24,12 +25,17 @@ import html
 import json
 import math
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import pandas as pd
 
 from analysis import figures, stats, tables
-from analysis.load import CONDITIONS, MODE_NAMES, TABLE_ORDER, Problem, StudyData, load, session_segments
+from analysis.apa import p as apa_p
+from analysis.design import Design
+from analysis.load import AnalysisInputError, Problem, StudyData, load, session_segments
+
+#: how many problems of one kind report.md lists (stats.json has them all)
+REPORT_PROBLEMS_PER_KIND = 40
 
 
 @dataclasses.dataclass
@@ -54,66 +60,145 @@ def default_out(path: str | Path) -> Path:
 
 def _check_out(out: Path, data: StudyData) -> None:
     if session_segments(out):
-        raise ValueError(f"{out} holds a session log: refusing to write a report into a "
-                         "participant's folder; choose another --out")
+        raise AnalysisInputError(f"{out} holds a session log: refusing to write a report into a "
+                                 "participant's folder; choose another --out")
     sources = {Path(s).resolve() for s in data.table["source"].dropna() if Path(str(s)).is_dir()}
     if out.resolve() in sources:
-        raise ValueError(f"{out} is a participant's folder; choose another --out")
+        raise AnalysisInputError(f"{out} is a participant's folder; choose another --out")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as e:
+        raise AnalysisInputError(f"cannot write the report into {out}: {e.strerror or e}. Fix: "
+                                 "choose a folder you can write to with --out DIR") from None
+
+
+def check_measures(data: StudyData, measures: Sequence[str] | None) -> list[str]:
+    """The measures to analyse; AnalysisInputError naming a measure that has no data at all."""
+    t = data.table
+    if not len(t):
+        raise AnalysisInputError(f"{data.source}: no participant x condition row could be read "
+                                 "(see the problems above); nothing to analyse")
+    design = data.design
+    known = [m.key for m in design.measures()] + ["env_successes", "env_task_successes", "preference"]
+    asked = list(measures) if measures else None
+    if asked:
+        bad = [m for m in asked if m not in known]
+        if bad:
+            raise AnalysisInputError(f"--measures: unknown {', '.join(bad)}; this study's measures "
+                                     f"are {', '.join(known)}")
+    empty = []
+    for key in asked or [m.key for m in design.measures()] + (["preference"] if design.has_preference else []):
+        if key not in t:
+            if data.kind == "csv" and not asked:
+                continue          # a CSV analyses the measures it has columns for
+            empty.append(key)
+        elif key == "preference":
+            if not t[key].notna().any():
+                empty.append(key)
+        elif not stats.has_data(t, key):
+            empty.append(key)
+    if empty:
+        raise AnalysisInputError(f"{data.source}: no data for {', '.join(empty)} (every "
+                                 "participant's value is missing; see the data problems). Fix: "
+                                 "supply the values, or analyse the other measures with --measures "
+                                 + ",".join(k for k in known if k not in empty and
+                                            (stats.has_data(t, k) if k != "preference"
+                                             else t[k].notna().any())))
+    return asked or known
 
 
 def build_report(path: str | Path, out: str | Path | None = None, *, n_jobs: int = 1,
                  robustness: bool = True, progress: bool = True, seed: int = 0,
-                 evaluator: Callable | None = None) -> Report:
+                 evaluator: Callable | None = None, protocol: Any = None,
+                 cache_dir: str | Path | None = None, use_cache: bool = True,
+                 measures: Sequence[str] | None = None) -> Report:
     """Load, evaluate, analyse and write the report folder; returns what was written."""
-    from analysis.robustness import evaluate_table
+    from analysis.robustness import default_cache_dir, evaluate_table
 
-    data = load(path)
+    data = load(path, protocol)
     out = Path(out) if out is not None else default_out(path)
+    keep = check_measures(data, measures)
     _check_out(out, data)
-    out.mkdir(parents=True, exist_ok=True)
     problems = list(data.problems)
     table = data.table
     n_eval = n_cached = 0
     env_rows = pd.DataFrame()
     has_skills = table["skill"].map(lambda s: s is not None).any() if len(table) else False
+    cache = (Path(cache_dir) if cache_dir else default_cache_dir()) if use_cache else None
     if robustness and has_skills:
-        run = evaluate_table(table, out / ".cache" / "robustness", n_jobs=n_jobs, progress=progress,
-                             seed=seed, evaluator=evaluator)
+        run = evaluate_table(table, cache, n_jobs=n_jobs, progress=progress, seed=seed,
+                             evaluator=evaluator)
         table, env_rows, n_eval, n_cached = run.table, run.environments, run.evaluated, run.cached
         problems.extend(run.problems)
     elif not robustness and has_skills and table["env_successes"].isna().all():
         problems.append(Problem("no_robustness", "robustness not evaluated (--no-robustness)"))
+    if measures:   # only the measures asked for: the others' values are left out
+        table = table.copy()
+        for k in [m.key for m in data.design.measures()] + ["env_successes", "env_task_successes"]:
+            if k not in keep and k in table:
+                table[k] = float("nan")
+        if "preference" not in keep:
+            table["preference"] = None
     data = dataclasses.replace(data, table=table, problems=problems)
+    design = data.design
 
-    st = stats.analyze(table, seed=seed)
+    st = stats.analyze(table, design, seed=seed)
     st["source"] = str(Path(path))
     st["data_problems"] = [p.to_dict() for p in problems]
-    st["robustness_cache"] = {"evaluated": n_eval, "cached": n_cached}
+    st["robustness_cache"] = {"evaluated": n_eval, "cached": n_cached,
+                              "folder": str(cache) if cache else None}
 
     files: dict[str, Path] = {}
+    try:
+        files.update(_write_tables(data, design, table, out, env_rows))
+        files["stats.json"] = out / "stats.json"
+        files["stats.json"].write_text(json.dumps(st, indent=2, allow_nan=False) + "\n")
+        figs = figures.write_figures(table, design, out)
+        for paths in figs.values():
+            for p in paths:
+                files[p.name] = p
+        blocks = _blocks(data, st, tables.table1(table, design),
+                         tables.table2(table, design, with_counts=True), files)
+        files["report.md"] = out / "report.md"
+        files["report.md"].write_text(_markdown(blocks))
+        files["report.html"] = out / "report.html"
+        files["report.html"].write_text(_html(blocks, out))
+    except OSError as e:
+        raise AnalysisInputError(f"writing the report into {out} failed: {e.strerror or e} "
+                                 f"({getattr(e, 'filename', '') or ''}). Files written before are "
+                                 "intact. Fix: free space or choose another --out") from None
+    summary = terminal_summary(st, problems, out, design)
+    return Report(out, files, data, st, problems, summary, n_eval, n_cached)
+
+
+def _write_tables(data: StudyData, design: Design, table: pd.DataFrame, out: Path,
+                  env_rows: pd.DataFrame) -> dict[str, Path]:
+    files = {}
     files["tidy.csv"] = out / "tidy.csv"
     data.export().to_csv(files["tidy.csv"], index=False)
-    t1 = tables.table1(table)
-    t2 = tables.table2(table)
-    files["table1.csv"] = out / "table1.csv"
-    t1.to_csv(files["table1.csv"], index=False)
-    files["table2.csv"] = out / "table2.csv"
-    t2.to_csv(files["table2.csv"], index=False)
+    if table["env_successes"].notna().any():
+        t1 = tables.table1(table, design)
+        files["table1.csv"] = out / "table1.csv"
+        t1.to_csv(files["table1.csv"], index=False)
+        files["table1_counts.csv"] = out / "table1_counts.csv"
+        tables.table1_numeric(table, design).to_csv(files["table1_counts.csv"])
+        files["table1.tex"] = out / "table1.tex"
+        files["table1.tex"].write_text(tables.to_latex(t1, design.profile.table1_title,
+                                                       "tab:robustness-participants", 3))
+        t2 = tables.table2_counts(table, design)
+        files["table2.csv"] = out / "table2.csv"
+        t2.to_csv(files["table2.csv"], index=False)
+        files["table2.tex"] = out / "table2.tex"
+        files["table2.tex"].write_text(tables.to_latex(tables.table2(table, design, with_counts=True),
+                                                       design.profile.table2_title,
+                                                       "tab:robustness-tasks"))
     if len(env_rows):
         files["environments.csv"] = out / "environments.csv"
         env_rows.to_csv(files["environments.csv"], index=False)
-    files["stats.json"] = out / "stats.json"
-    files["stats.json"].write_text(json.dumps(st, indent=2, allow_nan=False) + "\n")
-    for p in figures.write_figures(table, out):
-        files[p.name] = p
-
-    blocks = _blocks(data, st, t1, tables.table2(table, with_counts=True), files)
-    files["report.md"] = out / "report.md"
-    files["report.md"].write_text(_markdown(blocks))
-    files["report.html"] = out / "report.html"
-    files["report.html"].write_text(_html(blocks, out))
-    summary = terminal_summary(st, problems, out)
-    return Report(out, files, data, st, problems, summary, n_eval, n_cached)
+    return files
 
 
 # ---------------------------------------------------------------------------------------------
@@ -129,41 +214,31 @@ def _num(x: Any, digits: int = 2) -> str:
     return f"{x:.{digits}f}" if isinstance(x, float) else str(x)
 
 
-def _p(p: Any) -> str:
-    if p is None:
-        return "NA"
-    return "< 0.001" if p < 0.001 else f"{p:.3f}"
-
-
-def _peq(p: Any) -> str:
-    """'p = 0.012' or 'p < 0.001'."""
-    text = _p(p)
-    return f"p {text}" if text.startswith("<") else f"p = {text}"
-
-
 def _test_line(t: dict | None) -> str:
     if t is None:
         return "not run"
+    role = f"[{t['role']}] "
     if t["p_value"] is None:
-        return f"{t['name']}: not run ({t['note']})"
-    df = t["df"]
-    df_s = f"({_num(df, 0) if not isinstance(df, list) else ', '.join(_num(d, 0) for d in df)})" if df is not None else ""
-    eff = f", {t['effect_size_name']} = {_num(t['effect_size'])}" if t["effect_size"] is not None else ""
-    holm = f" (Holm {_p(t['p_adjusted'])})" if t.get("p_adjusted") is not None else ""
-    return (f"{t['name']}: statistic{df_s} = {_num(t['statistic'])}, {_peq(t['p_value'])}{holm}"
-            f"{eff}, n = {t['n']}")
+        return f"{role}{t['name']}: not run ({t['note']})"
+    line = f"{role}{t['name']}: {t['apa']}"
+    if t["test"] != "chisquare" and t["test"] != "exact_multinomial":
+        line += f"; n = {t['n']}"
+    if t.get("note"):
+        line += f" ({t['note']})"
+    return line
 
 
-def _desc_table(desc: dict, digits: int = 1) -> pd.DataFrame:
+def _desc_table(desc: dict, order: Sequence[str], digits: int = 1) -> pd.DataFrame:
     rows = []
-    for c in TABLE_ORDER:
+    for c in order:
         d = desc.get(c)
         if not d:
             continue
-        rows.append({"Mode": d["mode"], "n": d["n"], "Mean": _num(d["mean"], digits),
+        rows.append({"Condition": d["mode"], "n": d["n"], "Mean": _num(d["mean"], digits),
                      "SD": _num(d["sd"], digits),
-                     "95 % CI": f"{_num(d['ci95'][0], digits)} to {_num(d['ci95'][1], digits)}",
-                     "Median": _num(d["median"], digits)})
+                     "95 % CI of mean": f"{_num(d['ci95'][0], digits)} to {_num(d['ci95'][1], digits)}",
+                     "Median": _num(d["median"], digits),
+                     "IQR": f"{_num(d['q1'], digits)} to {_num(d['q3'], digits)}"})
     return pd.DataFrame(rows)
 
 
@@ -171,85 +246,202 @@ def _tests_table(st: dict) -> pd.DataFrame:
     rows = []
     for t in st["tests"]:
         df = t["df"]
-        rows.append({"Test": t["name"], "Statistic": _num(t["statistic"]),
-                     "df": (", ".join(_num(d, 0) for d in df) if isinstance(df, list)
+        rows.append({"Role": t["role"], "Test": t["name"], "Statistic": _num(t["statistic"]),
+                     "df": (", ".join(_num(d, 2) for d in df) if isinstance(df, list)
                             else (_num(df, 0) if df is not None else "")),
-                     "p": _p(t["p_value"]), "p (Holm)": _p(t["p_adjusted"]) if t["p_adjusted"] is not None else "",
+                     "p": apa_p(t["p_value"]).replace("p ", "") if t["p_value"] is not None else "NA",
+                     "p (Holm)": apa_p(t["p_adjusted"]).replace("p ", "") if t["p_adjusted"] is not None else "",
                      "Effect size": (f"{t['effect_size_name']} = {_num(t['effect_size'])}"
+                                     + (f" {_num(t['ci95'])}" if t["ci95"] else "")
                                      if t["effect_size"] is not None else ""),
-                     "95 % CI": ((_num(t["ci95"]) + (" (median diff.)" if t["test"] == "wilcoxon" else ""))
-                                 if t["ci95"] else ""), "n": t["n"],
-                     "Note": t["note"]})
+                     "Estimate": (f"{_num(t['estimate'])} {_num(t['estimate_ci'])}"
+                                  if t.get("estimate") is not None else ""),
+                     "n": t["n"], "Note": t["note"]})
     return pd.DataFrame(rows)
 
 
+def _problem_lines(problems: list[Problem]) -> list[str]:
+    by: dict[str, list[Problem]] = {}
+    for p in problems:
+        by.setdefault(p.kind, []).append(p)
+    lines = []
+    for kind, ps in by.items():
+        for p in ps[:REPORT_PROBLEMS_PER_KIND]:
+            lines.append(f"{p} [{kind}]")
+        if len(ps) > REPORT_PROBLEMS_PER_KIND:
+            lines.append(f"... and {len(ps) - REPORT_PROBLEMS_PER_KIND} more [{kind}] (all in stats.json)")
+    return lines
+
+
+def _fig(files: dict, name: str) -> str | None:
+    return f"{name}.png" if f"{name}.png" in files else None
+
+
 def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files: dict) -> list:
+    design = data.design
+    order = list(design.display_order)
     b: list[tuple] = []
-    b.append(("h1", "Teaching-method study: analysis report"))
+    b.append(("h1", f"{design.name or 'Study'}: analysis report"))
     b.append(("p", f"Source: `{st['source']}` ({data.kind}); {st['n_participants']} participants, "
-                   f"{st['n_rows']} participant x condition rows. All numbers below are computed "
-                   "from these data."))
+                   f"{st['n_rows']} participant x condition rows. Design from {design.source}: "
+                   f"conditions {', '.join(f'{c.name} ({c.id})' for c in design.conditions)}; tasks "
+                   f"{', '.join(design.tasks)}; teaching limit "
+                   f"{_num(design.teaching_limit_s, 0) + ' s' if design.teaching_limit_s else 'not known'}; "
+                   f"instruments {', '.join(design.instruments_after + design.instruments_final) or 'none'}. "
+                   "All numbers below are computed from these data."))
     b.append(("h2", "Data problems"))
     if data.problems:
-        b.append(("ul", [str(p) + f" [{p.kind}]" for p in data.problems]))
+        b.append(("ul", _problem_lines(data.problems)))
     else:
         b.append(("p", "None: every session was complete." if data.kind == "sessions"
                   else "None: every row of the CSV was complete and valid."))
 
-    b.append(("h2", "Preference"))
-    counts = st["preference_counts"]
-    b.append(("p", "Which mode would the participant choose for another task: " +
-              ", ".join(f"{MODE_NAMES[c]} {counts[MODE_NAMES[c]]}" for c in TABLE_ORDER) +
-              f" (n = {sum(counts.values())})."))
-    b.append(("ul", [_test_line(stats.find_test(st, "preference: chi-square")),
-                     _test_line(stats.find_test(st, "preference: exact"))]))
-    for key, title, fig in (("teaching_time_s", "Teaching time (s)", "teaching_time.png"),
-                            ("difficulty", "Difficulty (rating)", "difficulty.png")):
-        b.append(("h2", title))
-        if key in st["descriptives"]:
-            b.append(("table", _desc_table(st["descriptives"][key])))
-        b.append(("ul", [_test_line(t) for t in st["tests"] if t["name"].startswith(key + ":")]))
-        if fig in files:
-            b.append(("img", fig, title))
+    # -- the analysis plan and its primary results
+    plan = st["plan"]
+    b.append(("h2", "Primary results (the analysis plan)"))
+    b.append(("p", ("The protocol declares the analysis plan below ([analysis] table): each "
+                    "measure's primary test and alpha. Every other test in this report is "
+                    "secondary (another test of a planned measure) or exploratory (a measure or "
+                    "analysis the plan does not name) and is not corrected across measures.")
+              if plan["declared"] else
+              ("The protocol declares no analysis plan ([analysis] table); the default below "
+               "(Friedman or Wilcoxon per measure, chi-square for the preference) is labelled "
+               "primary for orientation only: it was not declared before the data were seen.")))
+    lines = []
+    for pp in plan["primary"]:
+        t = next((t for t in st["tests"] if t["measure"] == pp["measure"] and t["test"] == pp["test"]
+                  and t["role"] == "primary"), None)
+        what = f"{pp['measure']} by {pp['test']} (alpha = {pp['alpha']:g})"
+        why = f"; {pp['rationale']}" if pp["rationale"] else ""
+        if t is None:
+            lines.append(f"{what}: no data{why}")
+        elif t["p_value"] is None:
+            lines.append(f"{what}: not run ({t['note']}){why}")
+        else:
+            verdict = "significant" if t["p_value"] < pp["alpha"] else "not significant"
+            lines.append(f"{what}: {t['apa']}, {verdict} at alpha = {pp['alpha']:g}{why}")
+    b.append(("ul", lines))
 
+    # -- preference
+    if any(t["measure"] == "preference" for t in st["tests"]):
+        b.append(("h2", "Preference"))
+        counts = st["preference_counts"]
+        b.append(("p", "Which condition the participant would choose for another task: " +
+                  ", ".join(f"{design.cname(c)} {counts.get(c, 0)}" for c in order) +
+                  f" (n = {sum(counts.values())})."))
+        b.append(("ul", [_test_line(t) for t in st["tests"] if t["measure"] == "preference"]))
+
+    # -- within-subject measures
+    for key, label in st["measures"].items():
+        if key in ("env_successes", "env_task_successes"):
+            continue
+        b.append(("h2", label))
+        b.append(("table", _desc_table(st["descriptives"][key], order)))
+        b.append(("ul", [_test_line(t) for t in _ordered(st, key)]))
+        name = "teaching_time" if key == "teaching_time_s" else key
+        if _fig(files, name):
+            b.append(("img", _fig(files, name), label))
+
+    # -- robustness
     b.append(("h2", "Constraint robustness"))
     if "robustness_totals" in st:
         tot = st["robustness_totals"]
-        b.append(("p", "Planning successes in the task's test environments. Totals: " + "; ".join(
-            f"{tot[c]['mode']} {tot[c]['successes']:g}/{tot[c]['total']:g} "
-            f"({_num(tot[c]['percent'], 1)} %, 95 % CI {_num(tot[c]['ci95_percent'][0], 1)} to "
-            f"{_num(tot[c]['ci95_percent'][1], 1)} %)" for c in TABLE_ORDER) + "."))
-        b.append(("table", _desc_table(st["descriptives"]["env_successes"])))
-        b.append(("ul", [_test_line(t) for t in st["tests"] if t["name"].startswith("env_successes:")]))
-        b.append(("h3", "Table I: successes per participant and mode"))
+        b.append(("p", "Planning successes in the task's test environments (the paper's measure). "
+                       "Totals: " + "; ".join(
+                           f"{tot[c]['mode']} {tot[c]['successes']}/{tot[c]['total']} "
+                           f"({_num(tot[c]['percent'], 1)} %, Wilson 95 % CI "
+                           f"{_num(tot[c]['ci95_percent'][0], 1)} to {_num(tot[c]['ci95_percent'][1], 1)} %)"
+                           for c in order) + "."))
+        if "task_robustness_totals" in st:
+            tt = st["task_robustness_totals"]
+            b.append(("p", "Task-valid successes (the skill plans and its planned execution does "
+                           "the task): " + "; ".join(
+                               f"{tt[c]['mode']} {tt[c]['successes']}/{tt[c]['total']} "
+                               f"({_num(tt[c]['percent'], 1)} %, Wilson 95 % CI "
+                               f"{_num(tt[c]['ci95_percent'][0], 1)} to "
+                               f"{_num(tt[c]['ci95_percent'][1], 1)} %)" for c in order) + "."))
+        for key in ("env_successes", "env_task_successes"):
+            if key in st["measures"]:
+                b.append(("h3", st["measures"][key]))
+                b.append(("table", _desc_table(st["descriptives"][key], order)))
+                b.append(("ul", [_test_line(t) for t in _ordered(st, key)]))
+        b.append(("h3", design.profile.table1_title))
         b.append(("table", t1))
-        b.append(("h3", "Table II: success percentage by skill and mode"))
+        b.append(("h3", design.profile.table2_title))
         b.append(("table", t2))
-        kg = st.get("kgui_pre_vs_post")
-        if kg:
-            b.append(("h3", "K-GUI before vs after the GUI edits"))
-            b.append(("p", f"Mean successes before the edits {_num(kg['pre_edit_mean'])} "
+        for cid, kg in (st.get("pre_vs_post") or {}).items():
+            b.append(("h3", f"{kg['mode']} before vs after the GUI edits"))
+            b.append(("p", f"Mean planning successes before the edits {_num(kg['pre_edit_mean'])} "
                            f"(SD {_num(kg['pre_edit_sd'])}), after {_num(kg['post_edit_mean'])} "
                            f"(SD {_num(kg['post_edit_sd'])}), n = {kg['n']}: {kg['improved']} improved, "
                            f"{kg['worse']} got worse, {kg['same']} unchanged."))
-        for fig, title in (("robustness.png", "Robustness per mode"),
-                           ("robustness_by_skill.png", "Robustness per skill and mode")):
-            if fig in files:
-                b.append(("img", fig, title))
+            b.append(("ul", [_test_line(t) for t in st["tests"] if t["measure"] == "env_successes_edit"
+                             and kg["mode"] in t["name"]]))
+        for name, title in (("robustness", "Planning successes per condition"),
+                            ("robustness_task", "Task-valid successes per condition"),
+                            ("robustness_by_skill", "Robustness per task and condition")):
+            if _fig(files, name):
+                b.append(("img", _fig(files, name), title))
     else:
         b.append(("p", "No robustness results (not evaluated, or no skills)."))
 
+    # -- order and carry-over
+    b.append(("h2", "Order and carry-over (exploratory)"))
+    cf = st["confound"]
+    cells = "; ".join(f"{design.cname(c)}: " + ", ".join(f"{t} {n}" for t, n in row.items())
+                      for c, row in cf["cells"].items())
+    b.append(("p", "Condition x task cell counts (participants): " + cells + f" (cells of "
+                   f"{cf['min_cell']} to {cf['max_cell']})." +
+                   (" Every participant teaches the tasks in the same order, so task and position "
+                    "are one factor: the condition effect is confounded with the task beyond what "
+                    "the counterbalancing balances, and a position effect cannot be told from a "
+                    "task effect." if cf["task_is_position"] else "")))
+    for key, o in st["order"].items():
+        mm = o["mixed_model"]
+        lines = []
+        for label, model in (mm.get("models") or {}).items():
+            if "coefficients" not in model:
+                lines.append(f"{label}: {model.get('note', 'not fitted')}")
+                continue
+            co = "; ".join(f"{name.replace('C(condition)[T.', '').replace('C(position)[T.', 'position ').rstrip(']')} "
+                           f"{_num(v['estimate'])} [{_num(v['ci95'][0])}, {_num(v['ci95'][1])}], "
+                           f"{apa_p(v['p'])}" for name, v in model["coefficients"].items()
+                           if name != "Intercept")
+            wald = "; ".join(f"{term} chi2({w['df']}) = {_num(w['chi2'])}, {apa_p(w['p'])}"
+                             for term, w in model["wald"].items())
+            lines.append(f"MixedLM {model['formula']} (vs {design.cname(mm['reference'])}): {co}. "
+                         f"Wald: {wald}" + ("" if model["converged"] else " (did not converge)"))
+        if mm.get("note"):
+            lines.append(mm["note"])
+        pos = ", ".join(f"position {r['position']}: mean {_num(r['mean'], 1)} (n = {r['n']})"
+                        for r in o["by_position"])
+        lines.append(f"By position: {pos}")
+        b.append(("h3", st["measures"].get(key, key)))
+        b.append(("ul", lines))
+
     b.append(("h2", "All tests"))
     b.append(("table", _tests_table(st)))
-    b.append(("p", "Friedman: scipy.stats.friedmanchisquare on complete cases, Kendall's W = "
-                   "chi2 / (n (k - 1)). Repeated-measures ANOVA: statsmodels AnovaRM on complete "
-                   "cases, partial eta^2. Wilcoxon: scipy.stats.wilcoxon on pairwise complete "
-                   "cases, r = z / sqrt(n), Holm correction over the three pairs. Preference: "
-                   "scipy.stats.chisquare against equal counts, Cohen's w; exact multinomial test by "
-                   "enumeration. Confidence intervals: t-based for means, Wilson for pooled "
-                   "success rates, percentile bootstrap (fixed seed) for Kendall's W and median "
-                   "differences."))
+    b.append(("p", "Methods. Friedman: scipy.stats.friedmanchisquare on complete cases, Kendall's "
+                   "W = chi2 / (n (k - 1)) with a percentile bootstrap CI (2000 resamples of "
+                   "participants, fixed seed). Repeated-measures ANOVA: pingouin.rm_anova on "
+                   "complete cases; Mauchly's test of sphericity; the Greenhouse-Geisser corrected "
+                   "p is reported (Huynh-Feldt and uncorrected in the note); partial eta^2 with a "
+                   "bootstrap CI. Pairs: Wilcoxon signed-rank (scipy; zero differences dropped, "
+                   "the n is the pairs used) with the Hodges-Lehmann estimate and its exact CI "
+                   "(Walsh averages at the signed-rank critical value) and the matched-pairs "
+                   "rank-biserial r; paired t with the mean difference and Cohen's d_z (CI from "
+                   "the noncentral t); both Holm-corrected over the pairs of a measure "
+                   "(statsmodels). Preference: chi-square goodness of fit against equal counts "
+                   "with Cohen's w, and the exact multinomial test. Robustness totals: Wilson "
+                   "intervals (statsmodels proportion_confint). Order: statsmodels MixedLM with a "
+                   "random intercept per participant (REML). Descriptive CIs are t-based."))
     return b
+
+
+def _ordered(st: dict, key: str) -> list[dict]:
+    rank = {"primary": 0, "secondary": 1, "exploratory": 2}
+    ts = [t for t in st["tests"] if t["measure"] == key]
+    return sorted(ts, key=lambda t: rank.get(t["role"], 3))
 
 
 def _markdown(blocks: list) -> str:
@@ -275,6 +467,14 @@ def _inline(text: str) -> str:
     return re.sub(r"`([^`]*)`", r"<code>\1</code>", esc)
 
 
+def _cell(v: Any) -> str:
+    if isinstance(v, float):
+        return "NA" if not math.isfinite(v) else f"{v:.1f}"
+    if v is None or v is pd.NA:
+        return "NA"
+    return str(v)
+
+
 def _html(blocks: list, out: Path) -> str:
     body = []
     for blk in blocks:
@@ -291,49 +491,47 @@ def _html(blocks: list, out: Path) -> str:
                 body.append("<p>(no data)</p>")
                 continue
             head = "".join(f"<th>{html.escape(str(c))}</th>" for c in df.columns)
-            rows = "".join("<tr>" + "".join(
-                f"<td>{html.escape('NA' if isinstance(v, float) and not math.isfinite(v) else (f'{v:.1f}' if isinstance(v, float) else str(v)))}</td>"
-                for v in r) + "</tr>" for r in df.itertuples(index=False))
+            rows = "".join("<tr>" + "".join(f"<td>{html.escape(_cell(v))}</td>" for v in r) + "</tr>"
+                           for r in df.itertuples(index=False))
             body.append(f"<table><thead><tr>{head}</tr></thead><tbody>{rows}</tbody></table>")
         elif kind == "img":
             data = base64.b64encode((out / blk[1]).read_bytes()).decode()
             body.append(f'<figure><img alt="{html.escape(blk[2])}" src="data:image/png;base64,{data}">'
-                        f"<figcaption>{html.escape(blk[2])} ({html.escape(blk[1])})</figcaption></figure>")
+                        f"<figcaption>{html.escape(blk[2])} ({html.escape(blk[1])}; also .pdf, .svg "
+                        "and a 7 in _wide version)</figcaption></figure>")
     style = ("body{font-family:system-ui,sans-serif;max-width:1000px;margin:2em auto;padding:0 1em;"
              "color:#222}table{border-collapse:collapse;margin:1em 0;font-size:0.9em}"
              "td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}th{background:#f3f3f3}"
-             "img{max-width:100%}code{background:#f3f3f3;padding:0 3px}")
+             "img{max-width:600px;width:100%}code{background:#f3f3f3;padding:0 3px}")
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-            "<title>Teaching-method study: analysis report</title>"
+            "<title>Analysis report</title>"
             f"<style>{style}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n")
 
 
-def terminal_summary(st: dict, problems: list[Problem], out: Path) -> str:
+def terminal_summary(st: dict, problems: list[Problem], out: Path, design: Design) -> str:
+    order = list(design.display_order)
     lines = [f"{st['n_participants']} participants, {st['n_rows']} participant x condition rows"]
+    for pp in st["plan"]["primary"]:
+        t = next((t for t in st["tests"] if t["measure"] == pp["measure"] and t["test"] == pp["test"]
+                  and t["role"] == "primary"), None)
+        if t is not None and t["p_value"] is not None:
+            lines.append(f"primary: {pp['measure']}: {t['apa']}")
     counts = st["preference_counts"]
-    chi = stats.find_test(st, "preference: chi-square")
-    ex = stats.find_test(st, "preference: exact")
-    pref = "preference: " + ", ".join(f"{MODE_NAMES[c]} {counts[MODE_NAMES[c]]}" for c in TABLE_ORDER)
-    if chi and chi["p_value"] is not None:
-        pref += (f"; chi2({chi['df']}) = {chi['statistic']:.2f}, {_peq(chi['p_value'])}"
-                 f"; exact multinomial {_peq(ex['p_value'])}")
-    lines.append(pref)
-    header = f"{'':22s}" + "".join(f"{MODE_NAMES[c]:>14s}" for c in TABLE_ORDER)
+    if counts and sum(counts.values()):
+        lines.append("preference: " + ", ".join(f"{design.cname(c)} {counts.get(c, 0)}" for c in order))
+    header = f"{'':24s}" + "".join(f"{design.cname(c)[:13]:>14s}" for c in order)
     lines.append(header)
-    for key, label in (("teaching_time_s", "mean teaching time s"), ("difficulty", "mean difficulty"),
-                       ("env_successes", "mean successes")):
+    for key, label in st["measures"].items():
         d = st["descriptives"].get(key)
-        if not d:
-            continue
-        lines.append(f"{label:22s}" + "".join(f"{_num(d[c]['mean'], 1):>14s}" for c in TABLE_ORDER))
+        lines.append(f"{('mean ' + key)[:24]:24s}" + "".join(f"{_num(d[c]['mean'], 1):>14s}" for c in order))
     if "robustness_totals" in st:
         tot = st["robustness_totals"]
-        lines.append(f"{'total successes':22s}" + "".join(
-            f"{tot[c]['successes']:g}/{tot[c]['total']:g}".rjust(14) for c in TABLE_ORDER))
+        lines.append(f"{'total planning successes':24s}" + "".join(
+            f"{tot[c]['successes']}/{tot[c]['total']}".rjust(14) for c in order))
     if problems:
         lines.append(f"{len(problems)} data problem(s) (see report.md, 'Data problems'):")
         lines += [f"  - {p}" for p in problems[:8]]
         if len(problems) > 8:
             lines.append(f"  ... and {len(problems) - 8} more")
-    lines.append(f"report: {out / 'report.html'} (also report.md, stats.json, table1.csv, table2.csv)")
+    lines.append(f"report: {out / 'report.html'} (also report.md, stats.json, tables as CSV and LaTeX)")
     return "\n".join(lines)

@@ -16,6 +16,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import os
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -75,7 +76,20 @@ def result_to_dict(result: Any) -> dict:
         successes = sum(1 for r in rows if r.get("success"))
     if total is None:
         total = len(rows)
-    return {"successes": int(successes), "total": int(total), "environments": rows}
+    # task-valid success (contract C3): missing in older results -> None (NA), never 0
+    task = result.get("task_successes") if isinstance(result, dict) else getattr(result, "task_successes", None)
+    if task is None and rows and all("task_done" in r for r in rows):
+        task = sum(1 for r in rows if r.get("task_done"))
+    return {"successes": int(successes), "total": int(total),
+            "task_successes": int(task) if task is not None else None, "environments": rows}
+
+
+def default_cache_dir() -> Path:
+    """The user's cache folder for robustness results, shared by every report."""
+    import os
+
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "ckf-study" / "robustness"
 
 
 def environment_key(task: str) -> str:
@@ -146,8 +160,12 @@ def default_evaluator() -> Evaluator | None:
 
 
 class Cache:
-    def __init__(self, root: str | Path, seed: int = 0):
-        self.root, self.seed = Path(root), seed
+    """Content-addressed results: <root>/<environment key>/<skill hash>-seed<seed>.json.
+
+    `root=None` is no cache (nothing read or written)."""
+
+    def __init__(self, root: str | Path | None, seed: int = 0):
+        self.root, self.seed = (Path(root) if root is not None else None), seed
         self._keys: dict[str, str] = {}
 
     def key(self, task: str) -> str:
@@ -159,6 +177,8 @@ class Cache:
         return self.root / self.key(skill.task) / f"{skill.content_hash()}-seed{self.seed}.json"
 
     def get(self, skill: Skill) -> dict | None:
+        if self.root is None:
+            return None
         p = self.path(skill)
         try:
             d = json.loads(p.read_text())
@@ -168,18 +188,26 @@ class Cache:
             return None
         return d
 
-    def put(self, skill: Skill, result: dict) -> Path:
+    def put(self, skill: Skill, result: dict) -> Path | None:
+        if self.root is None:
+            return None
         p = self.path(skill)
-        p.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            p.parent.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            return None    # an unwritable cache only costs time: results are still used
         body = {"skill_hash": skill.content_hash(), "task": skill.task, "seed": self.seed,
                 "environment_key": self.key(skill.task), **result}
-        tmp = p.with_suffix(".tmp")
-        tmp.write_text(json.dumps(body, indent=1))
-        tmp.replace(p)
+        tmp = p.with_suffix(f".{os.getpid()}.tmp")
+        try:
+            tmp.write_text(json.dumps(body, indent=1))
+            tmp.replace(p)
+        except OSError:
+            return None
         return p
 
 
-def evaluate_skills(skills: Sequence[Skill], cache_dir: str | Path, *, n_jobs: int = 1,
+def evaluate_skills(skills: Sequence[Skill], cache_dir: str | Path | None, *, n_jobs: int = 1,
                     progress: bool = True, seed: int = 0, evaluator: Evaluator | None = None
                     ) -> tuple[dict[str, dict], int, int]:
     """{content hash: result dict} for the skills; (results, evaluated now, from cache).
@@ -212,7 +240,7 @@ def evaluate_skills(skills: Sequence[Skill], cache_dir: str | Path, *, n_jobs: i
     return results, len(todo), len(unique) - len(todo)
 
 
-def evaluate_table(table: pd.DataFrame, cache_dir: str | Path, *, n_jobs: int = 1,
+def evaluate_table(table: pd.DataFrame, cache_dir: str | Path | None, *, n_jobs: int = 1,
                    progress: bool = True, seed: int = 0, evaluator: Evaluator | None = None,
                    include_pre_edit: bool = True) -> RobustnessRun:
     """Fill the table's robustness columns from the skills it holds (see module docstring)."""
@@ -251,6 +279,8 @@ def evaluate_table(table: pd.DataFrame, cache_dir: str | Path, *, n_jobs: int = 
             continue
         table.at[i, f"{prefix}env_successes"] = float(res["successes"])
         table.at[i, f"{prefix}env_total"] = float(res["total"])
+        if res.get("task_successes") is not None and f"{prefix}env_task_successes" in table:
+            table.at[i, f"{prefix}env_task_successes"] = float(res["task_successes"])
     return RobustnessRun(table, _env_frame(table, results), problems, n_new, n_cached,
                          available=not cache_only)
 
@@ -265,5 +295,14 @@ def _env_frame(table: pd.DataFrame, results: dict[str, dict]) -> pd.DataFrame:
             for j, env in enumerate(res.get("environments", [])):
                 rows.append({"participant": r["participant"], "condition": r["condition"],
                              "task": r["task"], "which": which, "skill_hash": h, "env_index": j,
-                             **{k: v for k, v in env.items() if not isinstance(v, (dict, list))}})
+                             **_readable(env)})
     return pd.DataFrame(rows)
+
+
+def _readable(env: dict) -> dict:
+    """An environment row for people: scalars only, keyframes numbered from 1 (as everywhere)."""
+    out = {k: v for k, v in env.items() if not isinstance(v, (dict, list))}
+    if "failed_keyframe" in out:
+        fk = out.pop("failed_keyframe")
+        out["failed_keyframe_number"] = int(fk) + 1 if isinstance(fk, (int, float)) and fk == fk else None
+    return out

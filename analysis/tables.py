@@ -1,24 +1,30 @@
-"""The paper's two robustness tables, computed from the tidy table.
+"""Tables I and II for any conditions and tasks, as display tables, count CSVs and LaTeX.
 
-Table I: one row per participant: the mode order (e.g. `G-KG-K`) and planning successes out of
-the environments tried per mode (e.g. `7/15`); then Average, Standard Deviation (sample SD,
-ddof=1) and Total rows. Table II: success percentage by skill (platter, pour, box) x mode,
-pooled over the participants who taught that skill with that mode.
+Table I: one row per participant: the condition order (e.g. `G-KG-K`) and successes out of
+the environments tried per condition (e.g. `7/15`); then Average, Standard Deviation (sample
+SD, ddof=1) and Total rows. Table II: success percentage by task x condition, pooled over the
+participants who taught that task in that condition. When the results carry task-valid
+successes (the skill plans *and* does the task), each condition gets a second column beside the
+paper's planning success.
 
-Cells without a robustness result are "NA"; averages and SDs are over the cells that have one.
-Columns follow the paper's order: GUI, Kinesthetic, K-GUI.
+Columns follow the design's display order (the paper's profile: GUI, Kinesthetic, K-GUI) and
+names; cells without a result are "NA"; averages and SDs are over the cells that have one.
+`*_counts` frames keep the counts as integers (what table1.csv / table2.csv hold besides the
+display strings), and `to_latex` writes a booktabs table.
 """
 
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pandas as pd
 
-from analysis.load import MODE_NAMES, TABLE_ORDER, TASK_NAMES
+from analysis.design import Design
 
 NA = "NA"
+TASK_SUFFIX = ", task-valid"
 
 
 def _fmt(x: float, digits: int = 1) -> str:
@@ -27,84 +33,139 @@ def _fmt(x: float, digits: int = 1) -> str:
     return f"{x:.{digits}f}"
 
 
-def _frac(s: float, t: float) -> str:
-    if s is None or t is None or not (math.isfinite(s) and math.isfinite(t)):
+def _frac(s, t) -> str:
+    if s is None or t is None or pd.isna(s) or pd.isna(t):
         return NA
-    return f"{s:g}/{t:g}"
+    return f"{int(s)}/{int(t)}"
 
 
-def table1_numeric(table: pd.DataFrame) -> pd.DataFrame:
-    """participant x mode: successes and totals (columns `<C>_successes`, `<C>_total`), order."""
-    parts = sorted(table["participant"].unique(), key=_natural)
-    out = pd.DataFrame(index=pd.Index(parts, name="participant"))
-    out["order"] = table.groupby("participant")["order"].first().reindex(parts)
-    for c in TABLE_ORDER:
-        sub = table[table["condition"] == c].set_index("participant")
-        out[f"{c}_successes"] = sub["env_successes"].reindex(parts).astype(float)
-        out[f"{c}_total"] = sub["env_total"].reindex(parts).astype(float)
-    return out
-
-
-def table1(table: pd.DataFrame) -> pd.DataFrame:
-    """Table I as display strings: Participant, Mode Order, GUI, Kinesthetic, K-GUI."""
-    num = table1_numeric(table)
-    rows = []
-    for p, r in num.iterrows():
-        row = {"Participant": p, "Mode Order": r["order"] or NA}
-        for c in TABLE_ORDER:
-            row[MODE_NAMES[c]] = _frac(r[f"{c}_successes"], r[f"{c}_total"])
-        rows.append(row)
-    avg = {"Participant": "Average", "Mode Order": NA}
-    sd = {"Participant": "Standard Deviation", "Mode Order": NA}
-    tot = {"Participant": "Total", "Mode Order": NA}
-    for c in TABLE_ORDER:
-        s = num[f"{c}_successes"].dropna()
-        t = num.loc[s.index, f"{c}_total"]
-        avg[MODE_NAMES[c]] = _fmt(s.mean()) if len(s) else NA
-        sd[MODE_NAMES[c]] = _fmt(s.std(ddof=1)) if len(s) > 1 else NA
-        tot[MODE_NAMES[c]] = _frac(s.sum(), t.sum()) if len(s) else NA
-    rows += [avg, sd, tot]
-    return pd.DataFrame(rows, columns=["Participant", "Mode Order"] + [MODE_NAMES[c] for c in TABLE_ORDER])
-
-
-def table2_numeric(table: pd.DataFrame) -> pd.DataFrame:
-    """task x mode: pooled successes, totals, percent and the number of skills."""
-    tasks = [t for t in TASK_NAMES if t in set(table["task"].dropna())]
-    tasks += sorted(set(table["task"].dropna()) - set(tasks))
-    rows = []
-    ok = table.dropna(subset=["env_successes", "env_total"])
-    for task in tasks:
-        for c in TABLE_ORDER:
-            sub = ok[(ok["task"] == task) & (ok["condition"] == c)]
-            s, t = float(sub["env_successes"].sum()), float(sub["env_total"].sum())
-            rows.append({"task": task, "condition": c, "skills": len(sub), "successes": s,
-                         "total": t, "percent": 100 * s / t if t else math.nan})
-    return pd.DataFrame(rows, columns=["task", "condition", "skills", "successes", "total", "percent"])
-
-
-def table2(table: pd.DataFrame, with_counts: bool = False) -> pd.DataFrame:
-    """Table II: Skill Type x (GUI, Kinesthetic, K-GUI) success percentages (1 decimal).
-
-    `with_counts=True` gives display strings like `56.7% (17/30)`.
-    """
-    num = table2_numeric(table)
-    rows = []
-    for task, g in num.groupby("task", sort=False):
-        row = {"Skill Type": TASK_NAMES.get(task, task)}
-        for _, r in g.iterrows():
-            name = MODE_NAMES[r["condition"]]
-            if with_counts:
-                row[name] = (f"{r['percent']:.1f}% ({r['successes']:g}/{r['total']:g})"
-                             if r["total"] else NA)
-            else:
-                row[name] = round(float(r["percent"]), 1) if r["total"] else np.nan
-        rows.append(row)
-    return pd.DataFrame(rows, columns=["Skill Type"] + [MODE_NAMES[c] for c in TABLE_ORDER])
+def _has_task(table: pd.DataFrame) -> bool:
+    return "env_task_successes" in table and bool(table["env_task_successes"].notna().any())
 
 
 def _natural(s: str):
-    import re
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", str(s))]
+
+
+def order_header(design: Design) -> str:
+    return "Mode Order" if design.profile.name == "kurenkov2015" else "Condition Order"
+
+
+def table1_numeric(table: pd.DataFrame, design: Design) -> pd.DataFrame:
+    """participant x condition counts (`<id>_successes`, `<id>_total`, `<id>_task_successes`), integers."""
+    parts = sorted(table["participant"].unique(), key=_natural)
+    out = pd.DataFrame(index=pd.Index(parts, name="participant"))
+    out["order"] = table.groupby("participant")["order"].first().reindex(parts)
+    task = _has_task(table)
+    for c in design.display_order:
+        sub = table[table["condition"] == c].set_index("participant")
+        out[f"{c}_successes"] = sub["env_successes"].reindex(parts).astype("Float64").astype("Int64")
+        out[f"{c}_total"] = sub["env_total"].reindex(parts).astype("Float64").astype("Int64")
+        if task:
+            out[f"{c}_task_successes"] = (sub["env_task_successes"].reindex(parts)
+                                          .astype("Float64").astype("Int64"))
+    return out
+
+
+def table1(table: pd.DataFrame, design: Design) -> pd.DataFrame:
+    """Table I as display strings: Participant, order, one column per condition (and task-valid)."""
+    num = table1_numeric(table, design)
+    task = _has_task(table)
+    oh = order_header(design)
+    cols = []
+    for c in design.display_order:
+        cols.append((c, "successes", design.cname(c)))
+        if task:
+            cols.append((c, "task_successes", design.cname(c) + TASK_SUFFIX))
+    rows = []
+    for p, r in num.iterrows():
+        row = {"Participant": p, oh: r["order"] or NA}
+        for c, what, label in cols:
+            row[label] = _frac(r[f"{c}_{what}"], r[f"{c}_total"])
+        rows.append(row)
+    avg = {"Participant": "Average", oh: NA}
+    sd = {"Participant": "Standard Deviation", oh: NA}
+    tot = {"Participant": "Total", oh: NA}
+    for c, what, label in cols:
+        s = num[f"{c}_{what}"].dropna().astype(float)
+        t = num.loc[s.index, f"{c}_total"].astype(float)
+        avg[label] = _fmt(s.mean()) if len(s) else NA
+        sd[label] = _fmt(s.std(ddof=1)) if len(s) > 1 else NA
+        tot[label] = _frac(s.sum(), t.sum()) if len(s) else NA
+    rows += [avg, sd, tot]
+    return pd.DataFrame(rows, columns=["Participant", oh] + [label for _, _, label in cols])
+
+
+def table2_numeric(table: pd.DataFrame, design: Design) -> pd.DataFrame:
+    """task x condition: pooled successes (and task-valid), totals, percent, number of skills."""
+    present = list(dict.fromkeys(table["task"].dropna()))
+    tasks = [t for t in design.tasks if t in present] + [t for t in present if t not in design.tasks]
+    ok = table.dropna(subset=["env_successes", "env_total"])
+    task = _has_task(table)
+    rows = []
+    for tk in tasks:
+        for c in design.display_order:
+            sub = ok[(ok["task"] == tk) & (ok["condition"] == c)]
+            s, t = int(sub["env_successes"].sum()), int(sub["env_total"].sum())
+            row = {"task": tk, "condition": c, "skills": int(len(sub)), "successes": s, "total": t,
+                   "percent": 100 * s / t if t else math.nan}
+            if task:
+                st = sub.dropna(subset=["env_task_successes"])
+                ts, tt = int(st["env_task_successes"].sum()), int(st["env_total"].sum())
+                row.update({"task_successes": ts, "task_total": tt,
+                            "task_percent": 100 * ts / tt if tt else math.nan})
+            rows.append(row)
+    cols = ["task", "condition", "skills", "successes", "total", "percent"]
+    if task:
+        cols += ["task_successes", "task_total", "task_percent"]
+    return pd.DataFrame(rows, columns=cols)
+
+
+def table2(table: pd.DataFrame, design: Design, with_counts: bool = False) -> pd.DataFrame:
+    """Table II: task x condition success percentages (1 decimal); `with_counts`: `56.7% (17/30)`."""
+    num = table2_numeric(table, design)
+    task = "task_percent" in num
+    head = "Skill Type" if design.profile.name == "kurenkov2015" else "Task"
+    rows = []
+    for tk, g in num.groupby("task", sort=False):
+        row = {head: design.task_name(tk)}
+        for _, r in g.iterrows():
+            name = design.cname(r["condition"])
+            for pre, label in (("", name), ("task_", name + TASK_SUFFIX)) if task else (("", name),):
+                pct, s, t = r[f"{pre}percent"], r[f"{pre}successes"], r[f"{pre}total"]
+                if with_counts:
+                    row[label] = f"{pct:.1f}% ({int(s)}/{int(t)})" if t else NA
+                else:
+                    row[label] = round(float(pct), 1) if t else np.nan
+        rows.append(row)
+    labels = []
+    for c in design.display_order:
+        labels.append(design.cname(c))
+        if task:
+            labels.append(design.cname(c) + TASK_SUFFIX)
+    return pd.DataFrame(rows, columns=[head] + labels)
+
+
+def table2_counts(table: pd.DataFrame, design: Design) -> pd.DataFrame:
+    """Table II as table2.csv writes it: per condition the percent, then integer counts beside it."""
+    num = table2_numeric(table, design)
+    task = "task_percent" in num
+    head = "Skill Type" if design.profile.name == "kurenkov2015" else "Task"
+    rows = []
+    for tk, g in num.groupby("task", sort=False):
+        row = {head: design.task_name(tk)}
+        for _, r in g.iterrows():
+            name = design.cname(r["condition"])
+            row[name] = round(float(r["percent"]), 1) if r["total"] else np.nan
+            row[f"{name} successes"] = int(r["successes"])
+            row[f"{name} total"] = int(r["total"])
+            row[f"{name} skills"] = int(r["skills"])
+            if task:
+                row[name + TASK_SUFFIX] = (round(float(r["task_percent"]), 1) if r["task_total"]
+                                           else np.nan)
+                row[f"{name} task-valid successes"] = int(r["task_successes"])
+        rows.append(row)
+    return pd.DataFrame(rows)
 
 
 def to_markdown(df: pd.DataFrame) -> str:
@@ -116,7 +177,33 @@ def to_markdown(df: pd.DataFrame) -> str:
         for v in r.tolist():
             if isinstance(v, float):
                 cells.append(NA if not math.isfinite(v) else f"{v:.1f}")
+            elif v is None or v is pd.NA:
+                cells.append(NA)
             else:
                 cells.append(str(v).replace("|", "\\|"))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+_LATEX_ESCAPE = {"&": r"\&", "%": r"\%", "$": r"\$", "#": r"\#", "_": r"\_", "{": r"\{",
+                 "}": r"\}", "~": r"\textasciitilde{}", "^": r"\textasciicircum{}", "\\": r"\textbackslash{}"}
+
+
+def _tex(v) -> str:
+    if isinstance(v, float):
+        v = NA if not math.isfinite(v) else f"{v:.1f}"
+    return "".join(_LATEX_ESCAPE.get(ch, ch) for ch in str(v))
+
+
+def to_latex(df: pd.DataFrame, caption: str, label: str, summary_rows: int = 0) -> str:
+    """A booktabs table (needs \\usepackage{booktabs}); a \\midrule before the last summary rows."""
+    cols = list(df.columns)
+    spec = "l" * min(2, len(cols)) + "r" * max(0, len(cols) - 2)
+    lines = [r"\begin{table}[t]", r"\centering", rf"\caption{{{_tex(caption)}}}",
+             rf"\label{{{label}}}", rf"\begin{{tabular}}{{{spec}}}", r"\toprule",
+             " & ".join(_tex(c) for c in cols) + r" \\", r"\midrule"]
+    body = [" & ".join(_tex(v) for v in r) + r" \\" for r in df.itertuples(index=False)]
+    if summary_rows and len(body) > summary_rows:
+        body.insert(len(body) - summary_rows, r"\midrule")
+    lines += body + [r"\bottomrule", r"\end{tabular}", r"\end{table}"]
+    return "\n".join(lines) + "\n"

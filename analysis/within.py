@@ -253,8 +253,12 @@ def dz_ci(t: float, n: int, level: float = 0.95) -> list[float] | None:
     a = (1 - level) / 2
 
     def solve(target: float) -> float:
-        f = lambda ncp: sps.nct.cdf(t, df, ncp) - target  # noqa: E731
-        lo, hi = t - 20 - 3 * abs(t), t + 20 + 3 * abs(t)
+        def f(ncp: float) -> float:
+            v = sps.nct.cdf(t, df, ncp)
+            if not math.isfinite(v):   # scipy's nct is NaN far in a tail: the cdf is 1 or 0 there
+                v = 1.0 if ncp < t else 0.0
+            return v - target
+        lo, hi = t - 10 - 2 * abs(t), t + 10 + 2 * abs(t)
         return optimize.brentq(f, lo, hi)
 
     try:

@@ -10,16 +10,28 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "analyze", help="analyse sessions (or a CSV): tables, statistics, figures, report",
         description="Read every session under PATH (or a tidy CSV, columns in docs/analysis.md), "
-                    "evaluate each skill's robustness (cached), and write table1.csv, table2.csv, "
-                    "tidy.csv, stats.json, PNG figures, report.md and report.html.")
+                    "evaluate each skill's robustness (cached), and run the tests the study's "
+                    "protocol and its [analysis] plan call for. Writes Tables I and II (CSV and "
+                    "LaTeX), tidy.csv, stats.json, figures (PNG, PDF, SVG), report.md and "
+                    "report.html.")
     p.add_argument("path", metavar="PATH", help="a folder of sessions, or a .csv of results")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="report folder (default: PATH/report for a folder, "
                         "<csv folder>/<csv name>_report for a CSV)")
+    p.add_argument("--protocol", metavar="TOML", default=None,
+                   help="the study's protocol (default: the one the sessions recorded; for a CSV, "
+                        "the design is read from the CSV's contents)")
+    p.add_argument("--measures", metavar="LIST", default=None,
+                   help="analyse only these measures, comma-separated (e.g. env_successes,preference)")
     p.add_argument("--jobs", type=int, default=1, metavar="N",
                    help="processes for the robustness evaluation (default 1)")
     p.add_argument("--no-robustness", action="store_true",
                    help="do not evaluate skills in the test environments")
+    p.add_argument("--cache-dir", metavar="DIR", default=None,
+                   help="robustness cache folder (default: ~/.cache/ckf-study/robustness, shared by "
+                        "every report)")
+    p.add_argument("--no-cache", action="store_true",
+                   help="evaluate every skill again and store nothing")
     p.add_argument("--seed", type=int, default=0, help="seed for evaluation and bootstrap (default 0)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -28,17 +40,21 @@ def register(subparsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from analysis.load import AnalysisInputError
     from analysis.report import build_report
+    from study.protocol import ProtocolError
 
     path = Path(args.path)
     if not path.exists():
         print(f"study analyze: {path}: no such folder or file", file=sys.stderr)
         return 2
+    measures = [m.strip() for m in args.measures.split(",") if m.strip()] if args.measures else None
     try:
         rep = build_report(path, args.out, n_jobs=max(1, args.jobs),
                            robustness=not args.no_robustness, progress=not args.no_progress,
-                           seed=args.seed)
-    except (ValueError, FileNotFoundError) as e:
+                           seed=args.seed, protocol=args.protocol, cache_dir=args.cache_dir,
+                           use_cache=not args.no_cache, measures=measures)
+    except (AnalysisInputError, ProtocolError, FileNotFoundError) as e:
         print(f"study analyze: {e}", file=sys.stderr)
         return 2
     print(rep.summary)
