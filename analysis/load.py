@@ -806,10 +806,12 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
                 problems.append(Problem("no_skill", "no robustness result (env_successes blank); left "
                                         "out of the robustness results", t["participant"].iloc[i],
                                         t["condition"].iloc[i]))
-    t["locked"] = (raw["locked"].str.lower().isin(["1", "true", "yes"]).to_numpy()
-                   if "locked" in cols else None)
     if "locked" in cols:
-        t.loc[(raw["locked"] == "").to_numpy(), "locked"] = None
+        lk = raw["locked"].str.lower().to_numpy()
+        t["locked"] = pd.Series([None if v == "" else v in ("1", "true", "yes") for v in lk],
+                                dtype=object)
+    else:
+        t["locked"] = None
     t["comments"] = raw["comments"].replace("", None).to_numpy() if "comments" in cols else None
     t["order"] = raw["order"].to_numpy() if "order" in cols else ""
     for col in ("skill_hash", "pre_edit_skill_hash"):

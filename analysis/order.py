@@ -58,9 +58,10 @@ def mixed_model(table: pd.DataFrame, measure: str, conditions: Sequence[str]) ->
             cols = [c for c in fit.fe_params.index if c.startswith(term)]
             if not cols:
                 continue
-            r = np.zeros((len(cols), len(fit.fe_params)))
+            names = list(fit.params.index)      # fixed effects, then the variance parameter(s)
+            r = np.zeros((len(cols), len(names)))
             for i, c in enumerate(cols):
-                r[i, list(fit.fe_params.index).index(c)] = 1
+                r[i, names.index(c)] = 1
             try:
                 w = fit.wald_test(r, scalar=True)
                 wald[term] = {"chi2": float(w.statistic), "df": len(cols), "p": float(w.pvalue)}

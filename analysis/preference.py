@@ -93,8 +93,9 @@ def tests(table: pd.DataFrame, conditions: Sequence[str], names: dict[str, str],
     exact = TestResult(name="preference: exact multinomial test (equal preference)",
                        test="exact_multinomial", measure="preference", n=n, df=None,
                        effect_size_name="Cohen's w", details=dict(det))
-    if n < 1:
-        chi.note = exact.note = "no participant gave a preference"
+    if n < 1 or k < 2:
+        chi.note = exact.note = ("no participant gave a preference" if n < 1 else
+                                 "a preference test needs at least 2 conditions")
         return [chi, exact]
     r = sps.chisquare(obs)
     w = math.sqrt(r.statistic / n)

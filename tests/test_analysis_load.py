@@ -228,7 +228,7 @@ def test_csv_impossible_pre_edit_count_is_reported_not_used(tmp_path):
     assert math.isnan(t.loc["A", "pre_edit_env_successes"]) and math.isnan(t.loc["A", "pre_edit_env_total"])
     assert any(q.kind == "bad_answer" and q.participant == "A" and "pre_edit" in q.message
                for q in data.problems)
-    assert analyze(data.table)["kgui_pre_vs_post"]["n"] == 2
+    assert analyze(data.table, data.design)["pre_vs_post"]["KG"]["n"] == 2
 
 
 def test_csv_without_required_columns_says_which(tmp_path):
@@ -304,5 +304,5 @@ def test_two_folders_logging_the_same_participant_are_kept_apart_and_reported(tm
     assert _kinds(data, "P01_backup") == {"duplicate_participant"}
     msg = next(str(p) for p in data.problems if p.kind == "duplicate_participant")
     assert "P01_backup/" in msg and "P01/" in msg and "Fix:" in msg
-    assert len(complete_cases(t, "teaching_time_s")) == 4
-    assert len(table1(t)) == 4 + 3
+    assert len(complete_cases(t, "teaching_time_s", data.design.ids)) == 4
+    assert len(table1(t, data.design)) == 4 + 3

@@ -18,6 +18,7 @@ from analysis.synthetic import ConditionSpec, SessionSpec, toy_skill, write_sess
 from study.cli import main as study_main
 
 FIGS = ("teaching_time.png", "difficulty.png", "robustness.png", "robustness_by_skill.png")
+NO_ROB_FIGS = ("teaching_time.png", "difficulty.png")
 
 
 def png_size(path: Path) -> tuple[int, int]:
@@ -47,17 +48,20 @@ class FakeEvaluator:
 def test_report_folder_from_sessions(tmp_path):
     write_study(tmp_path / "study", 6)
     ev = FakeEvaluator()
-    rep = build_report(tmp_path / "study", evaluator=ev, progress=False)
+    rep = build_report(tmp_path / "study", evaluator=ev, progress=False,
+                       cache_dir=tmp_path / "cache")
     out = tmp_path / "study" / "report"
     assert rep.out == out
     for name in ("tidy.csv", "table1.csv", "table2.csv", "stats.json", "report.md", "report.html",
                  "environments.csv") + FIGS:
         assert (out / name).is_file(), name
     for name in FIGS:
-        size = (out / name).stat().st_size
-        assert size > 20_000, (name, size)
-        assert png_size(out / name) == (int(figures.FIG_SIZE[0] * figures.DPI),
-                                        int(figures.FIG_SIZE[1] * figures.DPI))
+        for suffix, width in figures.WIDTHS.items():
+            stem = name[:-4] + suffix
+            for fmt in figures.FORMATS:
+                assert (out / f"{stem}.{fmt}").stat().st_size > 5_000, (stem, fmt)
+            w, h = png_size(out / f"{stem}.png")
+            assert w == int(width * figures.DPI) and h == int(width * figures.HEIGHT_RATIO * figures.DPI)
     st = json.loads((out / "stats.json").read_text())
     for t in st["tests"]:
         assert {"name", "statistic", "df", "p_value", "effect_size", "n"} <= set(t)
@@ -73,17 +77,28 @@ def test_report_folder_from_sessions(tmp_path):
     assert t1.iloc[0]["K-GUI"] == f"{min(15, int(s.keyframes[0].half_extents[0] * 150))}/15"
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == 4
+    # the tables as LaTeX (booktabs) and as integer counts
+    tex = (out / "table1.tex").read_text()
+    assert r"\toprule" in tex and r"\bottomrule" in tex and "K-GUI" in tex
+    t2 = pd.read_csv(out / "table2.csv")
+    assert t2["GUI successes"].dtype.kind == "i" and t2["GUI total"].dtype.kind == "i"
+    tidy_raw = pd.read_csv(out / "tidy.csv")
+    assert tidy_raw["env_successes"].dtype.kind == "i" and tidy_raw["position"].dtype.kind == "i"
     md = (out / "report.md").read_text()
     assert "## Data problems" in md and "(teaching_time.png)" in md
     assert "Table I" in md and "Kendall's W" in md
+    # the primary results come first, labelled
+    assert md.index("## Primary results") < md.index("## Preference") < md.index("## Teaching time")
+    assert "[primary] teaching_time_s: Friedman" in md and "[secondary]" in md
     assert "report.html" in rep.summary and "preference" in rep.summary
     # K-GUI pre-edit skills were evaluated too
     assert tidy[tidy.condition == "KG"].pre_edit_env_successes.notna().all()
-    assert "kgui_pre_vs_post" in st
+    assert st["pre_vs_post"]["KG"]["n"] == 6
 
     # second run: everything from the cache, same numbers
     ev2 = FakeEvaluator()
-    rep2 = build_report(tmp_path / "study", evaluator=ev2, progress=False)
+    rep2 = build_report(tmp_path / "study", evaluator=ev2, progress=False,
+                        cache_dir=tmp_path / "cache")
     assert ev2.evaluated == [] and rep2.robustness_cached == rep.robustness_evaluated > 0
     assert (out / "table1.csv").read_text() == t1.to_csv(index=False)
     # the report folder is not mistaken for a participant
@@ -140,7 +155,8 @@ def test_bad_data_is_reported_not_fatal(tmp_path):
     broken = write_session(study, SessionSpec("P07", ("K", "G", "KG"),
                                               [ConditionSpec(c) for c in ("K", "G", "KG")]))
     broken.write_bytes(broken.read_bytes()[:300])
-    rep = build_report(study, tmp_path / "out", evaluator=FakeEvaluator(), progress=False)
+    rep = build_report(study, tmp_path / "out", evaluator=FakeEvaluator(), progress=False,
+                       cache_dir=tmp_path / "cache")
     md = (tmp_path / "out" / "report.md").read_text()
     problems = md.split("## Data problems")[1].split("## ")[0]
     for who, what in (("P05", "missing_condition"), ("P06", "blank_answer"), ("P06", "no_skill"),
@@ -170,8 +186,8 @@ def test_cli_on_a_csv_without_robustness(tmp_path, capsys):
     assert default_out(p) == tmp_path / "results_report"
     assert study_main(["analyze", str(p), "--no-robustness", "--no-progress"]) == 0
     text = capsys.readouterr().out
-    assert "preference: GUI 1, Kinesthetic 1, K-GUI 3" in text and "chi2(2)" in text
-    assert "mean teaching time" in text and "results_report" in text
+    assert "preference: GUI 1, Kinesthetic 1, K-GUI 3" in text and "chi2(2, N = 5)" in text
+    assert "mean teaching_time_s" in text and "results_report" in text
     out = tmp_path / "results_report"
     for name in ("table1.csv", "table2.csv", "stats.json", "report.md", "report.html") + FIGS:
         assert (out / name).is_file(), name

@@ -31,7 +31,7 @@ def write_csv(path, rows=ROWS, drop=(), blank_env=()):
 
 def test_table1_rows_and_summary(tmp_path):
     data = load.load(write_csv(tmp_path / "r.csv"))
-    t1 = tables.table1(data.table)
+    t1 = tables.table1(data.table, data.design)
     assert list(t1.columns) == ["Participant", "Mode Order", "GUI", "Kinesthetic", "K-GUI"]
     assert t1["Participant"].tolist() == ["P1", "P2", "P3", "Average", "Standard Deviation", "Total"]
     p1 = t1.iloc[0]
@@ -49,7 +49,7 @@ def test_table1_rows_and_summary(tmp_path):
 
 def test_table1_missing_cells_are_na_and_left_out_of_the_summary(tmp_path):
     data = load.load(write_csv(tmp_path / "r.csv", drop={("P2", "G")}, blank_env={("P3", "K")}))
-    t1 = tables.table1(data.table).set_index("Participant")
+    t1 = tables.table1(data.table, data.design).set_index("Participant")
     assert t1.loc["P2", "GUI"] == "NA" and t1.loc["P3", "Kinesthetic"] == "NA"
     assert t1.loc["Average", "GUI"] == "5.0"      # (4 + 6) / 2
     assert t1.loc["Total", "Kinesthetic"] == "20/30"
@@ -59,7 +59,7 @@ def test_table1_missing_cells_are_na_and_left_out_of_the_summary(tmp_path):
 
 def test_table2_percent_by_skill_and_mode(tmp_path):
     data = load.load(write_csv(tmp_path / "r.csv"))
-    t2 = tables.table2(data.table).set_index("Skill Type")
+    t2 = tables.table2(data.table, data.design).set_index("Skill Type")
     assert list(t2.index) == ["Platter", "Pour", "Close Box Lid"]
     # platter (position 1): P1 with G (4), P2 with K (8), P3 with KG (0)
     assert t2.loc["Platter", "GUI"] == pytest.approx(100 * 4 / 15, abs=0.05)
@@ -67,13 +67,13 @@ def test_table2_percent_by_skill_and_mode(tmp_path):
     assert t2.loc["Platter", "K-GUI"] == 0.0
     # box (position 3): P1 K 12, P2 KG 15, P3 G 6
     assert t2.loc["Close Box Lid", "K-GUI"] == 100.0
-    counts = tables.table2(data.table, with_counts=True).set_index("Skill Type")
+    counts = tables.table2(data.table, data.design, with_counts=True).set_index("Skill Type")
     assert counts.loc["Pour", "GUI"] == "13.3% (2/15)"
-    md = tables.to_markdown(tables.table2(data.table))
+    md = tables.to_markdown(tables.table2(data.table, data.design))
     assert md.splitlines()[0] == "| Skill Type | GUI | Kinesthetic | K-GUI |"
 
 
 def test_table2_pools_several_participants(tmp_path):
     rows = ROWS + [("P4", "G-KG-K", {"G": 10, "KG": 5, "K": 3})]
-    t2 = tables.table2(load.load(write_csv(tmp_path / "r.csv", rows)).table).set_index("Skill Type")
+    d = load.load(write_csv(tmp_path / "r.csv", rows)); t2 = tables.table2(d.table, d.design).set_index("Skill Type")
     assert t2.loc["Platter", "GUI"] == pytest.approx(100 * (4 + 10) / 30, abs=0.05)
