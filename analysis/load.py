@@ -93,6 +93,19 @@ class StudyData:
     source: Path
     kind: str  # "sessions" or "csv"
     design: Design | None = None
+    csv_columns: tuple[str, ...] | None = None   # a CSV's header (its measures are those it has)
+
+    def has_column(self, key: str) -> bool:
+        """Whether the input carries this measure at all (a CSV: a column; sessions: always)."""
+        if self.csv_columns is None:
+            return True
+        if key in self.csv_columns:
+            return True
+        if key == "tlx_overall":
+            return any(c.startswith("tlx_") for c in self.csv_columns)
+        if key == "sus_score":
+            return "sus_1" in self.csv_columns
+        return key == "env_successes" and any(c.endswith("skill_file") for c in self.csv_columns)
 
     @property
     def participants(self) -> list[str]:
@@ -868,7 +881,8 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
                 problems.append(Problem("missing_condition", "no row for this condition; left out "
                                         "of the paired tests", p, c))
     rows = t.to_dict("records")
-    return StudyData(_frame(rows, design), _cap(problems), path, "csv", design)
+    return StudyData(_frame(rows, design), _cap(problems), path, "csv", design,
+                     tuple(c for c in cols if c != "_line"))
 
 
 def _cap(problems: list[Problem]) -> list[Problem]:

@@ -91,8 +91,8 @@ def check_measures(data: StudyData, measures: Sequence[str] | None) -> list[str]
                                      f"are {', '.join(known)}")
     empty = []
     for key in asked or [m.key for m in design.measures()] + (["preference"] if design.has_preference else []):
-        if key not in t:
-            if data.kind == "csv" and not asked:
+        if not data.has_column(key) or key not in t:
+            if not asked:
                 continue          # a CSV analyses the measures it has columns for
             empty.append(key)
         elif key == "preference":

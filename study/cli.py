@@ -12,7 +12,7 @@ import importlib
 import sys
 
 #: Subcommand modules, in the order `study --help` lists them.
-COMMANDS = ("demo", "session", "simulate", "analyze", "evaluate", "environments", "replay", "protocol")
+COMMANDS = ("demo", "session", "simulate", "analyze", "power", "evaluate", "environments", "replay", "protocol")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,314 @@
+"""Power of each primary test at each N, estimated from a pilot: `study power PILOT --n 6,10,20`.
+
+For every test the pilot's analysis plan names as primary, power at N participants is the
+fraction of simulated studies of N whose test rejects at the plan's alpha, by two models of the
+next study:
+- `resample`: N participants drawn with replacement from the pilot's (complete-case)
+  participants, each bringing their whole row of conditions (so the within-participant
+  correlation is the pilot's);
+- `parametric`: N participants from a multivariate normal with the pilot's condition means and
+  covariance (rounded and clipped to the scale for Likert items and counts);
+- for the preference: `resample` (multinomial draws from the pilot's proportions) and `exact`
+  (every multinomial outcome of N enumerated: no simulation error).
+Every simulated test is one vectorised array computation over all simulations (no loop of test
+calls). Monte Carlo 95 % CIs are Wilson intervals of the rejection fraction. The smallest N
+reaching the target power (80 %) is searched over every integer N in the range asked for.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Sequence
+
+import numpy as np
+import pandas as pd
+from scipy import stats as sps
+
+from analysis.design import Design, Measure
+from analysis.load import AnalysisInputError, complete_cases
+from analysis.preference import compositions
+from analysis.stats import wilson_ci
+from analysis.within import friedman_statistic
+
+N_SIMS = 2000
+TARGET = 0.8
+MAX_EXACT_OUTCOMES = 3_000_000
+
+
+@dataclasses.dataclass
+class PowerRow:
+    measure: str
+    test: str
+    n: int
+    power: float
+    ci_low: float
+    ci_high: float
+    method: str
+
+
+# ---------------------------------------------------------------------------------------------
+# p values of many simulated studies at once: arrays (sims, n, k) -> (sims,)
+# ---------------------------------------------------------------------------------------------
+def p_friedman(x: np.ndarray) -> np.ndarray:
+    q = friedman_statistic(x)
+    return np.where(np.isfinite(q), sps.chi2.sf(q, x.shape[-1] - 1), 1.0)
+
+
+def p_anova_gg(x: np.ndarray) -> np.ndarray:
+    """Repeated-measures ANOVA, Greenhouse-Geisser corrected (as the report's primary p)."""
+    s, n, k = x.shape
+    gm = x.mean(axis=(1, 2), keepdims=True)
+    cm = x.mean(axis=1, keepdims=True)
+    sm = x.mean(axis=2, keepdims=True)
+    ss_c = n * ((cm - gm) ** 2).sum(axis=(1, 2))
+    ss_e = ((x - cm - sm + gm) ** 2).sum(axis=(1, 2))
+    df1, df2 = k - 1, (n - 1) * (k - 1)
+    with np.errstate(all="ignore"):
+        f = (ss_c / df1) / (ss_e / df2)
+        h = np.zeros((k, k - 1))
+        for j in range(1, k):
+            h[:j, j - 1] = 1
+            h[j, j - 1] = -j
+            h[:, j - 1] /= np.linalg.norm(h[:, j - 1])
+        y = x @ h
+        y = y - y.mean(axis=1, keepdims=True)
+        cov = np.einsum("sni,snj->sij", y, y) / (n - 1)
+        tr = np.trace(cov, axis1=1, axis2=2)
+        tr2 = np.einsum("sij,sji->s", cov, cov)
+        eps = np.clip(tr ** 2 / ((k - 1) * tr2), 1 / (k - 1), 1.0)
+        p = sps.f.sf(f, eps * df1, eps * df2)
+    return np.where(np.isfinite(p), p, 1.0)
+
+
+def p_wilcoxon(x: np.ndarray) -> np.ndarray:
+    d = x[..., 0] - x[..., 1]
+    out = np.ones(len(d))
+    ok = (d != 0).sum(axis=1) >= 1
+    if ok.any():
+        with np.errstate(all="ignore"):
+            p = sps.wilcoxon(d[ok], axis=1).pvalue
+        out[ok] = np.where(np.isfinite(p), p, 1.0)
+    return out
+
+
+def p_ttest(x: np.ndarray) -> np.ndarray:
+    d = x[..., 0] - x[..., 1]
+    n = d.shape[1]
+    sd = d.std(axis=1, ddof=1)
+    with np.errstate(all="ignore"):
+        t = d.mean(axis=1) / (sd / math.sqrt(n))
+        p = 2 * sps.t.sf(np.abs(t), n - 1)
+    return np.where(np.isfinite(p), p, 1.0)
+
+
+WITHIN_P = {"friedman": p_friedman, "anova_rm": p_anova_gg, "wilcoxon": p_wilcoxon,
+            "ttest": p_ttest}
+
+
+def p_chisquare_counts(counts: np.ndarray) -> np.ndarray:
+    n = counts.sum(axis=1, keepdims=True)
+    k = counts.shape[1]
+    e = n / k
+    chi = ((counts - e) ** 2 / e).sum(axis=1)
+    return sps.chi2.sf(chi, k - 1)
+
+
+def p_exact_counts(counts: np.ndarray) -> np.ndarray:
+    """The exact multinomial p (probability ordering) of each row of counts, by a table of N's outcomes."""
+    from scipy.special import gammaln
+
+    n, k = int(counts[0].sum()), counts.shape[1]
+    allx = compositions(n, k)
+    lp = gammaln(n + 1) - gammaln(allx + 1).sum(axis=1) + n * math.log(1 / k)
+    order = np.argsort(lp)
+    cum = np.cumsum(np.exp(lp[order]))
+    # p of an outcome = sum of the probabilities of outcomes no more likely (ties included)
+    sorted_lp = lp[order]
+    lpc = gammaln(n + 1) - gammaln(counts + 1).sum(axis=1) + n * math.log(1 / k)
+    idx = np.searchsorted(sorted_lp, lpc + 1e-9, side="right") - 1
+    return np.minimum(1.0, cum[idx])
+
+
+# ---------------------------------------------------------------------------------------------
+# Exact power where it can be computed
+# ---------------------------------------------------------------------------------------------
+def exact_chisquare_power(probs: Sequence[float], n: int, alpha: float = 0.05,
+                          test: str = "chisquare") -> float:
+    """Power of the equal-preference test at N = n by enumerating every multinomial outcome."""
+    from scipy.special import gammaln
+
+    p = np.asarray(probs, float) / np.sum(probs)
+    k = len(p)
+    if math.comb(n + k - 1, k - 1) > MAX_EXACT_OUTCOMES:
+        return math.nan
+    allx = compositions(n, k)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        logp = np.log(p)
+        term = np.where(allx > 0, allx * logp, 0.0)
+    pmf = np.exp(gammaln(n + 1) - gammaln(allx + 1).sum(axis=1) + term.sum(axis=1))
+    pv = p_chisquare_counts(allx) if test == "chisquare" else p_exact_counts(allx)
+    return float(pmf[pv < alpha].sum())
+
+
+# ---------------------------------------------------------------------------------------------
+# Simulation
+# ---------------------------------------------------------------------------------------------
+def _clip_round(x: np.ndarray, m: Measure | None, total: float | None) -> np.ndarray:
+    if m is not None and m.kind == "likert":
+        return np.clip(np.round(x), m.low, m.high)
+    if m is not None and m.kind == "count":
+        return np.clip(np.round(x), 0, total if total else np.inf)
+    if m is not None and m.kind == "score":
+        return np.clip(x, m.low, m.high)
+    if m is not None and m.kind == "time":
+        return np.clip(x, 0, m.high if m.high else np.inf)
+    return x
+
+
+def within_power(wide: np.ndarray, test: str, ns: Sequence[int], alpha: float, method: str,
+                 rng: np.random.Generator, n_sims: int = N_SIMS, measure: Measure | None = None,
+                 total: float | None = None) -> dict[int, float]:
+    pfun = WITHIN_P[test]
+    out = {}
+    mean, cov = wide.mean(axis=0), np.cov(wide, rowvar=False)
+    for n in ns:
+        if method == "resample":
+            x = wide[rng.integers(0, len(wide), size=(n_sims, n))]
+        else:
+            x = rng.multivariate_normal(mean, cov, size=(n_sims, n), method="eigh")
+            x = _clip_round(x, measure, total)
+        out[n] = float((pfun(x) < alpha).mean())
+    return out
+
+
+def preference_power(counts: Sequence[int], test: str, ns: Sequence[int], alpha: float,
+                     method: str, rng: np.random.Generator, n_sims: int = N_SIMS) -> dict[int, float]:
+    p = np.asarray(counts, float) / np.sum(counts)
+    out = {}
+    for n in ns:
+        if method == "exact":
+            out[n] = exact_chisquare_power(p, n, alpha, test)
+            continue
+        draws = rng.multinomial(n, p, size=n_sims).astype(float)
+        pv = p_chisquare_counts(draws) if test == "chisquare" else p_exact_counts(draws)
+        out[n] = float((pv < alpha).mean())
+    return out
+
+
+@dataclasses.dataclass
+class PowerResult:
+    rows: list[PowerRow]
+    smallest_n: dict[tuple[str, str, str], int | None]     # (measure, test, method) -> N
+    searched: tuple[int, int]
+    notes: list[str]
+
+    def frame(self) -> pd.DataFrame:
+        return pd.DataFrame([dataclasses.asdict(r) for r in self.rows],
+                            columns=["measure", "test", "n", "power", "ci_low", "ci_high", "method"])
+
+
+def estimate(table: pd.DataFrame, design: Design, ns: Sequence[int], *, n_sims: int = N_SIMS,
+             seed: int = 0, target: float = TARGET, has_column=lambda key: True) -> PowerResult:
+    """Power of every primary test of the design's plan at each N in `ns` (see module docstring)."""
+    plan = design.plan_or_default()
+    ns = sorted(set(int(n) for n in ns))
+    if not ns or ns[0] < 2:
+        raise AnalysisInputError("--n: give participant numbers of at least 2, e.g. --n 6,10,20,30")
+    lo, hi = ns[0], ns[-1]
+    grid = list(range(lo, hi + 1))
+    measures = {m.key: m for m in design.measures()}
+    rows: list[PowerRow] = []
+    smallest: dict[tuple[str, str, str], int | None] = {}
+    notes: list[str] = []
+    missing = []
+    rng = np.random.default_rng(seed)
+    for pt in plan.primary:
+        if not has_column(pt.measure):
+            notes.append(f"{pt.measure}: not in the pilot's data (no column); its primary test "
+                         f"({pt.test}) is left out")
+            continue
+        if pt.measure == "preference":
+            per = table.groupby("participant")["preference"].first().dropna()
+            counts = [int((per == c).sum()) for c in design.ids]
+            if sum(counts) < 2:
+                missing.append("preference")
+                continue
+            methods = ("resample", "exact")
+            curves = {m: preference_power(counts, pt.test, grid, pt.alpha, m, rng, n_sims)
+                      for m in methods}
+        else:
+            if pt.measure not in table or not table[pt.measure].notna().any():
+                missing.append(pt.measure)
+                continue
+            ids = list(design.ids)
+            wide = complete_cases(table, pt.measure, ids).to_numpy(float)
+            if len(wide) < 2:
+                missing.append(f"{pt.measure} (needs 2 or more participants with every condition; "
+                               f"has {len(wide)})")
+                continue
+            if pt.test not in WITHIN_P:
+                notes.append(f"{pt.measure}: no power model for {pt.test}")
+                continue
+            total = float(table["env_total"].max()) if pt.measure.startswith("env_") else None
+            m = measures.get(pt.measure) or Measure(pt.measure, pt.measure, "count", 0, total)
+            methods = ("resample", "parametric")
+            curves = {meth: within_power(wide, pt.test, grid, pt.alpha, meth, rng, n_sims, m, total)
+                      for meth in methods}
+            if np.linalg.matrix_rank(np.cov(wide, rowvar=False)) < wide.shape[1]:
+                notes.append(f"{pt.measure}: the pilot's covariance is singular; the parametric "
+                             "model draws on its non-degenerate directions only")
+        for meth, curve in curves.items():
+            for n in ns:
+                pw = curve[n]
+                if meth == "exact":
+                    cl = (pw, pw)
+                else:
+                    cl = wilson_ci(round(pw * n_sims), n_sims)
+                rows.append(PowerRow(pt.measure, pt.test, n, pw, cl[0], cl[1], meth))
+            smallest[(pt.measure, pt.test, meth)] = next((n for n in grid if curve[n] >= target), None)
+    if missing:
+        raise AnalysisInputError("no pilot data for the primary test(s) of " + "; ".join(missing) +
+                                 ". Fix: a pilot with these measures, or a protocol whose [analysis] "
+                                 "plan names the measures the pilot has (--protocol)")
+    if not rows:
+        raise AnalysisInputError("the analysis plan names no primary test to estimate power for")
+    return PowerResult(rows, smallest, (lo, hi), notes)
+
+
+def figure(result: PowerResult, out, target: float = TARGET) -> list:
+    """power.png/.pdf/.svg: power against N per primary test, one line per method, MC CI bands."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from analysis.figures import FORMATS, RC
+
+    df = result.frame()
+    keys = list(dict.fromkeys(zip(df.measure, df.test)))
+    styles = {"resample": "-o", "parametric": "--s", "exact": ":^"}
+    paths = []
+    with plt.rc_context(RC):
+        fig, axes = plt.subplots(1, len(keys), figsize=(min(7.0, 2.4 * len(keys)) or 3.5, 2.6),
+                                 squeeze=False, sharey=True)
+        for ax, (meas, test) in zip(axes[0], keys):
+            sub = df[(df.measure == meas) & (df.test == test)]
+            for meth, g in sub.groupby("method"):
+                ax.plot(g.n, g.power, styles.get(meth, "-o"), ms=3, lw=1, label=meth)
+                if meth != "exact":
+                    ax.fill_between(g.n, g.ci_low, g.ci_high, alpha=0.2)
+            ax.axhline(target, color="0.4", lw=0.6, ls="--")
+            ax.set_title(f"{meas}\n{test}", fontsize=7)
+            ax.set_xlabel("participants (N)")
+            ax.set_ylim(0, 1.02)
+            ax.grid(alpha=0.3, lw=0.5)
+            ax.legend(frameon=False, loc="lower right")
+        axes[0][0].set_ylabel("power")
+        fig.tight_layout(pad=0.3)
+        for fmt in FORMATS:
+            p = out / f"power.{fmt}"
+            fig.savefig(p, dpi=300 if fmt == "png" else None)
+            paths.append(p)
+        plt.close(fig)
+    return paths
