@@ -28,7 +28,7 @@ import pandas as pd
 
 from analysis.design import TLX_SUBSCALES, Design, sus_score, tlx_scores
 from ckf.skill import Skill, SkillFormatError
-from study.log import read_session, segment_paths
+from study.log import segment_paths
 
 #: Columns of the tidy table, in order (object columns `skill` and `pre_edit_skill` last);
 #: instrument columns (tlx_*, sus_score) are added after `difficulty` when the design has them.
@@ -154,30 +154,11 @@ def _protocol(protocol: Any):
 
 
 # ---------------------------------------------------------------------------------------------
-# Reading the MCAP log
+# Reading the MCAP log: only through study.log's SessionHistory (the one fold of a session)
 # ---------------------------------------------------------------------------------------------
-@dataclasses.dataclass
-class _Messages:
-    messages: list[tuple[str, dict]]   # (topic, message) in log order
-    problems: list[str]                # what was lost, in words
-    fatal: bool = False                # nothing could be read
-
-
 def session_segments(folder: Path) -> list[Path]:
     """`session.mcap`, `session.1.mcap`, `session.2.mcap`, ... in order (the study's own rule)."""
     return segment_paths(folder)
-
-
-def read_messages(folder: str | Path) -> _Messages:
-    """Every decoded message of a participant's log, salvaging damaged files (`study.log`)."""
-    log = read_session(Path(folder))
-    msgs = [(str(ch), m) for ch, m in log.messages if isinstance(m, dict)]
-    problems = [seg.describe() for seg in log.segments if not seg.ok]
-    if log.missing:
-        i, ch, fields = log.missing[0]
-        problems.append(f"{len(log.missing)} message(s) lack required fields, e.g. {ch} missing "
-                        f"{', '.join(fields)}")
-    return _Messages(msgs, problems, fatal=not msgs)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -258,28 +239,17 @@ def load_sessions(folder: str | Path, protocol: Any = None) -> StudyData:
 
 def _sessions_design(per_folder: list, protocol: Any) -> tuple[Design, list[Problem]]:
     """The design from `protocol`, else the protocol the sessions recorded, else what they hold."""
-    from study.protocol import ProtocolError, protocol_from_dict
-
     problems: list[Problem] = []
     if protocol is not None:
         return Design.from_protocol(protocol, f"the protocol given with --protocol "
                                               f"({Path(protocol.path).name or protocol.name})"), problems
     found: dict[str, tuple[Any, list[str]]] = {}
-    bad: list[str] = []
-    for pdir, prow, _, start in per_folder:
-        raw = start.get("protocol") if isinstance(start, dict) else None
-        if not isinstance(raw, dict):
+    for pdir, prow, _, info in per_folder:
+        proto = info.get("protocol")
+        if proto is None:
             continue
-        key = start.get("protocol_sha256") or json.dumps(raw, sort_keys=True, default=str)
-        if key in found:
-            found[key][1].append(pdir.name)
-            continue
-        try:
-            proto = protocol_from_dict(raw, str(start.get("protocol_path") or ""), str(key))
-        except (ProtocolError, TypeError, ValueError, KeyError, AttributeError):
-            bad.append(pdir.name)
-            continue
-        found[key] = (proto, [pdir.name])
+        key = proto.sha256 or json.dumps(proto.raw, sort_keys=True, default=str)
+        found.setdefault(key, (proto, []))[1].append(pdir.name)
     if found:
         designs = [(Design.from_protocol(p, f"the protocol the sessions recorded ({p.name!r})"), who)
                    for p, who in found.values()]
@@ -295,10 +265,9 @@ def _sessions_design(per_folder: list, protocol: Any) -> tuple[Design, list[Prob
                                         "folder"))
         return design, problems
     conds, tasks = [], []
-    for _, prow, _, start in per_folder:
-        order = ((start.get("assignment") or {}).get("order") or []) if isinstance(start, dict) else []
-        for c in order if isinstance(order, list) else []:
-            if isinstance(c, str) and c not in conds:
+    for _, prow, _, info in per_folder:
+        for c in info.get("order", ()):
+            if c not in conds:
                 conds.append(c)
         for r in sorted(prow, key=lambda r: r["position"] or 0):
             if r["condition"] not in conds:
@@ -375,152 +344,90 @@ def _answer(value: Any) -> Any:
 
 
 def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem], dict]:
-    """One participant's rows (any condition id the log names), problems, and the start message."""
-    read = read_messages(pdir)
+    """One participant's rows (any condition id the log names), problems, and design info.
+
+    Reads the log once through `study.log.SessionHistory` (all segments, damage salvaged)."""
+    from study.log import SessionHistory
+
     name = pdir.name
     problems: list[Problem] = []
-    starts = [m for t, m in read.messages if t == "/session" and m.get("event") in ("start", "resume")]
-    participant = next((str(m["participant"]) for m in starts if m.get("participant")), name)
-    for text in read.problems:
-        problems.append(Problem("damaged_log", text, participant))
-    if read.fatal:
+    try:
+        h = SessionHistory.read(pdir)
+    except (FileNotFoundError, OSError) as e:
+        return [], [Problem("unreadable_log", f"the log cannot be read ({e}); participant left "
+                            "out", name)], {}
+    participant = h.participant or name
+    for seg in h.segments:
+        if not seg.ok:
+            problems.append(Problem("damaged_log", seg.describe(), participant))
+    if h.missing:
+        i, ch, fields = h.missing[0]
+        problems.append(Problem("damaged_log", f"{len(h.missing)} message(s) lack required fields, "
+                                f"e.g. {ch} missing {', '.join(fields)}", participant))
+    if not h.records:
         problems.append(Problem("unreadable_log", "no message could be read from the log; "
                                 "participant left out", participant))
         return [], problems, {}
-    start = next((m for m in starts if m.get("event") == "start"), starts[0] if starts else {})
-
-    assignment = next((m.get("assignment") for m in starts if isinstance(m.get("assignment"), dict)), {})
-    order = [str(c) for c in assignment.get("order") or []]
-    tasks = [str(t) for t in assignment.get("tasks") or []]
-    if not starts:
+    if h.design_record is None:
         problems.append(Problem("damaged_log", "no /session start message: the condition order "
                                 "comes from the teaching phases found", participant))
-
-    per: dict[str, dict] = {}
-
-    def cond(c: Any) -> dict | None:
-        if not isinstance(c, str) or not c:
-            return None
-        return per.setdefault(c, {"condition": c, "demos": {}, "kin": False,
-                                  "gui_edits": 0, "final": None, "pre_edit": None, "snapshots": 0,
-                                  "difficulty": [], "comments": [], "answers": {},
-                                  "teaching_time_s": None,
-                                  "locked": None, "position": None, "task": None,
-                                  "entered": False, "exited": False, "last_tick": None})
-
-    final_survey: dict[str, list] = {"preference": [], "comments": []}
-    for topic, m in read.messages:
-        if topic == "/phase":
-            c = cond(m.get("condition"))
-            if c is None or m.get("phase") != "teaching":
-                continue
-            c["position"] = m.get("position") or c["position"]
-            c["task"] = m.get("task") or c["task"]
-            if m.get("event") == "enter":
-                c["entered"] = True
-            elif m.get("event") == "exit":
-                c["exited"] = True
-                if isinstance(m.get("teaching_time_s"), (int, float)):
-                    c["teaching_time_s"] = float(m["teaching_time_s"])
-                c["locked"] = bool(m["locked"]) if "locked" in m else c["locked"]
-        elif topic == "/timer":
-            c = cond(m.get("condition"))
-            if c is not None and isinstance(m.get("elapsed_s"), (int, float)):
-                c["last_tick"] = float(m["elapsed_s"])
-        elif topic == "/teach/kinesthetic":
-            c = cond(m.get("condition"))
-            if c is None:
-                continue
-            c["kin"] = True
-            d = m.get("demonstration")
-            ev = m.get("event")
-            # in log order: a discarded demonstration leaves the count (its index is never reused,
-            # docs/log-format.md; an old log that reused one is still counted right)
-            if ev == "demonstration_ended":
-                c["demos"][d] = True
-            elif ev == "demonstration_discarded":
-                c["demos"].pop(d, None)
-        elif topic == "/teach/gui":
-            c = cond(m.get("condition"))
-            if c is not None and m.get("event") not in ("selected", None):
-                c["gui_edits"] += 1
-        elif topic == "/skill":
-            c = cond(m.get("condition"))
-            if c is None:
-                continue
-            c["position"] = c["position"] or m.get("position")
-            c["task"] = c["task"] or m.get("task")
-            reason = m.get("reason")
-            if reason in ("final", "pre_edit"):
-                c["final" if reason == "final" else "pre_edit"] = m.get("skill")
-            else:
-                c["snapshots"] += 1
-        elif topic == "/survey":
-            inst = m.get("instrument")
-            c = cond(m.get("condition"))
-            if inst == "difficulty" and c is not None:
-                c["difficulty"].append(m.get("answer"))
-            elif inst == "comments":
-                (c["comments"] if c is not None else final_survey["comments"]).append(m.get("answer"))
-            elif inst == "preference" and m.get("condition") is None:
-                final_survey["preference"].append(m.get("answer"))
-            elif inst in ("nasa_tlx", "sus") and c is not None and isinstance(m.get("question_id"), str):
-                c["answers"][m["question_id"]] = m.get("answer")   # the last answer given
-
-    if not order:
-        order = [c for c, _ in sorted(per.items(), key=lambda kv: kv[1]["position"] or 99)]
+    info = {"protocol": h.protocol, "order": tuple(h.order)}
+    if h.protocol is None and h.protocol_error and h.design_record is not None:
+        info["protocol_error"] = h.protocol_error
+    order = list(h.order)
     order_text = "-".join(order)
 
     # preference: the last answer given (a resumed session may ask twice); mapped to a
     # condition id once the design is known (_fit_design)
     pref_raw = None
-    if not final_survey["preference"]:
+    if not h.final_survey.answered("preference"):
         problems.append(Problem("blank_answer", "no preference answer in the log (final survey "
                                 "missing); left out of the preference test", participant))
     else:
-        pref_raw = _answer(final_survey["preference"][-1])
+        pref_raw = _answer(h.final_survey.answer("preference"))
         if pref_raw is None:
             problems.append(Problem("blank_answer", "preference question left blank; left out of "
                                     "the preference test", participant))
-    comments = "; ".join(str(a) for a in map(_answer, final_survey["comments"]) if a is not None)
+    final_comments = [r.answer for r in h.final_survey.records if r.instrument == "comments"]
+    comments = "; ".join(str(a) for a in map(_answer, final_comments) if a is not None)
 
     rows = []
-    for c_name, c in per.items():
-        if order and c_name not in order:
-            problems.append(Problem("bad_row", f"condition {c_name} is not in the participant's "
-                                    f"order {order_text}", participant, c_name))
-        pos = c["position"] or (order.index(c_name) + 1 if c_name in order else None)
-        task = c["task"] or (tasks[pos - 1] if pos and pos <= len(tasks) else None)
+    for c in h.conditions:
+        run = c.teaching
+        if not (c.reached or run.skills or c.survey.records):
+            continue                  # not reached: _fit_design reports the missing condition
+        c_name, pos, task = c.condition, c.position, c.task
         row = {"participant": participant, "condition": c_name, "position": pos, "order": order_text,
-               "task": task, "teaching_time_s": c["teaching_time_s"], "locked": c["locked"],
-               "n_demonstrations": len(c["demos"]) if c["kin"] else 0,
-               "n_gui_edits": c["gui_edits"], "preference": None, "_preference_raw": pref_raw,
-               "comments": "; ".join(filter(None, ["; ".join(str(a) for a in map(_answer, c["comments"])
-                                                              if a is not None), comments])) or None,
+               "task": task, "teaching_time_s": c.teaching_time_s,
+               "locked": run.locked if run.exited or run.timer else None,
+               "n_demonstrations": len(run.completed_demonstrations),
+               "n_gui_edits": len(run.gui_edits), "preference": None, "_preference_raw": pref_raw,
                "source": str(pdir)}
-        if c["teaching_time_s"] is None:
-            extra = (f" (last timer tick at {c['last_tick']:.0f} s, not used)"
-                     if c["last_tick"] is not None else "")
-            what = "teaching phase never ended" if not c["exited"] else "teaching exit has no time"
+        cond_comments = [r.answer for r in c.survey.records if r.instrument == "comments"]
+        row["comments"] = "; ".join(filter(None, ["; ".join(str(a) for a in map(_answer, cond_comments)
+                                                            if a is not None), comments])) or None
+        if c.teaching_time_s is None:
+            extra = f" (last timer tick at {run.elapsed_s:.0f} s, not used)" if run.timer else ""
+            what = "teaching phase never ended" if not run.exited else "teaching exit has no time"
             problems.append(Problem("no_teaching_time", f"{what}{extra}; left out of the "
                                     "teaching-time tests", participant, c_name))
-        row["difficulty"] = _rating(c["difficulty"], "difficulty", participant, c_name, problems)
-        if c["answers"]:
-            tlx = tlx_scores(c["answers"])
-            if any(k.startswith("tlx_") for k in c["answers"]):
-                row.update(tlx)
-                if tlx["tlx_overall"] is None:
-                    problems.append(Problem("blank_answer", "NASA-TLX incomplete (a subscale "
-                                            "blank): no overall score", participant, c_name))
-            if any(k.startswith("sus_") for k in c["answers"]):
-                row["sus_score"] = sus_score(c["answers"])
-                if row["sus_score"] is None:
-                    problems.append(Problem("blank_answer", "SUS incomplete (an item blank): no "
-                                            "score", participant, c_name))
+        diffs = [r.answer for r in c.survey.records if r.instrument == "difficulty"]
+        row["difficulty"] = _rating(diffs, "difficulty", participant, c_name, problems)
+        inst = c.survey.by_instrument
+        if "nasa_tlx" in inst:
+            row.update(tlx_scores(inst["nasa_tlx"]))
+            if row["tlx_overall"] is None:
+                problems.append(Problem("blank_answer", "NASA-TLX incomplete (a subscale blank): "
+                                        "no overall score", participant, c_name))
+        if "sus" in inst:
+            row["sus_score"] = sus_score(inst["sus"])
+            if row["sus_score"] is None:
+                problems.append(Problem("blank_answer", "SUS incomplete (an item blank): no score",
+                                        participant, c_name))
 
-        skill = _skill_from(c["final"], participant, c_name, "final skill", problems)
-        pre = None
-        if skill is None and c["final"] is None:
+        final = c.final_skill.skill if c.final_skill is not None else None
+        skill = _skill_from(final, participant, c_name, "final skill", problems)
+        if skill is None and final is None:
             json_path = pdir / f"{pos}_{c_name}_{task}.json" if pos and task else None
             if json_path is not None and json_path.exists():
                 skill, err = read_skill_file(json_path)
@@ -530,12 +437,13 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem], dict]:
                 else:
                     problems.append(Problem("bad_skill", err, participant, c_name))
             else:
-                snap = (f" ({c['snapshots']} intermediate snapshot(s) not used)"
-                        if c["snapshots"] else "")
+                n_snap = len(run.skills)
+                snap = f" ({n_snap} intermediate snapshot(s) not used)" if n_snap else ""
                 problems.append(Problem("no_skill", f"no final skill{snap}; left out of the "
                                         "robustness results", participant, c_name))
-        pre = _skill_from(c["pre_edit"], participant, c_name, "pre-edit skill", problems)
-        if pre is None and c["pre_edit"] is None:
+        pre_d = c.pre_edit_skill.skill if c.pre_edit_skill is not None else None
+        pre = _skill_from(pre_d, participant, c_name, "pre-edit skill", problems)
+        if pre is None and pre_d is None:
             json_path = pdir / f"{pos}_{c_name}_{task}_pre_edit.json" if pos and task else None
             if json_path is not None and json_path.exists():
                 pre, _ = read_skill_file(json_path)
@@ -546,7 +454,7 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem], dict]:
         row["pre_edit_skill_hash"] = pre.content_hash() if pre is not None else None
         row["n_keyframes"] = len(skill) if skill is not None else None
         rows.append(row)
-    return rows, problems, start if isinstance(start, dict) else {}
+    return rows, problems, info
 
 
 def _rating(answers: list, what: str, participant: str, condition: str,

@@ -269,7 +269,9 @@ def test_real_simulated_sessions(tmp_path):
     assert [p for p in data.problems if p.kind != "no_log"] == []
 
 
-def test_discarded_demonstrations_do_not_count_and_indices_are_reused(tmp_path):
+def test_discarded_demonstrations_do_not_count(tmp_path):
+    """n_demonstrations counts the demonstrations the learner used (SessionHistory: ended, with
+    keyframes): not the discarded one, not the one in progress when the log ends."""
     log = pytest.importorskip("study.log")
     w = log.SessionWriter(tmp_path / "P09", background_flush=False)
     w.write("/session", {"event": "start", "participant": "P09", "protocol": {}, "protocol_path": "x",
@@ -278,13 +280,16 @@ def test_discarded_demonstrations_do_not_count_and_indices_are_reused(tmp_path):
                                         "tasks": ["platter", "pour", "box"], "method": "test"}})
     w.write("/phase", {"event": "enter", "phase": "teaching", "condition": "K", "position": 1,
                        "task": "platter"})
-    for ev, d in (("demonstration_started", 0), ("demonstration_discarded", 0),
-                  ("demonstration_started", 0), ("demonstration_ended", 0),
-                  ("demonstration_started", 1), ("demonstration_ended", 1),
-                  ("demonstration_discarded", 1), ("demonstration_started", 1),
-                  ("demonstration_ended", 1), ("demonstration_started", 2)):
-        w.write("/teach/kinesthetic", {"event": ev, "condition": "K", "task": "platter",
-                                       "demonstration": d})
+    kf = {"position": [0.4, 0, 0.2], "orientation": [1, 0, 0, 0], "hand": "open"}
+    for ev, d in (("demonstration_started", 0), ("keyframe_recorded", 0), ("demonstration_discarded", 0),
+                  ("demonstration_started", 1), ("keyframe_recorded", 1), ("keyframe_recorded", 1),
+                  ("demonstration_ended", 1),
+                  ("demonstration_started", 2), ("keyframe_recorded", 2), ("demonstration_ended", 2),
+                  ("demonstration_started", 3), ("keyframe_recorded", 3)):
+        msg = {"event": ev, "condition": "K", "task": "platter", "demonstration": d}
+        if ev == "keyframe_recorded":
+            msg.update(keyframe=kf, qpos=[0.0] * 6, hand="open")
+        w.write("/teach/kinesthetic", msg)
     w.close()
     r = load.load(tmp_path).table.set_index("condition")
     assert r.loc["K", "n_demonstrations"] == 2
