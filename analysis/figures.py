@@ -40,10 +40,10 @@ def colors(design: Design) -> dict[str, str]:
     return {c: PALETTE[i % len(PALETTE)] for i, c in enumerate(design.display_order)}
 
 
-def _save(fig, out: Path, name: str) -> list[Path]:
+def _save(fig, out: Path, name: str, formats: tuple[str, ...] = FORMATS) -> list[Path]:
     fig.tight_layout(pad=0.3)
     paths = []
-    for fmt in FORMATS:
+    for fmt in formats:
         p = out / f"{name}.{fmt}"
         fig.savefig(p, dpi=DPI if fmt == "png" else None)
         paths.append(p)
@@ -52,7 +52,8 @@ def _save(fig, out: Path, name: str) -> list[Path]:
 
 
 def per_condition_figure(table: pd.DataFrame, m: Measure, design: Design, out: Path, name: str,
-                         width: float, jitter_seed: int = 0) -> list[Path]:
+                         width: float, jitter_seed: int = 0,
+                         formats: tuple[str, ...] = FORMATS) -> list[Path]:
     order = list(design.display_order)
     col = colors(design)
     with plt.rc_context(RC):
@@ -123,11 +124,11 @@ def per_condition_figure(table: pd.DataFrame, m: Measure, design: Design, out: P
             if ax.get_legend_handles_labels()[0]:
                 ax.legend(loc="lower right", frameon=False)
         ax.grid(axis="y", alpha=0.3, lw=0.5)
-        return _save(fig, out, name)
+        return _save(fig, out, name, formats)
 
 
 def robustness_by_task_figure(table: pd.DataFrame, design: Design, out: Path, name: str,
-                              width: float) -> list[Path]:
+                              width: float, formats: tuple[str, ...] = FORMATS) -> list[Path]:
     pooled = table2_numeric(table, design)
     tasks = list(dict.fromkeys(pooled["task"]))
     order = list(design.display_order)
@@ -170,7 +171,7 @@ def robustness_by_task_figure(table: pd.DataFrame, design: Design, out: Path, na
         ax.legend(frameon=False, ncol=min(3, len(order) * per), loc="upper center",
                   bbox_to_anchor=(0.5, -0.12))
         ax.grid(axis="y", alpha=0.3, lw=0.5)
-        return _save(fig, out, name)
+        return _save(fig, out, name, formats)
 
 
 def figure_measures(table: pd.DataFrame, design: Design) -> list[Measure]:
@@ -185,8 +186,10 @@ def figure_measures(table: pd.DataFrame, design: Design) -> list[Measure]:
     return out
 
 
-def write_figures(table: pd.DataFrame, design: Design, out: str | Path) -> dict[str, list[Path]]:
-    """Every figure into `out` at both widths; {figure name: files written}."""
+def write_figures(table: pd.DataFrame, design: Design, out: str | Path,
+                  formats: tuple[str, ...] = FORMATS) -> dict[str, list[Path]]:
+    """Every figure into `out` at both widths in `formats` (PNG always); {figure name: files}."""
+    formats = ("png",) + tuple(f for f in formats if f != "png")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written: dict[str, list[Path]] = {}
@@ -194,9 +197,10 @@ def write_figures(table: pd.DataFrame, design: Design, out: str | Path) -> dict[
         name = {"teaching_time_s": "teaching_time", "env_successes": "robustness",
                 "env_task_successes": "robustness_task"}.get(m.key, m.key)
         for suffix, w in WIDTHS.items():
-            written[name + suffix] = per_condition_figure(table, m, design, out, name + suffix, w)
+            written[name + suffix] = per_condition_figure(table, m, design, out, name + suffix, w,
+                                                          formats=formats)
     if table["env_successes"].notna().any():
         for suffix, w in WIDTHS.items():
             written["robustness_by_skill" + suffix] = robustness_by_task_figure(
-                table, design, out, "robustness_by_skill" + suffix, w)
+                table, design, out, "robustness_by_skill" + suffix, w, formats)
     return written

@@ -114,7 +114,8 @@ def build_report(path: str | Path, out: str | Path | None = None, *, n_jobs: int
                  robustness: bool = True, progress: bool = True, seed: int = 0,
                  evaluator: Callable | None = None, protocol: Any = None,
                  cache_dir: str | Path | None = None, use_cache: bool = True,
-                 measures: Sequence[str] | None = None) -> Report:
+                 measures: Sequence[str] | None = None,
+                 figure_formats: Sequence[str] = figures.FORMATS) -> Report:
     """Load, evaluate, analyse and write the report folder; returns what was written."""
     from analysis.robustness import default_cache_dir, evaluate_table
 
@@ -156,7 +157,7 @@ def build_report(path: str | Path, out: str | Path | None = None, *, n_jobs: int
         files.update(_write_tables(data, design, table, out, env_rows))
         files["stats.json"] = out / "stats.json"
         files["stats.json"].write_text(json.dumps(st, indent=2, allow_nan=False) + "\n")
-        figs = figures.write_figures(table, design, out)
+        figs = figures.write_figures(table, design, out, tuple(figure_formats))
         for paths in figs.values():
             for p in paths:
                 files[p.name] = p
@@ -431,7 +432,7 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
                    "(Walsh averages at the signed-rank critical value) and the matched-pairs "
                    "rank-biserial r; paired t with the mean difference and Cohen's d_z (CI from "
                    "the noncentral t); both Holm-corrected over the pairs of a measure "
-                   "(statsmodels). Preference: chi-square goodness of fit against equal counts "
+                   ". Preference: chi-square goodness of fit against equal counts "
                    "with Cohen's w, and the exact multinomial test. Robustness totals: Wilson "
                    "intervals (statsmodels proportion_confint). Order: statsmodels MixedLM with a "
                    "random intercept per participant (REML). Descriptive CIs are t-based."))

@@ -12,7 +12,7 @@
   rank-biserial correlation with a bootstrap CI;
 - `paired_t`: the paired t test, the mean difference with its t CI, Cohen's d_z with its CI from
   the noncentral t;
-- `pairs`: every pair of conditions by both, Holm-corrected over the pairs (statsmodels).
+- `holm`: every pair of conditions by both, Holm-corrected over the pairs.
 """
 
 from __future__ import annotations
@@ -28,6 +28,9 @@ from scipy import stats as sps
 from analysis.results import TestResult
 
 N_BOOT = 2000
+MAX_EXACT_SIGNRANK_N = 800     # 2 ** n stays a float; beyond, the normal approximation
+MAX_WALSH_N = 2000             # n (n + 1) / 2 Walsh averages held; beyond, a sample of them
+WALSH_SAMPLE = 2_000_000
 
 
 def _boot_index(n: int, seed: int, n_boot: int = N_BOOT) -> np.ndarray:
@@ -175,18 +178,34 @@ def hodges_lehmann(d: Sequence[float], level: float = 0.95) -> dict:
     """
     d = np.asarray(d, float)
     n = len(d)
-    i, j = np.triu_indices(n)
-    walsh = np.sort((d[i] + d[j]) / 2)
-    out = {"estimate": float(np.median(walsh)), "ci": None, "achieved_level": None, "n": n}
+    out = {"estimate": None, "ci": None, "achieved_level": None, "n": n, "method": "exact"}
     if n < 1:
         return out
-    cdf = np.cumsum(signrank_counts(n)) / 2.0 ** n
+    m = n * (n + 1) // 2
     alpha = 1 - level
-    c = int(np.searchsorted(cdf, alpha / 2 - 1e-12))   # smallest c with P(W+ <= c) >= alpha/2
-    c = max(c, 1)
-    m = len(walsh)
-    out["ci"] = [float(walsh[c - 1]), float(walsh[m - c])]
-    out["achieved_level"] = float(1 - 2 * cdf[c - 1]) if c - 1 < len(cdf) else None
+    if n <= MAX_WALSH_N:
+        i, j = np.triu_indices(n)
+        walsh = np.sort((d[i] + d[j]) / 2)
+    else:   # too many Walsh averages to hold: a fixed-seed random sample of them, said so
+        rng = np.random.default_rng(0)
+        i, j = rng.integers(0, n, size=(2, WALSH_SAMPLE))
+        walsh = np.sort((d[i] + d[j]) / 2)
+        out["method"] = f"{WALSH_SAMPLE:,} of the {m:,} Walsh averages sampled (seed 0)"
+    out["estimate"] = float(np.median(walsh))
+    if n <= MAX_EXACT_SIGNRANK_N:
+        cdf = np.cumsum(signrank_counts(n)) / 2.0 ** n
+        c = max(int(np.searchsorted(cdf, alpha / 2 - 1e-12)), 1)  # smallest c: P(W+ <= c) >= alpha/2
+        out["achieved_level"] = float(1 - 2 * cdf[c - 1])
+    else:   # the normal approximation of the signed-rank critical value
+        z = sps.norm.ppf(1 - alpha / 2)
+        c = max(int(math.floor(m / 2 - z * math.sqrt(n * (n + 1) * (2 * n + 1) / 24))), 1)
+        out["achieved_level"] = level
+        out["method"] += "; critical value by the normal approximation"
+    k = len(walsh)
+    if k == m:       # every Walsh average: the order statistics c and M + 1 - c
+        out["ci"] = [float(walsh[c - 1]), float(walsh[m - c])]
+    else:            # sampled: the same order statistics as quantiles of the sample
+        out["ci"] = [float(walsh[int((c - 1) / m * k)]), float(walsh[min(k - 1, int((m - c) / m * k))])]
     return out
 
 
@@ -238,6 +257,8 @@ def wilcoxon(x: Sequence[float], y: Sequence[float], name: str, measure: str = "
                      f"(n = {len(nz)})")
     if ties:
         notes.append("tied differences: normal approximation; the HL interval's level is then approximate")
+    if hl["method"] != "exact":
+        notes.append(f"Hodges-Lehmann: {hl['method']}")
     res.note = "; ".join(notes)
     return res
 
@@ -292,13 +313,25 @@ def paired_t(x: Sequence[float], y: Sequence[float], name: str, measure: str = "
 # ---------------------------------------------------------------------------------------------
 # Pairs
 # ---------------------------------------------------------------------------------------------
-def holm(results: list[TestResult]) -> None:
-    from statsmodels.stats.multitest import multipletests
+def holm_adjust(p: Sequence[float]) -> np.ndarray:
+    """Holm's step-down adjusted p values (min(1, running max of (m - i) p_(i)) in sorted order).
 
+    The formula of statsmodels' multipletests(method="holm") (tests check they agree), written
+    out because that function runs gc.collect() on every call (~0.2 s here, 6 calls a report)."""
+    p = np.asarray(p, float)
+    m = len(p)
+    order = np.argsort(p, kind="stable")
+    adj = np.minimum(1.0, np.maximum.accumulate(p[order] * np.arange(m, 0, -1)))
+    out = np.empty(m)
+    out[order] = adj
+    return out
+
+
+def holm(results: list[TestResult]) -> None:
     ran = [r for r in results if r.ran]
     if not ran:
         return
-    adj = multipletests([r.p_value for r in ran], method="holm")[1]
+    adj = holm_adjust([r.p_value for r in ran])
     for r, p in zip(ran, adj):
         r.p_adjusted = float(p)
         r.details["correction"] = f"Holm over {len(ran)} comparisons"

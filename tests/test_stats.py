@@ -203,6 +203,9 @@ def test_holm_by_hand():
           TestResult("c", "x", p_value=0.03)]
     within.holm(rs)
     assert [r.p_adjusted for r in rs] == pytest.approx([0.03, 0.06, 0.06])
+    from statsmodels.stats.multitest import multipletests
+    p = np.random.default_rng(2).uniform(0, 0.2, 7)
+    assert within.holm_adjust(p) == pytest.approx(multipletests(p, method="holm")[1])
 
 
 def test_chisquare_preference_by_hand():

@@ -32,6 +32,8 @@ def register(subparsers) -> None:
                         "every report)")
     p.add_argument("--no-cache", action="store_true",
                    help="evaluate every skill again and store nothing")
+    p.add_argument("--figures", metavar="LIST", default="png,pdf,svg",
+                   help="figure formats besides PNG, comma-separated (default png,pdf,svg)")
     p.add_argument("--seed", type=int, default=0, help="seed for evaluation and bootstrap (default 0)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -48,12 +50,19 @@ def run(args: argparse.Namespace) -> int:
     if not path.exists():
         print(f"study analyze: {path}: no such folder or file", file=sys.stderr)
         return 2
+    formats = tuple(f.strip().lower() for f in args.figures.split(",") if f.strip())
+    bad = [f for f in formats if f not in ("png", "pdf", "svg")]
+    if bad:
+        print(f"study analyze: --figures: unknown format(s) {', '.join(bad)}; use png, pdf, svg",
+              file=sys.stderr)
+        return 2
     measures = [m.strip() for m in args.measures.split(",") if m.strip()] if args.measures else None
     try:
         rep = build_report(path, args.out, n_jobs=max(1, args.jobs),
                            robustness=not args.no_robustness, progress=not args.no_progress,
                            seed=args.seed, protocol=args.protocol, cache_dir=args.cache_dir,
-                           use_cache=not args.no_cache, measures=measures)
+                           use_cache=not args.no_cache, measures=measures,
+                           figure_formats=formats)
     except (AnalysisInputError, ProtocolError, FileNotFoundError) as e:
         print(f"study analyze: {e}", file=sys.stderr)
         return 2
