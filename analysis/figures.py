@@ -28,7 +28,7 @@ from analysis.stats import mean_ci, wilson_ci  # noqa: E402
 from analysis.tables import table2_numeric  # noqa: E402
 
 WIDTHS = {"": 3.5, "_wide": 7.0}        # file suffix -> width in inches
-HEIGHT_RATIO = 0.75
+HEIGHTS = {"": 2.6, "_wide": 3.2}       # file suffix -> height in inches
 DPI = 300
 FORMATS = ("png", "pdf", "svg")
 PALETTE = ("#4C72B0", "#DD8452", "#55A868", "#C44E52", "#8172B3", "#937860", "#DA8BC3")
@@ -52,12 +52,12 @@ def _save(fig, out: Path, name: str, formats: tuple[str, ...] = FORMATS) -> list
 
 
 def per_condition_figure(table: pd.DataFrame, m: Measure, design: Design, out: Path, name: str,
-                         width: float, jitter_seed: int = 0,
+                         width: float, height: float, jitter_seed: int = 0,
                          formats: tuple[str, ...] = FORMATS) -> list[Path]:
     order = list(design.display_order)
     col = colors(design)
     with plt.rc_context(RC):
-        fig, ax = plt.subplots(figsize=(width, width * HEIGHT_RATIO))
+        fig, ax = plt.subplots(figsize=(width, height))
         rng = np.random.default_rng(jitter_seed)
         wide = table.pivot_table(index="participant", columns="condition", values=m.key,
                                  aggfunc="first").reindex(columns=order)
@@ -128,7 +128,8 @@ def per_condition_figure(table: pd.DataFrame, m: Measure, design: Design, out: P
 
 
 def robustness_by_task_figure(table: pd.DataFrame, design: Design, out: Path, name: str,
-                              width: float, formats: tuple[str, ...] = FORMATS) -> list[Path]:
+                              width: float, height: float,
+                              formats: tuple[str, ...] = FORMATS) -> list[Path]:
     pooled = table2_numeric(table, design)
     tasks = list(dict.fromkeys(pooled["task"]))
     order = list(design.display_order)
@@ -139,7 +140,7 @@ def robustness_by_task_figure(table: pd.DataFrame, design: Design, out: Path, na
     width_bar = 0.8 / (len(order) * per)
     rng = np.random.default_rng(0)
     with plt.rc_context(RC):
-        fig, ax = plt.subplots(figsize=(width, width * HEIGHT_RATIO))
+        fig, ax = plt.subplots(figsize=(width, height))
         for j, c in enumerate(order):
             for i, task in enumerate(tasks):
                 r = pooled[(pooled["task"] == task) & (pooled["condition"] == c)].iloc[0]
@@ -198,9 +199,9 @@ def write_figures(table: pd.DataFrame, design: Design, out: str | Path,
                 "env_task_successes": "robustness_task"}.get(m.key, m.key)
         for suffix, w in WIDTHS.items():
             written[name + suffix] = per_condition_figure(table, m, design, out, name + suffix, w,
-                                                          formats=formats)
+                                                          HEIGHTS[suffix], formats=formats)
     if table["env_successes"].notna().any():
         for suffix, w in WIDTHS.items():
             written["robustness_by_skill" + suffix] = robustness_by_task_figure(
-                table, design, out, "robustness_by_skill" + suffix, w, formats)
+                table, design, out, "robustness_by_skill" + suffix, w, HEIGHTS[suffix], formats)
     return written

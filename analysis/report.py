@@ -222,7 +222,7 @@ def _test_line(t: dict | None) -> str:
     if t["p_value"] is None:
         return f"{role}{t['name']}: not run ({t['note']})"
     line = f"{role}{t['name']}: {t['apa']}"
-    if t["test"] != "chisquare" and t["test"] != "exact_multinomial":
+    if "n = " not in t["apa"] and "N = " not in t["apa"]:
         line += f"; n = {t['n']}"
     if t.get("note"):
         line += f" ({t['note']})"
@@ -250,8 +250,8 @@ def _tests_table(st: dict) -> pd.DataFrame:
         rows.append({"Role": t["role"], "Test": t["name"], "Statistic": _num(t["statistic"]),
                      "df": (", ".join(_num(d, 2) for d in df) if isinstance(df, list)
                             else (_num(df, 0) if df is not None else "")),
-                     "p": apa_p(t["p_value"]).replace("p ", "") if t["p_value"] is not None else "NA",
-                     "p (Holm)": apa_p(t["p_adjusted"]).replace("p ", "") if t["p_adjusted"] is not None else "",
+                     "p": _bare_p(t["p_value"]),
+                     "p (Holm)": _bare_p(t["p_adjusted"]) if t["p_adjusted"] is not None else "",
                      "Effect size": (f"{t['effect_size_name']} = {_num(t['effect_size'])}"
                                      + (f" {_num(t['ci95'])}" if t["ci95"] else "")
                                      if t["effect_size"] is not None else ""),
@@ -259,6 +259,13 @@ def _tests_table(st: dict) -> pd.DataFrame:
                                   if t.get("estimate") is not None else ""),
                      "n": t["n"], "Note": t["note"]})
     return pd.DataFrame(rows)
+
+
+def _bare_p(p: float | None) -> str:
+    """'.082', '< .001' (APA style, for a table column headed p)."""
+    if p is None:
+        return "NA"
+    return apa_p(p).replace("p = ", "").replace("p ", "")
 
 
 def _problem_lines(problems: list[Problem]) -> list[str]:
@@ -352,7 +359,10 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
                            f"{tot[c]['mode']} {tot[c]['successes']}/{tot[c]['total']} "
                            f"({_num(tot[c]['percent'], 1)} %, Wilson 95 % CI "
                            f"{_num(tot[c]['ci95_percent'][0], 1)} to {_num(tot[c]['ci95_percent'][1], 1)} %)"
-                           for c in order) + "."))
+                           for c in order) + ". The Wilson intervals treat every environment "
+                       "attempt as independent; attempts of one skill are not, so they are "
+                       "narrower than the uncertainty about the condition (the per-skill tests "
+                       "below take one value per participant)."))
         if "task_robustness_totals" in st:
             tt = st["task_robustness_totals"]
             b.append(("p", "Task-valid successes (the skill plans and its planned execution does "

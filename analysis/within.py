@@ -241,7 +241,10 @@ def wilcoxon(x: Sequence[float], y: Sequence[float], name: str, measure: str = "
     r = sps.wilcoxon(nz)
     res.statistic, res.p_value = float(r.statistic), float(r.pvalue)
     ties = len(np.unique(np.abs(nz))) < len(nz)
-    res.details["method"] = "exact" if len(nz) <= 50 and not ties else "normal approximation"
+    # scipy's method="auto": the exact null for n <= 50 (with ties: the exact permutation
+    # distribution of the signed midranks, checked in the tests by enumeration); else normal
+    res.details["method"] = ("exact" if not ties else "exact permutation (midranks)") \
+        if len(nz) <= 50 else "normal approximation"
     res.effect_size = float(rank_biserial(nz)) + 0.0
     rb = rank_biserial(nz[_boot_index(len(nz), seed)])
     res.ci95 = _pct_ci(rb)
@@ -256,7 +259,9 @@ def wilcoxon(x: Sequence[float], y: Sequence[float], name: str, measure: str = "
         notes.append(f"{len(d) - len(nz)} of {len(d)} pairs had no difference and were dropped "
                      f"(n = {len(nz)})")
     if ties:
-        notes.append("tied differences: normal approximation; the HL interval's level is then approximate")
+        notes.append("tied differences: " + ("p from the exact permutation distribution of the "
+                                             "signed midranks; " if len(nz) <= 50 else "")
+                     + "the HL interval's level is approximate")
     if hl["method"] != "exact":
         notes.append(f"Hodges-Lehmann: {hl['method']}")
     res.note = "; ".join(notes)

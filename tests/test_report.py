@@ -61,7 +61,7 @@ def test_report_folder_from_sessions(tmp_path):
             for fmt in figures.FORMATS:
                 assert (out / f"{stem}.{fmt}").stat().st_size > 5_000, (stem, fmt)
             w, h = png_size(out / f"{stem}.png")
-            assert w == int(width * figures.DPI) and h == int(width * figures.HEIGHT_RATIO * figures.DPI)
+            assert (w, h) == (int(width * figures.DPI), int(figures.HEIGHTS[suffix] * figures.DPI))
     st = json.loads((out / "stats.json").read_text())
     for t in st["tests"]:
         assert {"name", "statistic", "df", "p_value", "effect_size", "n"} <= set(t)

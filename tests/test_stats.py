@@ -181,6 +181,20 @@ def test_wilcoxon_drops_zeros_and_says_so():
     assert r.estimate_ci == [walsh[0], walsh[-1]]
 
 
+def test_wilcoxon_with_ties_is_the_exact_permutation_test():
+    """With tied |d|, the p value is the exact permutation test of the signed midranks: all
+    2^8 sign assignments enumerated here (12 of 256 as extreme as |W+ - 18| = 13.5)."""
+    d = np.array([1, 1, 2, -3, 4, 4, 5, 6], float)
+    r = within.wilcoxon(d, np.zeros(8), "t", "t")
+    ranks = sps.rankdata(np.abs(d))
+    obs = ranks[d > 0].sum()
+    ws = np.array([sum(ri for ri, s in zip(ranks, signs) if s)
+                   for signs in itertools.product((0, 1), repeat=8)])
+    assert r.p_value == pytest.approx(np.mean(np.abs(ws - ranks.sum() / 2) >= abs(obs - ranks.sum() / 2) - 1e-9))
+    assert r.p_value == pytest.approx(12 / 256)
+    assert "exact permutation" in r.note
+
+
 def test_paired_t_by_hand():
     # d = 1..5: mean 3, sd sqrt(2.5), se = sqrt(0.5); t = 3 / sqrt(0.5) = 4.2426, df = 4
     x, y = np.array([2, 4, 6, 8, 10], float), np.array([1, 2, 3, 4, 5], float)
