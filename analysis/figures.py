@@ -85,7 +85,7 @@ def per_condition_figure(table: pd.DataFrame, m: Measure, design: Design, out: P
                 med, q1, q3 = np.median(v), np.percentile(v, 25), np.percentile(v, 75)
                 ax.errorbar(i + 0.27, med, yerr=[[med - q1], [q3 - med]], fmt="s", color="black",
                             capsize=3, ms=4, zorder=3)
-                ax.annotate(f"{med:g}", (i + 0.37, med), fontsize=6, va="center")
+                ax.annotate(f"{med:.4g}", (i + 0.37, med), fontsize=6, va="center")
             else:
                 mu = v.mean()
                 lo, hi = mean_ci(v)

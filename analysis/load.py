@@ -412,7 +412,9 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem], dict]:
             problems.append(Problem("no_teaching_time", f"{what}{extra}; left out of the "
                                     "teaching-time tests", participant, c_name))
         diffs = [r.answer for r in c.survey.records if r.instrument == "difficulty"]
-        row["difficulty"] = _rating(diffs, "difficulty", participant, c_name, problems)
+        asked = h.protocol is None or "difficulty" in h.protocol.surveys_after_condition
+        row["difficulty"] = (_rating(diffs, "difficulty", participant, c_name, problems)
+                             if diffs or asked else None)
         inst = c.survey.by_instrument
         if "nasa_tlx" in inst:
             row.update(tlx_scores(inst["nasa_tlx"]))

@@ -47,6 +47,7 @@ class ConditionSpec:
     pre_edit_skill: Skill | None | str = "auto"  # K-GUI only
     locked: bool = False
     comments: str | None = None
+    answers: dict = field(default_factory=dict)   # other instruments: {instrument: {question_id: answer}}
 
 
 @dataclass
@@ -111,7 +112,7 @@ def write_session(folder: str | Path, spec: SessionSpec, finish: bool = True) ->
         task = spec.tasks[pos - 1]
         base = {"condition": c.condition, "position": pos, "task": task}
         log.put("/phase", {"event": "enter", "phase": "teaching", **base})
-        if c.condition in ("K", "KG"):
+        if c.condition in ("K", "KG") or (spec.protocol is not None and c.n_demonstrations):
             for d in range(c.n_demonstrations):
                 kin = {"condition": c.condition, "task": task, "demonstration": d}
                 log.put("/teach/kinesthetic", {"event": "demonstration_started", **kin})
@@ -142,9 +143,15 @@ def write_session(folder: str | Path, spec: SessionSpec, finish: bool = True) ->
         if c.teaching_time_s is not None:
             exit_msg["teaching_time_s"] = c.teaching_time_s
         log.put("/phase", exit_msg, dt=c.teaching_time_s or 1.0)
-        log.put("/survey", {"instrument": "difficulty", "condition": c.condition,
-                            "question_id": "difficulty", "question": "How difficult was it?",
-                            "answer": c.difficulty})
+        after = ((spec.protocol or {}).get("surveys") or {}).get("after_condition", ["difficulty"])
+        if "difficulty" in after:
+            log.put("/survey", {"instrument": "difficulty", "condition": c.condition,
+                                "question_id": "difficulty", "question": "How difficult was it?",
+                                "answer": c.difficulty})
+        for inst, qa in c.answers.items():
+            for qid, ans in qa.items():
+                log.put("/survey", {"instrument": inst, "condition": c.condition, "position": pos,
+                                    "question_id": qid, "question": qid, "answer": ans})
         if c.comments is not None:
             log.put("/survey", {"instrument": "comments", "condition": c.condition,
                                 "question_id": "condition_comments", "question": "Comments?",
