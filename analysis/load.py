@@ -319,6 +319,8 @@ def _frame(rows: list[dict], design: Design | None) -> pd.DataFrame:
     if extra:
         i = cols.index("difficulty") + 1
         cols = cols[:i] + extra + cols[i:]
+    if design is not None and design.between and design.between not in cols:
+        cols.insert(cols.index("order") + 1, design.between)   # the plan's between-subjects factor
     df = pd.DataFrame(rows, columns=cols)
     for col in FLOAT_COLUMNS:
         if col in df:
@@ -580,9 +582,6 @@ def load_csv(path: str | Path, protocol: Any = None) -> StudyData:
         raise AnalysisInputError(f"{path}: column(s) {', '.join(dup)} appear twice in the header. "
                                  "Fix: keep one of each")
     problems: list[Problem] = []
-    unknown = [c for c in header if c not in CSV_REQUIRED + CSV_OPTIONAL]
-    if unknown:
-        problems.append(Problem("extra_columns", f"{path.name}: columns not used: {', '.join(unknown)}"))
     width = len(header)
     cells: list[list[str]] = []
     lines: list[int] = []
@@ -635,6 +634,9 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
             lim = pd.to_numeric(raw["teaching_limit_s"], errors="coerce").dropna()
             limit = float(lim.iloc[0]) if len(lim) and np.isfinite(lim.iloc[0]) and lim.iloc[0] > 0 else None
         design = Design.from_table(conds, names, tasks, cols, limit, f"the contents of {name}")
+    unknown = [c for c in raw.columns if c not in CSV_REQUIRED + CSV_OPTIONAL + ("_line", design.between)]
+    if unknown:
+        problems.insert(0, Problem("extra_columns", f"{name}: columns not used: {', '.join(unknown)}"))
     # -- participant and condition
     cond = raw["condition"].map(design.condition_id)
     bad = (raw["participant"] == "") | cond.isna()
@@ -737,6 +739,13 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
         t["locked"] = None
     t["comments"] = raw["comments"].replace("", None).to_numpy() if "comments" in cols else None
     t["order"] = raw["order"].to_numpy() if "order" in cols else ""
+    if design.between:
+        if design.between in cols:
+            t[design.between] = raw[design.between].replace("", None).to_numpy()
+        else:
+            problems.append(Problem("missing_column", f"{name}: the analysis plan's between-subjects "
+                                    f"factor {design.between!r} is not a column; the mixed ANOVA is "
+                                    f"left out. Fix: add a {design.between} column"))
     for col in ("skill_hash", "pre_edit_skill_hash"):
         t[col] = raw[col].replace("", None).to_numpy() if col in cols else None
     t["skill"] = None

@@ -163,3 +163,30 @@ def test_stats_json_names_the_design(tmp_path):
     assert [c["id"] for c in st["design"]["conditions"]] == ["KIN", "EDIT"]
     assert st["plan"]["declared"] and st["plan"]["alpha"] == 0.01
     assert st["design"]["instruments_after_condition"] == ["nasa_tlx", "sus"]
+
+
+def test_a_between_subjects_factor_the_plan_declares(tmp_path):
+    """[analysis] between = "group": pingouin's mixed ANOVA, its interaction F checked against
+    the same data through pingouin directly (and the group column is kept in the tidy table)."""
+    import pingouin as pg
+
+    proto = tmp_path / "p.toml"
+    proto.write_text(PROTOCOL.replace("[analysis]\nalpha = 0.01", '[analysis]\nalpha = 0.01\nbetween = "group"'))
+    rng = np.random.default_rng(3)
+    rows = ["participant,condition,position,skill,teaching_time_s,group"]
+    long = []
+    for i in range(12):
+        g = "novice" if i < 6 else "expert"
+        for pos, c in enumerate(("KIN", "EDIT") if i % 2 else ("EDIT", "KIN"), 1):
+            t = 150 + (60 if (c == "EDIT" and g == "novice") else 0) + rng.normal(0, 20)
+            rows.append(f"p{i},{c},{pos},{['pour', 'box'][pos - 1]},{t:.2f},{g}")
+            long.append({"participant": f"p{i}", "condition": c, "group": g, "y": round(t, 2)})
+    p = tmp_path / "r.csv"
+    p.write_text("\n".join(rows) + "\n")
+    rep = build_report(p, tmp_path / "out", progress=False, protocol=proto, figure_formats=("png",),
+                       cache_dir=tmp_path / "cache")
+    assert "group" in rep.data.table and not [x for x in rep.problems if x.kind == "extra_columns"]
+    mixed = next(x for x in rep.stats["tests"] if x["test"] == "mixed_anova" and x["measure"] == "teaching_time_s")
+    ref = pg.mixed_anova(data=pd.DataFrame(long), dv="y", within="condition", between="group",
+                         subject="participant").set_index("Source").loc["Interaction"]
+    assert mixed["statistic"] == pytest.approx(ref["F"]) and mixed["p_value"] == pytest.approx(ref["p_unc"])
