@@ -243,3 +243,38 @@ def test_study_analyze_subprocess_on_sessions(tmp_path):
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "report:" in r.stdout and (tmp_path / "rep" / "report.html").is_file()
+
+
+class TaskEvaluator(FakeEvaluator):
+    """Also reports task-valid successes (contract C3): planned and does the task."""
+
+    def __call__(self, skills, seed=0, n_jobs=1, progress=True):
+        out = super().__call__(skills, seed, n_jobs, progress)
+        for r in out:
+            r["task_successes"] = max(0, r["successes"] - 3)
+        return out
+
+
+def test_task_valid_success_beside_the_papers_measure(tmp_path):
+    write_study(tmp_path / "s", 6)
+    rep = build_report(tmp_path / "s", tmp_path / "out", evaluator=TaskEvaluator(), progress=False,
+                       cache_dir=tmp_path / "cache", figure_formats=("png",))
+    t = rep.data.table
+    assert (t["env_task_successes"] == (t["env_successes"] - 3).clip(lower=0)).all()
+    t1 = pd.read_csv(tmp_path / "out" / "table1.csv", dtype=str, keep_default_na=False)
+    cols = list(t1.columns)
+    assert cols[2:4] == ["GUI", "GUI, task-valid"]          # the paper's measure first
+    t2 = pd.read_csv(tmp_path / "out" / "table2.csv")
+    assert t2["GUI task-valid successes"].dtype.kind == "i"
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert md.index("Planning successes in the task's test environments") < md.index("Task-valid successes")
+    assert "env_task_successes: Friedman" in md
+    st = rep.stats
+    assert st["task_robustness_totals"]["G"]["successes"] == int(t.loc[t.condition == "G", "env_task_successes"].sum())
+    # the cache keeps task_successes; an old cached result without it reads as missing, not 0
+    rep2 = build_report(tmp_path / "s", tmp_path / "out2", evaluator=FakeEvaluator(), progress=False,
+                        cache_dir=tmp_path / "cache", figure_formats=("png",))
+    assert rep2.data.table["env_task_successes"].notna().all()
+    rep3 = build_report(tmp_path / "s", tmp_path / "out3", evaluator=FakeEvaluator(), progress=False,
+                        cache_dir=tmp_path / "cache-old", figure_formats=("png",))
+    assert rep3.data.table["env_task_successes"].isna().all()
