@@ -312,16 +312,18 @@ def _fit_design(rows: list[dict], design: Design) -> tuple[list[dict], list[Prob
     return out, problems
 
 
-def _frame(rows: list[dict], design: Design | None) -> pd.DataFrame:
+def _frame(rows: "list[dict] | pd.DataFrame", design: Design | None) -> pd.DataFrame:
     cols = list(COLUMNS)
-    extra = [c for c in INSTRUMENT_COLUMNS if any(c in r for r in rows) or
+    keys = set(rows.columns) if isinstance(rows, pd.DataFrame) else {k for r in rows for k in r}
+    extra = [c for c in INSTRUMENT_COLUMNS if c in keys or
              (design is not None and c in {m.key for m in design.measures()})]
     if extra:
         i = cols.index("difficulty") + 1
         cols = cols[:i] + extra + cols[i:]
     if design is not None and design.between and design.between not in cols:
         cols.insert(cols.index("order") + 1, design.between)   # the plan's between-subjects factor
-    df = pd.DataFrame(rows, columns=cols)
+    df = (rows.reindex(columns=cols) if isinstance(rows, pd.DataFrame)
+          else pd.DataFrame(rows, columns=cols))
     for col in FLOAT_COLUMNS:
         if col in df:
             df[col] = pd.to_numeric(df[col], errors="coerce").astype(float)
@@ -607,7 +609,9 @@ def load_csv(path: str | Path, protocol: Any = None) -> StudyData:
     if not cells:
         raise AnalysisInputError(f"{path}: a header and no rows: nothing to analyse. Fix: one row "
                                  "per participant x condition")
-    raw = pd.DataFrame(cells, columns=header, dtype=object).apply(lambda s: s.str.strip())
+    raw = pd.DataFrame(cells, columns=header, dtype=object)
+    for col in header:
+        raw[col] = [v.strip() for v in raw[col].to_numpy(object)]
     raw["_line"] = lines
     return _csv_table(raw, path, protocol, problems)
 
@@ -638,7 +642,7 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
     if unknown:
         problems.insert(0, Problem("extra_columns", f"{name}: columns not used: {', '.join(unknown)}"))
     # -- participant and condition
-    cond = raw["condition"].map(design.condition_id)
+    cond = _map_unique(raw["condition"], design.condition_id)
     bad = (raw["participant"] == "") | cond.isna()
     for _, r in raw[bad].iterrows():
         problems.append(Problem("bad_row", f"{name} line {r['_line']}: participant {r['participant']!r}, "
@@ -771,37 +775,50 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
     t["preference"] = None
     if "preference" in cols:
         pref_raw = raw["preference"].reset_index(drop=True)
-        pref = pref_raw.map(design.condition_id)
+        pref = _map_unique(pref_raw, design.condition_id)
         for i in np.flatnonzero((pref_raw != "") & pref.isna()):
             problems.append(Problem("bad_answer", f"{name} line {lines[i]}: preference "
                                     f"{pref_raw.iloc[i]!r} is not a condition ({', '.join(design.ids)})",
                                     t["participant"].iloc[i], t["condition"].iloc[i]))
-        t["_pref"] = pref
-        per = t.dropna(subset=["_pref"]).groupby("participant")["_pref"].agg(lambda v: sorted(set(v)))
-        one = per[per.map(len) == 1].map(lambda v: v[0])
-        for p, v in per[per.map(len) > 1].items():
+        t["_pref"] = pref.to_numpy()
+        g = t.dropna(subset=["_pref"]).groupby("participant")["_pref"]
+        nun, first = g.nunique(), g.first()
+        for p in nun.index[nun > 1]:
+            vals = sorted(set(t.loc[t["participant"] == p, "_pref"].dropna()))
             problems.append(Problem("bad_answer", f"rows disagree on the preference "
-                                    f"({', '.join(v)}); left out of the preference test", p))
+                                    f"({', '.join(vals)}); left out of the preference test", p))
+        one = first[nun == 1]
         t["preference"] = t["participant"].map(one).astype(object)
         t["preference"] = t["preference"].where(t["preference"].notna(), None)
-        for p in sorted(set(t["participant"]) - set(per.index)):
+        for p in sorted(set(t["participant"]) - set(nun.index)):
             problems.append(Problem("blank_answer", "preference blank; left out of the preference "
                                     "test", p))
         t = t.drop(columns="_pref")
     # -- orders (derived from positions when the CSV has no `order`) and missing conditions
-    known = t.dropna(subset=["position"]).sort_values(["participant", "position"], kind="stable")
-    derived = known.groupby("participant")["condition"].agg("-".join)
     need = t["order"] == ""
-    t.loc[need, "order"] = t.loc[need, "participant"].map(derived).fillna("")
-    have = t.groupby("participant")["condition"].agg(set)
-    for p, present in have.items():
+    if need.any():
+        known = t.dropna(subset=["position"]).drop_duplicates(["participant", "position"])
+        wide = known.pivot(index="participant", columns="position", values="condition")
+        joined = pd.Series([_join(r) for r in wide.to_numpy(object)], index=wide.index, dtype=object)
+        t.loc[need, "order"] = t.loc[need, "participant"].map(joined).fillna("")
+    present = set(zip(t["participant"], t["condition"]))
+    for p in dict.fromkeys(t["participant"]):
         for c in design.ids:
-            if c not in present:
+            if (p, c) not in present:
                 problems.append(Problem("missing_condition", "no row for this condition; left out "
                                         "of the paired tests", p, c))
-    rows = t.to_dict("records")
-    return StudyData(_frame(rows, design), _cap(problems), path, "csv", design,
+    return StudyData(_frame(t, design), _cap(problems), path, "csv", design,
                      tuple(c for c in cols if c != "_line"))
+
+
+def _join(row) -> str:
+    return "-".join(x for x in row if isinstance(x, str))
+
+
+def _map_unique(s: pd.Series, fn) -> pd.Series:
+    """`s.map(fn)` calling fn once per distinct value (a CSV repeats a few values many times)."""
+    table = {v: fn(v) for v in pd.unique(s.to_numpy(object))}
+    return pd.Series([table[v] for v in s.to_numpy(object)], index=s.index, dtype=object)
 
 
 def _cap(problems: list[Problem]) -> list[Problem]:

@@ -18,6 +18,9 @@ import numpy as np
 import pandas as pd
 
 
+MAX_MIXED_PARTICIPANTS = 2000
+
+
 def _long(table: pd.DataFrame, measure: str, conditions: Sequence[str]) -> pd.DataFrame:
     d = table[table["condition"].isin(conditions)][["participant", "condition", "position", measure]]
     d = d.dropna()
@@ -36,6 +39,13 @@ def mixed_model(table: pd.DataFrame, measure: str, conditions: Sequence[str]) ->
     out: dict[str, Any] = {"measure": measure, "n_observations": int(len(d)),
                            "n_participants": int(d["participant"].nunique()),
                            "reference": conditions[0], "models": {}}
+    people = d["participant"].unique()
+    if len(people) > MAX_MIXED_PARTICIPANTS:
+        # statsmodels' MixedLM works participant by participant in Python (minutes for 10,000)
+        keep = np.random.default_rng(0).choice(people, MAX_MIXED_PARTICIPANTS, replace=False)
+        d = d[d["participant"].isin(set(keep))]
+        out["subsample"] = (f"fitted on {MAX_MIXED_PARTICIPANTS:,} of {len(people):,} participants "
+                            "drawn at random (seed 0)")
     if d["participant"].nunique() < 3 or d["y"].std() == 0:
         out["note"] = "needs at least 3 participants and varying values"
         return out

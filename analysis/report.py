@@ -424,6 +424,8 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
                          f"Wald: {wald}" + ("" if model["converged"] else " (did not converge)"))
         if mm.get("note"):
             lines.append(mm["note"])
+        if mm.get("subsample"):
+            lines.append(f"MixedLM {mm['subsample']}")
         pos = ", ".join(f"position {r['position']}: mean {_num(r['mean'], 1)} (n = {r['n']})"
                         for r in o["by_position"])
         lines.append(f"By position: {pos}")

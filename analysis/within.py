@@ -33,13 +33,35 @@ MAX_WALSH_N = 2000             # n (n + 1) / 2 Walsh averages held; beyond, a sa
 WALSH_SAMPLE = 2_000_000
 
 
-def _boot_index(n: int, seed: int, n_boot: int = N_BOOT) -> np.ndarray:
-    return np.random.default_rng(seed).integers(0, n, size=(n_boot, n))
+MAX_BOOT_CELLS = 4_000_000     # values held at once by a bootstrap (chunks of resamples)
+
+
+def n_boot(n: int) -> int:
+    """Resamples for n participants: N_BOOT, fewer (at least 200) past 2,000 participants,
+    where the interval is narrow and 2000 resamples of a huge table cost minutes."""
+    return N_BOOT if n <= 2000 else max(200, N_BOOT * 2000 // n)
+
+
+def bootstrap(stat, x: np.ndarray, seed: int) -> np.ndarray:
+    """stat over resamples of x's rows (participants), vectorised in memory-bounded chunks."""
+    n = len(x)
+    b = n_boot(n)
+    rng = np.random.default_rng(seed)
+    per = max(1, MAX_BOOT_CELLS // max(1, x[:1].size * n))
+    out = []
+    for start in range(0, b, per):
+        idx = rng.integers(0, n, size=(min(per, b - start), n))
+        out.append(np.asarray(stat(x[idx]), float))
+    return np.concatenate(out)
+
+
+def _boot_note(what: str, n: int, seed: int) -> str:
+    return f"{what} (percentile bootstrap, {n_boot(n)} resamples of participants, seed {seed})"
 
 
 def _pct_ci(values: np.ndarray) -> list[float] | None:
     v = values[np.isfinite(values)]
-    if len(v) < 0.9 * len(values) or len(v) < 100:
+    if len(v) < 0.9 * len(values) or len(v) < 150:
         return None
     return [float(np.percentile(v, 2.5)), float(np.percentile(v, 97.5))]
 
@@ -79,10 +101,10 @@ def friedman(wide: pd.DataFrame, measure: str, seed: int = 0, excluded: Sequence
     res.statistic = stat
     res.p_value = float(r.pvalue) if r is not None else float(sps.chi2.sf(stat, k - 1))
     res.effect_size = stat / (len(x) * (k - 1))
-    boots = friedman_statistic(x[_boot_index(len(x), seed)]) / (len(x) * (k - 1))
+    boots = bootstrap(friedman_statistic, x, seed) / (len(x) * (k - 1))
     res.ci95 = _pct_ci(boots)
     if res.ci95:
-        res.ci95_of = f"Kendall's W (percentile bootstrap, {N_BOOT} resamples of participants, seed {seed})"
+        res.ci95_of = _boot_note("Kendall's W", len(x), seed)
     res.details["mean_ranks"] = dict(zip(map(str, wide.columns), sps.rankdata(x, axis=1).mean(axis=0)))
     return res
 
@@ -139,9 +161,9 @@ def anova_rm(wide: pd.DataFrame, measure: str, seed: int = 0, excluded: Sequence
     res.df = [df1 * eps_gg, df2 * eps_gg]
     res.p_value = p_gg
     res.effect_size = float(row["np2"])
-    res.ci95 = _pct_ci(partial_eta_squared(x[_boot_index(len(x), seed)]))
+    res.ci95 = _pct_ci(bootstrap(partial_eta_squared, x, seed))
     if res.ci95:
-        res.ci95_of = f"partial eta squared (percentile bootstrap, {N_BOOT} resamples, seed {seed})"
+        res.ci95_of = _boot_note("partial eta squared", len(x), seed)
     w = float(row["W_spher"]) if "W_spher" in row and pd.notna(row.get("W_spher")) else None
     pw = float(row["p_spher"]) if "p_spher" in row and pd.notna(row.get("p_spher")) else None
     res.details.update({"df_uncorrected": [df1, df2], "p_uncorrected": p_unc,
@@ -246,10 +268,9 @@ def wilcoxon(x: Sequence[float], y: Sequence[float], name: str, measure: str = "
     res.details["method"] = ("exact" if not ties else "exact permutation (midranks)") \
         if len(nz) <= 50 else "normal approximation"
     res.effect_size = float(rank_biserial(nz)) + 0.0
-    rb = rank_biserial(nz[_boot_index(len(nz), seed)])
-    res.ci95 = _pct_ci(rb)
+    res.ci95 = _pct_ci(bootstrap(rank_biserial, nz, seed))
     if res.ci95:
-        res.ci95_of = f"rank-biserial r (percentile bootstrap, {N_BOOT} resamples, seed {seed})"
+        res.ci95_of = _boot_note("rank-biserial r", len(nz), seed)
     hl = hodges_lehmann(nz)
     res.estimate, res.estimate_ci = hl["estimate"], hl["ci"]
     res.estimate_name = "Hodges-Lehmann estimate of the difference (first minus second)"
