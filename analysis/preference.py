@@ -1,7 +1,7 @@
 """The final preference question: counts per condition, chi-square and exact multinomial tests.
 
 Chi-square goodness of fit against equal preference (scipy) with Cohen's w = sqrt(chi2 / N)
-(CI: parametric bootstrap from the observed proportions) and Cramer's V = w / sqrt(k - 1); the
+(CI by inverting the noncentral chi-square) and Cramer's V = w / sqrt(k - 1); the
 exact multinomial test enumerates every outcome with the same N, and falls back to a Monte Carlo
 estimate (with its standard error, and a note) when there are too many outcomes to enumerate.
 """
@@ -78,6 +78,25 @@ def exact_multinomial(obs: Sequence[int], probs: Sequence[float] | None = None,
             "mc_se": math.sqrt(max(pp * (1 - pp), 1e-12) / MC_DRAWS)}
 
 
+def w_ci(chi2: float, df: int, n: int, level: float = 0.95) -> list[float]:
+    """CI of Cohen's w: lambda such that the observed chi2 is at the upper / lower (1-level)/2
+    tail of the noncentral chi-square, w = sqrt(lambda / N) (0 when even lambda = 0 fits)."""
+    from scipy import optimize
+
+    a = (1 - level) / 2
+
+    def solve(f) -> float:
+        hi = max(10.0, 4 * chi2 + 50)
+        if f(0.0) <= 0:
+            return 0.0
+        return optimize.brentq(f, 0.0, hi)
+
+    lam_lo = solve(lambda lam: a - sps.ncx2.sf(chi2, df, lam) if lam > 0 else a - sps.chi2.sf(chi2, df))
+    lam_hi = solve(lambda lam: (sps.ncx2.cdf(chi2, df, lam) if lam > 0 else sps.chi2.cdf(chi2, df)) - a)
+    top = math.sqrt(df)   # the largest w there is (everyone choosing one of df + 1 options)
+    return [min(top, math.sqrt(lam_lo / n)), min(top, math.sqrt(lam_hi / n))]
+
+
 def tests(table: pd.DataFrame, conditions: Sequence[str], names: dict[str, str],
           seed: int = 0) -> list[TestResult]:
     cnt = counts(table, conditions)
@@ -101,11 +120,10 @@ def tests(table: pd.DataFrame, conditions: Sequence[str], names: dict[str, str],
     w = math.sqrt(r.statistic / n)
     chi.statistic, chi.p_value, chi.effect_size = float(r.statistic), float(r.pvalue), w
     chi.details["cramers_v"] = w / math.sqrt(k - 1)
-    boot = np.random.default_rng(seed).multinomial(n, obs / n, size=2000)
-    e = n / k
-    ws = np.sqrt(((boot - e) ** 2 / e).sum(axis=1) / n)
-    chi.ci95 = [float(np.percentile(ws, 2.5)), float(np.percentile(ws, 97.5))]
-    chi.ci95_of = "Cohen's w (parametric bootstrap from the observed proportions, 2000 resamples)"
+    chi.ci95 = w_ci(float(r.statistic), k - 1, n)
+    chi.ci95_of = ("Cohen's w, sqrt(lambda / N) at the ends of the CI of the noncentrality lambda "
+                   "found by inverting the noncentral chi-square (Smithson 2003); capped at sqrt(k - 1), the "
+                   "largest w possible")
     if n / k < 5:
         chi.note = (f"expected count {n / k:.2g} per condition is below 5: the chi-square p value is "
                     "approximate; see the exact multinomial test")

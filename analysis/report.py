@@ -322,7 +322,7 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
         what = f"{pp['measure']} by {pp['test']} (alpha = {pp['alpha']:g})"
         why = f"; {pp['rationale']}" if pp["rationale"] else ""
         if t is None:
-            lines.append(f"{what}: no data{why}")
+            lines.append(f"{what}: not analysed: the input has no values for this measure{why}")
         elif t["p_value"] is None:
             lines.append(f"{what}: not run ({t['note']}){why}")
         else:

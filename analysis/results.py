@@ -16,6 +16,8 @@ import pandas as pd
 
 @dataclasses.dataclass
 class TestResult:
+    __test__ = False                # not a pytest test class, whatever its name
+
     name: str                       # e.g. "teaching_time_s: Friedman"
     test: str                       # "friedman", "anova_rm", "wilcoxon", "ttest", "chisquare", ...
     measure: str = ""

@@ -145,7 +145,11 @@ def between_test(table: pd.DataFrame, measure: str, design: Design) -> TestResul
         res.note = f"needs at least 4 complete participants in 2 or more {col} groups"
         return res
     try:
-        a = pg.mixed_anova(data=d, dv=measure, within="condition", between=col, subject="participant")
+        import warnings
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            a = pg.mixed_anova(data=d, dv=measure, within="condition", between=col,
+                               subject="participant")
     except Exception as e:  # noqa: BLE001
         res.note = f"pingouin.mixed_anova failed: {type(e).__name__}: {e}"
         return res

@@ -18,6 +18,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from typing import Sequence
 
 import numpy as np
@@ -140,10 +141,12 @@ def anova_rm(wide: pd.DataFrame, measure: str, seed: int = 0, excluded: Sequence
         return res
     long = wide.reset_index().melt(id_vars="participant", var_name="condition", value_name="y")
     try:
-        a = pg.rm_anova(data=long, dv="y", within="condition", subject="participant",
-                        correction=True, detailed=True, effsize="np2")
-        eps_hf = float(pg.epsilon(long, dv="y", within="condition", subject="participant",
-                                  correction="hf"))
+        with warnings.catch_warnings():   # pingouin's own deprecation and 0/0 (k = 2) warnings
+            warnings.simplefilter("ignore")
+            a = pg.rm_anova(data=long, dv="y", within="condition", subject="participant",
+                            correction=True, detailed=True, effsize="np2")
+            eps_hf = float(pg.epsilon(long, dv="y", within="condition", subject="participant",
+                                      correction="hf"))
     except Exception as e:  # noqa: BLE001 - say why it could not run
         res.note = f"pingouin.rm_anova failed: {type(e).__name__}: {e}"
         return res

@@ -233,6 +233,14 @@ def test_chisquare_preference_by_hand():
     assert chi.effect_size == pytest.approx(math.sqrt(0.74))
     assert chi.details["counts"] == {"GUI": 0, "Kinesthetic": 3, "K-GUI": 7}
     assert apa.result(chi.to_dict()).startswith("chi2(2, N = 10) = 7.40, p = .025")
+    # the w CI ends are the noncentralities (N w^2) putting 7.4 at the upper / lower 2.5 % tail,
+    # the upper one capped at sqrt(2), the largest w with 3 options
+    lo, hi = chi.ci95
+    assert sps.ncx2.sf(7.4, 2, 10 * lo ** 2) == pytest.approx(0.025, abs=1e-6)
+    assert hi == pytest.approx(math.sqrt(2))
+    lo, hi = preference.w_ci(3.0, 2, 30)
+    assert lo == 0.0                                         # p = .22: lambda = 0 fits
+    assert sps.ncx2.cdf(3.0, 2, 30 * hi ** 2) == pytest.approx(0.025, abs=1e-6)
     assert exact.p_value == pytest.approx(_brute_multinomial((0, 3, 7), [1 / 3] * 3))
 
 
