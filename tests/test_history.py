@@ -6,7 +6,7 @@ import shutil
 import pytest
 
 from study.log import SessionHistory, read_session, segment_paths
-from study.log.records import KinestheticRecord, PhaseRecord, SessionRecord
+from study.log.records import SessionRecord
 from study.runner import (DemonstrationDiscarded, DemonstrationStarted, GuiCreate, GuiDelete, GuiMove, GuiResize,
                           KeyframeRecorded, Next, OpenEditor, Pause, Resume, Runner, SurveyAnswer)
 from tests.test_runner import Clock, demo
@@ -208,3 +208,52 @@ def test_read_ends_reads_o1_records(tmp_path):
     assert not long_.completed and long_.order == ("G", "KG", "K")
     assert len(SessionHistory.read(tmp_path / "P02").records) > 3000
     assert long_.records_read <= short.records_read + 2 < 20
+
+
+def test_resume_state_helpers(tmp_path):
+    clock = Clock()
+    r = Runner(None, "P01", tmp_path, clock=clock, preview="off", order=("K", "G", "KG"))
+    _through_k(r, clock)
+    skill = r.skill
+    demos = r.view()["demonstration_keyframes"]
+    r.close()
+    run = SessionHistory.read(tmp_path / "P01").condition(1).teaching
+    assert run.loadable_skill().content_hash() == skill.content_hash()
+    assert [[k["position"] for k in d] for d in run.kept_keyframes] == [[k["position"] for k in d] for d in demos]
+    assert run.next_demonstration_index == 4 and run.hand == "open" and not run.paused and not run.warned
+
+
+def test_agrees_with_the_analysis_loader_where_it_reads_the_same_thing(tmp_path):
+    """The analysis' former decoder (analysis.load) and SessionHistory on the same log: teaching time,
+    lock, difficulty, preference, order and final skill. (Demonstration and GUI-edit counts are not
+    compared: analysis.load keys demonstrations by condition and index, mixing a condition's practice
+    with its teaching, which number separately; SessionHistory counts the teaching run's.)"""
+    from analysis.load import load_sessions
+
+    run_session(tmp_path)
+    h = SessionHistory.read(tmp_path / "P01")
+    table = load_sessions(tmp_path).table.set_index("condition")
+    for c in h.conditions:
+        row = table.loc[c.condition]
+        assert row["position"] == c.position and row["task"] == c.task and row["order"] == "-".join(h.order)
+        assert row["teaching_time_s"] == pytest.approx(c.teaching_time_s) and bool(row["locked"]) == c.locked
+        assert row["difficulty"] == c.survey.answer("difficulty")
+        assert row["skill_hash"] == c.final_skill.skill_hash
+        assert row["preference"] == h.final_survey.answer("preference")
+
+
+def test_undo_snapshots_are_marked():
+    skill = {"name": "s", "task": "pour", "keyframes": []}
+    h = SessionHistory.fold([
+        ("/session", {"event": "start", "participant": "X", "t_mono": 0.0, "t_wall": 1.0,
+                      "assignment": {"order": ["G"], "tasks": ["pour"]}}),
+        ("/phase", {"event": "enter", "phase": "teaching", "condition": "G", "position": 1, "task": "pour",
+                    "t_mono": 1.0}),
+        ("/skill", {"reason": "edit", "condition": "G", "position": 1, "task": "pour", "skill": skill,
+                    "skill_hash": "a", "t_mono": 2.0}),
+        ("/teach/gui", {"event": "undo", "condition": "G", "task": "pour", "index": None, "skill": skill,
+                        "t_mono": 3.0}),
+    ])
+    snaps = h.condition(1).teaching.skills
+    assert [(s.reason, s.undo, s.skill_hash) for s in snaps] == [("edit", False, "a"), ("edit", True, None)]
+    assert [e.event for e in h.condition(1).teaching.gui_edits] == ["undo"]

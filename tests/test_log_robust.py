@@ -4,7 +4,6 @@ hypothesis fuzz of real log files, a 2 MiB tmpfs, a read-only folder."""
 
 import json
 import os
-import shutil
 import struct
 import subprocess
 import tempfile
@@ -266,3 +265,33 @@ def test_read_only_folder_is_one_clear_error(read_only_dir):
     from tests.test_runner import Clock
     with pytest.raises(LogWriteError, match="cannot be written"):
         Runner(None, "P01", read_only_dir, clock=Clock(), preview="off")
+
+
+def test_close_of_a_writer_that_failed_to_open_is_a_no_op(tmp_path):
+    """A signal handler may find and close() a writer whose construction raised: nothing happens."""
+    (tmp_path / "afile").write_text("x")
+    w = SessionWriter.__new__(SessionWriter)
+    with pytest.raises(LogWriteError, match="afile") as e:
+        w.__init__(tmp_path / "afile" / "P01")  # a file in the path: the folder cannot be made
+    assert "is a file, not a folder" in str(e.value)
+    w.close()
+    assert w.failed is None and w.path is None
+
+
+def test_replay_cli_on_a_malformed_log_says_what_it_skipped(tmp_path, capsys, monkeypatch):
+    from study.cli import main
+
+    monkeypatch.setenv("HOME", str(tmp_path))
+    folder = tmp_path / "P01"
+    folder.mkdir()
+    raw_log(folder / "session.mcap", [("/session", GOOD), ("/experimenter", b"[" * 5000),
+                                      ("/experimenter", b"\xff\xfe"), ("/phase", b'{"event": "enter"')])
+    assert main(["replay", str(folder), "--save", str(tmp_path / "P01.rrd")]) == 0
+    err = capsys.readouterr().err
+    assert "session.mcap" in err and "3 unreadable message(s) dropped" in err and "Traceback" not in err
+    empty = tmp_path / "E01"
+    empty.mkdir()
+    raw_log(empty / "session.mcap", [("/experimenter", b"\xff")])
+    assert main(["replay", str(empty), "--save", str(tmp_path / "E01.rrd")]) == 2
+    err = capsys.readouterr().err
+    assert "no readable messages" in err and "E01" in err and "Fix:" in err

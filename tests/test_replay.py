@@ -197,20 +197,20 @@ def test_two_conversions_compare_equal(session, rrd, tmp_path, home):
 
 
 def test_from_to_restrict_the_range(session, tmp_path):
-    from study.log import read_session
-
     t_from, t_to = 70.0, 100.0
     out = tmp_path / "range.rrd"
     assert main(["replay", str(session.path.parent), "--save", str(out), "--from", "1:10", "--to", str(t_to)]) == 0
     r = Rec(out)
     ts = r.times()
     assert len(ts) and ts.min() >= t_from - 1e-6 and ts.max() <= t_to + 1e-6
-    msgs = read_session(session.path.parent).messages
-    inside = [(ch, m) for ch, m in msgs if t_from <= m["t_mono"] <= t_to]
+    from study.log import SessionHistory
+    from study.log.records import RobotStateRecord
+
+    inside = [x for x in SessionHistory.read(session.path.parent).records if t_from <= x.t_mono <= t_to]
     text = r.with_column("TextLog:text", "/events/")
     text.pop("/events/replay", None)
-    assert sum(text.values()) == sum(ch != "/robot/state" for ch, _ in inside)
-    states = sum(ch == "/robot/state" for ch, _ in inside)
+    states = sum(isinstance(x, RobotStateRecord) for x in inside)
+    assert sum(text.values()) == len(inside) - states
     links = r.with_column("Transform3D:translation", "/world/robot/")
     assert set(links.values()) <= {states, states + 1}
     # the state at --from is shown at --from: the G stage's three boxes created before 70 s
@@ -285,7 +285,6 @@ def test_no_display_and_no_save_is_a_clear_error(session, monkeypatch, capsys):
 def test_simulated_session_if_the_simulator_exists(tmp_path):
     """A session from the study's simulator (`study simulate`), when it is there."""
     pytest.importorskip("study.simulated")
-    from study.log import read_session
 
     res = subprocess.run([sys.executable, "-m", "study.cli", "simulate", "--participants", "1", "--out",
                           str(tmp_path), "--seed", "0", "--no-preview"], capture_output=True, text=True, timeout=300)
@@ -372,7 +371,6 @@ def test_recorded_arm_preview_arm_and_boxes_match_mujoco(session, rrd):
     import mujoco
 
     from ckf.scenes import build_scene
-    from study.log import read_session
     from study.replay.geometry import slug
 
     r = Rec(rrd)
@@ -390,26 +388,27 @@ def test_recorded_arm_preview_arm_and_boxes_match_mujoco(session, rrd):
         mujoco.mj_kinematics(model, data)
         return data.site_xpos[site].copy(), data.xpos.copy()
 
-    msgs = read_session(session.path.parent).messages
-    states = [m for ch, m in msgs if ch == "/robot/state"]
+    from study.log import SessionHistory
+    from study.log.records import RobotStateRecord
+
+    history = SessionHistory.read(session.path.parent)
+    states = [x for x in history.records if isinstance(x, RobotStateRecord)]
     assert len(states) > 20
     for m in states[:: max(1, len(states) // 15)]:
-        want, xpos = mujoco_tool(np.array(m["qpos"]), m.get("hand") or "open")
-        got = _world_point(r, hand, local, m["t_mono"])
-        assert np.allclose(got, want, atol=1e-6), (m["t_mono"], got, want)
+        want, xpos = mujoco_tool(np.array(m.qpos), m.hand or "open")
+        got = _world_point(r, hand, local, m.t_mono)
+        assert np.allclose(got, want, atol=1e-6), (m.t_mono, got, want)
         # the chain: every recorded link origin is where MuJoCo has it (links attached, not scattered)
         for b in range(model.nbody):
             name = model.body(b).name
             ent = "/world/robot/" + slug(name.removeprefix("jaco_arm"))
             if name.startswith("jaco_arm") and r.rows.get(ent):
                 ts, trans = _rows(r, ent, "Transform3D:translation")
-                i = int(np.searchsorted(ts, m["t_mono"] + 1e-6, side="right")) - 1
+                i = int(np.searchsorted(ts, m.t_mono + 1e-6, side="right")) - 1
                 assert np.allclose(np.array(trans[i]).reshape(-1), xpos[b], atol=1e-6), ent
 
     # the preview's arm follows the plan's joint angles
-    from study.log import SessionHistory
-
-    previews = [(p.t_mono, p.plan) for c in SessionHistory.read(session.path.parent).conditions
+    previews = [(p.t_mono, p.plan) for c in history.conditions
                 for p in c.teaching.preview_results if isinstance(p.plan, dict) and p.plan.get("qpos")]
     assert previews
     ghost = "/world/preview_robot/" + hand.rsplit("/", 1)[1]
@@ -425,11 +424,12 @@ def test_recorded_arm_preview_arm_and_boxes_match_mujoco(session, rrd):
     assert np.allclose(tool_path[-1], mujoco_tool(q[-1])[0], atol=1e-6)
 
     # c-keyframe boxes: centres and x-y-z-w rotations of the last /skill snapshot of the stage
-    snaps = [m for ch, m in msgs if ch == "/skill" and m.get("condition") == "K" and m.get("task") == "platter"]
-    last = snaps[-1]["skill"]["keyframes"]
+    snaps = history.condition("K").teaching.skills
+    assert history.condition("K").task == "platter"
+    last = snaps[-1].skill["keyframes"]
     bt, centers = _rows(r, "/world/1_K_platter/skill/boxes", "Boxes3D:centers")
     _, bquats = _rows(r, "/world/1_K_platter/skill/boxes", "Boxes3D:quaternions")
-    i = int(np.searchsorted(bt, snaps[-1]["t_mono"] + 1e-6, side="right")) - 1
+    i = int(np.searchsorted(bt, snaps[-1].t_mono + 1e-6, side="right")) - 1
     assert np.allclose(np.array(centers[i]).reshape(-1, 3), [k["center"] for k in last], atol=1e-6)
     wxyz = np.array([k["rotation"] for k in last], dtype=float)
     assert np.allclose(np.array(bquats[i]).reshape(-1, 4), wxyz[:, [1, 2, 3, 0]], atol=1e-6)
@@ -490,3 +490,83 @@ def test_constants_come_from_the_recorded_protocol(tmp_path, home):
     status = [t[0] for _, t in Rec(out).values("/status", "TextDocument:text")]
     assert any("(condition 2 of 2)" in s for s in status) and not any("of 3" in s for s in status)
     assert any("Time left:** 5:00" in s for s in status) and not any("10:00" in s for s in status)
+
+
+def test_read_only_save_folder_is_refused_first(session, tmp_path, capsys):
+    """--save into a folder that cannot be written: exit 2 naming the folder, before any work."""
+    import subprocess as sp
+
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    mounted = False
+    if os.geteuid() == 0:
+        mounted = sp.run(["mount", "-t", "tmpfs", "-o", "ro,size=1m", "tmpfs", str(ro)], capture_output=True).returncode == 0
+        if not mounted:
+            pytest.skip("running as root and cannot mount a read-only tmpfs: no read-only folder to test")
+    else:
+        ro.chmod(0o555)
+    try:
+        assert main(["replay", str(session.path.parent), "--save", str(ro / "P01.rrd")]) == 2
+        err = capsys.readouterr().err
+        assert str(ro) in err and "cannot write" in err and "Fix:" in err
+        assert not any(ro.iterdir())
+    finally:
+        if mounted:
+            sp.run(["umount", "-l", str(ro)], capture_output=True)
+        else:
+            ro.chmod(0o755)
+
+
+def _random_protocol(draw_ids, modes, tasks, limit, warning):
+    import copy
+    import tomllib
+
+    from study.protocol import protocol_from_dict
+
+    raw = tomllib.loads((Path(__file__).resolve().parents[1] / "protocols" / "kurenkov2015.toml").read_text())
+    data = copy.deepcopy(raw)
+    data["study"]["name"] = "random_" + "_".join(draw_ids)
+    data["conditions"] = [{"id": c, "name": f"Mode {c}", "mode": m, "description": f"{m} teaching",
+                           "instructions": f"Teach with {m}."} for c, m in zip(draw_ids, modes)]
+    data["tasks"]["order"] = list(tasks)
+    data["tasks"]["descriptions"] = {t: raw["tasks"]["descriptions"][t] for t in set(tasks)}
+    data["timing"].update(teaching_limit_s=limit, warning_s=warning)
+    return protocol_from_dict(data, "random.toml", "")
+
+
+@pytest.mark.slow
+def test_random_protocols_replay_names_their_conditions_tasks_and_limits(tmp_path_factory, home):
+    """Property: for random valid protocols (2-4 conditions, their modes, tasks, limits) the replay's
+    stages are exactly the protocol's conditions x tasks in the session's order, the status counts
+    "of N" and the time left starts at the protocol's limit."""
+    from hypothesis import assume, given, settings, strategies as st
+
+    from study.protocol import ProtocolError
+
+    ids = st.lists(st.text("ABCDEFGHKLMNPQRSTUVWXYZ", min_size=1, max_size=3), min_size=2, max_size=4, unique=True)
+
+    @settings(max_examples=4, deadline=None, derandomize=True)
+    @given(ids=ids, data=st.data(), limit=st.integers(60, 1200))
+    def check(ids, data, limit):
+        n = len(ids)
+        modes = data.draw(st.lists(st.sampled_from(["kinesthetic", "gui", "kgui"]), min_size=n, max_size=n))
+        tasks = data.draw(st.lists(st.sampled_from(["platter", "pour", "box"]), min_size=n, max_size=n))
+        try:
+            proto = _random_protocol(ids, modes, tasks, limit, limit - 30)
+        except ProtocolError:
+            assume(False)
+        order = tuple(data.draw(st.permutations(ids)))
+        root = tmp_path_factory.mktemp("prop")
+        counts = write_demo_session(root, "P01", teaching_s=12.0, order=order, tasks=tuple(tasks), protocol=proto)
+        out = root / "p.rrd"
+        assert main(["replay", str(counts.path.parent), "--save", str(out)]) == 0
+        r = Rec(out)
+        stages = {e.split("/")[2] for e in r.rows if e.startswith("/world/") and e.count("/") >= 3
+                  and e.split("/")[2] not in ("table", "robot", "preview_robot", "practice")}
+        assert stages == {f"{i + 1}_{c}_{t}" for i, (c, t) in enumerate(zip(order, tasks))}
+        status = [t[0] for _, t in r.values("/status", "TextDocument:text")]
+        assert any(f"(condition {n} of {n})" in s for s in status)
+        assert not any(f" of {k})" in s for s in status for k in range(1, 6) if k != n)
+        assert any(f"Time left:** {limit // 60}:{limit % 60:02d}" in s for s in status)
+
+    check()
