@@ -261,3 +261,9 @@ _PAPER_ALIASES = {_norm(k): v for k, v in {
     "kinesthetic-gui": "KG", "kinesthetic then gui": "KG", "kinesthetic with gui": "KG",
     "k-g": "KG", "kinesthetic and gui": "KG", "kinesthetic followed by gui": "KG",
 }.items()}
+
+
+def paper_condition_ids(values: Sequence[str]) -> list[str] | None:
+    """The paper's condition ids when every value names one of its modes ('Kinesthetic', 'k-gui'), else None."""
+    ids = [_PAPER_ALIASES.get(_norm(v)) for v in values]
+    return list(dict.fromkeys(ids)) if ids and all(ids) else None

@@ -26,7 +26,7 @@ from typing import Any, Iterable
 import numpy as np
 import pandas as pd
 
-from analysis.design import TLX_SUBSCALES, Design, sus_score, tlx_scores
+from analysis.design import TLX_SUBSCALES, Design, paper_condition_ids, sus_score, tlx_scores
 from ckf.skill import Skill, SkillFormatError
 from study.log import segment_paths
 
@@ -629,9 +629,7 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
         if "mode" in cols:
             names = dict(raw.loc[raw["mode"] != "", ["condition", "mode"]].drop_duplicates("condition")
                          .itertuples(index=False, name=None))
-        paper_names = {"kinesthetic": "K", "gui": "G", "k-gui": "KG"}
-        if all(c.lower() in paper_names or c in ("K", "G", "KG") for c in conds):
-            conds = list(dict.fromkeys(paper_names.get(c.lower(), c.upper()) for c in conds))
+        conds = paper_condition_ids(conds) or conds   # the paper's modes written as names
         tasks = list(dict.fromkeys(t.lower() for t in raw["skill"] if t))
         limit = None
         if "teaching_limit_s" in cols:
