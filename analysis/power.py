@@ -295,9 +295,9 @@ def figure(result: PowerResult, out, target: float = TARGET) -> list:
         for ax, (meas, test) in zip(axes[0], keys):
             sub = df[(df.measure == meas) & (df.test == test)]
             for meth, g in sub.groupby("method"):
-                ax.plot(g.n, g.power, styles.get(meth, "-o"), ms=3, lw=1, label=meth)
+                (line,) = ax.plot(g.n, g.power, styles.get(meth, "-o"), ms=3, lw=1, label=meth)
                 if meth != "exact":
-                    ax.fill_between(g.n, g.ci_low, g.ci_high, alpha=0.2)
+                    ax.fill_between(g.n, g.ci_low, g.ci_high, alpha=0.2, color=line.get_color(), lw=0)
             ax.axhline(target, color="0.4", lw=0.6, ls="--")
             ax.set_title(f"{meas}\n{test}", fontsize=7)
             ax.set_xlabel("participants (N)")
