@@ -37,7 +37,7 @@ class FakeEvaluator:
         out = []
         for s in skills:
             self.evaluated.append(s.content_hash())
-            k = min(15, int(s.keyframes[0].half_extents[0] * 150))
+            k = min(15, int(s.keyframes[0].half_extents[0] * 150)) if len(s) else 0
             out.append({"successes": k, "total": 15,
                         "environments": [{"environment": f"{s.task}-{i:02d}", "success": i < k,
                                           "reason": "" if i < k else "no_collision_free_ik"}
@@ -278,3 +278,32 @@ def test_task_valid_success_beside_the_papers_measure(tmp_path):
     rep3 = build_report(tmp_path / "s", tmp_path / "out3", evaluator=FakeEvaluator(), progress=False,
                         cache_dir=tmp_path / "cache-old", figure_formats=("png",))
     assert rep3.data.table["env_task_successes"].isna().all()
+
+
+@pytest.mark.slow
+def test_report_on_a_simulated_study(tmp_path):
+    """`study simulate` (the real runner) -> `study analyze` through the CLI: the report a
+    researcher reads, with the plan's primary results first and every statistic labelled."""
+    sim = tmp_path / "sim"
+    r = subprocess.run([sys.executable, "-m", "study.cli", "simulate", "--participants", "6",
+                        "--out", str(sim), "--seed", "0", "--no-preview"],
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rep = build_report(sim, tmp_path / "rep", evaluator=FakeEvaluator(), progress=False,
+                       cache_dir=tmp_path / "cache", figure_formats=("png",))
+    st = rep.stats
+    assert st["n_participants"] == 6 and st["design"]["name"] == "kurenkov2015"
+    prim = {(t["measure"], t["test"]) for t in st["tests"] if t["role"] == "primary"}
+    assert prim == {("preference", "chisquare"), ("teaching_time_s", "friedman"),
+                    ("difficulty", "friedman"), ("env_successes", "friedman")}
+    anova = next(t for t in st["tests"] if t["test"] == "anova_rm" and t["measure"] == "teaching_time_s")
+    assert {"epsilon_gg", "p_gg", "epsilon_hf", "p_hf", "mauchly_w", "p_uncorrected"} <= set(anova["details"])
+    for t in st["tests"]:
+        if t["test"] == "wilcoxon" and t["p_value"] is not None:
+            assert t["n"] == t["details"]["n_nonzero"] and t["estimate_ci"] is not None
+    mm = st["order"]["teaching_time_s"]["mixed_model"]["models"]
+    assert {"condition", "condition + position"} <= set(mm)
+    assert st["confound"]["task_is_position"] is True
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert md.index("## Primary results") < md.index("## Teaching time") < md.index("## Order and carry-over")
+    assert "limit" in md and "Data problems" in md and "Greenhouse-Geisser" in md
