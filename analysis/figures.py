@@ -94,7 +94,7 @@ def per_condition_figure(table: pd.DataFrame, m: Measure, design: Design, out: P
                                 capsize=3, ms=4, zorder=3)
                 else:
                     ax.plot(i + 0.27, mu, "o", color="black", ms=4, zorder=3)
-                ax.annotate(f"{mu:.0f}" if abs(mu) >= 10 else f"{mu:.1f}", (i + 0.37, mu),
+                ax.annotate(f"{mu:.3g}" if abs(mu) < 1000 else f"{mu:.0f}", (i + 0.37, mu),
                             fontsize=6, va="center")
         ax.set_xticks(range(len(order)))
         ax.set_xticklabels([f"{design.cname(c)}\n(n={int(wide[c].notna().sum())})" for c in order])

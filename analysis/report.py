@@ -509,9 +509,12 @@ def _html(blocks: list, out: Path) -> str:
             body.append(f"<table><thead><tr>{head}</tr></thead><tbody>{rows}</tbody></table>")
         elif kind == "img":
             data = base64.b64encode((out / blk[1]).read_bytes()).decode()
+            stem = blk[1][:-4]
+            also = [ext for ext in ("pdf", "svg") if (out / f"{stem}.{ext}").exists()]
             body.append(f'<figure><img alt="{html.escape(blk[2])}" src="data:image/png;base64,{data}">'
-                        f"<figcaption>{html.escape(blk[2])} ({html.escape(blk[1])}; also .pdf, .svg "
-                        "and a 7 in _wide version)</figcaption></figure>")
+                        f"<figcaption>{html.escape(blk[2])} ({html.escape(blk[1])}"
+                        + "".join(f", .{e}" for e in also)
+                        + "; 7 in wide: " + html.escape(stem) + "_wide.*)</figcaption></figure>")
     style = ("body{font-family:system-ui,sans-serif;max-width:1000px;margin:2em auto;padding:0 1em;"
              "color:#222}table{border-collapse:collapse;margin:1em 0;font-size:0.9em}"
              "td,th{border:1px solid #ccc;padding:3px 8px;text-align:left}th{background:#f3f3f3}"
