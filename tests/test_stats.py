@@ -151,6 +151,20 @@ def test_hodges_lehmann_exact_ci_by_hand():
     assert hl["achieved_level"] == pytest.approx(1 - 2 * 5 / 256)
 
 
+def test_hodges_lehmann_interval_agrees_with_the_signed_rank_test():
+    """Issue 12: the report's interval (a bootstrap of the median) contained 0 while the test
+    rejected. The exact HL interval cannot: the number of negative Walsh averages is W-, so the
+    interval excludes 0 exactly when min(W+, W-) <= c - 1, i.e. when the exact p < alpha."""
+    rng = np.random.default_rng(11)
+    disagree = 0
+    for _ in range(300):
+        d = rng.normal(rng.uniform(-1, 1), 1, 10)
+        r = within.wilcoxon(d, np.zeros(10), "t", "t")
+        excludes = r.estimate_ci[0] > 0 or r.estimate_ci[1] < 0
+        disagree += excludes != (r.p_value < 0.05)
+    assert disagree == 0
+
+
 def test_signrank_null_distribution_by_enumeration():
     n = 6
     counts = within.signrank_counts(n)
