@@ -339,9 +339,10 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
                   f" (n = {sum(counts.values())})."))
         b.append(("ul", [_test_line(t) for t in st["tests"] if t["measure"] == "preference"]))
 
-    # -- within-subject measures
+    # -- within-subject measures (NASA-TLX subscales together, after the overall score)
+    subscales = [k for k in st["measures"] if k.startswith("tlx_") and k != "tlx_overall"]
     for key, label in st["measures"].items():
-        if key in ("env_successes", "env_task_successes"):
+        if key in ("env_successes", "env_task_successes") or key in subscales:
             continue
         b.append(("h2", label))
         b.append(("table", _desc_table(st["descriptives"][key], order)))
@@ -349,6 +350,21 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
         name = "teaching_time" if key == "teaching_time_s" else key
         if _fig(files, name):
             b.append(("img", _fig(files, name), label))
+
+    if subscales:
+        b.append(("h2", "NASA-TLX subscales (raw, 0-100)"))
+        rows = []
+        for key in subscales:
+            row = {"Subscale": key[4:]}
+            for c in order:
+                d = st["descriptives"][key].get(c, {})
+                row[design.cname(c)] = (f"{_num(d.get('median'), 1)} [{_num(d.get('q1'), 1)}, "
+                                        f"{_num(d.get('q3'), 1)}]")
+            rows.append(row)
+        b.append(("p", "Median [IQR] per condition; the tests of each subscale below (figures: "
+                       "tlx_<subscale>.png)."))
+        b.append(("table", pd.DataFrame(rows)))
+        b.append(("ul", [_test_line(t) for k in subscales for t in _ordered(st, k)]))
 
     # -- robustness
     b.append(("h2", "Constraint robustness"))
