@@ -307,3 +307,22 @@ def test_report_on_a_simulated_study(tmp_path):
     md = (tmp_path / "rep" / "report.md").read_text()
     assert md.index("## Primary results") < md.index("## Teaching time") < md.index("## Order and carry-over")
     assert "limit" in md and "Data problems" in md and "Greenhouse-Geisser" in md
+
+
+def test_one_shared_cache_and_no_cache(tmp_path, monkeypatch):
+    """The cache is one folder under the user's cache (XDG_CACHE_HOME), shared by reports with
+    different --out; --no-cache evaluates again and stores nothing."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    write_study(tmp_path / "s", 3)
+    ev = FakeEvaluator()
+    build_report(tmp_path / "s", tmp_path / "a", evaluator=ev, progress=False, figure_formats=("png",))
+    n = len(ev.evaluated)
+    assert n > 0 and list((tmp_path / "xdg" / "ckf-study" / "robustness").rglob("*.json"))
+    assert not (tmp_path / "a" / ".cache").exists()
+    rep = build_report(tmp_path / "s", tmp_path / "b", evaluator=ev, progress=False, figure_formats=("png",))
+    assert len(ev.evaluated) == n and rep.robustness_cached == n          # another --out: cached
+    ev2 = FakeEvaluator()
+    empty = tmp_path / "never"
+    rep = build_report(tmp_path / "s", tmp_path / "c", evaluator=ev2, progress=False,
+                       figure_formats=("png",), use_cache=False, cache_dir=empty)
+    assert len(ev2.evaluated) == n and not empty.exists() and rep.robustness_cached == 0
