@@ -142,3 +142,24 @@ def test_power_bad_input_is_an_error_naming_what_is_missing(tmp_path, capsys):
     assert study_main(["power", str(blank), "--n", "10"]) == 2
     assert "teaching_time_s" in capsys.readouterr().err
     assert study_main(["power", str(header), "--n", "ten"]) == 2
+
+
+def test_vectorised_p_values_equal_the_report_tests():
+    """The power simulation's one-array p values are the report's tests (scipy / analysis)."""
+    from analysis import within
+    from analysis.preference import exact_multinomial
+
+    counts = np.array([[0, 3, 7], [3, 3, 4], [10, 0, 0], [1, 2, 7]], float)
+    assert power.p_exact_counts(counts) == pytest.approx(
+        [exact_multinomial(c.astype(int))["p_probability"] for c in counts])
+    assert power.p_chisquare_counts(counts) == pytest.approx([sps.chisquare(c).pvalue for c in counts])
+    rng = np.random.default_rng(0)
+    x = rng.normal(0, 1, (5, 9, 3)) + np.array([0, 0.5, 1])
+    wides = [pd.DataFrame(xi, columns=["a", "b", "c"]) for xi in x]
+    for w, pf, pgg in zip(wides, power.p_friedman(x), power.p_anova_gg(x)):
+        w.index.name = "participant"
+        assert pf == pytest.approx(sps.friedmanchisquare(*w.to_numpy().T).pvalue)
+        assert pgg == pytest.approx(within.anova_rm(w, "y").p_value)
+    x2 = x[..., :2]
+    assert power.p_ttest(x2) == pytest.approx([sps.ttest_rel(a[:, 0], a[:, 1]).pvalue for a in x2])
+    assert power.p_wilcoxon(x2) == pytest.approx([sps.wilcoxon(a[:, 0], a[:, 1]).pvalue for a in x2])
