@@ -542,7 +542,8 @@ def _html(blocks: list, out: Path) -> str:
 
 def terminal_summary(st: dict, problems: list[Problem], out: Path, design: Design) -> str:
     order = list(design.display_order)
-    lines = [f"{st['n_participants']} participants, {st['n_rows']} participant x condition rows"]
+    lines = [f"{st['n_participants']} participants, {st['n_rows']} participant x condition rows; "
+             f"design from {design.source}"]
     for pp in st["plan"]["primary"]:
         t = next((t for t in st["tests"] if t["measure"] == pp["measure"] and t["test"] == pp["test"]
                   and t["role"] == "primary"), None)

@@ -175,10 +175,12 @@ def anova_rm(wide: pd.DataFrame, measure: str, seed: int = 0, excluded: Sequence
     if k == 2:
         res.note = "2 conditions: sphericity holds trivially (epsilon = 1)"
     else:
-        res.note = (f"Greenhouse-Geisser corrected (epsilon = {eps_gg:.2f}); Mauchly's W = "
-                    f"{w:.2f}, p = {pw:.3f}; Huynh-Feldt p = {p_hf:.3f}; uncorrected p = {p_unc:.3f}"
+        from analysis.apa import bounded, p as apa_p
+        res.note = (f"Greenhouse-Geisser corrected (epsilon = {bounded(eps_gg)}); Mauchly's W = "
+                    f"{bounded(w)}, {apa_p(pw)}; Huynh-Feldt (epsilon = {bounded(eps_hf)}) "
+                    f"{apa_p(p_hf)}; uncorrected {apa_p(p_unc)}"
                     if w is not None and pw is not None else
-                    f"Greenhouse-Geisser corrected (epsilon = {eps_gg:.2f}); uncorrected p = {p_unc:.3f}")
+                    f"Greenhouse-Geisser corrected (epsilon = {bounded(eps_gg)}); uncorrected {apa_p(p_unc)}")
     return res
 
 
