@@ -63,14 +63,21 @@ def per_condition_figure(table: pd.DataFrame, m: Measure, design: Design, out: P
                                  aggfunc="first").reindex(columns=order)
         jit = {p: rng.uniform(-0.08, 0.08) for p in wide.index}
         ordinal = m.kind in ("likert", "score")
-        for p, r in wide.iterrows():
-            vals = r.to_numpy(float)
-            if not np.isfinite(vals).any():
-                continue
-            x = np.arange(len(order)) + jit[p]
-            ax.plot(x, vals, color="0.65", lw=0.6, alpha=0.7, zorder=1)
-            ax.scatter(x, vals, c=[col[c] for c in order], s=10, alpha=0.9, zorder=2,
-                       edgecolors="white", linewidths=0.3)
+        # every participant: one line collection and one scatter (not a call per participant)
+        from matplotlib.collections import LineCollection
+
+        vals = wide.to_numpy(float)
+        xs = np.arange(len(order))[None, :] + np.array([jit[p] for p in wide.index])[:, None]
+        segs = [np.column_stack([xs[i, j:j + 2], vals[i, j:j + 2]])
+                for i in range(len(vals)) for j in range(len(order) - 1)
+                if np.isfinite(vals[i, j:j + 2]).all()]
+        many = len(vals) > 100
+        ax.add_collection(LineCollection(segs, colors="0.65", linewidths=0.6,
+                                         alpha=0.25 if many else 0.7, zorder=1))
+        ok = np.isfinite(vals)
+        ax.scatter(xs[ok], vals[ok], c=np.array([col[c] for c in order], dtype=object)[np.nonzero(ok)[1]].tolist(),
+                   s=4 if many else 10, alpha=0.5 if many else 0.9, zorder=2, edgecolors="white",
+                   linewidths=0.3)
         if m.key == "teaching_time_s" and "locked" in table:
             lk = table[table["locked"].fillna(False).astype(bool) & table[m.key].notna()]
             for _, r in lk.iterrows():

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 
-MAX_MIXED_PARTICIPANTS = 2000
+MAX_MIXED_PARTICIPANTS = 500     # statsmodels fits participant by participant in Python
 
 
 def _long(table: pd.DataFrame, measure: str, conditions: Sequence[str]) -> pd.DataFrame:
