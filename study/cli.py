@@ -19,8 +19,8 @@ import importlib
 import sys
 
 #: Subcommand modules, in the order `study --help` lists them.
-COMMANDS = ("demo", "session", "simulate", "analyze", "evaluate", "environments", "replay", "export",
-            "protocol")
+COMMANDS = ("demo", "session", "simulate", "analyze", "power", "evaluate", "environments", "replay",
+            "export", "protocol")
 
 #: Signals that end a session the way Ctrl-C does: the log is closed, then the process exits.
 STOP_SIGNALS = ("SIGTERM", "SIGHUP")
