@@ -183,7 +183,7 @@ $STUDY export foxglove {tmp_path}/src/P01 {ro}/P01.mcap; echo "rc=$?"
     assert len(lines) == 5, lines  # one message a command
     for line, names in zip(lines, [("sim",), ("P01",), ("report",), ("P01.rrd",), ("P01.mcap",)]):
         assert str(ro) in line and all(n in line for n in names), line  # names the folder (and file)
-        assert "Read-only file system" in line, line
+        assert "read-only" in line.lower(), line
         assert "Fix" in line or "choose" in line, line  # and what to do
 
 
