@@ -21,7 +21,7 @@ from typing import Callable
 from pathlib import Path
 
 from study import runner as R
-from study.session.signals import signal_name, stopping_on_signals
+from study.session.signals import exit_code, signal_name, stopping_on_signals
 from study.session.storage import storage_problem
 
 HELP = """commands:
@@ -177,7 +177,7 @@ def run_terminal(runner: R.Runner, input_fn: Callable[[str], str] = input,
     except KeyboardInterrupt as e:  # Ctrl-C, or SIGTERM/SIGHUP inside stopping_on_signals()
         why = signal_name(e)
         print_fn(f"\nstopped by {why}: the session is saved; continue it later with --resume")
-        return 130
+        return exit_code(e)
     finally:
         stop.set()
         try:

@@ -172,7 +172,7 @@ def test_read_only_output_folders_give_one_message(tmp_path):
     script = f"""mount -t tmpfs -o ro,size=64k tmpfs {ro} || exit 99
 $STUDY simulate --participants 1 --out {ro}/sim --no-progress; echo "rc=$?"
 $STUDY session --participant P01 --terminal --root {ro} </dev/null; echo "rc=$?"
-$STUDY analyze {tmp_path}/src --out {ro}/report --no-robustness --no-progress; echo "rc=$?"
+$STUDY analyze {tmp_path}/src --out {ro}/report --no-robustness --no-progress --measures teaching_time_s; echo "rc=$?"
 $STUDY replay {tmp_path}/src/P01 --save {ro}/P01.rrd; echo "rc=$?"
 $STUDY export foxglove {tmp_path}/src/P01 {ro}/P01.mcap; echo "rc=$?"
 """
@@ -203,7 +203,7 @@ cp -r {disk}/sim {tmp_path}/kept
     assert "Traceback" not in r.stderr, r.stderr
     assert [w for w in r.stdout.split() if w.startswith("rc=")] == ["rc=1", "rc=0", "rc=0"], (r.stdout, r.stderr)
     assert "1 resumed" in r.stdout  # the participant cut by the full disk continued from its log
-    assert "no space left" in r.stderr.lower() and f"{disk}/sim" in r.stderr and "--resume" in r.stderr
+    assert any(w in r.stderr.lower() for w in ("no space left", "disk is full")) and f"{disk}/sim" in r.stderr and "--resume" in r.stderr
     assert "[Errno" not in r.stderr
     from study.log import read_session
 

@@ -171,7 +171,10 @@ def test_salvaged_cut_log_reads_a_prefix(tmp_path):
         f.write_bytes(data[:int(len(data) * frac)])
         h = SessionHistory.read(f)
         assert h.salvaged and h.participant == "P01" and h.order == ("K", "G", "KG")
-        assert len(h.records) <= len(full.records) and h.completed == (len(h.records) == len(full.records))
+        assert len(h.records) <= len(full.records)
+        # complete once the 'done' phase was entered, even if the cut lost the final 'end' record
+        reached_done = h.last_phase is not None and h.last_phase.phase == "done"
+        assert h.completed == (reached_done or len(h.records) == len(full.records))
         assert frac > 0.5 or len(h.records) < len(full.records)
         assert h.records == full.records[:len(h.records)]
         assert h.last_phase is not None

@@ -98,7 +98,7 @@ def test_sigterm_and_sighup_close_the_log_like_ctrl_c(tmp_path, sig):
     time.sleep(1.0)
     proc.send_signal(getattr(signal, sig))
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and f"stopped by {sig}" in err and "Traceback" not in err
+    assert proc.returncode == 128 + getattr(signal, sig) and f"stopped by {sig}" in err and "Traceback" not in err
     log = read_session(out / "S01")
     assert log.complete and not log.salvaged  # closed with its footer, nothing to salvage
     r = subprocess.run(CLI + ["simulate", "--participants", "1", "--out", str(out), "--no-preview", "--resume"],
@@ -120,7 +120,8 @@ def test_terminal_session_closes_its_log_on_sigterm(tmp_path):
         time.sleep(0.05)
     time.sleep(1.0)
     proc.send_signal(signal.SIGTERM)
-    out, _ = proc.communicate(timeout=60)
-    assert proc.returncode == 130 and "stopped by SIGTERM" in out
+    out, err = proc.communicate(timeout=60)
+    # the terminal front end says so on stdout; a signal that lands before it runs is told by the CLI on stderr
+    assert proc.returncode == 128 + signal.SIGTERM and "stopped by SIGTERM" in out + err
     log = read_session(tmp_path / "P01")
     assert log.complete and log.where("/phase", event="enter", phase="practice")

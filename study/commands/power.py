@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from study.commands import options
+
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
@@ -29,6 +31,7 @@ def register(subparsers) -> None:
     p.add_argument("--no-robustness", action="store_true",
                    help="do not evaluate the pilot's skills (robustness primary tests need it)")
     p.add_argument("--cache-dir", metavar="DIR", default=None, help="robustness cache folder")
+    options.add_progress(p)
     p.set_defaults(func=run)
 
 
@@ -63,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
         if (not args.no_robustness and any(p.measure.startswith("env_") for p in plan.primary)
                 and table["skill"].map(lambda s: s is not None).any()):
             from analysis.robustness import default_cache_dir, evaluate_table
-            table = evaluate_table(table, args.cache_dir or default_cache_dir(), progress=False).table
+            table = evaluate_table(table, args.cache_dir or default_cache_dir(), progress=options.show_bar(args)).table
         res = power.estimate(table, data.design, ns, n_sims=args.sims, seed=args.seed,
                              target=args.target, has_column=data.has_column)
         try:

@@ -35,7 +35,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from study.protocol import ProtocolError, load_protocol
-    from study.session.signals import signal_name, stopping_on_signals
+    from study.session.signals import exit_code, signal_name, stopping_on_signals
     from study.simulated import participant_ids
 
     if not 1 <= args.participants <= MAX_PARTICIPANTS:
@@ -76,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
         why = signal_name(e)
         print(f"\nstopped by {why}: every session is saved (the one running was closed); continue with the "
               "same command and --resume", file=sys.stderr)
-        return 130
+        return exit_code(e)
 
 
 def _simulate(args, protocol, out, ids) -> int:

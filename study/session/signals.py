@@ -90,3 +90,10 @@ def signal_name(e: BaseException) -> str:
         return signal.Signals(signum).name if isinstance(signum, int) else "Ctrl-C"
     except ValueError:
         return "Ctrl-C"
+
+
+def exit_code(e: BaseException) -> int:
+    """The shell's convention for a command a signal ended: 128 + N (143 for SIGTERM, 129 for
+    SIGHUP); 130 for Ctrl-C (SIGINT)."""
+    signum = getattr(e, "signum", None)
+    return 128 + signum if isinstance(signum, int) else 130
