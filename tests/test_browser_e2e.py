@@ -1,303 +1,326 @@
-"""End to end in a real headless browser: Debian's chromium, driven by Playwright.
+"""End to end in a real headless browser (Debian's chromium, Playwright, 1280x800, device scale 1).
 
-Opens the teaching GUI of a real runner session (K-GUI first, in its practice phase), moves the
-arm by dragging the wrist handle, records a kinesthetic keyframe, opens the learned skill in the
-GUI editor, creates a c-keyframe, types a size, clicks Preview; then the experimenter's Next
-(practice -> teaching: a new task, so a new model, which the page's client loads in place),
-checks the panel shows the new task and the remaining time and still takes clicks, moves the
-runner's clock (real time plus a skew the test sets) to the 9-minute warning and past the
-10-minute lock, and answers the difficulty question by clicking its Likert button. Checks those
-events in the MCAP log (phases, the locked teaching exit, the survey answer). One browser session
-for all of it (chromium's start-up is paid once). Screenshots go to pytest's tmp_path.
-
-Widgets are clicked where the panels drew them (`study.teach.ui.RECTS`), and the handle's pixel
-is found with Studio's own picking in the viewer (`ux.Pick`), not guessed.
+One participant, conditions in the order K, G, KG, driven as a participant does: buttons by
+their names (DOM), drags and clicks in the canvas at the pixels where the scene's handles are
+(projected through the tab's own camera). The experimenter's Start/Next come from the
+experimenter's page (opened with its token). After each part the MCAP log is read back
+(`study.log.read_session`). Every request the participant's page makes is recorded: all of
+them go to the loopback server. Screenshots go to pytest's tmp_path (and, with
+CKF_SCREENSHOTS=DIR, to DIR: docs/img is made that way).
 """
 
 from __future__ import annotations
 
 import os
-import threading
+import re
 import time
+from pathlib import Path
+from urllib.parse import urlsplit
 
 import numpy as np
 import pytest
 
-CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--disable-background-networking",
-        "--disable-component-update", "--disable-sync", "--no-first-run"]
+from browser_util import Live, button, drag, have_chromium, launch, project, wait_for
 
 pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(not os.path.exists(CHROMIUM),
-                       reason=f"Debian's chromium is not installed at {CHROMIUM} (apt-get install -y chromium)"),
+    pytest.mark.browser, pytest.mark.slow,
+    pytest.mark.skipif(not have_chromium(), reason="Debian's chromium is not at /usr/bin/chromium "
+                                                   "(apt-get install -y chromium)"),
 ]
+#: labels a participant's page must never have: those end, skip, pause or quit something
+FORBIDDEN = re.compile(r"\b(next|skip|pause|resume|quit|exit|stop|finish|end session|end teaching)\b", re.I)
 
 
-def wait_for(cond, timeout, what, page=None):
-    t0 = time.monotonic()
-    t_end = t0 + timeout
-    while time.monotonic() < t_end:
-        v = cond()
-        if v:
-            if time.monotonic() - t0 > 1.0:
-                print(f"  waited {time.monotonic() - t0:.1f} s for {what}")
-            return v
-        if page is not None:
-            page.wait_for_timeout(100)
-        else:
-            time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+def log(runner):
+    from study.log import read_session
+    return read_session(runner.folder)
 
 
-def center(rect):
-    x0, y0, x1, y1 = rect
-    return (x0 + x1) / 2, (y0 + y1) / 2
+def gizmo_drag(page, fe, cam, origin, axis_world, scale, pixels=70.0, at=0.75):
+    """Drag the arrow of a gizmo at `origin` along `axis_world` by `pixels` on screen."""
+    a = project(cam, origin)
+    tip = project(cam, np.asarray(origin) + at * scale * np.asarray(axis_world))
+    d = np.subtract(tip, a)
+    d /= np.linalg.norm(d)
+    drag(page, tip, (tip[0] + pixels * d[0], tip[1] + pixels * d[1]))
 
 
-def project(viewer, point, w=1200.0, h=768.0):
-    """Screen pixel of a world point through the viewer's camera (one mjv_updateScene)."""
-    import mujoco
+def plane_drag(page, cam, origin, rotation, axes=(0, 1), along=0, pixels=60.0):
+    """Drag the move gizmo's square in the plane of `axes` (box frame) along axis `along`."""
+    from study.teach import geometry
+    from study.teach.editor import GIZMO_SCALE, PLANE_OFFSET
 
-    scn = mujoco.MjvScene(viewer.model, maxgeom=2000)
-    mujoco.mjv_updateScene(viewer.model, viewer.data, viewer.vis_options, mujoco.MjvPerturb(), viewer.camera,
-                           int(mujoco.mjtCatBit.mjCAT_ALL), scn)
-    cam = scn.camera[0]
-    fwd, up = np.array(cam.forward), np.array(cam.up)
-    right = np.cross(fwd, up)
-    v = np.asarray(point) - np.array(cam.pos)
-    z = v @ fwd
-    xn, yn = (v @ right) * cam.frustum_near / z, (v @ up) * cam.frustum_near / z
-    half_h = (cam.frustum_top - cam.frustum_bottom) / 2
-    sx = (xn - cam.frustum_center) / (half_h * w / h)
-    sy = (yn - (cam.frustum_top + cam.frustum_bottom) / 2) / half_h
-    return (sx + 1) / 2 * w, (1 - sy) / 2 * h
+    m = geometry.matrix(rotation)
+    grab = np.asarray(origin) + PLANE_OFFSET * GIZMO_SCALE * (m[:, axes[0]] + m[:, axes[1]])
+    a, b = project(cam, grab), project(cam, grab + 0.05 * m[:, along])
+    d = np.subtract(b, a)
+    d /= np.linalg.norm(d)
+    drag(page, a, (a[0] + pixels * d[0], a[1] + pixels * d[1]))
 
 
-def find_pixel(viewer, body_id, ux, w=1200.0, h=768.0):
-    """Where `body_id` is on screen: projected, then confirmed with the viewer's own picking."""
-    px, py = project(viewer, viewer.data.xpos[body_id] + viewer.data.xmat[body_id].reshape(3, 3)
-                     @ viewer.model.geom_pos[viewer.model.body_geomadr[body_id]])
-    hits = [(x, y) for y in range(int(py) - 30, int(py) + 31, 6) for x in range(int(px) - 30, int(px) + 31, 6)
-            if ux.Pick(viewer.model, viewer.data, viewer.camera, x / w, y / h, w / h,
-                       viewer.vis_options).body == body_id]
-    assert hits, f"the handle is not under its projected pixel {px:.0f}, {py:.0f}"
-    return tuple(np.mean(hits, axis=0))
-
-
-def _answered(session, page, qid, timeout=2.0):
-    try:
-        return wait_for(lambda: qid not in [q["id"] for q in session.state()["survey"]], timeout,
-                        "the survey answer", page)
-    except AssertionError:
-        return False
-
-
-def test_browser_teaching_end_to_end(tmp_path, monkeypatch):
-    from mujoco.studio import ux
+def test_participant_session_in_the_browser(tmp_path, monkeypatch):
     from playwright.sync_api import sync_playwright
 
-    from study.log import read_session
-    from study.runner import Runner
-    from study.teach import app, scene, ui
-    from study.teach.bridge import TeachContext
-    from study.teach.experimenter_panel import ExperimenterPanel
-    from study.teach.gui_editor import GuiEditorPanel
-    from study.teach.runner_session import RunnerSession
-    from study.teach.scene_plugin import TeachScene
+    from study import runner as R
+    from study.teach import geometry
+    from study.teach.editor import FACE_SCALE
 
-    t_start = time.monotonic()
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
-    skew = [0.0]  # the runner's clock runs with the real one; the test moves it on past the time limit
-    runner = Runner(None, "P99", root=tmp_path / "sessions", order=["KG", "G", "K"],
-                    clock=lambda: time.monotonic() + skew[0])
-    session = RunnerSession(runner)
-    ctx = TeachContext(session)
-    stop = threading.Event()
-    shots = []
+    shots_dir = Path(os.environ.get("CKF_SCREENSHOTS") or tmp_path)
+    skew = [0.0]
+    runner = R.Runner(None, "P90", root=tmp_path / "sessions", order=["K", "G", "KG"],
+                      clock=lambda: time.monotonic() + skew[0])
+    live = Live(runner)
+    fe = live.fe
+    requests: list[str] = []
+    t0 = time.monotonic()
 
     def shot(page, name):
-        path = tmp_path / f"{len(shots) + 1:02d}_{name}.png"
-        page.screenshot(path=str(path))
-        shots.append(path)
+        page.wait_for_timeout(400)
+        page.screenshot(path=str(shots_dir / f"teach_{name}.png"))
 
-    with app.settings_ini(tmp_path / "studio.ini") as ini:
-        handle = app.launch(ctx, port=0)
-        port = app.viewer_port(handle)
-        loop = threading.Thread(target=lambda: [handle.sync() for _ in iter(lambda: stop.is_set(), True)],
-                                daemon=True)
-        loop.start()
-        viewer = next(p for p in handle.teach_plugins if isinstance(p, GuiEditorPanel)).viewer
-        panel = next(p for p in handle.teach_plugins if isinstance(p, ExperimenterPanel))
-        teach_scene = next(p for p in handle.teach_plugins if isinstance(p, TeachScene))
+    def stage(what):
+        print(f"{time.monotonic() - t0:6.1f} s  {what}")
+
+    page = None
+    try:
+        with sync_playwright() as pw:
+            ctx = launch(pw, tmp_path / "profile")
+            page = ctx.new_page()
+            page.on("request", lambda q: requests.append(q.url))
+            page.goto(live.url)
+            page.wait_for_selector("text=Welcome", timeout=60000)
+            exp = ctx.new_page()
+            exp.goto(live.experimenter_url)
+            exp_next = exp.get_by_role("button", name=re.compile("^(Start|Next)"))
+            exp_next.wait_for(timeout=60000)
+            shot(page, "introduction")
+            stage("pages loaded")
+
+            def next_phase(confirm=False):
+                before = (runner.phase, runner.step_i)
+                exp_next.click()
+                if confirm:
+                    button(exp, "Yes, end teaching now").click()
+                wait_for(lambda: (runner.phase, runner.step_i) != before, 20, "the next phase", page)
+                page.wait_for_timeout(300)
+
+            def no_forbidden_controls():
+                labels = [b.inner_text().strip() for b in page.query_selector_all("button")]
+                bad = [x for x in labels if FORBIDDEN.search(x) and x != "End demonstration"]
+                assert not bad, f"the participant's page has session controls: {bad}"
+
+            no_forbidden_controls()
+            next_phase()  # introduction -> practice (K)
+            button(page, "New demonstration").wait_for(timeout=20000)
+            cam = live.client().camera
+            w = fe.world
+
+            def hand_drag(axis, pixels=70.0):
+                pos, quat = w.fk(w.qpos)
+                before = w.qpos.copy()
+                gizmo_drag(page, fe, cam, pos, geometry.matrix(quat)[:, axis], 0.22, pixels)
+                wait_for(lambda: not np.allclose(w.qpos, before), 20, "the arm to follow the hand", page)
+                page.wait_for_timeout(300)
+                return np.linalg.norm(w.fk(w.qpos)[0] - pos)
+
+            # practice: one drag, one keyframe
+            assert hand_drag(0) > 0.03
+            button(page, "Record keyframe").click()
+            wait_for(lambda: log(runner).where("/teach/kinesthetic", event="keyframe_recorded"), 10, "a keyframe")
+            no_forbidden_controls()
+            shot(page, "kinesthetic")
+            next_phase()  # practice -> teaching K (platter)
+            assert runner.phase == "teaching" and runner.step.condition == "K"
+            stage("K teaching")
+            w = fe.world
+            for demo in range(2):
+                button(page, "New demonstration").click()
+                wait_for(lambda: runner.view()["current_demonstration"] is not None, 10, "a demonstration")
+                for axis in (0, 1):
+                    hand_drag(axis, 60.0 if demo == 0 else -60.0)
+                    button(page, "Record keyframe").click()
+                    n = axis + 1
+                    wait_for(lambda n=n: len(runner.view()["current_demonstration"] or []) == n, 10, "the keyframe")
+                n_learned = len(log(runner).where("/skill", reason="learned"))
+                button(page, "End demonstration").click()
+                wait_for(lambda d=demo: runner.view()["demonstrations"] == d + 1, 15, "the demonstration to end")
+                wait_for(lambda n=n_learned: len(log(runner).where("/skill", reason="learned")) > n, 30,
+                         "the skill learned from it")
+                stage(f"demonstration {demo + 1}")
+            wait_for(lambda: len(fe.boxes.box_nodes) >= 1, 15, "the learned boxes drawn", page)
+            shot(page, "kinesthetic_learned")
+            L = log(runner)
+            rec = [m for m in L.where("/teach/kinesthetic", event="keyframe_recorded") if m["condition"] == "K"
+                   and m["phase"] == "teaching"]
+            assert len(rec) == 4 and len({tuple(m["keyframe"]["position"]) for m in rec}) == 4
+            learned = [m for m in L.where("/skill", reason="learned") if m["condition"] == "K"]
+            assert learned and learned[-1]["skill"]["keyframes"]
+            assert len(fe.boxes.box_nodes) == len(learned[-1]["skill"]["keyframes"])
+            assert L.where("/robot/state") and all(np.all(np.isfinite(m["qpos"])) for m in L.channel("/robot/state"))
+
+            # the arm holds exactly still with no input: 60 s of session time, also paused
+            q_still = w.qpos.copy()
+            n_states = len(L.channel("/robot/state"))
+            skew[0] += 30.0
+            page.wait_for_timeout(1000)
+            exp.get_by_role("button", name="Pause the teaching timer").click()
+            wait_for(lambda: runner.view()["paused"], 10, "the pause")
+            skew[0] += 30.0
+            wait_for(lambda: "Paused by the experimenter" in page.inner_text("body"), 10, "the pause shown", page)
+            exp.get_by_role("button", name="Resume the teaching timer").click()
+            wait_for(lambda: not runner.view()["paused"], 10, "the resume")
+            assert np.max(np.abs(w.qpos - q_still)) <= 1e-3
+            assert len(log(runner).channel("/robot/state")) == n_states  # nothing moved, nothing sent
+
+            next_phase(confirm=True)  # teaching K -> survey, after the confirmation
+            assert runner.phase == "survey"
+            page.get_by_role("button", name="3", exact=True).click()
+            wait_for(lambda: log(runner).where("/survey", question_id="difficulty"), 10, "the difficulty answer")
+            shot(page, "survey")
+            assert log(runner).where("/survey", question_id="difficulty")[0]["answer"] == 3
+            next_phase()  # -> practice G
+            next_phase()  # -> teaching G (pour)
+            assert runner.step.condition == "G" and runner.phase == "teaching"
+            stage("G teaching")
+
+            # G: create two boxes, select the first by one click, move it, resize it by a face
+            for _ in range(2):
+                n = len(runner.skill.keyframes)
+                button(page, "Create keyframe").click()
+                wait_for(lambda n=n: len(runner.skill.keyframes) == n + 1, 10, "a new box")
+            c_first = runner.skill.keyframes[0].center  # the second out of the way of the first (setup)
+            fe.act(R.GuiMove([c_first[0] - 0.1, c_first[1] - 0.42, c_first[2] + 0.1], index=1))
+            wait_for(lambda: len(fe.boxes.box_nodes) == 2 and runner.view()["selected"] == 1, 10, "two boxes", page)
+            page.wait_for_timeout(500)
+            k0 = runner.skill.keyframes[0]
+            shot(page, "debug_before_click")
+            stage(f"click at {project(cam, k0.center)}; camera {cam.position} -> {cam.look_at}")
+            page.mouse.click(*project(cam, k0.center))
+            wait_for(lambda: runner.view()["selected"] == 0, 10, "the box selected by one click", page)
+            ed = fe.controller_page().editor
+            wait_for(lambda: ed.index == 0 and ed.gizmo is not None, 10, "the editor's handles", page)
+            page.wait_for_timeout(500)
+            n_gui = len(log(runner).channel("/teach/gui"))
+            c0 = np.asarray(k0.center)
+            plane_drag(page, cam, c0, k0.rotation, (0, 1), along=1, pixels=60.0)
+            wait_for(lambda: np.linalg.norm(np.subtract(runner.skill.keyframes[0].center, c0)) > 0.01, 10,
+                     "the box moved", page)
+            wait_for(lambda: log(runner).channel("/teach/gui")[n_gui:], 10, "the move in the log")
+            page.wait_for_timeout(1200)  # (the log is flushed twice a second)
+            gui = log(runner).channel("/teach/gui")[n_gui:]
+            assert [m["event"] for m in gui] == ["moved"], gui  # one drag, one edit
+            k1 = runner.skill.keyframes[0]
+            wait_for(lambda: ed.kf is not None and np.allclose(ed.kf["center"], k1.center), 10, "handles moved", page)
+            page.wait_for_timeout(500)
+            face = [f for f in geometry.face_centres(k1.center, k1.rotation, k1.half_extents) if f[:2] == (0, 1)][0]
+            gizmo_drag(page, fe, cam, face[2], face[3], FACE_SCALE, 50.0)
+            wait_for(lambda: runner.skill.keyframes[0].half_extents[0] > k1.half_extents[0] + 0.005, 10,
+                     "the box resized by its face", page)
+            k2 = runner.skill.keyframes[0]
+            opposite = np.asarray(k1.center) - np.asarray(face[3]) * k1.half_extents[0]
+            opposite2 = np.asarray(k2.center) - np.asarray(face[3]) * k2.half_extents[0]
+            assert np.allclose(opposite, opposite2, atol=1e-6)  # the opposite face stayed
+            assert np.allclose(k2.half_extents[1:], k1.half_extents[1:])
+            shot(page, "gui_editor")
+
+            # preview: success, then a failure with its sentence (a box typed out of reach)
+            fe.act(R.GuiDelete(index=1))
+            button(page, "Preview").click()
+            res = wait_for(lambda: log(runner).where("/preview", event="result"), 60, "the preview", page)[-1]
+            assert res["plan"]["success"], res["plan"]["reason"]
+            wait_for(lambda: fe.metrics["preview_motion"], 10, "the arm to animate", page)
+            wait_for(lambda: "The robot can do this skill" in page.inner_text("body"), 10, "the success text", page)
+            shot(page, "preview")
+            wait_for(lambda: not fe.animating, 30, "the animation to end", page)
+            x = page.get_by_label("x (cm)")
+            x.fill("150")
+            button(page, "Apply typed values").click()
+            wait_for(lambda: abs(runner.skill.keyframes[0].center[0] - 1.5) < 1e-6, 10, "the typed x", page)
+            button(page, "Preview").click()
+            wait_for(lambda: len(log(runner).where("/preview", event="result")) == 2, 60, "the second preview", page)
+            wait_for(lambda: "out of the arm's reach" in page.inner_text("body"), 10, "the failure sentence", page)
+            assert fe.boxes.failed == 0
+            assert np.linalg.norm(np.subtract(live.client().camera.look_at, runner.skill.keyframes[0].center)) < 0.05
+            shot(page, "preview_failed")
+            button(page, "Undo last change").click()
+            wait_for(lambda: abs(runner.skill.keyframes[0].center[0] - 1.5) > 0.1, 10, "the undo", page)
+            wait_for(lambda: log(runner).where("/teach/gui", event="undo"), 10, "the undo in the log")
+
+            # the 10-minute lock: its survey, then the next practice is usable
+            skew[0] += 600.0
+            wait_for(lambda: runner.phase == "survey", 15, "the lock", page)
+            ex = wait_for(lambda: [m for m in log(runner).where("/phase", event="exit", phase="teaching")
+                                   if m["condition"] == "G"], 10, "the locked exit in the log")
+            assert ex[0]["locked"]
+            page.get_by_role("button", name="6", exact=True).click()
+            wait_for(lambda: [m for m in log(runner).where("/survey", question_id="difficulty")
+                              if m["condition"] == "G"], 10, "the difficulty answer after the lock", page)
+            next_phase()  # -> practice KG
+            assert runner.phase == "practice" and not runner.view()["locked"]
+            b = button(page, "New demonstration")
+            b.wait_for(timeout=10000)
+            assert b.is_enabled() and "Time is up" not in page.inner_text("body")
+            b.click()
+            wait_for(lambda: runner.view()["current_demonstration"] is not None, 10, "practice after a lock works")
+            next_phase()  # -> teaching KG (box)
+            stage("KG teaching")
+            w = fe.world
+            button(page, "New demonstration").click()
+            for axis in (0, 1):
+                hand_drag(axis, 60.0)
+                button(page, "Record keyframe").click()
+            button(page, "End demonstration").click()
+            wait_for(lambda: runner.view()["demonstrations"] == 1, 10, "the KG demonstration")
+            button(page, "Edit the keyframes").click()
+            wait_for(lambda: runner.view()["editor_open"], 10, "the editor", page)
+            button(page, "Create keyframe").wait_for(timeout=10000)
+            rows = page.get_by_role("button", name=re.compile(r"^Keyframe 1 "))
+            rows.click()
+            wait_for(lambda: runner.view()["selected"] == 0, 10, "a row selects", page)
+            page.wait_for_timeout(600)
+            k = runner.skill.keyframes[0]
+            plane_drag(page, cam, k.center, k.rotation, (0, 2), along=2, pixels=50.0)
+            wait_for(lambda: log(runner).where("/teach/gui", event="moved", condition="KG"), 10, "the KG edit", page)
+            button(page, "Preview").click()
+            wait_for(lambda: [m for m in log(runner).where("/preview", event="result") if m["condition"] == "KG"],
+                     60, "the KG preview", page)
+            shot(page, "kgui_editor")
+            wait_for(lambda: log(runner).where("/skill", reason="pre_edit", condition="KG"), 10, "the pre-edit skill")
+            next_phase(confirm=True)  # -> survey
+            page.get_by_role("button", name="2", exact=True).click()
+            wait_for(lambda: [m for m in log(runner).where("/survey", question_id="difficulty")
+                              if m["condition"] == "KG"], 10, "the KG difficulty")
+            next_phase()  # -> final survey: preference by condition NAMES
+            body = page.inner_text("body")
+            assert "Kinesthetic" in body and "K-GUI" in body
+            page.get_by_role("button", name="Kinesthetic", exact=True).click()
+            wait_for(lambda: log(runner).where("/survey", question_id="preference"), 10, "the preference")
+            assert log(runner).where("/survey", question_id="preference")[0]["answer"] == "K"
+            page.get_by_label("Your answer").last.fill("Moving the arm was easy.")
+            page.get_by_role("button", name="Save this answer").last.click()
+            wait_for(lambda: log(runner).where("/survey", question_id="comments"), 10, "the comment")
+            shot(page, "final_survey")
+            next_phase()  # -> done: the thank-you screen
+            wait_for(lambda: "Thank you!" in page.inner_text("body"), 10, "the closing screen", page)
+            shot(page, "closing")
+            no_forbidden_controls()
+            stage("done")
+            ctx.close()
+    except Exception:
         try:
-            with sync_playwright() as pw:
-                browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
-                try:
-                    page = browser.new_page(viewport={"width": 1200, "height": 800}, device_scale_factor=0.25)
-                    with page.expect_console_message(lambda m: "First remote draw frame applied" in m.text,
-                                                     timeout=30000):
-                        page.goto(f"http://127.0.0.1:{port}/")
-                    print(f"{time.monotonic() - t_start:.1f}s page ready")
-                    page.mouse.move(600, 400)  # the first input makes this page the controller
-                    page.wait_for_timeout(2500)
+            page.screenshot(path=str(tmp_path / "failure.png"))
+            print("failure screenshot:", tmp_path / "failure.png")
+        except Exception:
+            pass
+        raise
+    finally:
+        live.close()
 
-                    def click(wid, timeout=10.0):
-                        rect = wait_for(lambda: ui.RECTS.get(wid), timeout, f"widget {wid}", page)
-                        page.mouse.move(*center(rect))
-                        page.mouse.click(*center(rect))
-
-                    click("next")  # introduction -> practice, condition K-GUI (kinesthetic first)
-                    wait_for(lambda: session.state()["mode"] == "kinesthetic", 10, "kinesthetic mode", page)
-                    click("new_demo")
-                    wait_for(lambda: session.state()["demo_open"], 10, "an open demonstration", page)
-                    shot(page, "kinesthetic")
-
-                    # move the arm: select the wrist handle (double-click), then Ctrl + right-drag up
-                    tm = ctx.tm
-                    wrist = tm.model.body(scene.WRIST_BODY).id
-                    start = handle.data.xpos[wrist].copy()
-                    x, y = find_pixel(viewer, tm.handle_body, ux)
-                    page.mouse.move(x, y)
-                    page.wait_for_timeout(500)
-                    print(f"{time.monotonic() - t_start:.1f}s handle pixel", x, y, "viewer mouse", ui.MOUSE)
-                    for _ in range(6):  # two clicks in separate frames: a double-click for Studio
-                        page.mouse.move(x, y)
-                        page.mouse.click(x, y)
-                        page.wait_for_timeout(120)
-                        page.mouse.click(x, y)
-                        page.wait_for_timeout(400)
-                        if int(viewer.perturb.select) == tm.handle_body:
-                            break
-                    assert int(viewer.perturb.select) == tm.handle_body, "the handle was not selected"
-                    page.keyboard.down("Control")
-                    page.mouse.down(button="right")
-                    for i in range(1, 13):
-                        page.mouse.move(x, y - 8 * i)
-                        page.wait_for_timeout(120)
-                    page.wait_for_timeout(1200)
-                    page.mouse.up(button="right")
-                    page.keyboard.up("Control")
-                    moved = wait_for(lambda: np.linalg.norm(handle.data.xpos[wrist] - start) > 0.02 and
-                                     np.linalg.norm(handle.data.xpos[wrist] - start), 10, "the arm to move", page)
-                    print(f"{time.monotonic() - t_start:.1f}s arm moved {moved:.3f} m")
-                    click("record_keyframe")
-                    wait_for(lambda: session.state()["recorded"], 10, "a recorded keyframe", page)
-                    click("end_demo")
-                    wait_for(lambda: not session.state()["demo_open"], 10, "the demonstration to end", page)
-                    shot(page, "keyframe_recorded")
-
-                    click("open_in_editor")
-                    wait_for(lambda: session.state()["mode"] == "gui", 10, "the GUI editor", page)
-                    n0 = len(session.state()["keyframes"])
-                    click("gui_create")
-                    wait_for(lambda: len(session.state()["keyframes"]) == n0 + 1, 10, "a new c-keyframe", page)
-                    page.wait_for_timeout(500)
-                    ui.RECTS.pop("size_0", None)
-                    click("size_0")  # size along x, cm
-                    page.wait_for_timeout(400)
-                    page.keyboard.press("Control+a")
-                    page.keyboard.type("12")
-                    page.keyboard.press("Enter")
-                    wait_for(lambda: abs(session.state()["keyframes"][-1]["half_extents"][0] - 0.06) < 1e-6, 10,
-                             "the typed size", page)
-                    shot(page, "gui_editor")
-                    print(f"{time.monotonic() - t_start:.1f}s size typed")
-                    click("preview")
-                    wait_for(lambda: (session.state()["preview"] or {}).get("status") in ("done", "error"), 40,
-                             "the preview result", page)
-                    page.wait_for_timeout(1500)  # the arm animates through the plan
-                    shot(page, "preview")
-                    print(f"{time.monotonic() - t_start:.1f}s preview done")
-
-                    # the experimenter's Next: practice -> teaching, a new task, so a new model, which the
-                    # page's client loads in place; it must show the new task in the panel and take input again
-                    assert session.state()["task"] == "practice"
-                    practice_geoms = viewer.model.geom_pos.copy()
-                    with page.expect_console_message(lambda m: "Model loaded and scene initialized" in m.text,
-                                                     timeout=30000):
-                        click("next")
-                    task = wait_for(lambda: session.state()["phase"] == "teaching" and session.state()["task"],
-                                    10, "the teaching phase", page)
-                    assert task != "practice"
-                    print(f"{time.monotonic() - t_start:.1f}s new model loaded in the page for the task {task}")
-
-                    def same_geoms(a, b):
-                        return a.shape == b.shape and np.allclose(a, b)
-
-                    wait_for(lambda: ctx.tm is teach_scene.model_for(task) and
-                             same_geoms(viewer.model.geom_pos, ctx.tm.model.geom_pos), 10, "the new model in the viewer",
-                             page)
-                    assert not same_geoms(viewer.model.geom_pos, practice_geoms)
-                    page.mouse.move(600, 400)  # input again after the reload (controller)
-                    wait_for(lambda: panel.st.get("task") == task and panel.st.get("phase") == "teaching", 10,
-                             "the panel to show the new task", page)
-                    rem = panel.st["remaining_s"]
-                    assert 590 < rem <= 600 and not panel.st["warning"], rem
-                    click("new_demo")  # the reloaded page's clicks reach the sim
-                    wait_for(lambda: session.state()["demo_open"], 15, "an open demonstration after the new model",
-                             page)
-                    shot(page, "teaching")
-                    print(f"{time.monotonic() - t_start:.1f}s clicked after the new model")
-
-                    # the remaining time: the warning at 9 minutes, then the lock at 10 moves on to the survey
-                    skew[0] += 9 * 60 + 5 - runner.elapsed()  # 55 s left
-                    wait_for(lambda: panel.st.get("warning") and 40 < panel.st.get("remaining_s", 0) < 56, 10,
-                             "the one-minute warning in the panel", page)
-                    page.wait_for_timeout(500)
-                    shot(page, "one_minute_left")
-                    print(f"{time.monotonic() - t_start:.1f}s one minute left")
-                    skew[0] += 60
-                    wait_for(lambda: panel.st.get("phase") == "survey" and panel.st.get("survey"), 10,
-                             "the survey in the panel", page)
-                    assert panel.st["locked"] and panel.st["mode"] == ""  # "Time is up: teaching is locked."
-                    q = session.state()["survey"][0]
-                    assert q["id"] == "difficulty" and q["kind"] == "likert"
-                    answer = 5
-                    wid = f"likert_{answer}"
-                    wait_for(lambda: ui.RECTS.get(wid), 10, "the Likert buttons", page)
-                    page.wait_for_timeout(1000)  # the browser draws the panel a few frames later
-                    shot(page, "survey")
-                    print(f"{time.monotonic() - t_start:.1f}s survey shown")
-                    for _ in range(3):  # retry if a slow frame lost the click
-                        click(wid)
-                        if _answered(session, page, q["id"]):
-                            break
-                    assert _answered(session, page, q["id"], 10), "the survey answer did not arrive"
-                    page.wait_for_timeout(300)
-                    shot(page, "survey_answered")
-                    print(f"{time.monotonic() - t_start:.1f}s survey answered")
-                finally:
-                    browser.close()
-        finally:
-            stop.set()
-            loop.join(10)
-            handle.close()
-            session.close()
-        assert not ini.exists() or ini.parent == tmp_path
-
-    msgs = read_session(runner.folder).messages
-    kin = [m for ch, m in msgs if ch == "/teach/kinesthetic"]
-    rec = [m for m in kin if m["event"] == "keyframe_recorded"]
-    assert len(rec) == 1 and np.linalg.norm(rec[0]["keyframe"]["position"]) > 0
-    gui = [m for ch, m in msgs if ch == "/teach/gui"]
-    assert [m["event"] for m in gui][:2] == ["created", "resized"]
-    assert abs(gui[1]["keyframe"]["half_extents"][0] - 0.06) < 1e-6
-    pre = [m["event"] for ch, m in msgs if ch == "/preview"]
-    assert pre == ["request", "result"]
-    assert any(ch == "/skill" and m["reason"] == "pre_edit" for ch, m in msgs)
-    assert not (tmp_path / "home" / ".mujoco.ini").exists()  # settings went to our ini, not HOME
-    assert all(p.stat().st_size > 1000 for p in shots) and moved > 0.02
-
-    phases = [(m["event"], m["phase"]) for ch, m in msgs if ch == "/phase"]
-    assert phases == [("enter", "introduction"), ("exit", "introduction"), ("enter", "practice"),
-                      ("exit", "practice"), ("enter", "teaching"), ("exit", "teaching"), ("enter", "survey")], phases
-    (exit_,) = [m for ch, m in msgs if ch == "/phase" and m["event"] == "exit" and m["phase"] == "teaching"]
-    assert exit_["locked"] is True and exit_["task"] == task and exit_["teaching_time_s"] == pytest.approx(600.0)
-    timer = [m["event"] for ch, m in msgs if ch == "/timer" and m["event"] != "tick"]
-    assert timer == ["warning", "locked"], timer
-    nexts = [m["text"] for ch, m in msgs if ch == "/experimenter" and m["event"] == "next"]
-    assert nexts == ["introduction", "practice"]  # the lock, not a Next, ended teaching
-    (sv,) = [m for ch, m in msgs if ch == "/survey"]
-    assert sv["question_id"] == "difficulty" and sv["answer"] == answer and sv["condition"] == "KG"
-    print(f"end to end: {time.monotonic() - t_start:.1f} s")
+    # the page loaded nothing from outside this machine
+    hosts = {urlsplit(u).hostname for u in requests if not u.startswith(("blob:", "data:"))}
+    assert hosts == {"127.0.0.1"}, hosts
+    L = log(runner)
+    assert [m["event"] for m in L.channel("/session")][-1] == "end"
+    assert L.where("/phase", event="enter", phase="done")
+    assert L.where("/experimenter", event="pause") and L.where("/experimenter", event="resume")

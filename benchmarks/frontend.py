@@ -1,0 +1,212 @@
+"""Speed of the participant's page as a participant feels it (issue 10's figures).
+
+    python benchmarks/frontend.py                              # the viser front end
+    python benchmarks/frontend.py --studio-tree /tmp/studio-tree   # and the retired Studio one, same run
+
+Headless Debian chromium at 1280x800 (device scale 1, SwiftShader), a real runner:
+- frames/s (requestAnimationFrame) while the hand's gizmo is dragged;
+- button-to-log: click on "Record keyframe" -> its record written to the session log, p50/p90;
+- drag-to-arm: each mouse move of a hand drag -> the arm drawn at the new joints, p50/p90;
+- drag-to-log: a box's drag released -> its edit written to the log, p50/p90;
+- preview click-to-motion: click on "Preview" -> the arm's first animated pose, p50/p90.
+Targets (issue 10): >= 20 frames/s, button-to-log p50 <= 100 ms, drag-to-arm p50 <= 100 ms,
+preview click-to-motion p50 <= 300 ms. The Studio figures come from `frontend_studio.py` run on
+an exported tree that still has the Studio plugins (see its docstring); printed as ratios.
+The machine is 2 shared cores: quote medians, and the load average printed with them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "tests"))
+sys.path.insert(0, str(HERE.parent))
+
+
+def pct(xs, q):
+    return float(np.percentile(xs, q)) if len(xs) else None
+
+
+def log_times(runner):
+    out: list[tuple[float, str, str]] = []
+    orig = runner._log
+
+    def _log(channel, msg, t_mono=None):
+        r = orig(channel, msg, t_mono)
+        out.append((time.perf_counter(), channel, str(msg.get("event"))))
+        return r
+
+    runner._log = _log
+    return out
+
+
+def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
+    from playwright.sync_api import sync_playwright
+
+    from browser_util import FRAME_COUNTER, Live, button, drag, launch, project, wait_for
+    from study import runner as R
+    from study.teach import geometry
+    from study.teach.editor import GIZMO_SCALE, PLANE_OFFSET
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench-viser-"))
+    os.environ["HOME"] = str(tmp / "home")
+    runner = R.Runner(None, "B2", root=tmp / "sessions", order=["KG", "G", "K"])
+    runner.handle(R.Next())  # practice, K-GUI
+    times = log_times(runner)
+    live = Live(runner)
+    fe = live.fe
+    res: dict = {"front_end": "viser"}
+    try:
+        with sync_playwright() as pw:
+            ctx = launch(pw, tmp / "profile")
+            page = ctx.new_page()
+            page.add_init_script(FRAME_COUNTER)
+            t0 = time.perf_counter()
+            page.goto(live.url)
+            button(page, "New demonstration").wait_for(timeout=60000)
+            res["load_to_first_control_s"] = time.perf_counter() - t0
+            page.wait_for_timeout(1500)
+
+            def click_to_log(name, channel, event):
+                n0 = sum(1 for _, c, e in times if c == channel and e == event)
+                b = button(page, name)
+                b.hover()
+                t = time.perf_counter()
+                b.click()
+                hits = wait_for(lambda: [tt for tt, c, e in times if c == channel and e == event][n0:], 20,
+                                f"{name} in the log", page)
+                return hits[0] - t
+
+            lat = [click_to_log("New demonstration", "/teach/kinesthetic", "demonstration_started")]
+            cam = live.client().camera
+            w = fe.world
+            # drag-to-arm: each mouse move of a drag -> the arm drawn at new joints (qpos changes)
+            arm, fps = [], []
+            for k in range(n_drags):
+                pos, quat = w.fk(w.qpos)
+                m = geometry.matrix(quat)
+                a = project(cam, pos)
+                tip = project(cam, pos + 0.75 * 0.22 * m[:, k % 2])
+                d = np.subtract(tip, a)
+                d /= np.linalg.norm(d)
+                page.mouse.move(*tip)
+                page.wait_for_timeout(200)
+                page.mouse.down()
+                f0, tf = page.evaluate("window.__frames"), time.perf_counter()
+                for i in range(1, 16):
+                    q0 = w.qpos.copy()
+                    t = time.perf_counter()
+                    page.mouse.move(tip[0] + 4 * i * d[0] * (1 if k < 2 else -1), tip[1] + 4 * i * d[1] * (1 if k < 2 else -1))
+                    t_end = t + 2.0
+                    while time.perf_counter() < t_end and np.array_equal(w.qpos, q0):
+                        time.sleep(0.002)
+                    if not np.array_equal(w.qpos, q0):
+                        arm.append(time.perf_counter() - t)
+                    page.wait_for_timeout(30)
+                fps.append((page.evaluate("window.__frames") - f0) / (time.perf_counter() - tf))
+                page.mouse.up()
+                page.wait_for_timeout(300)
+            res["fps_during_drag"] = float(np.median(fps))
+            res["drag_to_arm_s"] = arm
+            for _ in range(n_clicks - 1):
+                lat.append(click_to_log("Record keyframe", "/teach/kinesthetic", "keyframe_recorded"))
+            res["button_to_log_s"] = lat
+            button(page, "End demonstration").click()
+            wait_for(lambda: runner.view()["demonstrations"] == 1, 30, "the demonstration", page)
+            button(page, "Edit the keyframes").click()
+            wait_for(lambda: runner.view()["editor_open"], 30, "the editor", page)
+            # a box of our own, reachable: drag-to-log on it, then previews
+            fe.act(R.GuiCreate(center=[0.45, 0.0, 0.12], half_extents=[0.04] * 3))
+            for i in range(len(runner.skill.keyframes) - 1):
+                fe.act(R.GuiDelete(index=0))
+            page.wait_for_timeout(1500)
+            edit = []
+            for k in range(n_drags):
+                kf = runner.skill.keyframes[0]
+                ed = fe.controller_page().editor
+                wait_for(lambda: ed.kf is not None and np.allclose(ed.kf["center"], kf.center), 10, "handles", page)
+                page.wait_for_timeout(400)
+                mm = geometry.matrix(kf.rotation)
+                grab = np.asarray(kf.center) + PLANE_OFFSET * GIZMO_SCALE * (mm[:, 0] + mm[:, 1])
+                a, b = project(cam, grab), project(cam, grab + 0.05 * mm[:, 1] * (1 if k % 2 == 0 else -1))
+                n0 = sum(1 for _, c, e in times if c == "/teach/gui" and e == "moved")
+                drag(page, a, b, steps=8, pause_ms=30)
+                t = time.perf_counter()
+                hits = wait_for(lambda: [tt for tt, c, e in times if c == "/teach/gui" and e == "moved"][n0:], 10,
+                                "the move in the log", page)
+                edit.append(hits[0] - t)
+            res["drag_release_to_log_s"] = edit
+            prev = []
+            for _ in range(3):
+                n0 = len(fe.metrics["preview_motion"])
+                wait_for(lambda: not fe.animating and not runner.view()["preview_pending"], 60, "idle", page)
+                b = button(page, "Preview")
+                b.hover()
+                t = time.perf_counter()
+                b.click()
+                wait_for(lambda: len(fe.metrics["preview_motion"]) > n0, 60, "the preview's motion", page)
+                prev.append(fe.metrics["preview_motion"][n0] - t)
+            res["preview_click_to_motion_s"] = prev
+            ctx.close()
+    finally:
+        live.close()
+    return res
+
+
+def summarize(r: dict) -> dict:
+    out = {"fps_during_drag": r.get("fps_during_drag")}
+    for k in ("button_to_log_s", "drag_to_arm_s", "drag_release_to_log_s", "preview_click_to_motion_s"):
+        v = r.get(k) or []
+        out[k] = (pct(v, 50), pct(v, 90), len(v))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--studio-tree", help="an exported tree with the Studio plugins (measured first, same run)")
+    args = ap.parse_args()
+    print(f"load average before: {os.getloadavg()}")
+    studio = None
+    if args.studio_tree:
+        env = {**os.environ, "PYTHONPATH": args.studio_tree, "HOME": tempfile.mkdtemp()}
+        p = subprocess.run([sys.executable, str(HERE / "frontend_studio.py")], env=env, capture_output=True,
+                           text=True, timeout=1200)
+        studio = json.loads(p.stdout.strip().splitlines()[-1])
+    v = measure_viser()
+    print(f"load average after: {os.getloadavg()}")
+    sv = summarize(v)
+    ss = summarize(studio) if studio else None
+    targets = {"fps_during_drag": ">= 20", "button_to_log_s": "p50 <= 0.100", "drag_to_arm_s": "p50 <= 0.100",
+               "drag_release_to_log_s": "-", "preview_click_to_motion_s": "p50 <= 0.300"}
+
+    def fmt(x):
+        if isinstance(x, tuple):
+            return "-" if x[0] is None else f"p50 {x[0] * 1e3:.0f} ms, p90 {x[1] * 1e3:.0f} ms (n={x[2]})"
+        return "-" if x is None else f"{x:.1f}"
+
+    print(f"{'figure':28s} {'viser':34s} {'Studio':34s} {'viser/Studio':12s} target")
+    for k in targets:
+        a, b = sv.get(k), (ss.get(k) if ss else None)
+        ratio = "-"
+        if a is not None and b is not None:
+            x, y = (a[0], b[0]) if isinstance(a, tuple) else (a, b)
+            if x is not None and y:
+                ratio = f"{x / y:.3g}"
+        print(f"{k:28s} {fmt(a):34s} {fmt(b):34s} {ratio:12s} {targets[k]}")
+    print(json.dumps({"viser": v, "studio": studio}))
+
+
+if __name__ == "__main__":
+    main()
+    sys.stdout.flush()
+    os._exit(0)

@@ -1,0 +1,455 @@
+"""The browser front end of a session: two viser servers and the loop that keeps them in step
+with the runner.
+
+- The participant's page on HOST:PORT (127.0.0.1 by default, never viser's 0.0.0.0): the task's
+  world (`world.World`), the skill (`boxes.Boxes`) and, for the one tab in control, the page
+  (`page.ParticipantPage`); any further tab is a spectator (`page.SpectatorPage`) until the tab
+  in control goes away (reload, close), then the oldest spectator takes over.
+- The experimenter's page on its own port, behind a random token (`experimenter.ExperimenterPage`).
+- Both servers refuse requests from other sites and hosts and every share-tunnel request
+  (`security`); the browser can send nothing but viser's GUI and scene events, no file or path.
+
+`Frontend.step()` (about 30 times a second, `run()`): advances the runner's timers, handles its
+notices (warning, lock, preview results), follows the hand gizmo (IK), animates a preview, and
+redraws what the runner's view says. The front end keeps no session state of its own: every
+action is a runner event (`act`), and what is drawn comes from `runner.view()`.
+"""
+
+from __future__ import annotations
+
+import collections
+import secrets
+import threading
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+from study import runner as R
+from study.teach import security
+from study.teach.boxes import Boxes
+from study.teach.experimenter import ExperimenterPage
+from study.teach.page import ParticipantPage, SpectatorPage
+from study.teach.reasons import preview_outcome
+from study.teach.world import World
+
+FRAME_S = 1 / 30
+MESSAGE_S = 12.0
+PREVIEW_HOLD_S = 1.5
+#: a new box is 8 cm wide: big enough to see and to grab its handles
+NEW_HALF_EXTENT = 0.04
+
+
+class Frontend:
+    def __init__(self, runner: R.Runner, *, host: str = "127.0.0.1", port: int = 0, experimenter_port: int = 0,
+                 token: str | None = None):
+        self.runner = runner
+        self.host = host
+        self.port, self.experimenter_port = int(port), int(experimenter_port)
+        self.token = token or secrets.token_urlsafe(12)
+        self.lock = threading.RLock()
+        self.notices: collections.deque = collections.deque()
+        self.view: dict = runner.view()
+        self.world: World | None = None
+        self.boxes: Boxes | None = None
+        self.pages: dict[int, Any] = {}
+        self.controller: int | None = None
+        self.exp_page: ExperimenterPage | None = None
+        self.server = self.exp_server = None
+        self.url = self.experimenter_url = ""
+        self.animating = False
+        self._anim: dict | None = None
+        self._message = ("", "", 0.0)
+        self._preview_client = None
+        self._closed = False
+        #: timings for benchmarks/frontend.py (perf_counter seconds)
+        self.metrics: dict[str, list] = collections.defaultdict(list)
+        runner.subscribe(self.notices.append)
+
+    # -- start / stop --------------------------------------------------------------------------------
+    def start(self) -> tuple[str, str]:
+        """Serve both pages; returns (participant URL, experimenter URL with the token)."""
+        import viser
+
+        for p in (self.port, self.experimenter_port):
+            if p:
+                security.check_serveable(self.host, p)
+        with security.guarded_serve(self.host) as bind:
+            self.server = viser.ViserServer(host=self.host, port=self.port, verbose=False,
+                                            label="ckf-study")
+            bind(self.server.get_port())
+        with security.guarded_serve(self.host, token=self.token) as bind:
+            self.exp_server = viser.ViserServer(host=self.host, port=self.experimenter_port, verbose=False,
+                                                label="ckf-study: experimenter")
+            bind(self.exp_server.get_port())
+        for s in (self.server, self.exp_server):
+            security.refuse_share(s)
+            s.gui.configure_theme(show_share_button=False, show_logo=False, control_width="large",
+                                  brand_color=(40, 90, 200))
+        shown = self.host if ":" not in self.host else f"[{self.host}]"
+        self.url = f"http://{shown}:{self.server.get_port()}/"
+        self.experimenter_url = f"http://{shown}:{self.exp_server.get_port()}/?token={self.token}"
+        with self.lock:
+            self._set_task(self.view.get("task") or self.runner.protocol.practice_task)
+            self.exp_page = ExperimenterPage(self.exp_server, self)
+            self._camera_defaults()
+        self.server.on_client_connect(self._on_connect)
+        self.server.on_client_disconnect(self._on_disconnect)
+        self.step()
+        return self.url, self.experimenter_url
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        for s in (self.server, self.exp_server):
+            if s is not None:
+                port = s.get_port()
+                try:
+                    s.stop()
+                except Exception:
+                    pass
+                security.forget_port(port)
+
+    def run(self, stop: Callable[[], bool] | None = None, linger: Callable[[], bool] | None = None) -> None:
+        """Step until `stop()` is true (or the session is done and `linger()` is false)."""
+        next_t = time.monotonic()
+        while not (stop is not None and stop()):
+            if self.runner.done and (linger is None or not linger()):
+                break
+            try:
+                self.step()
+            except Exception:  # a drawing bug must not end the participant's session
+                import traceback
+                traceback.print_exc()
+                time.sleep(0.2)
+            next_t += FRAME_S
+            time.sleep(max(0.0, next_t - time.monotonic()))
+            if time.monotonic() - next_t > 1.0:
+                next_t = time.monotonic()
+
+    # -- clients ---------------------------------------------------------------------------------------
+    def _on_connect(self, client) -> None:
+        with self.lock:
+            self._camera(client, "task")
+            if self.controller is None:
+                self.controller = client.client_id
+                self.pages[client.client_id] = ParticipantPage(client, self)
+            else:
+                self.pages[client.client_id] = SpectatorPage(client, self)
+            self.pages[client.client_id].update(self.view)
+
+    def _on_disconnect(self, client) -> None:
+        with self.lock:
+            page = self.pages.pop(client.client_id, None)
+            if client.client_id != self.controller:
+                return
+            self.controller = None
+            if page is not None:
+                try:
+                    page.hand.remove()
+                    page.editor.remove()
+                except Exception:
+                    pass
+            if self.pages:  # the oldest spectator takes over
+                cid = min(self.pages)
+                old = self.pages[cid]
+                old.remove()
+                self.controller = cid
+                self.pages[cid] = ParticipantPage(old.client, self)
+                self.pages[cid].update(self.view)
+
+    def controller_connected(self) -> bool:
+        return self.controller is not None
+
+    def controller_page(self) -> ParticipantPage | None:
+        p = self.pages.get(self.controller) if self.controller is not None else None
+        return p if isinstance(p, ParticipantPage) else None
+
+    # -- actions (called from viser's callbacks) -----------------------------------------------------
+    def act(self, event: Any) -> bool:
+        """Send a participant action to the runner; a refusal becomes the page's message."""
+        t = time.perf_counter()
+        try:
+            self.runner.handle(event)
+        except R.EventRejected as e:
+            self.say(_sentence(str(e)), "error")
+            return False
+        self.metrics[f"act:{type(event).__name__}"].append(time.perf_counter() - t)
+        if not isinstance(event, (R.RobotState, R.GuiSelect)):
+            self.say("")
+        self.view = self.runner.view()
+        return True
+
+    def act_experimenter(self, event: Any) -> tuple[bool, str]:
+        try:
+            self.runner.handle(event)
+        except R.EventRejected as e:
+            return False, str(e)
+        self.view = self.runner.view()
+        return True, ""
+
+    def say(self, text: str, kind: str = "info") -> None:
+        self._message = (text, kind, time.monotonic())
+
+    def message_for_page(self) -> tuple[str, str]:
+        text, kind, t = self._message
+        if text and time.monotonic() - t > MESSAGE_S and kind != "preview":
+            return "", ""
+        return text, ("error" if kind == "preview-error" else ("ok" if kind == "preview" else kind))
+
+    def answer(self, qid: str, value) -> bool:
+        return self.act(R.SurveyAnswer(qid, value))
+
+    def condition_name(self, cid: str | None) -> str:
+        if not cid:
+            return ""
+        try:
+            return self.runner.protocol.condition(cid).name
+        except Exception:
+            return str(cid)
+
+    def send_qpos(self, qpos, final: bool) -> bool:
+        hand = self.view.get("hand") or "open"
+        try:
+            self.runner.handle(R.RobotState([float(x) for x in qpos], hand))
+        except R.EventRejected:
+            return False
+        if final:
+            self.metrics["drag_end"].append(time.perf_counter())
+        return True
+
+    def record_keyframe(self) -> bool:
+        w = self.world
+        with self.lock:
+            q = w.qpos.copy()
+            pos, quat = w.fk(q)
+        return self.act(R.KeyframeRecorded(pos.tolist(), quat.tolist(), qpos=q.tolist()))
+
+    def create_keyframe(self, client) -> bool:
+        """A new box where the participant looks (the camera's target, kept in the task's area)."""
+        from ckf.tasks import get_task
+
+        d = self.runner.default_keyframe()
+        center = np.asarray(d.center, float)
+        try:
+            spec = get_task(self.view.get("task"))
+            lo = np.subtract(spec.area_center, spec.area_half_extents)
+            hi = np.add(spec.area_center, spec.area_half_extents)
+            look = np.asarray(client.camera.look_at, float)
+            if np.all(np.isfinite(look)):
+                center = np.clip(look, lo, hi)
+                center[2] = max(center[2], 0.06)
+        except Exception:
+            pass
+        return self.act(R.GuiCreate(center=center.tolist(), half_extents=[NEW_HALF_EXTENT] * 3))
+
+    def gui_edit(self, kind: str, index: int, values: dict) -> bool:
+        """One drag of the editor's handles = one edit (a face drag needs a resize and its move)."""
+        t = time.perf_counter()
+        if kind == "move":
+            ok = self.act(R.GuiMove(values["center"], index=index))
+        elif kind == "rotate":
+            ok = self.act(R.GuiRotate(rotation=list(values["rotation"]), orientation=list(values["orientation"]),
+                                      index=index))
+        else:
+            fields = getattr(R.GuiResize, "__dataclass_fields__", {})
+            if "center" in fields:  # a runner that takes the moved centre with the size: one record
+                ok = self.act(R.GuiResize(values["half_extents"], index=index, center=values["center"]))
+            else:
+                ok = self.act(R.GuiResize(values["half_extents"], index=index))
+                kf = ((self.view.get("skill") or {}).get("keyframes") or [])[index] if ok else None
+                if ok and kf is not None and np.linalg.norm(np.subtract(kf["center"], values["center"])) > 1e-6:
+                    ok = self.act(R.GuiMove(values["center"], index=index))
+        self.metrics["drag_to_log"].append(time.perf_counter() - t)
+        if not ok and self.boxes is not None:
+            self.boxes.draw(self.view, force=True)
+            page = self.controller_page()
+            if page is not None:
+                page.editor.kf = None
+        return ok
+
+    def on_box_click(self, index: int, client_id: int) -> None:
+        if client_id != self.controller:
+            return
+        v = self.view
+        if v.get("phase") not in ("practice", "teaching"):
+            return
+        if v.get("mode") == "kinesthetic" or (v.get("mode") == "kgui" and not v.get("editor_open")):
+            return
+        self.act(R.GuiSelect(index))
+
+    def preview(self, client) -> bool:
+        self._preview_client = client
+        self.metrics["preview_click"].append(time.perf_counter())
+        with self.lock:
+            if self.boxes is not None:
+                self.boxes.failed = None
+        ok = self.act(R.PreviewRequest())
+        if ok:
+            self.say("The robot is planning the motion...", "info")
+        return ok
+
+    # -- camera -----------------------------------------------------------------------------------------
+    def _task_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        from ckf.tasks import get_task
+
+        try:
+            spec = get_task(self.view.get("task") or "practice")
+            c = np.asarray(spec.area_center, float)
+        except Exception:
+            c = np.array([0.45, 0.0, 0.1])
+        look = c + np.array([0.0, 0.16, -0.02])  # the panel is on the right: keep the task left of centre
+        return look, look + np.array([0.7, -0.52, 0.42])
+
+    def _camera_defaults(self) -> None:
+        look, pos = self._task_frame()
+        self.server.initial_camera.position = tuple(pos)
+        self.server.initial_camera.look_at = tuple(look)
+        self.server.initial_camera.up = (0.0, 0.0, 1.0)
+
+    def camera(self, client, which: str) -> None:
+        with self.lock:
+            self._camera(client, which)
+
+    def _camera(self, client, which: str, target=None) -> None:
+        look, pos = self._task_frame()
+        if which == "top":
+            pos = look + np.array([-0.001, 0.0, 1.5])
+        elif which == "box" and target is not None:
+            look = np.asarray(target, float)
+            pos = look + np.array([0.55, -0.45, 0.35])
+        try:
+            with client.atomic():
+                client.camera.up_direction = (0.0, 0.0, 1.0)
+                client.camera.position = tuple(map(float, pos))
+                client.camera.look_at = tuple(map(float, look))
+        except Exception:
+            pass
+
+    # -- the loop ------------------------------------------------------------------------------------
+    def _set_task(self, task: str) -> None:
+        if self.world is not None and self.world.task == task:
+            return
+        if self.world is not None:
+            self.world.remove()
+        self.world = World(self.server.scene, task)
+        if self.boxes is None:
+            self.boxes = Boxes(self.server.scene, self.on_box_click)
+        for p in self.pages.values():
+            if isinstance(p, ParticipantPage):
+                p.hand.world = self.world
+                p.hand.snap()
+        self._camera_defaults()
+        for c in self.server.get_clients().values():
+            self._camera(c, "task")
+
+    def step(self) -> None:
+        with self.lock:
+            r = self.runner
+            if not r.done:
+                try:
+                    r.tick()
+                except Exception as e:  # never let a timer problem stop the page
+                    print(f"warning: runner tick failed: {e!r}")
+            self.view = v = r.view()
+            while self.notices:
+                self._notice(self.notices.popleft())
+            if v.get("task") and self.world.task != v["task"]:
+                self._set_task(v["task"])
+                self._anim = None
+                self.animating = False
+            page = self.controller_page()
+            kin_ok = (v["phase"] in ("practice", "teaching") and not v.get("locked") and not v.get("paused")
+                      and not self.animating)
+            if page is not None:
+                page.hand.step(kin_ok and page.k_folder.visible)
+            self._animate()
+            if not self.animating:
+                self.world.pose(self.world.qpos, v.get("hand") or "open")
+            editing = v.get("mode") == "gui" or (v.get("mode") == "kgui" and v.get("editor_open"))
+            self.boxes.draw(v if v["phase"] in ("practice", "teaching") else {}, clickable=editing)
+            for p in list(self.pages.values()):
+                p.update(v)
+            if self.exp_page is not None:
+                self.exp_page.update(v)
+
+    def _notice(self, n: R.Notice) -> None:
+        if n.kind == "warning":
+            text = n.data.get("text") or "About one minute left: please finish teaching."
+            for c in self.server.get_clients().values():
+                c.add_notification("One minute left", text, color="yellow", auto_close_seconds=15)
+        elif n.kind == "locked":
+            self.say("Time is up: teaching of this skill is over.", "error")
+            self._anim, self.animating = None, False
+        elif n.kind == "phase":
+            self.say("")
+            if self.boxes is not None:
+                self.boxes.failed = None
+            self._anim, self.animating = None, False
+            # every practice and teaching phase starts with the arm at the task's home pose
+            self.world.pose(self.world.home, "open", force=True)
+            page = self.controller_page()
+            if page is not None:
+                page.hand.snap()
+        elif n.kind == "preview_result":
+            self._preview_result(n.data)
+
+    def _preview_result(self, data: dict) -> None:
+        ok, idx, text = preview_outcome(data)
+        self.say(text, "preview" if ok else "preview-error")
+        plan = data.get("plan") or {}
+        times, qpos = plan.get("times") or [], plan.get("qpos") or []
+        if self.boxes is not None:
+            self.boxes.failed = idx if not ok else None
+        if not ok and idx is not None:
+            kfs = (self.view.get("skill") or {}).get("keyframes") or []
+            if 0 <= idx < len(kfs) and self._preview_client is not None:
+                self._camera(self._preview_client, "box", kfs[idx]["center"])
+        if len(times) >= 2 and len(qpos) == len(times):
+            hands = _hands_at(times, plan.get("hand_events") or [])
+            self._anim = {"times": np.asarray(times, float), "qpos": np.asarray(qpos, float), "hands": hands,
+                          "t0": time.monotonic(), "restore": (self.world.qpos.copy(), self.world.hand),
+                          "first": True}
+            self.animating = True
+
+    def _animate(self) -> None:
+        a = self._anim
+        if a is None:
+            return
+        t = time.monotonic() - a["t0"]
+        times = a["times"]
+        if t > times[-1] + PREVIEW_HOLD_S:
+            q, hand = a["restore"]
+            self._anim, self.animating = None, False
+            self.world.pose(q, hand, force=True)
+            return
+        tt = min(t, float(times[-1]))
+        q = np.array([np.interp(tt, times, a["qpos"][:, j]) for j in range(a["qpos"].shape[1])])
+        i = int(np.searchsorted(times, tt, side="right")) - 1
+        hand = a["hands"][max(0, min(i, len(a["hands"]) - 1))]
+        self.world.pose(q, hand)
+        if a["first"]:
+            a["first"] = False
+            self.metrics["preview_motion"].append(time.perf_counter())
+        # `World.pose` records the drawn joints; the held pose comes back when the preview ends
+        self.world.qpos = q
+
+
+def _hands_at(times, events) -> list[str]:
+    ev = sorted((float(t), str(h)) for t, h in events)
+    out, state, j = [], "open", 0
+    for t in times:
+        while j < len(ev) and ev[j][0] <= t:
+            state = ev[j][1]
+            j += 1
+        out.append(state)
+    return out
+
+
+def _sentence(text: str) -> str:
+    text = text.strip()
+    if not text:
+        return text
+    text = text[0].upper() + text[1:]
+    return text if text.endswith((".", "!", "?")) else text + "."

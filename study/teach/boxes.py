@@ -1,0 +1,106 @@
+"""The skill drawn in the scene: c-keyframe boxes, the hand's direction in each, numbered labels,
+and the keyframes recorded in the demonstrations so far.
+
+Drawn on the shared scene (every tab sees them); `Boxes.draw(view)` redraws only when the skill,
+the selection, the highlighted failure or the recorded keyframes changed. A click on a box calls
+`on_click(index, client_id)` (the page decides whether that tab may select).
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Callable
+
+import numpy as np
+
+from study.teach import geometry
+
+BOX = (70, 130, 235)
+SELECTED = (255, 150, 20)
+FAILED = (230, 40, 40)
+DEMO_COLORS = [(120, 120, 230), (160, 90, 200), (60, 160, 160), (200, 120, 60), (90, 90, 90)]
+CURRENT = (40, 190, 70)
+ROOT = "/skill"
+
+
+class Boxes:
+    def __init__(self, scene_api, on_click: Callable[[int, int], None]):
+        self.api = scene_api
+        self.on_click = on_click
+        self.nodes: list = []
+        self.box_nodes: dict[int, object] = {}
+        self._key = ""
+        self.failed: int | None = None
+        self.hidden: set[int] = set()
+        self._gen = 0
+
+    def draw(self, view: dict, force: bool = False, clickable: bool = True) -> None:
+        """Redraw if anything shown changed. Boxes are clickable only where clicking selects (the
+        editor): elsewhere a click on a box would take the pointer from the hand's gizmo."""
+        skill = view.get("skill") or {}
+        kfs = skill.get("keyframes") or []
+        recorded = [[k["position"] for k in d] for d in view.get("demonstration_keyframes") or []]
+        current = [k["position"] for k in (view.get("current_demonstration") or [])]
+        sel = view.get("selected")
+        key = json.dumps([kfs, recorded, current, sel, self.failed, sorted(self.hidden), clickable], sort_keys=True)
+        if key == self._key and not force:
+            return
+        self._key = key
+        self.clear()
+        self._gen += 1  # fresh node names: a re-added name kept losing its click callback
+        for i, k in enumerate(kfs):
+            self._box(i, k, sel == i, clickable)
+        for d, pts in enumerate(recorded):
+            for j, p in enumerate(pts):
+                self.nodes.append(self.api.add_icosphere(f"{ROOT}/g{self._gen}/rec/d{d}_{j}", radius=0.012,
+                                                         color=DEMO_COLORS[d % len(DEMO_COLORS)],
+                                                         position=tuple(p), cast_shadow=False))
+        for j, p in enumerate(current):
+            self.nodes.append(self.api.add_icosphere(f"{ROOT}/g{self._gen}/rec/cur_{j}", radius=0.015, color=CURRENT,
+                                                     position=tuple(p), cast_shadow=False))
+            self.nodes.append(self.api.add_label(f"{ROOT}/g{self._gen}/rec/cur_{j}_label", f"keyframe {j + 1}",
+                                                 position=tuple(np.asarray(p) + [0, 0, 0.035])))
+
+    def _box(self, i: int, k: dict, selected: bool, clickable: bool) -> None:
+        color = FAILED if self.failed == i else (SELECTED if selected else BOX)
+        dims = tuple(2 * float(h) for h in k["half_extents"])
+        box = self.api.add_box(f"{ROOT}/g{self._gen}/box{i}", color=color, dimensions=dims,
+                               opacity=0.55 if (selected or self.failed == i) else 0.32,
+                               position=tuple(k["center"]), wxyz=tuple(k["rotation"]), cast_shadow=False,
+                               receive_shadow=False, visible=i not in self.hidden)
+        if clickable:
+            box.on_click(lambda ev, i=i: self.on_click(i, ev.client_id))
+        self.box_nodes[i] = box
+        self.nodes.append(box)
+        edges = self.api.add_box(f"{ROOT}/g{self._gen}/box{i}_edges", color=color, dimensions=dims, wireframe=True,
+                                 position=tuple(k["center"]), wxyz=tuple(k["rotation"]),
+                                 visible=i not in self.hidden)
+        self.nodes.append(edges)
+        # the hand's approach direction (the tool's z axis) and its state, from the box centre
+        z = geometry.matrix(k["orientation"])[:, 2]
+        c = np.asarray(k["center"], float)
+        self.nodes.append(self.api.add_arrows(f"{ROOT}/g{self._gen}/box{i}_hand", np.array([[c, c + 0.07 * z]]),
+                                              (40, 40, 40), shaft_radius=0.004, head_radius=0.01,
+                                              head_length=0.02))
+        hand = "hand closed" if k.get("hand") == "closed" else "hand open"
+        top = float(np.max(np.abs(geometry.matrix(k["rotation"])) @ np.asarray(k["half_extents"])))
+        self.nodes.append(self.api.add_label(f"{ROOT}/g{self._gen}/box{i}_label", f"{i + 1} · {hand}",
+                                             position=tuple(c + [0, 0, top + 0.2])))
+
+    def preview_box(self, i: int, center, rotation, half_extents) -> None:
+        """Show box i at a pose being dragged (before the edit reaches the runner)."""
+        b = self.box_nodes.get(i)
+        if b is None:
+            return
+        b.position = tuple(map(float, center))
+        b.wxyz = tuple(map(float, rotation))
+        b.dimensions = tuple(2 * float(h) for h in half_extents)
+
+    def clear(self) -> None:
+        for n in self.nodes:
+            try:
+                n.remove()
+            except Exception:
+                pass
+        self.nodes.clear()
+        self.box_nodes.clear()

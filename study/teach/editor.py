@@ -1,0 +1,149 @@
+"""The GUI editor's handles on the selected c-keyframe: a gizmo to move (squares) and turn (rings)
+it, and one arrow on each face to resize it (dragging a face moves that face only; the opposite face stays).
+
+The handles live in the controlling tab's own scene. Drag steps only redraw the box where it is
+being dragged (`Boxes.preview_box`); the drag's END becomes one edit for the runner, so one drag
+is one edit in the log: `on_edit(kind, index, values)` with kind "move" (centre), "rotate" (box
+rotation and hand orientation turned together) or "resize" (centre and half-extents).
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from study.teach import geometry
+
+GIZMO_SCALE = 0.25
+FACE_SCALE = 0.1
+#: where the move gizmo's plane squares are, as a fraction of its scale along its two axes
+#: (drei's PivotControls, which viser draws: squares of 0.225 scale centred at 1.7/7 scale)
+PLANE_OFFSET = 1.7 / 7
+
+# rotation taking the gizmo's local x axis onto each face normal (in the box frame)
+_S = float(np.sqrt(0.5))
+FACE_LOCAL = {(0, 1): (1.0, 0.0, 0.0, 0.0), (0, -1): (0.0, 0.0, 0.0, 1.0),
+              (1, 1): (_S, 0.0, 0.0, _S), (1, -1): (_S, 0.0, 0.0, -_S),
+              (2, 1): (_S, 0.0, -_S, 0.0), (2, -1): (_S, 0.0, _S, 0.0)}
+
+
+class BoxEditor:
+    def __init__(self, client_scene, boxes, on_edit):
+        self.api = client_scene
+        self.boxes = boxes
+        self.on_edit = on_edit
+        self.index: int | None = None
+        self.kf: dict | None = None
+        self._lock = threading.Lock()
+        self._pending: list = []
+        self.gizmo = None
+        self.faces: dict = {}
+        self.busy = False  # a drag is in progress
+
+    # -- placing the handles --------------------------------------------------------------------
+    def show(self, index: int | None, kf: dict | None) -> None:
+        """Handles on c-keyframe `index` (None: no handles)."""
+        if self.busy:
+            return
+        same = index == self.index and kf == self.kf
+        if same:
+            return
+        self.index, self.kf = index, (dict(kf) if kf else None)
+        if kf is None:
+            self.remove()
+            return
+        c, r, h = kf["center"], kf["rotation"], kf["half_extents"]
+        if self.gizmo is None:
+            # squares to move (in the three planes) and rings to turn; no arrows: the arrows on the
+            # faces resize, and a move arrow would lie on the same line as a face's arrow
+            self.gizmo = self.api.add_transform_controls("/edit/gizmo", scale=GIZMO_SCALE, line_width=3.0,
+                                                         disable_axes=True, depth_test=False, position=tuple(c),
+                                                         wxyz=tuple(r))
+            self.gizmo.on_update(self._gizmo_cb)
+        else:
+            self.gizmo.position, self.gizmo.wxyz = tuple(c), tuple(r)
+            self.gizmo.visible = True
+        for axis, sign, pos, _n in geometry.face_centres(c, r, h):
+            wxyz = geometry.mul(r, FACE_LOCAL[(axis, sign)])
+            f = self.faces.get((axis, sign))
+            if f is None:
+                f = self.api.add_transform_controls(
+                    f"/edit/face_{axis}_{'p' if sign > 0 else 'n'}", scale=FACE_SCALE, line_width=4.0,
+                    active_axes=(True, False, False), disable_rotations=True, disable_sliders=True,
+                    depth_test=False, position=tuple(pos), wxyz=wxyz)
+                f.on_update(self._face_cb(axis, sign))
+                self.faces[(axis, sign)] = f
+            else:
+                f.position, f.wxyz = tuple(map(float, pos)), wxyz
+                f.visible = True
+
+    def remove(self) -> None:
+        for h in [self.gizmo, *self.faces.values()]:
+            if h is not None:
+                try:
+                    h.remove()
+                except Exception:
+                    pass
+        self.gizmo, self.faces = None, {}
+        self.index = self.kf = None
+        self.busy = False
+
+    def face_handle(self, axis: int, sign: int):
+        return self.faces.get((axis, sign))
+
+    # -- drags ------------------------------------------------------------------------------------
+    async def _gizmo_cb(self, ev) -> None:
+        if self.kf is None:
+            return
+        pos, wxyz = np.array(ev.target.position, float), tuple(map(float, ev.target.wxyz))
+        if ev.phase == "start":
+            self.busy = True
+        with self._lock:
+            self._pending.append(("gizmo", ev.phase, pos, wxyz))
+
+    def _face_cb(self, axis: int, sign: int):
+        async def cb(ev) -> None:
+            if self.kf is None:
+                return
+            if ev.phase == "start":
+                self.busy = True
+            with self._lock:
+                self._pending.append((("face", axis, sign), ev.phase, np.array(ev.target.position, float), None))
+        return cb
+
+    def step(self) -> None:
+        """Apply the drag steps that arrived (the page's loop calls this)."""
+        with self._lock:
+            pending, self._pending = self._pending, []
+        kf, i = self.kf, self.index
+        if kf is None or i is None:
+            return
+        c0, r0, h0 = np.asarray(kf["center"], float), tuple(kf["rotation"]), np.asarray(kf["half_extents"], float)
+        for what, phase, pos, wxyz in pending:
+            if what == "gizmo":
+                self.boxes.preview_box(i, pos, wxyz, h0)
+                for f in self.faces.values():
+                    f.visible = phase == "end"
+                if phase == "end":
+                    self.busy = False
+                    if geometry.angle_between(r0, wxyz) > 1e-4:
+                        turn = geometry.mul(wxyz, geometry.inverse(r0))
+                        self.on_edit("rotate", i, {"rotation": wxyz,
+                                                   "orientation": geometry.mul(turn, kf["orientation"])})
+                    elif np.linalg.norm(pos - c0) > 1e-5:
+                        self.on_edit("move", i, {"center": pos.tolist()})
+                    else:
+                        self.kf = None  # re-place the handles
+            else:
+                _, axis, sign = what
+                c, h = geometry.drag_face(c0, r0, h0, axis, sign, pos)
+                self.boxes.preview_box(i, c, r0, h)
+                if self.gizmo is not None:
+                    self.gizmo.visible = phase == "end"
+                if phase == "end":
+                    self.busy = False
+                    if np.max(np.abs(h - h0)) > 1e-5:
+                        self.on_edit("resize", i, {"center": c.tolist(), "half_extents": h.tolist()})
+                    else:
+                        self.kf = None

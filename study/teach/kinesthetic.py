@@ -1,0 +1,98 @@
+"""Kinesthetic guiding on a screen: a gizmo on the robot's hand; the arm follows by the project's IK.
+
+The participant drags the gizmo's arrows or planes to move the hand and its rings to turn it.
+Each drag step only stores the target (the gizmo's callbacks are async, so the steps keep their
+order); the page's loop (`HandGuide.step`, ~30 times a second) solves IK
+(`ckf.robot.Kinematics.ik`, warm-started from the current joints), draws the arm there and
+reports the joints to the runner (`RobotState`). Nothing else moves the arm: there is no
+physics, so when nothing is dragged the joints are exactly what they were (no drift, also
+while paused: then the gizmo is hidden). At release the gizmo snaps back onto the hand, so
+where the hand could not follow the gizmo does not stay where the hand is not.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+
+GIZMO = "/hand_gizmo"
+SEND_EVERY_S = 1 / 30
+
+
+class HandGuide:
+    def __init__(self, client_scene, world, send_qpos):
+        """`send_qpos(qpos, final)` reports joints to the runner; returns False if it refused them."""
+        self.world = world
+        self.send_qpos = send_qpos
+        self._lock = threading.Lock()
+        self._target: tuple[np.ndarray, np.ndarray] | None = None
+        self._released = False
+        self._last_send = 0.0
+        self.dragging = False
+        self.unreachable = False
+        self.drag_started_at: float | None = None
+        self.first_motion_s: float | None = None  # drag start -> first arm move (benchmarks)
+        pos, quat = world.fk(world.qpos)
+        self.gizmo = client_scene.add_transform_controls(
+            GIZMO, scale=0.22, line_width=3.0, position=tuple(pos), wxyz=tuple(quat), depth_test=False,
+            disable_sliders=False)
+
+        @self.gizmo.on_update
+        async def _(ev) -> None:
+            with self._lock:
+                if ev.phase == "start":
+                    self.dragging = True
+                    self.drag_started_at = time.perf_counter()
+                self._target = (np.array(ev.target.position, float), np.array(ev.target.wxyz, float))
+                if ev.phase == "end":
+                    self._released = True
+
+    def set_enabled(self, on: bool) -> None:
+        self.gizmo.visible = bool(on)
+
+    def snap(self) -> None:
+        """Put the gizmo on the hand (after a drag, a new task, a preview)."""
+        pos, quat = self.world.fk(self.world.qpos)
+        self.gizmo.position = tuple(map(float, pos))
+        self.gizmo.wxyz = tuple(map(float, quat))
+
+    def step(self, enabled: bool) -> bool:
+        """Follow a pending drag target; returns True if the arm moved."""
+        with self._lock:
+            target, released = self._target, self._released
+            self._target, self._released = None, False
+        if target is None and not released:
+            return False
+        if not enabled:
+            self.dragging = False
+            self.snap()
+            return False
+        moved = False
+        if target is not None:
+            pos, quat = target
+            w = self.world
+            r = w.kin.ik(pos, quat, w.qpos, max_iter=40)
+            q = r.qpos if w.kin.within_limits(r.qpos) else None
+            self.unreachable = not r.success and r.pos_error > 0.02
+            if q is not None and not np.allclose(q, w.qpos, atol=1e-9):
+                w.pose(q, w.hand)
+                moved = True
+                if self.first_motion_s is None and self.drag_started_at is not None:
+                    self.first_motion_s = time.perf_counter() - self.drag_started_at
+                now = time.monotonic()
+                if now - self._last_send >= SEND_EVERY_S:
+                    self._last_send = now
+                    self.send_qpos(q, False)
+        if released:
+            self.dragging = False
+            self.send_qpos(self.world.qpos, True)
+            self.snap()
+        return moved
+
+    def remove(self) -> None:
+        try:
+            self.gizmo.remove()
+        except Exception:
+            pass

@@ -1,0 +1,61 @@
+"""What a failed preview tells the participant: the planner's reason codes as sentences with a hint.
+
+One table (`SENTENCES`) from `ckf.planning`'s reason codes to what a novice reads; a code not in
+the table (a new planner reason) still gets a plain sentence, never the bare code.
+"""
+
+from __future__ import annotations
+
+#: reason code -> (what went wrong, what to try)
+SENTENCES: dict[str, tuple[str, str]] = {
+    "outside_workspace": (
+        "The robot's hand cannot reach keyframe {n}: the box is out of the arm's reach.",
+        "Move the box closer to the robot, or make it larger towards the robot."),
+    "no_collision_free_ik": (
+        "The hand cannot reach keyframe {n} with this orientation without hitting something.",
+        "Turn the hand (roll, pitch, yaw), move the box away from the table and objects, or make it larger."),
+    "planner_timeout": (
+        "The robot found no way to move to keyframe {n} in time.",
+        "Move keyframe {n} closer to the keyframe before it, or add a keyframe in between."),
+    "start_in_collision": (
+        "The robot is touching something at its start, so it cannot move.",
+        "Tell the experimenter."),
+    "not_attempted": (
+        "Keyframe {n} was not tried because an earlier keyframe failed.",
+        "Fix the earlier keyframe first."),
+    "no_keyframes": (
+        "There is nothing to preview yet.",
+        "Create a keyframe first."),
+}
+
+
+def explain(reason: str, index: int | None) -> tuple[str, str]:
+    """(sentence, hint) for the planner's `reason` at c-keyframe `index` (0-based; None: the skill)."""
+    n = "?" if index is None else str(index + 1)
+    sentence, hint = SENTENCES.get(reason, (
+        "The robot could not plan a motion through keyframe {n}.",
+        "Try moving, turning or enlarging that keyframe."))
+    return sentence.format(n=n), hint.format(n=n)
+
+
+def preview_outcome(result: dict) -> tuple[bool, int | None, str]:
+    """From a runner "preview_result" notice: (success, failing c-keyframe index, text to show)."""
+    plan = result.get("plan")
+    if plan is None:
+        err = str(result.get("error") or "")
+        if "no c-keyframes" in err:
+            s, h = explain("no_keyframes", None)
+            return False, None, f"{s} {h}"
+        return False, None, ("The preview could not be planned (a problem on the robot's side, not yours). "
+                             "Try again; if it happens again, tell the experimenter.")
+    if plan.get("success"):
+        n = len(plan.get("keyframes") or [])
+        return True, None, f"The robot can do this skill: it reached all {n} keyframes. Watch it move."
+    idx = plan.get("failed_keyframe")
+    reason = plan.get("reason") or ""
+    for k in plan.get("keyframes") or []:
+        if isinstance(k, dict) and not k.get("success", True):
+            idx, reason = k.get("index", idx), k.get("reason") or reason
+            break
+    s, h = explain(reason, idx)
+    return False, idx, f"{s} {h}"

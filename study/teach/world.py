@@ -1,0 +1,131 @@
+"""The task's world drawn in viser: floor, table, task objects and the Jaco from its own meshes.
+
+The geometry is the planner's (`ckf.scenes.build_scene(task).model`): every visible geom of the
+compiled MuJoCo model becomes a viser node. Static geoms are placed once; the arm's geoms hang
+under one frame per arm body, and `World.pose(qpos, hand)` moves those frames to the bodies'
+poses by the project's forward kinematics (`ckf.robot.Kinematics` on that model's MjData), so
+the arm drawn is exactly the arm the runner's joint angles describe.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from ckf import robot  # sets MUJOCO_GL before dm_control is imported  # noqa: F401
+from ckf import scenes
+
+ARM_ROOT = "/arm"
+STATIC_ROOT = "/world"
+
+
+def _rgb(rgba) -> tuple[int, int, int]:
+    return tuple(int(round(255 * float(c))) for c in rgba[:3])
+
+
+class World:
+    """One task's drawn world on a viser scene (server.scene, shared by every tab)."""
+
+    def __init__(self, scene_api, task: str):
+        self.task = task
+        self.scene_obj = scenes.build_scene(task)
+        self.model = m = self.scene_obj.model
+        self.data = mujoco.MjData(m)
+        self.kin = robot.Kinematics(m, self.data)
+        self.api = scene_api
+        self.arm_bodies: list[int] = []
+        self.frames: dict[int, object] = {}
+        self.nodes: list = []
+        self.home = np.array(self.scene_obj.home_qpos, float)
+        self.kin.set_qpos(self.home)
+        self.kin.set_hand("open")
+        mujoco.mj_forward(m, self.data)
+        self._draw()
+        self.qpos = self.home.copy()
+        self.hand = "open"
+        self.pose(self.home, "open", force=True)
+
+    # -- drawing -----------------------------------------------------------------------------
+    def _is_arm(self, body: int) -> bool:
+        return self.model.body(body).name.startswith(robot.ARM_PREFIX)
+
+    def _draw(self) -> None:
+        m, d, api = self.model, self.data, self.api
+        for b in range(m.nbody):
+            if self._is_arm(b):
+                self.arm_bodies.append(b)
+                self.frames[b] = api.add_frame(f"{ARM_ROOT}/b{b}", show_axes=False)
+                self.nodes.append(self.frames[b])
+        for g in range(m.ngeom):
+            if m.geom_group[g] > 2:
+                continue
+            rgba = m.mat_rgba[m.geom_matid[g]] if m.geom_matid[g] >= 0 else m.geom_rgba[g]
+            if rgba[3] <= 0.0:
+                continue
+            b = int(m.geom_bodyid[g])
+            if self._is_arm(b):
+                name, pos, quat = f"{ARM_ROOT}/b{b}/g{g}", m.geom_pos[g], m.geom_quat[g]
+            else:  # static: world pose once
+                quat = np.empty(4)
+                mujoco.mju_mat2Quat(quat, d.geom_xmat[g])
+                name, pos = f"{STATIC_ROOT}/g{g}", d.geom_xpos[g]
+            node = self._geom(name, g, _rgb(rgba), float(rgba[3]), pos, quat)
+            if node is not None and not self._is_arm(b):  # arm geoms go with their body's frame
+                self.nodes.append(node)
+
+    def _geom(self, name, g, color, alpha, pos, quat):
+        m, api = self.model, self.api
+        t, size = int(m.geom_type[g]), m.geom_size[g]
+        kw = dict(position=tuple(map(float, pos)), wxyz=tuple(map(float, quat)))
+        if alpha < 0.999:
+            kw["opacity"] = alpha
+        if t == mujoco.mjtGeom.mjGEOM_MESH:
+            mid = m.geom_dataid[g]
+            v0, nv = m.mesh_vertadr[mid], m.mesh_vertnum[mid]
+            f0, nf = m.mesh_faceadr[mid], m.mesh_facenum[mid]
+            return api.add_mesh_simple(name, m.mesh_vert[v0:v0 + nv].copy(), m.mesh_face[f0:f0 + nf].copy(),
+                                       color=color, flat_shading=False, cast_shadow=False, receive_shadow=False,
+                                       **kw)
+        if t == mujoco.mjtGeom.mjGEOM_BOX:
+            return api.add_box(name, color=color, dimensions=tuple(2 * float(s) for s in size), cast_shadow=False,
+                               receive_shadow=False, **kw)
+        if t == mujoco.mjtGeom.mjGEOM_CYLINDER:
+            # viser's cylinder runs along its local z, as MuJoCo's does
+            return api.add_cylinder(name, radius=float(size[0]), height=2 * float(size[1]), color=color,
+                                    cast_shadow=False, receive_shadow=False, **kw)
+        if t == mujoco.mjtGeom.mjGEOM_SPHERE:
+            return api.add_icosphere(name, radius=float(size[0]), color=color, cast_shadow=False,
+                                     receive_shadow=False, **kw)
+        if t == mujoco.mjtGeom.mjGEOM_PLANE:
+            kw.pop("opacity", None)
+            return api.add_grid(name, width=2 * float(size[0]), height=2 * float(size[1]), plane="xy",
+                                cell_size=0.25, section_size=1.0, position=kw["position"])
+        return None
+
+    # -- the arm -----------------------------------------------------------------------------
+    def fk(self, qpos) -> tuple[np.ndarray, np.ndarray]:
+        """Tool (pinch site) position and w-x-y-z orientation at arm joints `qpos`."""
+        return self.kin.fk(np.asarray(qpos, float))
+
+    def pose(self, qpos, hand: str, force: bool = False) -> None:
+        """Draw the arm at joints `qpos` with the hand `hand` ("open"/"closed")."""
+        q = np.asarray(qpos, float)
+        if not force and hand == self.hand and np.array_equal(q, self.qpos):
+            return
+        self.qpos, self.hand = q.copy(), hand
+        self.kin.set_qpos(q)
+        self.kin.set_hand(hand if hand in robot.HAND_QPOS else "open")
+        mujoco.mj_kinematics(self.model, self.data)
+        d = self.data
+        for b in self.arm_bodies:
+            f = self.frames[b]
+            f.position = tuple(map(float, d.xpos[b]))
+            f.wxyz = tuple(map(float, d.xquat[b]))
+
+    def remove(self) -> None:
+        for n in self.nodes:
+            try:
+                n.remove()
+            except Exception:
+                pass
+        self.nodes.clear()
