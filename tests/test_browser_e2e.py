@@ -95,6 +95,11 @@ def test_participant_session_in_the_browser(tmp_path, monkeypatch):
             exp_next = exp.get_by_role("button", name=re.compile("^(Start|Next)"))
             exp_next.wait_for(timeout=60000)
             shot(page, "introduction")
+            spectator = ctx.new_page()  # a second tab on the participant's page only watches
+            spectator.goto(live.url)
+            spectator.wait_for_selector("text=This session is open in another tab", timeout=60000)
+            assert spectator.query_selector_all("button:has-text('New demonstration')") == []
+            spectator.close()
             stage("pages loaded")
 
             def next_phase(confirm=False):
@@ -180,6 +185,9 @@ def test_participant_session_in_the_browser(tmp_path, monkeypatch):
             shot(page, "survey")
             assert log(runner).where("/survey", question_id="difficulty")[0]["answer"] == 3
             next_phase()  # -> practice G
+            page.reload()  # a reload gets the page (and the control) back
+            button(page, "Create keyframe").wait_for(timeout=60000)
+            cam = live.client().camera  # the reloaded tab is a new client
             next_phase()  # -> teaching G (pour)
             assert runner.step.condition == "G" and runner.phase == "teaching"
             stage("G teaching")
@@ -226,14 +234,21 @@ def test_participant_session_in_the_browser(tmp_path, monkeypatch):
 
             # preview: success, then a failure with its sentence (a box typed out of reach)
             fe.act(R.GuiDelete(index=1))
+            wait_for(lambda: page.get_by_role("button", name=re.compile(r"Keyframe \d ")).count() == 1, 10,
+                     "the list redrawn", page)
+            page.wait_for_timeout(500)
             button(page, "Preview").click()
+            wait_for(lambda: runner.view()["preview_pending"] or log(runner).where("/preview"), 10, "the request")
             res = wait_for(lambda: log(runner).where("/preview", event="result"), 60, "the preview", page)[-1]
             assert res["plan"]["success"], res["plan"]["reason"]
             wait_for(lambda: fe.metrics["preview_motion"], 10, "the arm to animate", page)
             wait_for(lambda: "The robot can do this skill" in page.inner_text("body"), 10, "the success text", page)
             shot(page, "preview")
             wait_for(lambda: not fe.animating, 30, "the animation to end", page)
-            x = page.get_by_label("x (cm)")
+            page.get_by_role("button", name=re.compile(r"Keyframe 1 ")).click()  # its row selects it
+            wait_for(lambda: runner.view()["selected"] == 0, 10, "the row's selection", page)
+            page.get_by_text("Type exact values (cm, degrees)").click()  # the folder opens
+            x = page.get_by_label("x (cm)", exact=True)
             x.fill("150")
             button(page, "Apply typed values").click()
             wait_for(lambda: abs(runner.skill.keyframes[0].center[0] - 1.5) < 1e-6, 10, "the typed x", page)

@@ -1,10 +1,12 @@
-"""`study session --terminal`: the real command in a subprocess, typed commands on stdin, the log read back."""
+"""`study session`: the real command in a subprocess. --terminal with typed commands on stdin; the
+browser mode's pages served, a killed server, --resume, Ctrl+C; the log read back."""
 
 from __future__ import annotations
 
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 from study.log import read_session
@@ -78,3 +80,60 @@ def test_terminal_session_start_stop_resume_to_the_end(tmp_path):
     assert log.where("/survey", question_id="comments")[0]["answer"] == "typing numbers is slow"
     exits = log.where("/phase", event="exit", phase="teaching")
     assert len(exits) == 3 and not any(m["locked"] for m in exits)
+
+
+def _serve(root: Path, *extra: str) -> tuple[subprocess.Popen, str, str]:
+    """`study session` in the browser mode; returns the process and its two URLs."""
+    import queue
+    import threading
+
+    env = {**os.environ, "HOME": str(root), "PYTHONPATH": str(REPO)}
+    p = subprocess.Popen([sys.executable, "-m", "study.cli", "session", "--participant", "W1", "--root",
+                          str(root / "sessions"), "--port", "0", "--experimenter-port", "0", *extra],
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=root, env=env)
+    lines: queue.Queue = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(x) for x in p.stdout], daemon=True).start()
+    urls, out, t_end = {}, [], time.monotonic() + 120
+    while len(urls) < 2 and time.monotonic() < t_end:
+        try:
+            line = lines.get(timeout=1.0)
+        except queue.Empty:
+            continue
+        out.append(line)
+        for key in ("participant's page:", "experimenter's page:"):
+            if key in line:
+                urls[key] = line.split(key)[1].strip()
+    assert len(urls) == 2, "".join(out)
+    return p, urls["participant's page:"], urls["experimenter's page:"]
+
+
+def test_browser_session_serves_survives_a_kill_and_resumes(tmp_path):
+    import signal
+    import urllib.request
+
+    p, url, exp_url = _serve(tmp_path)
+    try:
+        assert url.startswith("http://127.0.0.1:") and "?token=" in exp_url
+        assert urllib.request.urlopen(url, timeout=20).status == 200
+        assert urllib.request.urlopen(exp_url, timeout=20).status == 200
+        try:
+            urllib.request.urlopen(exp_url.split("?")[0], timeout=20)
+            raise AssertionError("the experimenter's page opened without its token")
+        except urllib.error.HTTPError as e:
+            assert e.code == 403
+        time.sleep(1.0)  # the log's start is flushed
+    finally:
+        p.kill()  # a killed server: the log is kept
+        p.wait(30)
+    assert read_session(tmp_path / "sessions" / "W1").where("/session", event="start")
+
+    p, url, _ = _serve(tmp_path, "--resume")
+    try:
+        assert urllib.request.urlopen(url, timeout=20).status == 200
+        time.sleep(1.0)
+    finally:
+        p.send_signal(signal.SIGINT)
+        p.wait(30)
+    assert p.returncode == 0
+    log = read_session(tmp_path / "sessions" / "W1")
+    assert len(log.segments) == 2 and log.where("/session", event="resume")

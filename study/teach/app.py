@@ -18,6 +18,8 @@ action is a runner event (`act`), and what is drawn comes from `runner.view()`.
 from __future__ import annotations
 
 import collections
+import contextlib
+import io
 import secrets
 import threading
 import time
@@ -74,11 +76,12 @@ class Frontend:
         for p in (self.port, self.experimenter_port):
             if p:
                 security.check_serveable(self.host, p)
-        with security.guarded_serve(self.host) as bind:
+        # (viser prints its own box of URLs, without the experimenter's token: ours are printed instead)
+        with security.guarded_serve(self.host) as bind, contextlib.redirect_stdout(io.StringIO()):
             self.server = viser.ViserServer(host=self.host, port=self.port, verbose=False,
                                             label="ckf-study")
             bind(self.server.get_port())
-        with security.guarded_serve(self.host, token=self.token) as bind:
+        with security.guarded_serve(self.host, token=self.token) as bind, contextlib.redirect_stdout(io.StringIO()):
             self.exp_server = viser.ViserServer(host=self.host, port=self.experimenter_port, verbose=False,
                                                 label="ckf-study: experimenter")
             bind(self.exp_server.get_port())
@@ -192,11 +195,13 @@ class Frontend:
     def say(self, text: str, kind: str = "info") -> None:
         self._message = (text, kind, time.monotonic())
 
-    def message_for_page(self) -> tuple[str, str]:
+    def message_for_page(self) -> tuple[str, str, bool]:
+        """(text, "error"/"ok"/"info", whether it is about a preview: shown next to Preview)."""
         text, kind, t = self._message
-        if text and time.monotonic() - t > MESSAGE_S and kind != "preview":
-            return "", ""
-        return text, ("error" if kind == "preview-error" else ("ok" if kind == "preview" else kind))
+        preview = kind.startswith("preview")
+        if text and time.monotonic() - t > MESSAGE_S and not preview:
+            return "", "", False
+        return text, ("error" if kind == "preview-error" else ("ok" if kind == "preview" else kind)), preview
 
     def answer(self, qid: str, value) -> bool:
         return self.act(R.SurveyAnswer(qid, value))
@@ -287,7 +292,7 @@ class Frontend:
                 self.boxes.failed = None
         ok = self.act(R.PreviewRequest())
         if ok:
-            self.say("The robot is planning the motion...", "info")
+            self.say("The robot is planning the motion...", "preview-info")
         return ok
 
     # -- camera -----------------------------------------------------------------------------------------

@@ -21,7 +21,7 @@ Every action goes to the runner through `Frontend.act`, which shows a refusal as
 from __future__ import annotations
 
 import html
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -63,7 +63,7 @@ class ParticipantPage:
         self._fields_key = ""
         self._status = ""
         self.survey: SurveyForm | None = None
-        self.message = ""
+        self._shown: tuple | None = None
 
         self.banner = gui.add_html("")
         self.instructions = gui.add_markdown("")
@@ -103,7 +103,7 @@ class ParticipantPage:
         self.b_down.on_click(lambda ev: self._reorder(+1))
         self.b_khand.on_click(lambda ev: self.fe.act(R.HandToggled()))
         self.b_undo.on_click(lambda ev: self.fe.act(R.GuiUndo()))
-        self.f_folder = gui.add_folder("Selected keyframe: typed values")
+        self.f_folder = gui.add_folder("Type exact values (cm, degrees)", expand_by_default=False)
         with self.f_folder:
             gui.add_markdown("Position of the box's centre and its size, in cm; the hand's turn in degrees "
                              "about the world's x, y and z axes (x points away from the robot, z up). "
@@ -120,6 +120,7 @@ class ParticipantPage:
         with self.p_folder:
             self.b_preview = gui.add_button("Preview", color="blue", icon="player-play",
                                             hint="The robot plans a motion through your keyframes and shows it")
+            self.p_msg = gui.add_html("")
         self.b_preview.on_click(lambda ev: self.fe.preview(self.client))
         self.c_folder = gui.add_folder("View", expand_by_default=True)
         with self.c_folder:
@@ -140,25 +141,34 @@ class ParticipantPage:
         self.fe.act(R.GuiReorder(sel, sel + d))
 
     def _apply_fields(self) -> None:
+        """Send what the participant changed: a field left as shown keeps its exact value (the
+        fields show rounded values, which must not become edits of their own)."""
         v = self.fe.view
         sel = v.get("selected")
         kfs = (v.get("skill") or {}).get("keyframes") or []
-        if sel is None or sel >= len(kfs):
+        if sel is None or sel >= len(kfs) or self._shown is None:
             self.fe.say("Select a keyframe first (click its box or its row).")
             return
         k = kfs[sel]
-        center = [f.value / 100.0 for f in self.f_pos]
-        size = [max(float(f.value), 1.0) / 200.0 for f in self.f_size]
-        orient = geometry.from_rpy_deg(*[float(f.value) for f in self.f_rpy])
+        shown_pos, shown_size, shown_rpy = self._shown
+
+        def typed(fields, shown, exact, scale):
+            vals = [float(f.value) for f in fields]
+            changed = [abs(a - b) > 1e-9 for a, b in zip(vals, shown)]
+            return any(changed), [a / scale if c else e for a, c, e in zip(vals, changed, exact)]
+
+        moved, center = typed(self.f_pos, shown_pos, k["center"], 100.0)
+        resized, size = typed(self.f_size, shown_size, k["half_extents"], 200.0)
+        turned, rpy = typed(self.f_rpy, shown_rpy, geometry.rpy_deg(k["orientation"]), 1.0)
         done = False
-        if np.linalg.norm(np.subtract(center, k["center"])) > 1e-6:
+        if moved:
             done |= self.fe.act(R.GuiMove(center, index=sel))
-        if np.max(np.abs(np.subtract(size, k["half_extents"]))) > 1e-6:
-            done |= self.fe.act(R.GuiResize(size, index=sel))
-        if geometry.angle_between(orient, k["orientation"]) > 1e-4:
-            done |= self.fe.act(R.GuiRotate(orientation=list(orient), index=sel))
-        if not done:
-            self.fe.say("Nothing to apply: the typed values are the keyframe's values.")
+        if resized:
+            done |= self.fe.act(R.GuiResize([max(h, 0.005) for h in size], index=sel))
+        if turned:
+            done |= self.fe.act(R.GuiRotate(orientation=list(geometry.from_rpy_deg(*rpy)), index=sel))
+        if not (moved or resized or turned):
+            self.fe.say("Nothing to apply: type a new value first.")
         self._fields_key = ""
 
     # -- drawing the view ------------------------------------------------------------------------
@@ -173,14 +183,14 @@ class ParticipantPage:
             self._key = key
             self._enter(v, editing, kin)
         self._banner(v)
-        self.msg.content = self._msg_html()
-        if phase in ("survey", "final_survey"):
-            return
+        text, kind, preview = self.fe.message_for_page()
+        self.msg.content = "" if preview else _msg_html(text, kind)
+        self.p_msg.content = _msg_html(text, kind) if preview else ""
+        self.hand.set_enabled(kin and not paused and not self.fe.animating)
         if kin:
             self._kin(v, paused)
         if editing:
             self._editor(v, paused)
-        self.hand.set_enabled(kin and not paused and not self.fe.animating)
 
     def _enter(self, v: dict, editing: bool, kin: bool) -> None:
         phase = v["phase"]
@@ -241,14 +251,6 @@ class ParticipantPage:
             self._status = content
             self.banner.content = content
 
-    def _msg_html(self) -> str:
-        text, kind = self.fe.message_for_page()
-        if not text:
-            return ""
-        color = {"error": "#f8d7da", "ok": "#d1e7dd"}.get(kind, "#eef")
-        return (f"<div style='background:{color};padding:8px 10px;border-radius:6px;line-height:1.45;"
-                f"overflow-wrap:normal;word-break:normal'>{html.escape(text)}</div>")
-
     def _kin(self, v: dict, paused: bool) -> None:
         cur = v.get("current_demonstration")
         n = v.get("demonstrations", 0)
@@ -298,12 +300,13 @@ class ParticipantPage:
             fkey = repr((sel, k))
             if fkey != self._fields_key:
                 self._fields_key = fkey
-                for f, x in zip(self.f_pos, k["center"]):
-                    f.value = round(100 * float(x), 1)
-                for f, x in zip(self.f_size, k["half_extents"]):
-                    f.value = round(200 * float(x), 1)
-                for f, x in zip(self.f_rpy, geometry.rpy_deg(k["orientation"])):
-                    f.value = round(float(x), 1)
+                shown = ([round(100 * float(x), 1) for x in k["center"]],
+                         [round(200 * float(x), 1) for x in k["half_extents"]],
+                         [round(float(x), 1) for x in geometry.rpy_deg(k["orientation"])])
+                for fields, vals in zip((self.f_pos, self.f_size, self.f_rpy), shown):
+                    for f, x in zip(fields, vals):
+                        f.value = x
+                self._shown = shown
         if paused or self.fe.animating:
             self.editor.show(None, None)
         else:
@@ -317,6 +320,14 @@ class ParticipantPage:
             self.gui.reset()
         except Exception:
             pass
+
+
+def _msg_html(text: str, kind: str) -> str:
+    if not text:
+        return ""
+    color = {"error": "#f8d7da", "ok": "#d1e7dd"}.get(kind, "#eef")
+    return (f"<div style='background:{color};padding:8px 10px;border-radius:6px;line-height:1.45;"
+            f"overflow-wrap:normal;word-break:normal'>{html.escape(text)}</div>")
 
 
 class SpectatorPage:
@@ -337,6 +348,3 @@ class SpectatorPage:
         except Exception:
             pass
 
-
-def _unused(*_: Any) -> None:  # pragma: no cover
-    pass
