@@ -53,10 +53,10 @@ def log_times(runner):
 def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
     from playwright.sync_api import sync_playwright
 
-    from browser_util import FRAME_COUNTER, Live, button, drag, launch, project, wait_for
+    from browser_util import FRAME_COUNTER, Live, button, launch, project, wait_for
+    from test_browser_e2e import plane_drag
     from study import runner as R
     from study.teach import geometry
-    from study.teach.editor import GIZMO_SCALE, PLANE_OFFSET
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-viser-"))
     os.environ["HOME"] = str(tmp / "home")
@@ -79,10 +79,11 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
 
             def click_to_log(name, channel, event):
                 n0 = sum(1 for _, c, e in times if c == channel and e == event)
-                b = button(page, name)
-                b.hover()
+                box = button(page, name).bounding_box()
+                x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+                page.mouse.move(x, y)
                 t = time.perf_counter()
-                b.click()
+                page.mouse.click(x, y)  # (no Playwright actionability waits: those take frames)
                 hits = wait_for(lambda: [tt for tt, c, e in times if c == channel and e == event][n0:], 20,
                                 f"{name} in the log", page)
                 return hits[0] - t
@@ -129,6 +130,7 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
             fe.act(R.GuiCreate(center=[0.45, 0.0, 0.12], half_extents=[0.04] * 3))
             for i in range(len(runner.skill.keyframes) - 1):
                 fe.act(R.GuiDelete(index=0))
+            fe.act(R.GuiSelect(0))
             page.wait_for_timeout(1500)
             edit = []
             for k in range(n_drags):
@@ -136,27 +138,31 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
                 ed = fe.controller_page().editor
                 wait_for(lambda: ed.kf is not None and np.allclose(ed.kf["center"], kf.center), 10, "handles", page)
                 page.wait_for_timeout(400)
-                mm = geometry.matrix(kf.rotation)
-                grab = np.asarray(kf.center) + PLANE_OFFSET * GIZMO_SCALE * (mm[:, 0] + mm[:, 1])
-                a, b = project(cam, grab), project(cam, grab + 0.05 * mm[:, 1] * (1 if k % 2 == 0 else -1))
-                n0 = sum(1 for _, c, e in times if c == "/teach/gui" and e == "moved")
-                drag(page, a, b, steps=8, pause_ms=30)
-                t = time.perf_counter()
-                hits = wait_for(lambda: [tt for tt, c, e in times if c == "/teach/gui" and e == "moved"][n0:], 10,
-                                "the move in the log", page)
+                n0 = sum(1 for _, c, e in times if c == "/teach/gui" and e in ("moved", "rotated"))
+                plane_drag(page, cam, kf.center, kf.rotation, (0, 1), along=1, pixels=50.0 if k % 2 == 0 else -50.0)
+                t = time.perf_counter()  # the mouse was released
+                hits = wait_for(lambda: [tt for tt, c, e in times if c == "/teach/gui" and e in ("moved", "rotated")]
+                                [n0:], 10, "the edit in the log", page)
                 edit.append(hits[0] - t)
             res["drag_release_to_log_s"] = edit
-            prev = []
+            prev, results = [], []
             for _ in range(3):
                 n0 = len(fe.metrics["preview_motion"])
+                r0 = sum(1 for _, c, e in times if c == "/preview" and e == "result")
                 wait_for(lambda: not fe.animating and not runner.view()["preview_pending"], 60, "idle", page)
-                b = button(page, "Preview")
-                b.hover()
+                box = button(page, "Preview").bounding_box()
+                x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+                page.mouse.move(x, y)
                 t = time.perf_counter()
-                b.click()
-                wait_for(lambda: len(fe.metrics["preview_motion"]) > n0, 60, "the preview's motion", page)
-                prev.append(fe.metrics["preview_motion"][n0] - t)
+                page.mouse.click(x, y)
+                hit = wait_for(lambda: [tt for tt, c, e in times if c == "/preview" and e == "result"][r0:], 60,
+                               "the preview's result", page)
+                results.append(hit[0] - t)
+                page.wait_for_timeout(500)
+                if len(fe.metrics["preview_motion"]) > n0:  # a plan that moves (a failed one may not)
+                    prev.append(fe.metrics["preview_motion"][n0] - t)
             res["preview_click_to_motion_s"] = prev
+            res["preview_click_to_result_s"] = results
             ctx.close()
     finally:
         live.close()
@@ -165,7 +171,8 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
 
 def summarize(r: dict) -> dict:
     out = {"fps_during_drag": r.get("fps_during_drag")}
-    for k in ("button_to_log_s", "drag_to_arm_s", "drag_release_to_log_s", "preview_click_to_motion_s"):
+    for k in ("button_to_log_s", "drag_to_arm_s", "drag_release_to_log_s", "preview_click_to_motion_s",
+              "preview_click_to_result_s"):
         v = r.get(k) or []
         out[k] = (pct(v, 50), pct(v, 90), len(v))
     return out
@@ -187,7 +194,8 @@ def main() -> None:
     sv = summarize(v)
     ss = summarize(studio) if studio else None
     targets = {"fps_during_drag": ">= 20", "button_to_log_s": "p50 <= 0.100", "drag_to_arm_s": "p50 <= 0.100",
-               "drag_release_to_log_s": "-", "preview_click_to_motion_s": "p50 <= 0.300"}
+               "drag_release_to_log_s": "-", "preview_click_to_motion_s": "p50 <= 0.300",
+               "preview_click_to_result_s": "-"}
 
     def fmt(x):
         if isinstance(x, tuple):

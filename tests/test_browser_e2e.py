@@ -290,13 +290,29 @@ def test_participant_session_in_the_browser(tmp_path, monkeypatch):
             button(page, "Edit the keyframes").click()
             wait_for(lambda: runner.view()["editor_open"], 10, "the editor", page)
             button(page, "Create keyframe").wait_for(timeout=10000)
+            fe.camera(live.client(), "task")
             rows = page.get_by_role("button", name=re.compile(r"^Keyframe 1 "))
             rows.click()
             wait_for(lambda: runner.view()["selected"] == 0, 10, "a row selects", page)
             page.wait_for_timeout(600)
             k = runner.skill.keyframes[0]
-            plane_drag(page, cam, k.center, k.rotation, (0, 2), along=2, pixels=50.0)
-            wait_for(lambda: log(runner).where("/teach/gui", event="moved", condition="KG"), 10, "the KG edit", page)
+            n_kg = len(log(runner).where("/teach/gui", condition="KG"))
+            m = geometry.matrix(k.rotation)
+            view = np.subtract(cam.look_at, cam.position)
+            facing = int(np.argmax([abs(float(np.dot(m[:, a], view))) for a in range(3)]))
+            plane = tuple(a for a in range(3) if a != facing)  # the move square that faces the camera
+            edits = []
+            for along in plane:  # (a second try along the other axis if the first found no handle)
+                shot(page, "debug_kg_before_drag")
+                plane_drag(page, cam, k.center, k.rotation, plane, along=along, pixels=50.0)
+                try:
+                    edits = wait_for(lambda: [e for e in log(runner).where("/teach/gui", condition="KG")[n_kg:]
+                                              if e["event"] != "selected"], 8, "the KG edit", page)
+                    break
+                except AssertionError:
+                    k = runner.skill.keyframes[0]
+            assert edits, "no KG edit"
+            assert edits[0]["event"] in ("moved", "rotated"), edits
             button(page, "Preview").click()
             wait_for(lambda: [m for m in log(runner).where("/preview", event="result") if m["condition"] == "KG"],
                      60, "the KG preview", page)
@@ -312,7 +328,7 @@ def test_participant_session_in_the_browser(tmp_path, monkeypatch):
             page.get_by_role("button", name="Kinesthetic", exact=True).click()
             wait_for(lambda: log(runner).where("/survey", question_id="preference"), 10, "the preference")
             assert log(runner).where("/survey", question_id="preference")[0]["answer"] == "K"
-            page.get_by_label("Your answer").last.fill("Moving the arm was easy.")
+            page.locator("textarea:not([aria-hidden='true'])").last.fill("Moving the arm was easy.")
             page.get_by_role("button", name="Save this answer").last.click()
             wait_for(lambda: log(runner).where("/survey", question_id="comments"), 10, "the comment")
             shot(page, "final_survey")

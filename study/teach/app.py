@@ -85,6 +85,9 @@ class Frontend:
             self.exp_server = viser.ViserServer(host=self.host, port=self.experimenter_port, verbose=False,
                                                 label="ckf-study: experimenter")
             bind(self.exp_server.get_port())
+        # shadows cost most of a frame in software WebGL (headless chromium, many lab PCs)
+        self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
+        self.server.scene.configure_environment_map(hdri=None)
         for s in (self.server, self.exp_server):
             security.refuse_share(s)
             s.gui.configure_theme(show_share_button=False, show_logo=False, control_width="large",

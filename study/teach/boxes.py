@@ -68,7 +68,7 @@ class Boxes:
                                opacity=0.55 if (selected or self.failed == i) else 0.32,
                                position=tuple(k["center"]), wxyz=tuple(k["rotation"]), cast_shadow=False,
                                receive_shadow=False, visible=i not in self.hidden)
-        if clickable:
+        if clickable and not selected:  # the selected box's own handles lie inside it: let them have the pointer
             box.on_click(lambda ev, i=i: self.on_click(i, ev.client_id))
         self.box_nodes[i] = box
         self.nodes.append(box)
@@ -83,9 +83,10 @@ class Boxes:
                                               (40, 40, 40), shaft_radius=0.004, head_radius=0.01,
                                               head_length=0.02))
         hand = "hand closed" if k.get("hand") == "closed" else "hand open"
+        # above the box; above its rings when selected (the label must not sit on a handle)
         top = float(np.max(np.abs(geometry.matrix(k["rotation"])) @ np.asarray(k["half_extents"])))
         self.nodes.append(self.api.add_label(f"{ROOT}/g{self._gen}/box{i}_label", f"{i + 1} · {hand}",
-                                             position=tuple(c + [0, 0, top + 0.2])))
+                                             position=tuple(c + [0, 0, top + (0.2 if selected else 0.04)])))
 
     def preview_box(self, i: int, center, rotation, half_extents) -> None:
         """Show box i at a pose being dragged (before the edit reaches the runner)."""
