@@ -47,7 +47,7 @@ class Boxes:
             return
         self._key = key
         self.clear()
-        self._gen += 1  # fresh node names: a re-added name kept losing its click callback
+        self._gen += 1  # fresh node names: no callback of a removed node under a re-added name
         for i, k in enumerate(kfs):
             self._box(i, k, sel == i, clickable)
         for d, pts in enumerate(recorded):
