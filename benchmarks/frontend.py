@@ -145,6 +145,8 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
                                 [n0:], 10, "the edit in the log", page)
                 edit.append(hits[0] - t)
             res["drag_release_to_log_s"] = edit
+            fe.act(R.GuiMove([0.45, 0.0, 0.12], index=0))  # back where it plans
+            print("planned at", runner.skill.keyframes[0])
             prev, results = [], []
             for _ in range(3):
                 n0 = len(fe.metrics["preview_motion"])
