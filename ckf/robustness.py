@@ -338,11 +338,17 @@ def _bar(total: int, progress: bool, desc: str):
         return None
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit="env", file=sys.stderr, leave=False)
+    # one step = one skill planned in one environment (a job holds a chunk of skills of one environment)
+    return tqdm(total=total, desc=desc, unit="plan", file=sys.stderr, leave=False)
+
+
+def _n_plans(args: tuple) -> int:
+    """How many skill x environment plans one job (`_run_chunk`'s arguments) makes."""
+    return len(args[3])
 
 
 def _run_jobs(jobs: list, n_jobs: int, scheduler: Any, progress: bool, desc: str) -> list:
-    bar = _bar(len(jobs), progress, desc)
+    bar = _bar(sum(_n_plans(args) for _, _, args in jobs), progress, desc)
     try:
         if scheduler is not None:
             return _run_dask(jobs, scheduler, bar)
@@ -355,16 +361,16 @@ def _run_jobs(jobs: list, n_jobs: int, scheduler: Any, progress: bool, desc: str
             for _, _, args in jobs:
                 out.append(_run_chunk(*args))
                 if bar is not None:
-                    bar.update(1)
+                    bar.update(_n_plans(args))
             return out
         from joblib import Parallel, delayed
 
         par = Parallel(n_jobs=workers, backend="loky", return_as="generator")
         out = []
-        for res in par(delayed(_run_chunk)(*args) for _, _, args in jobs):
+        for (_, _, args), res in zip(jobs, par(delayed(_run_chunk)(*args) for _, _, args in jobs)):
             out.append(res)
             if bar is not None:
-                bar.update(1)
+                bar.update(_n_plans(args))
         return out
     finally:
         if bar is not None:
@@ -386,10 +392,10 @@ def _run_dask(jobs: list, scheduler: Any, bar) -> list:
     try:
         futures = [client.submit(_run_chunk, *args, pure=False) for _, _, args in jobs]
         out: list = []
-        for fut in futures:  # in order; each result as soon as it is there
+        for (_, _, args), fut in zip(jobs, futures):  # in order; each result as soon as it is there
             out.append(fut.result())
             if bar is not None:
-                bar.update(1)
+                bar.update(_n_plans(args))
         return out
     finally:
         if own:

@@ -91,7 +91,7 @@ def test_sighup_closes_a_browser_session(tmp_path):
     p = start("session", "--participant", "P01", "--root", str(tmp_path))
     t0 = time.monotonic()
     line = ""
-    while "open http" not in line:
+    while "participant's page:" not in line:  # the URL line the browser session prints
         line = p.stdout.readline()
         if not line and p.poll() is not None:
             pytest.fail(f"the browser session did not start: {p.stderr.read()}")

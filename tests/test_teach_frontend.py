@@ -38,7 +38,7 @@ def test_every_planner_reason_reads_as_a_sentence_with_a_hint():
         assert code in SENTENCES, code
         s, h = explain(code, 2)
         assert code not in s + h and s.endswith(".") and h
-        if code != planning.START_IN_COLLISION:  # (the start is no keyframe)
+        if code not in (planning.START_IN_COLLISION, planning.NO_KEYFRAMES):  # (neither is about a keyframe)
             assert "keyframe 3" in s.lower()
     s, h = explain("some_new_reason", 0)
     assert "some_new_reason" not in s and "keyframe 1" in s
