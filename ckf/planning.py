@@ -30,6 +30,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ckf import robot
+from ckf.kfgeom import matrices as _matrices
 from ckf.scenes import Scene, build_scene
 from ckf.skill import CKeyframe, Skill, angle_between
 from ckf.tasks import TaskSpec
@@ -39,7 +40,10 @@ NO_COLLISION_FREE_IK = "no_collision_free_ik"
 PLANNER_TIMEOUT = "planner_timeout"
 START_IN_COLLISION = "start_in_collision"
 NOT_ATTEMPTED = "not_attempted"
-FAILURE_REASONS = (OUTSIDE_WORKSPACE, NO_COLLISION_FREE_IK, PLANNER_TIMEOUT, START_IN_COLLISION)
+#: a skill without c-keyframes: it would "plan" vacuously everywhere (a simulated K-GUI teacher
+#: left one; it scored 15/15), so it fails instead
+NO_KEYFRAMES = "no_keyframes"
+FAILURE_REASONS = (OUTSIDE_WORKSPACE, NO_COLLISION_FREE_IK, PLANNER_TIMEOUT, START_IN_COLLISION, NO_KEYFRAMES)
 
 #: Joint speed limits used to time trajectories (rad/s): large joints 36 deg/s, small 48 deg/s,
 #: the Jaco's actuator limits in dm_control.
@@ -73,12 +77,17 @@ class KeyframeOutcome:
     goal_position: list[float] | None = None
     ik_solutions: int = 0
     planning_time_s: float = 0.0
+    #: reached tool orientation (w-x-y-z) and the hand state after the keyframe (reached ones)
+    goal_quat: list[float] | None = None
+    hand: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         return {"index": self.index, "success": self.success, "reason": self.reason,
                 "reason_detail": self.reason_detail,
                 "goal_position": None if self.goal_position is None else [float(x) for x in self.goal_position],
-                "ik_solutions": int(self.ik_solutions), "planning_time_s": float(self.planning_time_s)}
+                "ik_solutions": int(self.ik_solutions), "planning_time_s": float(self.planning_time_s),
+                "goal_quat": None if self.goal_quat is None else [float(x) for x in self.goal_quat],
+                "hand": self.hand}
 
 
 @dataclasses.dataclass
@@ -156,6 +165,14 @@ class PlannerConfig:
     resolution: float = 0.002        # motion-check resolution, fraction of the space's extent
     reach_margin: float = 0.01       # metres added to the arm's reach bound
     direct_first: int = 3            # try straight motions to the first N goals before RRTConnect
+    #: IK seed of a keyframe's first attempt: "current" (the configuration the arm arrives from;
+    #: the paper measure's planner) or "home" (the start pose: a keyframe's goals then do not
+    #: depend on the keyframes before it, so after an edit the incremental evaluator replans
+    #: only the segments that touch the edited keyframe; see ckf.incremental)
+    ik_start: str = "current"
+    #: seed of the goals' position samples and IK seeds: None = the plan's seed (which differs
+    #: per environment: the paper measure's planner); a number = the same in every scene
+    goal_seed: int | None = None
 
 
 class Planner:
@@ -239,12 +256,13 @@ class Planner:
         mujoco.mj_forward(m, d)
 
     def wrist_points(self, kf: CKeyframe, points: np.ndarray) -> np.ndarray:
-        return points + kf.orientation_matrix @ self.wrist_offset_tool
+        return points + _matrices(kf)[1] @ self.wrist_offset_tool
 
     def box_distance(self, kf: CKeyframe) -> float:
         """Distance from the shoulder to the nearest wrist point the box allows."""
-        centre = kf.center + kf.orientation_matrix @ self.wrist_offset_tool
-        local = (self.shoulder - centre) @ kf.rotation_matrix
+        rot, ori = _matrices(kf)
+        centre = kf.center + ori @ self.wrist_offset_tool
+        local = (self.shoulder - centre) @ rot
         nearest = np.clip(local, -kf.half_extents, kf.half_extents)
         return float(np.linalg.norm(local - nearest))
 
@@ -270,7 +288,10 @@ class Planner:
         # tighter IK tolerance so its centre can be reached inside it.
         pos_tol = min(cfg.pos_tol, 0.9 * float(np.min(kf.half_extents)))
         batch = max(cfg.max_ik_attempts, 8)
-        points = kf.sample(batch, rng)
+        rot = _matrices(kf)[0]
+        # = kf.sample(batch, rng) and kf.contains(p) with the box rotation computed once
+        points = kf.center + (rng.uniform(-1.0, 1.0, size=(batch, 3)) * kf.half_extents) @ rot.T  # = kfgeom.sample
+        half_tol = kf.half_extents + 1e-9
         points = np.vstack([kf.center[None, :], points])  # try the centre first
         points = points[self.reachable_mask(kf, points)]
         seeds_random = rng.uniform(kin.lower, kin.upper, size=(cfg.max_ik_attempts, 6))
@@ -287,12 +308,13 @@ class Planner:
                 sq = seeds_random[attempts % len(seeds_random)]
             for sq in (sq,):
                 attempts += 1
-                r = kin.ik(p, quat, sq, max_iter=cfg.ik_max_iter, pos_tol=pos_tol, rot_tol=cfg.rot_tol)
+                r = _ik(kin, p, quat, sq, cfg.ik_max_iter, pos_tol, cfg.rot_tol)
                 if not r.success:
                     continue
                 converged += 1
                 tool_pos, tool_quat = kin.fk(r.qpos)
-                if not (kf.contains(tool_pos) and angle_between(tool_quat, quat) <= cfg.rot_tol + 1e-9):
+                inside = bool(np.all(np.abs((tool_pos - kf.center) @ rot) <= half_tol))
+                if not (inside and angle_between(tool_quat, quat) <= cfg.rot_tol + 1e-9):
                     outside += 1
                     continue
                 kin.set_hand(kf.hand)
@@ -420,6 +442,33 @@ class Planner:
         return waypoints[keep]
 
 
+_IK_MEMO: dict[tuple, tuple] = {}
+_IK_MEMO_MAX = 50_000  # ~30 MB at most
+
+
+def _ik(kin: robot.Kinematics, p: np.ndarray, quat: np.ndarray, seed_q: np.ndarray, max_iter: int,
+        pos_tol: float, rot_tol: float) -> robot.IKResult:
+    """kin.ik, memoised process-wide on its exact inputs. IK depends only on the arm's
+    kinematics, identical in every scene of the study (obstacles are geoms of a fixed body; the
+    finger joints do not move the tool site), so a call repeated in another scene or another
+    evaluation is answered from the memo with the same bits (tested)."""
+    key = (np.asarray(p, float).tobytes(), np.asarray(quat, float).tobytes(),
+           np.asarray(seed_q, float).tobytes(), int(max_iter), float(pos_tol), float(rot_tol))
+    hit = _IK_MEMO.get(key)
+    if hit is not None:
+        return robot.IKResult(hit[0].copy(), *hit[1:])
+    r = kin.ik(p, quat, seed_q, max_iter=max_iter, pos_tol=pos_tol, rot_tol=rot_tol)
+    if len(_IK_MEMO) >= _IK_MEMO_MAX:
+        _IK_MEMO.clear()
+    _IK_MEMO[key] = (r.qpos.copy(), r.success, r.pos_error, r.rot_error, r.iterations)
+    return r
+
+
+def clear_ik_memo() -> None:
+    """Forget memoised IK results (benchmarks measuring a cold evaluation call this)."""
+    _IK_MEMO.clear()
+
+
 _BISECTION: dict[int, np.ndarray] = {}
 
 
@@ -447,18 +496,19 @@ def _bisection_order(n: int) -> np.ndarray:
 
 def _time_path(waypoints: np.ndarray, t0: float) -> tuple[np.ndarray, np.ndarray]:
     """Interpolated (times, qpos) at most 0.05 rad apart per joint, at joint speed limits."""
-    times = [t0]
-    qs = [waypoints[0]]
+    times = [np.array([t0])]
+    qs = [np.asarray(waypoints[0], float)[None, :]]
     t = t0
+    speed = SPEED_FRACTION * JOINT_SPEED
     for a, b in zip(waypoints[:-1], waypoints[1:]):
         delta = b - a
-        dur = max(float(np.max(np.abs(delta) / (SPEED_FRACTION * JOINT_SPEED))), MIN_SEGMENT_S)
+        dur = max(float(np.max(np.abs(delta) / speed)), MIN_SEGMENT_S)
         n = max(1, int(math.ceil(np.max(np.abs(delta)) / 0.05)))
-        for k in range(1, n + 1):
-            qs.append(a + delta * (k / n))
-            times.append(t + dur * (k / n))
+        f = np.arange(1, n + 1) / n  # the same doubles as k / n, so the same samples as a loop
+        qs.append(a + delta * f[:, None])
+        times.append(t + dur * f)
         t += dur
-    return np.array(times), np.array(qs)
+    return np.concatenate(times), np.vstack(qs)
 
 
 def _as_scene(scene_or_task) -> Scene:
@@ -479,15 +529,90 @@ def get_planner(scene: Scene, config: PlannerConfig | None = None) -> Planner:
     return p
 
 
+@dataclasses.dataclass(frozen=True)
+class GoalSet:
+    """The goal configurations of one c-keyframe, or why there are none (reason != "")."""
+
+    goals: tuple[np.ndarray, ...]
+    reason: str
+    detail: str
+    point: list[float] | None
+
+
+@dataclasses.dataclass(frozen=True)
+class Segment:
+    """The motion from a start configuration to the nearest reachable goal (path None: why)."""
+
+    path: np.ndarray | None
+    why: str
+    n_goals: int
+
+
+def keyframe_goals(planner: "Planner", kf: CKeyframe, index: int, seed: int, ik_start: np.ndarray,
+                   travel_hand: str) -> GoalSet:
+    """Step 1-2 for c-keyframe `index`: the reach test, then collision-free IK goals in its box.
+
+    A pure function of its arguments and the scene (numpy generator seeded by (seed, index)),
+    so results can be cached per (c-keyframe, scene) and reused (ckf.incremental)."""
+    # goal_seed set: the goals' draws do not depend on the environment's planning seed, so the
+    # same IK calls recur in every scene and the IK memo (_ik) answers them after the first
+    base = int(seed) if planner.config.goal_seed is None else int(planner.config.goal_seed)
+    rng = np.random.default_rng([base, index])
+    centre = [float(x) for x in kf.center]
+    dist = planner.box_distance(kf)
+    if dist > planner.reach:
+        return GoalSet((), OUTSIDE_WORKSPACE,
+                       f"the nearest point of the box is {dist - planner.reach + planner.config.reach_margin:.2f} m "
+                       f"beyond the arm's reach with this hand orientation", centre)
+    planner.kin.set_hand(travel_hand)
+    goals, detail, goal_point = planner.goal_configurations(kf, ik_start, travel_hand, rng)
+    if not goals:
+        return GoalSet((), OUTSIDE_WORKSPACE if "reach" in detail else NO_COLLISION_FREE_IK, detail, centre)
+    return GoalSet(tuple(goals), "", detail, goal_point)
+
+
+def keyframe_segment(planner: "Planner", goal_set: GoalSet, current: np.ndarray, index: int, seed: int,
+                     hand: str) -> Segment:
+    """Step 3-5: straight motion or RRTConnect from `current` to the goals (nearest first)."""
+    # order goals by joint distance from the current configuration (short motions first)
+    goals = sorted(goal_set.goals, key=lambda g: float(np.max(np.abs(g - current) / JOINT_SPEED)))
+    planner.kin.set_hand(hand)
+    path = planner.plan_segment(current, goals, seed * 1000 + index)
+    if path is not None:
+        return Segment(path, "", len(goals))
+    if getattr(planner, "last_stopped_by_clock", False):
+        why = (f"RRTConnect stopped by the {planner.config.max_time_s:g} s wall-clock cap after "
+               f"{planner.last_query_checks} of {planner.config.max_checks} collision checks "
+               f"(machine too slow: this outcome depends on the load)")
+    else:
+        why = (f"RRTConnect found no path within {planner.config.max_checks} collision checks "
+               f"to {len(goals)} goal configurations")
+    return Segment(None, why, len(goals))
+
+
+GoalsFn = Any    # (planner, kf, index, seed, ik_start, travel_hand) -> GoalSet
+SegmentFn = Any  # (planner, goal_set, current, index, seed, hand) -> Segment
+
+
 def plan_skill(skill: Skill, scene_or_task: Scene | TaskSpec | str | None = None, *,
                start_qpos: Sequence[float] | None = None, seed: int = 0,
                config: PlannerConfig | None = None, start_hand: str = "open") -> Plan:
     """Plan through the skill's c-keyframes in order; stops at the first that fails."""
+    return plan_with(skill, scene_or_task, keyframe_goals, keyframe_segment, start_qpos=start_qpos,
+                     seed=seed, config=config, start_hand=start_hand)
+
+
+def plan_with(skill: Skill, scene_or_task, goals_fn: GoalsFn, segment_fn: SegmentFn, *,
+              start_qpos: Sequence[float] | None = None, seed: int = 0,
+              config: PlannerConfig | None = None, start_hand: str = "open") -> Plan:
+    """plan_skill with the two per-keyframe steps given (the incremental evaluator passes cached
+    ones); with keyframe_goals / keyframe_segment this IS plan_skill."""
     t_start = time.perf_counter()
     scene = _as_scene(scene_or_task if scene_or_task is not None else skill.task)
     planner = get_planner(scene, config)
     kin = scene.kin
     current = kin.wrap(np.asarray(scene.home_qpos if start_qpos is None else start_qpos, float))
+    home = current
     hand = start_hand
     outcomes: list[KeyframeOutcome] = []
     times = np.array([0.0])
@@ -502,54 +627,38 @@ def plan_skill(skill: Skill, scene_or_task: Scene | TaskSpec | str | None = None
                                         "start configuration collides: " + ", ".join(pairs)))
         return _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start, current, seed, False)
 
+    if not skill.keyframes:
+        outcomes.append(KeyframeOutcome(0, False, NO_KEYFRAMES, "the skill has no c-keyframes: nothing to plan"))
+        return _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start, current, seed, False)
+    from_home = planner.config.ik_start == "home"
     for i, kf in enumerate(skill.keyframes):
         t_kf = time.perf_counter()
-        rng = np.random.default_rng([int(seed), i])
-        dist = planner.box_distance(kf)
-        if dist > planner.reach:
-            outcomes.append(KeyframeOutcome(
-                i, False, OUTSIDE_WORKSPACE,
-                f"the nearest point of the box is {dist - planner.reach + planner.config.reach_margin:.2f} m "
-                f"beyond the arm's reach with this hand orientation",
-                [float(x) for x in kf.center], 0, time.perf_counter() - t_kf))
-            break
-        kin.set_hand(hand)
-        goals, detail, goal_point = planner.goal_configurations(kf, current, hand, rng)
-        if not goals:
-            reason = OUTSIDE_WORKSPACE if "reach" in detail else NO_COLLISION_FREE_IK
-            outcomes.append(KeyframeOutcome(i, False, reason, detail, [float(x) for x in kf.center], 0,
+        gs = goals_fn(planner, kf, i, seed, home if from_home else current, hand)
+        if not gs.goals:
+            outcomes.append(KeyframeOutcome(i, False, gs.reason, gs.detail, gs.point, 0,
                                             time.perf_counter() - t_kf))
             break
-        # order goals by joint distance from the current configuration (short motions first)
-        goals.sort(key=lambda g: float(np.max(np.abs(g - current) / JOINT_SPEED)))
-        kin.set_hand(hand)
-        path = planner.plan_segment(current, goals, seed * 1000 + i)
-        if path is None:
-            if getattr(planner, "last_stopped_by_clock", False):
-                why = (f"RRTConnect stopped by the {planner.config.max_time_s:g} s wall-clock cap after "
-                       f"{planner.last_query_checks} of {planner.config.max_checks} collision checks "
-                       f"(machine too slow: this outcome depends on the load)")
-            else:
-                why = (f"RRTConnect found no path within {planner.config.max_checks} collision checks "
-                       f"to {len(goals)} goal configurations")
-            outcomes.append(KeyframeOutcome(i, False, PLANNER_TIMEOUT, why, goal_point, len(goals),
+        seg = segment_fn(planner, gs, current, i, seed, hand)
+        if seg.path is None:
+            outcomes.append(KeyframeOutcome(i, False, PLANNER_TIMEOUT, seg.why, gs.point, seg.n_goals,
                                             time.perf_counter() - t_kf))
             break
+        path = seg.path
         seg_t, seg_q = _time_path(path, t_now)
         times = np.concatenate([times, seg_t[1:]])
         qpos = np.vstack([qpos, seg_q[1:]])
         t_now = float(times[-1])
         current = path[-1].copy()
         keyframe_times.append(t_now)
-        gpos, _ = kin.fk(current)
+        gpos, gquat = kin.fk(current)
         if kf.hand != hand:
             hand_events.append((t_now, kf.hand))
             hand = kf.hand
             t_now += HAND_ACTION_S
             times = np.append(times, t_now)
             qpos = np.vstack([qpos, current])
-        outcomes.append(KeyframeOutcome(i, True, "", "", [float(x) for x in gpos], len(goals),
-                                        time.perf_counter() - t_kf))
+        outcomes.append(KeyframeOutcome(i, True, "", "", [float(x) for x in gpos], seg.n_goals,
+                                        time.perf_counter() - t_kf, [float(x) for x in gquat], kf.hand))
     success = len(outcomes) == len(skill.keyframes) and all(o.success for o in outcomes)
     return _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start,
                    np.asarray(scene.home_qpos if start_qpos is None else start_qpos, float), seed, success)
@@ -580,11 +689,14 @@ class Execution:
                 "keyframe_tool_positions": self.keyframe_tool_positions, "collisions": self.collisions}
 
 
-def execute(plan: Plan, scene: Scene, *, record_every: int = 10, settle_s: float = 0.5) -> Execution:
+def execute(plan: Plan, scene: Scene, *, record_every: int = 10, settle_s: float = 0.5,
+            step_hook: Any = None) -> Execution:
     """Replay the plan in MuJoCo through the arm's velocity actuators (and the fingers').
 
     A joint-space tracking controller: ctrl = reference velocity + 5 * position error, clipped
     to the actuator limits. Returns the tool path, the hand state over time, the final qpos.
+    `step_hook(t, hand)`, if given, runs before every physics step (after the controls are set):
+    the physics check (ckf.physics_check) welds a grasped object to the hand there.
     """
     import mujoco
 
@@ -624,6 +736,8 @@ def execute(plan: Plan, scene: Scene, *, record_every: int = 10, settle_s: float
         d.qfrc_applied[kin.dof_adr] = d.qfrc_bias[kin.dof_adr]  # gravity compensation
         target = robot.HAND_QPOS[hand]
         d.ctrl[finger_act] = np.clip(5.0 * (target - d.qpos[kin.finger_adr]), flo, fhi)
+        if step_hook is not None:
+            step_hook(t, hand)
         mujoco.mj_step(m, d)
         while kf_times and t >= kf_times[0]:
             kf_times.pop(0)
