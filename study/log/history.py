@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Iterable
 
 from study.log.reader import SegmentEnds, SessionLog, read_ends, read_session
-from study.log.records import (ExperimenterRecord, GuiRecord, KinestheticRecord, PhaseRecord, PreviewRecord,
+from study.log.records import (ExperimenterRecord, FeedbackRecord, GuiRecord, KinestheticRecord, PhaseRecord, PreviewRecord,
                                Record, RobotStateRecord, SessionRecord, SkillRecord, SurveyRecord, TimerRecord,
                                decode)
 from study.log.runs import ConditionHistory, Demonstration, Pause, PhaseRun, SkillSnapshot, SurveyAnswers
@@ -32,7 +32,7 @@ from study.log.runs import ConditionHistory, Demonstration, Pause, PhaseRun, Ski
 __all__ = ["ConditionHistory", "Demonstration", "Pause", "PhaseRun", "Resume", "SessionEnds", "SessionHistory",
            "SkillSnapshot", "SurveyAnswers"]
 
-TEACHING_CHANNELS = ("/teach/kinesthetic", "/teach/gui", "/skill", "/robot/state", "/preview")
+TEACHING_CHANNELS = ("/teach/kinesthetic", "/teach/gui", "/skill", "/robot/state", "/preview", "/feedback")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -281,6 +281,11 @@ class SessionHistory:
         self._activity(run, r)
         (run.previews if r.event == "request" else run.preview_results).append(r)
 
+    def _on_feedback(self, r: FeedbackRecord) -> None:
+        run = self._run_for(r, r.phase, r.position)
+        if run is not None:  # not teaching activity: a background result may land after the last edit
+            run.feedback.append(r)
+
     def _on_robot(self, r: RobotStateRecord) -> None:
         run = self._run_for(r, r.phase)
         if run is None:
@@ -459,4 +464,5 @@ _HANDLERS = {SessionRecord: SessionHistory._on_session, PhaseRecord: SessionHist
              KinestheticRecord: SessionHistory._on_kinesthetic, GuiRecord: SessionHistory._on_gui,
              SkillRecord: SessionHistory._on_skill, PreviewRecord: SessionHistory._on_preview,
              RobotStateRecord: SessionHistory._on_robot, TimerRecord: SessionHistory._on_timer,
-             SurveyRecord: SessionHistory._on_survey, ExperimenterRecord: SessionHistory._on_experimenter}
+             SurveyRecord: SessionHistory._on_survey, ExperimenterRecord: SessionHistory._on_experimenter,
+             FeedbackRecord: SessionHistory._on_feedback}

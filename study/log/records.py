@@ -262,9 +262,49 @@ class ExperimenterRecord(Record):
     extra: dict = _extra()
 
 
+@dataclasses.dataclass(frozen=True)
+class FeedbackRecord(Record):
+    channel: ClassVar[str] = "/feedback"
+    title: ClassVar[str] = "study.Feedback"
+    about: ClassVar[str] = ("live robustness feedback (conditions with feedback = \"robustness\"): each "
+                            "evaluation of the skill in the task's training (practice) scenes")
+    event: Literal["result", "superseded", "error", "look"] | None = fld(
+        "result (an evaluation finished and was shown), superseded (dropped for a newer skill before it "
+        "finished), error (the evaluator failed; the session went on), look (the participant opened a "
+        "practice scene)", required=True)
+    condition: str | None = fld(_COND, required=True, nullable=True)
+    position: int | None = fld(_POS, "index (1-based)")
+    task: str | None = fld(_TASK)
+    phase: str | None = fld(_PHASE)
+    skill_hash: str | None = fld("content hash of the skill evaluated (as on /skill)")
+    request_id: int | None = fld("the evaluation's number in this run of the session", "index")
+    trigger: str | None = fld("the /skill reason that started it: learned, edit or pre_edit")
+    seed: int | None = fld("the feedback planner's seed (fixed: one skill, one result)")
+    t_request: float | None = fld("session-clock time the skill changed (the evaluation was asked for)", "s")
+    n_ok: int | None = fld("on result: practice scenes where the skill plans and does the task", "count")
+    n_planned: int | None = fld("on result: practice scenes where the skill plans (the paper's measure)", "count")
+    n_total: int | None = fld("on result: practice scenes of the task", "count")
+    worst_keyframe: int | None = fld("on result: the c-keyframe failing in most scenes, 0-based; null if none",
+                                     "index (0-based)")
+    worst_count: int | None = fld("on result: in how many scenes it fails", "count")
+    worst_reason: str | None = fld("on result: why it fails there, in words (as shown)")
+    message: str | None = fld("on result: the sentence shown to the participant")
+    scenes: Any = fld("on result: per practice scene {environment, planned, task_done, keyframe (failing "
+                      "c-keyframe, 0-based, or null), reason (words, \"\" when it works)}",
+                      schema={"type": ["array", "null"], "items": {"type": "object"}})
+    cached: bool | None = fld("on result: the same skill was evaluated before in this run (same result)")
+    wall_s: float | None = fld("on result: evaluation wall time (0 when cached)", "s")
+    cpu_s: float | None = fld("on result: evaluation CPU time of the evaluating thread's process", "s")
+    latency_s: float | None = fld("on result: session-clock time from the skill change to the result", "s")
+    why: str | None = fld("on superseded: why it was dropped")
+    error: str | None = fld("on error: what failed")
+    environment: str | None = fld("on look: the practice scene opened")
+    extra: dict = _extra()
+
+
 RECORD_TYPES: tuple[type[Record], ...] = (SessionRecord, PhaseRecord, TimerRecord, KinestheticRecord, GuiRecord,
                                           PreviewRecord, SkillRecord, RobotStateRecord, SurveyRecord,
-                                          ExperimenterRecord)
+                                          ExperimenterRecord, FeedbackRecord)
 BY_CHANNEL: dict[str, type[Record]] = {r.channel: r for r in RECORD_TYPES}
 CHANNELS: tuple[str, ...] = tuple(BY_CHANNEL)  # the writer registers channels in this order
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from study.log.records import GuiRecord, PhaseRecord, PreviewRecord, SurveyRecord, TimerRecord
+from study.log.records import FeedbackRecord, GuiRecord, PhaseRecord, PreviewRecord, SurveyRecord, TimerRecord
 
 
 @dataclasses.dataclass
@@ -66,6 +66,7 @@ class PhaseRun:
     skills: list[SkillSnapshot] = dataclasses.field(default_factory=list)
     previews: list[PreviewRecord] = dataclasses.field(default_factory=list)
     preview_results: list[PreviewRecord] = dataclasses.field(default_factory=list)
+    feedback: list[FeedbackRecord] = dataclasses.field(default_factory=list)  # /feedback, all events
     robot_states: int = 0
     timer: list[TimerRecord] = dataclasses.field(default_factory=list)
     pauses: list[Pause] = dataclasses.field(default_factory=list)
@@ -158,6 +159,33 @@ class PhaseRun:
     def gui_edits(self) -> list[GuiRecord]:
         """Skill-changing GUI events (all but selections)."""
         return [g for g in self.gui if g.event not in ("selected", None)]
+
+    # -- live feedback (/feedback) ------------------------------------------------------------------
+    @property
+    def feedback_results(self) -> list[FeedbackRecord]:
+        """The evaluations shown to the participant, in order (conditions with feedback only)."""
+        return [f for f in self.feedback if f.event == "result"]
+
+    @property
+    def feedback_looks(self) -> list[FeedbackRecord]:
+        """The practice scenes the participant opened."""
+        return [f for f in self.feedback if f.event == "look"]
+
+    def teaching_time_at(self, t_mono: float | None) -> float | None:
+        """Teaching seconds spent at session time `t_mono` (pauses excluded), from the enter before it
+        (a resumed enter carries the time already spent); None before the first enter."""
+        if t_mono is None:
+            return None
+        enters = [e for e in self.enters if e.t_mono is not None and e.t_mono <= t_mono]
+        if not enters:
+            return None
+        e = enters[-1]
+        spent = float(e.teaching_time_s or 0.0) + (t_mono - e.t_mono)
+        for p in self.pauses:
+            if p.t_paused is None or p.t_paused >= t_mono or p.t_paused < e.t_mono:
+                continue
+            spent -= min(t_mono, p.t_resumed if p.t_resumed is not None else t_mono) - p.t_paused
+        return max(0.0, spent)
 
     # -- timer ------------------------------------------------------------------------------------
     @property

@@ -26,6 +26,8 @@ from study.session import view as V
 from study.session.events import (GUI_EVENTS, KIN_EVENTS, PAUSED_MESSAGE, DemonstrationEnded, EventRejected,
                                   GuiSelect, GuiUndo, HandToggled, Next, Note, Notice, OpenEditor, Pause, PreviewRequest,
                                   Resume, RobotState, SessionExists, SessionInUse, SurveyAnswer, finite)
+from study.session.feedback import HANDLERS as FEEDBACK_HANDLERS
+from study.session.feedback import FeedbackMonitor
 from study.session.preview import Previewer
 from study.session.signals import critical
 from study.session.resume import ResumePoint, read_resume_point
@@ -59,7 +61,7 @@ class Runner:
                  resume: bool = False, clock: Callable[[], float] = time.monotonic,
                  wall: Callable[[], float] = time.time, preview: str = "thread",
                  simulated: dict | None = None, order: Sequence[str] | None = None,
-                 learn_method: str = "paper", background_flush: bool = True):
+                 learn_method: str = "paper", background_flush: bool = True, feedback_mode: str | None = None):
         self.participant = validate_participant_id(participant)
         self.root = Path(root)
         self.folder = self.root / self.participant
@@ -74,6 +76,9 @@ class Runner:
         self._closed = False
         self.answers: dict[str, Any] = {}
         self.teaching: Teaching | None = None
+        # live robustness feedback in conditions that ask for it (study.session.feedback); it follows
+        # the preview mode unless told: inline in simulations, in the background for a browser
+        self.feedback = FeedbackMonitor(self, feedback_mode or ("sync" if preview == "sync" else "thread"))
         with critical():  # the session's first records are written whole
             if resume:
                 self._init_resume(protocol, background_flush)
@@ -528,6 +533,7 @@ class Runner:
             if self._closed:
                 return
             self._closed = True
+            self.feedback.close()
             self._writer.close()
 
     def __enter__(self) -> "Runner":
@@ -543,4 +549,5 @@ HANDLERS: dict[type, Callable[[Runner, Any], None]] = {
     SurveyAnswer: Runner._on_survey_answer, RobotState: Runner._on_robot_state,
     **{t: Runner._on_kinesthetic for t in KIN_EVENTS}, **{t: Runner._on_editor for t in GUI_EVENTS},
     HandToggled: Runner._on_hand, OpenEditor: Runner._on_open_editor, PreviewRequest: Runner._on_preview,
+    **FEEDBACK_HANDLERS,
 }

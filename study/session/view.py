@@ -3,7 +3,8 @@
 Keys (C1: keys may be added, never removed or renamed): participant, phase, condition, mode,
 position, task, order, instructions, elapsed_s, remaining_s, limit_s, warned, locked, paused,
 skill, selected, editor_open, can_undo, demonstrations, demonstration_keyframes,
-current_demonstration, hand, questions, answers, preview_pending, done, feedback, condition_name.
+current_demonstration, hand, questions, answers, preview_pending, done, feedback, condition_name,
+feedback_result, feedback_pending.
 """
 
 from __future__ import annotations
@@ -47,6 +48,11 @@ class View(TypedDict):
     done: bool
     feedback: str  # the condition's feedback option: "none" | "robustness"
     condition_name: str | None  # the condition's name in the protocol (shown to participants, not the id)
+    # live feedback (study.session.feedback), None / False unless the condition has feedback = "robustness":
+    # {n_ok, n_total, n_planned, worst_keyframe (numbered from 1), worst_count, reason, message,
+    #  failing (practice-scene names), skill_hash, request_id, current (of the skill as it is now), pending}
+    feedback_result: dict | None
+    feedback_pending: bool
 
 
 def _kf_copy(k: dict) -> dict:
@@ -103,4 +109,6 @@ def build_view(runner: "Runner") -> View:
         "done": runner.done,
         "feedback": getattr(cond, "feedback", "none") if cond else "none",
         "condition_name": cond.name if cond else None,
+        "feedback_result": runner.feedback.view(),
+        "feedback_pending": runner.feedback.active() and runner.feedback.pending,
     }

@@ -1,0 +1,298 @@
+"""Live robustness feedback (issue 13): after each skill change, "your skill works in N of M practice scenes".
+
+In a condition whose protocol entry says `feedback = "robustness"`, every new skill snapshot of a
+practice or teaching phase (reason "learned": a finished demonstration; "edit": a GUI change;
+"pre_edit": the K-GUI editor opening) is evaluated with `ckf.feedback.FeedbackEvaluator` in the
+task's TRAINING scenes (never the test scenes the robustness measure uses). The result is logged
+on /feedback (docs/log-format.md), announced as a "feedback_result" notice and shown in
+`view()["feedback_result"]`. Without the option nothing of this runs, logs or shows.
+
+`FeedbackMonitor` hangs on the runner's notices (it subscribes to "skill" and "phase"), so the
+runner's event handling is unchanged. Like previews it never blocks the event loop: in "thread"
+mode a worker thread evaluates one scene at a time and drops an evaluation as soon as a newer
+skill arrives (logged as "superseded"); "sync" evaluates inline (simulations: deterministic).
+The same skill always gets the same result (fixed seed; results are also memoised by skill hash).
+The `FeedbackLook(environment)` event (a participant opened a failing scene) is logged on
+/feedback too; its handler is registered in the runner's HANDLERS table through `HANDLERS` here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from typing import TYPE_CHECKING, Any, Callable
+
+from ckf.skill import Skill
+from study.session.events import EventRejected, Notice
+
+if TYPE_CHECKING:
+    from study.session.phases import Runner
+
+FEEDBACK_MODES = ("thread", "sync", "off")
+#: Skill snapshot reasons that trigger an evaluation ("final" repeats the last snapshot).
+TRIGGERS = ("learned", "edit", "pre_edit")
+#: The feedback planner's seed: fixed, so one skill always gets one result (docs/study-runner.md).
+FEEDBACK_SEED = 0
+CHANNEL = "/feedback"
+
+
+@dataclasses.dataclass(frozen=True)
+class FeedbackLook:
+    """The participant opened a practice scene (normally a failing one) to look at it."""
+
+    environment: str
+
+
+def condition_feedback(runner: "Runner") -> str:
+    """The current condition's feedback option ("none" outside conditions)."""
+    s = runner.step
+    if not s.condition:
+        return "none"
+    try:
+        return getattr(runner.protocol.condition(s.condition), "feedback", "none") or "none"
+    except KeyError:
+        return "none"
+
+
+def result_fields(result) -> dict:
+    """The /feedback "result" fields of a ckf.feedback.FeedbackResult (keyframes 0-based, as ckf)."""
+    return {"skill_hash": result.skill_hash, "n_ok": result.n_ok, "n_planned": result.n_planned,
+            "n_total": result.n_total, "worst_keyframe": result.worst_keyframe, "worst_count": result.worst_count,
+            "worst_reason": result.worst_reason, "message": result.message(),
+            "scenes": [{"environment": s.environment, "planned": s.planned, "task_done": s.task_done,
+                        "keyframe": s.keyframe, "reason": s.reason} for s in result.scenes],
+            "wall_s": round(result.wall_s, 5), "cpu_s": round(result.cpu_s, 5)}
+
+
+def view_entry(msg: dict, current_hash: str | None, pending: bool) -> dict:
+    """What a page shows of a logged result: the score, the worst c-keyframe numbered from 1."""
+    wk = msg.get("worst_keyframe")
+    return {"request_id": msg.get("request_id"), "skill_hash": msg.get("skill_hash"),
+            "n_ok": msg.get("n_ok"), "n_total": msg.get("n_total"), "n_planned": msg.get("n_planned"),
+            "worst_keyframe": wk + 1 if isinstance(wk, int) else None, "worst_count": msg.get("worst_count"),
+            "reason": msg.get("worst_reason") or "", "message": msg.get("message") or "",
+            "failing": [s["environment"] for s in msg.get("scenes") or [] if not s.get("task_done")],
+            "current": msg.get("skill_hash") == current_hash, "pending": pending}
+
+
+class _Superseded(Exception):
+    pass
+
+
+class FeedbackMonitor:
+    """Evaluates the runner's skill after each change in feedback conditions (see module docstring)."""
+
+    def __init__(self, runner: "Runner", mode: str = "thread", seed: int = FEEDBACK_SEED, max_memo: int = 512):
+        if mode not in FEEDBACK_MODES:
+            raise ValueError(f"feedback mode must be one of {', '.join(FEEDBACK_MODES)}, not {mode!r}")
+        self.runner, self.mode, self.seed, self.max_memo = runner, mode, seed, max_memo
+        self.count = 0  # evaluations requested in this run (request ids)
+        self.latest: dict | None = None  # the last /feedback result of this phase
+        self._evaluators: dict[str, Any] = {}
+        self._memo: dict[tuple[str, str], Any] = {}
+        self._last_hash: str | None = None
+        self._step: int | None = None  # the step (phase) `latest` belongs to
+        self._cv = threading.Condition()
+        self._slot: tuple[Skill, dict] | None = None  # the newest request waiting for the worker
+        self._busy: dict | None = None  # the request the worker evaluates
+        self._worker: threading.Thread | None = None
+        self._stopping = False
+        runner.subscribe(self._on_notice)
+
+    # -- what the runner and the page ask ------------------------------------------------------
+    def active(self) -> bool:
+        r = self.runner
+        return (self.mode != "off" and not r.done and r.teaching is not None
+                and condition_feedback(r) == "robustness")
+
+    @property
+    def pending(self) -> bool:
+        with self._cv:
+            return self._slot is not None or self._busy is not None
+
+    def view(self) -> dict | None:
+        """view()["feedback_result"]: None unless this is a feedback condition with a result."""
+        if not self.active() or self.latest is None:
+            return None
+        skill = self.runner.skill
+        return view_entry(self.latest, skill.content_hash() if skill is not None else None, self.pending)
+
+    def scene(self, name: str) -> dict:
+        """A practice scene of the current task (its obstacles, to draw it): Environment.to_dict()."""
+        if not self.active():
+            raise EventRejected("there is no practice-scene feedback in this condition")
+        return self._evaluator(self.runner.step.task).environment(name).to_dict()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        """Block until no evaluation is waiting or running (tests, benchmarks); True if idle."""
+        end = None if timeout is None else time.monotonic() + timeout
+        with self._cv:
+            while self._slot is not None or self._busy is not None:
+                left = None if end is None else end - time.monotonic()
+                if left is not None and left <= 0:
+                    return False
+                self._cv.wait(left)
+        return True
+
+    def close(self) -> None:
+        with self._cv:
+            self._stopping = True
+            self._slot = None
+            self._cv.notify_all()
+
+    # -- triggers ------------------------------------------------------------------------------
+    def _sync_step(self) -> None:
+        """A new phase starts without feedback: the last one's result and waiting request are dropped."""
+        step = getattr(self.runner, "step_i", None)
+        if step == self._step:
+            return
+        self._step, self.latest, self._last_hash = step, None, None
+        with self._cv:
+            if self._slot is not None:
+                self._log_superseded(self._slot[1], "the phase ended")
+                self._slot = None
+
+    def _on_notice(self, n: Notice) -> None:
+        if n.kind not in ("phase", "skill"):
+            return
+        self._sync_step()
+        if n.kind != "skill" or n.data.get("reason") not in TRIGGERS or not self.active():
+            return
+        skill = self.runner.skill
+        if skill is None or skill.content_hash() == self._last_hash:
+            return
+        self.request(skill, str(n.data.get("reason")))
+
+    def request(self, skill: Skill, trigger: str) -> dict:
+        r = self.runner
+        self._last_hash = skill.content_hash()
+        self.count += 1
+        s = r.step
+        req = {"request_id": self.count, "skill_hash": self._last_hash, "condition": s.condition,
+               "position": s.position, "task": s.task, "phase": s.phase, "trigger": trigger,
+               "step_index": r.step_i, "t_request": r.now(), "seed": self.seed}
+        if self.mode == "sync":
+            self._evaluate(skill, req)
+            return req
+        with self._cv:
+            if self._slot is not None:
+                self._log_superseded(self._slot[1], "a newer skill arrived before it started")
+            self._slot = (skill, req)
+            if self._worker is None or not self._worker.is_alive():
+                self._worker = threading.Thread(target=self._work, name="feedback", daemon=True)
+                self._worker.start()
+            self._cv.notify_all()
+        r._notify("feedback_started", {"request_id": req["request_id"], "skill_hash": req["skill_hash"]})
+        return req
+
+    # -- evaluation ----------------------------------------------------------------------------
+    def _evaluator(self, task: str):
+        if task not in self._evaluators:
+            from ckf.feedback import FeedbackEvaluator
+            self._evaluators[task] = FeedbackEvaluator(task, seed=self.seed)
+        return self._evaluators[task]
+
+    def _work(self) -> None:
+        while True:
+            with self._cv:
+                while self._slot is None and not self._stopping:
+                    if not self._cv.wait(30.0) and self._slot is None:
+                        self._worker = None  # idle: end the thread; the next request starts one
+                        return
+                if self._stopping:
+                    self._busy = None
+                    self._cv.notify_all()
+                    return
+                skill, req = self._slot
+                self._slot, self._busy = None, req
+            try:
+                self._evaluate(skill, req, superseded=lambda: self._slot is not None or self._stopping)
+            except _Superseded:
+                self._log_superseded(req, "a newer skill arrived while it was evaluated")
+            except Exception as e:  # the meter failing must never stop the session
+                self._log_error(req, e)
+            finally:
+                with self._cv:
+                    self._busy = None
+                    self._cv.notify_all()
+
+    def _compute(self, skill: Skill, task: str, superseded: Callable[[], bool] | None):
+        from ckf.feedback import summarise
+        from ckf.robustness import RobustnessResult
+
+        key = (task, skill.content_hash())
+        if key in self._memo:
+            return self._memo[key], True
+        fb = self._evaluator(task)
+        if not skill.keyframes:
+            result = fb.evaluate(skill)
+        else:
+            t, c = time.perf_counter(), time.process_time()
+            rows = []
+            for _, row in fb.evaluator.iter_scenes(skill):
+                rows.append(row)
+                if superseded is not None and superseded():
+                    raise _Superseded
+            rr = RobustnessResult(skill.name, skill.content_hash(), fb.task.name, fb.evaluator.seed, tuple(rows))
+            result = summarise(rr, time.perf_counter() - t, time.process_time() - c)
+        if len(self._memo) >= self.max_memo:
+            self._memo.clear()
+        self._memo[key] = result
+        return result, False
+
+    def _evaluate(self, skill: Skill, req: dict, superseded: Callable[[], bool] | None = None) -> None:
+        result, cached = self._compute(skill, req["task"], superseded)
+        r = self.runner
+        with r._lock:
+            if r._closed:
+                return
+            msg = {"event": "result", **_context(req), **result_fields(result), "cached": cached,
+                   "latency_s": round(max(0.0, r.now() - req["t_request"]), 5)}
+            r._log(CHANNEL, msg)
+            if r.step_i != req["step_index"]:
+                return  # logged for the record, but the page has moved on to another phase
+            self.latest = msg
+            r._notify("feedback_result", {**msg, "view": self.view()})
+
+    def _log_superseded(self, req: dict, why: str) -> None:
+        r = self.runner
+        with r._lock:
+            if not r._closed:
+                r._log(CHANNEL, {"event": "superseded", **_context(req), "skill_hash": req["skill_hash"],
+                                 "why": why})
+
+    def _log_error(self, req: dict, e: Exception) -> None:
+        r = self.runner
+        with r._lock:
+            if not r._closed:
+                r._log(CHANNEL, {"event": "error", **_context(req), "skill_hash": req["skill_hash"],
+                                 "error": f"{type(e).__name__}: {e}"})
+
+    # -- the look-at-a-scene event -------------------------------------------------------------
+    def on_look(self, ev: FeedbackLook) -> None:
+        r = self.runner
+        if not self.active():
+            raise EventRejected("there is no practice-scene feedback in this condition")
+        scene = self.scene(str(ev.environment))  # KeyError -> rejected below
+        s = r.step
+        r._log(CHANNEL, {"event": "look", "condition": s.condition, "position": s.position, "task": s.task,
+                         "phase": s.phase, "environment": scene["name"],
+                         "skill_hash": r.skill.content_hash() if r.skill is not None else None})
+        r._notify("feedback_scene", {"environment": scene["name"], "scene": scene})
+
+
+def _context(req: dict) -> dict:
+    return {k: req[k] for k in ("condition", "position", "task", "phase", "trigger", "request_id", "seed",
+                                "t_request")}
+
+
+def _on_look(runner: "Runner", ev: FeedbackLook) -> None:
+    try:
+        runner.feedback.on_look(ev)
+    except KeyError as e:
+        raise EventRejected(str(e).strip("'\"")) from None
+
+
+#: Entries for the runner's HANDLERS table (study.session.phases adds them).
+HANDLERS: dict[type, Callable[["Runner", Any], None]] = {FeedbackLook: _on_look}
