@@ -14,6 +14,13 @@ session takes minutes of session time and milliseconds of wall time.
 - K-GUI: demonstrations, then the editor: enlarges or moves some learned c-keyframes, previews
   (with nothing learned, it builds the skill in the editor as in GUI teaching). A discarded
   demonstration is given again, as a person would.
+- Live feedback (conditions with feedback = "robustness", issue 13): after its GUI or K-GUI
+  edits the teacher reads the meter; with probability `feedback_response` per message it acts on
+  the c-keyframe the feedback names as failing most (enlarges or moves its box when the arm
+  cannot get there, shrinks it when the words say the boxes' poses do not do the task), at most
+  `feedback_edits` times, and undoes an edit that lowered the score if it notices (skill). It
+  stops when the meter is full, when it chooses to move on, or when the time warning came.
+  A model of a teacher, with its own assumptions: nothing in it knows the study's outcome.
 
 `TeacherParams` (skill, resize_care, demonstrations, time_per_action_s, previews, ...) make a
 teacher better or worse; `sample_params(rng)` draws a plausible population.
@@ -103,13 +110,20 @@ class TeacherParams:
     bad_demo_rate: float = 0.15  # chance a demonstration has a mistake (scaled by 1 - skill)
     edit_rate: float = 0.6  # K-GUI: share of learned c-keyframes edited
     preference: str | None = None  # final answer; None: the condition this teacher found best (_preferred)
+    feedback_response: float = 0.6  # 0..1: chance to act on one live-feedback message (feedback conditions)
+    feedback_edits: int = 4  # at most this many edits made in reaction to feedback per condition
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
 
 def sample_params(rng: np.random.Generator) -> TeacherParams:
+    # the feedback parameters come from a child stream, so adding them left every other draw (and
+    # hence every simulation of a protocol without feedback) as it was
+    fb = np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])
     return TeacherParams(
+        feedback_response=float(np.clip(fb.beta(3, 2), 0.0, 1.0)),
+        feedback_edits=int(fb.integers(2, 7)),
         skill=float(np.clip(rng.beta(4, 2), 0.05, 0.98)),
         resize_care=float(np.clip(rng.beta(2, 2.5), 0.0, 1.0)),
         demonstrations=int(rng.integers(2, 7)),
@@ -341,6 +355,8 @@ class Teacher:
             size = self._resize_target(nk)
             if size is not None:
                 self._act(runner, R.GuiResize(size), think=self.p.time_per_action_s * 1.2)
+        if budget is None:
+            self._respond_to_feedback(runner, task)
         self._previews(runner, task, previews)
 
     def _previews(self, runner: R.Runner, task: str, previews: int) -> None:
@@ -388,7 +404,47 @@ class Teacher:
             else:
                 center = np.asarray(kf["center"]) * 0.5 + np.asarray(nk.position) * 0.5
                 self._act(runner, R.GuiMove(center.tolist()), think=self.p.time_per_action_s * 1.5)
+        self._respond_to_feedback(runner, task)
         self._previews(runner, task, self.p.previews)
+
+    # -- live feedback ----------------------------------------------------------------------------
+    def _respond_to_feedback(self, runner: R.Runner, task: str) -> None:
+        """Read the practice-scene meter and act on the c-keyframe it names (see the module docstring)."""
+        v = runner.view()
+        if v.get("feedback") != "robustness" or v["phase"] != "teaching":
+            return
+        exp = self._experience(v["condition"])
+        nks = self._natural(task)
+        for _ in range(max(0, self.p.feedback_edits)):
+            fb = runner.view().get("feedback_result")
+            if fb is None or self.warned:
+                return
+            self._wait(runner, 5)  # reading the message
+            exp["feedback_read"] = exp.get("feedback_read", 0) + 1
+            kfs = runner.view()["skill"]["keyframes"]
+            k = (fb["worst_keyframe"] or 0) - 1
+            if fb["n_ok"] >= fb["n_total"] or not 0 <= k < len(kfs) or self.rng.random() > self.p.feedback_response:
+                return  # all scenes work, nothing to point at, or the teacher moves on
+            kf = kfs[k]
+            nk = min(nks, key=lambda n: float(np.linalg.norm(np.asarray(n.position) - kf["center"])))
+            half = np.asarray(kf["half_extents"], float)
+            reason = fb["reason"]
+            self._act(runner, R.GuiSelect(k), think=5)
+            blocked = "obstacle" in reason or "path" in reason  # the arm cannot get into the box
+            if "do the task" in reason:  # the boxes hold poses that fail the task: make the box smaller
+                event = R.GuiResize(np.maximum(half * self.rng.uniform(0.5, 0.8), 0.005).tolist())
+            elif not blocked or self.rng.random() < 0.3:  # out of reach, or the motion misses: move it
+                center = np.asarray(kf["center"]) + (np.asarray(nk.position) - kf["center"]) * self.rng.uniform(0.3, 0.8)
+                event = R.GuiMove((center + self.rng.normal(0, 0.01 * (1.5 - self.p.skill), 3)).tolist())
+            else:  # cannot get there without touching an obstacle / no path: give the arm more room
+                grow = self.rng.uniform(1.3, 2.2) * (0.7 + 0.6 * self.p.resize_care)
+                event = R.GuiResize(np.clip(half * grow, R.DEFAULT_HALF_EXTENT, 0.2).tolist())
+            think = self.p.time_per_action_s * (1.2 if isinstance(event, R.GuiResize) else 1.5)
+            self._act(runner, event, think=think)
+            exp["feedback_edits"] = exp.get("feedback_edits", 0) + 1
+            after = runner.view().get("feedback_result")
+            if after is not None and after["n_ok"] < fb["n_ok"] and self.rng.random() < self.p.skill:
+                self._act(runner, R.GuiUndo(), think=4)  # that made it worse: take it back
 
     # -- surveys ----------------------------------------------------------------------------------
     def _survey(self, runner: R.Runner, v: dict) -> None:
@@ -489,6 +545,7 @@ def simulate_participant(pid: str, index: int, out: str, seed: int, *, protocol=
     params = params or sample_params(rng)
     clock = SimClock()
     runner = R.Runner(protocol, pid, out, resume=resume, clock=clock, preview="sync" if preview else "off",
+                      feedback_mode="sync",  # live feedback inline: deterministic on the simulated clock
                       simulated={"teacher": params.to_dict(), "seed": seed, "index": index})
     if resume:
         # the same teacher as before the interruption (the log has its parameters and seed), whatever
