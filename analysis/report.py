@@ -107,7 +107,11 @@ def build_report(path: str | Path, out: str | Path | None = None, *, n_jobs: int
     for p in figures.write_figures(table, out):
         files[p.name] = p
 
-    blocks = _blocks(data, st, t1, tables.table2(table, with_counts=True), files)
+    from analysis import feedback  # issue 13: the live-feedback section (empty without feedback conditions)
+    fb_blocks, fb_files = feedback.report_section(path, out, n_jobs=n_jobs, progress=progress, seed=seed,
+                                                  robustness=robustness)
+    files.update(fb_files)
+    blocks = _blocks(data, st, t1, tables.table2(table, with_counts=True), files) + fb_blocks
     files["report.md"] = out / "report.md"
     files["report.md"].write_text(_markdown(blocks))
     files["report.html"] = out / "report.html"
