@@ -1,0 +1,197 @@
+"""Live feedback's speed as a participant feels it (issue 13): edit -> meter.
+
+    python benchmarks/feedback.py              # runner and browser
+    python benchmarks/feedback.py --no-browser # runner only
+
+Same run, same machine, same edits (a 3-keyframe platter skill whose boxes are resized in turn,
+alternately enlarged and shrunk, so every edit is a new skill and the incremental evaluator
+replans one c-keyframe's segments):
+
+- baseline: `ckf.feedback.FeedbackEvaluator.evaluate` alone on the same skill sequence (its CPU);
+- runner: a real `Runner` in a feedback condition (thread mode, as the browser uses it): the
+  GuiResize event handled -> the /feedback result logged (wall), p50/p90, and how long
+  `handle()` itself took (the event loop must not wait for the evaluation);
+- browser: headless Debian chromium at 1280x800 on the viser page (`study.teach`): the typed
+  size applied with "Apply typed values" -> the meter's text on the page shows the new score
+  (wall), p50/p90. Target (issue 13): p50 <= 300 ms.
+
+Figures are printed as ratios against the baseline measured in the same run. 2 shared cores:
+medians, with the load average.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "tests"))
+sys.path.insert(0, str(HERE.parent))
+
+PROTOCOL = str(HERE.parent / "protocols" / "robustness-feedback.toml")
+ORDER = ("GF", "G", "KGF", "KG")
+
+
+def pct(xs, q):
+    return float(np.percentile(xs, q)) if len(xs) else None
+
+
+def edit_sizes(n: int) -> list[tuple[int, list[float]]]:
+    """(keyframe index, new half-extents) for n edits: each keyframe grows, then shrinks, in turn."""
+    from ckf.planning import skill_from_natural
+
+    small = skill_from_natural("platter", scale=0.3).keyframes
+    big = skill_from_natural("platter", scale=1.0).keyframes
+    out = []
+    for i in range(n):
+        k = i % len(small)
+        size = (big if (i // len(small)) % 2 == 0 else small)[k].half_extents * (1.0 + 0.01 * i)  # never a repeat
+        out.append((k, size.tolist()))
+    return out
+
+
+def start_skill():
+    from ckf.planning import skill_from_natural
+    return skill_from_natural("platter", scale=0.3)
+
+
+def measure_baseline(n: int) -> dict:
+    from ckf.feedback import FeedbackEvaluator
+    from ckf.skill import Skill
+
+    fb = FeedbackEvaluator("platter")
+    s = start_skill()
+    fb.evaluate(s)
+    cpu, wall = [], []
+    for k, size in edit_sizes(n):
+        kfs = list(s.keyframes)
+        kfs[k] = kfs[k].replace(half_extents=np.asarray(size))
+        s = Skill(s.name, s.task, tuple(kfs))
+        r = fb.evaluate(s)
+        cpu.append(r.cpu_s)
+        wall.append(r.wall_s)
+    return {"evaluator_cpu_s": cpu, "evaluator_wall_s": wall}
+
+
+def _runner(root: Path, pid: str, **kw):
+    from study import runner as R
+
+    r = R.Runner(PROTOCOL, pid, root, order=ORDER, preview="off", **kw)
+    r.handle(R.Next())
+    r.handle(R.Next())
+    assert r.phase == "teaching" and r.view()["feedback"] == "robustness"
+    for kf in start_skill().keyframes:
+        r.handle(R.GuiCreate(center=kf.center.tolist(), half_extents=kf.half_extents.tolist(),
+                             orientation=kf.orientation.tolist(), hand=kf.hand))
+    assert r.feedback.wait(60)
+    return r
+
+
+def measure_runner(n: int, root: Path) -> dict:
+    from study import runner as R
+
+    r = _runner(root, "BR")
+    got: list[tuple[float, str]] = []
+    r.subscribe(lambda note: got.append((time.perf_counter(), note.data.get("skill_hash")))
+                if note.kind == "feedback_result" else None)
+    lat, handle = [], []
+    try:
+        for k, size in edit_sizes(n):
+            r.handle(R.GuiSelect(k))
+            t = time.perf_counter()
+            r.handle(R.GuiResize(size))
+            handle.append(time.perf_counter() - t)
+            h = r.skill.content_hash()
+            t_end = time.monotonic() + 30
+            while time.monotonic() < t_end and not any(sh == h and tt >= t for tt, sh in got):
+                time.sleep(0.001)
+            hit = next(tt for tt, sh in got if sh == h and tt >= t)
+            lat.append(hit - t)
+            time.sleep(0.05)  # a participant's next edit comes later than that
+    finally:
+        r.close()
+    return {"runner_edit_to_result_s": lat, "runner_handle_s": handle}
+
+
+def measure_browser(n: int, root: Path) -> dict:
+    from playwright.sync_api import sync_playwright
+
+    from browser_util import Live, button, launch, wait_for
+
+    r = _runner(root, "BB")
+    live = Live(r)
+    fe = live.fe
+    lat = []
+    try:
+        with sync_playwright() as pw:
+            ctx = launch(pw, root / "profile")
+            page = ctx.new_page()
+            page.goto(live.url)
+            button(page, "Create keyframe").wait_for(timeout=60000)
+            meter = page.get_by_text("practice scenes", exact=False).first
+            meter.wait_for(timeout=30000)
+            for k, size in edit_sizes(n):
+                row = fe.controller_page()
+                fe.act(__import__("study.runner", fromlist=["GuiSelect"]).GuiSelect(k))
+                page.wait_for_timeout(400)
+                for j, field in enumerate(row.f_size):
+                    inp = page.get_by_label(f"size {'xyz'[j]} (cm)", exact=True)
+                    inp.fill(f"{200 * size[j]:.2f}")
+                before = r.feedback.count
+                b = button(page, "Apply typed values")
+                b.hover()
+                t = time.perf_counter()
+                b.click()
+                wait_for(lambda: r.feedback.count > before, 20, "the evaluation request", page)
+                want = r.skill.content_hash()
+                wait_for(lambda: (r.view()["feedback_result"] or {}).get("skill_hash") == want, 30, "the result", page)
+                text = f"works in {r.view()['feedback_result']['n_ok']} of"
+                page.get_by_text(text, exact=False).first.wait_for(timeout=20000)
+                lat.append(time.perf_counter() - t)
+                page.wait_for_timeout(300)
+            ctx.close()
+    finally:
+        live.close()
+    return {"browser_edit_to_meter_s": lat}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--edits", type=int, default=12)
+    ap.add_argument("--no-browser", action="store_true")
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    tmp = Path(tempfile.mkdtemp(prefix="bench-feedback-"))
+    os.environ["HOME"] = str(tmp / "home")
+    res = {"load_average": os.getloadavg(), "edits": a.edits}
+    res.update(measure_baseline(a.edits))
+    res.update(measure_runner(a.edits, tmp / "runner"))
+    if not a.no_browser:
+        res.update(measure_browser(a.edits, tmp / "browser"))
+    base = pct(res["evaluator_wall_s"], 50)
+    if a.json:
+        print(json.dumps(res, indent=1))
+        return 0
+    print(f"load average {res['load_average'][0]:.2f}; {a.edits} one-keyframe edits, platter, 15 practice scenes")
+    for key, label in (("evaluator_cpu_s", "evaluator alone, CPU"), ("evaluator_wall_s", "evaluator alone, wall (baseline)"),
+                       ("runner_handle_s", "runner: handle(GuiResize) returns"),
+                       ("runner_edit_to_result_s", "runner: edit -> /feedback result"),
+                       ("browser_edit_to_meter_s", "browser: Apply -> meter shows the score")):
+        xs = res.get(key)
+        if not xs:
+            continue
+        p50 = pct(xs, 50)
+        print(f"  {label:42s} p50 {1000 * p50:7.1f} ms  p90 {1000 * pct(xs, 90):7.1f} ms  "
+              f"({p50 / base:5.2f} x baseline)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
