@@ -62,9 +62,14 @@ def _protocol_conditions(protocol) -> list[dict]:
             for c in protocol.conditions]
 
 
-def feedback_analysis(path: str | Path, cache_dir: str | Path | None = None, *, n_jobs: int = 1,
-                      progress: bool = False, seed: int = 0, evaluate: bool = True) -> FeedbackAnalysis | None:
-    """The feedback section's data, or None when no session's protocol has a feedback condition."""
+def feedback_analysis(path: str | Path, cache_dir: str | Path | None = None, *, table: pd.DataFrame | None = None,
+                      n_jobs: int = 1, progress: bool = False, seed: int = 0,
+                      evaluate: bool = True) -> FeedbackAnalysis | None:
+    """The feedback section's data, or None when no session's protocol has a feedback condition.
+
+    `table`: the report's participant x condition table; its test-set columns (env_successes,
+    env_task_successes, env_total) are used where the final skill is the same, so nothing is
+    evaluated twice; the rest is evaluated through analysis.robustness's cache (`cache_dir`)."""
     from study.log import SessionHistory
 
     path = Path(path)
@@ -128,12 +133,39 @@ def feedback_analysis(path: str | Path, cache_dir: str | Path | None = None, *, 
     if not conditions:
         return None
     fin = pd.DataFrame(finals)
-    if evaluate and len(fin):
-        problems += _test_robustness(fin, final_skills, cache_dir or path / "report" / ".cache" / "robustness",
-                                     n_jobs=n_jobs, progress=progress, seed=seed)
+    if len(fin) and table is not None:
+        _from_table(fin, table, final_skills)
+    todo = {k: v for k, v in final_skills.items()
+            if len(fin) and fin[(fin["participant"] == k[0]) & (fin["condition"] == k[1])]["test_total"].isna().any()}
+    if evaluate and todo:
+        problems += _test_robustness(fin, todo, cache_dir, n_jobs=n_jobs, progress=progress, seed=seed)
     fa = FeedbackAnalysis(conditions, pd.DataFrame(timeline), pd.DataFrame(volumes), fin, [], problems)
     fa.comparisons = compare(fa)
     return fa
+
+
+def _from_table(fin: pd.DataFrame, table: pd.DataFrame, skills: dict) -> None:
+    """Copy the report's test-set figures for the same participant, condition and final skill."""
+    need = {"participant", "condition", "env_successes", "env_total"}
+    if not need <= set(table.columns):
+        return
+    for i, r in fin.iterrows():
+        rows = table[(table["participant"].astype(str) == str(r["participant"]))
+                     & (table["condition"].astype(str) == str(r["condition"]))]
+        if len(rows) != 1 or pd.isna(rows["env_successes"].iloc[0]):
+            continue
+        row = rows.iloc[0]
+        if "skill_hash" in table.columns and isinstance(row["skill_hash"], str):
+            from ckf.skill import Skill
+            try:
+                if Skill.from_dict(skills[(r["participant"], r["condition"])]).content_hash() != row["skill_hash"]:
+                    continue
+            except Exception:
+                continue
+        fin.at[i, "test_successes"] = float(row["env_successes"])
+        ts = row.get("env_task_successes") if "env_task_successes" in table.columns else math.nan
+        fin.at[i, "test_task_successes"] = float(ts) if ts is not None and not pd.isna(ts) else math.nan
+        fin.at[i, "test_total"] = float(row["env_total"])
 
 
 def _test_robustness(fin: pd.DataFrame, skills: dict, cache_dir, *, n_jobs: int, progress: bool,
@@ -347,10 +379,11 @@ def blocks(fa: FeedbackAnalysis, files: dict) -> list[tuple]:
     return b
 
 
-def report_section(path: str | Path, out: Path, *, n_jobs: int = 1, progress: bool = False,
-                   seed: int = 0, robustness: bool = True) -> tuple[list[tuple], dict[str, Path]]:
+def report_section(path: str | Path, out: Path, *, table: pd.DataFrame | None = None, cache_dir=None,
+                   n_jobs: int = 1, progress: bool = False, seed: int = 0,
+                   robustness: bool = True) -> tuple[list[tuple], dict[str, Path]]:
     """The hook report.py calls: ([], {}) when the sessions have no feedback condition."""
-    fa = feedback_analysis(path, Path(out) / ".cache" / "robustness", n_jobs=n_jobs, progress=progress, seed=seed,
+    fa = feedback_analysis(path, cache_dir, table=table, n_jobs=n_jobs, progress=progress, seed=seed,
                            evaluate=robustness)
     if fa is None:
         return [], {}

@@ -47,6 +47,7 @@ class ConditionSpec:
     pre_edit_skill: Skill | None | str = "auto"  # K-GUI only
     locked: bool = False
     comments: str | None = None
+    answers: dict = field(default_factory=dict)   # other instruments: {instrument: {question_id: answer}}
 
 
 @dataclass
@@ -57,6 +58,7 @@ class SessionSpec:
     preference: Any = "KG"
     comments: Any = "ok"
     tasks: Sequence[str] = TASKS
+    protocol: dict | None = None     # the protocol dict the log records (default: the paper's)
 
 
 class _LogWriter:
@@ -85,15 +87,21 @@ class _LogWriter:
         self._f.close()
 
 
+def _paper_protocol() -> dict:
+    from study.protocol import load_protocol
+    return load_protocol().raw
+
+
 def write_session(folder: str | Path, spec: SessionSpec, finish: bool = True) -> Path:
     """Write `<folder>/<participant>/session.mcap` (and the skill JSON files) for a spec."""
     pdir = Path(folder) / spec.participant
     pdir.mkdir(parents=True, exist_ok=True)
     path = pdir / "session.mcap"
     log = _LogWriter(path)
+    proto = spec.protocol if spec.protocol is not None else _paper_protocol()
     log.put("/session", {"event": "start", "participant": spec.participant,
-                         "protocol": {"name": "synthetic"}, "protocol_path": "synthetic.toml",
-                         "protocol_sha256": "0" * 64,
+                         "protocol": proto, "protocol_path": "synthetic.toml",
+                         "protocol_sha256": "0" * 64 if spec.protocol is None else "1" * 64,
                          "assignment": {"order": list(spec.order), "order_index": 0,
                                         "tasks": list(spec.tasks), "method": "synthetic"},
                          "software": {"analysis.synthetic": "1"}, "simulated": True})
@@ -104,7 +112,7 @@ def write_session(folder: str | Path, spec: SessionSpec, finish: bool = True) ->
         task = spec.tasks[pos - 1]
         base = {"condition": c.condition, "position": pos, "task": task}
         log.put("/phase", {"event": "enter", "phase": "teaching", **base})
-        if c.condition in ("K", "KG"):
+        if c.condition in ("K", "KG") or (spec.protocol is not None and c.n_demonstrations):
             for d in range(c.n_demonstrations):
                 kin = {"condition": c.condition, "task": task, "demonstration": d}
                 log.put("/teach/kinesthetic", {"event": "demonstration_started", **kin})
@@ -135,9 +143,15 @@ def write_session(folder: str | Path, spec: SessionSpec, finish: bool = True) ->
         if c.teaching_time_s is not None:
             exit_msg["teaching_time_s"] = c.teaching_time_s
         log.put("/phase", exit_msg, dt=c.teaching_time_s or 1.0)
-        log.put("/survey", {"instrument": "difficulty", "condition": c.condition,
-                            "question_id": "difficulty", "question": "How difficult was it?",
-                            "answer": c.difficulty})
+        after = ((spec.protocol or {}).get("surveys") or {}).get("after_condition", ["difficulty"])
+        if "difficulty" in after:
+            log.put("/survey", {"instrument": "difficulty", "condition": c.condition,
+                                "question_id": "difficulty", "question": "How difficult was it?",
+                                "answer": c.difficulty})
+        for inst, qa in c.answers.items():
+            for qid, ans in qa.items():
+                log.put("/survey", {"instrument": inst, "condition": c.condition, "position": pos,
+                                    "question_id": qid, "question": qid, "answer": ans})
         if c.comments is not None:
             log.put("/survey", {"instrument": "comments", "condition": c.condition,
                                 "question_id": "condition_comments", "question": "Comments?",

@@ -18,6 +18,7 @@ from analysis.synthetic import ConditionSpec, SessionSpec, toy_skill, write_sess
 from study.cli import main as study_main
 
 FIGS = ("teaching_time.png", "difficulty.png", "robustness.png", "robustness_by_skill.png")
+NO_ROB_FIGS = ("teaching_time.png", "difficulty.png")
 
 
 def png_size(path: Path) -> tuple[int, int]:
@@ -36,7 +37,7 @@ class FakeEvaluator:
         out = []
         for s in skills:
             self.evaluated.append(s.content_hash())
-            k = min(15, int(s.keyframes[0].half_extents[0] * 150))
+            k = min(15, int(s.keyframes[0].half_extents[0] * 150)) if len(s) else 0
             out.append({"successes": k, "total": 15,
                         "environments": [{"environment": f"{s.task}-{i:02d}", "success": i < k,
                                           "reason": "" if i < k else "no_collision_free_ik"}
@@ -47,17 +48,20 @@ class FakeEvaluator:
 def test_report_folder_from_sessions(tmp_path):
     write_study(tmp_path / "study", 6)
     ev = FakeEvaluator()
-    rep = build_report(tmp_path / "study", evaluator=ev, progress=False)
+    rep = build_report(tmp_path / "study", evaluator=ev, progress=False,
+                       cache_dir=tmp_path / "cache")
     out = tmp_path / "study" / "report"
     assert rep.out == out
     for name in ("tidy.csv", "table1.csv", "table2.csv", "stats.json", "report.md", "report.html",
                  "environments.csv") + FIGS:
         assert (out / name).is_file(), name
     for name in FIGS:
-        size = (out / name).stat().st_size
-        assert size > 20_000, (name, size)
-        assert png_size(out / name) == (int(figures.FIG_SIZE[0] * figures.DPI),
-                                        int(figures.FIG_SIZE[1] * figures.DPI))
+        for suffix, width in figures.WIDTHS.items():
+            stem = name[:-4] + suffix
+            for fmt in figures.FORMATS:
+                assert (out / f"{stem}.{fmt}").stat().st_size > 5_000, (stem, fmt)
+            w, h = png_size(out / f"{stem}.png")
+            assert (w, h) == (int(width * figures.DPI), int(figures.HEIGHTS[suffix] * figures.DPI))
     st = json.loads((out / "stats.json").read_text())
     for t in st["tests"]:
         assert {"name", "statistic", "df", "p_value", "effect_size", "n"} <= set(t)
@@ -73,17 +77,28 @@ def test_report_folder_from_sessions(tmp_path):
     assert t1.iloc[0]["K-GUI"] == f"{min(15, int(s.keyframes[0].half_extents[0] * 150))}/15"
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == 4
+    # the tables as LaTeX (booktabs) and as integer counts
+    tex = (out / "table1.tex").read_text()
+    assert r"\toprule" in tex and r"\bottomrule" in tex and "K-GUI" in tex
+    t2 = pd.read_csv(out / "table2.csv")
+    assert t2["GUI successes"].dtype.kind == "i" and t2["GUI total"].dtype.kind == "i"
+    tidy_raw = pd.read_csv(out / "tidy.csv")
+    assert tidy_raw["env_successes"].dtype.kind == "i" and tidy_raw["position"].dtype.kind == "i"
     md = (out / "report.md").read_text()
     assert "## Data problems" in md and "(teaching_time.png)" in md
     assert "Table I" in md and "Kendall's W" in md
+    # the primary results come first, labelled
+    assert md.index("## Primary results") < md.index("## Preference") < md.index("## Teaching time")
+    assert "[primary] teaching_time_s: Friedman" in md and "[secondary]" in md
     assert "report.html" in rep.summary and "preference" in rep.summary
     # K-GUI pre-edit skills were evaluated too
     assert tidy[tidy.condition == "KG"].pre_edit_env_successes.notna().all()
-    assert "kgui_pre_vs_post" in st
+    assert st["pre_vs_post"]["KG"]["n"] == 6
 
     # second run: everything from the cache, same numbers
     ev2 = FakeEvaluator()
-    rep2 = build_report(tmp_path / "study", evaluator=ev2, progress=False)
+    rep2 = build_report(tmp_path / "study", evaluator=ev2, progress=False,
+                        cache_dir=tmp_path / "cache")
     assert ev2.evaluated == [] and rep2.robustness_cached == rep.robustness_evaluated > 0
     assert (out / "table1.csv").read_text() == t1.to_csv(index=False)
     # the report folder is not mistaken for a participant
@@ -140,7 +155,8 @@ def test_bad_data_is_reported_not_fatal(tmp_path):
     broken = write_session(study, SessionSpec("P07", ("K", "G", "KG"),
                                               [ConditionSpec(c) for c in ("K", "G", "KG")]))
     broken.write_bytes(broken.read_bytes()[:300])
-    rep = build_report(study, tmp_path / "out", evaluator=FakeEvaluator(), progress=False)
+    rep = build_report(study, tmp_path / "out", evaluator=FakeEvaluator(), progress=False,
+                       cache_dir=tmp_path / "cache")
     md = (tmp_path / "out" / "report.md").read_text()
     problems = md.split("## Data problems")[1].split("## ")[0]
     for who, what in (("P05", "missing_condition"), ("P06", "blank_answer"), ("P06", "no_skill"),
@@ -170,8 +186,8 @@ def test_cli_on_a_csv_without_robustness(tmp_path, capsys):
     assert default_out(p) == tmp_path / "results_report"
     assert study_main(["analyze", str(p), "--no-robustness", "--no-progress"]) == 0
     text = capsys.readouterr().out
-    assert "preference: GUI 1, Kinesthetic 1, K-GUI 3" in text and "chi2(2)" in text
-    assert "mean teaching time" in text and "results_report" in text
+    assert "preference: GUI 1, Kinesthetic 1, K-GUI 3" in text and "chi2(2, N = 5)" in text
+    assert "mean teaching_time_s" in text and "results_report" in text
     out = tmp_path / "results_report"
     for name in ("table1.csv", "table2.csv", "stats.json", "report.md", "report.html") + FIGS:
         assert (out / name).is_file(), name
@@ -227,3 +243,86 @@ def test_study_analyze_subprocess_on_sessions(tmp_path):
                        capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     assert "report:" in r.stdout and (tmp_path / "rep" / "report.html").is_file()
+
+
+class TaskEvaluator(FakeEvaluator):
+    """Also reports task-valid successes (contract C3): planned and does the task."""
+
+    def __call__(self, skills, seed=0, n_jobs=1, progress=True):
+        out = super().__call__(skills, seed, n_jobs, progress)
+        for r in out:
+            r["task_successes"] = max(0, r["successes"] - 3)
+        return out
+
+
+def test_task_valid_success_beside_the_papers_measure(tmp_path):
+    write_study(tmp_path / "s", 6)
+    rep = build_report(tmp_path / "s", tmp_path / "out", evaluator=TaskEvaluator(), progress=False,
+                       cache_dir=tmp_path / "cache", figure_formats=("png",))
+    t = rep.data.table
+    assert (t["env_task_successes"] == (t["env_successes"] - 3).clip(lower=0)).all()
+    t1 = pd.read_csv(tmp_path / "out" / "table1.csv", dtype=str, keep_default_na=False)
+    cols = list(t1.columns)
+    assert cols[2:4] == ["GUI", "GUI, task-valid"]          # the paper's measure first
+    t2 = pd.read_csv(tmp_path / "out" / "table2.csv")
+    assert t2["GUI task-valid successes"].dtype.kind == "i"
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert md.index("Planning successes in the task's test environments") < md.index("Task-valid successes")
+    assert "env_task_successes: Friedman" in md
+    st = rep.stats
+    assert st["task_robustness_totals"]["G"]["successes"] == int(t.loc[t.condition == "G", "env_task_successes"].sum())
+    # the cache keeps task_successes; an old cached result without it reads as missing, not 0
+    rep2 = build_report(tmp_path / "s", tmp_path / "out2", evaluator=FakeEvaluator(), progress=False,
+                        cache_dir=tmp_path / "cache", figure_formats=("png",))
+    assert rep2.data.table["env_task_successes"].notna().all()
+    rep3 = build_report(tmp_path / "s", tmp_path / "out3", evaluator=FakeEvaluator(), progress=False,
+                        cache_dir=tmp_path / "cache-old", figure_formats=("png",))
+    assert rep3.data.table["env_task_successes"].isna().all()
+
+
+@pytest.mark.slow
+def test_report_on_a_simulated_study(tmp_path):
+    """`study simulate` (the real runner) -> `study analyze` through the CLI: the report a
+    researcher reads, with the plan's primary results first and every statistic labelled."""
+    sim = tmp_path / "sim"
+    r = subprocess.run([sys.executable, "-m", "study.cli", "simulate", "--participants", "6",
+                        "--out", str(sim), "--seed", "0", "--no-preview"],
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rep = build_report(sim, tmp_path / "rep", evaluator=FakeEvaluator(), progress=False,
+                       cache_dir=tmp_path / "cache", figure_formats=("png",))
+    st = rep.stats
+    assert st["n_participants"] == 6 and st["design"]["name"] == "kurenkov2015"
+    prim = {(t["measure"], t["test"]) for t in st["tests"] if t["role"] == "primary"}
+    assert prim == {("preference", "chisquare"), ("teaching_time_s", "friedman"),
+                    ("difficulty", "friedman"), ("env_successes", "friedman")}
+    anova = next(t for t in st["tests"] if t["test"] == "anova_rm" and t["measure"] == "teaching_time_s")
+    assert {"epsilon_gg", "p_gg", "epsilon_hf", "p_hf", "mauchly_w", "p_uncorrected"} <= set(anova["details"])
+    for t in st["tests"]:
+        if t["test"] == "wilcoxon" and t["p_value"] is not None:
+            assert t["n"] == t["details"]["n_nonzero"] and t["estimate_ci"] is not None
+    mm = st["order"]["teaching_time_s"]["mixed_model"]["models"]
+    assert {"condition", "condition + position"} <= set(mm)
+    assert st["confound"]["task_is_position"] is True
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert md.index("## Primary results") < md.index("## Teaching time") < md.index("## Order and carry-over")
+    assert "limit" in md and "Data problems" in md and "Greenhouse-Geisser" in md
+
+
+def test_one_shared_cache_and_no_cache(tmp_path, monkeypatch):
+    """The cache is one folder under the user's cache (XDG_CACHE_HOME), shared by reports with
+    different --out; --no-cache evaluates again and stores nothing."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    write_study(tmp_path / "s", 3)
+    ev = FakeEvaluator()
+    build_report(tmp_path / "s", tmp_path / "a", evaluator=ev, progress=False, figure_formats=("png",))
+    n = len(ev.evaluated)
+    assert n > 0 and list((tmp_path / "xdg" / "ckf-study" / "robustness").rglob("*.json"))
+    assert not (tmp_path / "a" / ".cache").exists()
+    rep = build_report(tmp_path / "s", tmp_path / "b", evaluator=ev, progress=False, figure_formats=("png",))
+    assert len(ev.evaluated) == n and rep.robustness_cached == n          # another --out: cached
+    ev2 = FakeEvaluator()
+    empty = tmp_path / "never"
+    rep = build_report(tmp_path / "s", tmp_path / "c", evaluator=ev2, progress=False,
+                       figure_formats=("png",), use_cache=False, cache_dir=empty)
+    assert len(ev2.evaluated) == n and not empty.exists() and rep.robustness_cached == 0
