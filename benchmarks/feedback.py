@@ -120,46 +120,67 @@ def measure_runner(n: int, root: Path) -> dict:
     return {"runner_edit_to_result_s": lat, "runner_handle_s": handle}
 
 
+#: records when each evaluation's result appears on the page (the panel's data-fb attribute), in
+#: the browser's own clock (Date.now(), the same machine clock as Python's time.time())
+SEEN = """window.__fb = {};
+new MutationObserver(() => { document.querySelectorAll('[data-fb]').forEach(e => {
+  const k = e.getAttribute('data-fb'); if (!(k in window.__fb)) window.__fb[k] = Date.now(); }); })
+  .observe(document, {subtree: true, childList: true, characterData: true, attributes: true});"""
+
+
 def measure_browser(n: int, root: Path) -> dict:
     from playwright.sync_api import sync_playwright
 
     from browser_util import Live, button, launch, wait_for
+    from study import runner as R
 
     r = _runner(root, "BB")
+    stamps: dict[str, list] = {"skill": [], "feedback_result": []}
+    r.subscribe(lambda note: stamps[note.kind].append((time.time(), note.data.get("skill_hash") or
+                                                       (note.data.get("skill") and None)))
+                if note.kind in stamps else None)
     live = Live(r)
     fe = live.fe
-    lat = []
+    lat, to_edit, to_result, to_push = [], [], [], []
     try:
         with sync_playwright() as pw:
             ctx = launch(pw, root / "profile")
             page = ctx.new_page()
+            page.add_init_script(SEEN)
             page.goto(live.url)
             button(page, "Create keyframe").wait_for(timeout=60000)
-            meter = page.get_by_text("practice scenes", exact=False).first
-            meter.wait_for(timeout=30000)
+            page.get_by_text("Your skill works in", exact=False).first.wait_for(timeout=30000)
+            fe.act(R.GuiSelect(0))
+            page.wait_for_timeout(500)
+            page.get_by_text("Type exact values (cm, degrees)").click()  # the folder opens
             for k, size in edit_sizes(n):
-                row = fe.controller_page()
-                fe.act(__import__("study.runner", fromlist=["GuiSelect"]).GuiSelect(k))
-                page.wait_for_timeout(400)
-                for j, field in enumerate(row.f_size):
-                    inp = page.get_by_label(f"size {'xyz'[j]} (cm)", exact=True)
-                    inp.fill(f"{200 * size[j]:.2f}")
+                fe.act(R.GuiSelect(k))
+                page.wait_for_timeout(500)
+                for axis, h in zip("xyz", size):
+                    page.get_by_label(f"size {axis} (cm)", exact=True).fill(f"{200 * h:.2f}")
                 before = r.feedback.count
                 b = button(page, "Apply typed values")
                 b.hover()
-                t = time.perf_counter()
+                t = time.time()
                 b.click()
                 wait_for(lambda: r.feedback.count > before, 20, "the evaluation request", page)
                 want = r.skill.content_hash()
-                wait_for(lambda: (r.view()["feedback_result"] or {}).get("skill_hash") == want, 30, "the result", page)
-                text = f"works in {r.view()['feedback_result']['n_ok']} of"
-                page.get_by_text(text, exact=False).first.wait_for(timeout=20000)
-                lat.append(time.perf_counter() - t)
+                res = wait_for(lambda: (r.view()["feedback_result"] or {}).get("skill_hash") == want
+                               and r.view()["feedback_result"], 30, "the result", page)
+                key = str(res["request_id"])
+                seen = wait_for(lambda: page.evaluate(f"window.__fb['{key}']"), 20, "the meter on the page", page)
+                lat.append(seen / 1000.0 - t)
+                to_edit.append(next(tt for tt, _ in stamps["skill"] if tt >= t) - t)
+                pushed = wait_for(lambda: [tt for tt, rid in fe.metrics["feedback_shown"] if str(rid) == key], 5,
+                                  "the push", page)
+                to_push.append(pushed[0] - t)
+                to_result.append(next(tt for tt, h in stamps["feedback_result"] if tt >= t and h == want) - t)
                 page.wait_for_timeout(300)
             ctx.close()
     finally:
         live.close()
-    return {"browser_edit_to_meter_s": lat}
+    return {"browser_edit_to_meter_s": lat, "browser_click_to_edit_s": to_edit,
+            "browser_click_to_result_s": to_result, "browser_click_to_push_s": to_push}
 
 
 def main(argv=None) -> int:
@@ -183,6 +204,9 @@ def main(argv=None) -> int:
     for key, label in (("evaluator_cpu_s", "evaluator alone, CPU"), ("evaluator_wall_s", "evaluator alone, wall (baseline)"),
                        ("runner_handle_s", "runner: handle(GuiResize) returns"),
                        ("runner_edit_to_result_s", "runner: edit -> /feedback result"),
+                       ("browser_click_to_edit_s", "browser: Apply -> the edit in the runner"),
+                       ("browser_click_to_result_s", "browser: Apply -> /feedback result"),
+                       ("browser_click_to_push_s", "browser: Apply -> the panel's new text sent"),
                        ("browser_edit_to_meter_s", "browser: Apply -> meter shows the score")):
         xs = res.get(key)
         if not xs:
