@@ -268,7 +268,7 @@ def summary_table(fa: FeedbackAnalysis) -> pd.DataFrame:
 
         rows.append({"condition": f"{c['name']} ({c['id']})", "feedback": "yes" if fb else "no", "n": len(f),
                      "evaluations shown": m("evaluations", 1) if fb else "-",
-                     "first training score": m("first_training_ok") if fb else "-",
+                     "first training score shown": m("first_training_ok") if fb else "-",
                      "final training score": m("final_training_ok") if fb else "-",
                      "final box volume cm^3": m("final_volume_cm3", 0),
                      "test: plans (of 15)": m("test_successes"),

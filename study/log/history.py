@@ -4,7 +4,8 @@
 message once into its typed record (study.log.records) and folds them, in log order, into:
 the participant, the recorded protocol (a study.protocol.Protocol), the assignment and order, the
 simulated flag; per condition (by position) its practice and teaching runs (phase times,
-demonstrations with their keyframes, skill snapshots with reasons, GUI edits, previews, the timer,
+demonstrations with their keyframes, skill snapshots with reasons, GUI edits, previews, live
+feedback evaluations (/feedback), the timer,
 locks, pauses, resumes) and its survey answers; the final survey; the resumes and the segments'
 salvage reports; and the time-ordered list of records for replays and exports.
 
