@@ -172,3 +172,20 @@ def test_result_fields_round_trip_through_the_record():
                                                           "keyframe": 1, "reason": "x"}]}, problems)
     assert isinstance(rec, FeedbackRecord) and rec.n_ok == 3 and rec.scenes[0]["keyframe"] == 1 and not problems
     assert np.isfinite(rec.t_mono)
+
+
+def test_a_resumed_feedback_condition_shows_the_meter_again(tmp_path):
+    clock = Clock()
+    r = Runner(PROTOCOL, "F06", tmp_path, clock=clock, preview="sync", order=ORDER)
+    to_teaching(r)
+    create_natural(r, clock, 0.05)
+    shown = r.view()["feedback_result"]
+    r.close()  # interrupted
+    clock.t += 60
+    again = Runner(PROTOCOL, "F06", tmp_path, clock=clock, preview="sync", resume=True)
+    assert again.phase == "teaching" and again.view()["condition"] == "GF"
+    fb = again.view()["feedback_result"]
+    assert fb is not None and fb["current"] and fb["n_ok"] == shown["n_ok"] and fb["failing"] == shown["failing"]
+    again.close()
+    run = SessionHistory.read(tmp_path / "F06").condition(1).teaching
+    assert len(run.feedback_results) == 4  # three edits, and the restored skill once more
