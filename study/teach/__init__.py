@@ -1,19 +1,15 @@
-"""Teaching in the browser: MuJoCo Studio plugins for the kinesthetic, GUI and K-GUI modes.
+"""The participant's page in the browser, built on viser (the MuJoCo Studio plugins are retired).
 
 One job per module:
-- `app`: launch the web viewer (loopback by default) with the plugins; HOME-independent settings.
-- `scene`: the teaching model (task scene + drag handle + c-keyframe slots).
-- `scene_plugin`: loads that model into Studio and steps it (compliant arm, held arm, preview).
-- `kinesthetic`: New / Record / Hand / End / Discard demonstration, on the sim and viewer side.
-- `gui_editor`: c-keyframe boxes: select, drag, numeric entry, Create / Delete / reorder, Preview.
-- `overlay`: draws boxes, orientation arrows and recorded keyframe markers as extra geoms.
-- `kgui`: after the demonstrations, the learned skill opens in the GUI editor.
-- `experimenter_panel`, `survey_panel`: the session's status, controls and questionnaires.
-- `bridge`: the only way the plugins reach the session: actions in, state out.
-- `runner_session`: the session: `study.runner.Runner` behind the calls the plugins make.
-- `preview`: a runner plan as an arm animation.
-- `messages`: the Studio messages between the viewer and the sim thread.
-
-The front end holds no state of its own: every action goes to the runner (`bridge`,
-`runner_session`), which logs it, and the panels draw what the runner's view says.
+- `app`: `Frontend`, the two servers (participant, experimenter) and the loop that keeps them in
+  step with the runner (`study.runner.Runner`, C1: events in, `view()` and notices out);
+- `security`: loopback by default, the port checked before anything is written, Host/Origin
+  and token filter, no share tunnels;
+- `world`: the task's scene and the Jaco from the MuJoCo model's meshes, posed by forward kinematics;
+- `boxes`: the skill's c-keyframe boxes and the recorded keyframes;
+- `kinesthetic`: the hand gizmo and IK (K, K-GUI);
+- `editor`: the selected box's gizmo and face handles (G, K-GUI's editor);
+- `page`: the participant's controls; `experimenter`: the experimenter's; `surveys`: the forms;
+- `reasons`: a failed preview's reason code as a sentence and a hint;
+- `geometry`: rotations, roll/pitch/yaw and face drags.
 """

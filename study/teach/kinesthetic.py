@@ -1,101 +1,98 @@
-"""Kinesthetic teaching: guide the compliant Jaco with the mouse and record keyframes.
+"""Kinesthetic guiding on a screen: a gizmo on the robot's hand; the arm follows by the project's IK.
 
-The participant double-clicks the orange ball between the fingers, then holds Ctrl and drags with the
-right mouse button (moves) or the left (rotates); the arm follows (see `scene_plugin`). Buttons:
-New demonstration, Record keyframe, Open/Close hand, End demonstration, Discard demonstration.
-Recorded keyframes are drawn as small markers by `overlay`, from the runner's view.
-
-`KinestheticSim` (sim thread) turns the buttons' `TeachActionEvent`s into session calls, reading
-the tool pose from the sim's own data; `KinestheticPanel` (viewer thread) is the panel.
+The participant drags the gizmo's arrows or planes to move the hand and its rings to turn it.
+Each drag step only stores the target (the gizmo's callbacks are async, so the steps keep their
+order); the page's loop (`HandGuide.step`, ~30 times a second) solves IK
+(`ckf.robot.Kinematics.ik`, warm-started from the current joints), draws the arm there and
+reports the joints to the runner (`RobotState`). Nothing else moves the arm: there is no
+physics, so when nothing is dragged the joints are exactly what they were (no drift, also
+while paused: then the gizmo is hidden). At release the gizmo snaps back onto the hand, so
+where the hand could not follow the gizmo does not stay where the hand is not.
 """
 
 from __future__ import annotations
 
-from mujoco.studio import messages, plugin
-from mujoco.studio.dear_imgui import dear_imgui as imgui
+import threading
+import time
 
-from study.teach import ui
-from study.teach.bridge import ActionSim
-from study.teach.messages import TeachActionEvent, TeachSnapshot
+import numpy as np
 
-ACTIONS = ("new_demo", "record_keyframe", "toggle_hand", "end_demo", "discard_demo")
-
-
-class KinestheticSim(ActionSim):
-    ACTIONS = ACTIONS
-
-    def act(self, event: TeachActionEvent, s) -> None:
-        if event.action == "new_demo":
-            s.demonstration_started()
-        elif event.action == "record_keyframe":
-            tm, d = self.ctx.tm, self.handle.data
-            if tm is not None and d is not None:
-                pos, quat = tm.tool_pose(d)
-                s.keyframe_recorded(pos, quat, d.qpos[tm.arm_qpos_adr])
-        elif event.action == "toggle_hand":
-            s.hand_toggled()
-        elif event.action == "end_demo":
-            s.demonstration_ended()
-        elif event.action == "discard_demo":
-            s.demonstration_discarded()
+GIZMO = "/hand_gizmo"
+SEND_EVERY_S = 1 / 30
 
 
-class TeachPanelBase(plugin.ViewerPlugin):
-    """Keeps the latest session state for a panel."""
+class HandGuide:
+    def __init__(self, client_scene, world, send_qpos):
+        """`send_qpos(qpos, final)` reports joints to the runner; returns False if it refused them."""
+        self.world = world
+        self.send_qpos = send_qpos
+        self._lock = threading.Lock()
+        self._target: tuple[np.ndarray, np.ndarray] | None = None
+        self._released = False
+        self._last_send = 0.0
+        self.dragging = False
+        self.unreachable = False
+        self.drag_started_at: float | None = None
+        self.first_motion_s: float | None = None  # drag start -> first arm move (benchmarks)
+        pos, quat = world.fk(world.qpos)
+        self.gizmo = client_scene.add_transform_controls(
+            GIZMO, scale=0.22, line_width=3.0, position=tuple(pos), wxyz=tuple(quat), depth_test=False,
+            disable_sliders=False)
 
-    def __init__(self) -> None:
-        self.st: dict = {}
+        @self.gizmo.on_update
+        async def _(ev) -> None:
+            with self._lock:
+                if ev.phase == "start":
+                    self.dragging = True
+                    self.drag_started_at = time.perf_counter()
+                self._target = (np.array(ev.target.position, float), np.array(ev.target.wxyz, float))
+                if ev.phase == "end":
+                    self._released = True
 
-    @messages.handler
-    def on_teach_snapshot(self, snap: TeachSnapshot) -> None:
-        self.st = snap.state
+    def set_enabled(self, on: bool) -> None:
+        self.gizmo.visible = bool(on)
 
-    def send(self, action: str, index: int = -1, values: tuple = (), text: str = "") -> None:
-        self.viewer.send_to_sim(TeachActionEvent(action, index, tuple(values), text))
+    def snap(self) -> None:
+        """Put the gizmo on the hand (after a drag, a new task, a preview)."""
+        pos, quat = self.world.fk(self.world.qpos)
+        self.gizmo.position = tuple(map(float, pos))
+        self.gizmo.wxyz = tuple(map(float, quat))
 
+    def step(self, enabled: bool) -> bool:
+        """Follow a pending drag target; returns True if the arm moved."""
+        with self._lock:
+            target, released = self._target, self._released
+            self._target, self._released = None, False
+        if target is None and not released:
+            return False
+        if not enabled:
+            self.dragging = False
+            self.snap()
+            return False
+        moved = False
+        if target is not None:
+            pos, quat = target
+            w = self.world
+            r = w.kin.ik(pos, quat, w.qpos, max_iter=40)
+            q = r.qpos if w.kin.within_limits(r.qpos) else None
+            self.unreachable = not r.success and r.pos_error > 0.02
+            if q is not None and not np.allclose(q, w.qpos, atol=1e-9):
+                w.pose(q, w.hand)
+                moved = True
+                if self.first_motion_s is None and self.drag_started_at is not None:
+                    self.first_motion_s = time.perf_counter() - self.drag_started_at
+                now = time.monotonic()
+                if now - self._last_send >= SEND_EVERY_S:
+                    self._last_send = now
+                    self.send_qpos(q, False)
+        if released:
+            self.dragging = False
+            self.send_qpos(self.world.qpos, True)
+            self.snap()
+        return moved
 
-PANEL = (10.0, 250.0, 320.0, 420.0)
-
-
-class KinestheticPanel(TeachPanelBase):
-    @messages.handler
-    def on_build_gui(self, _: messages.BuildGuiEvent) -> None:
-        st = self.st
-        if st.get("mode") != "kinesthetic":
-            return
-        if ui.begin("Kinesthetic teaching", "kinesthetic", *PANEL):
-            self.build_panel_gui(st)
-        imgui.End()
-
-    def build_panel_gui(self, st: dict) -> None:
-        w = PANEL[2] - 20
-        imgui.TextWrapped("Move the arm: double-click the orange ball between the fingers, then hold "
-                          "Ctrl and drag with the right mouse button (move) or left button (rotate).")
-        imgui.Separator()
-        demos = st.get("demonstrations", [])
-        open_ = st.get("demo_open", False)
-        if open_:
-            ui.colored(ui.GREEN, f"Demonstration {len(demos)}: {demos[-1] if demos else 0} keyframes")
-        else:
-            imgui.TextUnformatted(f"{len(demos)} demonstration(s) recorded")
-        if ui.button("New demonstration", "new_demo", w):
-            self.send("new_demo")
-        if ui.button("Record keyframe", "record_keyframe", w):
-            self.send("record_keyframe")
-        hand = st.get("hand", "open")
-        if ui.button("Close hand" if hand == "open" else "Open hand", "toggle_hand", w):
-            self.send("toggle_hand")
-        if ui.button("End demonstration", "end_demo", w, enabled=open_):
-            self.send("end_demo")
-        if ui.button("Discard demonstration", "discard_demo", w, enabled=open_):
-            self.send("discard_demo")
-        imgui.Separator()
-        imgui.TextUnformatted(f"Hand: {hand}")
-        for i, n in enumerate(demos):
-            imgui.TextUnformatted(f"  demo {i + 1}: {n} keyframes")
-        n_ckf = len(st.get("keyframes", []))
-        if n_ckf:
-            imgui.TextUnformatted(f"Skill learned so far: {n_ckf} c-keyframes (blue boxes)")
-        pv = st.get("preview") or {}
-        if pv.get("status") == "error":
-            ui.colored(ui.AMBER, pv.get("message", ""))
+    def remove(self) -> None:
+        try:
+            self.gizmo.remove()
+        except Exception:
+            pass
