@@ -32,6 +32,7 @@ from study.teach import security
 from study.teach.boxes import Boxes
 from study.teach.experimenter import ExperimenterPage
 from study.teach.page import ParticipantPage, SpectatorPage
+from study.teach.practice_scene import PracticeScene
 from study.teach.reasons import preview_outcome
 from study.teach.world import World
 
@@ -64,6 +65,7 @@ class Frontend:
         self._message = ("", "", 0.0)
         self._preview_client = None
         self._closed = False
+        self.practice: PracticeScene | None = None  # a failing practice scene shown (live feedback)
         #: timings for benchmarks/frontend.py (perf_counter seconds)
         self.metrics: dict[str, list] = collections.defaultdict(list)
         runner.subscribe(self.notices.append)
@@ -194,6 +196,13 @@ class Frontend:
             return False, str(e)
         self.view = self.runner.view()
         return True, ""
+
+    def practice_scene_name(self) -> str | None:
+        return self.practice.name if self.practice is not None else None
+
+    def hide_practice_scene(self) -> None:
+        if self.practice is not None:
+            self.practice.hide()
 
     def say(self, text: str, kind: str = "info") -> None:
         self._message = (text, kind, time.monotonic())
@@ -344,6 +353,9 @@ class Frontend:
         self.world = World(self.server.scene, task)
         if self.boxes is None:
             self.boxes = Boxes(self.server.scene, self.on_box_click)
+        if self.practice is None:
+            self.practice = PracticeScene(self.server.scene)
+        self.practice.hide()
         for p in self.pages.values():
             if isinstance(p, ParticipantPage):
                 p.hand.world = self.world
@@ -402,6 +414,12 @@ class Frontend:
                 page.hand.snap()
         elif n.kind == "preview_result":
             self._preview_result(n.data)
+        elif n.kind == "feedback_scene" and self.practice is not None:
+            self.practice.show(n.data.get("scene") or {})
+        elif n.kind == "feedback_result":
+            self.metrics["feedback_result"].append(time.perf_counter())
+        if n.kind == "phase" and self.practice is not None:
+            self.practice.hide()
 
     def _preview_result(self, data: dict) -> None:
         ok, idx, text = preview_outcome(data)

@@ -28,6 +28,7 @@ import numpy as np
 from study import runner as R
 from study.teach import geometry
 from study.teach.editor import BoxEditor
+from study.teach.feedback_panel import FeedbackPanel
 from study.teach.kinesthetic import HandGuide
 from study.teach.surveys import SurveyForm
 
@@ -69,6 +70,7 @@ class ParticipantPage:
         self.instructions = gui.add_markdown("")
         self.howto = gui.add_markdown("")
         self.msg = gui.add_html("")
+        self.feedback = FeedbackPanel(gui, fe, client)  # live robustness feedback (only where the protocol asks)
         # kinesthetic
         self.k_folder = gui.add_folder("Teach by moving the arm")
         with self.k_folder:
@@ -191,6 +193,7 @@ class ParticipantPage:
             self._kin(v, paused)
         if editing:
             self._editor(v, paused)
+        self.feedback.update(v)
 
     def _enter(self, v: dict, editing: bool, kin: bool) -> None:
         phase = v["phase"]
@@ -316,6 +319,7 @@ class ParticipantPage:
     def remove(self) -> None:
         self.hand.remove()
         self.editor.remove()
+        self.feedback.remove()
         try:
             self.gui.reset()
         except Exception:
