@@ -161,8 +161,12 @@ def build_report(path: str | Path, out: str | Path | None = None, *, n_jobs: int
         for paths in figs.values():
             for p in paths:
                 files[p.name] = p
+        from analysis import feedback  # issue 13: the live-feedback section (empty without feedback conditions)
+        fb_blocks, fb_files = feedback.report_section(path, out, table=table, cache_dir=cache, n_jobs=n_jobs,
+                                                      progress=progress, seed=seed, robustness=robustness)
+        files.update(fb_files)
         blocks = _blocks(data, st, tables.table1(table, design),
-                         tables.table2(table, design, with_counts=True), files)
+                         tables.table2(table, design, with_counts=True), files) + fb_blocks
         files["report.md"] = out / "report.md"
         files["report.md"].write_text(_markdown(blocks))
         files["report.html"] = out / "report.html"

@@ -4,7 +4,8 @@
 message once into its typed record (study.log.records) and folds them, in log order, into:
 the participant, the recorded protocol (a study.protocol.Protocol), the assignment and order, the
 simulated flag; per condition (by position) its practice and teaching runs (phase times,
-demonstrations with their keyframes, skill snapshots with reasons, GUI edits, previews, the timer,
+demonstrations with their keyframes, skill snapshots with reasons, GUI edits, previews, live
+feedback evaluations (/feedback), the timer,
 locks, pauses, resumes) and its survey answers; the final survey; the resumes and the segments'
 salvage reports; and the time-ordered list of records for replays and exports.
 
@@ -24,7 +25,7 @@ from pathlib import Path
 from typing import Iterable
 
 from study.log.reader import SegmentEnds, SessionLog, read_ends, read_session
-from study.log.records import (ExperimenterRecord, GuiRecord, KinestheticRecord, PhaseRecord, PreviewRecord,
+from study.log.records import (ExperimenterRecord, FeedbackRecord, GuiRecord, KinestheticRecord, PhaseRecord, PreviewRecord,
                                Record, RobotStateRecord, SessionRecord, SkillRecord, SurveyRecord, TimerRecord,
                                decode)
 from study.log.runs import ConditionHistory, Demonstration, Pause, PhaseRun, SkillSnapshot, SurveyAnswers
@@ -32,7 +33,7 @@ from study.log.runs import ConditionHistory, Demonstration, Pause, PhaseRun, Ski
 __all__ = ["ConditionHistory", "Demonstration", "Pause", "PhaseRun", "Resume", "SessionEnds", "SessionHistory",
            "SkillSnapshot", "SurveyAnswers"]
 
-TEACHING_CHANNELS = ("/teach/kinesthetic", "/teach/gui", "/skill", "/robot/state", "/preview")
+TEACHING_CHANNELS = ("/teach/kinesthetic", "/teach/gui", "/skill", "/robot/state", "/preview", "/feedback")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -281,6 +282,11 @@ class SessionHistory:
         self._activity(run, r)
         (run.previews if r.event == "request" else run.preview_results).append(r)
 
+    def _on_feedback(self, r: FeedbackRecord) -> None:
+        run = self._run_for(r, r.phase, r.position)
+        if run is not None:  # not teaching activity: a background result may land after the last edit
+            run.feedback.append(r)
+
     def _on_robot(self, r: RobotStateRecord) -> None:
         run = self._run_for(r, r.phase)
         if run is None:
@@ -459,4 +465,5 @@ _HANDLERS = {SessionRecord: SessionHistory._on_session, PhaseRecord: SessionHist
              KinestheticRecord: SessionHistory._on_kinesthetic, GuiRecord: SessionHistory._on_gui,
              SkillRecord: SessionHistory._on_skill, PreviewRecord: SessionHistory._on_preview,
              RobotStateRecord: SessionHistory._on_robot, TimerRecord: SessionHistory._on_timer,
-             SurveyRecord: SessionHistory._on_survey, ExperimenterRecord: SessionHistory._on_experimenter}
+             SurveyRecord: SessionHistory._on_survey, ExperimenterRecord: SessionHistory._on_experimenter,
+             FeedbackRecord: SessionHistory._on_feedback}
