@@ -160,7 +160,8 @@ class Design:
         prof_name = plan.profile or (proto.name if proto.name in PROFILES else None)
         return cls(conds, tuple(proto.tasks), float(proto.teaching_limit_s), float(proto.warning_s),
                    tuple(proto.surveys_after_condition), tuple(proto.surveys_final), plan,
-                   PROFILES.get(prof_name, Profile(prof_name or "generic")), plan.between,
+                   PROFILES.get(prof_name, Profile(prof_name or "generic")),
+                   plan.between or (proto.between.factor if getattr(proto, "between", None) else None),
                    proto.name, source or f"the protocol {proto.name!r}"
                    + (f" ({Path(proto.path).name})" if proto.path else ""), proto.sha256)
 

@@ -161,8 +161,8 @@ def robustness_by_task_figure(table: pd.DataFrame, design: Design, out: Path, na
                     ax.bar(x, pct, width_bar * 0.92, color=col[c] if not hatch else "white",
                            edgecolor=col[c], hatch=hatch, alpha=0.55 if not hatch else 1.0, lw=0.6,
                            label=(design.cname(c) + (" (task-valid)" if hatch else "")) if i == 0 else None)
-                    ax.errorbar(x, pct, yerr=[[pct - 100 * lo], [100 * hi - pct]], color="black",
-                                lw=0.6, capsize=1.5)
+                    err = [[max(0.0, pct - 100 * lo)], [max(0.0, 100 * hi - pct)]]  # no -1e-14 at 0 %/100 %
+                    ax.errorbar(x, pct, yerr=err, color="black", lw=0.6, capsize=1.5)
                     ax.annotate(f"n={int(r['skills'])}", (x, 1), ha="center", fontsize=5, rotation=90,
                                 va="bottom")
                     if not hatch:

@@ -294,6 +294,9 @@ def _fit_design(rows: list[dict], design: Design) -> tuple[list[dict], list[Prob
         if r.pop("_pre_missing", False) and design.mode(r["condition"]) == "kgui":
             problems.append(Problem("no_skill", "no pre-edit skill (before the GUI edits); left out "
                                     "of the before/after comparison", r["participant"], r["condition"]))
+        group = r.pop("_group", None)   # the recorded between-subjects level, in the factor's column
+        if design.between and group is not None and r.get(design.between) is None:
+            r[design.between] = group
         raw = r.pop("_preference_raw", None)
         if raw is not None:
             r["preference"] = design.condition_id(raw)
@@ -406,6 +409,7 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem], dict]:
                "locked": run.locked if run.exited or run.timer else None,
                "n_demonstrations": len(run.completed_demonstrations),
                "n_gui_edits": len(run.gui_edits), "preference": None, "_preference_raw": pref_raw,
+               "_group": h.group,
                "source": str(pdir)}
         cond_comments = [r.answer for r in c.survey.records if r.instrument == "comments"]
         row["comments"] = "; ".join(filter(None, ["; ".join(str(a) for a in map(_answer, cond_comments)

@@ -9,6 +9,10 @@
   among COMPLETED sessions; ties go to the order least often among sessions started but not
   completed (so two people run back to back differ), then to the lowest index. Withdrawn
   (incomplete) sessions therefore never unbalance the completed set.
+- with a between-subjects factor (`levels`, the protocol's `[between]`), the level is chosen first,
+  by the same rule (least used among completed sessions, then among started ones, then the
+  protocol's level order), and the order is then balanced among that level's sessions only, so
+  each group is counterbalanced in itself.
 - `scan_sessions(root)`: which orders the sessions under `root` used and whether they completed,
   from each session's start and end only (O(1) records per session).
 """
@@ -70,15 +74,20 @@ class Assignment:
     method: str
     seed: int
     counts: tuple[int, ...]  # completed sessions per order when this one was assigned
+    group: str | None = None  # the between-subjects level, when the protocol declares a factor
 
     def to_dict(self) -> dict:
-        return {"order": list(self.order), "order_index": self.order_index, "tasks": list(self.tasks),
-                "method": self.method, "seed": self.seed, "completed_counts": list(self.counts)}
+        d = {"order": list(self.order), "order_index": self.order_index, "tasks": list(self.tasks),
+             "method": self.method, "seed": self.seed, "completed_counts": list(self.counts)}
+        if self.group is not None:
+            d["group"] = self.group
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "Assignment":
         return cls(tuple(d["order"]), int(d.get("order_index", -1)), tuple(d.get("tasks", ())),
-                   str(d.get("method", "")), int(d.get("seed", 0)), tuple(d.get("completed_counts", ())))
+                   str(d.get("method", "")), int(d.get("seed", 0)), tuple(d.get("completed_counts", ())),
+                   str(d["group"]) if d.get("group") is not None else None)
 
 
 def choose_order(orders: Sequence[tuple[str, ...]], completed: Sequence[Sequence[str]],
@@ -102,6 +111,7 @@ class SessionSummary:
     participant: str
     order: tuple[str, ...] | None
     completed: bool
+    group: str | None = None
 
 
 def scan_sessions(root: str | Path, exclude: str | None = None) -> list[SessionSummary]:
@@ -122,14 +132,21 @@ def scan_sessions(root: str | Path, exclude: str | None = None) -> list[SessionS
             ends = SessionHistory.read_ends(folder)
         except Exception:  # an unreadable folder is not a session in use
             continue
-        out.append(SessionSummary(folder.name, ends.order, ends.completed))
+        out.append(SessionSummary(folder.name, ends.order, ends.completed, ends.group))
     return out
 
 
 def assign(conditions: Sequence[str], tasks: Sequence[str], sessions: Sequence[SessionSummary] = (),
-           method: str = "auto", seed: int = 0) -> Assignment:
+           method: str = "auto", seed: int = 0, levels: Sequence[str] = ()) -> Assignment:
+    group = None
+    if levels:
+        gi, _ = choose_order([(lv,) for lv in levels], [(s.group,) for s in sessions if s.completed],
+                             [(s.group,) for s in sessions if not s.completed])
+        group = levels[gi]
+        sessions = [s for s in sessions if s.group == group]
     orders = order_set(conditions, method, seed)
     completed = [s.order for s in sessions if s.completed and s.order]
     started = [s.order for s in sessions if not s.completed and s.order]
     i, counts = choose_order(orders, completed, started)
-    return Assignment(orders[i], i, tuple(tasks), resolve_method(len(conditions), method), seed, tuple(counts))
+    return Assignment(orders[i], i, tuple(tasks), resolve_method(len(conditions), method), seed, tuple(counts),
+                      group)

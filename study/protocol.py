@@ -9,6 +9,10 @@ not finite positive numbers of seconds, a warning not before the limit, a tick i
 [MIN_TICK_S, MAX_TICK_S], condition ids that are empty, not safe in a file name or duplicated
 (also when differing only in case), a file that is not UTF-8 text, larger than MAX_FILE_BYTES or
 nested deeper than TOML's parser allows, and numbers too large to be meant.
+
+An optional `[between]` table declares a between-subjects factor (`factor = "group"` and two or more
+`[[between.levels]]` with `id` and `name`): each new participant is assigned a level
+(study.counterbalance), the start record carries it, and the analysis tests condition x factor.
 """
 
 from __future__ import annotations
@@ -67,6 +71,24 @@ class Condition:
 
 
 @dataclasses.dataclass(frozen=True)
+class Level:
+    id: str
+    name: str
+
+
+@dataclasses.dataclass(frozen=True)
+class BetweenFactor:
+    """A between-subjects factor (`[between]`): each participant is assigned one level, balanced."""
+
+    factor: str                  # the column the analysis names it by, e.g. "group"
+    levels: tuple[Level, ...]
+
+    @property
+    def level_ids(self) -> tuple[str, ...]:
+        return tuple(lv.id for lv in self.levels)
+
+
+@dataclasses.dataclass(frozen=True)
 class Protocol:
     name: str
     title: str
@@ -89,6 +111,7 @@ class Protocol:
     raw: dict
     path: str = ""
     sha256: str = ""
+    between: BetweenFactor | None = None
 
     @property
     def condition_ids(self) -> tuple[str, ...]:
@@ -193,6 +216,7 @@ _EXAMPLES = {
     "order": "order = [\"platter\", \"pour\", \"box\"]", "task": "task = \"practice\"",
     "instructions": "a [practice.instructions] table with one text per mode, e.g. kinesthetic = \"...\"",
     "teaching_limit_s": "teaching_limit_s = 600", "warning_s": "warning_s = 540",
+    "factor": "factor = \"group\"", "levels": "[[between.levels]] tables (id, name), two or more",
 }
 
 
@@ -247,7 +271,7 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
     c = _Checker(lines)
     top = c.table(data, (), {"study": True, "introduction": False, "conditions": True, "tasks": True,
                              "counterbalance": False, "practice": True, "timing": True, "surveys": True,
-                             "analysis": False})
+                             "analysis": False, "between": False})
     out: dict[str, Any] = {}
 
     st = c.table(top.get("study", {}), ("study",), {"name": True, "title": False, "participants": False})
@@ -372,11 +396,57 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
             else:
                 good.append(n)
         out["surveys_after_condition" if key == "after_condition" else "surveys_final"] = tuple(good)
+    out["between"] = _between(c, top["between"]) if "between" in top else None
+    plan_between = top.get("analysis", {}).get("between") if isinstance(top.get("analysis"), dict) else None
+    if out["between"] is not None and isinstance(plan_between, str) and plan_between != out["between"].factor:
+        c.err(("analysis", "between"), f"names {plan_between!r} but [between] declares the factor "
+                                       f"{out['between'].factor!r}. Fix: remove [analysis] between (the "
+                                       "declared factor is analysed) or make the two agree")
     from study import analysis_plan  # the declared analysis plan ([analysis]), its own module
     for path, message in analysis_plan.problems(top.get("analysis"), len(cond_objs),
                                                 out["surveys_after_condition"] + out["surveys_final"]):
         c.err(path, message)
     return c.issues, out
+
+
+#: What the analysis already names; a between factor of the same name would overwrite it.
+_TAKEN_COLUMNS = ("participant", "condition", "mode", "position", "order", "task", "skill", "source", "locked",
+                  "teaching_time_s", "difficulty", "preference", "comments", "skill_file", "skill_hash")
+_TAKEN_PREFIXES = ("tlx_", "sus_", "env_", "pre_edit_", "n_")
+
+
+def _between(c: _Checker, data: Any) -> BetweenFactor | None:
+    """The `[between]` table: factor = "group" and two or more [[between.levels]] (id, name)."""
+    p = ("between",)
+    bt = c.table(data, p, {"factor": True, "levels": True})
+    factor = c.typed(bt, p, "factor", (str,), "")
+    taken = factor.lower() in _TAKEN_COLUMNS or factor.lower().startswith(_TAKEN_PREFIXES)
+    if "factor" in bt and isinstance(bt["factor"], str) and (not CONDITION_ID.fullmatch(factor) or taken):
+        c.err(p + ("factor",), f"{factor!r} cannot name the between-subjects factor (it is a column of the "
+                               f"analysis{'; that column exists already' if taken else ''}). Fix: use 1-16 "
+                               "letters, digits or '_', starting with a letter, not a measure's name, e.g. "
+                               "factor = \"group\"")
+    levels = bt.get("levels", [])
+    if "levels" in bt and (not isinstance(levels, list) or len(levels) < 2):
+        c.err(p + ("levels",), "expected two or more [[between.levels]] tables (a factor with one level "
+                               "compares nothing). Fix: add a [[between.levels]] table (id, name) per group")
+        levels = levels if isinstance(levels, list) else []
+    out, seen = [], set()
+    for i, lv in enumerate(levels):
+        q = p + ("levels", i)
+        lv = c.table(lv, q, {"id": True, "name": False})
+        lid = c.typed(lv, q, "id", (str,), "")
+        if "id" in lv and isinstance(lv["id"], str) and not CONDITION_ID.fullmatch(lid):
+            c.err(q + ("id",), f"{lid!r} is not a short id (it is written in file names and the log). Fix: "
+                               "use 1-16 letters, digits or '_', starting with a letter, e.g. id = \"A\"")
+        if lid and lid.lower() in seen:
+            c.err(q + ("id",), f"duplicate level id {lid!r} (ids must differ also when case is ignored). "
+                               "Fix: give each level its own id")
+        seen.add(lid.lower())
+        out.append(Level(lid, c.typed(lv, q, "name", (str,), lid, "text in quotes") or lid))
+    if not factor or len(out) < 2:
+        return None
+    return BetweenFactor(factor, tuple(out))
 
 
 def _seconds(c: _Checker, table: dict, key: str, default: float, low: float, high: float, example: str) -> float | None:

@@ -56,6 +56,7 @@ class SessionEnds:
     order: tuple[str, ...] | None
     completed: bool
     records_read: int
+    group: str | None = None  # the between-subjects level the start recorded
 
 
 class SessionHistory:
@@ -121,9 +122,10 @@ class SessionHistory:
         order = None
         if isinstance(start, SessionRecord) and isinstance(start.assignment, dict):
             order = tuple(str(c) for c in start.assignment.get("order") or ()) or None
+        group = _group(start) if isinstance(start, SessionRecord) else None
         return SessionEnds(str(path), start.participant if isinstance(start, SessionRecord) else None,
                            start if isinstance(start, SessionRecord) else None, order, bool(completed),
-                           ends.records_read)
+                           ends.records_read, group)
 
     # -- the fold ---------------------------------------------------------------------------------
     def _add(self, r: Record) -> None:
@@ -355,6 +357,12 @@ class SessionHistory:
         return tuple(c.task or "" for c in self.conditions)
 
     @property
+    def group(self) -> str | None:
+        """The between-subjects level the session was assigned (None when the protocol declares none)."""
+        r = self.design_record
+        return _group(r) if r is not None else None
+
+    @property
     def simulated(self) -> bool | dict:
         r = self.design_record
         return (r.simulated or False) if r is not None else False
@@ -467,3 +475,11 @@ _HANDLERS = {SessionRecord: SessionHistory._on_session, PhaseRecord: SessionHist
              RobotStateRecord: SessionHistory._on_robot, TimerRecord: SessionHistory._on_timer,
              SurveyRecord: SessionHistory._on_survey, ExperimenterRecord: SessionHistory._on_experimenter,
              FeedbackRecord: SessionHistory._on_feedback}
+
+
+def _group(r: SessionRecord) -> str | None:
+    """The level a start (or resume) record names: its `group` field, else its assignment's."""
+    if r.group is not None:
+        return str(r.group)
+    a = r.assignment if isinstance(r.assignment, dict) else {}
+    return str(a["group"]) if a.get("group") is not None else None

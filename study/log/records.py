@@ -82,6 +82,8 @@ class SessionRecord(Record):
     software: dict | None = fld("versions of Python and the libraries that wrote the log")
     simulated: bool | dict | None = fld("false for a person's session; for a simulated one the teacher's "
                                         "parameters and seed")
+    group: str | None = fld("the between-subjects level assigned (an id of the protocol's [between] "
+                            "levels); absent when the protocol declares no between-subjects factor")
     segment: int | None = fld("index of the log file: 0 for session.mcap, k for session.k.mcap", "index")
     gap: dict | None = fld("on interrupted: what the resume found and restored (last_t_mono, gap_s, phase, "
                            "teaching_time_s, ...)")

@@ -142,6 +142,8 @@ def session_metadata(msg: dict) -> dict[str, str]:
            "platform": platform.platform(), "python": platform.python_version()}
     if isinstance(msg.get("segment"), int):
         out["segment"] = str(msg["segment"])
+    if msg.get("group") is not None:  # the between-subjects level
+        out["group"] = str(msg["group"])
     for k, v in (msg.get("software") or {}).items() if isinstance(msg.get("software"), dict) else ():
         out[f"version.{k}"] = str(v)
     return out

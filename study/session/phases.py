@@ -124,11 +124,14 @@ class Runner:
             order = tuple(order)
             if sorted(order) != sorted(p.condition_ids):
                 raise ValueError(f"order {order} is not a permutation of {p.condition_ids}")
-            self.assignment = Assignment(order, -1, p.tasks, "fixed", 0, ())
+        levels = p.between.level_ids if p.between else ()
+        sessions = scan_sessions(self.root, exclude=self.participant) if order is None or levels else []
+        if order is not None:  # a fixed order still gets its balanced between-subjects level
+            group = assign(p.condition_ids, p.tasks, sessions, levels=levels).group if levels else None
+            self.assignment = Assignment(order, -1, p.tasks, "fixed", 0, (), group)
         else:
-            sessions = scan_sessions(self.root, exclude=self.participant)
             self.assignment = assign(p.condition_ids, p.tasks, sessions, p.counterbalance_method,
-                                     p.counterbalance_seed)
+                                     p.counterbalance_seed, levels)
         self.steps = build_steps(p, self.assignment.order)
         self.timer = TeachingTimer(p.teaching_limit_s, p.warning_s, p.tick_s)
         self._t_offset, self._clock0 = 0.0, self._clock()
@@ -143,7 +146,8 @@ class Runner:
         p = self.protocol
         return {"protocol": p.to_dict(), "protocol_path": p.path, "protocol_sha256": p.sha256,
                 "assignment": self.assignment.to_dict(), "software": software_versions(),
-                "simulated": self.simulated if self.simulated else False}
+                "simulated": self.simulated if self.simulated else False,
+                **({"group": self.assignment.group} if self.assignment.group is not None else {})}
 
     def _open_writer(self, background_flush: bool) -> SessionWriter:
         try:
