@@ -77,4 +77,17 @@ def result(t: dict[str, Any]) -> str:
         return (f"t({dfnum(t['df'])}) = {num(stat)}, {p(t['p_value'])}{adj}, "
                 f"mean difference = {num(t.get('estimate'))}{ci(t.get('estimate_ci'))}, "
                 f"d_z = {num(es)}{ci(t.get('ci95'))}")
+    if test == "mixed_anova":  # every term of pingouin's table: the factor, condition, their interaction
+        rows = t.get("details", {}).get("table") or []
+        factor = next((str(r.get("Source")) for r in rows if r.get("Source") not in ("condition", "Interaction")),
+                      "factor")
+        terms = []
+        for row in rows:
+            if row.get("F") is None or row.get("p_unc") is None:
+                continue
+            src = f"condition x {factor}" if row.get("Source") == "Interaction" else str(row.get("Source"))
+            terms.append(f"{src}: F({dfnum(row.get('DF1'))}, {dfnum(row.get('DF2'))}) = {num(row['F'])}, "
+                         f"{p(row['p_unc'])}, partial eta2 = {bounded(row.get('np2'))}")
+        if terms:
+            return "; ".join(terms) + f"; N = {n}"
     return f"{num(stat)}, {p(t['p_value'])}"

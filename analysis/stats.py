@@ -160,7 +160,7 @@ def between_test(table: pd.DataFrame, measure: str, design: Design) -> TestResul
         res.df = [float(inter["DF1"]), float(inter["DF2"])]
         res.effect_size = float(inter["np2"])
     res.details["table"] = clean(a.to_dict("records"))
-    res.note = "statistic, df and p are the condition x group interaction; the table has every term"
+    res.note = f"the test's statistic, df and p are the condition x {col} interaction's"
     return res
 
 

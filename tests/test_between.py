@@ -121,7 +121,9 @@ def test_simulate_four_participants_then_analyze(tmp_path, capsys):
     capsys.readouterr()
     md = (rep / "report.md").read_text()
     lines = [ln for ln in md.splitlines() if "difficulty: mixed ANOVA (condition x group)" in ln]
-    assert lines and "p = " in lines[0] and "n = 4" in lines[0], md[-3000:]
+    assert lines and "N = 4" in lines[0], md[-3000:]
+    for term in ("group: F(1, 2) = ", "condition: F(1, 2) = ", "condition x group: F(1, 2) = "):
+        assert term in lines[0], lines[0]     # every term of the mixed ANOVA, with its df
     tidy = (rep / "tidy.csv").read_text().splitlines()
     assert "group" in tidy[0].split(",")                  # the recorded level, in the factor's column
     assert sum(",novice," in ln for ln in tidy[1:]) == sum(",expert," in ln for ln in tidy[1:]) == 4
