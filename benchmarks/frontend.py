@@ -92,7 +92,8 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
             cam = live.client().camera
             w = fe.world
             # drag-to-arm: each mouse move of a drag -> the arm drawn at new joints (qpos changes)
-            arm, fps = [], []
+            arm, fps, stages = [], [], []
+            guide = fe.controller_page().hand
             for k in range(n_drags):
                 pos, quat = w.fk(w.qpos)
                 m = geometry.matrix(quat)
@@ -113,12 +114,17 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
                         time.sleep(0.002)
                     if not np.array_equal(w.qpos, q0):
                         arm.append(time.perf_counter() - t)
+                        st = next((x for x in list(guide.stages) if x[0] > t), None)
+                        if st is not None:  # mouse -> callback, callback -> loop step, IK, pose sent
+                            stages.append((st[0] - t, st[1] - st[0], st[2] - st[1], st[3] - st[2]))
                     page.wait_for_timeout(30)
                 fps.append((page.evaluate("window.__frames") - f0) / (time.perf_counter() - tf))
                 page.mouse.up()
                 page.wait_for_timeout(300)
             res["fps_during_drag"] = float(np.median(fps))
             res["drag_to_arm_s"] = arm
+            res["drag_stages_s"] = stages
+            res["link_updates_sent"] = w.updates_sent
             for _ in range(n_clicks - 1):
                 lat.append(click_to_log("Record keyframe", "/teach/kinesthetic", "keyframe_recorded"))
             res["button_to_log_s"] = lat
@@ -147,7 +153,8 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
             res["drag_release_to_log_s"] = edit
             fe.act(R.GuiMove([0.45, 0.0, 0.12], index=0))  # back where it plans
             print("planned at", runner.skill.keyframes[0])
-            prev, results = [], []
+            prev, results, outcomes = [], [], []
+            runner.subscribe(lambda n: outcomes.append(n.data) if n.kind == "preview_result" else None)
             for _ in range(3):
                 n0 = len(fe.metrics["preview_motion"])
                 r0 = sum(1 for _, c, e in times if c == "/preview" and e == "result")
@@ -165,6 +172,10 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
                     prev.append(fe.metrics["preview_motion"][n0] - t)
             res["preview_click_to_motion_s"] = prev
             res["preview_click_to_result_s"] = results
+            res["preview_outcomes"] = [{"success": (o.get("plan") or {}).get("success"), "error": o.get("error"),
+                                        "reason": (o.get("plan") or {}).get("reason"),
+                                        "waypoints": len((o.get("plan") or {}).get("times") or [])}
+                                       for o in outcomes]
             ctx.close()
     finally:
         live.close()
@@ -173,6 +184,9 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
 
 def summarize(r: dict) -> dict:
     out = {"fps_during_drag": r.get("fps_during_drag")}
+    st = np.asarray(r.get("drag_stages_s") or [], float).reshape(-1, 4)
+    for j, k in enumerate(("mouse_to_callback_s", "callback_to_loop_s", "ik_s", "pose_send_s")):
+        out[k] = (pct(st[:, j], 50), pct(st[:, j], 90), len(st))
     for k in ("button_to_log_s", "drag_to_arm_s", "drag_release_to_log_s", "preview_click_to_motion_s",
               "preview_click_to_result_s"):
         v = r.get(k) or []
@@ -197,11 +211,12 @@ def main() -> None:
     ss = summarize(studio) if studio else None
     targets = {"fps_during_drag": ">= 20", "button_to_log_s": "p50 <= 0.100", "drag_to_arm_s": "p50 <= 0.100",
                "drag_release_to_log_s": "-", "preview_click_to_motion_s": "p50 <= 0.300",
-               "preview_click_to_result_s": "-"}
+               "preview_click_to_result_s": "-", "mouse_to_callback_s": "-", "callback_to_loop_s": "-",
+               "ik_s": "-", "pose_send_s": "-"}
 
     def fmt(x):
         if isinstance(x, tuple):
-            return "-" if x[0] is None else f"p50 {x[0] * 1e3:.0f} ms, p90 {x[1] * 1e3:.0f} ms (n={x[2]})"
+            return "-" if x[0] is None else f"p50 {x[0] * 1e3:.1f} ms, p90 {x[1] * 1e3:.1f} ms (n={x[2]})"
         return "-" if x is None else f"{x:.1f}"
 
     print(f"{'figure':28s} {'viser':34s} {'Studio':34s} {'viser/Studio':12s} target")

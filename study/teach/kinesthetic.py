@@ -12,6 +12,7 @@ where the hand could not follow the gizmo does not stay where the hand is not.
 
 from __future__ import annotations
 
+import collections
 import threading
 import time
 
@@ -34,6 +35,9 @@ class HandGuide:
         self.unreachable = False
         self.drag_started_at: float | None = None
         self.first_motion_s: float | None = None  # drag start -> first arm move (benchmarks)
+        # per arm move: (target arrived, loop step began, IK solved, arm pose sent), perf_counter s
+        self.stages: collections.deque = collections.deque(maxlen=2000)
+        self._target_at = 0.0
         pos, quat = world.fk(world.qpos)
         self.gizmo = client_scene.add_transform_controls(
             GIZMO, scale=0.22, line_width=3.0, position=tuple(pos), wxyz=tuple(quat), depth_test=False,
@@ -46,6 +50,7 @@ class HandGuide:
                     self.dragging = True
                     self.drag_started_at = time.perf_counter()
                 self._target = (np.array(ev.target.position, float), np.array(ev.target.wxyz, float))
+                self._target_at = time.perf_counter()
                 if ev.phase == "end":
                     self._released = True
 
@@ -60,8 +65,9 @@ class HandGuide:
 
     def step(self, enabled: bool) -> bool:
         """Follow a pending drag target; returns True if the arm moved."""
+        t_step = time.perf_counter()
         with self._lock:
-            target, released = self._target, self._released
+            target, released, t_target = self._target, self._released, self._target_at
             self._target, self._released = None, False
         if target is None and not released:
             return False
@@ -74,11 +80,13 @@ class HandGuide:
             pos, quat = target
             w = self.world
             r = w.kin.ik(pos, quat, w.qpos, max_iter=40)
+            t_ik = time.perf_counter()
             q = r.qpos if w.kin.within_limits(r.qpos) else None
             self.unreachable = not r.success and r.pos_error > 0.02
             if q is not None and not np.allclose(q, w.qpos, atol=1e-9):
                 w.pose(q, w.hand)
                 moved = True
+                self.stages.append((t_target, t_step, t_ik, time.perf_counter()))
                 if self.first_motion_s is None and self.drag_started_at is not None:
                     self.first_motion_s = time.perf_counter() - self.drag_started_at
                 now = time.monotonic()

@@ -9,6 +9,8 @@ the arm drawn is exactly the arm the runner's joint angles describe.
 
 from __future__ import annotations
 
+import contextlib
+
 import mujoco
 import numpy as np
 
@@ -35,6 +37,8 @@ class World:
         self.api = scene_api
         self.arm_bodies: list[int] = []
         self.frames: dict[int, object] = {}
+        self._sent: dict[int, tuple[tuple[float, ...], tuple[float, ...]]] = {}  # body -> pose last sent
+        self.updates_sent = 0  # link pose updates sent (benchmarks)
         self.nodes: list = []
         self.home = np.array(self.scene_obj.home_qpos, float)
         self.kin.set_qpos(self.home)
@@ -117,10 +121,28 @@ class World:
         self.kin.set_hand(hand if hand in robot.HAND_QPOS else "open")
         mujoco.mj_kinematics(self.model, self.data)
         d = self.data
-        for b in self.arm_bodies:
-            f = self.frames[b]
-            f.position = tuple(map(float, d.xpos[b]))
-            f.wxyz = tuple(map(float, d.xquat[b]))
+        # only the links whose pose changed (the base never moves; a wrist turn moves three links),
+        # all in one atomic message window so the browser never draws half an arm, sent at once
+        # rather than at the end of viser's 1/60 s window
+        with self._atomic():
+            for b in self.arm_bodies:
+                p, r = tuple(map(float, d.xpos[b])), tuple(map(float, d.xquat[b]))
+                if not force and self._sent.get(b) == (p, r):
+                    continue
+                self._sent[b] = (p, r)
+                f = self.frames[b]
+                f.position, f.wxyz = p, r
+                self.updates_sent += 1
+        self._flush()
+
+    def _atomic(self):
+        ws = getattr(self.api, "_websock_interface", None)  # viser's scene API: the server or one client
+        return ws.atomic() if ws is not None and hasattr(ws, "atomic") else contextlib.nullcontext()
+
+    def _flush(self) -> None:
+        ws = getattr(self.api, "_websock_interface", None)
+        if ws is not None and hasattr(ws, "flush"):
+            ws.flush()
 
     def remove(self) -> None:
         for n in self.nodes:
