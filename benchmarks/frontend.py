@@ -93,7 +93,7 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
             w = fe.world
             # drag-to-arm: each mouse move of a drag -> the arm drawn at new joints (qpos changes)
             arm, fps, stages = [], [], []
-            guide = fe.controller_page().hand
+            guide = fe.controller_page().hand  # (stages: absent in trees before the perf branch)
             for k in range(n_drags):
                 pos, quat = w.fk(w.qpos)
                 m = geometry.matrix(quat)
@@ -114,7 +114,7 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
                         time.sleep(0.002)
                     if not np.array_equal(w.qpos, q0):
                         arm.append(time.perf_counter() - t)
-                        st = next((x for x in list(guide.stages) if x[0] > t), None)
+                        st = next((x for x in list(getattr(guide, "stages", ())) if x[0] > t), None)
                         if st is not None:  # mouse -> callback, callback -> loop step, IK, pose sent
                             stages.append((st[0] - t, st[1] - st[0], st[2] - st[1], st[3] - st[2]))
                     page.wait_for_timeout(30)
@@ -124,7 +124,7 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
             res["fps_during_drag"] = float(np.median(fps))
             res["drag_to_arm_s"] = arm
             res["drag_stages_s"] = stages
-            res["link_updates_sent"] = w.updates_sent
+            res["link_updates_sent"] = getattr(w, "updates_sent", None)
             for _ in range(n_clicks - 1):
                 lat.append(click_to_log("Record keyframe", "/teach/kinesthetic", "keyframe_recorded"))
             res["button_to_log_s"] = lat
@@ -133,7 +133,11 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
             button(page, "Edit the keyframes").click()
             wait_for(lambda: runner.view()["editor_open"], 30, "the editor", page)
             # a box of our own, reachable: drag-to-log on it, then previews
-            fe.act(R.GuiCreate(center=[0.45, 0.0, 0.12], half_extents=[0.04] * 3))
+            # the hand's orientation at home, not the dragged hand's (GuiCreate's default copies the
+            # last keyframe's, which the drags above may have turned out of reach: the previews of
+            # the first version of this benchmark all failed "outside_workspace", so none moved)
+            fe.act(R.GuiCreate(center=[0.45, 0.0, 0.12], half_extents=[0.04] * 3,
+                               orientation=list(w.fk(w.home)[1]), hand="open"))
             for i in range(len(runner.skill.keyframes) - 1):
                 fe.act(R.GuiDelete(index=0))
             fe.act(R.GuiSelect(0))

@@ -76,3 +76,33 @@ def drag_face(center, rotation, half_extents, axis: int, sign: int, face_pos, mi
     extent = max(float(np.dot(np.asarray(face_pos, float) - opposite, n)), 2 * min_half)
     h[axis] = extent / 2
     return opposite + n * h[axis], h
+
+
+def cluster_mesh(vertices, faces, cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """A lower-detail copy of a triangle mesh by vertex clustering (Rossignac-Borrel).
+
+    Vertices are binned on a grid of `cell` metres; each occupied cell becomes one vertex at the
+    mean of its members; triangles whose corners fall in fewer than three cells vanish, and
+    duplicates are dropped. Detail finer than `cell` goes, the silhouette stays within `cell` of
+    the original (the drawn arm only: planning and FK keep the model's own meshes).
+    """
+    v = np.asarray(vertices, float)
+    f = np.asarray(faces, np.int64)
+    if cell <= 0 or len(f) == 0:
+        return v.copy(), f.copy()
+    keys = np.floor((v - v.min(axis=0)) / cell).astype(np.int64)
+    _, label, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    label = label.reshape(-1)
+    nv = len(counts)
+    out_v = np.zeros((nv, 3))
+    np.add.at(out_v, label, v)
+    out_v /= counts[:, None]
+    g = label[f]
+    keep = (g[:, 0] != g[:, 1]) & (g[:, 1] != g[:, 2]) & (g[:, 0] != g[:, 2])
+    g = g[keep]
+    _, first = np.unique(np.sort(g, axis=1), axis=0, return_index=True)
+    g = g[np.sort(first)]
+    used = np.unique(g)
+    remap = np.full(nv, -1, np.int64)
+    remap[used] = np.arange(len(used))
+    return out_v[used].astype(np.float32), remap[g].astype(np.int32)

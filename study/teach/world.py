@@ -17,8 +17,18 @@ import numpy as np
 from ckf import robot  # sets MUJOCO_GL before dm_control is imported  # noqa: F401
 from ckf import scenes
 
+from . import geometry
+
 ARM_ROOT = "/arm"
 STATIC_ROOT = "/world"
+# Drawn arm meshes are clustered on a grid this fine (metres; 0 = the model's own meshes). The
+# browser renders in software on the study machines, and the Jaco's 14 mesh geoms (13 000 faces)
+# cost about as much of each frame as the rest of the scene; see benchmarks/README.md.
+MESH_CELL_M = 0.008
+MESH_MATERIAL = "standard"
+# The floor grid is drawn this wide at most (metres, centred under the robot): a software-rendered
+# grid shader costs per pixel, and the model's 6 m floor filled the view far past the table.
+FLOOR_GRID_M = 2.4
 
 
 def _rgb(rgba) -> tuple[int, int, int]:
@@ -87,9 +97,9 @@ class World:
             mid = m.geom_dataid[g]
             v0, nv = m.mesh_vertadr[mid], m.mesh_vertnum[mid]
             f0, nf = m.mesh_faceadr[mid], m.mesh_facenum[mid]
-            return api.add_mesh_simple(name, m.mesh_vert[v0:v0 + nv].copy(), m.mesh_face[f0:f0 + nf].copy(),
-                                       color=color, flat_shading=False, cast_shadow=False, receive_shadow=False,
-                                       **kw)
+            verts, faces = geometry.cluster_mesh(m.mesh_vert[v0:v0 + nv], m.mesh_face[f0:f0 + nf], MESH_CELL_M)
+            return api.add_mesh_simple(name, verts, faces, color=color, flat_shading=False, material=MESH_MATERIAL,
+                                       cast_shadow=False, receive_shadow=False, **kw)
         if t == mujoco.mjtGeom.mjGEOM_BOX:
             return api.add_box(name, color=color, dimensions=tuple(2 * float(s) for s in size), cast_shadow=False,
                                receive_shadow=False, **kw)
@@ -102,7 +112,8 @@ class World:
                                      receive_shadow=False, **kw)
         if t == mujoco.mjtGeom.mjGEOM_PLANE:
             kw.pop("opacity", None)
-            return api.add_grid(name, width=2 * float(size[0]), height=2 * float(size[1]), plane="xy",
+            return api.add_grid(name, width=min(2 * float(size[0]), FLOOR_GRID_M),
+                                height=min(2 * float(size[1]), FLOOR_GRID_M), plane="xy",
                                 cell_size=0.25, section_size=1.0, position=kw["position"])
         return None
 
