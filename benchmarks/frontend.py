@@ -133,11 +133,7 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
             button(page, "Edit the keyframes").click()
             wait_for(lambda: runner.view()["editor_open"], 30, "the editor", page)
             # a box of our own, reachable: drag-to-log on it, then previews
-            # the hand's orientation at home, not the dragged hand's (GuiCreate's default copies the
-            # last keyframe's, which the drags above may have turned out of reach: the previews of
-            # the first version of this benchmark all failed "outside_workspace", so none moved)
-            fe.act(R.GuiCreate(center=[0.45, 0.0, 0.12], half_extents=[0.04] * 3,
-                               orientation=list(w.fk(w.home)[1]), hand="open"))
+            fe.act(R.GuiCreate(center=[0.45, 0.0, 0.12], half_extents=[0.04] * 3))
             for i in range(len(runner.skill.keyframes) - 1):
                 fe.act(R.GuiDelete(index=0))
             fe.act(R.GuiSelect(0))
@@ -155,8 +151,13 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
                                 [n0:], 10, "the edit in the log", page)
                 edit.append(hits[0] - t)
             res["drag_release_to_log_s"] = edit
-            fe.act(R.GuiMove([0.45, 0.0, 0.12], index=0))  # back where it plans
-            print("planned at", runner.skill.keyframes[0])
+            # a fresh box where it plans: the drags above may also have turned the box or its hand (the
+            # first version of this benchmark only moved it back, and every preview then failed
+            # "outside_workspace", so no motion was ever timed)
+            print("after the drags:", runner.view().get("skill", {}).get("keyframes"))
+            fe.act(R.GuiDelete(index=0))
+            fe.act(R.GuiCreate(center=[0.45, 0.0, 0.12], half_extents=[0.04] * 3))
+            fe.act(R.GuiSelect(0))
             prev, results, outcomes = [], [], []
             runner.subscribe(lambda n: outcomes.append(n.data) if n.kind == "preview_result" else None)
             for _ in range(3):
@@ -178,7 +179,10 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
             res["preview_click_to_result_s"] = results
             res["preview_outcomes"] = [{"success": (o.get("plan") or {}).get("success"), "error": o.get("error"),
                                         "reason": (o.get("plan") or {}).get("reason"),
-                                        "waypoints": len((o.get("plan") or {}).get("times") or [])}
+                                        "waypoints": len((o.get("plan") or {}).get("times") or []),
+                                        "failed_keyframe": (o.get("plan") or {}).get("failed_keyframe"),
+                                        "detail": (o.get("plan") or {}).get("detail"),
+                                        "keyframes": (o.get("plan") or {}).get("keyframes")}
                                        for o in outcomes]
             ctx.close()
     finally:
