@@ -5,6 +5,8 @@ compiled MuJoCo model becomes a viser node. Static geoms are placed once; the ar
 under one frame per arm body, and `World.pose(qpos, hand)` moves those frames to the bodies'
 poses by the project's forward kinematics (`ckf.robot.Kinematics` on that model's MjData), so
 the arm drawn is exactly the arm the runner's joint angles describe.
+The arm's meshes are drawn simplified (`MESH_CELL_M`, vertex clustering) because the study
+machines render in software; the links' poses are still the FK's, so where a link is stays exact.
 """
 
 from __future__ import annotations
@@ -112,10 +114,21 @@ class World:
                                      receive_shadow=False, **kw)
         if t == mujoco.mjtGeom.mjGEOM_PLANE:
             kw.pop("opacity", None)
-            return api.add_grid(name, width=min(2 * float(size[0]), FLOOR_GRID_M),
-                                height=min(2 * float(size[1]), FLOOR_GRID_M), plane="xy",
-                                cell_size=0.25, section_size=1.0, position=kw["position"])
+            w, h = 2 * float(size[0]), 2 * float(size[1])
+            pos = np.array(kw["position"], float)
+            if w > FLOOR_GRID_M or h > FLOOR_GRID_M:  # a cut floor: under the furniture, not the origin
+                w, h = min(w, FLOOR_GRID_M), min(h, FLOOR_GRID_M)
+                pos[:2] = self._furniture_xy()
+            return api.add_grid(name, width=w, height=h, plane="xy", cell_size=0.25, section_size=1.0,
+                                position=tuple(map(float, pos)))
         return None
+
+    def _furniture_xy(self) -> np.ndarray:
+        """Mean x-y of the static geoms that are not planes (table, legs, objects)."""
+        m, d = self.model, self.data
+        gs = [g for g in range(m.ngeom) if not self._is_arm(int(m.geom_bodyid[g]))
+              and m.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE and m.geom_group[g] <= 2]
+        return d.geom_xpos[gs, :2].mean(axis=0) if gs else np.zeros(2)
 
     # -- the arm -----------------------------------------------------------------------------
     def fk(self, qpos) -> tuple[np.ndarray, np.ndarray]:
