@@ -5,9 +5,13 @@ compiled MuJoCo model becomes a viser node. Static geoms are placed once; the ar
 under one frame per arm body, and `World.pose(qpos, hand)` moves those frames to the bodies'
 poses by the project's forward kinematics (`ckf.robot.Kinematics` on that model's MjData), so
 the arm drawn is exactly the arm the runner's joint angles describe.
+The arm's meshes are drawn simplified (`MESH_CELL_M`, vertex clustering) because the study
+machines render in software; the links' poses are still the FK's, so where a link is stays exact.
 """
 
 from __future__ import annotations
+
+import contextlib
 
 import mujoco
 import numpy as np
@@ -15,8 +19,18 @@ import numpy as np
 from ckf import robot  # sets MUJOCO_GL before dm_control is imported  # noqa: F401
 from ckf import scenes
 
+from . import geometry
+
 ARM_ROOT = "/arm"
 STATIC_ROOT = "/world"
+# Drawn arm meshes are clustered on a grid this fine (metres; 0 = the model's own meshes). The
+# browser renders in software on the study machines, and the Jaco's 14 mesh geoms (13 000 faces)
+# cost about as much of each frame as the rest of the scene; see benchmarks/README.md.
+MESH_CELL_M = 0.008
+MESH_MATERIAL = "standard"
+# The floor grid is drawn this wide at most (metres, centred under the robot): a software-rendered
+# grid shader costs per pixel, and the model's 6 m floor filled the view far past the table.
+FLOOR_GRID_M = 2.4
 
 
 def _rgb(rgba) -> tuple[int, int, int]:
@@ -35,6 +49,8 @@ class World:
         self.api = scene_api
         self.arm_bodies: list[int] = []
         self.frames: dict[int, object] = {}
+        self._sent: dict[int, tuple[tuple[float, ...], tuple[float, ...]]] = {}  # body -> pose last sent
+        self.updates_sent = 0  # link pose updates sent (benchmarks)
         self.nodes: list = []
         self.home = np.array(self.scene_obj.home_qpos, float)
         self.kin.set_qpos(self.home)
@@ -83,9 +99,9 @@ class World:
             mid = m.geom_dataid[g]
             v0, nv = m.mesh_vertadr[mid], m.mesh_vertnum[mid]
             f0, nf = m.mesh_faceadr[mid], m.mesh_facenum[mid]
-            return api.add_mesh_simple(name, m.mesh_vert[v0:v0 + nv].copy(), m.mesh_face[f0:f0 + nf].copy(),
-                                       color=color, flat_shading=False, cast_shadow=False, receive_shadow=False,
-                                       **kw)
+            verts, faces = geometry.cluster_mesh(m.mesh_vert[v0:v0 + nv], m.mesh_face[f0:f0 + nf], MESH_CELL_M)
+            return api.add_mesh_simple(name, verts, faces, color=color, flat_shading=False, material=MESH_MATERIAL,
+                                       cast_shadow=False, receive_shadow=False, **kw)
         if t == mujoco.mjtGeom.mjGEOM_BOX:
             return api.add_box(name, color=color, dimensions=tuple(2 * float(s) for s in size), cast_shadow=False,
                                receive_shadow=False, **kw)
@@ -98,9 +114,21 @@ class World:
                                      receive_shadow=False, **kw)
         if t == mujoco.mjtGeom.mjGEOM_PLANE:
             kw.pop("opacity", None)
-            return api.add_grid(name, width=2 * float(size[0]), height=2 * float(size[1]), plane="xy",
-                                cell_size=0.25, section_size=1.0, position=kw["position"])
+            w, h = 2 * float(size[0]), 2 * float(size[1])
+            pos = np.array(kw["position"], float)
+            if w > FLOOR_GRID_M or h > FLOOR_GRID_M:  # a cut floor: under the furniture, not the origin
+                w, h = min(w, FLOOR_GRID_M), min(h, FLOOR_GRID_M)
+                pos[:2] = self._furniture_xy()
+            return api.add_grid(name, width=w, height=h, plane="xy", cell_size=0.25, section_size=1.0,
+                                position=tuple(map(float, pos)))
         return None
+
+    def _furniture_xy(self) -> np.ndarray:
+        """Mean x-y of the static geoms that are not planes (table, legs, objects)."""
+        m, d = self.model, self.data
+        gs = [g for g in range(m.ngeom) if not self._is_arm(int(m.geom_bodyid[g]))
+              and m.geom_type[g] != mujoco.mjtGeom.mjGEOM_PLANE and m.geom_group[g] <= 2]
+        return d.geom_xpos[gs, :2].mean(axis=0) if gs else np.zeros(2)
 
     # -- the arm -----------------------------------------------------------------------------
     def fk(self, qpos) -> tuple[np.ndarray, np.ndarray]:
@@ -117,10 +145,28 @@ class World:
         self.kin.set_hand(hand if hand in robot.HAND_QPOS else "open")
         mujoco.mj_kinematics(self.model, self.data)
         d = self.data
-        for b in self.arm_bodies:
-            f = self.frames[b]
-            f.position = tuple(map(float, d.xpos[b]))
-            f.wxyz = tuple(map(float, d.xquat[b]))
+        # only the links whose pose changed (the base never moves; a wrist turn moves three links),
+        # all in one atomic message window so the browser never draws half an arm, sent at once
+        # rather than at the end of viser's 1/60 s window
+        with self._atomic():
+            for b in self.arm_bodies:
+                p, r = tuple(map(float, d.xpos[b])), tuple(map(float, d.xquat[b]))
+                if not force and self._sent.get(b) == (p, r):
+                    continue
+                self._sent[b] = (p, r)
+                f = self.frames[b]
+                f.position, f.wxyz = p, r
+                self.updates_sent += 1
+        self._flush()
+
+    def _atomic(self):
+        ws = getattr(self.api, "_websock_interface", None)  # viser's scene API: the server or one client
+        return ws.atomic() if ws is not None and hasattr(ws, "atomic") else contextlib.nullcontext()
+
+    def _flush(self) -> None:
+        ws = getattr(self.api, "_websock_interface", None)
+        if ws is not None and hasattr(ws, "flush"):
+            ws.flush()
 
     def remove(self) -> None:
         for n in self.nodes:
