@@ -18,6 +18,8 @@ import errno
 import importlib
 import sys
 
+from study.session.signals import Stopped  # the one stop exception (SIGTERM/SIGHUP as Ctrl-C)
+
 #: Subcommand modules, in the order `study --help` lists them.
 COMMANDS = ("demo", "session", "simulate", "analyze", "power", "evaluate", "environments", "replay",
             "export", "protocol")
@@ -59,15 +61,6 @@ def version() -> str:
                 return str(tomllib.load(f)["project"]["version"])
         except (OSError, KeyError, ValueError):
             return "unknown"
-
-
-class Stopped(KeyboardInterrupt):
-    """SIGTERM or SIGHUP: raised in the main thread so the same clean-up as Ctrl-C runs."""
-
-    def __init__(self, signum: int | str):
-        super().__init__(signum)
-        # a library may re-raise it as Stopped("its message"): then the number is in _STOP only
-        self.signum = signum if isinstance(signum, int) else None
 
 
 #: Exceptions that are the user's input, not our bug: (module, class name). Each says the file,
@@ -240,8 +233,12 @@ def _ended_by(e: BaseException, args) -> int:
     if isinstance(e, SystemExit):
         raise e
     signum = _STOP.get("signum")
-    if signum is None and isinstance(e, Stopped) and isinstance(e.signum, int):
-        signum = e.signum
+    cause, seen = e, set()
+    while signum is None and cause is not None and id(cause) not in seen:  # a library's error wrapping it
+        seen.add(id(cause))
+        if isinstance(cause, Stopped) and isinstance(cause.signum, int):
+            signum = cause.signum
+        cause = cause.__cause__ or cause.__context__
     if signum is not None:
         # a stop signal, or whatever a library turned it into (dm_control wraps it in its own error)
         _close_open_logs()

@@ -103,3 +103,34 @@ def test_sighup_closes_a_browser_session(tmp_path):
     assert p.returncode == 128 + signal.SIGHUP, err
     assert "Traceback" not in err
     assert_complete(tmp_path / "P01" / "session.mcap")
+
+
+def test_a_stop_the_cli_handler_defers_is_not_raised_by_the_session_layer():
+    # SIGTERM inside an import: the CLI's handler defers it (asks again in a moment) rather than let
+    # a C extension turn it into "ImportError: initialization failed"; the session layer must wait too
+    from study.session import signals
+
+    calls = []
+    before = signal.signal(signal.SIGTERM, lambda signum, frame: calls.append(signum))
+    try:
+        with signals.stopping_on_signals():
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.05)  # the handler runs at the next bytecode boundary; nothing may be raised
+        assert calls == [signal.SIGTERM]
+    finally:
+        signal.signal(signal.SIGTERM, before)
+
+
+def test_a_stop_a_library_wrapped_in_its_own_error_still_exits_as_the_signal(capsys):
+    from study import cli
+    from study.session.signals import Stopped
+
+    try:
+        try:
+            raise Stopped(signal.SIGTERM)
+        except Stopped as inner:
+            raise ImportError("initialization failed") from inner
+    except ImportError as e:
+        cli._STOP.clear()
+        assert cli._ended_by(e, None) == 128 + signal.SIGTERM
+    assert "stopped by SIGTERM" in capsys.readouterr().err

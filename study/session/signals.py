@@ -20,13 +20,16 @@ SIGNALS = tuple(s for s in (getattr(signal, "SIGTERM", None), getattr(signal, "S
 
 
 class Stopped(KeyboardInterrupt):
-    def __init__(self, signum: int):
+    """SIGTERM or SIGHUP, raised in the main thread so the same clean-up as Ctrl-C runs."""
+
+    def __init__(self, signum: int | str):
         super().__init__(signum)
-        self.signum = signum
+        # a library may re-raise it as Stopped("its message"): then the number is in the CLI's record
+        self.signum = signum if isinstance(signum, int) else None
 
     @property
     def name(self) -> str:
-        return signal.Signals(self.signum).name
+        return signal_name(self)
 
 
 _state = {"depth": 0, "pending": None}
@@ -75,11 +78,14 @@ _previous: dict = {}
 
 
 def _stop(signum: int, frame) -> None:
-    """Stop now: through the handler that was there before (the CLI's own stop handler, which
-    raises its KeyboardInterrupt), else with `Stopped`."""
+    """Stop now: through the handler that was there before (the CLI's own stop handler), else with
+    `Stopped`. The CLI's handler either raises its KeyboardInterrupt or, inside code a stop must not
+    cut (an import: a C extension turns the interrupt into "ImportError: initialization failed"),
+    returns having asked for the signal again in a moment; then this stop waits too."""
     prev = _previous.get(signum)
     if callable(prev):
         prev(signum, frame)
+        return
     raise Stopped(signum)
 
 
