@@ -78,6 +78,8 @@ class Design:
     plan: AnalysisPlan | None = None
     profile: Profile = Profile("generic")
     between: str | None = None
+    #: the between-subjects factor's levels as the protocol declares them, (id, name), in its order
+    between_levels: tuple[tuple[str, str], ...] = ()
     name: str = ""
     source: str = ""              # where the design came from, in words (for the report)
     sha256: str = ""
@@ -102,6 +104,10 @@ class Design:
 
     def mode(self, cid: str) -> str:
         return next((c.mode for c in self.conditions if c.id == cid), "")
+
+    def level_name(self, level: str) -> str:
+        """A between-subjects level's name as the protocol gives it (the id when it gives none)."""
+        return next((name for lid, name in self.between_levels if lid == level), str(level))
 
     def task_name(self, task: str) -> str:
         return self.profile.task_names.get(task, str(task).replace("_", " ").capitalize())
@@ -158,11 +164,14 @@ class Design:
         keys += ["preference"] if "preference" in proto.surveys_final else []
         plan = AnalysisPlan.from_protocol(proto.raw, len(conds), keys)
         prof_name = plan.profile or (proto.name if proto.name in PROFILES else None)
+        declared = getattr(proto, "between", None)
+        between = plan.between or (declared.factor if declared else None)
+        levels = (tuple((lv.id, lv.name) for lv in declared.levels)
+                  if declared and declared.factor == between else ())
         return cls(conds, tuple(proto.tasks), float(proto.teaching_limit_s), float(proto.warning_s),
                    tuple(proto.surveys_after_condition), tuple(proto.surveys_final), plan,
                    PROFILES.get(prof_name, Profile(prof_name or "generic")),
-                   plan.between or (proto.between.factor if getattr(proto, "between", None) else None),
-                   proto.name, source or f"the protocol {proto.name!r}"
+                   between, levels, proto.name, source or f"the protocol {proto.name!r}"
                    + (f" ({Path(proto.path).name})" if proto.path else ""), proto.sha256)
 
     @classmethod

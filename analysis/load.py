@@ -802,7 +802,7 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
         known = t.dropna(subset=["position"]).drop_duplicates(["participant", "position"])
         wide = known.pivot(index="participant", columns="position", values="condition")
         joined = pd.Series([_join(r) for r in wide.to_numpy(object)], index=wide.index, dtype=object)
-        t.loc[need, "order"] = t.loc[need, "participant"].map(joined).fillna("")
+        t.loc[need, "order"] = t.loc[need, "participant"].map(joined).astype(object).fillna("")
     present = set(zip(t["participant"], t["condition"]))
     for p in dict.fromkeys(t["participant"]):
         for c in design.ids:

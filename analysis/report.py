@@ -214,9 +214,36 @@ def _num(x: Any, digits: int = 2) -> str:
         return "NA"
     if isinstance(x, list):
         return "[" + ", ".join(_num(v, digits) for v in x) + "]"
+    if isinstance(x, float) and abs(x) < 1e-9:  # numerically zero (e.g. a fitted -1.5e-14)
+        x = 0.0
     if isinstance(x, float) and x != 0 and abs(x) < 10 ** -digits:
         return f"{x:.2g}"
     return f"{x:.{digits}f}" if isinstance(x, float) else str(x)
+
+
+def _between_sentence(bt: dict) -> str:
+    """Who is in which level of the between-subjects factor (what the mixed ANOVA compares)."""
+    levels = ", ".join(f"{lv['name']} ({lv['id']}) n = {lv['n']}" if lv["name"] != lv["id"]
+                       else f"{lv['id']} n = {lv['n']}" for lv in bt["levels"])
+    missing = (f"; {bt['missing']} participant(s) have no recorded level and are left out of the "
+               "mixed ANOVA" if bt["missing"] else "")
+    return (f"Between-subjects factor `{bt['factor']}` (each participant is in one level): "
+            f"{levels}{missing}.")
+
+
+def _by_level(st: dict, key: str, order: Sequence[str], design: Design) -> list[tuple]:
+    """Mean (SD), n per level x condition: the cells the mixed ANOVA's terms compare."""
+    bt = st["between"]
+    rows = []
+    for lv in bt["levels"]:
+        d = bt["descriptives"].get(key, {}).get(lv["id"], {})
+        row = {bt["factor"]: lv["name"]}
+        for c in order:
+            cell = d.get(c) or {}
+            row[design.cname(c)] = (f"{_num(cell.get('mean'), 1)} ({_num(cell.get('sd'), 1)}), "
+                                    f"n = {cell.get('n', 0)}" if cell.get("n") else "NA")
+        rows.append(row)
+    return [("p", f"By {bt['factor']}: mean (SD), n per condition."), ("table", pd.DataFrame(rows))]
 
 
 def _test_line(t: dict | None) -> str:
@@ -301,6 +328,8 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
                    f"{_num(design.teaching_limit_s, 0) + ' s' if design.teaching_limit_s else 'not known'}; "
                    f"instruments {', '.join(design.instruments_after + design.instruments_final) or 'none'}. "
                    "All numbers below are computed from these data."))
+    if "between" in st:
+        b.append(("p", _between_sentence(st["between"])))
     b.append(("h2", "Data problems"))
     if data.problems:
         b.append(("ul", _problem_lines(data.problems)))
@@ -351,6 +380,8 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
         b.append(("h2", label))
         b.append(("table", _desc_table(st["descriptives"][key], order)))
         b.append(("ul", [_test_line(t) for t in _ordered(st, key)]))
+        if "between" in st:
+            b.extend(_by_level(st, key, order, design))
         name = "teaching_time" if key == "teaching_time_s" else key
         if _fig(files, name):
             b.append(("img", _fig(files, name), label))
@@ -396,6 +427,8 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
                 b.append(("h3", st["measures"][key]))
                 b.append(("table", _desc_table(st["descriptives"][key], order)))
                 b.append(("ul", [_test_line(t) for t in _ordered(st, key)]))
+                if "between" in st:
+                    b.extend(_by_level(st, key, order, design))
         b.append(("h3", design.profile.table1_title))
         b.append(("table", t1))
         b.append(("h3", design.profile.table2_title))
@@ -553,6 +586,10 @@ def terminal_summary(st: dict, problems: list[Problem], out: Path, design: Desig
                   and t["role"] == "primary"), None)
         if t is not None and t["p_value"] is not None:
             lines.append(f"primary: {pp['measure']}: {t['apa']}")
+    if "between" in st:
+        lines.append(f"{st['between']['factor']}: " + ", ".join(f"{lv['name']} {lv['n']}"
+                                                           for lv in st["between"]["levels"])
+                     + (f", no level {st['between']['missing']}" if st["between"]["missing"] else ""))
     counts = st["preference_counts"]
     if counts and sum(counts.values()):
         lines.append("preference: " + ", ".join(f"{design.cname(c)} {counts.get(c, 0)}" for c in order))

@@ -195,6 +195,12 @@ def analyze(table: pd.DataFrame, design: Design, seed: int = 0) -> dict[str, Any
             tests.append(bt)
         orders[key] = {"mixed_model": order.mixed_model(table, key, ids),
                        "by_position": order.position_breakdown(table, key)}
+    groups = between_groups(table, design)
+    if groups is not None:
+        out_between = {"factor": design.between, **groups,
+                       "descriptives": {key: {lv["id"]: describe(table[table[design.between] == lv["id"]], key,
+                                                                ids, names) for lv in groups["levels"]}
+                                        for key in measures}}
     if design.has_preference or table["preference"].notna().any():
         tests.extend(preference.tests(table, ids, names, seed))
     out: dict[str, Any] = {
@@ -208,6 +214,8 @@ def analyze(table: pd.DataFrame, design: Design, seed: int = 0) -> dict[str, Any
         "order": orders,
         "confound": order.confound(table, ids, design.tasks),
     }
+    if groups is not None:
+        out["between"] = out_between
     if has_data(table, "env_successes"):
         out["robustness_totals"] = robustness_totals(table, ids, names)
         if has_data(table, "env_task_successes"):
@@ -244,12 +252,28 @@ def analyze(table: pd.DataFrame, design: Design, seed: int = 0) -> dict[str, Any
     return clean(out)
 
 
+def between_groups(table: pd.DataFrame, design: Design) -> dict[str, Any] | None:
+    """The between-subjects factor's levels with their participant counts (the protocol's levels
+    first, in its order, then any other value the data hold), and how many have no level."""
+    col = design.between
+    if not col or col not in table.columns or not len(table):
+        return None
+    per = table.drop_duplicates("participant").set_index("participant")[col]
+    known = per.dropna()
+    ids = [lid for lid, _ in design.between_levels]
+    ids += sorted(str(v) for v in set(known) - set(ids))
+    return {"levels": [{"id": lid, "name": design.level_name(lid), "n": int((known == lid).sum())}
+                       for lid in ids],
+            "missing": int(len(per) - len(known))}
+
+
 def design_summary(design: Design) -> dict[str, Any]:
     return {"name": design.name, "source": design.source, "profile": design.profile.name,
             "conditions": [{"id": c.id, "name": c.name, "mode": c.mode} for c in design.conditions],
             "tasks": list(design.tasks), "teaching_limit_s": design.teaching_limit_s,
             "warning_s": design.warning_s, "instruments_after_condition": list(design.instruments_after),
-            "instruments_final": list(design.instruments_final), "between": design.between}
+            "instruments_final": list(design.instruments_final), "between": design.between,
+            "between_levels": [{"id": lid, "name": name} for lid, name in design.between_levels]}
 
 
 def find_test(stats: dict, name_start: str) -> dict | None:

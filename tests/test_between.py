@@ -118,8 +118,24 @@ def test_simulate_four_participants_then_analyze(tmp_path, capsys):
         assert sorted(o for gg, o in groups.values() if gg == g) == [("G", "K"), ("K", "G")]
     capsys.readouterr()
     assert main(["analyze", str(out), "--out", str(rep), "--no-progress"]) == 0
-    capsys.readouterr()
+    assert "group: No robot experience 2, Robot programmers 2" in capsys.readouterr().out
     md = (rep / "report.md").read_text()
+    assert ("Between-subjects factor `group` (each participant is in one level): No robot experience "
+            "(novice) n = 2, Robot programmers (expert) n = 2.") in md
+    import json
+
+    st = json.loads((rep / "stats.json").read_text())
+    cells = st["between"]["descriptives"]["difficulty"]
+    import pandas as pd
+
+    tidy_df = pd.read_csv(rep / "tidy.csv")
+    for lv in ("novice", "expert"):   # each level's cells: its own participants' difficulty answers
+        for c in ("K", "G"):
+            mine = tidy_df[(tidy_df["group"] == lv) & (tidy_df["condition"] == c)]["difficulty"]
+            assert cells[lv][c]["n"] == len(mine) == 2
+            assert cells[lv][c]["mean"] == pytest.approx(mine.mean())
+    table = md[md.index("By group: mean (SD), n per condition."):][:400]
+    assert "| No robot experience |" in table and "| Robot programmers |" in table
     lines = [ln for ln in md.splitlines() if "difficulty: mixed ANOVA (condition x group)" in ln]
     assert lines and "N = 4" in lines[0], md[-3000:]
     for term in ("group: F(1, 2) = ", "condition: F(1, 2) = ", "condition x group: F(1, 2) = "):
