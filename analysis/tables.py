@@ -121,8 +121,8 @@ def table2_numeric(table: pd.DataFrame, design: Design) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=cols)
 
 
-def table2(table: pd.DataFrame, design: Design, with_counts: bool = False) -> pd.DataFrame:
-    """Table II: task x condition success percentages (1 decimal); `with_counts`: `56.7% (17/30)`."""
+def _table2_rows(table: pd.DataFrame, design: Design, cells) -> tuple[str, list[dict], bool]:
+    """Table II's rows, one per task: `cells(name, numeric_row, task)` gives a condition's columns."""
     num = table2_numeric(table, design)
     task = "task_percent" in num
     head = "Skill Type" if design.profile.name == "kurenkov2015" else "Task"
@@ -130,14 +130,26 @@ def table2(table: pd.DataFrame, design: Design, with_counts: bool = False) -> pd
     for tk, g in num.groupby("task", sort=False):
         row = {head: design.task_name(tk)}
         for _, r in g.iterrows():
-            name = design.cname(r["condition"])
-            for pre, label in (("", name), ("task_", name + TASK_SUFFIX)) if task else (("", name),):
-                pct, s, t = r[f"{pre}percent"], r[f"{pre}successes"], r[f"{pre}total"]
-                if with_counts:
-                    row[label] = f"{pct:.1f}% ({int(s)}/{int(t)})" if t else NA
-                else:
-                    row[label] = round(float(pct), 1) if t else np.nan
+            row.update(cells(design.cname(r["condition"]), r, task))
         rows.append(row)
+    return head, rows, task
+
+
+def _pct(r, pre: str = ""):
+    return round(float(r[f"{pre}percent"]), 1) if r[f"{pre}total"] else np.nan
+
+
+def table2(table: pd.DataFrame, design: Design, with_counts: bool = False) -> pd.DataFrame:
+    """Table II: task x condition success percentages (1 decimal); `with_counts`: `56.7% (17/30)`."""
+    def cells(name, r, task):
+        out = {}
+        for pre, label in (("", name), ("task_", name + TASK_SUFFIX)) if task else (("", name),):
+            pct, s, t = r[f"{pre}percent"], r[f"{pre}successes"], r[f"{pre}total"]
+            out[label] = ((f"{pct:.1f}% ({int(s)}/{int(t)})" if t else NA) if with_counts
+                          else _pct(r, pre))
+        return out
+
+    head, rows, task = _table2_rows(table, design, cells)
     labels = []
     for c in design.display_order:
         labels.append(design.cname(c))
@@ -148,24 +160,15 @@ def table2(table: pd.DataFrame, design: Design, with_counts: bool = False) -> pd
 
 def table2_counts(table: pd.DataFrame, design: Design) -> pd.DataFrame:
     """Table II as table2.csv writes it: per condition the percent, then integer counts beside it."""
-    num = table2_numeric(table, design)
-    task = "task_percent" in num
-    head = "Skill Type" if design.profile.name == "kurenkov2015" else "Task"
-    rows = []
-    for tk, g in num.groupby("task", sort=False):
-        row = {head: design.task_name(tk)}
-        for _, r in g.iterrows():
-            name = design.cname(r["condition"])
-            row[name] = round(float(r["percent"]), 1) if r["total"] else np.nan
-            row[f"{name} successes"] = int(r["successes"])
-            row[f"{name} total"] = int(r["total"])
-            row[f"{name} skills"] = int(r["skills"])
-            if task:
-                row[name + TASK_SUFFIX] = (round(float(r["task_percent"]), 1) if r["task_total"]
-                                           else np.nan)
-                row[f"{name} task-valid successes"] = int(r["task_successes"])
-        rows.append(row)
-    return pd.DataFrame(rows)
+    def cells(name, r, task):
+        out = {name: _pct(r), f"{name} successes": int(r["successes"]), f"{name} total": int(r["total"]),
+               f"{name} skills": int(r["skills"])}
+        if task:
+            out[name + TASK_SUFFIX] = _pct(r, "task_")
+            out[f"{name} task-valid successes"] = int(r["task_successes"])
+        return out
+
+    return pd.DataFrame(_table2_rows(table, design, cells)[1])
 
 
 def to_markdown(df: pd.DataFrame) -> str:

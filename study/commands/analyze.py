@@ -41,15 +41,12 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from analysis.load import AnalysisInputError
     from analysis.report import build_report
     from study.protocol import ProtocolError
 
-    path = Path(args.path)
-    if not path.exists():
-        print(f"study analyze: {path}: no such folder or file", file=sys.stderr)
+    path = options.input_path("analyze", args.path)
+    if path is None:
         return 2
     formats = tuple(f.strip().lower() for f in args.figures.split(",") if f.strip())
     bad = [f for f in formats if f not in ("png", "pdf", "svg")]

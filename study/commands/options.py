@@ -42,6 +42,17 @@ def add_jobs(parser: argparse.ArgumentParser, what: str = "worker processes") ->
                         help=f"{what} (default: all {DEFAULT_JOBS} cores this process may use)")
 
 
+def input_path(command: str, text: str) -> "Path | None":
+    """The folder or file a command reads; None after saying so when it is not there (exit 2)."""
+    from pathlib import Path
+
+    path = Path(text)
+    if not path.exists():
+        print(f"study {command}: {path}: no such folder or file", file=sys.stderr)
+        return None
+    return path
+
+
 def add_progress(parser: argparse.ArgumentParser) -> None:
     """`--no-progress`: no progress output at all (a bar is never drawn when stderr is not a terminal)."""
     parser.add_argument("--no-progress", action="store_true",

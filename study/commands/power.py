@@ -41,9 +41,8 @@ def run(args: argparse.Namespace) -> int:
     from analysis.load import AnalysisInputError, load
     from study.protocol import ProtocolError
 
-    pilot = Path(args.pilot)
-    if not pilot.exists():
-        print(f"study power: {pilot}: no such folder or file", file=sys.stderr)
+    pilot = options.input_path("power", args.pilot)
+    if pilot is None:
         return 2
     try:
         ns = [int(x) for x in args.n.split(",") if x.strip()]
