@@ -593,15 +593,16 @@ def terminal_summary(st: dict, problems: list[Problem], out: Path, design: Desig
     counts = st["preference_counts"]
     if counts and sum(counts.values()):
         lines.append("preference: " + ", ".join(f"{design.cname(c)} {counts.get(c, 0)}" for c in order))
-    header = f"{'':24s}" + "".join(f"{design.cname(c)[:13]:>14s}" for c in order)
+    w = max([14] + [len(design.cname(c)) + 2 for c in order])  # whole names: two may share a prefix
+    header = f"{'':24s}" + "".join(f"{design.cname(c):>{w}s}" for c in order)
     lines.append(header)
     for key, label in st["measures"].items():
         d = st["descriptives"].get(key)
-        lines.append(f"{('mean ' + key)[:24]:24s}" + "".join(f"{_num(d[c]['mean'], 1):>14s}" for c in order))
+        lines.append(f"{('mean ' + key)[:24]:24s}" + "".join(f"{_num(d[c]['mean'], 1):>{w}s}" for c in order))
     if "robustness_totals" in st:
         tot = st["robustness_totals"]
         lines.append(f"{'total planning successes':24s}" + "".join(
-            f"{tot[c]['successes']}/{tot[c]['total']}".rjust(14) for c in order))
+            f"{tot[c]['successes']}/{tot[c]['total']}".rjust(w) for c in order))
     if problems:
         lines.append(f"{len(problems)} data problem(s) (see report.md, 'Data problems'):")
         lines += [f"  - {p}" for p in problems[:8]]
