@@ -82,13 +82,62 @@ def p_anova_gg(x: np.ndarray) -> np.ndarray:
 
 
 def p_wilcoxon(x: np.ndarray) -> np.ndarray:
+    """The Wilcoxon signed-rank p of each simulated study, exactly as the report's test
+    (scipy.stats.wilcoxon, method "auto") gets it for that study alone: the exact null without
+    ties or zeros, the exact permutation null (all 2^n sign flips) with ties or zeros up to
+    n = 13, else the normal approximation.
+
+    Why not one batched scipy call: scipy picks the method for the whole batch (one tied study
+    moves every study above n = 13 to the approximation), and its permutation test enumerates
+    the flips study by study (0.1-0.7 s a study at n = 10-13: hours for `study power`). For those
+    studies the null is counted here instead (`_tied_exact_p`: the distribution of the sum of
+    positive midranks, the same statistic and two-sided rule as scipy's permutation_test);
+    tests/test_power.py checks it against scipy's own p on random tied data."""
     d = x[..., 0] - x[..., 1]
     out = np.ones(len(d))
     ok = (d != 0).sum(axis=1) >= 1
-    if ok.any():
+    if not ok.any():
+        return out
+    d = d[ok]
+    n = d.shape[1]
+    a = np.abs(d)
+    a[d == 0] = np.nan
+    r = sps.rankdata(a, axis=1, nan_policy="omit")
+    signed = np.where(np.isnan(r), 0.0, np.sign(d) * r)
+    mags = np.sort(np.abs(signed), axis=1)
+    tied = (mags == 0).any(axis=1) | (np.diff(mags, axis=1) == 0).any(axis=1)
+    p = np.ones(len(d))
+    if (~tied).any():
         with np.errstate(all="ignore"):
-            p = sps.wilcoxon(d[ok], axis=1).pvalue
-        out[ok] = np.where(np.isfinite(p), p, 1.0)
+            p[~tied] = sps.wilcoxon(d[~tied], axis=1).pvalue
+    if tied.any():
+        if n <= 13:
+            p[tied] = _tied_exact_p(signed[tied])
+        else:
+            with np.errstate(all="ignore"):
+                p[tied] = sps.wilcoxon(d[tied], axis=1).pvalue
+    out[ok] = np.where(np.isfinite(p), p, 1.0)
+    return out
+
+
+def _tied_exact_p(signed: np.ndarray) -> np.ndarray:
+    """Two-sided exact p of the signed-rank statistic (sum of positive midranks) under all sign
+    flips, per row of signed midranks (0 for a zero difference, which no flip changes)."""
+    twice = np.rint(2 * np.abs(signed)).astype(int)       # midranks are halves: 2r is whole
+    stat = np.where(signed > 0, twice, 0).sum(axis=1)
+    out = np.empty(len(signed))
+    patterns, inv = np.unique(np.sort(twice, axis=1), axis=0, return_inverse=True)
+    inv = inv.ravel()
+    for k, w in enumerate(patterns):
+        counts = np.zeros(int(w.sum()) + 1)
+        counts[0] = 1.0
+        for wi in w[w > 0]:                                # one more rank: with or without it
+            counts[wi:] += counts[:-wi].copy()
+        cdf = np.cumsum(counts) / counts.sum()
+        sf = np.cumsum(counts[::-1])[::-1] / counts.sum()
+        rows = inv == k
+        s = stat[rows]
+        out[rows] = np.clip(2 * np.minimum(cdf[s], sf[s]), 0.0, 1.0)
     return out
 
 

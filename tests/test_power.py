@@ -163,3 +163,18 @@ def test_vectorised_p_values_equal_the_report_tests():
     x2 = x[..., :2]
     assert power.p_ttest(x2) == pytest.approx([sps.ttest_rel(a[:, 0], a[:, 1]).pvalue for a in x2])
     assert power.p_wilcoxon(x2) == pytest.approx([sps.wilcoxon(a[:, 0], a[:, 1]).pvalue for a in x2])
+
+
+@pytest.mark.parametrize("n", [2, 5, 8, 11, 13, 14, 25])
+def test_wilcoxon_p_per_study_with_ties_and_zeros_equals_scipys_own_test(n):
+    # Likert-like answers: ties and zero differences in most studies, a few tie-free ones between
+    # them; each study's p must be what scipy.stats.wilcoxon gives that study alone (the report's
+    # test), whatever the other studies in the batch hold
+    rng = np.random.default_rng(n)
+    x = rng.integers(1, 6, size=(60, n, 2)).astype(float)
+    x[::4] += rng.normal(size=(15, n, 2))
+    want = []
+    for a in x:
+        d = a[:, 0] - a[:, 1]
+        want.append(sps.wilcoxon(d).pvalue if (d != 0).any() else 1.0)
+    assert power.p_wilcoxon(x) == pytest.approx(np.nan_to_num(want, nan=1.0), rel=1e-12, abs=1e-15)
