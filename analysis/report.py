@@ -380,6 +380,13 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
         b.append(("h2", label))
         b.append(("table", _desc_table(st["descriptives"][key], order)))
         b.append(("ul", [_test_line(t) for t in _ordered(st, key)]))
+        if key == "teaching_time_s" and any(v["locked"] for v in st.get("locked", {}).values()):
+            lk = st["locked"]
+            b.append(("p", "Runs that the teaching limit ended: " + ", ".join(
+                f"{design.cname(c)} {lk[c]['locked']} of {lk[c]['n']}" for c in order if c in lk) +
+                ". Their teaching time is the limit, not the time the teacher would have needed "
+                "(right-censored): the means understate those conditions' times and the rank "
+                "tests count them as ties at the limit."))
         if "between" in st:
             b.extend(_by_level(st, key, order, design))
         name = "teaching_time" if key == "teaching_time_s" else key

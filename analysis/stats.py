@@ -216,6 +216,11 @@ def analyze(table: pd.DataFrame, design: Design, seed: int = 0) -> dict[str, Any
     }
     if groups is not None:
         out["between"] = out_between
+    if "locked" in table.columns and table["locked"].notna().any():
+        # runs the time limit ended: their teaching time is the limit (right-censored)
+        out["locked"] = {c: {"locked": int((table.loc[table["condition"] == c, "locked"] == True).sum()),  # noqa: E712
+                             "n": int(table.loc[table["condition"] == c, "locked"].notna().sum())}
+                         for c in ids}
     if has_data(table, "env_successes"):
         out["robustness_totals"] = robustness_totals(table, ids, names)
         if has_data(table, "env_task_successes"):

@@ -326,3 +326,21 @@ def test_one_shared_cache_and_no_cache(tmp_path, monkeypatch):
     rep = build_report(tmp_path / "s", tmp_path / "c", evaluator=ev2, progress=False,
                        figure_formats=("png",), use_cache=False, cache_dir=empty)
     assert len(ev2.evaluated) == n and not empty.exists() and rep.robustness_cached == 0
+
+
+def test_runs_the_limit_ended_are_counted_as_censored_times(tmp_path, capsys):
+    p = tmp_path / "results.csv"
+    lines = ["participant,condition,position,skill,teaching_time_s,locked,difficulty,preference"]
+    for i, order in enumerate(["G-KG-K", "K-G-KG", "KG-K-G", "G-K-KG", "K-KG-G", "KG-G-K"]):
+        for pos, c in enumerate(order.split("-"), 1):
+            locked = c == "G" and i < 4             # four GUI runs ran into the 600 s limit
+            lines.append(f"P{i + 1},{c},{pos},{['platter', 'pour', 'box'][pos - 1]},"
+                         f"{600 if locked else 300 + 20 * i + pos},{str(locked).lower()},{pos + 1},K")
+    p.write_text("\n".join(lines) + "\n")
+    assert study_main(["analyze", str(p), "--no-robustness", "--no-progress"]) == 0
+    capsys.readouterr()
+    md = (tmp_path / "results_report" / "report.md").read_text()
+    assert "Runs that the teaching limit ended: GUI 4 of 6, Kinesthetic 0 of 6, K-GUI 0 of 6." in md
+    assert "right-censored" in md
+    st = json.loads((tmp_path / "results_report" / "stats.json").read_text())
+    assert st["locked"]["G"] == {"locked": 4, "n": 6}
