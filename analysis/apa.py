@@ -68,7 +68,10 @@ def result(t: dict[str, Any]) -> str:
                 f"partial eta2 = {bounded(es)}{ci(t.get('ci95'), bounded)}")
     if test == "wilcoxon":
         adj = f" (Holm-adjusted {p(t['p_adjusted'])})" if t.get("p_adjusted") is not None else ""
-        est = (f", Hodges-Lehmann difference = {num(t['estimate'])}{ci(t.get('estimate_ci'))}"
+        lvl = (t.get("details") or {}).get("hl_achieved_level")
+        short = (f" (achieved confidence {100 * lvl:.0f} %: too few pairs for 95 %)"
+                 if t.get("estimate_ci") and lvl is not None and lvl < 0.95 - 1e-9 else "")
+        est = (f", Hodges-Lehmann difference = {num(t['estimate'])}{ci(t.get('estimate_ci'))}{short}"
                if t.get("estimate") is not None else "")
         return (f"W = {num(stat, 1)}, n = {n}, {p(t['p_value'])}{adj}{est}, "
                 f"r_rb = {bounded(es)}{ci(t.get('ci95'), bounded)}")

@@ -507,7 +507,10 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
                    ". Preference: chi-square goodness of fit against equal counts "
                    "with Cohen's w, and the exact multinomial test. Robustness totals: Wilson "
                    "intervals (statsmodels proportion_confint). Order: statsmodels MixedLM with a "
-                   "random intercept per participant (REML). Descriptive CIs are t-based."))
+                   "random intercept per participant (REML). Descriptive CIs are t-based. "
+                   "Bootstrap intervals are given only with at least 5 participants (pairs); a "
+                   "Hodges-Lehmann interval that cannot reach 95 % with so few pairs (n < 6) "
+                   "says the confidence it has."))
     return b
 
 

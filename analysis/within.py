@@ -43,9 +43,17 @@ def n_boot(n: int) -> int:
     return N_BOOT if n <= 2000 else max(200, N_BOOT * 2000 // n)
 
 
+#: Fewer participants than this get no bootstrap interval: 4 participants have only 35 distinct
+#: resamples, and a percentile interval from them is no 95 % interval.
+MIN_BOOT_N = 5
+
+
 def bootstrap(stat, x: np.ndarray, seed: int) -> np.ndarray:
-    """stat over resamples of x's rows (participants), vectorised in memory-bounded chunks."""
+    """stat over resamples of x's rows (participants), vectorised in memory-bounded chunks; empty
+    (no interval) below MIN_BOOT_N participants."""
     n = len(x)
+    if n < MIN_BOOT_N:
+        return np.empty(0)
     b = n_boot(n)
     rng = np.random.default_rng(seed)
     per = max(1, MAX_BOOT_CELLS // max(1, x[:1].size * n))
@@ -268,10 +276,11 @@ def wilcoxon(x: Sequence[float], y: Sequence[float], name: str, measure: str = "
     r = sps.wilcoxon(nz)
     res.statistic, res.p_value = float(r.statistic), float(r.pvalue)
     ties = len(np.unique(np.abs(nz))) < len(nz)
-    # scipy's method="auto": the exact null for n <= 50 (with ties: the exact permutation
-    # distribution of the signed midranks, checked in the tests by enumeration); else normal
-    res.details["method"] = ("exact" if not ties else "exact permutation (midranks)") \
-        if len(nz) <= 50 else "normal approximation"
+    # scipy's method="auto": without ties the exact null up to n = 50; with ties the exact
+    # permutation distribution of the signed midranks up to n = 13; else the normal approximation
+    permuted = ties and len(nz) <= 13
+    res.details["method"] = ("exact permutation (midranks)" if permuted else
+                             "exact" if not ties and len(nz) <= 50 else "normal approximation")
     res.effect_size = float(rank_biserial(nz)) + 0.0
     res.ci95 = _pct_ci(bootstrap(rank_biserial, nz, seed))
     if res.ci95:
@@ -286,8 +295,11 @@ def wilcoxon(x: Sequence[float], y: Sequence[float], name: str, measure: str = "
                      f"(n = {len(nz)})")
     if ties:
         notes.append("tied differences: " + ("p from the exact permutation distribution of the "
-                                             "signed midranks; " if len(nz) <= 50 else "")
-                     + "the HL interval's level is approximate")
+                                             "signed midranks" if permuted else
+                                             "p from the normal approximation with the tie correction")
+                     + "; the HL interval's level is approximate")
+    if res.ci95 is None and len(nz) < MIN_BOOT_N:
+        notes.append(f"no bootstrap interval for r_rb with fewer than {MIN_BOOT_N} pairs")
     if hl["method"] != "exact":
         notes.append(f"Hodges-Lehmann: {hl['method']}")
     res.note = "; ".join(notes)

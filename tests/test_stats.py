@@ -394,3 +394,22 @@ def test_apa_formatting():
     assert apa.p(0.0247) == "p = .025" and apa.p(0.0004) == "p < .001"
     assert apa.bounded(0.64) == ".64" and apa.bounded(-0.3) == "-.30"
     assert apa.dfnum(1.2734) == "1.27" and apa.dfnum(11.46) == "11.5" and apa.dfnum(2.0) == "2"
+
+
+def test_wilcoxon_says_which_null_scipy_used_and_what_few_pairs_cannot_give():
+    from analysis import apa, within
+
+    rng = np.random.default_rng(3)
+    tied20 = rng.integers(1, 6, 20).astype(float)
+    r = within.wilcoxon(tied20, np.full(20, 3.0), "t")
+    assert r.details["method"] == "normal approximation" and "normal approximation" in r.note
+    assert r.p_value == pytest.approx(sps.wilcoxon(tied20[tied20 != 3] - 3).pvalue)
+    r = within.wilcoxon([1.0, 2, 2, 4, 5], [0.0] * 5, "t")
+    assert r.details["method"] == "exact permutation (midranks)"
+    two = within.wilcoxon([5.0, 9.0], [1.0, 2.0], "t")        # n = 2: the HL interval is a 50 % one
+    assert two.details["hl_achieved_level"] == pytest.approx(0.5)
+    line = apa.result({**two.to_dict(), "details": two.details})
+    assert "(achieved confidence 50 %: too few pairs for 95 %)" in line
+    assert two.ci95 is None and "no bootstrap interval" in two.note   # 3 distinct resamples of 2
+    six = within.wilcoxon(np.arange(1.0, 7.0), np.zeros(6), "t")
+    assert six.ci95 is not None and "achieved confidence" not in apa.result(six.to_dict())
