@@ -113,7 +113,14 @@ def describe(view: dict) -> str:
                                        {}).get(c, c) != c else c for c in q["choices"]) + "]"
                  if q["kind"] == "choice" else "[text]")
         lines.append(f"   {q['id']}: {q['text']} {scale} {ans!s}")
+    if view.get("feedback_result"):  # live robustness feedback (conditions with feedback = "robustness")
+        lines.append("   " + feedback_line(view["feedback_result"]))
     return "\n".join(lines)
+
+
+def feedback_line(fb: dict) -> str:
+    """The one-line training score of a feedback result (view()["feedback_result"] or its notice)."""
+    return f"feedback: works in {fb.get('n_ok')} of {fb.get('n_total')} practice scenes"
 
 
 def run_terminal(runner: R.Runner, input_fn: Callable[[str], str] = input,
@@ -132,6 +139,8 @@ def run_terminal(runner: R.Runner, input_fn: Callable[[str], str] = input,
             plan = n.data.get("plan") or {}
             print_fn(f"preview: {'success' if plan.get('success') else 'failed'} "
                      f"{plan.get('reason', '') or n.data.get('error') or ''}")
+        elif n.kind == "feedback_result" and n.data.get("view"):
+            print_fn(feedback_line(n.data["view"]))
         elif n.kind == "done":
             print_fn(f"session complete; log in {n.data.get('folder')}")
 

@@ -82,6 +82,12 @@ def test_feedback_condition_in_the_browser(tmp_path, monkeypatch):
             after, _ = score_on_page(page)
             assert after == want and after > before  # the enlarged box raised the score, on the page
             page.screenshot(path=str(shots / "feedback_after.png"))
+            # the experimenter's page shows the same score in one line
+            exp = ctx.new_page()
+            exp.goto(live.experimenter_url)
+            exp.get_by_text(re.compile(rf"works in {want} of 15 practice scenes")).first.wait_for(timeout=30000)
+            exp.screenshot(path=str(shots / "feedback_experimenter.png"))
+            exp.close()
             # look at a failing scene: its obstacles are drawn and the log says so
             button(page, "Look at a failing scene").click()
             wait_for(lambda: fe.practice_scene_name(), 20, "the practice scene", page)

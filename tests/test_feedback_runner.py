@@ -189,3 +189,29 @@ def test_a_resumed_feedback_condition_shows_the_meter_again(tmp_path):
     again.close()
     run = SessionHistory.read(tmp_path / "F06").condition(1).teaching
     assert len(run.feedback_results) == 4  # three edits, and the restored skill once more
+
+
+def test_terminal_front_end_prints_the_feedback_score(tmp_path):
+    """The terminal shows "feedback: works in N of M practice scenes" after each evaluation in a
+    feedback condition, and in its status; not in a condition without feedback."""
+    from study.terminal import run_terminal
+
+    clock = Clock()
+    r = Runner(PROTOCOL, "F09", tmp_path, clock=clock, preview="sync", order=ORDER)
+    k = skill_from_natural("platter", scale=0.3).keyframes[0]
+    c = " ".join(f"{x:.4f}" for x in k.center)
+    script = iter(["n", "n", f"new {c}", "s", "quit"])
+    out: list[str] = []
+    run_terminal(r, input_fn=lambda prompt: next(script), print_fn=lambda *a: out.append(" ".join(map(str, a))),
+                 tick_interval=0.05)
+    lines = [ln.strip() for chunk in out for ln in chunk.splitlines() if "feedback: works in" in ln]
+    assert len(lines) == 2 and lines[0] == lines[1]  # the result, then the status line
+    logged = read_session(tmp_path / "F09").where("/feedback", event="result")
+    assert lines[0] == f"feedback: works in {logged[-1]['n_ok']} of 15 practice scenes"
+
+    r2 = Runner(PROTOCOL, "F10", tmp_path, clock=clock, preview="sync", order=("G", "GF", "KG", "KGF"))
+    script = iter(["n", "n", f"new {c}", "s", "quit"])
+    out = []
+    run_terminal(r2, input_fn=lambda prompt: next(script), print_fn=lambda *a: out.append(" ".join(map(str, a))),
+                 tick_interval=0.05)
+    assert not any("feedback:" in ln for ln in out)

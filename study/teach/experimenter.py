@@ -101,6 +101,10 @@ class ExperimenterPage:
             qs = v.get("questions") or []
             answered = sum(1 for q in qs if (v.get("answers") or {}).get(q["id"]) is not None)
             rows.append(("Answers", f"{answered} of {len(qs)} questions"))
+        fb = v.get("feedback_result") if v.get("feedback") == "robustness" else None
+        if fb:  # live robustness feedback: the participant's current training score
+            rows.append(("Feedback", f"works in {fb.get('n_ok')} of {fb.get('n_total')} practice scenes"
+                                     + (" (checking a change)" if fb.get("pending") or not fb.get("current") else "")))
         rows.append(("Participant page", "connected" if self.fe.controller_connected() else
                      "<b>not connected</b>: open " + html.escape(self.fe.url or "")))
         body = "".join(f"<tr><td style='padding-right:10px;color:#555'>{k}</td><td>{val}</td></tr>" for k, val in rows)
