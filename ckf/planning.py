@@ -210,6 +210,13 @@ class Planner:
                 collision(model, data)
                 counter.n_checks += 1
                 return data.ncon == 0
+
+            def valid_q(q) -> bool:  # the same check of a numpy row (motion checks), without indexing
+                qpos[a0:a0 + 6] = q
+                kinematics(model, data)
+                collision(model, data)
+                counter.n_checks += 1
+                return data.ncon == 0
         else:  # pragma: no cover - the Jaco's joints are contiguous in every scene we build
             def valid(s) -> bool:
                 qpos[adr] = (s[0], s[1], s[2], s[3], s[4], s[5])
@@ -217,7 +224,9 @@ class Planner:
                 collision(model, data)
                 counter.n_checks += 1
                 return data.ncon == 0
+            valid_q = valid
         self._valid = valid
+        self._valid_q = valid_q
         self.n_checks = 0
         self.last_query_checks = 0
         self.last_stopped_by_clock = False
@@ -344,7 +353,7 @@ class Planner:
         a = np.asarray(a, float)
         delta = np.asarray(b, float) - a
         n = int(math.ceil(float(np.linalg.norm(delta)) / self._segment))
-        valid = self._valid
+        valid = self._valid_q
         if not valid(b):
             return False
         if n < 2:

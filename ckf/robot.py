@@ -155,7 +155,9 @@ class Kinematics:
         """
         m, d = self.model, self.data
         q = np.array(seed_q, dtype=float)
-        target_pos = np.asarray(pos, float)
+        # scalars as Python floats: the same IEEE doubles as numpy's float64 scalars (so the same
+        # bits), at a fraction of the interpreter cost per operation
+        tx, ty, tz = np.asarray(pos, float).tolist()
         target_quat = np.asarray(quat, float)
         cur = np.empty(4)
         neg = np.empty(4)
@@ -173,47 +175,50 @@ class Kinematics:
         d0 = int(self.dof_adr[0])
         if list(self.dof_adr) != list(range(d0, d0 + 6)):  # pragma: no cover - contiguous in our scenes
             raise ValueError("the arm's dofs are expected to be contiguous")
+        jacp_arm, jacr_arm = jacp[:, d0:d0 + 6], jacr[:, d0:d0 + 6]
+        jac_p, jac_r = jac[:3], jac[3:]
         a0 = int(adr[0])
         qsl = slice(a0, a0 + 6) if list(adr) == list(range(a0, a0 + 6)) else adr
-        lo1, hi1, lo2, hi2 = self.lower[1], self.upper[1], self.lower[2], self.upper[2]
+        lo1, hi1, lo2, hi2 = (float(self.lower[1]), float(self.upper[1]), float(self.lower[2]),
+                              float(self.upper[2]))
         pos_tol2, rot_tol2 = pos_tol * pos_tol, rot_tol * rot_tol
         qpos, xpos, xmat = d.qpos, d.site_xpos, d.site_xmat
         site_pos, site_mat = xpos[sid], xmat[sid]
         kinematics, com_pos, jac_site = mujoco.mj_kinematics, mujoco.mj_comPos, mujoco.mj_jacSite
         mat2quat, neg_quat, mul_quat, quat2vel = (mujoco.mju_mat2Quat, mujoco.mju_negQuat,
                                                   mujoco.mju_mulQuat, mujoco.mju_quat2Vel)
-        chol_factor, chol_solve, dot = mujoco.mju_cholFactor, mujoco.mju_cholSolve, np.dot
+        chol_factor, chol_solve, dot, multiply = mujoco.mju_cholFactor, mujoco.mju_cholSolve, np.dot, np.multiply
+        sqrt = math.sqrt
         pe2 = re2 = math.inf
         hist = [math.inf] * max(stall_window, 1)
         stall2 = stall_ratio * stall_ratio
         for it in range(max_iter):
             qpos[qsl] = q
             kinematics(m, d)
-            ex = target_pos[0] - site_pos[0]
-            ey = target_pos[1] - site_pos[1]
-            ez = target_pos[2] - site_pos[2]
+            sx, sy, sz = site_pos.tolist()
+            ex = tx - sx
+            ey = ty - sy
+            ez = tz - sz
             mat2quat(cur, site_mat)
             neg_quat(neg, cur)
             mul_quat(dq4, target_quat, neg)
             quat2vel(rot, dq4, 1.0)
-            rx, ry, rz = rot
+            rx, ry, rz = rot.tolist()
             pe2 = ex * ex + ey * ey + ez * ez
             re2 = rx * rx + ry * ry + rz * rz
             if pe2 < pos_tol2 and re2 < rot_tol2:
-                return IKResult(self.wrap(q), True, math.sqrt(pe2), math.sqrt(re2), it)
+                return IKResult(self.wrap(q), True, sqrt(pe2), sqrt(re2), it)
             if stall_window:
                 e2 = pe2 + 0.01 * re2
                 slot = it % stall_window
                 if e2 > stall2 * hist[slot]:
-                    return IKResult(self.wrap(q), False, math.sqrt(pe2), math.sqrt(re2), it + 1)
+                    return IKResult(self.wrap(q), False, sqrt(pe2), sqrt(re2), it + 1)
                 hist[slot] = e2
             com_pos(m, d)
             jac_site(m, d, jacp, jacr, sid)
-            jac[:3] = jacp[:, d0:d0 + 6]
-            jac[3:] = jacr[:, d0:d0 + 6]
-            jac[3:] *= rot_weight
-            err[0], err[1], err[2] = ex, ey, ez
-            err[3], err[4], err[5] = rx * rot_weight, ry * rot_weight, rz * rot_weight
+            jac_p[...] = jacp_arm
+            multiply(jacr_arm, rot_weight, out=jac_r)
+            err[:] = (ex, ey, ez, rx * rot_weight, ry * rot_weight, rz * rot_weight)
             dot(jac, jac_t, out=a)
             a += lam_eye
             chol_factor(a, 0.0)
@@ -221,7 +226,7 @@ class Kinematics:
             dot(jac_t, y, out=dq)
             n2 = float(dot(dq, dq))
             if n2 > 0.25:
-                dq *= 0.5 / math.sqrt(n2)
+                dq *= 0.5 / sqrt(n2)
             q += dq
             q1, q2 = q[1], q[2]
             if q1 < lo1:

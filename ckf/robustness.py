@@ -249,6 +249,24 @@ def _physics_scene_for(task: str, env: Environment):
     return scene
 
 
+_SKILLS: dict[str, Skill] = {}
+
+
+def _skill_from_dict(sd: dict) -> Skill:
+    """Skill.from_dict, one object per skill per process: a worker plans each skill in many
+    environments, and its c-keyframes' rotation matrices (ckf.kfgeom, cached per object) are
+    then computed once instead of once per environment."""
+    import json
+
+    key = json.dumps(sd, sort_keys=True)
+    skill = _SKILLS.get(key)
+    if skill is None:
+        if len(_SKILLS) > 1024:
+            _SKILLS.clear()
+        skill = _SKILLS[key] = Skill.from_dict(sd, "<evaluate>")
+    return skill
+
+
 def _run_chunk(task: str, env_dict: dict, env_index: int, skill_dicts: list[dict], seed: int,
                config: dict | None = None, physics: bool = False) -> list[dict]:
     from ckf.environments import Environment
@@ -259,7 +277,7 @@ def _run_chunk(task: str, env_dict: dict, env_index: int, skill_dicts: list[dict
     cfg = PlannerConfig(**config) if config else None
     out = []
     for sd in skill_dicts:
-        skill = Skill.from_dict(sd, "<evaluate>")
+        skill = _skill_from_dict(sd)
         plan = plan_skill(skill, scene, seed=planning_seed(seed, env_index), config=cfg)
         res = environment_result(env.name, skill, plan, scene, seed, env_index)
         if physics:
@@ -347,15 +365,41 @@ def _n_plans(args: tuple) -> int:
     return len(args[3])
 
 
+#: How local worker processes start: "fork" (default on Linux) forks them from this process after
+#: it has built every scene the jobs need, so they start with the imports done and the scenes
+#: compiled; "loky" starts fresh joblib processes (each pays ~1-2 s of start, imports and scene
+#: composition; used anyway where fork is unsafe). Set by the environment variable CKF_WORKERS.
+WORKER_START = ("fork", "loky")
+
+
+def _fork_ok() -> bool:
+    """Forking is safe only on Linux with no other thread alive (a thread holding a lock at the
+    fork would leave the child's copy of that lock held forever)."""
+    import os
+    import threading
+
+    how = os.environ.get("CKF_WORKERS", "fork")
+    if how not in WORKER_START:
+        raise ValueError(f"CKF_WORKERS must be one of {', '.join(WORKER_START)}, not {how!r}")
+    return how == "fork" and sys.platform.startswith("linux") and threading.active_count() == 1
+
+
+def _run_chunk_args(args: tuple) -> list[dict]:
+    return _run_chunk(*args)
+
+
 def _run_jobs(jobs: list, n_jobs: int, scheduler: Any, progress: bool, desc: str) -> list:
-    bar = _bar(sum(_n_plans(args) for _, _, args in jobs), progress, desc)
-    try:
-        if scheduler is not None:
-            return _run_dask(jobs, scheduler, bar)
+    if scheduler is None:
         from joblib import cpu_count
 
         workers = cpu_count() if n_jobs in (None, -1) else max(1, int(n_jobs))
         workers = min(workers, len(jobs))
+        if workers > 1 and _fork_ok():
+            return _run_forked(jobs, workers, progress, desc)
+    bar = _bar(sum(_n_plans(args) for _, _, args in jobs), progress, desc)
+    try:
+        if scheduler is not None:
+            return _run_dask(jobs, scheduler, bar)
         if workers <= 1:
             out = []
             for _, _, args in jobs:
@@ -373,6 +417,31 @@ def _run_jobs(jobs: list, n_jobs: int, scheduler: Any, progress: bool, desc: str
                 bar.update(_n_plans(args))
         return out
     finally:
+        if bar is not None:
+            bar.close()
+
+
+def _run_forked(jobs: list, workers: int, progress: bool, desc: str) -> list:
+    """The jobs on `workers` processes forked from this one once it has built their scenes:
+    a worker's fixed cost is the fork (~10-30 ms), not a new interpreter, imports and scene
+    composition (~1-2 s each, benchmarks/README.md). Outcomes are those of serial evaluation
+    (every plan depends only on its skill, scene and seed)."""
+    import multiprocessing
+
+    for task, env_dict in {(a[0], a[2]): (a[0], a[1]) for _, _, a in jobs}.values():
+        _scene_for(task, Environment.from_dict(env_dict, task))
+    pool = multiprocessing.get_context("fork").Pool(workers)
+    bar = _bar(sum(_n_plans(args) for _, _, args in jobs), progress, desc)  # (its thread starts after the fork)
+    try:
+        out = []
+        for (_, _, args), res in zip(jobs, pool.imap(_run_chunk_args, [a for _, _, a in jobs])):
+            out.append(res)
+            if bar is not None:
+                bar.update(_n_plans(args))
+        return out
+    finally:
+        pool.terminate()
+        pool.join()
         if bar is not None:
             bar.close()
 

@@ -32,6 +32,29 @@ def test_deterministic_and_parallel_matches_serial():
     assert [r.outcomes() for r in serial] == [r.outcomes() for r in again] == [r.outcomes() for r in par]
 
 
+def test_forked_and_loky_workers_match_serial(monkeypatch):
+    """Workers forked after the scenes are built (the default on Linux) and fresh loky processes
+    (CKF_WORKERS=loky) give the serial outcomes; a bad CKF_WORKERS names the variable."""
+    import ckf.robustness as rob
+
+    envs = load_environments("platter")[:4]
+    skills = [skill_from_natural("platter", scale=s) for s in (1.0, 0.2, 0.05)]
+    serial = [r.to_dict() for r in evaluate_many(skills, "platter", envs, n_jobs=1, seed=1)]
+    assert rob._fork_ok()
+    forked = [r.to_dict() for r in evaluate_many(skills, "platter", envs, n_jobs=2, seed=1, chunk_skills=1)]
+    monkeypatch.setenv("CKF_WORKERS", "loky")
+    assert not rob._fork_ok()
+    loky = [r.to_dict() for r in evaluate_many(skills, "platter", envs, n_jobs=2, seed=1, chunk_skills=1)]
+
+    def outcome(rs):  # everything but the timing
+        return [[{k: v for k, v in e.items() if k != "planning_time_s"} for e in r["results"]] for r in rs]
+
+    assert outcome(serial) == outcome(forked) == outcome(loky)
+    monkeypatch.setenv("CKF_WORKERS", "threads")
+    with pytest.raises(ValueError, match="CKF_WORKERS"):
+        evaluate_many(skills, "platter", envs, n_jobs=2)
+
+
 def test_mixed_tasks_use_their_own_environments():
     res = evaluate_many([skill_from_natural("pour"), skill_from_natural("practice")],
                         environments=None, n_jobs=1)
