@@ -8,11 +8,13 @@ Prints, with medians (p50) and p90s:
   edit          CPU of re-evaluating it after a one-keyframe edit with ckf.incremental, for the
                 measure's planner and FEEDBACK_CONFIG, as a ratio to the full evaluation (full
                 evaluations start with an empty IK memo; edits keep what the evaluator learnt);
-  30 x 15       wall of the study's 30 skills x 15 test environments on 2 loky workers (cold:
-                fresh workers; warm: the same call again on the reused workers), serial CPU per
-                evaluation, and whether the outcomes equal those of serial evaluation and (with
-                --baseline /path/to/another/checkout) of that tree's planner, run in the same
-                session in a subprocess: the differences are listed.
+  30 x 15       the study's 30 skills x 15 test environments on 2 workers, each run in a fresh
+                process (cold): workers forked after the scenes are built (the default) against
+                fresh loky workers (CKF_WORKERS=loky) and, with --baseline TREE, another
+                checkout, alternated; wall, each process's CPU and the critical path on idle
+                cores (parent CPU + slowest worker's CPU: the wall two free cores would give),
+                serial CPU per evaluation, outcomes against serial evaluation; then the
+                planning outcomes FEEDBACK_CONFIG changes on the same table, each listed.
 """
 
 from __future__ import annotations
@@ -54,16 +56,38 @@ def subprocess_s(code: str, tree: str = HERE) -> float:
 
 
 _TABLE = r"""
-import json, sys, time
+import json, os, sys, tempfile, time
+t0 = time.perf_counter()
 import numpy as np
 from ckf.planning import skill_from_natural
-from ckf.robustness import evaluate_many
+import ckf.robustness as rob
+imports = time.perf_counter() - t0
+log = tempfile.mktemp()
+orig = rob._run_chunk
+def chunk(*a, **k):  # each worker's own CPU clock after each job: its total CPU at the end
+    out = orig(*a, **k)
+    with open(log, "a") as f:
+        f.write(f"{os.getpid()} {time.process_time()}\n")
+    return out
+rob._run_chunk = chunk
 skills = [skill_from_natural("platter", scale=float(s), name=f"s{i}") for i, s in enumerate(np.linspace(0.05, 1.2, 30))]
-t = time.perf_counter()
-res = evaluate_many(skills, "platter", n_jobs=2)
-wall = time.perf_counter() - t
-print(json.dumps({"wall": wall, "outcomes": [[list(o) for o in r.outcomes()] for r in res]}))
+t, c = time.perf_counter(), time.process_time()
+res = rob.evaluate_many(skills, "platter", n_jobs=2)
+wall, parent = time.perf_counter() - t, time.process_time() - c
+cpu = {}
+for line in open(log):
+    pid, tt = line.split()
+    cpu[pid] = max(cpu.get(pid, 0.0), float(tt))
+print(json.dumps({"wall": wall, "imports": imports, "parent_cpu": parent, "worker_cpu": sorted(cpu.values()),
+                  "load": os.getloadavg()[0], "outcomes": [[list(o) for o in r.outcomes()] for r in res]}))
 """
+
+
+def run_table(tree: str, workers: str) -> dict:
+    """The 30 x 15 table in a fresh process of `tree` (cold: nothing imported or built before)."""
+    env = dict(os.environ, PYTHONPATH=tree, CKF_WORKERS=workers)
+    out = subprocess.run([sys.executable, "-c", _TABLE], env=env, capture_output=True, text=True, check=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def fixed_costs() -> None:
@@ -94,6 +118,24 @@ def fixed_costs() -> None:
     t = time.perf_counter()
     FeedbackEvaluator("platter")
     print(f"fixed: FeedbackEvaluator('platter') (15 training scenes): {1e3 * (time.perf_counter() - t):.0f} ms")
+
+
+def _noop(x):
+    return x
+
+
+def fork_start() -> None:
+    """The fixed cost of a forked worker: fork 2 from this process (imports done, scenes built),
+    first result back."""
+    import multiprocessing
+
+    times = []
+    for _ in range(3):
+        t = time.perf_counter()
+        with multiprocessing.get_context("fork").Pool(2) as pool:
+            pool.map(_noop, [0, 1])
+        times.append(time.perf_counter() - t)
+    print(f"fixed: forking 2 workers from this process and a first result back {ms(times)}")
 
 
 def full_and_edit(reps: int, n_edits: int) -> None:
@@ -154,42 +196,44 @@ def full_and_edit(reps: int, n_edits: int) -> None:
               f"edit CPU {ms(edit)}  edit/full {np.median(edit) / np.median(cold):.2f}")
 
 
-def table(baseline: str | None) -> None:
+def table(baseline: str | None, rounds: int = 2) -> None:
     from ckf.incremental import FEEDBACK_CONFIG
     from ckf.planning import skill_from_natural
     from ckf.robustness import evaluate_many
 
-    skills = [skill_from_natural("platter", scale=float(s), name=f"s{i}") for i, s in enumerate(np.linspace(0.05, 1.2, 30))]
-    t = time.perf_counter()
-    cold = evaluate_many(skills, "platter", n_jobs=2)
-    cold_wall = time.perf_counter() - t
-    t = time.perf_counter()
-    evaluate_many(skills, "platter", n_jobs=2)
-    warm_wall = time.perf_counter() - t
+    scales = np.linspace(0.05, 1.2, 30)
+    skills = [skill_from_natural("platter", scale=float(s), name=f"s{i}") for i, s in enumerate(scales)]
+    runs: dict[str, list[dict]] = {}
+    trees = [("fork", HERE, "fork"), ("loky", HERE, "loky")] + ([("baseline", baseline, "loky")] if baseline else [])
+    for _ in range(rounds):  # alternated, so that load changes hit every variant alike
+        for name, tree, workers in trees:
+            runs.setdefault(name, []).append(run_table(tree, workers))
     t, c = time.perf_counter(), time.process_time()
     ser = evaluate_many(skills, "platter", n_jobs=1)
     cpu = time.process_time() - c
-    same = [r.outcomes() for r in ser] == [r.outcomes() for r in cold]
-    print(f"30 x 15 platter, 2 loky workers: cold {cold_wall:.2f} s wall, warm (reused workers) {warm_wall:.2f} s "
-          f"wall; serial CPU {1e3 * cpu / 450:.1f} ms per evaluation; plans {sum(r.successes for r in cold)}/450, "
-          f"does the task {sum(r.task_successes for r in cold)}/450; serial == parallel: {same}")
+    serial = [[list(o) for o in r.outcomes()] for r in ser]
+    ref = np.median([r["wall"] for r in runs["loky"]])
+    print(f"30 x 15 platter, 2 workers, each run in a fresh process (cold), {rounds} rounds alternated; "
+          f"serial CPU {1e3 * cpu / 450:.1f} ms per evaluation, {sum(r.successes for r in ser)}/450 plan")
+    for name, rs in runs.items():
+        walls = [r["wall"] for r in rs]
+        crit = [r["parent_cpu"] + max(r["worker_cpu"] or [0.0]) for r in rs]
+        loads = ", ".join(f"{r['load']:.1f}" for r in rs)
+        workers = "; ".join(", ".join(f"{x:.2f}" for x in r["worker_cpu"]) for r in rs)
+        same = all(r["outcomes"] == serial for r in rs)
+        print(f"  {name:8s} wall {', '.join(f'{w:.2f}' for w in walls)} s (p50 {np.median(walls):.2f}; "
+              f"x{np.median(walls) / ref:.2f} of loky) at load {loads}; parent CPU p50 "
+              f"{np.median([r['parent_cpu'] for r in rs]):.2f} s, per-worker CPU {workers} s; critical path on "
+              f"idle cores (parent + slowest worker CPU) p50 {np.median(crit):.2f} s; outcomes == serial: {same}")
     fb = evaluate_many(skills, "platter", n_jobs=2, config=FEEDBACK_CONFIG)
-    diff = [(s.name, a.environment, a.success, b.success) for s, ra, rb in zip(skills, cold, fb)
-            for a, b in zip(ra.results, rb.results) if a.success != b.success]
-    print(f"  FEEDBACK_CONFIG (ik_start='home') on the same table: plans {sum(r.successes for r in fb)}/450; "
-          f"{len(diff)} of 450 planning outcomes differ from the measure's planner")
-    if baseline:
-        out = subprocess.run([sys.executable, "-c", _TABLE], env=dict(os.environ, PYTHONPATH=baseline),
-                             capture_output=True, text=True, check=True)
-        doc = json.loads(out.stdout.strip().splitlines()[-1])
-        base = [[tuple(o) for o in r] for r in doc["outcomes"]]
-        ours = [[(e, s, why) for e, s, why in r.outcomes()] for r in cold]
-        diffs = [(skills[i].name, a[0], a[1:], b[1:]) for i, (ra, rb) in enumerate(zip(base, ours))
-                 for a, b in zip(ra, rb) if tuple(a) != tuple(b)]
-        print(f"  baseline tree {baseline}: cold {doc['wall']:.2f} s wall (this tree / baseline "
-              f"{cold_wall / doc['wall']:.2f}); outcomes identical: {not diffs}")
-        for d in diffs[:20]:
-            print(f"    differs: {d}")
+    diff = [(s.name, a, b) for s, ra, rb in zip(skills, ser, fb) for a, b in zip(ra.results, rb.results)
+            if a.success != b.success]
+    print(f"  FEEDBACK_CONFIG on the same table: plans {sum(r.successes for r in fb)}/450; {len(diff)} of 450 "
+          f"planning outcomes differ from the measure's planner:")
+    for name, a, b in diff:
+        def what(r):
+            return "plans" if r.success else f"{r.reason} at c-keyframe {(r.failed_keyframe or 0) + 1} ({r.detail})"
+        print(f"    {name} (scale {scales[int(name[1:])]:.3f}) {a.environment}: measure {what(a)}; feedback {what(b)}")
 
 
 def main() -> int:
@@ -199,6 +243,7 @@ def main() -> int:
                     help="another checkout whose planner the 30 x 15 outcomes are compared with")
     args = ap.parse_args()
     fixed_costs()
+    fork_start()
     full_and_edit(5 if args.quick else 11, 10 if args.quick else 40)
     if not args.quick:
         table(args.baseline)

@@ -125,7 +125,10 @@ def measure_runner(n: int, root: Path) -> dict:
 SEEN = """window.__fb = {};
 new MutationObserver(() => { document.querySelectorAll('[data-fb]').forEach(e => {
   const k = e.getAttribute('data-fb'); if (!(k in window.__fb)) window.__fb[k] = Date.now(); }); })
-  .observe(document, {subtree: true, childList: true, characterData: true, attributes: true});"""
+  .observe(document, {subtree: true, childList: true, characterData: true, attributes: true});
+window.__frames = [];
+(function tick(t) { window.__frames.push(t); if (window.__frames.length > 20000) window.__frames.shift();
+  requestAnimationFrame(tick); })(performance.now());"""
 
 
 def measure_browser(n: int, root: Path) -> dict:
@@ -176,10 +179,13 @@ def measure_browser(n: int, root: Path) -> dict:
                 to_push.append(pushed[0] - t)
                 to_result.append(next(tt for tt, h in stamps["feedback_result"] if tt >= t and h == want) - t)
                 page.wait_for_timeout(300)
+            frames = page.evaluate("window.__frames")
             ctx.close()
     finally:
         live.close()
-    return {"browser_edit_to_meter_s": lat, "browser_click_to_edit_s": to_edit,
+    gaps = np.diff(np.asarray(frames[len(frames) // 4:], float)) / 1000.0  # the page's frame times, edits included
+    return {"browser_frame_s": gaps.tolist(), "browser_push_to_meter_s": [a - b for a, b in zip(lat, to_push)],
+            "browser_edit_to_meter_s": lat, "browser_click_to_edit_s": to_edit,
             "browser_click_to_result_s": to_result, "browser_click_to_push_s": to_push}
 
 
@@ -207,7 +213,9 @@ def main(argv=None) -> int:
                        ("browser_click_to_edit_s", "browser: Apply -> the edit in the runner"),
                        ("browser_click_to_result_s", "browser: Apply -> /feedback result"),
                        ("browser_click_to_push_s", "browser: Apply -> the panel's new text sent"),
-                       ("browser_edit_to_meter_s", "browser: Apply -> meter shows the score")):
+                       ("browser_edit_to_meter_s", "browser: Apply -> meter shows the score"),
+                       ("browser_push_to_meter_s", "browser: text sent -> meter shows it"),
+                       ("browser_frame_s", "browser: the page's frame time (rAF)")):
         xs = res.get(key)
         if not xs:
             continue

@@ -14,9 +14,10 @@ The small API the teaching page calls after each edit (G, KG) or finished demons
 Only the training environments are used (`ckf.environments.load_environments(task,
 which="training")`), never the test set the robustness measure uses, so feedback cannot leak
 into the measure. The score is task-valid success (planned and does the task, ckf.task_check),
-evaluated with FEEDBACK_CONFIG (IK goals seeded from the start pose, so an edit replans only
-the segments that touch the edited c-keyframe); `config=PlannerConfig()` gives the measure's
-own planner instead (slower after edits, same results as ckf.robustness.evaluate).
+evaluated with FEEDBACK_CONFIG, the robustness measure's own planner (the same results as
+ckf.robustness.evaluate on these scenes), incrementally: an edit to c-keyframe k replans k and
+the keyframes after it. `config=HOME_SEEDED_CONFIG` replans less after an edit but scores
+differently from the measure (benchmarks/README.md).
 """
 
 from __future__ import annotations

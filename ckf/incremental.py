@@ -14,7 +14,7 @@ while its key matches, and the plan is the one `plan_skill` makes (both go throu
 `ckf.planning.plan_with`). After an edit to c-keyframe k, keyframes before k hit the cache.
 With the paper measure's planner (PlannerConfig.ik_start="current") keyframe k+1's IK starts
 from where keyframe k ends, so every keyframe from k on is planned again. With
-ik_start="home" (FEEDBACK_CONFIG) a keyframe's goals do not depend on the keyframes before it:
+ik_start="home" (HOME_SEEDED_CONFIG) a keyframe's goals do not depend on the keyframes before it:
 only segment k and k+1 are planned again unless the arm then ends elsewhere, and keyframes
 after that reuse their cached goals and segments.
 """
@@ -34,11 +34,19 @@ from ckf.robustness import EnvironmentResult, RobustnessResult, environment_resu
 from ckf.skill import CKeyframe, Skill
 from ckf.tasks import TaskSpec, get_task
 
-#: The planner configuration live feedback uses: IK goals seeded from the start pose, so that
-#: an edit replans only the segments that touch the edited c-keyframe, and goal draws that do
-#: not depend on the scene (goal_seed), so a keyframe's IK calls recur in every scene and are
-#: solved once (ckf.planning._ik's memo). IncrementalEvaluator sets goal_seed to its seed.
-FEEDBACK_CONFIG = PlannerConfig(ik_start="home", goal_seed=0)
+#: The planner configuration live feedback uses: the robustness measure's own planner, so the
+#: practice-scene score is computed exactly as the test-set measure is (differences come from the
+#: scenes only). Measured and rejected (benchmarks/README.md): HOME_SEEDED_CONFIG, which made edits
+#: replan less but changed what the score says: on the 30 x 15 tables of every task it planned
+#: 14 platter cells differently (goal_seed) and, from ik_start="home" alone, changed 92 of 450 box
+#: task outcomes (other IK branches, so other joint-space paths through the lid's arc).
+FEEDBACK_CONFIG = PlannerConfig()
+
+#: IK goals seeded from the start pose (a keyframe's goals do not depend on the keyframes before
+#: it, so an edit replans only the segments that touch the edited c-keyframe) and goal draws that
+#: do not depend on the scene (goal_seed: a keyframe's IK calls recur in every scene and are solved
+#: once, ckf.planning._ik's memo). IncrementalEvaluator sets goal_seed to its seed.
+HOME_SEEDED_CONFIG = PlannerConfig(ik_start="home", goal_seed=0)
 
 
 def keyframe_key(kf: CKeyframe) -> tuple:

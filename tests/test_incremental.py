@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ckf.environments import load_environments
-from ckf.incremental import FEEDBACK_CONFIG, IncrementalEvaluator
+from ckf.incremental import FEEDBACK_CONFIG, HOME_SEEDED_CONFIG, IncrementalEvaluator
 from ckf.planning import PlannerConfig, skill_from_natural
 from ckf.robustness import evaluate
 from ckf.skill import Skill
@@ -62,9 +62,9 @@ edits = st.lists(st.tuples(st.sampled_from(["move", "move", "resize", "hand", "d
 
 @pytest.mark.parametrize("task", list(TASKS))
 @settings(max_examples=6, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
-@given(seq=edits, feedback=st.booleans())
-def test_incremental_equals_full_evaluation(task, seq, feedback):
-    config = FEEDBACK_CONFIG if feedback else PlannerConfig()
+@given(seq=edits, home_seeded=st.booleans())
+def test_incremental_equals_full_evaluation(task, seq, home_seeded):
+    config = HOME_SEEDED_CONFIG if home_seeded else PlannerConfig()
     ev = evaluator(task, config)
     skill = skill_from_natural(task, scale=0.6)
     for edit in seq:
@@ -76,7 +76,7 @@ def test_incremental_equals_full_evaluation(task, seq, feedback):
 
 def test_an_edit_replans_only_the_segments_that_touch_it():
     envs = load_environments("platter", which="training")[:4]
-    ev = IncrementalEvaluator("platter", envs, config=FEEDBACK_CONFIG)
+    ev = IncrementalEvaluator("platter", envs, config=HOME_SEEDED_CONFIG)
     nat = skill_from_natural("platter")
     k = nat.keyframes
     five = Skill("five", "platter", (k[0].replace(center=k[0].center + [0, 0, 0.1], hand="open"), k[0], k[1], k[2],
@@ -99,6 +99,18 @@ def test_an_edit_replans_only_the_segments_that_touch_it():
     mid = ev.stats()
     assert mid.goal_misses - edited.goal_misses == len(envs)          # only its own goals
     assert mid.segment_misses - edited.segment_misses <= 4 * len(envs)  # into it, out of it (+ knock-on)
+
+
+def test_feedback_scores_with_the_measure_planner():
+    """The practice-scene score is the robustness measure's own evaluation of those scenes."""
+    from ckf.feedback import FeedbackEvaluator
+
+    envs = load_environments("box", which="training")[:4]
+    assert FEEDBACK_CONFIG == PlannerConfig()
+    skill = skill_from_natural("box", scale=0.5)
+    fb = FeedbackEvaluator("box", envs, seed=2).evaluate(skill)
+    full = evaluate(skill, "box", envs, n_jobs=1, seed=2)
+    assert [(s.planned, s.task_done) for s in fb.scenes] == [(r.success, r.task_done) for r in full.results]
 
 
 def test_feedback_api_counts_words_and_uses_training_scenes():
