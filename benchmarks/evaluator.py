@@ -6,15 +6,16 @@ Prints, with medians (p50) and p90s:
   full          CPU of evaluating a 5-keyframe platter skill in the 15 test scenes on one core
                 (planning + task check), against planning alone in the same run;
   edit          CPU of re-evaluating it after a one-keyframe edit with ckf.incremental, for the
-                measure's planner and FEEDBACK_CONFIG, as a ratio to the full evaluation (full
+                measure's planner (= FEEDBACK_CONFIG) and HOME_SEEDED_CONFIG, as a ratio to the full evaluation (full
                 evaluations start with an empty IK memo; edits keep what the evaluator learnt);
   30 x 15       the study's 30 skills x 15 test environments on 2 workers, each run in a fresh
                 process (cold): workers forked after the scenes are built (the default) against
                 fresh loky workers (CKF_WORKERS=loky) and, with --baseline TREE, another
                 checkout, alternated; wall, each process's CPU and the critical path on idle
                 cores (parent CPU + slowest worker's CPU: the wall two free cores would give),
-                serial CPU per evaluation, outcomes against serial evaluation; then the
-                planning outcomes FEEDBACK_CONFIG changes on the same table, each listed.
+                serial CPU per evaluation, outcomes against serial evaluation; then, per task,
+                the cells HOME_SEEDED_CONFIG changes against the measure's planner (which
+                live feedback uses, FEEDBACK_CONFIG), listed.
 """
 
 from __future__ import annotations
@@ -140,7 +141,7 @@ def fork_start() -> None:
 
 def full_and_edit(reps: int, n_edits: int) -> None:
     from ckf.environments import load_environments
-    from ckf.incremental import FEEDBACK_CONFIG, IncrementalEvaluator, SceneCache
+    from ckf.incremental import HOME_SEEDED_CONFIG, IncrementalEvaluator, SceneCache
     from ckf.planning import PlannerConfig, clear_ik_memo, plan_skill
     from ckf.robustness import environment_result, planning_seed
     from ckf.skill import Skill
@@ -175,7 +176,7 @@ def full_and_edit(reps: int, n_edits: int) -> None:
     print(f"full, 5 keyframes x 15 scenes, one core, planning only (today's evaluation): CPU {ms(base)}")
     print(f"full, 5 keyframes x 15 scenes, one core, planning + task check:            CPU {ms(full)}  "
           f"ratio {np.median(full) / np.median(base):.2f}")
-    for config in (PlannerConfig(), FEEDBACK_CONFIG):
+    for config in (PlannerConfig(), HOME_SEEDED_CONFIG):  # (the first is FEEDBACK_CONFIG: feedback's planner)
         ev = IncrementalEvaluator("platter", envs, config=config)
         ev.evaluate(five)
         cold = []
@@ -197,7 +198,7 @@ def full_and_edit(reps: int, n_edits: int) -> None:
 
 
 def table(baseline: str | None, rounds: int = 2) -> None:
-    from ckf.incremental import FEEDBACK_CONFIG
+    from ckf.incremental import HOME_SEEDED_CONFIG
     from ckf.planning import skill_from_natural
     from ckf.robustness import evaluate_many
 
@@ -225,15 +226,21 @@ def table(baseline: str | None, rounds: int = 2) -> None:
               f"x{np.median(walls) / ref:.2f} of loky) at load {loads}; parent CPU p50 "
               f"{np.median([r['parent_cpu'] for r in rs]):.2f} s, per-worker CPU {workers} s; critical path on "
               f"idle cores (parent + slowest worker CPU) p50 {np.median(crit):.2f} s; outcomes == serial: {same}")
-    fb = evaluate_many(skills, "platter", n_jobs=2, config=FEEDBACK_CONFIG)
-    diff = [(s.name, a, b) for s, ra, rb in zip(skills, ser, fb) for a, b in zip(ra.results, rb.results)
-            if a.success != b.success]
-    print(f"  FEEDBACK_CONFIG on the same table: plans {sum(r.successes for r in fb)}/450; {len(diff)} of 450 "
-          f"planning outcomes differ from the measure's planner:")
-    for name, a, b in diff:
-        def what(r):
-            return "plans" if r.success else f"{r.reason} at c-keyframe {(r.failed_keyframe or 0) + 1} ({r.detail})"
-        print(f"    {name} (scale {scales[int(name[1:])]:.3f}) {a.environment}: measure {what(a)}; feedback {what(b)}")
+    for task in ("platter", "pour", "box", "practice"):
+        sk = [skill_from_natural(task, scale=float(s), name=f"s{i}") for i, s in enumerate(scales)]
+        ref_ = ser if task == "platter" else evaluate_many(sk, task, n_jobs=2)
+        hs = evaluate_many(sk, task, n_jobs=2, config=HOME_SEEDED_CONFIG)
+        diff = [(s.name, a, b) for s, ra, rb in zip(sk, ref_, hs) for a, b in zip(ra.results, rb.results)
+                if (a.success, a.task_done) != (b.success, b.task_done)]
+        print(f"  HOME_SEEDED_CONFIG vs the measure's planner (= FEEDBACK_CONFIG), {task} 30 x 15: plans "
+              f"{sum(r.successes for r in hs)} vs {sum(r.successes for r in ref_)}, does the task "
+              f"{sum(r.task_successes for r in hs)} vs {sum(r.task_successes for r in ref_)}; {len(diff)} of 450 cells differ")
+        for name, a, b in diff[:16]:
+            def what(r):
+                if not r.success:
+                    return f"{r.reason} at c-keyframe {(r.failed_keyframe or 0) + 1} ({r.detail})"
+                return "plans, does the task" if r.task_done else f"plans, task fails ({r.task_reason})"
+            print(f"    {name} (scale {scales[int(name[1:])]:.3f}) {a.environment}: measure {what(a)}; home-seeded {what(b)}")
 
 
 def main() -> int:

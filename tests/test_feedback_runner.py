@@ -164,6 +164,24 @@ def test_background_feedback_never_blocks_and_the_newest_skill_wins(tmp_path):
     assert len({f.skill_hash for f in recs}) == 6
 
 
+def test_the_result_notice_is_not_pending_when_nothing_newer_waits(tmp_path):
+    """The page draws the score from the result notice's moment on: it must not still say
+    "checking" (pending) because the worker had not yet left the finished request."""
+    r = Runner(PROTOCOL, "F06", tmp_path, clock=Clock(), preview="off", order=ORDER)  # thread mode
+    to_teaching(r)
+    seen = []
+    r.subscribe(lambda n: seen.append((n.data["view"], r.view()["feedback_pending"]))
+                if n.kind == "feedback_result" else None)
+    k = skill_from_natural("platter", scale=0.3).keyframes[0]
+    r.handle(GuiCreate(center=k.center.tolist(), half_extents=k.half_extents.tolist(),
+                       orientation=k.orientation.tolist(), hand=k.hand))
+    assert r.feedback.wait(60)
+    r.close()
+    assert len(seen) == 1
+    entry, pending = seen[0]
+    assert entry["current"] and not entry["pending"] and not pending
+
+
 def test_result_fields_round_trip_through_the_record():
     from study.log.records import FeedbackRecord, decode
     problems: list[str] = []

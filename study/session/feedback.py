@@ -252,6 +252,10 @@ class FeedbackMonitor:
             r._log(CHANNEL, msg)
             if r.step_i != req["step_index"]:
                 return  # logged for the record, but the page has moved on to another phase
+            with self._cv:  # this request is done: the page's next look must not say "checking"
+                if self._busy is req:
+                    self._busy = None
+                    self._cv.notify_all()
             self.latest = msg
             r._notify("feedback_result", {**msg, "view": self.view()})
 
