@@ -2,6 +2,7 @@
 
     python benchmarks/feedback.py              # runner and browser
     python benchmarks/feedback.py --no-browser # runner only
+    python benchmarks/feedback.py --workers 0  # evaluations in the page's process (no ckf.feedback_pool)
 
 Same run, same machine, same edits (a 3-keyframe platter skill whose boxes are resized in turn,
 alternately enlarged and shrunk, so every edit is a new skill and the incremental evaluator
@@ -91,6 +92,12 @@ def _runner(root: Path, pid: str, **kw):
         r.handle(R.GuiCreate(center=kf.center.tolist(), half_extents=kf.half_extents.tolist(),
                              orientation=kf.orientation.tolist(), hand=kf.hand))
     assert r.feedback.wait(60)
+    t_end = time.monotonic() + 60  # the feedback workers (ckf.feedback_pool) start in the background
+    while os.environ.get("CKF_FEEDBACK_WORKERS") != "0" and time.monotonic() < t_end:
+        pool = r.feedback._pools.get("platter")
+        if pool is not None and pool.ready():
+            break
+        time.sleep(0.1)
     return r
 
 
@@ -116,8 +123,9 @@ def measure_runner(n: int, root: Path) -> dict:
             lat.append(hit - t)
             time.sleep(0.05)  # a participant's next edit comes later than that
     finally:
+        pooled = r.feedback.pool_evaluations
         r.close()
-    return {"runner_edit_to_result_s": lat, "runner_handle_s": handle}
+    return {"runner_edit_to_result_s": lat, "runner_handle_s": handle, "runner_pool_evaluations": pooled}
 
 
 #: records when each evaluation's result appears on the page (the panel's data-fb attribute), in
@@ -194,7 +202,11 @@ def main(argv=None) -> int:
     ap.add_argument("--edits", type=int, default=12)
     ap.add_argument("--no-browser", action="store_true")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="feedback worker processes (CKF_FEEDBACK_WORKERS; 0: evaluate in the page's process)")
     a = ap.parse_args(argv)
+    if a.workers is not None:
+        os.environ["CKF_FEEDBACK_WORKERS"] = str(a.workers)
     tmp = Path(tempfile.mkdtemp(prefix="bench-feedback-"))
     os.environ["HOME"] = str(tmp / "home")
     res = {"load_average": os.getloadavg(), "edits": a.edits}
@@ -206,7 +218,10 @@ def main(argv=None) -> int:
     if a.json:
         print(json.dumps(res, indent=1))
         return 0
-    print(f"load average {res['load_average'][0]:.2f}; {a.edits} one-keyframe edits, platter, 15 practice scenes")
+    from ckf.feedback_pool import default_workers
+
+    print(f"load average {res['load_average'][0]:.2f}; {a.edits} one-keyframe edits, platter, 15 practice scenes; "
+          f"feedback workers {default_workers()} (runner: {res['runner_pool_evaluations']} of the evaluations on them)")
     for key, label in (("evaluator_cpu_s", "evaluator alone, CPU"), ("evaluator_wall_s", "evaluator alone, wall (baseline)"),
                        ("runner_handle_s", "runner: handle(GuiResize) returns"),
                        ("runner_edit_to_result_s", "runner: edit -> /feedback result"),

@@ -5,6 +5,7 @@ read back by SessionHistory; a background evaluation never blocks, and a newer s
 import numpy as np
 import pytest
 
+from ckf.environments import load_environments
 from ckf.planning import skill_from_natural
 from study.log import SessionHistory, read_session
 from study.runner import (DemonstrationEnded, DemonstrationStarted, EventRejected, GuiCreate, GuiResize, GuiSelect,
@@ -233,3 +234,61 @@ def test_terminal_front_end_prints_the_feedback_score(tmp_path):
     run_terminal(r2, input_fn=lambda prompt: next(script), print_fn=lambda *a: out.append(" ".join(map(str, a))),
                  tick_interval=0.05)
     assert not any("feedback:" in ln for ln in out)
+
+
+@pytest.mark.slow
+def test_feedback_worker_processes_give_the_in_process_results(tmp_path):
+    """ckf.feedback_pool: the practice scenes evaluated on two worker processes give exactly the
+    in-process evaluator's results, also after a superseded (cancelled) request; the runner's
+    monitor uses the workers once they are ready."""
+    import time
+
+    from ckf.feedback import FeedbackEvaluator
+    from ckf.feedback_pool import FeedbackPool, Superseded
+    from ckf.skill import Skill
+
+    envs = load_environments("platter", which="training")[:5]
+    fb = FeedbackEvaluator("platter", envs)
+    pool = FeedbackPool("platter", envs, seed=0, config=fb.evaluator.config, workers=2)
+    try:
+        t_end = time.monotonic() + 120
+        while not pool.ready():
+            assert time.monotonic() < t_end and not pool.broken
+            time.sleep(0.05)
+        s = skill_from_natural("platter", scale=0.2)
+        big = skill_from_natural("platter").keyframes
+        for i in range(4):
+            kfs = list(s.keyframes)
+            kfs[i % 3] = kfs[i % 3].replace(half_extents=big[i % 3].half_extents * (1.0 - 0.1 * i))
+            s = Skill(s.name, s.task, tuple(kfs))
+            if i == 1:
+                with pytest.raises(Superseded):
+                    pool.evaluate(s, superseded=lambda: True)
+            rows = [r.to_dict() for r in pool.evaluate(s)]
+            ref = [r.to_dict() for r in fb.evaluator.evaluate(s).results]
+            for d in rows + ref:
+                d.pop("planning_time_s")
+            assert rows == ref
+    finally:
+        pool.close()
+    assert pool.broken and not pool.ready()
+
+    r = Runner(PROTOCOL, "F11", tmp_path, clock=Clock(), preview="off", order=ORDER)  # thread mode
+    to_teaching(r)
+    t_end = time.monotonic() + 120
+    while not (r.feedback._pools.get("platter") and r.feedback._pools["platter"].ready()):
+        assert time.monotonic() < t_end
+        time.sleep(0.05)
+    create_natural(r, Clock(), 0.3)
+    assert r.feedback.wait(60)
+    fb_view = r.view()["feedback_result"]
+    assert r.feedback.pool_evaluations >= 1 and fb_view["current"]
+    sync = Runner(PROTOCOL, "F12", tmp_path, clock=Clock(), preview="sync", order=ORDER)
+    to_teaching(sync)
+    create_natural(sync, Clock(), 0.3)
+    assert {k: sync.view()["feedback_result"][k] for k in ("n_ok", "failing", "worst_keyframe", "reason")} == \
+        {k: fb_view[k] for k in ("n_ok", "failing", "worst_keyframe", "reason")}
+    pools = list(r.feedback._pools.values())
+    r.close()
+    sync.close()
+    assert all(p.broken for p in pools)  # the workers were stopped with the runner

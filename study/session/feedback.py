@@ -98,6 +98,10 @@ class FeedbackMonitor:
         self._busy: dict | None = None  # the request the worker evaluates
         self._worker: threading.Thread | None = None
         self._stopping = False
+        #: per task, worker processes evaluating the practice scenes (thread mode; ckf.feedback_pool)
+        self._pools: dict[str, Any] = {}
+        self.pool_evaluations = 0  # evaluations the pool answered (tests, benchmarks)
+        self._last_from_pool = False
         runner.subscribe(self._on_notice)
 
     # -- what the runner and the page ask ------------------------------------------------------
@@ -140,6 +144,39 @@ class FeedbackMonitor:
             self._stopping = True
             self._slot = None
             self._cv.notify_all()
+            pools, self._pools = list(self._pools.values()), {}
+        for pool in pools:
+            if pool is not None:
+                pool.close()
+
+    def _start_pool(self, task: str) -> None:
+        """Start the task's worker processes in the background (thread mode, 2+ cores): until
+        they are ready, evaluations run in this process as before."""
+        from ckf.feedback_pool import default_workers
+
+        n = default_workers() if self.mode == "thread" else 0
+        with self._cv:
+            if n < 1 or task in self._pools or self._stopping:
+                return
+            self._pools[task] = None  # starting
+
+        def start() -> None:
+            from ckf.feedback_pool import FeedbackPool
+
+            try:
+                ev = self._evaluator(task).evaluator
+                pool = FeedbackPool(task, ev.environments, seed=ev.seed, config=ev.config, workers=n)
+            except Exception:  # no pool: evaluations stay in this process
+                return
+            with self._cv:
+                if self._stopping:
+                    stale = pool
+                else:
+                    self._pools[task], stale = pool, None
+            if stale is not None:
+                stale.close()
+
+        threading.Thread(target=start, name="feedback-pool-start", daemon=True).start()
 
     # -- triggers ------------------------------------------------------------------------------
     def _sync_step(self) -> None:
@@ -157,7 +194,10 @@ class FeedbackMonitor:
         if n.kind not in ("phase", "skill"):
             return
         self._sync_step()
-        if n.kind != "skill" or n.data.get("reason") not in TRIGGERS or not self.active():
+        if not self.active():
+            return
+        self._start_pool(self.runner.step.task)
+        if n.kind != "skill" or n.data.get("reason") not in TRIGGERS:
             return
         skill = self.runner.skill
         if skill is None or skill.content_hash() == self._last_hash:
@@ -229,17 +269,38 @@ class FeedbackMonitor:
             result = fb.evaluate(skill)
         else:
             t, c = time.perf_counter(), time.process_time()
-            rows = []
-            for _, row in fb.evaluator.iter_scenes(skill):
-                rows.append(row)
-                if superseded is not None and superseded():
-                    raise _Superseded
+            rows = self._pool_rows(task, skill, superseded)
+            if rows is None:  # no pool (yet): evaluate here, one scene at a time
+                rows = []
+                for _, row in fb.evaluator.iter_scenes(skill):
+                    rows.append(row)
+                    if superseded is not None and superseded():
+                        raise _Superseded
+            workers_cpu = self._pools[task].last_cpu_s if self._last_from_pool else 0.0
             rr = RobustnessResult(skill.name, skill.content_hash(), fb.task.name, fb.evaluator.seed, tuple(rows))
-            result = summarise(rr, time.perf_counter() - t, time.process_time() - c)
+            result = summarise(rr, time.perf_counter() - t, time.process_time() - c + workers_cpu)
         if len(self._memo) >= self.max_memo:
             self._memo.clear()
         self._memo[key] = result
         return result, False
+
+    def _pool_rows(self, task: str, skill: Skill, superseded):
+        """The scenes' results from the task's worker processes; None if there are none ready."""
+        from ckf.feedback_pool import PoolBroken, Superseded
+
+        self._last_from_pool = False
+        pool = self._pools.get(task)
+        if pool is None or not pool.ready():
+            return None
+        try:
+            rows = pool.evaluate(skill, superseded)
+        except Superseded:
+            raise _Superseded from None
+        except PoolBroken:
+            return None
+        self.pool_evaluations += 1
+        self._last_from_pool = True
+        return rows
 
     def _evaluate(self, skill: Skill, req: dict, superseded: Callable[[], bool] | None = None) -> None:
         result, cached = self._compute(skill, req["task"], superseded)
