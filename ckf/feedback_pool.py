@@ -41,15 +41,17 @@ class PoolBroken(RuntimeError):
 
 
 def default_workers() -> int:
-    """Worker processes for live feedback: CKF_FEEDBACK_WORKERS, else 2 where there are at least
-    2 cores (0 or 1: no pool, evaluation in the page's process)."""
+    """Worker processes for live feedback: CKF_FEEDBACK_WORKERS, else 2 on a machine with at
+    least 4 cores (0: evaluation in the page's process). On this project's 2-core machines, with
+    the browser rendering in software on the same cores, the workers did not shorten edit-to-meter
+    measurably (benchmarks/README.md), so they are off there by default."""
     raw = os.environ.get("CKF_FEEDBACK_WORKERS")
     if raw is not None:
         try:
             return max(0, int(raw))
         except ValueError:
             raise ValueError(f"CKF_FEEDBACK_WORKERS must be a whole number of worker processes, not {raw!r}") from None
-    return 2 if (os.cpu_count() or 1) >= 2 else 0
+    return 2 if (os.cpu_count() or 1) >= 4 else 0
 
 
 def _worker(conn) -> None:

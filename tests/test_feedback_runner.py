@@ -237,7 +237,7 @@ def test_terminal_front_end_prints_the_feedback_score(tmp_path):
 
 
 @pytest.mark.slow
-def test_feedback_worker_processes_give_the_in_process_results(tmp_path):
+def test_feedback_worker_processes_give_the_in_process_results(tmp_path, monkeypatch):
     """ckf.feedback_pool: the practice scenes evaluated on two worker processes give exactly the
     in-process evaluator's results, also after a superseded (cancelled) request; the runner's
     monitor uses the workers once they are ready."""
@@ -273,6 +273,7 @@ def test_feedback_worker_processes_give_the_in_process_results(tmp_path):
         pool.close()
     assert pool.broken and not pool.ready()
 
+    monkeypatch.setenv("CKF_FEEDBACK_WORKERS", "2")
     r = Runner(PROTOCOL, "F11", tmp_path, clock=Clock(), preview="off", order=ORDER)  # thread mode
     to_teaching(r)
     t_end = time.monotonic() + 120
@@ -292,3 +293,7 @@ def test_feedback_worker_processes_give_the_in_process_results(tmp_path):
     r.close()
     sync.close()
     assert all(p.broken for p in pools)  # the workers were stopped with the runner
+    monkeypatch.setenv("CKF_FEEDBACK_WORKERS", "many")
+    from ckf.feedback_pool import default_workers
+    with pytest.raises(ValueError, match="CKF_FEEDBACK_WORKERS"):
+        default_workers()

@@ -154,7 +154,12 @@ class FeedbackMonitor:
         they are ready, evaluations run in this process as before."""
         from ckf.feedback_pool import default_workers
 
-        n = default_workers() if self.mode == "thread" else 0
+        try:
+            n = default_workers() if self.mode == "thread" else 0
+        except ValueError as e:  # a bad CKF_FEEDBACK_WORKERS must not stop a participant's session
+            import warnings
+            warnings.warn(f"{e}; live feedback is evaluated in this process")
+            n = 0
         with self._cv:
             if n < 1 or task in self._pools or self._stopping:
                 return
