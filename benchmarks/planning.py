@@ -115,7 +115,8 @@ def main() -> int:
         t = time.perf_counter()
         res = evaluate_many(skills, "platter", n_jobs=2)
         wall = time.perf_counter() - t
-        print(f"30 skills x 15 environments (platter, joblib loky, 2 workers): {wall:.1f} s wall, "
+        how = "forked" if __import__("ckf.robustness").robustness._fork_ok() else "joblib loky"
+        print(f"30 skills x 15 environments (platter, 2 {how} workers): {wall:.1f} s wall, "
               f"{sum(r.successes for r in res)}/{30 * 15} successes")
         # CPU per evaluation, in this process (the loky workers' CPU is not visible here); load on
         # a shared machine inflates wall times, much less CPU times
