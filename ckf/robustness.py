@@ -430,20 +430,45 @@ def _run_forked(jobs: list, workers: int, progress: bool, desc: str) -> list:
 
     for task, env_dict in {(a[0], a[2]): (a[0], a[1]) for _, _, a in jobs}.values():
         _scene_for(task, Environment.from_dict(env_dict, task))
-    pool = multiprocessing.get_context("fork").Pool(workers)
+    pool = multiprocessing.get_context("fork").Pool(workers, initializer=_forked_worker_signals)
     bar = _bar(sum(_n_plans(args) for _, _, args in jobs), progress, desc)  # (its thread starts after the fork)
+    finished = False
     try:
         out = []
         for (_, _, args), res in zip(jobs, pool.imap(_run_chunk_args, [a for _, _, a in jobs])):
             out.append(res)
             if bar is not None:
                 bar.update(_n_plans(args))
+        finished = True
         return out
     finally:
-        pool.terminate()
+        if finished:
+            pool.close()  # the workers exit on their own
+        else:
+            pool.terminate()  # an error or a stop in the parent: end them now
         pool.join()
         if bar is not None:
             bar.close()
+
+
+def _forked_worker_signals() -> None:
+    """A forked worker inherits its parent's signal handlers (the CLI turns SIGTERM into an
+    exception that prints a traceback): back to the defaults; Ctrl-C is the parent's to handle."""
+    import signal
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, signal.SIG_DFL)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # and it must not outlive a parent killed outright (no cleanup ran): Linux sends it SIGTERM
+    try:
+        import ctypes
+        import os
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+        if os.getppid() == 1:  # the parent died before the call
+            os._exit(0)
+    except (OSError, AttributeError):
+        pass
 
 
 def _run_dask(jobs: list, scheduler: Any, bar) -> list:
