@@ -37,9 +37,9 @@ from ckf.tasks import TaskSpec, get_task
 #: The planner configuration live feedback uses: the robustness measure's own planner, so the
 #: practice-scene score is computed exactly as the test-set measure is (differences come from the
 #: scenes only). Measured and rejected (benchmarks/README.md): HOME_SEEDED_CONFIG, which made edits
-#: replan less but changed what the score says: on the 30 x 15 tables of every task it planned
-#: 14 platter cells differently (goal_seed) and, from ik_start="home" alone, changed 92 of 450 box
-#: task outcomes (other IK branches, so other joint-space paths through the lid's arc).
+#: replan less but changed what the score says: on the 30 x 15 tables it changed 14 platter, 23
+#: pour, 20 practice and 151 box cells of 450 (box task done 179 vs 291: other IK branches, so
+#: other joint-space paths past the lid; ik_start="home" alone changed 92 box cells).
 FEEDBACK_CONFIG = PlannerConfig()
 
 #: IK goals seeded from the start pose (a keyframe's goals do not depend on the keyframes before
