@@ -2,6 +2,7 @@
 
     python benchmarks/feedback.py              # runner and browser
     python benchmarks/feedback.py --no-browser # runner only
+    python benchmarks/feedback.py --workers 0  # evaluations in the page's process (no ckf.feedback_pool)
 
 Same run, same machine, same edits (a 3-keyframe platter skill whose boxes are resized in turn,
 alternately enlarged and shrunk, so every edit is a new skill and the incremental evaluator
@@ -91,6 +92,12 @@ def _runner(root: Path, pid: str, **kw):
         r.handle(R.GuiCreate(center=kf.center.tolist(), half_extents=kf.half_extents.tolist(),
                              orientation=kf.orientation.tolist(), hand=kf.hand))
     assert r.feedback.wait(60)
+    t_end = time.monotonic() + 60  # the feedback workers (ckf.feedback_pool) start in the background
+    while os.environ.get("CKF_FEEDBACK_WORKERS") != "0" and time.monotonic() < t_end:
+        pool = r.feedback._pools.get("platter")
+        if pool is not None and pool.ready():
+            break
+        time.sleep(0.1)
     return r
 
 
@@ -116,8 +123,9 @@ def measure_runner(n: int, root: Path) -> dict:
             lat.append(hit - t)
             time.sleep(0.05)  # a participant's next edit comes later than that
     finally:
+        pooled = r.feedback.pool_evaluations
         r.close()
-    return {"runner_edit_to_result_s": lat, "runner_handle_s": handle}
+    return {"runner_edit_to_result_s": lat, "runner_handle_s": handle, "runner_pool_evaluations": pooled}
 
 
 #: records when each evaluation's result appears on the page (the panel's data-fb attribute), in
@@ -125,7 +133,10 @@ def measure_runner(n: int, root: Path) -> dict:
 SEEN = """window.__fb = {};
 new MutationObserver(() => { document.querySelectorAll('[data-fb]').forEach(e => {
   const k = e.getAttribute('data-fb'); if (!(k in window.__fb)) window.__fb[k] = Date.now(); }); })
-  .observe(document, {subtree: true, childList: true, characterData: true, attributes: true});"""
+  .observe(document, {subtree: true, childList: true, characterData: true, attributes: true});
+window.__frames = [];
+(function tick(t) { window.__frames.push(t); if (window.__frames.length > 20000) window.__frames.shift();
+  requestAnimationFrame(tick); })(performance.now());"""
 
 
 def measure_browser(n: int, root: Path) -> dict:
@@ -176,10 +187,13 @@ def measure_browser(n: int, root: Path) -> dict:
                 to_push.append(pushed[0] - t)
                 to_result.append(next(tt for tt, h in stamps["feedback_result"] if tt >= t and h == want) - t)
                 page.wait_for_timeout(300)
+            frames = page.evaluate("window.__frames")
             ctx.close()
     finally:
         live.close()
-    return {"browser_edit_to_meter_s": lat, "browser_click_to_edit_s": to_edit,
+    gaps = np.diff(np.asarray(frames[len(frames) // 4:], float)) / 1000.0  # the page's frame times, edits included
+    return {"browser_frame_s": gaps.tolist(), "browser_push_to_meter_s": [a - b for a, b in zip(lat, to_push)],
+            "browser_edit_to_meter_s": lat, "browser_click_to_edit_s": to_edit,
             "browser_click_to_result_s": to_result, "browser_click_to_push_s": to_push}
 
 
@@ -188,7 +202,11 @@ def main(argv=None) -> int:
     ap.add_argument("--edits", type=int, default=12)
     ap.add_argument("--no-browser", action="store_true")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="feedback worker processes (CKF_FEEDBACK_WORKERS; 0: evaluate in the page's process)")
     a = ap.parse_args(argv)
+    if a.workers is not None:
+        os.environ["CKF_FEEDBACK_WORKERS"] = str(a.workers)
     tmp = Path(tempfile.mkdtemp(prefix="bench-feedback-"))
     os.environ["HOME"] = str(tmp / "home")
     res = {"load_average": os.getloadavg(), "edits": a.edits}
@@ -200,14 +218,19 @@ def main(argv=None) -> int:
     if a.json:
         print(json.dumps(res, indent=1))
         return 0
-    print(f"load average {res['load_average'][0]:.2f}; {a.edits} one-keyframe edits, platter, 15 practice scenes")
+    from ckf.feedback_pool import default_workers
+
+    print(f"load average {res['load_average'][0]:.2f}; {a.edits} one-keyframe edits, platter, 15 practice scenes; "
+          f"feedback workers {default_workers()} (runner: {res['runner_pool_evaluations']} of the evaluations on them)")
     for key, label in (("evaluator_cpu_s", "evaluator alone, CPU"), ("evaluator_wall_s", "evaluator alone, wall (baseline)"),
                        ("runner_handle_s", "runner: handle(GuiResize) returns"),
                        ("runner_edit_to_result_s", "runner: edit -> /feedback result"),
                        ("browser_click_to_edit_s", "browser: Apply -> the edit in the runner"),
                        ("browser_click_to_result_s", "browser: Apply -> /feedback result"),
                        ("browser_click_to_push_s", "browser: Apply -> the panel's new text sent"),
-                       ("browser_edit_to_meter_s", "browser: Apply -> meter shows the score")):
+                       ("browser_edit_to_meter_s", "browser: Apply -> meter shows the score"),
+                       ("browser_push_to_meter_s", "browser: text sent -> meter shows it"),
+                       ("browser_frame_s", "browser: the page's frame time (rAF)")):
         xs = res.get(key)
         if not xs:
             continue

@@ -5,6 +5,7 @@ read back by SessionHistory; a background evaluation never blocks, and a newer s
 import numpy as np
 import pytest
 
+from ckf.environments import load_environments
 from ckf.planning import skill_from_natural
 from study.log import SessionHistory, read_session
 from study.runner import (DemonstrationEnded, DemonstrationStarted, EventRejected, GuiCreate, GuiResize, GuiSelect,
@@ -164,6 +165,24 @@ def test_background_feedback_never_blocks_and_the_newest_skill_wins(tmp_path):
     assert len({f.skill_hash for f in recs}) == 6
 
 
+def test_the_result_notice_is_not_pending_when_nothing_newer_waits(tmp_path):
+    """The page draws the score from the result notice's moment on: it must not still say
+    "checking" (pending) because the worker had not yet left the finished request."""
+    r = Runner(PROTOCOL, "F06", tmp_path, clock=Clock(), preview="off", order=ORDER)  # thread mode
+    to_teaching(r)
+    seen = []
+    r.subscribe(lambda n: seen.append((n.data["view"], r.view()["feedback_pending"]))
+                if n.kind == "feedback_result" else None)
+    k = skill_from_natural("platter", scale=0.3).keyframes[0]
+    r.handle(GuiCreate(center=k.center.tolist(), half_extents=k.half_extents.tolist(),
+                       orientation=k.orientation.tolist(), hand=k.hand))
+    assert r.feedback.wait(60)
+    r.close()
+    assert len(seen) == 1
+    entry, pending = seen[0]
+    assert entry["current"] and not entry["pending"] and not pending
+
+
 def test_result_fields_round_trip_through_the_record():
     from study.log.records import FeedbackRecord, decode
     problems: list[str] = []
@@ -189,3 +208,92 @@ def test_a_resumed_feedback_condition_shows_the_meter_again(tmp_path):
     again.close()
     run = SessionHistory.read(tmp_path / "F06").condition(1).teaching
     assert len(run.feedback_results) == 4  # three edits, and the restored skill once more
+
+
+def test_terminal_front_end_prints_the_feedback_score(tmp_path):
+    """The terminal shows "feedback: works in N of M practice scenes" after each evaluation in a
+    feedback condition, and in its status; not in a condition without feedback."""
+    from study.terminal import run_terminal
+
+    clock = Clock()
+    r = Runner(PROTOCOL, "F09", tmp_path, clock=clock, preview="sync", order=ORDER)
+    k = skill_from_natural("platter", scale=0.3).keyframes[0]
+    c = " ".join(f"{x:.4f}" for x in k.center)
+    script = iter(["n", "n", f"new {c}", "s", "quit"])
+    out: list[str] = []
+    run_terminal(r, input_fn=lambda prompt: next(script), print_fn=lambda *a: out.append(" ".join(map(str, a))),
+                 tick_interval=0.05)
+    lines = [ln.strip() for chunk in out for ln in chunk.splitlines() if "feedback: works in" in ln]
+    assert len(lines) == 2 and lines[0] == lines[1]  # the result, then the status line
+    logged = read_session(tmp_path / "F09").where("/feedback", event="result")
+    assert lines[0] == f"feedback: works in {logged[-1]['n_ok']} of 15 practice scenes"
+
+    r2 = Runner(PROTOCOL, "F10", tmp_path, clock=clock, preview="sync", order=("G", "GF", "KG", "KGF"))
+    script = iter(["n", "n", f"new {c}", "s", "quit"])
+    out = []
+    run_terminal(r2, input_fn=lambda prompt: next(script), print_fn=lambda *a: out.append(" ".join(map(str, a))),
+                 tick_interval=0.05)
+    assert not any("feedback:" in ln for ln in out)
+
+
+@pytest.mark.slow
+def test_feedback_worker_processes_give_the_in_process_results(tmp_path, monkeypatch):
+    """ckf.feedback_pool: the practice scenes evaluated on two worker processes give exactly the
+    in-process evaluator's results, also after a superseded (cancelled) request; the runner's
+    monitor uses the workers once they are ready."""
+    import time
+
+    from ckf.feedback import FeedbackEvaluator
+    from ckf.feedback_pool import FeedbackPool, Superseded
+    from ckf.skill import Skill
+
+    envs = load_environments("platter", which="training")[:5]
+    fb = FeedbackEvaluator("platter", envs)
+    pool = FeedbackPool("platter", envs, seed=0, config=fb.evaluator.config, workers=2)
+    try:
+        t_end = time.monotonic() + 120
+        while not pool.ready():
+            assert time.monotonic() < t_end and not pool.broken
+            time.sleep(0.05)
+        s = skill_from_natural("platter", scale=0.2)
+        big = skill_from_natural("platter").keyframes
+        for i in range(4):
+            kfs = list(s.keyframes)
+            kfs[i % 3] = kfs[i % 3].replace(half_extents=big[i % 3].half_extents * (1.0 - 0.1 * i))
+            s = Skill(s.name, s.task, tuple(kfs))
+            if i == 1:
+                with pytest.raises(Superseded):
+                    pool.evaluate(s, superseded=lambda: True)
+            rows = [r.to_dict() for r in pool.evaluate(s)]
+            ref = [r.to_dict() for r in fb.evaluator.evaluate(s).results]
+            for d in rows + ref:
+                d.pop("planning_time_s")
+            assert rows == ref
+    finally:
+        pool.close()
+    assert pool.broken and not pool.ready()
+
+    monkeypatch.setenv("CKF_FEEDBACK_WORKERS", "2")
+    r = Runner(PROTOCOL, "F11", tmp_path, clock=Clock(), preview="off", order=ORDER)  # thread mode
+    to_teaching(r)
+    t_end = time.monotonic() + 120
+    while not (r.feedback._pools.get("platter") and r.feedback._pools["platter"].ready()):
+        assert time.monotonic() < t_end
+        time.sleep(0.05)
+    create_natural(r, Clock(), 0.3)
+    assert r.feedback.wait(60)
+    fb_view = r.view()["feedback_result"]
+    assert r.feedback.pool_evaluations >= 1 and fb_view["current"]
+    sync = Runner(PROTOCOL, "F12", tmp_path, clock=Clock(), preview="sync", order=ORDER)
+    to_teaching(sync)
+    create_natural(sync, Clock(), 0.3)
+    assert {k: sync.view()["feedback_result"][k] for k in ("n_ok", "failing", "worst_keyframe", "reason")} == \
+        {k: fb_view[k] for k in ("n_ok", "failing", "worst_keyframe", "reason")}
+    pools = list(r.feedback._pools.values())
+    r.close()
+    sync.close()
+    assert all(p.broken for p in pools)  # the workers were stopped with the runner
+    monkeypatch.setenv("CKF_FEEDBACK_WORKERS", "many")
+    from ckf.feedback_pool import default_workers
+    with pytest.raises(ValueError, match="CKF_FEEDBACK_WORKERS"):
+        default_workers()
