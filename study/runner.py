@@ -49,6 +49,8 @@ Public API (everything a front end needs)::
     runner.instructions()            # the text to show/read for the current phase
     runner.default_keyframe()        # the CKeyframe a GuiCreate without values makes
     runner.wait_preview(timeout)     # block until a background preview is done (tests, scripts)
+    with runner.unless_busy() as free:  # hold the runner, or free=False at once if another thread
+        ...                          #   does (learning): a drawing loop goes on without it
     runner.close()                   # flush and close the log (also done on reaching "done")
 
 Events (dataclasses below): Next, KeyframeRecorded(position, orientation, hand=None, qpos=None),

@@ -111,3 +111,46 @@ def test_the_arm_holds_exactly_still_with_no_input(tmp_path):
     assert log.channel("/robot/state") == []
     ticks = [m for m in log.where("/timer", event="tick") if m["condition"] == "K"]
     assert 59 <= len(ticks) <= 61  # the loop did advance the runner's timer meanwhile
+
+
+def test_the_page_loop_goes_on_while_the_runner_is_busy(tmp_path):
+    """While another thread holds the runner (learning after End demonstration), a loop step
+    does not wait for it, joints reported meanwhile are kept and reach the log afterwards."""
+    import threading
+
+    from study import runner as R
+    from study.log import read_session
+    from study.teach.app import Frontend
+
+    runner = R.Runner(None, "S4", root=tmp_path, order=["K", "G", "KG"], preview="off")
+    runner.handle(R.Next())  # practice K
+    fe = Frontend(runner)
+    fe.start()
+    held, release = threading.Event(), threading.Event()
+
+    def busy() -> None:
+        with runner.unless_busy() as free:
+            assert free
+            held.set()
+            release.wait(30)
+
+    try:
+        holder = threading.Thread(target=busy)
+        holder.start()
+        assert held.wait(10)
+        q = (np.asarray(fe.world.qpos) + 0.05).tolist()
+        stepper = threading.Thread(target=lambda: (fe.step(), fe.send_qpos(q, True), fe.step()))
+        stepper.start()
+        stepper.join(10)
+        assert not stepper.is_alive(), "the page's loop waited for the busy runner"
+        assert fe.busy and fe._pending_qpos is not None
+        release.set()
+        holder.join(10)
+        fe.step()
+        assert not fe.busy and fe._pending_qpos is None
+    finally:
+        release.set()
+        fe.close()
+        runner.close()
+    states = read_session(runner.folder).channel("/robot/state")
+    assert len(states) == 1 and np.allclose(states[0]["qpos"], q)

@@ -9,6 +9,7 @@ the log through study.session.resume; the view is built by study.session.view.
 
 from __future__ import annotations
 
+import contextlib
 import platform
 import sys
 import threading
@@ -298,6 +299,17 @@ class Runner:
         if self.phase != "teaching":
             return self.timer.elapsed_before
         return self.timer.elapsed(self.now() if at is None else at)
+
+    @contextlib.contextmanager
+    def unless_busy(self):
+        """Hold the runner and yield True, or yield False at once if another thread holds it (it
+        is learning after a demonstration, say): a front end's drawing loop then goes on without it."""
+        got = self._lock.acquire(blocking=False)
+        try:
+            yield got
+        finally:
+            if got:
+                self._lock.release()
 
     def tick(self) -> list[Notice]:
         with critical(), self._lock:

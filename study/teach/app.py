@@ -41,6 +41,8 @@ MESSAGE_S = 12.0
 PREVIEW_HOLD_S = 1.5
 #: a new box is 8 cm wide: big enough to see and to grab its handles
 NEW_HALF_EXTENT = 0.04
+#: participant actions after which the runner learns the skill (it is busy for a while)
+LEARNING_EVENTS = (R.DemonstrationEnded, R.OpenEditor)
 
 
 class Frontend:
@@ -66,6 +68,8 @@ class Frontend:
         self._preview_client = None
         self._closed = False
         self.practice: PracticeScene | None = None  # a failing practice scene shown (live feedback)
+        self.busy = False  # the last step found the runner busy in another thread (learning)
+        self._pending_qpos: tuple[list[float], bool] | None = None  # joints the busy runner has not had
         #: timings for benchmarks/frontend.py (perf_counter seconds)
         self.metrics: dict[str, list] = collections.defaultdict(list)
         runner.subscribe(self.notices.append)
@@ -178,6 +182,8 @@ class Frontend:
     def act(self, event: Any) -> bool:
         """Send a participant action to the runner; a refusal becomes the page's message."""
         t = time.perf_counter()
+        if isinstance(event, LEARNING_EVENTS):  # shown while the runner learns (the page's loop goes on)
+            self.say("The robot is learning from your demonstrations...", "info")
         try:
             self.runner.handle(event)
         except R.EventRejected as e:
@@ -228,10 +234,16 @@ class Frontend:
 
     def send_qpos(self, qpos, final: bool) -> bool:
         hand = self.view.get("hand") or "open"
-        try:
-            self.runner.handle(R.RobotState([float(x) for x in qpos], hand))
-        except R.EventRejected:
-            return False
+        q = [float(x) for x in qpos]
+        with self.runner.unless_busy() as free:
+            if not free:  # the runner is learning: the latest joints go to it when it is free again
+                pending = self._pending_qpos
+                self._pending_qpos = (q, final or (pending is not None and pending[1]))
+                return True
+            try:
+                self.runner.handle(R.RobotState(q, hand))
+            except R.EventRejected:
+                return False
         if final:
             self.metrics["drag_end"].append(time.perf_counter())
         return True
@@ -367,12 +379,22 @@ class Frontend:
     def step(self) -> None:
         with self.lock:
             r = self.runner
-            if not r.done:
-                try:
-                    r.tick()
-                except Exception as e:  # never let a timer problem stop the page
-                    print(f"warning: runner tick failed: {e!r}")
-            self.view = v = r.view()
+            # a runner busy in another thread (learning after "End demonstration" can take a while)
+            # is not waited for: the arm, the gizmo and the page go on with the last view
+            with r.unless_busy() as free:
+                if free:
+                    if not r.done:
+                        try:
+                            r.tick()
+                        except Exception as e:  # never let a timer problem stop the page
+                            print(f"warning: runner tick failed: {e!r}")
+                    self.view = r.view()
+                    if self._pending_qpos is not None:
+                        q, final = self._pending_qpos
+                        self._pending_qpos = None
+                        self.send_qpos(q, final)
+            self.busy = not free
+            v = self.view
             while self.notices:
                 self._notice(self.notices.popleft())
             if v.get("task") and self.world.task != v["task"]:
@@ -383,7 +405,8 @@ class Frontend:
             kin_ok = (v["phase"] in ("practice", "teaching") and not v.get("locked") and not v.get("paused")
                       and not self.animating)
             if page is not None:
-                page.hand.step(kin_ok and page.k_folder.visible)
+                page.hand.enabled = kin_ok and page.k_folder.visible
+                page.hand.step(page.hand.enabled)
             self._animate()
             if not self.animating:
                 self.world.pose(self.world.qpos, v.get("hand") or "open")

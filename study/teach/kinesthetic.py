@@ -1,10 +1,13 @@
 """Kinesthetic guiding on a screen: a gizmo on the robot's hand; the arm follows by the project's IK.
 
-The participant drags the gizmo's arrows or planes to move the hand and its rings to turn it.
+The participant drags the gizmo's arrows to move the hand and its rings to turn it (the plane
+squares are not drawn: the instructions do not name them, and each costs the browser a draw).
 Each drag step only stores the target (the gizmo's callbacks are async, so the steps keep their
-order); the page's loop (`HandGuide.step`, ~30 times a second) solves IK
-(`ckf.robot.Kinematics.ik`, warm-started from the current joints), draws the arm there and
-reports the joints to the runner (`RobotState`). Nothing else moves the arm: there is no
+order) and wakes the guide's own thread, which at once solves IK (`ckf.robot.Kinematics.ik`,
+warm-started from the current joints), draws the arm there and reports the joints to the runner
+(`RobotState`), holding the front end's lock (`lock`) as the page's loop does: the arm does not
+wait for the next loop step (~15 ms of a 30 Hz loop). The loop also calls `step`, so nothing is
+lost if the thread is late. Nothing else moves the arm: there is no
 physics, so when nothing is dragged the joints are exactly what they were (no drift, also
 while paused: then the gizmo is hidden). At release the gizmo snaps back onto the hand, so
 where the hand could not follow the gizmo does not stay where the hand is not.
@@ -23,11 +26,16 @@ SEND_EVERY_S = 1 / 30
 
 
 class HandGuide:
-    def __init__(self, client_scene, world, send_qpos):
-        """`send_qpos(qpos, final)` reports joints to the runner; returns False if it refused them."""
+    def __init__(self, client_scene, world, send_qpos, lock=None):
+        """`send_qpos(qpos, final)` reports joints to the runner; returns False if it refused them.
+        `lock` guards the world (the page's loop holds it while it steps)."""
         self.world = world
         self.send_qpos = send_qpos
+        self.world_lock = lock if lock is not None else threading.RLock()
+        self.enabled = False  # whether a drag may move the arm now (set by the page's loop)
         self._lock = threading.Lock()
+        self._wake = threading.Event()
+        self._stopped = False
         self._target: tuple[np.ndarray, np.ndarray] | None = None
         self._released = False
         self._last_send = 0.0
@@ -41,7 +49,7 @@ class HandGuide:
         pos, quat = world.fk(world.qpos)
         self.gizmo = client_scene.add_transform_controls(
             GIZMO, scale=0.22, line_width=3.0, position=tuple(pos), wxyz=tuple(quat), depth_test=False,
-            disable_sliders=False)
+            disable_sliders=True)
 
         @self.gizmo.on_update
         async def _(ev) -> None:
@@ -53,6 +61,25 @@ class HandGuide:
                 self._target_at = time.perf_counter()
                 if ev.phase == "end":
                     self._released = True
+            self._wake.set()
+
+        self._thread = threading.Thread(target=self._follow, name="hand-guide", daemon=True)
+        self._thread.start()
+
+    def _follow(self) -> None:
+        """The guide's thread: follow each drag step as it arrives."""
+        while not self._stopped:
+            if not self._wake.wait(0.5):
+                continue
+            self._wake.clear()
+            if self._stopped:
+                return
+            try:
+                with self.world_lock:
+                    self.step(self.enabled)
+            except Exception:  # a drawing bug must not end the participant's session
+                import traceback
+                traceback.print_exc()
 
     def set_enabled(self, on: bool) -> None:
         self.gizmo.visible = bool(on)
@@ -100,6 +127,8 @@ class HandGuide:
         return moved
 
     def remove(self) -> None:
+        self._stopped = True
+        self._wake.set()
         try:
             self.gizmo.remove()
         except Exception:

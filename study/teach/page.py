@@ -130,7 +130,7 @@ class ParticipantPage:
         self.b_view.on_click(lambda ev: self.fe.camera(self.client, "top" if ev.target.value == "Top view" else "task"))
         self.s_folder = gui.add_folder(None)
         self.closing = gui.add_html("", visible=False)
-        self.hand = HandGuide(client.scene, fe.world, fe.send_qpos)
+        self.hand = HandGuide(client.scene, fe.world, fe.send_qpos, lock=fe.lock)
         self.editor = BoxEditor(client.scene, fe.boxes, fe.gui_edit)
 
     # -- actions ---------------------------------------------------------------------------------

@@ -28,6 +28,8 @@ STATIC_ROOT = "/world"
 # cost about as much of each frame as the rest of the scene; see benchmarks/README.md.
 MESH_CELL_M = 0.008
 MESH_MATERIAL = "standard"
+#: the material of the static scene's boxes, cylinders and spheres (table, legs, objects)
+STATIC_MATERIAL = "standard"
 # The floor grid is drawn this wide at most (metres, centred under the robot): a software-rendered
 # grid shader costs per pixel, and the model's 6 m floor filled the view far past the table.
 FLOOR_GRID_M = 2.4
@@ -103,14 +105,16 @@ class World:
             return api.add_mesh_simple(name, verts, faces, color=color, flat_shading=False, material=MESH_MATERIAL,
                                        cast_shadow=False, receive_shadow=False, **kw)
         if t == mujoco.mjtGeom.mjGEOM_BOX:
-            return api.add_box(name, color=color, dimensions=tuple(2 * float(s) for s in size), cast_shadow=False,
+            return api.add_box(name, color=color, dimensions=tuple(2 * float(s) for s in size), material=STATIC_MATERIAL,
+                               cast_shadow=False,
                                receive_shadow=False, **kw)
         if t == mujoco.mjtGeom.mjGEOM_CYLINDER:
             # viser's cylinder runs along its local z, as MuJoCo's does
             return api.add_cylinder(name, radius=float(size[0]), height=2 * float(size[1]), color=color,
-                                    cast_shadow=False, receive_shadow=False, **kw)
+                                    material=STATIC_MATERIAL, cast_shadow=False, receive_shadow=False, **kw)
         if t == mujoco.mjtGeom.mjGEOM_SPHERE:
-            return api.add_icosphere(name, radius=float(size[0]), color=color, cast_shadow=False,
+            return api.add_icosphere(name, radius=float(size[0]), color=color, material=STATIC_MATERIAL,
+                                     cast_shadow=False,
                                      receive_shadow=False, **kw)
         if t == mujoco.mjtGeom.mjGEOM_PLANE:
             kw.pop("opacity", None)
