@@ -50,7 +50,7 @@ def log_times(runner):
     return out
 
 
-def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
+def measure_viser(n_clicks: int = 9, n_drags: int = 3, frontend_kw: dict | None = None) -> dict:
     from playwright.sync_api import sync_playwright
 
     from browser_util import FRAME_COUNTER, Live, button, launch, project, wait_for
@@ -63,9 +63,9 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
     runner = R.Runner(None, "B2", root=tmp / "sessions", order=["KG", "G", "K"])
     runner.handle(R.Next())  # practice, K-GUI
     times = log_times(runner)
-    live = Live(runner)
+    live = Live(runner, **(frontend_kw or {}))
     fe = live.fe
-    res: dict = {"front_end": "viser"}
+    res: dict = {"front_end": "viser", "frontend_kw": frontend_kw or {}}
     try:
         with sync_playwright() as pw:
             ctx = launch(pw, tmp / "profile")
@@ -122,6 +122,10 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3) -> dict:
                 page.mouse.up()
                 page.wait_for_timeout(300)
             res["fps_during_drag"] = float(np.median(fps))
+            # the 3D view's drawing buffer (the render scale at work) and the page's URL
+            res["canvas_px"] = page.evaluate("Array.from(document.querySelectorAll('canvas')).map(c => [c.width, "
+                                             "c.height]).sort((a, b) => b[0] * b[1] - a[0] * a[1])[0]")
+            res["url_query"] = page.evaluate("window.location.search")
             res["drag_to_arm_s"] = arm
             res["drag_stages_s"] = stages
             res["link_updates_sent"] = getattr(w, "updates_sent", None)
@@ -205,7 +209,13 @@ def summarize(r: dict) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--studio-tree", help="an exported tree with the Studio plugins (measured first, same run)")
+    ap.add_argument("--render-scale", default=None,
+                    help="the 3D view's resolution (study.teach.app.RENDER_SCALE unless given; 'auto': viser's "
+                         "adaptive one)")
     args = ap.parse_args()
+    kw: dict = {}
+    if args.render_scale is not None:
+        kw["render_scale"] = None if args.render_scale == "auto" else float(args.render_scale)
     print(f"load average before: {os.getloadavg()}")
     studio = None
     if args.studio_tree:
@@ -213,8 +223,9 @@ def main() -> None:
         p = subprocess.run([sys.executable, str(HERE / "frontend_studio.py")], env=env, capture_output=True,
                            text=True, timeout=1200)
         studio = json.loads(p.stdout.strip().splitlines()[-1])
-    v = measure_viser()
+    v = measure_viser(frontend_kw=kw)
     print(f"load average after: {os.getloadavg()}")
+    print(f"3D view drawn at {v.get('canvas_px')} px (URL query {v.get('url_query')!r})")
     sv = summarize(v)
     ss = summarize(studio) if studio else None
     targets = {"fps_during_drag": ">= 20", "button_to_log_s": "p50 <= 0.100", "drag_to_arm_s": "p50 <= 0.100",

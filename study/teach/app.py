@@ -31,12 +31,17 @@ from study import runner as R
 from study.teach import security
 from study.teach.boxes import Boxes
 from study.teach.experimenter import ExperimenterPage
-from study.teach.page import ParticipantPage, SpectatorPage
+from study.teach.page import ParticipantPage, SpectatorPage, time_phrase
 from study.teach.practice_scene import PracticeScene
 from study.teach.reasons import preview_outcome
 from study.teach.world import World
 
 FRAME_S = 1 / 30
+#: the 3D view's resolution as a fraction of the screen's pixels (viser's `fixedDpr`), unless the
+#: page's URL names its own (`?fixedDpr=1` on a machine with a GPU). In software WebGL (headless
+#: chromium, lab PCs without a GPU) the frame time is the pixels': see benchmarks/README.md. viser's
+#: own adaptive resolution falls to 0.75 after a few slow seconds and cannot go lower.
+RENDER_SCALE = 0.5
 MESSAGE_S = 12.0
 PREVIEW_HOLD_S = 1.5
 #: a new box is 8 cm wide: big enough to see and to grab its handles
@@ -47,8 +52,10 @@ LEARNING_EVENTS = (R.DemonstrationEnded, R.OpenEditor)
 
 class Frontend:
     def __init__(self, runner: R.Runner, *, host: str = "127.0.0.1", port: int = 0, experimenter_port: int = 0,
-                 token: str | None = None):
+                 token: str | None = None, render_scale: float | None = RENDER_SCALE):
+        """`render_scale`: the 3D view's resolution (`RENDER_SCALE`; None: viser's adaptive one)."""
         self.runner = runner
+        self.render_scale = render_scale
         self.host = host
         self.port, self.experimenter_port = int(port), int(experimenter_port)
         self.token = token or secrets.token_urlsafe(12)
@@ -68,6 +75,7 @@ class Frontend:
         self._preview_client = None
         self._closed = False
         self.practice: PracticeScene | None = None  # a failing practice scene shown (live feedback)
+        self._notifications: list = []  # the warning's, removed when the phase ends
         self.busy = False  # the last step found the runner busy in another thread (learning)
         self._pending_qpos: tuple[list[float], bool] | None = None  # joints the busy runner has not had
         #: timings for benchmarks/frontend.py (perf_counter seconds)
@@ -94,6 +102,8 @@ class Frontend:
         # shadows cost most of a frame in software WebGL (headless chromium, many lab PCs)
         self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
         self.server.scene.configure_environment_map(hdri=None)
+        if self.render_scale is not None:
+            security.set_page_head(self.server.get_port(), _render_scale_script(float(self.render_scale)))
         for s in (self.server, self.exp_server):
             security.refuse_share(s)
             s.gui.configure_theme(show_share_button=False, show_logo=False, control_width="large",
@@ -418,15 +428,23 @@ class Frontend:
                 self.exp_page.update(v)
 
     def _notice(self, n: R.Notice) -> None:
-        if n.kind == "warning":
-            text = n.data.get("text") or "About one minute left: please finish teaching."
+        if n.kind == "warning":  # the protocol's warning_s: the time left in words, not "0.1 minute(s)"
+            left = time_phrase(n.data.get("remaining_s"))
             for c in self.server.get_clients().values():
-                c.add_notification("One minute left", text, color="yellow", auto_close_seconds=15)
+                self._notifications.append(c.add_notification(
+                    f"{left[0].upper()}{left[1:]} left", f"Please finish teaching: about {left} of teaching time is left.",
+                    color="yellow", auto_close_seconds=15))
         elif n.kind == "locked":
             self.say("Time is up: teaching of this skill is over.", "error")
             self._anim, self.animating = None, False
         elif n.kind == "phase":
             self.say("")
+            for h in self._notifications:  # the warning belongs to the teaching phase that ended
+                try:
+                    h.remove()
+                except Exception:
+                    pass
+            self._notifications.clear()
             if self.boxes is not None:
                 self.boxes.failed = None
             self._anim, self.animating = None, False
@@ -483,6 +501,16 @@ class Frontend:
             self.metrics["preview_motion"].append(time.perf_counter())
         # `World.pose` records the drawn joints; the held pose comes back when the preview ends
         self.world.qpos = q
+
+
+def _render_scale_script(scale: float) -> str:
+    """A script run before viser's app: the page's URL gets `fixedDpr=scale` unless it names one
+    (viser reads it once, at start; the URL keeps it across reloads)."""
+    if not 0.1 <= scale <= 4.0:
+        raise ValueError(f"render_scale {scale}: a fraction of the screen's pixels, 0.1 to 4")
+    return ("<script>(function(){var u=new URL(window.location.href);"
+            f"if(!u.searchParams.has('fixedDpr')){{u.searchParams.set('fixedDpr','{scale:g}');"
+            "window.history.replaceState(null,'',u.toString());}})();</script>")
 
 
 def _hands_at(times, events) -> list[str]:

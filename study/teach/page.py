@@ -53,6 +53,16 @@ def fmt_time(s: float | None) -> str:
     return f"{s // 60}:{s % 60:02d}"
 
 
+def time_phrase(s: float | None) -> str:
+    """Seconds in words, as the protocol's warning gives them: "1 minute", "90 seconds" -> "1 minute
+    30 seconds", "20 seconds"."""
+    s = max(0, int(round(float(s or 0))))
+    m, sec = divmod(s, 60)
+    parts = ([f"{m} minute{'s' if m != 1 else ''}"] if m else []) + \
+        ([f"{sec} second{'s' if sec != 1 else ''}"] if sec or not m else [])
+    return " ".join(parts)
+
+
 class ParticipantPage:
     def __init__(self, client, fe: "Frontend"):
         self.client = client
@@ -239,7 +249,7 @@ class ParticipantPage:
         if phase == "teaching":
             parts.append(f"time left: <b>{fmt_time(v.get('remaining_s'))}</b>")
             if v.get("warned"):
-                color, extra = "#fff3cd", "<br>About one minute left: please finish teaching."
+                color, extra = "#fff3cd", "<br>Time is nearly up: please finish teaching."
         if v.get("locked"):
             color, extra = "#f8d7da", "<br>Time is up: teaching of this skill is over. The experimenter will go on."
         if v.get("paused"):

@@ -171,7 +171,7 @@ def _filter(inner: Callable | None):
                                      "Content-Length": str(len(body))}), body)
         response = inner(connection, request) if inner is not None else None
         if response is not None and request.path.partition("?")[0] in ("/", "/index.html"):
-            response = _with_page_style(response)
+            response = _with_page_style(response, _PAGE_HEAD.get(port, b""))
         if rule is not None and rule[1] is not None and response is not None and query_token(request.path):
             response.headers["Set-Cookie"] = (f"{cookie_name(port)}={rule[1]}; Path=/; HttpOnly; "
                                               "SameSite=Strict")
@@ -206,6 +206,16 @@ def guarded_serve(host: str, token: str | None = None) -> Iterator[Callable[[int
 
 def forget_port(port: int) -> None:
     _RULES.by_port.pop(int(port), None)
+    _PAGE_HEAD.pop(int(port), None)
+
+
+#: per port: more of the page's <head> (`set_page_head`)
+_PAGE_HEAD: dict[int, bytes] = {}
+
+
+def set_page_head(port: int, html: str) -> None:
+    """Add `html` to the <head> of the page served on `port` (after PAGE_STYLE)."""
+    _PAGE_HEAD[int(port)] = html.encode()
 
 
 #: viser's own panel button (connection address, scene tree with hide toggles, dev settings):
@@ -213,8 +223,8 @@ def forget_port(port: int) -> None:
 PAGE_STYLE = b"<style>button:has(svg.tabler-icon-adjustments){display:none !important}</style>"
 
 
-def _with_page_style(response):
-    """index.html with PAGE_STYLE in its head (gzip kept if the client asked for it)."""
+def _with_page_style(response, head: bytes = b""):
+    """index.html with PAGE_STYLE (and `head`) in its head (gzip kept if the client asked for it)."""
     import gzip
 
     from websockets.datastructures import Headers
@@ -226,7 +236,7 @@ def _with_page_style(response):
     body = gzip.decompress(response.body) if zipped else bytes(response.body)
     if b"</head>" not in body:
         return response
-    body = body.replace(b"</head>", PAGE_STYLE + b"</head>", 1)
+    body = body.replace(b"</head>", PAGE_STYLE + head + b"</head>", 1)
     if zipped:
         body = gzip.compress(body)
     headers = Headers(response.headers)
