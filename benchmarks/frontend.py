@@ -6,7 +6,11 @@
 Headless Debian chromium at 1280x800 (device scale 1, SwiftShader), a real runner:
 - frames/s (requestAnimationFrame) while the hand's gizmo is dragged;
 - button-to-log: click on "Record keyframe" -> its record written to the session log, p50/p90;
-- drag-to-arm: each mouse move of a hand drag -> the arm drawn at the new joints, p50/p90;
+- drag-to-arm: each mouse move of a hand drag -> the arm at the new joints, p50/p90, twice: from
+  the benchmark's `page.mouse.move` call (includes the Playwright driver's round trip to the
+  browser and back, which no participant has) and from the pointer event's own time stamp in
+  the page to the arm's pose sent by the server (`pointer_to_arm_sent_s`; the browser draws it on
+  its next frame);
 - drag-to-log: a box's drag released -> its edit written to the log, p50/p90;
 - preview click-to-motion: click on "Preview" -> the arm's first animated pose, p50/p90.
 Targets (issue 10): >= 20 frames/s, button-to-log p50 <= 100 ms, drag-to-arm p50 <= 100 ms,
@@ -31,6 +35,10 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "tests"))
 sys.path.insert(0, str(HERE.parent))
+
+
+POINTER_STAMPS = ("window.__moves = []; window.addEventListener('pointermove', "
+                  "e => window.__moves.push(performance.timeOrigin + e.timeStamp), {capture: true});")
 
 
 def pct(xs, q):
@@ -71,6 +79,10 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3, frontend_kw: dict | None 
             ctx = launch(pw, tmp / "profile")
             page = ctx.new_page()
             page.add_init_script(FRAME_COUNTER)
+            # each pointer move's own time stamp, on the machine's wall clock (the page and this process
+            # share it): the participant's move as the browser got it, without the Playwright driver's
+            # round trip that `page.mouse.move` adds before and after it
+            page.add_init_script(POINTER_STAMPS)
             t0 = time.perf_counter()
             page.goto(live.url)
             button(page, "New demonstration").wait_for(timeout=60000)
@@ -92,7 +104,8 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3, frontend_kw: dict | None 
             cam = live.client().camera
             w = fe.world
             # drag-to-arm: each mouse move of a drag -> the arm drawn at new joints (qpos changes)
-            arm, fps, stages = [], [], []
+            arm, fps, stages, pointer_arm = [], [], [], []
+            wall = time.time() - time.perf_counter()  # perf_counter -> wall clock
             guide = fe.controller_page().hand  # (stages: absent in trees before the perf branch)
             for k in range(n_drags):
                 pos, quat = w.fk(w.qpos)
@@ -104,7 +117,9 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3, frontend_kw: dict | None 
                 page.mouse.move(*tip)
                 page.wait_for_timeout(200)
                 page.mouse.down()
+                page.evaluate("window.__moves = []")
                 f0, tf = page.evaluate("window.__frames"), time.perf_counter()
+                n_st = len(getattr(guide, "stages", ()))
                 for i in range(1, 16):
                     q0 = w.qpos.copy()
                     t = time.perf_counter()
@@ -119,6 +134,13 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3, frontend_kw: dict | None 
                             stages.append((st[0] - t, st[1] - st[0], st[2] - st[1], st[3] - st[2]))
                     page.wait_for_timeout(30)
                 fps.append((page.evaluate("window.__frames") - f0) / (time.perf_counter() - tf))
+                # pointer move (browser's stamp) -> the first arm pose sent after it (server), per move
+                moves = sorted(page.evaluate("window.__moves"))
+                sent = [wall + x[3] for x in list(getattr(guide, "stages", ()))[n_st:]]
+                for m0 in moves:
+                    after = [x for x in sent if x > m0 / 1e3]
+                    if after:
+                        pointer_arm.append(after[0] - m0 / 1e3)
                 page.mouse.up()
                 page.wait_for_timeout(300)
             res["fps_during_drag"] = float(np.median(fps))
@@ -128,6 +150,7 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3, frontend_kw: dict | None 
             res["url_query"] = page.evaluate("window.location.search")
             res["drag_to_arm_s"] = arm
             res["drag_stages_s"] = stages
+            res["pointer_to_arm_sent_s"] = pointer_arm
             res["link_updates_sent"] = getattr(w, "updates_sent", None)
             for _ in range(n_clicks - 1):
                 lat.append(click_to_log("Record keyframe", "/teach/kinesthetic", "keyframe_recorded"))
@@ -199,7 +222,8 @@ def summarize(r: dict) -> dict:
     st = np.asarray(r.get("drag_stages_s") or [], float).reshape(-1, 4)
     for j, k in enumerate(("mouse_to_callback_s", "callback_to_loop_s", "ik_s", "pose_send_s")):
         out[k] = (pct(st[:, j], 50), pct(st[:, j], 90), len(st))
-    for k in ("button_to_log_s", "drag_to_arm_s", "drag_release_to_log_s", "preview_click_to_motion_s",
+    for k in ("button_to_log_s", "drag_to_arm_s", "pointer_to_arm_sent_s", "drag_release_to_log_s",
+              "preview_click_to_motion_s",
               "preview_click_to_result_s"):
         v = r.get(k) or []
         out[k] = (pct(v, 50), pct(v, 90), len(v))
@@ -229,6 +253,7 @@ def main() -> None:
     sv = summarize(v)
     ss = summarize(studio) if studio else None
     targets = {"fps_during_drag": ">= 20", "button_to_log_s": "p50 <= 0.100", "drag_to_arm_s": "p50 <= 0.100",
+               "pointer_to_arm_sent_s": "p50 <= 0.100",
                "drag_release_to_log_s": "-", "preview_click_to_motion_s": "p50 <= 0.300",
                "preview_click_to_result_s": "-", "mouse_to_callback_s": "-", "callback_to_loop_s": "-",
                "ik_s": "-", "pose_send_s": "-"}
