@@ -16,6 +16,11 @@ Headless Debian chromium at 1280x800 (device scale 1, SwiftShader), a real runne
 Targets (issue 10): >= 20 frames/s, button-to-log p50 <= 100 ms, drag-to-arm p50 <= 100 ms,
 preview click-to-motion p50 <= 300 ms. The Studio figures come from `frontend_studio.py` run on
 an exported tree that still has the Studio plugins (see its docstring); printed as ratios.
+
+    python benchmarks/frontend.py --parts base,no_grid,no_static --render-scale 0.75
+
+measures instead frames/s of ONE page during hand drags with parts of the scene switched off
+(or redrawn) live between drags, so that every part is measured on the same page and moment.
 The machine is 2 shared cores: quote medians, and the load average printed with them.
 """
 
@@ -217,6 +222,97 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3, frontend_kw: dict | None 
     return res
 
 
+#: scene parts switched live by `measure_parts` (on: the part off / changed)
+PARTS = ("base", "no_grid", "no_static", "no_arm", "lights_off", "toon")
+
+
+def _switch(fe, part: str, on: bool) -> None:
+    from study.teach import world as W
+
+    w = fe.world
+    if part == "no_grid":
+        for n in w.nodes:
+            if "Grid" in type(n).__name__:
+                n.visible = not on
+    elif part == "no_static":
+        for n in w.nodes:
+            if n.name.startswith(W.STATIC_ROOT):
+                n.visible = not on
+    elif part == "no_arm":
+        for f in w.frames.values():
+            f.visible = not on
+    elif part == "lights_off":
+        fe.server.scene.configure_default_lights(enabled=not on, cast_shadow=False)
+    elif part == "toon":  # the world redrawn with toon materials (arm and static scene)
+        W.STATIC_MATERIAL = W.MESH_MATERIAL = "toon3" if on else "standard"
+        with fe.lock:
+            q = fe.world.qpos.copy()
+            fe.world.remove()
+            fe.world = W.World(fe.server.scene, w.task)
+            fe.world.pose(q, "open", force=True)
+            fe.controller_page().hand.world = fe.world
+
+
+def measure_parts(parts: list[str], rounds: int = 2, frontend_kw: dict | None = None, query: str = "") -> dict:
+    """Frames/s of one page during hand drags, parts of the scene switched on the server between
+    drags (the same page, machine and moment for every part: differences are the parts')."""
+    from playwright.sync_api import sync_playwright
+
+    from browser_util import FRAME_COUNTER, Live, button, launch, project
+    from study import runner as R
+    from study.teach import geometry
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench-parts-"))
+    os.environ["HOME"] = str(tmp / "home")
+    runner = R.Runner(None, "B3", root=tmp / "sessions", order=["KG", "G", "K"])
+    runner.handle(R.Next())
+    live = Live(runner, **(frontend_kw or {}))
+    fe = live.fe
+    out: dict[str, list[float]] = {}
+    try:
+        with sync_playwright() as pw:
+            ctx = launch(pw, tmp / "profile")
+            page = ctx.new_page()
+            page.add_init_script(FRAME_COUNTER)
+            page.goto(live.url + query)
+            button(page, "New demonstration").wait_for(timeout=60000)
+            page.wait_for_timeout(1500)
+            cam = live.client().camera
+            for rnd in range(rounds):
+                for part in parts:
+                    _switch(fe, part, True)
+                    page.wait_for_timeout(600)
+                    fps = []
+                    for k in range(2):
+                        w = fe.world
+                        pos, quat = w.fk(w.qpos)
+                        m = geometry.matrix(quat)
+                        a, tip = project(cam, pos), project(cam, pos + 0.75 * 0.22 * m[:, k % 2])
+                        d = np.subtract(tip, a) / np.linalg.norm(np.subtract(tip, a))
+                        page.mouse.move(*tip)
+                        page.wait_for_timeout(200)
+                        page.mouse.down()
+                        f0, t0 = page.evaluate("window.__frames"), time.perf_counter()
+                        for i in range(1, 21):  # out and back
+                            s = 3 * (i if i <= 10 else 20 - i)
+                            page.mouse.move(tip[0] + s * d[0], tip[1] + s * d[1])
+                            page.wait_for_timeout(30)
+                        fps.append((page.evaluate("window.__frames") - f0) / (time.perf_counter() - t0))
+                        page.mouse.up()
+                        page.wait_for_timeout(300)
+                    _switch(fe, part, False)
+                    out.setdefault(part, []).append(round(float(np.median(fps)), 1))
+                    print(f"round {rnd + 1} {part:12s} {np.median(fps):5.1f} frames/s  load {os.getloadavg()[0]:.1f}",
+                          flush=True)
+            canvas = page.evaluate("Array.from(document.querySelectorAll('canvas')).map(c => [c.width, c.height])"
+                                   ".sort((a, b) => b[0] * b[1] - a[0] * a[1])[0]")
+            print(f"3D view drawn at {canvas} px (URL query {page.evaluate('window.location.search')!r})")
+            ctx.close()
+    finally:
+        live.close()
+    return out
+
+
 def summarize(r: dict) -> dict:
     out = {"fps_during_drag": r.get("fps_during_drag")}
     st = np.asarray(r.get("drag_stages_s") or [], float).reshape(-1, 4)
@@ -236,10 +332,20 @@ def main() -> None:
     ap.add_argument("--render-scale", default=None,
                     help="the 3D view's resolution (study.teach.app.RENDER_SCALE unless given; 'auto': viser's "
                          "adaptive one)")
+    ap.add_argument("--parts", help=f"comma-separated scene parts to switch in one page ({', '.join(PARTS)}): "
+                                    "frames/s of each, instead of the whole benchmark")
+    ap.add_argument("--rounds", type=int, default=2, help="rounds of --parts (default 2)")
     args = ap.parse_args()
     kw: dict = {}
     if args.render_scale is not None:
         kw["render_scale"] = None if args.render_scale == "auto" else float(args.render_scale)
+    if args.parts:
+        parts = args.parts.split(",")
+        bad = [p for p in parts if p not in PARTS]
+        if bad:
+            ap.error(f"--parts: unknown {bad}; known: {', '.join(PARTS)}")
+        print(json.dumps(measure_parts(parts, args.rounds, kw)))
+        return
     print(f"load average before: {os.getloadavg()}")
     studio = None
     if args.studio_tree:
