@@ -70,6 +70,9 @@ def test_surveys_warning_and_a_reopened_tab(tmp_path, monkeypatch):
             page.goto(live.url)
             page.wait_for_selector("text=Welcome", timeout=60000)
             assert fe.act_experimenter(R.Next())[0]  # -> practice G
+            # viser's "Software WebGL rendering detected" toast is not the participant's business
+            assert page.locator("#webgl-software-rendering").count() <= 1
+            assert not page.locator("#webgl-software-rendering").is_visible()
             button(page, "Create keyframe").wait_for(timeout=20000)
             button(page, "Create keyframe").click()
             wait_for(lambda: len(runner.skill.keyframes) == 1, 10, "a box", page)

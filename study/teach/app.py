@@ -42,6 +42,9 @@ FRAME_S = 1 / 30
 #: chromium, lab PCs without a GPU) the frame time is the pixels': see benchmarks/README.md. viser's
 #: own adaptive resolution falls to 0.75 after a few slow seconds and cannot go lower.
 RENDER_SCALE = 0.5
+#: viser's own "Software WebGL rendering detected... check that hardware acceleration is enabled"
+#: toast sits over the task until closed: a note for whoever set up the machine, not a participant
+PARTICIPANT_PAGE_STYLE = "<style>#webgl-software-rendering{display:none !important}</style>"
 MESSAGE_S = 12.0
 PREVIEW_HOLD_S = 1.5
 #: a new box is 8 cm wide: big enough to see and to grab its handles
@@ -102,8 +105,8 @@ class Frontend:
         # shadows cost most of a frame in software WebGL (headless chromium, many lab PCs)
         self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
         self.server.scene.configure_environment_map(hdri=None)
-        if self.render_scale is not None:
-            security.set_page_head(self.server.get_port(), _render_scale_script(float(self.render_scale)))
+        security.set_page_head(self.server.get_port(), PARTICIPANT_PAGE_STYLE + (
+            _render_scale_script(float(self.render_scale)) if self.render_scale is not None else ""))
         for s in (self.server, self.exp_server):
             security.refuse_share(s)
             s.gui.configure_theme(show_share_button=False, show_logo=False, control_width="large",
