@@ -122,6 +122,15 @@ def test_participant_session_in_the_browser(tmp_path, monkeypatch):
             w = fe.world
 
             def hand_drag(axis, pixels=70.0):
+                # the task's own world: a new task's scene takes the loop a while to build on a loaded
+                # machine, and a drag measured on the previous world's arm would wait for nothing
+                wait_for(lambda: fe.world.task == runner.step.task, 30, "the task's world drawn", page)
+                w = fe.world
+                # and the tab's camera back from the browser where the new task put it (pixels are
+                # projected through it: a stale camera misses the gizmo, and the drag orbits instead)
+                look = fe._task_frame()[0]
+                wait_for(lambda: np.allclose(cam.look_at, look, atol=1e-3), 10, "the task's camera", page)
+                page.wait_for_timeout(300)
                 pos, quat = w.fk(w.qpos)
                 before = w.qpos.copy()
                 gizmo_drag(page, fe, cam, pos, geometry.matrix(quat)[:, axis], 0.22, pixels)

@@ -127,6 +127,9 @@ class Frontend:
         if self._closed:
             return
         self._closed = True
+        for p in list(self.pages.values()):
+            if isinstance(p, ParticipantPage):
+                p.hand.stop()
         for s in (self.server, self.exp_server):
             if s is not None:
                 port = s.get_port()

@@ -126,9 +126,13 @@ class HandGuide:
             self.snap()
         return moved
 
-    def remove(self) -> None:
+    def stop(self) -> None:
+        """End the guide's thread (the gizmo stays)."""
         self._stopped = True
         self._wake.set()
+
+    def remove(self) -> None:
+        self.stop()
         try:
             self.gizmo.remove()
         except Exception:
