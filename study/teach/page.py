@@ -315,7 +315,8 @@ class ParticipantPage:
                 self._fields_key = fkey
                 shown = ([round(100 * float(x), 1) for x in k["center"]],
                          [round(200 * float(x), 1) for x in k["half_extents"]],
-                         [round(float(x), 1) + 0.0 for x in geometry.rpy_deg(k["orientation"])])
+                         # whole degrees: the fields show no decimals (step 5), and -0.4 showed as "-0"
+                         [float(round(float(x))) for x in geometry.rpy_deg(k["orientation"])])
                 for fields, vals in zip((self.f_pos, self.f_size, self.f_rpy), shown):
                     for f, x in zip(fields, vals):
                         f.value = x
