@@ -94,6 +94,8 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3, frontend_kw: dict | None 
             res["load_to_first_control_s"] = time.perf_counter() - t0
             page.wait_for_timeout(1500)
 
+            click_t: list[float] = []
+
             def click_to_log(name, channel, event):
                 n0 = sum(1 for _, c, e in times if c == channel and e == event)
                 box = button(page, name).bounding_box()
@@ -101,6 +103,8 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3, frontend_kw: dict | None 
                 page.mouse.move(x, y)
                 t = time.perf_counter()
                 page.mouse.click(x, y)  # (no Playwright actionability waits: those take frames)
+                if name == "Record keyframe":
+                    click_t.append(t)
                 hits = wait_for(lambda: [tt for tt, c, e in times if c == channel and e == event][n0:], 20,
                                 f"{name} in the log", page)
                 return hits[0] - t
@@ -160,6 +164,8 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3, frontend_kw: dict | None 
             for _ in range(n_clicks - 1):
                 lat.append(click_to_log("Record keyframe", "/teach/kinesthetic", "keyframe_recorded"))
             res["button_to_log_s"] = lat
+            # of which: the click -> its callback in Python (Record keyframe clicks only)
+            res["button_to_callback_s"] = [c - t for t, c in zip(click_t, fe.metrics["record_click"][-len(click_t):])]
             button(page, "End demonstration").click()
             wait_for(lambda: runner.view()["demonstrations"] == 1, 30, "the demonstration", page)
             button(page, "Edit the keyframes").click()
@@ -318,7 +324,7 @@ def summarize(r: dict) -> dict:
     st = np.asarray(r.get("drag_stages_s") or [], float).reshape(-1, 4)
     for j, k in enumerate(("mouse_to_callback_s", "callback_to_loop_s", "ik_s", "pose_send_s")):
         out[k] = (pct(st[:, j], 50), pct(st[:, j], 90), len(st))
-    for k in ("button_to_log_s", "drag_to_arm_s", "pointer_to_arm_sent_s", "drag_release_to_log_s",
+    for k in ("button_to_log_s", "button_to_callback_s", "drag_to_arm_s", "pointer_to_arm_sent_s", "drag_release_to_log_s",
               "preview_click_to_motion_s",
               "preview_click_to_result_s"):
         v = r.get(k) or []
@@ -358,7 +364,7 @@ def main() -> None:
     print(f"3D view drawn at {v.get('canvas_px')} px (URL query {v.get('url_query')!r})")
     sv = summarize(v)
     ss = summarize(studio) if studio else None
-    targets = {"fps_during_drag": ">= 20", "button_to_log_s": "p50 <= 0.100", "drag_to_arm_s": "p50 <= 0.100",
+    targets = {"fps_during_drag": ">= 20", "button_to_log_s": "p50 <= 0.100", "button_to_callback_s": "-", "drag_to_arm_s": "p50 <= 0.100",
                "pointer_to_arm_sent_s": "p50 <= 0.100",
                "drag_release_to_log_s": "-", "preview_click_to_motion_s": "p50 <= 0.300",
                "preview_click_to_result_s": "-", "mouse_to_callback_s": "-", "callback_to_loop_s": "-",

@@ -265,6 +265,7 @@ class Frontend:
         return True
 
     def record_keyframe(self) -> bool:
+        self.metrics["record_click"].append(time.perf_counter())  # the click's callback began (benchmarks)
         w = self.world
         with self.lock:
             q = w.qpos.copy()
