@@ -31,22 +31,34 @@ from study import runner as R
 from study.teach import security
 from study.teach.boxes import Boxes
 from study.teach.experimenter import ExperimenterPage
-from study.teach.page import ParticipantPage, SpectatorPage
+from study.teach.page import ParticipantPage, SpectatorPage, time_phrase
 from study.teach.practice_scene import PracticeScene
 from study.teach.reasons import preview_outcome
 from study.teach.world import World
 
 FRAME_S = 1 / 30
+#: the 3D view's resolution as a fraction of the screen's pixels (viser's `fixedDpr`), unless the
+#: page's URL names its own (`?fixedDpr=1` on a machine with a GPU). In software WebGL (headless
+#: chromium, lab PCs without a GPU) the frame time is the pixels': see benchmarks/README.md. viser's
+#: own adaptive resolution falls to 0.75 after a few slow seconds and cannot go lower.
+RENDER_SCALE = 0.5
+#: viser's own "Software WebGL rendering detected... check that hardware acceleration is enabled"
+#: toast sits over the task until closed: a note for whoever set up the machine, not a participant
+PARTICIPANT_PAGE_STYLE = "<style>#webgl-software-rendering{display:none !important}</style>"
 MESSAGE_S = 12.0
 PREVIEW_HOLD_S = 1.5
 #: a new box is 8 cm wide: big enough to see and to grab its handles
 NEW_HALF_EXTENT = 0.04
+#: participant actions after which the runner learns the skill (it is busy for a while)
+LEARNING_EVENTS = (R.DemonstrationEnded, R.OpenEditor)
 
 
 class Frontend:
     def __init__(self, runner: R.Runner, *, host: str = "127.0.0.1", port: int = 0, experimenter_port: int = 0,
-                 token: str | None = None):
+                 token: str | None = None, render_scale: float | None = RENDER_SCALE):
+        """`render_scale`: the 3D view's resolution (`RENDER_SCALE`; None: viser's adaptive one)."""
         self.runner = runner
+        self.render_scale = render_scale
         self.host = host
         self.port, self.experimenter_port = int(port), int(experimenter_port)
         self.token = token or secrets.token_urlsafe(12)
@@ -66,6 +78,9 @@ class Frontend:
         self._preview_client = None
         self._closed = False
         self.practice: PracticeScene | None = None  # a failing practice scene shown (live feedback)
+        self._notifications: list = []  # the warning's, removed when the phase ends
+        self.busy = False  # the last step found the runner busy in another thread (learning)
+        self._pending_qpos: tuple[list[float], bool] | None = None  # joints the busy runner has not had
         #: timings for benchmarks/frontend.py (perf_counter seconds)
         self.metrics: dict[str, list] = collections.defaultdict(list)
         runner.subscribe(self.notices.append)
@@ -90,6 +105,8 @@ class Frontend:
         # shadows cost most of a frame in software WebGL (headless chromium, many lab PCs)
         self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
         self.server.scene.configure_environment_map(hdri=None)
+        security.set_page_head(self.server.get_port(), PARTICIPANT_PAGE_STYLE + (
+            _render_scale_script(float(self.render_scale)) if self.render_scale is not None else ""))
         for s in (self.server, self.exp_server):
             security.refuse_share(s)
             s.gui.configure_theme(show_share_button=False, show_logo=False, control_width="large",
@@ -110,6 +127,9 @@ class Frontend:
         if self._closed:
             return
         self._closed = True
+        for p in list(self.pages.values()):
+            if isinstance(p, ParticipantPage):
+                p.hand.stop()
         for s in (self.server, self.exp_server):
             if s is not None:
                 port = s.get_port()
@@ -178,6 +198,8 @@ class Frontend:
     def act(self, event: Any) -> bool:
         """Send a participant action to the runner; a refusal becomes the page's message."""
         t = time.perf_counter()
+        if isinstance(event, LEARNING_EVENTS):  # shown while the runner learns (the page's loop goes on)
+            self.say("The robot is learning from your demonstrations...", "info")
         try:
             self.runner.handle(event)
         except R.EventRejected as e:
@@ -228,15 +250,22 @@ class Frontend:
 
     def send_qpos(self, qpos, final: bool) -> bool:
         hand = self.view.get("hand") or "open"
-        try:
-            self.runner.handle(R.RobotState([float(x) for x in qpos], hand))
-        except R.EventRejected:
-            return False
+        q = [float(x) for x in qpos]
+        with self.runner.unless_busy() as free:
+            if not free:  # the runner is learning: the latest joints go to it when it is free again
+                pending = self._pending_qpos
+                self._pending_qpos = (q, final or (pending is not None and pending[1]))
+                return True
+            try:
+                self.runner.handle(R.RobotState(q, hand))
+            except R.EventRejected:
+                return False
         if final:
             self.metrics["drag_end"].append(time.perf_counter())
         return True
 
     def record_keyframe(self) -> bool:
+        self.metrics["record_click"].append(time.perf_counter())  # the click's callback began (benchmarks)
         w = self.world
         with self.lock:
             q = w.qpos.copy()
@@ -367,12 +396,22 @@ class Frontend:
     def step(self) -> None:
         with self.lock:
             r = self.runner
-            if not r.done:
-                try:
-                    r.tick()
-                except Exception as e:  # never let a timer problem stop the page
-                    print(f"warning: runner tick failed: {e!r}")
-            self.view = v = r.view()
+            # a runner busy in another thread (learning after "End demonstration" can take a while)
+            # is not waited for: the arm, the gizmo and the page go on with the last view
+            with r.unless_busy() as free:
+                if free:
+                    if not r.done:
+                        try:
+                            r.tick()
+                        except Exception as e:  # never let a timer problem stop the page
+                            print(f"warning: runner tick failed: {e!r}")
+                    self.view = r.view()
+                    if self._pending_qpos is not None:
+                        q, final = self._pending_qpos
+                        self._pending_qpos = None
+                        self.send_qpos(q, final)
+            self.busy = not free
+            v = self.view
             while self.notices:
                 self._notice(self.notices.popleft())
             if v.get("task") and self.world.task != v["task"]:
@@ -383,7 +422,8 @@ class Frontend:
             kin_ok = (v["phase"] in ("practice", "teaching") and not v.get("locked") and not v.get("paused")
                       and not self.animating)
             if page is not None:
-                page.hand.step(kin_ok and page.k_folder.visible)
+                page.hand.enabled = kin_ok and page.k_folder.visible
+                page.hand.step(page.hand.enabled)
             self._animate()
             if not self.animating:
                 self.world.pose(self.world.qpos, v.get("hand") or "open")
@@ -395,15 +435,23 @@ class Frontend:
                 self.exp_page.update(v)
 
     def _notice(self, n: R.Notice) -> None:
-        if n.kind == "warning":
-            text = n.data.get("text") or "About one minute left: please finish teaching."
+        if n.kind == "warning":  # the protocol's warning_s: the time left in words, not "0.1 minute(s)"
+            left = time_phrase(n.data.get("remaining_s"))
             for c in self.server.get_clients().values():
-                c.add_notification("One minute left", text, color="yellow", auto_close_seconds=15)
+                self._notifications.append(c.add_notification(
+                    f"{left[0].upper()}{left[1:]} left", f"Please finish teaching: about {left} of teaching time is left.",
+                    color="yellow", auto_close_seconds=15))
         elif n.kind == "locked":
             self.say("Time is up: teaching of this skill is over.", "error")
             self._anim, self.animating = None, False
         elif n.kind == "phase":
             self.say("")
+            for h in self._notifications:  # the warning belongs to the teaching phase that ended
+                try:
+                    h.remove()
+                except Exception:
+                    pass
+            self._notifications.clear()
             if self.boxes is not None:
                 self.boxes.failed = None
             self._anim, self.animating = None, False
@@ -460,6 +508,16 @@ class Frontend:
             self.metrics["preview_motion"].append(time.perf_counter())
         # `World.pose` records the drawn joints; the held pose comes back when the preview ends
         self.world.qpos = q
+
+
+def _render_scale_script(scale: float) -> str:
+    """A script run before viser's app: the page's URL gets `fixedDpr=scale` unless it names one
+    (viser reads it once, at start; the URL keeps it across reloads)."""
+    if not 0.1 <= scale <= 4.0:
+        raise ValueError(f"render_scale {scale}: a fraction of the screen's pixels, 0.1 to 4")
+    return ("<script>(function(){var u=new URL(window.location.href);"
+            f"if(!u.searchParams.has('fixedDpr')){{u.searchParams.set('fixedDpr','{scale:g}');"
+            "window.history.replaceState(null,'',u.toString());}})();</script>")
 
 
 def _hands_at(times, events) -> list[str]:
