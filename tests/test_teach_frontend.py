@@ -157,7 +157,7 @@ def test_the_page_loop_goes_on_while_the_runner_is_busy(tmp_path):
 
 
 def test_the_warning_names_the_time_left_in_words():
-    from study.teach.page import time_phrase
+    from study.session.timer import time_phrase
 
     assert [time_phrase(s) for s in (60, 540.0004, 90, 8, 1, 0.4)] == [
         "1 minute", "9 minutes", "1 minute 30 seconds", "8 seconds", "1 second", "0 seconds"]

@@ -22,6 +22,7 @@ def register(subparsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from study.protocol import check_protocol, load_protocol
+    from study.session.timer import time_phrase
 
     issues = check_protocol(args.file)
     if issues:
@@ -34,13 +35,8 @@ def run(args: argparse.Namespace) -> int:
                       for c in proto.conditions)
     print(f"{args.file}: OK: study '{proto.name}', conditions {conds}, "
           f"tasks {', '.join(proto.tasks)}, practice '{proto.practice_task}', "
-          f"{_duration(proto.teaching_limit_s)} per condition (warning at {_duration(proto.warning_s)}), "
+          f"{time_phrase(proto.teaching_limit_s)} per condition (warning after {time_phrase(proto.warning_s)}), "
           f"surveys: after each condition {', '.join(proto.surveys_after_condition) or 'none'}; "
           f"final {', '.join(proto.surveys_final) or 'none'}")
     return 0
 
-
-def _duration(seconds: float) -> str:
-    """600 -> "10 min", 100 -> "1 min 40 s", 45 -> "45 s" (what an experimenter reads back)."""
-    m, s = divmod(round(float(seconds)), 60)
-    return " ".join(part for part in (f"{m} min" if m else "", f"{s} s" if s or not m else "") if part)

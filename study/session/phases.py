@@ -36,7 +36,7 @@ from study.session.steps import SURVEY_PHASES, TEACHING_PHASES, Step, build_step
 from study.session.teaching import editor as E
 from study.session.teaching import kinesthetic as K
 from study.session.teaching.state import Teaching, new_teaching
-from study.session.timer import TeachingTimer
+from study.session.timer import TeachingTimer, time_phrase
 
 #: Teaching events that still work while the timer is paused (they change nothing that is timed).
 ALLOWED_WHILE_PAUSED = frozenset({GuiSelect})
@@ -327,7 +327,7 @@ class Runner:
             if rec.event == "warning":
                 left = rec.remaining_s
                 self._notify("warning", {"remaining_s": left,
-                                         "text": f"{left / 60:g} minute(s) left: please finish teaching"})
+                                         "text": f"{time_phrase(left)} left: please finish teaching"})
             elif rec.event == "locked":
                 self._notify("locked", {"condition": c})
                 self._exit_and_advance()

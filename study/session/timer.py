@@ -85,3 +85,13 @@ class TeachingTimer:
             self.elapsed_before, self.run_start = self.limit_s, base + self.limit_s
             out.append(TimerRecord("locked", base + self.limit_s, self.limit_s, 0.0))
         return out
+
+
+def time_phrase(s: float | None) -> str:
+    """Seconds in words, as the protocol's warning gives them: "1 minute", "90 seconds" -> "1 minute
+    30 seconds", "20 seconds"."""
+    s = max(0, int(round(float(s or 0))))
+    m, sec = divmod(s, 60)
+    parts = ([f"{m} minute{'s' if m != 1 else ''}"] if m else []) + \
+        ([f"{sec} second{'s' if sec != 1 else ''}"] if sec or not m else [])
+    return " ".join(parts)

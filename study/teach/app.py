@@ -31,7 +31,8 @@ from study import runner as R
 from study.teach import security
 from study.teach.boxes import Boxes
 from study.teach.experimenter import ExperimenterPage
-from study.teach.page import ParticipantPage, SpectatorPage, time_phrase
+from study.session.timer import time_phrase
+from study.teach.page import ParticipantPage, SpectatorPage
 from study.teach.practice_scene import PracticeScene
 from study.teach.reasons import preview_outcome
 from study.teach.world import World

@@ -53,16 +53,6 @@ def fmt_time(s: float | None) -> str:
     return f"{s // 60}:{s % 60:02d}"
 
 
-def time_phrase(s: float | None) -> str:
-    """Seconds in words, as the protocol's warning gives them: "1 minute", "90 seconds" -> "1 minute
-    30 seconds", "20 seconds"."""
-    s = max(0, int(round(float(s or 0))))
-    m, sec = divmod(s, 60)
-    parts = ([f"{m} minute{'s' if m != 1 else ''}"] if m else []) + \
-        ([f"{sec} second{'s' if sec != 1 else ''}"] if sec or not m else [])
-    return " ".join(parts)
-
-
 class ParticipantPage:
     def __init__(self, client, fe: "Frontend"):
         self.client = client

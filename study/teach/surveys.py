@@ -48,6 +48,8 @@ class SurveyForm:
                     group.on_click(lambda ev, qid=qid, shown=shown: self._send(
                         qid, int(ev.target.value), str(ev.target.value), shown) if ev.client_id is not None else None)
                 else:
+                    gui.add_markdown("Move the slider (or type a number), then press *Save this answer*: "
+                                     "the answer counts once it is saved.")
                     slider = gui.add_slider("Your answer", lo, hi, step, lo + (hi - lo) // 2 // step * step)
                     save = gui.add_button("Save this answer")
                     save.on_click(lambda ev, qid=qid, slider=slider, shown=shown: self._send(
@@ -60,6 +62,7 @@ class SurveyForm:
                 group.on_click(lambda ev, qid=qid, shown=shown, by_label=by_label: self._send(
                     qid, by_label[ev.target.value], ev.target.value, shown) if ev.client_id is not None else None)
             else:
+                gui.add_markdown("Type your answer, then press *Save this answer* (you may leave it blank).")
                 text = gui.add_text("Your answer", "", multiline=True)
                 save = gui.add_button("Save this answer")
                 save.on_click(lambda ev, qid=qid, text=text, shown=shown: self._send(
