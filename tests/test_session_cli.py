@@ -114,7 +114,9 @@ def test_browser_session_serves_survives_a_kill_and_resumes(tmp_path):
     p, url, exp_url = _serve(tmp_path)
     try:
         assert url.startswith("http://127.0.0.1:") and "?token=" in exp_url
-        assert urllib.request.urlopen(url, timeout=20).status == 200
+        page = urllib.request.urlopen(url, timeout=20)
+        assert page.status == 200
+        assert "searchParams.set('fixedDpr','0.5')" in page.read().decode()   # the default render scale
         assert urllib.request.urlopen(exp_url, timeout=20).status == 200
         try:
             urllib.request.urlopen(exp_url.split("?")[0], timeout=20)
@@ -127,9 +129,10 @@ def test_browser_session_serves_survives_a_kill_and_resumes(tmp_path):
         p.wait(30)
     assert read_session(tmp_path / "sessions" / "W1").where("/session", event="start")
 
-    p, url, _ = _serve(tmp_path, "--resume")
+    p, url, _ = _serve(tmp_path, "--resume", "--render-scale", "1")
     try:
-        assert urllib.request.urlopen(url, timeout=20).status == 200
+        page = urllib.request.urlopen(url, timeout=20)
+        assert page.status == 200 and "searchParams.set('fixedDpr','1')" in page.read().decode()
         time.sleep(1.0)
     finally:
         p.send_signal(signal.SIGINT)
@@ -137,3 +140,14 @@ def test_browser_session_serves_survives_a_kill_and_resumes(tmp_path):
     assert p.returncode == 0
     log = read_session(tmp_path / "sessions" / "W1")
     assert len(log.segments) == 2 and log.where("/session", event="resume")
+
+
+def test_a_render_scale_out_of_range_is_refused_before_anything_is_written(tmp_path, capsys):
+    import pytest
+
+    from study.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["session", "--participant", "W2", "--root", str(tmp_path), "--render-scale", "7"])
+    assert e.value.code == 2 and "give a scale from 0.1 to 2" in capsys.readouterr().err
+    assert not (tmp_path / "W2").exists()

@@ -36,7 +36,20 @@ def register(sub: argparse._SubParsersAction) -> None:
                         "network, on purpose; the experimenter's page still needs its token)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted session from its log")
     p.add_argument("--terminal", action="store_true", help="use the terminal front end instead of the browser")
+    p.add_argument("--render-scale", type=_render_scale, default=None, metavar="S",
+                   help="the 3D view's pixels per screen (CSS) pixel (default 0.5: smooth with "
+                        "software WebGL; 1 for full sharpness on a machine with a GPU)")
     p.set_defaults(func=run)
+
+
+def _render_scale(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number; give e.g. --render-scale 1") from None
+    if not 0.1 <= v <= 2:
+        raise argparse.ArgumentTypeError(f"{v:g}: give a scale from 0.1 to 2 (1 = one per screen pixel)")
+    return v
 
 
 def run(args: argparse.Namespace) -> int:
@@ -77,16 +90,19 @@ def run(args: argparse.Namespace) -> int:
     except (R.SessionExists, R.NothingToResume, ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    return serve(runner, host=args.host, port=port, experimenter_port=exp_port)
+    return serve(runner, host=args.host, port=port, experimenter_port=exp_port, render_scale=args.render_scale)
 
 
 def serve(runner, *, host: str = "127.0.0.1", port: int = 0, experimenter_port: int = 0, on_url=None,
-          stop=None) -> int:
+          stop=None, render_scale: float | None = None) -> int:
     """Serve the runner in the browser until Ctrl+C (or `stop()` is true); returns 0."""
     from study.teach import security
     from study.teach.app import Frontend
 
-    fe = Frontend(runner, host=host, port=port, experimenter_port=experimenter_port)
+    from study.teach.app import RENDER_SCALE
+
+    fe = Frontend(runner, host=host, port=port, experimenter_port=experimenter_port,
+                  render_scale=RENDER_SCALE if render_scale is None else render_scale)
     try:
         try:
             url, exp_url = fe.start()
