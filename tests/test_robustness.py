@@ -1,8 +1,10 @@
 """Robustness evaluation: per-environment results, graded outcomes, determinism, joblib, Dask, CLI."""
 
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -40,8 +42,21 @@ def test_forked_and_loky_workers_match_serial(monkeypatch):
     envs = load_environments("platter")[:4]
     skills = [skill_from_natural("platter", scale=s) for s in (1.0, 0.2, 0.05)]
     serial = [r.to_dict() for r in evaluate_many(skills, "platter", envs, n_jobs=1, seed=1)]
-    assert rob._fork_ok()
-    forked = [r.to_dict() for r in evaluate_many(skills, "platter", envs, n_jobs=2, seed=1, chunk_skills=1)]
+    # forked in a fresh interpreter: this test process may hold other tests' threads (then forking
+    # is refused and the loky path runs instead)
+    code = ("import json, ckf.robustness as rob\n"
+            "from ckf.environments import load_environments\n"
+            "from ckf.planning import skill_from_natural\n"
+            "assert rob._fork_ok()\n"
+            "envs = load_environments('platter')[:4]\n"
+            "skills = [skill_from_natural('platter', scale=s) for s in (1.0, 0.2, 0.05)]\n"
+            "rs = rob.evaluate_many(skills, 'platter', envs, n_jobs=2, seed=1, chunk_skills=1)\n"
+            "print(json.dumps([r.to_dict() for r in rs]))\n")
+    env = {k: v for k, v in os.environ.items() if k != "CKF_WORKERS"}
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=env,
+                          cwd=Path(__file__).resolve().parents[1])
+    assert done.returncode == 0, done.stderr
+    forked = json.loads(done.stdout.strip().splitlines()[-1])
     monkeypatch.setenv("CKF_WORKERS", "loky")
     assert not rob._fork_ok()
     loky = [r.to_dict() for r in evaluate_many(skills, "platter", envs, n_jobs=2, seed=1, chunk_skills=1)]
