@@ -8,13 +8,13 @@ environment's scene whose manipulated object is a real body:
   closes with the tool point at it (the same Grasp rule) it is welded to the hand: its pose is
   set to follow the tool rigidly every step; when the hand opens it is released and falls and
   settles under gravity;
-- the lid is a body on a hinge along the box's near top edge, leaning 3 degrees back against
-  its stop; the arm's geoms collide with it, so the hand really pushes it, and past upright it
+- the lid is a body on a hinge along the box's near top edge, leaning `LidGoal.rest_deg` back
+  against its stop; the arm's geoms collide with it, so the hand really pushes it, and past upright it
   falls shut under gravity onto the box.
 
 The task's goal is then checked on the simulated state: where the released cup came to rest
 (upright, on the target region, resting on its surface), how the held cup was tipped at the
-keyframe times (pouring), and whether the lid ended closed (at least 80 degrees).
+keyframe times (pouring), and whether the lid ended closed (at least `LidGoal.closed_deg`).
 """
 
 from __future__ import annotations
@@ -32,10 +32,8 @@ from ckf.tasks import LidGoal, PlaceGoal, PourGoal, TaskSpec, get_task
 
 CUP_MASS = 0.2
 LID_MASS = 0.3
-#: The lid leans back this far (rad) against its stop before it is pushed.
-LID_REST = -0.05
-#: A lid at least this far from upright (degrees) counts as closed.
-LID_CLOSED_DEG = 80.0
+#: The lid leans back this far (rad) against its stop before it is pushed (LidGoal.rest_deg).
+LID_REST = math.radians(get_task("box").goal.rest_deg)
 SETTLE_S = 1.5
 
 
@@ -163,10 +161,10 @@ class _Follower:
         goal = self.goal
         if isinstance(goal, LidGoal):
             angle = math.degrees(float(self.d.qpos[self.lid_adr]))
-            if angle >= LID_CLOSED_DEG:
+            if angle >= goal.closed_deg:
                 return PhysicsVerdict(True)
             return PhysicsVerdict(False, f"the {goal.object} ended {angle:.0f} deg from upright (closed is "
-                                         f"{LID_CLOSED_DEG:.0f}+)")
+                                         f"{goal.closed_deg:.0f}+)")
         if not self.grasped:
             where = "" if self.miss is None else f" (it closed {100 * self.miss:.0f} cm from it)"
             return PhysicsVerdict(False, f"the hand never took hold of the {self.obj.name}{where}")

@@ -29,7 +29,7 @@ import numpy as np
 
 from ckf import kfgeom
 from ckf.skill import Skill
-from ckf.tasks import (DOWN, TOOL_TO_WRIST, Grasp, LidGoal, PlaceGoal, PourGoal, SceneObject, TaskSpec,
+from ckf.tasks import (DOWN, Grasp, LidGoal, PlaceGoal, PourGoal, SceneObject, TaskSpec,
                        get_task)
 
 #: Goal samples drawn per c-keyframe and environment for the region fraction.
@@ -37,10 +37,63 @@ REGION_SAMPLES = 16
 #: An environment counts as "does the task" only if at least this fraction of the goal samples
 #: does it too: a c-keyframe region is a promise that ANY point in it will do (Sec. III).
 REGION_QUORUM = 0.75
-#: Tool line steps (m) when following a pushed lid between two poses.
-SWEEP_STEP = 0.005
-#: Points of the hand, in the tool frame, from the finger tips to the wrist (they push a lid).
-HAND_POINTS = np.outer(np.linspace(0.0, 1.0, 5), TOOL_TO_WRIST)
+#: Steps (m, the farthest hand point's move) when following a pushed lid between two poses.
+SWEEP_STEP = 0.01
+#: Moves longer than this (m) are looked at in pieces, to leave out the hand points far from the lid.
+SWEEP_CHUNK = 0.03
+#: Directions whose support points stand for each of the hand's collision hulls.
+HAND_DIRECTIONS = 16
+
+
+def _sphere(n: int) -> np.ndarray:
+    """n unit vectors spread evenly over the sphere (a Fibonacci lattice)."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    a = math.pi * (1.0 + math.sqrt(5.0)) * k
+    r = np.sqrt(1.0 - z * z)
+    return np.stack([r * np.cos(a), r * np.sin(a), z], axis=1)
+
+_HAND_POINTS: dict[str, np.ndarray] = {}
+
+
+def hand_points(hand: str) -> np.ndarray:
+    """Points (P, 3) on the hand's collision geometry in the tool frame, with the fingers as
+    `hand` ("open"/"closed") sets them; the same P points (same order) for both states.
+
+    From the Jaco model itself (once per process, ~0.3 s): the convex hulls MuJoCo collides
+    with, of every collision mesh rigid with the tool (the hand and its fingers), thinned on a
+    HAND_VOXEL grid. The arm's links before the last joint are not included."""
+    if hand not in _HAND_POINTS:
+        import mujoco
+        from scipy.spatial import ConvexHull
+
+        from ckf import robot
+        from ckf.scenes import compile_scene_model
+
+        m = compile_scene_model("practice")
+        d = mujoco.MjData(m)
+        kin = robot.Kinematics(m, d)
+        hulls = []
+        for g in range(m.ngeom):
+            body = m.body(m.geom_bodyid[g]).name
+            if not (body.startswith(robot.HAND_PREFIX) or body == robot.ARM_PREFIX + "b_6"):
+                continue
+            if not (m.geom_contype[g] or m.geom_conaffinity[g]) or m.geom_type[g] != mujoco.mjtGeom.mjGEOM_MESH:
+                continue
+            mid = m.geom_dataid[g]
+            v = np.asarray(m.mesh_vert[m.mesh_vertadr[mid]:m.mesh_vertadr[mid] + m.mesh_vertnum[mid]], float)
+            hv = v[ConvexHull(v).vertices]
+            # the hull's support points in HAND_DIRECTIONS directions: what a flat face meets
+            keep = np.unique(np.argmax(hv @ _sphere(HAND_DIRECTIONS).T, axis=0))
+            hulls.append((g, hv[keep]))
+        for state in ("open", "closed"):
+            kin.set_qpos(np.zeros(6))
+            kin.set_hand(state)
+            mujoco.mj_forward(m, d)
+            sp, sm = d.site_xpos[kin.site_id], d.site_xmat[kin.site_id].reshape(3, 3)
+            _HAND_POINTS[state] = np.concatenate(
+                [(d.geom_xpos[g] + v @ d.geom_xmat[g].reshape(3, 3).T - sp) @ sm for g, v in hulls])
+    return _HAND_POINTS[hand]
 
 
 def quat_matrix(q: Sequence[float]) -> np.ndarray:
@@ -141,8 +194,9 @@ class GoalChecker:
         self.value = np.zeros(n)
         self.kf = np.full(n, -1)
 
-    def on_move(self, a: np.ndarray, b: np.ndarray) -> None:
-        """The tools moved in straight lines from a[j] to b[j]."""
+    def on_path(self, seq: np.ndarray) -> None:
+        """USES_PATH checkers: the hand points (`hand_points`) of the n samples passed through
+        seq (K, n, P, 3) in order, straight between consecutive entries."""
 
     def on_keyframe(self, i: int, world: "World") -> None:
         """The tools reached c-keyframe i (hand action not yet applied)."""
@@ -309,65 +363,302 @@ class PourChecker(GoalChecker):
 
 
 class LidChecker(GoalChecker):
+    """A hinged lid pushed by the hand's collision geometry (`hand_points`), calibrated against
+    the physics check (ckf.physics_check; agreement in benchmarks/README.md).
+
+    The lid is a slab turning about its hinge, its angle (degrees past upright) `angle[j]`.
+    Every hand point on the lid's robot side and within its length and width is behind it and
+    pushes it (the slab's back face stays past the point); every such point in front of it
+    holds it (the front face stays short of it). A point keeps its side while it is within the
+    lid's reach (it cannot pass through the slab) and takes the side its angle gives once it
+    is out of reach (it went round the lid's top or past its edges). After every step the lid
+    falls, quasi-statically (it falls in ~0.3 s, the planned hand moves a few cm/s): past its
+    balance angle forward until the hand, an obstacle or the box (90 degrees) stops it, short
+    of it back until the hand or its stop (`rest_deg`) does. Its end angle is judged."""
+
     goal: LidGoal
     USES_OBSTACLES = True
     USES_PATH = True
     FAILURES = {
         1: ("the hand never pushed the {obj} from behind (the robot's side)",
             "the hand never pushed the {obj} from behind"),
-        2: ("pushed the {obj} only {v:.0f} deg past upright (it falls shut past {goal.falls_shut_deg:.0f} deg)",
-            "did not push the {obj} far enough to fall shut"),
+        2: ("pushed the {obj} only {v:.0f} deg past upright: short of its balance ({goal.falls_shut_deg:.0f} deg) "
+            "it falls back open", "did not push the {obj} far enough to fall shut"),
         3: ("an obstacle stops the {obj} {v:.0f} deg past upright (closed is {goal.closed_deg:.0f}+): "
             "it cannot close in this scene", "an obstacle stops the {obj} before it is closed"),
+        4: ("the {obj} ends resting on the hand {v:.0f} deg past upright (closed is {goal.closed_deg:.0f}+): "
+            "the hand stays in its way", "the hand stays in the {obj}'s way (it rests on the hand)"),
     }
 
     def __init__(self, task, goal, n=1, obstacles=()):
         super().__init__(task, goal, n)
-        self.limit = lid_limit_deg(goal, obstacles)  # where an obstacle stops the turning lid
-        self.angle = np.zeros(n)          # degrees from upright towards closed
-        self.closed = np.zeros(n, bool)
-        self.behind = np.ones(n, bool)
-        self.touched = np.zeros(n, bool)
+        # where an obstacle, or the box, stops the turning lid
+        self.limit = min(90.0, lid_limit_deg(goal, obstacles))
+        self.angle = np.full(n, float(goal.rest_deg))
+        self.max_angle = self.angle.copy()
+        self.behind: np.ndarray | None = None   # (n, P): each hand point in reach on the robot's side
+        self.in_reach: np.ndarray | None = None  # (n, P): each hand point within the lid's reach
+        self.touched = np.zeros(n, bool)         # pushed from behind at all
+        self.held = np.zeros(n, bool)            # resting on the hand after the last step
+        self.coast = np.zeros(n)                 # degrees the lid coasts on if let go now
+        #: the lid's natural frequency about its hinge (rad/s): sqrt(g d / (I/m)) for a slab
+        #: turning about its edge (d: hinge to centre of mass; I/m = (length^2 + thickness^2) / 3)
+        self.omega0 = math.sqrt(9.81 * math.hypot(goal.length, goal.thickness) / 2
+                                / ((goal.length ** 2 + goal.thickness ** 2) / 3))
         self.closed_at = np.full(n, -1)
+        self.contact_at = np.full(n, -1)
+        self._contact = np.zeros(n, bool)        # the hand touched the lid since the last keyframe
 
     def on_keyframe(self, i, world):
-        new = self.closed & (self.closed_at < 0)
-        self.closed_at[new] = i
+        closed = self.angle >= self.goal.closed_deg
+        self.closed_at[closed & (self.closed_at < 0)] = i
+        self.closed_at[~closed] = -1
+        self.contact_at[self._contact] = i
+        self._contact[:] = False
 
-    def on_move(self, a, b):
-        """a, b: hand points (n, P, 3) before and after the move (each moving straight)."""
-        if self.closed.all():
-            return
+    # -- geometry of hand points relative to the lid --------------------------------------------
+    def _reach(self, p: np.ndarray) -> np.ndarray:
+        """Whether points p (..., 3) are within the lid's reach (its length about the hinge,
+        its width)."""
         g = self.goal
-        if self.behind.ndim == 1:
-            self.behind = np.ones(a.shape[:2], bool)
-        steps = int(math.ceil(float(np.max(np.linalg.norm(b - a, axis=2))) / SWEEP_STEP)) or 1
-        for k in range(1, steps + 1):
-            p = a + (k / steps) * (b - a)
-            dx, dz = p[..., 0] - g.hinge[0], p[..., 2] - g.hinge[1]
-            phi = np.degrees(np.arctan2(dx, dz))
-            r = np.hypot(dx, dz)
-            near = (np.abs(p[..., 1] - g.center_y) <= g.half_width + g.tool_radius) & \
-                   (r <= g.length + g.tool_radius) & (r >= 0.02)
-            push = near & self.behind & (phi > self.angle[:, None]) & ~self.closed[:, None]
-            if push.any():
-                reach = np.where(push, np.minimum(phi, self.limit), -np.inf).max(axis=1)
-                self.angle = np.maximum(self.angle, reach)
-                self.touched |= push.any(axis=1)
-                shut = ~self.closed & (self.angle >= g.falls_shut_deg)
-                self.closed |= shut
-                self.angle[shut] = min(90.0, self.limit)
-            self.behind = np.where(self.closed[:, None], self.behind, phi <= self.angle[:, None] + 1e-9)
+        r = np.hypot(p[..., 0] - g.hinge[0], p[..., 2] - g.hinge[1])
+        return (r <= g.length) & (r > 1e-3) & (np.abs(p[..., 1] - g.center_y) <= g.half_width)
+
+    def _polar(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(angle of each point about the hinge, angle at which the slab's back face meets it),
+        degrees, for points p (..., 3)."""
+        g = self.goal
+        dx, dz = p[..., 0] - g.hinge[0], p[..., 2] - g.hinge[1]
+        phi = np.degrees(np.arctan2(dx, dz))
+        r = np.hypot(dx, dz)
+        return phi, phi + np.degrees(np.arcsin(np.clip(g.thickness / np.maximum(r, 1e-9), 0.0, 1.0)))
+
+    def _side(self, p: np.ndarray, angle: np.ndarray) -> np.ndarray:
+        """Whether points p (m, 3) lie behind lids at `angle` (m,): the slab's middle past them."""
+        phi, back = self._polar(p)
+        return 0.5 * (phi + back) < angle
+
+    def _outside(self, p: np.ndarray) -> np.ndarray:
+        """A lower bound on each point's distance (m) from the lid's reach (cheap: no angles)."""
+        g = self.goal
+        r = np.hypot(p[..., 0] - g.hinge[0], p[..., 2] - g.hinge[1])
+        return np.maximum(np.abs(p[..., 1] - g.center_y) - g.half_width, r - g.length)
+
+    def _fall(self) -> None:
+        """Nothing touches the lid: past its balance it falls shut (or onto an obstacle), else it
+        falls back open, unless the hand let it go turning fast enough to coast over its balance."""
+        g = self.goal
+        over = (self.angle > g.falls_shut_deg) | (g.falls_shut_deg - self.angle < self.coast)
+        self.angle = np.where(over, self.limit, float(g.rest_deg))
+        self.coast[:] = 0.0
+        self.held[:] = False
+
+    def _settle(self, rows, lo, hi, new, over, out_max, side_last, reach_last, cols) -> None:
+        """Write the state of samples `rows` after steps whose bounds were lo, hi (..., m)."""
+        rest, limit = float(self.goal.rest_deg), self.limit
+        self.touched[rows] |= np.atleast_2d(lo > rest + 0.5).any(axis=0)
+        self._contact[rows] |= np.atleast_2d((lo > rest + 0.5) | (hi < limit)).any(axis=0)
+        self.held[rows] = over
+        self.angle[rows] = new
+        self.max_angle[rows] = np.maximum(self.max_angle[rows], out_max)
+        ix = np.ix_(rows, cols)
+        self.behind[ix] = side_last
+        self.in_reach[ix] = reach_last
+
+    def _step(self, p: np.ndarray, prev: np.ndarray, reach: np.ndarray, cols: np.ndarray,
+              dt: float | None, rows: np.ndarray) -> None:
+        """Samples `rows`: their hand points `cols` moved (a small step, taking dt seconds if
+        known) from prev to p (m, Q, 3); `reach` (m, Q): which are now within the lid's reach
+        (the other points are out of it). A point keeps its side while in reach; one coming
+        into reach takes the side its last position out of reach gives."""
+        g = self.goal
+        rest, limit = float(g.rest_deg), self.limit
+        ix = np.ix_(rows, cols)
+        angle, n = self.angle[rows], len(rows)
+        behind = self.behind[ix]
+        enter = reach & ~self.in_reach[ix]
+        if enter.any():
+            behind[enter] = self._side(prev[enter], angle[np.nonzero(enter)[0]])
+        rr, cc = np.nonzero(reach)
+        phi_r, back_r = self._polar(p[rr, cc])
+        b_r = behind[rr, cc]
+
+        def bounds():
+            lo, hi = np.full(n, rest), np.full(n, limit)
+            np.maximum.at(lo, rr[b_r], back_r[b_r])
+            np.minimum.at(hi, rr[~b_r], phi_r[~b_r])
+            return np.minimum(lo, limit), hi
+
+        lo, hi = bounds()
+        jam = lo > hi
+        if jam.any():
+            # the hand is on both sides of the slab (it came in over its edge, or round its
+            # top): it cannot turn the lid (in MuJoCo the lid stays, the hand slips past it);
+            # the points take the sides their angles give
+            jr = jam[rr]
+            b_r[jr] = 0.5 * (phi_r[jr] + back_r[jr]) < angle[rr[jr]]
+            behind[rr[jr], cc[jr]] = b_r[jr]
+            lo, hi = bounds()
+            lo[jam] = np.minimum(lo[jam], angle[jam])
+            hi[jam] = np.maximum(hi[jam], angle[jam])
+        hi = np.maximum(hi, lo)
+        pushed = lo > angle + 1e-9
+        # a lid the hand lets go of keeps turning: it coasts `coast` degrees further towards
+        # its balance (its kinetic energy against the rise of its centre of mass there)
+        coast = np.degrees(np.radians(lo - angle) / dt / self.omega0) if dt else np.zeros(n)
+        now = np.clip(angle, lo, hi)
+        over = (now > g.falls_shut_deg) | (~pushed & (g.falls_shut_deg - now < self.coast[rows]))
+        new = np.where(over, hi, np.maximum(lo, rest))
+        self.coast[rows] = np.where(pushed, coast, 0.0)
+        self._settle(rows, lo, hi, new, over & (hi < limit), new, behind, reach, cols)
+
+    def _chunk(self, polar: tuple, reach: np.ndarray, cols: np.ndarray, dts: np.ndarray | None,
+               rows: np.ndarray) -> np.ndarray:
+        """`_step` over k steps at once for samples `rows` (polar: the points' (phi, back)
+        (k, m, Q) and the middle angle (m, Q) of where they were before; reach (k, m, Q);
+        durations dts (k,) if known), the same result: the sides of the points (hence what
+        pushes and what holds) taken from the lid's angle before the steps, then checked
+        against the angles the steps give. Returns which of `rows` it did; the others (where
+        that check fails, or where the hand is on both sides of the slab) the caller steps."""
+        g = self.goal
+        rest, limit, fb = float(g.rest_deg), self.limit, g.falls_shut_deg
+        k, m = reach.shape[:2]
+        ix = np.ix_(rows, cols)
+        phi, back, prev_mid0 = polar
+        mid = 0.5 * (phi + back)
+        prev_mid = np.concatenate([prev_mid0[None], mid[:-1]])
+        prev_reach = np.concatenate([self.in_reach[ix][None], reach[:-1]])
+        entry = reach & ~prev_reach
+        stay = self.behind[ix][None]
+        last = None
+        if entry.any():
+            last = np.maximum.accumulate(np.where(entry, np.arange(k)[:, None, None], -1), axis=0)
+
+        def sides(angle_before):                 # angle_before (k, m): the lid before each step
+            if last is None:
+                return np.broadcast_to(stay, reach.shape)
+            at_entry = prev_mid < angle_before[:, :, None]
+            return np.where(last >= 0, np.take_along_axis(at_entry, np.maximum(last, 0), axis=0), stay)
+
+        angle0 = self.angle[rows]
+        side = sides(np.broadcast_to(angle0, (k, m)))
+        lo = np.minimum(np.maximum(rest, np.where(reach & side, back, -np.inf).max(axis=2)), limit)
+        hi = np.minimum(limit, np.where(reach & ~side, phi, np.inf).min(axis=2))
+        ok = ~(lo > hi).any(axis=0)
+        hi = np.maximum(hi, lo)
+        ang, coast = angle0, self.coast[rows]
+        before, out = np.empty((k, m)), np.empty((k, m))
+        for t in range(k):                       # the lid's own state: a few (m,) operations a step
+            before[t] = ang
+            pushed = lo[t] > ang + 1e-9
+            now = np.clip(ang, lo[t], hi[t])
+            over = (now > fb) | (~pushed & (fb - now < coast))
+            dt = None if dts is None else dts[t]
+            c = np.degrees(np.radians(lo[t] - ang) / dt / self.omega0) if dt else np.zeros(m)
+            coast = np.where(pushed, c, 0.0)
+            ang = np.where(over, hi[t], np.maximum(lo[t], rest))
+            out[t] = ang
+        if last is not None:
+            side2 = sides(before)
+            ok &= ~((side2 != side) & reach).any(axis=(0, 2))
+        if ok.any():
+            r = rows[ok]
+            self.coast[r] = coast[ok]
+            self._settle(r, lo[:, ok], hi[:, ok], ang[ok], (ang[ok] > fb) & (hi[-1, ok] < limit),
+                         out[:, ok].max(axis=0), side[-1][ok], reach[-1][ok], cols)
+        return ok
+
+    def _follow(self, pts, prev, reach, cols, dts, rows=None, polar=None) -> None:
+        """Samples `rows` step through pts (k, m, Q, 3) from prev (m, Q, 3): all at once where
+        `_chunk` can, else in halves, one by one at the end."""
+        if rows is None:
+            rows = np.arange(pts.shape[1])
+        if polar is None:
+            phi, back = self._polar(pts)
+            p0, b0 = self._polar(prev)
+            polar = (phi, back, 0.5 * (p0 + b0))
+        ok = self._chunk(polar, reach, cols, dts, rows)
+        if ok.all():
+            return
+        bad = ~ok
+        pts, prev, reach, rows = pts[:, bad], prev[bad], reach[:, bad], rows[bad]
+        phi, back, mid0 = polar[0][:, bad], polar[1][:, bad], polar[2][bad]
+        k = len(pts)
+        if k <= 2:
+            for t in range(k):
+                self._step(pts[t], pts[t - 1] if t else prev, reach[t], cols,
+                           None if dts is None else dts[t], rows)
+            return
+        h = k // 2
+        self._follow(pts[:h], prev, reach[:h], cols, None if dts is None else dts[:h], rows,
+                     (phi[:h], back[:h], mid0))
+        self._follow(pts[h:], pts[h - 1], reach[h:], cols, None if dts is None else dts[h:], rows,
+                     (phi[h:], back[h:], 0.5 * (phi[h - 1] + back[h - 1])))
+
+    def on_path(self, seq: np.ndarray, times: np.ndarray | None = None) -> None:
+        """The hand points passed through seq (K, n, P, 3) in order, each point moving straight
+        between consecutive entries (seq[0]: where they are now), at `times` (K,) if known."""
+        if self.behind is None:
+            self.in_reach = self._reach(seq[0])
+            phi, back = self._polar(seq[0])
+            self.behind = 0.5 * (phi + back) < self.angle[:, None]
+        if len(seq) < 2:
+            return
+        move = np.linalg.norm(seq[1:] - seq[:-1], axis=3)                     # (K-1, n, P)
+        longest = move.max(axis=(1, 2))
+        if longest.max() > SWEEP_CHUNK:
+            # long moves in chunks, so that the test below leaves out the points that stay away
+            c = np.maximum(1, np.ceil(longest / SWEEP_CHUNK).astype(int))
+            pair = np.repeat(np.arange(len(c)), c)
+            frac = np.concatenate([np.arange(m) / m for m in c])[:, None, None, None]
+            seq = np.concatenate([seq[pair] + frac * (seq[pair + 1] - seq[pair]), seq[-1:]])
+            if times is not None:
+                times = np.concatenate([times[pair] + frac[:, 0, 0, 0] * (times[pair + 1] - times[pair]),
+                                        times[-1:]])
+            move = np.linalg.norm(seq[1:] - seq[:-1], axis=3)
+        out = self._outside(seq)                                               # (K, n, P)
+        # a point may enter the lid's reach between two entries only if it is no farther
+        # from it than it moves; only those points are followed in small steps
+        near = ((out[:-1] <= move + 1e-9) | (out[1:] <= move + 1e-9)).any(axis=1)   # (K-1, P)
+        busy = near.any(axis=1)
+        j, m = 0, len(busy)
+        while j < m:
+            if not busy[j]:
+                j += 1
+                continue
+            if j > 0 and not busy[j - 1]:   # the hand was away from the lid in between
+                self._fall()
+                self.in_reach[:] = False
+            end = j + int(np.argmin(busy[j:])) if not busy[j:].all() else m
+            # the run of moves j..end-1 near the lid, in steps of at most SWEEP_STEP
+            cols = np.nonzero(near[j:end].any(axis=0))[0]
+            sub = seq[j:end + 1][:, :, cols]
+            ks = np.maximum(1, np.ceil(move[j:end][:, :, cols].max(axis=(1, 2)) / SWEEP_STEP).astype(int))
+            pair = np.repeat(np.arange(end - j), ks)
+            frac = np.concatenate([np.arange(1, q + 1) / q for q in ks])[:, None, None, None]
+            pts = sub[pair] + frac * (sub[pair + 1] - sub[pair])                # (steps, n, Q, 3)
+            dts = None if times is None else np.repeat(np.diff(times[j:end + 1]) / ks, ks)
+            self._follow(pts, sub[0], self._reach(pts), cols, dts)
+            self.in_reach[:, np.setdiff1d(np.arange(self.in_reach.shape[1]), cols)] = False
+            j = end
+        if not busy[-1]:
+            self._fall()
+            self.in_reach[:] = False
 
     def finish(self, world):
-        shut = self.closed & (self.angle >= self.goal.closed_deg)
-        self.ok = shut
-        self.kf = np.where(self.closed, self.closed_at, -1)
-        self.code[~self.closed & ~self.touched] = 1
-        m = ~self.closed & self.touched
-        self.code[m], self.value[m] = 2, self.angle[m]
-        m = self.closed & ~shut
-        self.code[m], self.value[m] = 3, self.angle[m]
+        g = self.goal
+        a = self.angle
+        self.ok = a >= g.closed_deg
+        self.kf = np.where(self.ok, self.closed_at, self.contact_at)
+        self.value = a.copy()
+        never = ~self.ok & ~self.touched
+        self.code[never] = 1
+        short = ~self.ok & self.touched & (a <= g.falls_shut_deg)
+        self.code[short], self.value[short] = 2, self.max_angle[short]
+        stopped = ~self.ok & self.touched & (a > g.falls_shut_deg) & ~self.held
+        self.code[stopped] = 3
+        held = ~self.ok & self.touched & (a > g.falls_shut_deg) & self.held
+        self.code[held] = 4
 
 
 def obstacle_aabb(o: SceneObject) -> tuple[np.ndarray, np.ndarray]:
@@ -428,29 +719,45 @@ class World:
         self.hand = start_hand
         pos, mat = _start(start_position)
         self.tool = np.tile(pos, (n, 1))
-        self.points = self.tool[:, None, :] + (mat @ HAND_POINTS.T).T[None]
+        self.tool_rot = np.tile(mat, (n, 1, 1))
         if task.goal is None:
             raise ValueError(f"task {task.name!r} states no goal (TaskSpec.goal)")
         cls = GOAL_CHECKERS[task.goal.kind]
         # goals that obstacles can get in the way of take them (the lid's sweep)
         self.checker = cls(task, task.goal, n, obstacles) if cls.USES_OBSTACLES else cls(task, task.goal, n)
+        self.path = cls.USES_PATH
+        self.time: float | None = 0.0     # when the tools were where they are (s, plans only)
+        if self.path:
+            self.points = self._points(self.tool, self.tool_rot, start_hand)
+
+    @staticmethod
+    def _points(pos: np.ndarray, rot: np.ndarray, hand: str) -> np.ndarray:
+        """The hand points (n, P, 3) of tools at pos (n, 3) with rotations rot (n, 3, 3)."""
+        return pos[:, None, :] + hand_points(hand) @ np.swapaxes(rot, 1, 2)
 
     def step(self, i: int, positions: np.ndarray, matrices: np.ndarray, hand: str,
              via: np.ndarray | None = None) -> None:
         """All n tools reach c-keyframe i at positions (n,3), rotations (n,3,3) or one (3,3);
-        `via` = (positions (m,3), rotations (m,3,3)): the tool poses passed on the way (n = 1 only;
-    else every hand point moves in a straight line)."""
+        `via` = (positions (m,3), rotations (m,3,3)[, times (m,)]): the tool poses passed on the
+        way, and when (s; n = 1 only; else every hand point moves in a straight line, untimed)."""
         p = np.asarray(positions, float).reshape(self.n, 3)
-        m = np.broadcast_to(np.asarray(matrices, float), (self.n, 3, 3))
-        if via is not None and self.n == 1 and len(via[0]):
-            for q, r in zip(np.asarray(via[0], float).reshape(-1, 3), np.asarray(via[1], float).reshape(-1, 3, 3)):
-                pts = q[None, None, :] + (r @ HAND_POINTS.T).T[None]
-                self.checker.on_move(self.points, pts)
-                self.points = pts
-        pts = p[:, None, :] + np.einsum("nij,pj->npi", m, HAND_POINTS)
-        self.checker.on_move(self.points, pts)
-        self.points = pts
-        self.tool = p
+        m = np.ascontiguousarray(np.broadcast_to(np.asarray(matrices, float), (self.n, 3, 3)))
+        if self.path:
+            end = self._points(p, m, self.hand)
+            seq = [self.points[None]]
+            times = None
+            if via is not None and self.n == 1 and len(via[0]):
+                vp = np.asarray(via[0], float).reshape(-1, 3)
+                vr = np.asarray(via[1], float).reshape(-1, 3, 3)
+                seq.append(self._points(vp, vr, self.hand)[:, None])
+                if len(via) > 2 and via[2] is not None and self.time is not None:
+                    vt = np.asarray(via[2], float).reshape(-1)
+                    times = np.concatenate([[self.time], vt, vt[-1:]])
+            seq.append(end[None])
+            self.checker.on_path(np.concatenate(seq), times)
+            self.time = None if times is None else float(times[-1])
+            self.points = end
+        self.tool, self.tool_rot = p, m
         c = self.carried
         if c.any():
             self.obj_pos[c] = p[c] + np.einsum("nij,nj->ni", m[c], self.rel_pos[c])
@@ -473,6 +780,11 @@ class World:
         elif hand == "open" and c.any():
             self.carried = np.zeros(self.n, bool)
             self.checker.on_release(i, self, c)
+        if self.path:
+            # the fingers open or close where the hand is (they may push a lid too)
+            moved = self._points(p, m, hand)
+            self.checker.on_path(np.stack([self.points, moved]))
+            self.points = moved
         self.hand = hand
 
     def finish(self) -> GoalChecker:
@@ -500,8 +812,8 @@ def check_poses(task: TaskSpec | str, start_position: Sequence[float], poses: Se
                 start_hand: str = "open", obstacles: Sequence[SceneObject] = (),
                 paths: Sequence[np.ndarray] | None = None) -> TaskVerdict:
     """Whether the tool moving from `start_position` through `poses` (in order) does the task
-    (in a scene with these obstacles); `paths[i]` = (positions, rotations) of the tool on the
-    way to pose i (else the hand moves straight). `start_position`: a Pose or a position."""
+    (in a scene with these obstacles); `paths[i]` = (positions, rotations[, times]) of the tool
+    on the way to pose i (else the hand moves straight). `start_position`: a Pose or a position."""
     world = World(get_task(task), start_position, 1, start_hand, obstacles)
     for i, pose in enumerate(poses):
         via = paths[i] if paths is not None and i < len(paths) else None
@@ -522,11 +834,27 @@ def needs_paths(task: TaskSpec | str) -> bool:
     return GOAL_CHECKERS[get_task(task).goal.kind].USES_PATH
 
 
+def segment_times(plan) -> list[np.ndarray]:
+    """The times (s) of a plan's trajectory samples per keyframe segment: those of
+    `ckf.robustness.plan_tool_paths`'s tool poses (a lid pushed fast coasts on)."""
+    out, prev = [], -1.0
+    times = np.asarray(plan.times, float)
+    for tk in plan.keyframe_times:
+        out.append(times[(times > prev) & (times <= tk)])
+        prev = tk
+    return out
+
+
 def check_plan(task: TaskSpec | str, plan, start_position: Sequence[float],
                obstacles: Sequence[SceneObject] = (), paths: Sequence[np.ndarray] | None = None) -> TaskVerdict:
-    """Whether a successful plan's reached poses (and, given, its tool paths) do the task."""
+    """Whether a successful plan's reached poses (and, given, its tool paths, timed by the
+    plan) do the task."""
     if not plan.success:
         return TaskVerdict(False, f"did not plan ({plan.reason})", plan.failed_keyframe)
+    if paths is not None:
+        seg = segment_times(plan)
+        paths = [(p[0], p[1], seg[i] if i < len(seg) and len(seg[i]) == len(p[0]) else None)
+                 for i, p in enumerate(paths)]
     return check_poses(task, start_position, plan_poses(plan), obstacles=obstacles, paths=paths)
 
 

@@ -168,21 +168,26 @@ class PourGoal:
 @dataclasses.dataclass(frozen=True)
 class LidGoal:
     """The `object` (a lid standing open, hinged along the world y axis at `hinge` = (x, z),
-    extending `length` up from the hinge, `half_width` either side of `center_y`) must end
-    closed. The tool point pushes it: moving from behind the lid (the robot's side) into it
-    within its length (+ `tool_radius`) and width turns it to the tool's angle about the hinge
-    (the hand is 5 points from the finger tips to the wrist, TOOL_TO_WRIST, any of them pushes);
-    pushed `falls_shut_deg` past upright it falls shut under its own weight, unless an obstacle
-    in its way stops it; it counts as closed from `closed_deg` on."""
+    a slab `thickness` thick on the robot's side of the hinge line, extending `length` up from
+    the hinge, `half_width` either side of `center_y`) must end closed.
+
+    The lid starts leaning back `rest_deg` against its stop. The hand (its collision geometry,
+    fingers as the hand state has them) pushes it from behind, the robot's side; where the
+    hand is in front of it, it holds it. Pushed past `falls_shut_deg` (its balance angle: its
+    centre of mass over the hinge) it falls under its own weight until something stops it: the
+    box (closed, 90 degrees), an obstacle in its way, or the hand still in its sweep, where it
+    rests on the hand; short of that angle it falls back open. It counts as closed when it
+    ends at rest at least `closed_deg` past upright (`ckf.task_check.LidChecker`)."""
 
     object: str
     hinge: tuple[float, float]
     center_y: float
     length: float
     half_width: float
-    falls_shut_deg: float = 10.0
+    thickness: float = 0.01
+    falls_shut_deg: float = 3.6
     closed_deg: float = 80.0
-    tool_radius: float = 0.05
+    rest_deg: float = math.degrees(-0.05)  # 2.9 degrees back
     kind: str = "close_lid"
 
 
@@ -313,7 +318,10 @@ TASKS: dict[str, TaskSpec] = {
         area_half_extents=(0.15, 0.2, 0.15),
         # hinged along the box's near top edge (the lid's far face, x = 0.42), 16 cm long
         goal=LidGoal("lid", (LID.pos[0] + LID.size[0], LID.pos[2] - LID.size[2]), LID.pos[1], 2 * LID.size[2],
-                     LID.size[1]),
+                     LID.size[1], thickness=2 * LID.size[0],
+                     # balance: the slab's centre of mass (half its thickness behind the hinge
+                     # line, half its length up) straight above the hinge
+                     falls_shut_deg=math.degrees(math.atan2(LID.size[0], LID.size[2]))),
     ),
 }
 

@@ -95,12 +95,13 @@ def test_lid_open_vs_closed():
     nk = TASKS["box"].natural_keyframes
     behind, push, press = (pose(k.position, k.orientation, k.hand) for k in nk)
     assert T.check_poses("box", START, [behind, push, press]).done
-    # stopping just behind the lid leaves it open
-    short = pose((0.40, -0.22, 0.24), PUSH, "closed")
+    # stopping just behind the lid leaves it open (the hand's fingers reach 2.4 cm past the
+    # tool point in x with PUSH)
+    short = pose((0.37, -0.22, 0.24), PUSH, "closed")
     v = T.check_poses("box", START, [behind, short])
     assert not v.done and "never pushed" in v.reason
-    # pushing only a few degrees leaves it standing
-    nudge = pose((0.425, -0.22, 0.24), PUSH, "closed")
+    # pushing it only a few degrees, short of its balance, leaves it standing
+    nudge = pose((0.39, -0.22, 0.24), PUSH, "closed")
     v = T.check_poses("box", START, [behind, nudge])
     assert not v.done and "only" in v.reason
     # coming over the top from the front does not push it shut
@@ -158,3 +159,60 @@ def test_an_obstacle_in_the_lids_way_keeps_it_from_closing():
     assert not v.done and "obstacle stops the lid" in v.reason
     beside = SceneObject("beside", "box", (0.02, 0.02, 0.05), (0.52, 0.2, 0.15))
     assert T.check_poses("box", START, poses, obstacles=[beside]).done
+
+
+def test_a_hand_left_in_the_lids_sweep_holds_it_up():
+    """The GUI's default box for the box task (a 5 cm cube at the task area's centre, hand
+    open and pointing down): the hand comes down in front of the lid, which falls onto it and
+    rests there (MuJoCo: it ends 20-49 degrees from upright); lifting the hand straight up
+    afterwards lets it fall shut, pulling the hand back towards the robot drags it open."""
+    from study.session.teaching.editor import default_keyframe
+
+    k = default_keyframe("box")
+    rest = pose(k.center, k.orientation, k.hand)
+    v = T.check_poses("box", START, [rest])
+    assert not v.done and "resting on the hand" in v.reason
+    up = pose(np.asarray(k.center) + [0.0, 0.0, 0.3], k.orientation, k.hand)
+    assert T.check_poses("box", START, [rest, up]).done
+    back = pose((0.3, 0.0, 0.35), k.orientation, k.hand)
+    v = T.check_poses("box", START, [rest, back])
+    assert not v.done and "falls back open" in v.reason
+
+
+def test_a_fast_push_coasts_over_the_balance_a_slow_one_does_not():
+    nk = TASKS["box"].natural_keyframes
+    behind = pose(nk[0].position, nk[0].orientation, "closed")
+    nudge = pose((0.39, -0.22, 0.24), PUSH, "closed")
+    line = np.linspace(behind.position, nudge.position, 9)[1:]
+    rots = np.repeat(nudge.matrix[None], len(line), axis=0)
+    for duration, closes in ((0.2, True), (20.0, False)):
+        times = np.linspace(1.0, 1.0 + duration, len(line))
+        world = T.World(get_task("box"), START)
+        world.step(0, behind.position[None], behind.matrix[None], "closed", (np.zeros((0, 3)), np.zeros((0, 3, 3))))
+        world.time = 1.0
+        world.step(1, nudge.position[None], nudge.matrix[None], "closed", (line, rots, times))
+        assert bool(world.finish().ok[0]) is closes, duration
+
+
+def test_hand_points_lie_on_the_models_collision_hulls():
+    """The hand points are vertices of the hand's collision meshes, posed as the hand state has
+    them: the closed fingers' points are nearer the hand's axis than the open ones'."""
+    from ckf.scenes import build_scene
+
+    o, c = T.hand_points("open"), T.hand_points("closed")
+    assert o.shape == c.shape and len(o) >= 50
+    assert np.allclose(o[:, 2].max(), 0.0, atol=0.005)          # the finger tips end at the tool point
+    assert np.hypot(c[:, 0], c[:, 1]).max() < np.hypot(o[:, 0], o[:, 1]).max()
+    # every point lies within the hand's bounding box in the compiled model
+    sc = build_scene("box")
+    sc.kin.set_qpos(np.zeros(6))
+    sc.kin.set_hand("open")
+    import mujoco
+
+    mujoco.mj_forward(sc.model, sc.data)
+    sp, sm = sc.data.site_xpos[sc.kin.site_id], sc.data.site_xmat[sc.kin.site_id].reshape(3, 3)
+    world = sp + o @ sm.T
+    hand = [g for g in range(sc.model.ngeom) if sc.model.body(sc.model.geom_bodyid[g]).name.startswith("jaco_arm/jaco_hand/")]
+    lo = np.min([sc.data.geom_xpos[g] - sc.model.geom_rbound[g] for g in hand], axis=0)
+    hi = np.max([sc.data.geom_xpos[g] + sc.model.geom_rbound[g] for g in hand], axis=0)
+    assert (world >= lo - 1e-6).all() and (world <= hi + 1e-6).all()
