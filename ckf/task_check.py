@@ -41,6 +41,8 @@ REGION_QUORUM = 0.75
 SWEEP_STEP = 0.01
 #: Moves longer than this (m) are looked at in pieces, to leave out the hand points far from the lid.
 SWEEP_CHUNK = 0.03
+#: Steps near the lid followed at once (vectorised), at most.
+SWEEP_BLOCK = 24
 #: Directions whose support points stand for each of the hand's collision hulls.
 HAND_DIRECTIONS = 16
 
@@ -530,37 +532,87 @@ class LidChecker(GoalChecker):
         prev_reach = np.concatenate([self.in_reach[ix][None], reach[:-1]])
         entry = reach & ~prev_reach
         stay = self.behind[ix][None]
-        last = None
-        if entry.any():
-            last = np.maximum.accumulate(np.where(entry, np.arange(k)[:, None, None], -1), axis=0)
+        steps = np.arange(k)[:, None, None]
+        has_entry = bool(entry.any())
+        last_entry = np.maximum.accumulate(np.where(entry, steps, -1), axis=0) if has_entry else None
+        none = np.full((1, m, reach.shape[2]), -1)
 
-        def sides(angle_before):                 # angle_before (k, m): the lid before each step
-            if last is None:
-                return np.broadcast_to(stay, reach.shape)
-            at_entry = prev_mid < angle_before[:, :, None]
-            return np.where(last >= 0, np.take_along_axis(at_entry, np.maximum(last, 0), axis=0), stay)
+        def pick(idx, vals):
+            return np.take_along_axis(vals, np.maximum(idx, 0), axis=0)
+
+        def sides(before, jam_at, post=True):
+            """The points' sides before (pre) and after (post) each step's straddle handling:
+            each side is the one its latest event gave: entering reach (its angle before the
+            step), or a straddle (its angle at the step), against the lid's angle then."""
+            at = before[:, :, None]
+            e_val = prev_mid < at
+            if not jam_at.any():
+                s_ = np.where(last_entry >= 0, pick(last_entry, e_val), stay) if has_entry else \
+                    np.broadcast_to(stay, reach.shape)
+                return s_, s_
+            last_jam = np.maximum.accumulate(np.where(jam_at[:, :, None] & reach, steps, -1), axis=0)
+            strict = np.concatenate([none, last_jam[:-1]])
+            j_val = mid < at
+            le = last_entry if has_entry else np.full(reach.shape, -1)
+            by_entry = np.where(le >= 0, pick(le, e_val), stay) if has_entry else np.broadcast_to(stay, reach.shape)
+            pre = np.where(le >= strict, by_entry, pick(strict, j_val))
+            return pre, (np.where(last_jam >= le, pick(last_jam, j_val), by_entry) if post else pre)
+
+        def events_agree(before, before2, jam_at):
+            """Whether every event (entering reach, straddle) gives the same side under both."""
+            a, b = before[:, :, None], before2[:, :, None]
+            bad = entry & ((prev_mid < a) != (prev_mid < b))
+            if jam_at.any():
+                bad |= jam_at[:, :, None] & reach & ((mid < a) != (mid < b))
+            return ~bad.any(axis=(0, 2))
+
+        def bounds(side):
+            lo = np.minimum(np.maximum(rest, np.where(reach & side, back, -np.inf).max(axis=2)), limit)
+            hi = np.minimum(limit, np.where(reach & ~side, phi, np.inf).min(axis=2))
+            return lo, hi
 
         angle0 = self.angle[rows]
-        side = sides(np.broadcast_to(angle0, (k, m)))
-        lo = np.minimum(np.maximum(rest, np.where(reach & side, back, -np.inf).max(axis=2)), limit)
-        hi = np.minimum(limit, np.where(reach & ~side, phi, np.inf).min(axis=2))
-        ok = ~(lo > hi).any(axis=0)
-        hi = np.maximum(hi, lo)
-        ang, coast = angle0, self.coast[rows]
-        before, out = np.empty((k, m)), np.empty((k, m))
-        for t in range(k):                       # the lid's own state: a few (m,) operations a step
-            before[t] = ang
-            pushed = lo[t] > ang + 1e-9
-            now = np.clip(ang, lo[t], hi[t])
-            over = (now > fb) | (~pushed & (fb - now < coast))
-            dt = None if dts is None else dts[t]
-            c = np.degrees(np.radians(lo[t] - ang) / dt / self.omega0) if dt else np.zeros(m)
-            coast = np.where(pushed, c, 0.0)
-            ang = np.where(over, hi[t], np.maximum(lo[t], rest))
-            out[t] = ang
-        if last is not None:
-            side2 = sides(before)
-            ok &= ~((side2 != side) & reach).any(axis=(0, 2))
+        coast0 = self.coast[rows]
+
+        def run(lo, hi, jam_at):
+            ang, coast = angle0, coast0
+            before, out = np.empty((k, m)), np.empty((k, m))
+            for t in range(k):                   # the lid's own state: a few (m,) operations a step
+                before[t] = ang
+                lt, ht = lo[t], hi[t]
+                if jam_at[t].any():              # straddled: the lid stays where it is
+                    lt = np.where(jam_at[t], np.minimum(lt, ang), lt)
+                    ht = np.where(jam_at[t], np.maximum(ht, ang), ht)
+                ht = np.maximum(ht, lt)
+                pushed = lt > ang + 1e-9
+                now = np.clip(ang, lt, ht)
+                over = (now > fb) | (~pushed & (fb - now < coast))
+                dt = None if dts is None else dts[t]
+                c = np.degrees(np.radians(lt - ang) / dt / self.omega0) if dt else np.zeros(m)
+                coast = np.where(pushed, c, 0.0)
+                ang = np.where(over, ht, np.maximum(lt, rest))
+                lo[t], hi[t] = lt, ht
+                out[t] = ang
+            return before, out, ang, coast
+
+        # the sides depend on the angles the steps give and those on the sides: iterate to the
+        # one consistent answer (the steps' own order makes it unique)
+        before = np.broadcast_to(angle0, (k, m))
+        jam_at = np.zeros((k, m), bool)
+        ok = np.zeros(m, bool)
+        for _ in range(6):
+            pre, post = sides(before, jam_at)
+            lo, hi = bounds(pre)
+            jam_new = lo > hi
+            if jam_at.any():
+                lo_j, hi_j = bounds(post)
+                lo, hi = np.where(jam_at, lo_j, lo), np.where(jam_at, hi_j, hi)
+            before2, out, ang, coast = run(lo, hi, jam_at)
+            ok = (jam_new == jam_at).all(axis=0) & events_agree(before, before2, jam_at)
+            if ok.all():
+                break
+            before, jam_at = before2, jam_new
+        side = post
         if ok.any():
             r = rows[ok]
             self.coast[r] = coast[ok]
@@ -638,7 +690,24 @@ class LidChecker(GoalChecker):
             frac = np.concatenate([np.arange(1, q + 1) / q for q in ks])[:, None, None, None]
             pts = sub[pair] + frac * (sub[pair + 1] - sub[pair])                # (steps, n, Q, 3)
             dts = None if times is None else np.repeat(np.diff(times[j:end + 1]) / ks, ks)
-            self._follow(pts, sub[0], self._reach(pts), cols, dts)
+            reach = self._reach(pts)
+            # the points never within reach on the way need no following (their sides are
+            # taken on entering it)
+            inside = reach.any(axis=(0, 1))
+            if not inside.any():            # the hand passes by the lid without touching
+                self._fall()
+                self.in_reach[:] = False
+                j = end
+                continue
+            if not inside.all():
+                self.in_reach[:, cols[~inside]] = False
+                cols, pts, reach, prev0 = cols[inside], pts[:, :, inside], reach[:, :, inside], sub[0][:, inside]
+            else:
+                prev0 = sub[0]
+            for b0 in range(0, len(pts), SWEEP_BLOCK):
+                b1 = min(len(pts), b0 + SWEEP_BLOCK)
+                self._follow(pts[b0:b1], prev0 if b0 == 0 else pts[b0 - 1], reach[b0:b1], cols,
+                             None if dts is None else dts[b0:b1])
             self.in_reach[:, np.setdiff1d(np.arange(self.in_reach.shape[1]), cols)] = False
             j = end
         if not busy[-1]:
