@@ -245,10 +245,6 @@ EDGE_MARK = SceneObject("edge", "box", (0.02, 0.3, 0.0015), (0.6, 0.0, 0.0015), 
 
 _GRASP_SPREAD = (0.01, 0.01, 0.01)
 
-#: The wrist point (origin of the Jaco's last arm link) in the tool frame: the hand spans the
-#: segment from the tool point (finger tips) to here (~19 cm). The task check pushes a lid
-#: with points along it; `tests/test_task_check.py` checks it against the arm model.
-TOOL_TO_WRIST = (-0.0024, -0.015, -0.193)
 
 TASKS: dict[str, TaskSpec] = {
     "practice": TaskSpec(

@@ -139,15 +139,6 @@ def test_every_task_states_a_goal_with_a_checker():
             t.object(t.grasp.object)
 
 
-def test_the_hand_segment_matches_the_arm_model():
-    from ckf.planning import get_planner
-    from ckf.scenes import build_scene
-    from ckf.tasks import TOOL_TO_WRIST
-
-    planner = get_planner(build_scene("box"))
-    assert np.allclose(planner.wrist_offset_tool, TOOL_TO_WRIST, atol=1e-3)
-
-
 def test_an_obstacle_in_the_lids_way_keeps_it_from_closing():
     from ckf.tasks import SceneObject
 
