@@ -121,7 +121,7 @@ def main() -> int:
     cpu = {}
     for label, tree in trees:
         out = subprocess.run([sys.executable, "-c", _TIMING, f.name], capture_output=True, text=True,
-                             env=dict(os.environ, PYTHONPATH=tree))
+                             env=dict(os.environ, PYTHONPATH=tree), cwd=tree)
         if out.returncode:
             print(out.stderr, file=sys.stderr)
             return 1

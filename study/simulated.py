@@ -134,6 +134,38 @@ def sample_params(rng: np.random.Generator) -> TeacherParams:
     )
 
 
+def _angle_deg(a, b) -> float:
+    """Angle (degrees) between two w-x-y-z orientations."""
+    qa, qb = np.asarray(a, float), np.asarray(b, float)
+    d = abs(float(qa @ qb)) / (np.linalg.norm(qa) * np.linalg.norm(qb))
+    return float(np.degrees(2 * np.arccos(min(1.0, d))))
+
+
+def _grasp_keyframe(task: str) -> int | None:
+    """The natural keyframe at which the hand closes on the object the task moves (None: none)."""
+    from ckf.tasks import get_task
+
+    t = get_task(task)
+    if t.grasp is None:
+        return None
+    return next((j for j, k in enumerate(t.natural_keyframes) if k.hand == "closed"), None)
+
+
+def _tipping_keyframes(task: str) -> set[int]:
+    """Natural keyframes that tip the held object (a pour goal: the hand stays closed and turns
+    more than 45 degrees further from how it grasped than at the keyframe before)."""
+    from ckf.tasks import get_task
+
+    t = get_task(task)
+    g = _grasp_keyframe(task)
+    if getattr(t.goal, "kind", "") != "pour" or g is None:
+        return set()
+    nks = t.natural_keyframes
+    away = [_angle_deg(k.orientation, nks[g].orientation) for k in nks]
+    return {j for j in range(g + 1, len(nks)) if nks[j].hand == nks[j - 1].hand == "closed"
+            and away[j] > away[j - 1] + 45}
+
+
 class _Stop(Exception):
     """Teaching ended under the teacher's feet (time locked)."""
 
@@ -191,6 +223,17 @@ class Teacher:
     def _natural(self, task: str):
         from ckf.tasks import get_task
         return get_task(task).natural_keyframes
+
+    def _tip_further(self, before, q, deg: float):
+        """The orientation q reached by turning from `before` (tipping a held cup), turned on
+        by |N(0, deg)| degrees about the same axis, then jittered a third as much: the teacher
+        overshoots rather than stops short."""
+        r0 = Rotation.from_quat(np.asarray(before, float), scalar_first=True)
+        r1 = Rotation.from_quat(np.asarray(q, float), scalar_first=True)
+        tip = (r1 * r0.inv()).as_rotvec()
+        axis = tip / (np.linalg.norm(tip) or 1.0)
+        more = Rotation.from_rotvec(axis * np.radians(abs(self.rng.normal(0, deg))))
+        return self._jitter_quat((more * r1).as_quat(scalar_first=True), deg / 3)
 
     def _jitter_quat(self, q, deg: float):
         rot = Rotation.from_quat(np.asarray(q, float), scalar_first=True)
@@ -259,6 +302,7 @@ class Teacher:
     def _demonstrations(self, runner: R.Runner, task: str, n: int) -> None:
         """Give `n` completed demonstrations; a discarded one is given again (at most two extra tries)."""
         nks = self._natural(task)
+        tips = _tipping_keyframes(task)
         cover = 0.4 + 0.6 * self.p.skill  # how much of each spread the teacher explores
         completed = attempts = 0
         while completed < max(0, n) and attempts < max(0, n) + 2:
@@ -284,7 +328,10 @@ class Teacher:
                 if want != hand:
                     self._act(runner, R.HandToggled(hand=want), think=4)
                     hand = want
-                quat = self._jitter_quat(nk.orientation, 12 * (1.2 - self.p.skill))
+                if j in tips:   # tipping the held cup: a person tips it until it pours, not short of that
+                    quat = self._tip_further(nks[j - 1].orientation, nk.orientation, 12 * (1.2 - self.p.skill))
+                else:
+                    quat = self._jitter_quat(nk.orientation, 12 * (1.2 - self.p.skill))
                 pos, quat, q = self._guide_arm(runner, task, pos, quat)
                 self._act(runner, R.KeyframeRecorded(pos, quat, qpos=q), think=1.0)
             if bad and self.rng.random() < self.p.skill:  # noticed the mistake
@@ -339,6 +386,7 @@ class Teacher:
 
     def _gui(self, runner: R.Runner, task: str, budget: int | None, previews: int) -> None:
         nks = self._natural(task)
+        grasp_at = _grasp_keyframe(task)
         existing = len(runner.view()["skill"]["keyframes"])
         for j, nk in enumerate(nks[:budget] if budget else nks):
             if j < existing:
@@ -346,9 +394,16 @@ class Teacher:
             if self.warned:
                 break
             self._act(runner, R.GuiCreate(), think=self.p.time_per_action_s * 0.7)
-            center = np.asarray(nk.position) + self.rng.normal(0, 0.015 * (1.5 - self.p.skill), 3)
+            # a teacher trying to do the task aims the box that picks the object up at it (the
+            # fingers around the cup are easy to see), the others only roughly
+            aim = 0.004 if j == grasp_at else 0.015
+            center = np.asarray(nk.position) + self.rng.normal(0, aim * (1.5 - self.p.skill), 3)
             self._act(runner, R.GuiMove(center.tolist()), think=self.p.time_per_action_s * 1.5)
-            if nk.orientation is not None and self.rng.random() < 0.5 + 0.5 * self.p.skill:
+            # a hand that must turn far from the new box's default (pointing down: grasping a cup
+            # from the side, tipping it, pushing a lid) is turned most of the time; a small
+            # difference is often left as it is
+            turn = 0.85 + 0.15 * self.p.skill if _angle_deg(nk.orientation, R.DOWN) > 30 else 0.5 + 0.5 * self.p.skill
+            if nk.orientation is not None and self.rng.random() < turn:
                 self._act(runner, R.GuiRotate(orientation=self._jitter_quat(nk.orientation, 8 * (1.2 - self.p.skill))))
             if nk.hand != "open":
                 self._act(runner, R.HandToggled(hand=nk.hand), think=4)
@@ -404,8 +459,23 @@ class Teacher:
             else:
                 center = np.asarray(kf["center"]) * 0.5 + np.asarray(nk.position) * 0.5
                 self._act(runner, R.GuiMove(center.tolist()), think=self.p.time_per_action_s * 1.5)
+        self._fix_hands(runner, task)
         self._respond_to_feedback(runner, task)
         self._previews(runner, task, self.p.previews)
+
+    def _fix_hands(self, runner: R.Runner, task: str) -> None:
+        """K-GUI: the teacher reads each learned c-keyframe's hand state (a toggle on the page)
+        and sets the one the task needs where it is wrong (the hand of the natural keyframe
+        nearest it), most of the time: a learned skill whose hand never opens to release the
+        cup, or never closes on it, is what a person trying to do the task corrects."""
+        nks = self._natural(task)
+        for i, kf in enumerate(runner.view()["skill"]["keyframes"]):
+            if self.warned:
+                return
+            nk = min(nks, key=lambda n: float(np.linalg.norm(np.asarray(n.position) - kf["center"])))
+            if kf["hand"] != nk.hand and self.rng.random() < 0.6 + 0.4 * self.p.skill:
+                self._act(runner, R.GuiSelect(i), think=6)
+                self._act(runner, R.HandToggled(hand=nk.hand, index=i), think=4)
 
     # -- live feedback ----------------------------------------------------------------------------
     def _respond_to_feedback(self, runner: R.Runner, task: str) -> None:
