@@ -42,7 +42,7 @@ SWEEP_STEP = 0.01
 #: Moves longer than this (m) are looked at in pieces, to leave out the hand points far from the lid.
 SWEEP_CHUNK = 0.03
 #: Steps near the lid followed at once (vectorised), at most.
-SWEEP_BLOCK = 24
+SWEEP_BLOCK = 8
 #: Directions whose support points stand for each of the hand's collision hulls.
 HAND_DIRECTIONS = 16
 

@@ -5,15 +5,22 @@ introduction, practises, teaches in the condition's mode, answers the surveys. S
 advances a `SimClock` (the runner's injected clock) by realistic amounts per action, so a
 session takes minutes of session time and milliseconds of wall time.
 
+A teacher tries to do the task: its errors are of size and placement, while the hand state
+sequence, the grasp and the tipping are what the task needs most of the time.
+
 - kinesthetic: several demonstrations; each keyframe's position is drawn inside the task's
-  natural keyframe `spread` (a careful teacher covers more of it), orientation jittered;
+  natural keyframe `spread` (a careful teacher covers more of it), orientation jittered (a
+  pour is tipped on past the natural pose, never short of it: a person tips until it pours);
   sometimes a bad demonstration (a keyframe far off, a wrong hand, a missing keyframe), which a
   careful teacher may discard.
-- GUI: creates c-keyframes near the natural ones, resizes some (often not enough, as in the
-  paper), moves them, previews a few times and fixes the keyframe a preview says failed.
-- K-GUI: demonstrations, then the editor: enlarges or moves some learned c-keyframes, previews
-  (with nothing learned, it builds the skill in the editor as in GUI teaching). A discarded
-  demonstration is given again, as a person would.
+- GUI: creates c-keyframes near the natural ones (the one that grasps the cup aimed at it),
+  turns the hand where it must turn far from the new box's pointing down (most of the time),
+  resizes some (often not enough, as in the paper), moves them, previews a few times and fixes
+  the keyframe a preview says failed.
+- K-GUI: demonstrations, then the editor: enlarges or moves some learned c-keyframes, sets a
+  learned c-keyframe's wrong hand state right (most of the time), previews (with nothing
+  learned, it builds the skill in the editor as in GUI teaching). A discarded demonstration is
+  given again, as a person would.
 - Live feedback (conditions with feedback = "robustness", issue 13): after its GUI or K-GUI
   edits the teacher reads the meter; with probability `feedback_response` per message it acts on
   the c-keyframe the feedback names as failing most (enlarges or moves its box when the arm
