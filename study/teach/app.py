@@ -43,6 +43,8 @@ FRAME_S = 1 / 30
 #: chromium, lab PCs without a GPU) the frame time is the pixels': see benchmarks/README.md. viser's
 #: own adaptive resolution falls to 0.75 after a few slow seconds and cannot go lower.
 RENDER_SCALE = 0.5
+#: Notices that end the page loop's wait at once instead of at its next 30 Hz step.
+WAKE_ON = frozenset({"feedback_result"})
 #: viser's own "Software WebGL rendering detected... check that hardware acceleration is enabled"
 #: toast sits over the task until closed: a note for whoever set up the machine, not a participant
 PARTICIPANT_PAGE_STYLE = "<style>#webgl-software-rendering{display:none !important}</style>"
@@ -84,7 +86,15 @@ class Frontend:
         self._pending_qpos: tuple[list[float], bool] | None = None  # joints the busy runner has not had
         #: timings for benchmarks/frontend.py (perf_counter seconds)
         self.metrics: dict[str, list] = collections.defaultdict(list)
-        runner.subscribe(self.notices.append)
+        #: set by a notice the page should show at once (a live-feedback result arrives from the
+        #: evaluator's thread between page steps; waking saves half a step on average)
+        self._wake = threading.Event()
+        runner.subscribe(self._on_notice)
+
+    def _on_notice(self, n: R.Notice) -> None:
+        self.notices.append(n)
+        if n.kind in WAKE_ON:
+            self._wake.set()
 
     # -- start / stop --------------------------------------------------------------------------------
     def start(self) -> tuple[str, str]:
@@ -153,7 +163,9 @@ class Frontend:
                 traceback.print_exc()
                 time.sleep(0.2)
             next_t += FRAME_S
-            time.sleep(max(0.0, next_t - time.monotonic()))
+            if self._wake.wait(max(0.0, next_t - time.monotonic())):
+                self._wake.clear()
+                next_t = time.monotonic()  # stepped early: the next step a whole frame later
             if time.monotonic() - next_t > 1.0:
                 next_t = time.monotonic()
 

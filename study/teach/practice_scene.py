@@ -28,7 +28,7 @@ class PracticeScene:
         """Draw the scene's obstacles (replacing a scene shown before)."""
         self.hide()
         self._gen += 1
-        self.name = str(scene.get("name") or "")
+        name_shown = str(scene.get("name") or "")
         root = f"{ROOT}/s{self._gen}"
         for i, o in enumerate(scene.get("obstacles") or []):
             size = [float(s) for s in o.get("size") or []]
@@ -48,8 +48,9 @@ class PracticeScene:
             self.nodes.append(node)
         top = max((float((o.get("pos") or [0, 0, 0])[2]) + float((o.get("size") or [0])[-1])
                    for o in scene.get("obstacles") or []), default=0.3)
-        self.nodes.append(self.api.add_label(f"{root}/label", f"practice scene {self.name}",
+        self.nodes.append(self.api.add_label(f"{root}/label", f"practice scene {name_shown}",
                                              position=(0.45, 0.0, top + 0.12)))
+        self.name = name_shown  # last: a reader that sees the name sees the whole scene drawn
 
     def hide(self) -> None:
         for n in self.nodes:
