@@ -455,6 +455,19 @@ class LidChecker(GoalChecker):
         self.coast[:] = 0.0
         self.held[:] = False
 
+    def _fall_rows(self, rows: np.ndarray) -> None:
+        """Samples `rows` step through a run near the lid with no hand point in its reach: what
+        `_chunk` gives them (the lid falls as in `_fall`, its largest angle counts that)"""
+        g = self.goal
+        a = self.angle[rows]
+        over = (a > g.falls_shut_deg) | (g.falls_shut_deg - a < self.coast[rows])
+        new = np.where(over, self.limit, float(g.rest_deg))
+        self.angle[rows] = new
+        self.max_angle[rows] = np.maximum(self.max_angle[rows], new)
+        self.coast[rows] = 0.0
+        self.held[rows] = False
+        self.in_reach[rows] = False
+
     def _settle(self, rows, lo, hi, new, over, out_max, side_last, reach_last, cols) -> None:
         """Write the state of samples `rows` after steps whose bounds were lo, hi (..., m)."""
         rest, limit = float(self.goal.rest_deg), self.limit
@@ -671,7 +684,8 @@ class LidChecker(GoalChecker):
         out = self._outside(seq)                                               # (K, n, P)
         # a point may enter the lid's reach between two entries only if it is no farther
         # from it than it moves; only those points are followed in small steps
-        near = ((out[:-1] <= move + 1e-9) | (out[1:] <= move + 1e-9)).any(axis=1)   # (K-1, P)
+        close = (out[:-1] <= move + 1e-9) | (out[1:] <= move + 1e-9)           # (K-1, n, P)
+        near = close.any(axis=1)                                               # (K-1, P)
         busy = near.any(axis=1)
         j, m = 0, len(busy)
         while j < m:
@@ -684,8 +698,11 @@ class LidChecker(GoalChecker):
             end = j + int(np.argmin(busy[j:])) if not busy[j:].all() else m
             # the run of moves j..end-1 near the lid, in steps of at most SWEEP_STEP
             cols = np.nonzero(near[j:end].any(axis=0))[0]
-            sub = seq[j:end + 1][:, :, cols]
+            # the step count comes from every sample's moves; the samples none of whose points
+            # come near the lid on the way are left out of the following (they only fall)
             ks = np.maximum(1, np.ceil(move[j:end][:, :, cols].max(axis=(1, 2)) / SWEEP_STEP).astype(int))
+            rows = np.nonzero(close[j:end][:, :, cols].any(axis=(0, 2)))[0]
+            sub = seq[j:end + 1][:, rows][:, :, cols]
             pair = np.repeat(np.arange(end - j), ks)
             frac = np.concatenate([np.arange(1, q + 1) / q for q in ks])[:, None, None, None]
             pts = sub[pair] + frac * (sub[pair + 1] - sub[pair])                # (steps, n, Q, 3)
@@ -704,10 +721,12 @@ class LidChecker(GoalChecker):
                 cols, pts, reach, prev0 = cols[inside], pts[:, :, inside], reach[:, :, inside], sub[0][:, inside]
             else:
                 prev0 = sub[0]
+            if len(rows) < self.n:
+                self._fall_rows(np.setdiff1d(np.arange(self.n), rows))
             for b0 in range(0, len(pts), SWEEP_BLOCK):
                 b1 = min(len(pts), b0 + SWEEP_BLOCK)
                 self._follow(pts[b0:b1], prev0 if b0 == 0 else pts[b0 - 1], reach[b0:b1], cols,
-                             None if dts is None else dts[b0:b1])
+                             None if dts is None else dts[b0:b1], rows)
             self.in_reach[:, np.setdiff1d(np.arange(self.in_reach.shape[1]), cols)] = False
             j = end
         if not busy[-1]:
