@@ -431,9 +431,13 @@ class LidChecker(GoalChecker):
         degrees, for points p (..., 3)."""
         g = self.goal
         dx, dz = p[..., 0] - g.hinge[0], p[..., 2] - g.hinge[1]
+        return self._polar_of(dx, dz, np.hypot(dx, dz))
+
+    def _polar_of(self, dx: np.ndarray, dz: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`_polar` from the points' offsets from the hinge (dx, dz) and their distance r."""
         phi = np.degrees(np.arctan2(dx, dz))
-        r = np.hypot(dx, dz)
-        return phi, phi + np.degrees(np.arcsin(np.clip(g.thickness / np.maximum(r, 1e-9), 0.0, 1.0)))
+        # thickness / r > 0: only the upper clip bound can bite
+        return phi, phi + np.degrees(np.arcsin(np.minimum(self.goal.thickness / np.maximum(r, 1e-9), 1.0)))
 
     def _side(self, p: np.ndarray, angle: np.ndarray) -> np.ndarray:
         """Whether points p (m, 3) lie behind lids at `angle` (m,): the slab's middle past them."""
@@ -707,7 +711,10 @@ class LidChecker(GoalChecker):
             frac = np.concatenate([np.arange(1, q + 1) / q for q in ks])[:, None, None, None]
             pts = sub[pair] + frac * (sub[pair + 1] - sub[pair])                # (steps, n, Q, 3)
             dts = None if times is None else np.repeat(np.diff(times[j:end + 1]) / ks, ks)
-            reach = self._reach(pts)
+            g = self.goal
+            dx, dz = pts[..., 0] - g.hinge[0], pts[..., 2] - g.hinge[1]
+            r = np.hypot(dx, dz)
+            reach = (r <= g.length) & (r > 1e-3) & (np.abs(pts[..., 1] - g.center_y) <= g.half_width)
             # the points never within reach on the way need no following (their sides are
             # taken on entering it)
             inside = reach.any(axis=(0, 1))
@@ -719,14 +726,21 @@ class LidChecker(GoalChecker):
             if not inside.all():
                 self.in_reach[:, cols[~inside]] = False
                 cols, pts, reach, prev0 = cols[inside], pts[:, :, inside], reach[:, :, inside], sub[0][:, inside]
+                dx, dz, r = dx[:, :, inside], dz[:, :, inside], r[:, :, inside]
             else:
                 prev0 = sub[0]
             if len(rows) < self.n:
                 self._fall_rows(np.setdiff1d(np.arange(self.n), rows))
+            # the points' angles about the hinge, once for the whole run
+            phi, back = self._polar_of(dx, dz, r)
+            p0, q0 = self._polar(prev0)
+            mid = 0.5 * (phi + back)
+            mid0 = 0.5 * (p0 + q0)
             for b0 in range(0, len(pts), SWEEP_BLOCK):
                 b1 = min(len(pts), b0 + SWEEP_BLOCK)
                 self._follow(pts[b0:b1], prev0 if b0 == 0 else pts[b0 - 1], reach[b0:b1], cols,
-                             None if dts is None else dts[b0:b1], rows)
+                             None if dts is None else dts[b0:b1], rows,
+                             (phi[b0:b1], back[b0:b1], mid0 if b0 == 0 else mid[b0 - 1]))
             self.in_reach[:, np.setdiff1d(np.arange(self.in_reach.shape[1]), cols)] = False
             j = end
         if not busy[-1]:
