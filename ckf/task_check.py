@@ -553,9 +553,11 @@ class LidChecker(GoalChecker):
         has_entry = bool(entry.any())
         last_entry = np.maximum.accumulate(np.where(entry, steps, -1), axis=0) if has_entry else None
         none = np.full((1, m, reach.shape[2]), -1)
+        row_ix, col_ix = np.arange(m)[None, :, None], np.arange(reach.shape[2])[None, None, :]
 
         def pick(idx, vals):
-            return np.take_along_axis(vals, np.maximum(idx, 0), axis=0)
+            # np.take_along_axis(vals, max(idx, 0), axis=0), without its per-call set-up
+            return vals[np.maximum(idx, 0), row_ix, col_ix]
 
         def sides(before, jam_at, post=True):
             """The points' sides before (pre) and after (post) each step's straddle handling:
@@ -591,22 +593,25 @@ class LidChecker(GoalChecker):
         angle0 = self.angle[rows]
         coast0 = self.coast[rows]
 
+        zeros = np.zeros(m)
+        omega0 = self.omega0
+
         def run(lo, hi, jam_at):
             ang, coast = angle0, coast0
             before, out = np.empty((k, m)), np.empty((k, m))
+            jam_any = jam_at.any(axis=1)
             for t in range(k):                   # the lid's own state: a few (m,) operations a step
                 before[t] = ang
                 lt, ht = lo[t], hi[t]
-                if jam_at[t].any():              # straddled: the lid stays where it is
+                if jam_any[t]:                   # straddled: the lid stays where it is
                     lt = np.where(jam_at[t], np.minimum(lt, ang), lt)
                     ht = np.where(jam_at[t], np.maximum(ht, ang), ht)
                 ht = np.maximum(ht, lt)
                 pushed = lt > ang + 1e-9
-                now = np.clip(ang, lt, ht)
+                now = np.minimum(np.maximum(ang, lt), ht)     # np.clip(ang, lt, ht): lt <= ht
                 over = (now > fb) | (~pushed & (fb - now < coast))
                 dt = None if dts is None else dts[t]
-                c = np.degrees(np.radians(lt - ang) / dt / self.omega0) if dt else np.zeros(m)
-                coast = np.where(pushed, c, 0.0)
+                coast = np.where(pushed, np.degrees(np.radians(lt - ang) / dt / omega0), 0.0) if dt else zeros
                 ang = np.where(over, ht, np.maximum(lt, rest))
                 lo[t], hi[t] = lt, ht
                 out[t] = ang
