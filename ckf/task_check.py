@@ -743,9 +743,18 @@ class LidChecker(GoalChecker):
             mid0 = 0.5 * (p0 + q0)
             for b0 in range(0, len(pts), SWEEP_BLOCK):
                 b1 = min(len(pts), b0 + SWEEP_BLOCK)
-                self._follow(pts[b0:b1], prev0 if b0 == 0 else pts[b0 - 1], reach[b0:b1], cols,
-                             None if dts is None else dts[b0:b1], rows,
-                             (phi[b0:b1], back[b0:b1], mid0 if b0 == 0 else mid[b0 - 1]))
+                prev, pmid = (prev0, mid0) if b0 == 0 else (pts[b0 - 1], mid[b0 - 1])
+                # the samples with no point in reach during the block only fall in it
+                hit = reach[b0:b1].any(axis=(0, 2))
+                if hit.all():
+                    self._follow(pts[b0:b1], prev, reach[b0:b1], cols, None if dts is None else dts[b0:b1],
+                                 rows, (phi[b0:b1], back[b0:b1], pmid))
+                    continue
+                self._fall_rows(rows[~hit])
+                if hit.any():
+                    self._follow(pts[b0:b1, hit], prev[hit], reach[b0:b1, hit], cols,
+                                 None if dts is None else dts[b0:b1], rows[hit],
+                                 (phi[b0:b1, hit], back[b0:b1, hit], pmid[hit]))
             self.in_reach[:, np.setdiff1d(np.arange(self.in_reach.shape[1]), cols)] = False
             j = end
         if not busy[-1]:
