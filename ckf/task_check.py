@@ -364,6 +364,12 @@ class PourChecker(GoalChecker):
         self.code[m], self.value[m], self.kf[m] = 3, self.max_tilt[m], -1
 
 
+def _norm3(d: np.ndarray) -> np.ndarray:
+    """np.linalg.norm(d, axis=-1) of 3-vectors, the same values (the same sum order), ~5x faster."""
+    x, y, z = d[..., 0], d[..., 1], d[..., 2]
+    return np.sqrt(x * x + y * y + z * z)
+
+
 class LidChecker(GoalChecker):
     """A hinged lid pushed by the hand's collision geometry (`hand_points`), calibrated against
     the physics check (ckf.physics_check; agreement in benchmarks/README.md).
@@ -678,18 +684,19 @@ class LidChecker(GoalChecker):
             self.behind = 0.5 * (phi + back) < self.angle[:, None]
         if len(seq) < 2:
             return
-        move = np.linalg.norm(seq[1:] - seq[:-1], axis=3)                     # (K-1, n, P)
+        d = seq[1:] - seq[:-1]
+        move = _norm3(d)                                                       # (K-1, n, P)
         longest = move.max(axis=(1, 2))
         if longest.max() > SWEEP_CHUNK:
             # long moves in chunks, so that the test below leaves out the points that stay away
             c = np.maximum(1, np.ceil(longest / SWEEP_CHUNK).astype(int))
             pair = np.repeat(np.arange(len(c)), c)
             frac = np.concatenate([np.arange(m) / m for m in c])[:, None, None, None]
-            seq = np.concatenate([seq[pair] + frac * (seq[pair + 1] - seq[pair]), seq[-1:]])
+            seq = np.concatenate([seq[pair] + frac * d[pair], seq[-1:]])
             if times is not None:
                 times = np.concatenate([times[pair] + frac[:, 0, 0, 0] * (times[pair + 1] - times[pair]),
                                         times[-1:]])
-            move = np.linalg.norm(seq[1:] - seq[:-1], axis=3)
+            move = _norm3(seq[1:] - seq[:-1])
         out = self._outside(seq)                                               # (K, n, P)
         # a point may enter the lid's reach between two entries only if it is no farther
         # from it than it moves; only those points are followed in small steps
@@ -714,7 +721,7 @@ class LidChecker(GoalChecker):
             sub = seq[j:end + 1][:, rows][:, :, cols]
             pair = np.repeat(np.arange(end - j), ks)
             frac = np.concatenate([np.arange(1, q + 1) / q for q in ks])[:, None, None, None]
-            pts = sub[pair] + frac * (sub[pair + 1] - sub[pair])                # (steps, n, Q, 3)
+            pts = sub[pair] + frac * (sub[1:] - sub[:-1])[pair]                 # (steps, n, Q, 3)
             dts = None if times is None else np.repeat(np.diff(times[j:end + 1]) / ks, ks)
             g = self.goal
             dx, dz = pts[..., 0] - g.hinge[0], pts[..., 2] - g.hinge[1]
