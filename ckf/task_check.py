@@ -43,6 +43,9 @@ SWEEP_STEP = 0.01
 SWEEP_CHUNK = 0.03
 #: Steps near the lid followed at once (vectorised), at most.
 SWEEP_BLOCK = 8
+#: Runs of the lid's state for at most this many samples step on Python floats (faster than numpy
+#: calls on arrays that small; the same operations, the same results).
+FEW_SAMPLES = 2
 #: Directions whose support points stand for each of the hand's collision hulls.
 HAND_DIRECTIONS = 16
 
@@ -591,9 +594,12 @@ class LidChecker(GoalChecker):
                 bad |= jam_at[:, :, None] & reach & ((mid < a) != (mid < b))
             return ~bad.any(axis=(0, 2))
 
+        back_in = np.where(reach, back, -np.inf)     # the points out of reach neither push nor hold
+        phi_in = np.where(reach, phi, np.inf)
+
         def bounds(side):
-            lo = np.minimum(np.maximum(rest, np.where(reach & side, back, -np.inf).max(axis=2)), limit)
-            hi = np.minimum(limit, np.where(reach & ~side, phi, np.inf).min(axis=2))
+            lo = np.minimum(np.maximum(rest, np.where(side, back_in, -np.inf).max(axis=2)), limit)
+            hi = np.minimum(limit, np.where(side, np.inf, phi_in).min(axis=2))
             return lo, hi
 
         angle0 = self.angle[rows]
@@ -602,7 +608,39 @@ class LidChecker(GoalChecker):
         zeros = np.zeros(m)
         omega0 = self.omega0
 
+        def run_few(lo, hi, jam_at):
+            """`run` for one or two samples: the same operations on Python floats."""
+            before, out = np.empty((k, m)), np.empty((k, m))
+            los, his, jams = lo.T.tolist(), hi.T.tolist(), jam_at.T.tolist()
+            dl = [None] * k if dts is None else dts.tolist()
+            angs, coasts = [], []
+            for r in range(m):
+                ang, coast = float(angle0[r]), float(coast0[r])
+                lr, hr, jr = los[r], his[r], jams[r]
+                b, o = [], []
+                for t in range(k):
+                    b.append(ang)
+                    lt, ht = lr[t], hr[t]
+                    if jr[t]:
+                        lt, ht = min(lt, ang), max(ht, ang)
+                    ht = max(ht, lt)
+                    pushed = lt > ang + 1e-9
+                    now = min(max(ang, lt), ht)
+                    over = (now > fb) or (not pushed and (fb - now < coast))
+                    dt = dl[t]
+                    coast = (math.degrees(math.radians(lt - ang) / dt / omega0) if pushed else 0.0) if dt else 0.0
+                    ang = ht if over else max(lt, rest)
+                    lr[t], hr[t] = lt, ht
+                    o.append(ang)
+                before[:, r], out[:, r] = b, o
+                lo[:, r], hi[:, r] = lr, hr
+                angs.append(ang)
+                coasts.append(coast)
+            return before, out, np.array(angs), np.array(coasts)
+
         def run(lo, hi, jam_at):
+            if m <= FEW_SAMPLES:
+                return run_few(lo, hi, jam_at)
             ang, coast = angle0, coast0
             before, out = np.empty((k, m)), np.empty((k, m))
             jam_any = jam_at.any(axis=1)

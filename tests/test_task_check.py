@@ -207,3 +207,44 @@ def test_hand_points_lie_on_the_models_collision_hulls():
     lo = np.min([sc.data.geom_xpos[g] - sc.model.geom_rbound[g] for g in hand], axis=0)
     hi = np.max([sc.data.geom_xpos[g] + sc.model.geom_rbound[g] for g in hand], axis=0)
     assert (world >= lo - 1e-6).all() and (world <= hi + 1e-6).all()
+
+
+def _lid_outcomes():
+    """Every goal sample's lid state for natural and giant box regions, and hand-made poses."""
+    from ckf import kfgeom
+    from ckf.planning import skill_from_natural
+    from study.session.teaching.editor import default_keyframe
+
+    nat = skill_from_natural("box")
+    giant = nat.__class__("giant", "box", tuple(k.replace(half_extents=np.array([0.3, 0.3, 0.2]))
+                                                for k in nat.keyframes))
+    out = []
+    for skill in (nat, giant):
+        rng = np.random.default_rng(3)
+        world = T.World(get_task("box"), START, 16)
+        for i, k in enumerate(skill.keyframes):
+            world.step(i, kfgeom.sample(k, 16, rng), kfgeom.matrices(k)[1], k.hand)
+        ch = world.finish()
+        out.append((ch.ok.copy(), ch.code.copy(), ch.kf.copy(), ch.angle.copy()))
+    nk = TASKS["box"].natural_keyframes
+    k = default_keyframe("box")
+    for poses in ([pose(p.position, p.orientation, p.hand) for p in nk], [pose(k.center, k.orientation, k.hand)]):
+        world = T.World(get_task("box"), START)
+        for i, p in enumerate(poses):
+            world.step(i, p.position[None], p.matrix[None], p.hand)
+        ch = world.finish()
+        out.append((ch.ok.copy(), ch.code.copy(), ch.kf.copy(), ch.angle.copy()))
+    return out
+
+
+def test_the_lids_fast_paths_give_the_step_by_step_answer(monkeypatch):
+    """The lid followed many steps at once (`_chunk`) and on Python floats for one or two samples
+    (`FEW_SAMPLES`) ends as stepping one step at a time with numpy does."""
+    fast = _lid_outcomes()
+    monkeypatch.setattr(T, "FEW_SAMPLES", 0)
+    monkeypatch.setattr(T.LidChecker, "_chunk", lambda self, polar, reach, cols, dts, rows: np.zeros(len(rows), bool))
+    slow = _lid_outcomes()
+    assert any(o[0].any() for o in fast) and any((~o[0]).any() for o in fast)
+    for (ok, code, kf, angle), (ok2, code2, kf2, angle2) in zip(fast, slow):
+        assert (ok == ok2).all() and (code == code2).all() and (kf == kf2).all()
+        assert np.abs(angle - angle2).max() <= 1e-9
