@@ -568,31 +568,23 @@ class LidChecker(GoalChecker):
             # np.take_along_axis(vals, max(idx, 0), axis=0), without its per-call set-up
             return vals[np.maximum(idx, 0), row_ix, col_ix]
 
-        def sides(before, jam_at, post=True):
+        if has_entry:
+            le_ok, le_ix = last_entry >= 0, np.maximum(last_entry, 0)
+
+        def sides(e_val, j_val, jam_at, jam_any):
             """The points' sides before (pre) and after (post) each step's straddle handling:
             each side is the one its latest event gave: entering reach (its angle before the
-            step), or a straddle (its angle at the step), against the lid's angle then."""
-            at = before[:, :, None]
-            e_val = prev_mid < at
-            if not jam_at.any():
-                s_ = np.where(last_entry >= 0, pick(last_entry, e_val), stay) if has_entry else \
-                    np.broadcast_to(stay, reach.shape)
-                return s_, s_
+            step, e_val: its middle short of the lid's angle then), or a straddle (its angle at
+            the step, j_val), against the lid's angle then."""
+            by_entry = np.where(le_ok, e_val[le_ix, row_ix, col_ix], stay) if has_entry else \
+                np.broadcast_to(stay, reach.shape)
+            if not jam_any:
+                return by_entry, by_entry
             last_jam = np.maximum.accumulate(np.where(jam_at[:, :, None] & reach, steps, -1), axis=0)
             strict = np.concatenate([none, last_jam[:-1]])
-            j_val = mid < at
             le = last_entry if has_entry else np.full(reach.shape, -1)
-            by_entry = np.where(le >= 0, pick(le, e_val), stay) if has_entry else np.broadcast_to(stay, reach.shape)
             pre = np.where(le >= strict, by_entry, pick(strict, j_val))
-            return pre, (np.where(last_jam >= le, pick(last_jam, j_val), by_entry) if post else pre)
-
-        def events_agree(before, before2, jam_at):
-            """Whether every event (entering reach, straddle) gives the same side under both."""
-            a, b = before[:, :, None], before2[:, :, None]
-            bad = entry & ((prev_mid < a) != (prev_mid < b))
-            if jam_at.any():
-                bad |= jam_at[:, :, None] & reach & ((mid < a) != (mid < b))
-            return ~bad.any(axis=(0, 2))
+            return pre, np.where(last_jam >= le, pick(last_jam, j_val), by_entry)
 
         back_in = np.where(reach, back, -np.inf)     # the points out of reach neither push nor hold
         phi_in = np.where(reach, phi, np.inf)
@@ -665,19 +657,35 @@ class LidChecker(GoalChecker):
         # one consistent answer (the steps' own order makes it unique)
         before = np.broadcast_to(angle0, (k, m))
         jam_at = np.zeros((k, m), bool)
+        jam_any = False
+        # the sides the events give under the lid's angles `before` (kept for the next round)
+        e_val = (prev_mid < before[:, :, None]) if has_entry else None
+        j_val = None
         ok = np.zeros(m, bool)
         for _ in range(6):
-            pre, post = sides(before, jam_at)
+            if jam_any and j_val is None:
+                j_val = mid < before[:, :, None]
+            pre, post = sides(e_val, j_val, jam_at, jam_any)
             lo, hi = bounds(pre)
             jam_new = lo > hi
-            if jam_at.any():
+            if jam_any:
                 lo_j, hi_j = bounds(post)
                 lo, hi = np.where(jam_at, lo_j, lo), np.where(jam_at, hi_j, hi)
             before2, out, ang, coast = run(lo, hi, jam_at)
-            ok = (jam_new == jam_at).all(axis=0) & events_agree(before, before2, jam_at)
+            # consistent where every event (entering reach, straddle) gives the same side under
+            # the angles the steps gave
+            ok = (jam_new == jam_at).all(axis=0)
+            e_val2 = j_val2 = None
+            if has_entry:
+                e_val2 = prev_mid < before2[:, :, None]
+                ok &= ~(entry & (e_val != e_val2)).any(axis=(0, 2))
+            if jam_any:
+                j_val2 = mid < before2[:, :, None]
+                ok &= ~(jam_at[:, :, None] & reach & (j_val != j_val2)).any(axis=(0, 2))
             if ok.all():
                 break
-            before, jam_at = before2, jam_new
+            before, jam_at, e_val, j_val = before2, jam_new, e_val2, j_val2
+            jam_any = bool(jam_at.any())
         side = post
         if ok.any():
             r = rows[ok]
