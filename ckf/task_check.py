@@ -542,12 +542,22 @@ class LidChecker(GoalChecker):
 
     def _chunk(self, polar: tuple, reach: np.ndarray, cols: np.ndarray, dts: np.ndarray | None,
                rows: np.ndarray) -> np.ndarray:
+        """See `_rounds` (which of `rows` it did)."""
+        return self._rounds(polar, reach, cols, dts, rows)[0]
+
+    def _rounds(self, polar: tuple, reach: np.ndarray, cols: np.ndarray, dts: np.ndarray | None,
+                rows: np.ndarray, start: tuple | None = None) -> tuple[np.ndarray, bool]:
         """`_step` over k steps at once for samples `rows` (polar: the points' (phi, back)
         (k, m, Q) and the middle angle (m, Q) of where they were before; reach (k, m, Q);
         durations dts (k,) if known), the same result: the sides of the points (hence what
         pushes and what holds) taken from the lid's angle before the steps, then checked
         against the angles the steps give. Returns which of `rows` it did; the others (where
-        that check fails, or where the hand is on both sides of the slab) the caller steps."""
+        that check fails, or where the hand is on both sides of the slab) the caller steps.
+
+        The rows consistent after a round are done: only the others go on (`start`: their
+        angles and straddles from the round before, the rounds left), as they would among all.
+        Returns (which rows it did, whether the last round had a straddle in any row: the sides
+        of a row's points that no event in the steps decides depend on it)."""
         g = self.goal
         rest, limit, fb = float(g.rest_deg), self.limit, g.falls_shut_deg
         k, m = reach.shape[:2]
@@ -655,14 +665,16 @@ class LidChecker(GoalChecker):
 
         # the sides depend on the angles the steps give and those on the sides: iterate to the
         # one consistent answer (the steps' own order makes it unique)
-        before = np.broadcast_to(angle0, (k, m))
-        jam_at = np.zeros((k, m), bool)
-        jam_any = False
+        if start is None:
+            before, jam_at, rounds = np.broadcast_to(angle0, (k, m)), np.zeros((k, m), bool), 6
+        else:
+            before, jam_at, rounds = start
+        jam_any = bool(jam_at.any())
         # the sides the events give under the lid's angles `before` (kept for the next round)
         e_val = (prev_mid < before[:, :, None]) if has_entry else None
         j_val = None
         ok = np.zeros(m, bool)
-        for _ in range(6):
+        for it in range(rounds):
             if jam_any and j_val is None:
                 j_val = mid < before[:, :, None]
             pre, post = sides(e_val, j_val, jam_at, jam_any)
@@ -684,15 +696,35 @@ class LidChecker(GoalChecker):
                 ok &= ~(jam_at[:, :, None] & reach & (j_val != j_val2)).any(axis=(0, 2))
             if ok.all():
                 break
+            if ok.any() and it < rounds - 1:
+                # the consistent rows keep this round's answer in the rounds to come; the others
+                # go on alone (from where they are)
+                bad = ~ok
+                sub_ok, sub_jam = self._rounds((phi[:, bad], back[:, bad], prev_mid0[bad]), reach[:, bad],
+                                               cols, dts, rows[bad],
+                                               (before2[:, bad], jam_new[:, bad], rounds - it - 1))
+                jam_any = bool(jam_at[:, ok].any()) or sub_jam
+                # the consistent rows' sides as the last round (among all rows) gives them
+                if jam_any and j_val2 is None:
+                    j_val2 = mid < before2[:, :, None]
+                post = sides(e_val2, j_val2, jam_at, jam_any)[1]
+                self._done(rows, ok, lo, hi, ang, out, coast, post, reach, cols)
+                ok = ok.copy()
+                ok[bad] = sub_ok
+                return ok, jam_any
             before, jam_at, e_val, j_val = before2, jam_new, e_val2, j_val2
             jam_any = bool(jam_at.any())
-        side = post
         if ok.any():
-            r = rows[ok]
-            self.coast[r] = coast[ok]
-            self._settle(r, lo[:, ok], hi[:, ok], ang[ok], (ang[ok] > fb) & (hi[-1, ok] < limit),
-                         out[:, ok].max(axis=0), side[-1][ok], reach[-1][ok], cols)
-        return ok
+            self._done(rows, ok, lo, hi, ang, out, coast, post, reach, cols)
+        return ok, jam_any
+
+    def _done(self, rows, ok, lo, hi, ang, out, coast, side, reach, cols) -> None:
+        """Write the state of the `ok` ones of samples `rows` after a `_rounds` run."""
+        fb, limit = self.goal.falls_shut_deg, self.limit
+        r = rows[ok]
+        self.coast[r] = coast[ok]
+        self._settle(r, lo[:, ok], hi[:, ok], ang[ok], (ang[ok] > fb) & (hi[-1, ok] < limit),
+                     out[:, ok].max(axis=0), side[-1][ok], reach[-1][ok], cols)
 
     def _follow(self, pts, prev, reach, cols, dts, rows=None, polar=None) -> None:
         """Samples `rows` step through pts (k, m, Q, 3) from prev (m, Q, 3): all at once where
