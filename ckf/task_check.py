@@ -43,6 +43,9 @@ SWEEP_STEP = 0.01
 SWEEP_CHUNK = 0.03
 #: Steps near the lid followed at once (vectorised), at most.
 SWEEP_BLOCK = 8
+#: Runs of the lid's state for at most this many samples step on Python floats (faster than numpy
+#: calls on arrays that small; the same operations, the same results).
+FEW_SAMPLES = 2
 #: Directions whose support points stand for each of the hand's collision hulls.
 HAND_DIRECTIONS = 16
 
@@ -364,6 +367,12 @@ class PourChecker(GoalChecker):
         self.code[m], self.value[m], self.kf[m] = 3, self.max_tilt[m], -1
 
 
+def _norm3(d: np.ndarray) -> np.ndarray:
+    """np.linalg.norm(d, axis=-1) of 3-vectors, the same values (the same sum order), ~5x faster."""
+    x, y, z = d[..., 0], d[..., 1], d[..., 2]
+    return np.sqrt(x * x + y * y + z * z)
+
+
 class LidChecker(GoalChecker):
     """A hinged lid pushed by the hand's collision geometry (`hand_points`), calibrated against
     the physics check (ckf.physics_check; agreement in benchmarks/README.md).
@@ -431,9 +440,13 @@ class LidChecker(GoalChecker):
         degrees, for points p (..., 3)."""
         g = self.goal
         dx, dz = p[..., 0] - g.hinge[0], p[..., 2] - g.hinge[1]
+        return self._polar_of(dx, dz, np.hypot(dx, dz))
+
+    def _polar_of(self, dx: np.ndarray, dz: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`_polar` from the points' offsets from the hinge (dx, dz) and their distance r."""
         phi = np.degrees(np.arctan2(dx, dz))
-        r = np.hypot(dx, dz)
-        return phi, phi + np.degrees(np.arcsin(np.clip(g.thickness / np.maximum(r, 1e-9), 0.0, 1.0)))
+        # thickness / r > 0: only the upper clip bound can bite
+        return phi, phi + np.degrees(np.arcsin(np.minimum(self.goal.thickness / np.maximum(r, 1e-9), 1.0)))
 
     def _side(self, p: np.ndarray, angle: np.ndarray) -> np.ndarray:
         """Whether points p (m, 3) lie behind lids at `angle` (m,): the slab's middle past them."""
@@ -454,6 +467,19 @@ class LidChecker(GoalChecker):
         self.angle = np.where(over, self.limit, float(g.rest_deg))
         self.coast[:] = 0.0
         self.held[:] = False
+
+    def _fall_rows(self, rows: np.ndarray) -> None:
+        """Samples `rows` step through a run near the lid with no hand point in its reach: what
+        `_chunk` gives them (the lid falls as in `_fall`, its largest angle counts that)"""
+        g = self.goal
+        a = self.angle[rows]
+        over = (a > g.falls_shut_deg) | (g.falls_shut_deg - a < self.coast[rows])
+        new = np.where(over, self.limit, float(g.rest_deg))
+        self.angle[rows] = new
+        self.max_angle[rows] = np.maximum(self.max_angle[rows], new)
+        self.coast[rows] = 0.0
+        self.held[rows] = False
+        self.in_reach[rows] = False
 
     def _settle(self, rows, lo, hi, new, over, out_max, side_last, reach_last, cols) -> None:
         """Write the state of samples `rows` after steps whose bounds were lo, hi (..., m)."""
@@ -516,12 +542,22 @@ class LidChecker(GoalChecker):
 
     def _chunk(self, polar: tuple, reach: np.ndarray, cols: np.ndarray, dts: np.ndarray | None,
                rows: np.ndarray) -> np.ndarray:
+        """See `_rounds` (which of `rows` it did)."""
+        return self._rounds(polar, reach, cols, dts, rows)[0]
+
+    def _rounds(self, polar: tuple, reach: np.ndarray, cols: np.ndarray, dts: np.ndarray | None,
+                rows: np.ndarray, start: tuple | None = None) -> tuple[np.ndarray, bool]:
         """`_step` over k steps at once for samples `rows` (polar: the points' (phi, back)
         (k, m, Q) and the middle angle (m, Q) of where they were before; reach (k, m, Q);
         durations dts (k,) if known), the same result: the sides of the points (hence what
         pushes and what holds) taken from the lid's angle before the steps, then checked
         against the angles the steps give. Returns which of `rows` it did; the others (where
-        that check fails, or where the hand is on both sides of the slab) the caller steps."""
+        that check fails, or where the hand is on both sides of the slab) the caller steps.
+
+        The rows consistent after a round are done: only the others go on (`start`: their
+        angles and straddles from the round before, the rounds left), as they would among all.
+        Returns (which rows it did, whether the last round had a straddle in any row: the sides
+        of a row's points that no event in the steps decides depend on it)."""
         g = self.goal
         rest, limit, fb = float(g.rest_deg), self.limit, g.falls_shut_deg
         k, m = reach.shape[:2]
@@ -536,60 +572,92 @@ class LidChecker(GoalChecker):
         has_entry = bool(entry.any())
         last_entry = np.maximum.accumulate(np.where(entry, steps, -1), axis=0) if has_entry else None
         none = np.full((1, m, reach.shape[2]), -1)
+        row_ix, col_ix = np.arange(m)[None, :, None], np.arange(reach.shape[2])[None, None, :]
 
         def pick(idx, vals):
-            return np.take_along_axis(vals, np.maximum(idx, 0), axis=0)
+            # np.take_along_axis(vals, max(idx, 0), axis=0), without its per-call set-up
+            return vals[np.maximum(idx, 0), row_ix, col_ix]
 
-        def sides(before, jam_at, post=True):
+        if has_entry:
+            le_ok, le_ix = last_entry >= 0, np.maximum(last_entry, 0)
+
+        def sides(e_val, j_val, jam_at, jam_any):
             """The points' sides before (pre) and after (post) each step's straddle handling:
             each side is the one its latest event gave: entering reach (its angle before the
-            step), or a straddle (its angle at the step), against the lid's angle then."""
-            at = before[:, :, None]
-            e_val = prev_mid < at
-            if not jam_at.any():
-                s_ = np.where(last_entry >= 0, pick(last_entry, e_val), stay) if has_entry else \
-                    np.broadcast_to(stay, reach.shape)
-                return s_, s_
+            step, e_val: its middle short of the lid's angle then), or a straddle (its angle at
+            the step, j_val), against the lid's angle then."""
+            by_entry = np.where(le_ok, e_val[le_ix, row_ix, col_ix], stay) if has_entry else \
+                np.broadcast_to(stay, reach.shape)
+            if not jam_any:
+                return by_entry, by_entry
             last_jam = np.maximum.accumulate(np.where(jam_at[:, :, None] & reach, steps, -1), axis=0)
             strict = np.concatenate([none, last_jam[:-1]])
-            j_val = mid < at
             le = last_entry if has_entry else np.full(reach.shape, -1)
-            by_entry = np.where(le >= 0, pick(le, e_val), stay) if has_entry else np.broadcast_to(stay, reach.shape)
             pre = np.where(le >= strict, by_entry, pick(strict, j_val))
-            return pre, (np.where(last_jam >= le, pick(last_jam, j_val), by_entry) if post else pre)
+            return pre, np.where(last_jam >= le, pick(last_jam, j_val), by_entry)
 
-        def events_agree(before, before2, jam_at):
-            """Whether every event (entering reach, straddle) gives the same side under both."""
-            a, b = before[:, :, None], before2[:, :, None]
-            bad = entry & ((prev_mid < a) != (prev_mid < b))
-            if jam_at.any():
-                bad |= jam_at[:, :, None] & reach & ((mid < a) != (mid < b))
-            return ~bad.any(axis=(0, 2))
+        back_in = np.where(reach, back, -np.inf)     # the points out of reach neither push nor hold
+        phi_in = np.where(reach, phi, np.inf)
 
         def bounds(side):
-            lo = np.minimum(np.maximum(rest, np.where(reach & side, back, -np.inf).max(axis=2)), limit)
-            hi = np.minimum(limit, np.where(reach & ~side, phi, np.inf).min(axis=2))
+            lo = np.minimum(np.maximum(rest, np.where(side, back_in, -np.inf).max(axis=2)), limit)
+            hi = np.minimum(limit, np.where(side, np.inf, phi_in).min(axis=2))
             return lo, hi
 
         angle0 = self.angle[rows]
         coast0 = self.coast[rows]
 
+        zeros = np.zeros(m)
+        omega0 = self.omega0
+
+        def run_few(lo, hi, jam_at):
+            """`run` for one or two samples: the same operations on Python floats."""
+            before, out = np.empty((k, m)), np.empty((k, m))
+            los, his, jams = lo.T.tolist(), hi.T.tolist(), jam_at.T.tolist()
+            dl = [None] * k if dts is None else dts.tolist()
+            angs, coasts = [], []
+            for r in range(m):
+                ang, coast = float(angle0[r]), float(coast0[r])
+                lr, hr, jr = los[r], his[r], jams[r]
+                b, o = [], []
+                for t in range(k):
+                    b.append(ang)
+                    lt, ht = lr[t], hr[t]
+                    if jr[t]:
+                        lt, ht = min(lt, ang), max(ht, ang)
+                    ht = max(ht, lt)
+                    pushed = lt > ang + 1e-9
+                    now = min(max(ang, lt), ht)
+                    over = (now > fb) or (not pushed and (fb - now < coast))
+                    dt = dl[t]
+                    coast = (math.degrees(math.radians(lt - ang) / dt / omega0) if pushed else 0.0) if dt else 0.0
+                    ang = ht if over else max(lt, rest)
+                    lr[t], hr[t] = lt, ht
+                    o.append(ang)
+                before[:, r], out[:, r] = b, o
+                lo[:, r], hi[:, r] = lr, hr
+                angs.append(ang)
+                coasts.append(coast)
+            return before, out, np.array(angs), np.array(coasts)
+
         def run(lo, hi, jam_at):
+            if m <= FEW_SAMPLES:
+                return run_few(lo, hi, jam_at)
             ang, coast = angle0, coast0
             before, out = np.empty((k, m)), np.empty((k, m))
+            jam_any = jam_at.any(axis=1)
             for t in range(k):                   # the lid's own state: a few (m,) operations a step
                 before[t] = ang
                 lt, ht = lo[t], hi[t]
-                if jam_at[t].any():              # straddled: the lid stays where it is
+                if jam_any[t]:                   # straddled: the lid stays where it is
                     lt = np.where(jam_at[t], np.minimum(lt, ang), lt)
                     ht = np.where(jam_at[t], np.maximum(ht, ang), ht)
                 ht = np.maximum(ht, lt)
                 pushed = lt > ang + 1e-9
-                now = np.clip(ang, lt, ht)
+                now = np.minimum(np.maximum(ang, lt), ht)     # np.clip(ang, lt, ht): lt <= ht
                 over = (now > fb) | (~pushed & (fb - now < coast))
                 dt = None if dts is None else dts[t]
-                c = np.degrees(np.radians(lt - ang) / dt / self.omega0) if dt else np.zeros(m)
-                coast = np.where(pushed, c, 0.0)
+                coast = np.where(pushed, np.degrees(np.radians(lt - ang) / dt / omega0), 0.0) if dt else zeros
                 ang = np.where(over, ht, np.maximum(lt, rest))
                 lo[t], hi[t] = lt, ht
                 out[t] = ang
@@ -597,28 +665,66 @@ class LidChecker(GoalChecker):
 
         # the sides depend on the angles the steps give and those on the sides: iterate to the
         # one consistent answer (the steps' own order makes it unique)
-        before = np.broadcast_to(angle0, (k, m))
-        jam_at = np.zeros((k, m), bool)
+        if start is None:
+            before, jam_at, rounds = np.broadcast_to(angle0, (k, m)), np.zeros((k, m), bool), 6
+        else:
+            before, jam_at, rounds = start
+        jam_any = bool(jam_at.any())
+        # the sides the events give under the lid's angles `before` (kept for the next round)
+        e_val = (prev_mid < before[:, :, None]) if has_entry else None
+        j_val = None
         ok = np.zeros(m, bool)
-        for _ in range(6):
-            pre, post = sides(before, jam_at)
+        for it in range(rounds):
+            if jam_any and j_val is None:
+                j_val = mid < before[:, :, None]
+            pre, post = sides(e_val, j_val, jam_at, jam_any)
             lo, hi = bounds(pre)
             jam_new = lo > hi
-            if jam_at.any():
+            if jam_any:
                 lo_j, hi_j = bounds(post)
                 lo, hi = np.where(jam_at, lo_j, lo), np.where(jam_at, hi_j, hi)
             before2, out, ang, coast = run(lo, hi, jam_at)
-            ok = (jam_new == jam_at).all(axis=0) & events_agree(before, before2, jam_at)
+            # consistent where every event (entering reach, straddle) gives the same side under
+            # the angles the steps gave
+            ok = (jam_new == jam_at).all(axis=0)
+            e_val2 = j_val2 = None
+            if has_entry:
+                e_val2 = prev_mid < before2[:, :, None]
+                ok &= ~(entry & (e_val != e_val2)).any(axis=(0, 2))
+            if jam_any:
+                j_val2 = mid < before2[:, :, None]
+                ok &= ~(jam_at[:, :, None] & reach & (j_val != j_val2)).any(axis=(0, 2))
             if ok.all():
                 break
-            before, jam_at = before2, jam_new
-        side = post
+            if ok.any() and it < rounds - 1:
+                # the consistent rows keep this round's answer in the rounds to come; the others
+                # go on alone (from where they are)
+                bad = ~ok
+                sub_ok, sub_jam = self._rounds((phi[:, bad], back[:, bad], prev_mid0[bad]), reach[:, bad],
+                                               cols, dts, rows[bad],
+                                               (before2[:, bad], jam_new[:, bad], rounds - it - 1))
+                jam_any = bool(jam_at[:, ok].any()) or sub_jam
+                # the consistent rows' sides as the last round (among all rows) gives them
+                if jam_any and j_val2 is None:
+                    j_val2 = mid < before2[:, :, None]
+                post = sides(e_val2, j_val2, jam_at, jam_any)[1]
+                self._done(rows, ok, lo, hi, ang, out, coast, post, reach, cols)
+                ok = ok.copy()
+                ok[bad] = sub_ok
+                return ok, jam_any
+            before, jam_at, e_val, j_val = before2, jam_new, e_val2, j_val2
+            jam_any = bool(jam_at.any())
         if ok.any():
-            r = rows[ok]
-            self.coast[r] = coast[ok]
-            self._settle(r, lo[:, ok], hi[:, ok], ang[ok], (ang[ok] > fb) & (hi[-1, ok] < limit),
-                         out[:, ok].max(axis=0), side[-1][ok], reach[-1][ok], cols)
-        return ok
+            self._done(rows, ok, lo, hi, ang, out, coast, post, reach, cols)
+        return ok, jam_any
+
+    def _done(self, rows, ok, lo, hi, ang, out, coast, side, reach, cols) -> None:
+        """Write the state of the `ok` ones of samples `rows` after a `_rounds` run."""
+        fb, limit = self.goal.falls_shut_deg, self.limit
+        r = rows[ok]
+        self.coast[r] = coast[ok]
+        self._settle(r, lo[:, ok], hi[:, ok], ang[ok], (ang[ok] > fb) & (hi[-1, ok] < limit),
+                     out[:, ok].max(axis=0), side[-1][ok], reach[-1][ok], cols)
 
     def _follow(self, pts, prev, reach, cols, dts, rows=None, polar=None) -> None:
         """Samples `rows` step through pts (k, m, Q, 3) from prev (m, Q, 3): all at once where
@@ -656,22 +762,24 @@ class LidChecker(GoalChecker):
             self.behind = 0.5 * (phi + back) < self.angle[:, None]
         if len(seq) < 2:
             return
-        move = np.linalg.norm(seq[1:] - seq[:-1], axis=3)                     # (K-1, n, P)
+        d = seq[1:] - seq[:-1]
+        move = _norm3(d)                                                       # (K-1, n, P)
         longest = move.max(axis=(1, 2))
         if longest.max() > SWEEP_CHUNK:
             # long moves in chunks, so that the test below leaves out the points that stay away
             c = np.maximum(1, np.ceil(longest / SWEEP_CHUNK).astype(int))
             pair = np.repeat(np.arange(len(c)), c)
             frac = np.concatenate([np.arange(m) / m for m in c])[:, None, None, None]
-            seq = np.concatenate([seq[pair] + frac * (seq[pair + 1] - seq[pair]), seq[-1:]])
+            seq = np.concatenate([seq[pair] + frac * d[pair], seq[-1:]])
             if times is not None:
                 times = np.concatenate([times[pair] + frac[:, 0, 0, 0] * (times[pair + 1] - times[pair]),
                                         times[-1:]])
-            move = np.linalg.norm(seq[1:] - seq[:-1], axis=3)
+            move = _norm3(seq[1:] - seq[:-1])
         out = self._outside(seq)                                               # (K, n, P)
         # a point may enter the lid's reach between two entries only if it is no farther
         # from it than it moves; only those points are followed in small steps
-        near = ((out[:-1] <= move + 1e-9) | (out[1:] <= move + 1e-9)).any(axis=1)   # (K-1, P)
+        close = (out[:-1] <= move + 1e-9) | (out[1:] <= move + 1e-9)           # (K-1, n, P)
+        near = close.any(axis=1)                                               # (K-1, P)
         busy = near.any(axis=1)
         j, m = 0, len(busy)
         while j < m:
@@ -684,13 +792,19 @@ class LidChecker(GoalChecker):
             end = j + int(np.argmin(busy[j:])) if not busy[j:].all() else m
             # the run of moves j..end-1 near the lid, in steps of at most SWEEP_STEP
             cols = np.nonzero(near[j:end].any(axis=0))[0]
-            sub = seq[j:end + 1][:, :, cols]
+            # the step count comes from every sample's moves; the samples none of whose points
+            # come near the lid on the way are left out of the following (they only fall)
             ks = np.maximum(1, np.ceil(move[j:end][:, :, cols].max(axis=(1, 2)) / SWEEP_STEP).astype(int))
+            rows = np.nonzero(close[j:end][:, :, cols].any(axis=(0, 2)))[0]
+            sub = seq[j:end + 1][:, rows][:, :, cols]
             pair = np.repeat(np.arange(end - j), ks)
             frac = np.concatenate([np.arange(1, q + 1) / q for q in ks])[:, None, None, None]
-            pts = sub[pair] + frac * (sub[pair + 1] - sub[pair])                # (steps, n, Q, 3)
+            pts = sub[pair] + frac * (sub[1:] - sub[:-1])[pair]                 # (steps, n, Q, 3)
             dts = None if times is None else np.repeat(np.diff(times[j:end + 1]) / ks, ks)
-            reach = self._reach(pts)
+            g = self.goal
+            dx, dz = pts[..., 0] - g.hinge[0], pts[..., 2] - g.hinge[1]
+            r = np.hypot(dx, dz)
+            reach = (r <= g.length) & (r > 1e-3) & (np.abs(pts[..., 1] - g.center_y) <= g.half_width)
             # the points never within reach on the way need no following (their sides are
             # taken on entering it)
             inside = reach.any(axis=(0, 1))
@@ -702,12 +816,30 @@ class LidChecker(GoalChecker):
             if not inside.all():
                 self.in_reach[:, cols[~inside]] = False
                 cols, pts, reach, prev0 = cols[inside], pts[:, :, inside], reach[:, :, inside], sub[0][:, inside]
+                dx, dz, r = dx[:, :, inside], dz[:, :, inside], r[:, :, inside]
             else:
                 prev0 = sub[0]
+            if len(rows) < self.n:
+                self._fall_rows(np.setdiff1d(np.arange(self.n), rows))
+            # the points' angles about the hinge, once for the whole run
+            phi, back = self._polar_of(dx, dz, r)
+            p0, q0 = self._polar(prev0)
+            mid = 0.5 * (phi + back)
+            mid0 = 0.5 * (p0 + q0)
             for b0 in range(0, len(pts), SWEEP_BLOCK):
                 b1 = min(len(pts), b0 + SWEEP_BLOCK)
-                self._follow(pts[b0:b1], prev0 if b0 == 0 else pts[b0 - 1], reach[b0:b1], cols,
-                             None if dts is None else dts[b0:b1])
+                prev, pmid = (prev0, mid0) if b0 == 0 else (pts[b0 - 1], mid[b0 - 1])
+                # the samples with no point in reach during the block only fall in it
+                hit = reach[b0:b1].any(axis=(0, 2))
+                if hit.all():
+                    self._follow(pts[b0:b1], prev, reach[b0:b1], cols, None if dts is None else dts[b0:b1],
+                                 rows, (phi[b0:b1], back[b0:b1], pmid))
+                    continue
+                self._fall_rows(rows[~hit])
+                if hit.any():
+                    self._follow(pts[b0:b1, hit], prev[hit], reach[b0:b1, hit], cols,
+                                 None if dts is None else dts[b0:b1], rows[hit],
+                                 (phi[b0:b1, hit], back[b0:b1, hit], pmid[hit]))
             self.in_reach[:, np.setdiff1d(np.arange(self.in_reach.shape[1]), cols)] = False
             j = end
         if not busy[-1]:
