@@ -65,7 +65,7 @@ def test_feedback_condition_in_the_browser(tmp_path, monkeypatch):
             page.wait_for_timeout(500)
             page.screenshot(path=str(shots / "feedback_before.png"))
             # select keyframe 2 on the page and type the natural spread's size (cm) into its fields
-            button(page, "Keyframe 2 · hand closes").click()
+            button(page, "Keyframe 2 · hand closed").click()
             wait_for(lambda: runner.view()["selected"] == 1, 20, "the selection", page)
             big = skill_from_natural("platter").keyframes[1].half_extents
             page.get_by_text("Type exact values (cm, degrees)").click()  # the folder opens

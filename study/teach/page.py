@@ -281,7 +281,7 @@ class ParticipantPage:
             self.rows = []
             with self.list_folder:
                 for i, k in enumerate(kfs):
-                    hand = "hand closes" if k.get("hand") == "closed" else "hand open"
+                    hand = "hand closed" if k.get("hand") == "closed" else "hand open"
                     b = self.gui.add_button(f"{'▶ ' if i == sel else ''}Keyframe {i + 1} · {hand}",
                                             color="orange" if i == sel else "gray")
                     b.on_click(lambda ev, i=i: self.fe.act(R.GuiSelect(i)))
