@@ -90,6 +90,26 @@ class KeyframeOutcome:
                 "hand": self.hand}
 
 
+def hands_at(times: Sequence[float], hand_events: Any) -> list[str]:
+    """The hand ("open"/"closed") at each time of a plan, from its hand events as a plan's dict
+    (and the log) writes them, `[[t, "open"|"closed"], ...]`; a plan starts from home with the hand
+    open. Malformed events (from a damaged log) are skipped, so replays and previews still draw."""
+    ev = []
+    if isinstance(hand_events, (list, tuple)):
+        for e in hand_events:
+            if (isinstance(e, (list, tuple)) and len(e) == 2 and isinstance(e[0], (int, float))
+                    and not isinstance(e[0], bool) and math.isfinite(e[0]) and e[1] in ("open", "closed")):
+                ev.append((float(e[0]), e[1]))
+    ev.sort(key=lambda x: x[0])
+    out, j, cur = [], 0, "open"
+    for t in times:
+        while j < len(ev) and ev[j][0] <= t:
+            cur = ev[j][1]
+            j += 1
+        out.append(cur)
+    return out
+
+
 @dataclasses.dataclass
 class Plan:
     success: bool

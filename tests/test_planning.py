@@ -290,3 +290,11 @@ def test_ik_is_the_same_in_every_scene_so_the_memo_is_exact():
     a = plan_skill(skill_from_natural("pour"), build_scene("pour"), seed=5)
     b = plan_skill(skill_from_natural("pour"), build_scene("pour"), seed=5)  # answered from the memo
     assert a.qpos.tobytes() == b.qpos.tobytes()
+
+
+def test_hands_at_reads_a_plans_hand_events_as_logged():
+    from ckf.planning import hands_at
+
+    events = [[2.0, "open"], [1.0, "closed"], ["x", "closed"], [1.5, "half"], [float("nan"), "closed"]]
+    assert hands_at([0.0, 1.0, 1.5, 2.0, 3.0], events) == ["open", "closed", "closed", "open", "open"]
+    assert hands_at([0.0, 1.0], None) == ["open", "open"]   # a damaged log: the hand stays open

@@ -159,19 +159,6 @@ def _box(d: Any) -> Box | None:
                "closed" if d.get("hand") == "closed" else "open")
 
 
-def _hands_at(times: np.ndarray, hand_events: Any) -> list[str]:
-    """The hand at each trajectory time from a plan's [[t, "open"|"closed"], ...] (it starts open)."""
-    ev = sorted((float(e[0]), e[1]) for e in hand_events if isinstance(e, (list, tuple)) and len(e) == 2
-                and _num(e[0]) is not None and e[1] in ("open", "closed")) if isinstance(hand_events, list) else []
-    out, j, cur = [], 0, "open"
-    for t in times:
-        while j < len(ev) and ev[j][0] <= t:
-            cur = ev[j][1]
-            j += 1
-        out.append(cur)
-    return out
-
-
 def _brief(r) -> str:
     m = r.to_dict()
     s = ", ".join(f"{k}={v!r}" for k, v in m.items() if k not in ("t_mono", "t_wall"))
@@ -362,7 +349,9 @@ def read_timeline(path: str | Path) -> SessionTimeline:
             keep = np.all(np.isfinite(q), axis=1)
             q, times = q[keep], times[keep]
             times = times - times[0] if len(times) else times
-            hands = _hands_at(times, plan.get("hand_events") or [])
+            from ckf.planning import hands_at  # lazily: ckf.planning imports MuJoCo
+
+            hands = hands_at(times, plan.get("hand_events") or [])
             fk = plan.get("failed_keyframe")
             goals = []
             for o in plan.get("keyframes") or []:

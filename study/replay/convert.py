@@ -586,7 +586,9 @@ class _Converter:
                 self.clear_ghost()
                 t0 = times[0]
                 hand_events = plan.get("hand_events") or []
-                hands = _hands_at(times, hand_events)
+                from ckf.planning import hands_at  # lazily: ckf.planning imports MuJoCo
+
+                hands = hands_at(times, hand_events)
                 self.ghost.append((self.out.t + (times - t0), self.out.wall + (times - t0), q, hands))
                 end = self.out.t + float(times[-1] - t0) + 1.0
                 self.ghost_clears.append((end, self.out.wall + (end - self.out.t)))
@@ -745,21 +747,6 @@ def _axes(origins: np.ndarray, quats: Iterable, length: float):
             v.append(R[:, a] * length * (1.0 if a == 2 else 0.6))
             c.append(AXIS_RGBA[a])
     return (np.array(o).reshape(-1, 3), np.array(v).reshape(-1, 3), np.array(c, dtype=np.uint8).reshape(-1, 4))
-
-
-def _hands_at(times: np.ndarray, hand_events) -> list:
-    ev = []
-    for e in hand_events:
-        if isinstance(e, (list, tuple)) and len(e) == 2 and _num(e[0]) is not None:
-            ev.append((float(e[0]), e[1]))
-    ev.sort(key=lambda x: x[0])
-    out, j, cur = [], 0, "open"  # a plan starts from the home pose with the hand open
-    for t in times:
-        while j < len(ev) and ev[j][0] <= t:
-            cur = ev[j][1]
-            j += 1
-        out.append(cur)
-    return out
 
 
 _HANDLERS: dict[type, Callable] = {

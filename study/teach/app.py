@@ -27,11 +27,13 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ckf.planning import hands_at
 from study import runner as R
+from study.session.timer import time_phrase
 from study.teach import security
 from study.teach.boxes import Boxes
 from study.teach.experimenter import ExperimenterPage
-from study.session.timer import time_phrase
+from study.teach.handles import remove_all
 from study.teach.page import ParticipantPage, SpectatorPage
 from study.teach.practice_scene import PracticeScene
 from study.teach.reasons import preview_outcome
@@ -459,12 +461,7 @@ class Frontend:
             self._anim, self.animating = None, False
         elif n.kind == "phase":
             self.say("")
-            for h in self._notifications:  # the warning belongs to the teaching phase that ended
-                try:
-                    h.remove()
-                except Exception:
-                    pass
-            self._notifications.clear()
+            remove_all(self._notifications)  # the warning belongs to the teaching phase that ended
             if self.boxes is not None:
                 self.boxes.failed = None
             self._anim, self.animating = None, False
@@ -494,7 +491,7 @@ class Frontend:
             if 0 <= idx < len(kfs) and self._preview_client is not None:
                 self._camera(self._preview_client, "box", kfs[idx]["center"])
         if len(times) >= 2 and len(qpos) == len(times):
-            hands = _hands_at(times, plan.get("hand_events") or [])
+            hands = hands_at(times, plan.get("hand_events") or [])
             self._anim = {"times": np.asarray(times, float), "qpos": np.asarray(qpos, float), "hands": hands,
                           "t0": time.monotonic(), "restore": (self.world.qpos.copy(), self.world.hand),
                           "first": True}
@@ -531,17 +528,6 @@ def _render_scale_script(scale: float) -> str:
     return ("<script>(function(){var u=new URL(window.location.href);"
             f"if(!u.searchParams.has('fixedDpr')){{u.searchParams.set('fixedDpr','{scale:g}');"
             "window.history.replaceState(null,'',u.toString());}})();</script>")
-
-
-def _hands_at(times, events) -> list[str]:
-    ev = sorted((float(t), str(h)) for t, h in events)
-    out, state, j = [], "open", 0
-    for t in times:
-        while j < len(ev) and ev[j][0] <= t:
-            state = ev[j][1]
-            j += 1
-        out.append(state)
-    return out
 
 
 def _sentence(text: str) -> str:

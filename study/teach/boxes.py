@@ -14,6 +14,7 @@ from typing import Callable
 import numpy as np
 
 from study.teach import geometry
+from study.teach.handles import remove_all
 
 BOX = (70, 130, 235)
 SELECTED = (255, 150, 20)
@@ -98,10 +99,5 @@ class Boxes:
         b.dimensions = tuple(2 * float(h) for h in half_extents)
 
     def clear(self) -> None:
-        for n in self.nodes:
-            try:
-                n.remove()
-            except Exception:
-                pass
-        self.nodes.clear()
+        remove_all(self.nodes)
         self.box_nodes.clear()

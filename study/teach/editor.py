@@ -14,6 +14,7 @@ import threading
 import numpy as np
 
 from study.teach import geometry
+from study.teach.handles import remove_all
 
 GIZMO_SCALE = 0.25
 FACE_SCALE = 0.1
@@ -79,12 +80,7 @@ class BoxEditor:
                 f.visible = True
 
     def remove(self) -> None:
-        for h in [self.gizmo, *self.faces.values()]:
-            if h is not None:
-                try:
-                    h.remove()
-                except Exception:
-                    pass
+        remove_all([h for h in (self.gizmo, *self.faces.values()) if h is not None])
         self.gizmo, self.faces = None, {}
         self.index = self.kf = None
         self.busy = False

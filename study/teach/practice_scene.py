@@ -9,6 +9,8 @@ MuJoCo half sizes in m, position, w-x-y-z quaternion, rgba); `hide()` removes it
 
 from __future__ import annotations
 
+from study.teach.handles import remove_all
+
 ROOT = "/practice_scene"
 OPACITY = 0.55
 
@@ -53,10 +55,5 @@ class PracticeScene:
         self.name = name_shown  # last: a reader that sees the name sees the whole scene drawn
 
     def hide(self) -> None:
-        for n in self.nodes:
-            try:
-                n.remove()
-            except Exception:
-                pass
-        self.nodes.clear()
+        remove_all(self.nodes)
         self.name = None

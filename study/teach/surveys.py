@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from typing import Any, Callable
 
+from study.teach.handles import remove_all
+
 
 class SurveyForm:
     def __init__(self, gui, questions: list[dict], names: dict[str, str], answer: Callable[[str, Any], bool]):
@@ -74,9 +76,4 @@ class SurveyForm:
             shown.content = f"Your answer: **{label}** (you can still change it)"
 
     def remove(self) -> None:
-        for h in self.handles:
-            try:
-                h.remove()
-            except Exception:
-                pass
-        self.handles.clear()
+        remove_all(self.handles)

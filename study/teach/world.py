@@ -20,6 +20,7 @@ from ckf import robot  # sets MUJOCO_GL before dm_control is imported  # noqa: F
 from ckf import scenes
 
 from . import geometry
+from .handles import remove_all
 
 ARM_ROOT = "/arm"
 STATIC_ROOT = "/world"
@@ -173,9 +174,4 @@ class World:
             ws.flush()
 
     def remove(self) -> None:
-        for n in self.nodes:
-            try:
-                n.remove()
-            except Exception:
-                pass
-        self.nodes.clear()
+        remove_all(self.nodes)
