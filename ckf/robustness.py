@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
-from typing import Any, Iterable, Sequence
+from typing import Any, Callable, Iterable, Sequence
 
 from ckf.environments import Environment, load_environments
 from ckf.skill import Skill
@@ -171,17 +171,21 @@ def planning_seed(seed: int, env_index: int) -> int:
 _SCENES: dict[tuple, Any] = {}
 
 
+def _cached_scene(cache: dict, limit: int, task: str, env: Environment, build: Callable):
+    """A scene built once per process for (task, environment); the cache is emptied past `limit`."""
+    key = (task, env.name, tuple(o.to_dict().__repr__() for o in env.obstacles))
+    scene = cache.get(key)
+    if scene is None:
+        if len(cache) > limit:
+            cache.clear()
+        scene = cache[key] = build(task, env.obstacles)
+    return scene
+
+
 def _scene_for(task: str, env: Environment):
     from ckf.scenes import build_scene
 
-    key = (task, env.name, tuple(o.to_dict().__repr__() for o in env.obstacles))
-    scene = _SCENES.get(key)
-    if scene is None:
-        if len(_SCENES) > 64:
-            _SCENES.clear()
-        scene = build_scene(task, env.obstacles)
-        _SCENES[key] = scene
-    return scene
+    return _cached_scene(_SCENES, 64, task, env, build_scene)
 
 
 def start_tool_pose(scene):
@@ -239,14 +243,7 @@ _PHYSICS_SCENES: dict[tuple, Any] = {}
 def _physics_scene_for(task: str, env: Environment):
     from ckf.physics_check import physics_scene
 
-    key = (task, env.name, tuple(o.to_dict().__repr__() for o in env.obstacles))
-    scene = _PHYSICS_SCENES.get(key)
-    if scene is None:
-        if len(_PHYSICS_SCENES) > 32:
-            _PHYSICS_SCENES.clear()
-        scene = physics_scene(task, env.obstacles)
-        _PHYSICS_SCENES[key] = scene
-    return scene
+    return _cached_scene(_PHYSICS_SCENES, 32, task, env, physics_scene)
 
 
 _SKILLS: dict[str, Skill] = {}
