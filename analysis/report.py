@@ -411,24 +411,20 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
     # -- robustness
     b.append(("h2", "Constraint robustness"))
     if "robustness_totals" in st:
-        tot = st["robustness_totals"]
+        def totals(tot: dict) -> str:
+            return "; ".join(f"{tot[c]['mode']} {tot[c]['successes']}/{tot[c]['total']} "
+                             f"({_num(tot[c]['percent'], 1)} %, Wilson 95 % CI "
+                             f"{_num(tot[c]['ci95_percent'][0], 1)} to {_num(tot[c]['ci95_percent'][1], 1)} %)"
+                             for c in order)
+
         b.append(("p", "Planning successes in the task's test environments (the paper's measure). "
-                       "Totals: " + "; ".join(
-                           f"{tot[c]['mode']} {tot[c]['successes']}/{tot[c]['total']} "
-                           f"({_num(tot[c]['percent'], 1)} %, Wilson 95 % CI "
-                           f"{_num(tot[c]['ci95_percent'][0], 1)} to {_num(tot[c]['ci95_percent'][1], 1)} %)"
-                           for c in order) + ". The Wilson intervals treat every environment "
-                       "attempt as independent; attempts of one skill are not, so they are "
-                       "narrower than the uncertainty about the condition (the per-skill tests "
-                       "below take one value per participant)."))
+                       "Totals: " + totals(st["robustness_totals"]) + ". The Wilson intervals treat "
+                       "every environment attempt as independent; attempts of one skill are not, so "
+                       "they are narrower than the uncertainty about the condition (the per-skill "
+                       "tests below take one value per participant)."))
         if "task_robustness_totals" in st:
-            tt = st["task_robustness_totals"]
             b.append(("p", "Task-valid successes (the skill plans and its planned execution does "
-                           "the task): " + "; ".join(
-                               f"{tt[c]['mode']} {tt[c]['successes']}/{tt[c]['total']} "
-                               f"({_num(tt[c]['percent'], 1)} %, Wilson 95 % CI "
-                               f"{_num(tt[c]['ci95_percent'][0], 1)} to "
-                               f"{_num(tt[c]['ci95_percent'][1], 1)} %)" for c in order) + "."))
+                           "the task): " + totals(st["task_robustness_totals"]) + "."))
         for key in ("env_successes", "env_task_successes"):
             if key in st["measures"]:
                 b.append(("h3", st["measures"][key]))
