@@ -79,8 +79,9 @@ def check_measures(data: StudyData, measures: Sequence[str] | None) -> list[str]
     """The measures to analyse; AnalysisInputError naming a measure that has no data at all."""
     t = data.table
     if not len(t):
-        raise AnalysisInputError(f"{data.source}: no participant x condition row could be read "
-                                 "(see the problems above); nothing to analyse")
+        why = "; ".join(str(p) for p in data.problems[:5]) + ("; ..." if len(data.problems) > 5 else "")
+        raise AnalysisInputError(f"{data.source}: no participant x condition row could be read"
+                                 + (f" ({why})" if why else "") + "; nothing to analyse")
     design = data.design
     known = [m.key for m in design.measures()] + ["env_successes", "env_task_successes", "preference"]
     asked = list(measures) if measures else None

@@ -52,7 +52,9 @@ class SkillFormatError(ValueError):
 
     def __init__(self, where: str, field: str, problem: str, fix: str):
         self.where, self.field, self.problem, self.fix = where, field, problem, fix
-        super().__init__(f"{where}: field '{field}': {problem}. Fix: {fix}")
+        # a place in the file ("(line 3, column 9)") rather than a field name is said as a place
+        at = field[1:-1] if field.startswith("(") and field.endswith(")") else f"field '{field}'"
+        super().__init__(f"{where}: {at}: {problem}. Fix: {fix}")
 
 
 def _vector(value: Any, n: int, where: str, field: str) -> np.ndarray:
