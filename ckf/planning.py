@@ -32,7 +32,7 @@ import numpy as np
 from ckf import robot
 from ckf.kfgeom import matrices as _matrices
 from ckf.scenes import Scene, build_scene
-from ckf.skill import CKeyframe, Skill, angle_between
+from ckf.skill import CKeyframe, Skill
 from ckf.tasks import TaskSpec
 
 OUTSIDE_WORKSPACE = "outside_workspace"
@@ -305,6 +305,7 @@ class Planner:
         """Collision-free IK solutions inside the keyframe's box; (solutions, detail, a goal point)."""
         cfg = self.config
         kin = self.kin
+        kin.set_hand(travel_hand)
         quat = np.asarray(kf.orientation, float)
         solutions: list[np.ndarray] = []
         first_point = None
@@ -321,6 +322,8 @@ class Planner:
         # = kf.sample(batch, rng) and kf.contains(p) with the box rotation computed once
         points = kf.center + (rng.uniform(-1.0, 1.0, size=(batch, 3)) * kf.half_extents) @ rot.T  # = kfgeom.sample
         half_tol = kf.half_extents + 1e-9
+        # what the compiled IK checks a solution against: in the box, orientation within tolerance
+        box = np.concatenate([kf.center, rot.ravel(), half_tol, [cfg.rot_tol + 1e-9]])
         points = np.vstack([kf.center[None, :], points])  # try the centre first
         points = points[self.reachable_mask(kf, points)]
         seeds_random = rng.uniform(kin.lower, kin.upper, size=(cfg.max_ik_attempts, 6))
@@ -335,25 +338,25 @@ class Planner:
                 sq = solutions[-1]
             else:
                 sq = seeds_random[attempts % len(seeds_random)]
-            for sq in (sq,):
-                attempts += 1
-                r = _ik(kin, p, quat, sq, cfg.ik_max_iter, pos_tol, cfg.rot_tol)
-                if not r.success:
-                    continue
-                converged += 1
-                tool_pos, tool_quat = kin.fk(r.qpos)
-                inside = bool(np.all(np.abs((tool_pos - kf.center) @ rot) <= half_tol))
-                if not (inside and angle_between(tool_quat, quat) <= cfg.rot_tol + 1e-9):
-                    outside += 1
-                    continue
+            attempts += 1
+            q, ok, inside = _ik_in_box(kin, p, quat, sq, box, cfg.ik_max_iter, pos_tol, cfg.rot_tol)
+            if not ok:
+                continue
+            converged += 1
+            if not inside:
+                outside += 1
+                continue
+            # collision-free with the hand as it travels (set above) and as it will be after the
+            # keyframe's hand action (one check when the hand does not change)
+            free = not kin.in_collision(q)
+            if free and kf.hand != travel_hand:
                 kin.set_hand(kf.hand)
-                free_after = not kin.in_collision(r.qpos)
+                free = not kin.in_collision(q)
                 kin.set_hand(travel_hand)
-                if free_after and not kin.in_collision(r.qpos):
-                    if all(np.abs(r.qpos - s).max() > 1e-2 for s in solutions):
-                        solutions.append(r.qpos)
-                        if first_point is None:
-                            first_point = [float(x) for x in p]
+            if free and all(np.abs(q - s).max() > 1e-2 for s in solutions):
+                solutions.append(q)
+                if first_point is None:
+                    first_point = [float(x) for x in p]
         if len(points) == 0:
             detail = "no sampled point of the box is within the arm's reach"
         elif converged == 0:
@@ -475,22 +478,22 @@ _IK_MEMO: dict[tuple, tuple] = {}
 _IK_MEMO_MAX = 50_000  # ~30 MB at most
 
 
-def _ik(kin: robot.Kinematics, p: np.ndarray, quat: np.ndarray, seed_q: np.ndarray, max_iter: int,
-        pos_tol: float, rot_tol: float) -> robot.IKResult:
-    """kin.ik, memoised process-wide on its exact inputs. IK depends only on the arm's
+def _ik_in_box(kin: robot.Kinematics, p: np.ndarray, quat: np.ndarray, seed_q: np.ndarray, box: np.ndarray,
+               max_iter: int, pos_tol: float, rot_tol: float) -> tuple[np.ndarray, bool, bool]:
+    """kin.ik_in_box, memoised process-wide on its exact inputs. IK depends only on the arm's
     kinematics, identical in every scene of the study (obstacles are geoms of a fixed body; the
     finger joints do not move the tool site), so a call repeated in another scene or another
     evaluation is answered from the memo with the same bits (tested)."""
-    key = (np.asarray(p, float).tobytes(), np.asarray(quat, float).tobytes(),
-           np.asarray(seed_q, float).tobytes(), int(max_iter), float(pos_tol), float(rot_tol))
+    key = (p.tobytes(), quat.tobytes(), np.asarray(seed_q, float).tobytes(), box.tobytes(), max_iter, pos_tol,
+           rot_tol)
     hit = _IK_MEMO.get(key)
     if hit is not None:
-        return robot.IKResult(hit[0].copy(), *hit[1:])
-    r = kin.ik(p, quat, seed_q, max_iter=max_iter, pos_tol=pos_tol, rot_tol=rot_tol)
+        return hit[0].copy(), hit[1], hit[2]
+    q, ok, inside = kin.ik_in_box(p, quat, seed_q, box, max_iter=max_iter, pos_tol=pos_tol, rot_tol=rot_tol)
     if len(_IK_MEMO) >= _IK_MEMO_MAX:
         _IK_MEMO.clear()
-    _IK_MEMO[key] = (r.qpos.copy(), r.success, r.pos_error, r.rot_error, r.iterations)
-    return r
+    _IK_MEMO[key] = (q.copy(), ok, inside)
+    return q, ok, inside
 
 
 def clear_ik_memo() -> None:

@@ -71,6 +71,9 @@ class IKResult:
     pos_error: float
     rot_error: float
     iterations: int
+    #: the tool pose at qpos as the IK computed it (successful compiled calls; else None)
+    tool_pos: np.ndarray | None = None
+    tool_quat: np.ndarray | None = None
 
 
 class Kinematics:
@@ -95,6 +98,7 @@ class Kinematics:
         self._unlimited = np.array([not model.jnt_limited[j] for j in self.joint_ids])
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
+        self._chain = None  # ckf.chain_ik.Chain, built on the first ik()
         self.n_checks = 0
 
     # -- state ------------------------------------------------------------------------------
@@ -142,7 +146,44 @@ class Kinematics:
     def ik(self, pos: np.ndarray, quat: np.ndarray, seed_q: np.ndarray, *, max_iter: int = 60,
            pos_tol: float = 2e-3, rot_tol: float = 0.02, damping: float = 1e-3,
            rot_weight: float = 0.5, stall_window: int = 10, stall_ratio: float = 0.9) -> IKResult:
-        """Damped least squares from one seed; joints 2 and 3 (the limited ones) are clamped.
+        """Damped least squares from one seed, compiled (ckf.chain_ik): the algorithm of
+        `ik_mujoco` below, ~40x faster a call; results agree with it to rounding."""
+        chain = self._chain if self._chain is not None else self._build_chain()
+        q, ok, pe, re, its, tool_pos, tool_quat = chain.ik(pos, quat, seed_q, max_iter, pos_tol, rot_tol,
+                                                                 damping, rot_weight, stall_window, stall_ratio)
+        return IKResult(self.wrap(q), ok, pe, re, its, tool_pos, tool_quat)
+
+    def ik_in_box(self, pos: np.ndarray, quat: np.ndarray, seed_q: np.ndarray, box: np.ndarray, *,
+                  max_iter: int = 60, pos_tol: float = 2e-3, rot_tol: float = 0.02) -> tuple[np.ndarray, bool, bool]:
+        """`ik`, and whether the tool it reached lies in a c-keyframe's box with the orientation
+        within tolerance: (wrapped q, converged, converged and inside), in one compiled call (the
+        planner's goal sampling; `box` = centre, row-major rotation, half extents, angle tolerance)."""
+        chain = self._chain if self._chain is not None else self._build_chain()
+        q, ok, inside = chain.ik_in_box(np.asarray(pos, float), np.asarray(quat, float), seed_q, box, int(max_iter),
+                                        float(pos_tol), float(rot_tol), 1e-3, 0.5, 10, 0.9)
+        return self.wrap(q), ok, inside
+
+    def prepare_ik(self) -> None:
+        """Load (or compile) the compiled IK now: a process that forks workers does this first, so
+        that they inherit it instead of each paying numba's import and cache load (~0.5 s)."""
+        q = np.zeros(6)
+        box = np.zeros(16)
+        self.ik_in_box(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), q, box, max_iter=1)
+        self.ik(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), q, max_iter=1)
+
+    def _build_chain(self):
+        from ckf.chain_ik import Chain
+
+        self._chain = Chain.from_model(self.model, self.site_id, self.joint_ids, self.lower, self.upper,
+                                       ~self._unlimited)
+        return self._chain
+
+    def ik_mujoco(self, pos: np.ndarray, quat: np.ndarray, seed_q: np.ndarray, *, max_iter: int = 60,
+                  pos_tol: float = 2e-3, rot_tol: float = 0.02, damping: float = 1e-3,
+                  rot_weight: float = 0.5, stall_window: int = 10, stall_ratio: float = 0.9) -> IKResult:
+        """The reference IK on MuJoCo's own kinematics (mj_kinematics, mj_jacSite) through the
+        Python bindings: what `ik` computes, kept to test it against and as the benchmark's
+        baseline. Damped least squares from one seed; joints 2 and 3 (the limited ones) are clamped.
 
         Gives up early when the error (position + 0.1 m/rad x orientation) has not shrunk by
         `1 - stall_ratio` over the last `stall_window` iterations: a call that stalls like this
