@@ -1,5 +1,7 @@
-"""IK: our damped least squares (`ckf.robot.Kinematics.ik`) against dm_control's
-`qpos_from_site_pose`, the solver the project was meant to use, on the same targets.
+"""IK: our damped least squares compiled (`ckf.robot.Kinematics.ik`, ckf.chain_ik), the same
+algorithm on MuJoCo's kinematics through the bindings (`Kinematics.ik_mujoco`, the reference)
+and dm_control's `qpos_from_site_pose`, the solver the project was meant to use, on the same
+targets.
 
 Run on demand: `python benchmarks/ik.py`. Targets are tool poses of random collision-free
 configurations of the platter scene (so every target is reachable); each solver starts from the
@@ -47,6 +49,11 @@ def main(n: int = 60) -> None:
         r = kin.ik(pos, quat, home)
         return time.perf_counter() - t, r.qpos
 
+    def reference(pos, quat):
+        t = time.perf_counter()
+        r = kin.ik_mujoco(pos, quat, home)
+        return time.perf_counter() - t, r.qpos
+
     def dm(pos, quat):
         physics.data.qpos[kin.qpos_adr] = home
         t = time.perf_counter()
@@ -54,7 +61,9 @@ def main(n: int = 60) -> None:
                                 tol=1e-6, max_steps=100, inplace=False)
         return time.perf_counter() - t, r.qpos[kin.qpos_adr]
 
-    for name, solve in (("ckf DLS", ours), ("dm_control qpos_from_site_pose", dm)):
+    kin.prepare_ik()  # numba's compile or cache load is a one-off, not part of a call
+    for name, solve in (("ckf DLS on MuJoCo (reference)", reference), ("ckf DLS compiled", ours),
+                        ("dm_control qpos_from_site_pose", dm)):
         times, ok = [], 0
         for pos, quat in goals:
             dt, q = solve(pos, quat)
@@ -62,10 +71,10 @@ def main(n: int = 60) -> None:
             p, o = scene.tool_pose(q)
             ok += np.linalg.norm(p - pos) < 2e-3 and angle_between(o, quat) < 0.02
         med = float(np.median(times))
-        if name == "ckf DLS":
+        if name.endswith("(reference)"):
             base = med
-        print(f"{name:32s} median {med * 1e3:6.2f} ms  p90 {np.percentile(times, 90) * 1e3:6.2f} ms  "
-              f"success {ok}/{n}  time ratio to ckf {med / base:.2f}")
+        print(f"{name:32s} median {med * 1e3:6.3f} ms  p90 {np.percentile(times, 90) * 1e3:6.3f} ms  "
+              f"success {ok}/{n}  time ratio to the reference {med / base:.2f}")
 
 
 if __name__ == "__main__":

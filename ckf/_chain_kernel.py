@@ -207,12 +207,15 @@ def ik(body_pos, body_quat, joint, jnt_axis, jnt_pos, qpos0, site_pos, site_quat
 def ik_in_box(body_pos, body_quat, joint, jnt_axis, jnt_pos, qpos0, site_pos, site_quat, limited, lower,
               upper, target, target_quat, q, max_iter, pos_tol, rot_tol, damping, rot_weight, stall_window,
               stall_ratio, box, out):
-    """ik, then whether the reached tool point lies in the oriented box and its orientation within
+    """ik with q wrapped, then whether the reached tool point lies in the oriented box and its orientation within
     rot_tol of the target (box = centre (3), rotation matrix row-major (9), half extents + margin
     (3), the orientation tolerance + margin); out[10] = 1.0 when both hold."""
     its = ik(body_pos, body_quat, joint, jnt_axis, jnt_pos, qpos0, site_pos, site_quat, limited, lower, upper,
              target, target_quat, q, max_iter, pos_tol, rot_tol, damping, rot_weight, stall_window, stall_ratio,
              out)
+    for c in range(6):  # the unlimited joints into [-pi, pi), as Kinematics.wrap (Python's float %)
+        if not limited[c]:
+            q[c] = (q[c] + math.pi) % (2 * math.pi) - math.pi
     out[10] = 0.0
     if out[0] > 0.5:
         dx, dy, dz = out[3] - box[0], out[4] - box[1], out[5] - box[2]

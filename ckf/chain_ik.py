@@ -113,7 +113,7 @@ class Chain:
 
     def ik_in_box(self, pos, quat, seed_q, box, max_iter: int, pos_tol: float, rot_tol: float, damping: float,
                   rot_weight: float, stall_window: int, stall_ratio: float) -> tuple[np.ndarray, bool, bool]:
-        """(q not wrapped, converged, converged with the tool in the box and its orientation within
+        """(q wrapped as Kinematics.wrap does, converged, converged with the tool in the box and its orientation within
         the tolerance): `box` as _chain_kernel.ik_in_box reads it."""
         k = kernel()
         q = np.array(seed_q, dtype=float)

@@ -125,11 +125,33 @@ class IncrementalEvaluator:
             self.config = dataclasses.replace(self.config, goal_seed=self.seed)
         self.scenes = [build_scene(self.task, e.obstacles) for e in self.environments]
         self.caches = [SceneCache() for _ in self.scenes]
+        self._regions: tuple[tuple, list] = ((), [])  # (skill key, RegionResult per scene)
 
-    def evaluate(self, skill: Skill) -> RobustnessResult:
-        """The skill's result in every environment (the same as a full evaluation)."""
-        return RobustnessResult(skill.name, skill.content_hash(), self.task.name, self.seed,
-                                tuple(self.evaluate_scene(skill, i) for i in range(len(self.scenes))))
+    def evaluate(self, skill: Skill, superseded=None) -> RobustnessResult | None:
+        """The skill's result in every environment (the same as a full evaluation). The task
+        checks of all scenes run together once every scene is planned (ckf.task_check's
+        region_fractions / check_plans); `superseded()`, asked after each scene's plan, can
+        stop the evaluation early (then None)."""
+        from ckf.robustness import plan_tool_paths, start_tool_pose
+        from ckf.task_check import check_plans, needs_paths
+
+        plans = []
+        for i in range(len(self.scenes)):
+            plans.append(self._plan(skill, i))
+            if superseded is not None and superseded():
+                return None
+        path_task = needs_paths(self.task)
+        paths = [plan_tool_paths(sc, p) if path_task and p.success else None for sc, p in zip(self.scenes, plans)]
+        verdicts = check_plans(self.task, plans, start_tool_pose(self.scenes[0]),
+                               [sc.obstacles for sc in self.scenes], paths)
+        return RobustnessResult(skill.name, skill.content_hash(), self.task.name, self.seed, tuple(
+            environment_result(e.name, skill, plan, sc, self.seed, i, region=self._region(skill, i), verdict=v)
+            for i, (e, sc, plan, v) in enumerate(zip(self.environments, self.scenes, plans, verdicts))))
+
+    def _plan(self, skill: Skill, index: int):
+        cache = self.caches[index]
+        return plan_with(skill, self.scenes[index], cache.goals, cache.segment, seed=planning_seed(self.seed, index),
+                         config=self.config)
 
     def iter_scenes(self, skill: Skill, order: Sequence[int] | None = None):
         """(scene index, EnvironmentResult) one scene at a time, so a caller can show the score
@@ -140,10 +162,23 @@ class IncrementalEvaluator:
 
     def evaluate_scene(self, skill: Skill, index: int) -> EnvironmentResult:
         """One environment's result (scenes are independent: callers may interleave them)."""
-        scene, cache = self.scenes[index], self.caches[index]
-        seed = planning_seed(self.seed, index)
-        plan = plan_with(skill, scene, cache.goals, cache.segment, seed=seed, config=self.config)
-        return environment_result(self.environments[index].name, skill, plan, scene, self.seed, index)
+        plan = self._plan(skill, index)
+        return environment_result(self.environments[index].name, skill, plan, self.scenes[index], self.seed, index,
+                                  region=self._region(skill, index))
+
+    def _region(self, skill: Skill, index: int):
+        """The goal region's result of the skill in scene `index`: computed for every scene at
+        once on the skill's first scene (ckf.task_check.region_fractions), kept for the rest."""
+        from ckf.robustness import region_rng, start_tool_pose
+        from ckf.task_check import region_fractions
+
+        key = tuple(keyframe_key(k) for k in skill.keyframes)
+        if self._regions[0] != key:
+            self._regions = (key, region_fractions(
+                self.task, skill, start_tool_pose(self.scenes[0]),
+                [region_rng(self.seed, i) for i in range(len(self.scenes))],
+                obstacles=[sc.obstacles for sc in self.scenes]))
+        return self._regions[1][index]
 
     def stats(self) -> CacheStats:
         total = CacheStats()

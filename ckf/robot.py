@@ -159,9 +159,8 @@ class Kinematics:
         within tolerance: (wrapped q, converged, converged and inside), in one compiled call (the
         planner's goal sampling; `box` = centre, row-major rotation, half extents, angle tolerance)."""
         chain = self._chain if self._chain is not None else self._build_chain()
-        q, ok, inside = chain.ik_in_box(np.asarray(pos, float), np.asarray(quat, float), seed_q, box, int(max_iter),
-                                        float(pos_tol), float(rot_tol), 1e-3, 0.5, 10, 0.9)
-        return self.wrap(q), ok, inside
+        return chain.ik_in_box(np.asarray(pos, float), np.asarray(quat, float), seed_q, box, int(max_iter),
+                               float(pos_tol), float(rot_tol), 1e-3, 0.5, 10, 0.9)
 
     def prepare_ik(self) -> None:
         """Load (or compile) the compiled IK now: a process that forks workers does this first, so

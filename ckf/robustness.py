@@ -224,15 +224,21 @@ def plan_tool_paths(scene, plan) -> list:
     return out
 
 
-def environment_result(env_name: str, skill: Skill, plan, scene, seed: int, env_index: int) -> EnvironmentResult:
-    """One environment's result from a skill's plan there: planning outcome + task outcome."""
+def environment_result(env_name: str, skill: Skill, plan, scene, seed: int, env_index: int,
+                       region: Any = None, verdict: Any = None) -> EnvironmentResult:
+    """One environment's result from a skill's plan there: planning outcome + task outcome
+    (`region`, `verdict`: the goal region's RegionResult and the plan's TaskVerdict if computed
+    already, by ckf.task_check.region_fractions / check_plans)."""
     from ckf.task_check import assess, needs_paths
 
     fk = plan.failed_keyframe
     detail = "" if fk is None else plan.keyframes[-1].reason_detail
-    paths = plan_tool_paths(scene, plan) if plan.success and needs_paths(scene.task) else None
-    t = assess(scene.task, skill, plan, start_tool_pose(scene), region_rng(seed, env_index),
-               obstacles=scene.obstacles, paths=paths)
+    paths = None
+    if plan.success and verdict is None and needs_paths(scene.task):
+        paths = plan_tool_paths(scene, plan)
+    t = assess(scene.task, skill, plan, start_tool_pose(scene), None if region is not None else
+               region_rng(seed, env_index), obstacles=scene.obstacles, paths=paths, region=region,
+               verdict=verdict)
     return EnvironmentResult(env_name, plan.success, plan.reason, fk, detail, plan.planning_time_s,
                              t.done, t.fraction, t.reason, None if t.done else t.keyframe)
 

@@ -1059,6 +1059,38 @@ def check_plan(task: TaskSpec | str, plan, start_position: Sequence[float],
     return check_poses(task, start_position, plan_poses(plan), obstacles=obstacles, paths=paths)
 
 
+def check_plans(task: TaskSpec | str, plans: Sequence, start_position: Sequence[float],
+                obstacles: Sequence[Sequence[SceneObject]] | None = None,
+                paths: Sequence[Sequence[np.ndarray] | None] | None = None) -> list[TaskVerdict]:
+    """`check_plan` of several plans (one per scene: obstacles[s], paths[s]). Successful plans
+    through the same hand actions are followed in one World when the goal depends neither on
+    the scene's obstacles nor on the path (as region_fractions: the same verdicts, tested)."""
+    task = get_task(task)
+    obstacles = [()] * len(plans) if obstacles is None else list(obstacles)
+    paths = [None] * len(plans) if paths is None else list(paths)
+    cls = GOAL_CHECKERS[task.goal.kind]
+    out: list[TaskVerdict | None] = [None] * len(plans)
+    groups: dict[tuple, list[int]] = {}
+    for s, plan in enumerate(plans):
+        if not plan.success or cls.USES_OBSTACLES or cls.USES_PATH:
+            out[s] = check_plan(task, plan, start_position, obstacles[s], paths[s])
+        else:
+            groups.setdefault(tuple(k.hand for k in plan.keyframes), []).append(s)
+    for hands, members in groups.items():
+        if len(members) == 1:
+            s = members[0]
+            out[s] = check_plan(task, plans[s], start_position, obstacles[s], paths[s])
+            continue
+        poses = [plan_poses(plans[s]) for s in members]
+        world = World(task, start_position, len(members), "open", ())
+        for i, hand in enumerate(hands):
+            world.step(i, np.array([p[i].position for p in poses]), np.array([p[i].matrix for p in poses]), hand)
+        ch = world.finish()
+        for j, s in enumerate(members):
+            out[s] = _verdict(ch, j)
+    return out
+
+
 def region_fraction(task: TaskSpec | str, skill: Skill, start_position: Sequence[float],
                     rng: np.random.Generator, n: int = REGION_SAMPLES,
                     obstacles: Sequence[SceneObject] = ()) -> RegionResult:
@@ -1071,15 +1103,44 @@ def region_fraction(task: TaskSpec | str, skill: Skill, start_position: Sequence
     world = World(task, start_position, n, "open", obstacles)
     for i, k in enumerate(kfs):
         world.step(i, kfgeom.sample(k, n, rng), kfgeom.matrices(k)[1], k.hand)
+    return _region_result(world.finish(), 0, n)
+
+
+def region_fractions(task: TaskSpec | str, skill: Skill, start_position: Sequence[float],
+                     rngs: Sequence[np.random.Generator], n: int = REGION_SAMPLES,
+                     obstacles: Sequence[Sequence[SceneObject]] | None = None) -> list[RegionResult]:
+    """`region_fraction` of one skill in several scenes (generator rngs[s], obstacles[s]).
+
+    A goal whose checker does not take the scene's obstacles is the same check in every scene
+    (only the draws differ), so all scenes' samples are followed in one World: the numpy work
+    of 15 scenes costs about that of one. Every sample's draws and verdict are those of one call
+    per scene (each generator draws its keyframes' samples in the same order; the World treats
+    samples independently), tested. A checker that takes obstacles runs scene by scene."""
+    task = get_task(task)
+    obstacles = [()] * len(rngs) if obstacles is None else list(obstacles)
+    kfs = skill.keyframes
+    if GOAL_CHECKERS[task.goal.kind].USES_OBSTACLES or not kfs or n <= 0 or len(rngs) < 2:
+        return [region_fraction(task, skill, start_position, r, n, obs) for r, obs in zip(rngs, obstacles)]
+    world = World(task, start_position, n * len(rngs), "open", ())
+    for i, k in enumerate(kfs):
+        world.step(i, np.concatenate([kfgeom.sample(k, n, r) for r in rngs]), kfgeom.matrices(k)[1], k.hand)
     ch = world.finish()
-    ok = int(ch.ok.sum())
+    return [_region_result(ch, s * n, n) for s in range(len(rngs))]
+
+
+def _region_result(ch: GoalChecker, lo: int, n: int) -> RegionResult:
+    """The RegionResult of samples lo .. lo+n-1 of a finished checker."""
+    sl = slice(lo, lo + n)
+    ok_s = ch.ok[sl]
+    ok = int(ok_s.sum())
     if ok == n:
         return RegionResult(1.0, n, n, "", None)
-    fail = ~ch.ok
-    codes, counts = np.unique(ch.code[fail], return_counts=True)
+    fail = ~ok_s
+    code_s, kf_s = ch.code[sl], ch.kf[sl]
+    codes, counts = np.unique(code_s[fail], return_counts=True)
     top = int(codes[np.argmax(counts)])
-    j = int(np.nonzero(fail & (ch.code == top))[0][0])
-    kfs_top = ch.kf[fail & (ch.code == top)]
+    j = lo + int(np.nonzero(fail & (code_s == top))[0][0])
+    kfs_top = kf_s[fail & (code_s == top)]
     kfs_top = kfs_top[kfs_top >= 0]
     worst = int(np.bincount(kfs_top).argmax()) if len(kfs_top) else None
     _, kind = ch.text(j)
@@ -1098,13 +1159,17 @@ class TaskOutcome:
 
 
 def assess(task: TaskSpec | str, skill: Skill, plan, start_position: Sequence[float],
-           rng: np.random.Generator, n: int = REGION_SAMPLES,
-           obstacles: Sequence[SceneObject] = (), paths: Sequence[np.ndarray] | None = None) -> TaskOutcome:
-    """The task outcome of a skill's plan in one environment (`rng` draws the goal samples)."""
-    region = region_fraction(task, skill, start_position, rng, n, obstacles)
+           rng: np.random.Generator | None, n: int = REGION_SAMPLES,
+           obstacles: Sequence[SceneObject] = (), paths: Sequence[np.ndarray] | None = None,
+           region: RegionResult | None = None, verdict: TaskVerdict | None = None) -> TaskOutcome:
+    """The task outcome of a skill's plan in one environment (`rng` draws the goal samples;
+    or `region` / `verdict`, the goal region's result and the plan's check computed already,
+    by region_fractions / check_plans)."""
+    if region is None:
+        region = region_fraction(task, skill, start_position, rng, n, obstacles)
     if not plan.success:
         return TaskOutcome(False, region.fraction, f"did not plan ({plan.reason})", plan.failed_keyframe)
-    v = check_plan(task, plan, start_position, obstacles, paths)
+    v = verdict if verdict is not None else check_plan(task, plan, start_position, obstacles, paths)
     if not v.done:
         at = "" if v.keyframe is None else f" at c-keyframe {v.keyframe + 1}"
         return TaskOutcome(False, region.fraction, f"the planned motion{at}: {v.reason}", v.keyframe)

@@ -63,7 +63,7 @@ def test_ik_in_box_flags_solutions_as_the_planner_checks_them(scene):
         target = centre + rot @ (half * rng.uniform(-1.0, 1.0, 3))  # near a face: IK's 2 mm may leave it
         q, ok, inside = kin.ik_in_box(target, quat, seed, box)
         ref = kin.ik(target, quat, seed)
-        assert ok == ref.success and np.abs(q - ref.qpos).max() < 1e-12
+        assert ok == ref.success and q.tobytes() == ref.qpos.tobytes()  # (the wrap in the kernel too)
         if ok:
             p, o = kin.fk(q)
             expect = bool(np.all(np.abs((p - centre) @ rot) <= half + 1e-9)) and angle_between(o, quat) <= 0.02 + 1e-9

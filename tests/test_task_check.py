@@ -132,6 +132,42 @@ def test_region_fraction_giant_box_scores_below_natural():
     assert g.fraction < 0.2 and g.reason
 
 
+@pytest.mark.parametrize("task", TASKS)
+def test_region_fractions_of_many_scenes_at_once_equal_one_call_per_scene(task):
+    """region_fractions follows all scenes' samples in one World (goals without obstacles): the
+    same RegionResult, reason and keyframe included, as region_fraction scene by scene."""
+    from ckf.environments import load_environments
+    from ckf.planning import skill_from_natural
+
+    envs = load_environments(task)[:6]
+    obstacles = [e.obstacles for e in envs]
+    for scale in (0.3, 1.0, 2.5, 6.0):
+        skill = skill_from_natural(task, scale=scale)
+        batched = T.region_fractions(task, skill, START, [np.random.default_rng([s, 16]) for s in range(6)],
+                                     obstacles=obstacles)
+        single = [T.region_fraction(task, skill, START, np.random.default_rng([s, 16]), obstacles=obs)
+                  for s, obs in enumerate(obstacles)]
+        assert batched == single
+
+
+@pytest.mark.parametrize("task", TASKS)
+def test_check_plans_of_many_scenes_at_once_equal_one_check_per_plan(task):
+    from ckf.environments import load_environments
+    from ckf.planning import plan_skill, skill_from_natural
+    from ckf.robustness import plan_tool_paths, start_tool_pose
+    from ckf.scenes import build_scene
+
+    scenes = [build_scene(task, e.obstacles) for e in load_environments(task)[:5]]
+    start = start_tool_pose(scenes[0])
+    for scale in (0.5, 2.0):
+        plans = [plan_skill(skill_from_natural(task, scale=scale), sc, seed=s) for s, sc in enumerate(scenes)]
+        paths = [plan_tool_paths(sc, p) if T.needs_paths(task) and p.success else None for sc, p in zip(scenes, plans)]
+        obstacles = [sc.obstacles for sc in scenes]
+        single = [T.check_plan(task, p, start, obs, pa) for p, obs, pa in zip(plans, obstacles, paths)]
+        assert T.check_plans(task, plans, start, obstacles, paths) == single
+        assert any(p.success for p in plans)
+
+
 def test_every_task_states_a_goal_with_a_checker():
     for t in TASKS.values():
         assert t.goal is not None and t.goal.kind in T.GOAL_CHECKERS

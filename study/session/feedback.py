@@ -275,12 +275,11 @@ class FeedbackMonitor:
         else:
             t, c = time.perf_counter(), time.process_time()
             rows = self._pool_rows(task, skill, superseded)
-            if rows is None:  # no pool (yet): evaluate here, one scene at a time
-                rows = []
-                for _, row in fb.evaluator.iter_scenes(skill):
-                    rows.append(row)
-                    if superseded is not None and superseded():
-                        raise _Superseded
+            if rows is None:  # no pool (yet): evaluate here (stops between scenes if superseded)
+                rr = fb.evaluator.evaluate(skill, superseded)
+                if rr is None:
+                    raise _Superseded
+                rows = list(rr.results)
             workers_cpu = self._pools[task].last_cpu_s if self._last_from_pool else 0.0
             rr = RobustnessResult(skill.name, skill.content_hash(), fb.task.name, fb.evaluator.seed, tuple(rows))
             result = summarise(rr, time.perf_counter() - t, time.process_time() - c + workers_cpu)

@@ -49,6 +49,7 @@ class World:
         self.model = m = self.scene_obj.model
         self.data = mujoco.MjData(m)
         self.kin = robot.Kinematics(m, self.data)
+        self.kin.prepare_ik()  # the compiled IK loaded now, not on the participant's first drag
         self.api = scene_api
         self.arm_bodies: list[int] = []
         self.frames: dict[int, object] = {}
