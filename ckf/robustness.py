@@ -135,14 +135,14 @@ class RobustnessResult:
 
 #: Modules whose code decides a planning outcome (with the stored environment file, hashed by
 #: the analysis' cache, and the libraries' versions below).
-_EVALUATOR_MODULES = ("planning", "robot", "scenes", "tasks", "robustness", "skill", "task_check",
-                      "environments", "kfgeom", "physics_check")
+_EVALUATOR_MODULES = ("planning", "robot", "chain_ik", "_chain_kernel", "scenes", "tasks", "robustness", "skill",
+                      "task_check", "environments", "kfgeom", "physics_check")
 
 
 def evaluator_fingerprint() -> str:
     """A hash of everything besides the skill and the environment set that decides an outcome:
     the source of the planning modules, the default PlannerConfig and the versions of MuJoCo,
-    OMPL and dm_control. Any change gives a new value, so caches keyed by it never serve
+    OMPL, dm_control and numba. Any change gives a new value, so caches keyed by it never serve
     results of an older planner."""
     import hashlib
     import importlib.metadata as md
@@ -155,7 +155,7 @@ def evaluator_fingerprint() -> str:
     for name in _EVALUATOR_MODULES:
         h.update(name.encode() + b"\0" + (here / f"{name}.py").read_bytes())
     h.update(repr(PlannerConfig()).encode())
-    for dist in ("mujoco", "ompl", "dm_control"):
+    for dist in ("mujoco", "ompl", "dm_control", "numba"):
         try:
             h.update(f"{dist}={md.version(dist)}".encode())
         except md.PackageNotFoundError:

@@ -137,7 +137,9 @@ def describe_os_error(e: OSError, args) -> str:
 
 
 #: Code a stop signal must not interrupt: the log writer mid-record, the MCAP library, an import.
-CRITICAL_CODE = ("/study/log/", "/mcap/", "importlib", "/study/log.py")
+#: Code a stop must not raise into: the log's writers, imports (a C extension turns the interrupt
+#: into "ImportError: initialization failed") and numba's compiler and cache (llvmlite).
+CRITICAL_CODE = ("/study/log/", "/mcap/", "importlib", "/study/log.py", "/numba/", "/llvmlite/")
 RETRY_S = 0.05
 #: The stop signal received during this `main` call, if any.
 _STOP: dict[str, int] = {}
@@ -146,7 +148,9 @@ _STOP: dict[str, int] = {}
 def _in_critical_section(frame) -> bool:
     while frame is not None:
         name = frame.f_code.co_filename.replace("\\", "/")
-        if any(part in name for part in CRITICAL_CODE):
+        # ... nor into a finalizer: Python prints an exception raised in __del__ as "Exception
+        # ignored" and goes on, so the stop would be lost (seen in llvmlite's ObjectRef.__del__)
+        if frame.f_code.co_name == "__del__" or any(part in name for part in CRITICAL_CODE):
             return True
         frame = frame.f_back
     return False

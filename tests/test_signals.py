@@ -134,3 +134,27 @@ def test_a_stop_a_library_wrapped_in_its_own_error_still_exits_as_the_signal(cap
         cli._STOP.clear()
         assert cli._ended_by(e, None) == 128 + signal.SIGTERM
     assert "stopped by SIGTERM" in capsys.readouterr().err
+
+
+def test_a_stop_arriving_in_a_finalizer_waits_instead_of_being_lost():
+    """Python prints an exception raised in __del__ as "Exception ignored" and goes on: a SIGTERM
+    landing in llvmlite's ObjectRef.__del__ was lost that way (the CLI printed a traceback). The
+    CLI's handler defers a stop whose frame is inside a finalizer or numba's/llvmlite's code."""
+    import inspect
+
+    from study import cli
+
+    seen = {}
+
+    class Finalized:
+        def __del__(self):
+            seen["del"] = cli._in_critical_section(inspect.currentframe())
+
+    def plain():
+        return cli._in_critical_section(inspect.currentframe())
+
+    Finalized()
+    assert seen["del"] is True and plain() is False
+    import numba.core.dispatcher as nd
+
+    assert any(part in nd.__file__.replace("\\", "/") for part in cli.CRITICAL_CODE)
