@@ -13,7 +13,8 @@ Prints, with medians (p50) and p90s:
                 fresh loky workers (CKF_WORKERS=loky) and, with --baseline TREE, another
                 checkout, alternated; wall, each process's CPU and the critical path on idle
                 cores (parent CPU + slowest worker's CPU: the wall two free cores would give),
-                serial CPU per evaluation, outcomes against serial evaluation; then, per task,
+                serial CPU per evaluation, outcomes against serial evaluation, and the same table
+                again in each process (warm: scenes built, compiled IK loaded); then, per task,
                 the cells HOME_SEEDED_CONFIG changes against the measure's planner (which
                 live feedback uses, FEEDBACK_CONFIG), listed.
 """
@@ -79,8 +80,18 @@ cpu = {}
 for line in open(log):
     pid, tt = line.split()
     cpu[pid] = max(cpu.get(pid, 0.0), float(tt))
-print(json.dumps({"wall": wall, "imports": imports, "parent_cpu": parent, "worker_cpu": sorted(cpu.values()),
-                  "load": os.getloadavg()[0], "outcomes": [[list(o) for o in r.outcomes()] for r in res]}))
+# warm: the same table again in this process (scenes built, compiled IK loaded, IK memo emptied),
+# as a second table of an analysis runs
+import ckf.planning as planning
+if hasattr(planning, "clear_ik_memo"):
+    planning.clear_ik_memo()
+t = time.perf_counter()
+again = rob.evaluate_many(skills, "platter", n_jobs=2)
+warm = time.perf_counter() - t
+same = [[list(o) for o in r.outcomes()] for r in again] == [[list(o) for o in r.outcomes()] for r in res]
+print(json.dumps({"wall": wall, "warm_wall": warm, "warm_same": same, "imports": imports, "parent_cpu": parent,
+                  "worker_cpu": sorted(cpu.values()), "load": os.getloadavg()[0],
+                  "outcomes": [[list(o) for o in r.outcomes()] for r in res]}))
 """
 
 
@@ -205,7 +216,7 @@ def table(baseline: str | None, rounds: int = 2) -> None:
     scales = np.linspace(0.05, 1.2, 30)
     skills = [skill_from_natural("platter", scale=float(s), name=f"s{i}") for i, s in enumerate(scales)]
     runs: dict[str, list[dict]] = {}
-    trees = [("fork", HERE, "fork"), ("loky", HERE, "loky")] + ([("baseline", baseline, "loky")] if baseline else [])
+    trees = [("fork", HERE, "fork"), ("loky", HERE, "loky")] + ([("baseline", baseline, "fork")] if baseline else [])
     for _ in range(rounds):  # alternated, so that load changes hit every variant alike
         for name, tree, workers in trees:
             runs.setdefault(name, []).append(run_table(tree, workers))
@@ -222,6 +233,9 @@ def table(baseline: str | None, rounds: int = 2) -> None:
         loads = ", ".join(f"{r['load']:.1f}" for r in rs)
         workers = "; ".join(", ".join(f"{x:.2f}" for x in r["worker_cpu"]) for r in rs)
         same = all(r["outcomes"] == serial for r in rs)
+        warm = [r["warm_wall"] for r in rs]
+        print(f"  {name:8s} warm (a second table in the same process) wall {', '.join(f'{w:.2f}' for w in warm)} s "
+              f"(p50 {np.median(warm):.2f}), outcomes as the cold run: {all(r['warm_same'] for r in rs)}")
         print(f"  {name:8s} wall {', '.join(f'{w:.2f}' for w in walls)} s (p50 {np.median(walls):.2f}; "
               f"x{np.median(walls) / ref:.2f} of loky) at load {loads}; parent CPU p50 "
               f"{np.median([r['parent_cpu'] for r in rs]):.2f} s, per-worker CPU {workers} s; critical path on "

@@ -91,7 +91,7 @@ class Chain:
         k = kernel()
         pos, quat = np.empty(3), np.empty(4)
         k.fk_site(self.body_pos, self.body_quat, self.joint, self.jnt_axis, self.jnt_pos, self.qpos0,
-                  self.site_pos, self.site_quat, np.asarray(q, float), pos, quat, np.empty((len(self.joint), 3)),
+                  self.site_pos, self.site_quat, np.ascontiguousarray(q, float), pos, quat, np.empty((len(self.joint), 3)),
                   np.empty((len(self.joint), 3)))
         return pos, quat
 
@@ -100,11 +100,11 @@ class Chain:
         """(q, success, position error, rotation error, iterations, tool position, tool quaternion);
         q is not wrapped (Kinematics.ik wraps it); the tool pose is None when IK failed."""
         k = kernel()
-        q = np.array(seed_q, dtype=float)
+        q = np.array(seed_q, dtype=float)  # a C-contiguous copy (numba compiles once per layout)
         out = np.empty(10)
         its = k.ik(self.body_pos, self.body_quat, self.joint, self.jnt_axis, self.jnt_pos, self.qpos0,
                    self.site_pos, self.site_quat, self.limited, self.lower, self.upper,
-                   np.asarray(pos, float), np.asarray(quat, float), q, int(max_iter), float(pos_tol),
+                   np.ascontiguousarray(pos, float), np.ascontiguousarray(quat, float), q, int(max_iter), float(pos_tol),
                    float(rot_tol), float(damping), float(rot_weight), int(stall_window), float(stall_ratio), out)
         ok = bool(out[0] > 0.5)
         return (q, ok, float(out[1]), float(out[2]), int(its), out[3:6].copy() if ok else None,
@@ -119,9 +119,25 @@ class Chain:
         q = np.array(seed_q, dtype=float)
         out = np.empty(11)
         k.ik_in_box(self.body_pos, self.body_quat, self.joint, self.jnt_axis, self.jnt_pos, self.qpos0,
-                    self.site_pos, self.site_quat, self.limited, self.lower, self.upper, pos, quat, q,
-                    max_iter, pos_tol, rot_tol, damping, rot_weight, stall_window, stall_ratio, box, out)
+                    self.site_pos, self.site_quat, self.limited, self.lower, self.upper,
+                    np.ascontiguousarray(pos, float), np.ascontiguousarray(quat, float), q, int(max_iter),
+                    float(pos_tol), float(rot_tol), float(damping), float(rot_weight), int(stall_window),
+                    float(stall_ratio), np.ascontiguousarray(box, float), out)
         return q, bool(out[0] > 0.5), bool(out[10] > 0.5)
+
+
+def warm() -> None:
+    """Load (or compile) every kernel now, with the argument types the real calls use (C-contiguous
+    float64 arrays, int64 joint indices, a bool mask), so that no numba code runs later: a
+    session loads it before it serves its page (a Ctrl-C landing inside numba's loader could be
+    lost), a parent before it forks its workers."""
+    chain = Chain(np.zeros((6, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (6, 1)), np.arange(6, dtype=np.int64),
+                  np.tile([0.0, 0.0, 1.0], (6, 1)), np.zeros((6, 3)), np.zeros(6), np.zeros(3),
+                  np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(6, np.bool_), -np.ones(6), np.ones(6))
+    target, quat = np.array([0.1, 0.0, 0.0]), np.array([1.0, 0.0, 0.0, 0.0])
+    chain.ik(target, quat, np.zeros(6), 1, 2e-3, 0.02, 1e-3, 0.5, 10, 0.9)
+    chain.ik_in_box(target, quat, np.zeros(6), np.zeros(16), 1, 2e-3, 0.02, 1e-3, 0.5, 10, 0.9)
+    chain.fk(np.zeros(6))
 
 
 def kernel():

@@ -165,10 +165,9 @@ class Kinematics:
     def prepare_ik(self) -> None:
         """Load (or compile) the compiled IK now: a process that forks workers does this first, so
         that they inherit it instead of each paying numba's import and cache load (~0.5 s)."""
-        q = np.zeros(6)
-        box = np.zeros(16)
-        self.ik_in_box(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), q, box, max_iter=1)
-        self.ik(np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), q, max_iter=1)
+        from ckf.chain_ik import warm
+
+        warm()
 
     def _build_chain(self):
         from ckf.chain_ik import Chain

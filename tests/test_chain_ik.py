@@ -76,3 +76,20 @@ def test_chain_refuses_a_model_it_does_not_describe(scene):
     m, kin = scene.model, scene.kin
     with pytest.raises(ValueError, match="arm's hinges"):
         Chain.from_model(m, kin.site_id, kin.joint_ids[:5], kin.lower, kin.upper, ~kin._unlimited)
+
+
+def test_warm_loads_the_kernels_with_the_types_every_caller_uses(scene):
+    """After chain_ik.warm() no numba code runs again (a Ctrl-C landing inside numba's loader
+    could be lost): planning, the hand guide's IK and FK use only the signatures warm() loaded."""
+    from ckf import chain_ik
+    from ckf.planning import plan_skill, skill_from_natural
+
+    chain_ik.warm()
+    k = chain_ik.kernel()
+    before = {f: list(getattr(k, f).signatures) for f in ("ik", "ik_in_box", "fk_site")}
+    assert all(len(v) == 1 for v in before.values())
+    plan_skill(skill_from_natural("platter"), scene, seed=3)
+    kin = scene.kin
+    kin.ik((0.45, 0.1, 0.1), DOWN, kin.lower[::-1][::-1], max_iter=40)  # tuples and views are made contiguous
+    kin._chain.fk(np.zeros((2, 6))[:, 0].repeat(3))
+    assert {f: list(getattr(k, f).signatures) for f in before} == before

@@ -101,6 +101,9 @@ def serve(runner, *, host: str = "127.0.0.1", port: int = 0, experimenter_port: 
 
     from study.teach.app import RENDER_SCALE
 
+    from ckf.chain_ik import warm
+
+    warm()  # the compiled IK (hand guide, planner) loaded before the page is served, not on a drag
     fe = Frontend(runner, host=host, port=port, experimenter_port=experimenter_port,
                   render_scale=RENDER_SCALE if render_scale is None else render_scale)
     try:
