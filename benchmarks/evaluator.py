@@ -53,7 +53,7 @@ def five_keyframe_skill():
 def subprocess_s(code: str, tree: str = HERE) -> float:
     env = dict(os.environ, PYTHONPATH=tree)
     t = time.perf_counter()
-    subprocess.run([sys.executable, "-c", code], check=True, env=env, capture_output=True)
+    subprocess.run([sys.executable, "-c", code], check=True, env=env, capture_output=True, cwd=tree)
     return time.perf_counter() - t
 
 
@@ -98,7 +98,10 @@ print(json.dumps({"wall": wall, "warm_wall": warm, "warm_same": same, "imports":
 def run_table(tree: str, workers: str) -> dict:
     """The 30 x 15 table in a fresh process of `tree` (cold: nothing imported or built before)."""
     env = dict(os.environ, PYTHONPATH=tree, CKF_WORKERS=workers)
-    out = subprocess.run([sys.executable, "-c", _TABLE], env=env, capture_output=True, text=True, check=True)
+    # cwd = the tree: `python -c` puts the current directory first on sys.path, so run from the
+    # project root a "baseline" would import the project's own ckf (it did before 2026-12-18)
+    out = subprocess.run([sys.executable, "-c", _TABLE], env=env, capture_output=True, text=True, check=True,
+                         cwd=tree)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
