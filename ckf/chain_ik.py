@@ -138,6 +138,11 @@ def warm() -> None:
     chain.ik(target, quat, np.zeros(6), 1, 2e-3, 0.02, 1e-3, 0.5, 10, 0.9)
     chain.ik_in_box(target, quat, np.zeros(6), np.zeros(16), 1, 2e-3, 0.02, 1e-3, 0.5, 10, 0.9)
     chain.fk(np.zeros(6))
+    # numba's loading leaves cyclic garbage whose finalizers (llvmlite's ObjectRef.__del__) would
+    # otherwise run at some later collection: a Ctrl-C landing in one of them is lost
+    import gc
+
+    gc.collect()
 
 
 def kernel():

@@ -145,7 +145,8 @@ RETRY_S = 0.05
 _STOP: dict[str, int] = {}
 
 
-def _in_critical_section(frame) -> bool:
+def in_critical_section(frame) -> bool:
+    """Whether a signal handler called with `frame` must not raise now (see CRITICAL_CODE)."""
     while frame is not None:
         name = frame.f_code.co_filename.replace("\\", "/")
         # ... nor into a finalizer: Python prints an exception raised in __del__ as "Exception
@@ -183,7 +184,7 @@ def _install_stop_handlers() -> dict:
         return {}
 
     def stop(signum, frame):
-        if _in_critical_section(frame):
+        if in_critical_section(frame):
             # raising now could cut a log record in half (or an import): ask again in a moment
             retry = threading.Timer(RETRY_S, os.kill, (os.getpid(), signum))
             retry.daemon = True

@@ -148,13 +148,51 @@ def test_a_stop_arriving_in_a_finalizer_waits_instead_of_being_lost():
 
     class Finalized:
         def __del__(self):
-            seen["del"] = cli._in_critical_section(inspect.currentframe())
+            seen["del"] = cli.in_critical_section(inspect.currentframe())
 
     def plain():
-        return cli._in_critical_section(inspect.currentframe())
+        return cli.in_critical_section(inspect.currentframe())
 
     Finalized()
     assert seen["del"] is True and plain() is False
     import numba.core.dispatcher as nd
 
     assert any(part in nd.__file__.replace("\\", "/") for part in cli.CRITICAL_CODE)
+
+
+def test_a_stop_a_library_re_raised_under_its_own_message_keeps_its_signal_name():
+    """dm_control re-raises an exception as type(e)(its message): a Stopped(SIGHUP) became
+    Stopped("...") and `study simulate` said "stopped by Ctrl-C" while exiting 129."""
+    from study.session.signals import Stopped, exit_code, signal_name
+
+    try:
+        try:
+            raise Stopped(signal.SIGHUP)
+        except Stopped:
+            raise Stopped("while composing the scene")  # noqa: B904 - as the library does it
+    except Stopped as e:
+        assert signal_name(e) == "SIGHUP" and exit_code(e) == 128 + signal.SIGHUP
+    assert signal_name(KeyboardInterrupt()) == "Ctrl-C" and exit_code(KeyboardInterrupt()) == 130
+
+
+def test_ctrl_c_in_a_browser_session_waits_out_a_finalizer():
+    """The page's Ctrl-C handler (study.commands.session._ctrl_c) raises KeyboardInterrupt as
+    Python's does, but not inside a finalizer, where it would be lost: it asks again instead."""
+    import inspect
+
+    from study.commands.session import _ctrl_c
+
+    with pytest.raises(KeyboardInterrupt):
+        _ctrl_c(signal.SIGINT, inspect.currentframe())
+    calls = []
+    before = signal.signal(signal.SIGINT, lambda signum, frame: calls.append(signum))
+    try:
+        class Finalized:
+            def __del__(self):
+                _ctrl_c(signal.SIGINT, inspect.currentframe())  # must not raise
+
+        Finalized()
+        time.sleep(0.3)  # the retry arrives (RETRY_S later) at the stand-in handler
+        assert calls == [signal.SIGINT]
+    finally:
+        signal.signal(signal.SIGINT, before)

@@ -131,14 +131,34 @@ def serve(runner, *, host: str = "127.0.0.1", port: int = 0, experimenter_port: 
         prev = signal.getsignal(signal.SIGTERM)
         if prev is signal.SIG_DFL and _main_thread():
             signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+        if signal.getsignal(signal.SIGINT) is signal.default_int_handler and _main_thread():
+            signal.signal(signal.SIGINT, _ctrl_c)
         fe.run(stop=stop, linger=linger)
     except KeyboardInterrupt:
         if not runner.done:
             print("interrupted: the log is kept; continue with --resume", file=sys.stderr)
     finally:
+        if _main_thread() and signal.getsignal(signal.SIGINT) is _ctrl_c:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
         fe.close()
         runner.close()
     return 0
+
+
+def _ctrl_c(signum, frame) -> None:
+    """Ctrl-C as Python's own handler, except inside a finalizer or the log's writers (where the
+    KeyboardInterrupt would be lost or cut a record): then it comes again in a moment."""
+    import os
+    import threading
+
+    from study.cli import RETRY_S, in_critical_section
+
+    if in_critical_section(frame):
+        t = threading.Timer(RETRY_S, os.kill, (os.getpid(), signum))
+        t.daemon = True
+        t.start()
+        return
+    raise KeyboardInterrupt
 
 
 def _main_thread() -> bool:

@@ -69,6 +69,9 @@ def run(args: argparse.Namespace) -> int:
               "counterbalancing and one analysis. Nothing was changed. Fix: choose another --out",
               file=sys.stderr)
         return 1
+    from ckf.chain_ik import warm
+
+    warm()  # numba's load done before any log is open (a stop landing inside it is deferred or lost)
     try:
         with stopping_on_signals():
             return _simulate(args, protocol, out, ids)

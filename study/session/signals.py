@@ -89,9 +89,23 @@ def _stop(signum: int, frame) -> None:
     raise Stopped(signum)
 
 
+def _signum(e: BaseException) -> int | None:
+    """The signal number of a stop, also when a library re-raised it as its own exception (or
+    as Stopped("its message")): the chain of causes is walked to the first one that has it."""
+    seen = set()
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        signum = getattr(e, "signum", None)
+        if isinstance(signum, int):
+            return signum
+        e = e.__cause__ or e.__context__
+    return None
+
+
 def signal_name(e: BaseException) -> str:
-    """"SIGTERM" for a stop by that signal (any KeyboardInterrupt with a `signum`), else "Ctrl-C"."""
-    signum = getattr(e, "signum", None)
+    """"SIGTERM" for a stop by that signal (any KeyboardInterrupt with a `signum`, or caused by
+    one), else "Ctrl-C"."""
+    signum = _signum(e)
     try:
         return signal.Signals(signum).name if isinstance(signum, int) else "Ctrl-C"
     except ValueError:
@@ -101,5 +115,5 @@ def signal_name(e: BaseException) -> str:
 def exit_code(e: BaseException) -> int:
     """The shell's convention for a command a signal ended: 128 + N (143 for SIGTERM, 129 for
     SIGHUP); 130 for Ctrl-C (SIGINT)."""
-    signum = getattr(e, "signum", None)
+    signum = _signum(e)
     return 128 + signum if isinstance(signum, int) else 130
