@@ -16,7 +16,8 @@ INTRO = "Thank you for taking part."  # protocols/kurenkov2015.toml, [introducti
 
 
 def study_session(root: Path, *extra: str, stdin: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
-    env = {**os.environ, "HOME": str(root), "PYTHONPATH": str(REPO)}
+    # PYTHONFAULTHANDLER: a server that hangs is made to print every thread's stack (SIGABRT below)
+    env = {**os.environ, "HOME": str(root), "PYTHONPATH": str(REPO), "PYTHONFAULTHANDLER": "1"}
     return subprocess.run([sys.executable, "-m", "study.cli", "session", "--participant", "T9", "--terminal",
                            "--root", str(root / "sessions"), *extra],
                           input=stdin, capture_output=True, text=True, timeout=timeout, cwd=root, env=env)
@@ -87,12 +88,14 @@ def _serve(root: Path, *extra: str) -> tuple[subprocess.Popen, str, str]:
     import queue
     import threading
 
-    env = {**os.environ, "HOME": str(root), "PYTHONPATH": str(REPO)}
+    # PYTHONFAULTHANDLER: a server that hangs is made to print every thread's stack (SIGABRT below)
+    env = {**os.environ, "HOME": str(root), "PYTHONPATH": str(REPO), "PYTHONFAULTHANDLER": "1"}
     p = subprocess.Popen([sys.executable, "-m", "study.cli", "session", "--participant", "W1", "--root",
                           str(root / "sessions"), "--port", "0", "--experimenter-port", "0", *extra],
                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=root, env=env)
     lines: queue.Queue = queue.Queue()
     threading.Thread(target=lambda: [lines.put(x) for x in p.stdout], daemon=True).start()
+    p.lines = lines  # what it prints later (_stopped reads it)
     urls, out, t_end = {}, [], time.monotonic() + 120
     while len(urls) < 2 and time.monotonic() < t_end:
         try:
@@ -136,10 +139,30 @@ def test_browser_session_serves_survives_a_kill_and_resumes(tmp_path):
         time.sleep(1.0)
     finally:
         p.send_signal(signal.SIGINT)
-        p.wait(30)
+        _stopped(p)
     assert p.returncode == 0
     log = read_session(tmp_path / "sessions" / "W1")
     assert len(log.segments) == 2 and log.where("/session", event="resume")
+
+
+def _stopped(p: subprocess.Popen, timeout: float = 30.0) -> None:
+    """Wait for a server told to stop; one that hangs prints its threads' stacks into the failure."""
+    import queue
+    import signal
+
+    try:
+        p.wait(timeout)
+    except subprocess.TimeoutExpired:
+        p.send_signal(signal.SIGABRT)  # faulthandler (PYTHONFAULTHANDLER) dumps every thread
+        p.wait(30)
+        out = []
+        time.sleep(0.5)
+        while True:
+            try:
+                out.append(p.lines.get_nowait())
+            except queue.Empty:
+                break
+        raise AssertionError(f"the server did not stop within {timeout:g} s of Ctrl-C:\n" + "".join(out)) from None
 
 
 def test_a_render_scale_out_of_range_is_refused_before_anything_is_written(tmp_path, capsys):
