@@ -83,6 +83,15 @@ def test_terminal_session_start_stop_resume_to_the_end(tmp_path):
     assert len(exits) == 3 and not any(m["locked"] for m in exits)
 
 
+def _ctrl_c_default() -> None:
+    """In the server's process before it starts: Ctrl-C (SIGINT) as a terminal delivers it. A
+    suite run as a background job (`make test &`, a CI runner without job control) has SIGINT
+    ignored, and the server would inherit that and never see the test's Ctrl-C."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _serve(root: Path, *extra: str) -> tuple[subprocess.Popen, str, str]:
     """`study session` in the browser mode; returns the process and its two URLs."""
     import queue
@@ -92,7 +101,8 @@ def _serve(root: Path, *extra: str) -> tuple[subprocess.Popen, str, str]:
     env = {**os.environ, "HOME": str(root), "PYTHONPATH": str(REPO), "PYTHONFAULTHANDLER": "1"}
     p = subprocess.Popen([sys.executable, "-m", "study.cli", "session", "--participant", "W1", "--root",
                           str(root / "sessions"), "--port", "0", "--experimenter-port", "0", *extra],
-                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=root, env=env)
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=root, env=env,
+                         preexec_fn=_ctrl_c_default)
     lines: queue.Queue = queue.Queue()
     threading.Thread(target=lambda: [lines.put(x) for x in p.stdout], daemon=True).start()
     p.lines = lines  # what it prints later (_stopped reads it)

@@ -85,6 +85,9 @@ def run(args: argparse.Namespace) -> int:
     if not security.is_loopback(args.host):
         print(f"WARNING: serving on {args.host}: anyone who can reach it can open the participant's page; the "
               "experimenter's page still needs its token. Nothing is encrypted.", file=sys.stderr)
+    from ckf.chain_ik import warm
+
+    warm()  # numba loaded before the runner's warm-up thread starts importing the learner and planner
     try:
         runner = R.Runner(args.protocol, args.participant, root=args.root, resume=args.resume)
     except (R.SessionExists, R.NothingToResume, ValueError, FileNotFoundError) as e:
