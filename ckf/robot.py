@@ -159,8 +159,10 @@ class Kinematics:
         within tolerance: (wrapped q, converged, converged and inside), in one compiled call (the
         planner's goal sampling; `box` = centre, row-major rotation, half extents, angle tolerance)."""
         chain = self._chain if self._chain is not None else self._build_chain()
+        d = _IK_DEFAULTS  # damping, rot_weight, stall_window, stall_ratio: those of ik()
         return chain.ik_in_box(np.asarray(pos, float), np.asarray(quat, float), seed_q, box, int(max_iter),
-                               float(pos_tol), float(rot_tol), 1e-3, 0.5, 10, 0.9)
+                               float(pos_tol), float(rot_tol), d["damping"], d["rot_weight"], d["stall_window"],
+                               d["stall_ratio"])
 
     def prepare_ik(self) -> None:
         """Load (or compile) the compiled IK now: a process that forks workers does this first, so
@@ -285,6 +287,14 @@ class Kinematics:
             if r.success:
                 return r
         return None
+
+
+#: ik()'s own defaults of the parameters ik_in_box does not take (read from its signature, so
+#: the two cannot drift apart)
+import inspect as _inspect  # noqa: E402
+
+_IK_DEFAULTS = {k: v.default for k, v in _inspect.signature(Kinematics.ik).parameters.items()
+                if k in ("damping", "rot_weight", "stall_window", "stall_ratio")}
 
 
 def tool_axes(quat_wxyz) -> np.ndarray:
