@@ -223,7 +223,29 @@ class Planner:
         kinematics, collision = mujoco.mj_kinematics, mujoco.mj_collision
         counter = self
 
-        if contiguous:
+        free = kin.clearance_test()  # ckf.clearance: proves most poses free without MuJoCo
+        qb = np.empty(6)
+        if contiguous and free is not None:
+            def valid(s) -> bool:
+                counter.n_checks += 1
+                qb[:] = (s[0], s[1], s[2], s[3], s[4], s[5])
+                if free(qb):
+                    return True
+                qpos[a0:a0 + 6] = qb
+                kinematics(model, data)
+                collision(model, data)
+                return data.ncon == 0
+
+            def valid_q(q) -> bool:  # the same check of a numpy row (motion checks), without indexing
+                counter.n_checks += 1
+                qb[:] = q
+                if free(qb):
+                    return True
+                qpos[a0:a0 + 6] = qb
+                kinematics(model, data)
+                collision(model, data)
+                return data.ncon == 0
+        elif contiguous:
             def valid(s) -> bool:
                 qpos[a0:a0 + 6] = (s[0], s[1], s[2], s[3], s[4], s[5])
                 kinematics(model, data)
@@ -231,7 +253,7 @@ class Planner:
                 counter.n_checks += 1
                 return data.ncon == 0
 
-            def valid_q(q) -> bool:  # the same check of a numpy row (motion checks), without indexing
+            def valid_q(q) -> bool:
                 qpos[a0:a0 + 6] = q
                 kinematics(model, data)
                 collision(model, data)
@@ -247,18 +269,32 @@ class Planner:
             valid_q = valid
         self._valid = valid
         self._valid_q = valid_q
+        self._motion = None  # (a, b) -> (free, checks) with ckf.clearance's proof; else None
         self.n_checks = 0
         self.last_query_checks = 0
         self.last_stopped_by_clock = False
         self.ss.setStateValidityChecker(valid)
         self.si.setStateValidityCheckingResolution(self.config.resolution)
+        self._segment = self.config.resolution * space.getMaximumExtent()
+        if contiguous and free is not None:
+            def contact(q) -> bool:
+                qpos[a0:a0 + 6] = q
+                kinematics(model, data)
+                collision(model, data)
+                return data.ncon > 0
+
+            self._motion = kin.certified_motion(self._segment, contact)
+            # OMPL's own motion checks (RRTConnect's edges, the simplifier's shortcuts) through it;
+            # set before si.setup(): setMotionValidator un-sets the set-up, and a later set-up
+            # draws from OMPL's seed generator (see below)
+            self._validator = _certified_validator(self)
+            self.si.setMotionValidator(self._validator)
         # Set the space up now, not in the first query's ss.setup(): that first setup draws from
         # OMPL's seed generator after RNG.setSeed, so the first query of every Planner sampled
         # differently from all later ones, and a robustness result depended on whether its
         # skill was the first planned in that environment's scene (worker count, chunking,
         # what the analysis cache already held).
         self.si.setup()
-        self._segment = self.config.resolution * space.getMaximumExtent()
         # (no ss.setup() here: SimpleSetup.setup() without a goal crashes)
         self._init_reach()
 
@@ -373,6 +409,10 @@ class Planner:
         Like OMPL's DiscreteMotionValidator at the planner's resolution: b, then the interior
         points in bisection order (a collision is usually found after a few checks); a is assumed
         valid."""
+        if self._motion is not None:
+            ok, checks = self._motion(np.ascontiguousarray(a, float), np.ascontiguousarray(b, float))
+            self.n_checks += checks
+            return ok
         a = np.asarray(a, float)
         delta = np.asarray(b, float) - a
         n = int(math.ceil(float(np.linalg.norm(delta)) / self._segment))
@@ -474,6 +514,27 @@ class Planner:
         return waypoints[keep]
 
 
+def _certified_validator(planner: Planner):
+    """An ob.MotionValidator doing what OMPL's DiscreteMotionValidator does (the same points in the
+    same order, the same answers, the same number of checks), through Planner.motion_free: one
+    compiled call per motion instead of one Python call per point."""
+    import weakref
+
+    ob, _, _ = _ompl_modules()
+    a, b = np.empty(6), np.empty(6)
+    # weak: the SpaceInformation (held by the planner) holds the validator in C++, where Python's
+    # collector cannot see a cycle back to the planner; nanobind would report it leaked at exit
+    motion_free = weakref.WeakMethod(planner.motion_free)
+
+    class CertifiedMotionValidator(ob.MotionValidator):
+        def checkMotion(self, s1, s2) -> bool:
+            a[:] = (s1[0], s1[1], s1[2], s1[3], s1[4], s1[5])
+            b[:] = (s2[0], s2[1], s2[2], s2[3], s2[4], s2[5])
+            return motion_free()(a, b)
+
+    return CertifiedMotionValidator(planner.si)
+
+
 _IK_MEMO: dict[tuple, tuple] = {}
 _IK_MEMO_MAX = 50_000  # ~30 MB at most
 
@@ -526,21 +587,32 @@ def _bisection_order(n: int) -> np.ndarray:
     return order
 
 
-def _time_path(waypoints: np.ndarray, t0: float) -> tuple[np.ndarray, np.ndarray]:
-    """Interpolated (times, qpos) at most 0.05 rad apart per joint, at joint speed limits."""
-    times = [np.array([t0])]
+def _path_samples(waypoints: np.ndarray) -> tuple[tuple[float, ...], tuple[np.ndarray, ...], np.ndarray]:
+    """The path interpolated at most 0.05 rad apart per joint, at joint speed limits, without
+    its start time: (each motion's duration, its sample fractions, all samples (n, 6) from the
+    first waypoint on). Kept with a Segment, so a cached segment is not sampled again."""
+    durs, fracs = [], []
     qs = [np.asarray(waypoints[0], float)[None, :]]
-    t = t0
     speed = SPEED_FRACTION * JOINT_SPEED
     for a, b in zip(waypoints[:-1], waypoints[1:]):
         delta = b - a
-        dur = max(float(np.max(np.abs(delta) / speed)), MIN_SEGMENT_S)
+        durs.append(max(float(np.max(np.abs(delta) / speed)), MIN_SEGMENT_S))
         n = max(1, int(math.ceil(np.max(np.abs(delta)) / 0.05)))
         f = np.arange(1, n + 1) / n  # the same doubles as k / n, so the same samples as a loop
         qs.append(a + delta * f[:, None])
+        fracs.append(f)
+    return tuple(durs), tuple(fracs), np.vstack(qs)
+
+
+def _sample_times(samples, t0: float) -> np.ndarray:
+    """The samples' times for a path that starts at t0 (each motion's start accumulated in order)."""
+    durs, fracs, _ = samples
+    times = [np.array([t0])]
+    t = t0
+    for dur, f in zip(durs, fracs):
         times.append(t + dur * f)
         t += dur
-    return np.concatenate(times), np.vstack(qs)
+    return np.concatenate(times)
 
 
 def _as_scene(scene_or_task) -> Scene:
@@ -578,6 +650,10 @@ class Segment:
     path: np.ndarray | None
     why: str
     n_goals: int
+    #: _path_samples(path), and the tool's (position, quaternion) at the path's end: computed
+    #: with the segment, so that a cached one is neither sampled nor forward-solved again
+    samples: tuple | None = None
+    end_pose: tuple | None = None
 
 
 def keyframe_goals(planner: "Planner", kf: CKeyframe, index: int, seed: int, ik_start: np.ndarray,
@@ -611,7 +687,7 @@ def keyframe_segment(planner: "Planner", goal_set: GoalSet, current: np.ndarray,
     planner.kin.set_hand(hand)
     path = planner.plan_segment(current, goals, seed * 1000 + index)
     if path is not None:
-        return Segment(path, "", len(goals))
+        return Segment(path, "", len(goals), _path_samples(path), planner.kin.fk(path[-1]))
     if getattr(planner, "last_stopped_by_clock", False):
         why = (f"RRTConnect stopped by the {planner.config.max_time_s:g} s wall-clock cap after "
                f"{planner.last_query_checks} of {planner.config.max_checks} collision checks "
@@ -647,8 +723,8 @@ def plan_with(skill: Skill, scene_or_task, goals_fn: GoalsFn, segment_fn: Segmen
     home = current
     hand = start_hand
     outcomes: list[KeyframeOutcome] = []
-    times = np.array([0.0])
-    qpos = current[None, :].copy()
+    time_chunks = [np.array([0.0])]
+    qpos_chunks = [current[None, :].copy()]
     hand_events: list[tuple[float, str]] = []
     keyframe_times: list[float] = []
     t_now = 0.0
@@ -657,11 +733,13 @@ def plan_with(skill: Skill, scene_or_task, goals_fn: GoalsFn, segment_fn: Segmen
         pairs = sorted({f"{a}-{b}" for a, b in kin.contacts(current)})[:3]
         outcomes.append(KeyframeOutcome(0, False, START_IN_COLLISION,
                                         "start configuration collides: " + ", ".join(pairs)))
-        return _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start, current, seed, False)
+        return _finish(scene, outcomes, time_chunks[0], qpos_chunks[0], hand_events, keyframe_times, t_start,
+                       current, seed, False)
 
     if not skill.keyframes:
         outcomes.append(KeyframeOutcome(0, False, NO_KEYFRAMES, "the skill has no c-keyframes: nothing to plan"))
-        return _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start, current, seed, False)
+        return _finish(scene, outcomes, time_chunks[0], qpos_chunks[0], hand_events, keyframe_times, t_start,
+                       current, seed, False)
     from_home = planner.config.ik_start == "home"
     for i, kf in enumerate(skill.keyframes):
         t_kf = time.perf_counter()
@@ -676,22 +754,24 @@ def plan_with(skill: Skill, scene_or_task, goals_fn: GoalsFn, segment_fn: Segmen
                                             time.perf_counter() - t_kf))
             break
         path = seg.path
-        seg_t, seg_q = _time_path(path, t_now)
-        times = np.concatenate([times, seg_t[1:]])
-        qpos = np.vstack([qpos, seg_q[1:]])
-        t_now = float(times[-1])
+        samples = seg.samples if seg.samples is not None else _path_samples(path)
+        seg_t = _sample_times(samples, t_now)
+        time_chunks.append(seg_t[1:])
+        qpos_chunks.append(samples[2][1:])
+        t_now = float(seg_t[-1])
         current = path[-1].copy()
         keyframe_times.append(t_now)
-        gpos, gquat = kin.fk(current)
+        gpos, gquat = seg.end_pose if seg.end_pose is not None else kin.fk(current)
         if kf.hand != hand:
             hand_events.append((t_now, kf.hand))
             hand = kf.hand
             t_now += HAND_ACTION_S
-            times = np.append(times, t_now)
-            qpos = np.vstack([qpos, current])
+            time_chunks.append(np.array([t_now]))
+            qpos_chunks.append(current[None, :])
         outcomes.append(KeyframeOutcome(i, True, "", "", [float(x) for x in gpos], seg.n_goals,
                                         time.perf_counter() - t_kf, [float(x) for x in gquat], kf.hand))
     success = len(outcomes) == len(skill.keyframes) and all(o.success for o in outcomes)
+    times, qpos = np.concatenate(time_chunks), np.vstack(qpos_chunks)
     return _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start,
                    np.asarray(scene.home_qpos if start_qpos is None else start_qpos, float), seed, success)
 

@@ -99,6 +99,8 @@ class Kinematics:
         self._jacp = np.zeros((3, model.nv))
         self._jacr = np.zeros((3, model.nv))
         self._chain = None  # ckf.chain_ik.Chain, built on the first ik()
+        self._clearance = None  # ckf.clearance's free(q), built on the first check (False: not available)
+        self._qbuf = np.empty(6)
         self.n_checks = 0
 
     # -- state ------------------------------------------------------------------------------
@@ -129,17 +131,49 @@ class Kinematics:
         return pos, quat
 
     def in_collision(self, q: np.ndarray) -> bool:
-        """Whether the arm (and hand) touches the world or itself at q (current hand state)."""
+        """Whether the arm (and hand) touches the world or itself at q (current hand state):
+        MuJoCo's answer, skipped where ckf.clearance proves there is no contact."""
+        self.n_checks += 1
+        free = self.clearance_test()
+        if free is not None:
+            qb = self._qbuf
+            qb[:] = q
+            if free(qb):
+                return False
+        return self._mujoco_contact(q)
+
+    def _mujoco_contact(self, q: np.ndarray) -> bool:
         d = self.data
         d.qpos[self.qpos_adr] = q
         mujoco.mj_kinematics(self.model, d)
         mujoco.mj_collision(self.model, d)
-        self.n_checks += 1
         return d.ncon > 0
 
+    def clearance_test(self):
+        """free(q) -> bool: True when ckf.clearance proves that MuJoCo would find no contact at arm
+        angles q (a C-contiguous float64 array) in this model and data, with the other joints as
+        they are; None when the proof is off (CKF_CLEARANCE=off) or does not cover the model."""
+        if self._clearance is None:
+            from ckf import clearance
+
+            self._clearance = False
+            if clearance.enabled():
+                chain = self._chain if self._chain is not None else self._build_chain()
+                try:
+                    self._clearance_obj = clearance.Clearance(self.model, self.qpos_adr, chain, self.site_id)
+                    self._clearance = self._clearance_obj.checker(self.data.qpos)
+                except clearance.Unsupported:
+                    pass
+        return self._clearance or None
+
+    def certified_motion(self, segment: float, contact):
+        """ckf.clearance's motion check for this model and data (clearance_test() must not be None)."""
+        self.clearance_test()
+        return self._clearance_obj.motion_checker(self.data.qpos, segment, contact)
+
     def contacts(self, q: np.ndarray) -> list[tuple[str, str]]:
-        """Names of the geom pairs in contact at q (for diagnostics)."""
-        self.in_collision(q)
+        """Names of the geom pairs in contact at q (for diagnostics; always MuJoCo's)."""
+        self._mujoco_contact(q)
         m, d = self.model, self.data
         return [(m.geom(d.contact[i].geom1).name, m.geom(d.contact[i].geom2).name) for i in range(d.ncon)]
 

@@ -135,8 +135,8 @@ class RobustnessResult:
 
 #: Modules whose code decides a planning outcome (with the stored environment file, hashed by
 #: the analysis' cache, and the libraries' versions below).
-_EVALUATOR_MODULES = ("planning", "robot", "chain_ik", "_chain_kernel", "scenes", "tasks", "robustness", "skill",
-                      "task_check", "environments", "kfgeom", "physics_check")
+_EVALUATOR_MODULES = ("planning", "robot", "chain_ik", "_chain_kernel", "clearance", "_clearance_kernel", "scenes",
+                      "tasks", "robustness", "skill", "task_check", "environments", "kfgeom", "physics_check")
 
 
 def evaluator_fingerprint() -> str:

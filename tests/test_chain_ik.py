@@ -84,12 +84,17 @@ def test_warm_loads_the_kernels_with_the_types_every_caller_uses(scene):
     from ckf import chain_ik
     from ckf.planning import plan_skill, skill_from_natural
 
+    from ckf import _clearance_kernel
+
     chain_ik.warm()
     k = chain_ik.kernel()
-    before = {f: list(getattr(k, f).signatures) for f in ("ik", "ik_in_box", "fk_site")}
+    kernels = {f: getattr(k, f) for f in ("ik", "ik_in_box", "fk_site")}
+    kernels |= {f: getattr(_clearance_kernel, f) for f in ("certify", "motion")}  # the collision checks'
+    before = {f: list(fn.signatures) for f, fn in kernels.items()}
     assert all(len(v) == 1 for v in before.values())
     plan_skill(skill_from_natural("platter"), scene, seed=3)
     kin = scene.kin
     kin.ik((0.45, 0.1, 0.1), DOWN, kin.lower[::-1][::-1], max_iter=40)  # tuples and views are made contiguous
     kin._chain.fk(np.zeros((2, 6))[:, 0].repeat(3))
-    assert {f: list(getattr(k, f).signatures) for f in before} == before
+    kin.in_collision(kin.lower[::-1][::-1])
+    assert {f: list(fn.signatures) for f, fn in kernels.items()} == before

@@ -1,0 +1,222 @@
+"""numba kernel of ckf.clearance: forward kinematics of the arm's chain and a separation test of
+every geom pair MuJoCo's collision pass would test, on oriented bounding boxes.
+
+Kept apart from ckf.clearance so that importing that module does not import numba. The frames
+follow MuJoCo's mj_kinematics (as ckf._chain_kernel.fk_site does); the tests are sound, not
+exact: a pair counts as separated only when a separating axis proves it, and an axis that cannot
+be normalised is skipped (which can only make a pair look closer than it is).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ckf._chain_kernel import _mulquat, _quat2mat
+
+_JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
+
+#: certify()'s answers
+UNCERTAIN, FREE, STALE = 0, 1, -1
+
+
+@njit(**_JIT)
+def _frames(chain, q, xpos, xmat):
+    """World frame of each chain body at arm angles q (chain rows: body_pos (3), body_quat (4),
+    hinge axis (3), hinge anchor (3), arm joint index or -1 (1), the joint's qpos0 (1))."""
+    m = np.empty((3, 3))
+    px, py, pz = 0.0, 0.0, 0.0
+    w0, w1, w2, w3 = 1.0, 0.0, 0.0, 0.0
+    _quat2mat(w0, w1, w2, w3, m)
+    for k in range(chain.shape[0]):
+        bx, by, bz = chain[k, 0], chain[k, 1], chain[k, 2]
+        px = px + (m[0, 0] * bx + m[0, 1] * by + m[0, 2] * bz)
+        py = py + (m[1, 0] * bx + m[1, 1] * by + m[1, 2] * bz)
+        pz = pz + (m[2, 0] * bx + m[2, 1] * by + m[2, 2] * bz)
+        w0, w1, w2, w3 = _mulquat(w0, w1, w2, w3, chain[k, 3], chain[k, 4], chain[k, 5], chain[k, 6])
+        j = int(chain[k, 13])
+        if j >= 0:
+            _quat2mat(w0, w1, w2, w3, m)
+            ax, ay, az = chain[k, 7], chain[k, 8], chain[k, 9]
+            jx, jy, jz = chain[k, 10], chain[k, 11], chain[k, 12]
+            anx = m[0, 0] * jx + m[0, 1] * jy + m[0, 2] * jz + px
+            any_ = m[1, 0] * jx + m[1, 1] * jy + m[1, 2] * jz + py
+            anz = m[2, 0] * jx + m[2, 1] * jy + m[2, 2] * jz + pz
+            half = 0.5 * (q[j] - chain[k, 14])
+            s = math.sin(half)
+            w0, w1, w2, w3 = _mulquat(w0, w1, w2, w3, math.cos(half), ax * s, ay * s, az * s)
+            _quat2mat(w0, w1, w2, w3, m)
+            px = anx - (m[0, 0] * jx + m[0, 1] * jy + m[0, 2] * jz)
+            py = any_ - (m[1, 0] * jx + m[1, 1] * jy + m[1, 2] * jz)
+            pz = anz - (m[2, 0] * jx + m[2, 1] * jy + m[2, 2] * jz)
+        n = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2 + w3 * w3)
+        w0, w1, w2, w3 = w0 / n, w1 / n, w2 / n, w3 / n
+        _quat2mat(w0, w1, w2, w3, m)
+        xpos[k, 0], xpos[k, 1], xpos[k, 2] = px, py, pz
+        for r in range(3):
+            for c in range(3):
+                xmat[k, r, c] = m[r, c]
+
+
+@njit(**_JIT)
+def _proj(w, g, lx, ly, lz):
+    """Half-width of box g's projection on axis l (world rows of w: centre, axes as columns)."""
+    return (w[g, 12] * abs(lx * w[g, 3] + ly * w[g, 6] + lz * w[g, 9])
+            + w[g, 13] * abs(lx * w[g, 4] + ly * w[g, 7] + lz * w[g, 10])
+            + w[g, 14] * abs(lx * w[g, 5] + ly * w[g, 8] + lz * w[g, 11]))
+
+
+@njit(**_JIT)
+def _boxes_separated(w, a, b, gap):
+    """Whether boxes a and b are more than `gap` apart along one of the 15 axes of the
+    separating-axis theorem (the projections' distance is a lower bound of the boxes' distance)."""
+    tx, ty, tz = w[b, 0] - w[a, 0], w[b, 1] - w[a, 1], w[b, 2] - w[a, 2]
+    for box in (a, b):
+        for i in range(3):
+            lx, ly, lz = w[box, 3 + i], w[box, 6 + i], w[box, 9 + i]
+            if abs(tx * lx + ty * ly + tz * lz) > _proj(w, a, lx, ly, lz) + _proj(w, b, lx, ly, lz) + gap:
+                return True
+    for i in range(3):
+        ux, uy, uz = w[a, 3 + i], w[a, 6 + i], w[a, 9 + i]
+        for j in range(3):
+            vx, vy, vz = w[b, 3 + j], w[b, 6 + j], w[b, 9 + j]
+            lx, ly, lz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+            n = math.sqrt(lx * lx + ly * ly + lz * lz)
+            if n < 1e-6:  # (near-)parallel edges: the face axes above already cover this direction
+                continue
+            lx, ly, lz = lx / n, ly / n, lz / n
+            if abs(tx * lx + ty * ly + tz * lz) > _proj(w, a, lx, ly, lz) + _proj(w, b, lx, ly, lz) + gap:
+                return True
+    return False
+
+
+@njit(**_JIT)
+def _sphere_clear_of_box(w, box, ball, gap):
+    """Whether geom `ball`'s bounding sphere lies more than `gap` from box `box` (the point-box
+    distance: the cheap test that settles a small geom beside a large one, as a link beside the table)."""
+    dx, dy, dz = w[ball, 0] - w[box, 0], w[ball, 1] - w[box, 1], w[ball, 2] - w[box, 2]
+    out2 = 0.0
+    for i in range(3):
+        v = abs(dx * w[box, 3 + i] + dy * w[box, 6 + i] + dz * w[box, 9 + i]) - w[box, 12 + i]
+        if v > 0.0:
+            out2 += v * v
+    reach = w[ball, 15] + gap
+    return out2 > reach * reach
+
+
+@njit(**_JIT)
+def _above_plane(w, plane, b, gap):
+    """Whether box b lies more than `gap` above the plane's surface (a plane collides as a
+    half-space: its z axis is the normal, its centre a point on it)."""
+    nx, ny, nz = w[plane, 5], w[plane, 8], w[plane, 11]
+    h = (w[b, 0] - w[plane, 0]) * nx + (w[b, 1] - w[plane, 1]) * ny + (w[b, 2] - w[plane, 2]) * nz
+    return h - _proj(w, b, nx, ny, nz) > gap
+
+
+@njit(**_JIT)
+def _certify(q, qpos, chain, geoms, world, pairs, context, xpos, xmat):
+    """certify() with the chain frames' storage given (a motion reuses it for all its points)."""
+    for i in range(context.shape[0]):
+        if qpos[int(context[i, 0])] != context[i, 1]:
+            return STALE
+    _frames(chain, q, xpos, xmat)
+    for g in range(geoms.shape[0]):
+        k = int(geoms[g, 0])
+        if k < 0:
+            continue
+        for r in range(3):
+            world[g, r] = (xpos[k, r] + xmat[k, r, 0] * geoms[g, 1] + xmat[k, r, 1] * geoms[g, 2]
+                           + xmat[k, r, 2] * geoms[g, 3])
+            for c in range(3):
+                world[g, 3 + 3 * r + c] = (xmat[k, r, 0] * geoms[g, 4 + c] + xmat[k, r, 1] * geoms[g, 7 + c]
+                                           + xmat[k, r, 2] * geoms[g, 10 + c])
+    for p in range(pairs.shape[0]):
+        a, b, gap = int(pairs[p, 0]), int(pairs[p, 1]), pairs[p, 2]
+        if world[a, 16] > 0.5:
+            if not _above_plane(world, a, b, gap):
+                return UNCERTAIN
+            continue
+        if world[b, 16] > 0.5:
+            if not _above_plane(world, b, a, gap):
+                return UNCERTAIN
+            continue
+        dx, dy, dz = world[b, 0] - world[a, 0], world[b, 1] - world[a, 1], world[b, 2] - world[a, 2]
+        reach = world[a, 15] + world[b, 15] + gap
+        if dx * dx + dy * dy + dz * dz > reach * reach:
+            continue
+        if world[a, 15] > world[b, 15]:
+            if _sphere_clear_of_box(world, a, b, gap):
+                continue
+        elif _sphere_clear_of_box(world, b, a, gap):
+            continue
+        if not _boxes_separated(world, a, b, gap):
+            return UNCERTAIN
+    return FREE
+
+
+@njit(**_JIT)
+def certify(q, qpos, chain, geoms, world, pairs, context):
+    """FREE when every pair is provably separated at arm angles q, UNCERTAIN when one is not (MuJoCo
+    must decide), STALE when a qpos entry the tables depend on (context rows: address, value)
+    changed since they were built.
+
+    geoms rows: chain row of the body frame the box moves with (-1: fixed in the world), box
+    centre (3) and axes as matrix columns (9) in that frame, half sizes (3), bounding radius,
+    kind (0 box, 1 plane). world rows: centre (3), axes (9), half sizes (3), radius, kind; the
+    fixed geoms' rows are filled once, the moving ones here. pairs rows: geom a, geom b, the gap
+    they must keep (MuJoCo's contact margin plus a safety allowance)."""
+    nb = chain.shape[0]
+    return _certify(q, qpos, chain, geoms, world, pairs, context, np.empty((nb, 3)), np.empty((nb, 3, 3)))
+
+
+@njit(**_JIT)
+def motion(a, b, segment, start, qpos, chain, geoms, world, pairs, context, out):
+    """The points OMPL's DiscreteMotionValidator checks on the straight motion a -> b, in its order
+    (position 0: b; then the interior points j/n, midpoints first, n = ceil(|a - b| / segment) with
+    the distance summed as OMPL's RealVectorStateSpace does), certified from position `start` on.
+    Returns the position of the first point not certified FREE (its configuration in out), -1 when
+    all are, or STALE - 1 (-2) when the tables are stale. Also returns the number of points."""
+    dist = 0.0
+    for i in range(6):
+        d = a[i] - b[i]
+        dist += d * d
+    n = int(math.ceil(math.sqrt(dist) / segment))
+    count = n if n >= 2 else 1
+    order = np.empty(count, np.int64)
+    order[0] = n
+    if n >= 2:
+        lo = np.empty(n, np.int64)
+        hi = np.empty(n, np.int64)
+        lo[0], hi[0] = 1, n - 1
+        head, tail, k = 0, 1, 1
+        while head < tail:
+            x0, x1 = lo[head], hi[head]
+            head += 1
+            mid = (x0 + x1) // 2
+            order[k] = mid
+            k += 1
+            if x0 < mid:
+                lo[tail], hi[tail] = x0, mid - 1
+                tail += 1
+            if x1 > mid:
+                lo[tail], hi[tail] = mid + 1, x1
+                tail += 1
+    nb = chain.shape[0]
+    xpos = np.empty((nb, 3))
+    xmat = np.empty((nb, 3, 3))
+    for k in range(start, count):
+        if k == 0:
+            for i in range(6):
+                out[i] = b[i]
+        else:
+            t = order[k] / n
+            for i in range(6):
+                out[i] = a[i] + (b[i] - a[i]) * t
+        r = _certify(out, qpos, chain, geoms, world, pairs, context, xpos, xmat)
+        if r == STALE:
+            return -2, count
+        if r != FREE:
+            return k, count
+    return -1, count
