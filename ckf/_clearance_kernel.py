@@ -69,15 +69,17 @@ def _proj(w, g, lx, ly, lz):
 
 
 @njit(**_JIT)
-def _boxes_separated(w, a, b, gap):
-    """Whether boxes a and b are more than `gap` apart along one of the 15 axes of the
-    separating-axis theorem (the projections' distance is a lower bound of the boxes' distance)."""
+def _boxes_separation(w, a, b, gap):
+    """A lower bound of the distance between boxes a and b when one of the 15 axes of the
+    separating-axis theorem shows them more than `gap` apart (the projections' distance along a
+    unit axis bounds the boxes' distance), else -1."""
     tx, ty, tz = w[b, 0] - w[a, 0], w[b, 1] - w[a, 1], w[b, 2] - w[a, 2]
     for box in (a, b):
         for i in range(3):
             lx, ly, lz = w[box, 3 + i], w[box, 6 + i], w[box, 9 + i]
-            if abs(tx * lx + ty * ly + tz * lz) > _proj(w, a, lx, ly, lz) + _proj(w, b, lx, ly, lz) + gap:
-                return True
+            sep = abs(tx * lx + ty * ly + tz * lz) - _proj(w, a, lx, ly, lz) - _proj(w, b, lx, ly, lz)
+            if sep > gap:
+                return sep
     for i in range(3):
         ux, uy, uz = w[a, 3 + i], w[a, 6 + i], w[a, 9 + i]
         for j in range(3):
@@ -87,40 +89,43 @@ def _boxes_separated(w, a, b, gap):
             if n < 1e-6:  # (near-)parallel edges: the face axes above already cover this direction
                 continue
             lx, ly, lz = lx / n, ly / n, lz / n
-            if abs(tx * lx + ty * ly + tz * lz) > _proj(w, a, lx, ly, lz) + _proj(w, b, lx, ly, lz) + gap:
-                return True
-    return False
+            sep = abs(tx * lx + ty * ly + tz * lz) - _proj(w, a, lx, ly, lz) - _proj(w, b, lx, ly, lz)
+            if sep > gap:
+                return sep
+    return -1.0
 
 
 @njit(**_JIT)
-def _sphere_clear_of_box(w, box, ball, gap):
-    """Whether geom `ball`'s bounding sphere lies more than `gap` from box `box` (the point-box
-    distance: the cheap test that settles a small geom beside a large one, as a link beside the table)."""
+def _sphere_box_distance2(w, box, ball):
+    """Squared distance from geom `ball`'s centre to box `box` (0 inside): the cheap test that
+    settles a small geom beside a large one, as a link beside the table."""
     dx, dy, dz = w[ball, 0] - w[box, 0], w[ball, 1] - w[box, 1], w[ball, 2] - w[box, 2]
     out2 = 0.0
     for i in range(3):
         v = abs(dx * w[box, 3 + i] + dy * w[box, 6 + i] + dz * w[box, 9 + i]) - w[box, 12 + i]
         if v > 0.0:
             out2 += v * v
-    reach = w[ball, 15] + gap
-    return out2 > reach * reach
+    return out2
 
 
 @njit(**_JIT)
-def _above_plane(w, plane, b, gap):
-    """Whether box b lies more than `gap` above the plane's surface (a plane collides as a
+def _height_above_plane(w, plane, b):
+    """How far box b lies above the plane's surface, at its lowest corner (a plane collides as a
     half-space: its z axis is the normal, its centre a point on it)."""
     nx, ny, nz = w[plane, 5], w[plane, 8], w[plane, 11]
     h = (w[b, 0] - w[plane, 0]) * nx + (w[b, 1] - w[plane, 1]) * ny + (w[b, 2] - w[plane, 2]) * nz
-    return h - _proj(w, b, nx, ny, nz) > gap
+    return h - _proj(w, b, nx, ny, nz)
 
 
 @njit(**_JIT)
-def _certify(q, qpos, chain, geoms, world, pairs, context, xpos, xmat):
-    """certify() with the chain frames' storage given (a motion reuses it for all its points)."""
+def _certify(q, qpos, chain, geoms, world, pairs, context, xpos, xmat, speed):
+    """(FREE, UNCERTAIN or STALE; reach): certify() with the chain frames' storage given (a motion
+    reuses it for all its points), and, when FREE, how far along the motion the proof extends:
+    every pair keeps its gap for all t' with |t' - t| < reach, where speed[p] bounds how fast
+    pair p's distance can shrink per unit t (speed 0 everywhere: a single pose, reach 1)."""
     for i in range(context.shape[0]):
         if qpos[int(context[i, 0])] != context[i, 1]:
-            return STALE
+            return STALE, 0.0
     _frames(chain, q, xpos, xmat)
     for g in range(geoms.shape[0]):
         k = int(geoms[g, 0])
@@ -132,28 +137,40 @@ def _certify(q, qpos, chain, geoms, world, pairs, context, xpos, xmat):
             for c in range(3):
                 world[g, 3 + 3 * r + c] = (xmat[k, r, 0] * geoms[g, 4 + c] + xmat[k, r, 1] * geoms[g, 7 + c]
                                            + xmat[k, r, 2] * geoms[g, 10 + c])
+    reach = 1.0
     for p in range(pairs.shape[0]):
         a, b, gap = int(pairs[p, 0]), int(pairs[p, 1]), pairs[p, 2]
-        if world[a, 16] > 0.5:
-            if not _above_plane(world, a, b, gap):
-                return UNCERTAIN
-            continue
-        if world[b, 16] > 0.5:
-            if not _above_plane(world, b, a, gap):
-                return UNCERTAIN
+        rate = speed[p]
+        if world[a, 16] > 0.5 or world[b, 16] > 0.5:
+            plane, box = (a, b) if world[a, 16] > 0.5 else (b, a)
+            sep = _height_above_plane(world, plane, box)
+            if not sep > gap:
+                return UNCERTAIN, 0.0
+            if sep - gap < reach * rate:
+                reach = (sep - gap) / rate
             continue
         dx, dy, dz = world[b, 0] - world[a, 0], world[b, 1] - world[a, 1], world[b, 2] - world[a, 2]
-        reach = world[a, 15] + world[b, 15] + gap
-        if dx * dx + dy * dy + dz * dz > reach * reach:
+        d2 = dx * dx + dy * dy + dz * dz
+        radii = world[a, 15] + world[b, 15]
+        near = radii + gap + reach * rate  # farther than this, the pair limits neither the proof nor its reach
+        if d2 > near * near:
             continue
-        if world[a, 15] > world[b, 15]:
-            if _sphere_clear_of_box(world, a, b, gap):
-                continue
-        elif _sphere_clear_of_box(world, b, a, gap):
-            continue
-        if not _boxes_separated(world, a, b, gap):
-            return UNCERTAIN
-    return FREE
+        limit = radii + gap
+        if d2 > limit * limit:
+            sep = math.sqrt(d2) - radii
+        else:
+            box, ball = (a, b) if world[a, 15] > world[b, 15] else (b, a)
+            o2 = _sphere_box_distance2(world, box, ball)
+            lim = world[ball, 15] + gap
+            if o2 > lim * lim:
+                sep = math.sqrt(o2) - world[ball, 15]
+            else:
+                sep = _boxes_separation(world, a, b, gap)
+                if not sep > gap:
+                    return UNCERTAIN, 0.0
+        if sep - gap < reach * rate:
+            reach = (sep - gap) / rate
+    return FREE, reach
 
 
 @njit(**_JIT)
@@ -166,18 +183,28 @@ def certify(q, qpos, chain, geoms, world, pairs, context):
     centre (3) and axes as matrix columns (9) in that frame, half sizes (3), bounding radius,
     kind (0 box, 1 plane). world rows: centre (3), axes (9), half sizes (3), radius, kind; the
     fixed geoms' rows are filled once, the moving ones here. pairs rows: geom a, geom b, the gap
-    they must keep (MuJoCo's contact margin plus a safety allowance)."""
+    they must keep (MuJoCo's contact margin plus a safety allowance), then per arm joint how fast
+    (m/rad) the pair's distance can shrink when that joint turns."""
     nb = chain.shape[0]
-    return _certify(q, qpos, chain, geoms, world, pairs, context, np.empty((nb, 3)), np.empty((nb, 3, 3)))
+    code, _ = _certify(q, qpos, chain, geoms, world, pairs, context, np.empty((nb, 3)), np.empty((nb, 3, 3)),
+                       np.zeros(pairs.shape[0]))
+    return code
 
 
 @njit(**_JIT)
-def motion(a, b, segment, start, qpos, chain, geoms, world, pairs, context, out):
+def motion(a, b, segment, start, qpos, chain, geoms, world, pairs, context, out, covered):
     """The points OMPL's DiscreteMotionValidator checks on the straight motion a -> b, in its order
     (position 0: b; then the interior points j/n, midpoints first, n = ceil(|a - b| / segment) with
-    the distance summed as OMPL's RealVectorStateSpace does), certified from position `start` on.
-    Returns the position of the first point not certified FREE (its configuration in out), -1 when
-    all are, or STALE - 1 (-2) when the tables are stale. Also returns the number of points."""
+    the distance summed as OMPL's RealVectorStateSpace does), proved free from position `start` on.
+
+    A point proved free with room to spare proves its neighbours too: the distance of a pair
+    shrinks along the motion at most at the pair's rate (per joint that moves one box relative to
+    the other, its turn times that box's distance from the joint), so the points within the
+    proof's reach need no test.
+    `covered` (one byte per point, reset when start is 0) carries that between calls.
+
+    Returns (the position of the first point not proved free, its configuration in out; -1 when
+    all are; -2 when the tables are stale) and the number of points."""
     dist = 0.0
     for i in range(6):
         d = a[i] - b[i]
@@ -203,20 +230,37 @@ def motion(a, b, segment, start, qpos, chain, geoms, world, pairs, context, out)
             if x1 > mid:
                 lo[tail], hi[tail] = mid + 1, x1
                 tail += 1
+    use_cover = n + 1 <= covered.shape[0]
+    if use_cover and start == 0:
+        covered[:n + 1] = 0
+    npair = pairs.shape[0]
+    speed = np.empty(npair)
+    for p in range(npair):
+        v = 0.0
+        for i in range(6):
+            v += abs(b[i] - a[i]) * pairs[p, 3 + i]
+        speed[p] = v
     nb = chain.shape[0]
     xpos = np.empty((nb, 3))
     xmat = np.empty((nb, 3, 3))
     for k in range(start, count):
+        j = order[k]
+        if use_cover and covered[j]:
+            continue
         if k == 0:
             for i in range(6):
                 out[i] = b[i]
         else:
-            t = order[k] / n
+            t = j / n
             for i in range(6):
                 out[i] = a[i] + (b[i] - a[i]) * t
-        r = _certify(out, qpos, chain, geoms, world, pairs, context, xpos, xmat)
+        r, reach = _certify(out, qpos, chain, geoms, world, pairs, context, xpos, xmat, speed)
         if r == STALE:
             return -2, count
         if r != FREE:
             return k, count
+        if use_cover and n > 0:
+            m = int(math.floor(reach * n * (1.0 - 1e-9)))  # points strictly within reach
+            for jj in range(max(1, j - m), min(n, j + m) + 1):
+                covered[jj] = 1
     return -1, count

@@ -132,6 +132,9 @@ class Clearance:
             self.link.append(k if k >= first_moving else -1)
         arm = set(self.qpos_adr)
         self.context_adr = [a for a in range(m.nq) if a not in arm]
+        c = self.context_adr
+        self._context_index = (slice(c[0], c[-1] + 1) if c and c == list(range(c[0], c[-1] + 1))
+                               else np.array(c, dtype=np.int64))
         self._tables: dict[bytes, tuple] = {}
         self._current: list = [None, None, None, None]
         from ckf import _clearance_kernel as kernel
@@ -150,6 +153,7 @@ class Clearance:
         mujoco.mj_kinematics(m, d)
         n = len(self.geoms)
         geoms = np.zeros((n, 18))
+        speeds = np.zeros((n, 6))  # per geom and arm joint: m/rad (zero for the joints it does not follow)
         world = np.zeros((n, 17))
         for i, g in enumerate(self.geoms):
             centre, half = m.geom_aabb[g][:3], m.geom_aabb[g][3:]
@@ -171,6 +175,7 @@ class Clearance:
                 bmat = d.xmat[body].reshape(3, 3)
                 geoms[i, 1:4] = bmat.T @ (wc - d.xpos[body])
                 geoms[i, 4:13] = (bmat.T @ rot).ravel()
+                speeds[i] = self._speeds(k, float(np.linalg.norm(geoms[i, 1:4])) + world[i, 15])
         rows = []
         for a, b, margin in self.pairs_all:
             ia, ib = self._row[a], self._row[b]
@@ -180,14 +185,38 @@ class Clearance:
                 fromto = np.zeros(6)
                 if mujoco.mj_geomDistance(m, d, a, b, gap + 0.01, fromto) > gap:
                     continue
-            rows.append((ia, ib, gap))
-        pairs = np.array(rows, float).reshape(-1, 3)
+            # how fast the pair's distance can shrink: the joints that move one box relative to the
+            # other, with the speed of the box farther down the chain (the other holds still in
+            # its own frame; a fixed geom does not move at all)
+            la, lb = self.link[ia], self.link[ib]
+            outer = ib if lb > la else ia
+            first_row = min(la, lb)  # joints up to this row move both boxes alike
+            rate = speeds[outer].copy()
+            for r in range(first_row + 1):
+                j = int(self.chain[r, 13])
+                if j >= 0 and first_row >= 0:
+                    rate[j] = 0.0
+            rows.append((ia, ib, gap, *rate))
+        pairs = np.array(rows, float).reshape(-1, 9)
         context = np.array([(a, qpos[a]) for a in self.context_adr], float).reshape(-1, 2)
         return (np.ascontiguousarray(geoms), np.ascontiguousarray(world), np.ascontiguousarray(pairs),
                 np.ascontiguousarray(context))
 
+    def _speeds(self, row: int, reach: float) -> np.ndarray:
+        """Per arm joint, a bound on how fast (m/rad) a point within `reach` of chain body `row`'s
+        origin moves when that joint turns: its distance from the joint's anchor, bounded by the
+        anchor's offset in its body plus the lengths of the body offsets down to `row`."""
+        c = self.chain
+        out = np.zeros(6)
+        for r in range(row + 1):
+            j = int(c[r, 13])
+            if j >= 0:
+                out[j] = (float(np.linalg.norm(c[r, 10:13])) + sum(float(np.linalg.norm(c[x, 0:3]))
+                                                                  for x in range(r + 1, row + 1)) + reach)
+        return out * (1.0 + 1e-9)  # rounding of the sums: never below the bound
+
     def _switch(self, qpos: np.ndarray) -> None:
-        key = np.asarray(qpos, float)[self.context_adr].tobytes()
+        key = qpos[self._context_index].tobytes()
         tables = self._tables.get(key)
         if tables is None:
             if len(self._tables) >= _MAX_TABLES:  # fingers a simulation left anywhere: do not hoard
@@ -222,6 +251,7 @@ class Clearance:
 
         kmotion, cur, chain = kernel.motion, self._current, self.chain
         out = np.empty(6)
+        covered = np.zeros(4096, np.uint8)  # longer motions (> 4095 points) are tested point by point
         segment = float(segment)
 
         def motion(a, b) -> tuple[bool, int]:
@@ -229,7 +259,7 @@ class Clearance:
             while True:
                 if cur[0] is None:
                     self._switch(qpos)
-                k, count = kmotion(a, b, segment, start, qpos, chain, cur[0], cur[1], cur[2], cur[3], out)
+                k, count = kmotion(a, b, segment, start, qpos, chain, cur[0], cur[1], cur[2], cur[3], out, covered)
                 if k == -2:
                     self._switch(qpos)
                     continue
@@ -251,6 +281,6 @@ def warm() -> None:
     chain[0, 13] = 0.0
     geoms = np.zeros((1, 18))
     world = np.zeros((1, 17))
-    kernel.certify(np.zeros(6), np.zeros(9), chain, geoms, world, np.zeros((0, 3)), np.zeros((0, 2)))
-    kernel.motion(np.zeros(6), np.ones(6), 0.5, 0, np.zeros(9), chain, geoms, world, np.zeros((0, 3)),
-                  np.zeros((0, 2)), np.empty(6))
+    kernel.certify(np.zeros(6), np.zeros(9), chain, geoms, world, np.zeros((0, 9)), np.zeros((0, 2)))
+    kernel.motion(np.zeros(6), np.ones(6), 0.5, 0, np.zeros(9), chain, geoms, world, np.zeros((0, 9)),
+                  np.zeros((0, 2)), np.empty(6), np.zeros(8, np.uint8))

@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import weakref
 from typing import Any, Sequence
 
 import numpy as np
@@ -54,6 +55,12 @@ HAND_ACTION_S = 0.5
 MIN_SEGMENT_S = 0.05
 
 _ompl = None
+#: Planner.box_distance's results: (id of the c-keyframe, arm mount) -> (weak reference, distance)
+_BOX_DISTANCE: dict[tuple, tuple] = {}
+#: Planner._goal_constants' results, keyed alike
+_GOAL_CONSTANTS: dict[tuple, tuple] = {}
+#: _goal_draws' results: (seed, c-keyframe index, sizes, joint bounds) -> the two draws
+_GOAL_DRAWS: dict[tuple, tuple] = {}
 
 
 def _ompl_modules():
@@ -324,12 +331,21 @@ class Planner:
         return points + _matrices(kf)[1] @ self.wrist_offset_tool
 
     def box_distance(self, kf: CKeyframe) -> float:
-        """Distance from the shoulder to the nearest wrist point the box allows."""
+        """Distance from the shoulder to the nearest wrist point the box allows (computed once per
+        c-keyframe and arm mount: every scene of a task mounts the arm alike)."""
+        key = (id(kf), self.shoulder.tobytes(), self.wrist_offset_tool.tobytes())
+        hit = _BOX_DISTANCE.get(key)
+        if hit is not None and hit[0]() is kf:
+            return hit[1]
         rot, ori = _matrices(kf)
         centre = kf.center + ori @ self.wrist_offset_tool
         local = (self.shoulder - centre) @ rot
         nearest = np.clip(local, -kf.half_extents, kf.half_extents)
-        return float(np.linalg.norm(local - nearest))
+        dist = float(np.linalg.norm(local - nearest))
+        if len(_BOX_DISTANCE) > 4096:
+            _BOX_DISTANCE.clear()
+        _BOX_DISTANCE[key] = (weakref.ref(kf), dist)
+        return dist
 
     def reachable_mask(self, kf: CKeyframe, points: np.ndarray) -> np.ndarray:
         w = self.wrist_points(kf, points)
@@ -337,32 +353,26 @@ class Planner:
 
     # -- one keyframe ---------------------------------------------------------------------------
     def goal_configurations(self, kf: CKeyframe, current: np.ndarray, travel_hand: str,
-                            rng: np.random.Generator) -> tuple[list[np.ndarray], str, list[float] | None]:
-        """Collision-free IK solutions inside the keyframe's box; (solutions, detail, a goal point)."""
+                            draws: tuple[np.ndarray, np.ndarray]) -> tuple[list[np.ndarray], str, list[float] | None]:
+        """Collision-free IK solutions inside the keyframe's box; (solutions, detail, a goal point).
+        draws: _goal_draws(...) (the box's sample points in [-1, 1]^3, the random IK seeds)."""
         cfg = self.config
         kin = self.kin
         kin.set_hand(travel_hand)
-        quat = np.asarray(kf.orientation, float)
+        quat, pos_tol, rot, box, wrist_shift = self._goal_constants(kf)
         solutions: list[np.ndarray] = []
         first_point = None
         converged = 0
         outside = 0
         attempts = 0
-        # IK stops within pos_tol of the target point, so a target near a face can leave the
-        # tool just outside the box: every solution is checked against the box (and the
-        # orientation against rot_tol) before it counts. A box thinner than pos_tol gets a
-        # tighter IK tolerance so its centre can be reached inside it.
-        pos_tol = min(cfg.pos_tol, 0.9 * float(np.min(kf.half_extents)))
-        batch = max(cfg.max_ik_attempts, 8)
-        rot = _matrices(kf)[0]
-        # = kf.sample(batch, rng) and kf.contains(p) with the box rotation computed once
-        points = kf.center + (rng.uniform(-1.0, 1.0, size=(batch, 3)) * kf.half_extents) @ rot.T  # = kfgeom.sample
-        half_tol = kf.half_extents + 1e-9
-        # what the compiled IK checks a solution against: in the box, orientation within tolerance
-        box = np.concatenate([kf.center, rot.ravel(), half_tol, [cfg.rot_tol + 1e-9]])
-        points = np.vstack([kf.center[None, :], points])  # try the centre first
-        points = points[self.reachable_mask(kf, points)]
-        seeds_random = rng.uniform(kin.lower, kin.upper, size=(cfg.max_ik_attempts, 6))
+        unit, seeds_random = draws
+        # = kf.sample(batch, rng), the centre first, and kf.contains(p) with the box rotation computed once
+        points = np.empty((len(unit) + 1, 3))
+        points[0] = kf.center
+        points[1:] = kf.center + (unit * kf.half_extents) @ rot.T
+        # = reachable_mask(kf, points)
+        d = (points + wrist_shift) - self.shoulder
+        points = points[np.sqrt((d * d).sum(axis=1)) <= self.reach]
         for j, p in enumerate(points):
             if attempts >= cfg.max_ik_attempts or len(solutions) >= cfg.n_goals:
                 break
@@ -389,7 +399,7 @@ class Planner:
                 kin.set_hand(kf.hand)
                 free = not kin.in_collision(q)
                 kin.set_hand(travel_hand)
-            if free and all(np.abs(q - s).max() > 1e-2 for s in solutions):
+            if free and (not solutions or bool((np.abs(np.asarray(solutions) - q).max(axis=1) > 1e-2).all())):
                 solutions.append(q)
                 if first_point is None:
                     first_point = [float(x) for x in p]
@@ -402,6 +412,30 @@ class Planner:
             if outside:
                 detail += f" ({outside} left the box by less than the IK tolerance: not used)"
         return solutions, detail, first_point
+
+    def _goal_constants(self, kf: CKeyframe) -> tuple:
+        """What goal_configurations derives from a c-keyframe alone (and the arm's mount): once per
+        c-keyframe object, shared by every scene of a task. (orientation, IK position tolerance,
+        box rotation, the box as the compiled IK checks it, the tool-to-wrist offset in the world)"""
+        cfg = self.config
+        key = (id(kf), cfg.pos_tol, cfg.rot_tol, self.wrist_offset_tool.tobytes())
+        hit = _GOAL_CONSTANTS.get(key)
+        if hit is not None and hit[0]() is kf:
+            return hit[1]
+        rot, ori = _matrices(kf)
+        # IK stops within pos_tol of the target point, so a target near a face can leave the
+        # tool just outside the box: every solution is checked against the box (and the
+        # orientation against rot_tol) before it counts. A box thinner than pos_tol gets a
+        # tighter IK tolerance so its centre can be reached inside it.
+        pos_tol = min(cfg.pos_tol, 0.9 * float(np.min(kf.half_extents)))
+        half_tol = kf.half_extents + 1e-9
+        # what the compiled IK checks a solution against: in the box, orientation within tolerance
+        box = np.concatenate([kf.center, rot.ravel(), half_tol, [cfg.rot_tol + 1e-9]])
+        out = (np.asarray(kf.orientation, float), pos_tol, rot, box, ori @ self.wrist_offset_tool)
+        if len(_GOAL_CONSTANTS) > 4096:
+            _GOAL_CONSTANTS.clear()
+        _GOAL_CONSTANTS[key] = (weakref.ref(kf), out)
+        return out
 
     def motion_free(self, a: np.ndarray, b: np.ndarray) -> bool:
         """Whether the straight joint-space motion a -> b is collision-free (current hand state).
@@ -593,15 +627,23 @@ def _path_samples(waypoints: np.ndarray) -> tuple[tuple[float, ...], tuple[np.nd
     first waypoint on). Kept with a Segment, so a cached segment is not sampled again."""
     durs, fracs = [], []
     qs = [np.asarray(waypoints[0], float)[None, :]]
-    speed = SPEED_FRACTION * JOINT_SPEED
     for a, b in zip(waypoints[:-1], waypoints[1:]):
         delta = b - a
-        durs.append(max(float(np.max(np.abs(delta) / speed)), MIN_SEGMENT_S))
-        n = max(1, int(math.ceil(np.max(np.abs(delta)) / 0.05)))
-        f = np.arange(1, n + 1) / n  # the same doubles as k / n, so the same samples as a loop
+        step = np.abs(delta)
+        durs.append(max(float((step / _SPEED).max()), MIN_SEGMENT_S))
+        n = max(1, int(math.ceil(step.max() / 0.05)))
+        f = _FRACTIONS.get(n)
+        if f is None:
+            f = np.arange(1, n + 1) / n  # the same doubles as k / n, so the same samples as a loop
+            if len(_FRACTIONS) < 4096:
+                _FRACTIONS[n] = f
         qs.append(a + delta * f[:, None])
         fracs.append(f)
-    return tuple(durs), tuple(fracs), np.vstack(qs)
+    return tuple(durs), tuple(fracs), np.concatenate(qs)
+
+
+_SPEED = SPEED_FRACTION * JOINT_SPEED
+_FRACTIONS: dict[int, np.ndarray] = {}
 
 
 def _sample_times(samples, t0: float) -> np.ndarray:
@@ -656,6 +698,26 @@ class Segment:
     end_pose: tuple | None = None
 
 
+def _goal_draws(base: int, index: int, batch: int, attempts: int, lower: np.ndarray,
+                upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The random numbers of a keyframe's goal search: `batch` box points in [-1, 1]^3 and
+    `attempts` IK seeds within the joint bounds, from a generator seeded by (base, index). They do
+    not depend on the c-keyframe's box, so an edit reuses them (default_rng and the two draws cost
+    ~60 us); read-only."""
+    key = (base, index, batch, attempts, lower.tobytes(), upper.tobytes())
+    hit = _GOAL_DRAWS.get(key)
+    if hit is None:
+        rng = np.random.default_rng([base, index])
+        unit = rng.uniform(-1.0, 1.0, size=(batch, 3))
+        seeds = rng.uniform(lower, upper, size=(attempts, 6))
+        unit.flags.writeable = False
+        seeds.flags.writeable = False
+        if len(_GOAL_DRAWS) > 2048:
+            _GOAL_DRAWS.clear()
+        hit = _GOAL_DRAWS[key] = (unit, seeds)
+    return hit
+
+
 def keyframe_goals(planner: "Planner", kf: CKeyframe, index: int, seed: int, ik_start: np.ndarray,
                    travel_hand: str) -> GoalSet:
     """Step 1-2 for c-keyframe `index`: the reach test, then collision-free IK goals in its box.
@@ -665,15 +727,15 @@ def keyframe_goals(planner: "Planner", kf: CKeyframe, index: int, seed: int, ik_
     # goal_seed set: the goals' draws do not depend on the environment's planning seed, so the
     # same IK calls recur in every scene and the IK memo (_ik) answers them after the first
     base = int(seed) if planner.config.goal_seed is None else int(planner.config.goal_seed)
-    rng = np.random.default_rng([base, index])
     centre = [float(x) for x in kf.center]
     dist = planner.box_distance(kf)
     if dist > planner.reach:
         return GoalSet((), OUTSIDE_WORKSPACE,
                        f"the nearest point of the box is {dist - planner.reach + planner.config.reach_margin:.2f} m "
                        f"beyond the arm's reach with this hand orientation", centre)
-    planner.kin.set_hand(travel_hand)
-    goals, detail, goal_point = planner.goal_configurations(kf, ik_start, travel_hand, rng)
+    draws = _goal_draws(base, index, max(planner.config.max_ik_attempts, 8), planner.config.max_ik_attempts,
+                        planner.kin.lower, planner.kin.upper)
+    goals, detail, goal_point = planner.goal_configurations(kf, ik_start, travel_hand, draws)  # (sets the hand)
     if not goals:
         return GoalSet((), OUTSIDE_WORKSPACE if "reach" in detail else NO_COLLISION_FREE_IK, detail, centre)
     return GoalSet(tuple(goals), "", detail, goal_point)

@@ -86,6 +86,8 @@ class Kinematics:
         self.qpos_adr = np.array([model.jnt_qposadr[j] for j in self.joint_ids])
         self.dof_adr = np.array([model.jnt_dofadr[j] for j in self.joint_ids])
         self.finger_adr = np.array([model.jnt_qposadr[model.joint(n).id] for n in FINGER_JOINTS])
+        f0 = int(self.finger_adr[0])  # a slice when contiguous (5x cheaper than an index array)
+        self._fingers = slice(f0, f0 + 3) if list(self.finger_adr) == [f0, f0 + 1, f0 + 2] else self.finger_adr
         self.site_id = model.site(TOOL_SITE).id
         lo = np.empty(6)
         hi = np.empty(6)
@@ -108,7 +110,7 @@ class Kinematics:
         self.data.qpos[self.qpos_adr] = q
 
     def set_hand(self, state: str) -> None:
-        self.data.qpos[self.finger_adr] = HAND_QPOS[state]
+        self.data.qpos[self._fingers] = HAND_QPOS[state]
 
     def wrap(self, q: np.ndarray) -> np.ndarray:
         """Map unlimited joints into the planning bounds (same physical configuration)."""
