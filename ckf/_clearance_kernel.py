@@ -118,81 +118,114 @@ def _height_above_plane(w, plane, b):
 
 
 @njit(**_JIT)
-def _certify(q, qpos, chain, geoms, world, pairs, context, xpos, xmat, speed):
-    """(FREE, UNCERTAIN or STALE; reach): certify() with the chain frames' storage given (a motion
-    reuses it for all its points), and, when FREE, how far along the motion the proof extends:
-    every pair keeps its gap for all t' with |t' - t| < reach, where speed[p] bounds how fast
-    pair p's distance can shrink per unit t (speed 0 everywhere: a single pose, reach 1)."""
+def _place(geoms, world, g, xpos, xmat):
+    """World centre and axes of box g, which moves with chain body geoms[g, 0]."""
+    k = int(geoms[g, 0])
+    for r in range(3):
+        world[g, r] = (xpos[k, r] + xmat[k, r, 0] * geoms[g, 1] + xmat[k, r, 1] * geoms[g, 2]
+                       + xmat[k, r, 2] * geoms[g, 3])
+        for c in range(3):
+            world[g, 3 + 3 * r + c] = (xmat[k, r, 0] * geoms[g, 4 + c] + xmat[k, r, 1] * geoms[g, 7 + c]
+                                       + xmat[k, r, 2] * geoms[g, 10 + c])
+
+
+@njit(**_JIT)
+def _apart(world, a, b, gap, rate, reach):
+    """-1.0 when boxes a and b are not proved more than `gap` apart; else the proof's reach along
+    the motion, lowered from `reach` to what this pair allows when its distance shrinks at `rate`."""
+    if world[a, 16] > 0.5 or world[b, 16] > 0.5:
+        plane, box = (a, b) if world[a, 16] > 0.5 else (b, a)
+        sep = _height_above_plane(world, plane, box)
+        if not sep > gap:
+            return -1.0
+        return (sep - gap) / rate if sep - gap < reach * rate else reach
+    dx, dy, dz = world[b, 0] - world[a, 0], world[b, 1] - world[a, 1], world[b, 2] - world[a, 2]
+    d2 = dx * dx + dy * dy + dz * dz
+    radii = world[a, 15] + world[b, 15]
+    near = radii + gap + reach * rate  # farther than this, the pair limits neither the proof nor its reach
+    if d2 > near * near:
+        return reach
+    limit = radii + gap
+    if d2 > limit * limit:
+        sep = math.sqrt(d2) - radii
+    else:
+        box, ball = (a, b) if world[a, 15] > world[b, 15] else (b, a)
+        o2 = _sphere_box_distance2(world, box, ball)
+        lim = world[ball, 15] + gap
+        if o2 > lim * lim:
+            sep = math.sqrt(o2) - world[ball, 15]
+        else:
+            sep = _boxes_separation(world, a, b, gap)
+            if not sep > gap:
+                return -1.0
+    return (sep - gap) / rate if sep - gap < reach * rate else reach
+
+
+@njit(**_JIT)
+def _certify(q, qpos, chain, geoms, world, pairs, groups, eager, context, xpos, xmat, pair_speed, group_speed,
+             placed):
+    """(FREE, UNCERTAIN or STALE; reach): certify() with its work arrays given (a motion reuses
+    them for all its points), and, when FREE, how far along the motion the proof extends: every
+    pair keeps its gap for all t' with |t' - t| < reach, where pair_speed[p] (group_speed[i])
+    bounds how fast pair p's (group pair i's) distance can shrink per unit t (all 0: a single
+    pose, reach 1). Group pairs are tested first; a pair of groups that is not proved apart has
+    its member pairs tested, their boxes placed on first use."""
     for i in range(context.shape[0]):
         if qpos[int(context[i, 0])] != context[i, 1]:
             return STALE, 0.0
     _frames(chain, q, xpos, xmat)
     for g in range(geoms.shape[0]):
-        k = int(geoms[g, 0])
-        if k < 0:
-            continue
-        for r in range(3):
-            world[g, r] = (xpos[k, r] + xmat[k, r, 0] * geoms[g, 1] + xmat[k, r, 1] * geoms[g, 2]
-                           + xmat[k, r, 2] * geoms[g, 3])
-            for c in range(3):
-                world[g, 3 + 3 * r + c] = (xmat[k, r, 0] * geoms[g, 4 + c] + xmat[k, r, 1] * geoms[g, 7 + c]
-                                           + xmat[k, r, 2] * geoms[g, 10 + c])
+        placed[g] = geoms[g, 0] < 0  # (fixed boxes were placed when the tables were built)
+    for i in range(eager.shape[0]):
+        _place(geoms, world, eager[i], xpos, xmat)
+        placed[eager[i]] = True
     reach = 1.0
-    for p in range(pairs.shape[0]):
-        a, b, gap = int(pairs[p, 0]), int(pairs[p, 1]), pairs[p, 2]
-        rate = speed[p]
-        if world[a, 16] > 0.5 or world[b, 16] > 0.5:
-            plane, box = (a, b) if world[a, 16] > 0.5 else (b, a)
-            sep = _height_above_plane(world, plane, box)
-            if not sep > gap:
+    for gp in range(groups.shape[0]):
+        ga, gb = int(groups[gp, 0]), int(groups[gp, 1])
+        if ga != gb:
+            r = _apart(world, ga, gb, groups[gp, 2], group_speed[gp], reach)
+            if r >= 0.0:
+                reach = r
+                continue
+        for p in range(int(groups[gp, 9]), int(groups[gp, 10])):
+            a, b = int(pairs[p, 0]), int(pairs[p, 1])
+            if not placed[a]:
+                _place(geoms, world, a, xpos, xmat)
+                placed[a] = True
+            if not placed[b]:
+                _place(geoms, world, b, xpos, xmat)
+                placed[b] = True
+            r = _apart(world, a, b, pairs[p, 2], pair_speed[p], reach)
+            if r < 0.0:
                 return UNCERTAIN, 0.0
-            if sep - gap < reach * rate:
-                reach = (sep - gap) / rate
-            continue
-        dx, dy, dz = world[b, 0] - world[a, 0], world[b, 1] - world[a, 1], world[b, 2] - world[a, 2]
-        d2 = dx * dx + dy * dy + dz * dz
-        radii = world[a, 15] + world[b, 15]
-        near = radii + gap + reach * rate  # farther than this, the pair limits neither the proof nor its reach
-        if d2 > near * near:
-            continue
-        limit = radii + gap
-        if d2 > limit * limit:
-            sep = math.sqrt(d2) - radii
-        else:
-            box, ball = (a, b) if world[a, 15] > world[b, 15] else (b, a)
-            o2 = _sphere_box_distance2(world, box, ball)
-            lim = world[ball, 15] + gap
-            if o2 > lim * lim:
-                sep = math.sqrt(o2) - world[ball, 15]
-            else:
-                sep = _boxes_separation(world, a, b, gap)
-                if not sep > gap:
-                    return UNCERTAIN, 0.0
-        if sep - gap < reach * rate:
-            reach = (sep - gap) / rate
+            reach = r
     return FREE, reach
 
 
 @njit(**_JIT)
-def certify(q, qpos, chain, geoms, world, pairs, context):
+def certify(q, qpos, chain, geoms, world, pairs, groups, eager, context):
     """FREE when every pair is provably separated at arm angles q, UNCERTAIN when one is not (MuJoCo
     must decide), STALE when a qpos entry the tables depend on (context rows: address, value)
     changed since they were built.
 
-    geoms rows: chain row of the body frame the box moves with (-1: fixed in the world), box
-    centre (3) and axes as matrix columns (9) in that frame, half sizes (3), bounding radius,
-    kind (0 box, 1 plane). world rows: centre (3), axes (9), half sizes (3), radius, kind; the
-    fixed geoms' rows are filled once, the moving ones here. pairs rows: geom a, geom b, the gap
-    they must keep (MuJoCo's contact margin plus a safety allowance), then per arm joint how fast
-    (m/rad) the pair's distance can shrink when that joint turns."""
-    nb = chain.shape[0]
-    code, _ = _certify(q, qpos, chain, geoms, world, pairs, context, np.empty((nb, 3)), np.empty((nb, 3, 3)),
-                       np.zeros(pairs.shape[0]))
+    geoms rows (the geoms' boxes, then the groups' boxes): chain row of the body frame the box
+    moves with (-1: fixed in the world), box centre (3) and axes as matrix columns (9) in that
+    frame, half sizes (3), bounding radius, kind (0 box, 1 plane). world rows: centre (3), axes
+    (9), half sizes (3), radius, kind; the fixed boxes' rows are filled once, the moving ones
+    here. pairs rows: geom a, geom b, the gap they must keep (MuJoCo's contact margin plus a safety
+    allowance), then per arm joint how fast (m/rad) the pair's distance can shrink when that joint
+    turns. groups rows: the two group boxes (each holds its members' boxes; the same row twice:
+    test the members directly), the largest gap and per joint the largest speed of the members,
+    the members' range in pairs. eager: the moving group boxes, placed for every pose."""
+    nb, ng = chain.shape[0], geoms.shape[0]
+    code, _ = _certify(q, qpos, chain, geoms, world, pairs, groups, eager, context, np.empty((nb, 3)),
+                       np.empty((nb, 3, 3)), np.zeros(pairs.shape[0]), np.zeros(groups.shape[0]),
+                       np.empty(ng, np.bool_))
     return code
 
 
 @njit(**_JIT)
-def motion(a, b, segment, start, qpos, chain, geoms, world, pairs, context, out, covered):
+def motion(a, b, segment, start, qpos, chain, geoms, world, pairs, groups, eager, context, out, covered):
     """The points OMPL's DiscreteMotionValidator checks on the straight motion a -> b, in its order
     (position 0: b; then the interior points j/n, midpoints first, n = ceil(|a - b| / segment) with
     the distance summed as OMPL's RealVectorStateSpace does), proved free from position `start` on.
@@ -233,16 +266,22 @@ def motion(a, b, segment, start, qpos, chain, geoms, world, pairs, context, out,
     use_cover = n + 1 <= covered.shape[0]
     if use_cover and start == 0:
         covered[:n + 1] = 0
-    npair = pairs.shape[0]
-    speed = np.empty(npair)
-    for p in range(npair):
+    pair_speed = np.empty(pairs.shape[0])
+    for p in range(pairs.shape[0]):
         v = 0.0
         for i in range(6):
             v += abs(b[i] - a[i]) * pairs[p, 3 + i]
-        speed[p] = v
+        pair_speed[p] = v
+    group_speed = np.empty(groups.shape[0])
+    for p in range(groups.shape[0]):
+        v = 0.0
+        for i in range(6):
+            v += abs(b[i] - a[i]) * groups[p, 3 + i]
+        group_speed[p] = v
     nb = chain.shape[0]
     xpos = np.empty((nb, 3))
     xmat = np.empty((nb, 3, 3))
+    placed = np.empty(geoms.shape[0], np.bool_)
     for k in range(start, count):
         j = order[k]
         if use_cover and covered[j]:
@@ -254,7 +293,8 @@ def motion(a, b, segment, start, qpos, chain, geoms, world, pairs, context, out,
             t = j / n
             for i in range(6):
                 out[i] = a[i] + (b[i] - a[i]) * t
-        r, reach = _certify(out, qpos, chain, geoms, world, pairs, context, xpos, xmat, speed)
+        r, reach = _certify(out, qpos, chain, geoms, world, pairs, groups, eager, context, xpos, xmat, pair_speed,
+                            group_speed, placed)
         if r == STALE:
             return -2, count
         if r != FREE:

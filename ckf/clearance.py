@@ -136,7 +136,7 @@ class Clearance:
         self._context_index = (slice(c[0], c[-1] + 1) if c and c == list(range(c[0], c[-1] + 1))
                                else np.array(c, dtype=np.int64))
         self._tables: dict[bytes, tuple] = {}
-        self._current: list = [None, None, None, None]
+        self._current: list = [None] * 6  # geoms, world, pairs, groups, eager, context
         from ckf import _clearance_kernel as kernel
 
         self._certify = kernel.certify
@@ -197,10 +197,60 @@ class Clearance:
                 if j >= 0 and first_row >= 0:
                     rate[j] = 0.0
             rows.append((ia, ib, gap, *rate))
-        pairs = np.array(rows, float).reshape(-1, 9)
+        geoms, world, pairs, groups, eager = self._group(geoms, world, rows)
         context = np.array([(a, qpos[a]) for a in self.context_adr], float).reshape(-1, 2)
-        return (np.ascontiguousarray(geoms), np.ascontiguousarray(world), np.ascontiguousarray(pairs),
-                np.ascontiguousarray(context))
+        return tuple(np.ascontiguousarray(x) for x in (geoms, world, pairs, groups, eager, context))
+
+    def _group(self, geoms: np.ndarray, world: np.ndarray, rows: list[tuple]) -> tuple:
+        """A box around each moving chain body's geoms (a fixed geom is its own group), and the
+        member pairs ordered by their pair of groups: a pose tests the ~40 group pairs instead of
+        the ~220 geom pairs, and a group pair's members only when the groups are not proved apart
+        (a member box lies inside its group's box; the group pair keeps the largest member gap and
+        speeds, so a group pair's proof is each member's)."""
+        n = len(geoms)
+        members: dict[int, list[int]] = {}
+        for i, k in enumerate(self.link):
+            if k >= 0:
+                members.setdefault(k, []).append(i)
+        group_of = {i: i for i in range(n)}
+        extra_g, extra_w = [], []
+        for k, idx in sorted(members.items()):
+            if len(idx) == 1:
+                continue
+            corners = []
+            for i in idx:
+                axes = geoms[i, 4:13].reshape(3, 3)
+                for sx in (-1, 1):
+                    for sy in (-1, 1):
+                        for sz in (-1, 1):
+                            corners.append(geoms[i, 1:4] + axes @ (np.array([sx, sy, sz]) * geoms[i, 13:16]))
+            corners = np.array(corners)
+            lo, hi = corners.min(axis=0), corners.max(axis=0)
+            half = (hi - lo) / 2 * (1.0 + 1e-9) + 1e-12  # (rounding: never smaller than the members)
+            row = np.zeros(18)
+            row[0], row[1:4], row[4:13], row[13:16] = k, (lo + hi) / 2, np.eye(3).ravel(), half
+            row[16] = float(np.linalg.norm(half))
+            w = np.zeros(17)
+            w[12:15], w[15] = half, row[16]
+            for i in idx:
+                group_of[i] = n + len(extra_g)
+            extra_g.append(row)
+            extra_w.append(w)
+        by_group: dict[tuple[int, int], list[tuple]] = {}
+        for r in rows:
+            ga, gb = sorted((group_of[int(r[0])], group_of[int(r[1])]))
+            by_group.setdefault((ga, gb), []).append(r)
+        pairs, groups = [], []
+        for (ga, gb), rs in sorted(by_group.items()):
+            start = len(pairs)
+            pairs.extend(rs)
+            rates = np.max(np.array([r[3:9] for r in rs]), axis=0)
+            groups.append((ga, gb, max(r[2] for r in rs), *rates, start, len(pairs)))
+        eager = sorted({group_of[i] for i, k in enumerate(self.link) if k >= 0})
+        geoms = np.vstack([geoms] + extra_g) if extra_g else geoms
+        world = np.vstack([world] + extra_w) if extra_w else world
+        return (geoms, world, np.array(pairs, float).reshape(-1, 9), np.array(groups, float).reshape(-1, 11),
+                np.array(eager, np.int64))
 
     def _speeds(self, row: int, reach: float) -> np.ndarray:
         """Per arm joint, a bound on how fast (m/rad) a point within `reach` of chain body `row`'s
@@ -233,10 +283,10 @@ class Clearance:
         def free(q) -> bool:
             if cur[0] is None:
                 self._switch(qpos)
-            r = certify(q, qpos, chain, cur[0], cur[1], cur[2], cur[3])
+            r = certify(q, qpos, chain, cur[0], cur[1], cur[2], cur[3], cur[4], cur[5])
             if r == stale:
                 self._switch(qpos)
-                r = certify(q, qpos, chain, cur[0], cur[1], cur[2], cur[3])
+                r = certify(q, qpos, chain, cur[0], cur[1], cur[2], cur[3], cur[4], cur[5])
             return r == ok
 
         return free
@@ -259,7 +309,8 @@ class Clearance:
             while True:
                 if cur[0] is None:
                     self._switch(qpos)
-                k, count = kmotion(a, b, segment, start, qpos, chain, cur[0], cur[1], cur[2], cur[3], out, covered)
+                k, count = kmotion(a, b, segment, start, qpos, chain, cur[0], cur[1], cur[2], cur[3], cur[4], cur[5],
+                                   out, covered)
                 if k == -2:
                     self._switch(qpos)
                     continue
@@ -281,6 +332,6 @@ def warm() -> None:
     chain[0, 13] = 0.0
     geoms = np.zeros((1, 18))
     world = np.zeros((1, 17))
-    kernel.certify(np.zeros(6), np.zeros(9), chain, geoms, world, np.zeros((0, 9)), np.zeros((0, 2)))
-    kernel.motion(np.zeros(6), np.ones(6), 0.5, 0, np.zeros(9), chain, geoms, world, np.zeros((0, 9)),
-                  np.zeros((0, 2)), np.empty(6), np.zeros(8, np.uint8))
+    tables = (geoms, world, np.zeros((0, 9)), np.zeros((0, 11)), np.zeros(0, np.int64), np.zeros((0, 2)))
+    kernel.certify(np.zeros(6), np.zeros(9), chain, *tables)
+    kernel.motion(np.zeros(6), np.ones(6), 0.5, 0, np.zeros(9), chain, *tables, np.empty(6), np.zeros(8, np.uint8))
