@@ -7,7 +7,8 @@ Prints, with medians (p50) and p90s:
                 (planning + task check), against planning alone in the same run;
   edit          CPU of re-evaluating it after a one-keyframe edit with ckf.incremental, for the
                 measure's planner (= FEEDBACK_CONFIG) and HOME_SEEDED_CONFIG, as a ratio to the full evaluation (full
-                evaluations start with an empty IK memo; edits keep what the evaluator learnt);
+                evaluations start with an empty IK memo; edits keep what the evaluator learnt); then the
+                same edits with and without ckf.clearance's proof, alternated in one process;
   30 x 15       the study's 30 skills x 15 test environments on 2 workers, each run in a fresh
                 process (cold): workers forked after the scenes are built (the default) against
                 fresh loky workers (CKF_WORKERS=loky) and, with --baseline TREE, another
@@ -22,6 +23,7 @@ Prints, with medians (p50) and p90s:
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import subprocess
@@ -191,7 +193,13 @@ def full_and_edit(reps: int, n_edits: int) -> None:
     print(f"full, 5 keyframes x 15 scenes, one core, planning + task check:            CPU {ms(full)}  "
           f"ratio {np.median(full) / np.median(base):.2f}")
     for config in (PlannerConfig(), HOME_SEEDED_CONFIG):  # (the first is FEEDBACK_CONFIG: feedback's planner)
-        ev = IncrementalEvaluator("platter", envs, config=config)
+        # one evaluator's scenes alive at a time, as in a session: more scenes in the process
+        # fill the caches and slow every evaluation down (up to 1.5x measured)
+        if config != ev.config:
+            ev = scenes = None
+            gc.collect()
+            ev = IncrementalEvaluator("platter", envs, config=config)
+        scenes = ev.scenes
         ev.evaluate(five)
         cold = []
         for _ in range(max(3, reps // 2)):
@@ -209,6 +217,54 @@ def full_and_edit(reps: int, n_edits: int) -> None:
             edit.append(cpu(lambda: ev.evaluate(skill), cold=False))
         print(f"incremental, ik_start={config.ik_start!r}: full (empty cache) CPU {ms(cold)}; after a one-keyframe "
               f"edit CPU {ms(edit)}  edit/full {np.median(edit) / np.median(cold):.2f}")
+
+
+def edit_with_and_without_proof(n_edits: int) -> None:
+    """The measure's planner, the same edit sequence on two evaluators, one with ckf.clearance's
+    proof and one without (CKF_CLEARANCE=off), alternated edit by edit in this process (each with
+    its own IK memo), so that the machine's speed changes hit both alike: the proof's share of an
+    edit's CPU, whatever the machine is doing. Two evaluators' scenes in one process fill the
+    caches more than one does, so both figures run a little higher than the single-evaluator
+    rows above."""
+    import ckf.planning as planning
+    from ckf.environments import load_environments
+    from ckf.incremental import IncrementalEvaluator
+    from ckf.skill import Skill
+
+    five = five_keyframe_skill()
+    envs = load_environments("platter")
+    memo, evs = {}, {}
+    saved = os.environ.get("CKF_CLEARANCE")
+    try:
+        for name in ("on", "off"):  # the proof is chosen when a scene's first collision check runs
+            os.environ["CKF_CLEARANCE"] = name
+            planning._IK_MEMO = memo[name] = {}
+            evs[name] = IncrementalEvaluator("platter", envs)
+            evs[name].evaluate(five)
+    finally:
+        if saved is None:
+            os.environ.pop("CKF_CLEARANCE", None)
+        else:
+            os.environ["CKF_CLEARANCE"] = saved
+    rng = np.random.default_rng(7)
+    skill, times, same = five, {"on": [], "off": []}, True
+    for e in range(n_edits):
+        i = int(rng.integers(len(skill.keyframes)))
+        kfs = list(skill.keyframes)
+        kfs[i] = kfs[i].replace(center=kfs[i].center + rng.normal(0.0, 0.01, 3))
+        skill = Skill("five", "platter", tuple(kfs))
+        out = {}
+        for name in (("on", "off") if e % 2 else ("off", "on")):
+            planning._IK_MEMO = memo[name]
+            c = time.process_time()
+            out[name] = evs[name].evaluate(skill).outcomes()
+            times[name].append(time.process_time() - c)
+        same &= out["on"] == out["off"]
+    planning._IK_MEMO = {}
+    on, off = np.array(times["on"]), np.array(times["off"])
+    print(f"edit, with the clearance proof CPU {ms(on)}; without (CKF_CLEARANCE=off) CPU {ms(off)}; "
+          f"ratio of medians {np.median(on) / np.median(off):.2f}, median of paired ratios "
+          f"{np.median(on / off):.2f}; outcomes identical: {same}")
 
 
 def table(baseline: str | None, rounds: int = 2) -> None:
@@ -268,7 +324,9 @@ def main() -> int:
     args = ap.parse_args()
     fixed_costs()
     fork_start()
-    full_and_edit(5 if args.quick else 11, 10 if args.quick else 40)
+    full_and_edit(5 if args.quick else 11, 10 if args.quick else 60)
+    gc.collect()
+    edit_with_and_without_proof(20 if args.quick else 100)
     if not args.quick:
         table(args.baseline)
     try:

@@ -25,7 +25,9 @@ UNCERTAIN, FREE, STALE = 0, 1, -1
 @njit(**_JIT)
 def _frames(chain, q, xpos, xmat):
     """World frame of each chain body at arm angles q (chain rows: body_pos (3), body_quat (4),
-    hinge axis (3), hinge anchor (3), arm joint index or -1 (1), the joint's qpos0 (1))."""
+    hinge axis (3), hinge anchor (3), arm joint index or -1 (1), the joint's qpos0 (1)). The
+    composition of mj_kinematics, with one rotation matrix per body (the proof needs no hinge
+    axes in the world, and an anchor at the body's origin needs no correction)."""
     m = np.empty((3, 3))
     px, py, pz = 0.0, 0.0, 0.0
     w0, w1, w2, w3 = 1.0, 0.0, 0.0, 0.0
@@ -38,19 +40,23 @@ def _frames(chain, q, xpos, xmat):
         w0, w1, w2, w3 = _mulquat(w0, w1, w2, w3, chain[k, 3], chain[k, 4], chain[k, 5], chain[k, 6])
         j = int(chain[k, 13])
         if j >= 0:
-            _quat2mat(w0, w1, w2, w3, m)
-            ax, ay, az = chain[k, 7], chain[k, 8], chain[k, 9]
-            jx, jy, jz = chain[k, 10], chain[k, 11], chain[k, 12]
-            anx = m[0, 0] * jx + m[0, 1] * jy + m[0, 2] * jz + px
-            any_ = m[1, 0] * jx + m[1, 1] * jy + m[1, 2] * jz + py
-            anz = m[2, 0] * jx + m[2, 1] * jy + m[2, 2] * jz + pz
             half = 0.5 * (q[j] - chain[k, 14])
             s = math.sin(half)
-            w0, w1, w2, w3 = _mulquat(w0, w1, w2, w3, math.cos(half), ax * s, ay * s, az * s)
-            _quat2mat(w0, w1, w2, w3, m)
-            px = anx - (m[0, 0] * jx + m[0, 1] * jy + m[0, 2] * jz)
-            py = any_ - (m[1, 0] * jx + m[1, 1] * jy + m[1, 2] * jz)
-            pz = anz - (m[2, 0] * jx + m[2, 1] * jy + m[2, 2] * jz)
+            jx, jy, jz = chain[k, 10], chain[k, 11], chain[k, 12]
+            if jx != 0.0 or jy != 0.0 or jz != 0.0:  # the hinge's anchor stays where it is
+                _quat2mat(w0, w1, w2, w3, m)
+                anx = m[0, 0] * jx + m[0, 1] * jy + m[0, 2] * jz + px
+                any_ = m[1, 0] * jx + m[1, 1] * jy + m[1, 2] * jz + py
+                anz = m[2, 0] * jx + m[2, 1] * jy + m[2, 2] * jz + pz
+                w0, w1, w2, w3 = _mulquat(w0, w1, w2, w3, math.cos(half), chain[k, 7] * s, chain[k, 8] * s,
+                                          chain[k, 9] * s)
+                _quat2mat(w0, w1, w2, w3, m)
+                px = anx - (m[0, 0] * jx + m[0, 1] * jy + m[0, 2] * jz)
+                py = any_ - (m[1, 0] * jx + m[1, 1] * jy + m[1, 2] * jz)
+                pz = anz - (m[2, 0] * jx + m[2, 1] * jy + m[2, 2] * jz)
+            else:
+                w0, w1, w2, w3 = _mulquat(w0, w1, w2, w3, math.cos(half), chain[k, 7] * s, chain[k, 8] * s,
+                                          chain[k, 9] * s)
         n = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2 + w3 * w3)
         w0, w1, w2, w3 = w0 / n, w1 / n, w2 / n, w3 / n
         _quat2mat(w0, w1, w2, w3, m)

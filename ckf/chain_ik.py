@@ -127,7 +127,7 @@ class Chain:
 
 
 def warm() -> None:
-    """Load (or compile) every kernel now (the IK's and ckf.clearance's), with the argument types the real calls use (C-contiguous
+    """Load (or compile) every kernel now (the IK's, ckf.clearance's and the goal search's), with the argument types the real calls use (C-contiguous
     float64 arrays, int64 joint indices, a bool mask), so that no numba code runs later: a
     session loads it before it serves its page (a Ctrl-C landing inside numba's loader could be
     lost), a parent before it forks its workers."""
@@ -138,9 +138,10 @@ def warm() -> None:
     chain.ik(target, quat, np.zeros(6), 1, 2e-3, 0.02, 1e-3, 0.5, 10, 0.9)
     chain.ik_in_box(target, quat, np.zeros(6), np.zeros(16), 1, 2e-3, 0.02, 1e-3, 0.5, 10, 0.9)
     chain.fk(np.zeros(6))
-    from ckf import clearance  # the collision checks' kernel (ckf.clearance) too
+    from ckf import _goal_kernel, clearance  # the collision checks' kernels and the goal search's too
 
     clearance.warm()
+    _goal_kernel.warm()
     # numba's loading leaves cyclic garbage whose finalizers (llvmlite's ObjectRef.__del__) would
     # otherwise run at some later collection: a Ctrl-C landing in one of them is lost
     import gc

@@ -265,14 +265,19 @@ class Clearance:
                                                                   for x in range(r + 1, row + 1)) + reach)
         return out * (1.0 + 1e-9)  # rounding of the sums: never below the bound
 
-    def _switch(self, qpos: np.ndarray) -> None:
+    def tables_for(self, qpos: np.ndarray) -> tuple:
+        """The tables (geoms, world, pairs, groups, eager, context) for qpos's values of the non-arm
+        joints (built on first use)."""
         key = qpos[self._context_index].tobytes()
         tables = self._tables.get(key)
         if tables is None:
             if len(self._tables) >= _MAX_TABLES:  # fingers a simulation left anywhere: do not hoard
                 self._tables.clear()
             tables = self._tables[key] = self._build(qpos)
-        self._current[:] = tables
+        return tables
+
+    def _switch(self, qpos: np.ndarray) -> None:
+        self._current[:] = self.tables_for(qpos)
 
     # -- the test ----------------------------------------------------------------------------
     def checker(self, qpos: np.ndarray):

@@ -356,15 +356,9 @@ class Planner:
                             draws: tuple[np.ndarray, np.ndarray]) -> tuple[list[np.ndarray], str, list[float] | None]:
         """Collision-free IK solutions inside the keyframe's box; (solutions, detail, a goal point).
         draws: _goal_draws(...) (the box's sample points in [-1, 1]^3, the random IK seeds)."""
-        cfg = self.config
         kin = self.kin
         kin.set_hand(travel_hand)
         quat, pos_tol, rot, box, wrist_shift = self._goal_constants(kf)
-        solutions: list[np.ndarray] = []
-        first_point = None
-        converged = 0
-        outside = 0
-        attempts = 0
         unit, seeds_random = draws
         # = kf.sample(batch, rng), the centre first, and kf.contains(p) with the box rotation computed once
         points = np.empty((len(unit) + 1, 3))
@@ -373,6 +367,30 @@ class Planner:
         # = reachable_mask(kf, points)
         d = (points + wrist_shift) - self.shoulder
         points = points[np.sqrt((d * d).sum(axis=1)) <= self.reach]
+        search = self._goal_search_compiled if kin.clearance_test() is not None else self._goal_search_python
+        solutions, first, converged, outside, attempts = search(kf, points, np.array(current, float), travel_hand,
+                                                                quat, pos_tol, box, seeds_random)
+        first_point = None if first is None else [float(x) for x in points[first]]
+        if len(points) == 0:
+            detail = "no sampled point of the box is within the arm's reach"
+        elif converged == 0:
+            detail = f"IK did not converge in {attempts} attempts (position or orientation unreachable)"
+        else:
+            detail = f"{converged} of {attempts} IK solutions, {len(solutions)} collision-free"
+            if outside:
+                detail += f" ({outside} left the box by less than the IK tolerance: not used)"
+        return solutions, detail, first_point
+
+    def _goal_search_python(self, kf: CKeyframe, points: np.ndarray, current: np.ndarray, travel_hand: str,
+                            quat: np.ndarray, pos_tol: float, box: np.ndarray, seeds_random: np.ndarray) -> tuple:
+        """The goal search's loop in Python, through Kinematics.in_collision (the reference of
+        _goal_search_compiled, used when ckf.clearance's proof is off): (solutions, index of the
+        first solution's point or None, IK calls converged, converged outside the box, attempts)."""
+        cfg = self.config
+        kin = self.kin
+        solutions: list[np.ndarray] = []
+        first = None
+        converged = outside = attempts = 0
         for j, p in enumerate(points):
             if attempts >= cfg.max_ik_attempts or len(solutions) >= cfg.n_goals:
                 break
@@ -401,17 +419,54 @@ class Planner:
                 kin.set_hand(travel_hand)
             if free and (not solutions or bool((np.abs(np.asarray(solutions) - q).max(axis=1) > 1e-2).all())):
                 solutions.append(q)
-                if first_point is None:
-                    first_point = [float(x) for x in p]
-        if len(points) == 0:
-            detail = "no sampled point of the box is within the arm's reach"
-        elif converged == 0:
-            detail = f"IK did not converge in {attempts} attempts (position or orientation unreachable)"
+                if first is None:
+                    first = j
+        return solutions, first, converged, outside, attempts
+
+    def _goal_search_compiled(self, kf: CKeyframe, points: np.ndarray, current: np.ndarray, travel_hand: str,
+                              quat: np.ndarray, pos_tol: float, box: np.ndarray, seeds_random: np.ndarray) -> tuple:
+        """_goal_search_python in one compiled call (ckf._goal_kernel), with ckf.clearance's proof
+        for the collision checks; MuJoCo decides those it cannot prove free. The same results."""
+        from ckf import _goal_kernel as gk
+
+        cfg = self.config
+        kin = self.kin
+        chain = kin._chain if kin._chain is not None else kin._build_chain()
+        clear = kin._clearance_obj
+        qpos = kin.data.qpos
+        travel = clear.tables_for(qpos)
+        differs = kf.hand != travel_hand
+        if differs:
+            other = qpos.copy()
+            other[kin._fingers] = robot.HAND_QPOS[kf.hand]
+            hand = clear.tables_for(other)
         else:
-            detail = f"{converged} of {attempts} IK solutions, {len(solutions)} collision-free"
-            if outside:
-                detail += f" ({outside} left the box by less than the IK tolerance: not used)"
-        return solutions, detail, first_point
+            hand = travel
+        ikc = (chain.body_pos, chain.body_quat, chain.joint, chain.jnt_axis, chain.jnt_pos, chain.qpos0,
+               chain.site_pos, chain.site_quat, chain.limited, chain.lower, chain.upper)
+        d = robot.IK_DEFAULTS
+        state = np.zeros(gk.STATE_SIZE, np.int64)
+        state[gk._FIRST] = -1
+        solutions = np.empty((max(cfg.n_goals, 1), 6))
+        pending = np.empty(6)
+        answer = -1
+        while True:
+            code = gk.goal_search(points, seeds_random, current, quat, box, int(cfg.ik_max_iter), float(pos_tol),
+                                  float(cfg.rot_tol), d["damping"], d["rot_weight"], d["stall_window"],
+                                  d["stall_ratio"], ikc, qpos, clear.chain, travel, hand, differs, int(cfg.n_goals),
+                                  int(cfg.max_ik_attempts), state, solutions, pending, answer)
+            if code == gk.DONE:
+                break
+            if code == gk.CHECK_HAND:
+                kin.set_hand(kf.hand)
+                answer = int(kin._mujoco_contact(pending))
+                kin.set_hand(travel_hand)
+            else:
+                answer = int(kin._mujoco_contact(pending))
+        kin.n_checks += int(state[gk._CHECKS])
+        first = int(state[gk._FIRST])
+        return ([solutions[i].copy() for i in range(int(state[gk._NSOL]))], None if first < 0 else first,
+                int(state[gk._CONVERGED]), int(state[gk._OUTSIDE]), int(state[gk._ATTEMPTS]))
 
     def _goal_constants(self, kf: CKeyframe) -> tuple:
         """What goal_configurations derives from a c-keyframe alone (and the arm's mount): once per
@@ -431,7 +486,8 @@ class Planner:
         half_tol = kf.half_extents + 1e-9
         # what the compiled IK checks a solution against: in the box, orientation within tolerance
         box = np.concatenate([kf.center, rot.ravel(), half_tol, [cfg.rot_tol + 1e-9]])
-        out = (np.asarray(kf.orientation, float), pos_tol, rot, box, ori @ self.wrist_offset_tool)
+        # (a writeable copy: numba compiles read-only arrays, as a frozen keyframe's, separately)
+        out = (np.array(kf.orientation, float), pos_tol, rot, box, ori @ self.wrist_offset_tool)
         if len(_GOAL_CONSTANTS) > 4096:
             _GOAL_CONSTANTS.clear()
         _GOAL_CONSTANTS[key] = (weakref.ref(kf), out)
@@ -703,15 +759,13 @@ def _goal_draws(base: int, index: int, batch: int, attempts: int, lower: np.ndar
     """The random numbers of a keyframe's goal search: `batch` box points in [-1, 1]^3 and
     `attempts` IK seeds within the joint bounds, from a generator seeded by (base, index). They do
     not depend on the c-keyframe's box, so an edit reuses them (default_rng and the two draws cost
-    ~60 us); read-only."""
+    ~60 us); not to be written."""
     key = (base, index, batch, attempts, lower.tobytes(), upper.tobytes())
     hit = _GOAL_DRAWS.get(key)
     if hit is None:
         rng = np.random.default_rng([base, index])
         unit = rng.uniform(-1.0, 1.0, size=(batch, 3))
         seeds = rng.uniform(lower, upper, size=(attempts, 6))
-        unit.flags.writeable = False
-        seeds.flags.writeable = False
         if len(_GOAL_DRAWS) > 2048:
             _GOAL_DRAWS.clear()
         hit = _GOAL_DRAWS[key] = (unit, seeds)

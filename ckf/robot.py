@@ -195,7 +195,7 @@ class Kinematics:
         within tolerance: (wrapped q, converged, converged and inside), in one compiled call (the
         planner's goal sampling; `box` = centre, row-major rotation, half extents, angle tolerance)."""
         chain = self._chain if self._chain is not None else self._build_chain()
-        d = _IK_DEFAULTS  # damping, rot_weight, stall_window, stall_ratio: those of ik()
+        d = IK_DEFAULTS  # damping, rot_weight, stall_window, stall_ratio: those of ik()
         return chain.ik_in_box(np.asarray(pos, float), np.asarray(quat, float), seed_q, box, int(max_iter),
                                float(pos_tol), float(rot_tol), d["damping"], d["rot_weight"], d["stall_window"],
                                d["stall_ratio"])
@@ -329,7 +329,7 @@ class Kinematics:
 #: the two cannot drift apart)
 import inspect as _inspect  # noqa: E402
 
-_IK_DEFAULTS = {k: v.default for k, v in _inspect.signature(Kinematics.ik).parameters.items()
+IK_DEFAULTS = {k: v.default for k, v in _inspect.signature(Kinematics.ik).parameters.items()
                 if k in ("damping", "rot_weight", "stall_window", "stall_ratio")}
 
 

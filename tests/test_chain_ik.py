@@ -84,12 +84,13 @@ def test_warm_loads_the_kernels_with_the_types_every_caller_uses(scene):
     from ckf import chain_ik
     from ckf.planning import plan_skill, skill_from_natural
 
-    from ckf import _clearance_kernel
+    from ckf import _clearance_kernel, _goal_kernel
 
     chain_ik.warm()
     k = chain_ik.kernel()
     kernels = {f: getattr(k, f) for f in ("ik", "ik_in_box", "fk_site")}
     kernels |= {f: getattr(_clearance_kernel, f) for f in ("certify", "motion")}  # the collision checks'
+    kernels["goal_search"] = _goal_kernel.goal_search
     before = {f: list(fn.signatures) for f, fn in kernels.items()}
     assert all(len(v) == 1 for v in before.values())
     plan_skill(skill_from_natural("platter"), scene, seed=3)
