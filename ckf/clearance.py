@@ -124,12 +124,17 @@ class Clearance:
         self._row = {g: i for i, g in enumerate(geoms)}
         # the chain body each geom moves with (-1: its pose does not depend on the arm's angles)
         self.link = []
+        # and the branch it hangs from: the chain body itself, or the child subtree (a finger) it is in
+        self.branch = []
         for g in geoms:
             b = int(m.geom_bodyid[g])
+            branch = b
             while b != 0 and b not in self._chain_row:
+                branch = b
                 b = int(m.body_parentid[b])
             k = self._chain_row.get(b, -1)
             self.link.append(k if k >= first_moving else -1)
+            self.branch.append(b if branch == b else branch)
         arm = set(self.qpos_adr)
         self.context_adr = [a for a in range(m.nq) if a not in arm]
         c = self.context_adr
@@ -202,19 +207,19 @@ class Clearance:
         return tuple(np.ascontiguousarray(x) for x in (geoms, world, pairs, groups, eager, context))
 
     def _group(self, geoms: np.ndarray, world: np.ndarray, rows: list[tuple]) -> tuple:
-        """A box around each moving chain body's geoms (a fixed geom is its own group), and the
-        member pairs ordered by their pair of groups: a pose tests the ~40 group pairs instead of
-        the ~220 geom pairs, and a group pair's members only when the groups are not proved apart
+        """A box around the geoms of each moving chain body, and one around each of its branches
+        (a finger: its knuckle and tip), a fixed geom its own group; and the member pairs ordered
+        by their pair of groups: a pose tests the ~70 group pairs instead of the ~220 geom pairs, and a group pair's members only when the groups are not proved apart
         (a member box lies inside its group's box; the group pair keeps the largest member gap and
         speeds, so a group pair's proof is each member's)."""
         n = len(geoms)
-        members: dict[int, list[int]] = {}
+        members: dict[tuple[int, int], list[int]] = {}
         for i, k in enumerate(self.link):
             if k >= 0:
-                members.setdefault(k, []).append(i)
+                members.setdefault((k, self.branch[i]), []).append(i)
         group_of = {i: i for i in range(n)}
         extra_g, extra_w = [], []
-        for k, idx in sorted(members.items()):
+        for (k, _), idx in sorted(members.items()):
             if len(idx) == 1:
                 continue
             corners = []
