@@ -277,6 +277,7 @@ class Planner:
         self._valid = valid
         self._valid_q = valid_q
         self._motion = None  # (a, b) -> (free, checks) with ckf.clearance's proof; else None
+        self._ikc = None  # the IK chain's arrays for ckf._goal_kernel, bound on first use
         self.n_checks = 0
         self.last_query_checks = 0
         self.last_stopped_by_clock = False
@@ -431,7 +432,6 @@ class Planner:
 
         cfg = self.config
         kin = self.kin
-        chain = kin._chain if kin._chain is not None else kin._build_chain()
         clear = kin._clearance_obj
         qpos = kin.data.qpos
         travel = clear.tables_for(qpos)
@@ -442,8 +442,11 @@ class Planner:
             hand = clear.tables_for(other)
         else:
             hand = travel
-        ikc = (chain.body_pos, chain.body_quat, chain.joint, chain.jnt_axis, chain.jnt_pos, chain.qpos0,
-               chain.site_pos, chain.site_quat, chain.limited, chain.lower, chain.upper)
+        if self._ikc is None:
+            chain = kin._chain if kin._chain is not None else kin._build_chain()
+            self._ikc = (chain.body_pos, chain.body_quat, chain.joint, chain.jnt_axis, chain.jnt_pos, chain.qpos0,
+                         chain.site_pos, chain.site_quat, chain.limited, chain.lower, chain.upper)
+        ikc = self._ikc
         d = robot.IK_DEFAULTS
         state = np.zeros(gk.STATE_SIZE, np.int64)
         state[gk._FIRST] = -1
@@ -752,6 +755,16 @@ class Segment:
     #: with the segment, so that a cached one is neither sampled nor forward-solved again
     samples: tuple | None = None
     end_pose: tuple | None = None
+    #: _sample_times(samples, t0) by t0 (a cached segment usually starts when it started before)
+    times: dict = dataclasses.field(default_factory=dict, compare=False, repr=False)
+
+    def times_from(self, t0: float) -> np.ndarray:
+        out = self.times.get(t0)
+        if out is None:
+            if len(self.times) >= 4:
+                self.times.clear()
+            out = self.times[t0] = _sample_times(self.samples, t0)
+        return out
 
 
 def _goal_draws(base: int, index: int, batch: int, attempts: int, lower: np.ndarray,
@@ -870,8 +883,11 @@ def plan_with(skill: Skill, scene_or_task, goals_fn: GoalsFn, segment_fn: Segmen
                                             time.perf_counter() - t_kf))
             break
         path = seg.path
-        samples = seg.samples if seg.samples is not None else _path_samples(path)
-        seg_t = _sample_times(samples, t_now)
+        if seg.samples is not None:
+            samples, seg_t = seg.samples, seg.times_from(t_now)
+        else:
+            samples = _path_samples(path)
+            seg_t = _sample_times(samples, t_now)
         time_chunks.append(seg_t[1:])
         qpos_chunks.append(samples[2][1:])
         t_now = float(seg_t[-1])
