@@ -168,70 +168,125 @@ def _apart(world, a, b, gap, rate, reach):
 
 
 @njit(**_JIT)
-def _certify(q, qpos, chain, geoms, world, pairs, groups, eager, context, xpos, xmat, pair_speed, group_speed,
-             placed):
+def _draw_super(world, supers, s):
+    """The world box (axes the world's) around super-group s's group boxes, at this pose."""
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    for m in range(supers[s, 1]):
+        g = supers[s, 2 + m]
+        for r in range(3):
+            e = (abs(world[g, 3 + 3 * r]) * world[g, 12] + abs(world[g, 4 + 3 * r]) * world[g, 13]
+                 + abs(world[g, 5 + 3 * r]) * world[g, 14])
+            lo[r] = min(lo[r], world[g, r] - e)
+            hi[r] = max(hi[r], world[g, r] + e)
+    row = supers[s, 0]
+    n2 = 0.0
+    for r in range(3):
+        world[row, r] = 0.5 * (lo[r] + hi[r])
+        h = 0.5 * (hi[r] - lo[r]) * (1.0 + 1e-12) + 1e-12  # (rounding: never smaller than its members)
+        world[row, 12 + r] = h
+        n2 += h * h
+    world[row, 15] = math.sqrt(n2)
+
+
+@njit(**_JIT)
+def _certify(q, qpos, chain, t, xpos, xmat, pair_speed, group_speed, block_speed, placed):
     """(FREE, UNCERTAIN or STALE; reach): certify() with its work arrays given (a motion reuses
     them for all its points), and, when FREE, how far along the motion the proof extends: every
-    pair keeps its gap for all t' with |t' - t| < reach, where pair_speed[p] (group_speed[i])
-    bounds how fast pair p's (group pair i's) distance can shrink per unit t (all 0: a single
-    pose, reach 1). Group pairs are tested first; a pair of groups that is not proved apart has
-    its member pairs tested, their boxes placed on first use."""
+    pair keeps its gap for all t' with |t' - t| < reach, where pair_speed[p] (group_speed[i],
+    block_speed[b]) bounds how fast pair p's (group pair i's, block b's) distance can shrink per
+    unit t (all 0: a single pose, reach 1). Three levels: a block (a fixed geom against the box
+    of half the arm) first, then its group pairs, then a group pair's member pairs, each tested
+    only when the level above is not proved apart; member boxes are placed on first use."""
+    geoms, world, pairs, groups, eager, context, blocks, supers, domain = t
     for i in range(context.shape[0]):
         if qpos[int(context[i, 0])] != context[i, 1]:
             return STALE, 0.0
+    for i in range(domain.shape[0]):  # pairs left out are apart only within the planning bounds
+        v = q[int(domain[i, 0])]
+        if not (domain[i, 1] <= v <= domain[i, 2]):
+            return UNCERTAIN, 0.0
     _frames(chain, q, xpos, xmat)
     for g in range(geoms.shape[0]):
         placed[g] = geoms[g, 0] < 0  # (fixed boxes were placed when the tables were built)
     for i in range(eager.shape[0]):
         _place(geoms, world, eager[i], xpos, xmat)
         placed[eager[i]] = True
+    for sg in range(supers.shape[0]):
+        if supers[sg, 1] > 0:
+            _draw_super(world, supers, sg)
     reach = 1.0
-    for gp in range(groups.shape[0]):
-        ga, gb = int(groups[gp, 0]), int(groups[gp, 1])
-        if ga != gb:
-            r = _apart(world, ga, gb, groups[gp, 2], group_speed[gp], reach)
+    for bl in range(blocks.shape[0]):
+        sg = int(blocks[bl, 1])
+        if sg >= 0:
+            r = _apart(world, int(blocks[bl, 0]), supers[sg, 0], blocks[bl, 2], block_speed[bl], reach)
             if r >= 0.0:
                 reach = r
                 continue
-        for p in range(int(groups[gp, 9]), int(groups[gp, 10])):
-            a, b = int(pairs[p, 0]), int(pairs[p, 1])
-            if not placed[a]:
-                _place(geoms, world, a, xpos, xmat)
-                placed[a] = True
-            if not placed[b]:
-                _place(geoms, world, b, xpos, xmat)
-                placed[b] = True
-            r = _apart(world, a, b, pairs[p, 2], pair_speed[p], reach)
-            if r < 0.0:
-                return UNCERTAIN, 0.0
-            reach = r
+        for gp in range(int(blocks[bl, 9]), int(blocks[bl, 10])):
+            ga, gb = int(groups[gp, 0]), int(groups[gp, 1])
+            if ga != gb:
+                r = _apart(world, ga, gb, groups[gp, 2], group_speed[gp], reach)
+                if r >= 0.0:
+                    reach = r
+                    continue
+            for p in range(int(groups[gp, 9]), int(groups[gp, 10])):
+                a, b = int(pairs[p, 0]), int(pairs[p, 1])
+                if not placed[a]:
+                    _place(geoms, world, a, xpos, xmat)
+                    placed[a] = True
+                if not placed[b]:
+                    _place(geoms, world, b, xpos, xmat)
+                    placed[b] = True
+                r = _apart(world, a, b, pairs[p, 2], pair_speed[p], reach)
+                if r < 0.0:
+                    return UNCERTAIN, 0.0
+                reach = r
     return FREE, reach
 
 
 @njit(**_JIT)
-def certify(q, qpos, chain, geoms, world, pairs, groups, eager, context):
+def certify(q, qpos, chain, t):
     """FREE when every pair is provably separated at arm angles q, UNCERTAIN when one is not (MuJoCo
     must decide), STALE when a qpos entry the tables depend on (context rows: address, value)
     changed since they were built.
 
-    geoms rows (the geoms' boxes, then the groups' boxes): chain row of the body frame the box
-    moves with (-1: fixed in the world), box centre (3) and axes as matrix columns (9) in that
-    frame, half sizes (3), bounding radius, kind (0 box, 1 plane). world rows: centre (3), axes
-    (9), half sizes (3), radius, kind; the fixed boxes' rows are filled once, the moving ones
-    here. pairs rows: geom a, geom b, the gap they must keep (MuJoCo's contact margin plus a safety
-    allowance), then per arm joint how fast (m/rad) the pair's distance can shrink when that joint
-    turns. groups rows: the two group boxes (each holds its members' boxes; the same row twice:
-    test the members directly), the largest gap and per joint the largest speed of the members,
-    the members' range in pairs. eager: the moving group boxes, placed for every pose."""
-    nb, ng = chain.shape[0], geoms.shape[0]
-    code, _ = _certify(q, qpos, chain, geoms, world, pairs, groups, eager, context, np.empty((nb, 3)),
-                       np.empty((nb, 3, 3)), np.zeros(pairs.shape[0]), np.zeros(groups.shape[0]),
-                       np.empty(ng, np.bool_))
+    t = (geoms, world, pairs, groups, eager, context, blocks, supers, domain). geoms rows (the geoms'
+    boxes, the groups' boxes, the two halves of the arm): chain row of the body frame the box
+    moves with (-1: fixed in the world; -2: drawn around its members at every pose), box centre
+    (3) and axes as matrix columns (9) in that frame, half sizes (3), bounding radius, kind (0
+    box, 1 plane). world rows: centre (3), axes (9), half sizes (3), radius, kind; the fixed
+    boxes' rows are filled once, the moving ones here. pairs rows: geom a, geom b, the gap they
+    must keep (MuJoCo's contact margin plus a safety allowance), then per arm joint how fast
+    (m/rad) the pair's distance can shrink when that joint turns. groups rows: the two group
+    boxes (each holds its members' boxes; the same row twice: test the members directly), the
+    largest gap and per joint the largest speed of the members, the members' range in pairs.
+    eager: the moving group boxes, placed for every pose. blocks rows: a fixed geom and a half of
+    the arm (-1, -1: no pre-test), largest gap and speeds, the range of its group pairs. supers
+    rows: the half's world row, its member count, its member group rows. domain rows: an arm joint
+    and its bounds, outside which a pose is not proved (pairs proved apart within them were left
+    out: ckf.clearance.Clearance._never_near)."""
+    nb, ng = chain.shape[0], t[0].shape[0]
+    code, _ = _certify(q, qpos, chain, t, np.empty((nb, 3)), np.empty((nb, 3, 3)), np.zeros(t[2].shape[0]),
+                       np.zeros(t[3].shape[0]), np.zeros(t[6].shape[0]), np.empty(ng, np.bool_))
     return code
 
 
 @njit(**_JIT)
-def motion(a, b, segment, start, qpos, chain, geoms, world, pairs, groups, eager, context, out, covered):
+def _speeds(rows, a, b):
+    """Per row (pair, group pair or block): how fast its distance can shrink per unit t of the
+    motion a -> b (its per-joint rates, columns 3..8, times each joint's travel)."""
+    out = np.empty(rows.shape[0])
+    for p in range(rows.shape[0]):
+        v = 0.0
+        for i in range(6):
+            v += abs(b[i] - a[i]) * rows[p, 3 + i]
+        out[p] = v
+    return out
+
+
+@njit(**_JIT)
+def motion(a, b, segment, start, qpos, chain, tables, out, covered):
     """The points OMPL's DiscreteMotionValidator checks on the straight motion a -> b, in its order
     (position 0: b; then the interior points j/n, midpoints first, n = ceil(|a - b| / segment) with
     the distance summed as OMPL's RealVectorStateSpace does), proved free from position `start` on.
@@ -272,22 +327,13 @@ def motion(a, b, segment, start, qpos, chain, geoms, world, pairs, groups, eager
     use_cover = n + 1 <= covered.shape[0]
     if use_cover and start == 0:
         covered[:n + 1] = 0
-    pair_speed = np.empty(pairs.shape[0])
-    for p in range(pairs.shape[0]):
-        v = 0.0
-        for i in range(6):
-            v += abs(b[i] - a[i]) * pairs[p, 3 + i]
-        pair_speed[p] = v
-    group_speed = np.empty(groups.shape[0])
-    for p in range(groups.shape[0]):
-        v = 0.0
-        for i in range(6):
-            v += abs(b[i] - a[i]) * groups[p, 3 + i]
-        group_speed[p] = v
+    pair_speed = _speeds(tables[2], a, b)
+    group_speed = _speeds(tables[3], a, b)
+    block_speed = _speeds(tables[6], a, b)
     nb = chain.shape[0]
     xpos = np.empty((nb, 3))
     xmat = np.empty((nb, 3, 3))
-    placed = np.empty(geoms.shape[0], np.bool_)
+    placed = np.empty(tables[0].shape[0], np.bool_)
     for k in range(start, count):
         j = order[k]
         if use_cover and covered[j]:
@@ -299,8 +345,7 @@ def motion(a, b, segment, start, qpos, chain, geoms, world, pairs, groups, eager
             t = j / n
             for i in range(6):
                 out[i] = a[i] + (b[i] - a[i]) * t
-        r, reach = _certify(out, qpos, chain, geoms, world, pairs, groups, eager, context, xpos, xmat, pair_speed,
-                            group_speed, placed)
+        r, reach = _certify(out, qpos, chain, tables, xpos, xmat, pair_speed, group_speed, block_speed, placed)
         if r == STALE:
             return -2, count
         if r != FREE:

@@ -30,16 +30,16 @@ STATE_SIZE = 9
 
 @njit(**_JIT)
 def _proved_free(q, qpos, cchain, t, xpos, xmat):
-    """ckf.clearance's proof at q with table set t (geoms, world, pairs, groups, eager, context),
-    the non-arm joints set as t was built for and put back after (another hand, say)."""
+    """ckf.clearance's proof at q with table set t (ckf.clearance.Clearance.tables_for), the
+    non-arm joints set as t was built for and put back after (another hand, say)."""
     ctx = t[5]
     saved = np.empty(ctx.shape[0])
     for i in range(ctx.shape[0]):
         adr = int(ctx[i, 0])
         saved[i] = qpos[adr]
         qpos[adr] = ctx[i, 1]
-    code, _ = _certify(q, qpos, cchain, t[0], t[1], t[2], t[3], t[4], t[5], xpos, xmat, np.zeros(t[2].shape[0]),
-                       np.zeros(t[3].shape[0]), np.empty(t[0].shape[0], np.bool_))
+    code, _ = _certify(q, qpos, cchain, t, xpos, xmat, np.zeros(t[2].shape[0]), np.zeros(t[3].shape[0]),
+                       np.zeros(t[6].shape[0]), np.empty(t[0].shape[0], np.bool_))
     for i in range(ctx.shape[0]):
         qpos[int(ctx[i, 0])] = saved[i]
     return code == FREE
@@ -134,8 +134,9 @@ def warm() -> None:
     f, i = np.zeros((1, 3)), np.zeros(1, np.int64)
     ikc = (f, np.tile([1.0, 0.0, 0.0, 0.0], (1, 1)), i, f, f, np.zeros(6), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]),
            np.zeros(6, np.bool_), -np.ones(6), np.ones(6))
-    tables = (np.zeros((1, 18)), np.zeros((1, 17)), np.zeros((0, 9)), np.zeros((0, 11)), np.zeros(0, np.int64),
-              np.zeros((0, 2)))
+    from ckf.clearance import empty_tables
+
+    tables = empty_tables()
     state = np.zeros(STATE_SIZE, np.int64)
     goal_search(np.zeros((0, 3)), np.zeros((1, 6)), np.zeros(6), np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(16), 1,
                 2e-3, 0.02, 1e-3, 0.5, 10, 0.9, ikc, np.zeros(9), np.zeros((1, 15)), tables, tables, False, 3, 40,

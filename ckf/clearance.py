@@ -45,6 +45,11 @@ ALLOWANCE = 1e-4
 _PLANE, _HFIELD, _SDF = 0, 1, 8
 #: tables kept per model (one per configuration of the non-arm joints: the hand open, closed)
 _MAX_TABLES = 8
+#: radians beyond the planning bounds that _never_near's grid covers and the kernel accepts
+#: (an interpolated motion point may round past a bound)
+_SLACK = 1e-6
+#: Clearance._never_near's results, per process
+_NEVER_NEAR: dict[tuple, bool] = {}
 
 
 class Unsupported(Exception):
@@ -93,7 +98,7 @@ def _candidate_pairs(model) -> list[tuple[int, int, float]]:
 class Clearance:
     """The proof for one compiled model; `free(q)` is the per-configuration test."""
 
-    def __init__(self, model, qpos_adr, chain, site_id: int):
+    def __init__(self, model, qpos_adr, chain, site_id: int, lower, upper):
         import mujoco
 
         m = model
@@ -101,7 +106,9 @@ class Clearance:
             raise Unsupported("the model has flexes")
         self.model = m
         self._data = mujoco.MjData(m)  # private: building the tables leaves the caller's data alone
+        self._proof_data = mujoco.MjData(m)
         self.qpos_adr = [int(a) for a in qpos_adr]
+        self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
         bodies = []
         b = int(m.site_bodyid[site_id])
         while b != 0:
@@ -141,7 +148,7 @@ class Clearance:
         self._context_index = (slice(c[0], c[-1] + 1) if c and c == list(range(c[0], c[-1] + 1))
                                else np.array(c, dtype=np.int64))
         self._tables: dict[bytes, tuple] = {}
-        self._current: list = [None] * 6  # geoms, world, pairs, groups, eager, context
+        self._current: list = [None]  # the tables: (geoms, world, pairs, groups, eager, context, blocks, supers)
         from ckf import _clearance_kernel as kernel
 
         self._certify = kernel.certify
@@ -182,6 +189,7 @@ class Clearance:
                 geoms[i, 4:13] = (bmat.T @ rot).ravel()
                 speeds[i] = self._speeds(k, float(np.linalg.norm(geoms[i, 1:4])) + world[i, 15])
         rows = []
+        relied: set[int] = set()  # joints whose bounds a pair left out relies on
         for a, b, margin in self.pairs_all:
             ia, ib = self._row[a], self._row[b]
             gap = margin + ALLOWANCE
@@ -201,10 +209,73 @@ class Clearance:
                 j = int(self.chain[r, 13])
                 if j >= 0 and first_row >= 0:
                     rate[j] = 0.0
+            if la >= 0 and lb >= 0 and self._never_near(a, b, geoms[ia], geoms[ib], gap, rate, qpos):
+                relied.update(j for j in range(6) if rate[j] > 0)
+                continue
             rows.append((ia, ib, gap, *rate))
-        geoms, world, pairs, groups, eager = self._group(geoms, world, rows)
+        geoms, world, pairs, groups, eager, blocks, supers = self._group(geoms, world, rows)
         context = np.array([(a, qpos[a]) for a in self.context_adr], float).reshape(-1, 2)
-        return tuple(np.ascontiguousarray(x) for x in (geoms, world, pairs, groups, eager, context))
+        domain = np.array([(j, self.lower[j] - _SLACK, self.upper[j] + _SLACK) for j in sorted(relied)],
+                          float).reshape(-1, 3)
+        return tuple(np.ascontiguousarray(x) for x in (geoms, world, pairs, groups, eager, context, blocks, supers,
+                                                       domain))
+
+    def _never_near(self, a: int, b: int, row_a: np.ndarray, row_b: np.ndarray, gap: float, rate: np.ndarray,
+                    qpos: np.ndarray) -> bool:
+        """Whether two geoms of the arm whose relative pose depends on one or two joints (rate > 0)
+        keep their gap at every angle of those joints within the planning bounds: MuJoCo's
+        distance at the centre of each cell of a grid over them, less what the cell allows the
+        distance to shrink (each joint's rate times half the cell's width). Such a pair (the
+        wrist's link 4 and the palm, whose boxes overlap while the meshes stay 4 cm apart) is
+        then left out of the proof for every pose inside the bounds. Results are kept per process
+        by the geoms' shapes and the chain: the same arm in every scene is measured once."""
+        import mujoco
+
+        joints = [j for j in range(6) if rate[j] > 0]
+        if not 1 <= len(joints) <= 2:
+            return False
+        m = self.model
+        key = (self._shape(a, row_a), self._shape(b, row_b), tuple(joints), rate.tobytes(), self.chain.tobytes(),
+               self.lower.tobytes(), self.upper.tobytes())
+        hit = _NEVER_NEAR.get(key)
+        if hit is not None:
+            return hit
+        cells = 256 if len(joints) == 1 else 40
+        lo = {j: self.lower[j] - _SLACK for j in joints}
+        width = {j: (self.upper[j] + _SLACK - lo[j]) / cells for j in joints}
+        need = gap + sum(rate[j] * width[j] / 2 for j in joints) * (1.0 + 1e-9) + 1e-9
+        d = self._proof_data
+        d.qpos[:] = qpos
+        adr = {j: self.qpos_adr[j] for j in joints}
+        fromto = np.zeros(6)
+        ok = True
+        grid = [range(cells)] * len(joints)
+        import itertools
+
+        for cell in itertools.product(*grid):
+            for j, c in zip(joints, cell):
+                d.qpos[adr[j]] = lo[j] + (c + 0.5) * width[j]
+            mujoco.mj_kinematics(m, d)
+            if not mujoco.mj_geomDistance(m, d, a, b, need + 0.01, fromto) > need:
+                ok = False
+                break
+        if len(_NEVER_NEAR) > 4096:
+            _NEVER_NEAR.clear()
+        _NEVER_NEAR[key] = ok
+        return ok
+
+    def _shape(self, g: int, row: np.ndarray) -> bytes:
+        """What decides a geom's shape and its place on its chain body (for _never_near's memo)."""
+        import hashlib
+
+        m = self.model
+        h = hashlib.sha1(np.array([m.geom_type[g]], np.int64).tobytes() + m.geom_size[g].tobytes()
+                         + m.geom_aabb[g].tobytes() + row[:13].tobytes())
+        if int(m.geom_type[g]) == 7:  # mesh: its vertices (the convex hull MuJoCo collides)
+            mesh = int(m.geom_dataid[g])
+            v0 = int(m.mesh_vertadr[mesh])
+            h.update(m.mesh_vert[v0:v0 + int(m.mesh_vertnum[mesh])].tobytes())
+        return h.digest()
 
     def _group(self, geoms: np.ndarray, world: np.ndarray, rows: list[tuple]) -> tuple:
         """A box around the geoms of each moving chain body, and one around each of its branches
@@ -254,8 +325,50 @@ class Clearance:
         eager = sorted({group_of[i] for i, k in enumerate(self.link) if k >= 0})
         geoms = np.vstack([geoms] + extra_g) if extra_g else geoms
         world = np.vstack([world] + extra_w) if extra_w else world
-        return (geoms, world, np.array(pairs, float).reshape(-1, 9), np.array(groups, float).reshape(-1, 11),
-                np.array(eager, np.int64))
+        groups, blocks, supers, geoms, world = self._blocks(groups, eager, geoms, world)
+        return (geoms, world, np.array(pairs, float).reshape(-1, 9), groups, np.array(eager, np.int64), blocks,
+                supers)
+
+    def _blocks(self, groups: list[tuple], eager: list[int], geoms: np.ndarray, world: np.ndarray) -> tuple:
+        """A third level: the moving groups split in two along the chain (the upper arm, and the
+        wrist with the hand), each with a world box drawn around its groups' boxes at every pose; a
+        fixed geom is tested against those two boxes before its ~10 group pairs (a block), so an
+        obstacle away from the arm costs two tests. Pairs of two moving groups form blocks of their
+        own, tested group by group."""
+        joint_rows = [r for r in range(len(self.chain)) if self.chain[r, 13] >= 0]
+        split = joint_rows[len(joint_rows) // 2] if joint_rows else 0
+        moving = set(eager)
+        side = {g: int(geoms[g, 0] >= split) for g in eager}
+        n = len(geoms)
+        blocks_of: dict[tuple[int, int], list[tuple]] = {}
+        for gp in groups:
+            ga, gb = int(gp[0]), int(gp[1])
+            if ga in moving and gb in moving:
+                key = (-1, -1)
+            else:
+                fixed, mover = (gb, ga) if ga in moving else (ga, gb)
+                key = (fixed, side[mover]) if mover in moving else (-1, -1)
+            blocks_of.setdefault(key, []).append(gp)
+        members = [sorted(g for g in eager if side[g] == sd) for sd in (0, 1)]
+        width = max(len(m) for m in members) + 2
+        supers = np.full((2, width), -1, np.int64)
+        extra_g = np.zeros((2, geoms.shape[1]))
+        extra_w = np.zeros((2, world.shape[1]))
+        for sd in (0, 1):
+            supers[sd, 0], supers[sd, 1] = n + sd, len(members[sd])
+            supers[sd, 2:2 + len(members[sd])] = members[sd]
+            extra_g[sd, 0] = -2  # not a geom's box, not placed as one: drawn around its members each pose
+            extra_w[sd, 3:12] = np.eye(3).ravel()
+        ordered, blocks = [], []
+        for (fixed, sd), gps in sorted(blocks_of.items()):
+            start = len(ordered)
+            ordered.extend(gps)
+            arr = np.array(gps, float).reshape(-1, 11)
+            usable = fixed >= 0 and supers[sd, 1] > 0
+            blocks.append((fixed if usable else -1, sd if usable else -1, float(arr[:, 2].max()),
+                           *arr[:, 3:9].max(axis=0), start, len(ordered)))
+        return (np.array(ordered, float).reshape(-1, 11), np.array(blocks, float).reshape(-1, 11), supers,
+                np.vstack([geoms, extra_g]), np.vstack([world, extra_w]))
 
     def _speeds(self, row: int, reach: float) -> np.ndarray:
         """Per arm joint, a bound on how fast (m/rad) a point within `reach` of chain body `row`'s
@@ -271,8 +384,8 @@ class Clearance:
         return out * (1.0 + 1e-9)  # rounding of the sums: never below the bound
 
     def tables_for(self, qpos: np.ndarray) -> tuple:
-        """The tables (geoms, world, pairs, groups, eager, context) for qpos's values of the non-arm
-        joints (built on first use)."""
+        """The tables (geoms, world, pairs, groups, eager, context, blocks, supers, domain) for qpos's
+        values of the non-arm joints (built on first use)."""
         key = qpos[self._context_index].tobytes()
         tables = self._tables.get(key)
         if tables is None:
@@ -282,7 +395,7 @@ class Clearance:
         return tables
 
     def _switch(self, qpos: np.ndarray) -> None:
-        self._current[:] = self.tables_for(qpos)
+        self._current[0] = self.tables_for(qpos)
 
     # -- the test ----------------------------------------------------------------------------
     def checker(self, qpos: np.ndarray):
@@ -293,10 +406,10 @@ class Clearance:
         def free(q) -> bool:
             if cur[0] is None:
                 self._switch(qpos)
-            r = certify(q, qpos, chain, cur[0], cur[1], cur[2], cur[3], cur[4], cur[5])
+            r = certify(q, qpos, chain, cur[0])
             if r == stale:
                 self._switch(qpos)
-                r = certify(q, qpos, chain, cur[0], cur[1], cur[2], cur[3], cur[4], cur[5])
+                r = certify(q, qpos, chain, cur[0])
             return r == ok
 
         return free
@@ -319,8 +432,7 @@ class Clearance:
             while True:
                 if cur[0] is None:
                     self._switch(qpos)
-                k, count = kmotion(a, b, segment, start, qpos, chain, cur[0], cur[1], cur[2], cur[3], cur[4], cur[5],
-                                   out, covered)
+                k, count = kmotion(a, b, segment, start, qpos, chain, cur[0], out, covered)
                 if k == -2:
                     self._switch(qpos)
                     continue
@@ -340,8 +452,12 @@ def warm() -> None:
     chain = np.zeros((1, 15))
     chain[0, 3] = 1.0
     chain[0, 13] = 0.0
-    geoms = np.zeros((1, 18))
-    world = np.zeros((1, 17))
-    tables = (geoms, world, np.zeros((0, 9)), np.zeros((0, 11)), np.zeros(0, np.int64), np.zeros((0, 2)))
-    kernel.certify(np.zeros(6), np.zeros(9), chain, *tables)
-    kernel.motion(np.zeros(6), np.ones(6), 0.5, 0, np.zeros(9), chain, *tables, np.empty(6), np.zeros(8, np.uint8))
+    kernel.certify(np.zeros(6), np.zeros(9), chain, empty_tables())
+    kernel.motion(np.zeros(6), np.ones(6), 0.5, 0, np.zeros(9), chain, empty_tables(), np.empty(6),
+                  np.zeros(8, np.uint8))
+
+
+def empty_tables() -> tuple:
+    """Tables of a model with nothing to test, typed as real ones (for warming the kernels)."""
+    return (np.zeros((1, 18)), np.zeros((1, 17)), np.zeros((0, 9)), np.zeros((0, 11)), np.zeros(0, np.int64),
+            np.zeros((0, 2)), np.zeros((0, 11)), np.zeros((0, 3), np.int64), np.zeros((0, 3)))

@@ -162,7 +162,8 @@ class Kinematics:
             if clearance.enabled():
                 chain = self._chain if self._chain is not None else self._build_chain()
                 try:
-                    self._clearance_obj = clearance.Clearance(self.model, self.qpos_adr, chain, self.site_id)
+                    self._clearance_obj = clearance.Clearance(self.model, self.qpos_adr, chain, self.site_id,
+                                                              self.lower, self.upper)
                     self._clearance = self._clearance_obj.checker(self.data.qpos)
                 except clearance.Unsupported:
                     pass
