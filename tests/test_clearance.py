@@ -124,3 +124,58 @@ def test_plans_are_bit_for_bit_those_without_the_proof(task, monkeypatch):
                    [k.to_dict() | {"planning_time_s": 0} for k in p2.keyframes]
             assert hashlib.md5(p1.qpos.tobytes() + p1.times.tobytes()).digest() == \
                    hashlib.md5(p2.qpos.tobytes() + p2.times.tobytes()).digest()
+
+
+def test_the_proofs_forward_kinematics_is_mujocos():
+    from ckf import _clearance_kernel as kernel
+
+    scene = build_scene("platter")
+    kin = scene.kin
+    kin.clearance_test()
+    clear = kin._clearance_obj
+    bodies = sorted(clear._chain_row, key=clear._chain_row.get)
+    rng = np.random.default_rng(2)
+    xpos, xmat = np.empty((len(bodies), 3)), np.empty((len(bodies), 3, 3))
+    for q in rng.uniform(kin.lower, kin.upper, size=(50, 6)):
+        kernel._frames(clear.chain, np.ascontiguousarray(q), xpos, xmat)
+        kin._mujoco_contact(q)  # runs mj_kinematics at q
+        for k, b in enumerate(bodies):
+            assert np.abs(xpos[k] - scene.data.xpos[b]).max() < 1e-12
+            assert np.abs(xmat[k].ravel() - scene.data.xmat[b]).max() < 1e-12
+
+
+def test_pairs_left_out_are_apart_everywhere_within_the_bounds():
+    """The arm pairs _never_near proved (left out of every pose's proof): MuJoCo's own distance
+    at random angles within the bounds, both hands, never below their gap; and a pose outside
+    the bounds is not proved (MuJoCo decides)."""
+    from ckf import clearance
+
+    scene = build_scene("platter")
+    kin = scene.kin
+    free = kin.clearance_test()
+    clear = kin._clearance_obj
+    rng = np.random.default_rng(4)
+    fromto = np.zeros(6)
+    for hand in ("open", "closed"):
+        kin.set_hand(hand)
+        tables = clear.tables_for(scene.data.qpos)
+        kept = {(int(clear.geoms[int(r[0])]), int(clear.geoms[int(r[1])])) for r in tables[2]}
+        left_out = [(a, b, mg) for a, b, mg in clear.pairs_all
+                    if clear.link[clear._row[a]] >= 0 and clear.link[clear._row[b]] >= 0
+                    and clear.link[clear._row[a]] != clear.link[clear._row[b]] and (a, b) not in kept]
+        assert len(left_out) >= 10, hand
+        assert len(tables[8]) > 0  # the joints those proofs rely on are bounded in the kernel
+        data = mujoco.MjData(scene.model)
+        data.qpos[:] = scene.data.qpos
+        for q in rng.uniform(kin.lower, kin.upper, size=(400, 6)):
+            data.qpos[kin.qpos_adr] = q
+            mujoco.mj_kinematics(scene.model, data)
+            for a, b, margin in left_out:
+                assert mujoco.mj_geomDistance(scene.model, data, a, b, 1.0, fromto) > margin + clearance.ALLOWANCE
+    kin.set_hand("open")
+    q = np.ascontiguousarray(scene.home_qpos, float)
+    assert free(q)
+    outside = q.copy()
+    j = int(tables[8][0, 0])
+    outside[j] = kin.upper[j] + 0.1
+    assert not free(outside)
