@@ -2,7 +2,7 @@
 
 The small API the teaching page calls after each edit (G, KG) or finished demonstration (K):
 
-    fb = FeedbackEvaluator("platter")          # builds the task's TRAINING scenes once (~0.1 s)
+    fb = FeedbackEvaluator("platter")          # builds the task's TRAINING scenes once (~0.3-0.6 s)
     r = fb.evaluate(skill)                     # after every edit; incremental (ckf.incremental)
     r.n_ok, r.n_total                          # task-valid successes in the practice scenes
     r.worst_keyframe, r.worst_reason           # which c-keyframe fails most often, and why
@@ -125,6 +125,10 @@ class FeedbackEvaluator:
         self.evaluator = IncrementalEvaluator(task, environments, which="training", seed=seed,
                                               config=config)
         self.task = self.evaluator.task
+        # the collision proof's tables of every scene and both hands now, not on the first edit
+        # (~0.2-0.5 s: the first scene of a process also proves the arm's own pairs apart)
+        for sc in self.evaluator.scenes:
+            sc.kin.prepare_collision_proof()
 
     def evaluate(self, skill: Skill) -> FeedbackResult:
         t, c = time.perf_counter(), time.process_time()

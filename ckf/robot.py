@@ -169,6 +169,17 @@ class Kinematics:
                     pass
         return self._clearance or None
 
+    def prepare_collision_proof(self) -> None:
+        """Build ckf.clearance's tables for both hand states now (a process that forks workers
+        does this first, so that they inherit them; the first scene of a process also proves the
+        arm's own pairs apart, ~0.2 s a hand state). The data's qpos is left as it was."""
+        if self.clearance_test() is None:
+            return
+        qpos = self.data.qpos.copy()
+        for state in HAND_QPOS:
+            qpos[self._fingers] = HAND_QPOS[state]
+            self._clearance_obj.tables_for(qpos)
+
     def certified_motion(self, segment: float, contact):
         """ckf.clearance's motion check for this model and data (clearance_test() must not be None)."""
         self.clearance_test()

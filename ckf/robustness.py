@@ -433,6 +433,8 @@ def _run_forked(jobs: list, workers: int, progress: bool, desc: str) -> list:
 
     for task, env_dict in {(a[0], a[2]): (a[0], a[1]) for _, _, a in jobs}.values():
         scene = _scene_for(task, Environment.from_dict(env_dict, task))
+        # the collision proof's tables for both hands, built once here, not in every worker
+        scene.kin.prepare_collision_proof()
     scene.kin.prepare_ik()  # the compiled IK, loaded once here, not in every worker
     pool = multiprocessing.get_context("fork").Pool(workers, initializer=_forked_worker_signals)
     bar = _bar(sum(_n_plans(args) for _, _, args in jobs), progress, desc)  # (its thread starts after the fork)

@@ -90,6 +90,7 @@ class FeedbackMonitor:
         self.count = 0  # evaluations requested in this run (request ids)
         self.latest: dict | None = None  # the last /feedback result of this phase
         self._evaluators: dict[str, Any] = {}
+        self._build_lock = threading.Lock()
         self._memo: dict[tuple[str, str], Any] = {}
         self._last_hash: str | None = None
         self._step: int | None = None  # the step (phase) `latest` belongs to
@@ -201,6 +202,7 @@ class FeedbackMonitor:
         self._sync_step()
         if not self.active():
             return
+        self._prepare(self.runner.step.task)
         self._start_pool(self.runner.step.task)
         if n.kind != "skill" or n.data.get("reason") not in TRIGGERS:
             return
@@ -233,10 +235,25 @@ class FeedbackMonitor:
 
     # -- evaluation ----------------------------------------------------------------------------
     def _evaluator(self, task: str):
-        if task not in self._evaluators:
-            from ckf.feedback import FeedbackEvaluator
-            self._evaluators[task] = FeedbackEvaluator(task, seed=self.seed)
-        return self._evaluators[task]
+        with self._build_lock:  # built once, by whichever thread asks first; the others wait for it
+            if task not in self._evaluators:
+                from ckf.feedback import FeedbackEvaluator
+                self._evaluators[task] = FeedbackEvaluator(task, seed=self.seed)
+            return self._evaluators[task]
+
+    def _prepare(self, task: str) -> None:
+        """Build the task's practice scenes and their collision proof in the background when a
+        feedback phase starts, so that the participant's first edit does not wait for them."""
+        if task in self._evaluators or self.mode != "thread":
+            return
+
+        def build() -> None:
+            try:
+                self._evaluator(task)
+            except Exception:  # the first request builds it again and reports what fails
+                pass
+
+        threading.Thread(target=build, name="feedback-prepare", daemon=True).start()
 
     def _work(self) -> None:
         while True:
