@@ -48,6 +48,13 @@ class Chain:
     limited: np.ndarray      # (6,) joints whose range is clamped during IK
     lower: np.ndarray        # (6,)
     upper: np.ndarray        # (6,)
+    bodies: tuple = ()       # the MjModel body ids of the rows (from_model)
+
+    @property
+    def arrays(self) -> tuple:
+        """The kernels' chain arguments, in their order (ckf._goal_kernel takes them as one tuple)."""
+        return (self.body_pos, self.body_quat, self.joint, self.jnt_axis, self.jnt_pos, self.qpos0, self.site_pos,
+                self.site_quat, self.limited, self.lower, self.upper)
 
     @classmethod
     def from_model(cls, model, site_id: int, joint_ids, lower, upper, limited) -> "Chain":
@@ -84,15 +91,15 @@ class Chain:
                    np.ascontiguousarray(model.body_quat[bodies], float), joint, axis, anchor, qpos0,
                    np.array(model.site_pos[site_id], float), np.array(model.site_quat[site_id], float),
                    np.asarray(limited, np.bool_).copy(), np.asarray(lower, float).copy(),
-                   np.asarray(upper, float).copy())
+                   np.asarray(upper, float).copy(), tuple(bodies))
 
     def fk(self, q) -> tuple[np.ndarray, np.ndarray]:
         """Tool position and w-x-y-z orientation at q (the kernel's forward kinematics)."""
         k = kernel()
         pos, quat = np.empty(3), np.empty(4)
         k.fk_site(self.body_pos, self.body_quat, self.joint, self.jnt_axis, self.jnt_pos, self.qpos0,
-                  self.site_pos, self.site_quat, np.ascontiguousarray(q, float), pos, quat, np.empty((len(self.joint), 3)),
-                  np.empty((len(self.joint), 3)))
+                  self.site_pos, self.site_quat, np.ascontiguousarray(q, float), pos, quat,
+                  np.empty((len(self.joint), 3)), np.empty((len(self.joint), 3)))
         return pos, quat
 
     def ik(self, pos, quat, seed_q, max_iter: int, pos_tol: float, rot_tol: float, damping: float,
@@ -104,8 +111,9 @@ class Chain:
         out = np.empty(10)
         its = k.ik(self.body_pos, self.body_quat, self.joint, self.jnt_axis, self.jnt_pos, self.qpos0,
                    self.site_pos, self.site_quat, self.limited, self.lower, self.upper,
-                   np.ascontiguousarray(pos, float), np.ascontiguousarray(quat, float), q, int(max_iter), float(pos_tol),
-                   float(rot_tol), float(damping), float(rot_weight), int(stall_window), float(stall_ratio), out)
+                   np.ascontiguousarray(pos, float), np.ascontiguousarray(quat, float), q, int(max_iter),
+                   float(pos_tol), float(rot_tol), float(damping), float(rot_weight), int(stall_window),
+                   float(stall_ratio), out)
         ok = bool(out[0] > 0.5)
         return (q, ok, float(out[1]), float(out[2]), int(its), out[3:6].copy() if ok else None,
                 out[6:10].copy() if ok else None)
@@ -127,8 +135,9 @@ class Chain:
 
 
 def warm() -> None:
-    """Load (or compile) every kernel now (the IK's, ckf.clearance's and the goal search's), with the argument types the real calls use (C-contiguous
-    float64 arrays, int64 joint indices, a bool mask), so that no numba code runs later: a
+    """Load (or compile) every kernel now (the IK's, ckf.clearance's and the goal search's), with
+    the argument types the real calls use (C-contiguous float64 arrays, int64 joint indices, a
+    bool mask), so that no numba code runs later: a
     session loads it before it serves its page (a Ctrl-C landing inside numba's loader could be
     lost), a parent before it forks its workers."""
     chain = Chain(np.zeros((6, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (6, 1)), np.arange(6, dtype=np.int64),

@@ -6,7 +6,7 @@ them found no contact. MuJoCo's broad phase tests bounding spheres; the arm's li
 the table's 0.8 m sphere and the hand's fingers inside each other's, so the narrow phase (convex
 mesh distance) ran on ~27 pairs per free pose.
 
-`Clearance.free(q)` answers True only when, at arm angles q, every geom pair MuJoCo's collision
+`Clearance.checker(qpos)`'s free(q) answers True only when, at arm angles q, every geom pair MuJoCo's collision
 pass could test is provably farther apart than the pair's contact margin plus `ALLOWANCE`:
 
 - the pairs are MuJoCo's own (contype/conaffinity, same-weld and parent-child filtering,
@@ -17,7 +17,15 @@ pass could test is provably farther apart than the pair's contact margin plus `A
   bounding-sphere test that settles most pairs in a few flops;
 - a pair whose relative pose does not depend on the arm's angles (two fingers of the hand, two
   bodies of the world) is measured once per configuration of the other joints, with MuJoCo's
-  mj_geomDistance, and dropped when it keeps its gap;
+  mj_geomDistance, and dropped when it keeps its gap; a pair of arm geoms whose relative pose
+  depends on one or two joints is measured on a grid over those joints' planning bounds, with a
+  Lipschitz bound per cell, and dropped when it keeps its gap everywhere (then only poses inside
+  the bounds are proved);
+- the pairs are tested in three levels, each only where the one above is not proved apart: a
+  fixed geom against a box around each half of the arm, group boxes (per chain body and per
+  finger), member pairs;
+- a free point of a motion also proves the points within its reach: as far as every pair's
+  distance can shrink at its joints' rates (~a third of an edit's motion points need no test);
 - everything the boxes depend on besides the arm's angles (the fingers' angles, any other joint)
   is recorded with the tables and compared on every call; when it changed, the tables are
   rebuilt for the new values (a hand open and closed: two tables, each built once).
@@ -34,6 +42,7 @@ other arm body (the fingers) carried along rigidly from its nearest chain body.
 
 from __future__ import annotations
 
+import itertools
 import os
 
 import numpy as np
@@ -98,7 +107,7 @@ def _candidate_pairs(model) -> list[tuple[int, int, float]]:
 class Clearance:
     """The proof for one compiled model; `free(q)` is the per-configuration test."""
 
-    def __init__(self, model, qpos_adr, chain, site_id: int, lower, upper):
+    def __init__(self, model, qpos_adr, chain, lower, upper):
         import mujoco
 
         m = model
@@ -109,13 +118,7 @@ class Clearance:
         self._proof_data = mujoco.MjData(m)
         self.qpos_adr = [int(a) for a in qpos_adr]
         self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
-        bodies = []
-        b = int(m.site_bodyid[site_id])
-        while b != 0:
-            bodies.append(b)
-            b = int(m.body_parentid[b])
-        bodies.reverse()
-        self._chain_row = {body: k for k, body in enumerate(bodies)}
+        self._chain_row = {body: k for k, body in enumerate(chain.bodies)}  # the tool site's chain
         self.chain = np.ascontiguousarray(np.column_stack([
             chain.body_pos, chain.body_quat, chain.jnt_axis, chain.jnt_pos, chain.joint.astype(float),
             [chain.qpos0[j] if j >= 0 else 0.0 for j in chain.joint]]), float)
@@ -249,10 +252,7 @@ class Clearance:
         adr = {j: self.qpos_adr[j] for j in joints}
         fromto = np.zeros(6)
         ok = True
-        grid = [range(cells)] * len(joints)
-        import itertools
-
-        for cell in itertools.product(*grid):
+        for cell in itertools.product(*[range(cells)] * len(joints)):
             for j, c in zip(joints, cell):
                 d.qpos[adr[j]] = lo[j] + (c + 0.5) * width[j]
             mujoco.mj_kinematics(m, d)
@@ -280,9 +280,9 @@ class Clearance:
     def _group(self, geoms: np.ndarray, world: np.ndarray, rows: list[tuple]) -> tuple:
         """A box around the geoms of each moving chain body, and one around each of its branches
         (a finger: its knuckle and tip), a fixed geom its own group; and the member pairs ordered
-        by their pair of groups: a pose tests the ~70 group pairs instead of the ~220 geom pairs, and a group pair's members only when the groups are not proved apart
-        (a member box lies inside its group's box; the group pair keeps the largest member gap and
-        speeds, so a group pair's proof is each member's)."""
+        by their pair of groups: a pose tests group pairs, and a group pair's members only when
+        the groups are not proved apart (a member box lies inside its group's box; the group pair
+        keeps the largest member gap and speeds, so a group pair's proof is each member's)."""
         n = len(geoms)
         members: dict[tuple[int, int], list[int]] = {}
         for i, k in enumerate(self.link):

@@ -232,26 +232,21 @@ class Planner:
 
         free = kin.clearance_test()  # ckf.clearance: proves most poses free without MuJoCo
         qb = np.empty(6)
-        if contiguous and free is not None:
-            def valid(s) -> bool:
-                counter.n_checks += 1
-                qb[:] = (s[0], s[1], s[2], s[3], s[4], s[5])
-                if free(qb):
-                    return True
-                qpos[a0:a0 + 6] = qb
-                kinematics(model, data)
-                collision(model, data)
-                return data.ncon == 0
 
-            def valid_q(q) -> bool:  # the same check of a numpy row (motion checks), without indexing
+        def contact(q) -> bool:  # MuJoCo's check at arm angles q (the Jaco's joints are contiguous)
+            qpos[a0:a0 + 6] = q
+            kinematics(model, data)
+            collision(model, data)
+            return data.ncon > 0
+
+        if contiguous and free is not None:
+            def valid_q(q) -> bool:  # a numpy row (motion checks) or a tuple
                 counter.n_checks += 1
                 qb[:] = q
-                if free(qb):
-                    return True
-                qpos[a0:a0 + 6] = qb
-                kinematics(model, data)
-                collision(model, data)
-                return data.ncon == 0
+                return free(qb) or not contact(qb)
+
+            def valid(s) -> bool:
+                return valid_q((s[0], s[1], s[2], s[3], s[4], s[5]))
         elif contiguous:
             def valid(s) -> bool:
                 qpos[a0:a0 + 6] = (s[0], s[1], s[2], s[3], s[4], s[5])
@@ -277,7 +272,6 @@ class Planner:
         self._valid = valid
         self._valid_q = valid_q
         self._motion = None  # (a, b) -> (free, checks) with ckf.clearance's proof; else None
-        self._ikc = None  # the IK chain's arrays for ckf._goal_kernel, bound on first use
         self.n_checks = 0
         self.last_query_checks = 0
         self.last_stopped_by_clock = False
@@ -285,12 +279,6 @@ class Planner:
         self.si.setStateValidityCheckingResolution(self.config.resolution)
         self._segment = self.config.resolution * space.getMaximumExtent()
         if contiguous and free is not None:
-            def contact(q) -> bool:
-                qpos[a0:a0 + 6] = q
-                kinematics(model, data)
-                collision(model, data)
-                return data.ncon > 0
-
             self._motion = kin.certified_motion(self._segment, contact)
             # OMPL's own motion checks (RRTConnect's edges, the simplifier's shortcuts) through it;
             # set before si.setup(): setMotionValidator un-sets the set-up, and a later set-up
@@ -432,21 +420,10 @@ class Planner:
 
         cfg = self.config
         kin = self.kin
-        clear = kin._clearance_obj
-        qpos = kin.data.qpos
-        travel = clear.tables_for(qpos)
+        travel = kin.proof_tables(travel_hand)
         differs = kf.hand != travel_hand
-        if differs:
-            other = qpos.copy()
-            other[kin._fingers] = robot.HAND_QPOS[kf.hand]
-            hand = clear.tables_for(other)
-        else:
-            hand = travel
-        if self._ikc is None:
-            chain = kin._chain if kin._chain is not None else kin._build_chain()
-            self._ikc = (chain.body_pos, chain.body_quat, chain.joint, chain.jnt_axis, chain.jnt_pos, chain.qpos0,
-                         chain.site_pos, chain.site_quat, chain.limited, chain.lower, chain.upper)
-        ikc = self._ikc
+        hand = kin.proof_tables(kf.hand) if differs else travel
+        qpos, proof_chain, ikc = kin.data.qpos, kin.proof_chain(), kin.chain.arrays
         d = robot.IK_DEFAULTS
         state = np.zeros(gk.STATE_SIZE, np.int64)
         state[gk._FIRST] = -1
@@ -456,7 +433,7 @@ class Planner:
         while True:
             code = gk.goal_search(points, seeds_random, current, quat, box, int(cfg.ik_max_iter), float(pos_tol),
                                   float(cfg.rot_tol), d["damping"], d["rot_weight"], d["stall_window"],
-                                  d["stall_ratio"], ikc, qpos, clear.chain, travel, hand, differs, int(cfg.n_goals),
+                                  d["stall_ratio"], ikc, qpos, proof_chain, travel, hand, differs, int(cfg.n_goals),
                                   int(cfg.max_ik_attempts), state, solutions, pending, answer)
             if code == gk.DONE:
                 break
@@ -611,8 +588,6 @@ def _certified_validator(planner: Planner):
     """An ob.MotionValidator doing what OMPL's DiscreteMotionValidator does (the same points in the
     same order, the same answers, the same number of checks), through Planner.motion_free: one
     compiled call per motion instead of one Python call per point."""
-    import weakref
-
     ob, _, _ = _ompl_modules()
     a, b = np.empty(6), np.empty(6)
     # weak: the SpaceInformation (held by the planner) holds the validator in C++, where Python's

@@ -102,6 +102,7 @@ class Kinematics:
         self._jacr = np.zeros((3, model.nv))
         self._chain = None  # ckf.chain_ik.Chain, built on the first ik()
         self._clearance = None  # ckf.clearance's free(q), built on the first check (False: not available)
+        self._clearance_obj = None  # the ckf.clearance.Clearance behind it
         self._qbuf = np.empty(6)
         self.n_checks = 0
 
@@ -160,10 +161,9 @@ class Kinematics:
 
             self._clearance = False
             if clearance.enabled():
-                chain = self._chain if self._chain is not None else self._build_chain()
                 try:
-                    self._clearance_obj = clearance.Clearance(self.model, self.qpos_adr, chain, self.site_id,
-                                                              self.lower, self.upper)
+                    self._clearance_obj = clearance.Clearance(self.model, self.qpos_adr, self.chain, self.lower,
+                                                              self.upper)
                     self._clearance = self._clearance_obj.checker(self.data.qpos)
                 except clearance.Unsupported:
                     pass
@@ -175,10 +175,19 @@ class Kinematics:
         arm's own pairs apart, ~0.2 s a hand state). The data's qpos is left as it was."""
         if self.clearance_test() is None:
             return
-        qpos = self.data.qpos.copy()
         for state in HAND_QPOS:
-            qpos[self._fingers] = HAND_QPOS[state]
-            self._clearance_obj.tables_for(qpos)
+            self.proof_tables(state)
+
+    def proof_tables(self, hand: str) -> tuple:
+        """ckf.clearance's tables for the data's joints as they are, the fingers as `hand` leaves
+        them (clearance_test() must not be None)."""
+        qpos = self.data.qpos.copy()
+        qpos[self._fingers] = HAND_QPOS[hand]
+        return self._clearance_obj.tables_for(qpos)
+
+    def proof_chain(self) -> np.ndarray:
+        """The chain table ckf.clearance's kernels take (clearance_test() must not be None)."""
+        return self._clearance_obj.chain
 
     def certified_motion(self, segment: float, contact):
         """ckf.clearance's motion check for this model and data (clearance_test() must not be None)."""
@@ -196,8 +205,7 @@ class Kinematics:
            rot_weight: float = 0.5, stall_window: int = 10, stall_ratio: float = 0.9) -> IKResult:
         """Damped least squares from one seed, compiled (ckf.chain_ik): the algorithm of
         `ik_mujoco` below, ~40x faster a call; results agree with it to rounding."""
-        chain = self._chain if self._chain is not None else self._build_chain()
-        q, ok, pe, re, its, tool_pos, tool_quat = chain.ik(pos, quat, seed_q, max_iter, pos_tol, rot_tol,
+        q, ok, pe, re, its, tool_pos, tool_quat = self.chain.ik(pos, quat, seed_q, max_iter, pos_tol, rot_tol,
                                                                  damping, rot_weight, stall_window, stall_ratio)
         return IKResult(self.wrap(q), ok, pe, re, its, tool_pos, tool_quat)
 
@@ -206,9 +214,8 @@ class Kinematics:
         """`ik`, and whether the tool it reached lies in a c-keyframe's box with the orientation
         within tolerance: (wrapped q, converged, converged and inside), in one compiled call (the
         planner's goal sampling; `box` = centre, row-major rotation, half extents, angle tolerance)."""
-        chain = self._chain if self._chain is not None else self._build_chain()
         d = IK_DEFAULTS  # damping, rot_weight, stall_window, stall_ratio: those of ik()
-        return chain.ik_in_box(np.asarray(pos, float), np.asarray(quat, float), seed_q, box, int(max_iter),
+        return self.chain.ik_in_box(np.asarray(pos, float), np.asarray(quat, float), seed_q, box, int(max_iter),
                                float(pos_tol), float(rot_tol), d["damping"], d["rot_weight"], d["stall_window"],
                                d["stall_ratio"])
 
@@ -219,11 +226,14 @@ class Kinematics:
 
         warm()
 
-    def _build_chain(self):
-        from ckf.chain_ik import Chain
+    @property
+    def chain(self):
+        """The arm's ckf.chain_ik.Chain (read from the model on first use)."""
+        if self._chain is None:
+            from ckf.chain_ik import Chain
 
-        self._chain = Chain.from_model(self.model, self.site_id, self.joint_ids, self.lower, self.upper,
-                                       ~self._unlimited)
+            self._chain = Chain.from_model(self.model, self.site_id, self.joint_ids, self.lower, self.upper,
+                                           ~self._unlimited)
         return self._chain
 
     def ik_mujoco(self, pos: np.ndarray, quat: np.ndarray, seed_q: np.ndarray, *, max_iter: int = 60,

@@ -91,6 +91,7 @@ class FeedbackMonitor:
         self.latest: dict | None = None  # the last /feedback result of this phase
         self._evaluators: dict[str, Any] = {}
         self._build_lock = threading.Lock()
+        self._preparing: set[str] = set()  # tasks whose evaluator a background thread is building
         self._memo: dict[tuple[str, str], Any] = {}
         self._last_hash: str | None = None
         self._step: int | None = None  # the step (phase) `latest` belongs to
@@ -244,14 +245,17 @@ class FeedbackMonitor:
     def _prepare(self, task: str) -> None:
         """Build the task's practice scenes and their collision proof in the background when a
         feedback phase starts, so that the participant's first edit does not wait for them."""
-        if task in self._evaluators or self.mode != "thread":
+        if task in self._evaluators or task in self._preparing or self.mode != "thread":
             return
+        self._preparing.add(task)  # (one thread a task, not one per edit while it builds)
 
         def build() -> None:
             try:
                 self._evaluator(task)
             except Exception:  # the first request builds it again and reports what fails
                 pass
+            finally:
+                self._preparing.discard(task)
 
         threading.Thread(target=build, name="feedback-prepare", daemon=True).start()
 
