@@ -213,8 +213,14 @@ def test_participant_session_in_the_browser(tmp_path, monkeypatch):
             k0 = runner.skill.keyframes[0]
             shot(page, "debug_before_click")
             stage(f"click at {project(cam, k0.center)}; camera {cam.position} -> {cam.look_at}")
+            def selections():
+                return [m for m in log(runner).channel("/teach/gui") if m["event"] == "selected"]
+            n_sel = len(selections())
             page.mouse.click(*project(cam, k0.center))
             wait_for(lambda: runner.view()["selected"] == 0, 10, "the box selected by one click", page)
+            # the selection's record reaches the file at the next flush (twice a second); wait for it, so
+            # that the drag's records below are counted from after it
+            wait_for(lambda: len(selections()) > n_sel, 10, "the selection in the log")
             ed = fe.controller_page().editor
             wait_for(lambda: ed.index == 0 and ed.gizmo is not None, 10, "the editor's handles", page)
             page.wait_for_timeout(500)
