@@ -87,8 +87,10 @@ def test_surveys_warning_and_a_reopened_tab(tmp_path, monkeypatch):
             assert fe.controller is not None and fe.controller != first
             button(page, "Create keyframe").click()
             wait_for(lambda: len(runner.skill.keyframes) == 2, 10, "a box from the reopened tab", page)
-            created = read_session(runner.folder).where("/teach/gui", event="created")
-            assert len(created) == 2
+            # (the log is flushed twice a second: wait for the second record, then check there are no more)
+            wait_for(lambda: len(read_session(runner.folder).where("/teach/gui", event="created")) >= 2, 10,
+                     "the reopened tab's box in the log")
+            assert len(read_session(runner.folder).where("/teach/gui", event="created")) == 2
 
             # teaching: the protocol's warning (a notification and the banner), then the lock
             assert fe.act_experimenter(R.Next())[0]
