@@ -39,6 +39,41 @@ def _mulquat(a0, a1, a2, a3, b0, b1, b2, b3):
 
 
 @njit(**_JIT)
+def _child_frame(px, py, pz, w0, w1, w2, w3, m, bx, by, bz, b0, b1, b2, b3):
+    """A body's frame from its parent's (position p, quaternion w, and m the matrix of w): moved by
+    the body's offset b in the parent frame and turned by its quaternion, as mj_kinematics does."""
+    px = px + (m[0, 0] * bx + m[0, 1] * by + m[0, 2] * bz)
+    py = py + (m[1, 0] * bx + m[1, 1] * by + m[1, 2] * bz)
+    pz = pz + (m[2, 0] * bx + m[2, 1] * by + m[2, 2] * bz)
+    w0, w1, w2, w3 = _mulquat(w0, w1, w2, w3, b0, b1, b2, b3)
+    return px, py, pz, w0, w1, w2, w3
+
+
+@njit(**_JIT)
+def _turned(w0, w1, w2, w3, ax, ay, az, angle):
+    """Quaternion w turned by `angle` about axis a (a unit vector in w's frame)."""
+    half = 0.5 * angle
+    s = math.sin(half)
+    return _mulquat(w0, w1, w2, w3, math.cos(half), ax * s, ay * s, az * s)
+
+
+@njit(**_JIT)
+def _hinge_turn(px, py, pz, w0, w1, w2, w3, m, ax, ay, az, jx, jy, jz, angle):
+    """The frame (p, w; m holds the matrix of w) turned by `angle` about a hinge with axis a through
+    anchor j (both in the body frame), the anchor staying where it is. Leaves the turned frame's
+    matrix in m; returns its position and quaternion, and the anchor in the world."""
+    anx = m[0, 0] * jx + m[0, 1] * jy + m[0, 2] * jz + px
+    any_ = m[1, 0] * jx + m[1, 1] * jy + m[1, 2] * jz + py
+    anz = m[2, 0] * jx + m[2, 1] * jy + m[2, 2] * jz + pz
+    w0, w1, w2, w3 = _turned(w0, w1, w2, w3, ax, ay, az, angle)
+    _quat2mat(w0, w1, w2, w3, m)
+    px = anx - (m[0, 0] * jx + m[0, 1] * jy + m[0, 2] * jz)
+    py = any_ - (m[1, 0] * jx + m[1, 1] * jy + m[1, 2] * jz)
+    pz = anz - (m[2, 0] * jx + m[2, 1] * jy + m[2, 2] * jz)
+    return px, py, pz, w0, w1, w2, w3, anx, any_, anz
+
+
+@njit(**_JIT)
 def fk_site(body_pos, body_quat, joint, jnt_axis, jnt_pos, qpos0, site_pos, site_quat, q, out_pos,
             out_quat, anchors, axes):
     """Tool position and quaternion at q; each hinge's world anchor and axis into anchors/axes
@@ -48,31 +83,19 @@ def fk_site(body_pos, body_quat, joint, jnt_axis, jnt_pos, qpos0, site_pos, site
     w0, w1, w2, w3 = 1.0, 0.0, 0.0, 0.0
     _quat2mat(w0, w1, w2, w3, m)
     for k in range(body_pos.shape[0]):
-        bx, by, bz = body_pos[k, 0], body_pos[k, 1], body_pos[k, 2]
-        px = px + (m[0, 0] * bx + m[0, 1] * by + m[0, 2] * bz)
-        py = py + (m[1, 0] * bx + m[1, 1] * by + m[1, 2] * bz)
-        pz = pz + (m[2, 0] * bx + m[2, 1] * by + m[2, 2] * bz)
-        w0, w1, w2, w3 = _mulquat(w0, w1, w2, w3, body_quat[k, 0], body_quat[k, 1], body_quat[k, 2],
-                                  body_quat[k, 3])
+        px, py, pz, w0, w1, w2, w3 = _child_frame(px, py, pz, w0, w1, w2, w3, m, body_pos[k, 0], body_pos[k, 1],
+                                                  body_pos[k, 2], body_quat[k, 0], body_quat[k, 1],
+                                                  body_quat[k, 2], body_quat[k, 3])
         j = joint[k]
         if j >= 0:
             _quat2mat(w0, w1, w2, w3, m)
             ax, ay, az = jnt_axis[k, 0], jnt_axis[k, 1], jnt_axis[k, 2]
-            jx, jy, jz = jnt_pos[k, 0], jnt_pos[k, 1], jnt_pos[k, 2]
             axes[k, 0] = m[0, 0] * ax + m[0, 1] * ay + m[0, 2] * az
             axes[k, 1] = m[1, 0] * ax + m[1, 1] * ay + m[1, 2] * az
             axes[k, 2] = m[2, 0] * ax + m[2, 1] * ay + m[2, 2] * az
-            anx = m[0, 0] * jx + m[0, 1] * jy + m[0, 2] * jz + px
-            any_ = m[1, 0] * jx + m[1, 1] * jy + m[1, 2] * jz + py
-            anz = m[2, 0] * jx + m[2, 1] * jy + m[2, 2] * jz + pz
-            anchors[k, 0], anchors[k, 1], anchors[k, 2] = anx, any_, anz
-            half = 0.5 * (q[j] - qpos0[j])
-            s = math.sin(half)
-            w0, w1, w2, w3 = _mulquat(w0, w1, w2, w3, math.cos(half), ax * s, ay * s, az * s)
-            _quat2mat(w0, w1, w2, w3, m)
-            px = anx - (m[0, 0] * jx + m[0, 1] * jy + m[0, 2] * jz)
-            py = any_ - (m[1, 0] * jx + m[1, 1] * jy + m[1, 2] * jz)
-            pz = anz - (m[2, 0] * jx + m[2, 1] * jy + m[2, 2] * jz)
+            px, py, pz, w0, w1, w2, w3, anchors[k, 0], anchors[k, 1], anchors[k, 2] = _hinge_turn(
+                px, py, pz, w0, w1, w2, w3, m, ax, ay, az, jnt_pos[k, 0], jnt_pos[k, 1], jnt_pos[k, 2],
+                q[j] - qpos0[j])
         n = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2 + w3 * w3)
         w0, w1, w2, w3 = w0 / n, w1 / n, w2 / n, w3 / n
         _quat2mat(w0, w1, w2, w3, m)

@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ckf._chain_kernel import _mulquat, _quat2mat
+from ckf._chain_kernel import _child_frame, _hinge_turn, _quat2mat, _turned
 
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
@@ -33,30 +33,18 @@ def _frames(chain, q, xpos, xmat):
     w0, w1, w2, w3 = 1.0, 0.0, 0.0, 0.0
     _quat2mat(w0, w1, w2, w3, m)
     for k in range(chain.shape[0]):
-        bx, by, bz = chain[k, 0], chain[k, 1], chain[k, 2]
-        px = px + (m[0, 0] * bx + m[0, 1] * by + m[0, 2] * bz)
-        py = py + (m[1, 0] * bx + m[1, 1] * by + m[1, 2] * bz)
-        pz = pz + (m[2, 0] * bx + m[2, 1] * by + m[2, 2] * bz)
-        w0, w1, w2, w3 = _mulquat(w0, w1, w2, w3, chain[k, 3], chain[k, 4], chain[k, 5], chain[k, 6])
+        px, py, pz, w0, w1, w2, w3 = _child_frame(px, py, pz, w0, w1, w2, w3, m, chain[k, 0], chain[k, 1],
+                                                  chain[k, 2], chain[k, 3], chain[k, 4], chain[k, 5], chain[k, 6])
         j = int(chain[k, 13])
         if j >= 0:
-            half = 0.5 * (q[j] - chain[k, 14])
-            s = math.sin(half)
             jx, jy, jz = chain[k, 10], chain[k, 11], chain[k, 12]
             if jx != 0.0 or jy != 0.0 or jz != 0.0:  # the hinge's anchor stays where it is
                 _quat2mat(w0, w1, w2, w3, m)
-                anx = m[0, 0] * jx + m[0, 1] * jy + m[0, 2] * jz + px
-                any_ = m[1, 0] * jx + m[1, 1] * jy + m[1, 2] * jz + py
-                anz = m[2, 0] * jx + m[2, 1] * jy + m[2, 2] * jz + pz
-                w0, w1, w2, w3 = _mulquat(w0, w1, w2, w3, math.cos(half), chain[k, 7] * s, chain[k, 8] * s,
-                                          chain[k, 9] * s)
-                _quat2mat(w0, w1, w2, w3, m)
-                px = anx - (m[0, 0] * jx + m[0, 1] * jy + m[0, 2] * jz)
-                py = any_ - (m[1, 0] * jx + m[1, 1] * jy + m[1, 2] * jz)
-                pz = anz - (m[2, 0] * jx + m[2, 1] * jy + m[2, 2] * jz)
-            else:
-                w0, w1, w2, w3 = _mulquat(w0, w1, w2, w3, math.cos(half), chain[k, 7] * s, chain[k, 8] * s,
-                                          chain[k, 9] * s)
+                px, py, pz, w0, w1, w2, w3, _, _, _ = _hinge_turn(px, py, pz, w0, w1, w2, w3, m, chain[k, 7],
+                                                                  chain[k, 8], chain[k, 9], jx, jy, jz,
+                                                                  q[j] - chain[k, 14])
+            else:  # (an anchor at the body's origin: a turn of the quaternion only)
+                w0, w1, w2, w3 = _turned(w0, w1, w2, w3, chain[k, 7], chain[k, 8], chain[k, 9], q[j] - chain[k, 14])
         n = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2 + w3 * w3)
         w0, w1, w2, w3 = w0 / n, w1 / n, w2 / n, w3 / n
         _quat2mat(w0, w1, w2, w3, m)
