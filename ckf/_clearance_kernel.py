@@ -274,24 +274,9 @@ def _speeds(rows, a, b):
 
 
 @njit(**_JIT)
-def motion(a, b, segment, start, qpos, chain, tables, out, covered):
-    """The points OMPL's DiscreteMotionValidator checks on the straight motion a -> b, in its order
-    (position 0: b; then the interior points j/n, midpoints first, n = ceil(|a - b| / segment) with
-    the distance summed as OMPL's RealVectorStateSpace does), proved free from position `start` on.
-
-    A point proved free with room to spare proves its neighbours too: the distance of a pair
-    shrinks along the motion at most at the pair's rate (per joint that moves one box relative to
-    the other, its turn times that box's distance from the joint), so the points within the
-    proof's reach need no test.
-    `covered` (one byte per point, reset when start is 0) carries that between calls.
-
-    Returns (the position of the first point not proved free, its configuration in out; -1 when
-    all are; -2 when the tables are stale) and the number of points."""
-    dist = 0.0
-    for i in range(6):
-        d = a[i] - b[i]
-        dist += d * d
-    n = int(math.ceil(math.sqrt(dist) / segment))
+def motion_order(n):
+    """The points of a motion split in n, in the order OMPL's DiscreteMotionValidator checks them:
+    n (the end), then the interior points 1..n-1, midpoints first, level by level."""
     count = n if n >= 2 else 1
     order = np.empty(count, np.int64)
     order[0] = n
@@ -312,6 +297,30 @@ def motion(a, b, segment, start, qpos, chain, tables, out, covered):
             if x1 > mid:
                 lo[tail], hi[tail] = mid + 1, x1
                 tail += 1
+    return order
+
+
+@njit(**_JIT)
+def motion(a, b, segment, start, qpos, chain, tables, out, covered):
+    """The points OMPL's DiscreteMotionValidator checks on the straight motion a -> b, in its order
+    (position 0: b; then the interior points j/n, midpoints first, n = ceil(|a - b| / segment) with
+    the distance summed as OMPL's RealVectorStateSpace does), proved free from position `start` on.
+
+    A point proved free with room to spare proves its neighbours too: the distance of a pair
+    shrinks along the motion at most at the pair's rate (per joint that moves one box relative to
+    the other, its turn times that box's distance from the joint), so the points within the
+    proof's reach need no test.
+    `covered` (one byte per point, reset when start is 0) carries that between calls.
+
+    Returns (the position of the first point not proved free, its configuration in out; -1 when
+    all are; -2 when the tables are stale) and the number of points."""
+    dist = 0.0
+    for i in range(6):
+        d = a[i] - b[i]
+        dist += d * d
+    n = int(math.ceil(math.sqrt(dist) / segment))
+    order = motion_order(n)
+    count = order.shape[0]
     use_cover = n + 1 <= covered.shape[0]
     if use_cover and start == 0:
         covered[:n + 1] = 0

@@ -29,17 +29,18 @@ STATE_SIZE = 9
 
 
 @njit(**_JIT)
-def _proved_free(q, qpos, cchain, t, xpos, xmat):
+def _proved_free(q, qpos, cchain, t, xpos, xmat, zeros, placed):
     """ckf.clearance's proof at q with table set t (ckf.clearance.Clearance.tables_for), the
-    non-arm joints set as t was built for and put back after (another hand, say)."""
+    non-arm joints set as t was built for and put back after (another hand, say). zeros: all 0,
+    at least as long as t's pairs, group pairs and blocks (a single pose: no motion speeds);
+    placed: scratch, at least as long as t's boxes."""
     ctx = t[5]
     saved = np.empty(ctx.shape[0])
     for i in range(ctx.shape[0]):
         adr = int(ctx[i, 0])
         saved[i] = qpos[adr]
         qpos[adr] = ctx[i, 1]
-    code, _ = _certify(q, qpos, cchain, t, xpos, xmat, np.zeros(t[2].shape[0]), np.zeros(t[3].shape[0]),
-                       np.zeros(t[6].shape[0]), np.empty(t[0].shape[0], np.bool_))
+    code, _ = _certify(q, qpos, cchain, t, xpos, xmat, zeros, zeros, zeros, placed)
     for i in range(ctx.shape[0]):
         qpos[int(ctx[i, 0])] = saved[i]
     return code == FREE
@@ -75,10 +76,15 @@ def goal_search(points, seeds, current, quat, box, max_iter, pos_tol, rot_tol, d
     nb = cchain.shape[0]
     xpos = np.empty((nb, 3))
     xmat = np.empty((nb, 3, 3))
+    rows = 1
+    for tt in (travel, hand):
+        rows = max(rows, tt[2].shape[0], tt[3].shape[0], tt[6].shape[0])
+    zeros = np.zeros(rows)
+    placed = np.empty(max(travel[0].shape[0], hand[0].shape[0]), np.bool_)
     wait = state[_WAIT]
     state[_WAIT] = 0
     if wait == CHECK_TRAVEL and answer == 0:
-        if hand_differs and not _proved_free(pending, qpos, cchain, hand, xpos, xmat):
+        if hand_differs and not _proved_free(pending, qpos, cchain, hand, xpos, xmat, zeros, placed):
             state[_CHECKS] += 1
             state[_WAIT] = CHECK_HAND
             return CHECK_HAND
@@ -116,13 +122,13 @@ def goal_search(points, seeds, current, quat, box, max_iter, pos_tol, rot_tol, d
         state[_CANDIDATE] = j
         # collision-free with the hand as it travels and as the keyframe leaves it
         state[_CHECKS] += 1
-        if not _proved_free(q, qpos, cchain, travel, xpos, xmat):
+        if not _proved_free(q, qpos, cchain, travel, xpos, xmat, zeros, placed):
             pending[:] = q
             state[_WAIT] = CHECK_TRAVEL
             return CHECK_TRAVEL
         if hand_differs:
             state[_CHECKS] += 1
-            if not _proved_free(q, qpos, cchain, hand, xpos, xmat):
+            if not _proved_free(q, qpos, cchain, hand, xpos, xmat, zeros, placed):
                 pending[:] = q
                 state[_WAIT] = CHECK_HAND
                 return CHECK_HAND

@@ -118,7 +118,8 @@ class Clearance:
         self._proof_data = mujoco.MjData(m)
         self.qpos_adr = [int(a) for a in qpos_adr]
         self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
-        self._chain_row = {body: k for k, body in enumerate(chain.bodies)}  # the tool site's chain
+        self._chain_bodies = tuple(chain.bodies)  # the tool site's chain, row by row
+        self._chain_row = {body: k for k, body in enumerate(chain.bodies)}
         self.chain = np.ascontiguousarray(np.column_stack([
             chain.body_pos, chain.body_quat, chain.jnt_axis, chain.jnt_pos, chain.joint.astype(float),
             [chain.qpos0[j] if j >= 0 else 0.0 for j in chain.joint]]), float)
@@ -186,7 +187,7 @@ class Clearance:
             if k >= 0:
                 if plane:
                     raise Unsupported(f"plane {m.geom(g).name!r} moves with the arm")
-                body = [b for b, row in self._chain_row.items() if row == k][0]
+                body = self._chain_bodies[k]
                 bmat = d.xmat[body].reshape(3, 3)
                 geoms[i, 1:4] = bmat.T @ (wc - d.xpos[body])
                 geoms[i, 4:13] = (bmat.T @ rot).ravel()
@@ -455,6 +456,7 @@ def warm() -> None:
     kernel.certify(np.zeros(6), np.zeros(9), chain, empty_tables())
     kernel.motion(np.zeros(6), np.ones(6), 0.5, 0, np.zeros(9), chain, empty_tables(), np.empty(6),
                   np.zeros(8, np.uint8))
+    kernel.motion_order(3)  # (also called alone: the planner's reference motion check without the proof)
 
 
 def empty_tables() -> tuple:

@@ -231,44 +231,28 @@ class Planner:
         counter = self
 
         free = kin.clearance_test()  # ckf.clearance: proves most poses free without MuJoCo
+        proof = contiguous and free is not None
+        arm = slice(a0, a0 + 6) if contiguous else adr  # (the Jaco's joints are contiguous in every scene)
         qb = np.empty(6)
 
-        def contact(q) -> bool:  # MuJoCo's check at arm angles q (the Jaco's joints are contiguous)
-            qpos[a0:a0 + 6] = q
+        def contact(q) -> bool:  # MuJoCo's check at arm angles q
+            qpos[arm] = q
             kinematics(model, data)
             collision(model, data)
             return data.ncon > 0
 
-        if contiguous and free is not None:
+        if proof:
             def valid_q(q) -> bool:  # a numpy row (motion checks) or a tuple
                 counter.n_checks += 1
                 qb[:] = q
                 return free(qb) or not contact(qb)
-
-            def valid(s) -> bool:
-                return valid_q((s[0], s[1], s[2], s[3], s[4], s[5]))
-        elif contiguous:
-            def valid(s) -> bool:
-                qpos[a0:a0 + 6] = (s[0], s[1], s[2], s[3], s[4], s[5])
-                kinematics(model, data)
-                collision(model, data)
-                counter.n_checks += 1
-                return data.ncon == 0
-
+        else:
             def valid_q(q) -> bool:
-                qpos[a0:a0 + 6] = q
-                kinematics(model, data)
-                collision(model, data)
                 counter.n_checks += 1
-                return data.ncon == 0
-        else:  # pragma: no cover - the Jaco's joints are contiguous in every scene we build
-            def valid(s) -> bool:
-                qpos[adr] = (s[0], s[1], s[2], s[3], s[4], s[5])
-                kinematics(model, data)
-                collision(model, data)
-                counter.n_checks += 1
-                return data.ncon == 0
-            valid_q = valid
+                return not contact(q)
+
+        def valid(s) -> bool:  # an OMPL state
+            return valid_q((s[0], s[1], s[2], s[3], s[4], s[5]))
         self._valid = valid
         self._valid_q = valid_q
         self._motion = None  # (a, b) -> (free, checks) with ckf.clearance's proof; else None
@@ -278,7 +262,7 @@ class Planner:
         self.ss.setStateValidityChecker(valid)
         self.si.setStateValidityCheckingResolution(self.config.resolution)
         self._segment = self.config.resolution * space.getMaximumExtent()
-        if contiguous and free is not None:
+        if proof:
             self._motion = kin.certified_motion(self._segment, contact)
             # OMPL's own motion checks (RRTConnect's edges, the simplifier's shortcuts) through it;
             # set before si.setup(): setMotionValidator un-sets the set-up, and a later set-up
@@ -439,10 +423,10 @@ class Planner:
                 break
             if code == gk.CHECK_HAND:
                 kin.set_hand(kf.hand)
-                answer = int(kin._mujoco_contact(pending))
+                answer = int(kin.mujoco_contact(pending))
                 kin.set_hand(travel_hand)
             else:
-                answer = int(kin._mujoco_contact(pending))
+                answer = int(kin.mujoco_contact(pending))
         kin.n_checks += int(state[gk._CHECKS])
         first = int(state[gk._FIRST])
         return ([solutions[i].copy() for i in range(int(state[gk._NSOL]))], None if first < 0 else first,
@@ -634,22 +618,13 @@ _BISECTION: dict[int, np.ndarray] = {}
 
 
 def _bisection_order(n: int) -> np.ndarray:
-    """Interior indices 1..n-1 of a segment split in n, midpoints first (as OMPL checks them)."""
+    """Interior indices 1..n-1 of a segment split in n, midpoints first (as OMPL checks them; the
+    order ckf._clearance_kernel.motion checks them in), as floats."""
     order = _BISECTION.get(n)
     if order is None:
-        out: list[int] = []
-        queue = [(1, n - 1)]
-        while queue:
-            nxt = []
-            for lo, hi in queue:
-                if lo > hi:
-                    continue
-                mid = (lo + hi) // 2
-                out.append(mid)
-                nxt.append((lo, mid - 1))
-                nxt.append((mid + 1, hi))
-            queue = nxt
-        order = np.array(out, dtype=float)
+        from ckf._clearance_kernel import motion_order
+
+        order = motion_order(n)[1:].astype(float)
         if len(_BISECTION) < 4096:
             _BISECTION[n] = order
     return order

@@ -143,9 +143,10 @@ class Kinematics:
             qb[:] = q
             if free(qb):
                 return False
-        return self._mujoco_contact(q)
+        return self.mujoco_contact(q)
 
-    def _mujoco_contact(self, q: np.ndarray) -> bool:
+    def mujoco_contact(self, q: np.ndarray) -> bool:
+        """MuJoCo's own answer at q, never the proof's (what the proof cannot decide; diagnostics)."""
         d = self.data
         d.qpos[self.qpos_adr] = q
         mujoco.mj_kinematics(self.model, d)
@@ -196,7 +197,7 @@ class Kinematics:
 
     def contacts(self, q: np.ndarray) -> list[tuple[str, str]]:
         """Names of the geom pairs in contact at q (for diagnostics; always MuJoCo's)."""
-        self._mujoco_contact(q)
+        self.mujoco_contact(q)
         m, d = self.model, self.data
         return [(m.geom(d.contact[i].geom1).name, m.geom(d.contact[i].geom2).name) for i in range(d.ncon)]
 

@@ -37,7 +37,7 @@ def test_a_proved_pose_never_touches_anything(task):
             for q in poses:
                 q = np.ascontiguousarray(np.clip(q, kin.lower, kin.upper))
                 proved = free(q)
-                contact = kin._mujoco_contact(q)
+                contact = kin.mujoco_contact(q)
                 assert not (proved and contact), (task, hand, q.tolist(), kin.contacts(q))
                 n_free += not contact
                 n_proved += proved
@@ -72,7 +72,7 @@ def test_hand_moved_behind_its_back_is_noticed():
         scene.data.qpos[kin.finger_adr] = rng.uniform(0.15, 1.35, 3)
         for q in rng.uniform(kin.lower, kin.upper, size=(25, 6)):
             q = np.ascontiguousarray(q)
-            assert not (free(q) and kin._mujoco_contact(q))
+            assert not (free(q) and kin.mujoco_contact(q))
 
 
 def test_switched_off_by_the_environment(monkeypatch):
@@ -138,7 +138,7 @@ def test_the_proofs_forward_kinematics_is_mujocos():
     xpos, xmat = np.empty((len(bodies), 3)), np.empty((len(bodies), 3, 3))
     for q in rng.uniform(kin.lower, kin.upper, size=(50, 6)):
         kernel._frames(clear.chain, np.ascontiguousarray(q), xpos, xmat)
-        kin._mujoco_contact(q)  # runs mj_kinematics at q
+        kin.mujoco_contact(q)  # runs mj_kinematics at q
         for k, b in enumerate(bodies):
             assert np.abs(xpos[k] - scene.data.xpos[b]).max() < 1e-12
             assert np.abs(xmat[k].ravel() - scene.data.xmat[b]).max() < 1e-12
