@@ -157,7 +157,12 @@ class Design:
     @classmethod
     def from_protocol(cls, proto: Any, source: str = "") -> "Design":
         """A study.protocol.Protocol -> Design (the paper's profile when the plan or name says so)."""
-        conds = tuple(ConditionInfo(c.id, c.name or c.id, c.mode) for c in proto.conditions)
+        names = [c.name or c.id for c in proto.conditions]
+        # a name shared by several conditions (a session logged before protocols were checked for
+        # it) is labelled with each one's id, so that no two columns of the report look alike
+        shared = {n.strip().lower() for n in names if sum(m.strip().lower() == n.strip().lower() for m in names) > 1}
+        conds = tuple(ConditionInfo(c.id, f"{n.strip()} ({c.id})" if n.strip().lower() in shared else n, c.mode)
+                      for c, n in zip(proto.conditions, names))
         keys = ["teaching_time_s"] + [m.key for i in proto.surveys_after_condition
                                       for m in instrument_measures(i)]
         keys += ["env_successes", "env_task_successes"]

@@ -483,6 +483,32 @@ def _check_descriptions(data: dict, lines: dict[tuple, int]) -> list[Issue]:
     return c.issues
 
 
+def _check_condition_names(data: dict, lines: dict[tuple, int]) -> list[Issue]:
+    """Two conditions shown under one name (a name defaults to the id) cannot be told apart: the
+    preference question offers them to the participant by name, the report labels its columns by
+    it. (Checked for TOML files only, so sessions logged before this check still load.)"""
+    conds = data.get("conditions") if isinstance(data, dict) else None
+    if not isinstance(conds, list):
+        return []
+    c = _Checker(lines)
+    first: dict[str, int] = {}
+    for i, cd in enumerate(conds):
+        if not isinstance(cd, dict):
+            continue
+        name = cd.get("name", cd.get("id"))
+        if not isinstance(name, str) or not name.strip():
+            continue
+        key = name.strip().lower()
+        if key in first:
+            c.err(("conditions", i, "name" if "name" in cd else "id"),
+                  f"{name!r} is also the name of conditions[{first[key]}] (id {conds[first[key]].get('id')!r}); "
+                  "participants choose their preferred condition by name, and the report labels its columns "
+                  "by it. Fix: give each condition its own name")
+        else:
+            first[key] = i
+    return c.issues
+
+
 def parse_protocol(text: str, path: str = "<protocol>") -> tuple[Protocol | None, list[Issue]]:
     if len(text) > MAX_FILE_BYTES:
         return None, [Issue(None, "(file)", f"{len(text):,} characters is more than a protocol needs (limit "
@@ -501,6 +527,7 @@ def parse_protocol(text: str, path: str = "<protocol>") -> tuple[Protocol | None
     lines = key_lines(text)
     issues, fields = _validate(data, lines)
     issues += _check_descriptions(data, lines)
+    issues += _check_condition_names(data, lines)
     if issues:
         return None, issues
     proto = Protocol(raw=data, path=str(path), sha256=hashlib.sha256(text.encode()).hexdigest(), **fields)

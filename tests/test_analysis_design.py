@@ -190,3 +190,18 @@ def test_a_between_subjects_factor_the_plan_declares(tmp_path):
     ref = pg.mixed_anova(data=pd.DataFrame(long), dv="y", within="condition", between="group",
                          subject="participant").set_index("Source").loc["Interaction"]
     assert mixed["statistic"] == pytest.approx(ref["F"]) and mixed["p_value"] == pytest.approx(ref["p_unc"])
+
+
+def test_conditions_of_one_name_in_a_logged_protocol_are_told_apart_by_id():
+    """A protocol file may no longer give two conditions one name, but a session logged before that
+    check still loads; its report labels such conditions with their ids."""
+    import tomllib
+
+    from analysis.design import Design
+    from study.protocol import DEFAULT_PROTOCOL, protocol_from_dict
+
+    data = tomllib.loads(DEFAULT_PROTOCOL.read_text())
+    data["conditions"][1]["name"] = "kinesthetic "
+    design = Design.from_protocol(protocol_from_dict(data, "logged.toml"))
+    assert [design.cname(c) for c in design.ids] == ["Kinesthetic (K)", "kinesthetic (G)", "K-GUI"]
+    assert design.condition_id("K-GUI") == "KG" and design.condition_id("G") == "G"

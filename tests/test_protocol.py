@@ -140,6 +140,17 @@ def test_description_of_a_task_not_taught_is_an_error(tmp_path):
     assert "not in tasks.order" in issue.message and "Fix:" in issue.message
 
 
+def test_two_conditions_of_one_name_are_an_error(tmp_path):
+    f = tmp_path / "same_names.toml"
+    text = GOOD.replace('name = "GUI"', 'name = "Kinesthetic"', 1)
+    assert text != GOOD
+    f.write_text(text)
+    (issue,) = check_protocol(f)
+    assert issue.field == "conditions[1].name"
+    assert "'Kinesthetic' is also the name of conditions[0] (id 'K')" in issue.message and "Fix:" in issue.message
+    assert issue.line == [i for i, x in enumerate(text.splitlines(), 1) if x == 'name = "Kinesthetic"'][1]
+
+
 def test_missing_fields_say_how_to_fix_them(tmp_path):
     f = tmp_path / "missing.toml"
     f.write_text(GOOD.replace('mode = "gui"\n', "").replace("[surveys]", "[survey]"))
