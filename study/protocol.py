@@ -495,8 +495,8 @@ def _check_condition_names(data: dict, lines: dict[tuple, int]) -> list[Issue]:
     for i, cd in enumerate(conds):
         if not isinstance(cd, dict):
             continue
-        name = cd.get("name", cd.get("id"))
-        if not isinstance(name, str) or not name.strip():
+        name = cd.get("name") or cd.get("id")  # as the parser reads it: an empty name is the id
+        if not isinstance(name, str):
             continue
         key = name.strip().lower()
         if key in first:

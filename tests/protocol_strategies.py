@@ -77,9 +77,12 @@ def valid_protocols(draw, min_conditions: int = 2, max_conditions: int = 4) -> d
     warning = draw(st.integers(1, limit - 1)) if draw(st.booleans()) else round(limit * draw(
         st.floats(0.05, 0.95)), 3)
     tick = draw(st.sampled_from([0.5, 1, 2, 5]))
+    # names as the parser reads them (an empty one is the id), distinct as a protocol file needs them
+    names = draw(st.lists(_TEXT, min_size=n, max_size=n).filter(
+        lambda ns: len({(x or i).strip().lower() for x, i in zip(ns, ids)}) == n))
     conditions = []
-    for cid, mode in zip(ids, modes):
-        c = {"id": cid, "name": draw(_TEXT), "mode": mode, "instructions": draw(_TEXT)}
+    for cid, mode, name in zip(ids, modes, names):
+        c = {"id": cid, "name": name, "mode": mode, "instructions": draw(_TEXT)}
         fb = draw(st.sampled_from((None,) + FEEDBACK))
         if fb is not None:
             c["feedback"] = fb
