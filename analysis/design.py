@@ -29,6 +29,7 @@ class ConditionInfo:
     id: str
     name: str
     mode: str = ""
+    learn_method: str = ""  # the recorded protocol's learn_method ("" when the design has no protocol)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,9 +81,13 @@ class Design:
     between: str | None = None
     #: the between-subjects factor's levels as the protocol declares them, (id, name), in its order
     between_levels: tuple[tuple[str, str], ...] = ()
+    #: the conditions each level's participants get, (level id, condition ids), when the protocol
+    #: gives levels their own conditions (`[[between.levels]] conditions`); () when all get all
+    level_conditions: tuple[tuple[str, tuple[str, ...]], ...] = ()
     name: str = ""
     source: str = ""              # where the design came from, in words (for the report)
     sha256: str = ""
+    protocol: dict | None = None  # the protocol (as parsed) it came from, for design.json
 
     # -- names ---------------------------------------------------------------------------------
     @property
@@ -161,23 +166,27 @@ class Design:
         # a name shared by several conditions (a session logged before protocols were checked for
         # it) is labelled with each one's id, so that no two columns of the report look alike
         shared = {n.strip().lower() for n in names if sum(m.strip().lower() == n.strip().lower() for m in names) > 1}
-        conds = tuple(ConditionInfo(c.id, f"{n.strip()} ({c.id})" if n.strip().lower() in shared else n, c.mode)
+        conds = tuple(ConditionInfo(c.id, f"{n.strip()} ({c.id})" if n.strip().lower() in shared else n, c.mode,
+                                    getattr(c, "learn_method", "paper"))
                       for c, n in zip(proto.conditions, names))
         keys = ["teaching_time_s"] + [m.key for i in proto.surveys_after_condition
                                       for m in instrument_measures(i)]
         keys += ["env_successes", "env_task_successes"]
         keys += ["preference"] if "preference" in proto.surveys_final else []
-        plan = AnalysisPlan.from_protocol(proto.raw, len(conds), keys)
-        prof_name = plan.profile or (proto.name if proto.name in PROFILES else None)
         declared = getattr(proto, "between", None)
+        lconds = (tuple((lv.id, lv.conditions or proto.condition_ids) for lv in declared.levels)
+                  if declared and any(lv.conditions for lv in declared.levels) else ())
+        plan = AnalysisPlan.from_protocol(proto.raw, len(conds), keys, _plan_groups(lconds))
+        prof_name = plan.profile or (proto.name if proto.name in PROFILES else None)
         between = plan.between or (declared.factor if declared else None)
         levels = (tuple((lv.id, lv.name) for lv in declared.levels)
                   if declared and declared.factor == between else ())
         return cls(conds, tuple(proto.tasks), float(proto.teaching_limit_s), float(proto.warning_s),
                    tuple(proto.surveys_after_condition), tuple(proto.surveys_final), plan,
                    PROFILES.get(prof_name, Profile(prof_name or "generic")),
-                   between, levels, proto.name, source or f"the protocol {proto.name!r}"
-                   + (f" ({Path(proto.path).name})" if proto.path else ""), proto.sha256)
+                   between, levels, lconds if declared and declared.factor == between else (),
+                   proto.name, source or f"the protocol {proto.name!r}"
+                   + (f" ({Path(proto.path).name})" if proto.path else ""), proto.sha256, proto.raw)
 
     @classmethod
     def from_table(cls, conditions: Sequence[str], names: dict[str, str], tasks: Sequence[str],
@@ -206,11 +215,19 @@ class Design:
         after = tuple(i for i in ("difficulty", "nasa_tlx", "sus") if _has_instrument(i, cols))
         return cls(conds, tuple(tasks), limit, None, after,
                    ("preference",) if "preference" in cols else (), None, Profile("generic"),
-                   None, "", source or "the CSV's contents")
+                   None, (), (), "", source or "the CSV's contents")
 
     def with_plan(self, raw_protocol: dict | None) -> "Design":
         return dataclasses.replace(self, plan=AnalysisPlan.from_protocol(raw_protocol, self.k,
                                                                          self.measure_keys))
+
+
+def _plan_groups(level_conditions: tuple) -> int | None:
+    """The number of independent groups when each level gets one condition (a between-subjects
+    study), else None (the conditions are compared within participants)."""
+    if level_conditions and max(len(c) for _, c in level_conditions) == 1:
+        return len({c[0] for _, c in level_conditions})
+    return None
 
 
 def instrument_measures(inst: str) -> list[Measure]:

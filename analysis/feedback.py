@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from analysis import apa
 from analysis.load import participant_folders
 
 FIGURE = "feedback_training_score.png"
@@ -276,58 +277,84 @@ def summary_table(fa: FeedbackAnalysis) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def write(fa: FeedbackAnalysis, out: Path) -> dict[str, Path]:
-    """feedback_timeline.csv, feedback_volumes.csv, feedback_finals.csv and the figure."""
+def write(fa: FeedbackAnalysis, out: Path, formats: tuple[str, ...] = ("png", "pdf", "svg")) -> dict[str, Path]:
+    """feedback_timeline.csv, feedback_volumes.csv, feedback_finals.csv and the figure (PNG, PDF, SVG)."""
     out = Path(out)
     files = {}
     for name, df in (("feedback_timeline.csv", fa.timeline), ("feedback_volumes.csv", fa.volumes),
                      ("feedback_finals.csv", fa.finals)):
         files[name] = out / name
         df.to_csv(files[name], index=False)
-    fig = figure(fa, out / FIGURE)
-    if fig is not None:
-        files[FIGURE] = fig
+    for p in figure(fa, out, formats):
+        files[p.name] = p
     return files
 
 
-def figure(fa: FeedbackAnalysis, path: Path) -> Path | None:
+def _volume_axis(ax, values) -> None:
+    """Box volume spans orders of magnitude: a log axis with 1-2-5 ticks labelled, else linear."""
+    from matplotlib.ticker import FuncFormatter, LogLocator
+
+    v = np.asarray([x for x in values if np.isfinite(x) and x > 0], float)
+    if len(v) and v.max() / v.min() > 50:
+        ax.set_yscale("log")
+        ax.yaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda y, _: f"{y:g}"))
+        ax.yaxis.set_minor_formatter(FuncFormatter(lambda y, _: ""))
+    else:
+        ax.set_ylim(bottom=0)
+
+
+def figure(fa: FeedbackAnalysis, out: Path, formats: tuple[str, ...] = ("png", "pdf", "svg")) -> list[Path]:
+    """Per feedback condition: every participant's training score over the teaching time (one
+    colour per participant, the same in both panels' legend) and the box volume with and without
+    feedback. 7 in wide per feedback condition, 8 pt text, checked for legibility on saving."""
     if not len(fa.timeline) and not len(fa.volumes):
-        return None
+        return []
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from analysis import figures as fg
+
     fbc = fa.feedback_conditions
-    fig, axes = plt.subplots(2, max(1, len(fbc)), figsize=(5.5 * max(1, len(fbc)), 7), squeeze=False)
-    for j, c in enumerate(fbc):
-        ax = axes[0][j]
-        tl = fa.timeline[fa.timeline["condition"] == c["id"]] if len(fa.timeline) else fa.timeline
-        for pid, g in (tl.groupby("participant") if len(tl) else []):
-            ax.step(g["teaching_time_s"], g["n_ok"], where="post", label=str(pid), alpha=0.8)
-        total = int(tl["n_total"].max()) if len(tl) else 15
-        ax.set_ylim(-0.5, total + 0.5)
-        ax.set_title(f"{c['name']}: training score while teaching")
-        ax.set_xlabel("teaching time (s)")
-        ax.set_ylabel(f"practice scenes that work (of {total})")
-        if len(tl):
-            ax.legend(fontsize=7, ncol=2)
-        ax = axes[1][j]
-        vol = fa.volumes[fa.volumes["mode"] == c["mode"]] if len(fa.volumes) else fa.volumes
-        for (pid, cid), g in (vol.groupby(["participant", "condition"]) if len(vol) else []):
-            fb = cid == c["id"]
-            ax.step(g["teaching_time_s"], g["volume_cm3"], where="post", color="tab:orange" if fb else "tab:gray",
-                    alpha=0.8, label=None)
-        ax.plot([], [], color="tab:orange", label=f"{c['id']} (feedback)")
-        ax.plot([], [], color="tab:gray", label="same mode, no feedback")
-        ax.set_yscale("symlog", linthresh=1.0)
-        ax.set_title(f"{c['name']}: box volume while teaching")
-        ax.set_xlabel("teaching time (s)")
-        ax.set_ylabel("total c-keyframe box volume (cm^3)")
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    people = sorted(set(fa.timeline["participant"].astype(str)) if len(fa.timeline) else set())
+    pcol = fg.participant_colors(people)
+    with plt.rc_context(fg.RC):
+        fig, axes = plt.subplots(2, max(1, len(fbc)), figsize=(7.0 * max(1, len(fbc)), 6.0), squeeze=False,
+                                 layout="constrained")
+        for j, c in enumerate(fbc):
+            ax = axes[0][j]
+            tl = fa.timeline[fa.timeline["condition"] == c["id"]] if len(fa.timeline) else fa.timeline
+            for pid, g in (tl.groupby("participant") if len(tl) else []):
+                ax.step(g["teaching_time_s"], g["n_ok"], where="post", label=str(pid), color=pcol[str(pid)],
+                        lw=1.0, alpha=0.9)
+            total = int(tl["n_total"].max()) if len(tl) else 15
+            ax.set_ylim(-0.5, total + 0.5)
+            ax.set_xlim(left=0)
+            ax.set_title(f"{c['name']}: training score while teaching")
+            ax.set_xlabel("Teaching time (s)")
+            ax.set_ylabel(f"Practice scenes that work (of {total})")
+            ax.grid(alpha=0.3, lw=0.5)
+            if len(tl):
+                n = tl["participant"].nunique()
+                ax.legend(fontsize=6, ncol=max(1, min(6, (n + 5) // 6)), loc="center left",
+                          bbox_to_anchor=(1.01, 0.5), frameon=False, title="participant", title_fontsize=6)
+            ax = axes[1][j]
+            vol = fa.volumes[fa.volumes["mode"] == c["mode"]] if len(fa.volumes) else fa.volumes
+            for (pid, cid), g in (vol.groupby(["participant", "condition"]) if len(vol) else []):
+                fb = cid == c["id"]
+                ax.step(g["teaching_time_s"], g["volume_cm3"], where="post",
+                        color="#DD8452" if fb else "0.6", alpha=0.85, lw=0.9)
+            ax.plot([], [], color="#DD8452", label=f"{c['name']} (feedback)")
+            ax.plot([], [], color="0.6", label="same mode, no feedback")
+            _volume_axis(ax, vol["volume_cm3"] if len(vol) else [])
+            ax.set_xlim(left=0)
+            ax.set_title(f"{c['name']}: box volume while teaching")
+            ax.set_xlabel("Teaching time (s)")
+            ax.set_ylabel("Total c-keyframe box volume (cm³)")
+            ax.grid(alpha=0.3, lw=0.5, which="major")
+            ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
+        return fg._save(fig, Path(out), FIGURE[:-4], tuple(formats))
 
 
 def _fmt(x: float, digits: int = 2) -> str:
@@ -364,7 +391,7 @@ def blocks(fa: FeedbackAnalysis, files: dict) -> list[tuple]:
                           ("final_volume_cm3", "final box volume (cm^3)")):
             r = cmp[col]
             t = r["test"] or {}
-            test = (f"{t['name']}: W = {_fmt(t['statistic'], 1)}, p = {_fmt(t['p'], 3)}, n = {t['n_nonzero']}"
+            test = (f"{t['name']}: T = {_fmt(t['statistic'], 1)}, {apa.p(t['p'])}, n = {t['n_nonzero']}"
                     if t.get("p") is not None else f"no test: {t.get('why', '')}")
             lines.append(f"{cmp['feedback']} - {cmp['baseline']}, {what}: mean paired difference "
                          f"{_fmt(r['mean_difference'])} (95 % CI {_fmt(r['ci95'][0])} to {_fmt(r['ci95'][1])}, "

@@ -40,8 +40,81 @@ def colors(design: Design) -> dict[str, str]:
     return {c: PALETTE[i % len(PALETTE)] for i, c in enumerate(design.display_order)}
 
 
+def participant_colors(ids) -> dict[str, tuple]:
+    """A distinct colour for every participant: tab10, then tab20, beyond 20 evenly spaced hues
+    at alternating lightness (no two participants share a colour)."""
+    import colorsys
+
+    ids = list(dict.fromkeys(map(str, ids)))
+    n = len(ids)
+    if n <= 10:
+        cols = [plt.get_cmap("tab10")(i) for i in range(n)]
+    elif n <= 20:
+        cols = [plt.get_cmap("tab20")(i) for i in range(n)]
+    else:
+        cols = [colorsys.hls_to_rgb(i / n, 0.38 if i % 2 else 0.55, 0.75) + (1.0,) for i in range(n)]
+    return dict(zip(ids, cols))
+
+
+class FigureLayoutWarning(UserWarning):
+    """A figure whose text leaves the canvas or overlaps other text (titles, labels, legends)."""
+
+
+def layout_problems(fig) -> list[str]:
+    """What makes a drawn figure illegible: text or a legend outside the canvas, and overlaps
+    among titles, axis labels and legends. [] when legible."""
+    from matplotlib.legend import Legend
+
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    W, H = fig.bbox.width, fig.bbox.height
+    out = []
+
+    def inside(bb) -> bool:
+        return bb.x0 >= -0.5 and bb.y0 >= -0.5 and bb.x1 <= W + 0.5 and bb.y1 <= H + 0.5
+
+    free = list(fig.texts) + [t for ax in fig.axes for t in ax.texts]   # figure text, annotations
+    for t in free:
+        if t.get_visible() and t.get_text().strip() and not inside(t.get_window_extent(r)):
+            out.append(f"text {t.get_text()!r} is outside the canvas")
+    labels = []
+    for leg in fig.findobj(Legend):
+        bb = leg.get_window_extent(r)
+        if not inside(bb):
+            out.append("a legend is outside the canvas")
+        labels.append(("legend", bb))
+    for ax in fig.axes:
+        for what, t in (("title", ax.title), ("x label", ax.xaxis.label), ("y label", ax.yaxis.label)):
+            if t.get_visible() and t.get_text().strip():
+                bb = t.get_window_extent(r)
+                if not inside(bb):
+                    out.append(f"{what} {t.get_text()!r} is outside the canvas")
+                labels.append((f"{what} {t.get_text()!r}", bb))
+        for axis in (ax.xaxis, ax.yaxis):      # the tick labels drawn: those within the view
+            lo, hi = sorted(axis.get_view_interval())
+            tol = 1e-9 * max(1.0, abs(hi - lo))
+            for tick in axis.get_major_ticks():
+                t = tick.label1
+                if (lo - tol <= tick.get_loc() <= hi + tol and t.get_visible() and t.get_text().strip()
+                        and not inside(t.get_window_extent(r))):
+                    out.append(f"tick label {t.get_text()!r} is outside the canvas")
+    if fig._suptitle is not None and fig._suptitle.get_text():
+        labels.append(("suptitle", fig._suptitle.get_window_extent(r)))
+    for i in range(len(labels)):
+        for j in range(i + 1, len(labels)):
+            (a, ba), (b, bb) = labels[i], labels[j]
+            if ba.overlaps(bb) and ba.width * ba.height > 0 and bb.width * bb.height > 0:
+                out.append(f"{a} overlaps {b}")
+    return out
+
+
 def _save(fig, out: Path, name: str, formats: tuple[str, ...] = FORMATS) -> list[Path]:
-    fig.tight_layout(pad=0.3)
+    if not fig.get_layout_engine():
+        fig.tight_layout(pad=0.3)
+    problems = layout_problems(fig)
+    if problems:
+        import warnings
+        warnings.warn(FigureLayoutWarning(f"{name}: " + "; ".join(problems)), stacklevel=2)
     paths = []
     for fmt in formats:
         p = out / f"{name}.{fmt}"
@@ -104,7 +177,8 @@ def per_condition_figure(table: pd.DataFrame, m: Measure, design: Design, out: P
                 ax.annotate(f"{mu:.3g}" if abs(mu) < 1000 else f"{mu:.0f}", (i + 0.37, mu),
                             fontsize=6, va="center")
         ax.set_xticks(range(len(order)))
-        ax.set_xticklabels([f"{design.cname(c)}\n(n={int(wide[c].notna().sum())})" for c in order])
+        ax.set_xticklabels([f"{tick_name(design.cname(c), width, len(order))}\n(n={int(wide[c].notna().sum())})"
+                            for c in order])
         ax.set_xlim(-0.5, len(order) - 0.35)
         summary = "median and IQR" if ordinal else "mean and 95 % CI"
         ax.set_ylabel(m.label)
@@ -147,7 +221,7 @@ def robustness_by_task_figure(table: pd.DataFrame, design: Design, out: Path, na
     width_bar = 0.8 / (len(order) * per)
     rng = np.random.default_rng(0)
     with plt.rc_context(RC):
-        fig, ax = plt.subplots(figsize=(width, height))
+        fig, ax = plt.subplots(figsize=(width, height), layout="constrained")
         for j, c in enumerate(order):
             for i, task in enumerate(tasks):
                 r = pooled[(pooled["task"] == task) & (pooled["condition"] == c)].iloc[0]
@@ -160,7 +234,7 @@ def robustness_by_task_figure(table: pd.DataFrame, design: Design, out: Path, na
                     lo, hi = wilson_ci(s, t)
                     ax.bar(x, pct, width_bar * 0.92, color=col[c] if not hatch else "white",
                            edgecolor=col[c], hatch=hatch, alpha=0.55 if not hatch else 1.0, lw=0.6,
-                           label=(design.cname(c) + (" (task-valid)" if hatch else "")) if i == 0 else None)
+                           label=design.cname(c) if i == 0 and not hatch else None)
                     err = [[max(0.0, pct - 100 * lo)], [max(0.0, 100 * hi - pct)]]  # no -1e-14 at 0 %/100 %
                     ax.errorbar(x, pct, yerr=err, color="black", lw=0.6, capsize=1.5)
                     ax.annotate(f"n={int(r['skills'])}", (x, 1), ha="center", fontsize=5, rotation=90,
@@ -171,15 +245,46 @@ def robustness_by_task_figure(table: pd.DataFrame, design: Design, out: Path, na
                         ax.scatter(x + rng.uniform(-0.02, 0.02, len(pct_s)), pct_s, color=col[c],
                                    edgecolors="black", linewidths=0.3, s=7, zorder=3)
         ax.set_xticks(range(len(tasks)))
-        ax.set_xticklabels([design.task_name(t) for t in tasks])
-        ax.set_ylabel("Success (%) of environments tried")
+        ax.set_xticklabels([tick_name(design.task_name(t), width, len(tasks)) for t in tasks])
+        ax.set_ylabel("Success (%)")
         ax.set_ylim(0, 105)
-        ax.set_title("Robustness per task and condition\nbars: pooled, Wilson 95 % CI; dots: one "
-                     "skill" + ("; hatched: task-valid" if task_valid else ""), fontsize=7)
-        ax.legend(frameon=False, ncol=min(3, len(order) * per), loc="upper center",
-                  bbox_to_anchor=(0.5, -0.12))
+        ax.set_title("Robustness per task and condition: pooled bars with Wilson 95 % CIs, a dot "
+                     "per skill" + ("; hatched: task-valid" if task_valid else ""), fontsize=6, wrap=True)
+        if task_valid:     # one entry for the hatching, not one per condition
+            from matplotlib.patches import Patch
+            ax.bar([0], [0], width=0, color="white", edgecolor="0.3", hatch="////", lw=0.6,
+                   label="task-valid (hatched)")
+        fit_legend(fig, ax)
         ax.grid(axis="y", alpha=0.3, lw=0.5)
         return _save(fig, out, name, formats)
+
+
+def tick_name(name: str, width_in: float, n_ticks: int) -> str:
+    """A category name wrapped to the room one tick has (7 pt text, ~4 pt a character)."""
+    import textwrap
+
+    room = max(6, int(width_in * 72 * 0.85 / max(1, n_ticks) / 4.0))
+    return textwrap.fill(str(name), room, break_long_words=False) if len(str(name)) > room else str(name)
+
+
+def fit_legend(fig, axes, **kw):
+    """A figure legend below the axes (every entry of `axes` once), in as many columns as fit
+    the figure's width."""
+    seen: dict[str, object] = {}
+    for ax in (axes if isinstance(axes, (list, tuple)) else [axes]):
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            seen.setdefault(lab, h)
+    handles, labels = list(seen.values()), list(seen)
+    if not handles:
+        return None
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    for ncol in range(len(handles), 0, -1):
+        leg = fig.legend(handles, labels, frameon=False, ncol=ncol, loc="outside lower center", **kw)
+        if leg.get_window_extent(r).width <= fig.bbox.width * 0.98 or ncol == 1:
+            return leg
+        leg.remove()
+    return None
 
 
 def figure_measures(table: pd.DataFrame, design: Design) -> list[Measure]:

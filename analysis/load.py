@@ -38,6 +38,8 @@ COLUMNS = ("participant", "condition", "mode", "position", "order", "task", "tea
            "env_task_successes", "pre_edit_env_task_successes",
            "skill_hash", "pre_edit_skill_hash", "source", "skill", "pre_edit_skill")
 INSTRUMENT_COLUMNS = ("tlx_overall",) + tuple(f"tlx_{k}" for k in TLX_SUBSCALES) + ("sus_score",)
+#: item-level answers kept beside the scores (for reliability, and for others' re-analysis)
+ITEM_COLUMNS = tuple(f"sus_{i}" for i in range(1, 11))
 FLOAT_COLUMNS = ("teaching_time_s", "difficulty", "env_successes", "env_total",
                  "pre_edit_env_successes", "pre_edit_env_total", "env_task_successes",
                  "pre_edit_env_task_successes") + INSTRUMENT_COLUMNS
@@ -58,6 +60,8 @@ CSV_MEASURES = ("teaching_time_s", "difficulty", "preference", "env_successes") 
 MAX_CSV_BYTES = 512 * 1024 * 1024
 MAX_SKILL_BYTES = 4 * 1024 * 1024
 MAX_PROBLEMS_PER_KIND = 10_000
+#: the largest count (demonstrations, keyframes, GUI edits) a CSV row may hold
+MAX_COUNT = 1_000_000_000
 
 
 class AnalysisInputError(ValueError):
@@ -122,9 +126,15 @@ class StudyData:
                     "env_task_successes", "pre_edit_env_task_successes"):
             if col in df and _whole(df[col]):
                 df[col] = df[col].astype("Int64")
-        if "difficulty" in df and _whole(df["difficulty"]):
-            df["difficulty"] = df["difficulty"].astype("Int64")
+        for col in ("difficulty",) + ITEM_COLUMNS:
+            if col in df and _whole(df[col]):
+                df[col] = df[col].astype("Int64")
         return df
+
+
+def _item(v: Any) -> float | None:
+    """One questionnaire item's answer as a number (None when blank or not a number)."""
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else None
 
 
 def _whole(s: pd.Series) -> bool:
@@ -140,10 +150,25 @@ def load(path: str | Path, protocol: Any = None) -> StudyData:
     if path.is_dir():
         return load_sessions(path, proto)
     if path.is_file() and path.suffix.lower() in (".csv", ".tsv", ".txt"):
+        if proto is None:   # a report's tidy.csv: the design.json beside it (analysis.sidecar)
+            from analysis import sidecar
+            beside = sidecar.protocol_beside(path)
+            if beside is not None:
+                proto, analysed = beside
+                data = load_csv(path, proto)
+                data.design = dataclasses.replace(
+                    data.design, source=f"the protocol {proto.name!r} in {sidecar.FILE_NAME} beside the CSV")
+                if analysed is not None and data.csv_columns is not None:   # columns only the design named
+                    measure_keys = set(data.design.measure_keys)
+                    data.csv_columns = tuple(c for c in data.csv_columns if c not in measure_keys or c in analysed)
+                return data
         return load_csv(path, proto)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no such folder or CSV file")
-    raise AnalysisInputError(f"{path}: expected a folder of sessions or a .csv file")
+    from ckf.file_kinds import not_regular
+
+    raise AnalysisInputError(not_regular(path, "results CSV or the sessions folder")
+                             or f"{path}: expected a folder of sessions or a .csv file")
 
 
 def _protocol(protocol: Any):
@@ -320,6 +345,7 @@ def _frame(rows: "list[dict] | pd.DataFrame", design: Design | None) -> pd.DataF
     keys = set(rows.columns) if isinstance(rows, pd.DataFrame) else {k for r in rows for k in r}
     extra = [c for c in INSTRUMENT_COLUMNS if c in keys or
              (design is not None and c in {m.key for m in design.measures()})]
+    extra += [c for c in ITEM_COLUMNS if c in keys]
     if extra:
         i = cols.index("difficulty") + 1
         cols = cols[:i] + extra + cols[i:]
@@ -331,13 +357,37 @@ def _frame(rows: "list[dict] | pd.DataFrame", design: Design | None) -> pd.DataF
         if col in df:
             df[col] = pd.to_numeric(df[col], errors="coerce").astype(float)
     for col in INT_COLUMNS:
-        df[col] = pd.to_numeric(df[col], errors="coerce").astype("Int64")
+        df[col] = _as_int64(df[col])
     for col in ("skill", "pre_edit_skill"):
         df[col] = df[col].astype(object)
     names = {c.id: c.name for c in design.conditions} if design is not None else {}
     df["mode"] = df["condition"].map(lambda c: names.get(c, c))
     df = df.sort_values(["participant", "position"], kind="stable").reset_index(drop=True)
     return df
+
+
+def _as_int64(s: pd.Series) -> pd.Series:
+    """Whole numbers as nullable Int64; anything else (text, 2.5, inf, beyond 2^53) is missing.
+
+    Through float64 always: pandas' own cast raises on a non-whole or out-of-range value, and
+    `to_numeric` of a 25-digit integer gives an object column whose cast depends on its contents."""
+    x = pd.to_numeric(s, errors="coerce")
+    if x.dtype == object:
+        x = pd.Series([_float_or_nan(v) for v in x], index=s.index, dtype=float)
+    x = x.astype(float)
+    ok = np.isfinite(x) & (x == np.round(x)) & (x.abs() < 2 ** 53)
+    return x.where(ok).astype("Int64")
+
+
+def _bound(v: float) -> str:
+    return f"{int(v):,}" if float(v).is_integer() and abs(v) >= 1e6 else f"{v:g}"
+
+
+def _float_or_nan(v: Any) -> float:
+    try:
+        return float(v)
+    except (TypeError, ValueError, OverflowError):
+        return math.nan
 
 
 def _answer(value: Any) -> Any:
@@ -387,7 +437,10 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem], dict]:
     # preference: the last answer given (a resumed session may ask twice); mapped to a
     # condition id once the design is known (_fit_design)
     pref_raw = None
-    if not h.final_survey.answered("preference"):
+    pref_asked = h.protocol is None or "preference" in h.protocol.surveys_final
+    if not h.final_survey.answered("preference") and not pref_asked:
+        pass                          # a question the protocol does not ask is no problem
+    elif not h.final_survey.answered("preference"):
         problems.append(Problem("blank_answer", "no preference answer in the log (final survey "
                                 "missing); left out of the preference test", participant))
     else:
@@ -430,6 +483,7 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem], dict]:
                 problems.append(Problem("blank_answer", "NASA-TLX incomplete (a subscale blank): "
                                         "no overall score", participant, c_name))
         if "sus" in inst:
+            row.update({c: _item(inst["sus"].get(c)) for c in ITEM_COLUMNS})
             row["sus_score"] = sus_score(inst["sus"])
             if row["sus_score"] is None:
                 problems.append(Problem("blank_answer", "SUS incomplete (an item blank): no score",
@@ -534,6 +588,11 @@ def read_skill_file(path: Path, limit: int = MAX_SKILL_BYTES) -> tuple[Skill | N
 # CSV -> rows
 # ---------------------------------------------------------------------------------------------
 def _read_csv_text(path: Path) -> str:
+    from ckf.file_kinds import not_regular
+
+    why = not_regular(path, "results CSV")  # a FIFO would block the read forever
+    if why is not None:
+        raise AnalysisInputError(why)
     try:
         size = path.stat().st_size
         if size > MAX_CSV_BYTES:
@@ -670,6 +729,9 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
         s = raw[col].reset_index(drop=True)
         blank = s.str.lower().isin(["", "na", "nan", "none", "null"])
         x = pd.to_numeric(s.where(~blank), errors="coerce")
+        if x.dtype == object:  # a 25-digit integer: Python ints pandas keeps as objects
+            x = pd.Series([_float_or_nan(v) for v in x], index=x.index, dtype=float)
+        x = x.astype(float)
         bad = (~blank & x.isna()) | ~np.isfinite(x.fillna(0))
         rng_bad = pd.Series(False, index=x.index)
         if low is not None:
@@ -682,7 +744,7 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
             if bad.iloc[i]:
                 why = "is not a number"
             elif high is not None:
-                why = f"is outside {low:g}..{high:g}" + (" or not a whole number" if integer else "")
+                why = f"is outside {_bound(low)}..{_bound(high)}" + (" or not a whole number" if integer else "")
             else:
                 why = f"is below {low:g}" + (" or not a whole number" if integer else "")
             problems.append(Problem("bad_answer", f"{name} line {lines[i]}, column {col}: "
@@ -694,9 +756,9 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
     t["task"] = raw["skill"].str.lower().replace("", None).to_numpy()
     for col, kw in (("teaching_time_s", dict(low=0)),
                     ("difficulty", dict(low=1, high=7)),
-                    ("n_demonstrations", dict(low=0, integer=True)),
-                    ("n_keyframes", dict(low=0, integer=True)),
-                    ("n_gui_edits", dict(low=0, integer=True))):
+                    ("n_demonstrations", dict(low=0, high=MAX_COUNT, integer=True)),
+                    ("n_keyframes", dict(low=0, high=MAX_COUNT, integer=True)),
+                    ("n_gui_edits", dict(low=0, high=MAX_COUNT, integer=True))):
         if col == "difficulty":
             m = next((m for m in design.measures() if m.key == "difficulty"), None)
             if m is not None:
@@ -705,10 +767,13 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
     for col in INSTRUMENT_COLUMNS:
         if col in cols:
             t[col] = num(col, low=0, high=100)
-    if "sus_score" not in cols and "sus_1" in cols:
+    if "sus_1" in cols:
         items = pd.DataFrame({f"sus_{i}": num(f"sus_{i}", low=1, high=5, integer=True)
-                              for i in range(1, 11)})
-        t["sus_score"] = [sus_score(r) for r in items.to_dict("records")]
+                              for i in range(1, 11) if f"sus_{i}" in cols})
+        for c in items:
+            t[c] = items[c]
+        if "sus_score" not in cols:
+            t["sus_score"] = [sus_score(r) for r in items.to_dict("records")]
     if "tlx_overall" not in cols and all(f"tlx_{k}" in cols for k in TLX_SUBSCALES):
         t["tlx_overall"] = t[[f"tlx_{k}" for k in TLX_SUBSCALES]].mean(axis=1, skipna=False)
     for col in ("teaching_time_s", "difficulty"):

@@ -52,11 +52,18 @@ def mixed_model(table: pd.DataFrame, measure: str, conditions: Sequence[str]) ->
     for label, formula in (("condition", "y ~ C(condition)"),
                            ("condition + position", "y ~ C(condition) + C(position)")):
         try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
                 fit = smf.mixedlm(formula, d, groups=d["participant"]).fit(reml=True)
         except Exception as e:  # noqa: BLE001 - a model that cannot be fitted is reported as such
             out["models"][label] = {"note": f"could not be fitted: {type(e).__name__}: {e}"}
+            continue
+        if not fit.converged:
+            # a model that did not converge has no trustworthy SEs: no p values, no CIs, the reason
+            out["models"][label] = {"formula": formula + " + (1 | participant)", "converged": False,
+                                    "estimates": {k: float(v) for k, v in fit.fe_params.items()},
+                                    "note": "did not converge (" + _why(fit, caught) + "): its "
+                                            "estimates are shown without p values or CIs"}
             continue
         coefs = {}
         for name, val in fit.fe_params.items():
@@ -77,11 +84,21 @@ def mixed_model(table: pd.DataFrame, measure: str, conditions: Sequence[str]) ->
                 wald[term] = {"chi2": float(w.statistic), "df": len(cols), "p": float(w.pvalue)}
             except Exception:  # noqa: BLE001
                 pass
+        boundary = [str(w.message).split("\n")[0] for w in caught if "boundary" in str(w.message)]
         out["models"][label] = {"formula": formula + " + (1 | participant)", "coefficients": coefs,
+                                "note": boundary[0] if boundary else "",
                                 "wald": wald, "converged": bool(fit.converged),
                                 "participant_variance": float(fit.cov_re.iloc[0, 0]),
                                 "residual_variance": float(fit.scale)}
     return out
+
+
+def _why(fit, caught) -> str:
+    """The reason a fit failed, from statsmodels' own warnings (ConvergenceWarning and kin)."""
+    msgs = list(dict.fromkeys(str(w.message).split("\n")[0].strip() for w in caught
+                              if "Convergence" in type(w.message).__name__ or "converge" in str(w.message)
+                              or "boundary" in str(w.message) or "Hessian" in str(w.message)))
+    return "; ".join(msgs) or "the optimiser stopped without converging"
 
 
 def position_breakdown(table: pd.DataFrame, measure: str) -> list[dict]:

@@ -12,7 +12,8 @@ next study:
   (every multinomial outcome of N enumerated: no simulation error).
 Every simulated test is one vectorised array computation over all simulations (no loop of test
 calls). Monte Carlo 95 % CIs are Wilson intervals of the rejection fraction. The smallest N
-reaching the target power (80 %) is searched over every integer N in the range asked for.
+reaching the target power (80 %) is searched over every integer N from 2 to the largest asked
+for, and every one of them is a row of the result (`requested` flags the N asked for).
 """
 
 from __future__ import annotations
@@ -45,6 +46,7 @@ class PowerRow:
     ci_low: float
     ci_high: float
     method: str
+    requested: bool = False      # one of the N asked for (--n); the others fill in every N from 2
 
 
 # ---------------------------------------------------------------------------------------------
@@ -254,24 +256,38 @@ class PowerResult:
 
     def frame(self) -> pd.DataFrame:
         return pd.DataFrame([dataclasses.asdict(r) for r in self.rows],
-                            columns=["measure", "test", "n", "power", "ci_low", "ci_high", "method"])
+                            columns=["measure", "test", "n", "power", "ci_low", "ci_high", "method", "requested"])
+
+
+#: the smallest study power.csv covers
+MIN_N = 2
+
+
+def _curve(kind: str, args: tuple) -> dict[int, float]:
+    """One power curve (a job for a worker process): preference_power or within_power."""
+    return (preference_power if kind == "preference" else within_power)(*args)
 
 
 def estimate(table: pd.DataFrame, design: Design, ns: Sequence[int], *, n_sims: int = N_SIMS,
-             seed: int = 0, target: float = TARGET, has_column=lambda key: True) -> PowerResult:
-    """Power of every primary test of the design's plan at each N in `ns` (see module docstring)."""
+             seed: int = 0, target: float = TARGET, has_column=lambda key: True,
+             n_jobs: int = 1) -> PowerResult:
+    """Power of every primary test of the design's plan at each N in `ns` (see module docstring).
+
+    Each (test, method) curve draws from its own generator, seeded by (seed, its index), so the
+    curves are the same whether they run one after another or in `n_jobs` processes."""
     plan = design.plan_or_default()
     ns = sorted(set(int(n) for n in ns))
     if not ns or ns[0] < 2:
         raise AnalysisInputError("--n: give participant numbers of at least 2, e.g. --n 6,10,20,30")
-    lo, hi = ns[0], ns[-1]
-    grid = list(range(lo, hi + 1))
+    lo, hi = MIN_N, ns[-1]
+    grid = list(range(lo, hi + 1))    # every N from 2: power is saw-toothed in N, so "the smallest N"
+    asked = set(ns)                   # can only be checked against every N (power.csv holds them all)
     measures = {m.key: m for m in design.measures()}
     rows: list[PowerRow] = []
     smallest: dict[tuple[str, str, str], int | None] = {}
     notes: list[str] = []
     missing = []
-    rng = np.random.default_rng(seed)
+    jobs: list[tuple] = []      # (planned test, method, kind, args), in the plan's order
     for pt in plan.primary:
         if not has_column(pt.measure):
             notes.append(f"{pt.measure}: not in the pilot's data (no column); its primary test "
@@ -283,12 +299,15 @@ def estimate(table: pd.DataFrame, design: Design, ns: Sequence[int], *, n_sims: 
             if sum(counts) < 2:
                 missing.append("preference")
                 continue
-            methods = ("resample", "exact")
-            curves = {m: preference_power(counts, pt.test, grid, pt.alpha, m, rng, n_sims)
-                      for m in methods}
+            for m in ("resample", "exact"):
+                jobs.append((pt, m, "preference", (counts, pt.test, grid, pt.alpha, m,
+                                                   np.random.default_rng([seed, len(jobs)]), n_sims)))
         else:
             if pt.measure not in table or not table[pt.measure].notna().any():
                 missing.append(pt.measure)
+                continue
+            if pt.test not in WITHIN_P:   # e.g. the independent-groups tests of a between design
+                notes.append(f"{pt.measure}: no power model for {pt.test}")
                 continue
             ids = list(design.ids)
             wide = complete_cases(table, pt.measure, ids).to_numpy(float)
@@ -296,30 +315,32 @@ def estimate(table: pd.DataFrame, design: Design, ns: Sequence[int], *, n_sims: 
                 missing.append(f"{pt.measure} (needs 2 or more participants with every condition; "
                                f"has {len(wide)})")
                 continue
-            if pt.test not in WITHIN_P:
-                notes.append(f"{pt.measure}: no power model for {pt.test}")
-                continue
             total = float(table["env_total"].max()) if pt.measure.startswith("env_") else None
             m = measures.get(pt.measure) or Measure(pt.measure, pt.measure, "count", 0, total)
-            methods = ("resample", "parametric")
-            curves = {meth: within_power(wide, pt.test, grid, pt.alpha, meth, rng, n_sims, m, total)
-                      for meth in methods}
+            for meth in ("resample", "parametric"):
+                jobs.append((pt, meth, "within", (wide, pt.test, grid, pt.alpha, meth,
+                                                  np.random.default_rng([seed, len(jobs)]), n_sims, m, total)))
             if np.linalg.matrix_rank(np.cov(wide, rowvar=False)) < wide.shape[1]:
                 notes.append(f"{pt.measure}: the pilot's covariance is singular; the parametric "
                              "model draws on its non-degenerate directions only")
-        for meth, curve in curves.items():
-            for n in ns:
-                pw = curve[n]
-                if meth == "exact":
-                    cl = (pw, pw)
-                else:
-                    cl = wilson_ci(round(pw * n_sims), n_sims)
-                rows.append(PowerRow(pt.measure, pt.test, n, pw, cl[0], cl[1], meth))
-            smallest[(pt.measure, pt.test, meth)] = next((n for n in grid if curve[n] >= target), None)
     if missing:
         raise AnalysisInputError("no pilot data for the primary test(s) of " + "; ".join(missing) +
                                  ". Fix: a pilot with these measures, or a protocol whose [analysis] "
                                  "plan names the measures the pilot has (--protocol)")
+    if n_jobs > 1 and len(jobs) > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(min(n_jobs, len(jobs)), mp_context=mp.get_context("fork")) as pool:
+            curves = list(pool.map(_curve, [j[2] for j in jobs], [j[3] for j in jobs]))
+    else:
+        curves = [_curve(j[2], j[3]) for j in jobs]
+    for (pt, meth, _, _), curve in zip(jobs, curves):
+        for n in grid:
+            pw = curve[n]
+            cl = (pw, pw) if meth == "exact" else wilson_ci(round(pw * n_sims), n_sims)
+            rows.append(PowerRow(pt.measure, pt.test, n, pw, cl[0], cl[1], meth, n in asked))
+        smallest[(pt.measure, pt.test, meth)] = next((n for n in grid if curve[n] >= target), None)
     if not rows:
         raise AnalysisInputError("the analysis plan names no primary test to estimate power for")
     return PowerResult(rows, smallest, (lo, hi), notes)
@@ -337,27 +358,26 @@ def figure(result: PowerResult, out, target: float = TARGET) -> list:
     df = result.frame()
     keys = list(dict.fromkeys(zip(df.measure, df.test)))
     styles = {"resample": "-o", "parametric": "--s", "exact": ":^"}
-    paths = []
+    from analysis.figures import _save, fit_legend
+
     with plt.rc_context(RC):
-        fig, axes = plt.subplots(1, len(keys), figsize=(min(7.0, 2.4 * len(keys)) or 3.5, 2.6),
-                                 squeeze=False, sharey=True)
+        fig, axes = plt.subplots(1, len(keys), figsize=(min(7.0, 2.4 * len(keys)) or 3.5, 2.8),
+                                 squeeze=False, sharey=True, layout="constrained")
         for ax, (meas, test) in zip(axes[0], keys):
             sub = df[(df.measure == meas) & (df.test == test)]
             for meth, g in sub.groupby("method"):
-                (line,) = ax.plot(g.n, g.power, styles.get(meth, "-o"), ms=3, lw=1, label=meth)
+                (line,) = ax.plot(g.n, g.power, styles.get(meth, "-o")[:-1], lw=1, label=meth)
+                req = g[g.requested]         # markers at the N asked for; the line is every N
+                ax.plot(req.n, req.power, styles.get(meth, "-o")[-1], ms=3, color=line.get_color())
                 if meth != "exact":
                     ax.fill_between(g.n, g.ci_low, g.ci_high, alpha=0.2, color=line.get_color(), lw=0)
             ax.axhline(target, color="0.4", lw=0.6, ls="--")
             ax.set_title(f"{meas}\n{test}", fontsize=7)
             ax.set_xlabel("participants (N)")
             ax.set_ylim(0, 1.02)
+            ax.set_xlim(left=max(0, int(df.n.min()) - 1))
             ax.grid(alpha=0.3, lw=0.5)
-            ax.legend(frameon=False, loc="lower right")
         axes[0][0].set_ylabel("power")
-        fig.tight_layout(pad=0.3)
-        for fmt in FORMATS:
-            p = out / f"power.{fmt}"
-            fig.savefig(p, dpi=300 if fmt == "png" else None)
-            paths.append(p)
-        plt.close(fig)
+        fit_legend(fig, list(axes[0]))   # below the panels: never over a curve
+        paths = _save(fig, out, "power", FORMATS)
     return paths

@@ -29,7 +29,8 @@ from typing import Any, Callable, Sequence
 
 import pandas as pd
 
-from analysis import figures, stats, tables
+from analysis import between, figures, stats, survival, tables
+from analysis import apa
 from analysis.apa import p as apa_p
 from analysis.design import Design
 from analysis.load import AnalysisInputError, Problem, StudyData, load, session_segments
@@ -65,6 +66,7 @@ def _check_out(out: Path, data: StudyData) -> None:
     sources = {Path(s).resolve() for s in data.table["source"].dropna() if Path(str(s)).is_dir()}
     if out.resolve() in sources:
         raise AnalysisInputError(f"{out} is a participant's folder; choose another --out")
+    _check_report_names(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".write-test"
@@ -73,6 +75,26 @@ def _check_out(out: Path, data: StudyData) -> None:
     except OSError as e:
         raise AnalysisInputError(f"cannot write the report into {out}: {e.strerror or e}. Fix: "
                                  "choose a folder you can write to with --out DIR") from None
+
+
+#: what a report folder holds (report.md/html, stats.json, tables, figures): written only as regular files
+REPORT_SUFFIXES = (".md", ".html", ".json", ".csv", ".tex", ".png", ".pdf", ".svg")
+
+
+def _check_report_names(out: Path) -> None:
+    """Refuse a report folder where a name the report writes is a device, FIFO, socket or symlink:
+    the report replaces its own files from an earlier run, and nothing else."""
+    from ckf.file_kinds import refusal
+
+    try:
+        entries = sorted(out.iterdir()) if out.is_dir() and not out.is_symlink() else []
+    except OSError:
+        return  # the write probe below names the problem
+    for p in entries:
+        if p.suffix.lower() in REPORT_SUFFIXES and (p.is_symlink() or not p.is_dir()):
+            why = refusal(p, overwrite=True)
+            if why is not None:
+                raise AnalysisInputError(f"{why} (in the report folder --out {out})")
 
 
 def check_measures(data: StudyData, measures: Sequence[str] | None) -> list[str]:
@@ -116,12 +138,19 @@ def build_report(path: str | Path, out: str | Path | None = None, *, n_jobs: int
                  evaluator: Callable | None = None, protocol: Any = None,
                  cache_dir: str | Path | None = None, use_cache: bool = True,
                  measures: Sequence[str] | None = None,
-                 figure_formats: Sequence[str] = figures.FORMATS) -> Report:
-    """Load, evaluate, analyse and write the report folder; returns what was written."""
+                 figure_formats: Sequence[str] = figures.FORMATS, exclude: Sequence[str] = ()) -> Report:
+    """Load, evaluate, analyse and write the report folder; returns what was written.
+    `exclude`: "ID=reason" values (analysis.exclusions; an exclusions.toml beside the data too)."""
+    from analysis import exclusions
     from analysis.robustness import default_cache_dir, evaluate_table
 
     data = load(path, protocol)
     out = Path(out) if out is not None else default_out(path)
+    excl = exclusions.gather(path, exclude)
+    excluded, excl_summary = None, None
+    if excl:   # left out of everything below; written to excluded.csv with the reasons
+        kept, excluded, excl_summary = exclusions.apply(data.table, excl)
+        data = dataclasses.replace(data, table=kept)
     keep = check_measures(data, measures)
     _check_out(out, data)
     problems = list(data.problems)
@@ -132,7 +161,7 @@ def build_report(path: str | Path, out: str | Path | None = None, *, n_jobs: int
     cache = (Path(cache_dir) if cache_dir else default_cache_dir()) if use_cache else None
     if robustness and has_skills:
         run = evaluate_table(table, cache, n_jobs=n_jobs, progress=progress, seed=seed,
-                             evaluator=evaluator)
+                             evaluator=evaluator, measure=data.design.plan_or_default().task_measure)
         table, env_rows, n_eval, n_cached = run.table, run.environments, run.evaluated, run.cached
         problems.extend(run.problems)
     elif not robustness and has_skills and table["env_successes"].isna().all():
@@ -149,16 +178,36 @@ def build_report(path: str | Path, out: str | Path | None = None, *, n_jobs: int
 
     st = stats.analyze(table, design, seed=seed)
     st["source"] = str(Path(path))
+    from study.versions import versions
+    st["software"] = versions()   # the platform and library versions that made these numbers
     st["data_problems"] = [p.to_dict() for p in problems]
+    if excl_summary is not None:
+        st["exclusions"] = excl_summary
     st["robustness_cache"] = {"evaluated": n_eval, "cached": n_cached,
                               "folder": str(cache) if cache else None}
+    from analysis import execution  # issue 21: planning vs executed task success (None without physics)
+    st["execution"] = execution.analyze(env_rows)
 
     files: dict[str, Path] = {}
     try:
         files.update(_write_tables(data, design, table, out, env_rows))
+        from analysis import sidecar   # the design beside tidy.csv: it re-analyses alone
+        analysed = list(st["measures"]) + (["preference"] if any(t["measure"] == "preference"
+                                                                  for t in st["tests"]) else [])
+        side = sidecar.write(out, design, "tidy.csv", excl_summary, analysed)
+        if side is not None:
+            files[sidecar.FILE_NAME] = side
+        if excluded is not None:
+            files["excluded.csv"] = out / "excluded.csv"
+            reasons = excluded["exclusion_reason"]
+            dataclasses.replace(data, table=excluded.drop(columns="exclusion_reason")).export() \
+                .assign(exclusion_reason=reasons.to_numpy()).to_csv(files["excluded.csv"], index=False)
         files["stats.json"] = out / "stats.json"
         files["stats.json"].write_text(json.dumps(st, indent=2, allow_nan=False) + "\n")
+        files.update(_write_data_dictionary(design, table, st, problems, out, files))
         figs = figures.write_figures(table, design, out, tuple(figure_formats))
+        if "survival" in st:   # Kaplan-Meier curves of the censored teaching times
+            figs.update(survival.write_figures(st["survival"], design, out, tuple(figure_formats)))
         for paths in figs.values():
             for p in paths:
                 files[p.name] = p
@@ -168,6 +217,7 @@ def build_report(path: str | Path, out: str | Path | None = None, *, n_jobs: int
         files.update(fb_files)
         blocks = _blocks(data, st, tables.table1(table, design),
                          tables.table2(table, design, with_counts=True), files) + fb_blocks
+        blocks += execution.blocks(st["execution"], design)
         files["report.md"] = out / "report.md"
         files["report.md"].write_text(_markdown(blocks))
         files["report.html"] = out / "report.html"
@@ -205,6 +255,20 @@ def _write_tables(data: StudyData, design: Design, table: pd.DataFrame, out: Pat
         files["environments.csv"] = out / "environments.csv"
         env_rows.to_csv(files["environments.csv"], index=False)
     return files
+
+
+def _write_data_dictionary(design: Design, table: pd.DataFrame, st: dict, problems: list[Problem],
+                           out: Path, files: dict[str, Path]) -> dict[str, Path]:
+    """participants.csv (one row each) and codebook.csv (every column of every CSV written)."""
+    from analysis import codebook
+
+    new = {"participants.csv": out / "participants.csv", "codebook.csv": out / "codebook.csv"}
+    codebook.participants(table, design, st, problems).to_csv(new["participants.csv"], index=False)
+    frames = {name: pd.read_csv(p, keep_default_na=True, low_memory=False)
+              for name, p in list(files.items()) + [("participants.csv", new["participants.csv"])]
+              if name.endswith(".csv")}
+    codebook.codebook(frames, design).to_csv(new["codebook.csv"], index=False)
+    return new
 
 
 # ---------------------------------------------------------------------------------------------
@@ -294,10 +358,8 @@ def _tests_table(st: dict) -> pd.DataFrame:
 
 
 def _bare_p(p: float | None) -> str:
-    """'.082', '< .001' (APA style, for a table column headed p)."""
-    if p is None:
-        return "NA"
-    return apa_p(p).replace("p = ", "").replace("p ", "")
+    """'.082', '< .001', '> .999' (APA style, for a table column headed p)."""
+    return "NA" if p is None else apa.bare_p(p)
 
 
 def _problem_lines(problems: list[Problem]) -> list[str]:
@@ -329,8 +391,21 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
                    f"{_num(design.teaching_limit_s, 0) + ' s' if design.teaching_limit_s else 'not known'}; "
                    f"instruments {', '.join(design.instruments_after + design.instruments_final) or 'none'}. "
                    "All numbers below are computed from these data."))
+    if st.get("software"):
+        sw = st["software"]
+        b.append(("p", f"Computed by ckf-study {sw['ckf-study']} on Python {sw['python']} ({sw['platform']}) "
+                       "with " + ", ".join(f"{k} {v}" for k, v in sw.items()
+                                            if k not in ("ckf-study", "python", "platform", "machine",
+                                                         "implementation") and v != "not installed")
+                       + "."))
     if "between" in st:
         b.append(("p", _between_sentence(st["between"])))
+    if "exclusions" in st:
+        from analysis.exclusions import report_lines
+        b.append(("h2", "Exclusions"))
+        b.append(("p", "Participants the experimenter excluded (their data are kept, in excluded.csv and "
+                       "their session folders, and left out of every table, test and figure below):"))
+        b.append(("ul", report_lines(st["exclusions"])))
     b.append(("h2", "Data problems"))
     if data.problems:
         b.append(("ul", _problem_lines(data.problems)))
@@ -344,10 +419,15 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
     b.append(("p", ("The protocol declares the analysis plan below ([analysis] table): each "
                     "measure's primary test and alpha. Every other test in this report is "
                     "secondary (another test of a planned measure) or exploratory (a measure or "
-                    "analysis the plan does not name) and is not corrected across measures.")
+                    "analysis the plan does not name) and is not corrected across measures. "
+                    + (f"The primary tests are Holm-corrected across the plan's primary tests "
+                       "([analysis] correction = \"holm\"): each verdict uses the adjusted p."
+                       if plan.get("correction") == "holm" else
+                       "The primary tests are not corrected for their number ([analysis] correction "
+                       "= \"none\"; declare correction = \"holm\" to correct across them)."))
               if plan["declared"] else
               ("The protocol declares no analysis plan ([analysis] table); the default below "
-               "(Friedman or Wilcoxon per measure, chi-square for the preference) is labelled "
+               f"({between.default_plan_words(st.get('layout'))}) is labelled "
                "primary for orientation only: it was not declared before the data were seen.")))
     lines = []
     for pp in plan["primary"]:
@@ -360,7 +440,8 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
         elif t["p_value"] is None:
             lines.append(f"{what}: not run ({t['note']}){why}")
         else:
-            verdict = "significant" if t["p_value"] < pp["alpha"] else "not significant"
+            pj = t["details"].get("p_primary_adjusted", t["p_value"])
+            verdict = "significant" if pj < pp["alpha"] else "not significant"
             lines.append(f"{what}: {t['apa']}, {verdict} at alpha = {pp['alpha']:g}{why}")
     b.append(("ul", lines))
 
@@ -387,7 +468,15 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
                 f"{design.cname(c)} {lk[c]['locked']} of {lk[c]['n']}" for c in order if c in lk) +
                 ". Their teaching time is the limit, not the time the teacher would have needed "
                 "(right-censored): the means understate those conditions' times and the rank "
-                "tests count them as ties at the limit."))
+                "tests count them as ties at the limit. The Kaplan-Meier medians and the Cox "
+                "model below treat them as censored."))
+        if key == "teaching_time_s" and "survival" in st:
+            b.append(("p", "Teaching time as censored data (Kaplan-Meier per condition; the limit "
+                           "censors a run):"))
+            b.append(("ul", survival.report_lines(st["survival"], design)))
+            if _fig(files, "teaching_time_survival"):
+                b.append(("img", _fig(files, "teaching_time_survival"),
+                          "Kaplan-Meier: runs still teaching over time"))
         if "between" in st:
             b.extend(_by_level(st, key, order, design))
         name = "teaching_time" if key == "teaching_time_s" else key
@@ -409,6 +498,13 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
         b.append(("table", pd.DataFrame(rows)))
         b.append(("ul", [_test_line(t) for k in subscales for t in _ordered(st, k)]))
 
+    if st.get("reliability"):
+        from analysis import reliability
+        b.append(("h2", "Questionnaire reliability"))
+        b.append(("p", "Cronbach's α per condition from the item-level answers (tidy.csv: sus_1..sus_10, "
+                       "tlx_*), SUS items scored in one direction; 95 % CI by Feldt's method (pingouin)."))
+        b.append(("ul", reliability.report_lines(st["reliability"], design)))
+
     # -- robustness
     b.append(("h2", "Constraint robustness"))
     if "robustness_totals" in st:
@@ -418,7 +514,8 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
                              f"{_num(tot[c]['ci95_percent'][0], 1)} to {_num(tot[c]['ci95_percent'][1], 1)} %)"
                              for c in order)
 
-        b.append(("p", "Planning successes in the task's test environments (the paper's measure). "
+        b.append(("p", "Planning successes in the task's test environments"
+                       + (" (the paper's measure)" if design.profile.name == "kurenkov2015" else "") + ". "
                        "Totals: " + totals(st["robustness_totals"]) + ". The Wilson intervals treat "
                        "every environment attempt as independent; attempts of one skill are not, so "
                        "they are narrower than the uncertainty about the condition (the per-skill "
@@ -452,6 +549,7 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
                 b.append(("img", _fig(files, name), title))
     else:
         b.append(("p", "No robustness results (not evaluated, or no skills)."))
+    b.extend(_orientation_blocks(data, order))
 
     # -- order and carry-over
     b.append(("h2", "Order and carry-over (exploratory)"))
@@ -469,16 +567,18 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
         lines = []
         for label, model in (mm.get("models") or {}).items():
             if "coefficients" not in model:
-                lines.append(f"{label}: {model.get('note', 'not fitted')}")
+                est = "; ".join(f"{k} {_num(v)}" for k, v in (model.get("estimates") or {}).items())
+                lines.append(f"MixedLM {model.get('formula', label)}: {model.get('note', 'not fitted')}"
+                             + (f" (estimates: {est})" if est else ""))
                 continue
             co = "; ".join(f"{name.replace('C(condition)[T.', '').replace('C(position)[T.', 'position ').rstrip(']')} "
                            f"{_num(v['estimate'])} [{_num(v['ci95'][0])}, {_num(v['ci95'][1])}], "
                            f"{apa_p(v['p'])}" for name, v in model["coefficients"].items()
                            if name != "Intercept")
-            wald = "; ".join(f"{term} chi2({w['df']}) = {_num(w['chi2'])}, {apa_p(w['p'])}"
+            wald = "; ".join(f"{term} χ²({w['df']}) = {_num(w['chi2'])}, {apa_p(w['p'])}"
                              for term, w in model["wald"].items())
             lines.append(f"MixedLM {model['formula']} (vs {design.cname(mm['reference'])}): {co}. "
-                         f"Wald: {wald}" + ("" if model["converged"] else " (did not converge)"))
+                         f"Wald: {wald}" + (f" ({model['note']})" if model.get("note") else ""))
         if mm.get("note"):
             lines.append(mm["note"])
         if mm.get("subsample"):
@@ -491,24 +591,52 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
 
     b.append(("h2", "All tests"))
     b.append(("table", _tests_table(st)))
-    b.append(("p", "Methods. Friedman: scipy.stats.friedmanchisquare on complete cases, Kendall's "
-                   "W = chi2 / (n (k - 1)) with a percentile bootstrap CI (2000 resamples of "
+    b.append(("p", "Methods. Friedman: scipy.stats.friedmanchisquare on complete cases (χ²F), Kendall's "
+                   "W = χ²F / (n (k - 1)) with a percentile bootstrap CI (2000 resamples of "
                    "participants, fixed seed). Repeated-measures ANOVA: pingouin.rm_anova on "
                    "complete cases; Mauchly's test of sphericity; the Greenhouse-Geisser corrected "
-                   "p is reported (Huynh-Feldt and uncorrected in the note); partial eta^2 with a "
-                   "bootstrap CI. Pairs: Wilcoxon signed-rank (scipy; zero differences dropped, "
+                   "p is reported (Huynh-Feldt and uncorrected in the note); η²p (partial eta "
+                   "squared) with a percentile bootstrap CI. W and η²p cannot be negative, so their "
+                   "bootstrap intervals never contain 0: they describe the statistic's spread over "
+                   "samples of this size and are not tests (the p value is). Pairs: Wilcoxon "
+                   "signed-rank (scipy; T is the smaller signed-rank sum; zero differences dropped, "
                    "the n is the pairs used) with the Hodges-Lehmann estimate and its exact CI "
                    "(Walsh averages at the signed-rank critical value) and the matched-pairs "
-                   "rank-biserial r; paired t with the mean difference and Cohen's d_z (CI from "
-                   "the noncentral t); both Holm-corrected over the pairs of a measure "
-                   ". Preference: chi-square goodness of fit against equal counts "
-                   "with Cohen's w, and the exact multinomial test. Robustness totals: Wilson "
-                   "intervals (statsmodels proportion_confint). Order: statsmodels MixedLM with a "
-                   "random intercept per participant (REML). Descriptive CIs are t-based. "
+                   "rank-biserial r (bootstrap CI); paired t with the mean difference and Cohen's d_z "
+                   "(CI from the noncentral t); both Holm-corrected over the pairs of a measure. "
+                   "Preference: χ² goodness of fit against equal counts with Cohen's w (CI by "
+                   "inverting the noncentral χ², so it reaches 0 when the test is not significant), "
+                   "and the exact multinomial test. Teaching time, censored at the limit: "
+                   "Kaplan-Meier per condition (statsmodels SurvfuncRight; median with the "
+                   "Brookmeyer-Crowley CI) and a Cox model stratified by participant (statsmodels "
+                   "PHReg, Efron ties; likelihood-ratio test, hazard ratios of finishing with Wald "
+                   "CIs); the mean-based tests of censored times are labelled. Robustness counts "
+                   "(k of n environments): binomial GEE, logit link, exchangeable working "
+                   "correlation within a participant, bias-reduced sandwich SEs (statsmodels), "
+                   "Wald test and odds ratios; the pooled totals' Wilson intervals (statsmodels "
+                   "proportion_confint) are descriptive. Order: statsmodels MixedLM with a "
+                   "random intercept per participant (REML); a model that did not converge is "
+                   "shown without p values. Descriptive CIs are t-based. "
                    "Bootstrap intervals are given only with at least 5 participants (pairs); a "
                    "Hodges-Lehmann interval that cannot reach 95 % with so few pairs (n < 6) "
-                   "says the confidence it has."))
+                   "says the confidence it has. p values follow APA (p < .001, p > .999)."))
+    if between.methods(st.get("layout")):
+        b.append(("p", between.methods(st["layout"])))
     return b
+
+
+def _orientation_blocks(data: StudyData, order: Sequence[str]) -> list:
+    """Per condition, the c-keyframes with several orientations (issue 27), when the protocol
+    learned with them or a skill has them."""
+    from analysis.orientations import orientation_counts, sentence, shown
+
+    design = data.design
+    counts = orientation_counts(data.table, order)
+    methods = {c.id: c.learn_method for c in design.conditions if c.learn_method and c.mode != "gui"}
+    if not shown(counts, list(methods.values())):
+        return []
+    return [("h3", "Orientations per c-keyframe"),
+            ("p", sentence(counts, {c: design.cname(c) for c in order}, methods))]
 
 
 def _ordered(st: dict, key: str) -> list[dict]:
@@ -588,6 +716,10 @@ def terminal_summary(st: dict, problems: list[Problem], out: Path, design: Desig
     order = list(design.display_order)
     lines = [f"{st['n_participants']} participants, {st['n_rows']} participant x condition rows; "
              f"design from {design.source}"]
+    if "exclusions" in st:
+        ex = st["exclusions"]
+        lines.append(f"excluded: {', '.join(e['participant'] for e in ex['excluded'])} (N {ex['n_before']} -> "
+                     f"{ex['n_after']}; reasons in report.md)")
     for pp in st["plan"]["primary"]:
         t = next((t for t in st["tests"] if t["measure"] == pp["measure"] and t["test"] == pp["test"]
                   and t["role"] == "primary"), None)

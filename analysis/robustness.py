@@ -164,8 +164,10 @@ class Cache:
 
     `root=None` is no cache (nothing read or written)."""
 
-    def __init__(self, root: str | Path | None, seed: int = 0):
+    def __init__(self, root: str | Path | None, seed: int = 0, measure: str = "kinematic"):
         self.root, self.seed = (Path(root) if root is not None else None), seed
+        # the kinematic measure keeps the file names it had; the physics one has its own
+        self.suffix = "" if measure == "kinematic" else f"-{measure}"
         self._keys: dict[str, str] = {}
 
     def key(self, task: str) -> str:
@@ -174,7 +176,7 @@ class Cache:
         return self._keys[task]
 
     def path(self, skill: Skill) -> Path:
-        return self.root / self.key(skill.task) / f"{skill.content_hash()}-seed{self.seed}.json"
+        return self.root / self.key(skill.task) / f"{skill.content_hash()}-seed{self.seed}{self.suffix}.json"
 
     def get(self, skill: Skill) -> dict | None:
         if self.root is None:
@@ -207,14 +209,30 @@ class Cache:
         return p
 
 
+def _measure_kw(evaluator: Evaluator, measure: str) -> dict:
+    """{"measure": measure} for an evaluator that takes it (ckf.robustness.evaluate_many); {} for
+    one written before issue 21 (its own verdict), and for the kinematic measure (the default)."""
+    import inspect
+
+    if measure == "kinematic":
+        return {}
+    try:
+        params = inspect.signature(evaluator).parameters
+    except (TypeError, ValueError):
+        return {}
+    ok = "measure" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
+    return {"measure": measure} if ok else {}
+
+
 def evaluate_skills(skills: Sequence[Skill], cache_dir: str | Path | None, *, n_jobs: int = 1,
-                    progress: bool = True, seed: int = 0, evaluator: Evaluator | None = None
-                    ) -> tuple[dict[str, dict], int, int]:
+                    progress: bool = True, seed: int = 0, evaluator: Evaluator | None = None,
+                    measure: str = "kinematic") -> tuple[dict[str, dict], int, int]:
     """{content hash: result dict} for the skills; (results, evaluated now, from cache).
+    `measure`: which verdict task_done is ("physics" or "kinematic", ckf.robustness.MEASURES).
 
     Raises whatever the evaluator raises; `evaluate_table` turns that into a reported problem.
     """
-    cache = Cache(cache_dir, seed)
+    cache = Cache(cache_dir, seed, measure)
     unique: dict[str, Skill] = {}
     for s in skills:
         unique.setdefault(s.content_hash(), s)
@@ -230,7 +248,7 @@ def evaluate_skills(skills: Sequence[Skill], cache_dir: str | Path | None, *, n_
         evaluator = evaluator or default_evaluator()
         if evaluator is None:
             raise ImportError("ckf.robustness.evaluate_many is not available")
-        out = list(evaluator(todo, seed=seed, n_jobs=n_jobs, progress=progress))
+        out = list(evaluator(todo, seed=seed, n_jobs=n_jobs, progress=progress, **_measure_kw(evaluator, measure)))
         if len(out) != len(todo):
             raise RuntimeError(f"the evaluator returned {len(out)} results for {len(todo)} skills")
         for s, r in zip(todo, out):
@@ -242,7 +260,7 @@ def evaluate_skills(skills: Sequence[Skill], cache_dir: str | Path | None, *, n_
 
 def evaluate_table(table: pd.DataFrame, cache_dir: str | Path | None, *, n_jobs: int = 1,
                    progress: bool = True, seed: int = 0, evaluator: Evaluator | None = None,
-                   include_pre_edit: bool = True) -> RobustnessRun:
+                   include_pre_edit: bool = True, measure: str = "kinematic") -> RobustnessRun:
     """Fill the table's robustness columns from the skills it holds (see module docstring)."""
     table = table.copy()
     problems: list[Problem] = []
@@ -259,10 +277,10 @@ def evaluate_table(table: pd.DataFrame, cache_dir: str | Path | None, *, n_jobs:
     try:
         results, n_new, n_cached = evaluate_skills([s for _, _, s in jobs], cache_dir, n_jobs=n_jobs,
                                                    progress=progress, seed=seed,
-                                                   evaluator=evaluator)
+                                                   evaluator=evaluator, measure=measure)
     except ImportError:
         # no evaluator: use what the cache has, report the rest
-        cache = Cache(cache_dir, seed)
+        cache = Cache(cache_dir, seed, measure)
         results = {s.content_hash(): c for _, _, s in jobs if (c := cache.get(s)) is not None}
         n_new, n_cached = 0, len(results)
         missing = {s.content_hash() for _, _, s in jobs} - set(results)

@@ -7,6 +7,8 @@ measure (teaching time, each instrument's scores, robustness):
   Greenhouse-Geisser and Huynh-Feldt), then every pair by Wilcoxon (Hodges-Lehmann) and paired
   t, Holm-corrected over the pairs; 2 conditions: Wilcoxon and paired t are the omnibus;
 - a between-subjects factor (the plan's `between`, a column of the data): pingouin's mixed ANOVA;
+- a design whose participants each have one condition, or whose levels get different conditions:
+  the tests analysis.between chooses for it (independent groups; each level within itself);
 - order and carry-over: MixedLM with and without position, the position breakdown, and the
   condition x task cell counts (analysis.order).
 The preference: counts, chi-square and the exact multinomial test (analysis.preference).
@@ -16,6 +18,7 @@ Each test carries its role in the plan (primary / secondary / exploratory) and a
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, Iterable, Sequence
 
@@ -23,14 +26,22 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from analysis import apa, order, preference, within
+from analysis import apa, between, counts, order, preference, reliability, survival, within
 from analysis.design import Design
 from analysis.load import complete_cases
 from analysis.results import TestResult, clean
 
-#: robustness measures (counts out of env_total), in report order: the paper's first
-ROBUSTNESS = {"env_successes": "Planning successes (the paper's measure)",
+#: robustness measures (counts out of env_total), in report order: planning success first
+ROBUSTNESS = {"env_successes": "Planning successes",
               "env_task_successes": "Task-valid successes (plans and does the task)"}
+
+
+def robustness_label(key: str, design: Design) -> str:
+    """A robustness measure's heading; the paper is named only when the protocol's profile is the paper's."""
+    label = ROBUSTNESS[key]
+    if key == "env_successes" and design.profile.name == "kurenkov2015":
+        return label + " (the paper's measure)"
+    return label
 
 
 # ---------------------------------------------------------------------------------------------
@@ -170,15 +181,20 @@ def between_test(table: pd.DataFrame, measure: str, design: Design) -> TestResul
 def within_measures(table: pd.DataFrame, design: Design) -> dict[str, str]:
     """measure key -> label, for the measures the table has data for (report order)."""
     out = {m.key: m.label for m in design.measures() if has_data(table, m.key)}
-    for k, label in ROBUSTNESS.items():
+    for k in ROBUSTNESS:
         if has_data(table, k):
-            out[k] = label
+            out[k] = robustness_label(k, design)
     return out
 
 
 def analyze(table: pd.DataFrame, design: Design, seed: int = 0) -> dict[str, Any]:
     """All descriptives and tests; a JSON-safe dict (what `stats.json` holds)."""
+    lay = between.layout(table, design)
     plan = design.plan_or_default()
+    if lay.kind == "between" and not plan.declared:
+        from study.analysis_plan import AnalysisPlan
+        plan = dataclasses.replace(AnalysisPlan.default(design.k, design.measure_keys, len(lay.groups)),
+                                   between=plan.between, profile=plan.profile)
     names = {c.id: c.name for c in design.conditions}
     ids = list(design.ids)
     tests: list[TestResult] = []
@@ -189,19 +205,36 @@ def analyze(table: pd.DataFrame, design: Design, seed: int = 0) -> dict[str, Any
         desc[key] = describe(table, key, ids, names)
         planned = plan.for_measure(key)
         extra = (planned.test,) if planned else ()
-        tests.extend(measure_tests(table, key, design, seed, extra))
-        bt = between_test(table, key, design)
-        if bt is not None:
-            tests.append(bt)
+        if lay.kind == "between":
+            tests.extend(between.independent_tests(table, key, lay, seed))
+            continue      # one condition each: no order within a participant to model
+        if lay.kind == "levels":
+            tests.extend(between.level_tests(table, key, design, lay, seed, extra))
+            tests.append(TestResult(name=f"{key}: mixed ANOVA (condition x {design.between})",
+                                    test="mixed_anova", measure=key, note=between.mixed_anova_note(
+                                        lay, design.between)))
+        else:
+            tests.extend(measure_tests(table, key, design, seed, extra))
+            if key in counts.MEASURES:
+                tests.append(counts.gee_binomial(table, key, design))
+            bt = between_test(table, key, design)
+            if bt is not None:
+                tests.append(bt)
         orders[key] = {"mixed_model": order.mixed_model(table, key, ids),
                        "by_position": order.position_breakdown(table, key)}
+    km = censored_tests(table, design, tests, lay.kind != "between") if survival.MEASURE in measures else None
     groups = between_groups(table, design)
     if groups is not None:
         out_between = {"factor": design.between, **groups,
                        "descriptives": {key: {lv["id"]: describe(table[table[design.between] == lv["id"]], key,
                                                                 ids, names) for lv in groups["levels"]}
                                         for key in measures}}
-    if design.has_preference or table["preference"].notna().any():
+    if lay.kind == "levels" and (design.has_preference or table["preference"].notna().any()):
+        for lv, conds in lay.levels:   # each level chose among its own conditions
+            for t in preference.tests(table[table[lay.column] == lv], list(conds), names, seed):
+                t.name = t.name.replace("preference: ", f"preference [{design.level_name(lv)}]: ", 1)
+                tests.append(t)
+    elif design.has_preference or table["preference"].notna().any():
         tests.extend(preference.tests(table, ids, names, seed))
     out: dict[str, Any] = {
         "n_participants": int(table["participant"].nunique()) if len(table) else 0,
@@ -213,9 +246,15 @@ def analyze(table: pd.DataFrame, design: Design, seed: int = 0) -> dict[str, Any
         "preference_counts": preference.counts(table, ids),
         "order": orders,
         "confound": order.confound(table, ids, design.tasks),
+        "layout": between.summary(lay),
     }
     if groups is not None:
         out["between"] = out_between
+    if km is not None:
+        out["survival"] = km
+    rel = reliability.cronbach(table, design)
+    if rel:
+        out["reliability"] = rel
     if "locked" in table.columns and table["locked"].notna().any():
         # runs the time limit ended: their teaching time is the limit (right-censored)
         out["locked"] = {c: {"locked": int((table.loc[table["condition"] == c, "locked"] == True).sum()),  # noqa: E712
@@ -249,12 +288,52 @@ def analyze(table: pd.DataFrame, design: Design, seed: int = 0) -> dict[str, Any
         p = plan.for_measure(t.measure)
         if t.role == "primary" and p is not None and p.rationale:
             t.details["rationale"] = p.rationale
-        t.apa = apa.result(t.to_dict())
-    out["plan"] = {"declared": plan.declared, "alpha": plan.alpha,
+        d = t.to_dict()
+        t.apa = between.apa(d) or apa.result(d)
+    correct_primary(tests, plan.correction)
+    out["plan"] = {"declared": plan.declared, "alpha": plan.alpha, "correction": plan.correction,
                    "primary": [{"measure": p.measure, "test": p.test, "alpha": p.alpha,
                                 "rationale": p.rationale} for p in plan.primary]}
     out["tests"] = [t.to_dict() for t in tests]
     return clean(out)
+
+
+def censored_tests(table: pd.DataFrame, design: Design, tests: list[TestResult], cox: bool = True) -> dict:
+    """Teaching times as censored data (analysis.survival): the Kaplan-Meier summary (returned),
+    the stratified Cox model (appended to `tests`; not for independent groups, `cox=False`: its
+    strata are participants), and the label of the mean-based tests."""
+    if cox:
+        tests.append(survival.cox(table, design))
+    n_cens = survival.any_censored(table, design)
+    if n_cens:
+        n = int(pd.to_numeric(table[survival.MEASURE], errors="coerce").notna().sum())
+        for t in tests:
+            if t.measure == survival.MEASURE and t.test in ("anova_rm", "ttest", "mixed_anova", "welch_t",
+                                                            "welch_anova", "games_howell"):
+                t.note = "; ".join(x for x in (t.note, survival.censoring_note(n_cens, n)) if x)
+                t.details["censored_times"] = n_cens
+            elif t.measure == survival.MEASURE and t.test in ("friedman", "wilcoxon", "mannwhitney", "kruskal"):
+                t.details["censored_times"] = n_cens
+                t.note = "; ".join(x for x in (t.note, f"{n_cens} censored time(s) count as ties "
+                                                        "at the limit") if x)
+    return survival.kaplan_meier(table, design)
+
+
+def correct_primary(tests: list[TestResult], correction: str) -> None:
+    """`[analysis] correction = "holm"`: Holm over every primary test that ran (one per planned
+    measure); each gets `details["p_primary_adjusted"]`, its verdict uses it, its APA string says so."""
+    prim = [t for t in tests if t.role == "primary" and t.ran]
+    if correction != "holm" or len(prim) < 2:
+        for t in prim:
+            t.details["primary_correction"] = ("none (the plan declares no correction across "
+                                               "its primary tests)" if correction != "holm" else
+                                               "Holm over 1 primary test: nothing to correct")
+        return
+    adj = within.holm_adjust([t.p_value for t in prim])
+    for t, pa in zip(prim, adj):
+        t.details["p_primary_adjusted"] = float(pa)
+        t.details["primary_correction"] = f"Holm over the {len(prim)} primary tests"
+        t.apa += f" (Holm-adjusted over the {len(prim)} primary tests {apa.p(float(pa))})"
 
 
 def between_groups(table: pd.DataFrame, design: Design) -> dict[str, Any] | None:

@@ -198,12 +198,38 @@ def _tex(v) -> str:
     return "".join(_LATEX_ESCAPE.get(ch, ch) for ch in str(v))
 
 
+#: a table's own number at the start of a title ("Table I: ", "Table 2. "): LaTeX numbers tables itself
+_TABLE_NUMBER = re.compile(r"^\s*table\s+([ivxlc]+|\d+)\s*[:.\-–]\s*", re.IGNORECASE)
+#: a cell a numeric column may hold: 7/15, 56.7, 56.7% (17/30), -1.0, NA, empty
+_NUMERIC_CELL = re.compile(r"^(NA|-?\d+(\.\d+)?(/\d+)?%?( \(\d+/\d+\))?)?$")
+
+
+def latex_caption(title: str) -> str:
+    """A title as a LaTeX caption: without its own "Table I:" (\\caption numbers the table)."""
+    rest = _TABLE_NUMBER.sub("", title, count=1)
+    return rest[:1].upper() + rest[1:] if rest != title else title
+
+
+def _numeric_column(values) -> bool:
+    cells = [NA if (isinstance(v, float) and not math.isfinite(v)) or v is None or v is pd.NA
+             else (f"{v:.1f}" if isinstance(v, float) else str(v)) for v in values]
+    return any(c != NA for c in cells) and all(_NUMERIC_CELL.match(c) for c in cells)
+
+
+def column_spec(df: pd.DataFrame) -> str:
+    """'l' for text columns, 'r' for numeric ones (counts, fractions, percents: right-aligned,
+    so their digits line up: every cell of a column has the same decimals)."""
+    return "".join("r" if _numeric_column(df[c].tolist()) else "l" for c in df.columns)
+
+
 def to_latex(df: pd.DataFrame, caption: str, label: str, summary_rows: int = 0) -> str:
-    """A booktabs table (needs \\usepackage{booktabs}); a \\midrule before the last summary rows."""
+    """A booktabs table (needs \\usepackage{booktabs}); a \\midrule before the last summary rows.
+
+    The caption is the title without its own "Table I:" (LaTeX's \\caption numbers the table);
+    numeric columns are right-aligned, text columns left-aligned."""
     cols = list(df.columns)
-    spec = "l" * min(2, len(cols)) + "r" * max(0, len(cols) - 2)
-    lines = [r"\begin{table}[t]", r"\centering", rf"\caption{{{_tex(caption)}}}",
-             rf"\label{{{label}}}", rf"\begin{{tabular}}{{{spec}}}", r"\toprule",
+    lines = [r"\begin{table}[t]", r"\centering", rf"\caption{{{_tex(latex_caption(caption))}}}",
+             rf"\label{{{label}}}", rf"\begin{{tabular}}{{{column_spec(df)}}}", r"\toprule",
              " & ".join(_tex(c) for c in cols) + r" \\", r"\midrule"]
     body = [" & ".join(_tex(v) for v in r) + r" \\" for r in df.itertuples(index=False)]
     if summary_rows and len(body) > summary_rows:

@@ -68,6 +68,13 @@ def _boot_note(what: str, n: int, seed: int) -> str:
     return f"{what} (percentile bootstrap, {n_boot(n)} resamples of participants, seed {seed})"
 
 
+def nonnegative_interval_note(symbol: str) -> str:
+    """What a bootstrap interval of a statistic that cannot be negative is, and is not."""
+    return (f"the {symbol} interval is a percentile bootstrap of participants: the spread of {symbol} "
+            f"over samples of this size; {symbol} cannot be negative, so the interval never contains 0 "
+            "and is not a test (the p value is)")
+
+
 def _pct_ci(values: np.ndarray) -> list[float] | None:
     v = values[np.isfinite(values)]
     if len(v) < 0.9 * len(values) or len(v) < 150:
@@ -114,6 +121,7 @@ def friedman(wide: pd.DataFrame, measure: str, seed: int = 0, excluded: Sequence
     res.ci95 = _pct_ci(boots)
     if res.ci95:
         res.ci95_of = _boot_note("Kendall's W", len(x), seed)
+        res.note = nonnegative_interval_note("W")
     res.details["mean_ranks"] = dict(zip(map(str, wide.columns), sps.rankdata(x, axis=1).mean(axis=0)))
     return res
 
@@ -184,11 +192,13 @@ def anova_rm(wide: pd.DataFrame, measure: str, seed: int = 0, excluded: Sequence
         res.note = "2 conditions: sphericity holds trivially (epsilon = 1)"
     else:
         from analysis.apa import bounded, p as apa_p
-        res.note = (f"Greenhouse-Geisser corrected (epsilon = {bounded(eps_gg)}); Mauchly's W = "
-                    f"{bounded(w)}, {apa_p(pw)}; Huynh-Feldt (epsilon = {bounded(eps_hf)}) "
+        res.note = (f"Greenhouse-Geisser corrected (ε = {bounded(eps_gg)}); Mauchly's W = "
+                    f"{bounded(w)}, {apa_p(pw)}; Huynh-Feldt (ε = {bounded(eps_hf)}) "
                     f"{apa_p(p_hf)}; uncorrected {apa_p(p_unc)}"
                     if w is not None and pw is not None else
-                    f"Greenhouse-Geisser corrected (epsilon = {bounded(eps_gg)}); uncorrected {apa_p(p_unc)}")
+                    f"Greenhouse-Geisser corrected (ε = {bounded(eps_gg)}); uncorrected {apa_p(p_unc)}")
+    if res.ci95:
+        res.note += ("; " if res.note else "") + nonnegative_interval_note("η²p")
     return res
 
 
@@ -267,7 +277,8 @@ def wilcoxon(x: Sequence[float], y: Sequence[float], name: str, measure: str = "
     nz = d[d != 0]
     res = TestResult(name=name, test="wilcoxon", measure=measure, n=len(nz),
                      effect_size_name="rank-biserial r", details=dict(details or {}))
-    res.details.update({"n_pairs": len(d), "n_zero_dropped": int(len(d) - len(nz)),
+    res.details.update({"statistic": "T = min(W+, W-), the smaller signed-rank sum (scipy)",
+                        "n_pairs": len(d), "n_zero_dropped": int(len(d) - len(nz)),
                         "n_nonzero": len(nz), "median_difference": float(np.median(d)) if len(d) else None})
     if len(nz) < 2:
         res.note = (f"needs at least 2 pairs with a difference; has {len(d)} pairs, {len(nz)} "

@@ -17,6 +17,16 @@ Targets (issue 10): >= 20 frames/s, button-to-log p50 <= 100 ms, drag-to-arm p50
 preview click-to-motion p50 <= 300 ms. The Studio figures come from `frontend_studio.py` run on
 an exported tree that still has the Studio plugins (see its docstring); printed as ratios.
 
+    python benchmarks/frontend.py --budgets [--burners 4] [--rounds 7]
+
+measures issue 22's latency budgets in the browser itself (each time from the page's own clock,
+the click dispatched in the page, to the moment a MutationObserver sees the result in the DOM;
+no Playwright round trip), medians, with `--burners` CPU-bound processes beside it (default 4):
+button -> page text (Record keyframe -> "N keyframe(s) recorded"), experimenter Next -> the
+participant's banner (two tabs, one wall clock), reload -> first control, and drag step -> arm
+pose sent (the pointer event's stamp to the server's send, as above). Edit -> meter is
+`benchmarks/feedback.py` (it needs a protocol with live feedback).
+
     python benchmarks/frontend.py --parts base,no_grid,no_static --render-scale 0.75
 
 measures instead frames/s of ONE page during hand drags with parts of the scene switched off
@@ -29,6 +39,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -169,6 +180,7 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3, frontend_kw: dict | None 
             button(page, "End demonstration").click()
             wait_for(lambda: runner.view()["demonstrations"] == 1, 30, "the demonstration", page)
             button(page, "Edit the keyframes").click()
+            button(page, "Yes, edit the keyframes").click()  # (the page asks: the editor is one way)
             wait_for(lambda: runner.view()["editor_open"], 30, "the editor", page)
             # a box of our own, reachable: drag-to-log on it, then previews
             fe.act(R.GuiCreate(center=[0.45, 0.0, 0.12], half_extents=[0.04] * 3))
@@ -319,6 +331,137 @@ def measure_parts(parts: list[str], rounds: int = 2, frontend_kw: dict | None = 
     return out
 
 
+#: in the page: click the button `label` and resolve with ms from the click to the first moment the
+#: body's text matches `want` (a regular expression)
+CLICK_TO_TEXT = """([label, want]) => new Promise((resolve, reject) => {
+  const b = Array.from(document.querySelectorAll('button')).find(x => x.innerText.trim() === label);
+  if (!b) { reject('no button ' + label); return; }
+  const re = new RegExp(want); const t0 = performance.now();
+  const done = () => { if (re.test(document.body.innerText)) { obs.disconnect(); resolve(performance.now() - t0); } };
+  const obs = new MutationObserver(done);
+  obs.observe(document.body, {childList: true, subtree: true, characterData: true});
+  b.click();
+  setTimeout(() => { obs.disconnect(); reject('timed out: ' + want); }, 20000);
+})"""
+#: in the page: from now on, note in window.__seenAt the wall-clock ms (timeOrigin + now) when the
+#: banner's text first matches `want` (returns at once)
+WATCH_BANNER = """(want) => { window.__seenAt = null; const re = new RegExp(want);
+  const done = () => { const el = document.querySelector('.ckf-banner');
+    if (el && re.test(el.innerText)) { obs.disconnect(); window.__seenAt = performance.timeOrigin + performance.now(); } };
+  const obs = new MutationObserver(done);
+  obs.observe(document.body, {childList: true, subtree: true, characterData: true}); }"""
+BUDGETS_MS = {"button_to_page": 100, "next_to_participant": 300, "reload_to_controls": 2000,
+              "pointer_to_arm_sent": 100}
+
+
+def burn(n: int) -> list:
+    """n CPU-bound processes (the 'loaded machine' of the budgets); kill them after."""
+    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
+
+
+def measure_budgets(rounds: int = 7, burners: int = 4) -> dict:
+    """Issue 22's budgets, each timed in the browser; `burners` CPU-bound processes beside it."""
+    from playwright.sync_api import sync_playwright
+
+    from browser_util import Live, button, launch, project, wait_for
+    from study import runner as R
+    from study.teach import geometry
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench-budgets-"))
+    os.environ["HOME"] = str(tmp / "home")
+    runner = R.Runner(None, "B4", root=tmp / "sessions", order=["K", "G", "KG"], preview="off")
+    live = Live(runner)
+    fe = live.fe
+    out: dict[str, list[float]] = {k: [] for k in BUDGETS_MS}
+    procs = burn(burners)
+    try:
+        with sync_playwright() as pw:
+            ctx = launch(pw, tmp / "profile")
+            page = ctx.new_page()
+            page.add_init_script(POINTER_STAMPS)
+            exp = ctx.new_page()
+            exp.goto(live.experimenter_url)
+            page.goto(live.url)
+            page.wait_for_selector("text=Welcome", timeout=60000)
+            # experimenter Next -> the participant's banner (both tabs share the machine's wall clock)
+            want = {"introduction": "Practice", "practice": "Teaching", "teaching": "Questions",
+                    "survey": "Practice"}
+
+            def nexts(n: int) -> None:
+                for _ in range(n):
+                    if runner.phase not in want:
+                        return
+                    before, target = runner.phase, want[runner.phase]
+                    page.evaluate(WATCH_BANNER, f"^{target}")
+                    exp.get_by_role("button", name=re.compile("^(Start|Next)")).wait_for(timeout=30000)
+                    t_click = exp.evaluate("() => { const b = Array.from(document.querySelectorAll('button')).find("
+                                           "x => /^(Start|Next)/.test(x.innerText.trim())); const t = "
+                                           "performance.timeOrigin + performance.now(); b.click(); return t; }")
+                    if before == "teaching":  # "End teaching now?" asks first
+                        button(exp, "Yes, end teaching now").click()
+                    page.wait_for_function("window.__seenAt !== null", timeout=30000)
+                    out["next_to_participant"].append((page.evaluate("window.__seenAt") - t_click) / 1e3)
+                    page.wait_for_timeout(800)
+                    if runner.phase == "survey":
+                        page.get_by_role("button", name="3", exact=True).click()
+                        page.wait_for_timeout(500)
+
+            nexts(1)  # -> practice K: the other budgets there, then practice -> teaching -> survey -> practice
+            button(page, "New demonstration").wait_for(timeout=30000)
+            # reload -> the first control
+            for _ in range(rounds):
+                t0 = time.perf_counter()
+                page.reload()
+                button(page, "New demonstration").wait_for(timeout=60000)
+                out["reload_to_controls"].append(time.perf_counter() - t0)
+            print(f"reload -> controls: {out['reload_to_controls']}", flush=True)
+            page.wait_for_timeout(1500)
+            if runner.view()["current_demonstration"] is None:
+                button(page, "New demonstration").click()
+                wait_for(lambda: runner.view()["current_demonstration"] is not None, 20, "a demonstration", page)
+            # button -> page text
+            for _ in range(rounds):
+                n = len(runner.view()["current_demonstration"] or []) + 1
+                ms = page.evaluate(CLICK_TO_TEXT, ["Record keyframe", f"{n} keyframe\\(s\\) recorded"])
+                out["button_to_page"].append(ms / 1e3)
+                page.wait_for_timeout(300)
+            # drag step -> arm pose sent (the pointer event's stamp -> the server's send)
+            cam = live.client().camera
+            guide = fe.controller_page().hand
+            wall = time.time() - time.perf_counter()
+            for k in range(2):
+                w = fe.world
+                pos, quat = w.fk(w.qpos)
+                m = geometry.matrix(quat)
+                tip = project(cam, pos + 0.75 * 0.22 * m[:, k % 2])
+                d = np.subtract(tip, project(cam, pos))
+                d /= np.linalg.norm(d)
+                page.mouse.move(*tip)
+                page.wait_for_timeout(200)
+                page.mouse.down()
+                page.evaluate("window.__moves = []")
+                n_st = len(guide.stages)
+                for i in range(1, 16):
+                    page.mouse.move(tip[0] + 4 * i * d[0], tip[1] + 4 * i * d[1])
+                    page.wait_for_timeout(40)
+                page.wait_for_timeout(300)
+                sent = [wall + x[3] for x in list(guide.stages)[n_st:]]
+                for m0 in sorted(page.evaluate("window.__moves")):
+                    after = [x for x in sent if x > m0 / 1e3]
+                    if after:
+                        out["pointer_to_arm_sent"].append(after[0] - m0 / 1e3)
+                page.mouse.up()
+                page.wait_for_timeout(300)
+            nexts(3)
+            ctx.close()
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()
+        live.close()
+    return out
+
+
 def summarize(r: dict) -> dict:
     out = {"fps_during_drag": r.get("fps_during_drag")}
     st = np.asarray(r.get("drag_stages_s") or [], float).reshape(-1, 4)
@@ -340,8 +483,23 @@ def main() -> None:
                          "adaptive one)")
     ap.add_argument("--parts", help=f"comma-separated scene parts to switch in one page ({', '.join(PARTS)}): "
                                     "frames/s of each, instead of the whole benchmark")
-    ap.add_argument("--rounds", type=int, default=2, help="rounds of --parts (default 2)")
+    ap.add_argument("--rounds", type=int, default=2, help="rounds of --parts (default 2), of --budgets (7)")
+    ap.add_argument("--budgets", action="store_true", help="issue 22's latency budgets, timed in the browser")
+    ap.add_argument("--burners", type=int, default=4, help="CPU-bound processes beside --budgets (default 4)")
     args = ap.parse_args()
+    if args.budgets:
+        print(f"load average before: {os.getloadavg()}; {args.burners} CPU-bound processes beside it")
+        r = measure_budgets(max(args.rounds, 3) if args.rounds != 2 else 7, args.burners)
+        print(f"load average after: {os.getloadavg()}")
+        print(f"{'budget':24s} {'p50':>9s} {'p90':>9s} {'n':>4s} {'budget':>8s} {'p50/budget':>10s}")
+        for k, v in r.items():
+            if not v:
+                print(f"{k:24s} (no samples)")
+                continue
+            p50, p90 = pct(v, 50) * 1e3, pct(v, 90) * 1e3
+            print(f"{k:24s} {p50:7.0f}ms {p90:7.0f}ms {len(v):4d} {BUDGETS_MS[k]:6d}ms {p50 / BUDGETS_MS[k]:10.2f}")
+        print(json.dumps(r))
+        return
     kw: dict = {}
     if args.render_scale is not None:
         kw["render_scale"] = None if args.render_scale == "auto" else float(args.render_scale)

@@ -4,7 +4,7 @@ For four box skills (the natural one, the GUI's default new box, every box 1 m x
 push keyframe 40 cm sideways) in the 15 test and the 15 training environments: the plan (the
 robustness evaluation's seed), its kinematic verdict (`ckf.task_check.check_plan`: does the
 planned motion close the lid), task-valid success (that AND 3/4 of the goal samples in the
-boxes) and the physics verdict (`ckf.physics_check.check`: the plan executed in MuJoCo, lid at
+boxes) and the physics verdict (`ckf.world.execute`: the plan executed in the physical world, lid at
 least 80 degrees at rest). Prints the agreement table and the task check's CPU per environment
 (`environment_result`: tool paths + plan check + 16 goal samples), medians; with --baseline the
 same CPU figure of another checkout's task check on the same plans, in a subprocess.
@@ -39,10 +39,10 @@ def skills():
 
 
 def collect() -> list[dict]:
-    from ckf import physics_check
     from ckf.environments import load_environments
     from ckf.planning import plan_skill
-    from ckf.robustness import _physics_scene_for, _scene_for, planning_seed
+    from ckf.robustness import _scene_for, _world_for, planning_seed
+    from ckf.world import execute
 
     rows = []
     for which in ("test", "training"):
@@ -50,7 +50,7 @@ def collect() -> list[dict]:
             scene = _scene_for("box", env)
             for name, sk in skills().items():
                 plan = plan_skill(sk, scene, seed=planning_seed(0, ei))
-                v = physics_check.check(plan, "box", env.obstacles, scene=_physics_scene_for("box", env))
+                v = execute(plan, _world_for("box", env), record=False).outcome
                 rows.append({"set": which, "env": ei, "skill": name, "plan": plan, "physics": v.done,
                              "physics_reason": v.reason})
     return rows

@@ -314,15 +314,11 @@ def _clutter(task: TaskSpec, rng: np.random.Generator, name: str) -> SceneObject
 def _in_the_goals_way(task: TaskSpec, position) -> bool:
     """Whether a point lies where the task's goal must move (the lid's closing sweep): a blocker
     there makes the task impossible for every skill, so such keyframes get no blocker (found by
-    the physics check: 6 of the first 15 box environments had the lid's way shut blocked)."""
-    from ckf.tasks import LidGoal
+    the physics check: 6 of the first 15 box environments had the lid's way shut blocked). The
+    goal module says where that is (`ckf.goals.Goal.in_the_way`)."""
+    from ckf.goals import goal_for
 
-    g = task.goal
-    if not isinstance(g, LidGoal):
-        return False
-    dx, dz = position[0] - g.hinge[0], position[2] - g.hinge[1]
-    return (dx >= -0.02 and dz >= 0 and float(np.hypot(dx, dz)) <= g.length + 0.05
-            and abs(position[1] - g.center_y) <= g.half_width + 0.05)
+    return task.goal is not None and goal_for(task).in_the_way(position)
 
 
 def _candidate(task: TaskSpec, rng: np.random.Generator, blocked: int | None) -> tuple[list[SceneObject], str]:
@@ -395,8 +391,9 @@ def save_environments(task: str, envs: list[Environment], seed: int, directory: 
     path.parent.mkdir(parents=True, exist_ok=True)
     doc = {"schema": SCHEMA, "version": SCHEMA_VERSION, "task": task, "set": which, "seed": int(seed),
            "generator": "ckf.environments.generate", "environments": [e.to_dict() for e in envs]}
-    path.write_text(json.dumps(doc, indent=1) + "\n")
-    return path
+    from ckf.file_kinds import write_atomic
+
+    return write_atomic(path, json.dumps(doc, indent=1) + "\n")
 
 
 def main(argv: list[str] | None = None) -> int:

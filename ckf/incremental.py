@@ -6,7 +6,7 @@ only the timing fields differ), but keeps every environment's scene built and, p
 results of the planner's two per-keyframe steps (`ckf.planning.keyframe_goals`: reach test +
 IK goals; `keyframe_segment`: the motion to them), keyed by everything they depend on:
 
-  goals    (keyframe index, the c-keyframe's box/orientation/hand, seed, IK start, hand before)
+  goals    (keyframe index, the c-keyframe's box/orientations/hand, seed, IK start, hand before)
   segment  (that goal key, the configuration the arm starts from)
 
 Both steps are pure functions of their keys and the scene, so a cached result is valid exactly
@@ -52,7 +52,8 @@ HOME_SEEDED_CONFIG = PlannerConfig(ik_start="home", goal_seed=0)
 def keyframe_key(kf: CKeyframe) -> tuple:
     """Everything of a c-keyframe the planner reads, as bytes (exact equality)."""
     return (np.asarray(kf.center, float).tobytes(), np.asarray(kf.rotation, float).tobytes(),
-            np.asarray(kf.half_extents, float).tobytes(), np.asarray(kf.orientation, float).tobytes(), kf.hand)
+            np.asarray(kf.half_extents, float).tobytes(), np.asarray(kf.orientation, float).tobytes(), kf.hand) + \
+        tuple(np.asarray(q, float).tobytes() for q in kf.orientations[1:])
 
 
 @dataclasses.dataclass

@@ -16,6 +16,7 @@ import numpy as np
 from ckf.skill import CKeyframe
 
 _CACHE: dict[int, tuple[Any, np.ndarray, np.ndarray]] = {}
+_ORIENTATIONS: dict[int, tuple[Any, tuple[np.ndarray, ...]]] = {}
 
 
 def matrices(kf: CKeyframe) -> tuple[np.ndarray, np.ndarray]:
@@ -29,6 +30,23 @@ def matrices(kf: CKeyframe) -> tuple[np.ndarray, np.ndarray]:
     rot, ori = kf.rotation_matrix, kf.orientation_matrix
     _CACHE[id(kf)] = (weakref.ref(kf), rot, ori)
     return rot, ori
+
+
+def orientation_matrices(kf: CKeyframe) -> tuple[np.ndarray, ...]:
+    """The tool orientation matrix of each of a c-keyframe's orientations (the first is
+    matrices(kf)[1], the same object), cached alike."""
+    if len(kf.orientations) == 1:
+        return (matrices(kf)[1],)
+    hit = _ORIENTATIONS.get(id(kf))
+    if hit is not None and hit[0]() is kf:
+        return hit[1]
+    if len(_ORIENTATIONS) > 4096:
+        _ORIENTATIONS.clear()
+    from scipy.spatial.transform import Rotation
+
+    out = (matrices(kf)[1],) + tuple(Rotation.from_quat(q, scalar_first=True).as_matrix() for q in kf.orientations[1:])
+    _ORIENTATIONS[id(kf)] = (weakref.ref(kf), out)
+    return out
 
 
 def sample(kf: CKeyframe, n: int, rng: np.random.Generator) -> np.ndarray:

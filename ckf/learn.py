@@ -17,6 +17,12 @@ When each method is better:
   as the alternative; box axes from each component's covariance. Better than k-means when the
   clusters differ a lot in size or are elongated (a whole table edge next to a tight grasp),
   where k-means, which prefers round clusters of similar size, splits the long one.
+- ``"multi_orientation"``: the paper's method, then a second clustering of each c-keyframe's
+  orientations (the paper's Sec. VIII proposal; `_orientation_groups`): a c-keyframe keeps
+  several orientations where its keyframes were shown in clearly different ways (a cup grasped
+  from two sides 90 degrees apart; a pour tipped to either side), where averaging would give one
+  no teacher showed. Where every cluster's orientations form one group it is the paper's method,
+  bit for bit.
 """
 
 from __future__ import annotations
@@ -34,7 +40,11 @@ from threadpoolctl import threadpool_limits
 
 from ckf.skill import HAND_STATES, CKeyframe, Provenance, Skill, quat_from_matrix
 
-METHODS = ("paper", "temporal", "gmm")
+METHODS = ("paper", "temporal", "gmm", "multi_orientation")
+#: the default of `fit(orientation_split_deg=...)`: orientation groups closer than this stay one
+ORIENTATION_SPLIT_DEG = 30.0
+#: keyframes each orientation group must have (one keyframe is one teacher's slip, not a way)
+MIN_ORIENTATION_MEMBERS = 2
 
 
 class LearningError(ValueError):
@@ -225,6 +235,71 @@ def _majority_hand(hands: np.ndarray, members: np.ndarray, center: np.ndarray) -
     return str(hands[np.argmin(np.linalg.norm(members - center, axis=1))])  # tie: nearest member
 
 
+def geodesic_angles(quats: np.ndarray) -> np.ndarray:
+    """Pairwise angles (rad) between w-x-y-z orientations on the rotation group: 2 acos |q1 . q2|,
+    so q and -q (the same pose) are 0 apart."""
+    q = np.asarray(quats, float)
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    return 2.0 * np.arccos(np.clip(np.abs(q @ q.T), 0.0, 1.0))
+
+
+def _mean_quat(quats: np.ndarray) -> np.ndarray:
+    """scipy's sign-aware mean orientation, w >= 0."""
+    q = Rotation.from_quat(quats, scalar_first=True).mean().as_quat(scalar_first=True)
+    return q if q[0] >= 0 else -q
+
+
+def _two_medoids(d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The exact 2-medoid split of members with pairwise distances d: the pair of members (a, b)
+    that minimises the summed distance of every member to the nearer of them; members go to the
+    nearer medoid (a tie to a). Exhaustive (a c-keyframe has tens of members, not thousands), so
+    the result depends on no initialisation; the first best pair in member order wins a tie."""
+    n = len(d)
+    best, pair = np.inf, (0, 1)
+    for a in range(n - 1):
+        cost = np.minimum(d[:, a:a + 1], d[:, a + 1:]).sum(axis=0)
+        b = int(np.argmin(cost))
+        if cost[b] < best - 1e-12:
+            best, pair = float(cost[b]), (a, a + 1 + b)
+    a, b = pair
+    to_b = d[:, b] < d[:, a]
+    return np.nonzero(~to_b)[0], np.nonzero(to_b)[0]
+
+
+def _orientation_groups(quats: np.ndarray, split_rad: float, min_members: int = MIN_ORIENTATION_MEMBERS) -> list[np.ndarray]:
+    """The members of one c-keyframe grouped by orientation (index arrays into `quats`).
+
+    Divisive: a group is split in two by `_two_medoids` on the geodesic angle, and the split is
+    kept only if both halves have at least `min_members` keyframes and their mean orientations are
+    more than `split_rad` apart; each half is then split alike. Groups whose means end up within
+    `split_rad` of each other are merged again (closest pair first). Ordered by size, largest
+    first (then by their first member in the pooled order), so the first orientation is the way
+    shown most. Every step reads angles between orientations only, so turning all demonstrations
+    by one rotation turns the groups' means with them and leaves the groups as they are."""
+    def split(idx: np.ndarray) -> list[np.ndarray]:
+        if len(idx) < 2 * min_members:
+            return [idx]
+        a, b = _two_medoids(geodesic_angles(quats[idx]))
+        if len(a) < min_members or len(b) < min_members:
+            return [idx]
+        qa, qb = _mean_quat(quats[idx[a]]), _mean_quat(quats[idx[b]])
+        if geodesic_angles(np.stack([qa, qb]))[0, 1] <= split_rad:
+            return [idx]
+        return split(idx[a]) + split(idx[b])
+
+    groups = split(np.arange(len(quats)))
+    while len(groups) > 1:
+        means = np.stack([_mean_quat(quats[g]) for g in groups])
+        d = geodesic_angles(means) + np.diag(np.full(len(groups), np.inf))
+        i, j = np.unravel_index(int(np.argmin(d)), d.shape)
+        if d[i, j] > split_rad:
+            break
+        i, j = min(i, j), max(i, j)
+        groups[i] = np.sort(np.concatenate([groups[i], groups[j]]))
+        del groups[j]
+    return sorted(groups, key=lambda g: (-len(g), int(g.min())))
+
+
 @dataclasses.dataclass(frozen=True)
 class LearnResult:
     """The learned skill and, for each demonstration, the c-keyframe each keyframe went to."""
@@ -250,6 +325,7 @@ def fit(
     seed: int = 0,
     n_init: int = 10,
     time_weight: float = 1.0,
+    orientation_split_deg: float = ORIENTATION_SPLIT_DEG,
 ) -> LearnResult:
     """Learn a c-keyframe skill from keyframe demonstrations, keeping which keyframe went where.
 
@@ -277,6 +353,29 @@ def fit(
       keyframes within each cluster" -> c-keyframes sorted by the mean 0-based index of their
       members within their demonstrations.
 
+    The "multi_orientation" method: the paper's method above, then its Sec. VIII proposal,
+    sentence by sentence:
+
+    - "each c-keyframe must have a single orientation, which is not appropriate for many skills"
+      -> a c-keyframe may hold several orientations (`CKeyframe.orientations`); the hand satisfies
+      it anywhere in its box at any one of them (`ckf.planning` tries each).
+    - "each c-keyframe could be extended to have more than one oriented position constraint" ->
+      one box per c-keyframe (the paper's, from all its members' positions, as above) with one
+      orientation per group below: the box, its axes, its hand and its place in the order are
+      the paper's; only the orientation becomes several.
+    - "This could be learned by performing an additional clustering step for the keyframes
+      belonging to each c-keyframe" -> per c-keyframe, its members' orientations are clustered
+      on the rotation group (`_orientation_groups`): the distance is the geodesic angle
+      2 acos |q1 . q2| (so q and -q, one pose, are 0 apart), the clustering an exact 2-medoid
+      split repeated on each half (the paper names no algorithm; medoids need no mean of a
+      distance, and exhaustive search depends on no initialisation).
+    - (not in the paper) a split is kept only where the two groups' mean orientations are more
+      than `orientation_split_deg` (default 30) apart and each has at least two keyframes, so a
+      teacher's wobble or one odd keyframe does not become a way of holding the hand.
+    - each orientation is the mean of its group (`Rotation.mean`, as the paper's one orientation
+      is the mean of the whole cluster); the most shown comes first and is `orientation`.
+    - a cluster whose orientations form one group gets the paper's orientation, bit for bit.
+
     Other methods ("temporal", "gmm") are described in the module docstring. Edge cases:
     no demonstrations, or only empty ones, raise `LearningError`; one demonstration gives one
     c-keyframe per keyframe (with minimum-size boxes); demonstrations of different lengths are
@@ -288,6 +387,9 @@ def fit(
         raise LearningError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
     if margin < 0 or min_half_extent <= 0:
         raise LearningError("margin must be >= 0 and min_half_extent > 0 (metres)")
+    if not (isinstance(orientation_split_deg, (int, float)) and math.isfinite(orientation_split_deg)
+            and 0 <= orientation_split_deg <= 180):
+        raise LearningError(f"orientation_split_deg must be an angle in [0, 180] degrees, got {orientation_split_deg!r}")
     if isinstance(demonstrations, (Demonstration, Mapping)) or not isinstance(demonstrations, Sequence):
         raise LearningError("demonstrations must be a list of demonstrations (each a list of keyframes)")
     all_demos = [as_demonstration(d, f"demonstration {i}") for i, d in enumerate(demonstrations)]
@@ -299,7 +401,8 @@ def fit(
     requested_k = k if k is not None else paper_k(pooled.mean_count)
     if requested_k < 1:
         raise LearningError(f"k must be at least 1, got {requested_k}")
-    features = pooled.positions if method == "paper" else np.column_stack([pooled.positions, pooled.phase])
+    on_position = method in ("paper", "multi_orientation")
+    features = pooled.positions if on_position else np.column_stack([pooled.positions, pooled.phase])
     distinct = _distinct_count(features)
     k_used = min(requested_k, distinct)
     labels, covariances = _cluster(pooled, method, k_used, seed, n_init, time_weight)
@@ -315,8 +418,14 @@ def fit(
         half = np.maximum(local.max(axis=0) + margin, min_half_extent)
         orientation = mean_rot.as_quat(scalar_first=True)
         orientation = orientation if orientation[0] >= 0 else -orientation
+        orientations: tuple = ()
+        if method == "multi_orientation":
+            groups = _orientation_groups(pooled.quats[mask], math.radians(orientation_split_deg))
+            if len(groups) > 1:
+                orientations = tuple(_mean_quat(pooled.quats[mask][g]) for g in groups)
+                orientation = orientations[0]
         hand = _majority_hand(pooled.hands[mask], members, center)
-        kf = CKeyframe(center, quat_from_matrix(axes), half, orientation, hand)
+        kf = CKeyframe(center, quat_from_matrix(axes), half, orientation, hand, orientations)
         clusters.append((float(pooled.index[mask].mean()), float(np.linalg.norm(center)), kf,
                          int(mask.sum()), int(c)))
     clusters.sort(key=lambda t: (t[0], t[1]))
@@ -335,8 +444,11 @@ def fit(
         "min_half_extent": min_half_extent,
         "seed": seed,
     }
-    if method != "paper":
+    if method in ("temporal", "gmm"):
         details["time_weight"] = time_weight
+    if method == "multi_orientation":
+        details["orientation_split_deg"] = float(orientation_split_deg)
+        details["orientations"] = [kf.n_orientations for _, _, kf, _, _ in clusters]
     if k_used < requested_k:
         details["note"] = f"only {distinct} distinct keyframes: k reduced from {requested_k} to {k_used}"
     prov = Provenance(kind="learned", source=f"kinesthetic: {len(demos)} demonstrations, "

@@ -2,7 +2,10 @@
 
 For each c-keyframe in order (Kurenkov et al., Sec. IV):
   1. fast geometric test: can the wrist reach any point of the box with this orientation at all?
-     If not -> OUTSIDE_WORKSPACE, without a single IK call;
+     If not -> OUTSIDE_WORKSPACE, without a single IK call. A c-keyframe with several
+     orientations (issue 27) runs steps 1-2 once per orientation, with the same draws, and
+     pools the goals: the hand may reach the box at any one of them, and the plan's
+     KeyframeOutcome.orientation_index says which it used;
   2. sample positions in the oriented box, IK (DLS, ckf.robot) to the keyframe's orientation
      (0.02 rad tolerance), keep the solutions that are collision-free with the hand both as it
      travels and as it will be after the keyframe's hand action -> a few goal configurations,
@@ -32,6 +35,7 @@ import numpy as np
 
 from ckf import robot
 from ckf.kfgeom import matrices as _matrices
+from ckf.kfgeom import orientation_matrices as _orientation_matrices
 from ckf.scenes import Scene, build_scene
 from ckf.skill import CKeyframe, Skill
 from ckf.tasks import TaskSpec
@@ -45,6 +49,8 @@ NOT_ATTEMPTED = "not_attempted"
 #: left one; it scored 15/15), so it fails instead
 NO_KEYFRAMES = "no_keyframes"
 FAILURE_REASONS = (OUTSIDE_WORKSPACE, NO_COLLISION_FREE_IK, PLANNER_TIMEOUT, START_IN_COLLISION, NO_KEYFRAMES)
+#: times a plan may go back to try another orientation of an earlier c-keyframe (plan_with)
+MAX_BACKTRACKS = 4
 
 #: Joint speed limits used to time trajectories (rad/s): large joints 36 deg/s, small 48 deg/s,
 #: the Jaco's actuator limits in dm_control.
@@ -87,6 +93,9 @@ class KeyframeOutcome:
     #: reached tool orientation (w-x-y-z) and the hand state after the keyframe (reached ones)
     goal_quat: list[float] | None = None
     hand: str = ""
+    #: which of the c-keyframe's orientations the plan reached it with (0: the first, the only
+    #: one of a one-orientation c-keyframe)
+    orientation_index: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return {"index": self.index, "success": self.success, "reason": self.reason,
@@ -94,7 +103,7 @@ class KeyframeOutcome:
                 "goal_position": None if self.goal_position is None else [float(x) for x in self.goal_position],
                 "ik_solutions": int(self.ik_solutions), "planning_time_s": float(self.planning_time_s),
                 "goal_quat": None if self.goal_quat is None else [float(x) for x in self.goal_quat],
-                "hand": self.hand}
+                "hand": self.hand, "orientation_index": int(self.orientation_index)}
 
 
 def hands_at(times: Sequence[float], hand_events: Any) -> list[str]:
@@ -300,17 +309,18 @@ class Planner:
         self.reach = length + off_axis + self.config.reach_margin
         mujoco.mj_forward(m, d)
 
-    def wrist_points(self, kf: CKeyframe, points: np.ndarray) -> np.ndarray:
-        return points + _matrices(kf)[1] @ self.wrist_offset_tool
+    def wrist_points(self, kf: CKeyframe, points: np.ndarray, orientation: int = 0) -> np.ndarray:
+        return points + _orientation_matrices(kf)[orientation] @ self.wrist_offset_tool
 
-    def box_distance(self, kf: CKeyframe) -> float:
-        """Distance from the shoulder to the nearest wrist point the box allows (computed once per
-        c-keyframe and arm mount: every scene of a task mounts the arm alike)."""
-        key = (id(kf), self.shoulder.tobytes(), self.wrist_offset_tool.tobytes())
+    def box_distance(self, kf: CKeyframe, orientation: int = 0) -> float:
+        """Distance from the shoulder to the nearest wrist point the box allows with the
+        c-keyframe's orientation `orientation` (computed once per c-keyframe, orientation and arm
+        mount: every scene of a task mounts the arm alike)."""
+        key = (id(kf), self.shoulder.tobytes(), self.wrist_offset_tool.tobytes()) + ((orientation,) if orientation else ())
         hit = _BOX_DISTANCE.get(key)
         if hit is not None and hit[0]() is kf:
             return hit[1]
-        rot, ori = _matrices(kf)
+        rot, ori = _matrices(kf)[0], _orientation_matrices(kf)[orientation]
         centre = kf.center + ori @ self.wrist_offset_tool
         local = (self.shoulder - centre) @ rot
         nearest = np.clip(local, -kf.half_extents, kf.half_extents)
@@ -320,18 +330,20 @@ class Planner:
         _BOX_DISTANCE[key] = (weakref.ref(kf), dist)
         return dist
 
-    def reachable_mask(self, kf: CKeyframe, points: np.ndarray) -> np.ndarray:
-        w = self.wrist_points(kf, points)
+    def reachable_mask(self, kf: CKeyframe, points: np.ndarray, orientation: int = 0) -> np.ndarray:
+        w = self.wrist_points(kf, points, orientation)
         return np.linalg.norm(w - self.shoulder, axis=1) <= self.reach
 
     # -- one keyframe ---------------------------------------------------------------------------
     def goal_configurations(self, kf: CKeyframe, current: np.ndarray, travel_hand: str,
-                            draws: tuple[np.ndarray, np.ndarray]) -> tuple[list[np.ndarray], str, list[float] | None]:
-        """Collision-free IK solutions inside the keyframe's box; (solutions, detail, a goal point).
-        draws: _goal_draws(...) (the box's sample points in [-1, 1]^3, the random IK seeds)."""
+                            draws: tuple[np.ndarray, np.ndarray], orientation: int = 0,
+                            n_goals: int | None = None) -> tuple[list[np.ndarray], str, list[float] | None]:
+        """Collision-free IK solutions inside the keyframe's box with its orientation `orientation`;
+        (solutions, detail, a goal point). draws: _goal_draws(...) (the box's sample points in
+        [-1, 1]^3, the random IK seeds); n_goals: solutions to stop at (default the config's)."""
         kin = self.kin
         kin.set_hand(travel_hand)
-        quat, pos_tol, rot, box, wrist_shift = self._goal_constants(kf)
+        quat, pos_tol, rot, box, wrist_shift = self._goal_constants(kf, orientation)
         unit, seeds_random = draws
         # = kf.sample(batch, rng), the centre first, and kf.contains(p) with the box rotation computed once
         points = np.empty((len(unit) + 1, 3))
@@ -342,7 +354,8 @@ class Planner:
         points = points[np.sqrt((d * d).sum(axis=1)) <= self.reach]
         search = self._goal_search_compiled if kin.clearance_test() is not None else self._goal_search_python
         solutions, first, converged, outside, attempts = search(kf, points, np.array(current, float), travel_hand,
-                                                                quat, pos_tol, box, seeds_random)
+                                                                quat, pos_tol, box, seeds_random,
+                                                                self.config.n_goals if n_goals is None else n_goals)
         first_point = None if first is None else [float(x) for x in points[first]]
         if len(points) == 0:
             detail = "no sampled point of the box is within the arm's reach"
@@ -355,7 +368,8 @@ class Planner:
         return solutions, detail, first_point
 
     def _goal_search_python(self, kf: CKeyframe, points: np.ndarray, current: np.ndarray, travel_hand: str,
-                            quat: np.ndarray, pos_tol: float, box: np.ndarray, seeds_random: np.ndarray) -> tuple:
+                            quat: np.ndarray, pos_tol: float, box: np.ndarray, seeds_random: np.ndarray,
+                            n_goals: int) -> tuple:
         """The goal search's loop in Python, through Kinematics.in_collision (the reference of
         _goal_search_compiled, used when ckf.clearance's proof is off): (solutions, index of the
         first solution's point or None, IK calls converged, converged outside the box, attempts)."""
@@ -365,7 +379,7 @@ class Planner:
         first = None
         converged = outside = attempts = 0
         for j, p in enumerate(points):
-            if attempts >= cfg.max_ik_attempts or len(solutions) >= cfg.n_goals:
+            if attempts >= cfg.max_ik_attempts or len(solutions) >= n_goals:
                 break
             # seeds: the current configuration first; once a solution exists, warm-start from it
             # (nearby box points converge in a few steps) alternating with random seeds
@@ -397,7 +411,8 @@ class Planner:
         return solutions, first, converged, outside, attempts
 
     def _goal_search_compiled(self, kf: CKeyframe, points: np.ndarray, current: np.ndarray, travel_hand: str,
-                              quat: np.ndarray, pos_tol: float, box: np.ndarray, seeds_random: np.ndarray) -> tuple:
+                              quat: np.ndarray, pos_tol: float, box: np.ndarray, seeds_random: np.ndarray,
+                              n_goals: int) -> tuple:
         """_goal_search_python in one compiled call (ckf._goal_kernel), with ckf.clearance's proof
         for the collision checks; MuJoCo decides those it cannot prove free. The same results."""
         from ckf import _goal_kernel as gk
@@ -411,13 +426,13 @@ class Planner:
         d = robot.IK_DEFAULTS
         state = np.zeros(gk.STATE_SIZE, np.int64)
         state[gk._FIRST] = -1
-        solutions = np.empty((max(cfg.n_goals, 1), 6))
+        solutions = np.empty((max(n_goals, 1), 6))
         pending = np.empty(6)
         answer = -1
         while True:
             code = gk.goal_search(points, seeds_random, current, quat, box, int(cfg.ik_max_iter), float(pos_tol),
                                   float(cfg.rot_tol), d["damping"], d["rot_weight"], d["stall_window"],
-                                  d["stall_ratio"], ikc, qpos, proof_chain, travel, hand, differs, int(cfg.n_goals),
+                                  d["stall_ratio"], ikc, qpos, proof_chain, travel, hand, differs, int(n_goals),
                                   int(cfg.max_ik_attempts), state, solutions, pending, answer)
             if code == gk.DONE:
                 break
@@ -432,16 +447,17 @@ class Planner:
         return ([solutions[i].copy() for i in range(int(state[gk._NSOL]))], None if first < 0 else first,
                 int(state[gk._CONVERGED]), int(state[gk._OUTSIDE]), int(state[gk._ATTEMPTS]))
 
-    def _goal_constants(self, kf: CKeyframe) -> tuple:
+    def _goal_constants(self, kf: CKeyframe, orientation: int = 0) -> tuple:
         """What goal_configurations derives from a c-keyframe alone (and the arm's mount): once per
-        c-keyframe object, shared by every scene of a task. (orientation, IK position tolerance,
-        box rotation, the box as the compiled IK checks it, the tool-to-wrist offset in the world)"""
+        c-keyframe object and orientation, shared by every scene of a task. (orientation, IK
+        position tolerance, box rotation, the box as the compiled IK checks it, the tool-to-wrist
+        offset in the world)"""
         cfg = self.config
-        key = (id(kf), cfg.pos_tol, cfg.rot_tol, self.wrist_offset_tool.tobytes())
+        key = (id(kf), cfg.pos_tol, cfg.rot_tol, self.wrist_offset_tool.tobytes()) + ((orientation,) if orientation else ())
         hit = _GOAL_CONSTANTS.get(key)
         if hit is not None and hit[0]() is kf:
             return hit[1]
-        rot, ori = _matrices(kf)
+        rot, ori = _matrices(kf)[0], _orientation_matrices(kf)[orientation]
         # IK stops within pos_tol of the target point, so a target near a face can leave the
         # tool just outside the box: every solution is checked against the box (and the
         # orientation against rot_tol) before it counts. A box thinner than pos_tol gets a
@@ -451,7 +467,7 @@ class Planner:
         # what the compiled IK checks a solution against: in the box, orientation within tolerance
         box = np.concatenate([kf.center, rot.ravel(), half_tol, [cfg.rot_tol + 1e-9]])
         # (a writeable copy: numba compiles read-only arrays, as a frozen keyframe's, separately)
-        out = (np.array(kf.orientation, float), pos_tol, rot, box, ori @ self.wrist_offset_tool)
+        out = (np.array(kf.orientations[orientation], float), pos_tol, rot, box, ori @ self.wrist_offset_tool)
         if len(_GOAL_CONSTANTS) > 4096:
             _GOAL_CONSTANTS.clear()
         _GOAL_CONSTANTS[key] = (weakref.ref(kf), out)
@@ -692,6 +708,15 @@ class GoalSet:
     reason: str
     detail: str
     point: list[float] | None
+    #: the c-keyframe orientation each goal holds the hand in (empty: all the first)
+    orientations: tuple[int, ...] = ()
+
+    def orientation_of(self, q: np.ndarray) -> int:
+        """The orientation index of the goal configuration q (a path's end is one of the goals)."""
+        for g, m in zip(self.goals, self.orientations):
+            if np.array_equal(g, q):
+                return m
+        return 0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -744,6 +769,8 @@ def keyframe_goals(planner: "Planner", kf: CKeyframe, index: int, seed: int, ik_
     # goal_seed set: the goals' draws do not depend on the environment's planning seed, so the
     # same IK calls recur in every scene and the IK memo (_ik) answers them after the first
     base = int(seed) if planner.config.goal_seed is None else int(planner.config.goal_seed)
+    if len(kf.orientations) > 1:
+        return _goals_of_orientations(planner, kf, index, base, ik_start, travel_hand)
     centre = [float(x) for x in kf.center]
     dist = planner.box_distance(kf)
     if dist > planner.reach:
@@ -756,6 +783,46 @@ def keyframe_goals(planner: "Planner", kf: CKeyframe, index: int, seed: int, ik_
     if not goals:
         return GoalSet((), OUTSIDE_WORKSPACE if "reach" in detail else NO_COLLISION_FREE_IK, detail, centre)
     return GoalSet(tuple(goals), "", detail, goal_point)
+
+
+def _goals_of_orientations(planner: "Planner", kf: CKeyframe, index: int, base: int, ik_start: np.ndarray,
+                           travel_hand: str) -> GoalSet:
+    """keyframe_goals of a c-keyframe with several orientations: the reach test and the goal
+    search of each orientation in turn, with the draws and the IK budget a one-orientation
+    c-keyframe gets (the same (seed, index) draws: deterministic), each stopping at its share of
+    the goals (config.n_goals / orientations, rounded up: 2 each of 2), so each orientation's
+    goals are the first ones a c-keyframe with only that orientation finds, and the search costs
+    at most the sum of theirs; the goals are pooled in orientation order. It fails only when
+    every orientation does: OUTSIDE_WORKSPACE if none can reach the box, else
+    NO_COLLISION_FREE_IK."""
+    centre = [float(x) for x in kf.center]
+    draws = None
+    goals: list[np.ndarray] = []
+    which: list[int] = []
+    details: list[str] = []
+    point = None
+    reachable = False
+    share = -(-planner.config.n_goals // len(kf.orientations))
+    for m in range(len(kf.orientations)):
+        dist = planner.box_distance(kf, m)
+        if dist > planner.reach:
+            details.append(f"orientation {m + 1}: the nearest point of the box is "
+                           f"{dist - planner.reach + planner.config.reach_margin:.2f} m beyond the arm's reach")
+            continue
+        if draws is None:
+            draws = _goal_draws(base, index, max(planner.config.max_ik_attempts, 8), planner.config.max_ik_attempts,
+                                planner.kin.lower, planner.kin.upper)
+        found, detail, p = planner.goal_configurations(kf, ik_start, travel_hand, draws, m, share)
+        reachable = reachable or "reach" not in detail
+        details.append(f"orientation {m + 1}: {detail}")
+        goals.extend(found)
+        which.extend([m] * len(found))
+        if point is None and p is not None:
+            point = p
+    detail = "; ".join(details)
+    if not goals:
+        return GoalSet((), NO_COLLISION_FREE_IK if reachable else OUTSIDE_WORKSPACE, detail, centre)
+    return GoalSet(tuple(goals), "", detail, point, tuple(which))
 
 
 def keyframe_segment(planner: "Planner", goal_set: GoalSet, current: np.ndarray, index: int, seed: int,
@@ -820,18 +887,49 @@ def plan_with(skill: Skill, scene_or_task, goals_fn: GoalsFn, segment_fn: Segmen
         return _finish(scene, outcomes, time_chunks[0], qpos_chunks[0], hand_events, keyframe_times, t_start,
                        current, seed, False)
     from_home = planner.config.ik_start == "home"
-    for i, kf in enumerate(skill.keyframes):
+    start = np.asarray(scene.home_qpos if start_qpos is None else start_qpos, float)
+    kfs = skill.keyframes
+    n = len(kfs)
+    # several orientations (issue 27): the orientation keyframe i is planned with is the nearest
+    # goal's; should a later keyframe then fail, the plan goes back to the latest c-keyframe before
+    # it that has an orientation not yet tried there and plans on from it without the ones tried
+    # (at most MAX_BACKTRACKS times a plan). One-orientation skills never go back.
+    ways: list[tuple[int, ...] | None] = [None] * n  # orientations keyframe i may use now (None: all)
+    tried: list[set] = [set() for _ in range(n)]     # orientations keyframe i was reached with
+    snaps: list[tuple] = [()] * n                     # the plan's state before keyframe i
+    backtracks = 0
+    best: Plan | None = None
+    i = 0
+    while i < n:
+        snaps[i] = (current, hand, t_now, len(time_chunks), len(qpos_chunks), len(hand_events), len(keyframe_times),
+                    len(outcomes))
+        kf = kfs[i] if ways[i] is None else kfs[i].replace(orientations=tuple(kfs[i].orientations[m] for m in ways[i]))
         t_kf = time.perf_counter()
         gs = goals_fn(planner, kf, i, seed, home if from_home else current, hand)
-        if not gs.goals:
-            outcomes.append(KeyframeOutcome(i, False, gs.reason, gs.detail, gs.point, 0,
-                                            time.perf_counter() - t_kf))
-            break
-        seg = segment_fn(planner, gs, current, i, seed, hand)
-        if seg.path is None:
-            outcomes.append(KeyframeOutcome(i, False, PLANNER_TIMEOUT, seg.why, gs.point, seg.n_goals,
-                                            time.perf_counter() - t_kf))
-            break
+        seg = segment_fn(planner, gs, current, i, seed, hand) if gs.goals else None
+        if seg is None or seg.path is None:
+            if seg is None:
+                outcomes.append(KeyframeOutcome(i, False, gs.reason, gs.detail, gs.point, 0,
+                                                time.perf_counter() - t_kf))
+            else:
+                outcomes.append(KeyframeOutcome(i, False, PLANNER_TIMEOUT, seg.why, gs.point, seg.n_goals,
+                                                time.perf_counter() - t_kf))
+            failed = _finish(scene, list(outcomes), np.concatenate(time_chunks), np.vstack(qpos_chunks),
+                             list(hand_events), list(keyframe_times), t_start, start, seed, False)
+            if best is None or sum(o.success for o in failed.keyframes) > sum(o.success for o in best.keyframes):
+                best = failed
+            j = next((j for j in range(i - 1, -1, -1) if len(tried[j]) < len(kfs[j].orientations)), None)
+            if j is None or backtracks >= MAX_BACKTRACKS:
+                best.planning_time_s = time.perf_counter() - t_start
+                return best
+            backtracks += 1
+            ways[j] = tuple(m for m in range(len(kfs[j].orientations)) if m not in tried[j])
+            for later in range(j + 1, n):
+                ways[later], tried[later] = None, set()
+            current, hand, t_now, nt, nq, nh, nk, no = snaps[j]
+            del time_chunks[nt:], qpos_chunks[nq:], hand_events[nh:], keyframe_times[nk:], outcomes[no:]
+            i = j
+            continue
         path = seg.path
         if seg.samples is not None:
             samples, seg_t = seg.samples, seg.times_from(t_now)
@@ -850,12 +948,14 @@ def plan_with(skill: Skill, scene_or_task, goals_fn: GoalsFn, segment_fn: Segmen
             t_now += HAND_ACTION_S
             time_chunks.append(np.array([t_now]))
             qpos_chunks.append(current[None, :])
+        used = gs.orientation_of(current) if gs.orientations else 0
+        used = used if ways[i] is None else ways[i][used]
+        tried[i].add(used)
         outcomes.append(KeyframeOutcome(i, True, "", "", [float(x) for x in gpos], seg.n_goals,
-                                        time.perf_counter() - t_kf, [float(x) for x in gquat], kf.hand))
-    success = len(outcomes) == len(skill.keyframes) and all(o.success for o in outcomes)
+                                        time.perf_counter() - t_kf, [float(x) for x in gquat], kf.hand, used))
+        i += 1
     times, qpos = np.concatenate(time_chunks), np.vstack(qpos_chunks)
-    return _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start,
-                   np.asarray(scene.home_qpos if start_qpos is None else start_qpos, float), seed, success)
+    return _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start, start, seed, True)
 
 
 def _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start, start, seed, success) -> Plan:
@@ -890,7 +990,7 @@ def execute(plan: Plan, scene: Scene, *, record_every: int = 10, settle_s: float
     A joint-space tracking controller: ctrl = reference velocity + 5 * position error, clipped
     to the actuator limits. Returns the tool path, the hand state over time, the final qpos.
     `step_hook(t, hand)`, if given, runs before every physics step (after the controls are set):
-    the physics check (ckf.physics_check) welds a grasped object to the hand there.
+    a caller may observe or act on the world there (ckf.world has its own loop).
     """
     import mujoco
 

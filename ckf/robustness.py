@@ -39,10 +39,14 @@ class EnvironmentResult:
     #: the c-keyframe (0-based) the task failed at: planning failure, wrong release/pour/push,
     #: or where the failing goal samples are most often decided (None: done, or not known)
     task_keyframe: int | None = None
-    #: the optional physics check (ckf.physics_check; None: not run): the plan executed in
-    #: MuJoCo with the object welded while grasped and a hinged lid, the task on the end state
+    #: the physics measure (ckf.world; None: not run): the plan executed in the task's
+    #: physical world, the task judged over the whole motion (issue 21)
     physics_done: bool | None = None
     physics_reason: str = ""
+    #: the fast kinematic check's verdict (ckf.task_check; None: not run). `task_done` is the
+    #: verdict of the measure the evaluation was run with (`measure`): "physics" or "kinematic"
+    kinematic_done: bool | None = None
+    measure: str = "kinematic"
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -84,17 +88,30 @@ class RobustnessResult:
             return None
         return sum(bool(r.physics_done) for r in self.results)
 
+    @property
+    def kinematic_successes(self) -> int | None:
+        """Environments where the kinematic check says the skill does the task; None if not run."""
+        if not self.results or any(r.kinematic_done is None for r in self.results):
+            return None
+        return sum(bool(r.kinematic_done) for r in self.results)
+
+    @property
+    def measure(self) -> str:
+        """The measure `task_done` is the verdict of ("physics" or "kinematic")."""
+        return self.results[0].measure if self.results else "kinematic"
+
     def disagreements(self) -> list[EnvironmentResult]:
         """Environments where the kinematic and the physics verdicts on the task differ."""
-        return [r for r in self.results if r.physics_done is not None and r.task_done is not None
-                and bool(r.physics_done) != bool(r.task_done)]
+        return [r for r in self.results if r.physics_done is not None and r.kinematic_done is not None
+                and bool(r.physics_done) != bool(r.kinematic_done)]
 
     def summary(self) -> str:
         ts = self.task_successes
         text = (f"plans {self.successes}/{self.total}, does the task "
                 f"{'NA' if ts is None else ts}/{self.total}")
-        if self.physics_successes is not None:
-            text += f" (in physics {self.physics_successes}/{self.total})"
+        if self.measure == "physics":
+            ks = self.kinematic_successes
+            text += f" (in physics; the kinematic check says {'NA' if ks is None else ks}/{self.total})"
         return text
 
     @property
@@ -110,25 +127,24 @@ class RobustnessResult:
     def to_dict(self) -> dict[str, Any]:
         return {"skill": self.skill, "skill_hash": self.skill_hash, "task": self.task, "seed": self.seed,
                 "successes": self.successes, "task_successes": self.task_successes,
-                "physics_successes": self.physics_successes, "total": self.total,
+                "physics_successes": self.physics_successes, "kinematic_successes": self.kinematic_successes,
+                "measure": self.measure, "total": self.total,
                 "results": [r.to_dict() for r in self.results]}
 
     def table(self) -> str:
-        physics = any(r.physics_done is not None for r in self.results)
-        lines = [f"{'environment':14s} {'plans':6s} {'task':6s} {'region':7s} "
-                 + (f"{'physics':8s} " if physics else "") + "reason"]
+        physics = self.measure == "physics"
+        lines = [f"{'environment':14s} {'plans':6s} {'task':6s} " + (f"{'kinem.':7s}" if physics else "")
+                 + f"{'region':7s} reason"]
         for r in self.results:
             why = "" if r.success else f"{r.reason} at keyframe {(r.failed_keyframe or 0) + 1}: {r.detail}"
             if r.success and r.task_done is False:
                 why = r.task_reason
             task = "NA" if r.task_done is None else ("ok" if r.task_done else "FAIL")
             region = "NA" if r.task_fraction is None else f"{100 * r.task_fraction:.0f} %"
-            ph = ""
+            kin = ""
             if physics:
-                ph = f"{'-' if r.physics_done is None else ('ok' if r.physics_done else 'FAIL'):8s} "
-                if r.success and r.physics_done is not None and bool(r.physics_done) != bool(r.task_done):
-                    why = (why + "; " if why else "") + f"physics: {r.physics_reason or 'does the task'}"
-            lines.append(f"{r.environment:14s} {'ok' if r.success else 'FAIL':6s} {task:6s} {region:7s} {ph}{why}")
+                kin = f"{'NA' if r.kinematic_done is None else ('ok' if r.kinematic_done else 'FAIL'):7s}"
+            lines.append(f"{r.environment:14s} {'ok' if r.success else 'FAIL':6s} {task:6s} {kin}{region:7s} {why}")
         lines.append(f"total: {self.summary()}")
         return "\n".join(lines)
 
@@ -136,7 +152,8 @@ class RobustnessResult:
 #: Modules whose code decides a planning outcome (with the stored environment file, hashed by
 #: the analysis' cache, and the libraries' versions below).
 _EVALUATOR_MODULES = ("planning", "robot", "chain_ik", "_chain_kernel", "clearance", "_clearance_kernel", "scenes",
-                      "tasks", "robustness", "skill", "task_check", "environments", "kfgeom", "physics_check")
+                      "tasks", "robustness", "skill", "task_check", "environments", "kfgeom", "world",
+                      "goals/__init__", "goals/cup", "goals/place", "goals/pour", "goals/lid")
 
 
 def evaluator_fingerprint() -> str:
@@ -240,16 +257,41 @@ def environment_result(env_name: str, skill: Skill, plan, scene, seed: int, env_
                region_rng(seed, env_index), obstacles=scene.obstacles, paths=paths, region=region,
                verdict=verdict)
     return EnvironmentResult(env_name, plan.success, plan.reason, fk, detail, plan.planning_time_s,
-                             t.done, t.fraction, t.reason, None if t.done else t.keyframe)
+                             t.done, t.fraction, t.reason, None if t.done else t.keyframe, kinematic_done=t.done)
 
 
-_PHYSICS_SCENES: dict[tuple, Any] = {}
+_WORLDS: dict[tuple, Any] = {}
+
+#: The two measures of task success: "physics" (the plan executed in ckf.world, judged over
+#: the whole motion: the measure) and "kinematic" (ckf.task_check on the planned tool poses and
+#: goal samples in the boxes: fast, used for live feedback, its agreement with physics reported).
+MEASURES = ("physics", "kinematic")
+#: the most c-keyframes `study evaluate` executes in physics: the execution costs ~0.015 CPU s per
+#: simulated second of motion, ~1.3 s of motion per c-keyframe, in each of 15 environments, so 300
+#: c-keyframes take ~45 s on 2 cores (1,000 would take ~2 minutes). The kinematic measure has no
+#: such limit (1,000 c-keyframes: ~10 s). Measured on this machine (issue 24).
+MAX_PHYSICS_KEYFRAMES = 300
 
 
-def _physics_scene_for(task: str, env: Environment):
-    from ckf.physics_check import physics_scene
+def _world_for(task: str, env: Environment):
+    from ckf.world import World
 
-    return _cached_scene(_PHYSICS_SCENES, 32, task, env, physics_scene)
+    return _cached_scene(_WORLDS, 32, task, env, World)
+
+
+def physics_result(res: EnvironmentResult, plan, task: str, env: Environment) -> EnvironmentResult:
+    """`res` (planning + kinematic verdict) with the physics measure's verdict as `task_done`."""
+    from ckf.world import execute
+
+    kin = res.task_done
+    if not plan.success:
+        return dataclasses.replace(res, physics_done=False, physics_reason=f"did not plan ({plan.reason})",
+                                   kinematic_done=kin, measure="physics")
+    out = execute(plan, _world_for(task, env), record=False).outcome
+    return dataclasses.replace(res, task_done=out.done, task_reason=out.reason,
+                               task_keyframe=None if out.done else out.keyframe,
+                               physics_done=out.done, physics_reason=out.reason, kinematic_done=kin,
+                               measure="physics")
 
 
 _SKILLS: dict[str, Skill] = {}
@@ -271,7 +313,7 @@ def _skill_from_dict(sd: dict) -> Skill:
 
 
 def _run_chunk(task: str, env_dict: dict, env_index: int, skill_dicts: list[dict], seed: int,
-               config: dict | None = None, physics: bool = False) -> list[dict]:
+               config: dict | None = None, measure: str = "kinematic") -> list[dict]:
     from ckf.environments import Environment
     from ckf.planning import PlannerConfig, plan_skill
 
@@ -283,11 +325,8 @@ def _run_chunk(task: str, env_dict: dict, env_index: int, skill_dicts: list[dict
         skill = _skill_from_dict(sd)
         plan = plan_skill(skill, scene, seed=planning_seed(seed, env_index), config=cfg)
         res = environment_result(env.name, skill, plan, scene, seed, env_index)
-        if physics:
-            from ckf.physics_check import check
-
-            v = check(plan, task, env.obstacles, scene=_physics_scene_for(task, env))
-            res = dataclasses.replace(res, physics_done=v.done, physics_reason=v.reason)
+        if measure == "physics":
+            res = physics_result(res, plan, task, env)
         out.append(res.to_dict())
     return out
 
@@ -305,13 +344,18 @@ def _resolve_task(skills: Sequence[Skill], task: str | TaskSpec | None) -> str:
 def evaluate_many(skills: Iterable[Skill], task: str | TaskSpec | None = None,
                   environments: Sequence[Environment] | None = None, *, n_jobs: int = -1,
                   scheduler: Any = None, seed: int = 0, progress: bool = False,
-                  chunk_skills: int = 8, config: Any = None, physics: bool = False) -> list[RobustnessResult]:
+                  chunk_skills: int = 8, config: Any = None, physics: bool = False,
+                  measure: str | None = None) -> list[RobustnessResult]:
     """Evaluate several skills; one RobustnessResult per skill, in order.
 
     With task=None each skill is evaluated in its own task's environments. `config`: a
-    ckf.planning.PlannerConfig (default: the paper measure's planner). `physics`: also run the
-    physics check of every plan (ckf.physics_check; ~1-3 s per environment).
+    ckf.planning.PlannerConfig (default: the paper measure's planner). `measure`: which verdict
+    `task_done` is, "physics" (every plan executed in ckf.world) or "kinematic" (the default
+    here, fast; `physics=True` is measure="physics"). Both report `kinematic_done`.
     """
+    measure = measure or ("physics" if physics else "kinematic")
+    if measure not in MEASURES:
+        raise ValueError(f"measure must be one of {', '.join(MEASURES)}, not {measure!r}")
     skills = list(skills)
     if not skills:
         return []
@@ -324,7 +368,7 @@ def evaluate_many(skills: Iterable[Skill], task: str | TaskSpec | None = None,
             for i, r in zip(idx, evaluate_many([skills[i] for i in idx], t, None, n_jobs=n_jobs,
                                                scheduler=scheduler, seed=seed, progress=progress,
                                                chunk_skills=chunk_skills, config=config,
-                                               physics=physics)):
+                                               measure=measure)):
                 results[i] = r
         return results  # type: ignore[return-value]
     tname = _resolve_task(skills, task)
@@ -335,7 +379,7 @@ def evaluate_many(skills: Iterable[Skill], task: str | TaskSpec | None = None,
     for ei, env in enumerate(envs):
         for start in range(0, len(skill_dicts), chunk_skills):
             jobs.append((ei, start, (tname, env.to_dict(), ei, skill_dicts[start:start + chunk_skills], int(seed), cfg,
-                                  bool(physics))))
+                                  measure)))
     outputs = _run_jobs(jobs, n_jobs, scheduler, progress, desc=f"evaluating {tname}")
     per_skill: list[list[EnvironmentResult | None]] = [[None] * len(envs) for _ in skills]
     for (ei, start, _), res in zip(jobs, outputs):
@@ -348,10 +392,10 @@ def evaluate_many(skills: Iterable[Skill], task: str | TaskSpec | None = None,
 def evaluate(skill: Skill, task: str | TaskSpec | None = None,
              environments: Sequence[Environment] | None = None, *, n_jobs: int = -1,
              scheduler: Any = None, seed: int = 0, progress: bool = False,
-             config: Any = None, physics: bool = False) -> RobustnessResult:
+             config: Any = None, physics: bool = False, measure: str | None = None) -> RobustnessResult:
     """Plan the skill in each environment; per-environment success and failure reason."""
     return evaluate_many([skill], task, environments, n_jobs=n_jobs, scheduler=scheduler, seed=seed,
-                         progress=progress, chunk_skills=1, config=config, physics=physics)[0]
+                         progress=progress, chunk_skills=1, config=config, physics=physics, measure=measure)[0]
 
 
 def _bar(total: int, progress: bool, desc: str):
@@ -435,6 +479,8 @@ def _run_forked(jobs: list, workers: int, progress: bool, desc: str) -> list:
         scene = _scene_for(task, Environment.from_dict(env_dict, task))
         # the collision proof's tables for both hands, built once here, not in every worker
         scene.kin.prepare_collision_proof()
+        if any(a[6] == "physics" for _, _, a in jobs):
+            _world_for(task, Environment.from_dict(env_dict, task))  # and the physical world
     scene.kin.prepare_ik()  # the compiled IK, loaded once here, not in every worker
     pool = multiprocessing.get_context("fork").Pool(workers, initializer=_forked_worker_signals)
     bar = _bar(sum(_n_plans(args) for _, _, args in jobs), progress, desc)  # (its thread starts after the fork)
@@ -477,6 +523,76 @@ def _forked_worker_signals() -> None:
         pass
 
 
+class SchedulerError(RuntimeError):
+    """A Dask scheduler address nothing answers at (or that is not one); the message names it and the fix."""
+
+
+#: seconds to wait for a Dask scheduler to answer (Dask's own default is 30 s, with retries)
+CONNECT_TIMEOUT_S = 10.0
+_SCHEDULER_FIX = ("Fix: start one (`dask scheduler`, then `dask worker ADDRESS` on each machine) and give the "
+                  "address it prints, e.g. --scheduler tcp://10.0.0.5:8786; or leave out --scheduler to "
+                  "evaluate on this machine (--jobs)")
+
+
+def connect_scheduler(address: str, timeout: float | None = None):
+    """A Dask Client for `address`, or SchedulerError naming the address, what went wrong and the fix.
+
+    A TCP address is probed first (a refused connection answers at once, where Dask retries until
+    its timeout); then the Client gets `timeout` seconds to shake hands with the scheduler."""
+    import asyncio
+    import socket
+
+    from dask.distributed import Client
+    from distributed.comm import parse_address
+    from distributed.comm.addressing import parse_host_port
+
+    where = f"--scheduler {address}"
+    timeout = CONNECT_TIMEOUT_S if timeout is None else timeout
+    try:
+        proto, loc = parse_address(str(address).strip())
+        from distributed.comm.registry import backends
+        if proto not in backends:
+            raise ValueError(f"unknown scheme {proto}://; Dask knows {', '.join(f'{b}://' for b in backends)}")
+        if proto == "tcp":
+            host, port = parse_host_port(loc)
+            if not 0 < int(port) < 65536:
+                raise ValueError(f"port {port} is outside 1..65535")
+    except (ValueError, TypeError) as e:
+        raise SchedulerError(f"{where}: not a scheduler address ({e}). {_SCHEDULER_FIX}") from None
+    if proto == "tcp":
+        try:
+            socket.create_connection((host, int(port)), timeout=min(timeout, 5.0)).close()
+        except OSError as e:
+            why = e.strerror or type(e).__name__
+            if isinstance(e, socket.timeout):
+                why = "no answer within 5 s"
+            raise SchedulerError(f"{where}: no Dask scheduler answers there ({why}). {_SCHEDULER_FIX}") from None
+    try:  # one handshake and one question, in a loop of its own: a server that is not a
+        # scheduler (or sends garbage) fails here, before a Client exists to be cleaned up after
+        kind = asyncio.run(asyncio.wait_for(_identity(address, timeout), timeout + 1))
+    except Exception as e:  # anything a foreign server can make the comm layer raise
+        why = (f"no answer within {timeout:g} s" if isinstance(e, (TimeoutError, asyncio.TimeoutError))
+               else f"{type(e).__name__}: {str(e)[:120]}")
+        raise SchedulerError(f"{where}: does not answer as a Dask scheduler ({why}). {_SCHEDULER_FIX}") from None
+    if kind != "Scheduler":
+        raise SchedulerError(f"{where}: answers, but as {kind or 'something else'}, not a Dask scheduler. "
+                             f"{_SCHEDULER_FIX}")
+    return Client(address, set_as_default=False, timeout=timeout)
+
+
+async def _identity(address: str, timeout: float) -> str | None:
+    """The `type` a Dask server at `address` says it is ("Scheduler" for a scheduler)."""
+    from distributed.comm import connect
+
+    comm = await connect(address, timeout=timeout)
+    try:
+        await comm.write({"op": "identity", "reply": True})
+        reply = await comm.read()
+    finally:
+        comm.abort()
+    return reply.get("type") if isinstance(reply, dict) else None
+
+
 def _run_dask(jobs: list, scheduler: Any, bar) -> list:
     from dask.distributed import Client
 
@@ -484,7 +600,7 @@ def _run_dask(jobs: list, scheduler: Any, bar) -> list:
     if isinstance(scheduler, Client):
         client = scheduler
     elif isinstance(scheduler, str):
-        client = Client(scheduler, set_as_default=False)
+        client = connect_scheduler(scheduler)
         own = True
     else:  # a cluster object (LocalCluster, ...)
         client = Client(scheduler, set_as_default=False)

@@ -4,6 +4,13 @@ A c-keyframe (Kurenkov et al., Sec. III) is a box-shaped constraint on the end-e
 position, one end-effector orientation and a hand state. A skill is an ordered list of them.
 Everything here is plain data plus geometry; it knows nothing of robots, planners or studies.
 
+The paper's first limitation (Sec. VIII: "each c-keyframe could be extended to have more than
+one oriented position constraint") is lifted: a c-keyframe may hold several orientations
+(`CKeyframe.orientations`; `orientation` is the first), and the hand satisfies it anywhere in its
+box at any one of them. A skill whose c-keyframes all have one orientation is written exactly as
+before (schema version 1, byte for byte, so its content hash is unchanged); a skill with several
+is written as version 2, whose c-keyframes carry `"orientations": [[w, x, y, z], ...]`.
+
 Conventions: metres, world frame; quaternions are w-x-y-z (MuJoCo's order); boxes are given by
 centre, rotation (box frame -> world) and half-extents along the box's own x, y, z axes.
 
@@ -30,7 +37,11 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 SCHEMA = "ckf.skill"
-SCHEMA_VERSION = 1
+#: the newest version this module reads and writes: 2 adds a c-keyframe's "orientations"
+#: (written only when some c-keyframe has more than one; otherwise a file is version 1)
+SCHEMA_VERSION = 2
+#: versions Skill.from_dict reads
+READ_VERSIONS = (1, 2)
 HAND_STATES = ("open", "closed")
 PROVENANCE_KINDS = ("learned", "created", "edited")
 
@@ -45,6 +56,8 @@ MAX_FILE_BYTES = 4 * 1024 * 1024
 MAX_NESTING = 32
 MAX_NUMBER_DIGITS = 40
 MAX_KEYFRAMES = 1000
+#: orientations of one c-keyframe: each costs the planner's goal search once more
+MAX_ORIENTATIONS = 8
 
 
 class SkillFormatError(ValueError):
@@ -91,6 +104,20 @@ def _text_field(value: Any, where: str, field: str, fix: str) -> str:
     return value
 
 
+def _non_finite(value: Any) -> str | None:
+    """The path (e.g. ".a[2]") of the first NaN or infinite number in a JSON value, else None."""
+    stack = [(value, "")]
+    while stack:
+        v, path = stack.pop()
+        if isinstance(v, float) and not math.isfinite(v):
+            return path
+        if isinstance(v, dict):
+            stack.extend((x, f"{path}.{k}") for k, x in v.items())
+        elif isinstance(v, (list, tuple)):
+            stack.extend((x, f"{path}[{i}]") for i, x in enumerate(v))
+    return None
+
+
 def _depth(value: Any) -> int:
     """How deep lists/dicts nest in `value` (iteratively: a deep value cannot overflow the stack)."""
     best, stack = 0, [(value, 1)]
@@ -124,13 +151,19 @@ def _frozen(arr: np.ndarray) -> np.ndarray:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class CKeyframe:
-    """One constrained keyframe: an oriented box for the position, one orientation, a hand state."""
+    """One constrained keyframe: an oriented box for the position, one or more hand orientations
+    (`orientations`, w-x-y-z; `orientation` is the first, for code that wants one), a hand state.
+
+    `orientations` defaults to `(orientation,)`. Given both, the first orientation must be
+    `orientation`; `replace(orientations=...)` sets `orientation` to the new first one and
+    `replace(orientation=q)` changes the first orientation only."""
 
     center: np.ndarray
     rotation: np.ndarray
     half_extents: np.ndarray
     orientation: np.ndarray
     hand: str = "open"
+    orientations: tuple = ()
 
     def __post_init__(self) -> None:
         self.validate("CKeyframe")
@@ -152,6 +185,7 @@ class CKeyframe:
                                    "give half-extents in metres (half the box's side), not cm or mm")
         r = _unit_quaternion(self.rotation, where, prefix + "rotation")
         o = _unit_quaternion(self.orientation, where, prefix + "orientation")
+        os_ = self._checked_orientations(o, where, prefix)
         if not isinstance(self.hand, str) or self.hand not in HAND_STATES:
             raise SkillFormatError(where, prefix + "hand", f"unknown hand state {_show(self.hand)}",
                                    "write \"open\" or \"closed\"")
@@ -159,6 +193,31 @@ class CKeyframe:
         object.__setattr__(self, "half_extents", _frozen(h))
         object.__setattr__(self, "rotation", _frozen(r))
         object.__setattr__(self, "orientation", _frozen(o))
+        object.__setattr__(self, "orientations", (self.orientation,) + tuple(_frozen(q) for q in os_[1:]))
+
+    def _checked_orientations(self, first: np.ndarray, where: str, prefix: str) -> list[np.ndarray]:
+        given = self.orientations
+        if given is None or (isinstance(given, (tuple, list)) and len(given) == 0):
+            return [first]
+        if isinstance(given, np.ndarray) and given.ndim == 2:
+            given = list(given)
+        if isinstance(given, (str, bytes, dict)) or not isinstance(given, (tuple, list)):
+            raise SkillFormatError(where, prefix + "orientations", f"expected a list of quaternions, got {_show(given)}",
+                                   "write [[w, x, y, z], ...] with at least one unit quaternion")
+        if len(given) > MAX_ORIENTATIONS:
+            raise SkillFormatError(where, prefix + "orientations", f"{len(given)} orientations, more than the limit "
+                                   f"of {MAX_ORIENTATIONS}", "keep the ways of holding the hand that matter")
+        qs = [_unit_quaternion(q, where, f"{prefix}orientations[{i}]") for i, q in enumerate(given)]
+        if not np.array_equal(qs[0], first):
+            raise SkillFormatError(where, prefix + "orientations[0]",
+                                   f"{qs[0].tolist()} differs from 'orientation' {first.tolist()}",
+                                   "make the first of 'orientations' the c-keyframe's 'orientation' "
+                                   "(or leave 'orientation' out)")
+        return qs
+
+    @property
+    def n_orientations(self) -> int:
+        return len(self.orientations)
 
     # -- geometry -------------------------------------------------------------------------
     @property
@@ -195,23 +254,67 @@ class CKeyframe:
         return float(8.0 * np.prod(self.half_extents))
 
     def replace(self, **changes: Any) -> "CKeyframe":
+        if "orientations" in changes and "orientation" not in changes:
+            given = changes["orientations"]
+            if isinstance(given, (tuple, list, np.ndarray)) and len(given):
+                changes["orientation"] = given[0]
+        elif "orientation" in changes and "orientations" not in changes:
+            changes["orientations"] = (changes["orientation"],) + tuple(self.orientations[1:])
         return dataclasses.replace(self, **changes)
+
+    def with_orientation(self, index: int, q: Sequence[float] | np.ndarray) -> "CKeyframe":
+        """A copy with orientation `index` set to q (index 0 is `orientation`)."""
+        os_ = list(self.orientations)
+        os_[index] = np.asarray(q, dtype=float)
+        return self.replace(orientations=tuple(os_))
+
+    def orientation_added(self, q: Sequence[float] | np.ndarray, index: int | None = None) -> "CKeyframe":
+        """A copy with q inserted as orientation `index` (default: last)."""
+        os_ = list(self.orientations)
+        os_.insert(len(os_) if index is None else index, np.asarray(q, dtype=float))
+        return self.replace(orientations=tuple(os_))
+
+    def orientation_removed(self, index: int) -> "CKeyframe":
+        """A copy without orientation `index`; the last one cannot be removed."""
+        if self.n_orientations <= 1:
+            raise ValueError("a c-keyframe keeps at least one orientation")
+        os_ = list(self.orientations)
+        del os_[index]
+        return self.replace(orientations=tuple(os_))
 
     # -- data -----------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        return {
+        """The c-keyframe as JSON data; "orientations" only when it has more than one (a
+        one-orientation c-keyframe is written exactly as schema version 1 wrote it)."""
+        d = {
             "center": [float(x) for x in self.center],
             "rotation": [float(x) for x in self.rotation],
             "half_extents": [float(x) for x in self.half_extents],
             "orientation": [float(x) for x in self.orientation],
             "hand": self.hand,
         }
+        if len(self.orientations) > 1:
+            d["orientations"] = [[float(x) for x in q] for q in self.orientations]
+        return d
 
     @classmethod
-    def from_dict(cls, d: Any, where: str = "<dict>", prefix: str = "") -> "CKeyframe":
+    def from_dict(cls, d: Any, where: str = "<dict>", prefix: str = "", version: int = SCHEMA_VERSION) -> "CKeyframe":
+        """Read a c-keyframe of a skill file of schema `version` ("orientations" needs 2; with it,
+        "orientation" may be left out and is then its first)."""
         if not isinstance(d, dict):
             raise SkillFormatError(where, prefix.rstrip("."), f"expected an object, got {type(d).__name__}",
                                    "write the c-keyframe as a JSON object")
+        several = "orientations" in d
+        if several and version < 2:
+            raise SkillFormatError(where, prefix + "orientations", f"needs schema version 2 (the file says {version})",
+                                   "write \"version\": 2 at the top of the file, or remove 'orientations'")
+        if several:
+            given = d["orientations"]
+            if not isinstance(given, list) or not given:
+                raise SkillFormatError(where, prefix + "orientations", f"expected a non-empty list, got {_show(given)}",
+                                       "write [[w, x, y, z], ...] with at least one unit quaternion")
+            if "orientation" not in d:
+                d = dict(d, orientation=given[0])
         for key in ("center", "rotation", "half_extents", "orientation", "hand"):
             if key not in d:
                 raise SkillFormatError(where, prefix + key, "missing",
@@ -219,6 +322,7 @@ class CKeyframe:
         kf = cls.__new__(cls)
         for key in ("center", "rotation", "half_extents", "orientation", "hand"):
             object.__setattr__(kf, key, d[key])
+        object.__setattr__(kf, "orientations", tuple(d["orientations"]) if several else ())
         kf.validate(where, prefix)
         return kf
 
@@ -228,12 +332,14 @@ class CKeyframe:
         return (self.hand == other.hand and np.array_equal(self.center, other.center)
                 and np.array_equal(self.rotation, other.rotation)
                 and np.array_equal(self.half_extents, other.half_extents)
-                and np.array_equal(self.orientation, other.orientation))
+                and len(self.orientations) == len(other.orientations)
+                and all(np.array_equal(a, b) for a, b in zip(self.orientations, other.orientations)))
 
     def __repr__(self) -> str:
         c = ", ".join(f"{x:.3f}" for x in self.center)
         s = ", ".join(f"{2 * x:.3f}" for x in self.half_extents)
-        return f"CKeyframe(center=[{c}], size=[{s}], hand={self.hand})"
+        n = len(self.orientations)
+        return f"CKeyframe(center=[{c}], size=[{s}], hand={self.hand}{f', {n} orientations' if n > 1 else ''})"
 
 
 _FIELD_HELP = {
@@ -241,6 +347,7 @@ _FIELD_HELP = {
     "rotation": "box rotation, unit quaternion [w, x, y, z]",
     "half_extents": "half the box's side along its x, y, z axes, metres, each > 0",
     "orientation": "end-effector orientation, unit quaternion [w, x, y, z]",
+    "orientations": "the end-effector orientations, [[w, x, y, z], ...], the first one 'orientation'",
     "hand": "\"open\" or \"closed\"",
 }
 
@@ -281,6 +388,10 @@ class Provenance:
         if _depth(d.get("details", {})) > MAX_NESTING - 3:
             raise SkillFormatError(where, "provenance.details", f"nested more than {MAX_NESTING - 3} levels deep",
                                    "flatten it, or leave details out")
+        bad = _non_finite(d.get("details", {}))
+        if bad is not None:
+            raise SkillFormatError(where, f"provenance.details{bad}", "a number JSON cannot hold (NaN, Infinity, "
+                                   "or too large for a float)", "write it as a string, e.g. \"NaN\", or leave it out")
         p = cls(**d)
         if p.kind not in PROVENANCE_KINDS:
             raise SkillFormatError(where, "provenance.kind", f"unknown kind {_show(p.kind)}",
@@ -315,10 +426,16 @@ class Skill:
                           method=self.provenance.method, parent=self.content_hash())
         return Skill(self.name, self.task, tuple(keyframes), prov)
 
+    @property
+    def version(self) -> int:
+        """The schema version the skill is written as: 2 if a c-keyframe has several
+        orientations, else 1 (readable by every ckf-study)."""
+        return 2 if any(len(k.orientations) > 1 for k in self.keyframes) else 1
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "schema": SCHEMA,
-            "version": SCHEMA_VERSION,
+            "version": self.version,
             "name": self.name,
             "task": self.task,
             "keyframes": [k.to_dict() for k in self.keyframes],
@@ -326,7 +443,7 @@ class Skill:
         }
 
     def to_json(self, indent: int | None = 2) -> str:
-        return json.dumps(self.to_dict(), indent=indent)
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=False)  # never NaN/Infinity: invalid JSON
 
     def content_hash(self) -> str:
         """A hash of what the skill constrains (task and keyframes), not of its name or history."""
@@ -345,10 +462,16 @@ class Skill:
         if "version" not in d:
             raise SkillFormatError(where, "version", "missing",
                                    f"add \"version\": {SCHEMA_VERSION}")
-        if isinstance(d["version"], bool) or d["version"] != SCHEMA_VERSION:
-            raise SkillFormatError(where, "version", f"unknown schema version {_show(d['version'])}",
-                                   f"this ckf reads version {SCHEMA_VERSION}; upgrade ckf-study or "
-                                   "convert the file")
+        version = d["version"]
+        if isinstance(version, bool) or version not in READ_VERSIONS:
+            newer = isinstance(version, (int, float)) and not isinstance(version, bool) and version > SCHEMA_VERSION
+            raise SkillFormatError(
+                where, "version", f"unknown schema version {_show(version)}"
+                + (f" (written by a newer ckf-study than this one)" if newer else ""),
+                f"this ckf reads versions {', '.join(map(str, READ_VERSIONS))}; "
+                + (f"upgrade ckf-study to read version {_show(version)}" if newer else
+                   f"write \"version\": {READ_VERSIONS[0]} (or {SCHEMA_VERSION} for several orientations per c-keyframe)"))
+        version = int(version)
         for key in ("name", "task", "keyframes"):
             if key not in d:
                 raise SkillFormatError(where, key, "missing", f"add '{key}' to the skill")
@@ -360,7 +483,7 @@ class Skill:
                                    f"limit of {MAX_KEYFRAMES}", "split the skill, or check that this is a skill file")
         name = _text_field(d["name"], where, "name", "write the skill's name as a JSON string")
         task = _text_field(d["task"], where, "task", "write the task's name as a JSON string, e.g. \"platter\"")
-        kfs = tuple(CKeyframe.from_dict(k, where, f"keyframes[{i}].") for i, k in enumerate(d["keyframes"]))
+        kfs = tuple(CKeyframe.from_dict(k, where, f"keyframes[{i}].", version) for i, k in enumerate(d["keyframes"]))
         prov = Provenance.from_dict(d.get("provenance", {}), where)
         return cls(name, task, kfs, prov)
 
@@ -384,14 +507,13 @@ class Skill:
 
     def save(self, path: str | Path, overwrite: bool = False) -> Path:
         """Write the skill as JSON; refuses to replace an existing file unless asked."""
+        from ckf.file_kinds import refusal, write_atomic
+
         path = Path(path)
-        if path.exists() and not overwrite:
+        if refusal(path, overwrite) == "exists":
             raise FileExistsError(f"{path} exists; pass overwrite=True or choose another name")
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(path.suffix + ".tmp")
-        tmp.write_text(self.to_json() + "\n")
-        tmp.replace(path)
-        return path
+        return write_atomic(path, self.to_json() + "\n")  # only ever a regular file, never through a link
 
     @classmethod
     def load(cls, path: str | Path) -> "Skill":
@@ -429,7 +551,8 @@ class Skill:
         for i, k in enumerate(self.keyframes):
             c = ", ".join(f"{x:+.3f}" for x in k.center)
             s = " x ".join(f"{200 * x:.1f}" for x in k.half_extents)
-            lines.append(f"  {i + 1:2d}. centre [{c}] m   size {s} cm   hand {k.hand}")
+            o = f"   {len(k.orientations)} orientations" if len(k.orientations) > 1 else ""
+            lines.append(f"  {i + 1:2d}. centre [{c}] m   size {s} cm   hand {k.hand}{o}")
         return "\n".join(lines)
 
 

@@ -50,6 +50,13 @@ FEW_SAMPLES = 2
 HAND_DIRECTIONS = 16
 
 
+def distance_words(metres: float) -> str:
+    """A distance as a reason says it: whole cm, and "less than 1 cm" for what rounds to 0 (the
+    page said "the hand closed 0 cm from the cup ... it never picked the cup up")."""
+    cm = 100 * float(metres)
+    return "less than 1 cm" if cm < 0.5 else f"{cm:.0f} cm"
+
+
 def _sphere(n: int) -> np.ndarray:
     """n unit vectors spread evenly over the sphere (a Fibonacci lattice)."""
     k = np.arange(n) + 0.5
@@ -226,7 +233,7 @@ class GoalChecker:
         if c == NOT_HELD:
             if k < 0:
                 return (f"the hand never closed at the {obj}: it never picked it up", f"never picked the {obj} up")
-            return (f"the hand closed {100 * v:.0f} cm from the {obj} (c-keyframe {k + 1}): it never "
+            return (f"the hand closed {distance_words(v)} from the {obj} (c-keyframe {k + 1}): it never "
                     f"picked the {obj} up", f"never picked the {obj} up")
         if c == NEVER_RELEASED:
             return f"the {obj} was never released", f"never released the {obj}"
@@ -375,7 +382,7 @@ def _norm3(d: np.ndarray) -> np.ndarray:
 
 class LidChecker(GoalChecker):
     """A hinged lid pushed by the hand's collision geometry (`hand_points`), calibrated against
-    the physics check (ckf.physics_check; agreement in benchmarks/README.md).
+    the physics measure (ckf.world; agreement in benchmarks/README.md).
 
     The lid is a slab turning about its hinge, its angle (degrees past upright) `angle[j]`.
     Every hand point on the lid's robot side and within its length and width is behind it and
@@ -1095,15 +1102,27 @@ def region_fraction(task: TaskSpec | str, skill: Skill, start_position: Sequence
                     rng: np.random.Generator, n: int = REGION_SAMPLES,
                     obstacles: Sequence[SceneObject] = ()) -> RegionResult:
     """Fraction of `n` goal samples (one uniform point in every c-keyframe's box each, with the
-    keyframe's orientation and hand) that do the task; all n followed at once."""
+    keyframe's orientation (`_sample_orientations`) and hand) that do the task; all n followed
+    at once."""
     task = get_task(task)
     kfs = skill.keyframes
     if not kfs or n <= 0:
         return RegionResult(0.0, 0, max(n, 0), "the skill has no c-keyframes")
     world = World(task, start_position, n, "open", obstacles)
     for i, k in enumerate(kfs):
-        world.step(i, kfgeom.sample(k, n, rng), kfgeom.matrices(k)[1], k.hand)
+        world.step(i, kfgeom.sample(k, n, rng), _sample_orientations(k, n, 1), k.hand)
     return _region_result(world.finish(), 0, n)
+
+
+def _sample_orientations(k, n: int, copies: int) -> np.ndarray:
+    """The tool orientations of a c-keyframe's n goal samples (`copies` times over): its one
+    orientation, or with several (issue 27) sample j takes orientation j mod their count, so each
+    is sampled alike and the box's draws are the ones a one-orientation c-keyframe gets. Every
+    orientation a c-keyframe allows must do the task: a wrong one fails its samples."""
+    ms = kfgeom.orientation_matrices(k)
+    if len(ms) == 1:
+        return ms[0]
+    return np.tile(np.stack([ms[j % len(ms)] for j in range(n)]), (copies, 1, 1))
 
 
 def region_fractions(task: TaskSpec | str, skill: Skill, start_position: Sequence[float],
@@ -1123,7 +1142,8 @@ def region_fractions(task: TaskSpec | str, skill: Skill, start_position: Sequenc
         return [region_fraction(task, skill, start_position, r, n, obs) for r, obs in zip(rngs, obstacles)]
     world = World(task, start_position, n * len(rngs), "open", ())
     for i, k in enumerate(kfs):
-        world.step(i, np.concatenate([kfgeom.sample(k, n, r) for r in rngs]), kfgeom.matrices(k)[1], k.hand)
+        world.step(i, np.concatenate([kfgeom.sample(k, n, r) for r in rngs]), _sample_orientations(k, n, len(rngs)),
+                   k.hand)
     ch = world.finish()
     return [_region_result(ch, s * n, n) for s in range(len(rngs))]
 

@@ -162,6 +162,9 @@ class PourGoal:
     radius: float
     top_z: float
     min_tilt_deg: float = 90.0
+    #: in physics (ckf.goals.pour): at least this fraction of the cup's contents must end in
+    #: the bowl (a protocol's [tasks] pour_fraction overrides it)
+    fraction: float = 0.7
     kind: str = "pour"
 
 

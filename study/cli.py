@@ -22,17 +22,31 @@ from study.session.signals import Stopped  # the one stop exception (SIGTERM/SIG
 
 #: Subcommand modules, in the order `study --help` lists them.
 COMMANDS = ("demo", "session", "simulate", "analyze", "power", "evaluate", "environments", "replay",
-            "export", "protocol")
+            "export", "protocol", "plan", "schedule")
 
 #: Signals that end a session the way Ctrl-C does: the log is closed, then the process exits.
 STOP_SIGNALS = ("SIGTERM", "SIGHUP")
+
+
+class _VersionAction(argparse.Action):
+    """`study --version`: ckf-study, Python, the platform and every library that makes a result."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from study.versions import version_text
+
+        print(version_text())
+        parser.exit()
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="study",
         description="ckf-study: teach c-keyframe skills, run counterbalanced studies, analyse them.")
-    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
+    parser.add_argument("--version", action=_VersionAction,
+                        help="show the platform and the library versions, and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
         try:
@@ -73,7 +87,8 @@ USER_ERRORS = (
     ("study.runner", "NothingToResume"), ("study.runner", "EventRejected"),
     ("study.replay.source", "ReplayError"), ("study.replay.convert", "ReplayError"),
     ("study.export.errors", "ExportError"),
-    ("study.log.errors", "LogError"),
+    ("study.log.errors", "LogError"), ("ckf.robustness", "SchedulerError"),
+    ("ckf.file_kinds", "OutputRefused"),
 )
 
 

@@ -12,7 +12,9 @@
 - with a between-subjects factor (`levels`, the protocol's `[between]`), the level is chosen first,
   by the same rule (least used among completed sessions, then among started ones, then the
   protocol's level order), and the order is then balanced among that level's sessions only, so
-  each group is counterbalanced in itself.
+  each group is counterbalanced in itself. A level may name its own conditions
+  (`level_conditions`): its participants get only those, in orders balanced among that level.
+  A measured level (`group=`, recorded by the experimenter) is taken as given, not chosen.
 - `scan_sessions(root)`: which orders the sessions under `root` used and whether they completed,
   from each session's start and end only (O(1) records per session).
 """
@@ -137,16 +139,33 @@ def scan_sessions(root: str | Path, exclude: str | None = None) -> list[SessionS
 
 
 def assign(conditions: Sequence[str], tasks: Sequence[str], sessions: Sequence[SessionSummary] = (),
-           method: str = "auto", seed: int = 0, levels: Sequence[str] = ()) -> Assignment:
-    group = None
-    if levels:
+           method: str = "auto", seed: int = 0, levels: Sequence[str] = (),
+           level_conditions: dict[str, Sequence[str]] | None = None, group: str | None = None) -> Assignment:
+    """The next participant's level (unless `group` is given) and condition order; the tasks are
+    the first len(order) of `tasks` (one per position)."""
+    if group is not None and levels and group not in levels:
+        raise ValueError(f"unknown level {group!r}; the protocol's levels are {', '.join(levels)}")
+    if levels and group is None:
         gi, _ = choose_order([(lv,) for lv in levels], [(s.group,) for s in sessions if s.completed],
                              [(s.group,) for s in sessions if not s.completed])
         group = levels[gi]
+    if group is not None:
         sessions = [s for s in sessions if s.group == group]
+        conditions = tuple((level_conditions or {}).get(group) or conditions)
+    tasks = tuple(tasks)[:len(conditions)]
     orders = order_set(conditions, method, seed)
     completed = [s.order for s in sessions if s.completed and s.order]
     started = [s.order for s in sessions if not s.completed and s.order]
     i, counts = choose_order(orders, completed, started)
-    return Assignment(orders[i], i, tuple(tasks), resolve_method(len(conditions), method), seed, tuple(counts),
+    return Assignment(orders[i], i, tasks, resolve_method(len(conditions), method), seed, tuple(counts),
                       group)
+
+
+def protocol_assign(protocol, sessions: Sequence[SessionSummary] = (), group: str | None = None) -> Assignment:
+    """`assign` with everything the protocol says (conditions, tasks, method, seed, levels and the
+    conditions each level gets): what `study session` and `study schedule` both use."""
+    bt = protocol.between
+    levels = bt.level_ids if bt else ()
+    lc = {lv.id: lv.conditions for lv in bt.levels if lv.conditions} if bt else None
+    return assign(protocol.condition_ids, protocol.tasks, sessions, protocol.counterbalance_method,
+                  protocol.counterbalance_seed, levels, lc, group)

@@ -11,8 +11,12 @@ not finite positive numbers of seconds, a warning not before the limit, a tick i
 nested deeper than TOML's parser allows, and numbers too large to be meant.
 
 An optional `[between]` table declares a between-subjects factor (`factor = "group"` and two or more
-`[[between.levels]]` with `id` and `name`): each new participant is assigned a level
-(study.counterbalance), the start record carries it, and the analysis tests condition x factor.
+`[[between.levels]]` with `id`, `name` and optionally `conditions`, the conditions that level's
+participants get; default all): each new participant is assigned a level (study.counterbalance),
+or, for a measured factor (`measured = true`, e.g. novice / expert), the experimenter records it
+(`study session --level expert`); the start record carries it. `Protocol.design_kind` says what
+the analysis compares: "within" (every participant every condition, no factor), "mixed" (a
+factor; each participant two or more conditions) or "between" (each participant one condition).
 """
 
 from __future__ import annotations
@@ -68,12 +72,16 @@ class Condition:
     description: str = ""
     instructions: str = ""
     feedback: str = "none"  # one of FEEDBACK: what the teaching page shows after each edit
+    #: the ckf.learn method that learns the skill from demonstrations (kinesthetic and kgui
+    #: conditions): "paper", or e.g. "multi_orientation" (several orientations per c-keyframe)
+    learn_method: str = "paper"
 
 
 @dataclasses.dataclass(frozen=True)
 class Level:
     id: str
     name: str
+    conditions: tuple[str, ...] = ()  # the conditions this level's participants get; () = all
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,10 +90,18 @@ class BetweenFactor:
 
     factor: str                  # the column the analysis names it by, e.g. "group"
     levels: tuple[Level, ...]
+    measured: bool = False       # the experimenter records each participant's level (--level)
 
     @property
     def level_ids(self) -> tuple[str, ...]:
         return tuple(lv.id for lv in self.levels)
+
+    def level(self, lid: str) -> Level:
+        for lv in self.levels:
+            if lv.id == lid:
+                return lv
+        raise KeyError(f"no level {lid!r} of the between-subjects factor {self.factor!r} (levels: "
+                       f"{', '.join(self.level_ids)})")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -117,18 +133,45 @@ class Protocol:
     def condition_ids(self) -> tuple[str, ...]:
         return tuple(c.id for c in self.conditions)
 
+    def conditions_for(self, level: str | None) -> tuple[str, ...]:
+        """The condition ids a participant of this between-subjects level gets (all without one)."""
+        if level is None or self.between is None or level not in self.between.level_ids:
+            return self.condition_ids
+        return self.between.level(level).conditions or self.condition_ids
+
+    @property
+    def conditions_per_participant(self) -> int:
+        """How many conditions (hence teaching positions) the largest level's participants get."""
+        if self.between is None:
+            return len(self.conditions)
+        return max(len(self.conditions_for(lv)) for lv in self.between.level_ids)
+
+    @property
+    def design_kind(self) -> str:
+        """"within", "mixed" (a between factor, two or more conditions each) or "between"."""
+        return design_kind(self.condition_ids, self.between)
+
     def condition(self, cid: str) -> Condition:
         for c in self.conditions:
             if c.id == cid:
                 return c
         raise KeyError(f"protocol {self.name!r} has no condition {cid!r}")
 
-    def instruments(self, scope: str) -> list[survey.Instrument]:
+    def instruments(self, scope: str, conditions: tuple[str, ...] | None = None) -> list[survey.Instrument]:
+        """The instruments of a survey; a choice among conditions offers `conditions` (the ones the
+        participant had; default all)."""
         names = self.surveys_after_condition if scope == "condition" else self.surveys_final
-        return [survey.get_instrument(n, self.condition_ids) for n in names]
+        return [survey.get_instrument(n, conditions or self.condition_ids) for n in names]
 
     def to_dict(self) -> dict:
         return self.raw
+
+
+def design_kind(condition_ids: tuple[str, ...], between: BetweenFactor | None) -> str:
+    if between is None:
+        return "within"
+    sizes = [len(lv.conditions or condition_ids) for lv in between.levels]
+    return "between" if max(sizes) == 1 else "mixed"
 
 
 def known_tasks() -> tuple[str, ...]:
@@ -294,7 +337,7 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
     for i, cd in enumerate(conds):
         p = ("conditions", i)
         cd = c.table(cd, p, {"id": True, "name": False, "mode": True, "description": False, "instructions": False,
-                             "feedback": False})
+                             "feedback": False, "learn_method": False})
         cid = c.typed(cd, p, "id", (str,), "")
         if "id" in cd and isinstance(cd["id"], str) and not CONDITION_ID.fullmatch(cid):
             c.err(p + ("id",), f"{cid!r} is not a short id (it names the condition's skill files). Fix: use 1-16 "
@@ -310,9 +353,10 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
         mode = c.typed(cd, p, "mode", (str,), "")
         if "mode" in cd and mode not in MODES:
             c.err(p + ("mode",), f"unknown mode {mode!r}. Fix: use one of {', '.join(MODES)}")
+        learn_method = _learn_method(c, cd, p, mode)
         cond_objs.append(Condition(cid, c.typed(cd, p, "name", (str,), cid) or cid, mode,
                                    (c.typed(cd, p, "description", (str,), "") or "").strip(),
-                                   (c.typed(cd, p, "instructions", (str,), "") or "").strip(), feedback))
+                                   (c.typed(cd, p, "instructions", (str,), "") or "").strip(), feedback, learn_method))
     out["conditions"] = tuple(cond_objs)
 
     tasks = c.table(top.get("tasks", {}), ("tasks",), {"order": True, "descriptions": False})
@@ -323,9 +367,15 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
             c.err(("tasks", "order"), f"item {j + 1}: unknown task {t!r}. Fix: use known tasks: {', '.join(known)}")
     if len(set(map(str, order))) != len(order):
         c.err(("tasks", "order"), "a task appears twice. Fix: each position teaches its own task; list each once")
-    if conds and order and len(order) != len(conds):
-        c.err(("tasks", "order"), f"{len(order)} tasks for {len(conds)} conditions: each participant teaches "
-                                  "one task per condition. Fix: give as many tasks as conditions")
+    per = _per_participant(top.get("between"), len(conds))
+    if conds and order and len(order) != per:
+        if per == len(conds):
+            c.err(("tasks", "order"), f"{len(order)} tasks for {len(conds)} conditions: each participant "
+                                      "teaches one task per condition. Fix: give as many tasks as conditions")
+        else:
+            c.err(("tasks", "order"), f"{len(order)} tasks, but a participant gets up to {per} condition(s) "
+                                      "([[between.levels]] conditions) and teaches one task per condition. "
+                                      f"Fix: give {per} task(s)")
     descs = c.typed(tasks, ("tasks",), "descriptions", (dict,), {}, "a table of task = text")
     for k, v in descs.items():
         if not isinstance(v, str):
@@ -396,15 +446,25 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
             else:
                 good.append(n)
         out["surveys_after_condition" if key == "after_condition" else "surveys_final"] = tuple(good)
-    out["between"] = _between(c, top["between"]) if "between" in top else None
+    out["between"] = _between(c, top["between"], out["conditions"]) if "between" in top else None
+    if out["between"] is not None and "preference" in out["surveys_final"]:
+        one = [lv.id for lv in out["between"].levels if len(lv.conditions) == 1]
+        if one:
+            c.err(("surveys", "final"), f"the preference question asks which condition a participant would "
+                                        f"choose, but level(s) {', '.join(one)} get one condition only. Fix: "
+                                        "remove \"preference\" from surveys.final, or give those levels two or "
+                                        "more conditions")
     plan_between = top.get("analysis", {}).get("between") if isinstance(top.get("analysis"), dict) else None
     if out["between"] is not None and isinstance(plan_between, str) and plan_between != out["between"].factor:
         c.err(("analysis", "between"), f"names {plan_between!r} but [between] declares the factor "
                                        f"{out['between'].factor!r}. Fix: remove [analysis] between (the "
                                        "declared factor is analysed) or make the two agree")
     from study import analysis_plan  # the declared analysis plan ([analysis]), its own module
+    kind = design_kind(tuple(cd.id for cd in cond_objs), out["between"])
+    groups = len({lv.conditions[0] for lv in out["between"].levels}) if kind == "between" else None
     for path, message in analysis_plan.problems(top.get("analysis"), len(cond_objs),
-                                                out["surveys_after_condition"] + out["surveys_final"]):
+                                                out["surveys_after_condition"] + out["surveys_final"],
+                                                kind, groups):
         c.err(path, message)
     return c.issues, out
 
@@ -415,10 +475,39 @@ _TAKEN_COLUMNS = ("participant", "condition", "mode", "position", "order", "task
 _TAKEN_PREFIXES = ("tlx_", "sus_", "env_", "pre_edit_", "n_")
 
 
-def _between(c: _Checker, data: Any) -> BetweenFactor | None:
-    """The `[between]` table: factor = "group" and two or more [[between.levels]] (id, name)."""
+def _learn_method(c: _Checker, cd: dict, p: tuple, mode: str) -> str:
+    """A condition's learn_method (ckf.learn's methods; only where demonstrations are learned from)."""
+    method = c.typed(cd, p, "learn_method", (str,), "paper") or "paper"
+    if "learn_method" not in cd:
+        return method
+    from ckf.learn import METHODS  # (only when a protocol names one: ckf.learn imports scikit-learn)
+
+    if method not in METHODS:
+        c.err(p + ("learn_method",), f"unknown learn_method {method!r}. Fix: use one of {', '.join(map(repr, METHODS))}")
+        return "paper"
+    if mode == "gui":
+        c.err(p + ("learn_method",), "a gui condition learns nothing from demonstrations. Fix: remove learn_method, "
+                                     "or use mode = \"kinesthetic\" or \"kgui\"")
+    return method
+
+
+def _per_participant(between: Any, n_conditions: int) -> int:
+    """The most conditions a participant gets, read leniently from a raw `[between]` table."""
+    levels = between.get("levels") if isinstance(between, dict) else None
+    if not isinstance(levels, list):
+        return n_conditions
+    sizes = [len(lv["conditions"]) if isinstance(lv, dict) and isinstance(lv.get("conditions"), list)
+             and lv["conditions"] else n_conditions for lv in levels]
+    return max(sizes, default=n_conditions)
+
+
+def _between(c: _Checker, data: Any, conditions: tuple = ()) -> BetweenFactor | None:
+    """The `[between]` table: factor = "group", `measured`, and two or more [[between.levels]]
+    (id, name, conditions)."""
     p = ("between",)
-    bt = c.table(data, p, {"factor": True, "levels": True})
+    bt = c.table(data, p, {"factor": True, "levels": True, "measured": False})
+    measured = c.typed(bt, p, "measured", (bool,), False, "true or false")
+    cids = [cd.id for cd in conditions]
     factor = c.typed(bt, p, "factor", (str,), "")
     taken = factor.lower() in _TAKEN_COLUMNS or factor.lower().startswith(_TAKEN_PREFIXES)
     if "factor" in bt and isinstance(bt["factor"], str) and (not CONDITION_ID.fullmatch(factor) or taken):
@@ -434,7 +523,7 @@ def _between(c: _Checker, data: Any) -> BetweenFactor | None:
     out, seen = [], set()
     for i, lv in enumerate(levels):
         q = p + ("levels", i)
-        lv = c.table(lv, q, {"id": True, "name": False})
+        lv = c.table(lv, q, {"id": True, "name": False, "conditions": False})
         lid = c.typed(lv, q, "id", (str,), "")
         if "id" in lv and isinstance(lv["id"], str) and not CONDITION_ID.fullmatch(lid):
             c.err(q + ("id",), f"{lid!r} is not a short id (it is written in file names and the log). Fix: "
@@ -443,10 +532,28 @@ def _between(c: _Checker, data: Any) -> BetweenFactor | None:
             c.err(q + ("id",), f"duplicate level id {lid!r} (ids must differ also when case is ignored). "
                                "Fix: give each level its own id")
         seen.add(lid.lower())
-        out.append(Level(lid, c.typed(lv, q, "name", (str,), lid, "text in quotes") or lid))
+        lconds = c.typed(lv, q, "conditions", (list,), [], "a list of condition ids")
+        if "conditions" in lv and isinstance(lv["conditions"], list):
+            if not lconds:
+                c.err(q + ("conditions",), "an empty list gives this level's participants nothing to do. Fix: "
+                                           "name one or more condition ids, or remove the key (all conditions)")
+            bad = [x for x in lconds if x not in cids]
+            if bad:
+                c.err(q + ("conditions",), f"{', '.join(map(repr, bad))} is not a condition id of this protocol. "
+                                           f"Fix: use ids of [[conditions]] ({', '.join(cids)})")
+            if len(set(map(str, lconds))) != len(lconds):
+                c.err(q + ("conditions",), "a condition appears twice. Fix: list each once")
+        out.append(Level(lid, c.typed(lv, q, "name", (str,), lid, "text in quotes") or lid,
+                         tuple(str(x) for x in lconds)))
+    if out and cids and any(lv.conditions for lv in out):
+        given = {x for lv in out for x in (lv.conditions or cids)}
+        unused = [x for x in cids if x not in given]
+        if unused:
+            c.err(p + ("levels",), f"no level gets condition(s) {', '.join(unused)}: no participant would teach "
+                                   "with them. Fix: add them to a level's conditions, or remove the condition")
     if not factor or len(out) < 2:
         return None
-    return BetweenFactor(factor, tuple(out))
+    return BetweenFactor(factor, tuple(out), bool(measured))
 
 
 def _seconds(c: _Checker, table: dict, key: str, default: float, low: float, high: float, example: str) -> float | None:
@@ -537,9 +644,13 @@ def parse_protocol(text: str, path: str = "<protocol>") -> tuple[Protocol | None
 def read_text(path: Path) -> tuple[str | None, list[Issue]]:
     """The file as UTF-8 text, or the issue saying why it cannot be (missing, a folder, too large,
     not text)."""
+    from ckf.file_kinds import not_regular
+
     try:
         if path.is_dir():
             return None, [Issue(None, "(file)", "is a folder, not a protocol file. Fix: name the .toml file")]
+        if not_regular(path):  # a FIFO would block the read forever, a device never end
+            return None, [Issue(None, "(file)", f"{not_regular(path, 'protocol .toml file').split(': ', 1)[1]}")]
         with open(path, "rb") as f:
             raw = f.read(MAX_FILE_BYTES + 1)
     except OSError as e:

@@ -58,7 +58,9 @@ DemonstrationStarted, DemonstrationEnded, DemonstrationDiscarded, HandToggled(ha
 GuiCreate(center=None, half_extents=None, rotation=None, orientation=None, hand=None, index=None),
 GuiMove(center, index=None), GuiRotate(rotation=None, orientation=None, index=None),
 GuiResize(half_extents, index=None, center=None), GuiDelete(index=None), GuiReorder(index, to_index),
-GuiSelect(index), GuiUndo, OpenEditor, PreviewRequest(seed=None), SurveyAnswer(question_id, answer),
+GuiSelect(index), GuiUndo, GuiAddOrientation(index=None, orientation=None),
+GuiRemoveOrientation(index=None, orientation_index=None), GuiSelectOrientation(orientation_index, index=None),
+OpenEditor, PreviewRequest(seed=None), SurveyAnswer(question_id, answer),
 Pause, Resume, Note(text), RobotState(qpos, hand=None).
 Gui* events with index=None act on the selected c-keyframe. Events that make no sense in the
 current phase or mode raise `EventRejected` (a ValueError) with the reason; nothing is logged.
@@ -87,7 +89,8 @@ after it); a survey keeps the answers already given. The new segment records "re
 """
 
 from study.session.events import (GUI_EVENTS, KIN_EVENTS, PAUSED_MESSAGE, DemonstrationDiscarded,
-                                  DemonstrationEnded, DemonstrationStarted, EventRejected, GuiCreate, GuiDelete,
+                                  DemonstrationEnded, DemonstrationStarted, EventRejected, GuiAddOrientation,
+                                  GuiCreate, GuiDelete, GuiRemoveOrientation, GuiSelectOrientation,
                                   GuiMove, GuiReorder, GuiResize, GuiRotate, GuiSelect, GuiUndo, HandToggled,
                                   KeyframeRecorded, Next, Note, Notice, NothingToResume, OpenEditor, Pause,
                                   PreviewRequest, Resume, RobotState, SessionExists, SessionInUse, SurveyAnswer)
@@ -97,7 +100,7 @@ from study.session.steps import Step, build_steps
 __all__ = [
     "Runner", "Next", "KeyframeRecorded", "DemonstrationStarted", "DemonstrationEnded", "DemonstrationDiscarded",
     "HandToggled", "GuiCreate", "GuiMove", "GuiRotate", "GuiResize", "GuiDelete", "GuiReorder", "GuiSelect",
-    "GuiUndo", "OpenEditor", "PreviewRequest", "SurveyAnswer", "Pause", "Resume", "Note", "RobotState", "Notice",
+    "GuiUndo", "GuiAddOrientation", "GuiRemoveOrientation", "GuiSelectOrientation", "OpenEditor", "PreviewRequest", "SurveyAnswer", "Pause", "Resume", "Note", "RobotState", "Notice",
     "EventRejected", "SessionExists", "SessionInUse", "NothingToResume", "PAUSED_MESSAGE", "GUI_EVENTS",
     "KIN_EVENTS", "HANDLERS", "DEFAULT_HALF_EXTENT", "DOWN", "Step", "build_steps", "software_versions",
 ]

@@ -13,6 +13,18 @@ sequence, the grasp and the tipping are what the task needs most of the time.
   pour is tipped on past the natural pose, never short of it: a person tips until it pours);
   sometimes a bad demonstration (a keyframe far off, a wrong hand, a missing keyframe), which a
   careful teacher may discard.
+- several ways of holding the hand (issue 27): in a condition whose skill is learned with several
+  orientations per c-keyframe (protocol `learn_method = "multi_orientation"`: its instructions
+  invite showing each way), a teacher takes the invitation up with probability
+  `orientation_variety` (once per condition) and then shows every second demonstration (the
+  2nd, 4th, ... it completes) the other way the task allows (`_other_way`): a cup grasped from above (practice, platter: a
+  round cup) with the hand turned 90 degrees about the vertical from the grasp to the release,
+  the same for every keyframe of the demonstration (a person keeps the grip; the cup's pose does
+  not change); a pour tipped to the other side by the same angle (the lip then lies on the other
+  side of the hand, still over the bowl: the task check passes the natural skill so turned in
+  14 of 15 test scenes). The lid push allows one way. In other conditions a teacher shows one
+  way, as the paper's study assumed; the choice draws on its own stream, so every other draw
+  (and every simulation without such a condition) is as it was.
 - GUI: creates c-keyframes near the natural ones (the one that grasps the cup aimed at it),
   turns the hand where it must turn far from the new box's pointing down (most of the time),
   resizes some (often not enough, as in the paper), moves them, previews a few times and fixes
@@ -34,6 +46,11 @@ teacher better or worse; `sample_params(rng)` draws a plausible population.
 
 While demonstrating, the teacher guides the arm: the runner receives its joint angles at 30 Hz
 during each move (IK on the task's scene), and the keyframe recorded is where the arm really is.
+With `physics=True` (`study simulate --physics`) those joints drive the runner's physical world as
+a person's do (the cup is grasped, carried, dropped; /world/objects logged); the teacher does not
+look at the objects, so its skills are the same either way. A preview is an execution in the
+physics either way, and the teacher reads it as a person reads the page: a plan that reaches every
+keyframe but does not do the task is a failed preview, and the keyframe it names is fixed.
 
 Survey answers come from what the teacher went through, never from the paper's results: each
 action costs effort (`ACTION_EFFORT`; moving boxes in 3D costs more, and more so for a less
@@ -119,6 +136,9 @@ class TeacherParams:
     preference: str | None = None  # final answer; None: the condition this teacher found best (_preferred)
     feedback_response: float = 0.6  # 0..1: chance to act on one live-feedback message (feedback conditions)
     feedback_edits: int = 4  # at most this many edits made in reaction to feedback per condition
+    #: chance the teacher shows the task's other way of holding the hand in every second
+    #: demonstration (conditions learning several orientations only; see the module docstring)
+    orientation_variety: float = 0.6
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -128,9 +148,11 @@ def sample_params(rng: np.random.Generator) -> TeacherParams:
     # the feedback parameters come from a child stream, so adding them left every other draw (and
     # hence every simulation of a protocol without feedback) as it was
     fb = np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])
+    ways = np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])  # (issue 27: the same pattern)
     return TeacherParams(
         feedback_response=float(np.clip(fb.beta(3, 2), 0.0, 1.0)),
         feedback_edits=int(fb.integers(2, 7)),
+        orientation_variety=float(ways.uniform(0.3, 0.9)),
         skill=float(np.clip(rng.beta(4, 2), 0.05, 0.98)),
         resize_care=float(np.clip(rng.beta(2, 2.5), 0.0, 1.0)),
         demonstrations=int(rng.integers(2, 7)),
@@ -173,6 +195,30 @@ def _tipping_keyframes(task: str) -> set[int]:
             and away[j] > away[j - 1] + 45}
 
 
+def _other_way(task: str) -> dict[int, tuple]:
+    """The task's other way of holding the hand (issue 27), per natural keyframe index: (the
+    orientation to show, the one before it for a tipping keyframe, else None); {} when the task
+    allows one way. See the module docstring for the model."""
+    from ckf.tasks import DOWN, get_task
+
+    t = get_task(task)
+    nks = t.natural_keyframes
+    kind = getattr(t.goal, "kind", "")
+    turn = Rotation.from_euler("z", 90, degrees=True)
+    if kind == "place" and t.grasp is not None and all(_angle_deg(k.orientation, DOWN) < 30 for k in nks):
+        return {j: ((turn * Rotation.from_quat(k.orientation, scalar_first=True)).as_quat(scalar_first=True), None)
+                for j, k in enumerate(nks)}
+    tips = _tipping_keyframes(task)
+    if not tips:
+        return {}
+    out = {}
+    for j in tips:
+        before = Rotation.from_quat(np.asarray(nks[j - 1].orientation, float), scalar_first=True)
+        tip = Rotation.from_quat(np.asarray(nks[j].orientation, float), scalar_first=True) * before.inv()
+        out[j] = ((tip.inv() * before).as_quat(scalar_first=True), nks[j - 1].orientation)
+    return out
+
+
 class _Stop(Exception):
     """Teaching ended under the teacher's feet (time locked)."""
 
@@ -186,6 +232,9 @@ class Teacher:
         self.effort = 0.0  # effort spent in the current teaching phase (see _spend)
         self.experience: dict[str, dict] = {}  # per condition id: effort, previews, failures, time pressure
         self.q: np.ndarray | None = None  # the arm's joint angles while guiding it
+        # the other way of holding the hand (issue 27) draws on its own stream
+        self.ways_rng = np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])
+        self.takes_ways: dict[str, bool] = {}  # per condition id: shows the other way (see _shows_other_way)
 
     # -- helpers --------------------------------------------------------------------------------
     def _wait(self, runner: R.Runner, mean_s: float) -> None:
@@ -319,6 +368,7 @@ class Teacher:
             bad = self.rng.random() < self.p.bad_demo_rate * (1.5 - self.p.skill)
             bad_kind = self.rng.choice(["far", "hand", "skip"]) if bad else None
             bad_at = int(self.rng.integers(len(nks)))
+            other = self._shows_other_way(runner, task)
             self._act(runner, R.DemonstrationStarted(), think=10)
             self.q = None  # each demonstration starts from the home pose
             hand = runner.view()["hand"]
@@ -335,10 +385,11 @@ class Teacher:
                 if want != hand:
                     self._act(runner, R.HandToggled(hand=want), think=4)
                     hand = want
+                shown, before = other.get(j, (nk.orientation, nks[j - 1].orientation if j else None))
                 if j in tips:   # tipping the held cup: a person tips it until it pours, not short of that
-                    quat = self._tip_further(nks[j - 1].orientation, nk.orientation, 12 * (1.2 - self.p.skill))
+                    quat = self._tip_further(before, shown, 12 * (1.2 - self.p.skill))
                 else:
-                    quat = self._jitter_quat(nk.orientation, 12 * (1.2 - self.p.skill))
+                    quat = self._jitter_quat(shown, 12 * (1.2 - self.p.skill))
                 pos, quat, q = self._guide_arm(runner, task, pos, quat)
                 self._act(runner, R.KeyframeRecorded(pos, quat, qpos=q), think=1.0)
             if bad and self.rng.random() < self.p.skill:  # noticed the mistake
@@ -346,6 +397,24 @@ class Teacher:
             else:
                 self._act(runner, R.DemonstrationEnded(), think=6)
                 completed += 1
+
+    def _shows_other_way(self, runner: R.Runner, task: str) -> dict:
+        """This demonstration's other way of holding the hand ({}: the natural way): only in a
+        condition that learns several orientations, by a teacher who takes the invitation up
+        (probability orientation_variety, once per condition), every second demonstration."""
+        cid = runner.step.condition
+        try:
+            method = runner.protocol.condition(cid).learn_method if cid else "paper"
+        except KeyError:
+            method = "paper"
+        if method != "multi_orientation":
+            return {}
+        ways = _other_way(task)
+        if not ways:
+            return {}
+        if cid not in self.takes_ways:
+            self.takes_ways[cid] = bool(self.ways_rng.random() < self.p.orientation_variety)
+        return ways if self.takes_ways[cid] and runner.view()["demonstrations"] % 2 == 1 else {}
 
     def _guide_arm(self, runner: R.Runner, task: str, pos: np.ndarray, quat: list[float]):
         """Move the arm by hand to the pose, as a person does before pressing Record.
@@ -433,14 +502,19 @@ class Teacher:
             result = next((n.data for n in notices if n.kind == "preview_result"), None)
             self._wait(runner, 25)  # watching the robot move
             plan = (result or {}).get("plan") or {}
+            # what the page shows: a plan that reaches every keyframe but whose execution in the
+            # physics does not do the task is a failed preview too (its keyframe is the one to fix)
+            ex = (result or {}).get("execution")
+            done = plan.get("success", True) and (not isinstance(ex, dict) or bool(ex.get("done", True)))
             if runner.phase == "teaching":
                 exp = self._experience(runner.view()["condition"])
                 exp["previews"] += 1
-                exp["failed_previews"] += not plan.get("success", True)
-                self.effort += 0.0 if plan.get("success", True) else ACTION_EFFORT["FailedPreview"]
-            if plan.get("success", True) or self.rng.random() > self.p.skill:
+                exp["failed_previews"] += not done
+                self.effort += 0.0 if done else ACTION_EFFORT["FailedPreview"]
+            if done or self.rng.random() > self.p.skill:
                 return
-            failed = next((k.get("index") for k in plan.get("keyframes", []) if not k.get("success")), None)
+            failed = next((k.get("index") for k in plan.get("keyframes", []) if not k.get("success")),
+                          ex.get("keyframe") if isinstance(ex, dict) else None)
             n_kf = len(runner.view()["skill"]["keyframes"])
             if failed is None or failed >= n_kf:
                 return
@@ -616,14 +690,20 @@ def participant_ids(n: int) -> list[str]:
 
 def simulate_participant(pid: str, index: int, out: str, seed: int, *, protocol=None, resume: bool = False,
                          preview: bool = True, wall_delay: float = 0.0,
-                         params: TeacherParams | None = None) -> R.Runner:
-    """Run (or resume) one simulated participant to the end; returns the closed runner."""
+                         params: TeacherParams | None = None, physics: bool = False) -> R.Runner:
+    """Run (or resume) one simulated participant to the end; returns the closed runner.
+
+    `physics`: the runner's live physical world moves the task's objects while the teacher
+    demonstrates, as in a person's session (`study.session.world`; /world/objects logged). Off by
+    default: the teacher does not look at the objects (its keyframes and skills are the same
+    either way), and the physics costs ~4x a participant's CPU today (benchmarks/README.md).
+    Previews are executions in the physics either way."""
     rng = np.random.default_rng([seed, index])
     params = params or sample_params(rng)
     clock = SimClock()
     runner = R.Runner(protocol, pid, out, resume=resume, clock=clock, preview="sync" if preview else "off",
                       feedback_mode="sync",  # live feedback inline: deterministic on the simulated clock
-                      simulated={"teacher": params.to_dict(), "seed": seed, "index": index})
+                      physics=physics, simulated={"teacher": params.to_dict(), "seed": seed, "index": index})
     if resume:
         # the same teacher as before the interruption (the log has its parameters and seed), whatever
         # --seed this run was given; a fresh stream, so the resumed part does not replay the first one

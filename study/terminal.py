@@ -135,10 +135,11 @@ def run_terminal(runner: R.Runner, input_fn: Callable[[str], str] = input,
             print_fn(f"\n*** {n.data.get('text', 'one minute left')} ***")
         elif n.kind == "locked":
             print_fn("\n*** time is up: teaching is locked ***")
-        elif n.kind == "preview_result":
-            plan = n.data.get("plan") or {}
-            print_fn(f"preview: {'success' if plan.get('success') else 'failed'} "
-                     f"{plan.get('reason', '') or n.data.get('error') or ''}")
+        elif n.kind == "preview_result":  # the page's words: the plan and what its execution did
+            from study.teach.reasons import preview_outcome
+
+            ok, _, text = preview_outcome(n.data)
+            print_fn(f"preview: {'success' if ok else 'failed'}: {text}")
         elif n.kind == "feedback_result" and n.data.get("view"):
             print_fn(feedback_line(n.data["view"]))
         elif n.kind == "done":
@@ -196,12 +197,13 @@ def run_terminal(runner: R.Runner, input_fn: Callable[[str], str] = input,
 
 
 def run_session(participant: str, protocol=None, root: str = "sessions", resume: bool = False,
-                input_fn: Callable[[str], str] = input, print_fn: Callable[..., None] = print) -> int:
+                input_fn: Callable[[str], str] = input, print_fn: Callable[..., None] = print,
+                level: str | None = None) -> int:
     """`study session --terminal`: open (or resume) the participant's session and run it here."""
     import sys
 
     try:
-        runner = R.Runner(protocol, participant, root=root, resume=resume)
+        runner = R.Runner(protocol, participant, root=root, resume=resume, level=level)
     except (R.SessionExists, R.NothingToResume, ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

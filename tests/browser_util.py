@@ -87,5 +87,87 @@ def button(page, name: str):
     return page.get_by_role("button", name=name, exact=True)
 
 
+def failure_screenshot(page, folder: Path) -> None:
+    """After a failure: the tab as it was, in `folder` (its path printed)."""
+    if page is not None and not page.is_closed():
+        page.screenshot(path=str(folder / "failure.png"))
+        print("failure screenshot:", folder / "failure.png")
+
+
 def have_chromium() -> bool:
     return os.path.exists(CHROMIUM)
+
+
+def natural_skill(act, spec, existing: int, hands: bool = True) -> None:
+    """Replace the editor's skill (`existing` c-keyframes) by the task's natural keyframes as 1 cm
+    boxes, sent through `act` (a front end's `act` or a runner's `handle`); `hands=False` leaves
+    every hand open (the caller sets the ones it wants)."""
+    from study import runner as R
+
+    for _ in range(existing):
+        act(R.GuiDelete(index=0))
+    for k in spec.natural_keyframes:
+        act(R.GuiCreate(center=list(k.position), half_extents=[0.01] * 3))
+        act(R.GuiRotate(orientation=list(k.orientation)))
+        if hands and k.hand == "closed":
+            act(R.HandToggled(hand="closed"))
+
+
+class MessageCounter:
+    """Every message the server sends a tab, decoded from its WebSocket frames (viser's wire
+    format: two little-endian lengths, zstd-compressed msgpack {"messages": [...]}, raw buffers).
+    Playwright delivers frames only while the test is inside a Playwright call: wait with
+    `page.wait_for_timeout`, not `time.sleep`."""
+
+    def __init__(self, page):
+        self.messages: list[tuple[float, str, str]] = []  # (monotonic s, type, a short summary)
+        page.on("websocket", self._on_socket)
+
+    def _on_socket(self, ws) -> None:
+        ws.on("framereceived", self._on_frame)
+
+    def _on_frame(self, payload) -> None:
+        import msgspec
+        import zstandard
+
+        if isinstance(payload, str):
+            return
+        n = int.from_bytes(payload[0:8], "little")
+        c = int.from_bytes(payload[8:16], "little")
+        inner = zstandard.ZstdDecompressor().decompress(payload[16:16 + c], max_output_size=n)
+        t = time.monotonic()
+        for m in msgspec.msgpack.decode(inner).get("messages") or []:
+            what = m.get("updates") or m.get("name") or m.get("uuid") or ""
+            self.messages.append((t, str(m.get("type")), str(what)[:80]))
+
+    def over(self, page, seconds: float) -> list[tuple[float, str, str]]:
+        """The messages received while the page idles for `seconds`."""
+        page.wait_for_timeout(300)  # frames of what came before
+        t0 = time.monotonic()
+        page.wait_for_timeout(seconds * 1000)
+        return [m for m in self.messages if m[0] >= t0]
+
+
+#: in the page: each shown button's label and whether a click at its centre reaches it: inside the
+#: window, not clipped by a scrolled panel or list, and (if enabled) not covered by anything
+REACHABLE_BUTTONS = """() => {
+  function clipped(el, x, y) {
+    for (let a = el.parentElement; a; a = a.parentElement) {
+      const s = getComputedStyle(a);
+      if (/(hidden|auto|scroll|clip)/.test(s.overflowX + s.overflowY)) {
+        const q = a.getBoundingClientRect();
+        if (y < q.top || y > q.bottom || x < q.left || x > q.right) return true;
+      }
+    }
+    return false;
+  }
+  return Array.from(document.querySelectorAll('button')).filter(b => {
+    const r = b.getBoundingClientRect(); const s = getComputedStyle(b);
+    return r.width > 0 && r.height > 0 && s.visibility !== 'hidden' && !b.hidden; }).map(b => {
+    const r = b.getBoundingClientRect(); const x = r.left + r.width / 2, y = r.top + r.height / 2;
+    const inside = x >= 0 && y >= 0 && x < window.innerWidth && y < window.innerHeight;
+    const hit = inside ? document.elementFromPoint(x, y) : null;
+    const reachable = inside && !clipped(b, x, y) && (b.disabled || (!!hit && b.contains(hit)));
+    return {label: b.innerText.trim(), top: Math.round(r.top), bottom: Math.round(r.bottom), reachable: reachable,
+            disabled: b.disabled}; });
+}"""

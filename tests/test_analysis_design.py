@@ -132,7 +132,7 @@ def test_paper_table1_csv_report(tmp_path):
     assert counts["G_successes"].dtype.kind == "i"
     st = rep.stats
     chi = next(x for x in st["tests"] if x["test"] == "chisquare")
-    assert chi["role"] == "primary" and chi["apa"].startswith("chi2(2, N = 10) = 7.40, p = .025")
+    assert chi["role"] == "primary" and chi["apa"].startswith("χ²(2, N = 10) = 7.40, p = .025")
     md = (tmp_path / "rep" / "report.md").read_text()
     assert md.index("## Primary results") < md.index("## Preference")
     assert "the paper's test" in md and "our choice" in md

@@ -257,7 +257,7 @@ def test_participant_session_in_the_browser(tmp_path, monkeypatch):
             res = wait_for(lambda: log(runner).where("/preview", event="result"), 60, "the preview", page)[-1]
             assert res["plan"]["success"], res["plan"]["reason"]
             wait_for(lambda: fe.metrics["preview_motion"], 10, "the arm to animate", page)
-            wait_for(lambda: "The robot can do this skill" in page.inner_text("body"), 10, "the success text", page)
+            wait_for(lambda: "reached all" in page.inner_text("body"), 10, "the preview's text", page)
             shot(page, "preview")
             wait_for(lambda: not fe.animating, 30, "the animation to end", page)
             page.get_by_role("button", name=re.compile(r"Keyframe 1 ")).click()  # its row selects it
@@ -303,6 +303,7 @@ def test_participant_session_in_the_browser(tmp_path, monkeypatch):
             button(page, "End demonstration").click()
             wait_for(lambda: runner.view()["demonstrations"] == 1, 10, "the KG demonstration")
             button(page, "Edit the keyframes").click()
+            button(page, "Yes, edit the keyframes").click()  # (the page asks: the editor is one way)
             wait_for(lambda: runner.view()["editor_open"], 10, "the editor", page)
             button(page, "Create keyframe").wait_for(timeout=10000)
             fe.camera(live.client(), "task")

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from browser_util import Live, button, have_chromium, launch, wait_for
+from browser_util import Live, button, failure_screenshot, have_chromium, launch, wait_for
 
 pytestmark = [
     pytest.mark.browser, pytest.mark.slow,
@@ -134,9 +134,7 @@ def test_surveys_warning_and_a_reopened_tab(tmp_path, monkeypatch):
             assert body.count("(you can still change it)") == len(expected)
             ctx.close()
     except Exception:
-        if page is not None and not page.is_closed():
-            page.screenshot(path=str(tmp_path / "failure.png"))
-            print("failure screenshot:", tmp_path / "failure.png")
+        failure_screenshot(page, tmp_path)
         raise
     finally:
         live.close()

@@ -54,8 +54,16 @@ def test_closed_pipe_is_not_an_error():
 def test_version():
     from study.cli import version
 
+    from importlib.metadata import version as dist_version
+
     r = run("--version")
-    assert r.returncode == 0 and r.stdout.strip() == f"study {version()}" and version() != "unknown"
+    first, *libs = r.stdout.strip().splitlines()
+    assert r.returncode == 0 and first.startswith(f"study {version()} ") and version() != "unknown"
+    assert "Python " in first and "Linux" in first
+    named = dict(line.split() for line in libs)
+    for lib in ("mujoco", "ompl", "numpy", "scipy", "pandas", "statsmodels", "pingouin", "mcap",
+                "rerun-sdk", "viser"):
+        assert named[lib] == dist_version(lib)
 
 
 def test_jobs_has_one_default_and_no_progress_is_everywhere():

@@ -18,7 +18,8 @@ from study.replay.fixtures import write_demo_session
 
 TOPIC_SCHEMA = {"/robot/model": "SceneUpdate", "/robot/transforms": "FrameTransforms", "/scene/world": "SceneUpdate",
                 "/skill/boxes": "SceneUpdate", "/demos/keyframes": "SceneUpdate", "/preview/plan": "SceneUpdate",
-                "/preview/robot": "SceneUpdate", "/preview/transforms": "FrameTransforms", "/events": "Log"}
+                "/preview/robot": "SceneUpdate", "/preview/transforms": "FrameTransforms", "/events": "Log",
+                "/world/objects": "FrameTransforms", "/world/balls": "SceneUpdate", "/preview/objects": "SceneUpdate"}
 
 
 def study(*args):
@@ -65,8 +66,13 @@ def test_schemas_are_the_installed_sdk_definitions_and_every_message_conforms(ex
 
     msgs, summary = decode_all(exported)
     by_topic = {c.topic: summary.schemas[c.schema_id] for c in summary.channels.values()}
-    assert set(by_topic) == set(TOPIC_SCHEMA)
+    # the physical world's topics have messages only when the log has object poses or executed
+    # previews (this made-up log has neither: tests/test_teach_world.py exports a real one)
+    physical = {"/world/balls", "/preview/objects", "/world/objects"}
+    assert set(TOPIC_SCHEMA) - physical <= set(by_topic) <= set(TOPIC_SCHEMA)
     for topic, cls in TOPIC_SCHEMA.items():
+        if topic not in by_topic:
+            continue
         official = getattr(fm, cls).get_schema()
         sch = by_topic[topic]
         assert (sch.name, sch.encoding, sch.data) == (official.name, official.encoding, official.data), topic

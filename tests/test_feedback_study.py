@@ -74,6 +74,33 @@ def test_simulate_and_analyze_the_feedback_study(tmp_path, capsys):
     assert fin["test_task_successes"].notna().all()
     vol = pd.read_csv(rep / "feedback_volumes.csv")
     assert (vol["volume_cm3"] >= 0).all() and set(vol["condition"]) == {"G", "GF", "KG", "KGF"}
+    for ext in ("pdf", "svg"):
+        assert (rep / f"feedback_training_score.{ext}").stat().st_size > 5_000
+    # the replay plots the training score and names the failing practice scenes (issue 26)
+    from test_replay import Rec
+
+    rrd = tmp_path / "S01.rrd"
+    assert main(["replay", str(out / "S01"), "--save", str(rrd)]) == 0
+    r = Rec(rrd)
+    results = [x for x in SessionHistory.read(out / "S01").records
+               if x.channel == "/feedback" and x.event == "result"]
+    score = [v[0] for _, v in r.values("/feedback/training_score", "Scalars:scalars")]
+    assert score == [float(x.n_ok) for x in results] and score
+    text = [v[0] for _, v in r.values("/feedback/failing_scenes", "TextLog:text")]
+    failing = next(x for x in results if x.n_ok < x.n_total)
+    name = next(sc["environment"] for sc in failing.scenes if not sc["task_done"])
+    assert any(name in t and f"{failing.n_ok}/{failing.n_total}" in t for t in text)
+    # and Foxglove gets a plot-able JSON topic of the same numbers
+    import json
+
+    from mcap.reader import make_reader
+
+    fox = tmp_path / "S01_foxglove.mcap"
+    assert main(["export", "foxglove", str(out / "S01"), str(fox), "--no-progress"]) == 0
+    with open(fox, "rb") as fh:
+        msgs = [(s.encoding, json.loads(m.data)) for s, _, m in make_reader(fh).iter_messages(topics=["/feedback/score"])]
+    assert [m["training_score"] for _, m in msgs] == [x.n_ok for x in results]
+    assert all(enc == "jsonschema" for enc, _ in msgs) and name in msgs[results.index(failing)][1]["failing_scenes"]
 
 
 def test_no_feedback_section_without_a_feedback_condition(tmp_path, capsys):

@@ -64,11 +64,15 @@ edits = st.lists(st.tuples(st.sampled_from(["move", "move", "resize", "hand", "d
 @settings(max_examples=6, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(seq=edits, home_seeded=st.booleans())
 def test_incremental_equals_full_evaluation(task, seq, home_seeded):
-    config = HOME_SEEDED_CONFIG if home_seeded else PlannerConfig()
+    check_edits(task, seq, HOME_SEEDED_CONFIG if home_seeded else PlannerConfig(), apply)
+
+
+def check_edits(task, seq, config, apply_edit):
+    """After each edit of the natural skill (scale 0.6), the incremental result equals a full one."""
     ev = evaluator(task, config)
     skill = skill_from_natural(task, scale=0.6)
     for edit in seq:
-        skill = apply(skill, edit)
+        skill = apply_edit(skill, edit)
         inc = ev.evaluate(skill)
         full = evaluate(skill, task, ev.environments, n_jobs=1, seed=3, config=ev.config)
         assert comparable(inc) == comparable(full)

@@ -87,18 +87,42 @@ def test_power_cli_chisquare_matches_the_exact_power(tmp_path, capsys):
     assert study_main(["power", str(csv), "--n", "6,10,20", "--out", str(out), "--sims", "4000"]) == 0
     text = capsys.readouterr().out
     df = pd.read_csv(out / "power.csv")
-    assert list(df.columns) == ["measure", "test", "n", "power", "ci_low", "ci_high", "method"]
+    assert list(df.columns) == ["measure", "test", "n", "power", "ci_low", "ci_high", "method", "requested"]
+    # every N from 2 to the largest asked, the asked ones flagged: the smallest N can be checked
+    for _, g in df.groupby(["measure", "test", "method"]):
+        assert g.n.tolist() == list(range(2, 21))
+        assert g[g.requested].n.tolist() == [6, 10, 20]
+    ex = df[(df.measure == "preference") & (df.method == "exact")].set_index("n")
+    for n in (2, 3, 7, 13):
+        assert ex.loc[n, "power"] == pytest.approx(_brute_power([0, 0.3, 0.7], n))
+    smallest = next(line for line in text.splitlines() if line.strip().startswith("exact"))
+    first = int(ex[ex.power >= 0.8].index.min())
+    assert f"smallest N reaching 80%: {first}" in smallest
     pref = df[(df.measure == "preference") & (df.test == "chisquare")].set_index(["method", "n"])
     for n in (6, 10, 20):
         exact = _brute_power([0, 0.3, 0.7], n)
         assert pref.loc[("exact", n), "power"] == pytest.approx(exact)
-        # the simulation's 95 % Monte Carlo CI holds the exact value
-        assert pref.loc[("resample", n), "ci_low"] <= exact <= pref.loc[("resample", n), "ci_high"] + 1e-9
+        # the simulation agrees with the exact value within 4 Monte Carlo SEs (a 95 % CI misses
+        # 1 in 20 of the N checked: too brittle for a test of every N)
+        sim = pref.loc[("resample", n), "power"]
+        assert abs(sim - exact) <= 4 * np.sqrt(max(exact * (1 - exact), 1e-4) / 4000) + 1e-9, (n, sim, exact)
+        assert pref.loc[("resample", n), "ci_low"] <= sim <= pref.loc[("resample", n), "ci_high"]
     for ext in ("png", "pdf", "svg"):
         assert (out / f"power.{ext}").stat().st_size > 5000
     assert "smallest N reaching 80%" in text and "preference by chisquare" in text
     # teaching time and difficulty are the plan's primary measures but not in this pilot: said so
     assert "teaching_time_s: not in the pilot's data" in text
+
+
+def test_power_jobs_give_the_same_curves(tmp_path):
+    from analysis.load import load
+
+    data = load(_pref_csv(tmp_path / "pilot.csv"))
+    kw = dict(n_sims=100, seed=5, has_column=data.has_column)
+    one = power.estimate(data.table, data.design, [4], n_jobs=1, **kw).frame()
+    two = power.estimate(data.table, data.design, [4], n_jobs=2, **kw).frame()
+    pd.testing.assert_frame_equal(one, two)
+    assert set(one.method) >= {"resample", "exact"} and one.n.tolist()[:3] == [2, 3, 4]
 
 
 def test_power_paired_t_matches_the_noncentral_t(tmp_path):

@@ -76,7 +76,7 @@ def test_report_folder_from_sessions(tmp_path):
     s = kg.loc[("P01", "KG"), "skill"]
     assert t1.iloc[0]["K-GUI"] == f"{min(15, int(s.keyframes[0].half_extents[0] * 150))}/15"
     html = (out / "report.html").read_text()
-    assert html.count("data:image/png;base64,") == 4
+    assert html.count("data:image/png;base64,") == 5   # 4 per-measure and robustness figures + Kaplan-Meier
     # the tables as LaTeX (booktabs) and as integer counts
     tex = (out / "table1.tex").read_text()
     assert r"\toprule" in tex and r"\bottomrule" in tex and "K-GUI" in tex
@@ -186,7 +186,7 @@ def test_cli_on_a_csv_without_robustness(tmp_path, capsys):
     assert default_out(p) == tmp_path / "results_report"
     assert study_main(["analyze", str(p), "--no-robustness", "--no-progress"]) == 0
     text = capsys.readouterr().out
-    assert "preference: GUI 1, Kinesthetic 1, K-GUI 3" in text and "chi2(2, N = 5)" in text
+    assert "preference: GUI 1, Kinesthetic 1, K-GUI 3" in text and "χ²(2, N = 5)" in text
     assert "mean teaching_time_s" in text and "results_report" in text
     out = tmp_path / "results_report"
     for name in ("table1.csv", "table2.csv", "stats.json", "report.md", "report.html") + FIGS:

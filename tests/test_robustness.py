@@ -91,16 +91,23 @@ def test_dask_scheduler_gives_same_result():
 def test_cli_evaluate_table_and_errors(tmp_path):
     path = tmp_path / "skill.json"
     skill_from_natural("platter").save(path)
+    # the kinematic measure: the planned poses (the physics measure, the default, is tested in
+    # tests/test_task_physics.py: the natural skill's held cup hits obstacles in some scenes)
     r = subprocess.run([sys.executable, "-m", "study.cli", "evaluate", str(path), "--task", "platter",
-                        "--jobs", "1"], capture_output=True, text=True)
+                        "--jobs", "1", "--measure", "kinematic"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "platter-01" in r.stdout and "total: " in r.stdout and "/15" in r.stdout
     assert "plans 15/15, does the task 15/15" in r.stdout
     r = subprocess.run([sys.executable, "-m", "study.cli", "evaluate", str(path), "--jobs", "1", "--json",
-                        "--no-progress"], capture_output=True, text=True)
+                        "--no-progress", "--measure", "kinematic"], capture_output=True, text=True)
     doc = json.loads(r.stdout)
     assert doc["task_successes"] == 15 and len(doc["results"]) == 15
-    assert all(row["planned"] is True and row["task_done"] is True for row in doc["results"])
+    assert all(row["planned"] is True and row["task_done"] is True and row["kinematic_done"] is True
+               for row in doc["results"])
+    # 0-based indices beside the 1-based numbers a person reads, and the JSON says which is which
+    assert "count from 1" in doc["keyframe_indexing"]
+    assert all(row["failed_keyframe_number"] is None and row["task_keyframe_number"] is None
+               for row in doc["results"])
     bad = subprocess.run([sys.executable, "-m", "study.cli", "evaluate", str(path), "--task", "juggle"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and "juggle" in bad.stderr and "platter" in bad.stderr

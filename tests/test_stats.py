@@ -246,7 +246,7 @@ def test_chisquare_preference_by_hand():
     assert chi.p_value == pytest.approx(math.exp(-3.7))
     assert chi.effect_size == pytest.approx(math.sqrt(0.74))
     assert chi.details["counts"] == {"GUI": 0, "Kinesthetic": 3, "K-GUI": 7}
-    assert apa.result(chi.to_dict()).startswith("chi2(2, N = 10) = 7.40, p = .025")
+    assert apa.result(chi.to_dict()).startswith("χ²(2, N = 10) = 7.40, p = .025")
     # the w CI ends are the noncentralities (N w^2) putting 7.4 at the upper / lower 2.5 % tail,
     # the upper one capped at sqrt(2), the largest w with 3 options
     lo, hi = chi.ci95

@@ -161,3 +161,18 @@ def test_the_warning_names_the_time_left_in_words():
 
     assert [time_phrase(s) for s in (60, 540.0004, 90, 8, 1, 0.4)] == [
         "1 minute", "9 minutes", "1 minute 30 seconds", "8 seconds", "1 second", "0 seconds"]
+
+
+def test_labels_of_boxes_side_by_side_do_not_overlap():
+    """Issue 22: labels of neighbouring boxes lay on top of each other until unreadable."""
+    from study.teach.boxes import LABEL_CLEAR_M, LABEL_STEP_M, label_spots
+
+    kf = {"rotation": [1.0, 0.0, 0.0, 0.0], "half_extents": [0.04, 0.04, 0.04]}
+    kfs = [dict(kf, center=[0.45 + 0.01 * i, 0.0, 0.12]) for i in range(5)] + [dict(kf, center=[0.45, 0.4, 0.12])]
+    spots = label_spots(kfs, selected=None)
+    for i in range(len(spots)):
+        for j in range(i):
+            a, b = spots[i], spots[j]
+            assert np.linalg.norm(a[:2] - b[:2]) >= LABEL_CLEAR_M or abs(a[2] - b[2]) >= LABEL_STEP_M - 1e-9
+    assert np.allclose(spots[5], [0.45, 0.4, 0.12 + 0.04 + 0.04])  # alone: just above its box
+    assert label_spots(kfs, selected=5)[5][2] > spots[5][2]  # the selected one above its rings

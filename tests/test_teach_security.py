@@ -14,7 +14,10 @@ import sys
 import time
 from pathlib import Path
 
+import msgspec
 import pytest
+
+from study.teach.security import REJECTED, FrameRejections
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -154,3 +157,54 @@ def test_busy_port_or_bad_host_is_found_before_anything_is_written(tmp_path):
     r = _study(tmp_path, "--host", "192.0.2.1")  # TEST-NET: not an address of this machine
     assert r.returncode == 2 and "not one of this machine's" in r.stderr, r.stderr
     assert not (tmp_path / "sessions").exists() or not any((tmp_path / "sessions").iterdir())
+
+
+# -- malformed WebSocket frames (issue 24 item 6): one line each, rate-limited, never a traceback --
+def _nested(depth: int) -> bytes:
+    return b"\x91" * depth + b"\x00"  # msgpack: a one-element array, `depth` deep
+
+
+FRAMES = [b"\xc1\xc1\xc1", b"", _nested(100_000), msgspec.msgpack.encode({"type": "NoSuchMessage"}),
+          msgspec.msgpack.encode({"type": "GuiUpdateFromClient", "uuid": "nope", "updates": {"value": 1}}),
+          msgspec.msgpack.encode({"type": "ViewerCameraMessage"}), msgspec.msgpack.encode([1, 2, 3]),
+          "a text frame"]
+
+
+def _send(port: int, frame) -> None:
+    from websockets.sync.client import connect
+
+    with connect(f"ws://127.0.0.1:{port}/", subprotocols=["viser-v1.1.1"], open_timeout=20,
+                 additional_headers={"Origin": f"http://127.0.0.1:{port}"}) as ws:
+        try:
+            ws.send(frame)
+            ws.recv(timeout=0.5)
+        except Exception:  # the server closed this connection: the frame was refused
+            pass
+
+
+def test_malformed_frames_are_one_line_each_and_no_traceback(live, capfd):
+    port = live.server.get_port()
+    before = REJECTED.total
+    for frame in FRAMES:
+        _send(port, frame)
+    time.sleep(1.0)
+    err = capfd.readouterr().err
+    assert "Traceback" not in err, err
+    refused = [line for line in err.splitlines() if line.startswith("refused:")]
+    assert REJECTED.total - before >= 5  # garbage, empty, too deep, unknown type, text frame at least
+    assert 1 <= len(refused) <= FrameRejections.LIMIT + 1
+    assert any("malformed message from a page client" in line for line in refused)
+    assert http_get(port)[0] == 200  # the page still serves a well-formed client
+
+
+def test_the_rate_limit_says_how_many_were_not_shown():
+    lines = []
+    r = FrameRejections(lines.append)
+    r.WINDOW_S = 0.2
+    for i in range(50):
+        r.note(f"frame {i}")
+    assert lines == [f"refused: frame {i}" for i in range(r.LIMIT)]
+    time.sleep(0.4)  # the window closes: the count is said without another frame
+    assert lines[-1] == f"refused: {50 - r.LIMIT} more malformed page message(s) in the last 0.2 s (not shown one by one)"
+    r.note("late")
+    assert lines[-1] == "refused: late" and r.total == 51 and len(lines) == r.LIMIT + 2

@@ -36,6 +36,10 @@ def register(subparsers) -> None:
     p.add_argument("--figures", metavar="LIST", default="png,pdf,svg",
                    help="figure formats besides PNG, comma-separated (default png,pdf,svg)")
     p.add_argument("--seed", type=int, default=0, help="seed for evaluation and bootstrap (default 0)")
+    p.add_argument("--exclude", action="append", default=[], metavar='ID="REASON"',
+                   help="leave a participant out of the tables and tests, with the reason (repeatable; "
+                        "an exclusions.toml beside the data, ID = \"reason\" per line, works too); "
+                        "the data are kept and the report lists each exclusion")
     options.add_progress(p)
     p.set_defaults(func=run)
 
@@ -60,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
                            robustness=not args.no_robustness, progress=options.show_bar(args),
                            seed=args.seed, protocol=args.protocol, cache_dir=args.cache_dir,
                            use_cache=not args.no_cache, measures=measures,
-                           figure_formats=formats)
+                           figure_formats=formats, exclude=args.exclude)
     except (AnalysisInputError, ProtocolError, FileNotFoundError) as e:
         print(f"study analyze: {e}", file=sys.stderr)
         return 2

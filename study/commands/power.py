@@ -15,7 +15,8 @@ def register(subparsers) -> None:
                     "plan) at each N by simulation: resampling the pilot's participants, and a "
                     "parametric model fitted to them (the preference: multinomial draws and the "
                     "exact enumeration). Writes power.csv (measure, test, n, power, ci_low, ci_high, "
-                    "method), power.png/.pdf/.svg and prints the smallest N reaching the target.")
+                    "method, requested: every N from 2 to the largest asked, the asked ones flagged), "
+                    "power.png/.pdf/.svg and prints the smallest N reaching the target.")
     p.add_argument("pilot", metavar="PILOT", help="a folder of pilot sessions, or a results CSV")
     p.add_argument("--n", default="6,10,20,30", metavar="LIST",
                    help="participant numbers, comma-separated (default 6,10,20,30)")
@@ -32,6 +33,8 @@ def register(subparsers) -> None:
                    help="do not evaluate the pilot's skills (robustness primary tests need it)")
     p.add_argument("--cache-dir", metavar="DIR", default=None, help="robustness cache folder")
     options.add_progress(p)
+    options.add_jobs(p, "processes the power curves are simulated in, one curve each (the result "
+                        "does not depend on it)")
     p.set_defaults(func=run)
 
 
@@ -67,10 +70,12 @@ def run(args: argparse.Namespace) -> int:
             from analysis.robustness import default_cache_dir, evaluate_table
             table = evaluate_table(table, args.cache_dir or default_cache_dir(), progress=options.show_bar(args)).table
         res = power.estimate(table, data.design, ns, n_sims=args.sims, seed=args.seed,
-                             target=args.target, has_column=data.has_column)
+                             target=args.target, has_column=data.has_column, n_jobs=args.jobs)
         try:
             out.mkdir(parents=True, exist_ok=True)
-            res.frame().to_csv(out / "power.csv", index=False)
+            from ckf.file_kinds import write_atomic
+
+            write_atomic(out / "power.csv", res.frame().to_csv(index=False))
             power.figure(res, out, args.target)
         except OSError as e:
             raise AnalysisInputError(f"cannot write into {out}: {e.strerror or e}. Fix: choose "
@@ -83,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
           f"{args.sims} simulations per N and method, seed {args.seed}")
     for (meas, test), g in df.groupby(["measure", "test"], sort=False):
         print(f"{meas} by {test}:")
-        for meth, gm in g.groupby("method", sort=False):
+        for meth, gm in g[g["requested"]].groupby("method", sort=False):
             cells = ", ".join(f"N={r.n}: {r.power:.2f}" + (f" [{r.ci_low:.2f}, {r.ci_high:.2f}]"
                                                               if meth != "exact" else "")
                               for r in gm.itertuples())

@@ -38,5 +38,39 @@ def run(args: argparse.Namespace) -> int:
           f"{time_phrase(proto.teaching_limit_s)} per condition (warning after {time_phrase(proto.warning_s)}), "
           f"surveys: after each condition {', '.join(proto.surveys_after_condition) or 'none'}; "
           f"final {', '.join(proto.surveys_final) or 'none'}")
+    for line in design_lines(proto):
+        print(f"  {line}")
     return 0
 
+
+def design_lines(proto) -> list[str]:
+    """The design, the between factor, the plan and the balance of N, for the check's summary."""
+    from analysis.design import Design
+    from study.schedule import balance, balanced_ns, orders_per_level
+
+    out = []
+    bt = proto.between
+    per = orders_per_level(proto)
+    kind = {"within": "within subjects", "mixed": "mixed (a between-subjects factor, conditions within)",
+            "between": "between subjects (one condition per participant)"}[proto.design_kind]
+    out.append(f"design: {kind}")
+    if bt is not None:
+        levels = "; ".join(f"{lv.id} ({lv.name}): {', '.join(proto.conditions_for(lv.id))}, "
+                           f"{per[lv.id]} order(s)" for lv in bt.levels)
+        how = "recorded by the experimenter (study session --level)" if bt.measured else "assigned, balanced"
+        out.append(f"between-subjects factor '{bt.factor}' ({how}): {levels}")
+    else:
+        out.append(f"condition orders: {per[None]} ({proto.counterbalance_method})")
+    plan = Design.from_protocol(proto).plan_or_default()
+    tests = ", ".join(f"{p.measure} {p.test}" + (f" (alpha {p.alpha:g})" if p.alpha != plan.alpha else "")
+                      for p in plan.primary)
+    out.append(f"analysis plan ({'declared' if plan.declared else 'not declared: the default'}, alpha "
+               f"{plan.alpha:g}): {tests}")
+    if proto.participants is not None:
+        warn = balance(proto, proto.participants)
+        out.append(f"warning: {warn}" if warn else f"participants: {proto.participants}, balanced")
+    else:
+        ns = balanced_ns(proto, 60)[:4]
+        out.append(f"participants: not given; balanced at {', '.join(map(str, ns))}, ..." if ns else
+                   "participants: not given")
+    return out

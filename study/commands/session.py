@@ -35,6 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="interface to listen on (default 127.0.0.1; anything else exposes the pages to the "
                         "network, on purpose; the experimenter's page still needs its token)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted session from its log")
+    p.add_argument("--level", default=None,
+                   help="the participant's level of the protocol's between-subjects factor, when the "
+                        "experimenter records it (e.g. --level expert) instead of the balanced assignment")
     p.add_argument("--terminal", action="store_true", help="use the terminal front end instead of the browser")
     p.add_argument("--render-scale", type=_render_scale, default=None, metavar="S",
                    help="the 3D view's pixels per screen (CSS) pixel (default 0.5: smooth with "
@@ -55,6 +58,10 @@ def _render_scale(text: str) -> float:
 def run(args: argparse.Namespace) -> int:
     from study import runner as R
 
+    if args.resume and args.level:
+        print("error: --level is recorded when a session starts; a resumed session keeps its level. "
+              "Leave --level out with --resume", file=sys.stderr)
+        return 2
     if args.terminal:  # no browser: commands typed at a prompt (stdin)
         from study.terminal import run_session
 
@@ -62,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
             print("note: --port, --experimenter-port and --host are for the browser; the terminal front end "
                   "ignores them", file=sys.stderr)
         return int(run_session(participant=args.participant, protocol=args.protocol, root=args.root,
-                               resume=args.resume))
+                               resume=args.resume, level=args.level))
 
     from study.teach import security
 
@@ -89,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
 
     warm()  # numba loaded before the runner's warm-up thread starts importing the learner and planner
     try:
-        runner = R.Runner(args.protocol, args.participant, root=args.root, resume=args.resume)
+        runner = R.Runner(args.protocol, args.participant, root=args.root, resume=args.resume, level=args.level)
     except (R.SessionExists, R.NothingToResume, ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

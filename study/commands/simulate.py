@@ -26,6 +26,9 @@ def register(subparsers) -> None:
     p.add_argument("--resume", action="store_true",
                    help="continue an interrupted simulation: skip complete sessions, resume interrupted ones")
     p.add_argument("--no-preview", action="store_true", help="teachers never ask the planner for a preview")
+    p.add_argument("--physics", action="store_true",
+                   help="teachers move the task's objects in the physical world while demonstrating, as a "
+                        "person's session does (/world/objects logged; ~4x the CPU of a participant)")
     options.add_progress(p)
     p.add_argument("--wall-delay", type=float, default=0.0, help=argparse.SUPPRESS)  # seconds per action (tests)
     p.set_defaults(func=run)
@@ -110,7 +113,7 @@ def _simulate(args, protocol, out, ids) -> int:
                 resume = True
         try:
             simulate_participant(pid, index, str(out), args.seed, protocol=protocol, resume=resume,
-                                 preview=not args.no_preview, wall_delay=args.wall_delay)
+                                 preview=not args.no_preview, wall_delay=args.wall_delay, physics=args.physics)
         except SessionExists as e:
             print(e, file=sys.stderr)
             return 1

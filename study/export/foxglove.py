@@ -12,6 +12,9 @@ schema. Topics (docs/foxglove.md):
   /demos/keyframes   SceneUpdate      recorded keyframes of the current stage, per demonstration
   /preview/plan      SceneUpdate      the last preview's tool path and its keyframe goals
   /events            Log              one line per session event (everything but /robot/state)
+  /feedback/score    JSON             live feedback (only in logs that have it): training_score,
+                                      planned, total, condition, phase, failing_scenes; plot
+                                      `/feedback/score.training_score` in Foxglove's Plot panel
 
 Every SceneUpdate carries the whole current state of its topic (a delete-all, then the
 entities), so a player that seeks and shows only the last message per topic shows the truth.
@@ -20,7 +23,6 @@ entities), so a player that seeks and shows only the last message per topic show
 from __future__ import annotations
 
 import logging
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -29,15 +31,19 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from study.export.errors import ExportError
-from study.export.timeline import (Box, DemonstrationCleared, KeyframeRecorded, LogLine, PreviewResult,
+from study.export.timeline import (Box, DemonstrationCleared, FeedbackScore, KeyframeRecorded, LogLine, ObjectPoses, PreviewResult,
                                    RobotState, SessionTimeline, SkillSnapshot, StageEntered)
 
 WORLD = "world"
 #: The sdk logger that reports a failed message write (e.g. a full disk).
 SINK_LOGGER = "foxglove.log_sink_set"
 TOPICS = ("/robot/model", "/robot/transforms", "/scene/world", "/skill/boxes", "/demos/keyframes",
-          "/preview/plan", "/preview/robot", "/preview/transforms", "/events")
-TRANSFORM_TOPICS = ("/robot/transforms", "/preview/transforms")
+          "/preview/plan", "/preview/robot", "/preview/transforms", "/events", "/world/objects", "/world/balls",
+          "/preview/objects")
+TRANSFORM_TOPICS = ("/robot/transforms", "/preview/transforms", "/world/objects")
+BALL_PREFIX = "ball_"
+BALL_RADIUS = 0.005  # ckf.goals.pour.BALL_RADIUS (the export of a log needs no physics)
+BALL_RGBA = (0.25, 0.45, 0.95, 1.0)
 PREVIEW_ALPHA = 0.35
 #: The preview's arm stays this long at the plan's last pose, then disappears.
 PREVIEW_HOLD_S = 1.0
@@ -179,8 +185,24 @@ def robot_model(geom, ns: int, root: str = "robot", alpha: float | None = None):
     return scene_update(ns, ents)
 
 
+def object_primitives(o, position=(0.0, 0.0, 0.0), quat_wxyz=(1.0, 0.0, 0.0, 0.0), alpha: float | None = None) -> dict:
+    """A task object's shape (`ckf.tasks.SceneObject`) at a pose."""
+    fm = _fx()
+    if o.kind == "box":
+        return {"cubes": [fm.CubePrimitive(pose=pose(position, quat_wxyz), size=_vec3(2 * np.asarray(o.size)),
+                                           color=color(o.rgba, alpha))]}
+    r, half = float(o.size[0]), float(o.size[1])
+    return {"cylinders": [fm.CylinderPrimitive(pose=pose(position, quat_wxyz), size=_vec3((2 * r, 2 * r, 2 * half)),
+                                               bottom_scale=1.0, top_scale=1.0, color=color(o.rgba, alpha))]}
+
+
+def object_frame(name: str) -> str:
+    return f"object/{name}"
+
+
 def world_scene(geom, task: str | None, ns: int):
-    """The fixed world (table, floor) and the task's objects."""
+    """The fixed world (table, floor) and the task's objects, each in its own frame `object/<name>`
+    (posed by `/world/objects`: the task's start, then the physics' poses as logged)."""
     from ckf.tasks import UnknownTaskError, get_task
 
     fixed: dict[str, list] = {}
@@ -192,22 +214,48 @@ def world_scene(geom, task: str | None, ns: int):
             spec = get_task(task)
         except UnknownTaskError:
             spec = None
-        fm = _fx()
         for o in spec.objects if spec is not None else ():
-            if o.kind == "box":
-                prims = {"cubes": [fm.CubePrimitive(pose=pose(o.pos, o.quat), size=_vec3(2 * np.asarray(o.size)),
-                                                    color=color(o.rgba))]}
-            else:
-                r, half = float(o.size[0]), float(o.size[1])
-                prims = {"cylinders": [fm.CylinderPrimitive(pose=pose(o.pos, o.quat),
-                                                            size=_vec3((2 * r, 2 * r, 2 * half)), bottom_scale=1.0,
-                                                            top_scale=1.0, color=color(o.rgba))]}
-            ents.append(entity(ns, f"object/{o.name}", metadata={"task": task, "object": o.name}, **prims))
+            ents.append(entity(ns, f"object/{o.name}", object_frame(o.name), frame_locked=True,
+                               metadata={"task": task, "object": o.name}, **object_primitives(o)))
+    return scene_update(ns, ents)
+
+
+def object_transforms(ns: int, poses):
+    """`world` -> `object/<name>` for each (name, pos, quat wxyz)."""
+    fm = _fx()
+    return fm.FrameTransforms(transforms=[
+        fm.FrameTransform(timestamp=timestamp(ns), parent_frame_id=WORLD, child_frame_id=object_frame(n),
+                          translation=_vec3(p), rotation=fm.Quaternion(w=float(q[0]), x=float(q[1]), y=float(q[2]), z=float(q[3])))
+        for n, p, q in poses])
+
+
+def balls_scene(ns: int, balls: dict, eid: str = "balls", alpha: float | None = None):
+    """The pour cup's balls (name -> position) as spheres, in the world frame."""
+    fm = _fx()
+    d = 2 * BALL_RADIUS
+    spheres = [fm.SpherePrimitive(pose=pose(balls[n]), size=_vec3((d, d, d)), color=color(BALL_RGBA, alpha))
+               for n in sorted(balls)]
+    return scene_update(ns, [entity(ns, eid, spheres=spheres)] if spheres else [])
+
+
+def preview_objects_scene(ns: int, spec, frame: dict, alpha: float = PREVIEW_ALPHA):
+    """A preview's objects at one frame of its execution (name -> (pos, quat)): the task's moving
+    objects and the balls, translucent like the preview's arm."""
+    by_name = {o.name: o for o in spec.objects} if spec is not None else {}
+    ents, balls = [], {}
+    for n, (p, q) in frame.items():
+        if n.startswith(BALL_PREFIX):
+            balls[n] = p
+        elif n in by_name:
+            ents.append(entity(ns, f"preview_object/{n}", **object_primitives(by_name[n], p, q, alpha)))
+    if balls:
+        ents += list(balls_scene(ns, balls, "preview_balls", alpha).entities)
     return scene_update(ns, ents)
 
 
 def skill_boxes(boxes: tuple[Box, ...], ns: int, stage: str):
-    """Each c-keyframe: its box (blue open hand, orange closed), the hand's axes at its centre, a label."""
+    """Each c-keyframe: its box (blue open hand, orange closed), the hand's axes at its centre (one set per
+    orientation: a c-keyframe may have several), a label."""
     fm = _fx()
     ents = []
     for i, b in enumerate(boxes):
@@ -216,7 +264,8 @@ def skill_boxes(boxes: tuple[Box, ...], ns: int, stage: str):
                                 color=color(rgba, BOX_ALPHA))
         label = fm.TextPrimitive(pose=pose(np.asarray(b.center) + [0, 0, b.half_extents[2] + 0.02]), billboard=True,
                                  font_size=14.0, scale_invariant=True, color=color(rgba), text=f"{i + 1} ({b.hand})")
-        ents.append(entity(ns, f"ckf/{i}", cubes=[cube], arrows=axis_arrows(b.center, b.orientation, ARROW_LEN, 0.006),
+        arrows = [a for o in b.all_orientations for a in axis_arrows(b.center, o, ARROW_LEN, 0.006)]
+        ents.append(entity(ns, f"ckf/{i}", cubes=[cube], arrows=arrows,
                            texts=[label], metadata={"stage": stage, "index": i, "hand": b.hand}))
     return scene_update(ns, ents)
 
@@ -277,6 +326,24 @@ def log_line(r: LogLine):
 
 
 # -- the export -------------------------------------------------------------------------------
+#: the JSON schema of /feedback/score (a plain JSON topic: Foxglove's Plot panel plots its numbers)
+FEEDBACK_TOPIC = "/feedback/score"
+FEEDBACK_SCHEMA = {
+    "title": "study.FeedbackScore", "type": "object",
+    "properties": {
+        "training_score": {"type": "integer", "description": "practice scenes where the skill plans and does the task"},
+        "planned": {"type": "integer", "description": "practice scenes where the skill plans"},
+        "total": {"type": "integer", "description": "practice scenes of the task"},
+        "condition": {"type": ["string", "null"]}, "phase": {"type": ["string", "null"]},
+        "failing_scenes": {"type": "array", "items": {"type": "string"},
+                           "description": "names of the practice scenes where the skill does not work"}}}
+
+
+def feedback_message(r: FeedbackScore) -> dict:
+    return {"training_score": r.n_ok, "planned": r.n_planned, "total": r.n_total, "condition": r.condition,
+            "phase": r.phase, "failing_scenes": list(r.failing)}
+
+
 def _scene_for(tasks: list[str]):
     from ckf.scenes import build_scene
     from study.replay.geometry import SceneGeometry
@@ -295,8 +362,13 @@ def check_output(out: Path, overwrite: bool) -> None:
         raise ExportError(f"{out}: is a folder. Fix: give a file name, e.g. {out / 'session.foxglove.mcap'}")
     if not out.parent.is_dir():
         raise ExportError(f"{out.parent}: no such folder for the export. Fix: create it or choose another OUT path")
-    if out.exists() and not overwrite:
+    from ckf.file_kinds import refusal
+
+    why = refusal(out, overwrite)  # a device node, FIFO, socket or symlink: never, not with --overwrite
+    if why == "exists":
         raise ExportError(f"{out}: exists; nothing was changed. Fix: choose another OUT path, or pass --overwrite")
+    if why is not None:
+        raise ExportError(why)
     from study.log import SEGMENT_RE
 
     if SEGMENT_RE.match(out.name):
@@ -346,7 +418,9 @@ def export_foxglove(timeline: SessionTimeline, out: str | Path, *, overwrite: bo
     out = Path(out)
     check_output(out, overwrite)
     scene, geom = _scene_for(timeline.tasks)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.tmp")
+    from ckf.file_kinds import OutputRefused, replace_checked, temporary_beside
+
+    tmp = temporary_beside(out)  # created here, exclusively: the writer never opens a file it did not make
     result = ExportResult(str(out), {t: 0 for t in TOPICS})
     ctx = foxglove.Context()
     failures = _SinkFailures()
@@ -356,7 +430,10 @@ def export_foxglove(timeline: SessionTimeline, out: str | Path, *, overwrite: bo
         _write(timeline, scene, geom, ctx, writer, result, failures, progress)
         writer.close()
         failures.check()
-        tmp.replace(out)
+        try:
+            replace_checked(tmp, out, overwrite)  # checked again: the path may have changed meanwhile
+        except OutputRefused as e:
+            raise ExportError(str(e)) from None
     except BaseException as e:
         try:
             writer.close()
@@ -393,8 +470,11 @@ def _write(timeline: SessionTimeline, scene, geom, ctx, writer, result: ExportRe
               else SceneUpdateChannel)(t, context=ctx) for t in TOPICS}
 
     def put(topic: str, msg, ns: int) -> None:
+        if topic not in ch:     # a topic only some logs have (live feedback): made when first used
+            from foxglove import Channel
+            ch[topic] = Channel(topic, schema=FEEDBACK_SCHEMA, message_encoding="json", context=ctx)
         ch[topic].log(msg, log_time=ns)
-        result.messages[topic] += 1
+        result.messages[topic] = result.messages.get(topic, 0) + 1
 
     # the preview arm: (ns, seq, topic, make-message) queued ahead and written when the records reach ns
     pending: list = []
@@ -414,10 +494,51 @@ def _write(timeline: SessionTimeline, scene, geom, ctx, writer, result: ExportRe
         if pending or result.messages["/preview/robot"]:
             pending.clear()  # a new preview or stage ends the previous animation now
             put("/preview/robot", scene_update(ns, []), ns)
+            if result.messages["/preview/objects"]:
+                put("/preview/objects", scene_update(ns, []), ns)
+
+    specs: dict = {}
+    stage_task: dict[str, str] = {}
+
+    def spec_of(stage: str):
+        """The task spec of a stage (None for an unknown task)."""
+        from ckf.tasks import UnknownTaskError, get_task
+
+        task = stage_task.get(stage)
+        if task not in specs:
+            try:
+                specs[task] = get_task(task)
+            except (UnknownTaskError, TypeError):
+                specs[task] = None
+        return specs[task]
+
+    def by_task_name(r) -> set:
+        """The task's objects that the preview's world moves (those with a start pose in it)."""
+        sp = spec_of(r.stage)
+        return {o.name for o in sp.objects} if sp is not None else set()
+
+    balls: dict[str, tuple] = {}
+
+    def play_preview_objects(r: PreviewResult, ns: int) -> None:
+        """The execution's objects at each of its frames, with the preview's arm."""
+        if not (r.objects or r.object_start) or not r.times:
+            return
+        start = {n: (p, q) for n, p, q in r.object_start}
+        moving = {n for n, _ in r.objects}
+        shown = {n: v for n, v in start.items() if n in moving or n in by_task_name(r)}
+        for i, t in enumerate(r.times):
+            frame = dict(shown)
+            for n, a in r.objects:
+                frame[n] = (a[i, :3], a[i, 3:])
+            queue(ns + int(round(t * 1e9)), "/preview/objects",
+                  lambda n, frame=frame: preview_objects_scene(n, spec_of(r.stage), frame))
+        gone = ns + int(round((r.times[-1] + PREVIEW_HOLD_S) * 1e9))
+        queue(gone, "/preview/objects", lambda n: scene_update(n, []))
 
     def play_preview(r: PreviewResult, ns: int) -> None:
         if not r.qpos:
             return
+        play_preview_objects(r, ns)
         ppos, pquat = geom.body_poses(scene.kin, np.array(r.qpos), list(r.hands) or None)
         if not ghost_model:
             ghost_model.append(robot_model(geom, ns, root="preview", alpha=PREVIEW_ALPHA))
@@ -452,10 +573,29 @@ def _write(timeline: SessionTimeline, scene, geom, ctx, writer, result: ExportRe
             ri += 1
         elif isinstance(r, LogLine):
             put("/events", log_line(r), ns)
+        elif isinstance(r, FeedbackScore):
+            put(FEEDBACK_TOPIC, feedback_message(r), ns)
         elif isinstance(r, StageEntered):
             demos = {}
             end_preview(ns)
+            stage_task[r.key] = r.task
             put("/scene/world", world_scene(geom, r.task, ns), ns)
+            sp = spec_of(r.key)
+            if sp is not None:
+                put("/world/objects", object_transforms(ns, [(o.name, o.pos, o.quat) for o in sp.objects]), ns)
+            if balls:
+                balls.clear()
+                put("/world/balls", scene_update(ns, []), ns)
+        elif isinstance(r, ObjectPoses):
+            if r.reset and balls:
+                balls.clear()
+            named = [(n, p, q) for n, p, q in r.poses if not n.startswith(BALL_PREFIX)]
+            if named:
+                put("/world/objects", object_transforms(ns, named), ns)
+            moved = {n: p for n, p, _ in r.poses if n.startswith(BALL_PREFIX)}
+            if moved:
+                balls.update(moved)
+                put("/world/balls", balls_scene(ns, balls), ns)
             put("/skill/boxes", scene_update(ns, []), ns)
             put("/demos/keyframes", scene_update(ns, []), ns)
             put("/preview/plan", scene_update(ns, []), ns)

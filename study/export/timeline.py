@@ -34,6 +34,12 @@ class Box:
     half_extents: tuple[float, float, float]
     orientation: tuple[float, float, float, float]
     hand: str
+    #: every hand orientation, the first `orientation` (issue 27: a c-keyframe may have several)
+    orientations: tuple = ()
+
+    @property
+    def all_orientations(self) -> tuple:
+        return self.orientations or (self.orientation,)
 
 
 @dataclass(frozen=True)
@@ -100,6 +106,21 @@ class PreviewResult(Record):
     goals: tuple[PreviewGoal, ...]
     times: tuple[float, ...] = ()  # seconds of the trajectory, one per qpos row (from 0)
     hands: tuple[str, ...] = ()  # the hand ("open"/"closed") at each trajectory sample
+    #: the plan's execution in the physics (`/preview` execution), when logged: the qpos/times/hands
+    #: above are then the executed arm's, and these the objects at each time: start poses of every
+    #: object, and (name, (frames, 7) array of x, y, z, qw, qx, qy, qz) of those that moved
+    object_start: tuple[tuple[str, tuple, tuple], ...] = ()
+    objects: tuple[tuple[str, Any], ...] = ()
+    summary: str = ""  # what happened, in words (the execution's)
+
+
+@dataclass(frozen=True)
+class ObjectPoses(Record):
+    """`/world/objects`: the poses of objects (all of them on a reset, else those that moved)."""
+
+    stage: str
+    reset: bool
+    poses: tuple[tuple[str, tuple[float, float, float], tuple[float, float, float, float]], ...]
 
 
 @dataclass(frozen=True)
@@ -109,6 +130,18 @@ class LogLine(Record):
     channel: str
     level: str
     text: str
+
+
+@dataclass(frozen=True)
+class FeedbackScore(Record):
+    """A live-feedback result (a /feedback "result"): the training score and the failing scenes."""
+
+    condition: str | None
+    phase: str | None
+    n_ok: int | None
+    n_planned: int | None
+    n_total: int | None
+    failing: tuple[str, ...] = ()      # names of the practice scenes where the skill does not work
 
 
 @dataclass
@@ -155,8 +188,11 @@ def _box(d: Any) -> Box | None:
     c, h = _vec(d.get("center"), 3), _vec(d.get("half_extents"), 3)
     if c is None or h is None:
         return None
-    return Box(c, _quat(d.get("rotation")), tuple(abs(v) for v in h), _quat(d.get("orientation")),
-               "closed" if d.get("hand") == "closed" else "open")
+    o = _quat(d.get("orientation"))
+    more = d.get("orientations")
+    os_ = tuple(_quat(q) for q in more) if isinstance(more, list) and len(more) > 1 else ()
+    return Box(c, _quat(d.get("rotation")), tuple(abs(v) for v in h), os_[0] if os_ else o,
+               "closed" if d.get("hand") == "closed" else "open", os_)
 
 
 def _brief(r) -> str:
@@ -311,8 +347,19 @@ def read_timeline(path: str | Path) -> SessionTimeline:
             if q is not None:
                 tl.records.append(RobotState(t, ns, q, r.hand if r.hand in ("open", "closed") else None))
             continue
+        if isinstance(r, R.WorldObjectsRecord):  # like robot states: poses, not events
+            if isinstance(r.objects, dict) and st is not None:
+                poses = tuple((str(n), _vec(p.get("pos"), 3), _quat(p.get("quat"))) for n, p in r.objects.items()
+                              if isinstance(p, dict) and _vec(p.get("pos"), 3) is not None)
+                tl.records.append(ObjectPoses(t, ns, st, r.event == "reset", poses))
+            continue
         text, level = _text(r)
         tl.records.append(LogLine(t, ns, _channel(r), level, text))
+        if isinstance(r, R.FeedbackRecord) and r.event == "result":
+            scenes = r.scenes if isinstance(r.scenes, list) else []
+            tl.records.append(FeedbackScore(
+                t, ns, r.condition, r.phase, r.n_ok, r.n_planned, r.n_total,
+                tuple(str(sc.get("environment")) for sc in scenes if isinstance(sc, dict) and not sc.get("task_done"))))
         if st is None:
             continue
         if isinstance(r, R.SkillRecord):
@@ -360,7 +407,39 @@ def read_timeline(path: str | Path) -> SessionTimeline:
                     goals.append(PreviewGoal(o["index"], _vec(o.get("goal_position"), 3), good,
                                              good or (isinstance(fk, int) and o["index"] == fk),
                                              str(o.get("reason") or "")))
+            ex = _execution(r.execution)
+            if ex is not None:  # what the page played: the executed arm, and the objects with it
+                q, times, hands = ex["qpos"], ex["times"], ex["hands"]
             tl.records.append(PreviewResult(t, ns, st, bool(plan.get("success")),
                                             tuple(tuple(float(v) for v in row) for row in q), tuple(goals),
-                                            tuple(float(x) for x in times), tuple(hands)))
+                                            tuple(float(x) for x in times), tuple(hands),
+                                            ex["start"] if ex else (), ex["objects"] if ex else (),
+                                            ex["summary"] if ex else ""))
     return tl
+
+
+def _execution(ex: Any) -> dict | None:
+    """A /preview result's `execution` as arrays, or None when it has no usable timeline."""
+    if not isinstance(ex, dict):
+        return None
+    try:
+        times = np.asarray(ex.get("times") or [], dtype=float).reshape(-1)
+        q = np.asarray(ex.get("qpos") or [], dtype=float).reshape(-1, 6)
+    except (TypeError, ValueError):
+        return None
+    if len(times) < 2 or len(times) != len(q) or not (np.all(np.isfinite(times)) and np.all(np.isfinite(q))):
+        return None
+    hands = [h if h in ("open", "closed") else "open" for h in (ex.get("hand") or [])]
+    hands = (hands + ["open"] * len(times))[:len(times)]
+    objects = []
+    for name, rows in (ex.get("objects") or {}).items():
+        try:
+            a = np.asarray(rows, dtype=float).reshape(-1, 7)
+        except (TypeError, ValueError):
+            continue
+        if len(a) == len(times) and np.all(np.isfinite(a)):
+            objects.append((str(name), a))
+    start = tuple((str(n), _vec(p.get("pos"), 3), _quat(p.get("quat"))) for n, p in (ex.get("start") or {}).items()
+                  if isinstance(p, dict) and _vec(p.get("pos"), 3) is not None)
+    return {"times": times - times[0], "qpos": q, "hands": hands, "objects": tuple(objects), "start": start,
+            "summary": str(ex.get("summary") or "")}

@@ -18,7 +18,8 @@ from typing import Any, Iterator
 
 from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
-from mcap.records import Attachment, Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema, Statistics
+from mcap.records import (Attachment, Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Message, Metadata, Schema,
+                          Statistics)
 from mcap.stream_reader import breakup_chunk
 
 from study.log.errors import LogReadError
@@ -46,17 +47,56 @@ class SegmentReport:
     bad_messages: int = 0  # messages whose JSON or channel was unreadable
     bad_reasons: list = dataclasses.field(default_factory=list)  # why, the first few
     last_t_mono: float | None = None
+    # what the file says it holds, checked against what was read (docs/log-format.md, "Integrity")
+    missing: dict = dataclasses.field(default_factory=dict)   # channel -> messages the summary lists, not read
+    doubled: dict = dataclasses.field(default_factory=dict)   # channel -> messages read twice (dropped)
+    missing_chunks: int = 0      # chunks the summary's chunk index lists that the file no longer holds
+    doubled_chunks: int = 0      # chunks found twice (the copy's messages dropped)
+    unindexed_chunks: int = 0    # chunks the summary's chunk index does not list
+    sequence_gaps: int = 0       # messages missing by their sequence numbers (no summary to name channels)
+    copy_of: str | None = None   # this file repeats the segment `copy_of` (same session id and segment)
+    identity: str | None = None  # session id + segment index (in older logs: a hash of all its messages)
+
+    @property
+    def integrity_ok(self) -> bool:
+        return not (self.missing or self.doubled or self.missing_chunks or self.doubled_chunks
+                    or self.unindexed_chunks or self.sequence_gaps or self.copy_of)
 
     @property
     def ok(self) -> bool:
-        return self.complete and not self.errors and not self.bad_messages
+        return self.complete and not self.errors and not self.bad_messages and self.integrity_ok
+
+    def integrity(self) -> list[str]:
+        """What the file says it holds and the reader did not find once (empty when all agrees)."""
+        out = []
+        if self.copy_of:
+            how = ("the same messages" if (self.identity or "").startswith("content:")
+                   else "the same session id and segment number")
+            out.append(f"a copy of {Path(self.copy_of).name} ({how}): the {sum(self.doubled.values())} message(s) "
+                       f"it repeats were read once, from {Path(self.copy_of).name}"
+                       + (f"; {self.messages} it adds were kept" if self.messages else ""))
+        if self.missing_chunks:
+            out.append(f"{self.missing_chunks} chunk(s) the file's index lists are missing")
+        if self.doubled_chunks:
+            out.append(f"{self.doubled_chunks} chunk(s) appear twice (read once)")
+        if self.unindexed_chunks:
+            out.append(f"{self.unindexed_chunks} chunk(s) are not in the file's index")
+        if self.missing:
+            out.append(f"{sum(self.missing.values())} of the {self.expected_messages} messages the summary lists "
+                       "are missing (lost): " + _per_channel(self.missing))
+        if self.doubled and not self.copy_of:
+            out.append(f"{sum(self.doubled.values())} message(s) doubled (counted once): " + _per_channel(self.doubled))
+        if self.sequence_gaps:
+            out.append(f"{self.sequence_gaps} message(s) missing by their sequence numbers (channels unknown: "
+                       "the file has no summary)")
+        return out
 
     def describe(self) -> str:
         name = Path(self.path).name
         if self.ok:
             return f"{name}: complete, {self.messages} messages"
         parts = [f"{name}: recovered {self.messages} messages"
-                 + (f" (up to t_mono {self.last_t_mono:.1f} s)" if self.last_t_mono is not None else "")]
+                 + (f" (up to t_mono {self.last_t_mono:.1f} s)" if self.last_t_mono is not None and self.messages else "")]
         if self.truncated:
             parts.append("the file ends mid-record (killed or cut while writing): the unflushed tail, "
                          "at most the last second before the interruption, is lost")
@@ -65,9 +105,7 @@ class SegmentReport:
                          + ", ".join(f"bytes {a}-{b}" for a, b in self.damaged_regions))
         if self.bytes_lost:
             parts.append(f"{self.bytes_lost} of {self.bytes_total} bytes unreadable")
-        if self.expected_messages is not None and self.expected_messages != self.messages:
-            parts.append(f"the summary lists {self.expected_messages} messages: "
-                         f"{self.expected_messages - self.messages} lost")
+        parts += self.integrity()
         if self.bad_messages:
             parts.append(f"{self.bad_messages} unreadable message(s) dropped"
                          + (f" ({'; '.join(self.bad_reasons)})" if self.bad_reasons else ""))
@@ -110,10 +148,17 @@ class SessionLog:
         return "\n".join(lines)
 
 
+def _per_channel(counts: dict) -> str:
+    return ", ".join(f"{n} on {ch}" for ch, n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
+
+
 _VALID_OPCODES = {int(o) for o in Opcode}
 _RECORD_TYPES = {Opcode.CHUNK: Chunk, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel,
                  Opcode.METADATA: Metadata, Opcode.STATISTICS: Statistics, Opcode.FOOTER: Footer,
-                 Opcode.DATA_END: DataEnd, Opcode.ATTACHMENT: Attachment}
+                 Opcode.DATA_END: DataEnd, Opcode.ATTACHMENT: Attachment, Opcode.CHUNK_INDEX: ChunkIndex,
+                 Opcode.HEADER: Header}
+#: yielded by `_records` after the last record of a chunk
+END_OF_CHUNK = object()
 
 
 def _parse_record(opcode: int, body: bytes):
@@ -172,7 +217,9 @@ def _records(data: bytes, report: SegmentReport) -> Iterator[Any]:
                 report.bytes_lost += pos - start_damage
                 start_damage, runs_past_end = None, False
             if inner is not None:
+                yield rec
                 yield from inner
+                yield END_OF_CHUNK
             elif rec is not None:
                 yield rec
             if isinstance(rec, Footer):
@@ -259,19 +306,79 @@ def read_segment(path: str | Path) -> tuple[list, SegmentReport, list]:
 
 def read_segment_full(path: str | Path) -> tuple[list, SegmentReport, list, list]:
     """read_segment plus the file's attachments [(name, media_type, bytes)]."""
-    path = Path(path)
+    seg = _read_checked(Path(path))
+    return seg.messages, seg.report, seg.metadata, seg.attachments
+
+
+@dataclasses.dataclass
+class _Segment:
+    """One file as read: its messages with their MCAP sequence numbers, the report, metadata, attachments."""
+
+    messages: list
+    sequences: list
+    report: SegmentReport
+    metadata: list
+    attachments: list
+
+
+def _chunk_key(chunk: Chunk) -> tuple:
+    return (chunk.message_start_time, chunk.message_end_time, chunk.uncompressed_size, len(chunk.data))
+
+
+def _index_key(ci: ChunkIndex) -> tuple:
+    return (ci.message_start_time, ci.message_end_time, ci.uncompressed_size, ci.compressed_size)
+
+
+def _read_checked(path: Path) -> _Segment:
+    """Read one file and check what was read against what it says it holds.
+
+    A chunk read a second time (same bytes) and a message whose sequence number was read before are
+    dropped and counted as doubled; the summary's per-channel message counts and chunk index say what
+    is missing; without a summary (a killed writer), gaps in our writer's sequence numbers 1, 2, 3, ...
+    do. Sequence numbers are trusted only in files our writer (or repair) wrote: other writers may
+    number per channel, or not at all."""
+    import hashlib
+
     data = _read_bytes(path)
     report = SegmentReport(str(path), bytes_total=len(data))
-    channels: dict[int, str] = {}
-    messages, metadata, attachments = [], [], []
+    seg = _Segment([], [], report, [], [])
     if not data:
         report.truncated = True
         report.errors.append("empty file")
-        return messages, report, metadata, attachments
+        return seg
+    channels: dict[int, str] = {}
+    read_count: dict[int, int] = {}
+    doubled: dict[int, int] = {}
+    seen_chunks: set = set()
+    chunk_keys: list = []
+    chunk_index: list = []
+    seen_seq: set = set()
+    stats: Statistics | None = None
+    library = ""
+    skipping = False  # inside a chunk read before
+    content = hashlib.sha256()  # of every message kept: an older log's segment identity
     for rec in _records(data, report):
-        if isinstance(rec, Channel):
+        if rec is END_OF_CHUNK:
+            skipping = False
+        elif isinstance(rec, Chunk):
+            key = (_chunk_key(rec), rec.uncompressed_crc, hashlib.sha1(rec.data).digest())
+            chunk_keys.append(_chunk_key(rec))
+            if key in seen_chunks:
+                report.doubled_chunks += 1
+                skipping = True
+            seen_chunks.add(key)
+        elif isinstance(rec, Channel):
             channels[rec.id] = rec.topic
         elif isinstance(rec, Message):
+            numbered = rec.sequence > 0 and library.startswith(LIBRARY_PREFIX)  # ours: 1, 2, 3, ... a segment
+            if skipping or (numbered and rec.sequence in seen_seq):
+                doubled[rec.channel_id] = doubled.get(rec.channel_id, 0) + 1
+                continue
+            if numbered:
+                seen_seq.add(rec.sequence)
+            read_count[rec.channel_id] = read_count.get(rec.channel_id, 0) + 1
+            content.update(struct.pack("<HQI", rec.channel_id, rec.sequence, len(rec.data)))
+            content.update(rec.data)
             topic = channels.get(rec.channel_id)
             if topic is None and 1 <= rec.channel_id <= len(CHANNELS):
                 topic = CHANNELS[rec.channel_id - 1]  # our writer registers channels in this order
@@ -282,18 +389,60 @@ def read_segment_full(path: str | Path) -> tuple[list, SegmentReport, list, list
                 if len(report.bad_reasons) < 3 and why not in report.bad_reasons:
                     report.bad_reasons.append(why)
                 continue
-            messages.append((topic, msg))
+            seg.messages.append((topic, msg))
+            seg.sequences.append(rec.sequence)
             t = msg.get("t_mono")
             if isinstance(t, (int, float)) and not isinstance(t, bool):
                 report.last_t_mono = float(t)
         elif isinstance(rec, Metadata):
-            metadata.append((rec.name, dict(rec.metadata)))
+            seg.metadata.append((rec.name, dict(rec.metadata)))
         elif isinstance(rec, Attachment):
-            attachments.append((rec.name, rec.media_type, bytes(rec.data)))
+            seg.attachments.append((rec.name, rec.media_type, bytes(rec.data)))
         elif isinstance(rec, Statistics):
+            stats = rec
             report.expected_messages = rec.message_count
-    report.messages = len(messages)
-    return messages, report, metadata, attachments
+        elif isinstance(rec, ChunkIndex):
+            chunk_index.append(_index_key(rec))
+        elif isinstance(rec, Header):
+            library = rec.library
+    report.messages = len(seg.messages)
+
+    def topic_of(cid: int) -> str:
+        return channels.get(cid) or f"channel {cid}"
+
+    for cid, n in doubled.items():
+        report.doubled[topic_of(cid)] = report.doubled.get(topic_of(cid), 0) + n
+    if stats is not None:
+        for cid in set(stats.channel_message_counts) | set(read_count):
+            want, got = stats.channel_message_counts.get(cid, 0), read_count.get(cid, 0)
+            if want > got:
+                report.missing[topic_of(cid)] = want - got
+            elif got > want:  # more than the file says it holds, beyond the exact copies dropped above
+                report.doubled[topic_of(cid)] = report.doubled.get(topic_of(cid), 0) + got - want
+    if chunk_index:
+        listed: dict = {}
+        for k in chunk_index:
+            listed[k] = listed.get(k, 0) + 1
+        found: dict = {}
+        for k in chunk_keys:
+            found[k] = found.get(k, 0) + 1
+        report.missing_chunks = sum(max(0, n - found.get(k, 0)) for k, n in listed.items())
+        report.unindexed_chunks = sum(max(0, n - listed.get(k, 0)) for k, n in found.items()) - report.doubled_chunks
+        report.unindexed_chunks = max(0, report.unindexed_chunks)
+    if stats is None and library.startswith(LIBRARY_PREFIX) and seen_seq:
+        # our writers number a segment's messages 1, 2, 3, ...: a gap before the last one read is lost data
+        report.sequence_gaps = max(seen_seq) - len(seen_seq)
+    meta = dict(seg.metadata)
+    segment_meta = meta.get("segment", {})
+    if segment_meta.get("session_id"):
+        report.identity = f"{segment_meta['session_id']}/{segment_meta.get('index', '')}"
+    elif read_count:  # no session id (logs before it): only an exact copy is recognised
+        report.identity = f"content:{content.hexdigest()[:32]}"
+    return seg
+
+
+#: `library` in the MCAP header of the files our writer and `repair` write
+LIBRARY_PREFIX = "ckf-study"
 
 
 def session_files(path: str | Path) -> list[Path]:
@@ -310,15 +459,38 @@ def session_files(path: str | Path) -> list[Path]:
 
 
 def read_session(path: str | Path) -> SessionLog:
-    """Read a participant folder (all segments in order) or one MCAP file, salvaging damage."""
+    """Read a participant folder (all segments in order) or one MCAP file, salvaging damage.
+
+    Segments are known by their content (session id + segment number; in older logs, all their
+    messages): a file that repeats an earlier segment is reported as a copy, and only its messages
+    the earlier one lacks (by sequence number) are added."""
     files = session_files(path)
     log = SessionLog(str(path), [], [])
+    by_identity: dict[str, tuple[str, set]] = {}
     for f in files:
-        msgs, rep, meta, att = read_segment_full(f)
+        seg = _read_checked(f)
+        rep = seg.report
+        msgs = seg.messages
+        earlier = by_identity.get(rep.identity) if rep.identity else None
+        if earlier is not None:
+            rep.copy_of, seen = earlier
+            # only messages numbered and new are added (a copy whose writer numbers nothing adds nothing)
+            keep = [i for i, q in enumerate(seg.sequences) if q > 0 and q not in seen]
+            dropped: dict[str, int] = {}
+            for i in set(range(len(msgs))) - set(keep):
+                dropped[msgs[i][0]] = dropped.get(msgs[i][0], 0) + 1
+            for ch, n in dropped.items():
+                rep.doubled[ch] = rep.doubled.get(ch, 0) + n
+            seen.update(seg.sequences[i] for i in keep)
+            msgs = [msgs[i] for i in keep]
+            rep.messages = len(msgs)
+        else:
+            if rep.identity:
+                by_identity[rep.identity] = (str(f), set(seg.sequences))
+            log.metadata.extend(seg.metadata)
+            log.attachments.extend(seg.attachments)
         log.messages.extend(msgs)
         log.segments.append(rep)
-        log.metadata.extend(meta)
-        log.attachments.extend(att)
     for i, (ch, m) in enumerate(log.messages):
         miss = missing_fields(ch, m)
         if miss:
@@ -334,6 +506,7 @@ class SegmentEnds:
     start: dict | None = None       # the first /session message of the first segment
     clock: dict | None = None       # the "clock" metadata of the first segment
     ended: bool | None = None       # the last segment's last chunk holds the session's end (None: unknown)
+    session_id: str | None = None   # the "segment" metadata's session id of the first segment
     records_read: int = 0           # MCAP records decoded to find these: O(1) per session
 
 
@@ -378,6 +551,8 @@ def _head(path: Path, ends: SegmentEnds) -> None:
             channels[rec.id] = rec.topic
         elif isinstance(rec, Metadata) and rec.name == "clock":
             ends.clock = dict(rec.metadata)
+        elif isinstance(rec, Metadata) and rec.name == "segment" and rec.metadata.get("session_id"):
+            ends.session_id = str(rec.metadata["session_id"])
         elif isinstance(rec, Message):
             topic = channels.get(rec.channel_id)
             msg, _ = decode_json(rec.data)
@@ -428,6 +603,16 @@ def read_ends(path: str | Path) -> SegmentEnds:
     _head(files[0], ends)
     _tail_ended(files[-1], ends)
     return ends
+
+
+def recorded_session_id(folder: str | Path, before: Path | None = None) -> str | None:
+    """The session id the folder's first segment recorded (a resumed segment carries it on); None if none."""
+    files = [p for p in segment_paths(folder) if before is None or p != before]
+    if not files:
+        return None
+    ends = SegmentEnds()
+    _head(files[0], ends)
+    return ends.session_id
 
 
 def recorded_clock(folder: str | Path, before: Path | None = None) -> tuple[float, str] | None:

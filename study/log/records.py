@@ -165,6 +165,11 @@ _CKF_SCHEMA = {
                          "unit": "m", "description": "box half sizes along its own axes"},
         "orientation": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4,
                         "unit": "unit quaternion (w, x, y, z)", "description": "the hand orientation"},
+        "orientations": {"type": "array", "items": {"type": "array", "items": {"type": "number"},
+                                                    "minItems": 4, "maxItems": 4},
+                         "minItems": 2, "unit": "unit quaternions (w, x, y, z)",
+                         "description": "every hand orientation, the first 'orientation'; only when "
+                                        "the c-keyframe has more than one (skill schema version 2)"},
         "hand": {"enum": ["open", "closed", None], "description": "hand open or closed"}}}
 
 
@@ -174,11 +179,14 @@ class GuiRecord(Record):
     title: ClassVar[str] = "study.Gui"
     about: ClassVar[str] = "GUI edits of the c-keyframes"
     event: Literal["created", "selected", "moved", "rotated", "resized", "deleted", "reordered",
-                   "hand_toggled", "undo"] | None = fld("the GUI edit", required=True)
+                   "hand_toggled", "undo", "orientation_added", "orientation_removed",
+                   "orientation_selected"] | None = fld("the GUI edit", required=True)
     condition: str | None = fld(_COND, required=True, nullable=True)
     task: str | None = fld(_TASK, required=True, nullable=True)
     index: int | None = fld("index of the c-keyframe", "index (0-based)", required=True)
     to_index: int | None = fld("on reordered: the c-keyframe's new index", "index (0-based)")
+    orientation_index: int | None = fld("on orientation_added / _removed / _selected, and rotated when the "
+                                        "c-keyframe has several: which of its orientations", "index (0-based)")
     keyframe: dict | None = fld("the c-keyframe after the change (CKeyframe.to_dict())", schema=_CKF_SCHEMA)
     skill: dict | None = fld("on undo: the skill after the undo (Skill.to_dict())")
     phase: str | None = fld(_PHASE)
@@ -203,6 +211,15 @@ class PreviewRecord(Record):
     phase: str | None = fld(_PHASE)
     error: str | None = fld("on result: why no plan was made")
     planning_time_s: float | None = fld("on result: time the planner took", "s")
+    execution: dict | None = fld(
+        "on result of a plan: the plan executed in the task's physical world, as the page showed it: done "
+        "(the task's goal met, judged over the whole motion), summary (what happened, in words, as shown), "
+        "reason (why the task was not done), keyframe (the c-keyframe it failed at, 0-based, or null), "
+        "events [{kind, t (s), keyframe, words}], details (measurements, e.g. in_bowl, balls), settled, "
+        "duration_s, execution_time_s, and the timeline at 30 frames/s: times (s), qpos (arm joints, rad), "
+        "hand, start {object: {pos, quat}} and objects {object: [[x, y, z, qw, qx, qy, qz] per frame]} "
+        "(the objects that moved)")
+    execution_error: str | None = fld("on result: why the plan could not be executed (no execution)")
     extra: dict = _extra()
 
 
@@ -304,9 +321,38 @@ class FeedbackRecord(Record):
     extra: dict = _extra()
 
 
+_POSE_SCHEMA = {
+    "type": "object", "description": "object name -> its pose, world frame",
+    "additionalProperties": {
+        "type": "object", "properties": {
+            "pos": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3, "unit": "m",
+                    "description": "the object body's position, world frame"},
+            "quat": {"type": "array", "items": {"type": "number"}, "minItems": 4, "maxItems": 4,
+                     "unit": "unit quaternion (w, x, y, z)", "description": "the object body's orientation"}},
+        "required": ["pos", "quat"]}}
+
+
+@dataclasses.dataclass(frozen=True)
+class WorldObjectsRecord(Record):
+    channel: ClassVar[str] = "/world/objects"
+    title: ClassVar[str] = "study.WorldObjects"
+    about: ClassVar[str] = ("poses of the task's physical objects (cup, its contents, the lid) while teaching: "
+                            "a full snapshot when the world is reset, then the objects that moved")
+    objects: dict | None = fld("object body name -> {pos (m), quat (w-x-y-z)}: on reset every object, "
+                               "otherwise only those that moved since the last message", required=True,
+                               schema=_POSE_SCHEMA)
+    event: Literal["reset", "moved"] | None = fld(
+        "reset (the task's objects put back where the task starts them: a practice or teaching phase began, "
+        "or a new demonstration; every object is listed), moved (objects that moved)", required=True)
+    condition: str | None = fld(_COND, required=True, nullable=True)
+    task: str | None = fld(_TASK, required=True, nullable=True)
+    phase: str | None = fld(_PHASE)
+    extra: dict = _extra()
+
+
 RECORD_TYPES: tuple[type[Record], ...] = (SessionRecord, PhaseRecord, TimerRecord, KinestheticRecord, GuiRecord,
                                           PreviewRecord, SkillRecord, RobotStateRecord, SurveyRecord,
-                                          ExperimenterRecord, FeedbackRecord)
+                                          ExperimenterRecord, FeedbackRecord, WorldObjectsRecord)
 BY_CHANNEL: dict[str, type[Record]] = {r.channel: r for r in RECORD_TYPES}
 CHANNELS: tuple[str, ...] = tuple(BY_CHANNEL)  # the writer registers channels in this order
 

@@ -13,8 +13,7 @@ def skill_filename(position: int, condition: str, task: str, pre_edit: bool = Fa
 def export_skill(folder: str | Path, position: int, condition: str, task: str, skill: dict,
                  pre_edit: bool = False) -> Path:
     """Write a condition's skill (`Skill.to_dict()`) next to the log, atomically."""
+    from ckf.file_kinds import write_atomic
+
     path = Path(folder) / skill_filename(position, condition, task, pre_edit)
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(skill, indent=2) + "\n")
-    tmp.replace(path)
-    return path
+    return write_atomic(path, json.dumps(skill, indent=2) + "\n")

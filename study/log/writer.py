@@ -92,6 +92,16 @@ def _json_default(o: Any) -> Any:
     raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
 
 
+def _session_id(folder: Path, path: Path) -> str:
+    """The id every segment of one session carries (the first segment's; a new one for a new session), so
+    a reader knows a copied segment file from the next segment of the session (docs/log-format.md)."""
+    import uuid
+
+    from study.log.reader import recorded_session_id
+
+    return recorded_session_id(folder, before=path) or uuid.uuid4().hex
+
+
 def write_error(folder: Path, path: Path | None, e: OSError, written: int = 0) -> LogWriteError:
     """One clear message for a write that failed: which folder, why, that nothing before is lost, the fix."""
     why = e.strerror or str(e)
@@ -179,7 +189,12 @@ class SessionWriter:
         self.segment, self.path = next_segment_path(self.folder)
         try:
             self._file = open(self.path, "xb")
-        except FileExistsError:  # another process created this segment a moment ago
+        except FileExistsError:  # another process created this segment a moment ago (or it is no file)
+            from ckf.file_kinds import refusal
+
+            why = refusal(self.path, overwrite=True)
+            if why is not None:  # a FIFO, device or link named like a segment: never written into
+                raise LogWriteError(errno.EEXIST, f"{why} (in the session folder {self.folder})") from None
             raise SegmentLocked(f"{self.path} was just created by another process") from None
         except OSError as e:
             raise write_error(self.folder, None, e) from None
@@ -204,7 +219,9 @@ class SessionWriter:
                 sid = self._writer.register_schema(f"study{ch.replace('/', '.')}", SchemaEncoding.JSONSchema,
                                                    schema_bytes(ch))
                 self._channels[ch] = self._writer.register_channel(ch, MessageEncoding.JSON, sid)
-            self._writer.add_metadata("segment", {"index": str(self.segment), "library": LIBRARY})
+            self.session_id = _session_id(self.folder, self.path)
+            self._writer.add_metadata("segment", {"index": str(self.segment), "library": LIBRARY,
+                                                  "session_id": self.session_id})
             for name, meta in (metadata or {}).items():
                 self._writer.add_metadata(name, {str(k): str(v) for k, v in meta.items()})
             for name, media_type, data in attachments or ():

@@ -19,6 +19,10 @@ and logs the history's typed records, on the timelines `session` (t_mono, a dura
   world/preview_robot/<body>       the preview's arm, moving along the plan trajectory
   status                           TextDocument: phase, condition, task, time left
   timer/remaining_s, elapsed_s     Scalars
+  feedback/training_score          Scalars: practice scenes where the skill plans and does the task
+                                   (live feedback conditions, one point per evaluation shown)
+  feedback/planned                 Scalars: practice scenes where it plans
+  feedback/failing_scenes          TextLog: the failing practice scenes' names and why
   events/<channel>                 one TextLog row per message (except /robot/state)
   events/replay                    warnings of the replay itself (salvaged log, bad messages)
 
@@ -44,9 +48,11 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from study.log.history import SessionHistory
-from study.log.records import (ExperimenterRecord, GuiRecord, KinestheticRecord, PhaseRecord, PreviewRecord, Record,
-                               RobotStateRecord, SessionRecord, SkillRecord, SurveyRecord, TimerRecord)
+from study.log.records import (ExperimenterRecord, FeedbackRecord, GuiRecord, KinestheticRecord, PhaseRecord, PreviewRecord, Record,
+                               RobotStateRecord, SessionRecord, SkillRecord, SurveyRecord, TimerRecord,
+                               WorldObjectsRecord)
 from study.replay.geometry import SceneGeometry, rgba8, slug, wxyz_to_xyzw
+from study.replay.objects import ObjectPoses, PreviewObjects
 from study.replay.layout import (APPLICATION_ID, EYE_POSITION, EYE_TARGET, SESSION_TIMELINE, WALL_TIMELINE,
                                  blueprint, make_recording)
 from study.replay.ranged import RangedOutput
@@ -143,6 +149,8 @@ class _Keyframe:
     half: np.ndarray
     orientation: np.ndarray  # wxyz
     hand: str
+    #: every hand orientation, the first `orientation` (issue 27: a c-keyframe may have several)
+    orientations: tuple = ()
 
     @classmethod
     def parse(cls, d: Any) -> "_Keyframe | None":
@@ -152,8 +160,11 @@ class _Keyframe:
         r, o = _unit_quat(d.get("rotation")), _unit_quat(d.get("orientation"))
         if c is None or h is None:
             return None
-        return cls(c, r if r is not None else np.array([1.0, 0, 0, 0]), np.abs(h),
-                   o if o is not None else np.array([1.0, 0, 0, 0]), str(d.get("hand") or "open"))
+        o = o if o is not None else np.array([1.0, 0, 0, 0])
+        more = d.get("orientations")
+        os_ = tuple(q for q in (_unit_quat(x) for x in more) if q is not None) if isinstance(more, list) else ()
+        return cls(c, r if r is not None else np.array([1.0, 0, 0, 0]), np.abs(h), o, str(d.get("hand") or "open"),
+                   os_ if len(os_) > 1 else (o,))
 
 
 class _Stage:
@@ -163,6 +174,7 @@ class _Stage:
         self.skill: list[_Keyframe] = []
         self.selected: int | None = None
         self.demos: dict[int, list] = {}
+        self.objects: ObjectPoses | None = None
 
 
 # -- the converter ----------------------------------------------------------------------------
@@ -190,6 +202,7 @@ class _Converter:
         self.timer_breaks: list[tuple[float, float]] = []  # teaching phase ends
         self.ghost: list[tuple[np.ndarray, np.ndarray, np.ndarray, list]] = []  # (t, wall, qpos, hand)
         self.ghost_clears: list[tuple[float, float]] = []
+        self.preview_objects = PreviewObjects("world/preview_objects")
         self.replayed = 0
         self.bad_robot = 0
         self.t_first: float | None = None
@@ -281,8 +294,6 @@ class _Converter:
         return st
 
     def log_objects(self, st: _Stage) -> None:
-        import rerun as rr
-
         from ckf.tasks import UnknownTaskError, get_task
 
         try:
@@ -290,16 +301,18 @@ class _Converter:
         except UnknownTaskError as e:
             self.warn(f"stage {st.key}: {e}; its objects are not shown")
             return
-        for o in spec.objects:
-            q = rr.Quaternion(xyzw=wxyz_to_xyzw(o.quat))
-            color = rgba8(o.rgba)
-            if o.kind == "box":
-                arch = rr.Boxes3D(centers=[o.pos], half_sizes=[o.size], quaternions=[q], colors=[color],
-                                  fill_mode="solid", labels=[o.name], show_labels=False)
-            else:
-                arch = rr.Cylinders3D(centers=[o.pos], lengths=[2 * o.size[1]], radii=[o.size[0]], quaternions=[q],
-                                      colors=[color], fill_mode="solid", labels=[o.name], show_labels=False)
-            self.out.log(f"{st.root}/objects/{slug(o.name)}", arch)
+        st.objects = ObjectPoses(f"{st.root}/objects", spec)
+        st.objects.start(self.out)
+
+    def on_world_objects(self, m: WorldObjectsRecord) -> None:
+        st = self.stage_for(m)
+        if st is None or st.objects is None or not isinstance(m.objects, dict):
+            return
+        if m.event == "reset":
+            st.objects.start(self.out)
+        n = st.objects.update(self.out, m.objects)
+        if self.out.in_range:
+            self.counts["object_poses"] = self.counts.get("object_poses", 0) + n
 
     # channel handlers ---------------------------------------------------------------------
     def handle(self, m: Record) -> None:
@@ -352,6 +365,31 @@ class _Converter:
             # the timer plot breaks here: no line from this phase's last value to the next one's 10:00
             self.timer_breaks.append((self.out.t, self.out.wall))
         self.log_status()
+
+    def on_feedback(self, m: FeedbackRecord) -> None:
+        """Live feedback as plots: the training score over the teaching time, and which practice
+        scenes fail (their names) beside the sentence the participant saw."""
+        import rerun as rr
+
+        self.stage_for(m)
+        if m.event == "result":
+            for path, v in (("feedback/training_score", m.n_ok), ("feedback/planned", m.n_planned)):
+                if isinstance(v, (int, float)):
+                    self.out.log(path, rr.Scalars([float(v)]))
+            failing = [sc for sc in (m.scenes or []) if isinstance(sc, dict) and not sc.get("task_done")]
+            names = "; ".join(f"{sc.get('environment', '?')}"
+                              + (f" (c-keyframe {sc['keyframe'] + 1})" if isinstance(sc.get("keyframe"), int) else "")
+                              + (f": {sc['reason']}" if sc.get("reason") else "") for sc in failing)
+            self.text_row("feedback/failing_scenes",
+                          f"{m.n_ok}/{m.n_total} practice scenes work" + (f"; failing: {names}" if names else ""),
+                          "WARN" if failing else "INFO")
+            self.text_row("events/feedback", m.message or f"training score {m.n_ok}/{m.n_total}")
+        elif m.event == "look":
+            self.text_row("events/feedback", f"looked at practice scene {m.environment}")
+        elif m.event == "error":
+            self.text_row("events/feedback", f"feedback failed: {m.error}", "WARN")
+        else:
+            self.text_row("events/feedback", f"feedback {m.event}" + (f": {m.why}" if m.why else ""))
 
     def on_timer(self, m: TimerRecord) -> None:
         self.stage_for(m)
@@ -524,7 +562,9 @@ class _Converter:
         self.out.log(f"{st.root}/skill/boxes", rr.Boxes3D(centers=centers, half_sizes=halves, quaternions=quats,
                                                            colors=colors, radii=radii, labels=labels,
                                                            fill_mode="majorwireframe"))
-        origins, vectors, acolors = _axes(centers, [k.orientation for k in sk], ARROW_LEN)
+        # one set of axes per orientation (a c-keyframe may have several)
+        origins, vectors, acolors = _axes(np.array([k.center for k in sk for _ in k.orientations]).reshape(-1, 3),
+                                          [o for k in sk for o in k.orientations], ARROW_LEN)
         self.out.log(f"{st.root}/skill/orientation", rr.Arrows3D(origins=origins.reshape(-1, 3),
                                                                   vectors=vectors.reshape(-1, 3),
                                                                   colors=acolors.reshape(-1, 4), radii=0.003))
@@ -580,21 +620,39 @@ class _Converter:
             labels.append(f"{(i or 0) + 1}: " + ("ok" if good else (o.get("reason") or "failed")))
         self.out.log(f"{root}/keyframes", rr.Points3D(np.array(pts).reshape(-1, 3), colors=colors, labels=labels,
                                                       radii=0.012))
+        ex = m.execution if isinstance(m.execution, dict) else {}
+        if ex:
+            self.text_row("events/preview", f"executed: {ex.get('summary') or ex.get('reason') or ''} "
+                                            f"(task {'done' if ex.get('done') else 'not done'})",
+                          "INFO" if ex.get("done") else "WARN")
         if self.out.in_range:
             self.counts["previews"] += 1
+            try:
+                ex_q = np.asarray(ex.get("qpos") or [], dtype=float).reshape(-1, 6)
+                ex_t = np.asarray(ex.get("times") or [], dtype=float).reshape(-1)
+            except (TypeError, ValueError):
+                ex_q, ex_t = np.zeros((0, 6)), np.zeros(0)
+            if len(ex_t) >= 2 and len(ex_t) == len(ex_q):  # what the page played: the executed arm
+                q, times = ex_q, ex_t
             if len(q):
                 self.clear_ghost()
                 t0 = times[0]
-                hand_events = plan.get("hand_events") or []
-                from ckf.planning import hands_at  # lazily: ckf.planning imports MuJoCo
+                if len(ex_t) >= 2 and times is ex_t:
+                    hands = [h if h in ("open", "closed") else "open" for h in (ex.get("hand") or [])]
+                    hands = (hands + ["open"] * len(times))[:len(times)]
+                else:
+                    from ckf.planning import hands_at  # lazily: ckf.planning imports MuJoCo
 
-                hands = hands_at(times, hand_events)
+                    hands = hands_at(times, plan.get("hand_events") or [])
                 self.ghost.append((self.out.t + (times - t0), self.out.wall + (times - t0), q, hands))
                 end = self.out.t + float(times[-1] - t0) + 1.0
                 self.ghost_clears.append((end, self.out.wall + (end - self.out.t)))
+                if ex and st.objects is not None:
+                    self.preview_objects.add(st.objects.spec, self.out.t, self.out.wall, ex, end)
 
     def clear_ghost(self) -> None:
         # a new preview or a stage change ends the previous preview's animation now
+        self.preview_objects.cut(self.out.t, self.out.wall)
         if self.ghost_clears and self.ghost_clears[-1][0] > self.out.t:
             self.ghost_clears[-1] = (self.out.t, self.out.wall)
             t, w, q, h = self.ghost[-1]
@@ -659,6 +717,7 @@ class _Converter:
                 self.warn(text)
         self.send_robot()
         self.send_ghost()
+        self.preview_objects.send(self.rec, self.t_to)
         self.send_columns_text()
         self.send_timer()
 
@@ -753,7 +812,9 @@ _HANDLERS: dict[type, Callable] = {
     SessionRecord: _Converter.on_session, PhaseRecord: _Converter.on_phase, TimerRecord: _Converter.on_timer,
     RobotStateRecord: _Converter.on_robot_state, KinestheticRecord: _Converter.on_teach_kinesthetic,
     GuiRecord: _Converter.on_teach_gui, SkillRecord: _Converter.on_skill, PreviewRecord: _Converter.on_preview,
-    SurveyRecord: _Converter.on_survey, ExperimenterRecord: _Converter.on_experimenter}
+    WorldObjectsRecord: _Converter.on_world_objects,
+    SurveyRecord: _Converter.on_survey, ExperimenterRecord: _Converter.on_experimenter,
+    FeedbackRecord: _Converter.on_feedback}
 
 
 def _brief(m: dict, limit: int = 160) -> str:
@@ -796,7 +857,8 @@ def convert(session: str | Path, *, save: str | Path | None = None, spawn: bool 
     folder = path if path.is_dir() else path.parent
     rid = recording_id_for(log, folder)
     rec = recording or make_recording(rid)
-    layout = blueprint(StudyConstants.of(log).teaching_limit_s)
+    layout = blueprint(StudyConstants.of(log).teaching_limit_s,
+                       feedback=any(isinstance(r, FeedbackRecord) for r in log.records))
     if recording is None:
         if save is not None:
             rec.save(str(save), default_blueprint=layout)

@@ -12,28 +12,35 @@ EYE_POSITION = (1.25, -0.95, 0.8)
 EYE_TARGET = (0.35, -0.03, 0.12)
 
 
-def blueprint(teaching_limit_s: float | None = None):
+def blueprint(teaching_limit_s: float | None = None, feedback: bool = False):
     """The default layout: the 3D scene, the status and timer beside it, the event log below; the
-    timer's scale is the recorded protocol's teaching limit."""
+    timer's scale is the recorded protocol's teaching limit. With live feedback in the log, a plot
+    of the training score (and the scenes that plan) and the failing scenes' names beside it."""
     import rerun as rr
     import rerun.blueprint as rrb
 
+    side = [rrb.TextDocumentView(name="status", origin="/status"), None,
+            rrb.TextDocumentView(name="log report", origin="/replay")]
+    shares = [3, 3, 2]
+    if feedback:
+        side += [rrb.TimeSeriesView(name="training score (practice scenes)", origin="/feedback",
+                                    contents=["/feedback/training_score", "/feedback/planned"]),
+                 rrb.TextLogView(name="failing practice scenes", origin="/feedback/failing_scenes")]
+        shares += [3, 2]
+
+    side[1] = rrb.TimeSeriesView(
+        name="time left (s)", origin="/timer/remaining_s",
+        # the protocol's whole limit and the last 5 minutes, wherever the cursor is
+        axis_y=rrb.ScalarAxis(range=(0.0, teaching_limit_s) if teaching_limit_s else None),
+        axis_x=rrb.TimeAxis(view_range=rr.TimeRange(
+            start=rr.TimeRangeBoundary.cursor_relative(seconds=-300.0),
+            end=rr.TimeRangeBoundary.cursor_relative(seconds=30.0))))
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(
                 rrb.Spatial3DView(name="scene", origin="/world", eye_controls=rrb.EyeControls3D(
                     position=EYE_POSITION, look_target=EYE_TARGET, eye_up=(0.0, 0.0, 1.0))),
-                rrb.Vertical(rrb.TextDocumentView(name="status", origin="/status"),
-                             rrb.TimeSeriesView(
-                                 name="time left (s)", origin="/timer/remaining_s",
-                                 # the protocol's whole limit and the last 5 minutes, wherever the cursor is
-                                 axis_y=rrb.ScalarAxis(range=(0.0, teaching_limit_s) if teaching_limit_s
-                                                       else None),
-                                 axis_x=rrb.TimeAxis(view_range=rr.TimeRange(
-                                     start=rr.TimeRangeBoundary.cursor_relative(seconds=-300.0),
-                                     end=rr.TimeRangeBoundary.cursor_relative(seconds=30.0)))),
-                             rrb.TextDocumentView(name="log report", origin="/replay"),
-                             row_shares=[3, 3, 2]),
+                rrb.Vertical(*side, row_shares=shares),
                 column_shares=[3, 1]),
             rrb.TextLogView(name="events", origin="/events"),
             row_shares=[3, 1]),

@@ -65,6 +65,11 @@ def load_session(path: str | Path) -> SessionHistory:
 
 def check_writable(save: Path) -> None:
     """Refuse, before reading anything, a --save path that cannot be written (read-only folder, full disk)."""
+    from ckf.file_kinds import refusal
+
+    why = refusal(save, overwrite=True)  # an existing .rrd is replaced; a device, FIFO or symlink never
+    if why is not None:
+        raise ReplayError(why)
     existed = save.exists()
     try:
         with open(save, "ab"):

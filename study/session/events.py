@@ -100,6 +100,33 @@ class GuiRotate:
     rotation: Sequence[float] | None = None  # the box's rotation
     orientation: Sequence[float] | None = None  # the hand's orientation
     index: int | None = None
+    #: which of the c-keyframe's orientations `orientation` sets (default: the selected one)
+    orientation_index: int | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class GuiAddOrientation:
+    """Give the c-keyframe another orientation (default: a copy of the selected one, for the
+    rings to turn); it becomes the selected orientation."""
+
+    index: int | None = None
+    orientation: Sequence[float] | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class GuiRemoveOrientation:
+    """Remove one of the c-keyframe's orientations (default: the selected one); one always stays."""
+
+    index: int | None = None
+    orientation_index: int | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class GuiSelectOrientation:
+    """Choose which of the selected c-keyframe's orientations the rings and typed fields edit."""
+
+    orientation_index: int
+    index: int | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -143,7 +170,8 @@ class PreviewRequest:
     seed: int | None = None
 
 
-GUI_EVENTS = (GuiCreate, GuiMove, GuiRotate, GuiResize, GuiDelete, GuiReorder, GuiSelect, GuiUndo)
+GUI_EVENTS = (GuiCreate, GuiMove, GuiRotate, GuiResize, GuiDelete, GuiReorder, GuiSelect, GuiUndo, GuiAddOrientation,
+              GuiRemoveOrientation, GuiSelectOrientation)
 KIN_EVENTS = (KeyframeRecorded, DemonstrationStarted, DemonstrationEnded, DemonstrationDiscarded)
 
 

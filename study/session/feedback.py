@@ -73,7 +73,22 @@ def view_entry(msg: dict, current_hash: str | None, pending: bool) -> dict:
             "worst_keyframe": wk + 1 if isinstance(wk, int) else None, "worst_count": msg.get("worst_count"),
             "reason": msg.get("worst_reason") or "", "message": msg.get("message") or "",
             "failing": [s["environment"] for s in msg.get("scenes") or [] if not s.get("task_done")],
+            "failures": failure_groups(msg.get("scenes") or []),
             "current": msg.get("skill_hash") == current_hash, "pending": pending}
+
+
+def failure_groups(scenes: list[dict]) -> list[dict]:
+    """The failing scenes grouped by what failed, most scenes first: [{"count", "keyframe" (from
+    1, or None), "reason"}]. The page gave the reason of one scene of fifteen."""
+    groups: dict[tuple, int] = {}
+    for s in scenes:
+        if s.get("task_done"):
+            continue
+        k = s.get("keyframe")
+        key = (k + 1 if isinstance(k, int) else None, str(s.get("reason") or "it did not succeed"))
+        groups[key] = groups.get(key, 0) + 1
+    return [{"count": n, "keyframe": k, "reason": r}
+            for (k, r), n in sorted(groups.items(), key=lambda kv: (-kv[1], kv[0][0] or 0, kv[0][1]))]
 
 
 class _Superseded(Exception):

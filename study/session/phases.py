@@ -10,6 +10,7 @@ the log through study.session.resume; the view is built by study.session.view.
 from __future__ import annotations
 
 import contextlib
+import functools
 import platform
 import sys
 import threading
@@ -19,7 +20,7 @@ from typing import Any, Callable, Sequence
 
 from ckf.skill import CKeyframe, Skill
 from study import survey
-from study.counterbalance import Assignment, assign, scan_sessions
+from study.counterbalance import Assignment, protocol_assign, scan_sessions
 from study.ids import validate_participant_id
 from study.log import SegmentLocked, SessionWriter, export_skill
 from study.protocol import Protocol, load_protocol
@@ -37,6 +38,7 @@ from study.session.teaching import editor as E
 from study.session.teaching import kinesthetic as K
 from study.session.teaching.state import Teaching, new_teaching
 from study.session.timer import TeachingTimer, time_phrase
+from study.session.world import LiveWorld
 
 #: Teaching events that still work while the timer is paused (they change nothing that is timed).
 ALLOWED_WHILE_PAUSED = frozenset({GuiSelect})
@@ -44,6 +46,12 @@ DEFAULT_HALF_EXTENT, DOWN = E.DEFAULT_HALF_EXTENT, E.DOWN
 
 
 def software_versions() -> dict:
+    """The versions a session records (a copy: read from package metadata once per process)."""
+    return dict(_software_versions())
+
+
+@functools.lru_cache(maxsize=1)
+def _software_versions() -> dict:
     out = {"python": platform.python_version()}
     for mod in ("ckf_study", "mujoco", "mcap", "numpy", "sklearn", "ompl"):
         try:
@@ -62,12 +70,15 @@ class Runner:
                  resume: bool = False, clock: Callable[[], float] = time.monotonic,
                  wall: Callable[[], float] = time.time, preview: str = "thread",
                  simulated: dict | None = None, order: Sequence[str] | None = None,
-                 learn_method: str = "paper", background_flush: bool = True, feedback_mode: str | None = None):
+                 learn_method: str = "paper", background_flush: bool = True, feedback_mode: str | None = None,
+                 level: str | None = None, physics: bool = True):
+        """`physics`: keep the task's physical world while practising and teaching (the objects move
+        with the arm, /world/objects is logged: study.session.world); off, the objects stay put."""
         self.participant = validate_participant_id(participant)
         self.root = Path(root)
         self.folder = self.root / self.participant
         self._clock, self._wall = clock, wall
-        self.previewer = Previewer(preview, self.participant, self._preview_done)
+        self.previewer = Previewer(preview, self.participant, self._preview_done, self._preview_planned)
         self.preview_mode = preview
         self.learn_method = learn_method
         self._lock = threading.RLock()
@@ -77,6 +88,8 @@ class Runner:
         self._closed = False
         self.answers: dict[str, Any] = {}
         self.teaching: Teaching | None = None
+        # the task's physical objects while practising or teaching (study.session.world)
+        self.world = LiveWorld(lambda ch, msg: self._log(ch, msg), enabled=physics)
         # live robustness feedback in conditions that ask for it (study.session.feedback); it follows
         # the preview mode unless told: inline in simulations, in the background for a browser
         self.feedback = FeedbackMonitor(self, feedback_mode or ("sync" if preview == "sync" else "thread"))
@@ -84,7 +97,7 @@ class Runner:
             if resume:
                 self._init_resume(protocol, background_flush)
             else:
-                self._init_start(protocol, simulated, order, background_flush)
+                self._init_start(protocol, simulated, order, background_flush, level)
         self._warm_up()
 
     def _warm_up(self) -> None:
@@ -113,7 +126,7 @@ class Runner:
         return self._t_offset + (self._clock() - self._clock0)
 
     # -- start / resume -----------------------------------------------------------------------
-    def _init_start(self, protocol, simulated, order, background_flush) -> None:
+    def _init_start(self, protocol, simulated, order, background_flush, level=None) -> None:
         if self.folder.exists() and any(self.folder.iterdir()):
             what = ", ".join(sorted(p.name for p in self.folder.iterdir())[:4])
             raise SessionExists(
@@ -121,18 +134,26 @@ class Runner:
                 f"changed. To continue that session use --resume; to start a new one choose another id.")
         self.protocol = protocol if isinstance(protocol, Protocol) else load_protocol(protocol)
         p = self.protocol
-        if order is not None:
-            order = tuple(order)
-            if sorted(order) != sorted(p.condition_ids):
-                raise ValueError(f"order {order} is not a permutation of {p.condition_ids}")
-        levels = p.between.level_ids if p.between else ()
-        sessions = scan_sessions(self.root, exclude=self.participant) if order is None or levels else []
+        bt = p.between
+        if level is not None and bt is None:
+            raise ValueError(f"--level {level}: the protocol {p.name!r} declares no between-subjects factor "
+                             "([between]); leave --level out")
+        if bt is not None and level is not None and level not in bt.level_ids:
+            raise ValueError(f"--level {level}: not a level of the factor {bt.factor!r}. Fix: use one of "
+                             f"{', '.join(bt.level_ids)}")
+        if bt is not None and bt.measured and level is None and simulated is None:
+            raise ValueError(f"the protocol's factor {bt.factor!r} is measured (the experimenter records it): "
+                             f"give --level (one of {', '.join(bt.level_ids)})")
+        sessions = scan_sessions(self.root, exclude=self.participant) if order is None or bt else []
         if order is not None:  # a fixed order still gets its balanced between-subjects level
-            group = assign(p.condition_ids, p.tasks, sessions, levels=levels).group if levels else None
-            self.assignment = Assignment(order, -1, p.tasks, "fixed", 0, (), group)
+            order = tuple(order)
+            group = protocol_assign(p, sessions, level).group if bt else None
+            allowed = p.conditions_for(group)
+            if sorted(order) != sorted(allowed):
+                raise ValueError(f"order {order} is not a permutation of {allowed}")
+            self.assignment = Assignment(order, -1, p.tasks[:len(order)], "fixed", 0, (), group)
         else:
-            self.assignment = assign(p.condition_ids, p.tasks, sessions, p.counterbalance_method,
-                                     p.counterbalance_seed, levels)
+            self.assignment = protocol_assign(p, sessions, level)
         self.steps = build_steps(p, self.assignment.order)
         self.timer = TeachingTimer(p.teaching_limit_s, p.warning_s, p.tick_s)
         self._t_offset, self._clock0 = 0.0, self._clock()
@@ -247,6 +268,12 @@ class Runner:
                 self.timer.start(self.now())
             extra["teaching_time_s"] = self.timer.elapsed_before
         self._log("/phase", {"event": "enter", "phase": step.phase, **self._ctx(), **extra})
+        if step.phase in TEACHING_PHASES:
+            self.previewer.prepare(step.task)
+            self.world.start(step.task, {"condition": step.condition, "task": step.task, "phase": step.phase},
+                             self.now())
+        else:
+            self.world.stop()
         if resumed and step.phase == "teaching" and self.teaching.skill.keyframes:
             # the restored snapshot again, so the new segment is complete; "edit" only if the GUI changed it
             self._log_skill("edit" if self.teaching.editor and self.teaching.editor.edited else "learned")
@@ -318,6 +345,8 @@ class Runner:
             return self._notices[start:]
 
     def _advance(self) -> None:
+        if not self.done:
+            self.world.advance(self.now())
         if self.done or self.phase != "teaching":
             return
         c = self.step.condition
@@ -389,6 +418,7 @@ class Runner:
             raise EventRejected(f"robot state outside teaching (phase {self.phase})")
         self._log("/robot/state", {"condition": self.step.condition, "qpos": finite(ev.qpos, "qpos"),
                                    "hand": ev.hand, "phase": self.phase})
+        self.world.drive(ev.qpos, ev.hand or (self.teaching.demos.hand if self.teaching else None), self.now())
 
     def _teaching_allowed(self, ev: Any) -> Teaching:
         """The teaching state, if a teaching action is allowed now (else EventRejected)."""
@@ -472,15 +502,27 @@ class Runner:
             self._log("/teach/kinesthetic", {"event": rec.event, "condition": self.step.condition,
                                              "task": self.step.task, "demonstration": rec.demonstration,
                                              "phase": self.phase, **rec.fields})
+            if rec.event == "demonstration_started":  # the scene is put back for each demonstration
+                self.world.reset(self.now())
+            elif rec.event == "hand":
+                self.world.set_hand(t.demos.hand, self.now())
         if out.ended:
             self._learn()
+
+    def _learn_method(self) -> str:
+        """The condition's learn_method where the protocol sets one, else the runner's."""
+        try:
+            method = self.protocol.condition(self.step.condition).learn_method if self.step.condition else "paper"
+        except KeyError:
+            method = "paper"
+        return method if method != "paper" else self.learn_method
 
     def _learn(self) -> None:
         t = self.teaching
         if not t.demos.done:
             return
         try:
-            skill = K.learn(t.demos.done, method=self.learn_method, name=t.skill.name, task=self.step.task)
+            skill = K.learn(t.demos.done, method=self._learn_method(), name=t.skill.name, task=self.step.task)
         except ValueError as e:
             self._log("/experimenter", {"event": "note", "text": f"learning failed: {e}"})
             return
@@ -522,6 +564,12 @@ class Runner:
         self._notify("skill", {"reason": reason, "skill": d})
 
     # -- previews ---------------------------------------------------------------------------------
+    def _preview_planned(self, req: dict, plan: dict) -> None:
+        """The plan exists and is being executed: a front end may start moving the arm (not logged:
+        the result record holds the plan and its execution)."""
+        if not self._closed:
+            self._notify("preview_planned", {"request_id": req["request_id"], "plan": plan})
+
     def _preview_done(self, req: dict, result: dict) -> None:
         with self._lock:
             self.previewer.finish()

@@ -23,6 +23,8 @@ class Step:
     position: int | None = None
     condition: str | None = None
     task: str | None = None
+    #: the final survey's: the conditions this participant had (the preference question offers them)
+    conditions: tuple[str, ...] = ()
 
 
 def build_steps(protocol: Protocol, order: Sequence[str]) -> list[Step]:
@@ -31,7 +33,7 @@ def build_steps(protocol: Protocol, order: Sequence[str]) -> list[Step]:
         task = protocol.tasks[i]
         steps += [Step("practice", i + 1, cid, protocol.practice_task), Step("teaching", i + 1, cid, task),
                   Step("survey", i + 1, cid, task)]
-    return steps + [Step("final_survey"), Step("done")]
+    return steps + [Step("final_survey", conditions=tuple(order)), Step("done")]
 
 
 def mode_of(protocol: Protocol, step: Step) -> str | None:
@@ -43,4 +45,5 @@ def questions_for(protocol: Protocol, step: Step) -> list[tuple[str, survey.Ques
     if step.phase not in SURVEY_PHASES:
         return []
     scope = "condition" if step.phase == "survey" else "final"
-    return [(inst.name, q) for inst in protocol.instruments(scope) for q in inst.questions]
+    return [(inst.name, q) for inst in protocol.instruments(scope, step.conditions or None)
+            for q in inst.questions]

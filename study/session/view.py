@@ -4,7 +4,7 @@ Keys (C1: keys may be added, never removed or renamed): participant, phase, cond
 position, task, order, instructions, elapsed_s, remaining_s, limit_s, warned, locked, paused,
 skill, selected, editor_open, can_undo, demonstrations, demonstration_keyframes,
 current_demonstration, hand, questions, answers, preview_pending, done, feedback, condition_name,
-feedback_result, feedback_pending.
+feedback_result, feedback_pending, objects, objects_version, selected_orientation.
 """
 
 from __future__ import annotations
@@ -53,6 +53,13 @@ class View(TypedDict):
     #  failing (practice-scene names), skill_hash, request_id, current (of the skill as it is now), pending}
     feedback_result: dict | None
     feedback_pending: bool
+    # the task's physical objects while practising or teaching (study.session.world): body name ->
+    # {pos, quat (w-x-y-z)} as last logged, and a number that changes whenever they do
+    objects: dict[str, dict]
+    objects_version: int
+    # which of the selected c-keyframe's orientations the rings and typed roll/pitch/yaw turn (0-based; 0
+    # with none selected)
+    selected_orientation: int
 
 
 def _kf_copy(k: dict) -> dict:
@@ -98,6 +105,7 @@ def build_view(runner: "Runner") -> View:
         "limit_s": timer.limit_s if teaching else None,
         "warned": timer.warned and teaching, "locked": timer.locked and teaching, "paused": timer.paused and teaching,
         "skill": t.skill.to_dict() if t else None, "selected": ed.selected if ed else None,
+        "selected_orientation": ed.orientation if ed and ed.selected is not None else 0,
         "editor_open": t.editor_open if t else False, "can_undo": bool(ed and ed.can_undo),
         "demonstrations": len(t.demos.done) if t else 0,
         "demonstration_keyframes": [[_kf_copy(k) for k in d] for d in t.demos.done] if t else [],
@@ -111,4 +119,5 @@ def build_view(runner: "Runner") -> View:
         "condition_name": cond.name if cond else None,
         "feedback_result": runner.feedback.view(),
         "feedback_pending": runner.feedback.active() and runner.feedback.pending,
+        "objects": dict(runner.world.poses), "objects_version": runner.world.version,
     }

@@ -27,17 +27,18 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ckf.planning import hands_at
 from study import runner as R
 from study.session.timer import time_phrase
-from study.teach import security
+from study.teach import layout, security
 from study.teach.boxes import Boxes
 from study.teach.experimenter import ExperimenterPage
 from study.teach.handles import remove_all
 from study.teach.page import ParticipantPage, SpectatorPage
 from study.teach.practice_scene import PracticeScene
-from study.teach.reasons import preview_outcome
+from study.teach.preview_motion import PreviewMotion
+from study.teach.reasons import preview_outcome, sentence as _sentence
 from study.teach.world import World
+from study.teach.world_view import TaskObjects
 
 FRAME_S = 1 / 30
 #: the 3D view's resolution as a fraction of the screen's pixels (viser's `fixedDpr`), unless the
@@ -51,7 +52,6 @@ WAKE_ON = frozenset({"feedback_result"})
 #: toast sits over the task until closed: a note for whoever set up the machine, not a participant
 PARTICIPANT_PAGE_STYLE = "<style>#webgl-software-rendering{display:none !important}</style>"
 MESSAGE_S = 12.0
-PREVIEW_HOLD_S = 1.5
 #: a new box is 8 cm wide: big enough to see and to grab its handles
 NEW_HALF_EXTENT = 0.04
 #: participant actions after which the runner learns the skill (it is busy for a while)
@@ -78,7 +78,8 @@ class Frontend:
         self.server = self.exp_server = None
         self.url = self.experimenter_url = ""
         self.animating = False
-        self._anim: dict | None = None
+        self._anim: PreviewMotion | None = None  # the preview being played (arm and objects)
+        self.objects: TaskObjects | None = None  # the task's physical objects, drawn where they are
         self._message = ("", "", 0.0)
         self._preview_client = None
         self._closed = False
@@ -118,8 +119,9 @@ class Frontend:
         # shadows cost most of a frame in software WebGL (headless chromium, many lab PCs)
         self.server.scene.configure_default_lights(enabled=True, cast_shadow=False)
         self.server.scene.configure_environment_map(hdri=None)
-        security.set_page_head(self.server.get_port(), PARTICIPANT_PAGE_STYLE + (
+        security.set_page_head(self.server.get_port(), PARTICIPANT_PAGE_STYLE + layout.PAGE_HEAD + (
             _render_scale_script(float(self.render_scale)) if self.render_scale is not None else ""))
+        security.set_page_head(self.exp_server.get_port(), layout.EXPERIMENTER_HEAD)
         for s in (self.server, self.exp_server):
             security.refuse_share(s)
             s.gui.configure_theme(show_share_button=False, show_logo=False, control_width="large",
@@ -288,19 +290,28 @@ class Frontend:
         return self.act(R.KeyframeRecorded(pos.tolist(), quat.tolist(), qpos=q.tolist()))
 
     def create_keyframe(self, client) -> bool:
-        """A new box where the participant looks (the camera's target, kept in the task's area)."""
+        """A new box where the work is: the first at the task's object (the one the hand picks up,
+        else the one the goal moves), each further one 10 cm above the selected (or last) box,
+        kept inside the task's area; it always used to go where the camera looked, beside the
+        object in the lid task."""
         from ckf.tasks import get_task
 
-        d = self.runner.default_keyframe()
-        center = np.asarray(d.center, float)
+        center = np.asarray(self.runner.default_keyframe().center, float)
+        kfs = (self.view.get("skill") or {}).get("keyframes") or []
         try:
             spec = get_task(self.view.get("task"))
             lo = np.subtract(spec.area_center, spec.area_half_extents)
             hi = np.add(spec.area_center, spec.area_half_extents)
-            look = np.asarray(client.camera.look_at, float)
-            if np.all(np.isfinite(look)):
-                center = np.clip(look, lo, hi)
-                center[2] = max(center[2], 0.06)
+            if kfs:
+                sel = self.view.get("selected")
+                ref = kfs[sel if sel is not None and 0 <= sel < len(kfs) else -1]
+                center = np.asarray(ref["center"], float) + [0.0, 0.0, 0.10]
+                if center[2] > hi[2]:  # no room above: beside it, towards the robot's side
+                    center = np.asarray(ref["center"], float) + [0.0, 0.10, 0.0]
+            else:
+                center = np.asarray(task_object(spec), float)
+            center = np.clip(center, lo, hi)
+            center[2] = max(center[2], 0.06)
         except Exception:
             pass
         return self.act(R.GuiCreate(center=center.tolist(), half_extents=[NEW_HALF_EXTENT] * 3))
@@ -313,6 +324,9 @@ class Frontend:
         elif kind == "rotate":
             ok = self.act(R.GuiRotate(rotation=list(values["rotation"]), orientation=list(values["orientation"]),
                                       index=index))
+        elif kind == "orient":  # one of several hand orientations turned by the rings (issue 27)
+            ok = self.act(R.GuiRotate(orientation=list(values["orientation"]), index=index,
+                                      orientation_index=values["orientation_index"]))
         else:
             fields = getattr(R.GuiResize, "__dataclass_fields__", {})
             if "center" in fields:  # a runner that takes the moved centre with the size: one record
@@ -394,7 +408,9 @@ class Frontend:
             return
         if self.world is not None:
             self.world.remove()
-        self.world = World(self.server.scene, task)
+        if self.objects is None:
+            self.objects = TaskObjects(self.server.scene)
+        self.world = World(self.server.scene, task, hide=self.objects.set_task(task))
         if self.boxes is None:
             self.boxes = Boxes(self.server.scene, self.on_box_click)
         if self.practice is None:
@@ -442,6 +458,7 @@ class Frontend:
             self._animate()
             if not self.animating:
                 self.world.pose(self.world.qpos, v.get("hand") or "open")
+                self.objects.live(v)
             editing = v.get("mode") == "gui" or (v.get("mode") == "kgui" and v.get("editor_open"))
             self.boxes.draw(v if v["phase"] in ("practice", "teaching") else {}, clickable=editing)
             for p in list(self.pages.values()):
@@ -470,6 +487,8 @@ class Frontend:
             page = self.controller_page()
             if page is not None:
                 page.hand.snap()
+        elif n.kind == "preview_planned":
+            self._preview_planned(n.data)
         elif n.kind == "preview_result":
             self._preview_result(n.data)
         elif n.kind == "feedback_scene" and self.practice is not None:
@@ -479,45 +498,72 @@ class Frontend:
         if n.kind == "phase" and self.practice is not None:
             self.practice.hide()
 
+    def _preview_planned(self, data: dict) -> None:
+        """The plan exists (its execution in the physics follows): the arm starts moving now."""
+        motion = PreviewMotion(data.get("request_id"), data.get("plan") or {}, time.monotonic())
+        if motion.moves:
+            self._anim, self.animating = motion, True
+            self.say("The robot is trying the skill: watch what happens.", "preview-info")
+
     def _preview_result(self, data: dict) -> None:
-        ok, idx, text = preview_outcome(data)
+        words = preview_outcome(data)
+        a = self._anim
+        if a is None or a.request_id != data.get("request_id"):  # not played yet (no planned notice)
+            a = PreviewMotion(data.get("request_id"), data.get("plan") or {}, time.monotonic())
+            if a.moves:
+                self._anim, self.animating = a, True
+        a.attach(data, words)
+        if not a.moves:  # nothing to play: the words at once
+            self._anim, self.animating = None, False
+            self._say_outcome(words)
+        elif not (data.get("plan") or {}).get("success"):  # a planning failure needs no watching: say it now
+            self._say_outcome(words)
+            a.words = None
+
+    def _say_outcome(self, words: tuple[bool, int | None, str]) -> None:
+        ok, idx, text = words
         self.say(text, "preview" if ok else "preview-error")
-        plan = data.get("plan") or {}
-        times, qpos = plan.get("times") or [], plan.get("qpos") or []
         if self.boxes is not None:
             self.boxes.failed = idx if not ok else None
         if not ok and idx is not None:
             kfs = (self.view.get("skill") or {}).get("keyframes") or []
             if 0 <= idx < len(kfs) and self._preview_client is not None:
                 self._camera(self._preview_client, "box", kfs[idx]["center"])
-        if len(times) >= 2 and len(qpos) == len(times):
-            hands = hands_at(times, plan.get("hand_events") or [])
-            self._anim = {"times": np.asarray(times, float), "qpos": np.asarray(qpos, float), "hands": hands,
-                          "t0": time.monotonic(), "restore": (self.world.qpos.copy(), self.world.hand),
-                          "first": True}
-            self.animating = True
 
     def _animate(self) -> None:
         a = self._anim
         if a is None:
             return
-        t = time.monotonic() - a["t0"]
-        times = a["times"]
-        if t > times[-1] + PREVIEW_HOLD_S:
-            q, hand = a["restore"]
+        now = time.monotonic()
+        if a.words is not None and a.finished(now):
+            self._say_outcome(a.words)
+            a.words = None  # said once
+        if a.over(now):
             self._anim, self.animating = None, False
-            self.world.pose(q, hand, force=True)
+            self.world.pose(self.world.qpos, self.view.get("hand") or "open", force=True)
+            self.objects.live(self.view)  # back to the live world's poses
             return
-        tt = min(t, float(times[-1]))
-        q = np.array([np.interp(tt, times, a["qpos"][:, j]) for j in range(a["qpos"].shape[1])])
-        i = int(np.searchsorted(times, tt, side="right")) - 1
-        hand = a["hands"][max(0, min(i, len(a["hands"]) - 1))]
+        q, hand, poses = a.at(now)
+        # the preview's arm is drawn, not recorded: the participant's joints come back when it ends
+        held = self.world.qpos.copy()
         self.world.pose(q, hand)
-        if a["first"]:
-            a["first"] = False
+        self.world.qpos = held
+        if poses is not None:
+            self.objects.show(poses)
+        if not a.first_frame_shown:
+            a.first_frame_shown = True
             self.metrics["preview_motion"].append(time.perf_counter())
-        # `World.pose` records the drawn joints; the held pose comes back when the preview ends
-        self.world.qpos = q
+
+
+def task_object(spec) -> tuple[float, float, float]:
+    """Where a task's work starts: its grasped object, else its goal's object, else its area."""
+    for name in (getattr(spec.grasp, "object", None), getattr(spec.goal, "object", None)):
+        if name:
+            try:
+                return tuple(spec.object(name).pos)
+            except KeyError:
+                pass
+    return tuple(spec.area_center)
 
 
 def _render_scale_script(scale: float) -> str:
@@ -530,9 +576,4 @@ def _render_scale_script(scale: float) -> str:
             "window.history.replaceState(null,'',u.toString());}})();</script>")
 
 
-def _sentence(text: str) -> str:
-    text = text.strip()
-    if not text:
-        return text
-    text = text[0].upper() + text[1:]
-    return text if text.endswith((".", "!", "?")) else text + "."
+

@@ -25,6 +25,28 @@ if TYPE_CHECKING:  # pragma: no cover
 WAITING = "After your next change, this shows in how many practice scenes (with obstacles) your skill works."
 
 
+#: what the practice scenes are, in the words the preview uses for its own scene
+SCENES = "(the task's scene with obstacles added)"
+#: at most this many groups of failing scenes are listed
+MAX_GROUPS = 4
+
+
+def _groups_html(groups: list[dict]) -> str:
+    """Every failing scene's reason, grouped ("9 scenes: keyframe 2: ..."), most scenes first."""
+    if not groups:
+        return ""
+    items = []
+    for g in groups[:MAX_GROUPS]:
+        c, k = int(g.get("count") or 0), g.get("keyframe")
+        where = f"keyframe {k}: " if k is not None else ""
+        items.append(f"<li><b>{c} scene{'s' if c != 1 else ''}</b>: {html.escape(where + _words(g.get('reason')))}</li>")
+    rest = sum(int(g.get("count") or 0) for g in groups[MAX_GROUPS:])
+    if rest:
+        items.append(f"<li>{rest} more scene{'s' if rest != 1 else ''} for other reasons</li>")
+    return ("<div style='font-size:0.9em'>Why they fail:<ul style='margin:2px 0 4px 0;padding-left:1.2em'>"
+            + "".join(items) + "</ul></div>")
+
+
 def _words(reason) -> str:
     """The runner's reason as the page words it (the page says "keyframe", not "c-keyframe")."""
     return str(reason or "").replace("c-keyframe", "keyframe")
@@ -113,13 +135,14 @@ class FeedbackPanel:
             n_ok, n = fb.get("n_ok"), fb.get("n_total")
             color = "#d1e7dd" if n_ok == n else ("#fff3cd" if n_ok else "#f8d7da")
             body = (f"<div style='background:{color};padding:8px 10px;border-radius:6px;font-size:1.05em'>"
-                    f"Your skill works in <b>{n_ok} of {n}</b> practice scenes.</div>")
+                    f"Your skill works in <b>{n_ok} of {n}</b> practice scenes {SCENES}.</div>")
             if fb.get("worst_keyframe") is not None:
                 c = fb.get("worst_count")
                 body += (f"<p>Keyframe <b>{fb['worst_keyframe']}</b> fails most often ({c} scene"
                          f"{'s' if c != 1 else ''}): {html.escape(_words(fb.get('reason')))}.</p>")
             elif n_ok != n:
                 body += f"<p>{html.escape(_words(fb.get('reason')))}</p>"
+            body += _groups_html(fb.get("failures") or [])
             if fb.get("pending") or not fb.get("current"):
                 body += "<p><i>Checking your latest change...</i></p>"
             else:  # the evaluation shown, for benchmarks/feedback.py (edit -> meter in the browser)

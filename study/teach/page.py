@@ -11,7 +11,8 @@ does not depend on the protocol's wording), and the controls of the current mode
 - GUI (G, and K-GUI's editor): the list of keyframes (a row selects, as does one click on a box),
   the selected box's gizmo and face handles (`editor.BoxEditor`), typed values (x/y/z and size in
   cm, the hand's roll/pitch/yaw in degrees about the world axes) with Apply, Create, Delete,
-  Move up/down, Open/Close hand, Undo;
+  Move up/down, Open/Close hand, Undo; the selected keyframe's hand orientations
+  (`orientations.OrientationList`: select one, Add orientation, Remove orientation);
 - Preview (G and K-GUI's editor), the camera buttons (reset view, top view);
 - surveys as forms (`surveys.SurveyForm`) and, at the end, a thank-you screen.
 
@@ -26,10 +27,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from study import runner as R
-from study.teach import geometry
+from study.teach import geometry, layout
 from study.teach.editor import BoxEditor
 from study.teach.feedback_panel import FeedbackPanel
 from study.teach.kinesthetic import HandGuide
+from study.teach.orientations import OrientationList, orientations_of
 from study.teach.surveys import SurveyForm
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -43,6 +45,11 @@ HOW_TO = {
     "gui": ("**How to edit:** click a box (or its row below) to select it. Drag its coloured squares to move it "
             "and its rings to turn it; drag the arrows on its faces to make it bigger or smaller. "
             "**Create keyframe** adds a box, **Preview** shows the robot trying the skill."),
+}
+FIELD_HINTS = {
+    "pos": "The box's centre in cm, in the world's axes: x away from the robot, y to its left, z up.",
+    "size": "The box's size in cm along its own axes.",
+    "turn": "The hand's turn in degrees about the world's x, y and z axes. Type, then press Apply typed values.",
 }
 PHASE_TITLES = {"introduction": "Welcome", "practice": "Practice", "teaching": "Teaching",
                 "survey": "Questions", "final_survey": "Last questions", "done": "Thank you"}
@@ -67,9 +74,8 @@ class ParticipantPage:
         self._shown: tuple | None = None
 
         self.banner = gui.add_html("")
-        self.instructions = gui.add_markdown("")
-        self.howto = gui.add_markdown("")
-        self.msg = gui.add_html("")
+        self.text = gui.add_html("")  # the protocol's instructions and the page's own line (may scroll)
+        self.msg = gui.add_html("", visible=False)
         self.feedback = FeedbackPanel(gui, fe, client)  # live robustness feedback (only where the protocol asks)
         # kinesthetic
         self.k_folder = gui.add_folder("Teach by moving the arm")
@@ -80,25 +86,37 @@ class ParticipantPage:
             self.b_hand = gui.add_button("Close hand", icon="hand-grab")
             self.b_end = gui.add_button("End demonstration", icon="player-stop")
             self.b_discard = gui.add_button("Discard demonstration", color="gray", icon="trash")
-            self.b_edit = gui.add_button("Edit the keyframes", color="indigo", icon="edit")
+            self.b_edit = gui.add_button("Edit the keyframes", color="indigo", icon="edit",
+                                         hint="Open the learned keyframes in the editor (after one demonstration)")
+            # K-GUI's editor is one way: the page asks before it opens
+            self.edit_ask = gui.add_markdown("**Open the editor now?** After this you correct the learned "
+                                             "keyframes; you cannot give more demonstrations.", visible=False)
+            self.b_edit_yes = gui.add_button("Yes, edit the keyframes", color="indigo", icon="check", visible=False)
+            self.b_edit_no = gui.add_button("Not yet", color="gray", icon="x", visible=False)
         self.b_new.on_click(lambda ev: self.fe.act(R.DemonstrationStarted()))
         self.b_record.on_click(lambda ev: self.fe.record_keyframe())
         self.b_hand.on_click(lambda ev: self.fe.act(R.HandToggled()))
         self.b_end.on_click(lambda ev: self.fe.act(R.DemonstrationEnded()))
         self.b_discard.on_click(lambda ev: self.fe.act(R.DemonstrationDiscarded()))
-        self.b_edit.on_click(lambda ev: self.fe.act(R.OpenEditor()))
-        # GUI editor
+        self.b_edit.on_click(lambda ev: self._ask_edit(True))
+        self.b_edit_no.on_click(lambda ev: self._ask_edit(False))
+        self.b_edit_yes.on_click(lambda ev: (self._ask_edit(False), self.fe.act(R.OpenEditor())))
+        self._asking = False
+        # GUI editor: the list (its own scroll bar when it is long), then its actions, always in view
         self.g_folder = gui.add_folder("Keyframes")
         with self.g_folder:
-            self.list_md = gui.add_markdown("")
+            self.list_md = gui.add_html("")
             self.list_folder = gui.add_folder(None)
             self.rows: list = []
+        self.a_folder = gui.add_folder(None)
+        with self.a_folder:
             self.b_create = gui.add_button("Create keyframe", color="green", icon="square-plus")
             self.b_delete = gui.add_button("Delete keyframe", color="red", icon="trash")
             self.b_up = gui.add_button("Move up (earlier)", icon="arrow-up")
             self.b_down = gui.add_button("Move down (later)", icon="arrow-down")
             self.b_khand = gui.add_button("Close hand here", icon="hand-grab")
             self.b_undo = gui.add_button("Undo last change", icon="arrow-back-up")
+            self.orient = OrientationList(gui, fe)  # the selected keyframe's hand orientations (issue 27)
         self.b_create.on_click(lambda ev: self.fe.create_keyframe(self.client))
         self.b_delete.on_click(lambda ev: self.fe.act(R.GuiDelete()))
         self.b_up.on_click(lambda ev: self._reorder(-1))
@@ -107,33 +125,43 @@ class ParticipantPage:
         self.b_undo.on_click(lambda ev: self.fe.act(R.GuiUndo()))
         self.f_folder = gui.add_folder("Type exact values (cm, degrees)", expand_by_default=False)
         with self.f_folder:
-            gui.add_markdown("Position of the box's centre and its size, in cm; the hand's turn in degrees "
-                             "about the world's x, y and z axes (x points away from the robot, z up). "
-                             "Type, then press **Apply typed values**.")
-            self.f_pos = [gui.add_number(f"{a} (cm)", 0.0, step=0.5) for a in ("x", "y", "z")]
-            self.f_size = [gui.add_number(f"size {a} (cm)", 5.0, min=1.0, max=150.0, step=0.5)
+            # (what the fields mean is their hint: the panel has no room for a paragraph)
+            self.f_pos = [gui.add_number(f"{a} (cm)", 0.0, step=0.5, hint=FIELD_HINTS["pos"]) for a in ("x", "y", "z")]
+            self.f_size = [gui.add_number(f"size {a} (cm)", 5.0, min=1.0, max=150.0, step=0.5, hint=FIELD_HINTS["size"])
                            for a in ("x", "y", "z")]
-            self.f_rpy = [gui.add_number(f"{a} (deg)", 0.0, min=-180.0, max=180.0, step=5.0)
+            self.f_rpy = [gui.add_number(f"{a} (deg)", 0.0, min=-180.0, max=180.0, step=5.0, hint=FIELD_HINTS["turn"])
                           for a in ("roll", "pitch", "yaw")]
             self.b_apply = gui.add_button("Apply typed values", icon="check")
         self.b_apply.on_click(lambda ev: self._apply_fields())
         # preview and camera
-        self.p_folder = gui.add_folder("Check the skill")
+        self.p_folder = gui.add_folder(None)
         with self.p_folder:
             self.b_preview = gui.add_button("Preview", color="blue", icon="player-play",
                                             hint="The robot plans a motion through your keyframes and shows it")
-            self.p_msg = gui.add_html("")
+            self.p_msg = gui.add_html("", visible=False)  # (`layout.MSG_CLASS`: may scroll)
         self.b_preview.on_click(lambda ev: self.fe.preview(self.client))
-        self.c_folder = gui.add_folder("View", expand_by_default=True)
+        self.c_folder = gui.add_folder(None)
         with self.c_folder:
             self.b_view = gui.add_button_group("Camera", ["Reset view", "Top view"])
         self.b_view.on_click(lambda ev: self.fe.camera(self.client, "top" if ev.target.value == "Top view" else "task"))
         self.s_folder = gui.add_folder(None)
         self.closing = gui.add_html("", visible=False)
+        # two buttons to a row, three fields to a row: the panel fits an 800-px screen (issue 22)
+        gui.add_html(layout.columns_style([self.b_new, self.b_record, self.b_hand, self.b_end, self.b_create,
+                                           self.b_delete, self.b_up, self.b_down, self.b_khand, self.b_undo,
+                                           self.orient.b_add, self.orient.b_remove])
+                     + layout.columns_style([*self.f_pos, *self.f_size, *self.f_rpy], 3))
         self.hand = HandGuide(client.scene, fe.world, fe.send_qpos, lock=fe.lock)
         self.editor = BoxEditor(client.scene, fe.boxes, fe.gui_edit)
+        # the editor's handles fit the tab's line of sight (no edge-on rings over the face arrows)
+        client.camera.on_update(lambda cam: self.editor.set_view(np.subtract(cam.look_at, cam.position)))
 
     # -- actions ---------------------------------------------------------------------------------
+    def _ask_edit(self, on: bool) -> None:
+        """K-GUI: "Edit the keyframes" first asks (the editor cannot be left for more demonstrations)."""
+        self._asking = on
+        self._kin_buttons(self.fe.view)
+
     def _reorder(self, d: int) -> None:
         v = self.fe.view
         sel = v.get("selected")
@@ -161,14 +189,16 @@ class ParticipantPage:
 
         moved, center = typed(self.f_pos, shown_pos, k["center"], 100.0)
         resized, size = typed(self.f_size, shown_size, k["half_extents"], 200.0)
-        turned, rpy = typed(self.f_rpy, shown_rpy, geometry.rpy_deg(k["orientation"]), 1.0)
+        m = min(int(v.get("selected_orientation") or 0), len(orientations_of(k)) - 1)
+        turned, rpy = typed(self.f_rpy, shown_rpy, geometry.rpy_deg(orientations_of(k)[m]), 1.0)
         done = False
         if moved:
             done |= self.fe.act(R.GuiMove(center, index=sel))
         if resized:
             done |= self.fe.act(R.GuiResize([max(h, 0.005) for h in size], index=sel))
         if turned:
-            done |= self.fe.act(R.GuiRotate(orientation=list(geometry.from_rpy_deg(*rpy)), index=sel))
+            done |= self.fe.act(R.GuiRotate(orientation=list(geometry.from_rpy_deg(*rpy)), index=sel,
+                                            orientation_index=m))
         if not (moved or resized or turned):
             self.fe.say("Nothing to apply: type a new value first.")
         self._fields_key = ""
@@ -186,8 +216,8 @@ class ParticipantPage:
             self._enter(v, editing, kin)
         self._banner(v)
         text, kind, preview = self.fe.message_for_page()
-        self.msg.content = "" if preview else _msg_html(text, kind)
-        self.p_msg.content = _msg_html(text, kind) if preview else ""
+        _show(self.msg, "" if preview else _msg_html(text, kind))
+        _show(self.p_msg, _msg_html(text, kind) if preview else "")
         self.hand.set_enabled(kin and not paused and not self.fe.animating)
         if kin:
             self._kin(v, paused)
@@ -197,11 +227,11 @@ class ParticipantPage:
 
     def _enter(self, v: dict, editing: bool, kin: bool) -> None:
         phase = v["phase"]
-        self.instructions.content = v.get("instructions") or ""
-        self.howto.content = HOW_TO["gui"] if editing else (HOW_TO["kinesthetic"] if kin else "")
+        howto = HOW_TO["gui"] if editing else (HOW_TO["kinesthetic"] if kin else "")
+        _show(self.text, _text_html(v.get("instructions") or "", howto))
         self.k_folder.visible = kin
-        self.b_edit.visible = kin and v.get("mode") == "kgui"
-        self.g_folder.visible = self.f_folder.visible = editing
+        self._asking = False
+        self.g_folder.visible = self.a_folder.visible = self.f_folder.visible = editing
         self.p_folder.visible = editing
         self.c_folder.visible = phase in ("practice", "teaching")
         self._list_key = self._fields_key = ""
@@ -215,8 +245,9 @@ class ParticipantPage:
             with self.s_folder:
                 self.survey = SurveyForm(self.gui, v.get("questions") or [], names, self.fe.answer)
         done = phase == "done"
-        for h in (self.banner, self.instructions, self.howto, self.msg):
-            h.visible = not done
+        self.banner.visible = not done
+        if done:
+            self.text.visible = self.msg.visible = False
         self.closing.visible = done
         if done:
             self.closing.content = (
@@ -248,7 +279,8 @@ class ParticipantPage:
             extra = "<br>Please read this. The experimenter will start when you are ready."
         if phase in ("survey", "final_survey"):
             extra = "<br>Please answer the questions below. Tell the experimenter when you are done."
-        content = (f"<div style='background:{color};padding:8px 10px;border-radius:6px;line-height:1.45;"
+        content = (f"<div class='{layout.BANNER_CLASS}' style='background:{color};padding:6px 10px;"
+                   "border-radius:6px;line-height:1.4;"
                    f"overflow-wrap:normal;word-break:normal'>{' · '.join(parts)}{extra}</div>")
         if content != self._status:
             self._status = content
@@ -265,10 +297,23 @@ class ParticipantPage:
             s += "\n\nThe hand cannot reach there: the arm goes as far as it can."
         self.k_status.content = s
         self.b_hand.label = "Open hand" if v.get("hand") == "closed" else "Close hand"
-        for b in (self.b_new, self.b_record, self.b_hand, self.b_end, self.b_discard, self.b_edit):
-            b.disabled = paused
+        self._kin_buttons(v)
+
+    def _kin_buttons(self, v: dict) -> None:
+        """Each button's state set once, to its final value (viser sends only a changed value; this
+        used to set End/Discard enabled, then disabled, every loop: 30-60 messages a second)."""
+        paused = bool(v.get("paused"))
+        cur = v.get("current_demonstration")
+        kgui = v.get("mode") == "kgui"
+        asking = self._asking and kgui
         self.b_new.disabled = paused or cur is not None
+        self.b_record.disabled = self.b_hand.disabled = paused
         self.b_end.disabled = self.b_discard.disabled = paused or cur is None
+        # the editor opens on what was demonstrated: not before a finished demonstration
+        self.b_edit.disabled = paused or cur is not None or not v.get("demonstrations")
+        self.b_edit.visible = kgui and not asking
+        self.edit_ask.visible = self.b_edit_yes.visible = self.b_edit_no.visible = asking
+        self.b_edit_yes.disabled = paused
 
     def _editor(self, v: dict, paused: bool) -> None:
         kfs = (v.get("skill") or {}).get("keyframes") or []
@@ -276,18 +321,24 @@ class ParticipantPage:
         key = repr((kfs, sel))
         if key != self._list_key:
             self._list_key = key
-            for r in self.rows:
-                r.remove()
-            self.rows = []
+            # rows kept and relabelled in place (a row is its position in the order); only the
+            # surplus ones are added or removed
+            while len(self.rows) > len(kfs):
+                self.rows.pop().remove()
             with self.list_folder:
-                for i, k in enumerate(kfs):
-                    hand = "hand closed" if k.get("hand") == "closed" else "hand open"
-                    b = self.gui.add_button(f"{'▶ ' if i == sel else ''}Keyframe {i + 1} · {hand}",
-                                            color="orange" if i == sel else "gray")
+                while len(self.rows) < len(kfs):
+                    i = len(self.rows)
+                    b = self.gui.add_button(f"Keyframe {i + 1}", color="gray")
                     b.on_click(lambda ev, i=i: self.fe.act(R.GuiSelect(i)))
                     self.rows.append(b)
-            self.list_md.content = ("No keyframes yet: press **Create keyframe**." if not kfs else
-                                    "The robot goes through the keyframes in this order. Click one to select it.")
+            for i, (k, b) in enumerate(zip(kfs, self.rows)):
+                hand = "hand closed" if k.get("hand") == "closed" else "hand open"
+                b.label = f"{'▶ ' if i == sel else ''}Keyframe {i + 1} · {hand}"
+                b.color = "orange" if i == sel else "gray"
+            self.list_md.content = (f"<div class='{layout.LIST_CLASS}' style='font-size:0.875em;padding:0 2px'>"
+                                    + ("No keyframes yet: press <b>Create keyframe</b>." if not kfs else
+                                       "In the order the robot goes through them. Click one to select it.")
+                                    + "</div>")
         has = sel is not None and sel < len(kfs)
         self.b_delete.disabled = self.b_khand.disabled = paused or not has
         self.b_up.disabled = paused or not has or sel == 0
@@ -297,16 +348,19 @@ class ParticipantPage:
         self.b_preview.disabled = paused or not kfs or bool(v.get("preview_pending"))
         self.b_preview.label = "Planning..." if v.get("preview_pending") else "Preview"
         self.f_folder.visible = has
+        m = int(v.get("selected_orientation") or 0)
+        self.orient.update(kfs[sel] if has else None, m, paused)
         if has:
             k = kfs[sel]
+            m = min(m, len(orientations_of(k)) - 1)
             self.b_khand.label = "Open hand here" if k.get("hand") == "closed" else "Close hand here"
-            fkey = repr((sel, k))
+            fkey = repr((sel, k, m))
             if fkey != self._fields_key:
                 self._fields_key = fkey
                 shown = ([round(100 * float(x), 1) for x in k["center"]],
                          [round(200 * float(x), 1) for x in k["half_extents"]],
                          # whole degrees: the fields show no decimals (step 5), and -0.4 showed as "-0"
-                         [float(round(float(x))) for x in geometry.rpy_deg(k["orientation"])])
+                         [float(round(float(x))) for x in geometry.rpy_deg(orientations_of(k)[m])])
                 for fields, vals in zip((self.f_pos, self.f_size, self.f_rpy), shown):
                     for f, x in zip(fields, vals):
                         f.value = x
@@ -314,7 +368,7 @@ class ParticipantPage:
         if paused or self.fe.animating:
             self.editor.show(None, None)
         else:
-            self.editor.show(sel if has else None, kfs[sel] if has else None)
+            self.editor.show(sel if has else None, kfs[sel] if has else None, m)
         self.editor.step()
 
     def remove(self) -> None:
@@ -327,11 +381,35 @@ class ParticipantPage:
             pass
 
 
+def _show(h, content: str) -> None:
+    """An HTML block with this content, hidden when empty (an empty block is a white gap)."""
+    h.content = content
+    h.visible = bool(content)
+
+
+def _text_html(*parts: str) -> str:
+    """The protocol's instructions and the page's own line as one block (`layout.TEXT_CLASS`: it
+    gets its own scroll bar if the panel would not fit otherwise). `**bold**` is kept."""
+    import re
+
+    paras = []
+    for part in parts:
+        for p in re.split(r"\n\s*\n", part.strip()):
+            if p.strip():
+                t = html.escape(p.strip())
+                t = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", t).replace("\n", " ")
+                paras.append(f"<p>{t}</p>")
+    if not paras:
+        return ""
+    return (f"<div class='{layout.TEXT_CLASS}' style='font-size:0.875em;line-height:1.4;padding:0 4px'>"
+            + "".join(paras) + "</div>")
+
+
 def _msg_html(text: str, kind: str) -> str:
     if not text:
         return ""
     color = {"error": "#f8d7da", "ok": "#d1e7dd"}.get(kind, "#eef")
-    return (f"<div style='background:{color};padding:8px 10px;border-radius:6px;line-height:1.45;"
+    return (f"<div class='{layout.MSG_CLASS}' style='background:{color};padding:6px 10px;border-radius:6px;line-height:1.4;font-size:0.9em;"
             f"overflow-wrap:normal;word-break:normal'>{html.escape(text)}</div>")
 
 

@@ -1,7 +1,9 @@
 """What a failed preview tells the participant: the planner's reason codes as sentences with a hint.
 
 One table (`SENTENCES`) from `ckf.planning`'s reason codes to what a novice reads; a code not in
-the table (a new planner reason) still gets a plain sentence, never the bare code.
+the table (a new planner reason) still gets a plain sentence, never the bare code. A plan that
+reached every keyframe is a success only if its execution in the physics did the task
+(`execution_outcome`: the goal module's own words of what happened).
 """
 
 from __future__ import annotations
@@ -50,7 +52,11 @@ def preview_outcome(result: dict) -> tuple[bool, int | None, str]:
                              "Try again; if it happens again, tell the experimenter.")
     if plan.get("success"):
         n = len(plan.get("keyframes") or [])
-        return True, None, f"The robot can do this skill: it reached all {n} keyframes. Watch it move."
+        ex = result.get("execution")
+        if not isinstance(ex, dict):  # planned, but not executed (no physics): never called a success
+            return False, None, ("The robot reached every keyframe, but the motion could not be tried in the "
+                                 "simulation, so whether it does the task is unknown. Tell the experimenter.")
+        return execution_outcome(ex, n)
     idx = plan.get("failed_keyframe")
     reason = plan.get("reason") or ""
     for k in plan.get("keyframes") or []:
@@ -59,3 +65,29 @@ def preview_outcome(result: dict) -> tuple[bool, int | None, str]:
             break
     s, h = explain(reason, idx)
     return False, idx, f"{s} {h}"
+
+
+def execution_outcome(ex: dict, n_keyframes: int) -> tuple[bool, int | None, str]:
+    """A planned skill's execution in the physics (`/preview` result `execution`): success only if
+    the task was done; otherwise what happened, at which keyframe, and what to try."""
+    summary = sentence(ex.get("summary") or "")
+    every = f"all {n_keyframes} keyframe{'s' if n_keyframes != 1 else ''}"
+    if ex.get("done"):
+        return True, None, (summary or "The robot did the task.") + f" (It reached {every}.)"
+    idx = ex.get("keyframe") if isinstance(ex.get("keyframe"), int) else None
+    why = sentence(ex.get("reason") or "")
+    text = f"The robot reached {every}, but the task was not done. {summary}"
+    if why and why.lower() not in summary.lower():
+        text += f" {why}"
+    if idx is not None:
+        text += f" Look at keyframe {idx + 1}: move, turn or resize it, or check its hand."
+    return False, idx, text.strip()
+
+
+def sentence(text: str) -> str:
+    """Text as a sentence: a capital first letter and a full stop."""
+    text = str(text).strip()
+    if not text:
+        return ""
+    text = text[0].upper() + text[1:]
+    return text if text.endswith((".", "!", "?")) else text + "."

@@ -12,17 +12,26 @@ share tunnel. This module:
   answers 403 to HTTP and WebSocket requests whose Host or Origin is not the served address (and,
   for the experimenter's page, whose URL lacks the page's token);
 - `refuse_share(server)`: takes the share-tunnel handlers off a ViserServer and replaces
-  `request_share_url` with a refusal, so a crafted client's ShareUrlRequest opens nothing.
+  `request_share_url` with a refusal, so a crafted client's ShareUrlRequest opens nothing;
+- a malformed WebSocket frame (not msgpack, nested too deep, a text frame, a message a handler
+  chokes on) is one line on stderr, at most `FrameRejections.LIMIT` a `WINDOW_S`, never a
+  traceback (viser lets the exception out of its connection handler, websockets and asyncio then
+  print it with its traceback: a crafted client could flood the experimenter's terminal). The
+  frame's connection is closed, as viser closes it; the session goes on.
 """
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import errno
 import http
 import ipaddress
 import socket
+import sys
 import threading
+import time
+import weakref
 from typing import Callable, Iterator
 from urllib.parse import parse_qs, urlsplit
 
@@ -193,7 +202,8 @@ def guarded_serve(host: str, token: str | None = None) -> Iterator[Callable[[int
 
         def serve(handler, *args, **kwargs):
             kwargs["process_request"] = _filter(kwargs.get("process_request"))
-            return orig(handler, *args, **kwargs)
+            _guard_loop(asyncio.get_running_loop())
+            return orig(_guarded_handler(handler), *args, **kwargs)
 
         ws_server.serve = serve
         _RULES.pending = (host, token)
@@ -202,6 +212,100 @@ def guarded_serve(host: str, token: str | None = None) -> Iterator[Callable[[int
         finally:
             ws_server.serve = orig
             _RULES.pending = None
+
+
+class FrameRejections:
+    """One line per rejected frame on stderr, at most LIMIT lines in WINDOW_S seconds; the lines
+    not shown are counted and said in one line when their window closes."""
+
+    LIMIT = 5
+    WINDOW_S = 10.0
+
+    def __init__(self, write: Callable[[str], None] | None = None) -> None:
+        self._lock = threading.Lock()
+        self._write = write or (lambda line: print(line, file=sys.stderr, flush=True))
+        self._window = -1e18
+        self._shown = 0
+        self._hidden = 0
+        self.total = 0
+
+    def note(self, why: str) -> None:
+        lines = []
+        with self._lock:
+            self.total += 1
+            now = time.monotonic()
+            if now - self._window >= self.WINDOW_S:
+                if self._hidden:
+                    lines.append(f"refused: {self._hidden} more malformed page message(s) in the last "
+                                 f"{self.WINDOW_S:g} s (not shown one by one)")
+                self._window, self._shown, self._hidden = now, 0, 0
+            if self._shown < self.LIMIT:
+                self._shown += 1
+                lines.append(f"refused: {why}")
+            else:
+                self._hidden += 1
+                if self._hidden == 1:  # say the count when this window closes, even if no frame follows
+                    t = threading.Timer(max(0.0, self._window + self.WINDOW_S - now), self._close_window)
+                    t.daemon = True
+                    t.start()
+        for line in lines:
+            self._write(line)
+
+    def _close_window(self) -> None:
+        with self._lock:
+            hidden, self._hidden = self._hidden, 0
+        if hidden:
+            self._write(f"refused: {hidden} more malformed page message(s) in the last {self.WINDOW_S:g} s "
+                        "(not shown one by one)")
+
+
+#: the rejected frames of every page served in this process
+REJECTED = FrameRejections()
+
+
+def _what(e: BaseException) -> str:
+    """'KeyError: 'x' (at module.py:12)': the error in one line, and where it was raised."""
+    text = str(e).replace("\n", " ")[:120]
+    tb, where = e.__traceback__, ""
+    while tb is not None:
+        where = f"{tb.tb_frame.f_code.co_filename.rsplit('/', 1)[-1]}:{tb.tb_lineno}"
+        tb = tb.tb_next
+    return f"{type(e).__name__}{': ' + text if text else ''}" + (f" (at {where})" if where else "")
+
+
+def _guarded_handler(handler: Callable) -> Callable:
+    """viser's connection handler, with an exception out of it (a frame it could not decode) logged
+    as one rate-limited line instead of websockets' traceback."""
+
+    async def guarded(connection, *args):
+        try:
+            return await handler(connection, *args)
+        except Exception as e:  # anything a client's bytes can make viser's consumer raise
+            peer = getattr(connection, "remote_address", None)
+            REJECTED.note(f"a malformed message from a page client{f' at {peer[0]}:{peer[1]}' if peer else ''} "
+                          f"({_what(e)}); its connection was closed")
+
+    return guarded
+
+
+def _guard_loop(loop: asyncio.AbstractEventLoop) -> None:
+    """A message handler that fails in viser's loop (a client's message naming nothing, say) is one
+    rate-limited line, not asyncio's "Task exception was never retrieved" traceback."""
+    if loop in _GUARDED_LOOPS:
+        return
+
+    def on_error(loop, context):
+        e = context.get("exception")
+        if isinstance(e, Exception):
+            REJECTED.note(f"a page message could not be handled ({_what(e)})")
+            return
+        loop.default_exception_handler(context)
+
+    loop.set_exception_handler(on_error)
+    _GUARDED_LOOPS.add(loop)
+
+
+_GUARDED_LOOPS: "weakref.WeakSet[asyncio.AbstractEventLoop]" = weakref.WeakSet()
 
 
 def forget_port(port: int) -> None:

@@ -40,11 +40,60 @@ def _rgb(rgba) -> tuple[int, int, int]:
     return tuple(int(round(255 * float(c))) for c in rgba[:3])
 
 
+def atomic(api):
+    """One atomic message window on viser's scene API (the server's or one client's): the browser
+    applies every update inside it together (never half an arm)."""
+    ws = getattr(api, "_websock_interface", None)
+    return ws.atomic() if ws is not None and hasattr(ws, "atomic") else contextlib.nullcontext()
+
+
+def flush(api) -> None:
+    """Send what is queued now rather than at the end of viser's 1/60 s window."""
+    ws = getattr(api, "_websock_interface", None)
+    if ws is not None and hasattr(ws, "flush"):
+        ws.flush()
+
+
+def geom_rgba(m: mujoco.MjModel, g: int) -> np.ndarray:
+    """A geom's drawn colour: its material's, else its own."""
+    return m.mat_rgba[m.geom_matid[g]] if m.geom_matid[g] >= 0 else m.geom_rgba[g]
+
+
+def geom_node(api, m: mujoco.MjModel, name: str, g: int, color, alpha: float, pos, quat):
+    """One MuJoCo geom (mesh, box, cylinder, sphere) as a viser node at `pos`/`quat`; None for other
+    kinds (planes are the world's floor grid, `World._geom`)."""
+    t, size = int(m.geom_type[g]), m.geom_size[g]
+    kw = dict(position=tuple(map(float, pos)), wxyz=tuple(map(float, quat)))
+    if alpha < 0.999:
+        kw["opacity"] = alpha
+    if t == mujoco.mjtGeom.mjGEOM_MESH:
+        mid = m.geom_dataid[g]
+        v0, nv = m.mesh_vertadr[mid], m.mesh_vertnum[mid]
+        f0, nf = m.mesh_faceadr[mid], m.mesh_facenum[mid]
+        verts, faces = geometry.cluster_mesh(m.mesh_vert[v0:v0 + nv], m.mesh_face[f0:f0 + nf], MESH_CELL_M)
+        return api.add_mesh_simple(name, verts, faces, color=color, flat_shading=False, material=MESH_MATERIAL,
+                                   cast_shadow=False, receive_shadow=False, **kw)
+    if t == mujoco.mjtGeom.mjGEOM_BOX:
+        return api.add_box(name, color=color, dimensions=tuple(2 * float(s) for s in size), material=STATIC_MATERIAL,
+                           cast_shadow=False, receive_shadow=False, **kw)
+    if t == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        # viser's cylinder runs along its local z, as MuJoCo's does
+        return api.add_cylinder(name, radius=float(size[0]), height=2 * float(size[1]), color=color,
+                                material=STATIC_MATERIAL, cast_shadow=False, receive_shadow=False, **kw)
+    if t == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return api.add_icosphere(name, radius=float(size[0]), color=color, material=STATIC_MATERIAL,
+                                 cast_shadow=False, receive_shadow=False, **kw)
+    return None
+
+
 class World:
     """One task's drawn world on a viser scene (server.scene, shared by every tab)."""
 
-    def __init__(self, scene_api, task: str):
+    def __init__(self, scene_api, task: str, hide: frozenset[str] = frozenset()):
+        """`hide`: names of static geoms not to draw (the task's objects the physics moves, drawn
+        by `world_view.ObjectsView` instead)."""
         self.task = task
+        self.hide = hide
         self.scene_obj = scenes.build_scene(task)
         self.model = m = self.scene_obj.model
         self.data = mujoco.MjData(m)
@@ -79,8 +128,8 @@ class World:
         for g in range(m.ngeom):
             if m.geom_group[g] > 2:
                 continue
-            rgba = m.mat_rgba[m.geom_matid[g]] if m.geom_matid[g] >= 0 else m.geom_rgba[g]
-            if rgba[3] <= 0.0:
+            rgba = geom_rgba(m, g)
+            if rgba[3] <= 0.0 or m.geom(g).name in self.hide:
                 continue
             b = int(m.geom_bodyid[g])
             if self._is_arm(b):
@@ -94,40 +143,15 @@ class World:
                 self.nodes.append(node)
 
     def _geom(self, name, g, color, alpha, pos, quat):
-        m, api = self.model, self.api
-        t, size = int(m.geom_type[g]), m.geom_size[g]
-        kw = dict(position=tuple(map(float, pos)), wxyz=tuple(map(float, quat)))
-        if alpha < 0.999:
-            kw["opacity"] = alpha
-        if t == mujoco.mjtGeom.mjGEOM_MESH:
-            mid = m.geom_dataid[g]
-            v0, nv = m.mesh_vertadr[mid], m.mesh_vertnum[mid]
-            f0, nf = m.mesh_faceadr[mid], m.mesh_facenum[mid]
-            verts, faces = geometry.cluster_mesh(m.mesh_vert[v0:v0 + nv], m.mesh_face[f0:f0 + nf], MESH_CELL_M)
-            return api.add_mesh_simple(name, verts, faces, color=color, flat_shading=False, material=MESH_MATERIAL,
-                                       cast_shadow=False, receive_shadow=False, **kw)
-        if t == mujoco.mjtGeom.mjGEOM_BOX:
-            return api.add_box(name, color=color, dimensions=tuple(2 * float(s) for s in size), material=STATIC_MATERIAL,
-                               cast_shadow=False,
-                               receive_shadow=False, **kw)
-        if t == mujoco.mjtGeom.mjGEOM_CYLINDER:
-            # viser's cylinder runs along its local z, as MuJoCo's does
-            return api.add_cylinder(name, radius=float(size[0]), height=2 * float(size[1]), color=color,
-                                    material=STATIC_MATERIAL, cast_shadow=False, receive_shadow=False, **kw)
-        if t == mujoco.mjtGeom.mjGEOM_SPHERE:
-            return api.add_icosphere(name, radius=float(size[0]), color=color, material=STATIC_MATERIAL,
-                                     cast_shadow=False,
-                                     receive_shadow=False, **kw)
-        if t == mujoco.mjtGeom.mjGEOM_PLANE:
-            kw.pop("opacity", None)
-            w, h = 2 * float(size[0]), 2 * float(size[1])
-            pos = np.array(kw["position"], float)
+        if int(self.model.geom_type[g]) == mujoco.mjtGeom.mjGEOM_PLANE:
+            w, h = 2 * float(self.model.geom_size[g][0]), 2 * float(self.model.geom_size[g][1])
+            pos = np.array(pos, float)
             if w > FLOOR_GRID_M or h > FLOOR_GRID_M:  # a cut floor: under the furniture, not the origin
                 w, h = min(w, FLOOR_GRID_M), min(h, FLOOR_GRID_M)
                 pos[:2] = self._furniture_xy()
-            return api.add_grid(name, width=w, height=h, plane="xy", cell_size=0.25, section_size=1.0,
-                                position=tuple(map(float, pos)))
-        return None
+            return self.api.add_grid(name, width=w, height=h, plane="xy", cell_size=0.25, section_size=1.0,
+                                     position=tuple(map(float, pos)))
+        return geom_node(self.api, self.model, name, g, color, alpha, pos, quat)
 
     def _furniture_xy(self) -> np.ndarray:
         """Mean x-y of the static geoms that are not planes (table, legs, objects)."""
@@ -154,7 +178,7 @@ class World:
         # only the links whose pose changed (the base never moves; a wrist turn moves three links),
         # all in one atomic message window so the browser never draws half an arm, sent at once
         # rather than at the end of viser's 1/60 s window
-        with self._atomic():
+        with atomic(self.api):
             for b in self.arm_bodies:
                 p, r = tuple(map(float, d.xpos[b])), tuple(map(float, d.xquat[b]))
                 if not force and self._sent.get(b) == (p, r):
@@ -163,16 +187,7 @@ class World:
                 f = self.frames[b]
                 f.position, f.wxyz = p, r
                 self.updates_sent += 1
-        self._flush()
-
-    def _atomic(self):
-        ws = getattr(self.api, "_websock_interface", None)  # viser's scene API: the server or one client
-        return ws.atomic() if ws is not None and hasattr(ws, "atomic") else contextlib.nullcontext()
-
-    def _flush(self) -> None:
-        ws = getattr(self.api, "_websock_interface", None)
-        if ws is not None and hasattr(ws, "flush"):
-            ws.flush()
+        flush(self.api)
 
     def remove(self) -> None:
         remove_all(self.nodes)

@@ -2,8 +2,9 @@
 
 `apply(state, event, default=..., kgui=...)` returns an `Edit`: the new `Editor` state and the
 /teach/gui record to log, or raises EventRejected and changes nothing. Every skill-changing edit
-(create, move, rotate, resize, delete, reorder, hand) pushes the skill it replaced onto the undo
-history; `GuiUndo` pops it. Selecting changes no skill and is not undone.
+(create, move, rotate, resize, delete, reorder, hand, add or remove an orientation) pushes the
+skill it replaced onto the undo history; `GuiUndo` pops it. Selecting (a c-keyframe, or which of
+its orientations the rings edit) changes no skill and is not undone.
 """
 
 from __future__ import annotations
@@ -13,8 +14,9 @@ import operator
 from typing import Any, Callable
 
 from ckf.skill import CKeyframe, Skill
-from study.session.events import (EventRejected, GuiCreate, GuiDelete, GuiMove, GuiReorder, GuiResize, GuiRotate,
-                                  GuiSelect, GuiUndo, HandToggled)
+from study.session.events import (EventRejected, GuiAddOrientation, GuiCreate, GuiDelete, GuiMove,
+                                  GuiRemoveOrientation, GuiReorder, GuiResize, GuiRotate, GuiSelect,
+                                  GuiSelectOrientation, GuiUndo, HandToggled)
 
 
 DEFAULT_HALF_EXTENT = 0.025  # the GUI's new c-keyframe: a 5 cm cube
@@ -40,6 +42,8 @@ class Editor:
     selected: int | None = None
     edited: bool = False  # the skill was changed in the editor (K-GUI: no longer the learned one)
     undo: tuple[tuple[Skill, bool], ...] = ()  # (skill, edited) before each skill-changing edit
+    #: which orientation of the selected c-keyframe the rings and typed fields edit (issue 27)
+    orientation: int = 0
 
     @property
     def can_undo(self) -> bool:
@@ -56,12 +60,15 @@ class Edit:
     keyframe: CKeyframe | None  # the c-keyframe after the change (None: deleted, none selected, undo)
     to_index: int | None = None
     skill_changed: bool = True  # log a /skill "edit" snapshot
+    orientation_index: int | None = None  # orientation_added / _removed / _selected, rotated: which one
 
     def record(self) -> dict:
         rec: dict[str, Any] = {"event": self.event, "index": self.index,
                                "keyframe": self.keyframe.to_dict() if self.keyframe is not None else None}
         if self.to_index is not None:
             rec["to_index"] = self.to_index
+        if self.orientation_index is not None:
+            rec["orientation_index"] = self.orientation_index
         if self.event == "undo":
             rec["skill"] = self.state.skill.to_dict()
         return rec
@@ -95,7 +102,7 @@ def _changed(s: Editor, kfs: list[CKeyframe], kgui: bool, **state: Any) -> Edito
 def _select(s: Editor, ev: GuiSelect, default: CKeyframe, kgui: bool) -> Edit:
     i = _index(s, ev.index) if ev.index is not None else None
     kf = s.skill.keyframes[i] if i is not None else None
-    return Edit(dataclasses.replace(s, selected=i), "selected", i, kf, skill_changed=False)
+    return Edit(dataclasses.replace(s, selected=i, orientation=0), "selected", i, kf, skill_changed=False)
 
 
 def _create(s: Editor, ev: GuiCreate, default: CKeyframe, kgui: bool) -> Edit:
@@ -110,7 +117,7 @@ def _create(s: Editor, ev: GuiCreate, default: CKeyframe, kgui: bool) -> Edit:
         raise EventRejected(f"GuiCreate index: expected a whole number, got {ev.index!r}")
     i = len(kfs) if at is None else max(0, min(at, len(kfs)))
     kfs.insert(i, kf)
-    return Edit(_changed(s, kfs, kgui, selected=i), "created", i, kf)
+    return Edit(_changed(s, kfs, kgui, selected=i, orientation=0), "created", i, kf)
 
 
 def _replace_one(s: Editor, index: int | None, kgui: bool, event: str, **change: Any) -> Edit:
@@ -124,12 +131,58 @@ def _move(s: Editor, ev: GuiMove, default: CKeyframe, kgui: bool) -> Edit:
     return _replace_one(s, ev.index, kgui, "moved", center=ev.center)
 
 
+def _orientation_index(s: Editor, i: int, given: Any) -> int:
+    """Which orientation of c-keyframe i an event means: the one given, else the selected one (of
+    the selected c-keyframe; the first of another)."""
+    n = s.skill.keyframes[i].n_orientations
+    m = _int(given) if given is not None else (s.orientation if i == s.selected else 0)
+    if m is None or not 0 <= m < n:
+        raise EventRejected(f"no orientation {given!r} of c-keyframe {i + 1} (it has {n})")
+    return m
+
+
 def _rotate(s: Editor, ev: GuiRotate, default: CKeyframe, kgui: bool) -> Edit:
-    _index(s, ev.index)
-    change = {k: v for k, v in (("rotation", ev.rotation), ("orientation", ev.orientation)) if v is not None}
-    if not change:
+    i = _index(s, ev.index)
+    if ev.rotation is None and ev.orientation is None:
         raise EventRejected("GuiRotate needs a rotation or an orientation")
-    return _replace_one(s, ev.index, kgui, "rotated", **change)
+    kfs = list(s.skill.keyframes)
+    kf = kfs[i]
+    m = None
+    if ev.rotation is not None:
+        kf = kf.replace(rotation=ev.rotation)
+    if ev.orientation is not None:
+        m = _orientation_index(s, i, ev.orientation_index)
+        kf = kf.with_orientation(m, ev.orientation)
+    kfs[i] = kf
+    several = kf.n_orientations > 1
+    return Edit(_changed(s, kfs, kgui), "rotated", i, kf, orientation_index=m if several else None)
+
+
+def _add_orientation(s: Editor, ev: GuiAddOrientation, default: CKeyframe, kgui: bool) -> Edit:
+    i = _index(s, ev.index)
+    kfs = list(s.skill.keyframes)
+    q = ev.orientation if ev.orientation is not None else kfs[i].orientations[_orientation_index(s, i, None)]
+    kfs[i] = kfs[i].orientation_added(q)
+    m = kfs[i].n_orientations - 1
+    return Edit(_changed(s, kfs, kgui, selected=i, orientation=m), "orientation_added", i, kfs[i], orientation_index=m)
+
+
+def _remove_orientation(s: Editor, ev: GuiRemoveOrientation, default: CKeyframe, kgui: bool) -> Edit:
+    i = _index(s, ev.index)
+    m = _orientation_index(s, i, ev.orientation_index)
+    kfs = list(s.skill.keyframes)
+    if kfs[i].n_orientations < 2:
+        raise EventRejected(f"c-keyframe {i + 1} has one orientation: a c-keyframe keeps at least one")
+    kfs[i] = kfs[i].orientation_removed(m)
+    return Edit(_changed(s, kfs, kgui, selected=i, orientation=min(m, kfs[i].n_orientations - 1)),
+                "orientation_removed", i, kfs[i], orientation_index=m)
+
+
+def _select_orientation(s: Editor, ev: GuiSelectOrientation, default: CKeyframe, kgui: bool) -> Edit:
+    i = _index(s, ev.index)
+    m = _orientation_index(s, i, ev.orientation_index)
+    return Edit(dataclasses.replace(s, selected=i, orientation=m), "orientation_selected", i, s.skill.keyframes[i],
+                skill_changed=False, orientation_index=m)
 
 
 def _resize(s: Editor, ev: GuiResize, default: CKeyframe, kgui: bool) -> Edit:
@@ -167,13 +220,17 @@ def _undo(s: Editor, ev: GuiUndo, default: CKeyframe, kgui: bool) -> Edit:
         raise EventRejected("nothing to undo: no GUI edit of this skill yet")
     (skill, edited), rest = s.undo[-1], s.undo[:-1]
     selected = s.selected if s.selected is not None and s.selected < len(skill.keyframes) else None
-    return Edit(Editor(skill, selected, edited, rest), "undo", None, None)
+    orientation = s.orientation if selected is not None and s.orientation < skill.keyframes[selected].n_orientations \
+        else 0
+    return Edit(Editor(skill, selected, edited, rest, orientation), "undo", None, None)
 
 
 #: The rule for each event type.
 RULES: dict[type, Callable[[Editor, Any, CKeyframe, bool], Edit]] = {
     GuiSelect: _select, GuiCreate: _create, GuiMove: _move, GuiRotate: _rotate, GuiResize: _resize,
     GuiDelete: _delete, GuiReorder: _reorder, HandToggled: _hand, GuiUndo: _undo,
+    GuiAddOrientation: _add_orientation, GuiRemoveOrientation: _remove_orientation,
+    GuiSelectOrientation: _select_orientation,
 }
 
 

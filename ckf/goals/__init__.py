@@ -1,0 +1,116 @@
+"""Goals as objects (issue 21): one module per goal kind, one protocol (`Goal`).
+
+A task's goal (`ckf.tasks.TaskSpec.goal`: PlaceGoal, PourGoal, LidGoal - plain data) is given
+its behaviour by the goal module of its `kind`:
+
+- the physics model it needs (`add_physics`: the cup as a free body with its grasp weld, the
+  pour's contents and hollow bowl, the lid's hinge), added to the scene's MjSpec by
+  `ckf.world.World`;
+- the success rule, judged on the executed world over the whole motion (`observe` every
+  control tick, `judge` at the end, when the world is at rest) with the words of each failure;
+- the region obstacles must keep clear (`in_the_way(point)`: a test environment's blocker
+  there would make the task impossible for every skill);
+- the fast kinematic check (`kinematic_checker`: the `ckf.task_check` class that follows the
+  goal through tool poses), used where speed matters (live feedback, `--measure kinematic`).
+
+A new task kind (a drawer to open) is one new module here registered with `register`, plus
+its data in `ckf.tasks`.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ckf.world import Outcome, World
+
+from ckf.tasks import TaskSpec
+
+
+class Goal:
+    """The protocol every goal module implements (the base does nothing and judges nothing).
+
+    A World makes one Goal instance for itself (`goal_for`), so an instance may keep what it
+    observes during one execution; `reset` and `begin` clear it."""
+
+    kind = ""
+    #: set by ckf.world.execute before each tick: the c-keyframe (0-based) the arm is moving to
+    keyframe: int | None = None
+
+    def __init__(self, task: TaskSpec):
+        self.task = task
+        self.spec = task.goal
+
+    # -- the physics model ----------------------------------------------------------------------
+    def add_physics(self, spec, task: TaskSpec) -> None:
+        """Make the goal's objects physical in the scene's MjSpec (before it is compiled)."""
+
+    def object_sites(self, task: TaskSpec) -> list[str]:
+        """Names of the objects World.poses() reports (a site '<name>_center' each)."""
+        return []
+
+    def initial_state(self, world: "World") -> Any:
+        """qpos of the world at rest before anything moves (None: the model's own)."""
+        return None
+
+    # -- following one execution ----------------------------------------------------------------
+    def reset(self, world: "World") -> None:
+        """The world was reset (World.reset): forget what was observed."""
+
+    def begin(self, world: "World", plan) -> None:
+        """An execution of `plan` starts."""
+
+    def observe(self, world: "World") -> None:
+        """After every control tick of an execution."""
+
+    def on_grasp(self, world: "World") -> None:
+        """The weld took hold of the object."""
+
+    def on_slip(self, world: "World") -> None:
+        """The held object was forced out of the hand."""
+
+    def judge(self, world: "World", plan, settled: bool) -> "Outcome":
+        raise NotImplementedError
+
+    # -- environments and the kinematic check ------------------------------------------------------
+    def in_the_way(self, point) -> bool:
+        """Whether an obstacle at `point` would stand where the goal must move."""
+        return False
+
+    @property
+    def kinematic_checker(self):
+        from ckf import task_check
+
+        return task_check.GOAL_CHECKERS[self.kind]
+
+
+GOALS: dict[str, type[Goal]] = {}
+
+
+def register(kind: str, cls: type[Goal]) -> None:
+    """Add a goal module's class for goals of `kind`."""
+    cls.kind = kind
+    GOALS[kind] = cls
+
+
+def goal_for(task: TaskSpec | str) -> Goal:
+    """A fresh Goal instance for the task's goal."""
+    from ckf.tasks import get_task
+
+    task = get_task(task)
+    if task.goal is None:
+        raise ValueError(f"task {task.name!r} has no goal")
+    _load()
+    try:
+        cls = GOALS[task.goal.kind]
+    except KeyError:
+        raise ValueError(f"task {task.name!r}: no goal module for goal kind {task.goal.kind!r} "
+                         f"(known: {', '.join(sorted(GOALS))})") from None
+    return cls(task)
+
+
+def _load() -> None:
+    # always the import (Python's import lock makes another thread wait until the modules have
+    # registered): testing `if not GOALS` let a second thread through while the first had
+    # registered only the lid (the page and the preview build worlds on two threads at once)
+    from ckf.goals import lid, place, pour  # noqa: F401  (they register themselves)

@@ -1,0 +1,164 @@
+"""The pour goal (`ckf.tasks.PourGoal`): the cup's contents end in the bowl.
+
+Physics: the cup is hollow and holds `N_BALLS` small spheres (free bodies, BALL_RADIUS,
+BALL_MASS) that settle in it before anything moves; the bowl is hollow (a floor and a ring of
+walls, the task's bowl shape), so what lands in it stays. Judged when the world is at rest:
+at least the goal's `fraction` of the balls lie in the bowl (inside its wall, between its
+floor and its rim). Balls poured before the cup is over the bowl, or shaken out on the way,
+are on the table, not in the bowl: the pour is judged over the whole motion by the balls
+themselves. The cup must also have been grasped and never forced into a solid.
+"""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from ckf.goals import register
+from ckf.goals.cup import WALL, HeldCup, add_ring
+from ckf.tasks import PourGoal, TaskSpec
+
+N_BALLS = 24
+BALL_RADIUS = 0.005
+BALL_MASS = 0.002
+BALL_DAMPING = 0.0005
+#: The bowl's inside is this deep (m) below its rim: a floor fills the rest of the task's bowl.
+BOWL_DEPTH = 0.035
+BOWL_WALL = 0.005
+SETTLE_CONTENTS_S = 0.6
+
+_INITIAL: dict[tuple, np.ndarray] = {}
+
+
+def ball_names(n: int = N_BALLS) -> list[str]:
+    return [f"ball_{i:02d}" for i in range(n)]
+
+
+def _ball_start(cup_pos, r_in: float, bottom: float, n: int) -> list[tuple[float, float, float]]:
+    """n ball centres stacked in layers inside the cup (settled by physics afterwards)."""
+    pts = []
+    step = 2.2 * BALL_RADIUS
+    layer = 0
+    while len(pts) < n:
+        z = bottom + BALL_RADIUS + 0.001 + layer * step
+        off = (layer % 2) * step / 2
+        for ix in range(-3, 4):
+            for iy in range(-3, 4):
+                x, y = ix * step + off, iy * step + off
+                if math.hypot(x, y) <= r_in - BALL_RADIUS - 0.001 and len(pts) < n:
+                    pts.append((cup_pos[0] + x, cup_pos[1] + y, z))
+        layer += 1
+    return pts
+
+
+class Pour(HeldCup):
+    hollow = True
+
+    def add_physics(self, spec, task: TaskSpec) -> None:
+        super().add_physics(spec, task)
+        g: PourGoal = self.spec
+        bowl = _bowl_object(task, g)
+        geom = spec.geom(bowl.name)
+        rgba = list(geom.rgba)
+        spec.delete(geom)
+        r, h = bowl.size
+        body = spec.worldbody.add_body(name=bowl.name, pos=list(bowl.pos))
+        kw = dict(rgba=rgba, contype=1, conaffinity=1)
+        floor_h = 2 * h - BOWL_DEPTH
+        body.add_geom(name=f"{bowl.name}_floor", type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, floor_h / 2, 0],
+                      pos=[0, 0, -h + floor_h / 2], **kw)
+        add_ring(body, f"{bowl.name}_wall", r, BOWL_WALL, -h + floor_h, h, 16, **kw)
+        cup = self.cup
+        bottom = cup.pos[2] - cup.size[1] + WALL
+        for name, p in zip(ball_names(), _ball_start(cup.pos, cup.size[0] - WALL, bottom, N_BALLS)):
+            b = spec.worldbody.add_body(name=name, pos=list(p))
+            j = b.add_freejoint(name=f"{name}_free")
+            # like grains more than marbles: they slide and stop instead of rolling for ever
+            # (the damping brakes spinning hard; on falling it costs < 1 % over 10 cm)
+            j.damping = [BALL_DAMPING, 0.0, 0.0]
+            b.add_geom(name=name, type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[BALL_RADIUS, 0, 0], mass=BALL_MASS,
+                       rgba=[0.95, 0.8, 0.2, 1.0], contype=1, conaffinity=1, friction=[0.5, 0.005, 0.0001])
+            b.add_site(name=f"{name}_center", size=[0.002, 0, 0])
+        self._bowl = bowl
+        self._floor_z = bowl.pos[2] - h + floor_h
+
+    def object_sites(self, task: TaskSpec) -> list[str]:
+        return [self.cup.name] + ball_names()
+
+    def initial_state(self, world):
+        """The balls settled in the standing cup (computed once per process and task)."""
+        key = (self.task.name,)
+        q = _INITIAL.get(key)
+        if q is None:
+            m, d = world.model, world.data
+            mujoco.mj_resetData(m, d)
+            home = np.asarray(self.task.home_qpos, float)
+            world.kin.set_qpos(home)
+            world.kin.set_hand("open")
+            mujoco.mj_forward(m, d)
+            for _ in range(int(SETTLE_CONTENTS_S / 0.01)):
+                world.tick(home)
+            q = _INITIAL[key] = d.qpos.copy()
+            q.setflags(write=False)
+        return q
+
+    def _bind(self, world) -> None:
+        super()._bind(world)
+        m = world.model
+        self._ball_bodies = np.array([m.body(n).id for n in ball_names()])
+
+    def counts(self, world) -> dict[str, int]:
+        """Where the balls are now: in the bowl, in the cup, elsewhere."""
+        d = world.data
+        p = d.xpos[self._ball_bodies]
+        g: PourGoal = self.spec
+        r = np.hypot(p[:, 0] - g.center[0], p[:, 1] - g.center[1])
+        in_bowl = (r <= g.radius) & (p[:, 2] >= self._floor_z - 0.002) & (p[:, 2] <= g.top_z + BALL_RADIUS)
+        c, rot = self.cup_state(world)
+        local = (p - c) @ rot
+        in_cup = (np.hypot(local[:, 0], local[:, 1]) <= self.cup.size[0]) & (np.abs(local[:, 2]) <= self.cup.size[1])
+        in_cup &= ~in_bowl
+        return {"in_bowl": int(in_bowl.sum()), "in_cup": int(in_cup.sum()),
+                "spilled": int(len(p) - in_bowl.sum() - in_cup.sum()), "balls": int(len(p))}
+
+    def judge(self, world, plan, settled: bool):
+        from ckf.world import Outcome
+
+        g: PourGoal = self.spec
+        events = tuple(self.events)
+        counts = self.counts(world) if self._bound is world else {}
+
+        def fail(reason: str, k, **extra) -> Outcome:
+            return Outcome(False, reason, k, reason, events, {**counts, **extra})
+
+        if not plan.success:
+            return fail(f"The skill did not plan ({plan.reason}).", plan.failed_keyframe)
+        common = self.common_failure(world, max_drop=0.03)
+        if common is not None:
+            return fail(*common)
+        need = math.ceil(g.fraction * counts["balls"] - 1e-9)
+        n, total = counts["in_bowl"], counts["balls"]
+        if n < need:
+            rest = []
+            if counts["spilled"]:
+                rest.append(f"{counts['spilled']} spilled")
+            if counts["in_cup"]:
+                rest.append(f"{counts['in_cup']} stayed in the {self.cup.name}")
+            more = f" ({', '.join(rest)}; {need} needed)" if rest else f" ({need} needed)"
+            return fail(f"Only {n} of {total} balls reached {g.target}{more}.", None)
+        if not settled:
+            return fail("The balls were still moving at the end.", None)
+        return Outcome(True, "", None, f"{n} of {total} balls were poured into {g.target}.", events, counts)
+
+
+def _bowl_object(task: TaskSpec, g: PourGoal):
+    """The scene object under the pour goal's centre (the bowl)."""
+    for o in task.objects:
+        if o.collides and abs(o.pos[0] - g.center[0]) < 1e-6 and abs(o.pos[1] - g.center[1]) < 1e-6:
+            return o
+    raise ValueError(f"task {task.name!r}: no object stands at the pour goal's centre {g.center}")
+
+
+register("pour", Pour)

@@ -1,0 +1,117 @@
+"""A study's participant schedule before (or while) it runs, and whether its N balances the design.
+
+`schedule(protocol, n, sessions)` lists what `study session` will assign: the sessions already in
+the folder (their recorded level and order) and then the next n participants, each assigned by
+`study.counterbalance.protocol_assign` exactly as the runner does, assuming each one completes
+before the next starts. A measured between-subjects factor (`measured = true`) is recorded by the
+experimenter, so the schedule cannot know who comes: it lists n participants per level.
+
+`balance(protocol, n)` says whether n participants fill every order equally often (per level),
+for `study protocol check`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Sequence
+
+from study.counterbalance import SessionSummary, order_set, protocol_assign, resolve_method
+
+
+@dataclasses.dataclass(frozen=True)
+class Slot:
+    participant: str
+    status: str                 # "completed" | "started" (in the folder) | "next" (to come)
+    level: str | None
+    order: tuple[str, ...]
+    tasks: tuple[str, ...]
+    order_index: int | None = None
+
+    def row(self, protocol) -> dict:
+        bt = protocol.between
+        return {"participant": self.participant, "status": self.status,
+                **({bt.factor: self.level or "",
+                    f"{bt.factor}_name": bt.level(self.level).name if self.level in bt.level_ids else ""}
+                   if bt else {}),
+                "order": "-".join(self.order), "tasks": "-".join(self.tasks),
+                "order_index": "" if self.order_index is None else self.order_index}
+
+
+def _ids(n: int, prefix: str, taken: set[str], start: int = 1) -> list[str]:
+    width = max(2, len(str(n + start - 1 + len(taken))))
+    out, i = [], start
+    while len(out) < n:
+        pid = f"{prefix}{i:0{width}d}"
+        if pid not in taken:
+            out.append(pid)
+        i += 1
+    return out
+
+
+def schedule(protocol, n: int, sessions: Sequence[SessionSummary] = (), prefix: str = "P") -> list[Slot]:
+    """The sessions already run, then the next n participants' assignments (see module docstring)."""
+    out = [Slot(s.participant, "completed" if s.completed else "started", s.group, tuple(s.order or ()),
+                tuple(protocol.tasks[:len(s.order or ())])) for s in sessions]
+    taken = {s.participant for s in sessions}
+    bt = protocol.between
+    known = list(sessions)
+    if bt is not None and bt.measured:
+        ids = iter(_ids(n * len(bt.levels), prefix, taken))
+        for lv in bt.level_ids:
+            level_known = list(known)
+            for _ in range(n):
+                a = protocol_assign(protocol, level_known, group=lv)
+                pid = next(ids)
+                out.append(Slot(pid, "next", a.group, a.order, a.tasks, a.order_index))
+                level_known.append(SessionSummary(pid, a.order, True, a.group))
+        return out
+    for pid in _ids(n, prefix, taken):
+        a = protocol_assign(protocol, known)
+        out.append(Slot(pid, "next", a.group, a.order, a.tasks, a.order_index))
+        known.append(SessionSummary(pid, a.order, True, a.group))
+    return out
+
+
+def orders_per_level(protocol) -> dict[str | None, int]:
+    """How many distinct orders each level (None: the whole study) cycles through."""
+    bt = protocol.between
+    levels = bt.level_ids if bt else (None,)
+    return {lv: len(order_set(protocol.conditions_for(lv), protocol.counterbalance_method,
+                              protocol.counterbalance_seed)) for lv in levels}
+
+
+def balanced_ns(protocol, up_to: int = 200) -> list[int]:
+    """The participant numbers (<= up_to) that fill every level's orders equally often."""
+    per = orders_per_level(protocol)
+    bt = protocol.between
+    if bt is not None and bt.measured:   # the experimenter fills each level: per level
+        step = math.lcm(*per.values())
+    else:
+        step = len(per) * math.lcm(*per.values())
+    return list(range(step, up_to + 1, step))
+
+
+def balance(protocol, n: int) -> str | None:
+    """A warning when n participants do not fill every order equally often, else None. (A measured
+    factor's level counts are the experimenter's to fill: no warning on its total.)"""
+    per = orders_per_level(protocol)
+    bt = protocol.between
+    if bt is not None and bt.measured:
+        return None
+    ok = balanced_ns(protocol, max(n, 1) * 4 + 100)
+    if n in ok:
+        return None
+    if bt is None:
+        m = per[None]
+        what = (f"{m} condition orders ({resolve_method(len(protocol.conditions), protocol.counterbalance_method)} "
+                f"counterbalancing of "
+                f"{len(protocol.conditions)} conditions)")
+        uneven = f"{n} participants use {n % m} of them once more than the others"
+    else:
+        what = (f"{len(per)} {bt.factor} levels with "
+                f"{', '.join(f'{m} order(s) in {lv}' for lv, m in per.items())}")
+        uneven = f"{n} participants do not fill every level's orders equally often"
+    near = sorted([k for k in ok if k < n][-1:] + [k for k in ok if k > n][:1])
+    return (f"participants = {n} does not balance the design: {what}; {uneven}. Fix: plan "
+            f"{' or '.join(map(str, near))} participants (a multiple of {ok[0]})")
