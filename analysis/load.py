@@ -29,6 +29,7 @@ import pandas as pd
 from analysis.design import TLX_SUBSCALES, Design, paper_condition_ids, sus_score, tlx_scores
 from ckf.skill import Skill, SkillFormatError
 from study.log import segment_paths
+from study.errors import StudyError
 
 #: Columns of the tidy table, in order (object columns `skill` and `pre_edit_skill` last);
 #: instrument columns (tlx_*, sus_score) are added after `difficulty` when the design has them.
@@ -64,7 +65,7 @@ MAX_PROBLEMS_PER_KIND = 10_000
 MAX_COUNT = 1_000_000_000
 
 
-class AnalysisInputError(ValueError):
+class AnalysisInputError(StudyError, ValueError):
     """Input that leaves nothing to analyse; the message names the file and the fix."""
 
 

@@ -27,6 +27,7 @@ from typing import Iterable
 import numpy as np
 
 from ckf.tasks import TASKS, SceneObject, TaskSpec, get_task
+from ckf.errors import CkfError
 
 SCHEMA = "ckf.environments"
 SCHEMA_VERSION = 1
@@ -51,7 +52,7 @@ MAX_COORDINATE = 10.0     # metres from the origin
 MAX_SIZE = 5.0            # metres, half-extent / radius / half-height
 
 
-class EnvironmentDataError(ValueError):
+class EnvironmentDataError(CkfError, ValueError):
     """A stored environments file that cannot be used: names the file, the field and the fix."""
 
 

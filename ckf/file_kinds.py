@@ -19,11 +19,13 @@ import secrets
 import stat
 from pathlib import Path
 
+from ckf.errors import CkfError
+
 _KINDS = ((stat.S_ISCHR, "character device"), (stat.S_ISBLK, "block device"), (stat.S_ISFIFO, "FIFO (named pipe)"),
           (stat.S_ISSOCK, "socket"), (stat.S_ISDIR, "folder"))
 
 
-class OutputRefused(ValueError):
+class OutputRefused(CkfError, ValueError):
     """A path a command must not write to; the message names it, why, and the fix."""
 
 

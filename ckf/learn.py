@@ -39,6 +39,7 @@ from sklearn.mixture import GaussianMixture
 from threadpoolctl import threadpool_limits
 
 from ckf.skill import HAND_STATES, CKeyframe, Provenance, Skill, quat_from_matrix
+from ckf.errors import CkfError
 
 METHODS = ("paper", "temporal", "gmm", "multi_orientation")
 #: the default of `fit(orientation_split_deg=...)`: orientation groups closer than this stay one
@@ -47,7 +48,7 @@ ORIENTATION_SPLIT_DEG = 30.0
 MIN_ORIENTATION_MEMBERS = 2
 
 
-class LearningError(ValueError):
+class LearningError(CkfError, ValueError):
     """Demonstrations that no skill can be learned from; the message says which and why."""
 
 

@@ -21,6 +21,7 @@ from typing import Any, Callable, Iterable, Sequence
 from ckf.environments import Environment, load_environments
 from ckf.skill import Skill
 from ckf.tasks import TaskSpec, get_task
+from ckf.errors import CkfError
 
 
 @dataclasses.dataclass(frozen=True)
@@ -523,7 +524,7 @@ def _forked_worker_signals() -> None:
         pass
 
 
-class SchedulerError(RuntimeError):
+class SchedulerError(CkfError, RuntimeError):
     """A Dask scheduler address nothing answers at (or that is not one); the message names it and the fix."""
 
 

@@ -36,6 +36,8 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from ckf.errors import CkfError
+
 SCHEMA = "ckf.skill"
 #: the newest version this module reads and writes: 2 adds a c-keyframe's "orientations"
 #: (written only when some c-keyframe has more than one; otherwise a file is version 1)
@@ -60,7 +62,7 @@ MAX_KEYFRAMES = 1000
 MAX_ORIENTATIONS = 8
 
 
-class SkillFormatError(ValueError):
+class SkillFormatError(CkfError, ValueError):
     """Bad skill data: says where (file), which field, what is wrong and how to fix it."""
 
     def __init__(self, where: str, field: str, problem: str, fix: str):

@@ -26,6 +26,8 @@ import dataclasses
 import math
 from typing import Sequence
 
+from ckf.errors import CkfError
+
 #: MuJoCo geometry kinds a scene object may have; size follows MuJoCo's convention
 #: (box: 3 half-extents; cylinder: radius, half-height).
 OBJECT_KINDS = ("box", "cylinder")
@@ -46,7 +48,7 @@ POUR = (math.cos(_A) * _S, math.sin(_A) * _S, math.cos(_A) * _S, math.sin(_A) * 
 PUSH = (math.cos(math.radians(67.5)), 0.0, math.sin(math.radians(67.5)), 0.0)
 
 
-class UnknownTaskError(KeyError):
+class UnknownTaskError(CkfError, KeyError):
     """A task name that is not one of TASKS."""
 
     def __init__(self, name: str):

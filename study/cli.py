@@ -5,7 +5,7 @@ Each command module defines `register(subparsers)`, which adds its parser and se
 heavy dependencies inside `run`, so `study --help` stays fast. Shared flags (--jobs,
 --no-progress) and the progress bar come from `study.commands.options`.
 
-`main` is the one guard between the user and a traceback: a known error (USER_ERRORS) prints its
+`main` is the one guard between the user and a traceback: a known error (a `CkfError` or `StudyError`) prints its
 message (exit 2; 1 for a disk that cannot be written), an OSError names the folder and what to do
 (exit 1), SIGTERM and SIGHUP end the command like Ctrl-C with every session log closed (exit
 128 + N). Only an unknown exception, a bug of ours, shows its traceback.
@@ -80,27 +80,13 @@ def version() -> str:
 #: Exceptions that are the user's input, not our bug: (module, class name). Each says the file,
 #: field and fix in its message, so the CLI prints the message and never a traceback.
 #: (ckf and study have no common error base class yet; this table is the one place naming them.)
-USER_ERRORS = (
-    ("ckf.skill", "SkillFormatError"), ("ckf.environments", "EnvironmentDataError"),
-    ("ckf.learn", "LearningError"), ("ckf.tasks", "UnknownTaskError"), ("study.protocol", "ProtocolError"),
-    ("study.ids", "InvalidParticipantId"), ("study.log", "SegmentLocked"), ("study.runner", "SessionExists"),
-    ("study.runner", "NothingToResume"), ("study.runner", "EventRejected"),
-    ("study.replay.source", "ReplayError"), ("study.replay.convert", "ReplayError"),
-    ("study.export.errors", "ExportError"),
-    ("study.log.errors", "LogError"), ("ckf.robustness", "SchedulerError"),
-    ("ckf.file_kinds", "OutputRefused"),
-)
-
-
 def user_errors() -> tuple[type[BaseException], ...]:
-    """The known error classes among the modules loaded so far (an error of a module never
-    imported cannot have been raised)."""
-    found = []
-    for module, name in USER_ERRORS:
-        cls = getattr(sys.modules.get(module), name, None)
-        if isinstance(cls, type) and issubclass(cls, BaseException) and cls not in found:
-            found.append(cls)
-    return tuple(found)
+    """The bases of the errors raised on purpose, whose message names the file and the fix: every
+    kind of `ckf` derives from `CkfError`, every kind of `study` and `analysis` from `StudyError`."""
+    from ckf.errors import CkfError
+    from study.errors import StudyError
+
+    return (CkfError, StudyError)
 
 
 #: Attributes of a command's arguments that name where it writes.

@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import re
 
+from study.errors import StudyError
+
 #: Letters, digits, '_' and '-', starting with a letter or digit, at most 64 characters. Matched
 #: with `fullmatch`: `$` alone would also match before a trailing newline ("P01\n").
 ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,63}")
 
 
-class InvalidParticipantId(ValueError):
+class InvalidParticipantId(StudyError, ValueError):
     """A participant id that cannot safely name a session folder."""
 
 

@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from study import survey
+from study.errors import StudyError
 
 MODES = ("kinesthetic", "gui", "kgui")
 #: The study's tasks (ckf.tasks builds their scenes); used when ckf.tasks is not importable.
@@ -58,7 +59,7 @@ class Issue:
         return f"{where}: {self.field}: {self.message}"
 
 
-class ProtocolError(ValueError):
+class ProtocolError(StudyError, ValueError):
     def __init__(self, path: str, issues: list[Issue]):
         self.path, self.issues = path, issues
         super().__init__(f"{path}: {len(issues)} problem(s):\n" + "\n".join(f"  {path}:{i}" for i in issues))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from study.errors import StudyError
 
-class ExportError(Exception):
+
+class ExportError(StudyError):
     """A session that cannot be exported, or an output that cannot be written. The CLI exits 2."""

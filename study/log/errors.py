@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from study.errors import StudyError
 
-class LogError(Exception):
+
+class LogError(StudyError):
     """Base of the session log's errors."""
 
 

@@ -9,9 +9,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from study.log.history import SessionHistory
+from study.errors import StudyError
 
 
-class ReplayError(Exception):
+class ReplayError(StudyError):
     """Bad input for the replay: names the path and the fix. The CLI exits with code 2."""
 
 

@@ -10,6 +10,8 @@ import dataclasses
 import math
 from typing import Any, Sequence
 
+from study.errors import StudyError
+
 PAUSED_MESSAGE = "Teaching is paused: the experimenter resumes it with Resume."
 
 
@@ -182,11 +184,11 @@ class Notice:
     data: dict = dataclasses.field(default_factory=dict)
 
 
-class EventRejected(ValueError):
+class EventRejected(StudyError, ValueError):
     """An event not allowed now (wrong phase or mode, teaching locked, bad values)."""
 
 
-class SessionExists(RuntimeError):
+class SessionExists(StudyError, RuntimeError):
     """The participant already has data; the message offers --resume."""
 
 
@@ -194,7 +196,7 @@ class SessionInUse(SessionExists):
     """The participant's session is open in another process (its log segment is locked)."""
 
 
-class NothingToResume(RuntimeError):
+class NothingToResume(StudyError, RuntimeError):
     pass
 
 

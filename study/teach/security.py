@@ -35,10 +35,12 @@ import weakref
 from typing import Callable, Iterator
 from urllib.parse import parse_qs, urlsplit
 
+from study.errors import StudyError
+
 LOOPBACK_NAMES = ("127.0.0.1", "localhost", "::1")
 
 
-class ServeError(RuntimeError):
+class ServeError(StudyError, RuntimeError):
     """The session's page cannot be served at the requested address (nothing was written)."""
 
 
