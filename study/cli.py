@@ -59,27 +59,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def version() -> str:
-    """The installed ckf-study version (the source tree's pyproject version when not installed)."""
-    from importlib.metadata import PackageNotFoundError
-    from importlib.metadata import version as _v
-
-    try:
-        return _v("ckf-study")
-    except PackageNotFoundError:
-        import tomllib
-        from pathlib import Path
-
-        try:
-            with open(Path(__file__).resolve().parents[1] / "pyproject.toml", "rb") as f:
-                return str(tomllib.load(f)["project"]["version"])
-        except (OSError, KeyError, ValueError):
-            return "unknown"
-
-
-#: Exceptions that are the user's input, not our bug: (module, class name). Each says the file,
-#: field and fix in its message, so the CLI prints the message and never a traceback.
-#: (ckf and study have no common error base class yet; this table is the one place naming them.)
 def user_errors() -> tuple[type[BaseException], ...]:
     """The bases of the errors raised on purpose, whose message names the file and the fix: every
     kind of `ckf` derives from `CkfError`, every kind of `study` and `analysis` from `StudyError`."""

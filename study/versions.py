@@ -16,13 +16,29 @@ LIBRARIES = ("mujoco", "dm-control", "ompl", "numpy", "scipy", "scikit-learn", "
              "dask")
 
 
+def own_version() -> str:
+    """The installed ckf-study version (the source tree's pyproject version when not installed)."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as _v
+
+    try:
+        return _v("ckf-study")
+    except PackageNotFoundError:
+        import tomllib
+        from pathlib import Path
+
+        try:
+            with open(Path(__file__).resolve().parents[1] / "pyproject.toml", "rb") as f:
+                return str(tomllib.load(f)["project"]["version"])
+        except (OSError, KeyError, ValueError):
+            return "unknown"
+
+
 def versions() -> dict[str, str]:
     """{'ckf-study': ..., 'python': ..., 'platform': ..., '<library>': ...}."""
     from importlib.metadata import PackageNotFoundError, version
 
-    from study.cli import version as own
-
-    out = {"ckf-study": own(), "python": platform.python_version(),
+    out = {"ckf-study": own_version(), "python": platform.python_version(),
            "implementation": sys.implementation.name, "platform": platform.platform(),
            "machine": platform.machine()}
     for lib in LIBRARIES:

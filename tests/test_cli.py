@@ -52,7 +52,7 @@ def test_closed_pipe_is_not_an_error():
 
 # -- issue 14 item 4: everyday conventions ---------------------------------------------------------
 def test_version():
-    from study.cli import version
+    from study.versions import own_version as version
 
     from importlib.metadata import version as dist_version
 

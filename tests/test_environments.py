@@ -8,6 +8,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from ckf import environment_generator as G
 from ckf import environments as E
 from ckf.planning import plan_skill, skill_from_natural
 from ckf.robustness import environment_result
@@ -40,7 +41,7 @@ def test_generous_succeeds_and_tiny_fails(task, which):
     """The grading holds for planning success and for task-valid success (issue 16), in the
     test set and in the training set."""
     generous = skill_from_natural(task, scale=1.0)
-    tiny = skill_from_natural(task, scale=E.TINY_SCALE)
+    tiny = skill_from_natural(task, scale=G.TINY_SCALE)
     ok_generous = ok_tiny = task_generous = task_tiny = 0
     envs = E.load_environments(task, which=which)
     for i, env in enumerate(envs):
@@ -73,7 +74,7 @@ def test_generate_refuses_to_overwrite(tmp_path):
     E.save_environments("platter", E.load_environments("platter"), seed=0, directory=tmp_path)
     with pytest.raises(FileExistsError):
         E.save_environments("platter", E.load_environments("platter"), seed=0, directory=tmp_path)
-    r = subprocess.run([sys.executable, "-m", "ckf.environments", "generate", "--seed", "1",
+    r = subprocess.run([sys.executable, "-m", "ckf.environment_generator", "--seed", "1",
                         "--task", "platter"], capture_output=True, text=True)
     assert r.returncode == 1 and "refusing" in r.stderr
     doc = json.loads((tmp_path / "platter.json").read_text())
@@ -81,15 +82,15 @@ def test_generate_refuses_to_overwrite(tmp_path):
 
 
 def test_generation_is_seeded():
-    a = E.generate("box", seed=5, n=2, n_blocked=1)
-    b = E.generate("box", seed=5, n=2, n_blocked=1)
+    a = G.generate("box", seed=5, n=2, n_blocked=1)
+    b = G.generate("box", seed=5, n=2, n_blocked=1)
     assert a == b
 
 
 def test_missing_data_gives_a_fix(tmp_path):
     with pytest.raises(E.EnvironmentDataError) as e:
         E.load_environments("platter", tmp_path)
-    assert "generate" in str(e.value)
+    assert "python -m ckf.environment_generator --seed 0 --task platter" in str(e.value)
 
 
 def _write(tmp_path, text: bytes | str):
