@@ -81,6 +81,7 @@ def measure(task_order=("KG", "G", "K"), previews: int = 3, seconds: float = 3.0
             def press(name: str) -> None:
                 """Click a button by its name at its pixels (no Playwright waits: under load they time out)."""
                 b = button(page, name)
+                wait_for(lambda: b.count() > 0 and b.is_visible(), 60, f"the button {name!r}", page)
                 b.scroll_into_view_if_needed()
                 box = b.bounding_box()
                 page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
