@@ -9,7 +9,10 @@ Headless Debian chromium at 1280x800 (SwiftShader), a real runner and front end,
   handled -> update      until the page loop redraws the status text (`ParticipantPage._kin`);
   update -> DOM          until a MutationObserver in the page sees the new text (viser's send
                          window, the websocket, React's render: the browser's main thread).
-for each number of CPU-bound processes beside it (`--burners`) and each 3D render scale
+and "reload -> controls" (budget 2 s) in three: reload -> the load event (HTML and viser's bundle),
+-> the server's connect callback (viser calls it after the page's first camera message, i.e. once
+its JavaScript booted, the scene backlog arrived and the canvas drew), -> the first control seen.
+Each for each number of CPU-bound processes beside it (`--burners`) and each 3D render scale
 (`?fixedDpr=`, the share of the screen's pixels the software WebGL draws each frame). The total's
 ratio to the default render scale (0.5) is printed beside each. Medians of the clicks; the
 machine is 2 shared cores: the load average is printed with them.
@@ -107,6 +110,52 @@ def measure(render_scale: float, burners: int, clicks: int) -> np.ndarray:
     return np.asarray(rows)
 
 
+def measure_reload(burners: int, reloads: int = 3) -> np.ndarray:
+    """(reloads x 3) seconds after `page.reload()`: load event, connect callback, first control."""
+    from playwright.sync_api import sync_playwright
+
+    from browser_util import Live, button, launch
+    from study import runner as R
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench-reload-"))
+    os.environ["HOME"] = str(tmp / "home")
+    runner = R.Runner(None, "BR", root=tmp / "sessions", order=["K", "G", "KG"], preview="off")
+    live = Live(runner)
+    fe = live.fe
+    connects: list[float] = []
+    on_connect = fe._on_connect
+
+    def timed_connect(client):
+        connects.append(time.perf_counter())
+        on_connect(client)
+
+    cbs = fe.server._client_connect_cb  # viser keeps its connect callbacks in this list
+    cbs[cbs.index(on_connect)] = timed_connect
+    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(burners)]
+    rows = []
+    try:
+        with sync_playwright() as pw:
+            ctx = launch(pw, tmp / "profile")
+            page = ctx.new_page()
+            page.goto(live.url)
+            page.wait_for_selector("text=Welcome", timeout=60000)
+            runner.handle(R.Next())
+            button(page, "New demonstration").wait_for(timeout=60000)
+            for _ in range(reloads):
+                t0 = time.perf_counter()
+                page.reload(wait_until="load")
+                t_load = time.perf_counter()
+                button(page, "New demonstration").wait_for(timeout=60000)
+                rows.append([t_load - t0, connects[-1] - t0, time.perf_counter() - t0])
+            ctx.close()
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()
+        live.close()
+    return np.asarray(rows)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--burners", default="0,4", help="comma-separated numbers of CPU-bound processes")
@@ -121,6 +170,8 @@ def main() -> None:
         print(f"{'render scale':>14s} " + " ".join(f"{p:>20s}" for p in PARTS) + "   total / scale 0.5")
         for s, r in results.items():
             print(f"{s:14.2f} " + " ".join(f"{x:20.1f}" for x in r) + f"   {r[-1] / base:.2f}")
+        r = np.median(measure_reload(b), axis=0)
+        print(f"reload -> load event {r[0]:.2f} s, -> connect callback {r[1]:.2f} s, -> first control {r[2]:.2f} s")
 
 
 if __name__ == "__main__":
