@@ -139,11 +139,31 @@ def describe_column(name: str, design: Design | None, what: str) -> tuple[str, s
         names = {c.name: c.id for c in design.conditions} | {c.id: c.id for c in design.conditions}
         if name in names:
             return ("", f"{what}: condition {name}")
+        own = own_column(name, design)
+        if own is not None:
+            return own
     for rx, unit, text in PATTERNS:
         m = re.match(rx, name)
         if m:
             return (unit, text.format(m.group(1)))
     return ("", f"{what}: column {name!r} (see docs/analysis.md)")
+
+
+def own_column(name: str, design: Design) -> tuple[str, str] | None:
+    """(unit, description) of a column of the protocol's own instruments (analysis.design.own_columns)."""
+    for col, kind, inst in design.own_columns():
+        if col != name:
+            continue
+        if kind == "score":
+            rev = [q.id for q in inst.likert_items if q.reverse]
+            return (f"{inst.likert_items[0].low}-{inst.likert_items[0].high}",
+                    f"{inst.title}: score, the mean of {', '.join(q.id for q in inst.likert_items)}"
+                    + (f" ({', '.join(rev)} reversed)" if rev else "") + " (the protocol's own instrument)")
+        q = next(q for q in inst.questions if q.id == col)
+        unit = {"likert": f"Likert {q.low}-{q.high}", "number": "number", "choice": "", "text": ""}[kind]
+        extra = " (reverse-worded)" if q.reverse else (f"; options {', '.join(q.choices)}" if kind == "choice" else "")
+        return (unit, f"{inst.title} ({inst.name}), {kind} item: {q.text}{extra}")
+    return None
 
 
 def codebook(frames: dict[str, pd.DataFrame], design: Design | None = None) -> pd.DataFrame:

@@ -88,6 +88,9 @@ class Design:
     source: str = ""              # where the design came from, in words (for the report)
     sha256: str = ""
     protocol: dict | None = None  # the protocol (as parsed) it came from, for design.json
+    #: the protocol's surveys.before (e.g. demographics) and its own instruments ([[instruments]], by id)
+    instruments_before: tuple[str, ...] = ()
+    own_instruments: dict = dataclasses.field(default_factory=dict)
 
     # -- names ---------------------------------------------------------------------------------
     @property
@@ -141,7 +144,25 @@ class Design:
         """Every within-subject measure this design collects, in report order."""
         out = [Measure("teaching_time_s", "Teaching time (s)", "time", 0.0, self.teaching_limit_s)]
         for inst in self.instruments_after:
-            out += instrument_measures(inst)
+            out += instrument_measures(inst, self.own_instruments)
+        return out
+
+    # -- the protocol's own instruments ------------------------------------------------------------
+    def own_in(self, scope: str) -> list:
+        """The own instruments (study.survey.Instrument) asked "before", "after" (each condition) or "final"."""
+        names = {"before": self.instruments_before, "after": self.instruments_after}.get(scope, self.instruments_final)
+        return [self.own_instruments[n] for n in names if n in self.own_instruments]
+
+    def own_columns(self) -> list[tuple[str, str, Any]]:
+        """(column, kind, instrument) of every own-instrument column of the tidy table, in survey
+        order: an instrument's score (kind "score", see `has_score`), then its items (kind
+        likert | choice | number | text; the column is the item's id)."""
+        out: list[tuple[str, str, Any]] = []
+        for scope in ("before", "after", "final"):
+            for inst in self.own_in(scope):
+                if has_score(inst, scope):
+                    out.append((inst.name, "score", inst))
+                out += [(q.id, q.kind, inst) for q in inst.questions]
         return out
 
     @property
@@ -169,8 +190,9 @@ class Design:
         conds = tuple(ConditionInfo(c.id, f"{n.strip()} ({c.id})" if n.strip().lower() in shared else n, c.mode,
                                     getattr(c, "learn_method", "paper"))
                       for c, n in zip(proto.conditions, names))
+        own = getattr(proto, "own_instruments", {})
         keys = ["teaching_time_s"] + [m.key for i in proto.surveys_after_condition
-                                      for m in instrument_measures(i)]
+                                      for m in instrument_measures(i, own)]
         keys += ["env_successes", "env_task_successes"]
         keys += ["preference"] if "preference" in proto.surveys_final else []
         declared = getattr(proto, "between", None)
@@ -186,7 +208,8 @@ class Design:
                    PROFILES.get(prof_name, Profile(prof_name or "generic")),
                    between, levels, lconds if declared and declared.factor == between else (),
                    proto.name, source or f"the protocol {proto.name!r}"
-                   + (f" ({Path(proto.path).name})" if proto.path else ""), proto.sha256, proto.raw)
+                   + (f" ({Path(proto.path).name})" if proto.path else ""), proto.sha256, proto.raw,
+                   tuple(getattr(proto, "surveys_before", ())), dict(getattr(proto, "own_instruments", {})))
 
     @classmethod
     def from_table(cls, conditions: Sequence[str], names: dict[str, str], tasks: Sequence[str],
@@ -230,9 +253,27 @@ def _plan_groups(level_conditions: tuple) -> int | None:
     return None
 
 
-def instrument_measures(inst: str) -> list[Measure]:
-    """The measures an after-condition instrument adds (study.survey defines the instruments)."""
+def has_score(inst: Any, scope: str) -> bool:
+    """Whether an own instrument has a score column: asked after each condition with Likert items
+    (the score is a measure), or elsewhere with two or more (one item's score would repeat it)."""
+    n = len(inst.likert_items)
+    return n >= 1 if scope == "after" else n >= 2
+
+
+def instrument_measures(inst: str, own: dict | None = None) -> list[Measure]:
+    """The measures an after-condition instrument adds (study.survey defines the instruments; `own`:
+    the protocol's own, by id: a Likert one's score, the mean of its Likert items with reverse items
+    reversed, is a measure named by the instrument's id)."""
     from study import survey
+
+    if own and inst in own:
+        items = own[inst].likert_items
+        if not items:
+            return []
+        lo, hi = items[0].low, items[0].high
+        what = f"mean of {len(items)} items" if len(items) > 1 else "one item"
+        return [Measure(inst, f"{own[inst].title} ({lo}-{hi})", "score" if len(items) > 1 else "likert",
+                        lo, hi, tuple(items[0].labels), inst)]
 
     if inst == "difficulty":
         q = survey.INSTRUMENTS["difficulty"].questions[0]

@@ -26,7 +26,7 @@ from typing import Any, Iterable
 import numpy as np
 import pandas as pd
 
-from analysis.design import TLX_SUBSCALES, Design, paper_condition_ids, sus_score, tlx_scores
+from analysis.design import TLX_SUBSCALES, Design, has_score, paper_condition_ids, sus_score, tlx_scores
 from ckf.skill import Skill, SkillFormatError
 from study.log import segment_paths
 from study.errors import StudyError
@@ -127,7 +127,9 @@ class StudyData:
                     "env_task_successes", "pre_edit_env_task_successes"):
             if col in df and _whole(df[col]):
                 df[col] = df[col].astype("Int64")
-        for col in ("difficulty",) + ITEM_COLUMNS:
+        own = [col for col, kind, _ in self.design.own_columns() if kind in ("likert", "number")] \
+            if self.design is not None else []
+        for col in ("difficulty",) + ITEM_COLUMNS + tuple(own):
             if col in df and _whole(df[col]):
                 df[col] = df[col].astype("Int64")
         return df
@@ -347,6 +349,8 @@ def _frame(rows: "list[dict] | pd.DataFrame", design: Design | None) -> pd.DataF
     extra = [c for c in INSTRUMENT_COLUMNS if c in keys or
              (design is not None and c in {m.key for m in design.measures()})]
     extra += [c for c in ITEM_COLUMNS if c in keys]
+    own = design.own_columns() if design is not None else []
+    extra += [col for col, _, _ in own if col not in extra]
     if extra:
         i = cols.index("difficulty") + 1
         cols = cols[:i] + extra + cols[i:]
@@ -354,9 +358,11 @@ def _frame(rows: "list[dict] | pd.DataFrame", design: Design | None) -> pd.DataF
         cols.insert(cols.index("order") + 1, design.between)   # the plan's between-subjects factor
     df = (rows.reindex(columns=cols) if isinstance(rows, pd.DataFrame)
           else pd.DataFrame(rows, columns=cols))
-    for col in FLOAT_COLUMNS:
+    for col in FLOAT_COLUMNS + tuple(col for col, kind, _ in own if kind in ("score", "likert", "number")):
         if col in df:
             df[col] = pd.to_numeric(df[col], errors="coerce").astype(float)
+    for col in (col for col, kind, _ in own if kind in ("choice", "text")):
+        df[col] = df[col].astype(object).where(df[col].notna(), None)
     for col in INT_COLUMNS:
         df[col] = _as_int64(df[col])
     for col in ("skill", "pre_edit_skill"):
@@ -449,6 +455,17 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem], dict]:
         if pref_raw is None:
             problems.append(Problem("blank_answer", "preference question left blank; left out of "
                                     "the preference test", participant))
+    # the protocol's own instruments asked once (before the first condition, at the end): the same
+    # answers on each of the participant's rows, as the preference is
+    once: dict[str, Any] = {}
+    if h.protocol is not None:
+        for survey_answers, names in ((h.before_survey, h.protocol.surveys_before),
+                                      (h.final_survey, h.protocol.surveys_final)):
+            for n in names:
+                if n in h.protocol.own_instruments:
+                    inst = h.protocol.own_instruments[n]
+                    once.update(own_answers(inst, survey_answers, participant, None, problems,
+                                            has_score(inst, "once")))
     final_comments = [r.answer for r in h.final_survey.records if r.instrument == "comments"]
     comments = "; ".join(str(a) for a in map(_answer, final_comments) if a is not None)
 
@@ -483,6 +500,11 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem], dict]:
             if row["tlx_overall"] is None:
                 problems.append(Problem("blank_answer", "NASA-TLX incomplete (a subscale blank): "
                                         "no overall score", participant, c_name))
+        row.update(once)
+        if h.protocol is not None:
+            for n in h.protocol.surveys_after_condition:
+                if n in h.protocol.own_instruments:
+                    row.update(own_answers(h.protocol.own_instruments[n], c.survey, participant, c_name, problems))
         if "sus" in inst:
             row.update({c: _item(inst["sus"].get(c)) for c in ITEM_COLUMNS})
             row["sus_score"] = sus_score(inst["sus"])
@@ -520,6 +542,34 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem], dict]:
         row["n_keyframes"] = len(skill) if skill is not None else None
         rows.append(row)
     return rows, problems, info
+
+
+def own_answers(inst: Any, answers: Any, participant: str, condition: str | None,
+                problems: list[Problem], score: bool = True) -> dict[str, Any]:
+    """An own instrument's columns from one survey's answers (study.log SurveyAnswers): each item's
+    last answer (a number for likert and number items, text otherwise; None when blank) and, with
+    `score` (analysis.design.has_score), its score (study.survey.scale_score; None, and a problem,
+    when an item is blank)."""
+    from study import survey
+
+    given = answers.by_instrument.get(inst.name, {})
+    out: dict[str, Any] = {}
+    for q in inst.questions:
+        v = _answer(given.get(q.id))
+        if q.kind in ("likert", "number"):
+            v = _item(v)
+        elif v is not None:
+            v = str(v)
+        out[q.id] = v
+    if score and inst.likert_items:
+        out[inst.name] = survey.scale_score(inst, out)
+        if out[inst.name] is None:
+            blank = [q.id for q in inst.likert_items if out[q.id] is None]
+            asked = "not answered" if not given else f"item(s) {', '.join(blank)} blank"
+            problems.append(Problem("blank_answer", f"{inst.name} {asked}: no {inst.name} score; left out of "
+                                    f"the {inst.name} {'tests' if condition else 'description'}",
+                                    participant, condition))
+    return out
 
 
 def _rating(answers: list, what: str, participant: str, condition: str,
@@ -700,7 +750,8 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
             lim = pd.to_numeric(raw["teaching_limit_s"], errors="coerce").dropna()
             limit = float(lim.iloc[0]) if len(lim) and np.isfinite(lim.iloc[0]) and lim.iloc[0] > 0 else None
         design = Design.from_table(conds, names, tasks, cols, limit, f"the contents of {name}")
-    unknown = [c for c in raw.columns if c not in CSV_REQUIRED + CSV_OPTIONAL + ("_line", design.between)]
+    own_cols = tuple(col for col, _, _ in design.own_columns())
+    unknown = [c for c in raw.columns if c not in CSV_REQUIRED + CSV_OPTIONAL + ("_line", design.between) + own_cols]
     if unknown:
         problems.insert(0, Problem("extra_columns", f"{name}: columns not used: {', '.join(unknown)}"))
     # -- participant and condition
@@ -775,6 +826,7 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
             t[c] = items[c]
         if "sus_score" not in cols:
             t["sus_score"] = [sus_score(r) for r in items.to_dict("records")]
+    _own_csv_columns(t, raw, cols, design, num)
     if "tlx_overall" not in cols and all(f"tlx_{k}" in cols for k in TLX_SUBSCALES):
         t["tlx_overall"] = t[[f"tlx_{k}" for k in TLX_SUBSCALES]].mean(axis=1, skipna=False)
     for col in ("teaching_time_s", "difficulty"):
@@ -877,6 +929,32 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
                                         "of the paired tests", p, c))
     return StudyData(_frame(t, design), _cap(problems), path, "csv", design,
                      tuple(c for c in cols if c != "_line"))
+
+
+def _own_csv_columns(t: pd.DataFrame, raw: pd.DataFrame, cols: set, design: Design, num) -> None:
+    """The design's own-instrument columns a CSV has: scores and Likert items within their scale,
+    number items within their bounds, choice and text items as text; a score the CSV lacks is
+    computed from its items (study.survey.scale_score)."""
+    from study import survey
+
+    for col, kind, inst in design.own_columns():
+        if col not in cols:
+            continue
+        q = next((q for q in inst.questions if q.id == col), None)
+        if kind == "score":
+            t[col] = num(col, low=inst.likert_items[0].low, high=inst.likert_items[0].high)
+        elif kind == "likert":
+            t[col] = num(col, low=q.low, high=q.high, integer=True)
+        elif kind == "number":
+            lo = q.minimum if q.minimum is not None else (-math.inf if q.maximum is not None else None)
+            t[col] = num(col, low=lo, high=q.maximum)
+        else:
+            t[col] = raw[col].replace("", None).to_numpy()
+    for inst in {inst.name: inst for _, _, inst in design.own_columns()}.values():
+        ids = [q.id for q in inst.likert_items]
+        if ids and inst.name not in cols and all(i in cols for i in ids) and \
+                any(col == inst.name for col, _, _ in design.own_columns()):
+            t[inst.name] = [survey.scale_score(inst, r) for r in t[ids].to_dict("records")]
 
 
 def _join(row) -> str:

@@ -34,17 +34,40 @@ def scored_items(table: pd.DataFrame, scale: str) -> pd.DataFrame:
     return d
 
 
+def own_scales(design: Design) -> dict[str, tuple[str, tuple[str, ...], dict]]:
+    """The protocol's own instruments asked after each condition with two or more Likert items:
+    {id: (label, item columns, {reversed item: low + high})}."""
+    out = {}
+    for inst in design.own_in("after"):
+        items = inst.likert_items
+        if len(items) >= 2:
+            out[inst.name] = (f"{inst.title} ({len(items)} items)", tuple(q.id for q in items),
+                              {q.id: q.low + q.high for q in items if q.reverse})
+    return out
+
+
 def cronbach(table: pd.DataFrame, design: Design) -> dict[str, Any]:
-    """{scale: {label, items, per condition: alpha, ci95, n}} for the scales the table has items of."""
+    """{scale: {label, items, per condition: alpha, ci95, n}} for the scales the table has items of
+    (SUS, NASA-TLX and the protocol's own Likert instruments, reverse items reversed)."""
     import pingouin as pg
 
     out: dict[str, Any] = {}
-    for scale, (label, items) in SCALES.items():
+    own = own_scales(design)
+    scales = {**{k: (label, items, None) for k, (label, items) in SCALES.items()},
+              **{k: (label, items, rev) for k, (label, items, rev) in own.items()}}
+    for scale, (label, items, rev) in scales.items():
         if not all(c in table for c in items):
             continue
         per: dict[str, Any] = {}
         for c in design.ids:
-            d = scored_items(table[table["condition"] == c], scale).dropna()
+            rows = table[table["condition"] == c]
+            if rev is None:
+                d = scored_items(rows, scale).dropna()
+            else:
+                d = rows[list(items)].apply(pd.to_numeric, errors="coerce")
+                for col, flip in rev.items():
+                    d[col] = flip - d[col]
+                d = d.dropna()
             row: dict[str, Any] = {"mode": design.cname(c), "n": int(len(d)), "alpha": None, "ci95": None}
             if len(d) >= 3 and float(d.sum(axis=1).var(ddof=1)) > 0:
                 a, ci = pg.cronbach_alpha(data=d)

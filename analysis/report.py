@@ -389,7 +389,7 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
                    f"conditions {', '.join(f'{c.name} ({c.id})' for c in design.conditions)}; tasks "
                    f"{', '.join(design.tasks)}; teaching limit "
                    f"{_num(design.teaching_limit_s, 0) + ' s' if design.teaching_limit_s else 'not known'}; "
-                   f"instruments {', '.join(design.instruments_after + design.instruments_final) or 'none'}. "
+                   f"instruments {', '.join(design.instruments_before + design.instruments_after + design.instruments_final) or 'none'}. "
                    "All numbers below are computed from these data."))
     if st.get("software"):
         sw = st["software"]
@@ -498,11 +498,18 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
         b.append(("table", pd.DataFrame(rows)))
         b.append(("ul", [_test_line(t) for k in subscales for t in _ordered(st, k)]))
 
+    if st.get("instruments"):
+        from analysis import instruments
+        b.extend(instruments.report_blocks(st["instruments"], design))
+
     if st.get("reliability"):
         from analysis import reliability
         b.append(("h2", "Questionnaire reliability"))
+        own = [k for k in st["reliability"] if k not in reliability.SCALES]
         b.append(("p", "Cronbach's α per condition from the item-level answers (tidy.csv: sus_1..sus_10, "
-                       "tlx_*), SUS items scored in one direction; 95 % CI by Feldt's method (pingouin)."))
+                       "tlx_*" + "".join(f", {k}'s items" for k in own) + "), SUS items scored in one "
+                       "direction" + (", reverse-worded items of the protocol's own instruments reversed"
+                                      if own else "") + "; 95 % CI by Feldt's method (pingouin)."))
         b.append(("ul", reliability.report_lines(st["reliability"], design)))
 
     # -- robustness

@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from analysis import apa, between, counts, order, preference, reliability, survival, within
+from analysis import apa, between, counts, instruments, order, preference, reliability, survival, within
 from analysis.design import Design
 from analysis.load import complete_cases
 from analysis.results import TestResult, clean
@@ -255,6 +255,8 @@ def analyze(table: pd.DataFrame, design: Design, seed: int = 0) -> dict[str, Any
     rel = reliability.cronbach(table, design)
     if rel:
         out["reliability"] = rel
+    if design.own_instruments:   # the protocol's own questionnaires, item by item
+        out["instruments"] = instruments.describe(table, design)
     if "locked" in table.columns and table["locked"].notna().any():
         # runs the time limit ended: their teaching time is the limit (right-censored)
         out["locked"] = {c: {"locked": int((table.loc[table["condition"] == c, "locked"] == True).sum()),  # noqa: E712
@@ -357,7 +359,8 @@ def design_summary(design: Design) -> dict[str, Any]:
             "tasks": list(design.tasks), "teaching_limit_s": design.teaching_limit_s,
             "warning_s": design.warning_s, "instruments_after_condition": list(design.instruments_after),
             "instruments_final": list(design.instruments_final), "between": design.between,
-            "between_levels": [{"id": lid, "name": name} for lid, name in design.between_levels]}
+            "between_levels": [{"id": lid, "name": name} for lid, name in design.between_levels],
+            **({"instruments_before": list(design.instruments_before)} if design.instruments_before else {})}
 
 
 def find_test(stats: dict, name_start: str) -> dict | None:

@@ -162,10 +162,11 @@ def _toml_kind(v: Any) -> str:
 
 
 def problems(table: Any, n_conditions: int, instruments: Iterable[str], kind: str = "within",
-             groups: int | None = None) -> list[tuple[tuple, str]]:
+             groups: int | None = None, own_measures: Iterable[str] = ()) -> list[tuple[tuple, str]]:
     """[(field path, message)] for an `[analysis]` table; [] when it is valid or absent.
     `kind`: the protocol's design ("within", "mixed", "between"); `groups`: the independent groups
-    of a between-subjects design (its conditions)."""
+    of a between-subjects design (its conditions); `own_measures`: the scores of the protocol's own
+    Likert instruments asked after each condition (each one a measure named by its id)."""
     if table is None:
         return []
     out: list[tuple[tuple, str]] = []
@@ -184,7 +185,7 @@ def problems(table: Any, n_conditions: int, instruments: Iterable[str], kind: st
 
     if "alpha" in table:
         check_alpha(table["alpha"], base + ("alpha",))
-    measures = known_measures(instruments)
+    measures = known_measures(instruments) + tuple(own_measures)
     prim = table.get("primary", {})
     if not isinstance(prim, dict):
         out.append((base + ("primary",), "expected a table of measure = \"test\""))

@@ -29,7 +29,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from study import survey
+from study import protocol_instruments, survey
 from study.errors import StudyError
 
 MODES = ("kinesthetic", "gui", "kgui")
@@ -129,6 +129,12 @@ class Protocol:
     path: str = ""
     sha256: str = ""
     between: BetweenFactor | None = None
+    #: surveys.before (asked once before the first condition: own instruments, e.g. demographics)
+    surveys_before: tuple[str, ...] = ()
+    #: the protocol's own instruments ([[instruments]]), by id
+    own_instruments: dict = dataclasses.field(default_factory=dict)
+    #: [surveys.wording]: the built-in questions' words the protocol gives (difficulty, preference, comments)
+    wording: dict = dataclasses.field(default_factory=dict)
 
     @property
     def condition_ids(self) -> tuple[str, ...]:
@@ -159,10 +165,32 @@ class Protocol:
         raise KeyError(f"protocol {self.name!r} has no condition {cid!r}")
 
     def instruments(self, scope: str, conditions: tuple[str, ...] | None = None) -> list[survey.Instrument]:
-        """The instruments of a survey; a choice among conditions offers `conditions` (the ones the
-        participant had; default all)."""
-        names = self.surveys_after_condition if scope == "condition" else self.surveys_final
-        return [survey.get_instrument(n, conditions or self.condition_ids) for n in names]
+        """The instruments of a survey ("before", "condition" or "final"); a choice among conditions
+        offers `conditions` (the ones the participant had; default all). Built-in questions come in
+        the protocol's words (`question_wording`)."""
+        names = {"before": self.surveys_before, "condition": self.surveys_after_condition}.get(scope,
+                                                                                              self.surveys_final)
+        words = self.question_wording
+        return [self.own_instruments[n] if n in self.own_instruments
+                else survey.worded(survey.get_instrument(n, conditions or self.condition_ids), words.get(n))
+                for n in names]
+
+    def instrument(self, name: str) -> survey.Instrument:
+        """An instrument the protocol can ask, own or built in (in the protocol's words)."""
+        if name in self.own_instruments:
+            return self.own_instruments[name]
+        return survey.worded(survey.get_instrument(name, self.condition_ids), self.question_wording.get(name))
+
+    @property
+    def all_instruments(self) -> tuple[str, ...]:
+        """Every instrument the protocol asks: before, after each condition, final."""
+        return self.surveys_before + self.surveys_after_condition + self.surveys_final
+
+    @property
+    def question_wording(self) -> dict[str, str]:
+        """The built-in questions' words: [surveys.wording], else today's words unless two conditions
+        share a teaching mode (then words that do not say "mode of teaching")."""
+        return {**survey.default_wording([c.mode for c in self.conditions]), **self.wording}
 
     def to_dict(self) -> dict:
         return self.raw
@@ -315,7 +343,7 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
     c = _Checker(lines)
     top = c.table(data, (), {"study": True, "introduction": False, "conditions": True, "tasks": True,
                              "counterbalance": False, "practice": True, "timing": True, "surveys": True,
-                             "analysis": False, "between": False})
+                             "analysis": False, "between": False, "instruments": False})
     out: dict[str, Any] = {}
 
     st = c.table(top.get("study", {}), ("study",), {"name": True, "title": False, "participants": False})
@@ -432,21 +460,13 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
                                        f"(teaching_limit_s = {limit:g}). Fix: e.g. warning_s = {limit * 0.9:g}")
     out["teaching_limit_s"], out["warning_s"], out["tick_s"] = limit or 600.0, warn or 540.0, tick or 1.0
 
-    sv = c.table(top.get("surveys", {}), ("surveys",), {"after_condition": False, "final": False})
-    for key, scope in (("after_condition", "condition"), ("final", "final")):
-        names = c.typed(sv, ("surveys",), key, (list,), [], "a list of instrument names")
-        good = []
-        for j, n in enumerate(names):
-            inst = survey.INSTRUMENTS.get(n) if isinstance(n, str) else None
-            if inst is None:
-                c.err(("surveys", key), f"item {j + 1}: unknown instrument {n!r}. Fix: use known instruments: "
-                                        f"{', '.join(survey.INSTRUMENTS)}")
-            elif inst.scope not in (scope, "any"):
-                c.err(("surveys", key), f"item {j + 1}: '{n}' is a {inst.scope} instrument, not for {key}. Fix: "
-                                        f"move it to the {'after_condition' if key == 'final' else 'final'} list")
-            else:
-                good.append(n)
-        out["surveys_after_condition" if key == "after_condition" else "surveys_final"] = tuple(good)
+    # the surveys: own instruments ([[instruments]]) and the [surveys] lists (study.protocol_instruments)
+    own = (protocol_instruments.parse_instruments(c, top["instruments"], _TAKEN_COLUMNS, _TAKEN_PREFIXES)
+           if "instruments" in top else {})
+    sv = c.table(top.get("surveys", {}), ("surveys",), {"before": False, "after_condition": False, "final": False,
+                                                        "wording": False})
+    out.update(protocol_instruments.parse_surveys(c, sv, own))
+    out["own_instruments"] = own
     out["between"] = _between(c, top["between"], out["conditions"]) if "between" in top else None
     if out["between"] is not None and "preference" in out["surveys_final"]:
         one = [lv.id for lv in out["between"].levels if len(lv.conditions) == 1]
@@ -463,9 +483,14 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
     from study import analysis_plan  # the declared analysis plan ([analysis]), its own module
     kind = design_kind(tuple(cd.id for cd in cond_objs), out["between"])
     groups = len({lv.conditions[0] for lv in out["between"].levels}) if kind == "between" else None
+    if out["between"] is not None and out["between"].factor.lower() in {k.lower() for k in own}:
+        c.err(("between", "factor"), f"{out['between'].factor!r} is also the id of an [[instruments]] table; both "
+                                     "would name one column. Fix: give the factor or the instrument another name")
+    # an own instrument asked after each condition is a measure (its score) the plan may name
+    scored = tuple(n for n in out["surveys_after_condition"] if n in own and own[n].likert_items)
     for path, message in analysis_plan.problems(top.get("analysis"), len(cond_objs),
                                                 out["surveys_after_condition"] + out["surveys_final"],
-                                                kind, groups):
+                                                kind, groups, scored):
         c.err(path, message)
     return c.issues, out
 

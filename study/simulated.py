@@ -314,6 +314,13 @@ class Teacher:
                     self._wait(runner, 5)
                     if runner.phase == phase:
                         runner.handle(R.Next())
+            elif phase == "before_survey":  # the protocol's surveys.before (e.g. demographics)
+                for q in v["questions"]:
+                    if q["id"] not in v["answers"]:
+                        self._wait(runner, 15)
+                        runner.handle(R.SurveyAnswer(q["id"], self._item_answer(q, None)))
+                self._wait(runner, 5)
+                runner.handle(R.Next())
             elif phase == "survey":
                 self._survey(runner, v)
             elif phase == "final_survey":
@@ -609,16 +616,36 @@ class Teacher:
                 elif q["instrument"] in ("nasa_tlx", "sus"):
                     ans = self._workload_answer(v["condition"], q)
                 else:
-                    steps = (q["high"] - q["low"]) // q["step"]
-                    ans = q["low"] + int(self.rng.integers(0, steps + 1)) * q["step"]
-            elif q["kind"] == "choice":
-                ans = str(self.rng.choice(q["choices"]))
+                    ans = self._item_answer(q, v["condition"])
             else:
-                ans = "It was fine."
+                ans = self._item_answer(q, v["condition"])
             self._wait(runner, 10)
             runner.handle(R.SurveyAnswer(q["id"], ans))
         self._wait(runner, 5)
         runner.handle(R.Next())
+
+    def _item_answer(self, q: dict, condition: str | None):
+        """An answer to any other item (a protocol's own instruments): a Likert item after a condition
+        reads as a positively worded view of it (agree more the easier it felt; a `reverse` item the
+        other way), elsewhere anywhere on its scale; a choice any option, a number anywhere within
+        its bounds (18-70 when open), a text a short remark."""
+        kind = q["kind"]
+        if kind == "likert":
+            lo, hi, step = q["low"], q["high"], q["step"]
+            if condition is None:
+                return lo + int(self.rng.integers(0, (hi - lo) // step + 1)) * step
+            felt = self._felt_difficulty(condition, 0, 1)
+            agree = felt if q.get("reverse") else 1.0 - felt
+            raw = lo + (hi - lo) * agree + self.rng.normal(0, 0.15 * (hi - lo))
+            return int(lo + round((np.clip(raw, lo, hi) - lo) / step) * step)
+        if kind == "choice":
+            return str(self.rng.choice(q["choices"]))
+        if kind == "number":
+            lo = q.get("minimum") if q.get("minimum") is not None else 18
+            hi = q.get("maximum") if q.get("maximum") is not None else max(lo, 70)
+            lo_i, hi_i = int(np.ceil(lo)), int(np.floor(hi))
+            return int(self.rng.integers(lo_i, hi_i + 1)) if hi_i >= lo_i else float(lo)
+        return "It was fine."
 
     def _workload_answer(self, condition: str, q: dict) -> int:
         """A NASA-TLX or SUS item from the same experience as the difficulty rating: workload items
@@ -668,16 +695,16 @@ class Teacher:
         for q in v["questions"]:
             if q["id"] in v["answers"]:
                 continue
-            if q["kind"] == "choice":
+            if q["kind"] == "choice" and q["instrument"] == "preference":
                 choices = q["choices"]
                 pref = self.p.preference
                 if pref not in choices:
                     pref = self._preferred(choices, runner.protocol)
                 ans = pref
-            elif q["kind"] == "text":
+            elif q["kind"] == "text" and q["instrument"] == "comments":
                 ans = self._comments(runner.protocol)
             else:
-                ans = int(self.rng.integers(q["low"], q["high"] + 1))
+                ans = self._item_answer(q, None)
             self._wait(runner, 40)
             runner.handle(R.SurveyAnswer(q["id"], ans))
         self._wait(runner, 5)

@@ -8,6 +8,13 @@ Instruments (by name, as protocols list them):
 - ``nasa_tlx``    NASA Task Load Index, six subscales, 0-100 in steps of 5 (raw TLX), optional
 - ``sus``         System Usability Scale, ten 5-point items (1 = strongly disagree), optional
 
+A protocol may define its own instruments (`[[instruments]]`, parsed by `study.protocol` into
+`Instrument`s with `own=True`): items of kind likert (``points`` from 1, ``anchors``, ``reverse``),
+choice (``options``), text, or number (optional ``min`` / ``max``). The built-in single questions'
+words (difficulty, preference, comments) can be replaced by the protocol (`[surveys.wording]`);
+`default_wording` keeps today's words unless two conditions share a teaching mode, where
+"mode of teaching" would not tell them apart.
+
 A blank answer is logged as ``None``; `validate_answer` checks the rest.
 """
 
@@ -22,12 +29,17 @@ from typing import Any, Sequence
 class Question:
     id: str
     text: str
-    kind: str  # "likert" | "choice" | "text"
+    kind: str  # "likert" | "choice" | "text" | "number"
     low: int = 1
     high: int = 7
     step: int = 1
     labels: tuple[str, str] = ("", "")  # anchors of the low and high ends
     choices: tuple[str, ...] = ()  # for "choice"; "conditions" are filled in by the protocol
+    #: a Likert item worded the other way: its instrument's score counts it as low + high - answer
+    reverse: bool = False
+    #: a number item's bounds (None: open)
+    minimum: float | None = None
+    maximum: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
@@ -43,6 +55,11 @@ class Instrument:
     scope: str  # "condition" (after each condition), "final" (once, at the end) or "any"
     questions: tuple[Question, ...]
     optional: bool = False
+    own: bool = False  # defined by the protocol (`[[instruments]]`), not built in
+
+    @property
+    def likert_items(self) -> tuple[Question, ...]:
+        return tuple(q for q in self.questions if q.kind == "likert")
 
     def with_choices(self, choices: Sequence[str]) -> "Instrument":
         qs = tuple(dataclasses.replace(q, choices=tuple(choices)) if q.kind == "choice" and not q.choices else q
@@ -51,13 +68,57 @@ class Instrument:
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "title": self.title, "scope": self.scope, "optional": self.optional,
-                "questions": [q.to_dict() for q in self.questions]}
+                "own": self.own, "questions": [q.to_dict() for q in self.questions]}
+
+
+#: the protocol's item kinds (`[[instruments.items]] kind`)
+ITEM_KINDS = ("likert", "choice", "text", "number")
+
+
+def scale_score(inst: Instrument, answers: dict[str, Any]) -> float | None:
+    """An own instrument's score: the mean of its Likert items, reverse items reversed
+    (low + high - answer); None when an item is blank or not a number (no partial scores)."""
+    vals = []
+    for q in inst.likert_items:
+        v = answers.get(q.id)
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+            return None
+        vals.append(q.low + q.high - v if q.reverse else v)
+    return sum(vals) / len(vals) if vals else None
 
 
 PREFERENCE_QUESTION = ("If you had to teach another task to the robot, which mode of teaching "
                        "would you choose?")
 COMMENTS_QUESTION = ("Based on your experience, comment on the pros and cons of each mode of "
                      "teaching for teaching skill constraints.")
+DIFFICULTY_QUESTION = "How difficult was it to teach the skill with this mode of teaching?"
+#: the same questions for conditions that share a teaching mode (they differ in something else,
+#: e.g. feedback): "mode of teaching" would not tell them apart
+SHARED_MODE_WORDING = {
+    "difficulty": "How difficult was it to teach the skill this way?",
+    "preference": "If you had to teach another task to the robot, which of these ways of teaching would "
+                  "you choose?",
+    "comments": "Based on your experience, comment on the pros and cons of each way of teaching you used "
+                "for teaching skill constraints.",
+}
+#: the built-in instruments whose one question a protocol may word (`[surveys.wording]`)
+WORDABLE = ("difficulty", "preference", "comments")
+
+
+def default_wording(modes: Sequence[str]) -> dict[str, str]:
+    """The built-in questions' words for conditions of these teaching modes: today's words when
+    every condition has its own mode, else words that do not say "mode of teaching"."""
+    if len(set(modes)) == len(modes):
+        return {"difficulty": DIFFICULTY_QUESTION, "preference": PREFERENCE_QUESTION,
+                "comments": COMMENTS_QUESTION}
+    return dict(SHARED_MODE_WORDING)
+
+
+def worded(inst: Instrument, text: str | None) -> Instrument:
+    """A one-question built-in instrument with its question in the protocol's words."""
+    if not text or len(inst.questions) != 1 or inst.questions[0].text == text:
+        return inst
+    return dataclasses.replace(inst, questions=(dataclasses.replace(inst.questions[0], text=text),))
 
 _TLX = [
     ("mental", "Mental demand: how mentally demanding was the task?", ("very low", "very high")),
@@ -86,8 +147,7 @@ _SUS = [
 
 INSTRUMENTS: dict[str, Instrument] = {
     "difficulty": Instrument("difficulty", "Difficulty", "condition", (
-        Question("difficulty", "How difficult was it to teach the skill with this mode of teaching?",
-                 "likert", 1, 7, 1, ("very easy", "very difficult")),)),
+        Question("difficulty", DIFFICULTY_QUESTION, "likert", 1, 7, 1, ("very easy", "very difficult")),)),
     "preference": Instrument("preference", "Preference", "final", (
         Question("preference", PREFERENCE_QUESTION, "choice"),)),
     "comments": Instrument("comments", "Comments", "final", (
@@ -134,7 +194,27 @@ def validate_answer(question: Question, answer: Any) -> Any:
     if question.kind == "text":
         text = str(answer)
         return text if text.strip() else None
+    if question.kind == "number":
+        return _number(question, answer)
     raise ValueError(f"{question.id}: unknown question kind {question.kind!r}")
+
+
+def _number(question: Question, answer: Any) -> int | float:
+    """A number item's answer: a finite number within its bounds (a whole number stays an int)."""
+    lo, hi = question.minimum, question.maximum
+    span = (f" from {lo:g} to {hi:g}" if lo is not None and hi is not None else f" of at least {lo:g}"
+            if lo is not None else f" of at most {hi:g}" if hi is not None else "")
+    if isinstance(answer, bool):
+        raise ValueError(f"{question.id}: expected a number{span}")
+    try:
+        value = float(str(answer).strip()) if isinstance(answer, str) else float(answer)
+        if not math.isfinite(value):
+            raise ValueError
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"{question.id}: expected a number{span}, got {answer!r}") from None
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        raise ValueError(f"{question.id}: expected a number{span}, got {answer!r}")
+    return int(value) if value == int(value) and abs(value) < 2 ** 53 else value
 
 
 def sus_score(answers: dict[str, int]) -> float | None:

@@ -111,11 +111,18 @@ def describe(view: dict) -> str:
         scale = (f"[{q['low']}-{q['high']}: {q['labels'][0]} .. {q['labels'][1]}]" if q["kind"] == "likert"
                  else "[" + " / ".join(f"{c} = {q.get('choice_labels', {}).get(c, c)}" if q.get("choice_labels",
                                        {}).get(c, c) != c else c for c in q["choices"]) + "]"
-                 if q["kind"] == "choice" else "[text]")
+                 if q["kind"] == "choice" else _number_scale(q) if q["kind"] == "number" else "[text]")
         lines.append(f"   {q['id']}: {q['text']} {scale} {ans!s}")
     if view.get("feedback_result"):  # live robustness feedback (conditions with feedback = "robustness")
         lines.append("   " + feedback_line(view["feedback_result"]))
     return "\n".join(lines)
+
+
+def _number_scale(q: dict) -> str:
+    lo, hi = q.get("minimum"), q.get("maximum")
+    if lo is not None and hi is not None:
+        return f"[a number, {lo:g}-{hi:g}]"
+    return f"[a number{f', at least {lo:g}' if lo is not None else ''}{f', at most {hi:g}' if hi is not None else ''}]"
 
 
 def feedback_line(fb: dict) -> str:

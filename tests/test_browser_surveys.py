@@ -2,7 +2,8 @@
 experimenter's own with short limits and the optional instruments. The participant's tab is
 closed and reopened in practice (the new tab takes control and shows the skill as it was); the
 protocol's warning arrives as a notification and in the banner, the lock ends teaching; the
-NASA-TLX sliders and the SUS buttons are answered in the page and read back from the log.
+NASA-TLX sliders and the SUS buttons are answered in the page, a few questions a page (the page
+turned with More questions / Previous questions), and read back from the log.
 Screenshots go to pytest's tmp_path (and, with CKF_SCREENSHOTS=DIR, to DIR)."""
 
 from __future__ import annotations
@@ -63,6 +64,19 @@ def test_surveys_warning_and_a_reopened_tab(tmp_path, monkeypatch):
         page.wait_for_timeout(400)
         page.screenshot(path=str(shots / f"teach_{name}.png"))
 
+    def turn_to(question: str) -> None:
+        """Turn the survey's pages (first back to the first) until the question is shown."""
+        loc = page.get_by_text(question, exact=True)
+        if loc.count() and loc.first.is_visible():
+            return
+        while button(page, "Previous questions").is_enabled():
+            button(page, "Previous questions").click()
+            page.wait_for_timeout(200)
+        while not (loc.count() and loc.first.is_visible()):
+            assert button(page, "More questions").is_enabled(), f"no page shows {question!r}"
+            button(page, "More questions").click()
+            page.wait_for_timeout(200)
+
     try:
         with sync_playwright() as pw:
             ctx = launch(pw, tmp_path / "profile")
@@ -110,6 +124,7 @@ def test_surveys_warning_and_a_reopened_tab(tmp_path, monkeypatch):
             page.locator(after(INSTRUMENTS["difficulty"].questions[0].text, "button[normalize-space(.)='5']")).click()
             expected = {"difficulty": 5}
             for i, q in enumerate(INSTRUMENTS["nasa_tlx"].questions):
+                turn_to(q.text)
                 slider = page.locator(after(q.text, "*[@role='slider']"))
                 slider.scroll_into_view_if_needed()
                 slider.focus()
@@ -122,6 +137,7 @@ def test_surveys_warning_and_a_reopened_tab(tmp_path, monkeypatch):
                              "the first TLX answer", page)
                     shot("survey_tlx")
             for i, q in enumerate(INSTRUMENTS["sus"].questions):
+                turn_to(q.text)
                 b = page.locator(after(q.text, f"button[normalize-space(.)='{1 + i % 5}']"))
                 b.scroll_into_view_if_needed()
                 b.click()
@@ -130,8 +146,14 @@ def test_surveys_warning_and_a_reopened_tab(tmp_path, monkeypatch):
                      "every answer in the log", page)
             page.locator(after(INSTRUMENTS["sus"].questions[-1].text, "*")).scroll_into_view_if_needed()
             shot("survey_sus")
-            body = page.inner_text("body")
-            assert body.count("(you can still change it)") == len(expected)
+            # every answer shown as saved, page by page (turning pages lost none)
+            turn_to(INSTRUMENTS["difficulty"].questions[0].text)
+            saved = page.inner_text("body").count("(you can still change it)")
+            while button(page, "More questions").is_enabled():
+                button(page, "More questions").click()
+                page.wait_for_timeout(200)
+                saved += page.inner_text("body").count("(you can still change it)")
+            assert saved == len(expected)
             ctx.close()
     except Exception:
         failure_screenshot(page, tmp_path)

@@ -36,8 +36,18 @@ def run(args: argparse.Namespace) -> int:
     print(f"{args.file}: OK: study '{proto.name}', conditions {conds}, "
           f"tasks {', '.join(proto.tasks)}, practice '{proto.practice_task}', "
           f"{time_phrase(proto.teaching_limit_s)} per condition (warning after {time_phrase(proto.warning_s)}), "
-          f"surveys: after each condition {', '.join(proto.surveys_after_condition) or 'none'}; "
+          + (f"surveys: before the first condition {', '.join(proto.surveys_before)}; " if proto.surveys_before else
+             "surveys: ")
+          + f"after each condition {', '.join(proto.surveys_after_condition) or 'none'}; "
           f"final {', '.join(proto.surveys_final) or 'none'}")
+    for inst in proto.own_instruments.values():  # the protocol's own questionnaires, item by item
+        kinds = ", ".join(f"{q.id} ({q.kind}{' 1-%d' % q.high if q.kind == 'likert' else ''}"
+                          f"{', reversed' if q.reverse else ''})" for q in inst.questions)
+        n, after = len(inst.likert_items), inst.name in proto.surveys_after_condition
+        score = (f"; a measure: its score, the mean of its {n} Likert item(s)" if after and n else
+                 f"; described: its score, the mean of its {n} Likert items, and each item" if n >= 2 else
+                 "; described item by item")
+        print(f"  instrument {inst.name} ({inst.title}): {kinds}{score}")
     for line in design_lines(proto):
         print(f"  {line}")
     return 0

@@ -321,7 +321,7 @@ def read_timeline(path: str | Path) -> SessionTimeline:
             pos, task = cond_task[cond]
         elif not (cond is None and isinstance(task, str)):
             return stage
-        if isinstance(r, R.PhaseRecord) and r.phase in ("final_survey", "done", "introduction"):
+        if isinstance(r, R.PhaseRecord) and r.phase in ("before_survey", "final_survey", "done", "introduction"):
             return stage
         key = (f"{pos}_{cond}_{task}" if isinstance(pos, int) else f"{cond}_{task}") if isinstance(cond, str) else task
         if key != stage:

@@ -73,6 +73,7 @@ class SessionHistory:
         self.phases: list[PhaseRecord] = []
         self.conditions: list[ConditionHistory] = []
         self.final_survey = SurveyAnswers()
+        self.before_survey = SurveyAnswers()  # surveys.before (e.g. demographics), before the first condition
         self.final_survey_enters: list[PhaseRecord] = []
         self.notes: list[ExperimenterRecord] = []
         self.experimenter: list[ExperimenterRecord] = []
@@ -308,6 +309,10 @@ class SessionHistory:
             run.pauses[-1] = Pause(p.t_paused, r.t_mono, p.elapsed_s)
 
     def _on_survey(self, r: SurveyRecord) -> None:
+        cur = self._current.phase if self._current is not None else None
+        if r.phase == "before_survey" or (r.phase is None and r.condition is None and cur == "before_survey"):
+            self.before_survey.add(r)
+            return
         if r.condition is None:
             self.final_survey.add(r)
             return
@@ -407,6 +412,8 @@ class SessionHistory:
         return c.survey if c is not None else SurveyAnswers()
 
     def survey_answers(self, phase: str, position: int | None = None) -> SurveyAnswers:
+        if phase == "before_survey":
+            return self.before_survey
         return self.final_survey if phase == "final_survey" else self.condition_survey(position or 0)
 
     @property

@@ -90,7 +90,7 @@ class SessionRecord(Record):
     extra: dict = _extra()
 
 
-Phase = Literal["introduction", "practice", "teaching", "survey", "final_survey", "done"]
+Phase = Literal["introduction", "before_survey", "practice", "teaching", "survey", "final_survey", "done"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -259,15 +259,18 @@ class SurveyRecord(Record):
     title: ClassVar[str] = "study.Survey"
     about: ClassVar[str] = "one answer to one survey question"
     instrument: str | None = fld("the questionnaire (an instrument the protocol names, e.g. difficulty, "
-                                 "preference, comments, nasa_tlx, sus)", required=True)
-    condition: str | None = fld("the condition asked about; null for the final survey", required=True,
-                                nullable=True)
+                                 "preference, comments, nasa_tlx, sus, or an id of its own [[instruments]])",
+                                 required=True)
+    condition: str | None = fld("the condition asked about; null for the surveys before the first and "
+                                "after the last condition", required=True, nullable=True)
     question_id: str | None = fld("the question's id within the instrument", required=True)
     question: str | None = fld("the question's text as shown", required=True)
     answer: float | str | None = fld("the answer (a number on the question's scale, or text); null when "
                                      "left blank", "the question's scale", required=True,
                                      nullable=True)
     position: int | None = fld(_POS, "index (1-based)")
+    phase: str | None = fld("the survey phase: before_survey, survey (after a condition) or final_survey; "
+                            "absent in logs written before issue 23 (a null condition then means final)")
     extra: dict = _extra()
 
 

@@ -272,7 +272,7 @@ class _Converter:
             pass
         else:
             return self.stage
-        if isinstance(m, PhaseRecord) and m.phase in ("final_survey", "done", "introduction"):
+        if isinstance(m, PhaseRecord) and m.phase in ("before_survey", "final_survey", "done", "introduction"):
             return self.stage
         if isinstance(cond, str):
             key = f"{pos}_{cond}_{task}" if pos is not None else f"{cond}_{task}"

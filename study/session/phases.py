@@ -491,7 +491,7 @@ class Runner:
         self.answers[q.id] = answer
         self._log("/survey", {"instrument": inst, "condition": self.step.condition if self.phase == "survey" else None,
                               "position": self.step.position, "question_id": q.id, "question": q.text,
-                              "answer": answer})
+                              "answer": answer, "phase": self.phase})
 
     # -- teaching: applying the controllers' outcomes ----------------------------------------------
     def _kinesthetic(self, ev: Any) -> None:

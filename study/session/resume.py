@@ -77,7 +77,7 @@ def read_resume_point(folder: Path, participant: str) -> ResumePoint:
         c = h.condition(step.position)
         run = c.teaching if c is not None else PhaseRun("teaching", step.position, step.condition, step.task)
         _restore_teaching(point, participant, run)
-    elif step.phase in ("survey", "final_survey"):
+    elif step.phase in ("before_survey", "survey", "final_survey"):
         qids = {q.id for _, q in questions_for(protocol, step)}
         given = h.survey_answers(step.phase, step.position).by_question
         point.answers = {q: a for q, a in given.items() if q in qids}

@@ -1,4 +1,5 @@
-"""The session's steps: introduction, then practice, teaching and survey per condition, then the end.
+"""The session's steps: introduction, the survey before the first condition (when the protocol has
+one), then practice, teaching and survey per condition, then the final survey and the end.
 
 A participant's steps follow from the protocol and the counterbalanced condition order; the
 task at position i is the protocol's `tasks.order[i]`.
@@ -12,9 +13,12 @@ from typing import Sequence
 from study import survey
 from study.protocol import Protocol
 
-PHASES = ("introduction", "practice", "teaching", "survey", "final_survey", "done")
+PHASES = ("introduction", "before_survey", "practice", "teaching", "survey", "final_survey", "done")
 TEACHING_PHASES = ("practice", "teaching")
-SURVEY_PHASES = ("survey", "final_survey")
+#: before_survey: the protocol's surveys.before (e.g. demographics), once, before the first condition
+SURVEY_PHASES = ("before_survey", "survey", "final_survey")
+#: the protocol's instrument scope (Protocol.instruments) each survey phase asks
+SURVEY_SCOPES = {"before_survey": "before", "survey": "condition", "final_survey": "final"}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -28,7 +32,7 @@ class Step:
 
 
 def build_steps(protocol: Protocol, order: Sequence[str]) -> list[Step]:
-    steps = [Step("introduction")]
+    steps = [Step("introduction")] + ([Step("before_survey")] if protocol.surveys_before else [])
     for i, cid in enumerate(order):
         task = protocol.tasks[i]
         steps += [Step("practice", i + 1, cid, protocol.practice_task), Step("teaching", i + 1, cid, task),
@@ -44,6 +48,6 @@ def questions_for(protocol: Protocol, step: Step) -> list[tuple[str, survey.Ques
     """(instrument name, question) of the survey at this step (after a condition, or the final one)."""
     if step.phase not in SURVEY_PHASES:
         return []
-    scope = "condition" if step.phase == "survey" else "final"
+    scope = SURVEY_SCOPES[step.phase]
     return [(inst.name, q) for inst in protocol.instruments(scope, step.conditions or None)
             for q in inst.questions]

@@ -21,7 +21,7 @@ class View(TypedDict):
     """The view's keys and types (C1: keys may be added, never removed or renamed)."""
 
     participant: str
-    phase: str  # introduction | practice | teaching | survey | final_survey | done
+    phase: str  # introduction | before_survey | practice | teaching | survey | final_survey | done
     condition: str | None
     mode: str | None  # kinesthetic | gui | kgui
     position: int | None
@@ -86,7 +86,7 @@ def instructions(runner: "Runner") -> str:
     if s.phase == "teaching":
         c = p.condition(s.condition)
         return f"{p.task_descriptions.get(s.task, s.task)}\n\n{c.instructions}".strip()
-    if s.phase in ("survey", "final_survey"):
+    if s.phase in ("before_survey", "survey", "final_survey"):
         return "Please answer the questions."
     return "Thank you: the session is complete."
 

@@ -19,7 +19,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from study.teach.app import Frontend
 
 NEXT_LABELS = {"introduction": "Start: go to the first practice", "practice": "Next: start the timed teaching",
-               "teaching": "Next: end teaching now…", "survey": "Next: go on", "final_survey": "Next: finish the session",
+               "teaching": "Next: end teaching now…", "before_survey": "Next: go to the first practice",
+               "survey": "Next: go on", "final_survey": "Next: finish the session",
                "done": "The session is complete"}
 
 
@@ -97,7 +98,7 @@ class ExperimenterPage:
                 color = "#fff3cd"
         if v.get("locked"):
             color = "#f8d7da"
-        if phase in ("survey", "final_survey"):
+        if phase in ("before_survey", "survey", "final_survey"):
             qs = v.get("questions") or []
             answered = sum(1 for q in qs if (v.get("answers") or {}).get(q["id"]) is not None)
             rows.append(("Answers", f"{answered} of {len(qs)} questions"))
@@ -112,7 +113,10 @@ class ExperimenterPage:
         if content != self._status:
             self._status = content
             self.status.content = content
-        self.b_next.label = NEXT_LABELS.get(phase, "Next")
+        label = NEXT_LABELS.get(phase, "Next")
+        if phase == "introduction" and self.fe.runner.protocol.surveys_before:
+            label = "Start: go to the first questions"
+        self.b_next.label = label
         self.b_next.disabled = phase == "done"
         paused = bool(v.get("paused"))
         self.b_pause.visible = not paused

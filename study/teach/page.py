@@ -32,6 +32,7 @@ from study.teach.editor import BoxEditor
 from study.teach.feedback_panel import FeedbackPanel
 from study.teach.kinesthetic import HandGuide
 from study.teach.orientations import OrientationList, orientations_of
+from study.session.steps import SURVEY_PHASES
 from study.teach.surveys import SurveyForm
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -52,7 +53,8 @@ FIELD_HINTS = {
     "turn": "The hand's turn in degrees about the world's x, y and z axes. Type, then press Apply typed values.",
 }
 PHASE_TITLES = {"introduction": "Welcome", "practice": "Practice", "teaching": "Teaching",
-                "survey": "Questions", "final_survey": "Last questions", "done": "Thank you"}
+                "before_survey": "First questions", "survey": "Questions", "final_survey": "Last questions",
+                "done": "Thank you"}
 
 
 def fmt_time(s: float | None) -> str:
@@ -240,10 +242,11 @@ class ParticipantPage:
         if self.survey is not None:
             self.survey.remove()
             self.survey = None
-        if phase in ("survey", "final_survey"):
+        if phase in SURVEY_PHASES:
             names = {c.id: c.name for c in self.fe.runner.protocol.conditions}
             with self.s_folder:
-                self.survey = SurveyForm(self.gui, v.get("questions") or [], names, self.fe.answer)
+                self.survey = SurveyForm(self.gui, v.get("questions") or [], names, self.fe.answer,
+                                         v.get("answers") or {})
         done = phase == "done"
         self.banner.visible = not done
         if done:
@@ -277,7 +280,7 @@ class ParticipantPage:
             color, extra = "#fff3cd", "<br>Paused by the experimenter: please wait."
         if phase == "introduction":
             extra = "<br>Please read this. The experimenter will start when you are ready."
-        if phase in ("survey", "final_survey"):
+        if phase in SURVEY_PHASES:
             extra = "<br>Please answer the questions below. Tell the experimenter when you are done."
         content = (f"<div class='{layout.BANNER_CLASS}' style='background:{color};padding:6px 10px;"
                    "border-radius:6px;line-height:1.4;"

@@ -2,10 +2,18 @@
 
 One block per question (`view()["questions"]`): the question's text, its anchors, and buttons
 (Likert scales of up to 11 points, choices), a slider with a Save button (longer scales such as
-NASA-TLX's 0-100), or a text box with a Save button. Choices that are condition ids (the
-preference question) are shown with the conditions' NAMES from the protocol and answered with
-the id. Each answer goes to the runner (`SurveyAnswer`) at once; the block then shows it, and it
-can still be changed until the experimenter moves on.
+NASA-TLX's 0-100), a text box with a Save button, or, for a number item (a protocol's own
+instruments, e.g. age), a one-line box with a Save button (the runner checks the number and its
+bounds; a refusal is the page's message). Choices that are condition ids (the preference
+question) are shown with the conditions' NAMES from the protocol and answered with the id. Each
+answer goes to the runner (`SurveyAnswer`) at once; the block then shows it, and it can still be
+changed until the experimenter moves on.
+
+A survey longer than `PER_PAGE` questions is shown a page at a time, with *Previous questions* /
+*More questions* buttons, so every question's controls are on a 1280x800 screen without
+scrolling; answers are saved as they are given, so turning a page loses none. The answers saved
+before (`saved`: a reloaded tab, a resumed session) are shown as saved, and a text or number box
+starts with its saved words.
 """
 
 from __future__ import annotations
@@ -14,6 +22,10 @@ import html
 from typing import Any, Callable
 
 from study.teach.handles import remove_all
+
+#: questions on one page of a survey (a Likert block is ~150 px; five of them and the banner and
+#: instructions overflowed the 720-px panel of a 1280x800 screen)
+PER_PAGE = 3
 
 NOT_ANSWERED = ("<div style='padding:4px 8px;border-left:4px solid #adb5bd;color:#495057;font-size:0.875em'>"
                 "<i>Not answered yet.</i></div>")
@@ -37,15 +49,44 @@ def answered_html(label: str) -> str:
 
 
 class SurveyForm:
-    def __init__(self, gui, questions: list[dict], names: dict[str, str], answer: Callable[[str, Any], bool]):
-        """`names`: condition id -> name; `answer(question_id, value)` sends it (False: refused)."""
+    def __init__(self, gui, questions: list[dict], names: dict[str, str], answer: Callable[[str, Any], bool],
+                 saved: dict[str, Any] | None = None, per_page: int = PER_PAGE):
+        """`names`: condition id -> name; `answer(question_id, value)` sends it (False: refused);
+        `saved`: question id -> the answer saved already (shown as saved)."""
         self.gui = gui
         self.handles: list = []
         self.answered: dict[str, object] = {}
         self.names = names
         self.answer = answer
+        self.saved = {k: v for k, v in (saved or {}).items() if v is not None}
+        self.blocks: list = []
+        self.page = 0
+        self.per_page = max(1, int(per_page))
         for q in questions:
             self._question(q)
+        self.pages = max(1, -(-len(self.blocks) // self.per_page))
+        self.nav = None
+        if self.pages > 1:
+            self.nav_text = self._add(gui.add_markdown(""))
+            self.b_prev = self._add(gui.add_button("Previous questions", color="gray"))
+            self.b_more = self._add(gui.add_button("More questions"))
+            self.b_prev.on_click(lambda ev: self.turn(-1))
+            self.b_more.on_click(lambda ev: self.turn(+1))
+        self.turn(0)
+
+    def turn(self, by: int) -> None:
+        """Show the page `by` pages on (answers given are saved already: nothing is lost)."""
+        self.page = min(self.pages - 1, max(0, self.page + by))
+        lo, hi = self.page * self.per_page, (self.page + 1) * self.per_page
+        for i, block in enumerate(self.blocks):
+            block.visible = lo <= i < hi
+        if self.pages > 1:
+            n = len(self.blocks)
+            self.nav_text.content = (f"**Questions {lo + 1}-{min(hi, n)} of {n}** (page {self.page + 1} of "
+                                     f"{self.pages})" + ("" if self.page == self.pages - 1 else
+                                                         ": press *More questions* for the rest."))
+            self.b_prev.disabled = self.page == 0
+            self.b_more.disabled = self.page == self.pages - 1
 
     def _add(self, h):
         self.handles.append(h)
@@ -55,6 +96,9 @@ class SurveyForm:
         gui = self.gui
         qid = q["id"]
         folder = self._add(gui.add_folder(None))
+        self.blocks.append(folder)
+        saved = self.saved.get(qid)
+        chosen_at = None
         with folder:
             gui.add_markdown(f"**{q['text']}**")
             kind = q.get("kind")
@@ -66,13 +110,16 @@ class SurveyForm:
                 values = list(range(lo, hi + 1, step))
                 if len(values) <= 11:
                     group = gui.add_button_group("Your answer", [str(v) for v in values])
+                    if saved is not None and str(saved) in [str(v) for v in values]:
+                        chosen_at = (group, [str(v) for v in values].index(str(saved)))
                     group.on_click(lambda ev, qid=qid, opts=[str(v) for v in values]: self._send(
                         qid, int(ev.target.value), str(ev.target.value), (ev.target, opts.index(ev.target.value)))
                         if ev.client_id is not None else None)
                 else:
                     gui.add_markdown("Move the slider (or type a number), then press *Save this answer*: "
                                      "the answer counts once it is saved.")
-                    slider = gui.add_slider("Your answer", lo, hi, step, lo + (hi - lo) // 2 // step * step)
+                    start = int(saved) if isinstance(saved, (int, float)) else lo + (hi - lo) // 2 // step * step
+                    slider = gui.add_slider("Your answer", lo, hi, step, start)
                     save = gui.add_button("Save this answer")
                     save.on_click(lambda ev, qid=qid, slider=slider: self._send(
                         qid, int(slider.value), str(slider.value)))
@@ -81,20 +128,44 @@ class SurveyForm:
                 labels = [self.names.get(c, c) for c in choices]
                 by_label = dict(zip(labels, choices))
                 group = gui.add_button_group("Your answer", labels)
+                if saved is not None and saved in choices:
+                    chosen_at = (group, choices.index(saved))
                 group.on_click(lambda ev, qid=qid, by_label=by_label, labels=labels: self._send(
                     qid, by_label[ev.target.value], ev.target.value, (ev.target, labels.index(ev.target.value)))
                     if ev.client_id is not None else None)
+            elif kind == "number":
+                lo, hi = q.get("minimum"), q.get("maximum")
+                span = (f" ({lo:g} to {hi:g})" if lo is not None and hi is not None else "")
+                gui.add_markdown(f"Type a number{span}, then press *Save this answer*.")
+                box = gui.add_text("Your answer", "" if saved is None else f"{saved:g}"
+                                   if isinstance(saved, float) else str(saved))
+                save = gui.add_button("Save this answer")
+                save.on_click(lambda ev, qid=qid, box=box: self._save_number(qid, box.value))
             else:
                 gui.add_markdown("Type your answer, then press *Save this answer* (you may leave it blank).")
-                text = gui.add_text("Your answer", "", multiline=True)
+                text = gui.add_text("Your answer", "" if saved is None else str(saved), multiline=True)
                 save = gui.add_button("Save this answer")
                 # the field's value when the click arrives: the page holds a click back until the
                 # text's last keystroke has been sent (`layout.CLICK_AFTER_INPUT_SCRIPT`), and the
                 # confirmation shows the words saved, so what the page says is what the log has
                 save.on_click(lambda ev, qid=qid, text=text: self._save_text(qid, text.value))
             # under the controls: the answer as saved
-            self.answered[qid] = gui.add_html(NOT_ANSWERED)
+            self.answered[qid] = gui.add_html(NOT_ANSWERED if saved is None else
+                                              answered_html(self._label(q, saved))
+                                              + (chosen_style(*chosen_at) if chosen_at else ""))
             gui.add_divider()
+
+    def _label(self, q: dict, value: Any) -> str:
+        """A saved answer as the page says it (a condition's name, a text in quotes)."""
+        if q.get("kind") == "choice":
+            return self.names.get(value, str(value))
+        if q.get("kind") == "text":
+            return f"“{value}”"
+        return f"{value:g}" if isinstance(value, float) else str(value)
+
+    def _save_number(self, qid: str, typed: str) -> None:
+        value = typed.strip() or None
+        self._send(qid, value, value if value else "left blank")
 
     def _save_text(self, qid: str, typed: str) -> None:
         value = typed.strip() or None
