@@ -8,7 +8,8 @@ does. Here every own instrument is described, so nothing asked is left out of th
   the data hold), and how many left it blank;
 - text items: every answer, listed with its participant.
 Items asked after each condition are described per condition; items asked once (surveys.before,
-e.g. demographics, and surveys.final) once per participant.
+e.g. demographics, and surveys.final) once per participant, over all participants and, with a
+between-subjects factor, per level (its groups side by side). They are described, not tested.
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ def describe(table: pd.DataFrame, design: Design) -> list[dict[str, Any]]:
                 continue
             once = table.drop_duplicates("participant")
             groups = ([(c, table[table["condition"] == c]) for c in design.ids] if scope == "after"
-                      else [(None, once)])
+                      else [(None, once)] + _levels(once, design))
             entry: dict[str, Any] = {"id": inst.name, "title": inst.title, "scope": scope, "items": []}
             if has_score(inst, scope):
                 rev = [q.id for q in inst.likert_items if q.reverse]
@@ -85,6 +86,15 @@ def describe(table: pd.DataFrame, design: Design) -> list[dict[str, Any]]:
                 entry["items"].append(item)
             out.append(entry)
     return out
+
+
+def _levels(once: pd.DataFrame, design: Design) -> list[tuple[str, pd.DataFrame]]:
+    """A between-subjects factor's levels (the protocol's, in its order), for items asked once:
+    the groups' demographics side by side."""
+    col = design.between
+    if not col or col not in once:
+        return []
+    return [(lid, once[once[col] == lid]) for lid, _ in design.between_levels if (once[col] == lid).any()]
 
 
 def _fmt(x: Any, digits: int = 1) -> str:
@@ -116,7 +126,8 @@ def report_blocks(entries: list[dict[str, Any]], design: Design) -> list[tuple]:
     for e in entries:
         b.append(("h3", f"{e['title']} ({e['id']}; {SCOPE_WORDS[e['scope']]})"))
         groups = list(e["items"][0]["by"]) if e["items"] else []
-        heads = [design.cname(g) if e["scope"] == "after" else "All participants" for g in groups]
+        heads = [design.cname(g) if e["scope"] == "after" else "All participants" if g == "None"
+                 else design.level_name(g) for g in groups]
         rows = []
         if "score" in e:
             sc = e["score"]
@@ -132,7 +143,8 @@ def report_blocks(entries: list[dict[str, Any]], design: Design) -> list[tuple]:
             if it["kind"] != "text":
                 continue
             lines = [f"{a['participant']}" + (f" ({design.cname(a['condition'])})" if e["scope"] == "after" else "")
-                     + f": {a['text']}" for g in groups for a in it["by"][g]["answers"]]
+                     + f": {a['text']}" for g in groups[:len(groups) if e["scope"] == "after" else 1]
+                     for a in it["by"][g]["answers"]]
             if lines:
                 b.append(("p", f"Answers to {it['id']} ({it['text']}):"))
                 b.append(("ul", lines))

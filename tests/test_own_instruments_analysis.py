@@ -124,10 +124,11 @@ def test_a_between_design_tests_the_score_between_groups(tmp_path):
     text = text.replace("[surveys]", TRUST + "\n[surveys]", 1)
     proto, issues = parse_protocol(text, "p.toml")
     assert issues == [], [str(i) for i in issues]
-    rows = ["participant,condition,position,skill,teaching_time_s,t_works,t_check,teaching"]
+    rows = ["participant,condition,position,skill,teaching_time_s,t_works,t_check,teaching,age,hand,job"]
     for i in range(8):
         c, lv = ("K", "kin") if i < 4 else ("G", "gui")
-        rows.append(f"P{i + 1:02d},{c},1,pour,{100 + i},{WORKS[i, 0]},{CHECK[i, 1]},{lv}")
+        rows.append(f"P{i + 1:02d},{c},1,pour,{100 + i},{WORKS[i, 0]},{CHECK[i, 1]},{lv},{20 + i},"
+                    f"{'left' if i in (0, 5) else 'right'},")
     (tmp_path / "b.csv").write_text("\n".join(rows) + "\n")
     data = load_csv(tmp_path / "b.csv", proto)
     st = stats.analyze(data.table, data.design)
@@ -136,6 +137,16 @@ def test_a_between_design_tests_the_score_between_groups(tmp_path):
     ref = sps.mannwhitneyu(score[:4], score[4:], alternative="two-sided")
     assert mw["p_value"] == pytest.approx(ref.pvalue)
     assert not any(t["measure"] == "trust" and t["test"] == "friedman" for t in st["tests"])
+    # demographics: over all participants and per group, side by side (described, not tested)
+    (about,) = [e for e in st["instruments"] if e["id"] == "about"]
+    age, hand, _ = about["items"]
+    assert [age["by"][g]["median"] for g in ("None", "kin", "gui")] == [23.5, 21.5, 25.5]
+    assert hand["by"]["kin"]["counts"] == {"left": 1, "right": 3} and hand["by"]["gui"]["counts"]["left"] == 1
+    from analysis.instruments import report_blocks
+
+    (table,) = [b[1] for b in report_blocks(st["instruments"], data.design) if b[0] == "table"
+                and "Kinesthetic group" in b[1].columns]
+    assert list(table.columns) == ["Item", "All participants", "Kinesthetic group", "GUI group"]
 
 
 @pytest.mark.slow
