@@ -28,8 +28,11 @@ def plan_markdown(design: Design, protocol_path: str = "") -> str:
         lines.append(f"- Teaching limit per condition: {design.teaching_limit_s:g} s"
                      + (f" (warning at {design.warning_s:g} s)" if design.warning_s else "")
                      + "; a run the limit ends has a right-censored teaching time")
+    if design.instruments_before:
+        lines.append("- Instruments before the first condition: " + ", ".join(design.instruments_before))
     lines.append("- Instruments after each condition: " + (", ".join(design.instruments_after) or "none"))
     lines.append("- Instruments at the end: " + (", ".join(design.instruments_final) or "none"))
+    lines += own_instrument_lines(design)
     if design.between:
         lines.append(f"- Between-subjects factor `{design.between}`: " +
                      (", ".join(f"{name} (`{lid}`)" for lid, name in design.between_levels) or "levels from the data"))
@@ -66,3 +69,26 @@ def plan_markdown(design: Design, protocol_path: str = "") -> str:
               "- Unreadable, blank or out-of-range answers are treated as missing and listed as data "
               "problems; no value is imputed.", ""]
     return "\n".join(lines)
+
+
+def own_instrument_lines(design) -> list[str]:
+    """How each of the protocol's own instruments is scored and analysed, stated before the data."""
+    from analysis.design import has_score
+
+    out = []
+    for scope, when in (("before", "before the first condition"), ("after", "after each condition"),
+                        ("final", "at the end")):
+        for inst in design.own_in(scope):
+            items = inst.likert_items
+            rev = [f"{q.id} reversed ({q.low + q.high} - answer)" for q in items if q.reverse]
+            kinds = ", ".join(f"{q.id} ({q.kind})" for q in inst.questions)
+            line = f"- Own instrument `{inst.name}` ({inst.title}, {when}): items {kinds}"
+            if has_score(inst, scope):
+                line += (f"; score = mean of its {len(items)} Likert item(s) on {items[0].low}-{items[0].high}"
+                         + (f", {'; '.join(rev)}" if rev else "") + "; a score needs every item answered")
+                line += ("; the score is a measure with the design's tests" if scope == "after"
+                         else "; described, not tested")
+            else:
+                line += "; described item by item, not tested"
+            out.append(line)
+    return out

@@ -184,3 +184,21 @@ def test_a_simulated_study_reports_its_own_instrument_and_demographics(tmp_path)
     assert {x["name"]: x["p_value"] for x in first.stats["tests"]} == pytest.approx(same)
     assert again.stats["instruments"] == first.stats["instruments"]
     assert json.loads((first.out / "design.json").read_text())["protocol"]["instruments"][1]["id"] == "trust"
+
+
+def test_the_plan_and_protocol_check_say_how_each_own_instrument_is_scored(capsys):
+    from analysis.design import Design
+    from analysis.preregistration import plan_markdown
+    from study.cli import main
+    from study.protocol import load_protocol
+
+    path = ROOT / "protocols" / "own-questionnaire.toml"
+    md = plan_markdown(Design.from_protocol(load_protocol(path)), str(path))
+    assert "- Instruments before the first condition: demographics" in md
+    assert ("score = mean of its 4 Likert item(s) on 1-7, trust_check reversed (8 - answer); a score needs every "
+            "item answered; the score is a measure with the design's tests") in md
+    assert "`demographics` (About you, before the first condition): items age (number)" in md
+    assert main(["protocol", "check", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "surveys: before the first condition demographics; after each condition difficulty, trust" in out
+    assert "trust_check (likert 1-7, reversed)" in out and "age (number)" in out
