@@ -23,6 +23,7 @@ built-in difficulty, preference and comments questions; default `survey.default_
 
 from __future__ import annotations
 
+import math
 import re
 from typing import Any
 
@@ -30,6 +31,7 @@ from study import survey
 
 INSTRUMENT_ID = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,31}")
 MAX_POINTS = 11
+MAX_BOUND = 1e15  # a number item's min / max beyond this is a typo (answers are checked against it)
 SURVEY_LISTS = (("before", "before"), ("after_condition", "condition"), ("final", "final"))
 _KIND_FIELDS = {"likert": ("points", "anchors", "reverse"), "choice": ("options",), "text": (),
                 "number": ("min", "max")}
@@ -160,13 +162,28 @@ def _item(c: Any, raw: Any, p: tuple, iid: str, seen: dict[str, str], taken: tup
         return survey.Question(qid, text.strip(), "choice", choices=tuple(o.strip() for o in options
                                                                         if isinstance(o, str)))
     if kind == "number":
-        lo = c.typed(it, p, "min", (int, float), None, "a number")
-        hi = c.typed(it, p, "max", (int, float), None, "a number")
+        lo = _bound(c, it, p, "min")
+        hi = _bound(c, it, p, "max")
         if lo is not None and hi is not None and lo >= hi:
             c.err(p + ("max",), f"max ({hi:g}) must be more than min ({lo:g}). Fix: e.g. min = 18, max = 99")
-        return survey.Question(qid, text.strip(), "number", minimum=None if lo is None else float(lo),
-                               maximum=None if hi is None else float(hi))
+        return survey.Question(qid, text.strip(), "number", minimum=lo, maximum=hi)
     return survey.Question(qid, text.strip(), "text")
+
+
+def _bound(c: Any, it: dict, p: tuple, key: str) -> float | None:
+    """A number item's `min` / `max`: a finite number of ordinary size, else an issue and None."""
+    v = c.typed(it, p, key, (int, float), None, "a number")
+    if v is None:
+        return None
+    try:
+        x = float(v)
+    except OverflowError:
+        x = math.inf
+    if not math.isfinite(x) or abs(x) > MAX_BOUND:
+        c.err(p + (key,), f"{v!r:.40} is not a bound an answer can be checked against. Fix: a finite number, "
+                          f"e.g. {key} = {'18' if key == 'min' else '99'}")
+        return None
+    return x
 
 
 def parse_surveys(c: Any, sv: dict, own: dict, between: Any = None) -> dict:
