@@ -35,8 +35,8 @@ def test_no_value_in_an_instrument_or_survey_field_crashes_the_check(edits):
             d["surveys"][field] = value
         elif field in ("id", "title", "items"):
             inst[field] = value
-        else:
-            inst["items"][min(j, len(inst["items"]) - 1)][field] = value
+        elif isinstance(inst.get("items"), list) and inst["items"] and isinstance(inst["items"][0], dict):
+            inst["items"][min(j, len(inst["items"]) - 1)][field] = value  # (items may be fuzzed away)
     try:
         text = protocol_toml(d)
     except (TypeError, ValueError):
