@@ -336,6 +336,7 @@ class SessionHistory:
     # -- what readers ask -------------------------------------------------------------------------
     @property
     def participant(self) -> str | None:
+        """The participant id from the start record (or a resume's when the start was lost); None if neither has one."""
         for r in (self.start, *(self._resume_records())):
             if r is not None and r.participant:
                 return str(r.participant)
@@ -351,12 +352,14 @@ class SessionHistory:
 
     @property
     def order(self) -> tuple[str, ...]:
+        """The condition ids in the participant's order: the recorded assignment's, else as the log met them."""
         if self.assignment is not None:
             return tuple(self.assignment.order)
         return tuple(c.condition for c in self.conditions)
 
     @property
     def tasks(self) -> tuple[str, ...]:
+        """The task of each position in the order: the recorded assignment's, else as the log met them."""
         if self.assignment is not None:
             return tuple(self.assignment.tasks)
         return tuple(c.task or "" for c in self.conditions)
@@ -369,16 +372,19 @@ class SessionHistory:
 
     @property
     def simulated(self) -> bool | dict:
+        """False for a person's session; for a simulated one the teacher's parameters and seed (a dict)."""
         r = self.design_record
         return (r.simulated or False) if r is not None else False
 
     @property
     def software(self) -> dict:
+        """The versions of Python and the libraries that wrote the log ({} when not recorded)."""
         r = self.design_record
         return dict(r.software or {}) if r is not None else {}
 
     @property
     def protocol_sha256(self) -> str | None:
+        """SHA-256 (hex) of the protocol file's text the session ran, or None."""
         r = self.design_record
         return r.protocol_sha256 if r is not None else None
 
@@ -389,6 +395,7 @@ class SessionHistory:
 
     @property
     def completed(self) -> bool:
+        """The session reached 'done' or wrote its end record."""
         return self.done or self.end is not None
 
     @property
@@ -408,20 +415,24 @@ class SessionHistory:
         return next((c for c in self.conditions if c.condition == key), None)
 
     def condition_survey(self, position: int) -> SurveyAnswers:
+        """The survey answers of the condition at `position` (empty answers when none)."""
         c = self._by_position.get(position)
         return c.survey if c is not None else SurveyAnswers()
 
     def survey_answers(self, phase: str, position: int | None = None) -> SurveyAnswers:
+        """The answers of a survey phase: "before_survey", "final_survey", or a condition's at `position`."""
         if phase == "before_survey":
             return self.before_survey
         return self.final_survey if phase == "final_survey" else self.condition_survey(position or 0)
 
     @property
     def locks(self) -> list[ConditionHistory]:
+        """The conditions whose teaching the teaching limit ended."""
         return [c for c in self.conditions if c.locked]
 
     @property
     def pauses(self) -> list[Pause]:
+        """Every pause of every condition's teaching, in order."""
         return [p for c in self.conditions for p in c.teaching.pauses]
 
     # time
@@ -430,6 +441,7 @@ class SessionHistory:
 
     @property
     def t_first(self) -> float | None:
+        """The first t_mono (session clock, s) in the log, or None."""
         return next((r.t_mono for r in self.records if r.t_mono is not None), None)
 
     @property
@@ -439,6 +451,7 @@ class SessionHistory:
 
     @property
     def last_t_wall(self) -> float | None:
+        """The latest wall-clock time (Unix seconds) in the log, or None."""
         return max(self._times("t_wall"), default=None)
 
     def timeline(self) -> list[Record]:
@@ -454,25 +467,31 @@ class SessionHistory:
     # salvage
     @property
     def segments(self) -> list:
+        """The reader's SegmentReport of each log file, in order (empty when built from records)."""
         return self.log.segments if self.log is not None else []
 
     @property
     def salvaged(self) -> bool:
+        """Some segment was damaged, truncated or incomplete (what it salvaged is in `segments`)."""
         return self.log.salvaged if self.log is not None else False
 
     @property
     def missing(self) -> list:
+        """The messages lacking required fields: [(index, channel, [field names])]."""
         return self.log.missing if self.log is not None else []
 
     @property
     def metadata(self) -> list:
+        """The log files' MCAP metadata records: [(name, dict)]."""
         return self.log.metadata if self.log is not None else []
 
     @property
     def attachments(self) -> list:
+        """The log files' attachments (e.g. the protocol): [(name, media_type, bytes)]."""
         return self.log.attachments if self.log is not None else []
 
     def report(self) -> str:
+        """A few lines on what was read: messages and segments, damage, missing fields."""
         return self.log.report() if self.log is not None else f"{self.path}: {len(self.records)} records"
 
 

@@ -29,6 +29,8 @@ class Demonstration:
 
 @dataclasses.dataclass(frozen=True)
 class SkillSnapshot:
+    """One skill as a /skill record (or a GUI undo) carried it: session time (s), why it was logged, the skill dict."""
+
     t_mono: float | None
     reason: str | None
     skill: dict
@@ -45,6 +47,8 @@ class SkillSnapshot:
 
 @dataclasses.dataclass(frozen=True)
 class Pause:
+    """One pause of a teaching run: session times (s) of the pause and the resume, the timer's elapsed seconds."""
+
     t_paused: float | None
     t_resumed: float | None  # None: still paused where the log ends
     elapsed_s: float | None
@@ -76,32 +80,39 @@ class PhaseRun:
     # -- phase times ------------------------------------------------------------------------------
     @property
     def entered(self) -> bool:
+        """The log has an enter record for this run."""
         return bool(self.enters)
 
     @property
     def exited(self) -> bool:
+        """The log has the exit record of this run (False for a run the log ends inside)."""
         return self.exit is not None
 
     @property
     def t_enter(self) -> float | None:
+        """Session time (s, t_mono) of the first enter; None if never entered."""
         return self.enters[0].t_mono if self.enters else None
 
     @property
     def t_exit(self) -> float | None:
+        """Session time (s, t_mono) of the exit; None if the run did not end."""
         return self.exit.t_mono if self.exit else None
 
     @property
     def resumed(self) -> bool:
+        """Some enter of this run was written by a resumed session."""
         return any(e.resumed for e in self.enters)
 
     # -- demonstrations ---------------------------------------------------------------------------
     @property
     def current(self) -> Demonstration | None:
+        """The demonstration still in progress where the log ends, or None."""
         d = self.demonstrations[-1] if self.demonstrations else None
         return d if d is not None and d.status == "in_progress" else None
 
     @property
     def completed_demonstrations(self) -> list[Demonstration]:
+        """The demonstrations that ended with keyframes (the ones the learner used), in order."""
         return [d for d in self.demonstrations if d.completed]
 
     @property
@@ -141,18 +152,22 @@ class PhaseRun:
 
     @property
     def final_skill(self) -> SkillSnapshot | None:
+        """The snapshot logged as the condition's final skill, or None."""
         return self.snapshot("final")
 
     @property
     def pre_edit_skill(self) -> SkillSnapshot | None:
+        """The learned skill as the editor opened on it (K-GUI), or None."""
         return self.snapshot("pre_edit")
 
     @property
     def editor_opened(self) -> bool:
+        """The GUI editor was opened on a learned skill (a pre_edit snapshot exists)."""
         return self.pre_edit_skill is not None
 
     @property
     def edited(self) -> bool:
+        """The skill was changed in the GUI at least once (an edit snapshot exists)."""
         return any(s.reason == "edit" for s in self.skills)
 
     @property
@@ -190,6 +205,7 @@ class PhaseRun:
     # -- timer ------------------------------------------------------------------------------------
     @property
     def warned(self) -> bool:
+        """The timer's time warning was given in this run."""
         return any(t.event == "warning" for t in self.timer)
 
     @property
@@ -234,6 +250,7 @@ class SurveyAnswers:
     records: list[SurveyRecord] = dataclasses.field(default_factory=list)
 
     def add(self, r: SurveyRecord) -> None:
+        """Append one answer record (history.py builds these; readers do not call it)."""
         self.records.append(r)
 
     @property
@@ -256,10 +273,12 @@ class SurveyAnswers:
         return got[-1].answer if got else default
 
     def answered(self, instrument: str) -> bool:
+        """Some question of `instrument` was answered."""
         return any(r.instrument == instrument for r in self.records)
 
     @property
     def instruments(self) -> list[str]:
+        """The instruments answered, in the order of their first answer."""
         return list(dict.fromkeys(r.instrument or "" for r in self.records))
 
 
@@ -278,27 +297,33 @@ class ConditionHistory:
     mode: str | None = None  # from the recorded protocol
 
     def run(self, phase: str) -> PhaseRun:
+        """The practice run for phase "practice", the teaching run for any other phase."""
         return self.practice if phase == "practice" else self.teaching
 
     # the measures the analysis takes, named as it names them
     @property
     def reached(self) -> bool:
+        """The participant got as far as teaching this condition."""
         return self.teaching.entered
 
     @property
     def teaching_time_s(self) -> float | None:
+        """Seconds spent teaching (pauses excluded) as the teaching exit recorded; None if it never ended."""
         return self.teaching.teaching_time_s
 
     @property
     def locked(self) -> bool:
+        """The teaching limit ended this condition's teaching."""
         return self.teaching.locked
 
     @property
     def final_skill(self) -> SkillSnapshot | None:
+        """The condition's final skill snapshot (what the analysis evaluates), or None."""
         return self.teaching.final_skill
 
     @property
     def pre_edit_skill(self) -> SkillSnapshot | None:
+        """The learned skill before the GUI edits (K-GUI conditions), or None."""
         return self.teaching.pre_edit_skill
 
     @property
@@ -308,4 +333,5 @@ class ConditionHistory:
 
     @property
     def previews(self) -> int:
+        """How many previews the participant asked for while teaching."""
         return len(self.teaching.previews)

@@ -23,27 +23,39 @@ class Next:
 
 @dataclasses.dataclass(frozen=True)
 class Pause:
+    """Experimenter: stop the teaching timer (teaching only; `text` is logged). Teaching waits for Resume."""
+
     text: str = ""
 
 
 @dataclasses.dataclass(frozen=True)
 class Resume:
+    """Experimenter: restart the paused teaching timer; `text` goes to the log."""
+
     text: str = ""
 
 
 @dataclasses.dataclass(frozen=True)
 class Note:
+    """Experimenter: a free-text note, logged on /experimenter at the current session time."""
+
     text: str
 
 
 @dataclasses.dataclass(frozen=True)
 class SurveyAnswer:
+    """An answer to one question of the current survey; refused if the survey has no such question
+    or the answer does not fit it (study.survey.validate_answer)."""
+
     question_id: str
     answer: Any
 
 
 @dataclasses.dataclass(frozen=True)
 class RobotState:
+    """Where the arm is now (joint positions `qpos`, optional hand 'open'/'closed'): logged on /robot/state
+    and driven in the physical world; teaching and practice only."""
+
     qpos: Sequence[float]
     hand: str | None = None
 
@@ -51,6 +63,9 @@ class RobotState:
 # -- kinesthetic teaching ----------------------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
 class KeyframeRecorded:
+    """Kinesthetic: one keyframe of the current demonstration (the first one starts a demonstration):
+    end-effector position (m, world), orientation (w-x-y-z), hand, and optionally the arm's qpos."""
+
     position: Sequence[float]
     orientation: Sequence[float]  # w-x-y-z
     hand: str | None = None  # default: the current hand state
@@ -59,16 +74,19 @@ class KeyframeRecorded:
 
 @dataclasses.dataclass(frozen=True)
 class DemonstrationStarted:
+    """Kinesthetic: begin a new demonstration (refused while one is in progress)."""
     pass
 
 
 @dataclasses.dataclass(frozen=True)
 class DemonstrationEnded:
+    """Kinesthetic: end the demonstration in progress; the skill is learned again from all completed ones."""
     pass
 
 
 @dataclasses.dataclass(frozen=True)
 class DemonstrationDiscarded:
+    """Kinesthetic: drop the demonstration in progress (its index is not reused; nothing is learned from it)."""
     pass
 
 
@@ -83,6 +101,9 @@ class HandToggled:
 # -- the c-keyframe editor (GUI, K-GUI) --------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
 class GuiCreate:
+    """Editor: add a c-keyframe; every field left None takes the task's default c-keyframe's value.
+    Centre (m, world), half-extents (m), box rotation and hand orientation (w-x-y-z quaternions)."""
+
     center: Sequence[float] | None = None
     half_extents: Sequence[float] | None = None
     rotation: Sequence[float] | None = None
@@ -93,12 +114,17 @@ class GuiCreate:
 
 @dataclasses.dataclass(frozen=True)
 class GuiMove:
+    """Editor: move a c-keyframe's box to `center` (m, world); `index` defaults to the selected one."""
+
     center: Sequence[float]
     index: int | None = None
 
 
 @dataclasses.dataclass(frozen=True)
 class GuiRotate:
+    """Editor: turn a c-keyframe's box (`rotation`) and/or one of its hand orientations (`orientation`),
+    both w-x-y-z quaternions; refused when neither is given."""
+
     rotation: Sequence[float] | None = None  # the box's rotation
     orientation: Sequence[float] | None = None  # the hand's orientation
     index: int | None = None
@@ -143,17 +169,23 @@ class GuiResize:
 
 @dataclasses.dataclass(frozen=True)
 class GuiDelete:
+    """Editor: delete a c-keyframe (default: the selected one); nothing is selected afterwards."""
+
     index: int | None = None
 
 
 @dataclasses.dataclass(frozen=True)
 class GuiReorder:
+    """Editor: move the c-keyframe at `index` to position `to_index` of the skill's order (0-based)."""
+
     index: int
     to_index: int
 
 
 @dataclasses.dataclass(frozen=True)
 class GuiSelect:
+    """Editor: select a c-keyframe by index (None: none); changes no skill (allowed while paused)."""
+
     index: int | None
 
 
@@ -169,6 +201,9 @@ class OpenEditor:
 
 @dataclasses.dataclass(frozen=True)
 class PreviewRequest:
+    """Plan the current skill in the task's scene and show it (`seed`: the planner's; default one per
+    request from the participant id). In K-GUI it first opens the editor."""
+
     seed: int | None = None
 
 
@@ -180,6 +215,9 @@ KIN_EVENTS = (KeyframeRecorded, DemonstrationStarted, DemonstrationEnded, Demons
 # -- what comes back ---------------------------------------------------------------------------
 @dataclasses.dataclass(frozen=True)
 class Notice:
+    """What the runner tells its front ends changed: `kind` (e.g. 'phase', 'skill', 'preview_result',
+    'locked') and its data."""
+
     kind: str
     data: dict = dataclasses.field(default_factory=dict)
 
@@ -197,6 +235,8 @@ class SessionInUse(SessionExists):
 
 
 class NothingToResume(StudyError, RuntimeError):
+    """--resume found no session to continue (no log, no start record, already complete, or an
+    unreadable recorded protocol); the message says which."""
     pass
 
 

@@ -59,6 +59,9 @@ LEARNING_EVENTS = (R.DemonstrationEnded, R.OpenEditor)
 
 
 class Frontend:
+    """A session's two browser pages (participant, experimenter) kept in step with one Runner.
+    `start()` serves them, `run()` steps them ~30 times a second until the session is done, `close()` stops them."""
+
     def __init__(self, runner: R.Runner, *, host: str = "127.0.0.1", port: int = 0, experimenter_port: int = 0,
                  token: str | None = None, render_scale: float | None = RENDER_SCALE):
         """`render_scale`: the 3D view's resolution (`RENDER_SCALE`; None: viser's adaptive one)."""
@@ -140,6 +143,7 @@ class Frontend:
         return self.url, self.experimenter_url
 
     def close(self) -> None:
+        """Stop both servers and the hand guide (idempotent); the runner and its log are left to the caller."""
         if self._closed:
             return
         self._closed = True
@@ -206,9 +210,11 @@ class Frontend:
                 self.pages[cid].update(self.view)
 
     def controller_connected(self) -> bool:
+        """A participant tab is in control (not just spectators, or no tab at all)."""
         return self.controller is not None
 
     def controller_page(self) -> ParticipantPage | None:
+        """The page of the tab in control, or None."""
         p = self.pages.get(self.controller) if self.controller is not None else None
         return p if isinstance(p, ParticipantPage) else None
 
@@ -232,6 +238,7 @@ class Frontend:
         return True
 
     def act_experimenter(self, event: Any) -> tuple[bool, str]:
+        """Send an experimenter action to the runner: (True, "") or (False, why it was refused)."""
         try:
             self.runner.handle(event)
         except R.EventRejected as e:
@@ -241,13 +248,16 @@ class Frontend:
         return True, ""
 
     def practice_scene_name(self) -> str | None:
+        """The practice scene shown by live feedback, or None."""
         return self.practice.name if self.practice is not None else None
 
     def hide_practice_scene(self) -> None:
+        """Take the practice scene of live feedback off the 3D view."""
         if self.practice is not None:
             self.practice.hide()
 
     def say(self, text: str, kind: str = "info") -> None:
+        """Set the participant page's message (`kind` "info", "error", "ok", "preview..."); "" clears it."""
         self._message = (text, kind, time.monotonic())
 
     def message_for_page(self) -> tuple[str, str, bool]:
@@ -259,9 +269,11 @@ class Frontend:
         return text, ("error" if kind == "preview-error" else ("ok" if kind == "preview" else kind)), preview
 
     def answer(self, qid: str, value) -> bool:
+        """Answer a survey question for the participant; False (and the page's message) if refused."""
         return self.act(R.SurveyAnswer(qid, value))
 
     def condition_name(self, cid: str | None) -> str:
+        """The protocol's display name of condition id `cid` (the id itself if unknown; "" for none)."""
         if not cid:
             return ""
         try:
@@ -270,6 +282,8 @@ class Frontend:
             return str(cid)
 
     def send_qpos(self, qpos, final: bool) -> bool:
+        """Move the arm to joint positions `qpos` (a drag step; `final` at its end). While the runner is
+        busy learning, the latest joints wait and are sent at the next step; False if refused."""
         hand = self.view.get("hand") or "open"
         q = [float(x) for x in qpos]
         with self.runner.unless_busy() as free:
@@ -286,6 +300,7 @@ class Frontend:
         return True
 
     def record_keyframe(self) -> bool:
+        """Record the arm's current end-effector pose (and qpos) as a keyframe; False if refused."""
         self.metrics["record_click"].append(time.perf_counter())  # the click's callback began (benchmarks)
         w = self.world
         with self.lock:
@@ -349,6 +364,7 @@ class Frontend:
         return ok
 
     def on_box_click(self, index: int, client_id: int) -> None:
+        """A click on box `index`: selects it in the editor, for the tab in control and while editing only."""
         if client_id != self.controller:
             return
         v = self.view
@@ -359,6 +375,7 @@ class Frontend:
         self.act(R.GuiSelect(index))
 
     def preview(self, client) -> bool:
+        """Ask the runner for a preview of the current skill; on a failure `client`'s camera turns to the failing box."""
         self._preview_client = client
         self.metrics["preview_click"].append(time.perf_counter())
         with self.lock:
@@ -388,6 +405,7 @@ class Frontend:
         self.server.initial_camera.up = (0.0, 0.0, 1.0)
 
     def camera(self, client, which: str) -> None:
+        """Point `client`'s camera at the task area ('task') or look down on it ('top')."""
         with self.lock:
             self._camera(client, which)
 
@@ -429,6 +447,8 @@ class Frontend:
             self._camera(c, "task")
 
     def step(self) -> None:
+        """One frame: tick the runner, handle its notices, follow the hand, animate a preview and redraw the
+        pages from the runner's view. Never waits for a runner busy learning."""
         with self.lock:
             r = self.runner
             # a runner busy in another thread (learning after "End demonstration" can take a while)
