@@ -83,6 +83,9 @@ def _ompl_modules():
 
 @dataclasses.dataclass
 class KeyframeOutcome:
+    """How planning to one c-keyframe went: success or the reason (and detail) it failed, the goal
+    reached (position m, w-x-y-z orientation, which orientation, hand), IK solutions found, seconds spent."""
+
     index: int
     success: bool
     reason: str = ""
@@ -98,6 +101,7 @@ class KeyframeOutcome:
     orientation_index: int = 0
 
     def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dict (floats, lists) of every field, as plans are logged."""
         return {"index": self.index, "success": self.success, "reason": self.reason,
                 "reason_detail": self.reason_detail,
                 "goal_position": None if self.goal_position is None else [float(x) for x in self.goal_position],
@@ -128,6 +132,10 @@ def hands_at(times: Sequence[float], hand_events: Any) -> list[str]:
 
 @dataclasses.dataclass
 class Plan:
+    """A planned motion through a skill's c-keyframes: per keyframe outcome, the joint trajectory (`times` s
+    from 0, `qpos` one row per time), the hand events [(t, "open"|"closed")] and when each keyframe is reached.
+    A failed plan ends at the c-keyframe that failed: its outcomes and its trajectory stop there."""
+
     success: bool
     keyframes: list[KeyframeOutcome]
     times: np.ndarray
@@ -141,6 +149,7 @@ class Plan:
 
     @property
     def failed_keyframe(self) -> int | None:
+        """Index (0-based) of the first c-keyframe that failed, or None for a successful plan."""
         for k in self.keyframes:
             if not k.success:
                 return k.index
@@ -148,6 +157,7 @@ class Plan:
 
     @property
     def reason(self) -> str:
+        """Why the first failing c-keyframe failed (one of the planner's reason codes), or ""."""
         for k in self.keyframes:
             if not k.success:
                 return k.reason
@@ -155,9 +165,12 @@ class Plan:
 
     @property
     def duration_s(self) -> float:
+        """Seconds of motion the plan lasts (0 for an empty one)."""
         return float(self.times[-1]) if len(self.times) else 0.0
 
     def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dict of the plan (as /preview records and robustness results carry it);
+        `planning_time_s` is wall-clock."""
         return {
             "success": bool(self.success),
             "task": self.task,
@@ -173,6 +186,7 @@ class Plan:
         }
 
     def summary(self) -> str:
+        """One line for people: keyframes, seconds of motion and planning time, or where and why it failed."""
         if self.success:
             return (f"plan ok: {len(self.keyframes)} keyframes, {self.duration_s:.1f} s of motion, "
                     f"planned in {1e3 * self.planning_time_s:.0f} ms")
@@ -182,6 +196,9 @@ class Plan:
 
 @dataclasses.dataclass
 class PlannerConfig:
+    """The planner's budgets and tolerances (counts, metres, radians, seconds); the defaults are the study's.
+    Collision-check budgets, not the clock, decide outcomes, so results do not depend on the machine's load."""
+
     n_goals: int = 3                 # collision-free IK solutions to collect per keyframe
     max_ik_attempts: int = 40        # IK calls before giving up (NO_COLLISION_FREE_IK)
     ik_max_iter: int = 60
@@ -310,6 +327,7 @@ class Planner:
         mujoco.mj_forward(m, d)
 
     def wrist_points(self, kf: CKeyframe, points: np.ndarray, orientation: int = 0) -> np.ndarray:
+        """The wrist point (m, world) for each tool point in `points`, with the c-keyframe's orientation."""
         return points + _orientation_matrices(kf)[orientation] @ self.wrist_offset_tool
 
     def box_distance(self, kf: CKeyframe, orientation: int = 0) -> float:
@@ -331,6 +349,7 @@ class Planner:
         return dist
 
     def reachable_mask(self, kf: CKeyframe, points: np.ndarray, orientation: int = 0) -> np.ndarray:
+        """For each tool point in `points`: is its wrist point within the arm's reach from the shoulder."""
         w = self.wrist_points(kf, points, orientation)
         return np.linalg.norm(w - self.shoulder, axis=1) <= self.reach
 
@@ -734,6 +753,7 @@ class Segment:
     times: dict = dataclasses.field(default_factory=dict, compare=False, repr=False)
 
     def times_from(self, t0: float) -> np.ndarray:
+        """The segment's sample times (s) when it starts at time `t0` (cached for a few start times)."""
         out = self.times.get(t0)
         if out is None:
             if len(self.times) >= 4:
@@ -968,6 +988,10 @@ def _finish(scene, outcomes, times, qpos, hand_events, keyframe_times, t_start, 
 # -- execution ----------------------------------------------------------------------------------
 @dataclasses.dataclass
 class Execution:
+    """A plan replayed in MuJoCo (`execute`): the tool's path (m) and hand state at recorded times (s),
+    the final qpos, the largest joint tracking error (rad), the tool position at each keyframe time,
+    and how many recorded steps had any contact."""
+
     times: np.ndarray
     tool_positions: np.ndarray
     hand_states: list[str]
@@ -977,6 +1001,7 @@ class Execution:
     collisions: int
 
     def to_dict(self) -> dict[str, Any]:
+        """Plain JSON-ready dict of every field."""
         return {"times": self.times.tolist(), "tool_positions": self.tool_positions.tolist(),
                 "hand_states": self.hand_states, "final_qpos": self.final_qpos.tolist(),
                 "max_tracking_error": self.max_tracking_error,

@@ -171,6 +171,8 @@ class CKeyframe:
         self.validate("CKeyframe")
 
     def validate(self, where: str, prefix: str = "") -> None:
+        """Check and normalise the fields (finite, unit quaternions, positive sizes in metres, a known hand);
+        SkillFormatError naming `where` and the field (with `prefix`) and the fix. Runs on construction."""
         c = _vector(self.center, 3, where, prefix + "center")
         if np.linalg.norm(c) > MAX_CENTER_DISTANCE:
             raise SkillFormatError(where, prefix + "center",
@@ -219,6 +221,7 @@ class CKeyframe:
 
     @property
     def n_orientations(self) -> int:
+        """How many hand orientations the c-keyframe allows (1 unless it has several)."""
         return len(self.orientations)
 
     # -- geometry -------------------------------------------------------------------------
@@ -229,6 +232,7 @@ class CKeyframe:
 
     @property
     def orientation_matrix(self) -> np.ndarray:
+        """The first hand orientation as a rotation matrix (columns: the tool's axes in the world frame)."""
         return Rotation.from_quat(self.orientation, scalar_first=True).as_matrix()
 
     def to_local(self, points: np.ndarray) -> np.ndarray:
@@ -253,9 +257,11 @@ class CKeyframe:
         return self.center + (signs * self.half_extents) @ self.rotation_matrix.T
 
     def volume(self) -> float:
+        """The box's volume in cubic metres."""
         return float(8.0 * np.prod(self.half_extents))
 
     def replace(self, **changes: Any) -> "CKeyframe":
+        """A validated copy with `changes`; `orientation` and `orientations` are kept consistent (see the class)."""
         if "orientations" in changes and "orientation" not in changes:
             given = changes["orientations"]
             if isinstance(given, (tuple, list, np.ndarray)) and len(given):
@@ -367,13 +373,17 @@ class Provenance:
 
     @staticmethod
     def now() -> str:
+        """The current UTC time as an ISO 8601 string to the second (for `created`)."""
         return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
     def to_dict(self) -> dict[str, Any]:
+        """The fields as a plain dict (the skill file's "provenance")."""
         return dataclasses.asdict(self)
 
     @classmethod
     def from_dict(cls, d: Any, where: str) -> "Provenance":
+        """Provenance from a skill file's dict; SkillFormatError naming `where` and the field for unknown
+        fields, non-text values or an unknown kind."""
         if not isinstance(d, dict):
             raise SkillFormatError(where, "provenance", "expected an object",
                                    "write provenance as {\"kind\": \"created\", ...} or leave it out")
@@ -420,6 +430,7 @@ class Skill:
         return iter(self.keyframes)
 
     def replace(self, **changes: Any) -> "Skill":
+        """A copy with `changes` (dataclasses.replace; the provenance is not touched)."""
         return dataclasses.replace(self, **changes)
 
     def edited(self, keyframes: Iterable[CKeyframe], source: str = "gui") -> "Skill":
@@ -435,6 +446,7 @@ class Skill:
         return 2 if any(len(k.orientations) > 1 for k in self.keyframes) else 1
 
     def to_dict(self) -> dict[str, Any]:
+        """The skill file's JSON object (schema, version, name, task, keyframes, provenance)."""
         return {
             "schema": SCHEMA,
             "version": self.version,
@@ -445,6 +457,7 @@ class Skill:
         }
 
     def to_json(self, indent: int | None = 2) -> str:
+        """The skill file's text (never NaN or Infinity; `indent` None for one line)."""
         return json.dumps(self.to_dict(), indent=indent, allow_nan=False)  # never NaN/Infinity: invalid JSON
 
     def content_hash(self) -> str:
@@ -455,6 +468,8 @@ class Skill:
 
     @classmethod
     def from_dict(cls, d: Any, where: str = "<dict>") -> "Skill":
+        """A skill from a skill file's object; SkillFormatError naming `where`, the field and the fix
+        (wrong schema, unknown or newer version, missing fields, too many c-keyframes, bad values)."""
         if not isinstance(d, dict):
             raise SkillFormatError(where, "(top level)", "expected a JSON object",
                                    "the file must hold one skill object as written by Skill.save")
@@ -491,6 +506,8 @@ class Skill:
 
     @classmethod
     def from_json(cls, text: str, where: str = "<string>") -> "Skill":
+        """A skill from a skill file's text; SkillFormatError (with the line where it can) for bad JSON,
+        limits exceeded or bad fields, as from_dict."""
         if not isinstance(text, str):
             raise SkillFormatError(where, "(file)", f"expected JSON text, got {type(text).__name__}",
                                    "pass the file's text (or use Skill.load with its path)")
@@ -592,6 +609,7 @@ def _parse_int(s: str) -> int | float:
 
 
 def identity_quaternion() -> np.ndarray:
+    """The no-rotation quaternion [1, 0, 0, 0] (w-x-y-z)."""
     return np.array([1.0, 0.0, 0.0, 0.0])
 
 

@@ -50,6 +50,8 @@ CONDITION_ID = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,15}")
 
 @dataclasses.dataclass(frozen=True)
 class Issue:
+    """One problem of a protocol file: its line (None when it has none), the field's path and what to fix."""
+
     line: int | None
     field: str
     message: str
@@ -60,6 +62,8 @@ class Issue:
 
 
 class ProtocolError(StudyError, ValueError):
+    """A protocol that cannot be run: `issues` lists every problem found, the message names the file."""
+
     def __init__(self, path: str, issues: list[Issue]):
         self.path, self.issues = path, issues
         super().__init__(f"{path}: {len(issues)} problem(s):\n" + "\n".join(f"  {path}:{i}" for i in issues))
@@ -67,6 +71,9 @@ class ProtocolError(StudyError, ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class Condition:
+    """One condition of the study: its id (as logged), display name, teaching mode (one of MODES),
+    the participant's texts, its live feedback and the learning method."""
+
     id: str
     name: str
     mode: str  # "kinesthetic" | "gui" | "kgui"
@@ -80,6 +87,8 @@ class Condition:
 
 @dataclasses.dataclass(frozen=True)
 class Level:
+    """One level of a between-subjects factor: id, display name and the conditions its participants get."""
+
     id: str
     name: str
     conditions: tuple[str, ...] = ()  # the conditions this level's participants get; () = all
@@ -95,9 +104,11 @@ class BetweenFactor:
 
     @property
     def level_ids(self) -> tuple[str, ...]:
+        """The levels' ids, in the protocol's order."""
         return tuple(lv.id for lv in self.levels)
 
     def level(self, lid: str) -> Level:
+        """The level with id `lid`; KeyError naming the factor's levels if there is none."""
         for lv in self.levels:
             if lv.id == lid:
                 return lv
@@ -107,6 +118,10 @@ class BetweenFactor:
 
 @dataclasses.dataclass(frozen=True)
 class Protocol:
+    """A validated study protocol (load_protocol / parse_protocol): conditions, tasks, counterbalancing,
+    the practice, the timing (seconds), the surveys and the optional between-subjects factor.
+    `raw` is the TOML as parsed (what the session log stores), `sha256` the file text's hash."""
+
     name: str
     title: str
     participants: int | None
@@ -138,6 +153,7 @@ class Protocol:
 
     @property
     def condition_ids(self) -> tuple[str, ...]:
+        """The conditions' ids, in the protocol's order."""
         return tuple(c.id for c in self.conditions)
 
     def conditions_for(self, level: str | None) -> tuple[str, ...]:
@@ -159,6 +175,7 @@ class Protocol:
         return design_kind(self.condition_ids, self.between)
 
     def condition(self, cid: str) -> Condition:
+        """The condition with id `cid`; KeyError if the protocol has none."""
         for c in self.conditions:
             if c.id == cid:
                 return c
@@ -193,10 +210,12 @@ class Protocol:
         return {**survey.default_wording([c.mode for c in self.conditions]), **self.wording}
 
     def to_dict(self) -> dict:
+        """The TOML as parsed (`raw`): what a session log records and protocol_from_dict reads back."""
         return self.raw
 
 
 def design_kind(condition_ids: tuple[str, ...], between: BetweenFactor | None) -> str:
+    """"within" (no between factor), "between" (each level one condition) or "mixed"."""
     if between is None:
         return "within"
     sizes = [len(lv.conditions or condition_ids) for lv in between.levels]
@@ -204,6 +223,7 @@ def design_kind(condition_ids: tuple[str, ...], between: BetweenFactor | None) -
 
 
 def known_tasks() -> tuple[str, ...]:
+    """The task names a protocol may use: ckf.tasks' registry when it has one, else KNOWN_TASKS."""
     try:  # the robot engineer's registry, when present
         from ckf import tasks as _tasks  # type: ignore
         names = getattr(_tasks, "TASKS", None) or getattr(_tasks, "TASK_NAMES", None)
@@ -643,6 +663,7 @@ def _check_condition_names(data: dict, lines: dict[tuple, int]) -> list[Issue]:
 
 
 def parse_protocol(text: str, path: str = "<protocol>") -> tuple[Protocol | None, list[Issue]]:
+    """Validate protocol TOML text: (Protocol, []) or (None, every Issue found); never raises on bad text."""
     if len(text) > MAX_FILE_BYTES:
         return None, [Issue(None, "(file)", f"{len(text):,} characters is more than a protocol needs (limit "
                                             f"{MAX_FILE_BYTES:,}). Fix: is this the right file?")]
@@ -693,6 +714,7 @@ def read_text(path: Path) -> tuple[str | None, list[Issue]]:
 
 
 def check_protocol(path: str | Path) -> list[Issue]:
+    """The issues of the protocol file at `path` ([] when it can be run); never raises on a bad file."""
     path = Path(path)
     text, issues = read_text(path)
     if text is None:
@@ -701,6 +723,7 @@ def check_protocol(path: str | Path) -> list[Issue]:
 
 
 def load_protocol(path: str | Path | None = None) -> Protocol:
+    """The Protocol at `path` (default protocols/kurenkov2015.toml); ProtocolError listing every problem."""
     path = Path(path) if path else DEFAULT_PROTOCOL
     text, issues = read_text(path)
     if text is None:
