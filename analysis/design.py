@@ -26,6 +26,8 @@ TLX_SUBSCALES = ("mental", "physical", "temporal", "performance", "effort", "fru
 
 @dataclasses.dataclass(frozen=True)
 class ConditionInfo:
+    """One condition as the analysis names it: id (as logged), display name, teaching mode, learn method."""
+
     id: str
     name: str
     mode: str = ""
@@ -47,6 +49,7 @@ class Measure:
 
     @property
     def ordinal(self) -> bool:
+        """The measure is a Likert item (ordered categories), not a time, score or count."""
         return self.kind == "likert"
 
 
@@ -70,6 +73,10 @@ PROFILES = {"kurenkov2015": PAPER_PROFILE}
 
 @dataclasses.dataclass(frozen=True)
 class Design:
+    """Everything the analysis knows about a study: conditions, tasks, the teaching limit and warning (s),
+    the instruments, the analysis plan, the presentation profile and any between-subjects factor.
+    Built by `from_protocol` or `from_table`, never from constants."""
+
     conditions: tuple[ConditionInfo, ...]
     tasks: tuple[str, ...]
     teaching_limit_s: float | None = None
@@ -95,10 +102,12 @@ class Design:
     # -- names ---------------------------------------------------------------------------------
     @property
     def ids(self) -> tuple[str, ...]:
+        """The condition ids, in the protocol's order."""
         return tuple(c.id for c in self.conditions)
 
     @property
     def k(self) -> int:
+        """How many conditions the design has."""
         return len(self.conditions)
 
     @property
@@ -108,9 +117,11 @@ class Design:
         return tuple(order + [c for c in self.ids if c not in order])
 
     def cname(self, cid: str) -> str:
+        """The display name of condition `cid` (the id itself when unknown)."""
         return next((c.name for c in self.conditions if c.id == cid), str(cid))
 
     def mode(self, cid: str) -> str:
+        """The teaching mode of condition `cid` ("" when unknown, e.g. a design read off a CSV)."""
         return next((c.mode for c in self.conditions if c.id == cid), "")
 
     def level_name(self, level: str) -> str:
@@ -118,10 +129,12 @@ class Design:
         return next((name for lid, name in self.between_levels if lid == level), str(level))
 
     def task_name(self, task: str) -> str:
+        """A task's name as tables show it: the profile's, else the id capitalised (underscores as spaces)."""
         return self.profile.task_names.get(task, str(task).replace("_", " ").capitalize())
 
     @property
     def pairs(self) -> list[tuple[str, str]]:
+        """Every unordered pair of condition ids (i < j in protocol order): the pairwise comparisons."""
         ids = self.ids
         return [(ids[i], ids[j]) for i in range(len(ids)) for j in range(i + 1, len(ids))]
 
@@ -167,14 +180,18 @@ class Design:
 
     @property
     def has_preference(self) -> bool:
+        """The final survey asks the preferred condition."""
         return "preference" in self.instruments_final
 
     @property
     def measure_keys(self) -> list[str]:
+        """The tidy-table columns the analysis plan may test: the measures, the two robustness
+        counts and, if asked, the preference."""
         keys = [m.key for m in self.measures()] + ["env_successes", "env_task_successes"]
         return keys + (["preference"] if self.has_preference else [])
 
     def plan_or_default(self) -> AnalysisPlan:
+        """The declared analysis plan, else the default plan for this many conditions and these measures."""
         if self.plan is not None:
             return self.plan
         return AnalysisPlan.default(self.k, self.measure_keys)
@@ -241,6 +258,7 @@ class Design:
                    None, (), (), "", source or "the CSV's contents")
 
     def with_plan(self, raw_protocol: dict | None) -> "Design":
+        """A copy whose analysis plan is read from a protocol's [analysis] (as parsed TOML)."""
         return dataclasses.replace(self, plan=AnalysisPlan.from_protocol(raw_protocol, self.k,
                                                                          self.measure_keys))
 

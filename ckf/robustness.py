@@ -26,6 +26,10 @@ from ckf.errors import CkfError
 
 @dataclasses.dataclass(frozen=True)
 class EnvironmentResult:
+    """One skill planned in one test environment: did it plan (`success`, the paper's measure) and if not
+    why and at which c-keyframe; did it do the task (`task_done`, by `measure`) and both verdicts.
+    `planning_time_s` is wall-clock seconds."""
+
     environment: str
     success: bool
     reason: str = ""
@@ -50,6 +54,7 @@ class EnvironmentResult:
     measure: str = "kinematic"
 
     def to_dict(self) -> dict[str, Any]:
+        """Every field as a JSON-ready dict (what `study evaluate --json` and the cache write)."""
         return dataclasses.asdict(self)
 
     @classmethod
@@ -61,6 +66,8 @@ class EnvironmentResult:
 
 @dataclasses.dataclass(frozen=True)
 class RobustnessResult:
+    """One skill's results in every test environment of its task, with the planning seed used."""
+
     skill: str
     skill_hash: str
     task: str
@@ -69,10 +76,12 @@ class RobustnessResult:
 
     @property
     def successes(self) -> int:
+        """Environments where the skill plans (the paper's robustness measure)."""
         return sum(r.success for r in self.results)
 
     @property
     def total(self) -> int:
+        """How many environments were evaluated (15 for the stored sets)."""
         return len(self.results)
 
     @property
@@ -107,6 +116,7 @@ class RobustnessResult:
                 and bool(r.physics_done) != bool(r.kinematic_done)]
 
     def summary(self) -> str:
+        """One line, e.g. 'plans 11/15, does the task 9/15' (with the kinematic count under physics)."""
         ts = self.task_successes
         text = (f"plans {self.successes}/{self.total}, does the task "
                 f"{'NA' if ts is None else ts}/{self.total}")
@@ -117,15 +127,18 @@ class RobustnessResult:
 
     @property
     def rate(self) -> float:
+        """Planning successes as a fraction of the environments (0.0 when there are none)."""
         return self.successes / self.total if self.total else 0.0
 
     def __str__(self) -> str:
         return f"{self.successes}/{self.total}"
 
     def outcomes(self) -> list[tuple[str, bool, str]]:
+        """(environment, planned, reason) per environment, in order."""
         return [(r.environment, r.success, r.reason) for r in self.results]
 
     def to_dict(self) -> dict[str, Any]:
+        """The counts and every environment's result as a JSON-ready dict (`study evaluate --json`)."""
         return {"skill": self.skill, "skill_hash": self.skill_hash, "task": self.task, "seed": self.seed,
                 "successes": self.successes, "task_successes": self.task_successes,
                 "physics_successes": self.physics_successes, "kinematic_successes": self.kinematic_successes,
@@ -133,6 +146,7 @@ class RobustnessResult:
                 "results": [r.to_dict() for r in self.results]}
 
     def table(self) -> str:
+        """A text table, one line per environment (plans, task, region %, reason) and the totals."""
         physics = self.measure == "physics"
         lines = [f"{'environment':14s} {'plans':6s} {'task':6s} " + (f"{'kinem.':7s}" if physics else "")
                  + f"{'region':7s} reason"]
@@ -182,6 +196,7 @@ def evaluator_fingerprint() -> str:
 
 
 def planning_seed(seed: int, env_index: int) -> int:
+    """The planner's seed for environment `env_index` under evaluation seed `seed` (the same for every skill)."""
     return int(seed) * 1009 + int(env_index)
 
 
@@ -620,6 +635,7 @@ def _run_dask(jobs: list, scheduler: Any, bar) -> list:
 
 
 def timed_evaluate_many(skills, **kw) -> tuple[list[RobustnessResult], float]:
+    """evaluate_many(skills, **kw) and its wall-clock seconds."""
     t = time.perf_counter()
     r = evaluate_many(skills, **kw)
     return r, time.perf_counter() - t

@@ -71,12 +71,15 @@ def link_frame(entity: str, root: str = "robot") -> str:
 
 @dataclass
 class ExportResult:
+    """What an export wrote: the file, messages per topic, the first and last session times (s) and log times (ns)."""
+
     path: str
     messages: dict[str, int] = field(default_factory=dict)
     t_range: tuple[float, float] | None = None
     time_ns: tuple[int, int] | None = None
 
     def summary(self) -> str:
+        """One line: the file, how many Foxglove messages, the seconds of session time and per-topic counts."""
         n = sum(self.messages.values())
         span = (f", {self.t_range[1] - self.t_range[0]:.1f} s of session time" if self.t_range else "")
         per = ", ".join(f"{k} {v}" for k, v in self.messages.items() if v)
@@ -91,15 +94,18 @@ def _fx():
 
 
 def timestamp(ns: int):
+    """A Foxglove Timestamp from nanoseconds."""
     return _fx().Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
 
 
 def color(rgba, alpha: float | None = None):
+    """A Foxglove Color from (r, g, b, a) in 0..1; `alpha` replaces a."""
     r, g, b, a = (float(x) for x in rgba)
     return _fx().Color(r=r, g=g, b=b, a=a if alpha is None else alpha)
 
 
 def pose(position, quat_wxyz=(1.0, 0.0, 0.0, 0.0)):
+    """A Foxglove Pose at `position` (m) with a w-x-y-z quaternion (Foxglove's own order is x-y-z-w)."""
     fm = _fx()
     w, x, y, z = (float(v) for v in quat_wxyz)
     px, py, pz = (float(v) for v in position)
@@ -153,6 +159,8 @@ def _merge(into: dict[str, list], more: dict[str, list]) -> None:
 
 def entity(ns: int, eid: str, frame: str = WORLD, *, frame_locked: bool = False, metadata: dict | None = None,
            **prims):
+    """A SceneEntity `eid` at time `ns` in `frame`, with its primitives (`cubes=[...]`, `arrows=[...]`, ...)
+    and metadata shown as key-value pairs."""
     fm = _fx()
     kv = [fm.KeyValuePair(key=str(k), value=str(v)) for k, v in (metadata or {}).items()]
     return fm.SceneEntity(timestamp=timestamp(ns), frame_id=frame, id=eid, frame_locked=frame_locked, metadata=kv,
@@ -197,6 +205,7 @@ def object_primitives(o, position=(0.0, 0.0, 0.0), quat_wxyz=(1.0, 0.0, 0.0, 0.0
 
 
 def object_frame(name: str) -> str:
+    """The Foxglove frame id of a task object: object/<name>."""
     return f"object/{name}"
 
 
@@ -271,6 +280,8 @@ def skill_boxes(boxes: tuple[Box, ...], ns: int, stage: str):
 
 
 def demo_keyframes(demos: dict[int, list[KeyframeRecorded]], ns: int, stage: str):
+    """The recorded keyframes of each demonstration as spheres, axis arrows and a connecting line,
+    one colour per demonstration: the whole /demos/keyframes state at `ns`."""
     fm = _fx()
     ents = []
     for d, kfs in sorted(demos.items()):
@@ -288,6 +299,8 @@ def demo_keyframes(demos: dict[int, list[KeyframeRecorded]], ns: int, stage: str
 
 
 def preview_plan(pr: PreviewResult | None, path: np.ndarray | None, ns: int):
+    """The last preview's tool path (green planned, red failed) and its keyframe goals (green reached,
+    red failed, grey not tried): the whole /preview/plan state; empty without a preview."""
     fm = _fx()
     if pr is None:
         return scene_update(ns, [])
@@ -308,6 +321,7 @@ def preview_plan(pr: PreviewResult | None, path: np.ndarray | None, ns: int):
 
 
 def frame_transforms(ns: int, entities: list[str], pos: np.ndarray, quat_xyzw: np.ndarray, root: str = "robot"):
+    """world -> <root>/<link> for each link entity, from positions (m) and x-y-z-w quaternions."""
     fm = _fx()
     ts = timestamp(ns)
     return fm.FrameTransforms(transforms=[
@@ -320,6 +334,7 @@ LEVELS = {"info": "Info", "warning": "Warning", "error": "Error"}
 
 
 def log_line(r: LogLine):
+    """A session event as a Foxglove Log message (its level, text and channel)."""
     fm = _fx()
     return fm.Log(timestamp=timestamp(r.time_ns), level=getattr(fm.LogLevel, LEVELS.get(r.level, "Info")),
                   message=r.text, name=r.channel)
@@ -340,6 +355,7 @@ FEEDBACK_SCHEMA = {
 
 
 def feedback_message(r: FeedbackScore) -> dict:
+    """The /feedback/score JSON message of one live-feedback result (see FEEDBACK_SCHEMA)."""
     return {"training_score": r.n_ok, "planned": r.n_planned, "total": r.n_total, "condition": r.condition,
             "phase": r.phase, "failing_scenes": list(r.failing)}
 
@@ -358,6 +374,8 @@ def _scene_for(tasks: list[str]):
 
 
 def check_output(out: Path, overwrite: bool) -> None:
+    """Refuse an export path that cannot be written safely: a folder, a missing folder, an existing file
+    (unless `overwrite`), a device, pipe or link, or a session log's own name (ExportError with the fix)."""
     if out.is_dir():
         raise ExportError(f"{out}: is a folder. Fix: give a file name, e.g. {out / 'session.foxglove.mcap'}")
     if not out.parent.is_dir():
