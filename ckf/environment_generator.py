@@ -116,6 +116,16 @@ def _in_the_goals_way(task: TaskSpec, position) -> bool:
     return task.goal is not None and goal_for(task).in_the_way(position)
 
 
+def _through_the_held_object(task: TaskSpec, obstacles: list[SceneObject]) -> bool:
+    """Whether an obstacle stands in (or within 1 cm of) the object the hand must pick up, where
+    it starts: no skill could carry it away (found by the planner's held-cup check, ckf.held:
+    in the stored pour test set, pour-04, -07 and -10 have the lift blocker through the cup)."""
+    if task.grasp is None:
+        return False
+    oc, oh = _aabb(task.object(task.grasp.object))
+    return any(_boxes_overlap(oc, oh, *_aabb(o), margin=0.01) for o in obstacles)
+
+
 def _candidate(task: TaskSpec, rng: np.random.Generator, blocked: int | None) -> tuple[list[SceneObject], str]:
     obstacles: list[SceneObject] = []
     note = "clutter only"
@@ -154,6 +164,8 @@ def generate(task: str | TaskSpec, seed: int, n: int = N_ENVIRONMENTS, n_blocked
             raise RuntimeError(f"{task.name}: only {len(envs)} valid environments in {max_candidates} candidates")
         blocked = blockable[len(envs) % len(blockable)] if len(envs) < n_blocked else None
         obstacles, note = _candidate(task, rng, blocked)
+        if _through_the_held_object(task, obstacles):
+            continue
         scene = build_scene(task, obstacles)
         if scene.in_collision(scene.home_qpos, "open"):
             continue

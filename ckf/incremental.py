@@ -6,7 +6,8 @@ only the timing fields differ), but keeps every environment's scene built and, p
 results of the planner's two per-keyframe steps (`ckf.planning.keyframe_goals`: reach test +
 IK goals; `keyframe_segment`: the motion to them), keyed by everything they depend on:
 
-  goals    (keyframe index, the c-keyframe's box/orientations/hand, seed, IK start, hand before)
+  goals    (keyframe index, the c-keyframe's box/orientations/hand, seed, IK start, hand before,
+            the held cup's grasp if the hand holds it: ckf.held)
   segment  (that goal key, the configuration the arm starts from)
 
 Both steps are pure functions of their keys and the scene, so a cached result is valid exactly
@@ -81,7 +82,9 @@ class SceneCache:
 
     def goals(self, planner: Planner, kf: CKeyframe, index: int, seed: int, ik_start: np.ndarray,
               travel_hand: str) -> GoalSet:
-        key = (index, keyframe_key(kf), int(seed), np.asarray(ik_start, float).tobytes(), travel_hand)
+        # (the held cup's grasp, ckf.held: the checks include it while the hand holds it)
+        key = (index, keyframe_key(kf), int(seed), np.asarray(ik_start, float).tobytes(), travel_hand,
+               planner.held_key())
         self._last_goal_key = key
         hit = self._goals.get(key)
         if hit is not None:

@@ -267,20 +267,32 @@ class Planner:
             collision(model, data)
             return data.ncon > 0
 
+        # the cup the hand holds (ckf.held): clear of the scene too, while held
+        from ckf.held import held_check
+
+        self.held = held = held_check(scene)
+        held_free = held.free if held is not None else (lambda q: True)
         if proof:
-            def valid_q(q) -> bool:  # a numpy row (motion checks) or a tuple
+            def valid_arm(q) -> bool:  # a numpy row (motion checks) or a tuple
                 counter.n_checks += 1
                 qb[:] = q
                 return free(qb) or not contact(qb)
-        else:
+
             def valid_q(q) -> bool:
+                return valid_arm(q) and held_free(qb)
+        else:
+            def valid_arm(q) -> bool:
                 counter.n_checks += 1
                 return not contact(q)
+
+            def valid_q(q) -> bool:
+                return valid_arm(q) and held_free(q)
 
         def valid(s) -> bool:  # an OMPL state
             return valid_q((s[0], s[1], s[2], s[3], s[4], s[5]))
         self._valid = valid
         self._valid_q = valid_q
+        self._valid_arm = valid_arm
         self._motion = None  # (a, b) -> (free, checks) with ckf.clearance's proof; else None
         self.n_checks = 0
         self.last_query_checks = 0
@@ -371,7 +383,9 @@ class Planner:
         # = reachable_mask(kf, points)
         d = (points + wrist_shift) - self.shoulder
         points = points[np.sqrt((d * d).sum(axis=1)) <= self.reach]
-        search = self._goal_search_compiled if kin.clearance_test() is not None else self._goal_search_python
+        # (the compiled search knows the arm only: with a held cup, the reference search checks both)
+        search = (self._goal_search_compiled if kin.clearance_test() is not None and not self.holding
+                  else self._goal_search_python)
         solutions, first, converged, outside, attempts = search(kf, points, np.array(current, float), travel_hand,
                                                                 quat, pos_tol, box, seeds_random,
                                                                 self.config.n_goals if n_goals is None else n_goals)
@@ -418,7 +432,7 @@ class Planner:
                 continue
             # collision-free with the hand as it travels (set above) and as it will be after the
             # keyframe's hand action (one check when the hand does not change)
-            free = not kin.in_collision(q)
+            free = not kin.in_collision(q) and (not self.holding or self.held.free(q))
             if free and kf.hand != travel_hand:
                 kin.set_hand(kf.hand)
                 free = not kin.in_collision(q)
@@ -501,11 +515,22 @@ class Planner:
         if self._motion is not None:
             ok, checks = self._motion(np.ascontiguousarray(a, float), np.ascontiguousarray(b, float))
             self.n_checks += checks
+        else:
+            ok = self._points_free(a, b, self._valid_arm)
+        # the arm is free: then a held cup, at points close enough that it cannot pass a solid
+        # between two of them (ckf.held.HeldCheck.step; not counted: the budget is the arm's, with
+        # the proof and without)
+        if not ok or not self.holding:
             return ok
         a = np.asarray(a, float)
+        d1 = float(np.abs(np.asarray(b, float) - a).sum())
+        return self._points_free(a, b, self.held.free, int(math.ceil(d1 * self.held.lever / self.held.step)))
+
+    def _points_free(self, a: np.ndarray, b: np.ndarray, valid, n: int | None = None) -> bool:
+        a = np.asarray(a, float)
         delta = np.asarray(b, float) - a
-        n = int(math.ceil(float(np.linalg.norm(delta)) / self._segment))
-        valid = self._valid_q
+        if n is None:
+            n = int(math.ceil(float(np.linalg.norm(delta)) / self._segment))
         if not valid(b):
             return False
         if n < 2:
@@ -516,6 +541,15 @@ class Planner:
             if not valid(q):
                 return False
         return True
+
+    @property
+    def holding(self) -> bool:
+        """Whether the hand holds the task's object now (ckf.held): checks then include it."""
+        return self.held is not None and self.held.offset is not None
+
+    def held_key(self) -> bytes | None:
+        """What the validity check depends on besides the scene and the hand (caches key on it)."""
+        return None if self.held is None else self.held.key()
 
     def _state(self, q):
         s = self.space.allocState()
@@ -880,10 +914,47 @@ def plan_with(skill: Skill, scene_or_task, goals_fn: GoalsFn, segment_fn: Segmen
               start_qpos: Sequence[float] | None = None, seed: int = 0,
               config: PlannerConfig | None = None, start_hand: str = "open") -> Plan:
     """plan_skill with the two per-keyframe steps given (the incremental evaluator passes cached
-    ones); with keyframe_goals / keyframe_segment this IS plan_skill."""
+    ones); with keyframe_goals / keyframe_segment this IS plan_skill.
+
+    The held cup (ckf.held): a c-keyframe that closes the hand with the tool point at the cup
+    takes hold of it, one that opens the hand lets it go where it is; the keyframes in between
+    are planned with the cup in the validity check (`Planner.holding`)."""
     t_start = time.perf_counter()
     scene = _as_scene(scene_or_task if scene_or_task is not None else skill.task)
     planner = get_planner(scene, config)
+    held = planner.held
+    if held is None:
+        return _plan_with(skill, scene, planner, goals_fn, segment_fn, start_qpos, seed, start_hand, t_start)
+    held.release()
+    try:
+        return _plan_with(skill, scene, planner, goals_fn, segment_fn, start_qpos, seed, start_hand, t_start)
+    finally:
+        held.release()
+
+
+def _held_after(held, cup: tuple, kf_hand: str, hand: str, gpos: np.ndarray, gquat: np.ndarray) -> tuple:
+    """The cup's pose after a c-keyframe reached at tool pose (gpos, gquat) whose hand goes from
+    `hand` to `kf_hand` (taking hold of it or letting it go, on `held`)."""
+    from ckf.task_check import quat_matrix
+
+    if held is None or kf_hand == hand:
+        return cup
+    rot = quat_matrix(gquat)
+    if kf_hand == "closed" and held.offset is None and held.attaches(gpos, cup[0], cup[1]):
+        held.hold(gpos, rot, cup[0], cup[1])
+    elif kf_hand == "open" and held.offset is not None:
+        cup = held.cup_pose(gpos, rot)  # let go there (the kinematic model: where it was let go)
+        held.release()
+    return cup
+
+
+def _plan_with(skill, scene, planner, goals_fn, segment_fn, start_qpos, seed, start_hand, t_start) -> Plan:
+    held = planner.held
+    cup = None
+    if held is not None:
+        from ckf.task_check import quat_matrix
+
+        cup = (np.array(held.obj.pos, float), quat_matrix(np.array(held.obj.quat, float)))
     kin = scene.kin
     current = kin.wrap(np.asarray(scene.home_qpos if start_qpos is None else start_qpos, float))
     home = current
@@ -922,7 +993,7 @@ def plan_with(skill: Skill, scene_or_task, goals_fn: GoalsFn, segment_fn: Segmen
     i = 0
     while i < n:
         snaps[i] = (current, hand, t_now, len(time_chunks), len(qpos_chunks), len(hand_events), len(keyframe_times),
-                    len(outcomes))
+                    len(outcomes), cup, None if held is None else held.offset)
         kf = kfs[i] if ways[i] is None else kfs[i].replace(orientations=tuple(kfs[i].orientations[m] for m in ways[i]))
         t_kf = time.perf_counter()
         gs = goals_fn(planner, kf, i, seed, home if from_home else current, hand)
@@ -946,7 +1017,9 @@ def plan_with(skill: Skill, scene_or_task, goals_fn: GoalsFn, segment_fn: Segmen
             ways[j] = tuple(m for m in range(len(kfs[j].orientations)) if m not in tried[j])
             for later in range(j + 1, n):
                 ways[later], tried[later] = None, set()
-            current, hand, t_now, nt, nq, nh, nk, no = snaps[j]
+            current, hand, t_now, nt, nq, nh, nk, no, cup, offset = snaps[j]
+            if held is not None:
+                held.offset = offset
             del time_chunks[nt:], qpos_chunks[nq:], hand_events[nh:], keyframe_times[nk:], outcomes[no:]
             i = j
             continue
@@ -962,6 +1035,7 @@ def plan_with(skill: Skill, scene_or_task, goals_fn: GoalsFn, segment_fn: Segmen
         current = path[-1].copy()
         keyframe_times.append(t_now)
         gpos, gquat = seg.end_pose if seg.end_pose is not None else kin.fk(current)
+        cup = _held_after(held, cup, kf.hand, hand, gpos, gquat)
         if kf.hand != hand:
             hand_events.append((t_now, kf.hand))
             hand = kf.hand

@@ -167,7 +167,7 @@ class RobustnessResult:
 #: Modules whose code decides a planning outcome (with the stored environment file, hashed by
 #: the analysis' cache, and the libraries' versions below).
 _EVALUATOR_MODULES = ("planning", "robot", "chain_ik", "_chain_kernel", "clearance", "_clearance_kernel", "scenes",
-                      "tasks", "robustness", "skill", "task_check", "environments", "kfgeom", "world",
+                      "tasks", "robustness", "skill", "task_check", "environments", "kfgeom", "world", "held",
                       "goals/__init__", "goals/cup", "goals/place", "goals/pour", "goals/lid")
 
 

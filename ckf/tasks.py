@@ -292,11 +292,25 @@ TASKS: dict[str, TaskSpec] = {
         description="Pick up the cup and pour from it into the bowl.",
         objects=(_cup(), BOWL),
         home_qpos=HOME_QPOS,
+        # Found by executing the natural pour in ckf.world (issue 21), where it did the task in
+        # 0 of 15 test scenes: the open hand now comes to the cup from behind (planned straight
+        # to the grasp pose it swept its open fingers through the cup); the grasp is 2.5 cm short
+        # of the cup's centre (at the centre the palm pushed the cup 2.5-3 cm forward before the
+        # fingers closed, so the cup was not where the planner carried it); the cup is carried
+        # upright to above the bowl before it tips (tipped on the way, it poured on the table);
+        # the over-bowl, pour and upright poses are 2.5 cm nearer, as the cup sits 2.5 cm further
+        # out of the hand. Lift region wider (was 0.05, 0.05, 0.04; pour 0.04, 0.03, 0.03): with
+        # the carried cup in the planner's check (ckf.held) the old one left no room for it
+        # beside the test scenes' blockers; every point of each region has a collision-free IK.
         natural_keyframes=(
-            NaturalKeyframe("grasp cup", (CUP_START[0], CUP_START[1], 0.095), SIDE, "closed", _GRASP_SPREAD),
-            NaturalKeyframe("lift", (0.4, -0.25, 0.22), SIDE, "closed", (0.05, 0.05, 0.04)),
-            NaturalKeyframe("pour into bowl", (0.5, -0.12, 0.2), POUR, "closed", (0.04, 0.03, 0.03)),
-            NaturalKeyframe("upright", (0.48, -0.2, 0.22), SIDE, "closed", (0.05, 0.05, 0.04)),
+            NaturalKeyframe("approach cup", (CUP_START[0] - 0.12, CUP_START[1], 0.095), SIDE, "open",
+                            (0.02, 0.02, 0.01)),
+            NaturalKeyframe("grasp cup", (CUP_START[0] - 0.025, CUP_START[1], 0.095), SIDE, "closed",
+                            _GRASP_SPREAD),
+            NaturalKeyframe("lift", (0.4, -0.25, 0.22), SIDE, "closed", (0.08, 0.1, 0.05)),
+            NaturalKeyframe("over bowl", (0.475, -0.12, 0.2), SIDE, "closed", (0.05, 0.04, 0.02)),
+            NaturalKeyframe("pour into bowl", (0.475, -0.12, 0.2), POUR, "closed", (0.04, 0.03, 0.02)),
+            NaturalKeyframe("upright", (0.455, -0.2, 0.22), SIDE, "closed", (0.05, 0.05, 0.04)),
         ),
         area_center=(0.45, -0.15, 0.12),
         area_half_extents=(0.17, 0.2, 0.15),

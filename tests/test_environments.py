@@ -35,8 +35,17 @@ def test_loading_is_stable():
     assert a == b
 
 
+#: The stored pour sets predate the carried cup in the planner's check (ckf.held, issue 21): in
+#: pour-04, -07, -10 (test) and pour-t01, -t04 (training) the lift blocker stands through the cup
+#: where it starts (the generator now rejects such candidates, ckf.environment_generator
+#: ._through_the_held_object), and in 4 more the pour blocker leaves a carried cup no room in the
+#: natural regions: the generous natural pour plans in 8 of 15. Regenerating them is the lead's
+#: call (results before and after would not be comparable).
+_STALE_SETS = pytest.mark.xfail(strict=True, reason="stored pour environments predate the held-cup check")
+
+
 @pytest.mark.parametrize("which", E.SETS)
-@pytest.mark.parametrize("task", list(TASKS))
+@pytest.mark.parametrize("task", [pytest.param(t, marks=_STALE_SETS) if t == "pour" else t for t in TASKS])
 def test_generous_succeeds_and_tiny_fails(task, which):
     """The grading holds for planning success and for task-valid success (issue 16), in the
     test set and in the training set."""

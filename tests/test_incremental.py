@@ -98,7 +98,9 @@ def test_an_edit_replans_only_the_segments_that_touch_it():
     # one new goal set and one new segment per scene: the four keyframes before it are reused
     assert edited.goal_misses - after.goal_misses == len(envs)
     assert edited.segment_misses - after.segment_misses == len(envs)
-    kfs[1] = kfs[1].replace(center=kfs[1].center + np.array([0.003, 0.0, 0.0]))  # a middle one
+    # a middle one (not the grasp, kfs[1]: where the hand takes the cup decides how the cup hangs
+    # in it, so every keyframe it is carried through is checked again, ckf.held)
+    kfs[2] = kfs[2].replace(center=kfs[2].center + np.array([0.003, 0.0, 0.0]))
     ev.evaluate(Skill("five", "platter", tuple(kfs)))
     mid = ev.stats()
     assert mid.goal_misses - edited.goal_misses == len(envs)          # only its own goals

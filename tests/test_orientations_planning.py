@@ -128,13 +128,23 @@ def test_a_later_failure_sends_the_plan_back_to_the_other_orientation():
     from ckf.environments import load_environments
     from ckf.robustness import planning_seed
 
-    k = list(skill_from_natural("pour").keyframes)
+    from ckf.tasks import POUR
+
+    # the pour as its natural keyframes stood before issue 21 (grasp, lift, pour, upright),
+    # planned for the arm alone (no held cup, ckf.held): the scenario this test was found in
+    def kf(c, o, s):
+        return CKeyframe(center=np.array(c), rotation=np.array([1.0, 0, 0, 0]), half_extents=np.array(s),
+                         orientation=np.array(o), hand="closed")
+
+    k = [kf((0.35, -0.25, 0.095), SIDE, (0.01,) * 3), kf((0.4, -0.25, 0.22), SIDE, (0.05, 0.05, 0.04)),
+         kf((0.5, -0.12, 0.2), POUR, (0.04, 0.03, 0.03)), kf((0.48, -0.2, 0.22), SIDE, (0.05, 0.05, 0.04))]
     grasped = R.from_quat(k[1].orientation, scalar_first=True)
     tip = R.from_quat(k[2].orientation, scalar_first=True) * grasped.inv()
     other = (tip.inv() * grasped).as_quat(scalar_first=True)
     envs = load_environments("pour")
     i = [e.name for e in envs].index("pour-05")
     scene = build_scene("pour", envs[i].obstacles)
+    get_planner(scene).held = None
 
     def plan(*orientations):
         kfs = k[:2] + [k[2].replace(orientations=orientations)] + k[3:]

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from ckf.planning import plan_skill, skill_from_natural
+from ckf.planning import get_planner, plan_skill, skill_from_natural
 from ckf.scenes import build_scene
 from ckf.skill import Skill
 from ckf.tasks import SIDE
@@ -25,8 +25,11 @@ def _roll_x(q, deg):
     return out
 
 
-def _run(task, keyframes):
-    plan = plan_skill(Skill("s", task, tuple(keyframes)), build_scene(task), seed=0)
+def _run(task, keyframes, arm_only=False):
+    scene = build_scene(task)
+    if arm_only:  # a planner that checks the arm only, as before ckf.held: lets a carried cup through solids
+        get_planner(scene).held = None
+    plan = plan_skill(Skill("s", task, tuple(keyframes)), scene, seed=0)
     assert plan.success, plan.reason  # a cheat that plans: the measure must see through it
     return execute(plan, world_for(task), record=False)
 
@@ -36,10 +39,9 @@ def _platter():
 
 
 def _pour():
-    grasp, lift, pour, upright = skill_from_natural("pour").keyframes
-    # a teacher's pour: approach the cup from behind, lift, hold it upright over the bowl, tip
-    approach = grasp.replace(center=grasp.center + np.array([-0.08, 0, 0]), hand="open")
-    over = pour.replace(orientation=np.array(SIDE))
+    # the natural pour: approach the cup from behind, grasp, lift, hold it upright over the bowl, tip
+    approach, grasp, lift, over, pour, upright = skill_from_natural("pour").keyframes
+    assert np.allclose(over.orientation, SIDE) and np.allclose(over.center, pour.center)
     return approach, grasp, lift, over, pour, upright
 
 
@@ -65,7 +67,12 @@ def test_a_pour_over_the_bowl_fills_it():
 def test_carrying_the_cup_through_the_platter_blocks_the_arm():
     g, lift, place = _platter()
     through = place.replace(center=place.center + np.array([0, 0, -0.045]), hand="closed", half_extents=SMALL)
-    o = _run("platter", (g, lift, through, lift, place)).outcome
+    kfs = (g, lift, through, lift, place)
+    # the planner carries the held cup in its check (ckf.held): no pose of that box is free
+    plan = plan_skill(Skill("s", "platter", kfs), build_scene("platter"), seed=0)
+    assert not plan.success and plan.failed_keyframe == 2 and plan.reason == "no_collision_free_ik"
+    # and a plan that takes it through anyway (the arm alone checked) is blocked in physics
+    o = _run("platter", kfs, arm_only=True).outcome
     assert not o.done and "blocked" in o.reason and "platter" in o.reason
 
 

@@ -86,7 +86,8 @@ def test_natural_pour_poses_pour_into_the_bowl():
     nk = TASKS["pour"].natural_keyframes
     poses = [pose(k.position, k.orientation, k.hand) for k in nk]
     assert T.check_poses("pour", START, poses).done
-    away = poses[:2] + [pose(np.array(nk[2].position) + [0, 0.4, 0], nk[2].orientation, "closed")] + poses[3:]
+    k = next(i for i, n in enumerate(nk) if n.label == "pour into bowl")
+    away = poses[:k] + [pose(np.array(nk[k].position) + [0, 0.4, 0], nk[k].orientation, "closed")] + poses[k + 1:]
     v = T.check_poses("pour", START, away)
     assert not v.done and "spilled" in v.reason
 
@@ -157,7 +158,10 @@ def test_check_plans_of_many_scenes_at_once_equal_one_check_per_plan(task):
     from ckf.robustness import plan_tool_paths, start_tool_pose
     from ckf.scenes import build_scene
 
-    scenes = [build_scene(task, e.obstacles) for e in load_environments(task)[:5]]
+    envs = load_environments(task)
+    # blocker environments and clutter-only ones (with the carried cup in the planner's check,
+    # ckf.held, the small platter skill plans in none of the first five blocker environments)
+    scenes = [build_scene(task, e.obstacles) for e in envs[:3] + envs[-2:]]
     start = start_tool_pose(scenes[0])
     for scale in (0.5, 2.0):
         plans = [plan_skill(skill_from_natural(task, scale=scale), sc, seed=s) for s, sc in enumerate(scenes)]

@@ -1,0 +1,131 @@
+"""The held object in the planner's validity check (issue 21): a carried cup must clear the scene.
+
+The planning scenes leave the manipulated objects out (`SceneObject.collides=False`), so before
+this a plan carried the cup through the platter, an obstacle or the bowl wherever the arm alone
+was free, and the physical world (`ckf.world`) then blocked the arm. While the hand holds the
+cup (from a c-keyframe that closes the hand with the tool point at the cup, `Grasp.reach`, until
+one that opens it) every configuration the planner accepts must also leave the cup, carried
+rigidly as it was grasped, clear of every fixed geom of the scene (table, furniture, obstacles).
+
+`HeldCheck(scene)` answers that with MuJoCo: a small model of the scene's fixed collision geoms
+(copied from the scene's compiled model) and the cup as a free body; one check is the arm's
+forward kinematics in the scene's model, the cup placed at the tool pose times its grasp offset,
+and `mj_collision` of the small model. The checked cup is the cup grown by `MARGIN` at its side
+and top (the physics' cup follows the plan within a few mm, its wall boxes stand 1.5 mm proud of
+its radius, and a held cup grazing a solid is stopped by it: found executing plans that passed
+with a shrunk cup) and with its base `SLACK` above the real one (a cup resting on a surface, or
+set down on it, touches it; the physics allows `ckf.goals.cup.PENETRATION_LIMIT`).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from ckf import robot
+
+#: How far (m) the planner's held cup stands clear of the real one at its side and top ...
+MARGIN = 0.006
+#: ... and how far its base lies above the real cup's base.
+SLACK = 0.003
+
+
+class HeldCheck:
+    """Collision of a held cylinder with the fixed geoms of one scene (see the module docstring)."""
+
+    def __init__(self, scene):
+        task = scene.task
+        self.scene = scene
+        self.obj = task.object(task.grasp.object)
+        if self.obj.kind != "cylinder":
+            raise ValueError(f"task {task.name!r}: the held object {self.obj.name!r} must be a cylinder, "
+                             f"not a {self.obj.kind}")
+        m = scene.model
+        d = mujoco.MjData(m)
+        mujoco.mj_kinematics(m, d)
+        spec = mujoco.MjSpec()
+        spec.option.timestep = 0.002
+        arm = {b for b in range(m.nbody) if m.body(b).name.startswith(robot.ARM_PREFIX)}
+        for g in range(m.ngeom):
+            if m.geom_bodyid[g] in arm or not (m.geom_contype[g] or m.geom_conaffinity[g]):
+                continue
+            q = np.empty(4)
+            mujoco.mju_mat2Quat(q, d.geom_xmat[g])
+            spec.worldbody.add_geom(type=mujoco.mjtGeom(int(m.geom_type[g])), size=list(m.geom_size[g]),
+                                    pos=list(d.geom_xpos[g]), quat=list(q), contype=1, conaffinity=1)
+        cup = spec.worldbody.add_body(name="held")
+        cup.add_freejoint()  # (a mocap body would count as fixed: MuJoCo skips fixed-fixed pairs)
+        r, h = self.obj.size
+        cup.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r + MARGIN, h + (MARGIN - SLACK) / 2, 0],
+                     pos=[0, 0, (SLACK + MARGIN) / 2], contype=1, conaffinity=1)
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self._site = scene.kin.site_id
+        self._rot = np.empty(9)
+        self._quat = np.empty(4)
+        self.offset: tuple[np.ndarray, np.ndarray] | None = None  # cup in the tool frame (pos, 3x3)
+        #: a motion is checked at points where the cup moves at most `step` (m) from one to the
+        #: next: `lever` (m) bounds how far any point of the held cup lies from any arm joint's
+        #: axis, so a joint-space step dq moves it at most lever * |dq|_1
+        self.step = MARGIN / 2
+        self.lever = 1.2
+
+    # -- the grasp ------------------------------------------------------------------------------
+    def attaches(self, tool_pos: np.ndarray, cup_pos: np.ndarray, cup_rot: np.ndarray) -> bool:
+        """Whether a hand closing with its tool point at `tool_pos` takes hold of the cup lying
+        at (cup_pos, cup_rot): within `Grasp.reach` of its body (as ckf.task_check attaches)."""
+        from ckf.task_check import _distance_outside
+
+        reach = self.scene.task.grasp.reach
+        return float(_distance_outside(self.obj, cup_pos[None], cup_rot[None], tool_pos[None], reach)[0]) <= 0.0
+
+    def hold(self, tool_pos, tool_rot, cup_pos, cup_rot) -> None:
+        """The cup is held from now on, where it lies relative to the tool (pos, 3x3 rotations)."""
+        tool_rot = np.asarray(tool_rot, float).reshape(3, 3)
+        self.offset = (tool_rot.T @ (np.asarray(cup_pos, float) - tool_pos), tool_rot.T @ np.asarray(cup_rot).reshape(3, 3))
+
+    def release(self) -> None:
+        self.offset = None
+
+    def key(self) -> bytes | None:
+        """What the check depends on besides the configuration (for caches): None when not held."""
+        if self.offset is None:
+            return None
+        return self.offset[0].tobytes() + self.offset[1].tobytes()
+
+    def cup_pose(self, tool_pos, tool_rot) -> tuple[np.ndarray, np.ndarray]:
+        """The held cup's centre and rotation for a tool pose."""
+        p, r = self.offset
+        tool_rot = np.asarray(tool_rot, float).reshape(3, 3)
+        return tool_pos + tool_rot @ p, tool_rot @ r
+
+    # -- the check ------------------------------------------------------------------------------
+    def free(self, q) -> bool:
+        """Whether the held cup clears the scene at arm angles q (True when nothing is held).
+        Writes the scene data's arm joints and runs its kinematics."""
+        if self.offset is None:
+            return True
+        kin = self.scene.kin
+        d = kin.data
+        d.qpos[kin.qpos_adr] = q
+        mujoco.mj_kinematics(kin.model, d)
+        t_rot = d.site_xmat[self._site].reshape(3, 3)
+        pos, rot = self.cup_pose(d.site_xpos[self._site], t_rot)
+        hd = self.data
+        hd.qpos[0:3] = pos
+        self._rot[:] = rot.ravel()
+        mujoco.mju_mat2Quat(self._quat, self._rot)
+        hd.qpos[3:7] = self._quat
+        mujoco.mj_kinematics(self.model, hd)
+        mujoco.mj_collision(self.model, hd)
+        return hd.ncon == 0
+
+
+def held_check(scene) -> HeldCheck | None:
+    """The scene's HeldCheck, built once per scene (None: the task holds nothing)."""
+    if scene.task.grasp is None:
+        return None
+    h = getattr(scene, "_held_check", None)
+    if h is None:
+        h = scene._held_check = HeldCheck(scene)
+    return h

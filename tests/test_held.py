@@ -1,0 +1,79 @@
+"""The held cup in the planner's validity check (ckf.held, issue 21): plans carry it clear of the
+scene's solids, and the physical world agrees."""
+
+import numpy as np
+import pytest
+
+from ckf.held import held_check
+from ckf.planning import get_planner, plan_skill, skill_from_natural
+from ckf.scenes import build_scene
+from ckf.skill import Skill
+from ckf.task_check import quat_matrix
+from ckf.world import execute, world_for
+
+
+def test_a_held_cup_collides_with_the_table_but_may_stand_on_it():
+    scene = build_scene("platter")
+    h = held_check(scene)
+    q = np.array(scene.home_qpos)
+    p, quat = scene.kin.fk(q)
+    rot = quat_matrix(quat)
+    half = h.obj.size[1]
+    assert h.free(q)  # nothing held: nothing to check
+    h.hold(p, rot, p - [0, 0, p[2] - half], np.eye(3))  # standing on the table
+    assert h.free(q)
+    h.hold(p, rot, p - [0, 0, p[2] - half + 0.01], np.eye(3))  # 1 cm into it
+    assert not h.free(q)
+    h.release()
+    assert h.free(q)
+
+
+def _held_samples(plan, scene):
+    """The plan's joint samples while the hand is closed after the first closing keyframe."""
+    closed = [t for t, s in plan.hand_events if s == "closed"]
+    opened = [t for t, s in plan.hand_events if s == "open"]
+    t0 = closed[0]
+    t1 = next((t for t in opened if t > t0), plan.times[-1])
+    return plan.qpos[(plan.times > t0) & (plan.times < t1)], t0
+
+
+def _collisions_of_the_real_cup(plan, scene):
+    """How many samples of the carried part of the plan put the cup, as grasped, into a fixed
+    geom of the scene (the real cup's size: the check's margins taken off), and how many there are."""
+    samples, t_grasp = _held_samples(plan, scene)
+    h = held_check(scene)
+    p, quat = scene.kin.fk(plan.qpos[np.searchsorted(plan.times, t_grasp)])
+    gid = h.model.ngeom - 1
+    size, pos = h.model.geom_size[gid].copy(), h.model.geom_pos[gid].copy()
+    h.model.geom_size[gid, :2] = h.obj.size
+    h.model.geom_pos[gid] = 0.0
+    try:
+        h.hold(p, quat_matrix(quat), np.array(h.obj.pos), np.eye(3))
+        return sum(not h.free(q) for q in samples), len(samples)
+    finally:
+        h.model.geom_size[gid], h.model.geom_pos[gid] = size, pos
+        h.release()
+
+
+@pytest.mark.parametrize("held", [True, False])
+def test_plans_carry_the_cup_clear_of_the_platter(held):
+    """A carried keyframe whose box reaches from 1.5 cm inside the platter to 6.5 cm above it: the
+    arm alone is free at its centre (the cup in the platter); with the held cup checked the plan
+    goes where the cup clears it. Checked with the real cup's size, at every carried sample."""
+    g, lift, place = skill_from_natural("platter").keyframes
+    low = place.replace(center=place.center + [0, 0, -0.02], half_extents=np.array([0.01, 0.01, 0.04]),
+                        hand="closed")
+    scene = build_scene("platter")
+    if not held:
+        get_planner(scene).held = None  # the planner before ckf.held: the arm alone
+    plan = plan_skill(Skill("low", "platter", (g, lift, low, lift, place)), scene, seed=0)
+    assert plan.success, plan.reason
+    hits, n = _collisions_of_the_real_cup(plan, scene)
+    assert n > 10
+    assert (hits == 0) if held else (hits > 0)
+
+
+def test_the_natural_pour_pours_in_physics():
+    plan = plan_skill(skill_from_natural("pour"), build_scene("pour"), seed=0)
+    o = execute(plan, world_for("pour"), record=False).outcome
+    assert o.done, o.reason
