@@ -39,6 +39,9 @@ MIN_GROUP_BOOT = 5   # a group of fewer gives no bootstrap interval (as analysis
 
 @dataclasses.dataclass(frozen=True)
 class Layout:
+    """What a design compares (`layout`): "within", "between" (independent groups, by `column`) or
+    "levels" (each between-subjects level its own conditions), and why, in words for the report."""
+
     kind: str                                     # "within" | "between" | "levels"
     column: str = "condition"                     # the column whose values are the groups (between)
     groups: tuple[tuple[str, str], ...] = ()      # (value, label) per group, in design order
@@ -155,6 +158,8 @@ def _too_few(res: TestResult, groups: list, need: int = 2) -> bool:
 
 
 def mann_whitney(groups: list, measure: str, seed: int = 0, label: str = "") -> TestResult:
+    """Mann-Whitney U of two groups [(value, label, values), ...]: p, rank-biserial r with a stratified
+    bootstrap CI (`seed`), medians. Not run (the note says why) if a group is empty or all values are equal."""
     import pingouin as pg
 
     (_, la, x), (_, lb, y) = groups
@@ -186,6 +191,8 @@ def cohen_d(x: np.ndarray, y: np.ndarray) -> float:
 
 
 def welch_t(groups: list, measure: str, label: str = "") -> TestResult:
+    """Welch's t of two groups: p, the mean difference with its 95 % CI, Cohen's d (pooled SD) with
+    pingouin's CI. Not run (the note says why) if a group has < 2 values or all values are equal."""
     import pingouin as pg
     from scipy.stats import ttest_ind
 
@@ -214,6 +221,7 @@ def epsilon_squared(h: float, n: int) -> float:
 
 
 def kruskal(groups: list, measure: str, seed: int = 0) -> TestResult:
+    """Kruskal-Wallis H of three or more groups: p, epsilon squared with a stratified bootstrap CI (`seed`)."""
     from scipy.stats import kruskal as kw
 
     res = _base(f"{measure}: Kruskal-Wallis", "kruskal", measure, groups, "epsilon squared")
@@ -229,6 +237,7 @@ def kruskal(groups: list, measure: str, seed: int = 0) -> TestResult:
 
 
 def welch_anova(groups: list, measure: str) -> TestResult:
+    """Welch's one-way ANOVA of three or more groups: F, its two df, p and partial eta squared."""
     import pingouin as pg
 
     res = _base(f"{measure}: Welch ANOVA", "welch_anova", measure, groups, "partial eta squared")
@@ -245,6 +254,7 @@ def welch_anova(groups: list, measure: str) -> TestResult:
 
 
 def games_howell(groups: list, measure: str) -> list[TestResult]:
+    """Games-Howell pairwise tests (p already adjusted for the pairs, Hedges' g); [] if a group has < 2 values."""
     import pingouin as pg
 
     if any(len(x) < 2 for _, _, x in groups):
@@ -309,6 +319,7 @@ def level_tests(table: pd.DataFrame, measure: str, design: Design, lay: Layout, 
 
 
 def mixed_anova_note(lay: Layout, factor: str) -> str:
+    """The report's words for why the mixed ANOVA was not run: the levels get different conditions."""
     return (f"not run: the {factor} levels get different conditions "
             f"({'; '.join(f'{lv}: ' + ', '.join(c) for lv, c in lay.levels)}), and a mixed ANOVA needs "
             "every level to have the same ones; each level's conditions are tested within it above")

@@ -39,6 +39,8 @@ MAX_EXACT_OUTCOMES = 3_000_000
 
 @dataclasses.dataclass
 class PowerRow:
+    """The power of one test of one measure at N participants by one method, with its Monte Carlo 95 % CI."""
+
     measure: str
     test: str
     n: int
@@ -53,6 +55,7 @@ class PowerRow:
 # p values of many simulated studies at once: arrays (sims, n, k) -> (sims,)
 # ---------------------------------------------------------------------------------------------
 def p_friedman(x: np.ndarray) -> np.ndarray:
+    """The Friedman test's p of each simulated study: x is (sims, n, k) -> (sims,), 1.0 where undefined."""
     q = friedman_statistic(x)
     return np.where(np.isfinite(q), sps.chi2.sf(q, x.shape[-1] - 1), 1.0)
 
@@ -144,6 +147,7 @@ def _tied_exact_p(signed: np.ndarray) -> np.ndarray:
 
 
 def p_ttest(x: np.ndarray) -> np.ndarray:
+    """The paired t-test's two-sided p of each simulated study (two conditions): (sims, n, 2) -> (sims,)."""
     d = x[..., 0] - x[..., 1]
     n = d.shape[1]
     sd = d.std(axis=1, ddof=1)
@@ -158,6 +162,7 @@ WITHIN_P = {"friedman": p_friedman, "anova_rm": p_anova_gg, "wilcoxon": p_wilcox
 
 
 def p_chisquare_counts(counts: np.ndarray) -> np.ndarray:
+    """The chi-square goodness-of-fit p (equal proportions) of each row of counts: (sims, k) -> (sims,)."""
     n = counts.sum(axis=1, keepdims=True)
     k = counts.shape[1]
     e = n / k
@@ -220,6 +225,9 @@ def _clip_round(x: np.ndarray, m: Measure | None, total: float | None) -> np.nda
 def within_power(wide: np.ndarray, test: str, ns: Sequence[int], alpha: float, method: str,
                  rng: np.random.Generator, n_sims: int = N_SIMS, measure: Measure | None = None,
                  total: float | None = None) -> dict[int, float]:
+    """Power at each N in `ns` of a within-subject test (a key of WITHIN_P) from the pilot's
+    (participants x conditions) array: the fraction of `n_sims` simulated studies with p < alpha.
+    `method` "resample" draws the pilot's participants, "parametric" a multivariate normal."""
     pfun = WITHIN_P[test]
     out = {}
     mean, cov = wide.mean(axis=0), np.cov(wide, rowvar=False)
@@ -235,6 +243,9 @@ def within_power(wide: np.ndarray, test: str, ns: Sequence[int], alpha: float, m
 
 def preference_power(counts: Sequence[int], test: str, ns: Sequence[int], alpha: float,
                      method: str, rng: np.random.Generator, n_sims: int = N_SIMS) -> dict[int, float]:
+    """Power at each N in `ns` of the preference test (`test` "chisquare", else the exact multinomial)
+    from the pilot's counts:
+    `method` "exact" enumerates every outcome, "resample" simulates `n_sims` studies."""
     p = np.asarray(counts, float) / np.sum(counts)
     out = {}
     for n in ns:
@@ -249,12 +260,16 @@ def preference_power(counts: Sequence[int], test: str, ns: Sequence[int], alpha:
 
 @dataclasses.dataclass
 class PowerResult:
+    """Every power row, the smallest N reaching the target per (measure, test, method), the N range searched
+    and notes for the report."""
+
     rows: list[PowerRow]
     smallest_n: dict[tuple[str, str, str], int | None]     # (measure, test, method) -> N
     searched: tuple[int, int]
     notes: list[str]
 
     def frame(self) -> pd.DataFrame:
+        """The rows as a DataFrame (measure, test, n, power, ci_low, ci_high, method, requested): power.csv."""
         return pd.DataFrame([dataclasses.asdict(r) for r in self.rows],
                             columns=["measure", "test", "n", "power", "ci_low", "ci_high", "method", "requested"])
 

@@ -29,6 +29,7 @@ from typing import Sequence
 
 
 def all_orders(conditions: Sequence[str]) -> list[tuple[str, ...]]:
+    """Every permutation of the conditions, in lexicographic order of their given order (n! of them)."""
     return [tuple(p) for p in itertools.permutations(conditions)]
 
 
@@ -53,6 +54,8 @@ def balanced_latin_square(conditions: Sequence[str]) -> list[tuple[str, ...]]:
 
 
 def resolve_method(n: int, method: str = "auto") -> str:
+    """The method `order_set` uses for n conditions: "auto" is "full" up to 3, "latin" from 4;
+    ValueError for an unknown method."""
     if method == "auto":
         return "full" if n <= 3 else "latin"
     if method not in ("full", "latin"):
@@ -61,6 +64,7 @@ def resolve_method(n: int, method: str = "auto") -> str:
 
 
 def order_set(conditions: Sequence[str], method: str = "auto", seed: int = 0) -> list[tuple[str, ...]]:
+    """The orders participants are balanced over (see the module docstring); a non-zero seed shuffles them."""
     m = resolve_method(len(conditions), method)
     orders = all_orders(conditions) if m == "full" else balanced_latin_square(conditions)
     if seed:
@@ -70,6 +74,9 @@ def order_set(conditions: Sequence[str], method: str = "auto", seed: int = 0) ->
 
 @dataclasses.dataclass(frozen=True)
 class Assignment:
+    """The order (and tasks, between-subjects level) a participant was given, how it was chosen, and the
+    completed sessions per order at that moment; logged in the session's start record."""
+
     order: tuple[str, ...]
     order_index: int
     tasks: tuple[str, ...]
@@ -79,6 +86,7 @@ class Assignment:
     group: str | None = None  # the between-subjects level, when the protocol declares a factor
 
     def to_dict(self) -> dict:
+        """The start record's `assignment` dict (counts as `completed_counts`; `group` only when set)."""
         d = {"order": list(self.order), "order_index": self.order_index, "tasks": list(self.tasks),
              "method": self.method, "seed": self.seed, "completed_counts": list(self.counts)}
         if self.group is not None:
@@ -87,6 +95,7 @@ class Assignment:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Assignment":
+        """An Assignment from a start record's dict (the reverse of to_dict); KeyError without `order`."""
         return cls(tuple(d["order"]), int(d.get("order_index", -1)), tuple(d.get("tasks", ())),
                    str(d.get("method", "")), int(d.get("seed", 0)), tuple(d.get("completed_counts", ())),
                    str(d["group"]) if d.get("group") is not None else None)
@@ -110,6 +119,8 @@ def choose_order(orders: Sequence[tuple[str, ...]], completed: Sequence[Sequence
 
 @dataclasses.dataclass(frozen=True)
 class SessionSummary:
+    """One participant folder as scan_sessions sees it: id, order (None if unknown), completed, level."""
+
     participant: str
     order: tuple[str, ...] | None
     completed: bool

@@ -121,11 +121,15 @@ class SimClock:
         return self.t
 
     def advance(self, dt: float) -> None:
+        """Move the clock on by `dt` seconds (a negative `dt` is taken as 0: time never runs back)."""
         self.t += max(0.0, float(dt))
 
 
 @dataclasses.dataclass(frozen=True)
 class TeacherParams:
+    """One simulated teacher's traits: skill and care (0..1), how many demonstrations and previews, the
+    mean simulated seconds per action, and how it edits, reacts to feedback and answers the preference."""
+
     skill: float = 0.7  # 0..1: precision of poses, fewer bad demonstrations
     resize_care: float = 0.4  # 0..1: how often and how far GUI boxes are enlarged to the true spread
     demonstrations: int = 4  # kinesthetic demonstrations (K-GUI uses one fewer)
@@ -141,12 +145,14 @@ class TeacherParams:
     orientation_variety: float = 0.6
 
     def to_dict(self) -> dict:
+        """The parameters as a plain dict (logged in the start record's `simulated` field, as `teacher`)."""
         return dataclasses.asdict(self)
 
 
 def sample_params(rng: np.random.Generator) -> TeacherParams:
     # the feedback parameters come from a child stream, so adding them left every other draw (and
     # hence every simulation of a protocol without feedback) as it was
+    """A random teacher from `rng` (the same generator state gives the same teacher)."""
     fb = np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])
     ways = np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])  # (issue 27: the same pattern)
     return TeacherParams(
@@ -224,6 +230,9 @@ class _Stop(Exception):
 
 
 class Teacher:
+    """A scripted participant: drives a Runner through every phase with events, as the page would, on a
+    simulated clock (`wall_delay` adds real seconds per action, for watching it in a browser)."""
+
     def __init__(self, params: TeacherParams, rng: np.random.Generator, clock: SimClock,
                  preview: bool = True, wall_delay: float = 0.0):
         self.p, self.rng, self.clock = params, rng, clock
@@ -298,6 +307,7 @@ class Teacher:
 
     # -- the session ------------------------------------------------------------------------------
     def run(self, runner: R.Runner) -> None:
+        """Go through the whole session on `runner` (introduction, practice, teaching, surveys) until it is done."""
         while not runner.done:
             v = runner.view()
             phase = v["phase"]
@@ -712,6 +722,7 @@ class Teacher:
 
 
 def participant_ids(n: int) -> list[str]:
+    """The simulated participants' ids S01, S02, ... for n of them."""
     return [f"S{i + 1:02d}" for i in range(n)]
 
 

@@ -27,6 +27,9 @@ from typing import Any, Sequence
 
 @dataclasses.dataclass(frozen=True)
 class Question:
+    """One survey question: id (the tidy table's column), its words and kind (likert, choice, text, number),
+    the Likert range and anchors, the choices, and a number item's bounds."""
+
     id: str
     text: str
     kind: str  # "likert" | "choice" | "text" | "number"
@@ -42,6 +45,7 @@ class Question:
     maximum: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
+        """The question as a plain JSON-ready dict (lists for the anchors and choices)."""
         d = dataclasses.asdict(self)
         d["labels"] = list(self.labels)
         d["choices"] = list(self.choices)
@@ -50,6 +54,9 @@ class Question:
 
 @dataclasses.dataclass(frozen=True)
 class Instrument:
+    """A named questionnaire (difficulty, preference, nasa_tlx, sus, or the protocol's own) and when it is
+    asked: after each condition, at the end, or either."""
+
     name: str
     title: str
     scope: str  # "condition" (after each condition), "final" (once, at the end) or "any"
@@ -59,14 +66,17 @@ class Instrument:
 
     @property
     def likert_items(self) -> tuple[Question, ...]:
+        """The Likert questions (the ones an own instrument's score averages)."""
         return tuple(q for q in self.questions if q.kind == "likert")
 
     def with_choices(self, choices: Sequence[str]) -> "Instrument":
+        """A copy whose choice questions without choices offer `choices` (e.g. the participant's conditions)."""
         qs = tuple(dataclasses.replace(q, choices=tuple(choices)) if q.kind == "choice" and not q.choices else q
                    for q in self.questions)
         return dataclasses.replace(self, questions=qs)
 
     def to_dict(self) -> dict[str, Any]:
+        """The instrument and its questions as a plain JSON-ready dict."""
         return {"name": self.name, "title": self.title, "scope": self.scope, "optional": self.optional,
                 "own": self.own, "questions": [q.to_dict() for q in self.questions]}
 
@@ -162,6 +172,7 @@ INSTRUMENTS: dict[str, Instrument] = {
 
 
 def get_instrument(name: str, choices: Sequence[str] = ()) -> Instrument:
+    """A built-in instrument by name (choice questions offering `choices`); KeyError naming the known ones."""
     try:
         inst = INSTRUMENTS[name]
     except KeyError:

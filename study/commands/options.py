@@ -60,6 +60,7 @@ def add_progress(parser: argparse.ArgumentParser) -> None:
 
 
 def is_terminal(stream: TextIO | None = None) -> bool:
+    """Whether `stream` (default stderr) is a terminal; False for files, pipes and closed streams."""
     stream = stream if stream is not None else sys.stderr
     try:
         return bool(stream.isatty())
@@ -103,6 +104,7 @@ class LineProgress:
         return f"{self.desc}: {self.n}{of} {units}" + (f" ({self.postfix})" if self.postfix else "")
 
     def update(self, n: int = 1) -> None:
+        """Count `n` more done; print a line if `interval_s` has passed since the last one."""
         self.n += n
         now = time.monotonic()
         if now - self._last >= self.interval_s:
@@ -110,12 +112,15 @@ class LineProgress:
             print(self._line(), file=self.stream, flush=True)
 
     def set_postfix_str(self, text: str, refresh: bool = True) -> None:
+        """Text shown after the count in the next line (tqdm's signature; `refresh` is ignored)."""
         self.postfix = text
 
     def set_description(self, desc: str, refresh: bool = True) -> None:
+        """Change the line's label (tqdm's signature; `refresh` is ignored)."""
         self.desc = desc
 
     def close(self) -> None:
+        """Print the final line (if anything was counted) once; later calls do nothing."""
         if not self._closed:
             self._closed = True
             self.postfix = ""
@@ -130,9 +135,11 @@ class NoProgress(LineProgress):
         return ""
 
     def update(self, n: int = 1) -> None:
+        """Count `n` more done, silently."""
         self.n += n
 
     def close(self) -> None:
+        """Mark closed; prints nothing."""
         self._closed = True
 
 

@@ -35,6 +35,9 @@ MAX_NESTING = 64                # JSON nested deeper than this is dropped (ours 
 
 @dataclasses.dataclass
 class SegmentReport:
+    """What reading one log file found: messages read against what its summary lists, bytes lost,
+    damaged regions, truncation, dropped messages and their reasons, and its identity."""
+
     path: str
     complete: bool = False  # footer reached and no damage
     messages: int = 0
@@ -59,11 +62,13 @@ class SegmentReport:
 
     @property
     def integrity_ok(self) -> bool:
+        """Everything the file says it holds was read once (nothing missing, doubled or copied)."""
         return not (self.missing or self.doubled or self.missing_chunks or self.doubled_chunks
                     or self.unindexed_chunks or self.sequence_gaps or self.copy_of)
 
     @property
     def ok(self) -> bool:
+        """The file read whole: complete, no errors, no dropped messages, integrity ok."""
         return self.complete and not self.errors and not self.bad_messages and self.integrity_ok
 
     def integrity(self) -> list[str]:
@@ -92,6 +97,7 @@ class SegmentReport:
         return out
 
     def describe(self) -> str:
+        """One line for people: 'complete, N messages', or what was recovered and what was lost and why."""
         name = Path(self.path).name
         if self.ok:
             return f"{name}: complete, {self.messages} messages"
@@ -126,19 +132,24 @@ class SessionLog:
 
     @property
     def salvaged(self) -> bool:
+        """Some segment did not read whole (see each SegmentReport)."""
         return any(not s.ok for s in self.segments)
 
     @property
     def complete(self) -> bool:
+        """There is at least one segment and every one read whole."""
         return bool(self.segments) and not self.salvaged
 
     def channel(self, name: str) -> list[dict]:
+        """The messages of one channel (e.g. "/phase"), in write order."""
         return [m for ch, m in self.messages if ch == name]
 
     def where(self, channel: str, **fields: Any) -> list[dict]:
+        """The messages of `channel` whose fields equal `fields`, e.g. where("/phase", event="enter")."""
         return [m for ch, m in self.messages if ch == channel and all(m.get(k) == v for k, v in fields.items())]
 
     def report(self) -> str:
+        """A few lines: messages and segments, each segment's description, messages lacking required fields."""
         lines = [f"{self.path}: {len(self.messages)} messages in {len(self.segments)} segment(s)"
                  + (" (salvaged)" if self.salvaged else "")]
         lines += ["  " + s.describe() for s in self.segments]
