@@ -39,11 +39,14 @@ class Box:
 
     @property
     def all_orientations(self) -> tuple:
+        """Every hand orientation of the c-keyframe (just `orientation` when `orientations` is empty)."""
         return self.orientations or (self.orientation,)
 
 
 @dataclass(frozen=True)
 class Record:
+    """The base of every timeline record: `t`, session seconds, and `time_ns`, its MCAP log time (module docstring)."""
+
     t: float
     time_ns: int
 
@@ -60,12 +63,16 @@ class StageEntered(Record):
 
 @dataclass(frozen=True)
 class RobotState(Record):
+    """The arm's joint angles (rad) and hand at one /robot/state sample."""
+
     qpos: tuple[float, ...]  # the 6 arm joint angles, rad
     hand: str | None
 
 
 @dataclass(frozen=True)
 class SkillSnapshot(Record):
+    """The skill at one /skill record as boxes to draw, why it was logged and its content hash."""
+
     stage: str
     reason: str
     boxes: tuple[Box, ...]
@@ -74,6 +81,8 @@ class SkillSnapshot(Record):
 
 @dataclass(frozen=True)
 class KeyframeRecorded(Record):
+    """One kinesthetic keyframe: its stage and demonstration, tool position (m) and orientation (w-x-y-z)."""
+
     stage: str
     demonstration: int
     position: tuple[float, float, float]
@@ -91,6 +100,9 @@ class DemonstrationCleared(Record):
 
 @dataclass(frozen=True)
 class PreviewGoal:
+    """One c-keyframe's goal in a preview: where it was reached (m; None if never), and whether it was
+    reached, tried at all, and why not."""
+
     index: int
     position: tuple[float, float, float] | None
     success: bool
@@ -100,6 +112,9 @@ class PreviewGoal:
 
 @dataclass(frozen=True)
 class PreviewResult(Record):
+    """A preview's outcome to draw: success, the arm's trajectory (joint angles, times s, hands), each
+    keyframe's goal and, when logged, the objects as the physics moved them."""
+
     stage: str
     success: bool
     qpos: tuple[tuple[float, ...], ...]  # the planned trajectory's arm joint angles
@@ -146,6 +161,9 @@ class FeedbackScore(Record):
 
 @dataclass
 class SessionTimeline:
+    """A session read for export (`read_timeline`): participant, tasks, the typed records in time
+    order, the log's metadata and attachments, and what salvage reported."""
+
     path: str
     participant: str
     simulated: bool
@@ -158,6 +176,7 @@ class SessionTimeline:
     attachments: list[tuple[str, str, bytes]] = field(default_factory=list)  # (name, media type, data)
 
     def of(self, kind: type) -> list:
+        """The records of one type (e.g. RobotState), in time order."""
         return [r for r in self.records if isinstance(r, kind)]
 
 

@@ -67,6 +67,8 @@ _PHASE = "the phase the event belongs to: \"practice\" or \"teaching\""
 
 @dataclasses.dataclass(frozen=True)
 class SessionRecord(Record):
+    """A /session message: the session's start, resumes, the gaps they found, and its end."""
+
     channel: ClassVar[str] = "/session"
     title: ClassVar[str] = "study.Session"
     about: ClassVar[str] = "the session's start, resumes, the gaps they found, and its end"
@@ -95,6 +97,8 @@ Phase = Literal["introduction", "before_survey", "practice", "teaching", "survey
 
 @dataclasses.dataclass(frozen=True)
 class PhaseRecord(Record):
+    """A /phase message: entering and leaving the session's phases."""
+
     channel: ClassVar[str] = "/phase"
     title: ClassVar[str] = "study.Phase"
     about: ClassVar[str] = "entering and leaving the session's phases"
@@ -112,6 +116,8 @@ class PhaseRecord(Record):
 
 @dataclasses.dataclass(frozen=True)
 class TimerRecord(Record):
+    """A /timer message: the teaching timer: ticks, the warning, the lock, pauses."""
+
     channel: ClassVar[str] = "/timer"
     title: ClassVar[str] = "study.Timer"
     about: ClassVar[str] = "the teaching timer: ticks, the warning, the lock, pauses"
@@ -126,6 +132,8 @@ class TimerRecord(Record):
 
 @dataclasses.dataclass(frozen=True)
 class KinestheticRecord(Record):
+    """A /teach/kinesthetic message: kinesthetic teaching: demonstrations, their keyframes, the hand."""
+
     channel: ClassVar[str] = "/teach/kinesthetic"
     title: ClassVar[str] = "study.Kinesthetic"
     about: ClassVar[str] = "kinesthetic teaching: demonstrations, their keyframes, the hand"
@@ -175,6 +183,8 @@ _CKF_SCHEMA = {
 
 @dataclasses.dataclass(frozen=True)
 class GuiRecord(Record):
+    """A /teach/gui message: GUI edits of the c-keyframes."""
+
     channel: ClassVar[str] = "/teach/gui"
     title: ClassVar[str] = "study.Gui"
     about: ClassVar[str] = "GUI edits of the c-keyframes"
@@ -195,6 +205,8 @@ class GuiRecord(Record):
 
 @dataclasses.dataclass(frozen=True)
 class PreviewRecord(Record):
+    """A /preview message: preview requests and the plans that came back."""
+
     channel: ClassVar[str] = "/preview"
     title: ClassVar[str] = "study.Preview"
     about: ClassVar[str] = "preview requests and the plans that came back"
@@ -225,6 +237,8 @@ class PreviewRecord(Record):
 
 @dataclasses.dataclass(frozen=True)
 class SkillRecord(Record):
+    """A /skill message: snapshots of the skill being taught, with the reason for each."""
+
     channel: ClassVar[str] = "/skill"
     title: ClassVar[str] = "study.Skill"
     about: ClassVar[str] = "snapshots of the skill being taught, with the reason for each"
@@ -243,6 +257,8 @@ class SkillRecord(Record):
 
 @dataclasses.dataclass(frozen=True)
 class RobotStateRecord(Record):
+    """A /robot/state message: the arm's joint angles, sampled while teaching."""
+
     channel: ClassVar[str] = "/robot/state"
     title: ClassVar[str] = "study.RobotState"
     about: ClassVar[str] = "the arm's joint angles, sampled while teaching"
@@ -255,6 +271,8 @@ class RobotStateRecord(Record):
 
 @dataclasses.dataclass(frozen=True)
 class SurveyRecord(Record):
+    """A /survey message: one answer to one survey question."""
+
     channel: ClassVar[str] = "/survey"
     title: ClassVar[str] = "study.Survey"
     about: ClassVar[str] = "one answer to one survey question"
@@ -276,6 +294,8 @@ class SurveyRecord(Record):
 
 @dataclasses.dataclass(frozen=True)
 class ExperimenterRecord(Record):
+    """A /experimenter message: the experimenter's notes and controls."""
+
     channel: ClassVar[str] = "/experimenter"
     title: ClassVar[str] = "study.Experimenter"
     about: ClassVar[str] = "the experimenter's notes and controls"
@@ -286,6 +306,9 @@ class ExperimenterRecord(Record):
 
 @dataclasses.dataclass(frozen=True)
 class FeedbackRecord(Record):
+    """A /feedback message: live robustness feedback (conditions with feedback = "robustness"): each evaluation
+    of the skill in the task's training (practice) scenes."""
+
     channel: ClassVar[str] = "/feedback"
     title: ClassVar[str] = "study.Feedback"
     about: ClassVar[str] = ("live robustness feedback (conditions with feedback = \"robustness\"): each "
@@ -337,6 +360,9 @@ _POSE_SCHEMA = {
 
 @dataclasses.dataclass(frozen=True)
 class WorldObjectsRecord(Record):
+    """A /world/objects message: poses of the task's physical objects (cup, its contents, the lid) while
+    teaching: a full snapshot when the world is reset, then the objects that moved."""
+
     channel: ClassVar[str] = "/world/objects"
     title: ClassVar[str] = "study.WorldObjects"
     about: ClassVar[str] = ("poses of the task's physical objects (cup, its contents, the lid) while teaching: "
@@ -437,6 +463,7 @@ SCHEMAS: dict[str, dict] = {r.channel: schema(r) for r in RECORD_TYPES}
 
 
 def schema_bytes(channel: str) -> bytes:
+    """The JSON Schema of `channel` as the bytes written into each log file (keys sorted); KeyError if unknown."""
     return json.dumps(SCHEMAS[channel], sort_keys=True).encode()
 
 

@@ -207,6 +207,8 @@ class Runner:
 
     # -- plumbing -------------------------------------------------------------------------------
     def subscribe(self, fn: Callable[[Notice], None]) -> None:
+        """Call `fn(notice)` for every Notice from now on (from whichever thread caused it); a listener
+        that raises is reported on stderr and never stops the session."""
         self._listeners.append(fn)
 
     def _notify(self, kind: str, data: dict | None = None) -> None:
@@ -225,6 +227,7 @@ class Runner:
 
     @property
     def step(self) -> Step:
+        """The session step the participant is at (phase, condition, position, task)."""
         return self.steps[self.step_i]
 
     @property
@@ -234,13 +237,17 @@ class Runner:
 
     @property
     def phase(self) -> str:
+        """The current phase: introduction, practice, teaching, a survey, or done."""
         return self.step.phase
 
     @property
     def skill(self) -> Skill | None:
+        """The skill being taught now (None outside practice and teaching, or before there is one)."""
         return self.teaching.skill if self.teaching else None
 
     def mode(self, step: Step | None = None) -> str | None:
+        """The teaching mode of `step`'s condition (default the current step): kinesthetic, gui, kgui; None
+        for a step without a condition."""
         return mode_of(self.protocol, step or self.step)
 
     def _ctx(self) -> dict:
@@ -339,6 +346,8 @@ class Runner:
                 self._lock.release()
 
     def tick(self) -> list[Notice]:
+        """Advance the clocks: the physical world, the teaching timer (ticks, the warning, the lock, which
+        ends the condition); returns the notices this caused. Front ends call it every frame."""
         with critical(), self._lock:
             start = len(self._notices)
             self._advance()
@@ -382,6 +391,8 @@ class Runner:
 
     # -- events -----------------------------------------------------------------------------------
     def handle(self, event: Any) -> list[Notice]:
+        """Apply one participant or experimenter event (study.session.events): log it and return the
+        notices it caused, or raise EventRejected (nothing logged) when it is not allowed now."""
         with critical(), self._lock:
             if self.done:
                 raise EventRejected("the session is over")
@@ -587,12 +598,15 @@ class Runner:
 
     # -- views ------------------------------------------------------------------------------------
     def instructions(self) -> str:
+        """The text the participant reads in the current phase (from the protocol)."""
         return V.instructions(self)
 
     def view(self) -> dict:
+        """Everything a front end draws, as a dict (study.session.view): phase, mode, skill, timer, editor."""
         return V.build_view(self)
 
     def close(self) -> None:
+        """Stop live feedback and close the log segment (idempotent); an unfinished session resumes later."""
         with critical(), self._lock:
             if self._closed:
                 return
