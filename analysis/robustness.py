@@ -30,6 +30,9 @@ Evaluator = Callable[..., Sequence[Any]]
 
 @dataclasses.dataclass
 class RobustnessRun:
+    """What the analysis' robustness step did: the table with its env_* columns filled, one row per
+    skill x environment, the problems found, how many skills were evaluated now or read from the cache."""
+
     table: pd.DataFrame                 # the input table with the env_* columns filled
     environments: pd.DataFrame          # one row per skill x environment
     problems: list[Problem]
@@ -152,6 +155,7 @@ def environment_key(task: str) -> str:
 
 
 def default_evaluator() -> Evaluator | None:
+    """ckf.robustness.evaluate_many, or None when ckf cannot be imported (robustness is then skipped)."""
     try:
         from ckf.robustness import evaluate_many  # type: ignore
     except ImportError:
@@ -171,14 +175,17 @@ class Cache:
         self._keys: dict[str, str] = {}
 
     def key(self, task: str) -> str:
+        """The environment key of `task` (its environment set, the evaluator's code and libraries), computed once."""
         if task not in self._keys:
             self._keys[task] = environment_key(task)
         return self._keys[task]
 
     def path(self, skill: Skill) -> Path:
+        """Where `skill`'s result is stored: <root>/<environment key>/<skill hash>-seed<seed>[-measure].json."""
         return self.root / self.key(skill.task) / f"{skill.content_hash()}-seed{self.seed}{self.suffix}.json"
 
     def get(self, skill: Skill) -> dict | None:
+        """The stored result of `skill`, or None (no cache, no file, unreadable, or another skill's)."""
         if self.root is None:
             return None
         p = self.path(skill)
@@ -191,6 +198,7 @@ class Cache:
         return d
 
     def put(self, skill: Skill, result: dict) -> Path | None:
+        """Store `skill`'s result atomically; the path, or None when there is no cache or it cannot be written."""
         if self.root is None:
             return None
         p = self.path(skill)

@@ -49,6 +49,9 @@ PLANNING_WORDS = {
 
 @dataclasses.dataclass(frozen=True)
 class SceneFeedback:
+    """How the skill fares in one practice scene: planned, did the task, and if not which c-keyframe
+    fails and why, in words for the participant."""
+
     environment: str
     planned: bool
     task_done: bool
@@ -58,6 +61,9 @@ class SceneFeedback:
 
 @dataclasses.dataclass(frozen=True)
 class FeedbackResult:
+    """One live-feedback evaluation of a skill in its task's practice scenes: the counts, the c-keyframe
+    failing most often and why, every scene, and the wall and CPU seconds it took."""
+
     skill_hash: str
     task: str
     n_ok: int                     # practice scenes where the skill plans AND does the task
@@ -71,6 +77,7 @@ class FeedbackResult:
     cpu_s: float
 
     def message(self) -> str:
+        """The sentence the participant reads, e.g. 'Your skill works in 3 of 5 practice scenes. ...'."""
         text = f"Your skill works in {self.n_ok} of {self.n_total} practice scenes."
         if self.worst_keyframe is not None:
             text += (f" C-keyframe {self.worst_keyframe + 1} fails most often ({self.worst_count} "
@@ -78,9 +85,11 @@ class FeedbackResult:
         return text
 
     def failing(self) -> list[SceneFeedback]:
+        """The practice scenes where the skill does not do the task."""
         return [s for s in self.scenes if not s.task_done]
 
     def to_dict(self) -> dict[str, Any]:
+        """Every field as a plain dict (scenes as dicts)."""
         return dataclasses.asdict(self)
 
 
@@ -131,6 +140,8 @@ class FeedbackEvaluator:
             sc.kin.prepare_collision_proof()
 
     def evaluate(self, skill: Skill) -> FeedbackResult:
+        """The skill evaluated in every practice scene (reusing what earlier edits planned);
+        a skill without c-keyframes fails every scene at once."""
         t, c = time.perf_counter(), time.process_time()
         if not skill.keyframes:
             envs = self.evaluator.environments

@@ -102,9 +102,11 @@ class Scene:
 
     @mjcf_root.setter
     def mjcf_root(self, root) -> None:
+        """(setter) Replace the composed dm_control mjcf root."""
         self._mjcf_root = root
 
     def reset(self, qpos=None, hand: str = "open") -> None:
+        """Reset the data, put the arm at `qpos` (default the task's home pose) with the hand `hand` (mj_forward run)."""
         mujoco.mj_resetData(self.model, self.data)
         self.kin.set_qpos(self.home_qpos if qpos is None else np.asarray(qpos, float))
         self.kin.set_hand(hand)
@@ -115,14 +117,17 @@ class Scene:
         return self.kin.fk(np.asarray(qpos, float))
 
     def in_collision(self, qpos, hand: str | None = None) -> bool:
+        """Whether the arm at joint angles `qpos` touches anything (with the hand set to `hand` first, if given)."""
         if hand is not None:
             self.kin.set_hand(hand)
         return self.kin.in_collision(np.asarray(qpos, float))
 
     def to_xml(self) -> str:
+        """The scene's MJCF (composed by dm_control) as XML text."""
         return self.mjcf_root.to_xml_string()
 
     def assets(self) -> dict:
+        """The MJCF's asset files (meshes) by name, as dm_control gives them with to_xml."""
         return self.mjcf_root.get_assets()
 
     def __repr__(self) -> str:
@@ -171,6 +176,8 @@ def compile_scene_model(task: TaskSpec | str, obstacles: Iterable[SceneObject] =
 
 
 def build_scene(task: TaskSpec | str, obstacles: Iterable[SceneObject] = ()) -> Scene:
+    """The task's scene with these obstacles, compiled from the cached base spec (fast); UnknownTaskError
+    for a task that does not exist."""
     task = get_task(task)
     obstacles = tuple(obstacles)
     return Scene(task, obstacles, None, model=compile_scene_model(task, obstacles))

@@ -84,16 +84,19 @@ class SceneObject:
         object.__setattr__(self, "rgba", tuple(float(x) for x in self.rgba))
 
     def to_dict(self) -> dict:
+        """The object as stored in environment files (sizes and positions in metres, quat w-x-y-z)."""
         return {"name": self.name, "kind": self.kind, "size": list(self.size), "pos": list(self.pos),
                 "quat": list(self.quat), "rgba": list(self.rgba), "collides": self.collides}
 
     @classmethod
     def from_dict(cls, d: dict) -> "SceneObject":
+        """A SceneObject from to_dict's form (quat, rgba and collides optional); KeyError if a field is missing."""
         return cls(name=d["name"], kind=d["kind"], size=tuple(d["size"]), pos=tuple(d["pos"]),
                    quat=tuple(d.get("quat", (1.0, 0.0, 0.0, 0.0))),
                    rgba=tuple(d.get("rgba", (0.6, 0.6, 0.6, 1.0))), collides=bool(d.get("collides", True)))
 
     def bounding_radius(self) -> float:
+        """Radius (m) of a sphere about the object's centre that holds it whole."""
         if self.kind == "box":
             return math.sqrt(sum(s * s for s in self.size))
         return math.hypot(self.size[0], self.size[1])
@@ -201,6 +204,9 @@ TaskGoal = PlaceGoal | PourGoal | LidGoal
 
 @dataclasses.dataclass(frozen=True)
 class TaskSpec:
+    """One task: its objects, the arm's home pose, the natural keyframes a person would show, the area
+    (world axes, m) it happens in, the goal it must achieve and how its object is grasped."""
+
     name: str
     description: str
     objects: tuple[SceneObject, ...]
@@ -214,6 +220,7 @@ class TaskSpec:
     grasp: Grasp | None = None
 
     def object(self, name: str) -> SceneObject:
+        """The task's object `name`; KeyError naming the objects it has."""
         for o in self.objects:
             if o.name == name:
                 return o
@@ -352,4 +359,5 @@ def get_task(name: str) -> TaskSpec:
 
 
 def task_names() -> Sequence[str]:
+    """The names of every task (the study's and the practice one)."""
     return tuple(TASKS)

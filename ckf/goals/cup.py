@@ -81,12 +81,15 @@ class HeldCup(Goal):
         self.reset(None)
 
     def add_physics(self, spec, task: TaskSpec) -> None:
+        """Make the cup a free body (hollow for pouring) with a weld to the hand that a grasp switches on."""
         add_cup(spec, self.cup, self.hollow)
 
     def object_sites(self, task: TaskSpec) -> list[str]:
+        """The cup's name: its centre site is what World.poses() reports."""
         return [self.cup.name]
 
     def reset(self, world) -> None:
+        """Forget the execution's events, grasp, deepest penetration and fastest fall."""
         self.events: list = []
         self.grasped_at: int | None = None
         self.max_penetration = 0.0
@@ -119,6 +122,7 @@ class HeldCup(Goal):
         self._bound = world
 
     def begin(self, world, plan) -> None:
+        """An execution starts: reset and bind to this world's model (cup body, geoms, free joint)."""
         self.reset(world)
         self._bind(world)
 
@@ -128,11 +132,13 @@ class HeldCup(Goal):
         self.events.append(Event(kind, float(world.time), self.keyframe, words))
 
     def on_grasp(self, world) -> None:
+        """Record the grasp (the first one's keyframe) as an event."""
         if self.grasped_at is None:
             self.grasped_at = self.keyframe
         self._event(world, "grasped", f"The hand took hold of the {self.cup.name}{self._at()}.")
 
     def on_slip(self, world) -> None:
+        """Record that the cup was forced out of the hand."""
         self._event(world, "slipped", f"The {self.cup.name} slipped out of the hand{self._at()}.")
 
     def _at(self, k: int | None = None) -> str:
@@ -140,6 +146,8 @@ class HeldCup(Goal):
         return "" if k is None else f" at keyframe {k + 1}"
 
     def observe(self, world) -> None:
+        """Per control tick: releases, the deepest push of the held cup into something, a knock after it
+        came to rest, and the fastest free fall."""
         if self._bound is not world:
             self._bind(world)
         d = world.data
@@ -202,6 +210,7 @@ class HeldCup(Goal):
         return self.max_fall_speed ** 2 / (2 * GRAVITY)
 
     def cup_state(self, world) -> tuple[np.ndarray, np.ndarray]:
+        """The cup's position (m, world) and rotation matrix now."""
         d = world.data
         return d.xpos[self._cup_body].copy(), d.xmat[self._cup_body].reshape(3, 3).copy()
 

@@ -20,7 +20,10 @@ LID_MASS = 0.3
 
 
 class Lid(Goal):
+    """The lid goal's physics and judgement: a hinged slab the arm must push shut; judged on the hinge angle at rest."""
+
     def add_physics(self, spec, task: TaskSpec) -> None:
+        """Replace the lid's static geom by a slab (LID_MASS) on a limited hinge at the box's top edge."""
         g: LidGoal = self.spec
         lid = task.object(g.object)
         geom = spec.geom(lid.name)
@@ -39,25 +42,31 @@ class Lid(Goal):
         body.add_site(name=f"{lid.name}_center", pos=centre, size=[0.005, 0, 0])
 
     def object_sites(self, task: TaskSpec) -> list[str]:
+        """The lid's name: its centre site is what World.poses() reports."""
         return [self.spec.object]
 
     def initial_state(self, world):
+        """The model's qpos with the lid leaning back `rest_deg` against its stop."""
         m = world.model
         q = m.qpos0.copy()
         q[m.jnt_qposadr[m.joint(f"{self.spec.object}_hinge").id]] = math.radians(self.spec.rest_deg)
         return q
 
     def angle_deg(self, world) -> float:
+        """The lid's hinge angle now, degrees (rest_deg leaning back; closed from closed_deg on)."""
         m = world.model
         return math.degrees(float(world.data.qpos[m.jnt_qposadr[m.joint(f"{self.spec.object}_hinge").id]]))
 
     def reset(self, world) -> None:
+        """Forget the largest angle seen: from the world's current angle (rest_deg without a world)."""
         self.max_angle = self.spec.rest_deg if world is None else self.angle_deg(world)
 
     def observe(self, world) -> None:
+        """Keep the largest hinge angle seen so far (to tell 'closed, then opened again' from 'never pushed')."""
         self.max_angle = max(self.max_angle, self.angle_deg(world))
 
     def judge(self, world, plan, settled: bool):
+        """Done when the plan succeeded and the lid ends at least closed_deg and at rest; else why not, in words."""
         from ckf.world import Outcome
 
         g: LidGoal = self.spec

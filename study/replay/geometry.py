@@ -19,6 +19,7 @@ FLOOR_RGBA = (0.28, 0.3, 0.33, 1.0)
 
 
 def wxyz_to_xyzw(q: Any) -> np.ndarray:
+    """Quaternions from MuJoCo's w-x-y-z order to Rerun's and Foxglove's x-y-z-w (any leading shape)."""
     q = np.asarray(q, dtype=float)
     return q[..., [1, 2, 3, 0]]
 
@@ -30,11 +31,13 @@ def slug(name: str) -> str:
 
 
 def rgba8(rgba: Any) -> np.ndarray:
+    """An RGBA colour in 0..1 as four uint8 values (clipped)."""
     a = np.clip(np.asarray(rgba, dtype=float), 0.0, 1.0)
     return np.round(a * 255).astype(np.uint8)
 
 
 def quat_matrix(q_wxyz: Any) -> np.ndarray:
+    """The 3x3 rotation matrix of a w-x-y-z quaternion (normalised first)."""
     w, x, y, z = np.asarray(q_wxyz, dtype=float) / np.linalg.norm(q_wxyz)
     return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
                      [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
@@ -53,6 +56,8 @@ class Primitive:
     rgba: np.ndarray  # uint8
 
     def archetype(self, *, fill: str = "solid", alpha: int | None = None):
+        """The geom as a Rerun archetype (Boxes3D, Cylinders3D, Capsules3D or Ellipsoids3D); `alpha`
+        (0-255) replaces its colour's."""
         import rerun as rr
 
         color = self.rgba.copy()
@@ -76,6 +81,9 @@ class Primitive:
 
 @dataclass
 class BodyGeometry:
+    """One robot body's shapes in its own frame: primitives and its meshes merged into one (vertices,
+    normals, triangles, colours), and the entity path part it is drawn under."""
+
     body_id: int
     name: str  # MuJoCo body name
     entity: str  # path part under world/robot
@@ -206,6 +214,7 @@ class SceneGeometry:
         self._body_ids = np.array([bg.body_id for bg in self.bodies], dtype=int)
 
     def fixed_world(self, exclude_bodies: tuple[str, ...] = ()) -> list[Primitive]:
+        """The world's fixed geoms (table, floor, ...) except those of the bodies in `exclude_bodies`."""
         return [p for i, p in enumerate(self.world) if self.world_bodies[i] not in exclude_bodies]
 
     def body_poses(self, kin, qpos: np.ndarray, hand: list | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -232,6 +241,7 @@ class SceneGeometry:
         return pos, quat[..., [1, 2, 3, 0]]
 
     def tool_positions(self, kin, qpos: np.ndarray) -> np.ndarray:
+        """The tool point's world position (m) for each row of qpos (n, 6): (n, 3)."""
         import mujoco
 
         qpos = np.asarray(qpos, dtype=float).reshape(-1, len(kin.qpos_adr))

@@ -36,6 +36,7 @@ def shape(o) -> Any:
 
 
 def transform(pose: dict) -> Any:
+    """A Rerun Transform3D from a logged pose {"pos": [x, y, z], "quat": [w, x, y, z]}."""
     import rerun as rr
 
     return rr.Transform3D(translation=[float(x) for x in pose["pos"]],
@@ -43,6 +44,7 @@ def transform(pose: dict) -> Any:
 
 
 def valid(pose: Any) -> bool:
+    """A pose with a finite 3-vector `pos` and a finite non-zero 4-vector `quat` (damaged logs have others)."""
     try:
         p, q = np.asarray(pose["pos"], float), np.asarray(pose["quat"], float)
     except (KeyError, TypeError, ValueError):
@@ -86,6 +88,7 @@ class ObjectPoses:
         return n
 
     def log_balls(self, out) -> None:
+        """Log the pour's balls at their last positions as one Points3D."""
         import rerun as rr
 
         pts = np.array([self.balls[k] for k in sorted(self.balls)]).reshape(-1, 3)
@@ -101,6 +104,8 @@ class PreviewObjects:
         self.items: list[dict] = []
 
     def add(self, spec, t: float, wall: float, ex: dict, end: float) -> None:
+        """Queue the objects of one preview's execution `ex` (logged at session time `t`, wall time `wall`),
+        to play until `end`; an execution without usable times or objects is skipped."""
         try:
             times = np.asarray(ex.get("times") or [], float).reshape(-1)
         except (TypeError, ValueError):
@@ -120,10 +125,12 @@ class PreviewObjects:
                            "objects": objects, "start": start, "end": (end, wall + (end - t))})
 
     def cut(self, t: float, wall: float) -> None:
+        """End the last queued preview's objects at `t` (a newer preview or a new stage began)."""
         if self.items and self.items[-1]["end"][0] > t:
             self.items[-1]["end"] = (t, wall)
 
     def send(self, rec, t_to: float | None) -> None:
+        """Log every queued preview's object poses on the session and wall timelines, up to `t_to`."""
         import rerun as rr
 
         from study.replay.layout import SESSION_TIMELINE, WALL_TIMELINE

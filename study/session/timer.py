@@ -22,6 +22,9 @@ class TimerRecord:
 
 
 class TeachingTimer:
+    """The teaching clock of one condition, on session time (s): elapsed time with pauses excluded, the
+    ticks, the warning at `warning_s` and the lock at `limit_s`. Pure: the runner logs what it returns."""
+
     def __init__(self, limit_s: float, warning_s: float, tick_s: float):
         self.limit_s, self.warning_s, self.tick_s = float(limit_s), float(warning_s), float(tick_s)
         self.elapsed_before = 0.0  # teaching seconds before the current run (pause/resume/restart)
@@ -42,22 +45,27 @@ class TeachingTimer:
         self.paused = self.warned = self.locked = False
 
     def elapsed(self, now: float) -> float:
+        """Teaching seconds spent at session time `now` (frozen while paused, locked or stopped)."""
         if self.run_start is None or self.paused or self.locked:
             return self.elapsed_before
         return self.elapsed_before + (now - self.run_start)
 
     @property
     def running(self) -> bool:
+        """The clock is counting: started, not paused, not locked."""
         return self.run_start is not None and not self.paused and not self.locked
 
     def remaining(self, elapsed: float) -> float:
+        """Seconds left before the limit at `elapsed` teaching seconds (negative past it)."""
         return self.limit_s - elapsed
 
     def pause(self, now: float) -> float:
+        """Stop counting at session time `now`; returns the teaching seconds spent."""
         self.elapsed_before, self.run_start, self.paused = self.elapsed(now), now, True
         return self.elapsed_before
 
     def resume(self, now: float) -> None:
+        """Count on from session time `now`."""
         self.paused, self.run_start = False, now
 
     def advance(self, now: float) -> list[TimerRecord]:
