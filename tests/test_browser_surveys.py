@@ -22,6 +22,8 @@ pytestmark = [
 ]
 ROOT = Path(__file__).resolve().parent.parent
 LIMIT_S, WARNING_S = 16, 8  # the protocol's: the warning 8 s before the lock
+NO_SCROLL = ("() => { const v = document.querySelector('.ckf-banner').closest('.mantine-ScrollArea-viewport');"
+             " return v.scrollHeight - v.clientHeight; }")
 
 
 def short_protocol(tmp_path: Path) -> Path:
@@ -76,6 +78,8 @@ def test_surveys_warning_and_a_reopened_tab(tmp_path, monkeypatch):
             assert button(page, "More questions").is_enabled(), f"no page shows {question!r}"
             button(page, "More questions").click()
             page.wait_for_timeout(200)
+        page.wait_for_timeout(300)
+        assert page.evaluate(NO_SCROLL) <= 0, f"the page of {question!r} scrolls"  # all in view at 1280x800
 
     try:
         with sync_playwright() as pw:

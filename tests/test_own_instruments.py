@@ -176,3 +176,22 @@ def test_terminal_answers_own_instruments_through_a_whole_session(tmp_path):
     # unanswered items of the second survey are logged as blanks, never dropped
     assert h.condition("K").survey.by_instrument["trust"] == {"trust_check": 7, "trust_works": None,
                                                               "trust_new_places": None, "trust_understood": None}
+
+
+def test_surveys_are_paged_to_fit_the_panel():
+    """The page's survey pages (study.teach.surveys.pages_of, heights measured in chromium): the
+    paper's surveys on one page as before; the example's five questions 3 + 2; NASA-TLX + SUS in
+    pages that each fit beside the page buttons."""
+    from study.teach.surveys import PAGE_PX, block_height, pages_of
+
+    paper = load_protocol()
+    for scope in ("condition", "final"):
+        qs = [q.to_dict() for i in paper.instruments(scope) for q in i.questions]
+        assert pages_of(qs) == [list(range(len(qs)))]
+    own = load_protocol(OWN)
+    assert pages_of([q.to_dict() for i in own.instruments("condition") for q in i.questions]) == [[0, 1, 2], [3, 4]]
+    assert len(pages_of([q.to_dict() for i in own.instruments("before") for q in i.questions])) == 1
+    qs = [q.to_dict() for n in ("difficulty", "nasa_tlx", "sus") for q in survey.INSTRUMENTS[n].questions]
+    pages = pages_of(qs)
+    assert sorted(i for pg in pages for i in pg) == list(range(len(qs)))
+    assert all(sum(block_height(qs[i]) for i in pg) <= PAGE_PX for pg in pages)

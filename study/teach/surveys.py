@@ -9,9 +9,10 @@ question) are shown with the conditions' NAMES from the protocol and answered wi
 answer goes to the runner (`SurveyAnswer`) at once; the block then shows it, and it can still be
 changed until the experimenter moves on.
 
-A survey longer than `PER_PAGE` questions is shown a page at a time, with *Previous questions* /
-*More questions* buttons, so every question's controls are on a 1280x800 screen without
-scrolling; answers are saved as they are given, so turning a page loses none. The answers saved
+A survey taller than the panel (`ONE_PAGE_PX`; `block_height` estimates each question's block
+from measured heights) is shown a page at a time, with *Previous questions* / *More questions* buttons,
+so every question's controls are on a 1280x800 screen without scrolling; answers are saved as
+they are given, so turning a page loses none. The answers saved
 before (`saved`: a reloaded tab, a resumed session) are shown as saved, and a text or number box
 starts with its saved words.
 """
@@ -23,9 +24,47 @@ from typing import Any, Callable
 
 from study.teach.handles import remove_all
 
-#: questions on one page of a survey (a Likert block is ~150 px; five of them and the banner and
-#: instructions overflowed the 720-px panel of a 1280x800 screen)
-PER_PAGE = 3
+#: the panel's height for questions at 1280x800 (px): 680 px under the panel's title, less the
+#: banner and the instructions (~100 px); with page buttons (~120 px) a page holds less
+ONE_PAGE_PX = 560
+PAGE_PX = 440
+CHARS_PER_LINE = 48  # of a question's bold text in the 340-px panel
+
+
+def block_height(q: dict) -> int:
+    """A question block's height in px, as measured in chromium at 1280x800 (screenshots of
+    tests/test_browser_own_instruments.py): the question's lines (20 px each) and its controls:
+    Likert buttons with their anchors ~95, a choice's row of buttons ~65 (a second row past four
+    options), a number box with Save ~130, a slider (NASA-TLX's 0-100) or a text area with Save
+    ~175 (two sliders with the page buttons filled 659 of the panel's 680 px)."""
+    lines = max(1, -(-len(str(q.get("text", ""))) // CHARS_PER_LINE))
+    kind = q.get("kind")
+    if kind == "likert":
+        points = (int(q.get("high", 7)) - int(q.get("low", 1))) // max(1, int(q.get("step", 1))) + 1
+        base = 95 if points <= 11 else 175
+    elif kind == "choice":
+        base = 65 + 35 * ((len(q.get("choices") or ()) - 1) // 4)
+    else:
+        base = {"number": 130}.get(kind, 175)
+    return base + 20 * lines
+
+
+def pages_of(questions: list[dict], one_page: int = ONE_PAGE_PX, page: int = PAGE_PX) -> list[list[int]]:
+    """The questions' indices page by page: all on one page when they fit it, else in order, as
+    many a page as fit beside the page buttons (at least one)."""
+    heights = [block_height(q) for q in questions]
+    if sum(heights) <= one_page:
+        return [list(range(len(questions)))]
+    pages: list[list[int]] = [[]]
+    used = 0
+    for i, h in enumerate(heights):
+        if pages[-1] and used + h > page:
+            pages.append([])
+            used = 0
+        pages[-1].append(i)
+        used += h
+    return pages
+
 
 NOT_ANSWERED = ("<div style='padding:4px 8px;border-left:4px solid #adb5bd;color:#495057;font-size:0.875em'>"
                 "<i>Not answered yet.</i></div>")
@@ -50,7 +89,7 @@ def answered_html(label: str) -> str:
 
 class SurveyForm:
     def __init__(self, gui, questions: list[dict], names: dict[str, str], answer: Callable[[str, Any], bool],
-                 saved: dict[str, Any] | None = None, per_page: int = PER_PAGE):
+                 saved: dict[str, Any] | None = None):
         """`names`: condition id -> name; `answer(question_id, value)` sends it (False: refused);
         `saved`: question id -> the answer saved already (shown as saved)."""
         self.gui = gui
@@ -61,10 +100,10 @@ class SurveyForm:
         self.saved = {k: v for k, v in (saved or {}).items() if v is not None}
         self.blocks: list = []
         self.page = 0
-        self.per_page = max(1, int(per_page))
         for q in questions:
             self._question(q)
-        self.pages = max(1, -(-len(self.blocks) // self.per_page))
+        self.page_of = pages_of(questions) if questions else [[]]
+        self.pages = len(self.page_of)
         self.nav = None
         if self.pages > 1:
             self.nav_text = self._add(gui.add_markdown(""))
@@ -77,12 +116,13 @@ class SurveyForm:
     def turn(self, by: int) -> None:
         """Show the page `by` pages on (answers given are saved already: nothing is lost)."""
         self.page = min(self.pages - 1, max(0, self.page + by))
-        lo, hi = self.page * self.per_page, (self.page + 1) * self.per_page
+        shown = self.page_of[self.page]
         for i, block in enumerate(self.blocks):
-            block.visible = lo <= i < hi
+            block.visible = i in shown
         if self.pages > 1:
             n = len(self.blocks)
-            self.nav_text.content = (f"**Questions {lo + 1}-{min(hi, n)} of {n}** (page {self.page + 1} of "
+            which = f"{shown[0] + 1}-{shown[-1] + 1}" if len(shown) > 1 else f"{shown[0] + 1}"
+            self.nav_text.content = (f"**Question{'s' if len(shown) > 1 else ''} {which} of {n}** (page {self.page + 1} of "
                                      f"{self.pages})" + ("" if self.page == self.pages - 1 else
                                                          ": press *More questions* for the rest."))
             self.b_prev.disabled = self.page == 0
