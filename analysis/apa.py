@@ -113,6 +113,9 @@ def result(t: dict[str, Any]) -> str:
     if test == "gee_binomial":
         from analysis import counts
         return counts.apa(t)
+    if test in ("anova_rm2", "mixedlm_wald"):
+        from analysis import condition_task
+        return condition_task.apa(t)
     if test == "mixed_anova":  # every term of pingouin's table: the factor, condition, their interaction
         rows = t.get("details", {}).get("table") or []
         factor = next((str(r.get("Source")) for r in rows if r.get("Source") not in ("condition", "Interaction")),

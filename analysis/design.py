@@ -98,6 +98,9 @@ class Design:
     #: the protocol's surveys.before (e.g. demographics) and its own instruments ([[instruments]], by id)
     instruments_before: tuple[str, ...] = ()
     own_instruments: dict = dataclasses.field(default_factory=dict)
+    #: how tasks meet conditions (study.protocol.TASK_ASSIGNMENTS); crossed and latin make task a
+    #: factor of its own (analysis.condition_task)
+    task_assignment: str = "by_position"
 
     # -- names ---------------------------------------------------------------------------------
     @property
@@ -226,7 +229,8 @@ class Design:
                    between, levels, lconds if declared and declared.factor == between else (),
                    proto.name, source or f"the protocol {proto.name!r}"
                    + (f" ({Path(proto.path).name})" if proto.path else ""), proto.sha256, proto.raw,
-                   tuple(getattr(proto, "surveys_before", ())), dict(getattr(proto, "own_instruments", {})))
+                   tuple(getattr(proto, "surveys_before", ())), dict(getattr(proto, "own_instruments", {})),
+                   getattr(proto, "task_assignment", "by_position"))
 
     @classmethod
     def from_table(cls, conditions: Sequence[str], names: dict[str, str], tasks: Sequence[str],

@@ -300,8 +300,11 @@ def figure_measures(table: pd.DataFrame, design: Design) -> list[Measure]:
 
 
 def write_figures(table: pd.DataFrame, design: Design, out: str | Path,
-                  formats: tuple[str, ...] = FORMATS) -> dict[str, list[Path]]:
-    """Every figure into `out` at both widths in `formats` (PNG always); {figure name: files}."""
+                  formats: tuple[str, ...] = FORMATS, runs: pd.DataFrame | None = None) -> dict[str, list[Path]]:
+    """Every figure into `out` at both widths in `formats` (PNG always); {figure name: files}.
+    `runs`: the per-task rows when `table` has one row per participant x condition over several
+    tasks (tasks crossed with conditions); the per-task figure draws them."""
+    runs = table if runs is None else runs
     formats = ("png",) + tuple(f for f in formats if f != "png")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -315,5 +318,5 @@ def write_figures(table: pd.DataFrame, design: Design, out: str | Path,
     if table["env_successes"].notna().any():
         for suffix, w in WIDTHS.items():
             written["robustness_by_skill" + suffix] = robustness_by_task_figure(
-                table, design, out, "robustness_by_skill" + suffix, w, HEIGHTS[suffix], formats)
+                runs, design, out, "robustness_by_skill" + suffix, w, HEIGHTS[suffix], formats)
     return written

@@ -29,7 +29,7 @@ from typing import Any, Callable, Sequence
 
 import pandas as pd
 
-from analysis import between, figures, stats, survival, tables
+from analysis import between, condition_task, figures, stats, survival, tables
 from analysis import apa
 from analysis.apa import p as apa_p
 from analysis.design import Design
@@ -189,8 +189,13 @@ def build_report(path: str | Path, out: str | Path | None = None, *, n_jobs: int
     st["execution"] = execution.analyze(env_rows)
 
     files: dict[str, Path] = {}
+    # tasks crossed with conditions: Table I and the per-condition figures take one value per
+    # participant x condition (the mean over its tasks, summed counts); Table II and the per-task
+    # figure the runs (analysis.condition_task)
+    cells = (condition_task.cells(table, design)
+             if condition_task.crossed(design) or condition_task.several_runs(table) else table)
     try:
-        files.update(_write_tables(data, design, table, out, env_rows))
+        files.update(_write_tables(data, design, table, out, env_rows, cells))
         from analysis import sidecar   # the design beside tidy.csv: it re-analyses alone
         analysed = list(st["measures"]) + (["preference"] if any(t["measure"] == "preference"
                                                                   for t in st["tests"]) else [])
@@ -205,7 +210,7 @@ def build_report(path: str | Path, out: str | Path | None = None, *, n_jobs: int
         files["stats.json"] = out / "stats.json"
         files["stats.json"].write_text(json.dumps(st, indent=2, allow_nan=False) + "\n")
         files.update(_write_data_dictionary(design, table, st, problems, out, files))
-        figs = figures.write_figures(table, design, out, tuple(figure_formats))
+        figs = figures.write_figures(cells, design, out, tuple(figure_formats), runs=table)
         if "survival" in st:   # Kaplan-Meier curves of the censored teaching times
             figs.update(survival.write_figures(st["survival"], design, out, tuple(figure_formats)))
         for paths in figs.values():
@@ -215,7 +220,7 @@ def build_report(path: str | Path, out: str | Path | None = None, *, n_jobs: int
         fb_blocks, fb_files = feedback.report_section(path, out, table=table, cache_dir=cache, n_jobs=n_jobs,
                                                       progress=progress, seed=seed, robustness=robustness)
         files.update(fb_files)
-        blocks = _blocks(data, st, tables.table1(table, design),
+        blocks = _blocks(data, st, tables.table1(cells, design),
                          tables.table2(table, design, with_counts=True), files) + fb_blocks
         blocks += execution.blocks(st["execution"], design)
         files["report.md"] = out / "report.md"
@@ -231,16 +236,17 @@ def build_report(path: str | Path, out: str | Path | None = None, *, n_jobs: int
 
 
 def _write_tables(data: StudyData, design: Design, table: pd.DataFrame, out: Path,
-                  env_rows: pd.DataFrame) -> dict[str, Path]:
+                  env_rows: pd.DataFrame, cells: pd.DataFrame | None = None) -> dict[str, Path]:
     files = {}
+    cells = table if cells is None else cells
     files["tidy.csv"] = out / "tidy.csv"
     data.export().to_csv(files["tidy.csv"], index=False)
     if table["env_successes"].notna().any():
-        t1 = tables.table1(table, design)
+        t1 = tables.table1(cells, design)
         files["table1.csv"] = out / "table1.csv"
         t1.to_csv(files["table1.csv"], index=False)
         files["table1_counts.csv"] = out / "table1_counts.csv"
-        tables.table1_numeric(table, design).to_csv(files["table1_counts.csv"])
+        tables.table1_numeric(cells, design).to_csv(files["table1_counts.csv"])
         files["table1.tex"] = out / "table1.tex"
         files["table1.tex"].write_text(tables.to_latex(t1, design.profile.table1_title,
                                                        "tab:robustness-participants", 3))
@@ -400,6 +406,8 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
                        + "."))
     if "between" in st:
         b.append(("p", _between_sentence(st["between"])))
+    if "condition_task" in st:
+        b.append(("p", _condition_task_sentence(st["condition_task"])))
     if "exclusions" in st:
         from analysis.exclusions import report_lines
         b.append(("h2", "Exclusions"))
@@ -558,6 +566,8 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
         b.append(("p", "No robustness results (not evaluated, or no skills)."))
     b.extend(_orientation_blocks(data, order))
 
+    b.extend(_condition_task_blocks(st))
+
     # -- order and carry-over
     b.append(("h2", "Order and carry-over (exploratory)"))
     cf = st["confound"]
@@ -646,9 +656,39 @@ def _orientation_blocks(data: StudyData, order: Sequence[str]) -> list:
             ("p", sentence(counts, {c: design.cname(c) for c in order}, methods))]
 
 
+def _condition_task_sentence(ct: dict) -> str:
+    how = {"crossed": "every condition teaches every task, the task order counterbalanced",
+           "latin": "one task per condition, the tasks counterbalanced apart from the condition order"}
+    what = ct.get("task_assignment", "by_position")
+    return (f"Task is a factor of its own (tasks.assignment = \"{what}\""
+            + (f": {how[what]}" if what in how else "") + f"): {ct['n_runs']} teaching runs, up to "
+            f"{ct['runs_per_condition']} per participant and condition. The condition tests compare each "
+            "participant's mean over a condition's tasks (successes and totals summed); the condition × task "
+            "model of each measure is in the section \"Condition × task\".")
+
+
+def _condition_task_blocks(st: dict) -> list:
+    """The condition × task section: each measure's two-way RM ANOVA and mixed model, term by term."""
+    if "condition_task" not in st:
+        return []
+    b: list[tuple] = [("h2", "Condition × task"),
+                      ("p", "Each measure on the teaching runs (one value per participant, condition and task): "
+                            "a two-way repeated-measures ANOVA (pingouin.rm_anova, participants with every "
+                            "cell) and a linear mixed model y ~ condition * task with a random intercept per "
+                            "participant (statsmodels MixedLM, REML; Wald tests). Roles as the analysis plan "
+                            "gives them (a test the plan does not name is exploratory).")]
+    for key, label in st["measures"].items():
+        ts = [t for t in st["tests"] if t["measure"] == key and t["test"] in ("anova_rm2", "mixedlm_wald")]
+        if not ts:
+            continue
+        b.append(("h3", f"{label}: condition × task"))
+        b.append(("ul", [_test_line(t) for t in ts]))
+    return b
+
+
 def _ordered(st: dict, key: str) -> list[dict]:
     rank = {"primary": 0, "secondary": 1, "exploratory": 2}
-    ts = [t for t in st["tests"] if t["measure"] == key]
+    ts = [t for t in st["tests"] if t["measure"] == key and t["test"] not in ("anova_rm2", "mixedlm_wald")]
     return sorted(ts, key=lambda t: rank.get(t["role"], 3))
 
 

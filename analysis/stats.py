@@ -26,7 +26,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from analysis import apa, between, counts, instruments, order, preference, reliability, survival, within
+from analysis import (apa, between, condition_task, counts, instruments, order, preference, reliability, survival,
+                      within)
 from analysis.design import Design
 from analysis.load import complete_cases
 from analysis.results import TestResult, clean
@@ -188,7 +189,13 @@ def within_measures(table: pd.DataFrame, design: Design) -> dict[str, str]:
 
 
 def analyze(table: pd.DataFrame, design: Design, seed: int = 0) -> dict[str, Any]:
-    """All descriptives and tests; a JSON-safe dict (what `stats.json` holds)."""
+    """All descriptives and tests; a JSON-safe dict (what `stats.json` holds). A table of several
+    runs per condition (tasks crossed, analysis.condition_task) is analysed per condition on the
+    mean over its tasks, and each measure's condition x task model on the runs."""
+    runs = table
+    by_task = condition_task.crossed(design) or condition_task.several_runs(table)
+    if by_task:
+        table = condition_task.cells(runs, design)
     lay = between.layout(table, design)
     plan = design.plan_or_default()
     if lay.kind == "between" and not plan.declared:
@@ -220,6 +227,8 @@ def analyze(table: pd.DataFrame, design: Design, seed: int = 0) -> dict[str, Any
             bt = between_test(table, key, design)
             if bt is not None:
                 tests.append(bt)
+        if by_task and lay.kind != "between":
+            tests.extend(condition_task.tests(runs, key, design))
         orders[key] = {"mixed_model": order.mixed_model(table, key, ids),
                        "by_position": order.position_breakdown(table, key)}
     km = censored_tests(table, design, tests, lay.kind != "between") if survival.MEASURE in measures else None
@@ -245,9 +254,13 @@ def analyze(table: pd.DataFrame, design: Design, seed: int = 0) -> dict[str, Any
         "descriptives": desc,
         "preference_counts": preference.counts(table, ids),
         "order": orders,
-        "confound": order.confound(table, ids, design.tasks),
+        "confound": order.confound(runs, ids, design.tasks),
         "layout": between.summary(lay),
     }
+    if by_task:
+        out["condition_task"] = {"task_assignment": getattr(design, "task_assignment", "by_position"),
+                                 "n_runs": int(len(runs)),
+                                 "runs_per_condition": int(runs.groupby(["participant", "condition"]).size().max())}
     if groups is not None:
         out["between"] = out_between
     if km is not None:
@@ -360,7 +373,9 @@ def design_summary(design: Design) -> dict[str, Any]:
             "warning_s": design.warning_s, "instruments_after_condition": list(design.instruments_after),
             "instruments_final": list(design.instruments_final), "between": design.between,
             "between_levels": [{"id": lid, "name": name} for lid, name in design.between_levels],
-            **({"instruments_before": list(design.instruments_before)} if design.instruments_before else {})}
+            **({"instruments_before": list(design.instruments_before)} if design.instruments_before else {}),
+            **({"task_assignment": design.task_assignment}
+               if getattr(design, "task_assignment", "by_position") != "by_position" else {})}
 
 
 def find_test(stats: dict, name_start: str) -> dict | None:

@@ -15,6 +15,13 @@
   each group is counterbalanced in itself. A level may name its own conditions
   (`level_conditions`): its participants get only those, in orders balanced among that level.
   A measured level (`group=`, recorded by the experimenter) is taken as given, not chosen.
+- tasks (`[tasks] assignment`, study.protocol.TASK_ASSIGNMENTS): "by_position" gives position i
+  the task tasks.order[i] (the paper's design). "crossed" (every condition teaches every task, in
+  the participant's task order, the same in each condition) and "latin" (one task per condition,
+  position i teaching task_order[i], so which task meets which condition varies) also choose a
+  task order from `order_set(tasks, method, seed)`. The condition order and the task order are
+  balanced together: the units are the pairs (condition order, task order), listed so that the
+  first ones already spread both (`order_pairs`), each participant getting the pair least used.
 - `scan_sessions(root)`: which orders the sessions under `root` used and whether they completed,
   from each session's start and end only (O(1) records per session).
 """
@@ -84,6 +91,18 @@ class Assignment:
     seed: int
     counts: tuple[int, ...]  # completed sessions per order when this one was assigned
     group: str | None = None  # the between-subjects level, when the protocol declares a factor
+    #: how tasks meet conditions ("by_position", "crossed", "latin"); `tasks` is then the task of
+    #: each teaching run in session order (for by_position and latin one per condition)
+    task_assignment: str = "by_position"
+    task_order: tuple[str, ...] = ()      # crossed/latin: the participant's counterbalanced task order
+    task_order_index: int | None = None
+
+    @property
+    def runs(self) -> tuple[tuple[str, str | None], ...]:
+        """(condition, task) of each teaching run, in session order."""
+        if self.task_assignment == "crossed":
+            return tuple((c, t) for c in self.order for t in self.task_order)
+        return tuple((c, self.tasks[i] if i < len(self.tasks) else None) for i, c in enumerate(self.order))
 
     def to_dict(self) -> dict:
         """The start record's `assignment` dict (counts as `completed_counts`; `group` only when set)."""
@@ -91,14 +110,35 @@ class Assignment:
              "method": self.method, "seed": self.seed, "completed_counts": list(self.counts)}
         if self.group is not None:
             d["group"] = self.group
+        if self.task_assignment != "by_position":  # (by_position records stay as they were)
+            d.update(task_assignment=self.task_assignment, task_order=list(self.task_order),
+                     task_order_index=self.task_order_index, runs=[list(r) for r in self.runs])
         return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "Assignment":
         """An Assignment from a start record's dict (the reverse of to_dict); KeyError without `order`."""
+        toi = d.get("task_order_index")
         return cls(tuple(d["order"]), int(d.get("order_index", -1)), tuple(d.get("tasks", ())),
                    str(d.get("method", "")), int(d.get("seed", 0)), tuple(d.get("completed_counts", ())),
-                   str(d["group"]) if d.get("group") is not None else None)
+                   str(d["group"]) if d.get("group") is not None else None,
+                   str(d.get("task_assignment") or "by_position"), tuple(d.get("task_order") or ()),
+                   int(toi) if isinstance(toi, int) else None)
+
+
+def run_tasks(order: Sequence[str], task_order: Sequence[str], task_assignment: str) -> tuple[str, ...]:
+    """The task of each teaching run (see Assignment.runs), from the orders."""
+    if task_assignment == "crossed":
+        return tuple(t for _ in order for t in task_order)
+    return tuple(task_order)[:len(order)]
+
+
+def order_pairs(n_orders: int, n_task_orders: int) -> list[tuple[int, int]]:
+    """All (condition order, task order) index pairs, listed so that pair k = (k mod n, (q + c) mod m)
+    for k = c + n q: the first n pairs use every condition order once and spread the task orders,
+    and every n consecutive ones do again (each condition order meets each task order once in all)."""
+    n, m = max(n_orders, 1), max(n_task_orders, 1)
+    return [(k % n, (k // n + k % n) % m) for k in range(n * m)]
 
 
 def choose_order(orders: Sequence[tuple[str, ...]], completed: Sequence[Sequence[str]],
@@ -125,6 +165,7 @@ class SessionSummary:
     order: tuple[str, ...] | None
     completed: bool
     group: str | None = None
+    task_order: tuple[str, ...] | None = None  # crossed/latin assignments
 
 
 def scan_sessions(root: str | Path, exclude: str | None = None) -> list[SessionSummary]:
@@ -145,15 +186,18 @@ def scan_sessions(root: str | Path, exclude: str | None = None) -> list[SessionS
             ends = SessionHistory.read_ends(folder)
         except Exception:  # an unreadable folder is not a session in use
             continue
-        out.append(SessionSummary(folder.name, ends.order, ends.completed, ends.group))
+        a = ends.start.assignment if ends.start is not None and isinstance(ends.start.assignment, dict) else {}
+        to = tuple(str(t) for t in a.get("task_order") or ()) or None
+        out.append(SessionSummary(folder.name, ends.order, ends.completed, ends.group, to))
     return out
 
 
 def assign(conditions: Sequence[str], tasks: Sequence[str], sessions: Sequence[SessionSummary] = (),
            method: str = "auto", seed: int = 0, levels: Sequence[str] = (),
-           level_conditions: dict[str, Sequence[str]] | None = None, group: str | None = None) -> Assignment:
-    """The next participant's level (unless `group` is given) and condition order; the tasks are
-    the first len(order) of `tasks` (one per position)."""
+           level_conditions: dict[str, Sequence[str]] | None = None, group: str | None = None,
+           task_assignment: str = "by_position") -> Assignment:
+    """The next participant's level (unless `group` is given), condition order and (crossed, latin)
+    task order; by_position tasks are the first len(order) of `tasks` (one per position)."""
     if group is not None and levels and group not in levels:
         raise ValueError(f"unknown level {group!r}; the protocol's levels are {', '.join(levels)}")
     if levels and group is None:
@@ -163,13 +207,26 @@ def assign(conditions: Sequence[str], tasks: Sequence[str], sessions: Sequence[S
     if group is not None:
         sessions = [s for s in sessions if s.group == group]
         conditions = tuple((level_conditions or {}).get(group) or conditions)
-    tasks = tuple(tasks)[:len(conditions)]
     orders = order_set(conditions, method, seed)
-    completed = [s.order for s in sessions if s.completed and s.order]
-    started = [s.order for s in sessions if not s.completed and s.order]
-    i, counts = choose_order(orders, completed, started)
-    return Assignment(orders[i], i, tasks, resolve_method(len(conditions), method), seed, tuple(counts),
-                      group)
+    used = resolve_method(len(conditions), method)
+    if task_assignment == "by_position":
+        tasks = tuple(tasks)[:len(conditions)]
+        completed = [s.order for s in sessions if s.completed and s.order]
+        started = [s.order for s in sessions if not s.completed and s.order]
+        i, counts = choose_order(orders, completed, started)
+        return Assignment(orders[i], i, tasks, used, seed, tuple(counts), group)
+    torders = order_set(tuple(tasks), method, seed)
+    pairs = order_pairs(len(orders), len(torders))
+    units = [orders[ci] + ("|",) + torders[ti] for ci, ti in pairs]
+
+    def unit(s: SessionSummary) -> tuple:
+        return tuple(s.order) + ("|",) + tuple(s.task_order or ())
+
+    k, counts = choose_order(units, [unit(s) for s in sessions if s.completed and s.order],
+                             [unit(s) for s in sessions if not s.completed and s.order])
+    ci, ti = pairs[k]
+    return Assignment(orders[ci], ci, run_tasks(orders[ci], torders[ti], task_assignment), used, seed,
+                      tuple(counts), group, task_assignment, torders[ti], ti)
 
 
 def protocol_assign(protocol, sessions: Sequence[SessionSummary] = (), group: str | None = None) -> Assignment:
@@ -179,4 +236,4 @@ def protocol_assign(protocol, sessions: Sequence[SessionSummary] = (), group: st
     levels = bt.level_ids if bt else ()
     lc = {lv.id: lv.conditions for lv in bt.levels if lv.conditions} if bt else None
     return assign(protocol.condition_ids, protocol.tasks, sessions, protocol.counterbalance_method,
-                  protocol.counterbalance_seed, levels, lc, group)
+                  protocol.counterbalance_seed, levels, lc, group, protocol.task_assignment)

@@ -36,6 +36,13 @@ MODES = ("kinesthetic", "gui", "kgui")
 #: The study's tasks (ckf.tasks builds their scenes); used when ckf.tasks is not importable.
 KNOWN_TASKS = ("practice", "platter", "pour", "box")
 COUNTERBALANCE_METHODS = ("auto", "full", "latin")
+#: How tasks meet conditions (`[tasks] assignment`, issue 23): "by_position" (position i teaches
+#: tasks.order[i], the paper's design), "crossed" (every condition teaches every task, the task
+#: order counterbalanced) or "latin" (one task per condition, counterbalanced apart from the
+#: condition order).
+TASK_ASSIGNMENTS = ("by_position", "crossed", "latin")
+#: When a condition's practice comes (`[practice] before`): before its first teaching run, or before each.
+PRACTICE_BEFORE = ("condition", "each_run")
 DEFAULT_PROTOCOL = Path(__file__).resolve().parent.parent / "protocols" / "kurenkov2015.toml"
 #: Live feedback a condition can show while teaching (issue 13): none, or the training-scene robustness.
 FEEDBACK = ("none", "robustness")
@@ -150,6 +157,13 @@ class Protocol:
     own_instruments: dict = dataclasses.field(default_factory=dict)
     #: [surveys.wording]: the built-in questions' words the protocol gives (difficulty, preference, comments)
     wording: dict = dataclasses.field(default_factory=dict)
+    task_assignment: str = "by_position"   # one of TASK_ASSIGNMENTS
+    practice_before: str = "condition"     # one of PRACTICE_BEFORE
+
+    @property
+    def task_crossed(self) -> bool:
+        """Whether task is a factor apart from position (crossed or latin): the analysis models it."""
+        return self.task_assignment != "by_position"
 
     @property
     def condition_ids(self) -> tuple[str, ...]:
@@ -408,7 +422,8 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
                                    (c.typed(cd, p, "instructions", (str,), "") or "").strip(), feedback, learn_method))
     out["conditions"] = tuple(cond_objs)
 
-    tasks = c.table(top.get("tasks", {}), ("tasks",), {"order": True, "descriptions": False})
+    tasks = c.table(top.get("tasks", {}), ("tasks",), {"order": True, "descriptions": False,
+                                                         "assignment": False})
     order = c.typed(tasks, ("tasks",), "order", (list,), [], "a list of task names")
     known = known_tasks()
     for j, t in enumerate(order):
@@ -416,15 +431,31 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
             c.err(("tasks", "order"), f"item {j + 1}: unknown task {t!r}. Fix: use known tasks: {', '.join(known)}")
     if len(set(map(str, order))) != len(order):
         c.err(("tasks", "order"), "a task appears twice. Fix: each position teaches its own task; list each once")
+    assignment = c.typed(tasks, ("tasks",), "assignment", (str,), "by_position", "text in quotes")
+    if assignment not in TASK_ASSIGNMENTS:
+        c.err(("tasks", "assignment"), f"unknown assignment {assignment!r}. Fix: use one of "
+                                       f"{', '.join(map(repr, TASK_ASSIGNMENTS))} (by_position: position i teaches "
+                                       "tasks.order[i]; crossed: every condition teaches every task; latin: tasks "
+                                       "counterbalanced across conditions)")
+        assignment = "by_position"
     per = _per_participant(top.get("between"), len(conds))
-    if conds and order and len(order) != per:
+    if assignment == "crossed":
+        if order and len(order) < 2:
+            c.err(("tasks", "order"), "crossed assignment with one task crosses nothing (every condition would "
+                                      "teach the same task once). Fix: list two or more tasks, or write "
+                                      "assignment = \"by_position\"")
+    elif conds and order and len(order) != per:
+        how = ("each participant teaches one task per condition" if assignment == "by_position" else
+               "latin assignment gives each participant one task per condition, the tasks counterbalanced")
+        cross = " (or assignment = \"crossed\": every condition teaches every task)"
         if per == len(conds):
-            c.err(("tasks", "order"), f"{len(order)} tasks for {len(conds)} conditions: each participant "
-                                      "teaches one task per condition. Fix: give as many tasks as conditions")
+            c.err(("tasks", "order"), f"{len(order)} tasks for {len(conds)} conditions: {how}. Fix: give as many "
+                                      f"tasks as conditions{cross}")
         else:
             c.err(("tasks", "order"), f"{len(order)} tasks, but a participant gets up to {per} condition(s) "
-                                      "([[between.levels]] conditions) and teaches one task per condition. "
-                                      f"Fix: give {per} task(s)")
+                                      f"([[between.levels]] conditions) and {how}. "
+                                      f"Fix: give {per} task(s){cross}")
+    out["task_assignment"] = assignment
     descs = c.typed(tasks, ("tasks",), "descriptions", (dict,), {}, "a table of task = text")
     for k, v in descs.items():
         if not isinstance(v, str):
@@ -444,10 +475,20 @@ def _validate(data: dict, lines: dict[tuple, int]) -> tuple[list[Issue], dict]:
     if method == "full" and len(cond_objs) > MAX_FULL_ORDERS_CONDITIONS:
         c.err(("counterbalance", "method"), f"\"full\" counterbalancing of {len(cond_objs)} conditions needs "
                                             f"{len(cond_objs)}! orders. Fix: method = \"latin\" (or \"auto\")")
+    if method == "full" and out["task_assignment"] != "by_position" and len(order) > MAX_FULL_ORDERS_CONDITIONS:
+        c.err(("counterbalance", "method"), f"\"full\" counterbalancing of {len(order)} tasks (tasks.assignment = "
+                                            f"\"{out['task_assignment']}\") needs {len(order)}! task orders. Fix: "
+                                            "method = \"latin\" (or \"auto\")")
     out["counterbalance_method"], out["counterbalance_seed"] = method, seed
 
     pr = c.table(top.get("practice", {}), ("practice",), {"task": True, "description": False, "timed": False,
-                                                         "instructions": True})
+                                                         "instructions": True, "before": False})
+    before = c.typed(pr, ("practice",), "before", (str,), "condition", "text in quotes")
+    if before not in PRACTICE_BEFORE:
+        c.err(("practice", "before"), f"unknown value {before!r}. Fix: use \"condition\" (practice before a "
+                                      "condition's first teaching run) or \"each_run\" (before every run)")
+        before = "condition"
+    out["practice_before"] = before
     ptask = c.typed(pr, ("practice",), "task", (str,), "")
     if "task" in pr and ptask not in known:
         c.err(("practice", "task"), f"unknown task {ptask!r}. Fix: use a known task: {', '.join(known)}")

@@ -174,9 +174,8 @@ class SessionHistory:
                 self.protocol_error = str(e)
             except Exception as e:  # a protocol the validator chokes on must not stop the reading
                 self.protocol_error = f"{type(e).__name__}: {e}"
-        if self.assignment is not None:
-            for i, cid in enumerate(self.assignment.order):
-                task = self.assignment.tasks[i] if i < len(self.assignment.tasks) else None
+        if self.assignment is not None:  # one entry per teaching run (crossed: several per condition)
+            for i, (cid, task) in enumerate(self.assignment.runs):
                 self._condition(i + 1, cid, task)
 
     def _condition(self, position: int | None, cid: str | None, task: str | None = None) -> ConditionHistory | None:

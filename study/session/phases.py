@@ -20,7 +20,7 @@ from typing import Any, Callable, Sequence
 
 from ckf.skill import CKeyframe, Skill
 from study import survey
-from study.counterbalance import Assignment, protocol_assign, scan_sessions
+from study.counterbalance import Assignment, protocol_assign, run_tasks, scan_sessions
 from study.ids import validate_participant_id
 from study.log import SegmentLocked, SessionWriter, export_skill
 from study.protocol import Protocol, load_protocol
@@ -151,10 +151,14 @@ class Runner:
             allowed = p.conditions_for(group)
             if sorted(order) != sorted(allowed):
                 raise ValueError(f"order {order} is not a permutation of {allowed}")
-            self.assignment = Assignment(order, -1, p.tasks[:len(order)], "fixed", 0, (), group)
+            if p.task_crossed:  # a fixed condition order teaches the tasks in the protocol's order
+                self.assignment = Assignment(order, -1, run_tasks(order, p.tasks, p.task_assignment), "fixed", 0,
+                                             (), group, p.task_assignment, p.tasks, -1)
+            else:
+                self.assignment = Assignment(order, -1, p.tasks[:len(order)], "fixed", 0, (), group)
         else:
             self.assignment = protocol_assign(p, sessions, level)
-        self.steps = build_steps(p, self.assignment.order)
+        self.steps = build_steps(p, self.assignment)
         self.timer = TeachingTimer(p.teaching_limit_s, p.warning_s, p.tick_s)
         self._t_offset, self._clock0 = 0.0, self._clock()
         self.simulated = simulated

@@ -66,7 +66,7 @@ def read_resume_point(folder: Path, participant: str) -> ResumePoint:
                               "the session cannot be resumed with it. Fix: keep the folder as it is (its data "
                               "is intact) and start the participant under a new id.")
     protocol, assignment = h.protocol, h.assignment
-    steps = build_steps(protocol, assignment.order)
+    steps = build_steps(protocol, assignment)
     exited = h.exited
     index = next(i for i, s in enumerate(steps) if (s.phase, s.position) not in exited)
     simulated = h.simulated if isinstance(h.simulated, dict) else None

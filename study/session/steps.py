@@ -1,8 +1,13 @@
 """The session's steps: introduction, the survey before the first condition (when the protocol has
 one), then practice, teaching and survey per condition, then the final survey and the end.
 
-A participant's steps follow from the protocol and the counterbalanced condition order; the
-task at position i is the protocol's `tasks.order[i]`.
+A participant's steps follow from the protocol and the counterbalanced assignment: one teaching
+run per (condition, task) of `Assignment.runs` (by_position: the task at position i is the
+protocol's `tasks.order[i]`; crossed: every task in each condition; latin: the participant's
+task order). A step's `position` is its teaching run's place in the session (1, 2, ...; for
+by_position the condition's position, as before). A condition's practice comes before its first
+run (`[practice] before = "condition"`) or before each (`"each_run"`); the after-condition survey
+follows every teaching run, so each (condition, task) is rated on its own.
 """
 
 from __future__ import annotations
@@ -11,6 +16,7 @@ import dataclasses
 from typing import Sequence
 
 from study import survey
+from study.counterbalance import Assignment
 from study.protocol import Protocol
 
 PHASES = ("introduction", "before_survey", "practice", "teaching", "survey", "final_survey", "done")
@@ -31,12 +37,19 @@ class Step:
     conditions: tuple[str, ...] = ()
 
 
-def build_steps(protocol: Protocol, order: Sequence[str]) -> list[Step]:
+def build_steps(protocol: Protocol, order: "Sequence[str] | Assignment") -> list[Step]:
+    """The steps of a session; `order` is an Assignment (its runs), or a condition order (by_position)."""
+    if isinstance(order, Assignment):
+        runs, order = order.runs, order.order
+    else:
+        runs = tuple((cid, protocol.tasks[i]) for i, cid in enumerate(order))
     steps = [Step("introduction")] + ([Step("before_survey")] if protocol.surveys_before else [])
-    for i, cid in enumerate(order):
-        task = protocol.tasks[i]
-        steps += [Step("practice", i + 1, cid, protocol.practice_task), Step("teaching", i + 1, cid, task),
-                  Step("survey", i + 1, cid, task)]
+    previous = None
+    for i, (cid, task) in enumerate(runs):
+        if cid != previous or protocol.practice_before == "each_run":
+            steps.append(Step("practice", i + 1, cid, protocol.practice_task))
+        previous = cid
+        steps += [Step("teaching", i + 1, cid, task), Step("survey", i + 1, cid, task)]
     return steps + [Step("final_survey", conditions=tuple(order)), Step("done")]
 
 
