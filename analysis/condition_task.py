@@ -12,8 +12,9 @@ Two views of it are analysed:
 - `tests(runs, measure, design)`: the condition x task model on the runs themselves: a two-way
   repeated-measures ANOVA (pingouin.rm_anova, within = condition and task, on participants with
   every cell; Greenhouse-Geisser corrected p where sphericity can fail), and a linear mixed model
-  `y ~ C(condition) * C(task) + (1 | participant)` (statsmodels MixedLM, REML) with a Wald test of
-  each term, which also uses participants missing a cell. Each term is one `TestResult` named
+  `y ~ C(condition, Sum) * C(task, Sum) + (1 | participant)` (statsmodels MixedLM, REML; sum-to-zero
+  coding, so each Wald test is a main effect or the interaction, not a simple effect at a
+  reference level), which also uses participants missing a cell. Each term is one `TestResult` named
   "<measure>: condition × task ...".
 """
 
@@ -32,7 +33,8 @@ SUMMED = ("env_successes", "env_total", "pre_edit_env_successes", "pre_edit_env_
           "env_task_successes", "pre_edit_env_task_successes", "n_demonstrations", "n_keyframes",
           "n_gui_edits")
 #: the terms the two models test, by pingouin's and by statsmodels' name
-TERMS = (("condition", "C(condition)"), ("task", "C(task)"), ("condition × task", "C(condition):C(task)"))
+TERMS = (("condition", "C(condition, Sum)"), ("task", "C(task, Sum)"),
+         ("condition × task", "C(condition, Sum):C(task, Sum)"))
 
 
 def crossed(design: Any) -> bool:
@@ -118,8 +120,7 @@ def _rm_anova(d: pd.DataFrame, measure: str, design: Any) -> list[TestResult]:
         eps = row.get("eps")
         corrected = p_gg is not None and not pd.isna(p_gg) and eps is not None and not pd.isna(eps) and eps < 1 - 1e-9
         p = float(p_gg) if corrected else float(row["p_unc"])
-        note = (f"Greenhouse-Geisser corrected (ε = {float(eps):.3f}); uncorrected p = {float(row['p_unc']):.4g}"
-                if corrected else "")
+        note = f"uncorrected p = {float(row['p_unc']):.4g}" if corrected else ""
         if len(full) < d["participant"].nunique():
             note = "; ".join(x for x in (note, f"{d['participant'].nunique() - len(full)} participant(s) "
                                                "missing a cell left out (the mixed model uses them)") if x)
@@ -142,8 +143,9 @@ def _mixed(d: pd.DataFrame, measure: str, design: Any) -> list[TestResult]:
     ids = [c for c in design.ids if c in set(d["condition"])]
     tasks = [t for t in design.tasks if t in set(d["task"])] + sorted(set(d["task"]) - set(design.tasks))
     name = f"{measure}: condition × task mixed model (participant random intercept)"
-    formula = "y ~ C(condition) * C(task)"
-    base = {"formula": formula + " + (1 | participant)", "reference": {"condition": ids[:1], "task": tasks[:1]},
+    formula = "y ~ C(condition, Sum) * C(task, Sum)"   # sum-to-zero coding: main effects, not simple ones
+    base = {"formula": formula + " + (1 | participant)", "coding": "sum-to-zero (each term's Wald test is "
+            "its main effect or interaction, as in the ANOVA)",
             "participants": int(d["participant"].nunique()), "observations": int(len(d))}
 
     def none(why: str) -> list[TestResult]:

@@ -63,6 +63,22 @@ def _protocol_conditions(protocol) -> list[dict]:
             for c in protocol.conditions]
 
 
+def _start_says_no_feedback(folder: Path) -> bool:
+    """Whether the session's start record (read alone, O(1) records) carries a protocol without a
+    feedback condition; False when it cannot say (no start, unreadable): the full read decides."""
+    from study.log import SessionHistory
+
+    try:
+        start = SessionHistory.read_ends(folder).start
+    except Exception:  # noqa: BLE001 - the full read below reports it
+        return False
+    proto = getattr(start, "protocol", None)
+    conds = proto.get("conditions") if isinstance(proto, dict) else None
+    if not isinstance(conds, list):
+        return False
+    return not any(isinstance(c, dict) and c.get("feedback") == "robustness" for c in conds)
+
+
 def feedback_analysis(path: str | Path, cache_dir: str | Path | None = None, *, table: pd.DataFrame | None = None,
                       n_jobs: int = 1, progress: bool = False, seed: int = 0,
                       evaluate: bool = True) -> FeedbackAnalysis | None:
@@ -81,6 +97,8 @@ def feedback_analysis(path: str | Path, cache_dir: str | Path | None = None, *, 
     timeline, volumes, finals, problems = [], [], [], []
     final_skills: dict[tuple[str, str], dict] = {}
     for folder in folders:
+        if _start_says_no_feedback(folder):
+            continue       # read in full only the sessions whose protocol has a feedback condition
         try:
             h = SessionHistory.read(folder)
         except Exception as e:  # one unreadable log must not lose the others (the report lists it)

@@ -270,6 +270,23 @@ def rank_biserial(d: np.ndarray) -> np.ndarray:
         return np.where(wp + wm > 0, (wp - wm) / (wp + wm), np.nan)
 
 
+def signed_rank_permutation_p(nz: np.ndarray) -> float:
+    """The two-sided p of the signed-rank sum W+ over all 2^n sign flips: what scipy.stats.wilcoxon
+    computes for tied differences with n <= 13 (its permutation test, the same comparisons with its
+    tolerance), but in one vectorised pass instead of 2^n calls (seconds per test at n = 13).
+    Midranks are multiples of 1/2, so every sum is exact and the p is bit for bit scipy's."""
+    nz = np.asarray(nz, float)
+    n = len(nz)
+    r = sps.rankdata(np.abs(nz))
+    flips = ((np.arange(2 ** n)[:, None] >> np.arange(n)) & 1).astype(bool)
+    null = np.where(flips, r, 0.0).sum(axis=1)
+    obs = float(np.where(nz > 0, r, 0.0).sum())
+    gamma = abs(np.finfo(float).eps * 100 * obs)
+    less = np.count_nonzero(null <= obs + gamma) / float(2 ** n)
+    greater = np.count_nonzero(null >= obs - gamma) / float(2 ** n)
+    return float(np.clip(min(less, greater) * 2, 0.0, 1.0))
+
+
 def wilcoxon(x: Sequence[float], y: Sequence[float], name: str, measure: str = "", seed: int = 0,
              details: dict | None = None) -> TestResult:
     x, y = np.asarray(x, float), np.asarray(y, float)
@@ -284,12 +301,14 @@ def wilcoxon(x: Sequence[float], y: Sequence[float], name: str, measure: str = "
         res.note = (f"needs at least 2 pairs with a difference; has {len(d)} pairs, {len(nz)} "
                     "non-zero")
         return res
-    r = sps.wilcoxon(nz)
-    res.statistic, res.p_value = float(r.statistic), float(r.pvalue)
     ties = len(np.unique(np.abs(nz))) < len(nz)
     # scipy's method="auto": without ties the exact null up to n = 50; with ties the exact
     # permutation distribution of the signed midranks up to n = 13; else the normal approximation
     permuted = ties and len(nz) <= 13
+    r = sps.wilcoxon(nz, method="asymptotic") if permuted else sps.wilcoxon(nz)
+    res.statistic, res.p_value = float(r.statistic), float(r.pvalue)
+    if permuted:   # the same p as scipy's permutation test, from every sign flip at once
+        res.p_value = signed_rank_permutation_p(nz)
     res.details["method"] = ("exact permutation (midranks)" if permuted else
                              "exact" if not ties and len(nz) <= 50 else "normal approximation")
     res.effect_size = float(rank_biserial(nz)) + 0.0

@@ -16,7 +16,7 @@ import dataclasses
 import math
 from typing import Sequence
 
-from study.counterbalance import SessionSummary, order_set, protocol_assign, resolve_method
+from study.counterbalance import SessionSummary, order_set, protocol_assign, resolve_method, run_tasks
 
 
 @dataclasses.dataclass(frozen=True)
@@ -27,15 +27,37 @@ class Slot:
     order: tuple[str, ...]
     tasks: tuple[str, ...]
     order_index: int | None = None
+    task_order: tuple[str, ...] = ()   # crossed / latin task assignment
 
     def row(self, protocol) -> dict:
+        """The CSV row; a crossed or latin protocol adds task_order and runs (condition:task, in order)."""
         bt = protocol.between
-        return {"participant": self.participant, "status": self.status,
-                **({bt.factor: self.level or "",
-                    f"{bt.factor}_name": bt.level(self.level).name if self.level in bt.level_ids else ""}
-                   if bt else {}),
-                "order": "-".join(self.order), "tasks": "-".join(self.tasks),
-                "order_index": "" if self.order_index is None else self.order_index}
+        row = {"participant": self.participant, "status": self.status,
+               **({bt.factor: self.level or "",
+                   f"{bt.factor}_name": bt.level(self.level).name if self.level in bt.level_ids else ""}
+                  if bt else {}),
+               "order": "-".join(self.order), "tasks": "-".join(self.tasks),
+               "order_index": "" if self.order_index is None else self.order_index}
+        if protocol.task_crossed:
+            runs = (zip([c for c in self.order for _ in self.task_order], self.tasks)
+                    if protocol.task_assignment == "crossed" else zip(self.order, self.tasks))
+            row.update(task_order="-".join(self.task_order), runs=" ".join(f"{c}:{t}" for c, t in runs))
+        return row
+
+
+def _slot(pid: str, status: str, a) -> Slot:
+    return Slot(pid, status, a.group, a.order, a.tasks, a.order_index, tuple(a.task_order))
+
+
+def _done(pid: str, a) -> SessionSummary:
+    return SessionSummary(pid, a.order, True, a.group, tuple(a.task_order) or None)
+
+
+def _session_tasks(protocol, s: SessionSummary) -> tuple[str, ...]:
+    order = tuple(s.order or ())
+    if protocol.task_crossed and s.task_order:
+        return run_tasks(order, s.task_order, protocol.task_assignment)
+    return tuple(protocol.tasks[:len(order)])
 
 
 def _ids(n: int, prefix: str, taken: set[str], start: int = 1) -> list[str]:
@@ -52,7 +74,7 @@ def _ids(n: int, prefix: str, taken: set[str], start: int = 1) -> list[str]:
 def schedule(protocol, n: int, sessions: Sequence[SessionSummary] = (), prefix: str = "P") -> list[Slot]:
     """The sessions already run, then the next n participants' assignments (see module docstring)."""
     out = [Slot(s.participant, "completed" if s.completed else "started", s.group, tuple(s.order or ()),
-                tuple(protocol.tasks[:len(s.order or ())])) for s in sessions]
+                _session_tasks(protocol, s), None, tuple(s.task_order or ())) for s in sessions]
     taken = {s.participant for s in sessions}
     bt = protocol.between
     known = list(sessions)
@@ -63,22 +85,31 @@ def schedule(protocol, n: int, sessions: Sequence[SessionSummary] = (), prefix: 
             for _ in range(n):
                 a = protocol_assign(protocol, level_known, group=lv)
                 pid = next(ids)
-                out.append(Slot(pid, "next", a.group, a.order, a.tasks, a.order_index))
-                level_known.append(SessionSummary(pid, a.order, True, a.group))
+                out.append(_slot(pid, "next", a))
+                level_known.append(_done(pid, a))
         return out
     for pid in _ids(n, prefix, taken):
         a = protocol_assign(protocol, known)
-        out.append(Slot(pid, "next", a.group, a.order, a.tasks, a.order_index))
-        known.append(SessionSummary(pid, a.order, True, a.group))
+        out.append(_slot(pid, "next", a))
+        known.append(_done(pid, a))
     return out
 
 
+def task_orders(protocol) -> int:
+    """How many task orders a crossed or latin protocol counterbalances (1 for by_position)."""
+    if not protocol.task_crossed:
+        return 1
+    return len(order_set(protocol.tasks, protocol.counterbalance_method, protocol.counterbalance_seed))
+
+
 def orders_per_level(protocol) -> dict[str | None, int]:
-    """How many distinct orders each level (None: the whole study) cycles through."""
+    """How many distinct orders each level (None: the whole study) cycles through (crossed, latin:
+    pairs of a condition order and a task order, study.counterbalance.order_pairs)."""
     bt = protocol.between
     levels = bt.level_ids if bt else (None,)
-    return {lv: len(order_set(protocol.conditions_for(lv), protocol.counterbalance_method,
-                              protocol.counterbalance_seed)) for lv in levels}
+    m = task_orders(protocol)
+    return {lv: m * len(order_set(protocol.conditions_for(lv), protocol.counterbalance_method,
+                                  protocol.counterbalance_seed)) for lv in levels}
 
 
 def balanced_ns(protocol, up_to: int = 200) -> list[int]:
@@ -107,6 +138,13 @@ def balance(protocol, n: int) -> str | None:
         what = (f"{m} condition orders ({resolve_method(len(protocol.conditions), protocol.counterbalance_method)} "
                 f"counterbalancing of "
                 f"{len(protocol.conditions)} conditions)")
+        if protocol.task_crossed:
+            t = task_orders(protocol)
+            what = (f"{m} pairs of {m // t} condition orders and {t} task orders ("
+                    f"{resolve_method(len(protocol.conditions), protocol.counterbalance_method)} counterbalancing "
+                    f"of {len(protocol.conditions)} conditions, "
+                    f"{resolve_method(len(protocol.tasks), protocol.counterbalance_method)} of "
+                    f"{len(protocol.tasks)} tasks, tasks.assignment = \"{protocol.task_assignment}\")")
         uneven = f"{n} participants use {n % m} of them once more than the others"
     else:
         what = (f"{len(per)} {bt.factor} levels with "

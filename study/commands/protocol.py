@@ -34,11 +34,15 @@ def run(args: argparse.Namespace) -> int:
     conds = ", ".join(f"{c.id} ({c.mode}{', feedback ' + c.feedback if c.feedback != 'none' else ''})"
                       for c in proto.conditions)
     print(f"{args.file}: OK: study '{proto.name}', conditions {conds}, "
-          f"tasks {', '.join(proto.tasks)}, practice '{proto.practice_task}', "
-          f"{time_phrase(proto.teaching_limit_s)} per condition (warning after {time_phrase(proto.warning_s)}), "
+          f"tasks {', '.join(proto.tasks)}"
+          + (f" ({proto.task_assignment})" if proto.task_crossed else "")
+          + f", practice '{proto.practice_task}', "
+          f"{time_phrase(proto.teaching_limit_s)} per {'teaching run' if proto.task_crossed else 'condition'} "
+          f"(warning after {time_phrase(proto.warning_s)}), "
           + (f"surveys: before the first condition {', '.join(proto.surveys_before)}; " if proto.surveys_before else
              "surveys: ")
-          + f"after each condition {', '.join(proto.surveys_after_condition) or 'none'}; "
+          + f"after each {'teaching run' if proto.task_crossed else 'condition'} "
+          f"{', '.join(proto.surveys_after_condition) or 'none'}; "
           f"final {', '.join(proto.surveys_final) or 'none'}")
     for inst in proto.own_instruments.values():  # the protocol's own questionnaires, item by item
         kinds = ", ".join(f"{q.id} ({q.kind}{' 1-%d' % q.high if q.kind == 'likert' else ''}"
@@ -69,8 +73,22 @@ def design_lines(proto) -> list[str]:
                            f"{per[lv.id]} order(s)" for lv in bt.levels)
         how = "recorded by the experimenter (study session --level)" if bt.measured else "assigned, balanced"
         out.append(f"between-subjects factor '{bt.factor}' ({how}): {levels}")
+    elif proto.task_crossed:
+        from study.schedule import task_orders
+        t = task_orders(proto)
+        out.append(f"condition orders: {per[None] // t} ({proto.counterbalance_method})")
     else:
         out.append(f"condition orders: {per[None]} ({proto.counterbalance_method})")
+    if proto.task_crossed:
+        from study.schedule import task_orders
+        how = ("every condition teaches every task, in the participant's task order" if
+               proto.task_assignment == "crossed" else "one task per condition, position i teaching the "
+               "participant's task order's i-th task")
+        runs = len(proto.tasks) * proto.conditions_per_participant if proto.task_assignment == "crossed" else \
+            proto.conditions_per_participant
+        out.append(f"tasks ({proto.task_assignment}): {how}; {task_orders(proto)} task order(s), balanced "
+                   f"together with the condition orders; up to {runs} teaching runs per participant; practice "
+                   f"before {'each run' if proto.practice_before == 'each_run' else 'each condition'}")
     plan = Design.from_protocol(proto).plan_or_default()
     tests = ", ".join(f"{p.measure} {p.test}" + (f" (alpha {p.alpha:g})" if p.alpha != plan.alpha else "")
                       for p in plan.primary)
