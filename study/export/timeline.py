@@ -313,7 +313,11 @@ def read_timeline(path: str | Path) -> SessionTimeline:
     epoch = _epoch(h)
     assignment = start.assignment if start is not None and isinstance(start.assignment, dict) else {}
     order, tasks = list(assignment.get("order") or []), list(assignment.get("tasks") or [])
-    cond_task: dict[str, tuple[int | None, str]] = {c: (i + 1, t) for i, (c, t) in enumerate(zip(order, tasks))}
+    cond_task: dict[str, tuple[int | None, str]] = {}
+    # each condition's first teaching run (crossed tasks: several runs per condition, `runs`)
+    for i, run in enumerate(assignment.get("runs") or list(zip(order, tasks))):
+        if isinstance(run, (list, tuple)) and len(run) == 2:
+            cond_task.setdefault(run[0], (i + 1, run[1]))
     participant = (start.participant if start is not None and start.participant else
                    (path.name if path.is_dir() else path.stem))
     tl = SessionTimeline(str(path), str(participant), simulated, [])

@@ -328,8 +328,10 @@ class _Converter:
         if ev == "start":
             a = m.assignment or {}
             order, tasks = a.get("order") or [], a.get("tasks") or []
-            for i, (c, t) in enumerate(zip(order, tasks)):
-                self.cond_task.setdefault(c, (i + 1, t))
+            # each condition's first teaching run (crossed tasks: several runs per condition, `runs`)
+            for i, run in enumerate(a.get("runs") or list(zip(order, tasks))):
+                if isinstance(run, (list, tuple)) and len(run) == 2:
+                    self.cond_task.setdefault(run[0], (i + 1, run[1]))
             sim = " (simulated)" if m.simulated else ""
             self.text_row("events/session", f"session start: participant {m.participant}{sim}, "
                                             f"order {'-'.join(order)}, tasks {', '.join(tasks)}")
