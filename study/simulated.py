@@ -55,7 +55,8 @@ keyframe but does not do the task is a failed preview, and the keyframe it names
 Survey answers come from what the teacher went through, never from the paper's results: each
 action costs effort (`ACTION_EFFORT`; moving boxes in 3D costs more, and more so for a less
 skilled teacher), difficulty grows with the effort, failed previews and time pressure of that
-condition, and the preferred mode is the least difficult one, weighed against having seen the
+teaching run (with crossed tasks a condition has several, each rated on its own), and the
+preferred mode is the least difficult one over its runs together, weighed against having seen the
 skill work in a preview. A resumed simulated participant remembers only the conditions it
 taught after the resume.
 """
@@ -239,7 +240,9 @@ class Teacher:
         self.preview, self.wall_delay = preview, wall_delay
         self.warned = False
         self.effort = 0.0  # effort spent in the current teaching phase (see _spend)
-        self.experience: dict[str, dict] = {}  # per condition id: effort, previews, failures, time pressure
+        #: per teaching run (condition id, position): effort, previews, failures, time pressure. A run's
+        #: survey reads its run; the preference a condition's runs together (crossed tasks: several)
+        self.experience: dict[tuple, dict] = {}
         self.q: np.ndarray | None = None  # the arm's joint angles while guiding it
         # the other way of holding the hand (issue 27) draws on its own stream
         self.ways_rng = np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])
@@ -281,9 +284,22 @@ class Teacher:
             cost *= 1.5 - self.p.skill
         self.effort += cost
 
-    def _experience(self, condition: str) -> dict:
-        return self.experience.setdefault(condition, {"effort": 0.0, "previews": 0, "failed_previews": 0,
-                                                 "warned": False, "minutes": 0.0})
+    def _experience(self, run: tuple) -> dict:
+        """The experience of one teaching run, (condition id, position)."""
+        return self.experience.setdefault(run, {"effort": 0.0, "previews": 0, "failed_previews": 0,
+                                                "warned": False, "minutes": 0.0})
+
+    def _of(self, what) -> dict | None:
+        """A run's experience (a (condition, position) key), or a condition's over its runs (an id;
+        None when it had none): one run per condition (by_position) gives that run's numbers."""
+        if isinstance(what, tuple):
+            return self.experience.get(what) or self._experience(what)
+        runs = [e for (c, _), e in self.experience.items() if c == what]
+        if not runs:
+            return None
+        return {"effort": sum((e["effort"] for e in runs), 0.0), "previews": sum(e["previews"] for e in runs),
+                "failed_previews": sum(e["failed_previews"] for e in runs),
+                "warned": any(e["warned"] for e in runs), "minutes": sum((e["minutes"] for e in runs), 0.0)}
 
     def _natural(self, task: str):
         from ckf.tasks import get_task
@@ -347,7 +363,7 @@ class Teacher:
             if mode in ("gui", "kgui"):
                 self._gui(runner, v["task"], budget=1, previews=0)
             return
-        exp = self._experience(v["condition"])
+        exp = self._experience((v["condition"], v["position"]))
         self.effort = 0.0
         t0 = self.clock()
         try:
@@ -524,7 +540,8 @@ class Teacher:
             ex = (result or {}).get("execution")
             done = plan.get("success", True) and (not isinstance(ex, dict) or bool(ex.get("done", True)))
             if runner.phase == "teaching":
-                exp = self._experience(runner.view()["condition"])
+                view = runner.view()
+                exp = self._experience((view["condition"], view["position"]))
                 exp["previews"] += 1
                 exp["failed_previews"] += not done
                 self.effort += 0.0 if done else ACTION_EFFORT["FailedPreview"]
@@ -581,7 +598,7 @@ class Teacher:
         v = runner.view()
         if v.get("feedback") != "robustness" or v["phase"] != "teaching":
             return
-        exp = self._experience(v["condition"])
+        exp = self._experience((v["condition"], v["position"]))
         nks = self._natural(task)
         for _ in range(max(0, self.p.feedback_edits)):
             fb = runner.view().get("feedback_result")
@@ -616,25 +633,26 @@ class Teacher:
 
     # -- surveys ----------------------------------------------------------------------------------
     def _survey(self, runner: R.Runner, v: dict) -> None:
+        run = (v["condition"], v["position"]) if v["condition"] is not None else None
         for q in v["questions"]:
             if q["id"] in v["answers"]:
                 continue
             if q["kind"] == "likert":
                 if q["instrument"] == "difficulty":
-                    val = self._felt_difficulty(v["condition"], q["low"], q["high"])
+                    val = self._felt_difficulty(run, q["low"], q["high"])
                     ans = int(np.clip(round(val + self.rng.normal(0, 0.7)), q["low"], q["high"]))
                 elif q["instrument"] in ("nasa_tlx", "sus"):
-                    ans = self._workload_answer(v["condition"], q)
+                    ans = self._workload_answer(run, q)
                 else:
-                    ans = self._item_answer(q, v["condition"])
+                    ans = self._item_answer(q, run)
             else:
-                ans = self._item_answer(q, v["condition"])
+                ans = self._item_answer(q, run)
             self._wait(runner, 10)
             runner.handle(R.SurveyAnswer(q["id"], ans))
         self._wait(runner, 5)
         runner.handle(R.Next())
 
-    def _item_answer(self, q: dict, condition: str | None):
+    def _item_answer(self, q: dict, condition: tuple | None):
         """An answer to any other item (a protocol's own instruments): a Likert item after a condition
         reads as a positively worded view of it (agree more the easier it felt; a `reverse` item the
         other way), elsewhere anywhere on its scale; a choice any option, a number anywhere within
@@ -657,13 +675,13 @@ class Teacher:
             return int(self.rng.integers(lo_i, hi_i + 1)) if hi_i >= lo_i else float(lo)
         return "It was fine."
 
-    def _workload_answer(self, condition: str, q: dict) -> int:
+    def _workload_answer(self, condition: tuple, q: dict) -> int:
         """A NASA-TLX or SUS item from the same experience as the difficulty rating: workload items
         (and SUS's negatively worded, even items) rise with the felt difficulty, SUS's positive items
         fall with it; TLX "performance" (perfect .. failure) follows the failed previews."""
         felt = self._felt_difficulty(condition, 0, 1)
         if q["id"] == "tlx_performance":
-            e = self._experience(condition)
+            e = self._of(condition)
             felt = min(1.0, 0.2 + 0.25 * e["failed_previews"] + (0.2 if e["warned"] else 0.0))
         if q["id"].startswith("sus_") and int(q["id"][4:]) % 2 == 1:
             felt = 1.0 - felt
@@ -671,9 +689,10 @@ class Teacher:
         steps = round((np.clip(raw, q["low"], q["high"]) - q["low"]) / q["step"])
         return int(q["low"] + steps * q["step"])
 
-    def _felt_difficulty(self, condition: str, low: int, high: int) -> float:
-        """Difficulty felt: saturates with the effort spent, plus failed previews and time pressure."""
-        e = self.experience.get(condition) or self._experience(condition)
+    def _felt_difficulty(self, condition, low: int, high: int) -> float:
+        """Difficulty felt: saturates with the effort spent, plus failed previews and time pressure;
+        of a run ((condition, position)) or of a condition's runs together (its id)."""
+        e = self._of(condition)
         felt = 1.0 - np.exp(-e["effort"] / EFFORT_SCALE) + 0.1 * e["failed_previews"] + (0.15 if e["warned"] else 0.0)
         return low + (high - low) * float(np.clip(felt, 0.0, 1.0))
 
@@ -683,7 +702,7 @@ class Teacher:
         modes = {c.id: c.mode for c in protocol.conditions}
 
         def utility(c: str) -> float:
-            e = self.experience.get(c)
+            e = self._of(c)
             if e is None:
                 return -np.inf
             sure = 0.0

@@ -223,3 +223,23 @@ def test_condition_task_mixed_model_finds_the_condition_effect_not_the_task():
     assert got["condition"].n == 12
     anova = [t for t in tests(runs, "teaching_time_s", _design()) if t.test == "anova_rm2"]
     assert anova[0].n == 10 and "missing a cell" in anova[0].note
+
+
+@pytest.mark.parametrize("d", [
+    [1.0, 1.0, -2.0, 3.0, 3.0, 3.0, -0.5, 4.0, 1.0, -1.0, 2.0, 2.5],
+    [0.5, 0.5, 0.5, -0.5, 1.5, 2.0, 2.0, -2.0, 3.0, 1.0, 1.0, 4.5, 5.0],
+    [-1.0, -1.0, 2.0],
+    [2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0, 2.0],
+])
+def test_signed_rank_permutation_p_is_scipys(d):
+    """Tied differences (cell means of crossed designs have many) take scipy's permutation test;
+    the vectorised pass gives its p bit for bit."""
+    import scipy.stats as sps
+
+    from analysis.within import signed_rank_permutation_p, wilcoxon
+
+    d = np.asarray(d)
+    assert signed_rank_permutation_p(d) == sps.wilcoxon(d).pvalue
+    t = wilcoxon(d, np.zeros_like(d), "x")
+    assert t.p_value == sps.wilcoxon(d).pvalue and t.statistic == sps.wilcoxon(d).statistic
+    assert t.details["method"] == "exact permutation (midranks)"
