@@ -764,10 +764,14 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
                                 r["participant"] or None))
     raw = raw[~bad].copy()
     raw["condition"] = cond[~bad]
-    dup = raw.duplicated(["participant", "condition"], keep="first")
+    # tasks crossed with conditions (the protocol's tasks.assignment): a row per participant,
+    # condition and task (skill); else one per participant and condition
+    by_task = design.task_assignment != "by_position"
+    dup = raw.duplicated(["participant", "condition"] + (["skill"] if by_task else []), keep="first")
     for _, r in raw[dup].iterrows():
         problems.append(Problem("bad_row", f"{name} line {r['_line']}: a second row for this "
-                                "participant and condition; skipped", r["participant"], r["condition"]))
+                                f"participant and condition{' and skill' if by_task else ''}; skipped",
+                                r["participant"], r["condition"]))
     raw = raw[~dup]
     t = pd.DataFrame({"participant": raw["participant"].to_numpy(),
                       "condition": raw["condition"].to_numpy()})
@@ -804,7 +808,8 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
                                     t["participant"].iloc[i], t["condition"].iloc[i]))
         return x.where(~(bad | rng_bad))
 
-    t["position"] = num("position", integer=True, low=1, high=max(design.k, 1))
+    t["position"] = num("position", integer=True, low=1,
+                        high=max(design.k * (max(len(design.tasks), 1) if by_task else 1), 1))
     t["task"] = raw["skill"].str.lower().replace("", None).to_numpy()
     for col, kw in (("teaching_time_s", dict(low=0)),
                     ("difficulty", dict(low=1, high=7)),

@@ -140,7 +140,12 @@ def test_every_shipped_protocol_simulates_end_to_end(tmp_path, capsys, path):
         h = SessionHistory.read(out / pid)
         assert h.done and h.protocol.name == proto.name
         orders.add(h.order)
-        assert [c.task for c in h.conditions] == list(proto.tasks)
+        if proto.task_assignment == "crossed":  # every condition teaches every task (issue 23)
+            assert [c.task for c in h.conditions] == [t for _, t in h.assignment.runs]
+            for cid in proto.condition_ids:
+                assert sorted(c.task for c in h.conditions if c.condition == cid) == sorted(proto.tasks)
+        else:
+            assert [c.task for c in h.conditions] == list(proto.tasks)
         for c in h.conditions:
             assert c.final_skill is not None and c.teaching_time_s <= proto.teaching_limit_s
             assert set(c.survey.instruments) == set(proto.surveys_after_condition)

@@ -243,3 +243,39 @@ def test_signed_rank_permutation_p_is_scipys(d):
     t = wilcoxon(d, np.zeros_like(d), "x")
     assert t.p_value == sps.wilcoxon(d).pvalue and t.statistic == sps.wilcoxon(d).statistic
     assert t.details["method"] == "exact permutation (midranks)"
+
+
+@pytest.mark.slow
+def test_a_crossed_study_reports_condition_by_task_and_its_tidy_csv_stands_alone(tmp_path):
+    """protocols/crossed-3x2.toml, 3 simulated participants, analysed end to end (no robustness:
+    the statistics and the report): rows per run, the condition × task section, no confound
+    sentence, and tidy.csv + design.json re-analysed alone give the same tests."""
+    import json
+
+    from analysis.report import build_report
+    from study.protocol import load_protocol
+
+    proto = load_protocol("protocols/crossed-3x2.toml")
+    sessions = tmp_path / "sessions"
+    for i, pid in enumerate(participant_ids(3)):
+        simulate_participant(pid, i, str(sessions), 1, protocol=proto, preview=False)
+    rep = build_report(sessions, tmp_path / "report", robustness=False, progress=False, figure_formats=("png",))
+    tidy = pd.read_csv(rep.files["tidy.csv"])
+    assert len(tidy) == 18 and not tidy.duplicated(["participant", "condition", "skill"]).any()
+    assert set(map(tuple, tidy[["condition", "skill"]].drop_duplicates().to_numpy())) == \
+        {(c, t) for c in ("K", "G", "KG") for t in ("platter", "pour")}
+    md = rep.files["report.md"].read_text()
+    assert "## Condition × task" in md and "condition × task repeated-measures ANOVA: condition × task" in md
+    assert "confounded" not in md and 'tasks.assignment = "crossed"' in md
+    st = rep.stats
+    assert st["confound"]["task_is_position"] is False and st["condition_task"]["n_runs"] == 18
+    assert st["n_rows"] == 9      # the condition tests: one mean per participant and condition
+    ran = [t for t in st["tests"] if t["test"] == "anova_rm2" and t["measure"] == "teaching_time_s"]
+    assert len(ran) == 3 and all(t["p_value"] is not None for t in ran)
+    again = build_report(rep.files["tidy.csv"], tmp_path / "again", robustness=False, progress=False,
+                         figure_formats=("png",))
+    assert not [p for p in again.problems if p.kind == "bad_row"]
+    p1 = {t["name"]: t["p_value"] for t in st["tests"]}
+    p2 = {t["name"]: t["p_value"] for t in again.stats["tests"]}
+    assert p1 == p2
+    assert json.loads((tmp_path / "report" / "design.json").read_text())["protocol"]["tasks"]["assignment"] == "crossed"
