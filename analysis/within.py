@@ -101,6 +101,8 @@ def friedman_statistic(x: np.ndarray) -> np.ndarray:
 
 
 def friedman(wide: pd.DataFrame, measure: str, seed: int = 0, excluded: Sequence[str] = ()) -> TestResult:
+    """Friedman's test on a (participants x conditions) table: chi-square, p, Kendall's W with a
+    bootstrap CI (`seed`), mean ranks. Not run (the note says why) with < 2 participants or no variation."""
     k = wide.shape[1]
     res = TestResult(name=f"{measure}: Friedman", test="friedman", measure=measure, n=len(wide),
                      effect_size_name="Kendall's W", df=k - 1,
@@ -142,6 +144,8 @@ def partial_eta_squared(x: np.ndarray) -> np.ndarray:
 
 
 def anova_rm(wide: pd.DataFrame, measure: str, seed: int = 0, excluded: Sequence[str] = ()) -> TestResult:
+    """Repeated-measures ANOVA (pingouin) on a (participants x conditions) table: F, p uncorrected and
+    sphericity-corrected, partial eta squared. Not run (the note says why) with < 3 participants."""
     import pingouin as pg
 
     k = wide.shape[1]
@@ -289,6 +293,8 @@ def signed_rank_permutation_p(nz: np.ndarray) -> float:
 
 def wilcoxon(x: Sequence[float], y: Sequence[float], name: str, measure: str = "", seed: int = 0,
              details: dict | None = None) -> TestResult:
+    """Wilcoxon signed-rank test of paired x, y (zero differences dropped): T, p, rank-biserial r with a
+    bootstrap CI (`seed`), the median difference. Not run with < 2 non-zero differences."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     d = x - y
     nz = d[d != 0]
@@ -363,6 +369,8 @@ def dz_ci(t: float, n: int, level: float = 0.95) -> list[float] | None:
 
 def paired_t(x: Sequence[float], y: Sequence[float], name: str, measure: str = "",
              details: dict | None = None) -> TestResult:
+    """Paired t-test of x - y: t, p, the mean difference with its 95 % CI, Cohen's d_z with its CI.
+    Not run with < 2 pairs or differences that do not vary."""
     x, y = np.asarray(x, float), np.asarray(y, float)
     d = x - y
     n = len(d)
@@ -401,6 +409,7 @@ def holm_adjust(p: Sequence[float]) -> np.ndarray:
 
 
 def holm(results: list[TestResult]) -> None:
+    """Set each run result's `p_adjusted` by Holm over the results that ran (in place)."""
     ran = [r for r in results if r.ran]
     if not ran:
         return

@@ -45,16 +45,21 @@ class EnvironmentDataError(CkfError, ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class Environment:
+    """One stored test (or training) environment of a task: its name, the obstacles placed around the
+    task area, and a note on what makes it hard."""
+
     name: str
     task: str
     obstacles: tuple[SceneObject, ...]
     note: str = ""
 
     def to_dict(self) -> dict:
+        """The environment as stored in the task's JSON file (the task is the file's, not repeated)."""
         return {"name": self.name, "note": self.note, "obstacles": [o.to_dict() for o in self.obstacles]}
 
     @classmethod
     def from_dict(cls, d: dict, task: str) -> "Environment":
+        """An Environment of `task` from its stored dict (KeyError if name or obstacles is missing)."""
         return cls(d["name"], task, tuple(SceneObject.from_dict(o) for o in d["obstacles"]), d.get("note", ""))
 
 
@@ -202,6 +207,7 @@ def load_environments(task: str | TaskSpec, directory: str | Path | None = None,
 
 
 def get_environment(task: str, name: str) -> Environment:
+    """The stored test environment `name` of `task`; KeyError if it has none of that name."""
     for e in load_environments(task):
         if e.name == name:
             return e
@@ -224,6 +230,8 @@ def describe(envs: Environment | Iterable[Environment]) -> str:
 
 def save_environments(task: str, envs: list[Environment], seed: int, directory: Path | None = None,
                       force: bool = False, which: str = "test") -> Path:
+    """Write a task's environment set (`which` test or training) with the seed that rolled it;
+    FileExistsError unless `force`: the stored sets are fixed data results are compared on."""
     path = data_path(task, directory, which)
     if path.exists() and not force:
         raise FileExistsError(f"{path} exists; the stored environments are fixed data. "

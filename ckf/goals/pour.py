@@ -33,6 +33,7 @@ _INITIAL: dict[tuple, np.ndarray] = {}
 
 
 def ball_names(n: int = N_BALLS) -> list[str]:
+    """The names of the pour's n balls (ball_00, ball_01, ...): their bodies, geoms and sites."""
     return [f"ball_{i:02d}" for i in range(n)]
 
 
@@ -54,9 +55,12 @@ def _ball_start(cup_pos, r_in: float, bottom: float, n: int) -> list[tuple[float
 
 
 class Pour(HeldCup):
+    """The pour goal: a hollow cup of N_BALLS balls carried to the bowl and tipped; judged on the balls in it."""
+
     hollow = True
 
     def add_physics(self, spec, task: TaskSpec) -> None:
+        """The cup (hollow), the bowl as a floor and a wall ring, and the balls as free bodies in the cup."""
         super().add_physics(spec, task)
         g: PourGoal = self.spec
         bowl = _bowl_object(task, g)
@@ -85,6 +89,7 @@ class Pour(HeldCup):
         self._floor_z = bowl.pos[2] - h + floor_h
 
     def object_sites(self, task: TaskSpec) -> list[str]:
+        """The cup and every ball (their centre sites are what World.poses() reports)."""
         return [self.cup.name] + ball_names()
 
     def initial_state(self, world):
@@ -124,6 +129,8 @@ class Pour(HeldCup):
                 "spilled": int(len(p) - in_bowl.sum() - in_cup.sum()), "balls": int(len(p))}
 
     def judge(self, world, plan, settled: bool):
+        """Done when the plan succeeded, the cup was held without a shared failure (dropped, forced through),
+        at least the goal's fraction of the balls lie in the bowl, and the world is at rest; else why not."""
         from ckf.world import Outcome
 
         g: PourGoal = self.spec

@@ -21,11 +21,14 @@ class RangedOutput:
         self.rows: dict[str, int] = {}
 
     def at(self, t: float, wall: float) -> None:
+        """Set the time of what is logged next (session seconds `t`, wall-clock `wall`); crossing `t_from`
+        starts the range."""
         self.t, self.wall = t, wall
         if not self.started and self.t_from is not None and t >= self.t_from:
             self.start(self.t_from, wall - (t - self.t_from))
 
     def start(self, t: float, wall: float) -> None:
+        """Begin the range at (`t`, `wall`): log the kept latest values there, then go on at the current time."""
         self.started = True
         self._set_time(t, wall)
         for (path, _), arch in self.pending.items():
@@ -35,6 +38,7 @@ class RangedOutput:
 
     @property
     def in_range(self) -> bool:
+        """What is logged now is written (the range has started and `t_to` is not passed)."""
         return self.started and (self.t_to is None or self.t <= self.t_to)
 
     def _set_time(self, t: float, wall: float) -> None:
@@ -47,6 +51,8 @@ class RangedOutput:
         self.rows[kind] = self.rows.get(kind, 0) + 1
 
     def log(self, path: str, arch) -> None:
+        """rec.log(path, arch) at the current time inside the range; before it, keep only the latest
+        value per (entity, archetype); after it, nothing."""
         if self.in_range:
             self._set_time(self.t, self.wall)
             self._log(path, arch)
@@ -56,6 +62,7 @@ class RangedOutput:
             self.pending[key] = arch
 
     def clear(self, path: str) -> None:
+        """Clear `path` and everything under it (in the range), or drop what was kept for it (before)."""
         import rerun as rr
 
         if self.in_range:

@@ -123,12 +123,15 @@ class FeedbackMonitor:
 
     # -- what the runner and the page ask ------------------------------------------------------
     def active(self) -> bool:
+        """Live feedback applies now: not off, the session not done, teaching a condition whose
+        protocol feedback is "robustness"."""
         r = self.runner
         return (self.mode != "off" and not r.done and r.teaching is not None
                 and condition_feedback(r) == "robustness")
 
     @property
     def pending(self) -> bool:
+        """An evaluation is waiting or running."""
         with self._cv:
             return self._slot is not None or self._busy is not None
 
@@ -157,6 +160,7 @@ class FeedbackMonitor:
         return True
 
     def close(self) -> None:
+        """Stop the worker (a waiting request is dropped) and close the practice-scene worker pools."""
         with self._cv:
             self._stopping = True
             self._slot = None
@@ -228,6 +232,8 @@ class FeedbackMonitor:
         self.request(skill, str(n.data.get("reason")))
 
     def request(self, skill: Skill, trigger: str) -> dict:
+        """Evaluate `skill` (why: `trigger`) in the practice scenes: at once in sync mode, else in the
+        worker thread, replacing a request still waiting (logged as superseded). Returns the request."""
         r = self.runner
         self._last_hash = skill.content_hash()
         self.count += 1
@@ -376,6 +382,8 @@ class FeedbackMonitor:
 
     # -- the look-at-a-scene event -------------------------------------------------------------
     def on_look(self, ev: FeedbackLook) -> None:
+        """The participant opened practice scene `ev.environment`: log it and notify the page with
+        the scene to draw; EventRejected outside feedback conditions."""
         r = self.runner
         if not self.active():
             raise EventRejected("there is no practice-scene feedback in this condition")

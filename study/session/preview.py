@@ -80,6 +80,9 @@ def execution_fields(run) -> dict:
 
 
 class Previewer:
+    """Plans (and executes in physics) one preview at a time for the runner: in a thread, synchronously
+    ("sync": tests, simulations) or never ("off"); results come back through the callbacks."""
+
     def __init__(self, mode: str, participant: str, on_result: Callable[[dict, dict], None],
                  on_planned: Callable[[dict, dict], None] | None = None):
         """`on_planned(request, plan_dict)` hears of the plan before it is executed (the page starts
@@ -101,6 +104,8 @@ class Previewer:
             raise EventRejected("a preview is already being planned")
 
     def seed_for(self, request_id: int) -> int:
+        """The planning seed of preview `request_id`: a hash of the participant id and the id, so a
+        resumed session plans its next preview as the uninterrupted one would have."""
         return int(hashlib.sha256(f"{self.participant}:{request_id}".encode()).hexdigest()[:8], 16)
 
     def request(self, skill: Skill, context: dict, seed: int | None) -> dict:
@@ -115,6 +120,7 @@ class Previewer:
         return self.pending
 
     def start(self, skill: Skill, request: dict) -> None:
+        """Plan `request` (already logged): at once in sync mode, else in a background thread."""
         if self.mode == "sync":
             self._run(skill, request)
         else:
@@ -160,9 +166,11 @@ class Previewer:
         return out, None
 
     def finish(self) -> None:
+        """The preview's result was handled: a new preview may be requested."""
         self.pending = None
 
     def wait(self, timeout: float | None = None) -> None:
+        """Wait (up to `timeout` s) for the preview thread to end (tests, scripted front ends)."""
         th = self._thread
         if th is not None:
             th.join(timeout)

@@ -116,6 +116,7 @@ class LiveWorld:
         self.reset(t)
 
     def stop(self) -> None:
+        """The phase ended: no world until the next start; the objects' poses are forgotten."""
         self.physics, self.task, self.t, self._arm = None, None, None, None
         self.poses, self.moving = {}, False
         self.version += 1

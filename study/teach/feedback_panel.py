@@ -53,6 +53,9 @@ def _words(reason) -> str:
 
 
 class FeedbackPanel:
+    """The participant page's live-feedback controls: the practice-scenes folder (score, 'Look at a
+    failing scene', 'Hide the scene') and a notification with the latest score."""
+
     def __init__(self, gui, fe: "Frontend", client=None):
         self.fe = fe
         self.client = client
@@ -71,9 +74,11 @@ class FeedbackPanel:
 
     @staticmethod
     def wanted(v: dict) -> bool:
+        """The view calls for the panel: a robustness-feedback condition, practising or teaching."""
         return v.get("feedback") == "robustness" and v.get("phase") in ("practice", "teaching")
 
     def look(self) -> None:
+        """Show the next failing practice scene (in turn); says so when no scene fails."""
         fb = self.fe.view.get("feedback_result") or {}
         failing = fb.get("failing") or []
         if not failing:
@@ -110,6 +115,7 @@ class FeedbackPanel:
             self.toast.body, self.toast.color, self.toast.loading = body, color, busy
 
     def remove(self) -> None:
+        """Take the score notification off the page."""
         if self.toast is not None:
             try:
                 self.toast.remove()
@@ -118,6 +124,7 @@ class FeedbackPanel:
             self.toast = None
 
     def update(self, v: dict) -> None:
+        """Redraw the folder and the notification from view `v` (hidden when the panel is not wanted)."""
         show = self.wanted(v)
         if self.folder.visible != show:
             self.folder.visible = show

@@ -58,11 +58,15 @@ PHASE_TITLES = {"introduction": "Welcome", "practice": "Practice", "teaching": "
 
 
 def fmt_time(s: float | None) -> str:
+    """Seconds as m:ss (rounded; None and negatives read as 0), e.g. 605 -> '10:05'."""
     s = max(0, int(round(float(s or 0))))
     return f"{s // 60}:{s % 60:02d}"
 
 
 class ParticipantPage:
+    """The controls of the tab in control: instructions, the timer, kinesthetic buttons and hand gizmo,
+    the c-keyframe editor, surveys and live feedback, drawn from the runner's view."""
+
     def __init__(self, client, fe: "Frontend"):
         self.client = client
         self.fe = fe
@@ -207,6 +211,7 @@ class ParticipantPage:
 
     # -- drawing the view ------------------------------------------------------------------------
     def update(self, v: dict) -> None:
+        """Redraw the page from view `v` (only what changed): phase, mode, timer, controls, editor."""
         phase, mode = v["phase"], v.get("mode")
         teaching = phase in ("practice", "teaching") and not v.get("locked")
         editing = teaching and (mode == "gui" or (mode == "kgui" and v.get("editor_open")))
@@ -375,6 +380,7 @@ class ParticipantPage:
         self.editor.step()
 
     def remove(self) -> None:
+        """Take the hand gizmo, the editor, the feedback panel and every control off this tab."""
         self.hand.remove()
         self.editor.remove()
         self.feedback.remove()
@@ -426,9 +432,11 @@ class SpectatorPage:
             "other tab and reload this one.")
 
     def update(self, v: dict) -> None:
+        """Nothing to redraw: a spectator sees only the 3D scene, which the front end draws."""
         pass
 
     def remove(self) -> None:
+        """Take the spectator's note off the tab."""
         try:
             self.client.gui.reset()
         except Exception:

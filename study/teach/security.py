@@ -45,6 +45,7 @@ class ServeError(StudyError, RuntimeError):
 
 
 def is_loopback(host: str) -> bool:
+    """Whether `host` names this machine only: 'localhost' or a loopback IP address (127.x, ::1)."""
     if host == "localhost":
         return True
     try:
@@ -126,10 +127,12 @@ def request_refusal(headers, path: str, served_host: str, port: int, token: str 
 
 
 def query_token(path: str) -> str:
+    """The `token` query parameter of a request path ("" without one)."""
     return (parse_qs(urlsplit(path).query).get("token") or [""])[0]
 
 
 def cookie_name(port: int) -> str:
+    """The name of the cookie that keeps the experimenter's token for the page on `port`."""
     return f"ckf_experimenter_{int(port)}"
 
 
@@ -232,6 +235,7 @@ class FrameRejections:
         self.total = 0
 
     def note(self, why: str) -> None:
+        """Count one rejected frame (`why`): write its line, unless LIMIT lines were written in this window."""
         lines = []
         with self._lock:
             self.total += 1
@@ -311,6 +315,7 @@ _GUARDED_LOOPS: "weakref.WeakSet[asyncio.AbstractEventLoop]" = weakref.WeakSet()
 
 
 def forget_port(port: int) -> None:
+    """Drop the served port's rules and page head (its server was stopped)."""
     _RULES.by_port.pop(int(port), None)
     _PAGE_HEAD.pop(int(port), None)
 
