@@ -161,7 +161,8 @@ def build_report(path: str | Path, out: str | Path | None = None, *, n_jobs: int
     cache = (Path(cache_dir) if cache_dir else default_cache_dir()) if use_cache else None
     if robustness and has_skills:
         run = evaluate_table(table, cache, n_jobs=n_jobs, progress=progress, seed=seed,
-                             evaluator=evaluator, measure=data.design.plan_or_default().task_measure)
+                             evaluator=evaluator, measure=data.design.plan_or_default().task_measure,
+                             goal_params=data.design.plan_or_default().goal_params)
         table, env_rows, n_eval, n_cached = run.table, run.environments, run.evaluated, run.cached
         problems.extend(run.problems)
     elif not robustness and has_skills and table["env_successes"].isna().all():

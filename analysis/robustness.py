@@ -168,10 +168,14 @@ class Cache:
 
     `root=None` is no cache (nothing read or written)."""
 
-    def __init__(self, root: str | Path | None, seed: int = 0, measure: str = "kinematic"):
+    def __init__(self, root: str | Path | None, seed: int = 0, measure: str = "kinematic",
+                 goal_params: dict | None = None):
         self.root, self.seed = (Path(root) if root is not None else None), seed
-        # the kinematic measure keeps the file names it had; the physics one has its own
+        # the kinematic measure keeps the file names it had; the physics one has its own, and
+        # the protocol's goal parameters (they change its verdicts) are part of it
         self.suffix = "" if measure == "kinematic" else f"-{measure}"
+        if measure != "kinematic" and goal_params:
+            self.suffix += "".join(f"-{k}{v:g}" for k, v in sorted(goal_params.items()))
         self._keys: dict[str, str] = {}
 
     def key(self, task: str) -> str:
@@ -217,9 +221,10 @@ class Cache:
         return p
 
 
-def _measure_kw(evaluator: Evaluator, measure: str) -> dict:
-    """{"measure": measure} for an evaluator that takes it (ckf.robustness.evaluate_many); {} for
-    one written before issue 21 (its own verdict), and for the kinematic measure (the default)."""
+def _measure_kw(evaluator: Evaluator, measure: str, goal_params: dict | None = None) -> dict:
+    """{"measure": measure} (and the protocol's "goal_params", if any) for an evaluator that takes
+    them (ckf.robustness.evaluate_many); {} for one written before issue 21 (its own verdict), and
+    for the kinematic measure (the default)."""
     import inspect
 
     if measure == "kinematic":
@@ -228,19 +233,22 @@ def _measure_kw(evaluator: Evaluator, measure: str) -> dict:
         params = inspect.signature(evaluator).parameters
     except (TypeError, ValueError):
         return {}
-    ok = "measure" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
-    return {"measure": measure} if ok else {}
+    anything = any(p.kind is p.VAR_KEYWORD for p in params.values())
+    out = {"measure": measure} if "measure" in params or anything else {}
+    if out and goal_params and ("goal_params" in params or anything):
+        out["goal_params"] = dict(goal_params)
+    return out
 
 
 def evaluate_skills(skills: Sequence[Skill], cache_dir: str | Path | None, *, n_jobs: int = 1,
                     progress: bool = True, seed: int = 0, evaluator: Evaluator | None = None,
-                    measure: str = "kinematic") -> tuple[dict[str, dict], int, int]:
+                    measure: str = "kinematic", goal_params: dict | None = None) -> tuple[dict[str, dict], int, int]:
     """{content hash: result dict} for the skills; (results, evaluated now, from cache).
     `measure`: which verdict task_done is ("physics" or "kinematic", ckf.robustness.MEASURES).
 
     Raises whatever the evaluator raises; `evaluate_table` turns that into a reported problem.
     """
-    cache = Cache(cache_dir, seed, measure)
+    cache = Cache(cache_dir, seed, measure, goal_params)
     unique: dict[str, Skill] = {}
     for s in skills:
         unique.setdefault(s.content_hash(), s)
@@ -256,7 +264,7 @@ def evaluate_skills(skills: Sequence[Skill], cache_dir: str | Path | None, *, n_
         evaluator = evaluator or default_evaluator()
         if evaluator is None:
             raise ImportError("ckf.robustness.evaluate_many is not available")
-        out = list(evaluator(todo, seed=seed, n_jobs=n_jobs, progress=progress, **_measure_kw(evaluator, measure)))
+        out = list(evaluator(todo, seed=seed, n_jobs=n_jobs, progress=progress, **_measure_kw(evaluator, measure, goal_params)))
         if len(out) != len(todo):
             raise RuntimeError(f"the evaluator returned {len(out)} results for {len(todo)} skills")
         for s, r in zip(todo, out):
@@ -268,8 +276,10 @@ def evaluate_skills(skills: Sequence[Skill], cache_dir: str | Path | None, *, n_
 
 def evaluate_table(table: pd.DataFrame, cache_dir: str | Path | None, *, n_jobs: int = 1,
                    progress: bool = True, seed: int = 0, evaluator: Evaluator | None = None,
-                   include_pre_edit: bool = True, measure: str = "kinematic") -> RobustnessRun:
-    """Fill the table's robustness columns from the skills it holds (see module docstring)."""
+                   include_pre_edit: bool = True, measure: str = "kinematic",
+                   goal_params: dict | None = None) -> RobustnessRun:
+    """Fill the table's robustness columns from the skills it holds (see module docstring);
+    `goal_params`: the protocol's goal parameters the physics measure judges with."""
     table = table.copy()
     problems: list[Problem] = []
     jobs: list[tuple[int, str, Skill]] = []   # (row index, prefix, skill)
@@ -285,10 +295,11 @@ def evaluate_table(table: pd.DataFrame, cache_dir: str | Path | None, *, n_jobs:
     try:
         results, n_new, n_cached = evaluate_skills([s for _, _, s in jobs], cache_dir, n_jobs=n_jobs,
                                                    progress=progress, seed=seed,
-                                                   evaluator=evaluator, measure=measure)
+                                                   evaluator=evaluator, measure=measure,
+                                                   goal_params=goal_params)
     except ImportError:
         # no evaluator: use what the cache has, report the rest
-        cache = Cache(cache_dir, seed, measure)
+        cache = Cache(cache_dir, seed, measure, goal_params)
         results = {s.content_hash(): c for _, _, s in jobs if (c := cache.get(s)) is not None}
         n_new, n_cached = 0, len(results)
         missing = {s.content_hash() for _, _, s in jobs} - set(results)

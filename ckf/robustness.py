@@ -295,15 +295,19 @@ def _world_for(task: str, env: Environment):
     return _cached_scene(_WORLDS, 32, task, env, World)
 
 
-def physics_result(res: EnvironmentResult, plan, task: str, env: Environment) -> EnvironmentResult:
-    """`res` (planning + kinematic verdict) with the physics measure's verdict as `task_done`."""
+def physics_result(res: EnvironmentResult, plan, task: str, env: Environment,
+                   goal_params: dict | None = None) -> EnvironmentResult:
+    """`res` (planning + kinematic verdict) with the physics measure's verdict as `task_done`;
+    `goal_params`: the protocol's goal parameters (ckf.goals.GOAL_PARAMS, e.g. pour_fraction)."""
     from ckf.world import execute
 
     kin = res.task_done
     if not plan.success:
         return dataclasses.replace(res, physics_done=False, physics_reason=f"did not plan ({plan.reason})",
                                    kinematic_done=kin, measure="physics")
-    out = execute(plan, _world_for(task, env), record=False).outcome
+    world = _world_for(task, env)
+    world.goal.configure(goal_params)
+    out = execute(plan, world, record=False).outcome
     return dataclasses.replace(res, task_done=out.done, task_reason=out.reason,
                                task_keyframe=None if out.done else out.keyframe,
                                physics_done=out.done, physics_reason=out.reason, kinematic_done=kin,
@@ -329,7 +333,7 @@ def _skill_from_dict(sd: dict) -> Skill:
 
 
 def _run_chunk(task: str, env_dict: dict, env_index: int, skill_dicts: list[dict], seed: int,
-               config: dict | None = None, measure: str = "kinematic") -> list[dict]:
+               config: dict | None = None, measure: str = "kinematic", goal_params: dict | None = None) -> list[dict]:
     from ckf.environments import Environment
     from ckf.planning import PlannerConfig, plan_skill
 
@@ -342,7 +346,7 @@ def _run_chunk(task: str, env_dict: dict, env_index: int, skill_dicts: list[dict
         plan = plan_skill(skill, scene, seed=planning_seed(seed, env_index), config=cfg)
         res = environment_result(env.name, skill, plan, scene, seed, env_index)
         if measure == "physics":
-            res = physics_result(res, plan, task, env)
+            res = physics_result(res, plan, task, env, goal_params)
         out.append(res.to_dict())
     return out
 
@@ -361,14 +365,19 @@ def evaluate_many(skills: Iterable[Skill], task: str | TaskSpec | None = None,
                   environments: Sequence[Environment] | None = None, *, n_jobs: int = -1,
                   scheduler: Any = None, seed: int = 0, progress: bool = False,
                   chunk_skills: int = 8, config: Any = None, physics: bool = False,
-                  measure: str | None = None) -> list[RobustnessResult]:
+                  measure: str | None = None, goal_params: dict | None = None) -> list[RobustnessResult]:
     """Evaluate several skills; one RobustnessResult per skill, in order.
 
     With task=None each skill is evaluated in its own task's environments. `config`: a
     ckf.planning.PlannerConfig (default: the paper measure's planner). `measure`: which verdict
     `task_done` is, "physics" (every plan executed in ckf.world) or "kinematic" (the default
     here, fast; `physics=True` is measure="physics"). Both report `kinematic_done`.
+    `goal_params`: the protocol's goal parameters for the physics verdict (`[analysis]`, e.g.
+    {"pour_fraction": 0.7}; ckf.goals.GOAL_PARAMS); those not given take the task data's values.
     """
+    from ckf.goals import check_params
+
+    goal_params = check_params(goal_params) or None
     measure = measure or ("physics" if physics else "kinematic")
     if measure not in MEASURES:
         raise ValueError(f"measure must be one of {', '.join(MEASURES)}, not {measure!r}")
@@ -384,7 +393,7 @@ def evaluate_many(skills: Iterable[Skill], task: str | TaskSpec | None = None,
             for i, r in zip(idx, evaluate_many([skills[i] for i in idx], t, None, n_jobs=n_jobs,
                                                scheduler=scheduler, seed=seed, progress=progress,
                                                chunk_skills=chunk_skills, config=config,
-                                               measure=measure)):
+                                               measure=measure, goal_params=goal_params)):
                 results[i] = r
         return results  # type: ignore[return-value]
     tname = _resolve_task(skills, task)
@@ -395,7 +404,7 @@ def evaluate_many(skills: Iterable[Skill], task: str | TaskSpec | None = None,
     for ei, env in enumerate(envs):
         for start in range(0, len(skill_dicts), chunk_skills):
             jobs.append((ei, start, (tname, env.to_dict(), ei, skill_dicts[start:start + chunk_skills], int(seed), cfg,
-                                  measure)))
+                                  measure, goal_params)))
     outputs = _run_jobs(jobs, n_jobs, scheduler, progress, desc=f"evaluating {tname}")
     per_skill: list[list[EnvironmentResult | None]] = [[None] * len(envs) for _ in skills]
     for (ei, start, _), res in zip(jobs, outputs):
@@ -408,10 +417,12 @@ def evaluate_many(skills: Iterable[Skill], task: str | TaskSpec | None = None,
 def evaluate(skill: Skill, task: str | TaskSpec | None = None,
              environments: Sequence[Environment] | None = None, *, n_jobs: int = -1,
              scheduler: Any = None, seed: int = 0, progress: bool = False,
-             config: Any = None, physics: bool = False, measure: str | None = None) -> RobustnessResult:
+             config: Any = None, physics: bool = False, measure: str | None = None,
+             goal_params: dict | None = None) -> RobustnessResult:
     """Plan the skill in each environment; per-environment success and failure reason."""
     return evaluate_many([skill], task, environments, n_jobs=n_jobs, scheduler=scheduler, seed=seed,
-                         progress=progress, chunk_skills=1, config=config, physics=physics, measure=measure)[0]
+                         progress=progress, chunk_skills=1, config=config, physics=physics, measure=measure,
+                         goal_params=goal_params)[0]
 
 
 def _bar(total: int, progress: bool, desc: str):

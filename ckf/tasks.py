@@ -168,7 +168,7 @@ class PourGoal:
     top_z: float
     min_tilt_deg: float = 90.0
     #: in physics (ckf.goals.pour): at least this fraction of the cup's contents must end in
-    #: the bowl (a protocol's [tasks] pour_fraction overrides it)
+    #: the bowl, unless the protocol's [analysis] pour_fraction says otherwise
     fraction: float = 0.7
     kind: str = "pour"
 

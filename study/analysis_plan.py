@@ -20,7 +20,11 @@ planned measure) or exploratory (a measure the plan does not name). Example::
 `task_measure` names which verdict task success (`env_task_successes`) is: "physics" (each plan
 executed in the task's physical world, ckf.world) or "kinematic" (the fast check of the planned
 poses, ckf.task_check; a protocol that does not name it, as every protocol recorded before
-issue 21); the report gives their agreement when physics ran.
+issue 21); the report gives their agreement when physics ran. `pour_fraction` (a number above 0,
+at most 1; e.g. 0.7) is the physics verdict's pour rule: at least that fraction of the cup's
+contents must end in the bowl; a protocol that does not give it is judged by the task data's
+(`ckf.tasks.PourGoal.fraction`, 0.7). `study evaluate --protocol`, the preview and the report
+all read it from the protocol.
 
 A protocol without `[analysis]` gets `AnalysisPlan.default(...)`: Friedman (3+ conditions) or
 Wilcoxon (2) for every measure and chi-square for the preference, labelled as the default and
@@ -101,6 +105,14 @@ class AnalysisPlan:
     profile: str | None = None       # a presentation profile (e.g. "kurenkov2015")
     correction: str = "none"         # across the primary tests: "none" | "holm"
     task_measure: str = "kinematic"  # which verdict task success is (TASK_MEASURES); unnamed: as before issue 21
+    #: the physics verdict's pour rule: the fraction of the cup's contents that must end in the
+    #: bowl (`[analysis] pour_fraction`); None: the task data's (ckf.tasks.PourGoal.fraction)
+    pour_fraction: float | None = None
+
+    @property
+    def goal_params(self) -> dict:
+        """The goal parameters the physics measure is judged with (ckf.goals.GOAL_PARAMS)."""
+        return {} if self.pour_fraction is None else {"pour_fraction": float(self.pour_fraction)}
 
     def for_measure(self, measure: str) -> PlannedTest | None:
         return next((p for p in self.primary if p.measure == measure), None)
@@ -139,7 +151,8 @@ class AnalysisPlan:
                 plan = dataclasses.replace(plan, between=table.get("between"),
                                            profile=table.get("profile"),
                                            correction=str(table.get("correction", "none")),
-                                           task_measure=str(table.get("task_measure", "kinematic")))
+                                           task_measure=str(table.get("task_measure", "kinematic")),
+                                           pour_fraction=_fraction(table))
             return plan
         alpha = float(table.get("alpha", 0.05))
         own = table.get("measures") or {}
@@ -147,7 +160,21 @@ class AnalysisPlan:
         prim = tuple(PlannedTest(str(m), str(t), float((own.get(m) or {}).get("alpha", alpha)),
                                  str(why.get(m, ""))) for m, t in table["primary"].items())
         return cls(prim, alpha, True, table.get("between"), table.get("profile"),
-                   str(table.get("correction", "none")), str(table.get("task_measure", "kinematic")))
+                   str(table.get("correction", "none")), str(table.get("task_measure", "kinematic")),
+                   _fraction(table))
+
+
+def _fraction(table: dict) -> float | None:
+    v = table.get("pour_fraction")
+    return None if v is None else float(v)
+
+
+def goal_params(raw: dict | None) -> dict:
+    """The goal parameters a (valid) protocol dict's `[analysis]` sets ({} when none)."""
+    table = (raw or {}).get("analysis") if isinstance(raw, dict) else None
+    if not isinstance(table, dict) or table.get("pour_fraction") is None:
+        return {}
+    return {"pour_fraction": float(table["pour_fraction"])}
 
 
 def known_measures(instruments: Iterable[str]) -> tuple[str, ...]:
@@ -173,7 +200,8 @@ def problems(table: Any, n_conditions: int, instruments: Iterable[str], kind: st
     base = ("analysis",)
     if not isinstance(table, dict):
         return [(base, f"expected a table, got {type(table).__name__}")]
-    allowed = ("alpha", "primary", "rationale", "measures", "between", "profile", "correction", "task_measure")
+    allowed = ("alpha", "primary", "rationale", "measures", "between", "profile", "correction", "task_measure",
+               "pour_fraction")
     for k in table:
         if k not in allowed:
             out.append((base + (k,), f"unknown field (known: {', '.join(allowed)})"))
@@ -254,6 +282,13 @@ def problems(table: Any, n_conditions: int, instruments: Iterable[str], kind: st
     if "task_measure" in table and table["task_measure"] not in TASK_MEASURES:
         out.append((base + ("task_measure",), f"must be one of {', '.join(repr(m) for m in TASK_MEASURES)}, "
                                               f"got {table['task_measure']!r}"))
+    if "pour_fraction" in table:
+        from ckf.goals import check_params
+
+        try:
+            check_params({"pour_fraction": table["pour_fraction"]})
+        except ValueError as e:
+            out.append((base + ("pour_fraction",), f"{e} (e.g. 0.7: 70 % of the balls in the bowl)"))
     if "correction" in table and table["correction"] not in CORRECTIONS:
         out.append((base + ("correction",), f"unknown correction {table['correction']!r}; use "
                                             + " or ".join(f'"{c}"' for c in CORRECTIONS)

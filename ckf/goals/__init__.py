@@ -72,6 +72,14 @@ class Goal:
     def judge(self, world: "World", plan, settled: bool) -> "Outcome":
         raise NotImplementedError
 
+    # -- the protocol's parameters ---------------------------------------------------------------
+    #: the goal parameters (GOAL_PARAMS) this kind reads; others are ignored
+    params: tuple[str, ...] = ()
+
+    def configure(self, params: dict | None) -> None:
+        """Set the protocol's goal parameters (`[analysis]`, e.g. {"pour_fraction": 0.8}); a
+        parameter not given takes the task data's value. Called before each execution."""
+
     # -- environments and the kinematic check ------------------------------------------------------
     def in_the_way(self, point) -> bool:
         """Whether an obstacle at `point` would stand where the goal must move."""
@@ -85,6 +93,25 @@ class Goal:
 
 
 GOALS: dict[str, type[Goal]] = {}
+
+#: The goal parameters a protocol may set in `[analysis]` (study.analysis_plan), each with the
+#: range it must lie in and what it means.
+GOAL_PARAMS: dict[str, tuple[float, float, str]] = {
+    "pour_fraction": (0.0, 1.0, "the fraction of the cup's contents that must end in the bowl (pour)"),
+}
+
+
+def check_params(params: dict | None) -> dict:
+    """`params` validated: known names, numbers in range; ValueError naming the field and the fix."""
+    out = {}
+    for k, v in (params or {}).items():
+        if k not in GOAL_PARAMS:
+            raise ValueError(f"unknown goal parameter {k!r}. Fix: use one of {', '.join(GOAL_PARAMS)}")
+        lo, hi, what = GOAL_PARAMS[k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo < float(v) <= hi:
+            raise ValueError(f"{k} ({what}) must be a number above {lo:g} and at most {hi:g}, got {v!r}")
+        out[k] = float(v)
+    return out
 
 
 def register(kind: str, cls: type[Goal]) -> None:

@@ -3,7 +3,8 @@
 Physics: the cup is hollow and holds `N_BALLS` small spheres (free bodies, BALL_RADIUS,
 BALL_MASS) that settle in it before anything moves; the bowl is hollow (a floor and a ring of
 walls, the task's bowl shape), so what lands in it stays. Judged when the world is at rest:
-at least the goal's `fraction` of the balls lie in the bowl (inside its wall, between its
+at least the protocol's `pour_fraction` (`[analysis]`; else the goal's `fraction`) of the balls
+lie in the bowl (inside its wall, between its
 floor and its rim). Balls poured before the cup is over the bowl, or shaken out on the way,
 are on the table, not in the bowl: the pour is judged over the whole motion by the balls
 themselves. The cup must also have been grasped and never forced into a solid.
@@ -58,6 +59,18 @@ class Pour(HeldCup):
     """The pour goal: a hollow cup of N_BALLS balls carried to the bowl and tipped; judged on the balls in it."""
 
     hollow = True
+    params = ("pour_fraction",)
+
+    def __init__(self, task: TaskSpec):
+        super().__init__(task)
+        self.fraction = float(self.spec.fraction)
+
+    def configure(self, params: dict | None) -> None:
+        """`pour_fraction` from the protocol ([analysis]); the task data's `PourGoal.fraction`
+        when the protocol does not give one."""
+        from ckf.goals import check_params
+
+        self.fraction = check_params(params).get("pour_fraction", float(self.spec.fraction))
 
     def add_physics(self, spec, task: TaskSpec) -> None:
         """The cup (hollow), the bowl as a floor and a wall ring, and the balls as free bodies in the cup."""
@@ -145,7 +158,7 @@ class Pour(HeldCup):
         common = self.common_failure(world, max_drop=0.03)
         if common is not None:
             return fail(*common)
-        need = math.ceil(g.fraction * counts["balls"] - 1e-9)
+        need = math.ceil(self.fraction * counts["balls"] - 1e-9)
         n, total = counts["in_bowl"], counts["balls"]
         if n < need:
             rest = []

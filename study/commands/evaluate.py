@@ -35,6 +35,10 @@ def register(subparsers) -> None:
                         "world) or 'kinematic' (fast: the planned poses and goal samples in the boxes)")
     p.add_argument("--physics", action="store_const", const="physics", dest="measure",
                    help="the same as --measure physics (kept for scripts written before --measure)")
+    p.add_argument("--protocol", default=None, metavar="FILE",
+                   help="the study protocol whose [analysis] goal parameters the physics verdict uses "
+                        "(pour_fraction: the fraction of the cup's contents that must end in the bowl); "
+                        "default protocols/kurenkov2015.toml")
     p.add_argument("--json", action="store_true", help="print the result as JSON instead of a table")
     options.add_progress(p)
     p.set_defaults(func=run)
@@ -79,6 +83,14 @@ def run(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 2
 
+    from study.analysis_plan import goal_params
+    from study.protocol import ProtocolError, load_protocol
+
+    try:
+        params = goal_params(load_protocol(args.protocol).raw)
+    except ProtocolError as e:
+        print(f"study evaluate: --protocol: {e}", file=sys.stderr)
+        return 2
     scheduler = None
     if args.scheduler is not None:
         try:  # up front, with a short timeout: not after the environments were built
@@ -88,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
             return 2
     try:
         result = evaluate(skill, task, n_jobs=args.jobs, scheduler=scheduler, seed=args.seed,
-                          progress=options.show_bar(args), measure=args.measure)
+                          progress=options.show_bar(args), measure=args.measure, goal_params=params)
     except (EnvironmentDataError, SchedulerError) as e:
         print(f"study evaluate: {e}", file=sys.stderr)
         return 2

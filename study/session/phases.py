@@ -98,6 +98,10 @@ class Runner:
                 self._init_resume(protocol, background_flush)
             else:
                 self._init_start(protocol, simulated, order, background_flush, level)
+        # a preview is judged as the measure judges (the protocol's [analysis] pour_fraction, ...)
+        from study.analysis_plan import goal_params
+
+        self.previewer.goal_params = goal_params(self.protocol.raw)
         self._warm_up()
 
     def _warm_up(self) -> None:

@@ -95,6 +95,8 @@ class Previewer:
         self.pending: dict | None = None
         self._thread: threading.Thread | None = None
         self._worlds: dict = {}  # the preview's own physical world per task (used on its thread only)
+        #: the protocol's goal parameters (study.analysis_plan.goal_params), set by the session
+        self.goal_params: dict = {}
 
     def check(self) -> None:
         """EventRejected unless a preview can be requested now."""
@@ -159,7 +161,9 @@ class Previewer:
 
             if task not in self._worlds:
                 self._worlds.setdefault(task, W.World(task))
-            out = execution_fields(W.execute(plan, self._worlds[task]))
+            world = self._worlds[task]
+            world.goal.configure(self.goal_params)
+            out = execution_fields(W.execute(plan, world))
         except Exception as e:  # an execution failure is reported, never fatal to the session
             return None, f"{type(e).__name__}: {e}"
         out["execution_time_s"] = round(time.perf_counter() - t0, 4)
