@@ -140,3 +140,18 @@ def test_the_pour_counts_the_balls_that_lie_in_the_bowl():
     w.settle(1.0)
     c = g.counts(w)
     assert c["in_bowl"] == 10 and c["spilled"] == 5
+
+
+def test_an_execution_ends_where_the_arm_is_blocked():
+    """A 123-keyframe plan (134 s of motion) whose arm is blocked at keyframe 3 ends there: the
+    execution costs the seconds up to the block, not the whole plan, and says why."""
+    g, lift, place = _platter()
+    through = place.replace(center=place.center + np.array([0, 0, -0.045]), hand="closed", half_extents=SMALL)
+    kfs = (g, lift, through) + (lift, place.replace(hand="closed")) * 60
+    scene = build_scene("platter")
+    get_planner(scene).held = None  # the arm alone: the plan carries the cup into the platter
+    plan = plan_skill(Skill("long", "platter", kfs), scene, seed=0)
+    assert plan.success and plan.duration_s > 100
+    run = execute(plan, world_for("platter"), record=False)
+    assert run.duration_s < 10
+    assert "blocked on its way to keyframe 3" in run.outcome.reason and run.outcome.keyframe == 2
