@@ -26,6 +26,7 @@ def _fixed(x: float, digits: int) -> str:
 
 
 def p(x: float | None) -> str:
+    """A p value APA-style: 'p = .034', 'p < .001', 'p > .999', or 'p = NA' (None, NaN)."""
     if x is None or not math.isfinite(x):
         return "p = NA"
     if x < 0.001:
@@ -49,18 +50,21 @@ def bounded(x: float | None, digits: int = 2) -> str:
 
 
 def num(x: float | None, digits: int = 2) -> str:
+    """A number with `digits` decimals (no negative zero), or 'NA' for None and NaN."""
     if x is None or not math.isfinite(x):
         return "NA"
     return _fixed(x, digits)
 
 
 def dfnum(x: float) -> str:
+    """Degrees of freedom: a whole number as one ('12'), a corrected one to 3 significant digits ('11.4')."""
     if abs(x - round(x)) < 1e-9:
         return str(int(round(x)))
     return f"{x:.3g}"
 
 
 def ci(v: list | None, fmt=num) -> str:
+    """' [low, high]' with each end formatted by `fmt`, or '' when the interval is missing."""
     if not v or v[0] is None or v[1] is None:
         return ""
     return f" [{fmt(v[0])}, {fmt(v[1])}]"

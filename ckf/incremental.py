@@ -59,6 +59,8 @@ def keyframe_key(kf: CKeyframe) -> tuple:
 
 @dataclasses.dataclass
 class CacheStats:
+    """Hits and misses of the incremental evaluator's per-keyframe caches (goal sets and segments)."""
+
     goal_hits: int = 0
     goal_misses: int = 0
     segment_hits: int = 0
@@ -83,6 +85,7 @@ class SceneCache:
     def goals(self, planner: Planner, kf: CKeyframe, index: int, seed: int, ik_start: np.ndarray,
               travel_hand: str) -> GoalSet:
         # (the held cup's grasp, ckf.held: the checks include it while the hand holds it)
+        """The c-keyframe's goal set (IK solutions in its box) for these inputs: cached, else computed."""
         key = (index, keyframe_key(kf), int(seed), np.asarray(ik_start, float).tobytes(), travel_hand,
                planner.held_key())
         self._last_goal_key = key
@@ -99,6 +102,8 @@ class SceneCache:
     def segment(self, planner: Planner, goal_set: GoalSet, current: np.ndarray, index: int, seed: int,
                 hand: str) -> Segment:
         # plan_with calls segment() right after goals() for the same keyframe
+        """The motion into the goal set just asked for (`goals` right before) from `current`: cached,
+        else planned."""
         key = (self._last_goal_key, np.asarray(current, float).tobytes(), hand)
         hit = self._segments.get(key)
         if hit is not None:
@@ -185,6 +190,7 @@ class IncrementalEvaluator:
         return self._regions[1][index]
 
     def stats(self) -> CacheStats:
+        """The caches' hits and misses summed over every scene."""
         total = CacheStats()
         for c in self.caches:
             for f in dataclasses.fields(CacheStats):

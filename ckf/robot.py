@@ -66,6 +66,9 @@ def quat_error(target_wxyz: np.ndarray, current_wxyz: np.ndarray) -> np.ndarray:
 
 @dataclasses.dataclass
 class IKResult:
+    """One IK solve: the joint angles, success, the position (m) and rotation (rad) errors left, the
+    iterations used, and the tool pose it computed (compiled solver only)."""
+
     qpos: np.ndarray
     success: bool
     pos_error: float
@@ -108,9 +111,11 @@ class Kinematics:
 
     # -- state ------------------------------------------------------------------------------
     def set_qpos(self, q: np.ndarray) -> None:
+        """Put the arm's 6 joint angles (rad) into the shared MjData (no kinematics run)."""
         self.data.qpos[self.qpos_adr] = q
 
     def set_hand(self, state: str) -> None:
+        """Set the fingers to the hand state "open" or "closed" (KeyError for another)."""
         self.data.qpos[self._fingers] = HAND_QPOS[state]
 
     def wrap(self, q: np.ndarray) -> np.ndarray:
@@ -121,6 +126,7 @@ class Kinematics:
         return q
 
     def within_limits(self, q: np.ndarray) -> bool:
+        """Whether joint angles q lie within the arm's joint limits (1e-9 rad tolerance)."""
         return bool(np.all(q >= self.lower - 1e-9) and np.all(q <= self.upper + 1e-9))
 
     # -- kinematics --------------------------------------------------------------------------

@@ -129,6 +129,9 @@ class Pose:
 
 @dataclasses.dataclass(frozen=True)
 class TaskVerdict:
+    """The kinematic check's verdict on one plan: done, or what went wrong in words (`kind`: the same
+    without numbers), and the c-keyframe (0-based) that decided."""
+
     done: bool
     reason: str = ""                 # "" when done; otherwise what went wrong, in words
     keyframe: int | None = None      # the c-keyframe (0-based) that decided, when one did
@@ -137,6 +140,9 @@ class TaskVerdict:
 
 @dataclasses.dataclass(frozen=True)
 class RegionResult:
+    """How much of the skill's goal region does the task: the fraction (n_ok of n goal samples), the
+    commonest failure among the others and the c-keyframe where it is most often decided."""
+
     fraction: float
     n_ok: int
     n: int
@@ -217,6 +223,7 @@ class GoalChecker:
         """The hands of the `mask` samples opened at c-keyframe i while holding the object."""
 
     def finish(self, world: "World") -> None:
+        """The end of the motion: decide every sample's `ok`, or its failure `code`, `value` and `kf`."""
         raise NotImplementedError
 
     def _not_held(self, world: "World", mask: np.ndarray) -> None:
@@ -246,6 +253,9 @@ class GoalChecker:
 
 
 class PlaceChecker(GoalChecker):
+    """The place goal: the object released upright, inside the target, neither dropped from too high nor
+    pushed into the surface."""
+
     goal: PlaceGoal
     FAILURES = {
         1: ("released the {obj} {v:.1f} cm outside {target}", "released the {obj} outside {target}"),
@@ -301,11 +311,14 @@ class PlaceChecker(GoalChecker):
         return TaskVerdict(False, full, i, kind)
 
     def on_release(self, i, world, mask):
+        """Judge the released objects of the `mask` samples where the hands opened at c-keyframe i."""
         code, value = self.judge_many(world.obj, world.obj_pos[mask], world.obj_rot[mask])
         self.released[mask] = True
         self.rel_code[mask], self.rel_value[mask], self.rel_kf[mask] = code, value, i
 
     def finish(self, world):
+        """Samples still holding, never holding or never releasing the object fail; the others keep
+        their release's verdict."""
         still = world.carried
         self.code[still], self.kf[still] = STILL_HELD, -1
         never = ~still & ~self.released
@@ -317,6 +330,9 @@ class PlaceChecker(GoalChecker):
 
 
 class PourChecker(GoalChecker):
+    """The pour goal: the held object tipped past its pouring angle with its lip over the target and
+    above its rim; decided at the first keyframe where it is tipped far enough."""
+
     goal: PourGoal
     FAILURES = {
         1: ("tipped the {obj} with its lip {v:.1f} cm outside {target}: spilled",
@@ -355,6 +371,7 @@ class PourChecker(GoalChecker):
         return TaskVerdict(False, full, i, kind)
 
     def on_keyframe(self, i, world):
+        """Judge each carried, undecided sample whose object is tipped past the pouring angle now."""
         m = world.carried & ~self.decided
         if not m.any():
             return
@@ -368,6 +385,7 @@ class PourChecker(GoalChecker):
         self.ok[t] = code[tipped] == 0
 
     def finish(self, world):
+        """Samples never decided fail: never picked up, or never tipped far enough (their largest tilt)."""
         und = ~self.decided
         self._not_held(world, und)
         m = und & world.grasped
@@ -428,6 +446,7 @@ class LidChecker(GoalChecker):
         self._contact = np.zeros(n, bool)        # the hand touched the lid since the last keyframe
 
     def on_keyframe(self, i, world):
+        """Note at c-keyframe i whether each lid is closed (from when) and which the hand touched."""
         closed = self.angle >= self.goal.closed_deg
         self.closed_at[closed & (self.closed_at < 0)] = i
         self.closed_at[~closed] = -1
@@ -854,6 +873,8 @@ class LidChecker(GoalChecker):
             self.in_reach[:] = False
 
     def finish(self, world):
+        """Judge each lid's end angle: closed, or never pushed, short of its balance, stopped by an
+        obstacle, or resting on the hand."""
         g = self.goal
         a = self.angle
         self.ok = a >= g.closed_deg
@@ -996,6 +1017,7 @@ class World:
         self.hand = hand
 
     def finish(self) -> GoalChecker:
+        """End the motion: the goal checker decides every sample; returns the checker."""
         self.checker.finish(self)
         return self.checker
 

@@ -88,6 +88,8 @@ INSTRUMENT_MEASURES = {
 
 @dataclasses.dataclass(frozen=True)
 class PlannedTest:
+    """One primary test of the analysis plan: the measure, the test (e.g. "friedman"), its alpha, why."""
+
     measure: str
     test: str
     alpha: float
@@ -115,6 +117,7 @@ class AnalysisPlan:
         return {} if self.pour_fraction is None else {"pour_fraction": float(self.pour_fraction)}
 
     def for_measure(self, measure: str) -> PlannedTest | None:
+        """The planned primary test of `measure`, or None when the plan has none for it."""
         return next((p for p in self.primary if p.measure == measure), None)
 
     def role(self, measure: str, test: str) -> str:
@@ -125,6 +128,7 @@ class AnalysisPlan:
         return "primary" if p.test == test else "secondary"
 
     def alpha_for(self, measure: str) -> float:
+        """The alpha of `measure`'s planned test, else the plan's alpha."""
         p = self.for_measure(measure)
         return p.alpha if p else self.alpha
 
@@ -178,6 +182,7 @@ def goal_params(raw: dict | None) -> dict:
 
 
 def known_measures(instruments: Iterable[str]) -> tuple[str, ...]:
+    """The measures a plan may name: the base measures plus those of these instruments."""
     out = list(BASE_MEASURES)
     for name in instruments:
         out += INSTRUMENT_MEASURES.get(name, ())

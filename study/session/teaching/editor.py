@@ -38,6 +38,9 @@ def default_keyframe(task: str | None) -> CKeyframe:
 
 @dataclasses.dataclass(frozen=True)
 class Editor:
+    """The editor's state: the skill being edited, the selected c-keyframe and orientation, whether it was
+    edited, and the undo history of (skill, edited) before each skill-changing edit."""
+
     skill: Skill
     selected: int | None = None
     edited: bool = False  # the skill was changed in the editor (K-GUI: no longer the learned one)
@@ -47,6 +50,7 @@ class Editor:
 
     @property
     def can_undo(self) -> bool:
+        """There is a skill-changing edit to undo."""
         return bool(self.undo)
 
 
@@ -63,6 +67,8 @@ class Edit:
     orientation_index: int | None = None  # orientation_added / _removed / _selected, rotated: which one
 
     def record(self) -> dict:
+        """The /teach/gui message of this edit: event, index, the c-keyframe after it (and to_index,
+        orientation_index, the restored skill for an undo)."""
         rec: dict[str, Any] = {"event": self.event, "index": self.index,
                                "keyframe": self.keyframe.to_dict() if self.keyframe is not None else None}
         if self.to_index is not None:
@@ -235,6 +241,9 @@ RULES: dict[type, Callable[[Editor, Any, CKeyframe, bool], Edit]] = {
 
 
 def apply(state: Editor, event: Any, *, default: CKeyframe, kgui: bool) -> Edit:
+    """Apply one editor event (a Gui* event or HandToggled) to `state`: the Edit, or EventRejected with
+    nothing changed (an unknown event, no such c-keyframe, invalid values). `default`: a new c-keyframe's
+    fields; `kgui`: the first edit marks a learned skill as edited."""
     rule = RULES.get(type(event))
     if rule is None:
         raise EventRejected(f"unknown GUI event {event!r}")

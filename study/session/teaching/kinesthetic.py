@@ -21,6 +21,9 @@ HANDS = ("open", "closed")
 
 @dataclasses.dataclass(frozen=True)
 class Demonstrations:
+    """Kinesthetic teaching's state: the completed demonstrations' keyframes, the one in progress,
+    how many were started (the next index), and the hand."""
+
     done: tuple[tuple[dict, ...], ...] = ()  # completed demonstrations: keyframe dicts
     current: tuple[dict, ...] | None = None  # the one in progress
     counter: int = 0  # demonstrations started so far
@@ -28,6 +31,7 @@ class Demonstrations:
 
     @property
     def current_index(self) -> int | None:
+        """The index of the demonstration in progress, or None."""
         return self.counter - 1 if self.current is not None else None
 
 
@@ -42,6 +46,9 @@ class KinRecord:
 
 @dataclasses.dataclass(frozen=True)
 class Outcome:
+    """What a kinesthetic event did: the new state, the /teach/kinesthetic records to log, and whether a
+    demonstration was completed (the skill is then learned again)."""
+
     state: Demonstrations
     records: tuple[KinRecord, ...]
     ended: bool = False  # a demonstration was completed: learn the skill again
@@ -108,6 +115,8 @@ RULES: dict[type, Callable[[Demonstrations, Any], Outcome]] = {
 
 
 def apply(state: Demonstrations, event: Any) -> Outcome:
+    """Apply one kinesthetic event (KeyframeRecorded, Demonstration*, HandToggled): the Outcome, or
+    EventRejected with nothing changed."""
     rule = RULES.get(type(event))
     if rule is None:
         raise EventRejected(f"{type(event).__name__} is not a kinesthetic teaching event")

@@ -17,6 +17,8 @@ from study.session.teaching.kinesthetic import Demonstrations
 
 @dataclasses.dataclass
 class Teaching:
+    """What is being taught in one practice or teaching phase (see the module docstring)."""
+
     mode: str  # "kinesthetic" | "gui" | "kgui"
     learned: Skill  # the skill before the editor (empty, or learned from the demonstrations)
     demos: Demonstrations = dataclasses.field(default_factory=Demonstrations)
@@ -25,14 +27,18 @@ class Teaching:
 
     @property
     def skill(self) -> Skill:
+        """The skill as it is now: the editor's when it is open, else the learned one."""
         return self.editor.skill if self.editor is not None else self.learned
 
     @property
     def editor_open(self) -> bool:
+        """The editor is open (GUI from the start, K-GUI once the participant opens it)."""
         return self.editor is not None
 
 
 def new_teaching(participant: str, step: Step, mode: str) -> Teaching:
+    """The empty start of a phase: a skill named <participant>_<position>_<condition>_<task>, the
+    editor open on it for GUI."""
     name = f"{participant}_{step.position}_{step.condition}_{step.task}"
     skill = Skill(name, step.task, (), Provenance(kind="created", source=mode, created=Provenance.now()))
     return Teaching(mode=mode, learned=skill, editor=Editor(skill) if mode == "gui" else None)
