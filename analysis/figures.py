@@ -37,6 +37,7 @@ RC = {"font.size": 8, "axes.titlesize": 8, "axes.labelsize": 8, "xtick.labelsize
 
 
 def colors(design: Design) -> dict[str, str]:
+    """One palette colour per condition id, in the design's display order (the same in every figure)."""
     return {c: PALETTE[i % len(PALETTE)] for i, c in enumerate(design.display_order)}
 
 
@@ -127,6 +128,9 @@ def _save(fig, out: Path, name: str, formats: tuple[str, ...] = FORMATS) -> list
 def per_condition_figure(table: pd.DataFrame, m: Measure, design: Design, out: Path, name: str,
                          width: float, height: float, jitter_seed: int = 0,
                          formats: tuple[str, ...] = FORMATS) -> list[Path]:
+    """Measure `m` per condition: each participant's values joined across conditions over the
+    summary (median and IQR for ordinal measures, else mean and 95 % CI); written as
+    <out>/<name>.<format> for each format, the paths returned."""
     order = list(design.display_order)
     col = colors(design)
     with plt.rc_context(RC):
@@ -211,6 +215,8 @@ def per_condition_figure(table: pd.DataFrame, m: Measure, design: Design, out: P
 def robustness_by_task_figure(table: pd.DataFrame, design: Design, out: Path, name: str,
                               width: float, height: float,
                               formats: tuple[str, ...] = FORMATS) -> list[Path]:
+    """Robustness percentage per task and condition (Table II as bars; task success hatched beside), as
+    <out>/<name>.<format> for each format; the paths returned."""
     pooled = table2_numeric(table, design)
     tasks = list(dict.fromkeys(pooled["task"]))
     order = list(design.display_order)

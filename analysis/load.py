@@ -80,6 +80,7 @@ class Problem:
     condition: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
+        """The problem as a plain dict (report.md's and stats.json's 'data problems')."""
         return dataclasses.asdict(self)
 
     def __str__(self) -> str:
@@ -114,6 +115,7 @@ class StudyData:
 
     @property
     def participants(self) -> list[str]:
+        """The participant ids in the table, sorted."""
         return sorted(self.table["participant"].unique().tolist()) if len(self.table) else []
 
     def export(self) -> pd.DataFrame:
@@ -197,6 +199,9 @@ def _is_report_folder(p: Path) -> bool:
 
 
 def participant_folders(folder: Path) -> tuple[list[Path], list[Problem]]:
+    """The participant folders under `folder` (or `folder` itself if it holds a session log), in
+    name order; report folders are passed over, and a folder with MCAP or JSON files but no
+    session.mcap is a `no_log` problem."""
     folder = Path(folder)
     if session_segments(folder):
         return [folder], []

@@ -16,6 +16,10 @@ import pandas as pd
 
 @dataclasses.dataclass
 class TestResult:
+    """One statistical test's result as the report and stats.json give it: statistic, df, p (and
+    Holm-adjusted p), effect size with its CI, an estimate, the role the plan gives it, the APA string,
+    a note (why it did not run, when it did not) and details."""
+
     __test__ = False                # not a pytest test class, whatever its name
 
     name: str                       # e.g. "teaching_time_s: Friedman"
@@ -39,10 +43,12 @@ class TestResult:
     details: dict = dataclasses.field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
+        """The result as a JSON-safe dict (NaN and infinity as None, numpy scalars as Python)."""
         return clean(dataclasses.asdict(self))
 
     @property
     def ran(self) -> bool:
+        """The test produced a p value (False: not run, its note says why)."""
         return self.p_value is not None
 
 

@@ -104,6 +104,7 @@ def robustness_totals(table: pd.DataFrame, conditions: Iterable[str], names: dic
 
 
 def has_data(table: pd.DataFrame, column: str) -> bool:
+    """The table has `column` with at least one numeric value."""
     return column in table and bool(pd.to_numeric(table[column], errors="coerce").notna().any())
 
 
@@ -367,6 +368,8 @@ def between_groups(table: pd.DataFrame, design: Design) -> dict[str, Any] | None
 
 
 def design_summary(design: Design) -> dict[str, Any]:
+    """The design as stats.json records it: name, source, profile, conditions, tasks, limits (s),
+    instruments and the between-subjects factor."""
     return {"name": design.name, "source": design.source, "profile": design.profile.name,
             "conditions": [{"id": c.id, "name": c.name, "mode": c.mode} for c in design.conditions],
             "tasks": list(design.tasks), "teaching_limit_s": design.teaching_limit_s,
@@ -379,4 +382,5 @@ def design_summary(design: Design) -> dict[str, Any]:
 
 
 def find_test(stats: dict, name_start: str) -> dict | None:
+    """The first test in stats.json's `tests` whose name starts with `name_start`, or None."""
     return next((t for t in stats["tests"] if t["name"].startswith(name_start)), None)

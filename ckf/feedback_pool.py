@@ -107,6 +107,9 @@ def _main(argv: list[str]) -> None:
 
 
 class FeedbackPool:
+    """Worker processes that evaluate a skill in a task's practice scenes, the scenes split among them
+    (live feedback on 2+ cores). ValueError for fewer than one worker."""
+
     def __init__(self, task: str, environments: Sequence[Environment], *, seed: int = 0,
                  config: PlannerConfig | None = None, workers: int = 2):
         import secrets
@@ -171,6 +174,8 @@ class FeedbackPool:
         return not self.broken and all(self._ready)
 
     def evaluate(self, skill: Skill, superseded: Callable[[], bool] | None = None) -> list[EnvironmentResult]:
+        """The skill's result in every scene, in scene order; Superseded when `superseded()` turns true
+        (the workers are told to stop), PoolBroken when a worker died or the pool is not ready."""
         if not self.ready():
             raise PoolBroken("the feedback workers are not ready")
         self._rid += 1
@@ -212,6 +217,7 @@ class FeedbackPool:
         return [rows[i] for i in range(self.n_scenes)]
 
     def close(self) -> None:
+        """Stop the workers (terminated if not gone in 2 s), remove its temporary folder; the pool is then broken."""
         import shutil
 
         for conn in self._conns:

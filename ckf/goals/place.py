@@ -25,6 +25,7 @@ ON_SURFACE = 0.01
 
 
 def in_region(goal: PlaceGoal, x: float, y: float) -> bool:
+    """Whether (x, y) (m, world) lies in the place goal's target: its circle, else its rectangle."""
     dx, dy = x - goal.center[0], y - goal.center[1]
     if goal.radius is not None:
         return math.hypot(dx, dy) <= goal.radius
@@ -32,7 +33,11 @@ def in_region(goal: PlaceGoal, x: float, y: float) -> bool:
 
 
 class Place(HeldCup):
+    """The place goal: the cup picked up, carried and put down upright on the target."""
+
     def judge(self, world, plan, settled: bool):
+        """Done when the plan succeeded, no shared cup failure, the cup was let go, stands upright at rest
+        in the target region on its surface; else the first of these that failed, in words."""
         from ckf.world import Outcome
 
         g: PlaceGoal = self.spec

@@ -27,6 +27,10 @@ from study.session.teaching.state import Teaching, new_teaching
 
 @dataclasses.dataclass
 class ResumePoint:
+    """Where an interrupted session continues, as its log says: the recorded protocol and assignment,
+    the steps and the one to resume, the last session and wall times, the teaching state, timer and
+    survey answers to restore, and what salvage found."""
+
     protocol: Protocol
     assignment: Assignment
     simulated: dict | None
@@ -46,10 +50,13 @@ class ResumePoint:
 
     @property
     def step(self) -> Step:
+        """The step the resumed session continues at."""
         return self.steps[self.step_index]
 
 
 def read_resume_point(folder: Path, participant: str) -> ResumePoint:
+    """The ResumePoint of `participant`'s session in `folder`; NothingToResume (with the fix) when
+    there is no log, no start record, the session is complete, or its recorded protocol is unreadable."""
     if not segment_paths(folder):
         raise NothingToResume(f"participant {participant} has no session log in {folder}; "
                               "start it without --resume")

@@ -47,6 +47,9 @@ def label_spots(kfs: list[dict], selected: int | None) -> list[np.ndarray]:
 
 
 class Boxes:
+    """The skill's boxes, hand arrows, labels and recorded keyframes on the shared scene (module docstring);
+    `on_click(index, client_id)` hears a click on a box."""
+
     def __init__(self, scene_api, on_click: Callable[[int, int], None]):
         self.api = scene_api
         self.on_click = on_click
@@ -150,10 +153,12 @@ class Boxes:
                                     "half_extents": list(map(float, half_extents))}})
 
     def clear(self) -> None:
+        """Remove the drawn boxes (labels stay; see remove_labels)."""
         remove_all(self.nodes)
         self.box_nodes.clear()
 
     def remove_labels(self) -> None:
+        """Remove every c-keyframe's numbered label."""
         remove_all(list(self.labels.values()))
         self.labels.clear()
         self._label_at.clear()

@@ -35,6 +35,9 @@ FACE_LOCAL = {(0, 1): (1.0, 0.0, 0.0, 0.0), (0, -1): (0.0, 0.0, 0.0, 1.0),
 
 
 class BoxEditor:
+    """The selected c-keyframe's handles in the controlling tab's scene (module docstring); a drag's end
+    calls `on_edit(kind, index, values)`."""
+
     def __init__(self, client_scene, boxes, on_edit):
         self.api = client_scene
         self.boxes = boxes
@@ -135,12 +138,14 @@ class BoxEditor:
             pass
 
     def remove(self) -> None:
+        """Remove the gizmo and face arrows; nothing is selected or being dragged afterwards."""
         remove_all([h for h in (self.gizmo, *self.faces.values()) if h is not None])
         self.gizmo, self.faces = None, {}
         self.index = self.kf = None
         self.busy = False
 
     def face_handle(self, axis: int, sign: int):
+        """The resize arrow of face (`axis` 0-2, `sign` +1/-1), or None when it is not shown."""
         return self.faces.get((axis, sign))
 
     # -- drags ------------------------------------------------------------------------------------

@@ -24,6 +24,7 @@ def _wxyz(r: Rotation) -> tuple[float, float, float, float]:
 
 
 def matrix(wxyz) -> np.ndarray:
+    """The 3x3 rotation matrix of a w-x-y-z quaternion."""
     return _rot(wxyz).as_matrix()
 
 
@@ -33,6 +34,7 @@ def mul(a, b) -> tuple[float, float, float, float]:
 
 
 def inverse(a) -> tuple[float, float, float, float]:
+    """The inverse rotation, as a w-x-y-z quaternion with w >= 0."""
     return _wxyz(_rot(a).inv())
 
 
@@ -43,6 +45,7 @@ def rpy_deg(wxyz) -> tuple[float, float, float]:
 
 
 def from_rpy_deg(roll: float, pitch: float, yaw: float) -> tuple[float, float, float, float]:
+    """The w-x-y-z quaternion (w >= 0) of roll, pitch, yaw in degrees about the world axes (module docstring)."""
     return _wxyz(Rotation.from_euler("xyz", [roll, pitch, yaw], degrees=True))
 
 

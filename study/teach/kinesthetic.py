@@ -26,6 +26,9 @@ SEND_EVERY_S = 1 / 30
 
 
 class HandGuide:
+    """The kinesthetic gizmo on the robot's hand in one tab: drags move the arm by IK and report its
+    joints to the runner (module docstring)."""
+
     def __init__(self, client_scene, world, send_qpos, lock=None):
         """`send_qpos(qpos, final)` reports joints to the runner; returns False if it refused them.
         `lock` guards the world (the page's loop holds it while it steps)."""
@@ -82,6 +85,7 @@ class HandGuide:
                 traceback.print_exc()
 
     def set_enabled(self, on: bool) -> None:
+        """Show (True) or hide the gizmo: hidden, the hand cannot be dragged."""
         self.gizmo.visible = bool(on)
 
     def snap(self) -> None:
@@ -132,6 +136,7 @@ class HandGuide:
         self._wake.set()
 
     def remove(self) -> None:
+        """End the guide's thread and take the gizmo off the scene."""
         self.stop()
         try:
             self.gizmo.remove()

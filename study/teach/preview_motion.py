@@ -21,6 +21,9 @@ HOLD_S = 1.5
 
 
 class PreviewMotion:
+    """One preview being played on the page: the planned arm motion from clock time `t0`, replaced by
+    the executed one (and the objects it moved) once the result is attached."""
+
     def __init__(self, request_id: int | None, plan: dict, t0: float):
         self.request_id = request_id
         times, qpos = plan.get("times") or [], plan.get("qpos") or []
@@ -36,6 +39,7 @@ class PreviewMotion:
 
     @property
     def moves(self) -> bool:
+        """There is motion to play (at least two samples)."""
         return len(self.times) >= 2
 
     def attach(self, result: dict, words: tuple[bool, int | None, str]) -> None:
@@ -55,6 +59,7 @@ class PreviewMotion:
                         if len(v) == len(times)}
 
     def end_s(self) -> float:
+        """Seconds of motion to play (0 for none)."""
         return float(self.times[-1]) if len(self.times) else 0.0
 
     def at(self, now: float) -> tuple[np.ndarray, str, dict[str, dict] | None]:
