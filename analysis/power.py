@@ -19,6 +19,7 @@ for, and every one of them is a row of the result (`requested` flags the N asked
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Sequence
 
@@ -279,7 +280,11 @@ MIN_N = 2
 
 
 def _curve(kind: str, args: tuple) -> dict[int, float]:
-    """One power curve (a job for a worker process): preference_power or within_power."""
+    """One power curve (a job for a worker process): preference_power, within_power or
+    (independent groups) analysis.power_between.independent_power."""
+    if kind == "independent":
+        from analysis.power_between import independent_power
+        return independent_power(*args)
     return (preference_power if kind == "preference" else within_power)(*args)
 
 
@@ -290,6 +295,8 @@ def estimate(table: pd.DataFrame, design: Design, ns: Sequence[int], *, n_sims: 
 
     Each (test, method) curve draws from its own generator, seeded by (seed, its index), so the
     curves are the same whether they run one after another or in `n_jobs` processes."""
+    from analysis import between, power_between
+
     plan = design.plan_or_default()
     ns = sorted(set(int(n) for n in ns))
     if not ns or ns[0] < 2:
@@ -297,10 +304,21 @@ def estimate(table: pd.DataFrame, design: Design, ns: Sequence[int], *, n_sims: 
     lo, hi = MIN_N, ns[-1]
     grid = list(range(lo, hi + 1))    # every N from 2: power is saw-toothed in N, so "the smallest N"
     asked = set(ns)                   # can only be checked against every N (power.csv holds them all)
+    notes: list[str] = []
+    lay = between.layout(table, design)
+    sizes: dict[int, list[int]] = {}
+    if lay.kind == "between":         # independent groups: the analysis' own tests and default plan
+        if not plan.declared:
+            from study.analysis_plan import AnalysisPlan
+            plan = AnalysisPlan.default(design.k, design.measure_keys, len(lay.groups))
+        alloc, how = power_between.allocation(design, lay, hi)
+        sizes = {n: [alloc[n - 1][g] for g, _ in lay.groups] for n in grid}
+        shown = ", ".join(f"N={n}: " + " / ".join(f"{label} {alloc[n - 1][g]}" for g, label in lay.groups)
+                          for n in ns)
+        notes.append(f"independent groups ({lay.why}): N participants split {how} ({shown})")
     measures = {m.key: m for m in design.measures()}
     rows: list[PowerRow] = []
     smallest: dict[tuple[str, str, str], int | None] = {}
-    notes: list[str] = []
     missing = []
     jobs: list[tuple] = []      # (planned test, method, kind, args), in the plan's order
     for pt in plan.primary:
@@ -321,7 +339,25 @@ def estimate(table: pd.DataFrame, design: Design, ns: Sequence[int], *, n_sims: 
             if pt.measure not in table or not table[pt.measure].notna().any():
                 missing.append(pt.measure)
                 continue
-            if pt.test not in WITHIN_P:   # e.g. the independent-groups tests of a between design
+            total = float(table["env_total"].max()) if pt.measure.startswith("env_") else None
+            m = measures.get(pt.measure) or Measure(pt.measure, pt.measure, "count", 0, total)
+            if lay.kind == "between":
+                if pt.test not in power_between.P_INDEPENDENT:
+                    notes.append(f"{pt.measure}: {pt.test} is not a test of independent groups; "
+                                 "left out")
+                    continue
+                samples = [x for _, _, x in between._groups(table, pt.measure, lay)]
+                small = [f"{label} has {len(x)}" for (_, label), x in zip(lay.groups, samples) if len(x) < 2]
+                if small:
+                    missing.append(f"{pt.measure} (needs 2 or more pilot participants in each group; "
+                                   + ", ".join(small) + ")")
+                    continue
+                for meth in ("resample", "parametric"):
+                    jobs.append((pt, meth, "independent", (
+                        samples, pt.test, sizes, pt.alpha, meth, np.random.default_rng([seed, len(jobs)]),
+                        n_sims, functools.partial(_clip_round, m=m, total=total))))
+                continue
+            if pt.test not in WITHIN_P:
                 notes.append(f"{pt.measure}: no power model for {pt.test}")
                 continue
             ids = list(design.ids)
@@ -330,8 +366,6 @@ def estimate(table: pd.DataFrame, design: Design, ns: Sequence[int], *, n_sims: 
                 missing.append(f"{pt.measure} (needs 2 or more participants with every condition; "
                                f"has {len(wide)})")
                 continue
-            total = float(table["env_total"].max()) if pt.measure.startswith("env_") else None
-            m = measures.get(pt.measure) or Measure(pt.measure, pt.measure, "count", 0, total)
             for meth in ("resample", "parametric"):
                 jobs.append((pt, meth, "within", (wide, pt.test, grid, pt.alpha, meth,
                                                   np.random.default_rng([seed, len(jobs)]), n_sims, m, total)))
