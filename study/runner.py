@@ -25,6 +25,8 @@ Public API (everything a front end needs)::
                     preview="thread",          # "thread" (background planning), "sync", or "off"
                     simulated=None,            # teacher parameters (dict) for simulated sessions
                     order=None,                # force a condition order (else counterbalanced)
+                    assignment=None,           # a level and order decided beforehand (study.schedule.
+                                               #   assign_in_turn), recorded as given
                     learn_method="paper",      # ckf.learn method for K and K-GUI
                     background_flush=True)     # the log's 0.5 s flusher thread
     # protocol: a study.protocol.Protocol, a path to a TOML file, or None (protocols/kurenkov2015.toml)

@@ -6,6 +6,11 @@ the folder (their recorded level and order) and then the next n participants, ea
 before the next starts. A measured between-subjects factor (`measured = true`) is recorded by the
 experimenter, so the schedule cannot know who comes: it lists n participants per level.
 
+`assign_in_turn(protocol, ids, sessions, resuming)` gives each of `ids` the assignment the
+runner would make if they ran one after another in that order (`study simulate`, whose
+participants may run in parallel, hands these to the runner so the assignment does not depend on
+which process finished first).
+
 `balance(protocol, n)` says whether n participants fill every order equally often (per level),
 for `study protocol check`.
 """
@@ -16,7 +21,8 @@ import dataclasses
 import math
 from typing import Sequence
 
-from study.counterbalance import SessionSummary, order_set, protocol_assign, resolve_method, run_tasks
+from study.counterbalance import (Assignment, SessionSummary, order_set, protocol_assign, resolve_method,
+                                  run_tasks)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -100,6 +106,29 @@ def task_orders(protocol) -> int:
     if not protocol.task_crossed:
         return 1
     return len(order_set(protocol.tasks, protocol.counterbalance_method, protocol.counterbalance_seed))
+
+
+def assign_in_turn(protocol, ids: Sequence[str], sessions: Sequence[SessionSummary] = (),
+                   resuming: Sequence[str] = ()) -> dict[str, Assignment]:
+    """The assignment of each id in `ids` that has no session yet, as the runner makes it when
+    `ids` run one after another, each completing before the next starts: the sessions already in
+    the folder count as they are, an id in `resuming` (its interrupted session is continued when its
+    turn comes) counts as completed once its turn has passed, and each new id as completed after
+    its own turn. Ids with a session (in `sessions`) get none: they keep the one they recorded."""
+    known = {s.participant: s for s in sessions}
+    resuming = set(resuming)
+    out: dict[str, Assignment] = {}
+    for pid in ids:
+        if pid in resuming and pid in known:
+            s = known[pid]
+            known[pid] = SessionSummary(s.participant, s.order, True, s.group, s.task_order)
+            continue
+        if pid in known:
+            continue
+        a = protocol_assign(protocol, [s for s in known.values() if s.participant != pid])
+        out[pid] = a
+        known[pid] = _done(pid, a)
+    return out
 
 
 def orders_per_level(protocol) -> dict[str | None, int]:

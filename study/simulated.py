@@ -747,20 +747,24 @@ def participant_ids(n: int) -> list[str]:
 
 def simulate_participant(pid: str, index: int, out: str, seed: int, *, protocol=None, resume: bool = False,
                          preview: bool = True, wall_delay: float = 0.0,
-                         params: TeacherParams | None = None, physics: bool = False) -> R.Runner:
+                         params: TeacherParams | None = None, physics: bool = False,
+                         assignment=None) -> R.Runner:
     """Run (or resume) one simulated participant to the end; returns the closed runner.
 
     `physics`: the runner's live physical world moves the task's objects while the teacher
     demonstrates, as in a person's session (`study.session.world`; /world/objects logged). Off by
     default: the teacher does not look at the objects (its keyframes and skills are the same
     either way), and the physics costs ~4x a participant's CPU today (benchmarks/README.md).
-    Previews are executions in the physics either way."""
+    Previews are executions in the physics either way. `assignment`: the level and order decided
+    beforehand (`study.schedule.assign_in_turn`; a new session only), else the runner
+    counterbalances against the sessions in `out` now."""
     rng = np.random.default_rng([seed, index])
     params = params or sample_params(rng)
     clock = SimClock()
     runner = R.Runner(protocol, pid, out, resume=resume, clock=clock, preview="sync" if preview else "off",
                       feedback_mode="sync",  # live feedback inline: deterministic on the simulated clock
-                      physics=physics, simulated={"teacher": params.to_dict(), "seed": seed, "index": index})
+                      physics=physics, simulated={"teacher": params.to_dict(), "seed": seed, "index": index},
+                      assignment=None if resume else assignment)
     if resume:
         # the same teacher as before the interruption (the log has its parameters and seed), whatever
         # --seed this run was given; a fresh stream, so the resumed part does not replay the first one

@@ -74,7 +74,7 @@ def test_jobs_has_one_default_and_no_progress_is_everywhere():
     export = next(a for a in parsers["export"]._actions if a.dest == "export_format").choices["foxglove"]
     parsers["export foxglove"] = export
     jobs = {n: a.default for n, p in parsers.items() for a in p._actions if a.dest == "jobs"}
-    assert set(jobs) >= {"analyze", "evaluate", "demo"} and set(jobs.values()) == {DEFAULT_JOBS}
+    assert set(jobs) >= {"analyze", "evaluate", "demo", "simulate", "power"} and set(jobs.values()) == {DEFAULT_JOBS}
     long_commands = {"simulate", "evaluate", "analyze", "replay", "export foxglove", "demo"} | (
         {"power"} & set(parsers))
     for name in long_commands:
@@ -201,7 +201,7 @@ def test_full_disk_keeps_what_was_written_and_resume_finishes(tmp_path):
     disk = tmp_path / "disk"
     disk.mkdir()
     script = f"""mount -t tmpfs -o size=300k tmpfs {disk} || exit 99
-$STUDY simulate --participants 2 --out {disk}/sim --no-preview --no-progress; echo "rc=$?"
+$STUDY simulate --participants 2 --out {disk}/sim --no-preview --no-progress --jobs 1; echo "rc=$?"
 mount -o remount,size=20m {disk}
 $STUDY simulate --participants 2 --out {disk}/sim --no-preview --no-progress --resume; echo "rc=$?"
 $STUDY analyze {disk}/sim --no-robustness --no-progress > /dev/null; echo "rc=$?"
@@ -211,6 +211,7 @@ cp -r {disk}/sim {tmp_path}/kept
     assert "Traceback" not in r.stderr, r.stderr
     assert [w for w in r.stdout.split() if w.startswith("rc=")] == ["rc=1", "rc=0", "rc=0"], (r.stdout, r.stderr)
     assert "1 resumed" in r.stdout  # the participant cut by the full disk continued from its log
+    # (--jobs 1 where the disk fills: in turn, only the second participant is cut)
     assert any(w in r.stderr.lower() for w in ("no space left", "disk is full")) and f"{disk}/sim" in r.stderr and "--resume" in r.stderr
     assert "[Errno" not in r.stderr
     from study.log import read_session

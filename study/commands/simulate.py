@@ -30,6 +30,8 @@ def register(subparsers) -> None:
                    help="teachers move the task's objects in the physical world while demonstrating, as a "
                         "person's session does (/world/objects logged; ~4x the CPU of a participant)")
     options.add_progress(p)
+    options.add_jobs(p, "participants simulated at once, one process each (each participant's assignment "
+                        "and log do not depend on it)")
     p.add_argument("--wall-delay", type=float, default=0.0, help=argparse.SUPPRESS)  # seconds per action (tests)
     p.set_defaults(func=run)
 
@@ -80,21 +82,20 @@ def run(args: argparse.Namespace) -> int:
             return _simulate(args, protocol, out, ids)
     except KeyboardInterrupt as e:  # Ctrl-C, SIGTERM, SIGHUP: the log was closed on the way out
         why = signal_name(e)
-        print(f"\nstopped by {why}: every session is saved (the one running was closed); continue with the "
+        print(f"\nstopped by {why}: every session is saved (those running were closed); continue with the "
               "same command and --resume", file=sys.stderr)
         return exit_code(e)
 
 
 def _simulate(args, protocol, out, ids) -> int:
+    from study.counterbalance import scan_sessions
     from study.log import SessionHistory, segment_paths
-    from study.runner import SessionExists
-    from study.session.storage import storage_problem
-    from study.simulated import simulate_participant
+    from study.schedule import assign_in_turn
+    from study.simulate_jobs import Job, Settings, run_one, run_parallel
 
-    done = resumed = started = 0
-    bar = options.progress(ids, desc="simulating", unit="participant", enabled=not args.no_progress)
-    for index, pid in enumerate(bar):
-        bar.set_postfix_str(pid)
+    done = 0
+    todo: list[tuple[int, str, bool]] = []  # (index, participant, resume)
+    for index, pid in enumerate(ids):
         folder = out / pid
         resume = False
         if segment_paths(folder):
@@ -111,21 +112,55 @@ def _simulate(args, protocol, out, ids) -> int:
                 print(f"{pid}: the log has no session start; moved it to {pid}.unusable.{k}", file=sys.stderr)
             else:
                 resume = True
-        try:
-            simulate_participant(pid, index, str(out), args.seed, protocol=protocol, resume=resume,
-                                 preview=not args.no_preview, wall_delay=args.wall_delay, physics=args.physics)
-        except SessionExists as e:
-            print(e, file=sys.stderr)
-            return 1
-        except OSError as e:  # read-only or full disk: one message naming the folder, nothing lost
+        todo.append((index, pid, resume))
+    # every assignment decided now, as the runner would make it participant by participant, so
+    # participant k gets the same one whichever process runs it and whenever it finishes
+    assigned = assign_in_turn(protocol, ids, scan_sessions(out), [pid for _, pid, r in todo if r])
+    jobs = [Job(pid, index, resume, assigned.get(pid)) for index, pid, resume in todo]
+    settings = Settings(str(out), args.seed, protocol, not args.no_preview, args.wall_delay, args.physics)
+    counts = {"started": 0, "resumed": 0}
+    errors: list[str] = []
+
+    def record(o) -> None:
+        if o.status in counts:
+            counts[o.status] += 1
+        elif o.status == "error":
+            errors.append(o.message)
+
+    workers = min(args.jobs, len(jobs))
+    bars: list = []
+
+    def new_bar():
+        bars.append(options.progress(total=len(ids), desc="simulating", unit="participant",
+                                     enabled=not args.no_progress))
+        bars[0].update(done)
+        return bars[0]
+
+    def seen(o) -> None:
+        record(o)
+        bars[0].set_postfix_str(o.participant)
+        bars[0].update(1)
+
+    try:
+        if workers <= 1:
+            new_bar()
+            for job in jobs:
+                bars[0].set_postfix_str(job.participant)
+                seen(run_one(job, settings))
+                if errors:
+                    break
+        else:  # the bar after the fork: its thread must not be copied into the workers
+            run_parallel(jobs, settings, workers, lambda: (new_bar(), seen)[1])
+    finally:
+        for bar in bars:
             bar.close()
-            print(storage_problem(folder, e, "the same command and --resume"), file=sys.stderr)
-            return 1
-        resumed += resume
-        started += not resume
-    bar.close()
-    print(f"{out}: {started} simulated, {resumed} resumed, {done} already complete "
-          f"({args.participants} participants, seed {args.seed})")
+    if errors:
+        for message in errors:
+            print(message, file=sys.stderr)
+        return 1
+    print(f"{out}: {counts['started']} simulated, {counts['resumed']} resumed, {done} already complete "
+          f"({args.participants} participants, seed {args.seed}"
+          f"{f', {workers} processes' if workers > 1 else ''})")
     return 0
 
 

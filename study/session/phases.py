@@ -71,9 +71,12 @@ class Runner:
                  wall: Callable[[], float] = time.time, preview: str = "thread",
                  simulated: dict | None = None, order: Sequence[str] | None = None,
                  learn_method: str = "paper", background_flush: bool = True, feedback_mode: str | None = None,
-                 level: str | None = None, physics: bool = True):
+                 level: str | None = None, physics: bool = True, assignment: Assignment | None = None):
         """`physics`: keep the task's physical world while practising and teaching (the objects move
-        with the arm, /world/objects is logged: study.session.world); off, the objects stay put."""
+        with the arm, /world/objects is logged: study.session.world); off, the objects stay put.
+        `assignment`: the participant's level and order decided beforehand (`study.schedule.
+        assign_in_turn`, for participants simulated in parallel), used and recorded as given
+        instead of counterbalancing against the sessions in the folder now."""
         self.participant = validate_participant_id(participant)
         self.root = Path(root)
         self.folder = self.root / self.participant
@@ -97,7 +100,7 @@ class Runner:
             if resume:
                 self._init_resume(protocol, background_flush)
             else:
-                self._init_start(protocol, simulated, order, background_flush, level)
+                self._init_start(protocol, simulated, order, background_flush, level, assignment)
         # a preview is judged as the measure judges (the protocol's [analysis] pour_fraction, ...)
         from study.analysis_plan import goal_params
 
@@ -130,7 +133,7 @@ class Runner:
         return self._t_offset + (self._clock() - self._clock0)
 
     # -- start / resume -----------------------------------------------------------------------
-    def _init_start(self, protocol, simulated, order, background_flush, level=None) -> None:
+    def _init_start(self, protocol, simulated, order, background_flush, level=None, assignment=None) -> None:
         if self.folder.exists() and any(self.folder.iterdir()):
             what = ", ".join(sorted(p.name for p in self.folder.iterdir())[:4])
             raise SessionExists(
@@ -148,8 +151,18 @@ class Runner:
         if bt is not None and bt.measured and level is None and simulated is None:
             raise ValueError(f"the protocol's factor {bt.factor!r} is measured (the experimenter records it): "
                              f"give --level (one of {', '.join(bt.level_ids)})")
-        sessions = scan_sessions(self.root, exclude=self.participant) if order is None or bt else []
-        if order is not None:  # a fixed order still gets its balanced between-subjects level
+        if assignment is not None and (order is not None or level is not None):
+            raise ValueError("give an assignment, or an order and a level, not both")
+        if assignment is not None:
+            allowed = p.conditions_for(assignment.group)
+            if sorted(assignment.order) != sorted(allowed) or (bt is not None) != (assignment.group is not None):
+                raise ValueError(f"assignment {assignment.order} (level {assignment.group}) does not fit the "
+                                 f"protocol {p.name!r}: its order must be a permutation of {allowed}")
+        sessions = (scan_sessions(self.root, exclude=self.participant)
+                    if assignment is None and (order is None or bt) else [])
+        if assignment is not None:
+            self.assignment = assignment
+        elif order is not None:  # a fixed order still gets its balanced between-subjects level
             order = tuple(order)
             group = protocol_assign(p, sessions, level).group if bt else None
             allowed = p.conditions_for(group)
