@@ -15,6 +15,7 @@ from __future__ import annotations
 import re
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from analysis.design import TLX_SUBSCALES, Design
@@ -195,22 +196,40 @@ def participants(table: pd.DataFrame, design: Design, st: dict[str, Any], proble
         if getattr(p, "participant", None):
             probs.setdefault(str(p.participant), []).append(f"{p.kind}: {p.message}"
                                                             + (f" ({p.condition})" if p.condition else ""))
+    # each participant's rows by position, found once (a boolean mask per participant was
+    # quadratic: 22 s of a 2,500-participant report); the values are those of the rows themselves
+    pids = table["participant"].astype(str).to_numpy()
+    rows_of = pd.Series(np.arange(len(table))).groupby(pids, sort=False).indices
+    notna = {c: table[c].notna().to_numpy() for c in ("order", "preference", "env_successes")}
+    between = design.between if design.between and design.between in table else None
+    if between:
+        notna[between] = table[between].notna().to_numpy()
+    tt = pd.to_numeric(table["teaching_time_s"], errors="coerce").to_numpy(dtype=float, na_value=np.nan)
+    locked = ((table["locked"] == True).fillna(False).to_numpy(dtype=bool)  # noqa: E712
+              if "locked" in table else None)
+    es = pd.to_numeric(table["env_successes"], errors="coerce").to_numpy(dtype=float, na_value=np.nan)
+    et = pd.to_numeric(table["env_total"], errors="coerce").to_numpy(dtype=float, na_value=np.nan)
+    n_conditions = table["condition"].groupby(pids, sort=False).nunique()
+
+    def first(col: str, at: np.ndarray):
+        """The first value present in these rows (table order), else None."""
+        ok = at[notna[col][at]]
+        return table[col].iloc[ok[0]] if len(ok) else None
+
     rows = []
-    for pid in sorted(table["participant"].astype(str).unique(), key=_natural):
-        g = table[table["participant"].astype(str) == pid]
-        row: dict[str, Any] = {"participant": pid, "order": g["order"].dropna().iloc[0] if g["order"].notna().any() else None}
-        if design.between and design.between in g:
-            lv = g[design.between].dropna()
-            row[design.between] = lv.iloc[0] if len(lv) else None
-        tt = pd.to_numeric(g["teaching_time_s"], errors="coerce")
-        row.update({"n_conditions": int(g["condition"].nunique()),
-                    "total_teaching_time_s": float(tt.sum()) if tt.notna().all() and len(tt) else None,
-                    "n_locked": int((g["locked"] == True).sum()) if "locked" in g else None})  # noqa: E712
-        es, et = g["env_successes"], g["env_total"]
-        row["total_env_successes"] = int(es.sum()) if es.notna().any() else None
-        row["total_env_total"] = int(et[es.notna()].sum()) if es.notna().any() else None
-        pref = g["preference"].dropna()
-        row["preference"] = pref.iloc[0] if len(pref) else None
+    for pid in sorted(rows_of, key=_natural):
+        at = rows_of[pid]
+        row: dict[str, Any] = {"participant": pid, "order": first("order", at)}
+        if between:
+            row[between] = first(between, at)
+        t = tt[at]
+        has_es = notna["env_successes"][at]
+        row.update({"n_conditions": int(n_conditions[pid]),
+                    "total_teaching_time_s": float(t.sum()) if len(t) and not np.isnan(t).any() else None,
+                    "n_locked": int(locked[at].sum()) if locked is not None else None})
+        row["total_env_successes"] = int(np.nansum(es[at])) if has_es.any() else None
+        row["total_env_total"] = int(np.nansum(et[at][has_es])) if has_es.any() else None
+        row["preference"] = first("preference", at)
         row["problems"] = "; ".join(probs.get(pid, []))
         row["excluded_from"] = "; ".join(excluded.get(pid, []))
         rows.append(row)

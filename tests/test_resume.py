@@ -127,7 +127,7 @@ def test_kill_minus_nine_at_random_moments(tmp_path):
     out = tmp_path / "sim"
     rng = np.random.default_rng(20150)
     cmd = [sys.executable, "-m", "study.cli", "simulate", "--participants", "3", "--out", str(out), "--seed", "3",
-           "--no-preview", "--wall-delay", "0.01"]
+           "--no-preview", "--wall-delay", "0.01", "--jobs", "1"]  # one process: the kill cuts its writer
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     kills = []
     for k in range(3):
