@@ -711,10 +711,14 @@ class Teacher:
             return -self._felt_difficulty(c, 0, 1) + sure + self.rng.normal(0, 0.25)
         return str(max(choices, key=utility))
 
-    def _comments(self, protocol) -> str:
+    def _comments(self, protocol, had: tuple[str, ...] | None = None) -> str:
+        """The final comments: one per condition the participant had (`had`: its assigned order;
+        in a between or mixed design a subset of the protocol's), in the protocol's order."""
         modes = [c.mode for c in protocol.conditions]
         picks = []
         for c in protocol.conditions:
+            if had is not None and c.id not in had:
+                continue
             if c.mode in COMMENTS:
                 text = str(self.rng.choice(COMMENTS[c.mode]))
                 picks.append(f"{c.name}: {text}" if modes.count(c.mode) > 1 else text)
@@ -731,7 +735,7 @@ class Teacher:
                     pref = self._preferred(choices, runner.protocol)
                 ans = pref
             elif q["kind"] == "text" and q["instrument"] == "comments":
-                ans = self._comments(runner.protocol)
+                ans = self._comments(runner.protocol, tuple(runner.assignment.order))
             else:
                 ans = self._item_answer(q, None)
             self._wait(runner, 40)
