@@ -32,11 +32,14 @@ _CLI = re.compile(r"^\s*([^=\s]+)\s*=\s*(.*?)\s*$", re.S)
 
 @dataclasses.dataclass(frozen=True)
 class Exclusion:
+    """One participant left out of the tables and tests, why, and where it was asked (--exclude or the file)."""
+
     participant: str
     reason: str
     source: str          # "--exclude" or the file's path
 
     def to_dict(self) -> dict:
+        """The exclusion as a plain dict (the report's and stats.json's list of exclusions)."""
         return dataclasses.asdict(self)
 
 

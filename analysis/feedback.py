@@ -40,6 +40,9 @@ FIGURE = "feedback_training_score.png"
 
 @dataclasses.dataclass
 class FeedbackAnalysis:
+    """The report's live-feedback section (module docstring): the protocol's conditions, the timeline,
+    volumes and finals tables, the paired comparisons and the problems met."""
+
     conditions: list[dict]  # every condition of the protocol: id, name, mode, feedback
     timeline: pd.DataFrame
     volumes: pd.DataFrame
@@ -49,6 +52,7 @@ class FeedbackAnalysis:
 
     @property
     def feedback_conditions(self) -> list[dict]:
+        """The conditions whose protocol feedback is "robustness"."""
         return [c for c in self.conditions if c["feedback"] == "robustness"]
 
 

@@ -27,6 +27,7 @@ SCOPE_WORDS = {"before": "asked once, before the first condition", "after": "ask
 
 
 def numbers(values: pd.Series) -> dict[str, Any]:
+    """n, mean, SD (NaN for one value), median, quartiles, min and max of the numeric values ({"n": 0} if none)."""
     x = pd.to_numeric(values, errors="coerce").dropna().to_numpy(float)
     if not len(x):
         return {"n": 0}
@@ -36,6 +37,7 @@ def numbers(values: pd.Series) -> dict[str, Any]:
 
 
 def choices(values: pd.Series, options: tuple[str, ...]) -> dict[str, Any]:
+    """n answered, blanks, and counts per option (the given options first, then any other answers seen)."""
     given = [v for v in values if isinstance(v, str) and v.strip()]
     counts = {o: sum(v == o for v in given) for o in options}
     for v in given:

@@ -41,6 +41,9 @@ REPORT_PROBLEMS_PER_KIND = 40
 
 @dataclasses.dataclass
 class Report:
+    """What `study analyze` wrote: the report folder, its files by name, the data, stats.json's content,
+    the data problems, the terminal summary, and how many skills were evaluated or read from the cache."""
+
     out: Path
     files: dict[str, Path]
     data: StudyData
@@ -761,6 +764,8 @@ def _html(blocks: list, out: Path) -> str:
 
 
 def terminal_summary(st: dict, problems: list[Problem], out: Path, design: Design) -> str:
+    """The lines `study analyze` prints: participants and rows, exclusions, each primary test's APA
+    result, the levels, preference counts, mean of each measure per condition, the problems (first 8)."""
     order = list(design.display_order)
     lines = [f"{st['n_participants']} participants, {st['n_rows']} participant x condition rows; "
              f"design from {design.source}"]

@@ -65,6 +65,8 @@ def any_censored(table: pd.DataFrame, design: Design) -> int:
 
 
 def censoring_note(n_censored: int, n: int) -> str:
+    """The report's warning that `n_censored` of `n` teaching times ended at the limit and how each test
+    treats them."""
     return (f"{n_censored} of {n} teaching times are censored at the limit (the limit ended the run): "
             "this test treats them as finished times, which biases the means towards the limit; the "
             "Cox model and the Kaplan-Meier medians treat them as censored")
@@ -238,6 +240,7 @@ def figure(km: dict, design: Design, out: Path, name: str, width: float, height:
 
 
 def write_figures(km: dict, design: Design, out: Path, formats: Sequence[str]) -> dict[str, list[Path]]:
+    """The Kaplan-Meier figure at every width (WIDTHS) in PNG plus `formats`: {name: [paths]}."""
     from analysis import figures as fg
 
     formats = ("png",) + tuple(f for f in formats if f != "png")

@@ -61,6 +61,7 @@ class Keyframe:
     hand: str = "open"
 
     def to_dict(self) -> dict[str, Any]:
+        """{position, orientation, hand} with lists: the form /teach/kinesthetic records and learn_skill take."""
         return {"position": list(self.position), "orientation": list(self.orientation), "hand": self.hand}
 
 
@@ -74,6 +75,7 @@ class Demonstration:
         return len(self.keyframes)
 
     def to_dicts(self) -> list[dict[str, Any]]:
+        """The keyframes as to_dict() dicts, in order."""
         return [k.to_dict() for k in self.keyframes]
 
 

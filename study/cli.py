@@ -42,6 +42,7 @@ class _VersionAction(argparse.Action):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The `study` argument parser with every subcommand registered (study.commands.*)."""
     parser = argparse.ArgumentParser(
         prog="study",
         description="ckf-study: teach c-keyframe skills, run counterbalanced studies, analyse them.")
@@ -191,6 +192,9 @@ def _restore_handlers(previous: dict) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run `study` with `argv` (default sys.argv[1:]); returns the exit status: the command's, 2 without a
+    command or for a user error (its message names the file and the fix), 1 for a disk or OS error,
+    128 + the signal when stopped (logs closed, resumable), 130 on Ctrl-C."""
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

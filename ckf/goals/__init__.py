@@ -70,6 +70,8 @@ class Goal:
         """The held object was forced out of the hand."""
 
     def judge(self, world: "World", plan, settled: bool) -> "Outcome":
+        """The verdict on one execution of `plan` (`settled`: the world came to rest): an Outcome, its
+        reason in words. Every goal module implements it."""
         raise NotImplementedError
 
     # -- the protocol's parameters ---------------------------------------------------------------
@@ -87,6 +89,7 @@ class Goal:
 
     @property
     def kinematic_checker(self):
+        """The ckf.task_check checker class of this goal kind (the fast kinematic measure)."""
         from ckf import task_check
 
         return task_check.GOAL_CHECKERS[self.kind]

@@ -9,6 +9,7 @@ from study.commands import options
 
 
 def register(subparsers) -> None:
+    """Add the `study analyze` subcommand, its options and help to `subparsers` (`run` is its func)."""
     p = subparsers.add_parser(
         "analyze", help="analyse sessions (or a CSV): tables, statistics, figures, report",
         description="Read every session under PATH (or a tidy CSV, columns in docs/analysis.md), "
@@ -45,6 +46,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Do `study analyze` with the parsed `args`; returns the exit status (0 on success)."""
     from analysis.load import AnalysisInputError
     from analysis.report import build_report
     from study.protocol import ProtocolError

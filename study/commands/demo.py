@@ -18,6 +18,7 @@ from study.commands import options
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add the `study demo` subcommand, its options and help to `sub` (`run` is its func)."""
     p = sub.add_parser("demo", help="learn a skill, simulate a 10-participant study, analyse it",
                        description=__doc__.split("\n\n")[0] + " Learns and plans a skill, simulates "
                        "a study, analyses it.", formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -35,6 +36,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Do `study demo` with the parsed `args`; returns the exit status (0 on success)."""
     from ckf.examples import load_demonstrations
     from ckf.learn import learn_skill
     from ckf.planning import plan_skill

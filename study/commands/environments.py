@@ -8,6 +8,7 @@ import sys
 
 
 def register(subparsers) -> None:
+    """Add the `study environments` subcommand, its options and help to `subparsers` (`run` is its func)."""
     p = subparsers.add_parser(
         "environments", help="list and describe the robustness test environments",
         description="The 15 stored test environments per task: obstacles (kind, size, position) "
@@ -21,6 +22,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Do `study environments` with the parsed `args`; returns the exit status (0 on success)."""
     from ckf.environments import EnvironmentDataError, describe, load_environments
     from ckf.tasks import TASKS, UnknownTaskError, get_task
 

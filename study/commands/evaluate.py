@@ -13,6 +13,7 @@ MAX_SEED = 2**63 - 1
 
 
 def register(subparsers) -> None:
+    """Add the `study evaluate` subcommand, its options and help to `subparsers` (`run` is its func)."""
     p = subparsers.add_parser(
         "evaluate", help="robustness of a skill: plan it in the task's 15 test environments",
         description="Plan the skill in each stored test environment of its task (or --task) and "
@@ -45,6 +46,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Do `study evaluate` with the parsed `args`; returns the exit status (0 on success)."""
     from ckf.skill import Skill, SkillFormatError
     from ckf.tasks import UnknownTaskError, get_task
 

@@ -10,6 +10,7 @@ from study.commands import options
 
 
 def register(subparsers) -> None:
+    """Add the `study export` subcommand, its options and help to `subparsers` (`run` is its func)."""
     p = subparsers.add_parser("export", help="export a session log for other tools (Foxglove)",
                               description="Export a session's log to another tool's format. "
                                           "`study export foxglove SESSION OUT.mcap` writes the arm, task objects, "
@@ -33,6 +34,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Do `study export` with the parsed `args`; returns the exit status (0 on success)."""
     from study.export import ExportError
     from study.export.foxglove import check_output, export_foxglove
     from study.export.timeline import read_timeline

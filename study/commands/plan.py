@@ -7,6 +7,7 @@ import sys
 
 
 def register(subparsers) -> None:
+    """Add the `study plan` subcommand, its options and help to `subparsers` (`run` is its func)."""
     p = subparsers.add_parser(
         "plan", help="write the protocol's declared analysis plan (Markdown) for pre-registration",
         description="Write the analysis plan a protocol declares ([analysis]: primary tests, alpha, "
@@ -18,6 +19,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Do `study plan` with the parsed `args`; returns the exit status (0 on success)."""
     from pathlib import Path
 
     from analysis.design import Design

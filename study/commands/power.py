@@ -9,6 +9,7 @@ from study.commands import options
 
 
 def register(subparsers) -> None:
+    """Add the `study power` subcommand, its options and help to `subparsers` (`run` is its func)."""
     p = subparsers.add_parser(
         "power", help="power of each primary test at each N, from a pilot (sessions or a CSV)",
         description="Estimate each primary test's power (the pilot's [analysis] plan, or the default "
@@ -39,6 +40,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Do `study power` with the parsed `args`; returns the exit status (0 on success)."""
     from pathlib import Path
 
     from analysis.load import AnalysisInputError, load

@@ -7,6 +7,7 @@ import sys
 
 
 def register(subparsers) -> None:
+    """Add the `study protocol` subcommand, its options and help to `subparsers` (`run` is its func)."""
     p = subparsers.add_parser("protocol", help="check a study protocol (TOML)",
                               description="Study protocols (TOML, e.g. protocols/kurenkov2015.toml). "
                                           "`study protocol check FILE` validates one.")
@@ -21,6 +22,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Do `study protocol` with the parsed `args`; returns the exit status (0 on success)."""
     from study.protocol import check_protocol, load_protocol
     from study.session.timer import time_phrase
 

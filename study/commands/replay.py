@@ -9,6 +9,7 @@ from study.commands import options
 
 
 def register(subparsers) -> None:
+    """Add the `study replay` subcommand, its options and help to `subparsers` (`run` is its func)."""
     p = subparsers.add_parser(
         "replay", help="replay a session log in the Rerun viewer (or save it as .rrd)",
         description="Convert a session's MCAP log (all resume segments; a truncated log up to where it "
@@ -26,6 +27,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Do `study replay` with the parsed `args`; returns the exit status (0 on success)."""
     from study.replay import ReplayError, convert, parse_time
 
     try:

@@ -12,6 +12,7 @@ import sys
 
 
 def register(subparsers) -> None:
+    """Add the `study schedule` subcommand, its options and help to `subparsers` (`run` is its func)."""
     p = subparsers.add_parser("schedule", help="the participant schedule of a protocol (CSV)",
                               description="Print the participant schedule of a protocol as CSV: each "
                                           "participant's between-subjects level, condition order and tasks, as "
@@ -28,6 +29,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Do `study schedule` with the parsed `args`; returns the exit status (0 on success)."""
     from study.counterbalance import scan_sessions
     from study.protocol import ProtocolError, load_protocol
     from study.schedule import balance, schedule

@@ -16,6 +16,7 @@ import sys
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    """Add the `study session` subcommand, its options and help to `sub` (`run` is its func)."""
     p = sub.add_parser("session", help="run a participant's session in the browser",
                        description="Run one participant's teaching session through the protocol "
                                    "(introduction, practice, timed teaching and surveys per condition, in a "
@@ -56,6 +57,7 @@ def _render_scale(text: str) -> float:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Do `study session` with the parsed `args`; returns the exit status (0 on success)."""
     from study import runner as R
 
     if args.resume and args.level:

@@ -12,6 +12,7 @@ MAX_PARTICIPANTS = 10_000
 
 
 def register(subparsers) -> None:
+    """Add the `study simulate` subcommand, its options and help to `subparsers` (`run` is its func)."""
     p = subparsers.add_parser(
         "simulate", help="simulate a study with scripted participants",
         description="Run N scripted teachers (S01, S02, ...) through the real session runner: each gets a "
@@ -37,6 +38,7 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Do `study simulate` with the parsed `args`; returns the exit status (0 on success)."""
     from pathlib import Path
 
     from study.protocol import ProtocolError, load_protocol

@@ -313,6 +313,8 @@ class SessionWriter:
         return msg
 
     def metadata(self, name: str, data: dict[str, str]) -> None:
+        """Add an MCAP Metadata record `name` (keys and values written as text) to this segment;
+        LogWriteError naming the folder and the fix if the disk refuses."""
         with self._lock:
             try:
                 self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
@@ -350,6 +352,8 @@ class SessionWriter:
         self._last_flush = time.monotonic()
 
     def flush(self, sync: bool = False) -> None:
+        """Write the buffered messages to the file (`sync`: and fsync it); raises the writer's earlier
+        LogWriteError if one failed, and a new one if this write fails."""
         with self._lock:
             if self._failed is not None:
                 raise self._failed

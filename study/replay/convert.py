@@ -78,6 +78,9 @@ KEYFRAME_ARROW_LEN = 0.03
 
 @dataclass
 class ReplayResult:
+    """What `study replay` did: the log, the recording id, where it was saved (None: the viewer), messages
+    read and replayed, the session-time range, salvage, per-kind counts and the seconds it took."""
+
     path: str
     recording_id: str
     saved_to: str | None
@@ -92,6 +95,7 @@ class ReplayResult:
     ends_salvaged: bool = False  # the last segment is damaged: the recording ends early
 
     def summary(self) -> str:
+        """One line: the log, where it went, messages replayed, time range, counts and seconds."""
         rng = (f", t_mono {self.t_range[0]:.1f}-{self.t_range[1]:.1f} s" if self.t_range else "")
         where = f" -> {self.saved_to}" if self.saved_to else " -> viewer"
         c = self.counts

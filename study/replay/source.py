@@ -26,6 +26,8 @@ class StudyConstants:
 
     @classmethod
     def of(cls, history: SessionHistory) -> "StudyConstants":
+        """The constants of `history`'s session: from its recorded protocol, else the teaching limit a
+        timer record implies (elapsed + remaining), else unknown."""
         p = history.protocol
         if p is not None:
             return cls(float(p.teaching_limit_s), len(p.conditions), "protocol")
@@ -83,6 +85,7 @@ def check_writable(save: Path) -> None:
 
 
 def has_display() -> bool:
+    """Whether a viewer window can open here (macOS, Windows, or a DISPLAY / WAYLAND_DISPLAY set)."""
     import os
 
     if sys.platform in ("darwin", "win32"):

@@ -29,6 +29,7 @@ class Stopped(KeyboardInterrupt):
 
     @property
     def name(self) -> str:
+        """"SIGTERM" (or the signal's name) for a stop by a signal, else "Ctrl-C"."""
         return signal_name(self)
 
 
@@ -54,6 +55,9 @@ def critical() -> Iterator[None]:
 
 @contextlib.contextmanager
 def stopping_on_signals() -> Iterator[None]:
+    """Within it, SIGTERM and SIGHUP stop the command (through the handler set before, e.g. the CLI's, else
+    by raising Stopped), after a running `critical` stretch ends; the old handlers return afterwards.
+    A no-op off the main thread."""
     if threading.current_thread() is not threading.main_thread():  # handlers can only be set there
         yield
         return
