@@ -134,6 +134,8 @@ def _range(s: pd.Series, kind: str) -> str:
 
 
 def describe_column(name: str, design: Design | None, what: str) -> tuple[str, str]:
+    """(unit, description) of a tidy-table column for the codebook: a documented column, a condition
+    name, an own instrument's column, a known pattern (e.g. tlx_*), else a pointer to docs/analysis.md."""
     if name in COLUMNS:
         return COLUMNS[name]
     if design is not None:

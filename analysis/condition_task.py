@@ -38,6 +38,7 @@ TERMS = (("condition", "C(condition, Sum)"), ("task", "C(task, Sum)"),
 
 
 def crossed(design: Any) -> bool:
+    """Whether the design assigns tasks other than by position (a crossed condition x task design)."""
     return getattr(design, "task_assignment", "by_position") != "by_position"
 
 

@@ -42,6 +42,9 @@ def attempts(table: pd.DataFrame, measure: str, ids: list[str], total: str = "en
 
 
 def gee_binomial(table: pd.DataFrame, measure: str, design: Design) -> TestResult:
+    """A binomial GEE of the per-environment successes of `measure` (logit, exchangeable, clustered by
+    participant, bias-reduced sandwich): odds ratios against the first condition with results.
+    Not fitted (the note says why) with too few participants or a 0 % / 100 % condition."""
     import statsmodels.api as sm
     import statsmodels.formula.api as smf
 

@@ -102,6 +102,7 @@ def _why(fit, caught) -> str:
 
 
 def position_breakdown(table: pd.DataFrame, measure: str) -> list[dict]:
+    """`measure` by position in the order (1, 2, ...): n, mean, SD (None for one value) and median per position."""
     d = table.dropna(subset=[measure, "position"])
     out = []
     for pos, g in d.groupby("position"):

@@ -99,6 +99,8 @@ def w_ci(chi2: float, df: int, n: int, level: float = 0.95) -> list[float]:
 
 def tests(table: pd.DataFrame, conditions: Sequence[str], names: dict[str, str],
           seed: int = 0) -> list[TestResult]:
+    """The preference tests: chi-square goodness of fit (Cohen's w with its CI) and the exact multinomial
+    test, both against equal preference; not run without a preference or with fewer than 2 conditions."""
     cnt = counts(table, conditions)
     obs = np.array([cnt[c] for c in conditions])
     n, k = int(obs.sum()), len(obs)

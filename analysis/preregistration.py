@@ -15,6 +15,8 @@ from study.analysis_plan import TESTS
 
 
 def plan_markdown(design: Design, protocol_path: str = "") -> str:
+    """The analysis plan as Markdown for pre-registration, from the design alone (no data): the
+    protocol and its hash, the design, the primary tests with alpha and rationale, other analyses, data handling."""
     plan = design.plan_or_default()
     lines = [f"# Analysis plan: {design.name or 'study'}", ""]
     lines.append(f"Protocol: `{protocol_path or design.source}`" +

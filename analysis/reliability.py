@@ -84,6 +84,8 @@ def cronbach(table: pd.DataFrame, design: Design) -> dict[str, Any]:
 
 
 def report_lines(rel: dict, design: Design) -> list[str]:
+    """One line per scale for the report: Cronbach's alpha with its CI and n in each condition
+    (display order), or 'not computed'."""
     from analysis import apa
 
     lines = []

@@ -52,6 +52,9 @@ class ConditionSpec:
 
 @dataclass
 class SessionSpec:
+    """One made-up participant's session for a synthetic log: id, order, each condition's data, the
+    final answers, the tasks and the protocol dict to record (default: the paper's)."""
+
     participant: str
     order: Sequence[str]
     conditions: list[ConditionSpec] = field(default_factory=list)  # in order; may be fewer than 3

@@ -48,6 +48,7 @@ def _natural(s: str):
 
 
 def order_header(design: Design) -> str:
+    """Table I's order column heading: the paper's 'Mode Order' under its profile, else 'Condition Order'."""
     return "Mode Order" if design.profile.name == "kurenkov2015" else "Condition Order"
 
 

@@ -58,6 +58,9 @@ class Chain:
 
     @classmethod
     def from_model(cls, model, site_id: int, joint_ids, lower, upper, limited) -> "Chain":
+        """The kinematic chain from the model's world body to site `site_id` through the arm's joints
+        (`joint_ids`), with their limits: what the compiled IK kernels take. ValueError for a chain with a
+        mocap body or a joint that is not one of the arm's hinges."""
         import mujoco
 
         bodies = []

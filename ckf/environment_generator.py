@@ -189,6 +189,8 @@ def generate(task: str | TaskSpec, seed: int, n: int = N_ENVIRONMENTS, n_blocked
 
 
 def main(argv: list[str] | None = None) -> int:
+    """`python -m ckf.environment_generator --seed N [--task T] [--set test|training] [--force]`: roll
+    and store each task's environments; 1 (nothing written) if a stored file exists without --force."""
     g = argparse.ArgumentParser(prog="python -m ckf.environment_generator",
                                 description="generate and store a task's environments (once)")
     g.add_argument("--seed", type=int, required=True)

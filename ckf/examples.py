@@ -48,6 +48,8 @@ def load_demonstrations(task: str = "platter") -> list[list[dict]]:
 
 
 def main(argv: list[str]) -> int:
+    """`python -m ckf.examples [--force]`: write each task's example demonstrations (seeded by the task's
+    index); existing files are kept unless --force."""
     force = "--force" in argv
     DATA.mkdir(parents=True, exist_ok=True)
     for i, task in enumerate(task_names()):

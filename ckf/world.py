@@ -195,6 +195,7 @@ class World:
 
     @property
     def finger_qpos(self) -> np.ndarray:
+        """The three finger joints' angles now (rad)."""
         return self.data.qpos[self.kin.finger_adr].copy()
 
     # -- stepping -------------------------------------------------------------------------------

@@ -28,6 +28,8 @@ from typing import Any, Callable
 
 @dataclasses.dataclass(frozen=True)
 class Job:
+    """One participant to simulate: id, index (its teacher's stream), resume or not, a new session's assignment."""
+
     participant: str
     index: int
     resume: bool
@@ -36,6 +38,8 @@ class Job:
 
 @dataclasses.dataclass(frozen=True)
 class Settings:
+    """What every job of one `study simulate` shares: output folder, seed, protocol, preview, wall delay, physics."""
+
     out: str
     seed: int
     protocol: Any
@@ -46,6 +50,8 @@ class Settings:
 
 @dataclasses.dataclass(frozen=True)
 class Outcome:
+    """How one job ended (started, resumed, error, stopped, skipped) and, for an error, the message."""
+
     participant: str
     status: str        # "started" | "resumed" | "error" | "stopped" | "skipped"
     message: str = ""  # the error, naming the folder and the fix

@@ -97,6 +97,8 @@ def parse_command(line: str) -> object | None:
 
 
 def describe(view: dict) -> str:
+    """A few lines on `view` for the terminal: phase, condition and task, teaching time, demonstrations
+    and the skill, each survey question with its scale and answer, the live-feedback score."""
     lines = [f"== {view['phase']}" + (f": condition {view['condition']} ({view['mode']}), task {view['task']}, "
                                      f"position {view['position']}" if view["condition"] else "")]
     if view["phase"] == "teaching":
@@ -132,6 +134,8 @@ def feedback_line(fb: dict) -> str:
 
 def run_terminal(runner: R.Runner, input_fn: Callable[[str], str] = input,
                  print_fn: Callable[..., None] = print, tick_interval: float = 0.25) -> int:
+    """Run `runner`'s session from a terminal: read commands (type help) until the session is done;
+    returns 0 when it is done, 1 when stopped first (quit, end of input, a disk error): it stays resumable."""
     stop = threading.Event()
 
     def on_notice(n: R.Notice) -> None:

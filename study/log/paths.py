@@ -26,6 +26,8 @@ def segment_paths(folder: str | Path) -> list[Path]:
 
 
 def next_segment_path(folder: str | Path) -> tuple[int, Path]:
+    """(index, path) of the folder's next log segment: 0 and session.mcap in a new folder, else
+    one past the last segment (session.<k>.mcap)."""
     segs = segment_paths(folder)
     if not segs:
         return 0, Path(folder) / "session.mcap"

@@ -29,6 +29,8 @@ SURVEY_SCOPES = {"before_survey": "before", "survey": "condition", "final_survey
 
 @dataclasses.dataclass(frozen=True)
 class Step:
+    """One step of a session: its phase and, within a condition, the position (1-based), condition and task."""
+
     phase: str
     position: int | None = None
     condition: str | None = None
@@ -54,6 +56,7 @@ def build_steps(protocol: Protocol, order: "Sequence[str] | Assignment") -> list
 
 
 def mode_of(protocol: Protocol, step: Step) -> str | None:
+    """The teaching mode of the step's condition (kinesthetic, gui, kgui), None for a step without one."""
     return protocol.condition(step.condition).mode if step.condition else None
 
 

@@ -78,6 +78,8 @@ def _question(runner: "Runner", instrument: str, q) -> dict:
 
 
 def instructions(runner: "Runner") -> str:
+    """The participant's text for the runner's current step: the introduction, the practice's or the
+    task's description with the condition's instructions, a survey prompt, or the closing words."""
     s, p = runner.step, runner.protocol
     if s.phase == "introduction":
         return p.introduction
@@ -92,6 +94,8 @@ def instructions(runner: "Runner") -> str:
 
 
 def build_view(runner: "Runner") -> View:
+    """The runner's state as the dict front ends draw (Runner.view()): phase, condition, mode, task, skill,
+    editor, timer, previews, survey questions, live feedback."""
     s, t, timer = runner.step, runner.teaching, runner.timer
     teaching = s.phase == "teaching"
     el = runner.elapsed() if teaching else 0.0

@@ -25,6 +25,8 @@ NEXT_LABELS = {"introduction": "Start: go to the first practice", "practice": "N
 
 
 class ExperimenterPage:
+    """The experimenter's controls and status on the token-guarded page (module docstring)."""
+
     def __init__(self, server, fe: "Frontend"):
         self.fe = fe
         gui = server.gui
@@ -82,6 +84,8 @@ class ExperimenterPage:
             self.feedback.content = "Note logged."
 
     def update(self, v: dict) -> None:
+        """Redraw the status (participant, order, phase, condition, time left, the tab) and the
+        controls' labels and states from view `v`."""
         phase = v["phase"]
         names = [f"{i + 1}. {html.escape(self.fe.condition_name(c))}" for i, c in enumerate(v.get("order") or [])]
         rows = [("Participant", html.escape(str(v.get("participant")))), ("Order", " → ".join(names)),

@@ -23,6 +23,9 @@ def orientations_of(k: dict) -> list:
 
 
 class OrientationList:
+    """The editor's folder listing the selected c-keyframe's hand orientations, with Add and Remove
+    (module docstring); each action is a runner event."""
+
     def __init__(self, gui, fe):
         self.gui, self.fe = gui, fe
         # closed at first, like the typed values: with 8 keyframes, the typed values open and a
@@ -70,6 +73,7 @@ class OrientationList:
         self.b_remove.disabled = paused or len(os_) < 2
 
     def remove(self) -> None:
+        """Remove the orientation buttons (the folder and its Add / Remove buttons stay)."""
         for r in self.rows:
             r.remove()
         self.rows = []

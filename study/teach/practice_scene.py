@@ -20,6 +20,9 @@ def _rgb(rgba) -> tuple[int, int, int]:
 
 
 class PracticeScene:
+    """One practice scene's obstacles and name label on the shared scene (module docstring); `name` is
+    the scene shown, None when hidden."""
+
     def __init__(self, scene_api):
         self.api = scene_api
         self.nodes: list = []
@@ -55,5 +58,6 @@ class PracticeScene:
         self.name = name_shown  # last: a reader that sees the name sees the whole scene drawn
 
     def hide(self) -> None:
+        """Remove the shown scene's obstacles and label."""
         remove_all(self.nodes)
         self.name = None

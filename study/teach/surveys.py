@@ -88,6 +88,9 @@ def answered_html(label: str) -> str:
 
 
 class SurveyForm:
+    """One survey's questions as page controls (Likert buttons, choices, numbers, text); each answer goes
+    to the runner at once and is shown as saved."""
+
     def __init__(self, gui, questions: list[dict], names: dict[str, str], answer: Callable[[str, Any], bool],
                  saved: dict[str, Any] | None = None):
         """`names`: condition id -> name; `answer(question_id, value)` sends it (False: refused);
@@ -217,4 +220,5 @@ class SurveyForm:
             self.answered[qid].content = answered_html(label) + (chosen_style(*chosen) if chosen else "")
 
     def remove(self) -> None:
+        """Take the form's controls off the page."""
         remove_all(self.handles)

@@ -137,6 +137,7 @@ class ObjectsView:
         return len(changed)
 
     def remove(self) -> None:
+        """Take the drawn objects off the scene and forget their poses."""
         remove_all(self.nodes)
         self.frames, self.batches, self._shown = {}, [], {}
 
@@ -188,6 +189,7 @@ class TaskObjects:
             self.view.show({**self.start, **poses})
 
     def remove(self) -> None:
+        """Take the current task's objects off the scene; nothing is drawn until the next task is set."""
         if self.view is not None:
             self.view.remove()
         self.view, self.task, self.start, self._version = None, None, {}, None
