@@ -27,6 +27,9 @@ from study.counterbalance import (Assignment, SessionSummary, order_set, protoco
 
 @dataclasses.dataclass(frozen=True)
 class Slot:
+    """One row of the participant schedule: id, status (completed, started, next), level, condition order,
+    tasks, and the order's index and task order when known."""
+
     participant: str
     status: str                 # "completed" | "started" (in the folder) | "next" (to come)
     level: str | None

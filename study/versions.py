@@ -50,6 +50,7 @@ def versions() -> dict[str, str]:
 
 
 def version_text() -> str:
+    """`study --version`'s text: ckf-study's version, Python and the OS on one line, then each library's."""
     v = versions()
     head = (f"study {v['ckf-study']} (ckf-study) on Python {v['python']} ({v['implementation']}), "
             f"{v['platform']}")

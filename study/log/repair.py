@@ -16,6 +16,9 @@ from study.log.writer import LIBRARY
 
 @dataclasses.dataclass
 class RepairReport:
+    """What `repair` did: the damaged source, the new file written, how many messages it holds, and
+    the salvaging read's report on the source."""
+
     source: str
     destination: str
     messages: int

@@ -7,6 +7,7 @@ from pathlib import Path
 
 
 def skill_filename(position: int, condition: str, task: str, pre_edit: bool = False) -> str:
+    """A condition's skill file name: <position>_<condition>_<task>[_pre_edit].json (e.g. 2_KG_pour.json)."""
     return f"{position}_{condition}_{task}{'_pre_edit' if pre_edit else ''}.json"
 
 

@@ -21,6 +21,9 @@ HOME = np.array((0.141, 3.109, 4.918, 0.464, -1.582, 2.173))
 
 @dataclass
 class DemoCounts:
+    """What a made-up replay session holds: its path, messages (per channel), keyframes, skill snapshots,
+    GUI events, robot states, previews and its last session time (s)."""
+
     path: Path
     messages: int = 0
     by_channel: dict = field(default_factory=dict)

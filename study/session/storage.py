@@ -16,6 +16,8 @@ _WHY = {errno.ENOSPC: "the disk is full", errno.EROFS: "the file system is read-
 
 
 def storage_problem(folder: str | Path, err: OSError, resume_hint: str = "--resume") -> str:
+    """The message for a session log that cannot be written in `folder`: why, whether what was written
+    is kept, and the fix (continue with `resume_hint`, or start again when nothing was written)."""
     from study.log import segment_paths
 
     why = _WHY.get(err.errno or -1, err.strerror or str(err))

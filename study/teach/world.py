@@ -190,4 +190,5 @@ class World:
         flush(self.api)
 
     def remove(self) -> None:
+        """Take this world's nodes (the static geoms and the arm's body frames with their geoms) off the scene."""
         remove_all(self.nodes)
