@@ -5,12 +5,15 @@ issue 23), beside the paper's protocol at the same N as the baseline measured in
     python benchmarks/crossed_study.py [--repeat 3] [--participants 12] [--jobs 2]
 
 Each repeat runs both commands in a fresh process into a fresh folder: simulate with its
-defaults (previews on), analyze with its defaults (every figure format, the robustness of every
-skill) in two ways: "cold" with an empty robustness cache (a study's first report: 72 skills x
-15 environments planned) and "warm" re-using that cache (every later report). Prints the median
-wall and CPU time (user + system of the child) of each, and the ratio of the crossed study's
-medians to the paper protocol's (three runs per participant there, six here). On a shared
-machine read the CPU columns: the wall time there is mostly waiting for a core.
+defaults (previews on), then analyze with its defaults (every figure format, the robustness of
+every skill in the physics) into a robustness cache shared by the repeats of one protocol. The
+simulation is deterministic (seed 0), so the first repeat's analyze is the study's first report
+("empty cache": 72 skills x 15 environments planned and executed for the crossed study, 36 for
+the paper's) and every later one a re-analysis ("cache filled": what every later report costs).
+Prints each run, the median wall and CPU time (user + system of the child) per step, and the
+ratio of the crossed study's medians to the paper protocol's measured in the same run (three
+runs per participant there, six here). On a shared machine read the CPU columns: the wall time
+there is mostly waiting for a core.
 """
 
 from __future__ import annotations
@@ -41,13 +44,14 @@ def timed(args: list[str]) -> tuple[float, float]:
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
-def run(protocol: Path, n: int, jobs: int, tmp: Path) -> dict[str, tuple[float, float]]:
-    sessions, cache = tmp / "sessions", tmp / "cache"
+def run(protocol: Path, n: int, jobs: int, tmp: Path, cache: Path) -> dict[str, tuple[float, float]]:
+    sessions = tmp / "sessions"
+    first = not cache.exists()
     out = {"simulate": timed(["simulate", "--protocol", str(protocol), "--participants", str(n), "--out",
                               str(sessions), "--no-progress"])}
-    base = ["analyze", str(sessions), "--no-progress", "--jobs", str(jobs), "--cache-dir", str(cache)]
-    out["analyze (cold cache)"] = timed(base + ["--out", str(tmp / "report_cold")])
-    out["analyze (warm cache)"] = timed(base + ["--out", str(tmp / "report_warm")])
+    step = "analyze (empty cache)" if first else "analyze (cache filled)"
+    out[step] = timed(["analyze", str(sessions), "--no-progress", "--jobs", str(jobs), "--cache-dir", str(cache),
+                       "--out", str(tmp / "report")])
     return out
 
 
@@ -59,12 +63,14 @@ def main() -> None:
     ap.add_argument("--only-crossed", action="store_true", help="skip the paper-protocol baseline")
     a = ap.parse_args()
     results: dict[str, dict[str, list[tuple[float, float]]]] = {}
+    caches = tempfile.TemporaryDirectory()
     for r in range(a.repeat):
         for name, proto in PROTOCOLS.items():
             if a.only_crossed and name != "crossed-3x2":
                 continue
+            cache = Path(caches.name) / proto.stem
             with tempfile.TemporaryDirectory() as tmp:
-                for step, wc in run(proto, a.participants, a.jobs, Path(tmp)).items():
+                for step, wc in run(proto, a.participants, a.jobs, Path(tmp), cache).items():
                     results.setdefault(name, {}).setdefault(step, []).append(wc)
                     print(f"repeat {r + 1} {name} {step}: wall {wc[0]:.1f} s, CPU {wc[1]:.1f} s", flush=True)
     print(f"\nmedians over {a.repeat} repeat(s), {a.participants} participants, analyze --jobs {a.jobs}:")
@@ -76,7 +82,8 @@ def main() -> None:
             ratio = f"  (x{w / base[0]:.2f} wall, x{c / base[1]:.2f} CPU of the baseline)" \
                 if base and name != "kurenkov2015 (baseline)" else ""
             print(f"  {name:26s} {step:22s} wall {w:6.1f} s  CPU {c:6.1f} s{ratio}")
-    targets = {"simulate": 60.0, "analyze (cold cache)": 30.0, "analyze (warm cache)": 30.0}
+    caches.cleanup()
+    targets = {"simulate": 60.0, "analyze (empty cache)": 30.0, "analyze (cache filled)": 30.0}
     for step, (w, _) in med.get("crossed-3x2", {}).items():
         print(f"  target {step}: <= {targets[step]:.0f} s wall: {'met' if w <= targets[step] else 'NOT met'} "
               f"({w:.1f} s)")

@@ -19,9 +19,14 @@
   the task tasks.order[i] (the paper's design). "crossed" (every condition teaches every task, in
   the participant's task order, the same in each condition) and "latin" (one task per condition,
   position i teaching task_order[i], so which task meets which condition varies) also choose a
-  task order from `order_set(tasks, method, seed)`. The condition order and the task order are
-  balanced together: the units are the pairs (condition order, task order), listed so that the
-  first ones already spread both (`order_pairs`), each participant getting the pair least used.
+  task order: crossed from `order_set(tasks, method, seed)`; latin from a cyclic Latin square of
+  the conditions over the tasks (shift s gives the condition at index i of the protocol's (or
+  level's) conditions the task tasks[(i + s) % n]; the task order then follows the condition
+  order), so every n shifts meet each condition with each task once. The condition order and the
+  task order (latin: the shift) are balanced together: the units are the pairs, listed so that
+  the first ones already spread both (`order_pairs`), each participant getting the pair least
+  used. (Latin task orders drawn apart from the condition orders would pair the i-th condition
+  order with the i-th task order in the first cycle: the same condition-task mapping for all.)
 - `scan_sessions(root)`: which orders the sessions under `root` used and whether they completed,
   from each session's start and end only (O(1) records per session).
 """
@@ -215,9 +220,23 @@ def assign(conditions: Sequence[str], tasks: Sequence[str], sessions: Sequence[S
         started = [s.order for s in sessions if not s.completed and s.order]
         i, counts = choose_order(orders, completed, started)
         return Assignment(orders[i], i, tasks, used, seed, tuple(counts), group)
-    torders = order_set(tuple(tasks), method, seed)
-    pairs = order_pairs(len(orders), len(torders))
-    units = [orders[ci] + ("|",) + torders[ti] for ci, ti in pairs]
+    if task_assignment == "latin":
+        # which task meets which condition: the cyclic Latin square of the conditions over the tasks
+        # (shift s gives the condition at index i the task tasks[(i + s) % n]), so over any n
+        # shifts each condition meets each task once; the task order follows the condition order
+        index = {c: i for i, c in enumerate(conditions)}
+        n = len(tasks)
+
+        def task_order_of(ci: int, s: int) -> tuple[str, ...]:
+            return tuple(tasks[(index[c] + s) % n] for c in orders[ci])
+        pairs = order_pairs(len(orders), n)
+    else:
+        torders = order_set(tuple(tasks), method, seed)
+
+        def task_order_of(ci: int, ti: int) -> tuple[str, ...]:
+            return torders[ti]
+        pairs = order_pairs(len(orders), len(torders))
+    units = [orders[ci] + ("|",) + task_order_of(ci, ti) for ci, ti in pairs]
 
     def unit(s: SessionSummary) -> tuple:
         return tuple(s.order) + ("|",) + tuple(s.task_order or ())
@@ -225,8 +244,9 @@ def assign(conditions: Sequence[str], tasks: Sequence[str], sessions: Sequence[S
     k, counts = choose_order(units, [unit(s) for s in sessions if s.completed and s.order],
                              [unit(s) for s in sessions if not s.completed and s.order])
     ci, ti = pairs[k]
-    return Assignment(orders[ci], ci, run_tasks(orders[ci], torders[ti], task_assignment), used, seed,
-                      tuple(counts), group, task_assignment, torders[ti], ti)
+    to = task_order_of(ci, ti)
+    return Assignment(orders[ci], ci, run_tasks(orders[ci], to, task_assignment), used, seed,
+                      tuple(counts), group, task_assignment, to, ti)
 
 
 def protocol_assign(protocol, sessions: Sequence[SessionSummary] = (), group: str | None = None) -> Assignment:

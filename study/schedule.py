@@ -108,6 +108,8 @@ def task_orders(protocol) -> int:
     """How many task orders a crossed or latin protocol counterbalances (1 for by_position)."""
     if not protocol.task_crossed:
         return 1
+    if protocol.task_assignment == "latin":   # the shifts of the condition-task Latin square
+        return len(protocol.tasks)
     return len(order_set(protocol.tasks, protocol.counterbalance_method, protocol.counterbalance_seed))
 
 
@@ -175,8 +177,10 @@ def balance(protocol, n: int) -> str | None:
             what = (f"{m} pairs of {m // t} condition orders and {t} task orders ("
                     f"{resolve_method(len(protocol.conditions), protocol.counterbalance_method)} counterbalancing "
                     f"of {len(protocol.conditions)} conditions, "
-                    f"{resolve_method(len(protocol.tasks), protocol.counterbalance_method)} of "
-                    f"{len(protocol.tasks)} tasks, tasks.assignment = \"{protocol.task_assignment}\")")
+                    + (f"a Latin square of {len(protocol.tasks)} tasks over the conditions"
+                       if protocol.task_assignment == "latin" else
+                       f"{resolve_method(len(protocol.tasks), protocol.counterbalance_method)} of "
+                       f"{len(protocol.tasks)} tasks") + f", tasks.assignment = \"{protocol.task_assignment}\")")
         uneven = f"{n} participants use {n % m} of them once more than the others"
     else:
         what = (f"{len(per)} {bt.factor} levels with "

@@ -136,9 +136,15 @@ def test_crossed_orders_balance_every_pair_of_condition_and_task_order():
 def test_latin_meets_every_condition_with_every_task_equally_often():
     proto, issues = _proto('"platter", "pour", "box"', "latin")
     assert not issues, issues
-    slots = schedule(proto, 36)
+    slots = schedule(proto, 18)       # 6 condition orders x 3 shifts of the condition-task square
     met = Counter((c, t) for s in slots for c, t in zip(s.order, s.tasks))
-    assert set(met.values()) == {12} and len(met) == 9
+    assert set(met.values()) == {6} and len(met) == 9
+    # the first cycle of condition orders already varies which task a condition meets
+    first = Counter((c, t) for s in slots[:6] for c, t in zip(s.order, s.tasks))
+    assert set(first.values()) == {2} and len(first) == 9
+    at = Counter((t, i) for s in slots for i, t in enumerate(s.tasks))   # tasks in every position
+    assert set(at.values()) == {6}
+    assert balance(proto, 18) is None and balance(proto, 12) is not None
     # by_position (the paper's design) ties each task to a position: a condition meets a task only
     # through its position
     bp, _ = _proto('"platter", "pour", "box"', "by_position")
