@@ -745,9 +745,12 @@ _PLANNERS: dict[int, Planner] = {}
 
 
 def get_planner(scene: Scene, config: PlannerConfig | None = None) -> Planner:
-    """One Planner per Scene (cached on the scene), rebuilt if the config changes."""
+    """One Planner per Scene (cached on the scene), rebuilt if the config changes. No config is
+    the default one, not whichever the scene's cached planner had (a robustness evaluation after
+    one with another config in the same process got that config's planner)."""
+    config = PlannerConfig() if config is None else config
     p = getattr(scene, "_planner", None)
-    if p is None or (config is not None and p.config != config):
+    if p is None or p.config != config:
         p = Planner(scene, config)
         scene._planner = p
     return p
