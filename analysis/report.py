@@ -180,7 +180,7 @@ def build_report(path: str | Path, out: str | Path | None = None, *, n_jobs: int
     data = dataclasses.replace(data, table=table, problems=problems)
     design = data.design
 
-    st = stats.analyze(table, design, seed=seed)
+    st = stats.analyze(table, design, seed=seed, n_jobs=n_jobs)   # the model fits in parallel
     st["source"] = str(Path(path))
     from study.versions import versions
     st["software"] = versions()   # the platform and library versions that made these numbers
@@ -586,6 +586,11 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
     for key, o in st["order"].items():
         mm = o["mixed_model"]
         lines = []
+        if mm.get("subsample"):   # said first: every number below comes from the subsample
+            lines.append(f"MixedLM {mm['subsample']}: the estimates, CIs, p values and Wald tests "
+                         f"below are those of the subsample, not of all {mm['n_participants']:,} "
+                         "participants (the fit is capped to keep it within seconds; the rank "
+                         "tests and t tests above use everyone)")
         for label, model in (mm.get("models") or {}).items():
             if "coefficients" not in model:
                 est = "; ".join(f"{k} {_num(v)}" for k, v in (model.get("estimates") or {}).items())
@@ -602,8 +607,6 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
                          f"Wald: {wald}" + (f" ({model['note']})" if model.get("note") else ""))
         if mm.get("note"):
             lines.append(mm["note"])
-        if mm.get("subsample"):
-            lines.append(f"MixedLM {mm['subsample']}")
         pos = ", ".join(f"position {r['position']}: mean {_num(r['mean'], 1)} (n = {r['n']})"
                         for r in o["by_position"])
         lines.append(f"By position: {pos}")

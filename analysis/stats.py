@@ -189,10 +189,18 @@ def within_measures(table: pd.DataFrame, design: Design) -> dict[str, str]:
     return out
 
 
-def analyze(table: pd.DataFrame, design: Design, seed: int = 0) -> dict[str, Any]:
+def analyze(table: pd.DataFrame, design: Design, seed: int = 0, n_jobs: int = 1) -> dict[str, Any]:
     """All descriptives and tests; a JSON-safe dict (what `stats.json` holds). A table of several
     runs per condition (tasks crossed, analysis.condition_task) is analysed per condition on the
-    mean over its tasks, and each measure's condition x task model on the runs."""
+    mean over its tasks, and each measure's condition x task model on the runs. `n_jobs` > 1: the
+    slow model fits run in worker processes meanwhile (analysis.fits_ahead; the same values)."""
+    from analysis.fits_ahead import FitsAhead
+
+    with FitsAhead(n_jobs) as fits:
+        return _analyze(table, design, seed, fits)
+
+
+def _analyze(table: pd.DataFrame, design: Design, seed: int, fits) -> dict[str, Any]:
     runs = table
     by_task = condition_task.crossed(design) or condition_task.several_runs(table)
     if by_task:
@@ -209,6 +217,11 @@ def analyze(table: pd.DataFrame, design: Design, seed: int = 0) -> dict[str, Any
     desc: dict[str, Any] = {}
     orders: dict[str, Any] = {}
     measures = within_measures(table, design)
+    within_design = lay.kind != "between"   # independent groups: no order to model, no strata
+    if within_design and survival.MEASURE in measures:
+        fits.start("cox", survival.cox, table, design)   # the longest first
+    for key in measures if within_design else ():
+        fits.start(("mixed_model", key), order.mixed_model, table, key, ids)
     for key in measures:
         desc[key] = describe(table, key, ids, names)
         planned = plan.for_measure(key)
@@ -230,9 +243,11 @@ def analyze(table: pd.DataFrame, design: Design, seed: int = 0) -> dict[str, Any
                 tests.append(bt)
         if by_task and lay.kind != "between":
             tests.extend(condition_task.tests(runs, key, design))
-        orders[key] = {"mixed_model": order.mixed_model(table, key, ids),
+        orders[key] = {"mixed_model": None,   # (fitted meanwhile: filled in below)
                        "by_position": order.position_breakdown(table, key)}
-    km = censored_tests(table, design, tests, lay.kind != "between") if survival.MEASURE in measures else None
+    for key in orders:
+        orders[key]["mixed_model"] = fits.get(("mixed_model", key), order.mixed_model, table, key, ids)
+    km = censored_tests(table, design, tests, within_design, fits) if survival.MEASURE in measures else None
     groups = between_groups(table, design)
     if groups is not None:
         out_between = {"factor": design.between, **groups,
@@ -314,12 +329,15 @@ def analyze(table: pd.DataFrame, design: Design, seed: int = 0) -> dict[str, Any
     return clean(out)
 
 
-def censored_tests(table: pd.DataFrame, design: Design, tests: list[TestResult], cox: bool = True) -> dict:
+def censored_tests(table: pd.DataFrame, design: Design, tests: list[TestResult], cox: bool = True,
+                   fits=None) -> dict:
     """Teaching times as censored data (analysis.survival): the Kaplan-Meier summary (returned),
     the stratified Cox model (appended to `tests`; not for independent groups, `cox=False`: its
-    strata are participants), and the label of the mean-based tests."""
+    strata are participants), and the label of the mean-based tests. `fits`: an
+    analysis.fits_ahead.FitsAhead that may have fitted the Cox model already."""
     if cox:
-        tests.append(survival.cox(table, design))
+        tests.append(fits.get("cox", survival.cox, table, design) if fits is not None
+                     else survival.cox(table, design))
     n_cens = survival.any_censored(table, design)
     if n_cens:
         n = int(pd.to_numeric(table[survival.MEASURE], errors="coerce").notna().sum())

@@ -26,7 +26,8 @@ def register(subparsers) -> None:
                         "the design is read from the CSV's contents)")
     p.add_argument("--measures", metavar="LIST", default=None,
                    help="analyse only these measures, comma-separated (e.g. env_successes,preference)")
-    options.add_jobs(p, "processes for the robustness evaluation")
+    options.add_jobs(p, "processes for the robustness evaluation and the model fits (the report does "
+                        "not depend on it)")
     p.add_argument("--no-robustness", action="store_true",
                    help="do not evaluate skills in the test environments")
     p.add_argument("--cache-dir", metavar="DIR", default=None,
