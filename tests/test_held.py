@@ -77,3 +77,45 @@ def test_the_natural_pour_pours_in_physics():
     plan = plan_skill(skill_from_natural("pour"), build_scene("pour"), seed=0)
     o = execute(plan, world_for("pour"), record=False).outcome
     assert o.done, o.reason
+
+
+def test_the_motion_check_never_passes_a_motion_the_fixed_step_check_refuses():
+    """Conservative advancement (HeldCheck.motion_free) against the fixed-step check it replaces
+    (the grown cup looked at wherever it has moved `step` since the last look): over random
+    motions of a held cup among the platter scene's solids and obstacles, every motion the
+    fixed-step check refuses is refused too, and on every motion it passes the real cup (the
+    check's margins taken off) is inside no solid, looked at every quarter step."""
+    from ckf.environments import load_environments
+
+    rng = np.random.default_rng(7)
+    refused = passed = 0
+    for env in load_environments("platter")[:2]:
+        scene = build_scene("platter", env.obstacles)
+        h = held_check(scene)
+        q0 = np.array(scene.home_qpos)
+        p, quat = scene.kin.fk(q0)
+        h.hold(p, quat_matrix(quat), p + [0.0, 0.0, -0.08], np.eye(3))
+        gid = h.model.ngeom - 1
+        grown = h.model.geom_size[gid].copy(), h.model.geom_pos[gid].copy()
+        motions = []
+        for _ in range(60):
+            a = q0 + rng.normal(0.0, 0.5, 6)
+            b = a + rng.normal(0.0, 0.4, 6)
+            if not h.free(a):
+                continue
+            n = int(np.ceil(np.abs(b - a).sum() * h.lever / h.step))
+            fixed = all(h.free(a + (b - a) * i / n) for i in range(1, n + 1))
+            ok = h.motion_free(a, b)
+            assert ok <= fixed  # what the fixed-step check refuses is refused
+            refused += not ok
+            passed += ok
+            if ok:
+                motions.append((a, b, 4 * n))
+        h.model.geom_size[gid, :2], h.model.geom_pos[gid] = h.obj.size, 0.0  # the real cup
+        try:
+            for a, b, n in motions:
+                assert all(h.free(a + (b - a) * i / n) for i in range(n + 1))
+        finally:
+            h.model.geom_size[gid], h.model.geom_pos[gid] = grown
+            h.release()
+    assert refused > 5 and passed > 5  # both kinds were tried
