@@ -118,7 +118,6 @@ class HeldCheck:
         self.offset = (tool_rot.T @ (np.asarray(cup_pos, float) - tool_pos), tool_rot.T @ np.asarray(cup_rot).reshape(3, 3))
 
     def release(self) -> None:
-        """The hand let go: nothing is held, the checks are of the arm alone again."""
         self.offset = None
 
     def key(self) -> bytes | None:
