@@ -28,11 +28,6 @@ from ckf import robot
 MARGIN = 0.006
 #: ... and how far its base lies above the real cup's base.
 SLACK = 0.003
-#: How far (m) the check measures the held cup's distance to the solids (`HeldCheck.clearance`).
-LOOK = 0.05
-#: A distance this far below 0 (m) is touching, not inside: a cup set exactly on a surface
-#: measures -1e-17 there.
-TOUCH = 1e-9
 
 
 class HeldCheck:
@@ -64,9 +59,6 @@ class HeldCheck:
         cup.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r + MARGIN, h + (MARGIN - SLACK) / 2, 0],
                      pos=[0, 0, (SLACK + MARGIN) / 2], contype=1, conaffinity=1)
         self.model = spec.compile()
-        # contacts are reported up to LOOK (m) apart, with their distance: one mj_collision gives
-        # both whether the cup is free (no distance below 0) and how far it is from the near solids
-        self.model.geom_margin[self.model.ngeom - 1] = LOOK
         self.data = mujoco.MjData(self.model)
         self._site = scene.kin.site_id
         self._rot = np.empty(9)
@@ -77,31 +69,6 @@ class HeldCheck:
         #: axis, so a joint-space step dq moves it at most lever * |dq|_1
         self.step = MARGIN / 2
         self.lever = 1.2
-        # the fixed geoms' world boxes (MuJoCo's geom_aabb: centre and half-sizes in the geom's
-        # frame, turned into axis-aligned world boxes; planes apart, as half-spaces) and the held
-        # cup's bounding radius about its body origin: a lower bound of the held cup's clearance
-        # (`_sphere_bound`), so a cup far from everything needs no collision call
-        hd0 = mujoco.MjData(self.model)
-        mujoco.mj_kinematics(self.model, hd0)
-        fixed = [g for g in range(self.model.ngeom) if self.model.geom_bodyid[g] == 0]
-        plane = int(mujoco.mjtGeom.mjGEOM_PLANE)
-        # a plane collides as the half-space below it: its normal and a point of it
-        self._plane_n = np.array([hd0.geom_xmat[g].reshape(3, 3)[:, 2] for g in fixed
-                                  if self.model.geom_type[g] == plane]).reshape(-1, 3)
-        self._plane_p = np.array([hd0.geom_xpos[g] for g in fixed if self.model.geom_type[g] == plane]).reshape(-1, 3)
-        lo, hi = [], []
-        for g in (g for g in fixed if self.model.geom_type[g] != plane):
-            c, h = self.model.geom_aabb[g][:3], self.model.geom_aabb[g][3:]
-            rot = hd0.geom_xmat[g].reshape(3, 3)
-            centre = hd0.geom_xpos[g] + rot @ c
-            half = np.abs(rot) @ h
-            lo.append(centre - half)
-            hi.append(centre + half)
-        self._lo = np.array(lo).reshape(-1, 3)
-        self._hi = np.array(hi).reshape(-1, 3)
-        cg = self.model.body_geomadr[self.model.body("held").id]
-        gr, gh = self.model.geom_size[cg][:2]
-        self._radius = float(np.linalg.norm(self.model.geom_pos[cg])) + float(np.hypot(gr, gh))
 
     # -- the grasp ------------------------------------------------------------------------------
     def attaches(self, tool_pos: np.ndarray, cup_pos: np.ndarray, cup_rot: np.ndarray) -> bool:
@@ -133,31 +100,17 @@ class HeldCheck:
         return tool_pos + tool_rot @ p, tool_rot @ r
 
     # -- the check ------------------------------------------------------------------------------
-    def _tool(self, q) -> tuple[np.ndarray, np.ndarray]:
-        """The tool pose (pos, 3x3) at arm angles q (writes the scene data's arm joints)."""
+    def free(self, q) -> bool:
+        """Whether the held cup clears the scene at arm angles q (True when nothing is held).
+        Writes the scene data's arm joints and runs its kinematics."""
+        if self.offset is None:
+            return True
         kin = self.scene.kin
         d = kin.data
         d.qpos[kin.qpos_adr] = q
         mujoco.mj_kinematics(kin.model, d)
-        return d.site_xpos[self._site], d.site_xmat[self._site].reshape(3, 3)
-
-    def _sphere_bound(self, centre: np.ndarray) -> float:
-        """A lower bound (m) of the checked cup's distance to every fixed geom, its body origin at
-        `centre`: its bounding sphere's distance to the geoms' world boxes and planes."""
-        gap = np.maximum(np.maximum(self._lo - centre, centre - self._hi), 0.0)
-        above = ((centre - self._plane_p) * self._plane_n).sum(axis=1)
-        nearest = min(float(np.sqrt((gap * gap).sum(axis=1)).min(initial=np.inf)), float(above.min(initial=np.inf)))
-        return nearest - self._radius
-
-    def clearance(self, q) -> float:
-        """How far (m) the checked (grown) held cup is from the nearest fixed geom at arm angles q;
-        below 0: it is inside one (penetration). Exact below LOOK (MuJoCo's contact distances);
-        at or beyond LOOK a lower bound (`_sphere_bound`, when that is already beyond LOOK) or LOOK.
-        Writes the scene data's arm joints and runs its kinematics."""
-        pos, rot = self.cup_pose(*self._tool(q))
-        bound = self._sphere_bound(pos)
-        if bound >= LOOK:
-            return bound
+        t_rot = d.site_xmat[self._site].reshape(3, 3)
+        pos, rot = self.cup_pose(d.site_xpos[self._site], t_rot)
         hd = self.data
         hd.qpos[0:3] = pos
         self._rot[:] = rot.ravel()
@@ -165,42 +118,7 @@ class HeldCheck:
         hd.qpos[3:7] = self._quat
         mujoco.mj_kinematics(self.model, hd)
         mujoco.mj_collision(self.model, hd)
-        if hd.ncon == 0:
-            return LOOK
-        return float(hd.contact.dist[:hd.ncon].min())
-
-    def motion_free(self, a, b) -> bool:
-        """Whether the held cup clears the scene all along the straight joint motion a -> b.
-
-        Conservative advancement: where the cup is `c` >= `step` clear of every solid
-        (`clearance`), the motion goes on until any point of the cup could have moved `c` (`lever`
-        bounds a point's travel per radian of joint motion) before the cup is looked at again;
-        nearer than that, it is looked at wherever it has moved at most `step`, as the fixed-step
-        check this replaces did everywhere (at points where no point of the cup moved more than
-        `step` since the last look). Far fewer looks in free space, the same guarantee."""
-        if self.offset is None:
-            return True
-        a = np.asarray(a, float)
-        delta = np.asarray(b, float) - a
-        length = float(np.abs(delta).sum()) * self.lever  # bound of any cup point's travel (m)
-        if self.clearance(b) < -TOUCH:
-            return False
-        if length <= 0.0:
-            return True
-        t = 0.0
-        while t < 1.0:
-            clear = self.clearance(a + t * delta)
-            if clear < -TOUCH:
-                return False
-            t += max(clear, self.step) / length
-        return True
-
-    def free(self, q) -> bool:
-        """Whether the held cup clears the scene at arm angles q (True when nothing is held).
-        Writes the scene data's arm joints and runs its kinematics."""
-        if self.offset is None:
-            return True
-        return self.clearance(q) >= -TOUCH
+        return hd.ncon == 0
 
 
 def held_check(scene) -> HeldCheck | None:

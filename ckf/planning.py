@@ -522,7 +522,9 @@ class Planner:
         # the proof and without)
         if not ok or not self.holding:
             return ok
-        return self.held.motion_free(a, b)
+        a = np.asarray(a, float)
+        d1 = float(np.abs(np.asarray(b, float) - a).sum())
+        return self._points_free(a, b, self.held.free, int(math.ceil(d1 * self.held.lever / self.held.step)))
 
     def _points_free(self, a: np.ndarray, b: np.ndarray, valid, n: int | None = None) -> bool:
         a = np.asarray(a, float)
