@@ -28,6 +28,8 @@ from ckf import robot
 MARGIN = 0.006
 #: ... and how far its base lies above the real cup's base.
 SLACK = 0.003
+#: Distances to the scene are measured up to this far (m): a motion check steps on by them.
+REACH = 0.05
 
 
 class HeldCheck:
@@ -52,7 +54,8 @@ class HeldCheck:
             q = np.empty(4)
             mujoco.mju_mat2Quat(q, d.geom_xmat[g])
             spec.worldbody.add_geom(type=mujoco.mjtGeom(int(m.geom_type[g])), size=list(m.geom_size[g]),
-                                    pos=list(d.geom_xpos[g]), quat=list(q), contype=1, conaffinity=1)
+                                    pos=list(d.geom_xpos[g]), quat=list(q), contype=1, conaffinity=1,
+                                    margin=REACH)  # contacts within REACH: the distance to them
         cup = spec.worldbody.add_body(name="held")
         cup.add_freejoint()  # (a mocap body would count as fixed: MuJoCo skips fixed-fixed pairs)
         r, h = self.obj.size
@@ -64,11 +67,20 @@ class HeldCheck:
         self._rot = np.empty(9)
         self._quat = np.empty(4)
         self.offset: tuple[np.ndarray, np.ndarray] | None = None  # cup in the tool frame (pos, 3x3)
-        #: a motion is checked at points where the cup moves at most `step` (m) from one to the
-        #: next: `lever` (m) bounds how far any point of the held cup lies from any arm joint's
-        #: axis, so a joint-space step dq moves it at most lever * |dq|_1
-        self.step = MARGIN / 2
-        self.lever = 1.2
+        #: a motion is checked at points where the cup moves at most its clearance, and at least
+        #: `step` (m), from one to the next (motion_free)
+        # (SLACK + step stays under the physics' PENETRATION_LIMIT, 5 mm: the real cup's base
+        # lies SLACK below the checked one's, which may sink `step` between two checks)
+        self.step = 0.0015
+        # per arm joint: how far a point of the carried cup can lie from that joint's axis (m),
+        # bounded by the chain's link lengths beyond it, the tool, the cup's offset and its size
+        arm = [m.body(f"{robot.ARM_PREFIX}b_{i}").id for i in range(1, 7)]
+        mujoco.mj_kinematics(m, d)
+        links = [float(np.linalg.norm(m.body_pos[b])) for b in arm]
+        tool = float(np.linalg.norm(d.site_xpos[scene.kin.site_id] - d.xpos[arm[-1]]))
+        self._chain = np.array([sum(links[i + 1:]) + tool for i in range(6)])
+        self._size = float(np.hypot(r, h)) + MARGIN
+        self.lever = self._chain + 1.0  # (until a grasp: hold() sets it)
 
     # -- the grasp ------------------------------------------------------------------------------
     def attaches(self, tool_pos: np.ndarray, cup_pos: np.ndarray, cup_rot: np.ndarray) -> bool:
@@ -83,6 +95,7 @@ class HeldCheck:
         """The cup is held from now on, where it lies relative to the tool (pos, 3x3 rotations)."""
         tool_rot = np.asarray(tool_rot, float).reshape(3, 3)
         self.offset = (tool_rot.T @ (np.asarray(cup_pos, float) - tool_pos), tool_rot.T @ np.asarray(cup_rot).reshape(3, 3))
+        self.lever = self._chain + float(np.linalg.norm(self.offset[0])) + self._size
 
     def release(self) -> None:
         self.offset = None
@@ -103,8 +116,30 @@ class HeldCheck:
     def free(self, q) -> bool:
         """Whether the held cup clears the scene at arm angles q (True when nothing is held).
         Writes the scene data's arm joints and runs its kinematics."""
+        return self.offset is None or self.clearance(q) >= 0.0
+
+    def motion_free(self, a: np.ndarray, b: np.ndarray, count=None) -> bool:
+        """Whether the held cup clears the scene along the straight joint motion a -> b: from a,
+        each next point is as far on as the cup's clearance at this one lets it move (at least
+        `step`): |dq_j| times joint j's lever bounds the cup's travel. `count()` per check."""
         if self.offset is None:
             return True
+        dq = np.asarray(b, float) - a
+        rate = float(np.abs(dq) @ self.lever)  # m of cup travel per unit of the motion, at most
+        t = 0.0
+        while True:
+            if count is not None:
+                count()
+            c = self.clearance(a + t * dq)
+            if c < 0.0:
+                return False
+            if t >= 1.0 or rate == 0.0:
+                return True
+            t = min(1.0, t + max(c, self.step) / rate)
+
+    def clearance(self, q) -> float:
+        """How far (m, up to REACH) the checked cup is from the nearest fixed geom at arm angles q
+        (< 0: in it). Writes the scene data's arm joints and runs its kinematics."""
         kin = self.scene.kin
         d = kin.data
         d.qpos[kin.qpos_adr] = q
@@ -118,7 +153,9 @@ class HeldCheck:
         hd.qpos[3:7] = self._quat
         mujoco.mj_kinematics(self.model, hd)
         mujoco.mj_collision(self.model, hd)
-        return hd.ncon == 0
+        if hd.ncon == 0:
+            return REACH
+        return float(hd.contact.dist[: hd.ncon].min())
 
 
 def held_check(scene) -> HeldCheck | None:

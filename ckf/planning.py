@@ -271,7 +271,13 @@ class Planner:
         from ckf.held import held_check
 
         self.held = held = held_check(scene)
-        held_free = held.free if held is not None else (lambda q: True)
+
+        def held_free(q) -> bool:  # counted in the check budget: a failing query ends as soon
+            if held is None or held.offset is None:  # (held cups make RRTConnect's checks dearer)
+                return True
+            counter.n_checks += 1
+            return held.free(q)
+        self._held_free = held_free
         if proof:
             def valid_arm(q) -> bool:  # a numpy row (motion checks) or a tuple
                 counter.n_checks += 1
@@ -383,12 +389,15 @@ class Planner:
         # = reachable_mask(kf, points)
         d = (points + wrist_shift) - self.shoulder
         points = points[np.sqrt((d * d).sum(axis=1)) <= self.reach]
-        # (the compiled search knows the arm only: with a held cup, the reference search checks both)
-        search = (self._goal_search_compiled if kin.clearance_test() is not None and not self.holding
-                  else self._goal_search_python)
-        solutions, first, converged, outside, attempts = search(kf, points, np.array(current, float), travel_hand,
-                                                                quat, pos_tol, box, seeds_random,
-                                                                self.config.n_goals if n_goals is None else n_goals)
+        search = self._goal_search_compiled if kin.clearance_test() is not None else self._goal_search_python
+        args = (kf, points, np.array(current, float), travel_hand, quat, pos_tol, box, seeds_random,
+                self.config.n_goals if n_goals is None else n_goals)
+        solutions, first, converged, outside, attempts = search(*args)
+        if self.holding and not all(self._held_free(q) for q in solutions):
+            # the arm's goals put the held cup in a solid: the search again with the cup checked
+            # too (when they all clear it, that search would find exactly these, so it is skipped)
+            kin.set_hand(travel_hand)
+            solutions, first, converged, outside, attempts = self._goal_search_python(*args, held=True)
         first_point = None if first is None else [float(x) for x in points[first]]
         if len(points) == 0:
             detail = "no sampled point of the box is within the arm's reach"
@@ -402,10 +411,11 @@ class Planner:
 
     def _goal_search_python(self, kf: CKeyframe, points: np.ndarray, current: np.ndarray, travel_hand: str,
                             quat: np.ndarray, pos_tol: float, box: np.ndarray, seeds_random: np.ndarray,
-                            n_goals: int) -> tuple:
+                            n_goals: int, held: bool = False) -> tuple:
         """The goal search's loop in Python, through Kinematics.in_collision (the reference of
         _goal_search_compiled, used when ckf.clearance's proof is off): (solutions, index of the
-        first solution's point or None, IK calls converged, converged outside the box, attempts)."""
+        first solution's point or None, IK calls converged, converged outside the box, attempts).
+        `held`: a solution must also leave the held cup clear (ckf.held)."""
         cfg = self.config
         kin = self.kin
         solutions: list[np.ndarray] = []
@@ -432,7 +442,7 @@ class Planner:
                 continue
             # collision-free with the hand as it travels (set above) and as it will be after the
             # keyframe's hand action (one check when the hand does not change)
-            free = not kin.in_collision(q) and (not self.holding or self.held.free(q))
+            free = not kin.in_collision(q) and (not held or self._held_free(q))
             if free and kf.hand != travel_hand:
                 kin.set_hand(kf.hand)
                 free = not kin.in_collision(q)
@@ -518,19 +528,19 @@ class Planner:
         else:
             ok = self._points_free(a, b, self._valid_arm)
         # the arm is free: then a held cup, at points close enough that it cannot pass a solid
-        # between two of them (ckf.held.HeldCheck.step; not counted: the budget is the arm's, with
-        # the proof and without)
+        # between two of them (ckf.held.HeldCheck.step; counted in the budget, as the arm's are,
+        # with the proof and without alike)
         if not ok or not self.holding:
             return ok
-        a = np.asarray(a, float)
-        d1 = float(np.abs(np.asarray(b, float) - a).sum())
-        return self._points_free(a, b, self.held.free, int(math.ceil(d1 * self.held.lever / self.held.step)))
+        return self.held.motion_free(np.asarray(a, float), b, self._count)
 
-    def _points_free(self, a: np.ndarray, b: np.ndarray, valid, n: int | None = None) -> bool:
+    def _count(self) -> None:
+        self.n_checks += 1
+
+    def _points_free(self, a: np.ndarray, b: np.ndarray, valid) -> bool:
         a = np.asarray(a, float)
         delta = np.asarray(b, float) - a
-        if n is None:
-            n = int(math.ceil(float(np.linalg.norm(delta)) / self._segment))
+        n = int(math.ceil(float(np.linalg.norm(delta)) / self._segment))
         if not valid(b):
             return False
         if n < 2:

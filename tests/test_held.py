@@ -37,9 +37,10 @@ def _held_samples(plan, scene):
     return plan.qpos[(plan.times > t0) & (plan.times < t1)], t0
 
 
-def _collisions_of_the_real_cup(plan, scene):
-    """How many samples of the carried part of the plan put the cup, as grasped, into a fixed
-    geom of the scene (the real cup's size: the check's margins taken off), and how many there are."""
+def _deepest_real_cup(plan, scene):
+    """The deepest (m, < 0: into a solid) the cup, as grasped and at its real size (the check's
+    margins taken off), comes to the scene's fixed geoms over the carried part of the plan, and
+    how many samples that part has."""
     samples, t_grasp = _held_samples(plan, scene)
     h = held_check(scene)
     p, quat = scene.kin.fk(plan.qpos[np.searchsorted(plan.times, t_grasp)])
@@ -49,7 +50,7 @@ def _collisions_of_the_real_cup(plan, scene):
     h.model.geom_pos[gid] = 0.0
     try:
         h.hold(p, quat_matrix(quat), np.array(h.obj.pos), np.eye(3))
-        return sum(not h.free(q) for q in samples), len(samples)
+        return min(h.clearance(q) for q in samples), len(samples)
     finally:
         h.model.geom_size[gid], h.model.geom_pos[gid] = size, pos
         h.release()
@@ -58,8 +59,8 @@ def _collisions_of_the_real_cup(plan, scene):
 @pytest.mark.parametrize("held", [True, False])
 def test_plans_carry_the_cup_clear_of_the_platter(held):
     """A carried keyframe whose box reaches from 1.5 cm inside the platter to 6.5 cm above it: the
-    arm alone is free at its centre (the cup in the platter); with the held cup checked the plan
-    goes where the cup clears it. Checked with the real cup's size, at every carried sample."""
+    arm alone is free at its centre (the cup 1.5 cm in the platter); with the held cup checked the
+    plan goes where the cup clears it. Checked with the real cup's size, at every carried sample."""
     g, lift, place = skill_from_natural("platter").keyframes
     low = place.replace(center=place.center + [0, 0, -0.02], half_extents=np.array([0.01, 0.01, 0.04]),
                         hand="closed")
@@ -68,9 +69,16 @@ def test_plans_carry_the_cup_clear_of_the_platter(held):
         get_planner(scene).held = None  # the planner before ckf.held: the arm alone
     plan = plan_skill(Skill("low", "platter", (g, lift, low, lift, place)), scene, seed=0)
     assert plan.success, plan.reason
-    hits, n = _collisions_of_the_real_cup(plan, scene)
+    deepest, n = _deepest_real_cup(plan, scene)
     assert n > 10
-    assert (hits == 0) if held else (hits > 0)
+    if held:  # at most its base's slack and one step of the motion check: under the physics' 5 mm
+        from ckf.goals.cup import PENETRATION_LIMIT
+        from ckf.held import SLACK
+
+        assert deepest >= -(SLACK + held_check(scene).step) - 2e-4
+        assert SLACK + held_check(scene).step < PENETRATION_LIMIT
+    else:
+        assert deepest < -0.01
 
 
 def test_the_natural_pour_pours_in_physics():
