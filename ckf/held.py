@@ -98,6 +98,7 @@ class HeldCheck:
         self.lever = self._chain + float(np.linalg.norm(self.offset[0])) + self._size
 
     def release(self) -> None:
+        """The hand let go: nothing is held, the checks are of the arm alone again."""
         self.offset = None
 
     def key(self) -> bytes | None:
