@@ -197,7 +197,14 @@ class Design:
         """The declared analysis plan, else the default plan for this many conditions and these measures."""
         if self.plan is not None:
             return self.plan
-        return AnalysisPlan.default(self.k, self.measure_keys)
+        return self.default_plan()
+
+    def default_plan(self, groups: int | None = None) -> AnalysisPlan:
+        """The default plan for this design (`groups`: independent groups of a between-subjects
+        layout), its rationale saying whether a protocol or only a CSV failed to declare one."""
+        why = ("default plan (the protocol declares no [analysis] table)" if self.protocol is not None
+               else "default plan (no protocol: the design was read off the data)")
+        return AnalysisPlan.default(self.k, self.measure_keys, groups, why)
 
     # -- construction --------------------------------------------------------------------------
     @classmethod
@@ -234,15 +241,19 @@ class Design:
 
     @classmethod
     def from_table(cls, conditions: Sequence[str], names: dict[str, str], tasks: Sequence[str],
-                   columns: Iterable[str], limit: float | None = None, source: str = "") -> "Design":
+                   columns: Iterable[str], limit: float | None = None, source: str = "",
+                   how: str = "") -> "Design":
         """A design read off a CSV's contents: the paper's protocol when it is the paper's design.
 
         The conditions are the CSV's condition values (in order of first appearance), the tasks its
-        skill values; instruments are the measure columns present (difficulty, tlx_*, sus_*).
+        skill values; instruments are the measure columns present (difficulty, tlx_*, sus_*; the
+        caller passes those that hold values). `how` says in words how the design was read (the
+        report prints it after `source`), by default a CSV's columns.
         When the conditions are the paper's (K, G, KG) and the tasks among its three, the paper's
         protocol supplies names, limit, plan and profile.
         """
         cols = set(columns)
+        src = source or "the CSV's contents"
         try:
             from study.protocol import DEFAULT_PROTOCOL, load_protocol
             paper = load_protocol(DEFAULT_PROTOCOL)
@@ -250,16 +261,20 @@ class Design:
             paper = None
         if (paper is not None and set(conditions) <= set(paper.condition_ids) and
                 len(set(conditions)) == len(paper.condition_ids) and set(tasks) <= set(paper.tasks)):
-            d = cls.from_protocol(paper, source or "the CSV's contents (the paper's design: "
-                                                   "its conditions and tasks)")
+            d = cls.from_protocol(paper, f"{src}: its conditions "
+                                         f"and tasks are the paper's, so the paper's protocol "
+                                         f"({Path(DEFAULT_PROTOCOL).name}) supplies the condition order, "
+                                         "names, teaching limit and analysis plan")
             after = tuple(i for i in ("difficulty", "nasa_tlx", "sus") if _has_instrument(i, cols))
             return dataclasses.replace(d, instruments_after=after,
                                        teaching_limit_s=limit or d.teaching_limit_s)
         conds = tuple(ConditionInfo(c, names.get(c, c)) for c in conditions)
         after = tuple(i for i in ("difficulty", "nasa_tlx", "sus") if _has_instrument(i, cols))
+        how = how or ("conditions in the order they first appear in its condition column, tasks from "
+                      "its skill column, instruments from the measure columns that hold values")
         return cls(conds, tuple(tasks), limit, None, after,
                    ("preference",) if "preference" in cols else (), None, Profile("generic"),
-                   None, (), (), "", source or "the CSV's contents")
+                   None, (), (), "", f"{src} (read off the data: {how})")
 
     def with_plan(self, raw_protocol: dict | None) -> "Design":
         """A copy whose analysis plan is read from a protocol's [analysis] (as parsed TOML)."""

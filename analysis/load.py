@@ -311,7 +311,9 @@ def _sessions_design(per_folder: list, protocol: Any) -> tuple[Design, list[Prob
                              if k in INSTRUMENT_COLUMNS and r[k] is not None}
     d = Design.from_table(conds, {}, tasks, cols | {"preference"},
                           source="the conditions and tasks the sessions hold (their logs record "
-                                 "no readable protocol)")
+                                 "no readable protocol)",
+                          how="conditions in the order the sessions first name them, instruments from "
+                              "the answers they hold")
     return d, problems
 
 
@@ -754,11 +756,17 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
         if "teaching_limit_s" in cols:
             lim = pd.to_numeric(raw["teaching_limit_s"], errors="coerce").dropna()
             limit = float(lim.iloc[0]) if len(lim) and np.isfinite(lim.iloc[0]) and lim.iloc[0] > 0 else None
-        design = Design.from_table(conds, names, tasks, cols, limit, f"the contents of {name}")
+        # instruments from the measure columns that hold values: a column written for a question
+        # never asked (a report's tidy.csv has one for every measure it knows) is not an instrument
+        filled = {c for c in cols if c != "_line" and (raw[c] != "").any()}
+        design = Design.from_table(conds, names, tasks, filled, limit,
+                                   f"the contents of {name}, with no --protocol and no design.json for it")
     own_cols = tuple(col for col, _, _ in design.own_columns())
     unknown = [c for c in raw.columns if c not in CSV_REQUIRED + CSV_OPTIONAL + ("_line", design.between) + own_cols]
     if unknown:
-        problems.insert(0, Problem("extra_columns", f"{name}: columns not used: {', '.join(unknown)}"))
+        hint = ("" if protocol is not None else
+                " (a between-subjects factor's column is read only with the protocol that names it: --protocol)")
+        problems.insert(0, Problem("extra_columns", f"{name}: columns not used: {', '.join(unknown)}{hint}"))
     # -- participant and condition
     cond = _map_unique(raw["condition"], design.condition_id)
     bad = (raw["participant"] == "") | cond.isna()
@@ -860,7 +868,11 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
         tot = tot.where(s.notna())
         t[f"{pre}env_successes"], t[f"{pre}env_total"] = s, tot
         t[f"{pre}env_task_successes"] = ts.where(s.notna())
-        if not pre and "env_successes" in cols:
+        if not pre and "env_successes" in cols and s.isna().all() and (raw["env_successes"] == "").all():
+            problems.append(Problem("no_robustness", f"{name}: env_successes has no values (robustness "
+                                    "was not evaluated for these data); the robustness measures are not "
+                                    "analysed"))
+        elif not pre and "env_successes" in cols:
             for i in np.flatnonzero(s.isna() & ~imp):
                 problems.append(Problem("no_skill", "no robustness result (env_successes blank); left "
                                         "out of the robustness results", t["participant"].iloc[i],
@@ -903,7 +915,7 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
             t.at[i, key.replace("skill", "skill_hash")] = skill.content_hash()
     # -- preference: one per participant; rows that disagree are a problem
     t["preference"] = None
-    if "preference" in cols:
+    if "preference" in cols and design.has_preference:   # a column of a question never asked: no problem
         pref_raw = raw["preference"].reset_index(drop=True)
         pref = _map_unique(pref_raw, design.condition_id)
         for i in np.flatnonzero((pref_raw != "") & pref.isna()):
@@ -933,12 +945,26 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
         t.loc[need, "order"] = t.loc[need, "participant"].map(joined).astype(object).fillna("")
     present = set(zip(t["participant"], t["condition"]))
     for p in dict.fromkeys(t["participant"]):
-        for c in design.ids:
+        for c in _expected_conditions(t, design, p):
             if (p, c) not in present:
                 problems.append(Problem("missing_condition", "no row for this condition; left out "
                                         "of the paired tests", p, c))
     return StudyData(_frame(t, design), _cap(problems), path, "csv", design,
                      tuple(c for c in cols if c != "_line"))
+
+
+def _expected_conditions(t: pd.DataFrame, design: Design, participant: str) -> tuple[str, ...]:
+    """The conditions a CSV participant should have rows for: its level's when the protocol gives
+    levels their own conditions; none to miss when every participant in the data has one condition
+    of two or more (independent groups, analysis.between); else every condition."""
+    lc = dict(design.level_conditions)
+    if lc and design.between in t:
+        level = next((v for v in t.loc[t["participant"] == participant, design.between] if v), None)
+        return tuple(lc.get(level, design.ids))
+    per = t.groupby("participant")["condition"].nunique()
+    if len(per) and int(per.max()) == 1 and t["condition"].nunique() >= 2:
+        return ()
+    return design.ids
 
 
 def _own_csv_columns(t: pd.DataFrame, raw: pd.DataFrame, cols: set, design: Design, num) -> None:

@@ -282,9 +282,9 @@ MIN_N = 2
 def _curve(kind: str, args: tuple) -> dict[int, float]:
     """One power curve (a job for a worker process): preference_power, within_power or
     (independent groups) analysis.power_between.independent_power."""
-    if kind == "independent":
-        from analysis.power_between import independent_power
-        return independent_power(*args)
+    if kind in ("independent", "level"):
+        from analysis.power_between import independent_power, level_power
+        return (independent_power if kind == "independent" else level_power)(*args)
     return (preference_power if kind == "preference" else within_power)(*args)
 
 
@@ -309,13 +309,18 @@ def estimate(table: pd.DataFrame, design: Design, ns: Sequence[int], *, n_sims: 
     sizes: dict[int, list[int]] = {}
     if lay.kind == "between":         # independent groups: the analysis' own tests and default plan
         if not plan.declared:
-            from study.analysis_plan import AnalysisPlan
-            plan = AnalysisPlan.default(design.k, design.measure_keys, len(lay.groups))
+            plan = design.default_plan(len(lay.groups))
         alloc, how = power_between.allocation(design, lay, hi)
         sizes = {n: [alloc[n - 1][g] for g, _ in lay.groups] for n in grid}
         shown = ", ".join(f"N={n}: " + " / ".join(f"{label} {alloc[n - 1][g]}" for g, label in lay.groups)
                           for n in ns)
         notes.append(f"independent groups ({lay.why}): N participants split {how} ({shown})")
+    if lay.kind == "levels":          # each level's conditions tested within its participants
+        alloc, how = power_between.allocation(design, lay, hi)
+        shown = ", ".join(f"N={n}: " + " / ".join(f"{design.level_name(lv)} {alloc[n - 1][lv]}"
+                                                  for lv, _ in lay.levels) for n in ns)
+        notes.append(f"{lay.why}: each level's conditions are tested within its participants; N "
+                     f"participants split {how} ({shown})")
     measures = {m.key: m for m in design.measures()}
     rows: list[PowerRow] = []
     smallest: dict[tuple[str, str, str], int | None] = {}
@@ -356,6 +361,23 @@ def estimate(table: pd.DataFrame, design: Design, ns: Sequence[int], *, n_sims: 
                     jobs.append((pt, meth, "independent", (
                         samples, pt.test, sizes, pt.alpha, meth, np.random.default_rng([seed, len(jobs)]),
                         n_sims, functools.partial(_clip_round, m=m, total=total))))
+                continue
+            if lay.kind == "levels":
+                for lv, conds in lay.levels:
+                    name = f"{pt.measure} [{design.level_name(lv)}]"
+                    test = power_between.level_test(pt.test, len(conds))
+                    sub = table[table[lay.column] == lv]
+                    wide = complete_cases(sub, pt.measure, list(conds)).to_numpy(float)
+                    if len(wide) < 2:
+                        missing.append(f"{name} (needs 2 or more of the level's participants with each of "
+                                       f"its conditions; has {len(wide)})")
+                        continue
+                    lpt = dataclasses.replace(pt, measure=name, test=test)
+                    level_sizes = {n: alloc[n - 1][lv] for n in grid}
+                    for meth in ("resample", "parametric"):
+                        jobs.append((lpt, meth, "level", (wide, test, level_sizes, pt.alpha, meth,
+                                                          np.random.default_rng([seed, len(jobs)]), n_sims,
+                                                          m, total)))
                 continue
             if pt.test not in WITHIN_P:
                 notes.append(f"{pt.measure}: no power model for {pt.test}")

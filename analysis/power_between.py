@@ -104,7 +104,8 @@ def allocation(design, lay, n_max: int) -> tuple[list[dict[str, int]], str]:
     """Group sizes for every N from 1 to n_max (item N-1: {group value: participants}) and, in
     words, how they were split: as `study schedule` assigns the protocol's participants (the
     level, hence the group, of each next participant), else in turn in the groups' order."""
-    groups = [g for g, _ in lay.groups]
+    by_level = lay.kind == "levels" or lay.column == design.between
+    groups = [lv for lv, _ in lay.levels] if lay.kind == "levels" else [g for g, _ in lay.groups]
     seq: list[str] | None = None
     how = "in turn across the groups, in their order (no protocol assigns them)"
     if design.protocol is not None and design.between:
@@ -116,7 +117,7 @@ def allocation(design, lay, n_max: int) -> tuple[list[dict[str, int]], str]:
         if bt is not None and not bt.measured:
             slots = schedule(proto, n_max)
             level_cond = {lv.id: (lv.conditions or proto.condition_ids) for lv in bt.levels}
-            seq = [s.level if lay.column == design.between else level_cond[s.level][0] for s in slots]
+            seq = [s.level if by_level else level_cond[s.level][0] for s in slots]
             how = "as `study schedule` assigns the protocol's participants to its levels"
         elif bt is not None:
             how = (f"in turn across the groups (the {bt.factor} levels are measured, not assigned: "
@@ -128,6 +129,29 @@ def allocation(design, lay, n_max: int) -> tuple[list[dict[str, int]], str]:
         c[g] += 1
         out.append({k: c.get(k, 0) for k in groups})
     return out, how
+
+
+#: the within-subject tests (analysis.power.WITHIN_P) and the numbers of conditions they apply to
+_WITHIN_K = {"wilcoxon": (2, 2), "ttest": (2, 2), "friedman": (3, 99), "anova_rm": (2, 99)}
+
+
+def level_test(planned: str, k: int) -> str:
+    """The within-subject test of a level with k conditions of its own: the planned one when it
+    applies to k conditions, else the default for k (Wilcoxon for two, Friedman for more), as the
+    report tests each level's conditions within it (analysis.between.level_tests)."""
+    lo, hi = _WITHIN_K.get(planned, (0, -1))
+    if lo <= k <= hi:
+        return planned
+    return "wilcoxon" if k == 2 else "friedman"
+
+
+def level_power(wide: np.ndarray, test: str, sizes: dict[int, int], *args) -> dict[int, float]:
+    """Power at each N of one level's within-subject test, the level having sizes[N] of the N
+    participants (analysis.power.within_power at that size; under two participants: no test)."""
+    from analysis.power import within_power
+
+    per = within_power(wide, test, sorted({k for k in sizes.values() if k >= 2}), *args)
+    return {n: per.get(k, 0.0) for n, k in sizes.items()}
 
 
 def independent_power(samples: Sequence[np.ndarray], test: str, sizes: dict[int, Sequence[int]],

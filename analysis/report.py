@@ -438,8 +438,11 @@ def _blocks(data: StudyData, st: dict, t1: pd.DataFrame, t2: pd.DataFrame, files
                        "The primary tests are not corrected for their number ([analysis] correction "
                        "= \"none\"; declare correction = \"holm\" to correct across them)."))
               if plan["declared"] else
-              ("The protocol declares no analysis plan ([analysis] table); the default below "
-               f"({between.default_plan_words(st.get('layout'))}) is labelled "
+              (("The protocol declares no analysis plan ([analysis] table); the default below "
+                if design.protocol is not None else
+                "No protocol was given (no --protocol, no design.json beside the CSV), so no analysis "
+                "plan was declared; the default below ")
+               + f"({between.default_plan_words(st.get('layout'))}) is labelled "
                "primary for orientation only: it was not declared before the data were seen.")))
     lines = []
     for pp in plan["primary"]:

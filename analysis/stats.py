@@ -208,8 +208,7 @@ def _analyze(table: pd.DataFrame, design: Design, seed: int, fits) -> dict[str, 
     lay = between.layout(table, design)
     plan = design.plan_or_default()
     if lay.kind == "between" and not plan.declared:
-        from study.analysis_plan import AnalysisPlan
-        plan = dataclasses.replace(AnalysisPlan.default(design.k, design.measure_keys, len(lay.groups)),
+        plan = dataclasses.replace(design.default_plan(len(lay.groups)),
                                    between=plan.between, profile=plan.profile)
     names = {c.id: c.name for c in design.conditions}
     ids = list(design.ids)

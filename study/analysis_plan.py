@@ -133,14 +133,15 @@ class AnalysisPlan:
         return p.alpha if p else self.alpha
 
     @classmethod
-    def default(cls, n_conditions: int, measures: Iterable[str], groups: int | None = None) -> "AnalysisPlan":
-        """`groups`: the number of independent groups of a between-subjects study (else None)."""
+    def default(cls, n_conditions: int, measures: Iterable[str], groups: int | None = None,
+                why: str = "default plan (the protocol declares no [analysis] table)") -> "AnalysisPlan":
+        """`groups`: the number of independent groups of a between-subjects study (else None);
+        `why`: each test's rationale (a design read off a CSV has no protocol to declare one)."""
         if groups is not None:
             within = "kruskal" if groups >= 3 else "mannwhitney"
         else:
             within = "friedman" if n_conditions >= 3 else "wilcoxon"
-        prim = tuple(PlannedTest(m, "chisquare" if m == "preference" else within, 0.05,
-                                 "default plan (the protocol declares no [analysis] table)")
+        prim = tuple(PlannedTest(m, "chisquare" if m == "preference" else within, 0.05, why)
                      for m in measures)
         return cls(prim, 0.05, declared=False)
 

@@ -155,3 +155,28 @@ def test_study_power_cli_on_a_between_csv(tmp_path, capsys):
     assert "teaching_time_s by welch_t:" in out and "Kinesthetic 3 / GUI 3" in out
     df = pd.read_csv(tmp_path / "pw" / "power.csv")
     assert set(df.test) == {"welch_t"}
+
+
+MIXED = THREE.replace('conditions = ["K"]', 'conditions = ["K", "G"]').replace(
+    'conditions = ["G"]\n', 'conditions = ["G", "G2"]\n').replace('conditions = ["G2"]', 'conditions = ["K", "G2"]').replace(
+    'order = ["pour"]', 'order = ["pour", "box"]').replace('[tasks.descriptions]', '[tasks.descriptions]\nbox = "Close the lid."')
+
+
+def test_power_of_a_mixed_study_tests_each_levels_conditions_within_it():
+    proto = _proto(MIXED)
+    design = Design.from_protocol(proto)
+    rng = np.random.default_rng(0)
+    rows = []
+    for s in schedule(proto, 9):
+        for pos, (c, t) in enumerate(zip(s.order, s.tasks), 1):
+            rows.append({"participant": s.participant, "condition": c, "position": pos, "skill": None,
+                         "teaching": s.level, "teaching_time_s": rng.uniform(20, 40) + (30 if c == "K" else 0)})
+    res = power.estimate(pd.DataFrame(rows), design, [6, 30], n_sims=300,
+                         has_column=lambda k: k == "teaching_time_s")
+    df = res.frame()
+    assert set(df.measure) == {f"teaching_time_s [{lv.name}]" for lv in proto.between.levels}
+    assert set(df.test) == {"wilcoxon"}           # two conditions per level: as the report tests them
+    note = next(n for n in res.notes if "tested within its participants" in n)
+    assert "N=30: Kinesthetic group 10 / GUI group 10 / Second GUI group 10" in note
+    k = df[(df.measure == "teaching_time_s [Kinesthetic group]") & (df.method == "resample")].set_index("n").power
+    assert k[2] == 0.0 and k[30] > k[6]           # N = 2: one participant in the level, no test

@@ -60,4 +60,4 @@ def test_a_design_json_of_another_csv_is_not_used(tmp_path):
     other.write_text((first.out / "tidy.csv").read_text())
     data_source = build_report(other, tmp_path / "r2", robustness=False, figure_formats=(),
                                progress=False).data.design.source
-    assert "design.json" not in data_source
+    assert "in design.json beside the CSV" not in data_source and "no design.json for it" in data_source
