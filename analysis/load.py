@@ -761,6 +761,12 @@ def _csv_table(raw: pd.DataFrame, path: Path, protocol: Any, problems: list[Prob
         filled = {c for c in cols if c != "_line" and (raw[c] != "").any()}
         design = Design.from_table(conds, names, tasks, filled, limit,
                                    f"the contents of {name}, with no --protocol and no design.json for it")
+        empty = [c for c in raw.columns if c not in filled and c != "_line" and
+                 (c in ("difficulty", "preference", "tlx_overall", "sus_score") or re.fullmatch(r"(tlx|sus)_\w+", c))]
+        if empty:
+            problems.append(Problem("empty_column", f"{name}: column(s) {', '.join(empty)} hold no values: not "
+                                    "analysed (a question the study did not ask, or every answer missing; "
+                                    "with the protocol, --protocol, an asked question's blanks are listed)"))
     own_cols = tuple(col for col, _, _ in design.own_columns())
     unknown = [c for c in raw.columns if c not in CSV_REQUIRED + CSV_OPTIONAL + ("_line", design.between) + own_cols]
     if unknown:

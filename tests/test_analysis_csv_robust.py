@@ -107,8 +107,10 @@ def test_empty_inputs_are_errors_naming_what_is_missing(tmp_path, capsys):
     assert code == 2 and "empty file" in err
     blank = [",".join(r.split(",")[:5]) + ",,KG,3,15" for r in _good_rows()]   # difficulty blank
     p.write_text("\n".join([HEADER] + blank) + "\n")
-    code, _, err = _analyze(capsys, p)
-    assert code == 2 and "no data for difficulty" in err and "--measures" in err
+    # without a protocol an empty column is no instrument (a report's tidy.csv has a column for
+    # every measure it knows): analysed without it, and said so (issue 23 item 5)
+    code, out, err = _analyze(capsys, p)
+    assert code == 0 and "column(s) difficulty hold no values: not analysed" in out, err
     code, out, err = _analyze(capsys, p, "--measures", "teaching_time_s,preference")
     assert code == 0, err
 

@@ -40,7 +40,9 @@ def test_a_simulated_between_studys_tidy_csv_alone_says_what_it_inferred(tmp_pat
     assert "The protocol declares" not in md and "No protocol was given" in md
     assert "no protocol: the design was read off the data" in md
     problems = md.split("## Data problems")[1].split("\n## ")[0]
-    assert "preference" not in problems            # the protocol never asked it
+    # the protocol never asked the preference: one line says its column is empty, no blank answers
+    assert "preference blank" not in problems
+    assert problems.count("preference") == 1 and "column(s) preference hold no values: not analysed" in problems
     assert "no row for this condition" not in problems   # one condition each, by design
     assert problems.count("env_successes") == 1    # one line, not one per row
     assert "Design: each participant in the data has one condition" in md
