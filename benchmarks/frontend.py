@@ -354,16 +354,11 @@ BUDGETS_MS = {"button_to_page": 100, "next_to_participant": 300, "reload_to_cont
               "pointer_to_arm_sent": 100}
 
 
-def burn(n: int) -> list:
-    """n CPU-bound processes (the 'loaded machine' of the budgets); kill them after."""
-    return [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
-
-
 def measure_budgets(rounds: int = 7, burners: int = 4) -> dict:
     """Issue 22's budgets, each timed in the browser; `burners` CPU-bound processes beside it."""
     from playwright.sync_api import sync_playwright
 
-    from browser_util import Live, button, launch, project, wait_for
+    from browser_util import Burners, Live, button, launch, project, wait_for
     from study import runner as R
     from study.teach import geometry
 
@@ -373,9 +368,8 @@ def measure_budgets(rounds: int = 7, burners: int = 4) -> dict:
     live = Live(runner)
     fe = live.fe
     out: dict[str, list[float]] = {k: [] for k in BUDGETS_MS}
-    procs = burn(burners)
     try:
-        with sync_playwright() as pw:
+        with Burners(burners), sync_playwright() as pw:
             ctx = launch(pw, tmp / "profile")
             page = ctx.new_page()
             page.add_init_script(POINTER_STAMPS)
@@ -455,9 +449,6 @@ def measure_budgets(rounds: int = 7, burners: int = 4) -> dict:
             nexts(3)
             ctx.close()
     finally:
-        for p in procs:
-            p.kill()
-            p.wait()
         live.close()
     return out
 

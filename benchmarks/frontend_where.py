@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -52,7 +51,7 @@ def measure(render_scale: float, burners: int, clicks: int) -> np.ndarray:
     """(clicks x 5) seconds: the four parts and the total of each click."""
     from playwright.sync_api import sync_playwright
 
-    from browser_util import Live, button, launch, wait_for
+    from browser_util import Burners, Live, button, launch, wait_for
     from study import runner as R
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-where-"))
@@ -70,10 +69,9 @@ def measure(render_scale: float, burners: int, clicks: int) -> np.ndarray:
         return ok
 
     fe.record_keyframe = timed_record
-    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(burners)]
     rows = []
     try:
-        with sync_playwright() as pw:
+        with Burners(burners), sync_playwright() as pw:
             ctx = launch(pw, tmp / "profile")
             page = ctx.new_page()
             sep = "&" if "?" in live.url else "?"
@@ -103,9 +101,6 @@ def measure(render_scale: float, burners: int, clicks: int) -> np.ndarray:
                 page.wait_for_timeout(400)
             ctx.close()
     finally:
-        for p in procs:
-            p.kill()
-            p.wait()
         live.close()
     return np.asarray(rows)
 
@@ -114,7 +109,7 @@ def measure_reload(burners: int, reloads: int = 3) -> np.ndarray:
     """(reloads x 3) seconds after `page.reload()`: load event, connect callback, first control."""
     from playwright.sync_api import sync_playwright
 
-    from browser_util import Live, button, launch
+    from browser_util import Burners, Live, button, launch
     from study import runner as R
 
     tmp = Path(tempfile.mkdtemp(prefix="bench-reload-"))
@@ -131,10 +126,9 @@ def measure_reload(burners: int, reloads: int = 3) -> np.ndarray:
 
     cbs = fe.server._client_connect_cb  # viser keeps its connect callbacks in this list
     cbs[cbs.index(on_connect)] = timed_connect
-    procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(burners)]
     rows = []
     try:
-        with sync_playwright() as pw:
+        with Burners(burners), sync_playwright() as pw:
             ctx = launch(pw, tmp / "profile")
             page = ctx.new_page()
             page.goto(live.url)
@@ -149,9 +143,6 @@ def measure_reload(burners: int, reloads: int = 3) -> np.ndarray:
                 rows.append([t_load - t0, connects[-1] - t0, time.perf_counter() - t0])
             ctx.close()
     finally:
-        for p in procs:
-            p.kill()
-            p.wait()
         live.close()
     return np.asarray(rows)
 

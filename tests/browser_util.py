@@ -171,3 +171,24 @@ REACHABLE_BUTTONS = """() => {
     return {label: b.innerText.trim(), top: Math.round(r.top), bottom: Math.round(r.bottom), reachable: reachable,
             disabled: b.disabled}; });
 }"""
+
+
+class Burners:
+    """n CPU-bound processes beside a benchmark (the 'loaded machine' of issue 22's budgets), as a
+    context manager: started on entry, killed and waited for on exit."""
+
+    def __init__(self, n: int):
+        self.n = int(n)
+        self.procs: list = []
+
+    def __enter__(self) -> "Burners":
+        import subprocess
+        import sys
+
+        self.procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(self.n)]
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for p in self.procs:
+            p.kill()
+            p.wait()
