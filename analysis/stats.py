@@ -168,13 +168,28 @@ def between_test(table: pd.DataFrame, measure: str, design: Design) -> TestResul
         return res
     rows = {r["Source"]: r for _, r in a.iterrows()}
     inter = rows.get("Interaction")
-    if inter is not None:
-        res.statistic, res.p_value = float(inter["F"]), float(inter["p_unc"])
-        res.df = [float(inter["DF1"]), float(inter["DF2"])]
-        res.effect_size = float(inter["np2"])
     res.details["table"] = clean(a.to_dict("records"))
+    if inter is None or not np.isfinite(float(inter["F"])) or not np.isfinite(float(inter["p_unc"])):
+        res.note = f"F is undefined: {_no_within_residual(d, measure, col)}"
+        return res
+    res.statistic, res.p_value = float(inter["F"]), float(inter["p_unc"])
+    res.df = [float(inter["DF1"]), float(inter["DF2"])]
+    res.effect_size = float(inter["np2"])
     res.note = f"the test's statistic, df and p are the condition x {col} interaction's"
     return res
+
+
+def _no_within_residual(d: pd.DataFrame, measure: str, col: str) -> str:
+    """Why pingouin's mixed ANOVA gave no F, in words: its within-participant error is 0 when every
+    participant's values differ between the conditions exactly as their group's do."""
+    wide = d.pivot_table(index="participant", columns="condition", values=measure)
+    group = d.groupby("participant")[col].first().reindex(wide.index)
+    centred = wide.sub(wide.mean(axis=1), axis=0)
+    resid = centred - centred.groupby(group).transform("mean")
+    if float((resid.to_numpy() ** 2).sum()) < 1e-12:
+        return ("the within-participant error is 0 (in each group every participant's values differ "
+                "between the conditions by exactly the same amounts), so no F can be formed")
+    return "pingouin gave no F for the interaction (a term with no variance)"
 
 
 # ---------------------------------------------------------------------------------------------

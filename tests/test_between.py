@@ -103,7 +103,10 @@ def test_simulate_four_participants_then_analyze(tmp_path, capsys):
     proto = tmp_path / "groups.toml"
     proto.write_text(BASE + BETWEEN)
     out, rep = tmp_path / "sim", tmp_path / "report"
-    assert main(["simulate", "--protocol", str(proto), "--participants", "4", "--out", str(out), "--seed", "5",
+    # (seed 6: with seed 5 every participant's difficulty differs by exactly +1 between the
+    # conditions since the simulated teachers changed, and the mixed ANOVA has no error term:
+    # test_mixed_anova_without_within_error_says_why)
+    assert main(["simulate", "--protocol", str(proto), "--participants", "4", "--out", str(out), "--seed", "6",
                  "--no-preview"]) == 0
     groups = {}
     for pid in ("S01", "S02", "S03", "S04"):
@@ -183,3 +186,22 @@ def test_a_fixed_order_still_gets_a_balanced_level(tmp_path):
         got.append((r.assignment.group, r.assignment.order))
         r.close()
     assert got == [("novice", ("G", "K")), ("expert", ("G", "K"))]  # P01 started, not completed: a tie-break
+
+
+def test_mixed_anova_without_within_error_says_why():
+    """Every participant's difficulty one point higher in G than in K: no within-participant error,
+    so no F; the report says so in words instead of a bare "not run"."""
+    import pandas as pd
+
+    from analysis.design import ConditionInfo, Design
+    from analysis.stats import between_test
+
+    rows = [("S01", "a", "K", 1), ("S01", "a", "G", 2), ("S02", "b", "K", 3), ("S02", "b", "G", 4),
+            ("S03", "a", "K", 3), ("S03", "a", "G", 4), ("S04", "b", "K", 3), ("S04", "b", "G", 4)]
+    table = pd.DataFrame(rows, columns=["participant", "group", "condition", "difficulty"])
+    design = Design((ConditionInfo("K", "K"), ConditionInfo("G", "G")), ("pour",), 600.0, between="group")
+    r = between_test(table, "difficulty", design)
+    assert r.p_value is None and "within-participant error is 0" in r.note
+    table.loc[7, "difficulty"] = 5  # one participant differs by 2: an error term, an F
+    r = between_test(table, "difficulty", design)
+    assert r.p_value is not None and 0.0 <= r.p_value <= 1.0
