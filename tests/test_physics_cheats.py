@@ -109,6 +109,15 @@ def test_dropping_the_cup_into_the_bowl_is_not_a_pour():
     assert not o.done and "dropped" in o.reason
 
 
+def test_a_pour_turned_upside_down_fills_nothing_it_should_not():
+    """The pour c-keyframe rolled a further 180 degrees (the cup turned over past the bowl, the
+    kinematic check's old hole: 14 of 15) plans, and the physics does not count it a pour."""
+    approach, grasp, lift, over, pour, upright = _pour()
+    flipped = pour.replace(orientation=_roll_x(pour.orientation, 180.0))
+    o = _run("pour", (approach, grasp, lift, over, flipped, upright)).outcome  # it plans
+    assert not o.done, o.reason
+
+
 # -- properties of the world ----------------------------------------------------------------------
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_a_held_cup_never_sinks_into_a_solid_and_the_world_comes_to_rest(seed):
