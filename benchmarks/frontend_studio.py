@@ -43,9 +43,9 @@ def log_times(runner):
     out: list[tuple[float, str, str]] = []
     orig = runner._log
 
-    def _log(channel, msg, t_mono=None):
-        r = orig(channel, msg, t_mono)
-        out.append((time.perf_counter(), channel, str(msg.get("event"))))
+    def _log(record):
+        r = orig(record)
+        out.append((time.perf_counter(), record.channel, str(r.get("event"))))
         return r
 
     runner._log = _log

@@ -176,3 +176,22 @@ def test_writer_takes_typed_records_as_well_as_dicts(tmp_path):
     h = SessionHistory.read(tmp_path)
     assert [t.elapsed_s for t in h.condition(1).teaching.timer] == [1.0, 2.0]
     assert h.condition(1).teaching.time_spent(300.0) == 2.0
+
+
+def test_record_of_writes_an_explicit_none_and_refuses_an_unknown_field(tmp_path):
+    """`of()` is how writers build records: an optional field named with None is written as null
+    (as the dicts the session wrote before did), one left out is absent, a typo is an error."""
+    from study.log.records import GuiRecord, SurveyRecord
+
+    w = SessionWriter(tmp_path, mono=lambda: 1.0, wall=lambda: 1.8e9, background_flush=False)
+    w.write(GuiRecord.of(event="deleted", condition="G", task="pour", index=0, keyframe=None, phase="teaching"))
+    w.write(GuiRecord(event="deleted", condition="G", task="pour", index=0, keyframe=None))
+    w.write(SurveyRecord.of(instrument="difficulty", condition=None, position=None, question_id="q",
+                            question="How hard?", answer=None))
+    w.close()
+    msgs = [m for _, m in read_session(tmp_path).messages]
+    assert "keyframe" in msgs[0] and msgs[0]["keyframe"] is None and msgs[0]["phase"] == "teaching"
+    assert "keyframe" not in msgs[1]
+    assert msgs[2]["position"] is None and msgs[2]["answer"] is None and "phase" not in msgs[2]
+    with pytest.raises(TypeError, match=r"/teach/gui: no field 'keyframes'.*keyframe"):
+        GuiRecord.of(event="deleted", condition="G", task="pour", index=0, keyframes=None)

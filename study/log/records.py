@@ -41,18 +41,47 @@ class Record:
                                "(a resumed run adds the time of the interrupted one)", "s", required=True)
     t_wall: float | None = fld("wall-clock time the message was written, Unix seconds", "s (Unix time)",
                                required=True)
+    #: the fields a writer named in `of()`: an optional field named with None is written as null
+    given: frozenset = dataclasses.field(default=frozenset(), compare=False, repr=False,
+                                         metadata={"internal": True})
+
+    @classmethod
+    def of(cls, **fields: Any) -> "Record":
+        """The record a writer logs, from its fields by name (`PhaseRecord.of(event="enter", ...)`, or
+        `of(**context, **outcome)` from dicts). An optional field given as None is written as null, as
+        a dict would have written it; a name that is no field of the channel is a TypeError naming
+        the channel, the name and the fields there are (a typo must not become a silent extra)."""
+        names = _names(cls)
+        unknown = [k for k in fields if k not in names]
+        if unknown:
+            raise TypeError(f"{cls.channel or cls.__name__}: no field {', '.join(map(repr, unknown))}; the "
+                            f"channel's fields: {', '.join(sorted(names))} (see docs/log-format.md)")
+        return cls(**fields, given=frozenset(fields))
 
     def to_dict(self) -> dict:
-        """The message as written: required fields always, optional ones when set, then extras."""
+        """The message as written: required fields always, optional ones when set (or named in `of`),
+        then extras."""
         out: dict[str, Any] = {}
+        given = self.given
         for f in dataclasses.fields(self):
-            if f.name in ("extra", "problems"):
+            if f.metadata.get("internal"):
                 continue
             v = getattr(self, f.name)
-            if v is not None or (f.metadata.get("required") and f.name not in ("t_mono", "t_wall")):
+            if v is not None or f.name in given or (f.metadata.get("required")
+                                                    and f.name not in ("t_mono", "t_wall")):
                 out[f.name] = v
         out.update(getattr(self, "extra", {}) or {})
         return out
+
+
+_NAMES: dict[type, frozenset] = {}
+
+
+def _names(cls: type) -> frozenset:
+    """The field names a writer may give a record type (not the internal ones)."""
+    if cls not in _NAMES:
+        _NAMES[cls] = frozenset(f.name for f in dataclasses.fields(cls) if not f.metadata.get("internal"))
+    return _NAMES[cls]
 
 
 def _extra() -> Any:

@@ -24,6 +24,7 @@ import time
 from typing import TYPE_CHECKING, Any, Callable
 
 from ckf.skill import Skill
+from study.log.records import FeedbackRecord
 from study.session.events import EventRejected, Notice
 
 if TYPE_CHECKING:
@@ -34,7 +35,6 @@ FEEDBACK_MODES = ("thread", "sync", "off")
 TRIGGERS = ("learned", "edit", "pre_edit")
 #: The feedback planner's seed: fixed, so one skill always gets one result (docs/study-runner.md).
 FEEDBACK_SEED = 0
-CHANNEL = "/feedback"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -356,7 +356,7 @@ class FeedbackMonitor:
                 return
             msg = {"event": "result", **_context(req), **result_fields(result), "cached": cached,
                    "latency_s": round(max(0.0, r.now() - req["t_request"]), 5)}
-            r._log(CHANNEL, msg)
+            r._log(FeedbackRecord.of(**msg))
             if r.step_i != req["step_index"]:
                 return  # logged for the record, but the page has moved on to another phase
             with self._cv:  # this request is done: the page's next look must not say "checking"
@@ -370,15 +370,15 @@ class FeedbackMonitor:
         r = self.runner
         with r._lock:
             if not r._closed:
-                r._log(CHANNEL, {"event": "superseded", **_context(req), "skill_hash": req["skill_hash"],
-                                 "why": why})
+                r._log(FeedbackRecord.of(event="superseded", **_context(req), skill_hash=req["skill_hash"],
+                                         why=why))
 
     def _log_error(self, req: dict, e: Exception) -> None:
         r = self.runner
         with r._lock:
             if not r._closed:
-                r._log(CHANNEL, {"event": "error", **_context(req), "skill_hash": req["skill_hash"],
-                                 "error": f"{type(e).__name__}: {e}"})
+                r._log(FeedbackRecord.of(event="error", **_context(req), skill_hash=req["skill_hash"],
+                                         error=f"{type(e).__name__}: {e}"))
 
     # -- the look-at-a-scene event -------------------------------------------------------------
     def on_look(self, ev: FeedbackLook) -> None:
@@ -389,9 +389,9 @@ class FeedbackMonitor:
             raise EventRejected("there is no practice-scene feedback in this condition")
         scene = self.scene(str(ev.environment))  # KeyError -> rejected below
         s = r.step
-        r._log(CHANNEL, {"event": "look", "condition": s.condition, "position": s.position, "task": s.task,
-                         "phase": s.phase, "environment": scene["name"],
-                         "skill_hash": r.skill.content_hash() if r.skill is not None else None})
+        r._log(FeedbackRecord.of(event="look", condition=s.condition, position=s.position, task=s.task,
+                                 phase=s.phase, environment=scene["name"],
+                                 skill_hash=r.skill.content_hash() if r.skill is not None else None))
         r._notify("feedback_scene", {"environment": scene["name"], "scene": scene})
 
 

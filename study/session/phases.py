@@ -23,6 +23,8 @@ from study import survey
 from study.counterbalance import Assignment, protocol_assign, run_tasks, scan_sessions
 from study.ids import validate_participant_id
 from study.log import SegmentLocked, SessionWriter, export_skill
+from study.log.records import (ExperimenterRecord, GuiRecord, KinestheticRecord, PhaseRecord, PreviewRecord, Record,
+                                RobotStateRecord, SessionRecord, SkillRecord, SurveyRecord, TimerRecord)
 from study.protocol import Protocol, load_protocol
 from study.session import view as V
 from study.session.events import (GUI_EVENTS, KIN_EVENTS, PAUSED_MESSAGE, DemonstrationEnded, EventRejected,
@@ -92,7 +94,7 @@ class Runner:
         self.answers: dict[str, Any] = {}
         self.teaching: Teaching | None = None
         # the task's physical objects while practising or teaching (study.session.world)
-        self.world = LiveWorld(lambda ch, msg: self._log(ch, msg), enabled=physics)
+        self.world = LiveWorld(lambda rec: self._log(rec), enabled=physics)
         # live robustness feedback in conditions that ask for it (study.session.feedback); it follows
         # the preview mode unless told: inline in simulations, in the background for a browser
         self.feedback = FeedbackMonitor(self, feedback_mode or ("sync" if preview == "sync" else "thread"))
@@ -180,8 +182,8 @@ class Runner:
         self._t_offset, self._clock0 = 0.0, self._clock()
         self.simulated = simulated
         self._writer = self._open_writer(background_flush)
-        self._log("/session", {"event": "start", "participant": self.participant, **self._session_fields(),
-                               "segment": 0})
+        self._log(SessionRecord.of(event="start", participant=self.participant, **self._session_fields(),
+                                   segment=0))
         self.step_i = 0
         self._enter()
 
@@ -214,16 +216,16 @@ class Runner:
         self._t_offset, self._clock0 = point.last_t_mono, self._clock()
         self._writer = self._open_writer(background_flush)
         step = self.step
-        self._log("/session", {"event": "resume", "participant": self.participant, **self._session_fields(),
-                               "segment": self._writer.segment})
+        self._log(SessionRecord.of(event="resume", participant=self.participant, **self._session_fields(),
+                                   segment=self._writer.segment))
         now_wall = self._wall()
-        self._log("/session", {"event": "interrupted", "participant": self.participant,
-                               "segment": self._writer.segment,
-                               "gap": {"last_t_mono": point.last_t_mono, "last_t_wall": point.last_t_wall,
-                                       "resumed_t_wall": now_wall, "gap_s": max(0.0, now_wall - point.last_t_wall),
-                                       "phase": step.phase, "condition": step.condition, "position": step.position,
-                                       "salvaged": point.salvaged, "log_report": point.log_report,
-                                       **point.restored}})
+        self._log(SessionRecord.of(event="interrupted", participant=self.participant,
+                                   segment=self._writer.segment,
+                                   gap={"last_t_mono": point.last_t_mono, "last_t_wall": point.last_t_wall,
+                                        "resumed_t_wall": now_wall, "gap_s": max(0.0, now_wall - point.last_t_wall),
+                                        "phase": step.phase, "condition": step.condition, "position": step.position,
+                                        "salvaged": point.salvaged, "log_report": point.log_report,
+                                        **point.restored}))
         self._enter(resumed=point)
 
     # -- plumbing -------------------------------------------------------------------------------
@@ -241,10 +243,9 @@ class Runner:
             except Exception as e:  # a front end's bug must not stop the session
                 print(f"warning: notice listener failed: {e!r}", file=sys.stderr)
 
-    def _log(self, channel: str, msg: dict, t_mono: float | None = None) -> dict:
-        if t_mono is not None:
-            msg = {"t_mono": t_mono, **msg}
-        return self._writer.write(channel, msg)
+    def _log(self, record: Record) -> dict:
+        """Write one record of study.log.records; returns the message as written."""
+        return self._writer.write(record)
 
     @property
     def step(self) -> Step:
@@ -295,7 +296,7 @@ class Runner:
             else:
                 self.timer.start(self.now())
             extra["teaching_time_s"] = self.timer.elapsed_before
-        self._log("/phase", {"event": "enter", "phase": step.phase, **self._ctx(), **extra})
+        self._log(PhaseRecord.of(event="enter", phase=step.phase, **self._ctx(), **extra))
         if step.phase in TEACHING_PHASES:
             self.previewer.prepare(step.task)
             self.world.start(step.task, {"condition": step.condition, "task": step.task, "phase": step.phase},
@@ -310,7 +311,7 @@ class Runner:
             self._pause("the session was interrupted while paused; it resumes paused")
         self._writer.flush(sync=True)
         if step.phase == "done":
-            self._log("/session", {"event": "end", "participant": self.participant})
+            self._log(SessionRecord.of(event="end", participant=self.participant))
             self.done = True
             self._notify("phase", self.view())
             self._notify("done", {"folder": str(self.folder)})
@@ -330,7 +331,7 @@ class Runner:
                     self._log_answer(inst, q, None)
         elif step.phase == "practice" and self.teaching and self.teaching.demos.current is not None:
             self._kinesthetic(DemonstrationEnded())
-        self._log("/phase", {"event": "exit", "phase": step.phase, **self._ctx(), **extra})
+        self._log(PhaseRecord.of(event="exit", phase=step.phase, **self._ctx(), **extra))
         self.step_i += 1
         self._enter()
 
@@ -381,8 +382,8 @@ class Runner:
             return
         c = self.step.condition
         for rec in self.timer.advance(self.now()):
-            self._log("/timer", {"event": rec.event, "condition": c, "elapsed_s": rec.elapsed_s,
-                                 "remaining_s": rec.remaining_s}, t_mono=rec.t_mono)
+            self._log(TimerRecord.of(t_mono=rec.t_mono, event=rec.event, condition=c, elapsed_s=rec.elapsed_s,
+                                     remaining_s=rec.remaining_s))
             if rec.event == "warning":
                 left = rec.remaining_s
                 self._notify("warning", {"remaining_s": left,
@@ -395,9 +396,9 @@ class Runner:
         if self.phase != "teaching" or self.timer.paused:
             raise EventRejected("pause is for the teaching timer (and it is not already paused)")
         el = self.timer.pause(self.now())
-        self._log("/experimenter", {"event": "pause", "text": text})
-        self._log("/timer", {"event": "paused", "condition": self.step.condition, "elapsed_s": el,
-                             "remaining_s": self.timer.remaining(el)})
+        self._log(ExperimenterRecord.of(event="pause", text=text))
+        self._log(TimerRecord.of(event="paused", condition=self.step.condition, elapsed_s=el,
+                                 remaining_s=self.timer.remaining(el)))
         self._notify("paused", {"elapsed_s": el})
 
     def _resume(self, text: str) -> None:
@@ -405,9 +406,9 @@ class Runner:
             raise EventRejected("the teaching timer is not paused")
         self.timer.resume(self.now())
         el = self.timer.elapsed_before
-        self._log("/experimenter", {"event": "resume", "text": text})
-        self._log("/timer", {"event": "resumed", "condition": self.step.condition, "elapsed_s": el,
-                             "remaining_s": self.timer.remaining(el)})
+        self._log(ExperimenterRecord.of(event="resume", text=text))
+        self._log(TimerRecord.of(event="resumed", condition=self.step.condition, elapsed_s=el,
+                                 remaining_s=self.timer.remaining(el)))
         self._notify("resumed", {"elapsed_s": el})
 
     # -- events -----------------------------------------------------------------------------------
@@ -433,11 +434,11 @@ class Runner:
             return self._notices[start:]
 
     def _on_next(self, ev: Next) -> None:
-        self._log("/experimenter", {"event": "next", "text": self.phase})
+        self._log(ExperimenterRecord.of(event="next", text=self.phase))
         self._exit_and_advance()
 
     def _on_note(self, ev: Note) -> None:
-        self._log("/experimenter", {"event": "note", "text": str(ev.text)})
+        self._log(ExperimenterRecord.of(event="note", text=str(ev.text)))
 
     def _on_pause(self, ev: Pause) -> None:
         self._pause(ev.text)
@@ -448,8 +449,8 @@ class Runner:
     def _on_robot_state(self, ev: RobotState) -> None:
         if self.phase not in TEACHING_PHASES:
             raise EventRejected(f"robot state outside teaching (phase {self.phase})")
-        self._log("/robot/state", {"condition": self.step.condition, "qpos": finite(ev.qpos, "qpos"),
-                                   "hand": ev.hand, "phase": self.phase})
+        self._log(RobotStateRecord.of(condition=self.step.condition, qpos=finite(ev.qpos, "qpos"),
+                                      hand=ev.hand, phase=self.phase))
         self.world.drive(ev.qpos, ev.hand or (self.teaching.demos.hand if self.teaching else None), self.now())
 
     def _teaching_allowed(self, ev: Any) -> Teaching:
@@ -500,7 +501,7 @@ class Runner:
             self._open_editor()
         skill = t.skill
         req = self.previewer.request(skill, {**self._ctx(), "phase": self.phase}, ev.seed)
-        self._log("/preview", dict(req))
+        self._log(PreviewRecord.of(**req))
         self._notify("preview_started", {"request_id": req["request_id"], "skill_hash": req["skill_hash"]})
         self.previewer.start(skill, req)
 
@@ -521,9 +522,9 @@ class Runner:
 
     def _log_answer(self, inst: str, q: survey.Question, answer: Any) -> None:
         self.answers[q.id] = answer
-        self._log("/survey", {"instrument": inst, "condition": self.step.condition if self.phase == "survey" else None,
-                              "position": self.step.position, "question_id": q.id, "question": q.text,
-                              "answer": answer, "phase": self.phase})
+        self._log(SurveyRecord.of(instrument=inst, condition=self.step.condition if self.phase == "survey" else None,
+                                  position=self.step.position, question_id=q.id, question=q.text,
+                                  answer=answer, phase=self.phase))
 
     # -- teaching: applying the controllers' outcomes ----------------------------------------------
     def _kinesthetic(self, ev: Any) -> None:
@@ -531,9 +532,9 @@ class Runner:
         out = K.apply(t.demos, ev)
         t.demos = out.state
         for rec in out.records:
-            self._log("/teach/kinesthetic", {"event": rec.event, "condition": self.step.condition,
-                                             "task": self.step.task, "demonstration": rec.demonstration,
-                                             "phase": self.phase, **rec.fields})
+            self._log(KinestheticRecord.of(event=rec.event, condition=self.step.condition,
+                                           task=self.step.task, demonstration=rec.demonstration,
+                                           phase=self.phase, **rec.fields))
             if rec.event == "demonstration_started":  # the scene is put back for each demonstration
                 self.world.reset(self.now())
             elif rec.event == "hand":
@@ -556,7 +557,7 @@ class Runner:
         try:
             skill = K.learn(t.demos.done, method=self._learn_method(), name=t.skill.name, task=self.step.task)
         except ValueError as e:
-            self._log("/experimenter", {"event": "note", "text": f"learning failed: {e}"})
+            self._log(ExperimenterRecord.of(event="note", text=f"learning failed: {e}"))
             return
         if skill.content_hash() != t.learned.content_hash() or not t.learned.keyframes:
             t.learned = skill
@@ -583,16 +584,16 @@ class Runner:
             self._open_editor()  # K-GUI: the first edit opens the editor
         out = E.apply(t.editor, ev, default=self.default_keyframe(), kgui=t.mode == "kgui")
         t.editor = out.state
-        self._log("/teach/gui", {"condition": self.step.condition, "task": self.step.task, "phase": self.phase,
-                                 **out.record()})
+        self._log(GuiRecord.of(condition=self.step.condition, task=self.step.task, phase=self.phase,
+                               **out.record()))
         if out.skill_changed:
             self._log_skill("edit")
 
     def _log_skill(self, reason: str) -> None:
         skill = self.teaching.skill
         d = skill.to_dict()
-        self._log("/skill", {"reason": reason, **self._ctx(), "skill": d, "skill_hash": skill.content_hash(),
-                             "phase": self.phase})
+        self._log(SkillRecord.of(reason=reason, **self._ctx(), skill=d, skill_hash=skill.content_hash(),
+                                 phase=self.phase))
         self._notify("skill", {"reason": reason, "skill": d})
 
     # -- previews ---------------------------------------------------------------------------------
@@ -610,7 +611,7 @@ class Runner:
             msg = {"event": "result", "condition": req["condition"], "position": req["position"],
                    "task": req["task"], "skill_hash": req["skill_hash"], "request_id": req["request_id"],
                    **result, "phase": req["phase"]}
-            self._log("/preview", msg)
+            self._log(PreviewRecord.of(**msg))
             self._notify("preview_result", dict(msg))
 
     def wait_preview(self, timeout: float | None = None) -> None:

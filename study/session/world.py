@@ -22,6 +22,8 @@ from typing import Any, Callable, Protocol
 
 import numpy as np
 
+from study.log.records import WorldObjectsRecord
+
 #: An object is logged as moved when it moved this far (m) or turned this much (rad) since it was
 #: last logged: sub-millimetre jitter of a resting body is not motion.
 MOVED_M = 5e-4
@@ -80,9 +82,9 @@ def _moved(a: dict, b: dict) -> bool:
 class LiveWorld:
     """The physical world of the phase being taught (None outside practice and teaching)."""
 
-    def __init__(self, log: Callable[[str, dict], Any], factory: Callable[[str], Physics] = physics_for,
+    def __init__(self, log: Callable[[WorldObjectsRecord], Any], factory: Callable[[str], Physics] = physics_for,
                  enabled: bool = True):
-        """`log(channel, message)` writes a record (the runner's); `factory(task)` builds a world;
+        """`log(record)` writes a /world/objects record (the runner's); `factory(task)` builds a world;
         `enabled` False: no world (nothing moves, nothing is logged)."""
         self._log, self._factory, self.enabled = log, factory, enabled
         self.physics: Physics | None = None
@@ -131,7 +133,7 @@ class LiveWorld:
         self.poses = _rounded(self.physics.poses())
         self.version += 1
         self.moving = False
-        self._log("/world/objects", {"event": "reset", **self.ctx, "objects": self.poses})
+        self._log(WorldObjectsRecord.of(event="reset", **self.ctx, objects=self.poses))
 
     def drive(self, qpos, hand: str | None, t: float) -> None:
         """The arm is at `qpos` with the hand `hand` at session time `t`: the physics moves the arm
@@ -186,6 +188,6 @@ class LiveWorld:
         if changed:
             self.poses = {**self.poses, **changed}
             self.version += 1
-            self._log("/world/objects", {"event": "moved", **self.ctx, "objects": changed})
+            self._log(WorldObjectsRecord.of(event="moved", **self.ctx, objects=changed))
         self._still = 0 if changed else self._still + 1
         self.moving = t < self._arm_until or (self._still < STILL_STEPS and not p.at_rest())
