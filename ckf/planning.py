@@ -109,6 +109,48 @@ class KeyframeOutcome:
                 "goal_quat": None if self.goal_quat is None else [float(x) for x in self.goal_quat],
                 "hand": self.hand, "orientation_index": int(self.orientation_index)}
 
+    @classmethod
+    def from_dict(cls, d: Any) -> "KeyframeOutcome | None":
+        """The outcome of `to_dict()` as logged, read tolerantly (a damaged log still replays): None
+        without an integer index; a field of the wrong type reads as its default."""
+        if not isinstance(d, dict) or not _is_int(d.get("index")):
+            return None
+        return cls(index=d["index"], success=bool(d.get("success")), reason=_text(d.get("reason")),
+                   reason_detail=_text(d.get("reason_detail")), goal_position=_floats(d.get("goal_position"), 3),
+                   ik_solutions=d["ik_solutions"] if _is_int(d.get("ik_solutions")) else 0,
+                   planning_time_s=_finite(d.get("planning_time_s")), goal_quat=_floats(d.get("goal_quat"), 4),
+                   hand=_text(d.get("hand")),
+                   orientation_index=d["orientation_index"] if _is_int(d.get("orientation_index")) else 0)
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _text(v: Any) -> str:
+    return v if isinstance(v, str) else ""
+
+
+def _finite(v: Any) -> float:
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else 0.0
+
+
+def _floats(v: Any, n: int) -> list[float] | None:
+    """`n` finite numbers as floats, or None."""
+    if not isinstance(v, (list, tuple)) or len(v) != n:
+        return None
+    if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in v):
+        return None
+    return [float(x) for x in v]
+
+
+def _array(v: Any, shape: tuple[int, ...]) -> np.ndarray:
+    """`v` as a float array reshaped to `shape` (-1 for the free axis), or an empty one if it is not one."""
+    try:
+        return np.asarray(v or [], dtype=float).reshape(shape)
+    except (TypeError, ValueError):
+        return np.zeros(tuple(0 if s == -1 else s for s in shape))
+
 
 def hands_at(times: Sequence[float], hand_events: Any) -> list[str]:
     """The hand ("open"/"closed") at each time of a plan, from its hand events as a plan's dict
@@ -184,6 +226,25 @@ class Plan:
             "keyframe_times": [float(t) for t in self.keyframe_times],
             "planning_time_s": float(self.planning_time_s),
         }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Plan":
+        """The plan of `to_dict()` as a /preview record or a robustness result carries it, read
+        tolerantly, as a log reader must (docs/log-format.md): a trajectory that is not rows of 6
+        numbers reads as empty, a malformed hand event or keyframe outcome is skipped, so a damaged
+        log still replays. `failed_keyframe` and `reason` follow from the outcomes, as when planned."""
+        if not isinstance(d, dict):
+            raise TypeError(f"a plan is a dict (Plan.to_dict()), not {type(d).__name__}")
+        outcomes = [KeyframeOutcome.from_dict(o) for o in d.get("keyframes") or [] if isinstance(o, dict)]
+        events = [(float(e[0]), e[1]) for e in d.get("hand_events") or []
+                  if isinstance(e, (list, tuple)) and len(e) == 2 and _floats([e[0]], 1) and e[1] in ("open", "closed")]
+        kt = d.get("keyframe_times")
+        return cls(success=bool(d.get("success")), keyframes=[o for o in outcomes if o is not None],
+                   times=_array(d.get("times"), (-1,)), qpos=_array(d.get("qpos"), (-1, 6)), hand_events=events,
+                   planning_time_s=_finite(d.get("planning_time_s")), task=_text(d.get("task")),
+                   seed=d["seed"] if _is_int(d.get("seed")) else 0,
+                   keyframe_times=[float(t) for t in kt] if _floats(kt, len(kt) if isinstance(kt, list) else -1)
+                   else [])
 
     def summary(self) -> str:
         """One line for people: keyframes, seconds of motion and planning time, or where and why it failed."""
