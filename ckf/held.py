@@ -15,6 +15,14 @@ and top (the physics' cup follows the plan within a few mm, its wall boxes stand
 its radius, and a held cup grazing a solid is stopped by it: found executing plans that passed
 with a shrunk cup) and with its base `SLACK` above the real one (a cup resting on a surface, or
 set down on it, touches it; the physics allows `ckf.goals.cup.PENETRATION_LIMIT`).
+
+A full cup is also kept upright (`Goal.carry_tilt_deg`, the pour's contents): from the grasp until
+the pour keyframe (the first held c-keyframe whose orientation tips the cup past that tilt), every
+accepted configuration keeps the cup's axis within the carry tilt of vertical (or within its tilt
+at the motion's start, if more), so the planner cannot spill the contents between keyframes (found
+in pour-01: the natural pour's planned lift turned the full cup 141 deg and poured it on the table).
+The motion check advances on that angle as on the distance: a straight joint motion turns the cup
+by at most the sum of its joints' |dq|.
 """
 
 from __future__ import annotations
@@ -30,6 +38,8 @@ MARGIN = 0.006
 SLACK = 0.003
 #: Distances to the scene are measured up to this far (m): a motion check steps on by them.
 REACH = 0.05
+#: A motion check of a tilt-limited cup looks again at least every this many radians of turn.
+TILT_STEP = 0.01
 
 
 class HeldCheck:
@@ -81,6 +91,14 @@ class HeldCheck:
         self._chain = np.array([sum(links[i + 1:]) + tool for i in range(6)])
         self._size = float(np.hypot(r, h)) + MARGIN
         self.lever = self._chain + 1.0  # (until a grasp: hold() sets it)
+        from ckf.goals import goal_for
+
+        carry = goal_for(task).carry_tilt_deg if task.goal is not None else None
+        #: the full cup's tilt limit (rad; None: the goal has no contents to keep in)
+        self.carry_tilt = None if carry is None else float(np.radians(carry))
+        self.poured = False      # the pour keyframe was reached: nothing is kept upright any more
+        self.max_tilt: float | None = None  # the limit on the current motion (rad; None: none)
+        self._tips = False       # the c-keyframe planned now is the pour (limit_tilt)
 
     # -- the grasp ------------------------------------------------------------------------------
     def attaches(self, tool_pos: np.ndarray, cup_pos: np.ndarray, cup_rot: np.ndarray) -> bool:
@@ -100,12 +118,55 @@ class HeldCheck:
     def release(self) -> None:
         """The hand let go: nothing is held, the checks are of the arm alone again."""
         self.offset = None
+        self.max_tilt, self._tips = None, False
+
+    def begin(self) -> None:
+        """A plan starts: nothing held, the cup full."""
+        self.release()
+        self.poured = False
+
+    def snapshot(self) -> tuple:
+        """What a plan going back to an earlier c-keyframe restores (`restore`)."""
+        return self.offset, self.poured
+
+    def restore(self, snap: tuple) -> None:
+        """Back to a `snapshot`."""
+        self.offset, self.poured = snap
+        self.max_tilt, self._tips = None, False
+
+    def tilt(self, tool_rot) -> float:
+        """The held cup's tilt from vertical (rad) at a tool rotation (3x3)."""
+        axis_z = (np.asarray(tool_rot, float).reshape(3, 3) @ self.offset[1])[2, 2]
+        return float(np.arccos(np.clip(axis_z, -1.0, 1.0)))
+
+    def limit_tilt(self, orientations, q_start, tol: float) -> None:
+        """Before planning towards a c-keyframe with these tool orientations (3x3 each, met within
+        `tol` rad) from arm angles `q_start`: while a full cup is held, a c-keyframe that keeps
+        it within the carry tilt is reached without tipping it further than that (or than its
+        tilt at the start); the first that tips it further is the pour, and frees it from then on
+        (`reached`)."""
+        self.max_tilt, self._tips = None, False
+        if self.offset is None or self.carry_tilt is None or self.poured:
+            return
+        if max(self.tilt(r) for r in orientations) + tol <= self.carry_tilt:
+            kin = self.scene.kin
+            kin.set_qpos(q_start)
+            mujoco.mj_kinematics(kin.model, kin.data)
+            self.max_tilt = max(self.carry_tilt, self.tilt(kin.data.site_xmat[self._site]) + 1e-9)
+        else:
+            self._tips = True
+
+    def reached(self) -> None:
+        """The c-keyframe planned after `limit_tilt` was reached (if it tipped the cup, it poured it)."""
+        self.poured = self.poured or self._tips
+        self.max_tilt, self._tips = None, False
 
     def key(self) -> bytes | None:
         """What the check depends on besides the configuration (for caches): None when not held."""
         if self.offset is None:
             return None
-        return self.offset[0].tobytes() + self.offset[1].tobytes()
+        limit = b"" if self.max_tilt is None else np.float64(self.max_tilt).tobytes()
+        return self.offset[0].tobytes() + self.offset[1].tobytes() + limit
 
     def cup_pose(self, tool_pos, tool_rot) -> tuple[np.ndarray, np.ndarray]:
         """The held cup's centre and rotation for a tool pose."""
@@ -127,26 +188,40 @@ class HeldCheck:
             return True
         dq = np.asarray(b, float) - a
         rate = float(np.abs(dq) @ self.lever)  # m of cup travel per unit of the motion, at most
+        turn = float(np.abs(dq).sum())  # rad the cup turns per unit of the motion, at most
         t = 0.0
         while True:
             if count is not None:
                 count()
-            c = self.clearance(a + t * dq)
-            if c < 0.0:
+            c, spare = self._measure(a + t * dq)
+            if c < 0.0 or spare < 0.0:
                 return False
             if t >= 1.0 or rate == 0.0:
                 return True
-            t = min(1.0, t + max(c, self.step) / rate)
+            dt = max(c, self.step) / rate
+            if self.max_tilt is not None and turn > 0.0:
+                dt = min(dt, max(spare, TILT_STEP) / turn)
+            t = min(1.0, t + dt)
 
     def clearance(self, q) -> float:
         """How far (m, up to REACH) the checked cup is from the nearest fixed geom at arm angles q
-        (< 0: in it). Writes the scene data's arm joints and runs its kinematics."""
+        (< 0: in it, or tipped past the motion's tilt limit). Writes the scene data's arm joints and
+        runs its kinematics."""
+        c, spare = self._measure(q)
+        return c if spare >= 0.0 else -1.0
+
+    def _measure(self, q) -> tuple[float, float]:
+        """(clearance as `clearance` has it but for the tilt, rad the cup may still tip: inf when
+        nothing limits it) at arm angles q."""
         kin = self.scene.kin
         d = kin.data
         d.qpos[kin.qpos_adr] = q
         mujoco.mj_kinematics(kin.model, d)
         t_rot = d.site_xmat[self._site].reshape(3, 3)
         pos, rot = self.cup_pose(d.site_xpos[self._site], t_rot)
+        spare = np.inf
+        if self.max_tilt is not None:
+            spare = self.max_tilt - float(np.arccos(np.clip(rot[2, 2], -1.0, 1.0)))
         hd = self.data
         hd.qpos[0:3] = pos
         self._rot[:] = rot.ravel()
@@ -155,8 +230,8 @@ class HeldCheck:
         mujoco.mj_kinematics(self.model, hd)
         mujoco.mj_collision(self.model, hd)
         if hd.ncon == 0:
-            return REACH
-        return float(hd.contact.dist[: hd.ncon].min())
+            return REACH, spare
+        return float(hd.contact.dist[: hd.ncon].min()), spare
 
 
 def held_check(scene) -> HeldCheck | None:

@@ -999,7 +999,7 @@ def plan_with(skill: Skill, scene_or_task, goals_fn: GoalsFn, segment_fn: Segmen
     held = planner.held
     if held is None:
         return _plan_with(skill, scene, planner, goals_fn, segment_fn, start_qpos, seed, start_hand, t_start)
-    held.release()
+    held.begin()
     try:
         return _plan_with(skill, scene, planner, goals_fn, segment_fn, start_qpos, seed, start_hand, t_start)
     finally:
@@ -1067,9 +1067,11 @@ def _plan_with(skill, scene, planner, goals_fn, segment_fn, start_qpos, seed, st
     i = 0
     while i < n:
         snaps[i] = (current, hand, t_now, len(time_chunks), len(qpos_chunks), len(hand_events), len(keyframe_times),
-                    len(outcomes), cup, None if held is None else held.offset)
+                    len(outcomes), cup, None if held is None else held.snapshot())
         kf = kfs[i] if ways[i] is None else kfs[i].replace(orientations=tuple(kfs[i].orientations[m] for m in ways[i]))
         t_kf = time.perf_counter()
+        if held is not None:  # a full cup is carried upright until the pour (ckf.held)
+            held.limit_tilt(_orientation_matrices(kf), current, planner.config.rot_tol)
         gs = goals_fn(planner, kf, i, seed, home if from_home else current, hand)
         seg = segment_fn(planner, gs, current, i, seed, hand) if gs.goals else None
         if seg is None or seg.path is None:
@@ -1091,9 +1093,9 @@ def _plan_with(skill, scene, planner, goals_fn, segment_fn, start_qpos, seed, st
             ways[j] = tuple(m for m in range(len(kfs[j].orientations)) if m not in tried[j])
             for later in range(j + 1, n):
                 ways[later], tried[later] = None, set()
-            current, hand, t_now, nt, nq, nh, nk, no, cup, offset = snaps[j]
+            current, hand, t_now, nt, nq, nh, nk, no, cup, held_snap = snaps[j]
             if held is not None:
-                held.offset = offset
+                held.restore(held_snap)
             del time_chunks[nt:], qpos_chunks[nq:], hand_events[nh:], keyframe_times[nk:], outcomes[no:]
             i = j
             continue
@@ -1109,6 +1111,8 @@ def _plan_with(skill, scene, planner, goals_fn, segment_fn, start_qpos, seed, st
         current = path[-1].copy()
         keyframe_times.append(t_now)
         gpos, gquat = seg.end_pose if seg.end_pose is not None else kin.fk(current)
+        if held is not None:
+            held.reached()
         cup = _held_after(held, cup, kf.hand, hand, gpos, gquat)
         if kf.hand != hand:
             hand_events.append((t_now, kf.hand))

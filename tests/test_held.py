@@ -85,3 +85,83 @@ def test_the_natural_pour_pours_in_physics():
     plan = plan_skill(skill_from_natural("pour"), build_scene("pour"), seed=0)
     o = execute(plan, world_for("pour"), record=False).outcome
     assert o.done, o.reason
+
+
+# -- a full cup is carried upright until the pour ------------------------------------------------
+#: pour-01 of the pour test set stored before 2026-12-22: a slab hanging at the natural lift pose
+#: (the natural pour's planned lift turned the full cup 141 degrees and poured it on the table)
+_LIFT_SLAB = ({"name": "blocker", "kind": "box", "size": [0.020016, 0.02, 0.019904],
+               "pos": [0.385329, -0.253415, 0.21084]},)
+
+
+def _cup_tilts(plan, scene):
+    """The held cup's tilt (deg) at each plan sample, with the sample's keyframe index (the
+    keyframe the arm moves to), from the grasp on; the cup grasped standing upright."""
+    from ckf.tasks import SceneObject
+
+    kt = np.asarray(plan.keyframe_times)
+    t_grasp = [t for t, s in plan.hand_events if s == "closed"][0]
+    rot0 = quat_matrix(scene.kin.fk(plan.qpos[np.searchsorted(plan.times, t_grasp)])[1])
+    out = []
+    for t, q in zip(plan.times, plan.qpos):
+        if t <= t_grasp:
+            continue
+        rot = quat_matrix(scene.kin.fk(q)[1]) @ rot0.T
+        out.append((int(np.searchsorted(kt, t - 1e-9)), float(np.degrees(np.arccos(np.clip(rot[2, 2], -1, 1))))))
+    return out
+
+
+@pytest.mark.parametrize("limited", [True, False])
+def test_a_full_cup_is_carried_upright_until_the_pour(limited):
+    """The natural pour where a slab hangs at the natural lift pose: with the carry tilt
+    (ckf.goals.pour.CARRY_TILT_DEG) the planned motions keep the full cup within it up to the
+    pour keyframe (index 4), which may tip it; without it the lift's path turns the cup over."""
+    from ckf.goals.pour import CARRY_TILT_DEG
+    from ckf.tasks import SceneObject
+
+    scene = build_scene("pour", tuple(SceneObject.from_dict(o) for o in _LIFT_SLAB))
+    h = held_check(scene)
+    saved = h.carry_tilt
+    if not limited:
+        h.carry_tilt = None
+    try:  # (seed 1: with seed 0 the limited RRTConnect runs out of its budget on the way over the bowl)
+        plan = plan_skill(skill_from_natural("pour"), scene, seed=1)
+    finally:
+        h.carry_tilt = saved
+    assert plan.success, plan.reason
+    tilts = _cup_tilts(plan, scene)
+    before = max(t for k, t in tilts if k < 4)
+    if limited:
+        assert before <= CARRY_TILT_DEG + 0.5  # (the densified samples of checked motions)
+        assert max(t for k, t in tilts if k == 4) > 90  # the pour itself tips it
+    else:
+        assert before > 90
+
+
+def test_the_tilt_limit_refuses_a_tipped_cup_and_frees_it_after_the_pour():
+    from ckf.planning import PlannerConfig
+    from ckf.kfgeom import orientation_matrices
+
+    scene = build_scene("pour")
+    h = held_check(scene)
+    approach, grasp, lift, over, pour, upright = skill_from_natural("pour").keyframes
+    plan = plan_skill(Skill("p", "pour", (approach, grasp, lift, over)), scene, seed=0)
+    assert plan.success
+    q_over = plan.qpos[-1]
+    p, quat = scene.kin.fk(q_over)
+    h.begin()
+    h.hold(p, quat_matrix(quat), p + [0.0, 0.0, -0.04], np.eye(3))
+    tipped = q_over.copy()
+    tipped[5] += 1.2  # the wrist's last joint turns the side-held cup about a horizontal axis
+    assert h.free(tipped)  # nothing limits it yet
+    h.limit_tilt(orientation_matrices(over), q_over, PlannerConfig().rot_tol)
+    assert h.max_tilt is not None and h.free(q_over) and not h.free(tipped)
+    assert not h.motion_free(q_over, tipped)
+    h.reached()
+    h.limit_tilt(orientation_matrices(pour), q_over, PlannerConfig().rot_tol)  # the pour: free to tip
+    assert h.max_tilt is None and h.free(tipped)
+    h.reached()
+    assert h.poured
+    h.limit_tilt(orientation_matrices(over), q_over, PlannerConfig().rot_tol)  # poured: nothing to keep in
+    assert h.max_tilt is None
+    h.release()

@@ -8,8 +8,11 @@ its behaviour by the goal module of its `kind`:
   `ckf.world.World`;
 - the success rule, judged on the executed world over the whole motion (`observe` every
   control tick, `judge` at the end, when the world is at rest) with the words of each failure;
-- the region obstacles must keep clear (`in_the_way(point)`: a test environment's blocker
-  there would make the task impossible for every skill);
+- the regions obstacles must keep clear (`keep_clear()`: the cup where it stands, the pour's
+  column over the bowl; `in_the_way(point)`: a keyframe there gets no blocker, as the lid's
+  closing sweep): a test environment's obstacle there would make the task impossible, or not
+  the task, for every skill;
+- while it is carried, how far a held object with contents may tilt (`carry_tilt_deg`, ckf.held);
 - the fast kinematic check (`kinematic_checker`: the `ckf.task_check` class that follows the
   goal through tool poses), used where speed matters (live feedback, `--measure kinematic`).
 
@@ -19,12 +22,38 @@ its data in `ckf.tasks`.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # pragma: no cover
     from ckf.world import Outcome, World
 
 from ckf.tasks import TaskSpec
+
+
+@dataclasses.dataclass(frozen=True)
+class Clear:
+    """A region no obstacle may enter (`Goal.keep_clear`): the upright cylinder of `radius`
+    around (x, y), from z_lo to z_hi (world, m)."""
+
+    x: float
+    y: float
+    radius: float
+    z_lo: float
+    z_hi: float
+
+    def contains(self, point) -> bool:
+        """Whether a point lies in the region."""
+        return (math.hypot(point[0] - self.x, point[1] - self.y) <= self.radius
+                and self.z_lo <= point[2] <= self.z_hi)
+
+    def meets_box(self, center, half) -> bool:
+        """Whether an axis-aligned box (centre, half-extents) reaches into the region."""
+        dx = max(abs(center[0] - self.x) - half[0], 0.0)
+        dy = max(abs(center[1] - self.y) - half[1], 0.0)
+        return (math.hypot(dx, dy) < self.radius and center[2] - half[2] < self.z_hi
+                and center[2] + half[2] > self.z_lo)
 
 
 class Goal:
@@ -82,10 +111,20 @@ class Goal:
         """Set the protocol's goal parameters (`[analysis]`, e.g. {"pour_fraction": 0.8}); a
         parameter not given takes the task data's value. Called before each execution."""
 
-    # -- environments and the kinematic check ------------------------------------------------------
+    # -- planning, environments and the kinematic check -------------------------------------------
+    #: a held object with contents is carried within this tilt (deg) of upright until the
+    #: c-keyframe that tips it further (the pour; ckf.held); None: no contents to keep in
+    carry_tilt_deg: float | None = None
+
+    def keep_clear(self) -> tuple[Clear, ...]:
+        """The regions no obstacle of a test environment may enter: an obstacle there would
+        make the task impossible, or not the task, for every skill (ckf.environment_generator)."""
+        return ()
+
     def in_the_way(self, point) -> bool:
-        """Whether an obstacle at `point` would stand where the goal must move."""
-        return False
+        """Whether an obstacle at `point` would stand where the goal must move (a keyframe there
+        gets no blocker): inside a `keep_clear` region."""
+        return any(r.contains(point) for r in self.keep_clear())
 
     @property
     def kinematic_checker(self):

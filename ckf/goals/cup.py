@@ -88,6 +88,15 @@ class HeldCup(Goal):
         """The cup's name: its centre site is what World.poses() reports."""
         return [self.cup.name]
 
+    def keep_clear(self):
+        """The cup where it stands, grown by the grasp's reach (`Grasp.reach`): an obstacle there
+        stands in or against the cup, and no hand could take it or carry it away."""
+        from ckf.goals import Clear
+
+        reach = self.task.grasp.reach
+        (x, y, z), (r, h) = self.cup.pos, self.cup.size
+        return (Clear(x, y, r + reach, z - h - reach, z + h + reach),)
+
     def reset(self, world) -> None:
         """Forget the execution's events, grasp, deepest penetration and fastest fall."""
         self.events: list = []

@@ -29,6 +29,12 @@ BALL_DAMPING = 0.0005
 BOWL_DEPTH = 0.035
 BOWL_WALL = 0.005
 SETTLE_CONTENTS_S = 0.6
+#: The planner carries the full cup within this tilt (deg) of upright until the pour keyframe
+#: (`Goal.carry_tilt_deg`, ckf.held). The balls lie about 1 cm deep in a cup 9.6 cm deep inside
+#: and 3.1 cm in radius, so at rest they stay in it up to ~70 deg (the level reaches the lip); a
+#: moving cup shakes them, so half that margin again: the natural pour's carried cup tilts up to
+#: 40 deg on its planned way to the bowl with every ball kept (pour-06).
+CARRY_TILT_DEG = 45.0
 
 _INITIAL: dict[tuple, np.ndarray] = {}
 
@@ -60,6 +66,7 @@ class Pour(HeldCup):
 
     hollow = True
     params = ("pour_fraction",)
+    carry_tilt_deg = CARRY_TILT_DEG
 
     def __init__(self, task: TaskSpec):
         super().__init__(task)
@@ -100,6 +107,16 @@ class Pour(HeldCup):
             b.add_site(name=f"{name}_center", size=[0.002, 0, 0])
         self._bowl = bowl
         self._floor_z = bowl.pos[2] - h + floor_h
+
+    def keep_clear(self):
+        """The cup where it stands (`HeldCup.keep_clear`) and the goal's own region over the bowl:
+        within `radius` of its axis, above its top `top_z` (unbounded above), where the lip must
+        be and the contents fall. An obstacle there catches the balls or leaves the full cup no
+        room to tip over the bowl; a keyframe there (over the bowl, the pour) gets no blocker."""
+        from ckf.goals import Clear
+
+        g: PourGoal = self.spec
+        return super().keep_clear() + (Clear(g.center[0], g.center[1], g.radius, g.top_z, math.inf),)
 
     def object_sites(self, task: TaskSpec) -> list[str]:
         """The cup and every ball (their centre sites are what World.poses() reports)."""
