@@ -1,4 +1,4 @@
-"""Tiny session logs written straight with the `mcap` writer, following docs/log-format.md.
+"""Tiny session logs written with the study's own log writer (study.log.SessionWriter, typed records).
 
 For tests of the analysis (and for trying the report without the simulator): each log holds
 the channels the analysis reads (`/session`, `/phase`, `/teach/kinesthetic`, `/teach/gui`,
@@ -8,21 +8,16 @@ made up by the caller; nothing in this module is data from the paper.
 
 from __future__ import annotations
 
-import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
 from ckf.skill import CKeyframe, Provenance, Skill
+from study.log.records import (GuiRecord, KinestheticRecord, PhaseRecord, Record, SessionRecord, SkillRecord,
+                               SurveyRecord)
 
 TASKS = ("platter", "pour", "box")
-
-
-def _schema(title: str) -> bytes:
-    return json.dumps({"$schema": "https://json-schema.org/draft/2020-12/schema", "title": title,
-                       "type": "object",
-                       "properties": {"t_mono": {"type": "number"}, "t_wall": {"type": "number"}},
-                       "required": ["t_mono", "t_wall"], "additionalProperties": True}).encode()
 
 
 def toy_skill(task: str, n: int = 2, size: float = 0.05, name: str | None = None,
@@ -65,29 +60,28 @@ class SessionSpec:
 
 
 class _LogWriter:
-    def __init__(self, path: Path):
-        from mcap.writer import Writer
-        self._f = open(path, "wb")
-        self.w = Writer(self._f, chunk_size=4096)
-        self.w.start(profile="", library="ckf-study analysis.synthetic")
-        self.channels: dict[str, int] = {}
+    """The study's own SessionWriter on a made-up clock: one second (or `dt`) between records."""
+
+    def __init__(self, folder: Path):
+        from study.log import SessionWriter
+
         self.t = 0.0
         self.t0 = 1_700_000_000.0
+        # never flushed by the wall clock: an unfinished log loses the same tail on every machine
+        self.w = SessionWriter(folder, mono=lambda: self.t, wall=lambda: self.t0 + self.t, chunk_size=4096,
+                               background_flush=False, flush_interval=math.inf, epoch=self.t0, simulated=True)
+        self.path = self.w.path
 
-    def put(self, topic: str, msg: dict, dt: float = 1.0) -> None:
-        if topic not in self.channels:
-            sid = self.w.register_schema(topic.strip("/").replace("/", "_"), "jsonschema",
-                                         _schema(topic))
-            self.channels[topic] = self.w.register_channel(topic, "json", sid)
+    def put(self, record: Record, dt: float = 1.0) -> None:
         self.t += dt
-        body = {"t_mono": self.t, "t_wall": self.t0 + self.t, **msg}
-        ns = int((self.t0 + self.t) * 1e9)
-        self.w.add_message(self.channels[topic], ns, json.dumps(body).encode(), ns)
+        self.w.write(record)
 
     def close(self, finish: bool = True) -> None:
+        """Finish the segment, or (`finish` False) leave it as a killed process would."""
         if finish:
-            self.w.finish()
-        self._f.close()
+            self.w.close()
+        else:
+            self.w.abandon()
 
 
 def _paper_protocol() -> dict:
@@ -99,79 +93,66 @@ def write_session(folder: str | Path, spec: SessionSpec, finish: bool = True) ->
     """Write `<folder>/<participant>/session.mcap` (and the skill JSON files) for a spec."""
     pdir = Path(folder) / spec.participant
     pdir.mkdir(parents=True, exist_ok=True)
-    path = pdir / "session.mcap"
-    log = _LogWriter(path)
+    log = _LogWriter(pdir)
     proto = spec.protocol if spec.protocol is not None else _paper_protocol()
-    log.put("/session", {"event": "start", "participant": spec.participant,
-                         "protocol": proto, "protocol_path": "synthetic.toml",
-                         "protocol_sha256": "0" * 64 if spec.protocol is None else "1" * 64,
-                         "assignment": {"order": list(spec.order), "order_index": 0,
-                                        "tasks": list(spec.tasks), "method": "synthetic"},
-                         "software": {"analysis.synthetic": "1"}, "simulated": True})
-    log.put("/phase", {"event": "enter", "phase": "introduction", "condition": None,
-                       "position": None, "task": None})
+    log.put(SessionRecord.of(event="start", participant=spec.participant, protocol=proto,
+                             protocol_path="synthetic.toml",
+                             protocol_sha256="0" * 64 if spec.protocol is None else "1" * 64,
+                             assignment={"order": list(spec.order), "order_index": 0, "tasks": list(spec.tasks),
+                                         "method": "synthetic"},
+                             software={"analysis.synthetic": "1"}, simulated=True))
+    outside = {"condition": None, "position": None, "task": None}
+    log.put(PhaseRecord.of(event="enter", phase="introduction", **outside))
     for c in spec.conditions:
         pos = list(spec.order).index(c.condition) + 1
         task = spec.tasks[pos - 1]
         base = {"condition": c.condition, "position": pos, "task": task}
-        log.put("/phase", {"event": "enter", "phase": "teaching", **base})
+        log.put(PhaseRecord.of(event="enter", phase="teaching", **base))
         if c.condition in ("K", "KG") or (spec.protocol is not None and c.n_demonstrations):
             for d in range(c.n_demonstrations):
                 kin = {"condition": c.condition, "task": task, "demonstration": d}
-                log.put("/teach/kinesthetic", {"event": "demonstration_started", **kin})
+                log.put(KinestheticRecord.of(event="demonstration_started", **kin))
                 for _ in range(2):
-                    log.put("/teach/kinesthetic", {"event": "keyframe_recorded", **kin,
-                                                   "keyframe": {"position": [0.4, 0, 0.2],
-                                                                "orientation": [1, 0, 0, 0],
-                                                                "hand": "open"},
-                                                   "qpos": [0.0] * 6, "hand": "open"})
-                log.put("/teach/kinesthetic", {"event": "demonstration_ended", **kin})
+                    log.put(KinestheticRecord.of(event="keyframe_recorded", **kin,
+                                                 keyframe={"position": [0.4, 0, 0.2], "orientation": [1, 0, 0, 0],
+                                                           "hand": "open"}, qpos=[0.0] * 6, hand="open"))
+                log.put(KinestheticRecord.of(event="demonstration_ended", **kin))
         skill = toy_skill(task) if isinstance(c.skill, str) else c.skill
         if c.condition == "KG":
             pre = toy_skill(task, size=0.03) if isinstance(c.pre_edit_skill, str) else c.pre_edit_skill
             if pre is not None:
-                log.put("/skill", {"reason": "pre_edit", **base, "skill": pre.to_dict(),
-                                   "skill_hash": pre.content_hash()})
+                log.put(SkillRecord.of(reason="pre_edit", **base, skill=pre.to_dict(), skill_hash=pre.content_hash()))
         for i in range(c.n_gui_edits):
-            kf = (skill or toy_skill(task)).keyframes[0]
-            log.put("/teach/gui", {"event": "selected", "condition": c.condition, "task": task,
-                                   "index": 0, "keyframe": kf.to_dict()})
-            log.put("/teach/gui", {"event": "resized", "condition": c.condition, "task": task,
-                                   "index": 0, "keyframe": kf.to_dict()})
+            kf = (skill or toy_skill(task)).keyframes[0].to_dict()
+            for event in ("selected", "resized"):
+                log.put(GuiRecord.of(event=event, condition=c.condition, task=task, index=0, keyframe=kf))
         if skill is not None:
-            log.put("/skill", {"reason": "final", **base, "skill": skill.to_dict(),
-                               "skill_hash": skill.content_hash()})
+            log.put(SkillRecord.of(reason="final", **base, skill=skill.to_dict(), skill_hash=skill.content_hash()))
             skill.save(pdir / f"{pos}_{c.condition}_{task}.json", overwrite=True)
-        exit_msg = {"event": "exit", "phase": "teaching", **base, "locked": c.locked}
-        if c.teaching_time_s is not None:
-            exit_msg["teaching_time_s"] = c.teaching_time_s
-        log.put("/phase", exit_msg, dt=c.teaching_time_s or 1.0)
+        timed = {} if c.teaching_time_s is None else {"teaching_time_s": c.teaching_time_s}
+        log.put(PhaseRecord.of(event="exit", phase="teaching", **base, locked=c.locked, **timed),
+                dt=c.teaching_time_s or 1.0)
         after = ((spec.protocol or {}).get("surveys") or {}).get("after_condition", ["difficulty"])
         if "difficulty" in after:
-            log.put("/survey", {"instrument": "difficulty", "condition": c.condition,
-                                "question_id": "difficulty", "question": "How difficult was it?",
-                                "answer": c.difficulty})
+            log.put(SurveyRecord.of(instrument="difficulty", condition=c.condition, question_id="difficulty",
+                                    question="How difficult was it?", answer=c.difficulty))
         for inst, qa in c.answers.items():
             for qid, ans in qa.items():
-                log.put("/survey", {"instrument": inst, "condition": c.condition, "position": pos,
-                                    "question_id": qid, "question": qid, "answer": ans})
+                log.put(SurveyRecord.of(instrument=inst, condition=c.condition, position=pos, question_id=qid,
+                                        question=qid, answer=ans))
         if c.comments is not None:
-            log.put("/survey", {"instrument": "comments", "condition": c.condition,
-                                "question_id": "condition_comments", "question": "Comments?",
-                                "answer": c.comments})
+            log.put(SurveyRecord.of(instrument="comments", condition=c.condition, question_id="condition_comments",
+                                    question="Comments?", answer=c.comments))
     if len(spec.conditions) == len(spec.order):
-        log.put("/phase", {"event": "enter", "phase": "final_survey", "condition": None,
-                           "position": None, "task": None})
-        log.put("/survey", {"instrument": "preference", "condition": None,
-                            "question_id": "preference",
-                            "question": "If you had to teach another task to the robot, which "
-                                        "mode of teaching would you choose?",
-                            "answer": spec.preference})
-        log.put("/survey", {"instrument": "comments", "condition": None, "question_id": "pros_cons",
-                            "question": "Pros and cons of each mode?", "answer": spec.comments})
-        log.put("/session", {"event": "end", "participant": spec.participant})
+        log.put(PhaseRecord.of(event="enter", phase="final_survey", **outside))
+        log.put(SurveyRecord.of(instrument="preference", condition=None, question_id="preference",
+                                question="If you had to teach another task to the robot, which mode of teaching "
+                                         "would you choose?", answer=spec.preference))
+        log.put(SurveyRecord.of(instrument="comments", condition=None, question_id="pros_cons",
+                                question="Pros and cons of each mode?", answer=spec.comments))
+        log.put(SessionRecord.of(event="end", participant=spec.participant))
     log.close(finish=finish)
-    return path
+    return log.path
 
 
 ORDERS = (("K", "G", "KG"), ("K", "KG", "G"), ("G", "K", "KG"), ("G", "KG", "K"),

@@ -1,4 +1,4 @@
-"""analysis.load: session logs (written here with the mcap writer, per docs/log-format.md) and CSVs."""
+"""analysis.load: session logs (written here with the study's log writer, per docs/log-format.md) and CSVs."""
 
 from __future__ import annotations
 
@@ -11,10 +11,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from mcap.reader import make_reader
 
 from analysis import load
 from analysis.synthetic import ConditionSpec, SessionSpec, toy_skill, write_session, write_study
 from ckf.skill import Skill
+from study.log.records import KinestheticRecord, PhaseRecord, SessionRecord, SkillRecord, SurveyRecord
 
 
 def _kinds(data, participant=None, condition=None):
@@ -109,7 +111,9 @@ def test_final_skill_recovered_from_the_json_beside_the_log_is_reported(tmp_path
 def test_truncated_and_garbage_logs_never_crash(tmp_path):
     paths = write_study(tmp_path, 3)
     b = paths[1].read_bytes()
-    paths[1].write_bytes(b[: len(b) // 2])
+    with open(paths[1], "rb") as f:  # cut in a middle chunk (the summary after the chunks is most of the file)
+        chunks = sorted(c.chunk_start_offset for c in make_reader(f).get_summary().chunk_indexes)
+    paths[1].write_bytes(b[: chunks[len(chunks) // 2] + 40])
     paths[2].write_bytes(b"not an mcap file at all" * 4)
     data = load.load(tmp_path)
     assert set(data.table.participant) <= {"P01", "P02"}
@@ -132,19 +136,18 @@ def test_unfinished_log_without_footer(tmp_path):
 def test_a_log_written_by_the_study_writer_reads(tmp_path):
     log = pytest.importorskip("study.log")
     w = log.SessionWriter(tmp_path / "P07", background_flush=False)
-    w.write("/session", {"event": "start", "participant": "P07", "protocol": {}, "protocol_path": "x",
-                         "protocol_sha256": "0", "software": {}, "simulated": True,
-                         "assignment": {"order": ["G", "K", "KG"], "order_index": 2,
-                                        "tasks": ["platter", "pour", "box"], "method": "test"}})
+    w.write(SessionRecord.of(event="start", participant="P07", protocol={}, protocol_path="x", protocol_sha256="0",
+                             software={}, simulated=True,
+                             assignment={"order": ["G", "K", "KG"], "order_index": 2, "tasks": ["platter", "pour", "box"],
+                                         "method": "test"}))
     s = toy_skill("platter")
-    w.write("/phase", {"event": "enter", "phase": "teaching", "condition": "G", "position": 1,
-                       "task": "platter"})
-    w.write("/skill", {"reason": "final", "condition": "G", "position": 1, "task": "platter",
-                       "skill": s.to_dict(), "skill_hash": s.content_hash()})
-    w.write("/phase", {"event": "exit", "phase": "teaching", "condition": "G", "position": 1,
-                       "task": "platter", "teaching_time_s": 42.0, "locked": False})
-    w.write("/survey", {"instrument": "difficulty", "condition": "G", "question_id": "difficulty",
-                        "question": "?", "answer": 5})
+    w.write(PhaseRecord.of(event="enter", phase="teaching", condition="G", position=1, task="platter"))
+    w.write(SkillRecord.of(reason="final", condition="G", position=1, task="platter", skill=s.to_dict(),
+                           skill_hash=s.content_hash()))
+    w.write(PhaseRecord.of(event="exit", phase="teaching", condition="G", position=1, task="platter",
+                           teaching_time_s=42.0, locked=False))
+    w.write(SurveyRecord.of(instrument="difficulty", condition="G", question_id="difficulty", question="?",
+                            answer=5))
     w.close()
     data = load.load(tmp_path)
     r = data.table.set_index("condition")
@@ -274,12 +277,11 @@ def test_discarded_demonstrations_do_not_count(tmp_path):
     keyframes): not the discarded one, not the one in progress when the log ends."""
     log = pytest.importorskip("study.log")
     w = log.SessionWriter(tmp_path / "P09", background_flush=False)
-    w.write("/session", {"event": "start", "participant": "P09", "protocol": {}, "protocol_path": "x",
-                         "protocol_sha256": "0", "software": {}, "simulated": True,
-                         "assignment": {"order": ["K", "G", "KG"], "order_index": 0,
-                                        "tasks": ["platter", "pour", "box"], "method": "test"}})
-    w.write("/phase", {"event": "enter", "phase": "teaching", "condition": "K", "position": 1,
-                       "task": "platter"})
+    w.write(SessionRecord.of(event="start", participant="P09", protocol={}, protocol_path="x", protocol_sha256="0",
+                             software={}, simulated=True,
+                             assignment={"order": ["K", "G", "KG"], "order_index": 0, "tasks": ["platter", "pour", "box"],
+                                         "method": "test"}))
+    w.write(PhaseRecord.of(event="enter", phase="teaching", condition="K", position=1, task="platter"))
     kf = {"position": [0.4, 0, 0.2], "orientation": [1, 0, 0, 0], "hand": "open"}
     for ev, d in (("demonstration_started", 0), ("keyframe_recorded", 0), ("demonstration_discarded", 0),
                   ("demonstration_started", 1), ("keyframe_recorded", 1), ("keyframe_recorded", 1),
@@ -289,7 +291,7 @@ def test_discarded_demonstrations_do_not_count(tmp_path):
         msg = {"event": ev, "condition": "K", "task": "platter", "demonstration": d}
         if ev == "keyframe_recorded":
             msg.update(keyframe=kf, qpos=[0.0] * 6, hand="open")
-        w.write("/teach/kinesthetic", msg)
+        w.write(KinestheticRecord.of(**msg))
     w.close()
     r = load.load(tmp_path).table.set_index("condition")
     assert r.loc["K", "n_demonstrations"] == 2

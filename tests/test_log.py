@@ -8,16 +8,16 @@ import pytest
 from mcap.reader import make_reader
 
 from study.log import SessionWriter, export_skill, read_session, repair, segment_paths
-from study.log.records import CHANNELS, SCHEMAS
+from study.log.records import (CHANNELS, SCHEMAS, ExperimenterRecord, GuiRecord, PhaseRecord, RobotStateRecord,
+                                TimerRecord)
 
 
 def write_some(folder, n=2000, chunk_size=4096, **kw):
     w = SessionWriter(folder, chunk_size=chunk_size, **kw)
     for i in range(n):
-        w.write("/timer", {"event": "tick", "condition": "K", "elapsed_s": float(i), "remaining_s": 600.0 - i})
+        w.write(TimerRecord.of(event="tick", condition="K", elapsed_s=float(i), remaining_s=600.0 - i))
         if i % 100 == 0:
-            w.write("/teach/gui", {"event": "created", "condition": "G", "task": "pour", "index": i // 100,
-                                   "keyframe": None})
+            w.write(GuiRecord.of(event="created", condition="G", task="pour", index=i // 100, keyframe=None))
     w.close()
     return w.path
 
@@ -50,20 +50,28 @@ def test_round_trip_with_schemas_and_zstd(tmp_path):
             assert topic[ch.id] == ch.topic
 
 
-def test_unknown_channel_rejected_and_numpy_values(tmp_path):
+def test_a_dict_or_an_unknown_channel_is_refused_and_numpy_values_are_written(tmp_path):
     import numpy as np
+
+    from study.log.records import UnknownRecord
     w = SessionWriter(tmp_path)
-    with pytest.raises(ValueError, match="unknown log channel"):
+    with pytest.raises(TypeError, match=r"not dict on /phase: build PhaseRecord\.of\(\.\.\.\) for /phase"):
+        w.write("/phase", {"event": "enter"})
+    with pytest.raises(TypeError, match="not dict: build the record of its channel"):
+        w.write({"event": "enter"})
+    with pytest.raises(TypeError, match="'/nope' is no log channel"):
         w.write("/nope", {})
-    w.write("/robot/state", {"condition": "K", "qpos": np.zeros(6), "hand": "open"})
+    with pytest.raises(ValueError, match="unknown log channel"):
+        w.write(UnknownRecord(channel_name="/nope"))
+    w.write(RobotStateRecord.of(condition="K", qpos=np.zeros(6), hand="open"))
     w.close()
     assert read_session(tmp_path).channel("/robot/state")[0]["qpos"] == [0.0] * 6
 
 
 def test_flushed_within_a_second_while_open(tmp_path):
     w = SessionWriter(tmp_path, chunk_size=1 << 20)
-    w.write("/experimenter", {"event": "note", "text": "first"})
-    w.write("/experimenter", {"event": "note", "text": "second"})
+    w.write(ExperimenterRecord.of(event="note", text="first"))
+    w.write(ExperimenterRecord.of(event="note", text="second"))
     time.sleep(1.0)
     log = read_session(w.path)  # the writer is still open: no footer yet
     assert [m["text"] for m in log.channel("/experimenter")] == ["first", "second"]
@@ -144,13 +152,20 @@ def test_segments_in_order_and_missing_fields(tmp_path):
     for k in range(3):
         w = SessionWriter(tmp_path)
         assert w.segment == k
-        w.write("/experimenter", {"event": "note", "text": f"segment {k}", "extra": {"newer": True}})
-        w.write("/phase", {"event": "enter"})  # lacks phase, condition, ...
+        w.write(ExperimenterRecord(event="note", text=f"segment {k}", extra={"extra": {"newer": True}}))
         w.close()
     assert [p.name for p in segment_paths(tmp_path)] == ["session.mcap", "session.1.mcap", "session.2.mcap"]
     log = read_session(tmp_path)
     assert [m["text"] for m in log.channel("/experimenter")] == ["segment 0", "segment 1", "segment 2"]
-    assert len(log.missing) == 3 and "phase" in log.missing[0][2]
+    assert log.channel("/experimenter")[0]["extra"] == {"newer": True}  # a newer writer's field is kept
+    # a message lacking required fields (the writer cannot write one: an older or foreign writer)
+    from test_log_robust import raw_log
+
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    raw_log(bad / "session.mcap", [("/phase", json.dumps({"event": "enter", "t_mono": 1.0, "t_wall": 2.0}).encode())])
+    log = read_session(bad)
+    assert len(log.missing) == 1 and "phase" in log.missing[0][2]
     assert "lack required fields" in log.report()
 
 
@@ -161,14 +176,14 @@ def test_export_skill(tmp_path):
     assert p.name == "2_KG_pour_pre_edit.json" and Skill.load(p) == s
 
 
-def test_writer_takes_typed_records_as_well_as_dicts(tmp_path):
+def test_writer_takes_typed_records(tmp_path):
     from study.log import SessionHistory
     from study.log.records import PhaseRecord, TimerRecord
 
     w = SessionWriter(tmp_path, mono=lambda: 12.5, wall=lambda: 1.8e9, background_flush=False)
     w.write(PhaseRecord(event="enter", phase="teaching", condition="K", position=1, task="pour"))
-    w.write("/timer", TimerRecord(event="tick", condition="K", elapsed_s=1.0, remaining_s=299.0))
-    w.write("/timer", {"event": "tick", "condition": "K", "elapsed_s": 2.0, "remaining_s": 298.0})
+    w.write(TimerRecord(event="tick", condition="K", elapsed_s=1.0, remaining_s=299.0))
+    w.write(TimerRecord.of(event="tick", condition="K", elapsed_s=2.0, remaining_s=298.0))
     w.close()
     log = read_session(tmp_path)
     assert log.messages[0] == ("/phase", {"event": "enter", "phase": "teaching", "condition": "K", "position": 1,

@@ -11,6 +11,7 @@ import pytest
 
 from study.log import SessionHistory, SessionWriter, read_session
 from study.log.reader import read_segment
+from study.log.records import TimerRecord
 
 
 def _records(data: bytes) -> list[tuple[int, int, int]]:
@@ -125,7 +126,7 @@ def test_a_resumed_segment_carries_the_session_id_and_is_not_a_copy(tmp_path):
     for _ in range(2):
         w = SessionWriter(tmp_path, chunk_size=2048)
         for i in range(300):
-            w.write("/timer", {"event": "tick", "condition": "K", "elapsed_s": float(i), "remaining_s": 1.0})
+            w.write(TimerRecord.of(event="tick", condition="K", elapsed_s=float(i), remaining_s=1.0))
         w.close()
     log = read_session(tmp_path)
     a, b = log.segments
@@ -136,7 +137,7 @@ def test_a_resumed_segment_carries_the_session_id_and_is_not_a_copy(tmp_path):
 def test_without_a_summary_sequence_gaps_count_what_is_missing(tmp_path):
     w = SessionWriter(tmp_path, chunk_size=2048)
     for i in range(800):
-        w.write("/timer", {"event": "tick", "condition": "K", "elapsed_s": float(i), "remaining_s": 1.0})
+        w.write(TimerRecord.of(event="tick", condition="K", elapsed_s=float(i), remaining_s=1.0))
     w.close()
     data = (tmp_path / "session.mcap").read_bytes()
     spans = chunk_spans(data)

@@ -236,14 +236,15 @@ def test_truncated_log_converts_and_says_so(session, tmp_path, capsys):
 
 def test_resumed_session_reads_all_segments(tmp_path):
     from study.log import SessionWriter
+    from study.log.records import RobotStateRecord, SessionRecord
 
     counts = write_demo_session(tmp_path, "P02", teaching_s=10.0)
     t0 = counts.t_end + 5
     w = SessionWriter(counts.path.parent, mono=lambda: t0, wall=lambda: 1.8e9, background_flush=False)
-    w.write("/session", {"event": "resume", "participant": "P02", "segment": 1})
-    w.write("/session", {"event": "interrupted", "participant": "P02", "gap": {"seconds": 5}})
+    w.write(SessionRecord.of(event="resume", participant="P02", segment=1))
+    w.write(SessionRecord.of(event="interrupted", participant="P02", gap={"seconds": 5}))
     for i in range(10):
-        w.write("/robot/state", {"condition": "KG", "qpos": [0.1 * i] * 6, "hand": "open", "t_mono": t0 + i / 30})
+        w.write(RobotStateRecord.of(condition="KG", qpos=[0.1 * i] * 6, hand="open", t_mono=t0 + i / 30))
     w.close()
     out = tmp_path / "resumed.rrd"
     assert main(["replay", str(counts.path.parent), "--save", str(out)]) == 0
@@ -316,6 +317,7 @@ def test_simulated_session_if_the_simulator_exists(tmp_path):
 def test_resumed_session_with_a_cut_first_segment(tmp_path, home, capsys):
     """A cut segment that a resume continued is marked where it was cut; the replay does not 'end' there."""
     from study.log import SessionWriter, read_session
+    from study.log.records import SessionRecord
 
     counts = write_demo_session(tmp_path, "P03", teaching_s=10.0)
     data = counts.path.read_bytes()
@@ -323,7 +325,7 @@ def test_resumed_session_with_a_cut_first_segment(tmp_path, home, capsys):
     cut_at = read_session(counts.path).segments[0].last_t_mono
     t0 = counts.t_end + 5
     w = SessionWriter(counts.path.parent, mono=lambda: t0, wall=lambda: 1.8e9, background_flush=False)
-    w.write("/session", {"event": "resume", "participant": "P03", "segment": 1})
+    w.write(SessionRecord.of(event="resume", participant="P03", segment=1))
     w.close()
     out = tmp_path / "cut_resumed.rrd"
     assert main(["replay", str(counts.path.parent), "--save", str(out)]) == 0

@@ -6,7 +6,8 @@ Schemas generated from the record classes (`study.log.records`), zstd chunks, fl
 once a second.
 
 - `study.log.records`: one frozen dataclass per channel; `decode`, `SCHEMAS`, `CHANNELS`.
-- `study.log.writer.SessionWriter`: writes one segment (accepts dicts or records).
+- `study.log.writer.SessionWriter`: writes one segment; it takes records only
+  (`PhaseRecord.of(...)`, ...): the log is typed when written as when read.
 - `study.log.reader.read_session`: raw messages of all segments, salvaging truncation and damage.
 - `study.log.repair.repair`: a damaged file's salvage into a NEW file.
 - `study.log.history.SessionHistory`: the one fold of a session that every reader takes; what it

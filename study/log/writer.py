@@ -1,6 +1,8 @@
 """Writing one log segment: JSON messages on schema'd channels, flushed at least once a second.
 
-``w = SessionWriter(folder, mono=clock_fn); w.write("/phase", {...}); w.close()``.
+``w = SessionWriter(folder, mono=clock_fn); w.write(PhaseRecord.of(event="enter", ...)); w.close()``.
+- Typed: `write` takes records of study.log.records only (a dict is a TypeError naming the
+  channel's record type), so what is written has the fields the schema documents.
 - One writer per participant: the open segment holds an exclusive `flock`; a second writer for the
   same folder raises `SegmentLocked` instead of interleaving two runs' segments.
 - A background thread flushes (closes the open chunk, flushes the file) whenever something is
@@ -90,6 +92,20 @@ def _json_default(o: Any) -> Any:
     if isinstance(o, Path):
         return str(o)
     raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
+
+
+def _not_a_record(first: Any, rest: tuple) -> str:
+    """Why SessionWriter.write refused its arguments, naming the channel and the record type to build."""
+    from study.log.records import BY_CHANNEL
+
+    channel = first if isinstance(first, str) else getattr(first, "channel", None)
+    cls = BY_CHANNEL.get(channel) if isinstance(channel, str) else None
+    what = type(rest[0] if isinstance(first, str) and rest else first).__name__
+    fix = (f"build {cls.__name__}.of(...) for {channel}" if cls is not None
+           else f"{channel!r} is no log channel; channels: {', '.join(BY_CHANNEL)}" if isinstance(channel, str)
+           else "build the record of its channel, e.g. PhaseRecord.of(...) for /phase")
+    return (f"SessionWriter.write takes one record of study.log.records, not {what}"
+            + (f" on {channel}" if isinstance(channel, str) else "") + f": {fix}")
 
 
 def _session_id(folder: Path, path: Path) -> str:
@@ -275,14 +291,16 @@ class SessionWriter:
         return max(0, int(round((self._epoch + float(msg["t_mono"])) * 1e9)))
 
     # -- writing ---------------------------------------------------------------------------
-    def write(self, channel: str | Record, message: dict | Record | None = None) -> dict:
-        """Log one message (a dict, or a record of study.log.records); adds t_mono and t_wall unless
-        given. Returns the message as written."""
-        if isinstance(channel, Record):
-            channel, message = channel.channel, channel
+    def write(self, record: Record, *rest: Any) -> dict:
+        """Log one record of study.log.records (built with `PhaseRecord.of(...)` and the like); adds
+        t_mono and t_wall unless given. Returns the message as written. A dict is a TypeError that
+        names the record type of its channel: the log is typed on the writing side too."""
+        if not isinstance(record, Record) or rest:
+            raise TypeError(_not_a_record(record, rest))
+        channel = record.channel
         if channel not in self._channels:
             raise ValueError(f"unknown log channel {channel!r}; channels: {', '.join(self._channels)}")
-        msg = message.to_dict() if isinstance(message, Record) else dict(message or {})
+        msg = record.to_dict()
         if msg.get("t_mono") is None:
             msg["t_mono"] = float(self._mono())
         if msg.get("t_wall") is None:
@@ -335,6 +353,14 @@ class SessionWriter:
         if self._failed is None:
             self._failed = write_error(self.folder, self.path, e, self.messages_written)
         self._abandon()
+
+    def abandon(self) -> None:
+        """Stop without finishing the segment, as a killed process leaves it: no footer, and what was
+        not yet flushed is lost (synthetic logs of crashes, tests of salvage)."""
+        with self._lock:
+            self._stop_thread()
+            if not self._closed:
+                self._abandon()
 
     def _abandon(self) -> None:
         """Stop writing after an I/O failure: close the file without writing more (what is on disk stays)."""

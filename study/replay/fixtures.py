@@ -47,9 +47,12 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
     """Write a complete made-up session; `teaching_s` per condition sets its length. `protocol`
     (a study.protocol.Protocol or a TOML path; default the paper's) is recorded in the start
     record, and its teaching limit is the timer's."""
+    from ckf.planning import KeyframeOutcome, Plan
     from ckf.skill import CKeyframe, Provenance, Skill
     from ckf.tasks import get_task
     from study.log import SessionWriter
+    from study.log.records import (ExperimenterRecord, GuiRecord, KinestheticRecord, PhaseRecord, PreviewRecord, Record,
+                                   RobotStateRecord, SessionRecord, SkillRecord, SurveyRecord, TimerRecord)
     from study.protocol import Protocol, load_protocol
 
     if not isinstance(protocol, Protocol):
@@ -63,11 +66,11 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
     w = SessionWriter(pdir, mono=lambda: clock.t, wall=lambda: T_WALL0 + clock.t, background_flush=False)
     counts = DemoCounts(w.path)
 
-    def put(channel: str, msg: dict, dt: float = 0.0) -> None:
+    def put(record: Record, dt: float = 0.0) -> None:
         clock.t += dt
-        w.write(channel, msg)
+        w.write(record)
         counts.messages += 1
-        counts.by_channel[channel] = counts.by_channel.get(channel, 0) + 1
+        counts.by_channel[record.channel] = counts.by_channel.get(record.channel, 0) + 1
 
     def qpos_at(t: float) -> list:
         return (HOME + 0.3 * np.sin(0.4 * t + np.arange(6))).tolist()
@@ -75,49 +78,40 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
     def robot_until(t_end: float, cond):
         dt = 1.0 / robot_hz
         while clock.t + dt < t_end:
-            put("/robot/state", {"condition": cond, "qpos": qpos_at(clock.t + dt),
-                                 "hand": "open" if int(clock.t) % 20 < 10 else "closed"}, dt)
+            put(RobotStateRecord.of(condition=cond, qpos=qpos_at(clock.t + dt),
+                                    hand="open" if int(clock.t) % 20 < 10 else "closed"), dt)
             counts.robot_states += 1
 
     def plan_for(skill: Skill, task: str, ok: bool) -> dict:
+        """A made-up plan as the preview logs it (Plan.to_dict()): a wave of the arm; a failing
+        one stops half way, at its last c-keyframe."""
         n = 40
         times = np.linspace(0.0, 4.0, n)
         q = np.array([qpos_at(clock.t + 0.1 * i) for i in range(n)])
-        kfs = []
         failed = None if ok else len(skill.keyframes) - 1
-        for i, k in enumerate(skill.keyframes):
-            good = failed is None or i < failed
-            kfs.append({"index": i, "success": good,
-                        "reason": "" if good else ("unreachable" if i == failed else "not tried"),
-                        "reason_detail": "", "goal_position": k.center.tolist() if good else None,
-                        "ik_solutions": 3 if good else 0, "planning_time_s": 0.01})
+        kfs = [KeyframeOutcome(i, good, "" if good else "unreachable", "",
+                               k.center.tolist() if good else None, 3 if good else 0, 0.01)
+               for i, k in enumerate(skill.keyframes) for good in [failed is None or i < failed]]
         if failed is not None:
             q = q[: n // 2]
             times = times[: n // 2]
-        return {"success": ok, "task": task, "seed": 0, "failed_keyframe": failed,
-                "reason": "" if ok else "unreachable", "keyframes": kfs, "times": times.tolist(),
-                "qpos": q.tolist(), "hand_events": [[0.0, "open"]], "keyframe_times": [1.0, 2.0, 3.0][:len(kfs)],
-                "planning_time_s": 0.2}
+        return Plan(ok, kfs, times, q, [(0.0, "open")], 0.2, task=task, seed=0,
+                    keyframe_times=[1.0, 2.0, 3.0][:len(kfs)]).to_dict()
 
-    put("/session", {"event": "start", "participant": participant, "protocol": protocol.to_dict(),
-                     "protocol_path": protocol.path, "protocol_sha256": protocol.sha256,
-                     "assignment": {"order": list(order), "order_index": 0, "tasks": list(tasks),
-                                    "method": "demo"},
-                     "software": {"study.replay.fixtures": "1"}, "simulated": True})
-    put("/phase", {"event": "enter", "phase": "introduction", "condition": None, "position": None, "task": None},
-        0.5)
-    put("/phase", {"event": "exit", "phase": "introduction", "condition": None, "position": None, "task": None},
-        5.0)
-    put("/phase", {"event": "enter", "phase": "practice", "condition": None, "position": None,
-                   "task": "practice"}, 0.5)
+    put(SessionRecord.of(event="start", participant=participant, protocol=protocol.to_dict(),
+                         protocol_path=protocol.path, protocol_sha256=protocol.sha256,
+                         assignment={"order": list(order), "order_index": 0, "tasks": list(tasks), "method": "demo"},
+                         software={"study.replay.fixtures": "1"}, simulated=True))
+    put(PhaseRecord.of(event="enter", phase="introduction", condition=None, position=None, task=None), 0.5)
+    put(PhaseRecord.of(event="exit", phase="introduction", condition=None, position=None, task=None), 5.0)
+    put(PhaseRecord.of(event="enter", phase="practice", condition=None, position=None, task="practice"), 0.5)
     robot_until(clock.t + 5.0, None)
-    put("/phase", {"event": "exit", "phase": "practice", "condition": None, "position": None,
-                   "task": "practice"}, 0.1)
+    put(PhaseRecord.of(event="exit", phase="practice", condition=None, position=None, task="practice"), 0.1)
 
     for pos, (cond, task) in enumerate(zip(order, tasks), 1):
         spec = get_task(task)
         base = {"condition": cond, "position": pos, "task": task}
-        put("/phase", {"event": "enter", "phase": "teaching", **base}, 1.0)
+        put(PhaseRecord.of(event="enter", phase="teaching", **base), 1.0)
         t_start = clock.t
         t_stop = t_start + teaching_s
         events: list[tuple[float, str]] = []
@@ -141,7 +135,7 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
         demos: list[list] = []
 
         def snapshot(reason: str) -> None:
-            put("/skill", {"reason": reason, **base, "skill": skill.to_dict(), "skill_hash": skill.content_hash()})
+            put(SkillRecord.of(reason=reason, **base, skill=skill.to_dict(), skill_hash=skill.content_hash()))
             counts.skill_snapshots += 1
 
         for t_ev, what in events:
@@ -152,25 +146,23 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
             kind, *arg = what.split()
             if kind == "tick":
                 el = clock.t - t_start
-                put("/timer", {"event": "tick", "condition": cond, "elapsed_s": el, "remaining_s": limit - el})
+                put(TimerRecord.of(event="tick", condition=cond, elapsed_s=el, remaining_s=limit - el))
             elif kind == "demo_start":
                 demos.append([])
-                put("/teach/kinesthetic", {"event": "demonstration_started", "condition": cond, "task": task,
-                                           "demonstration": int(arg[0])})
+                put(KinestheticRecord.of(event="demonstration_started", condition=cond, task=task,
+                                         demonstration=int(arg[0])))
             elif kind == "kf":
                 d, k = int(arg[0]), int(arg[1])
                 nk = spec.natural_keyframes[k]
                 p = (np.array(nk.position) + rng.normal(0, 0.01, 3)).tolist()
                 demos[d].append((p, list(nk.orientation), nk.hand))
-                put("/teach/kinesthetic", {"event": "keyframe_recorded", "condition": cond, "task": task,
-                                           "demonstration": d,
-                                           "keyframe": {"position": p, "orientation": list(nk.orientation),
-                                                        "hand": nk.hand},
-                                           "qpos": qpos_at(clock.t), "hand": nk.hand})
+                put(KinestheticRecord.of(event="keyframe_recorded", condition=cond, task=task, demonstration=d,
+                                         keyframe={"position": p, "orientation": list(nk.orientation),
+                                                   "hand": nk.hand}, qpos=qpos_at(clock.t), hand=nk.hand))
                 counts.keyframes += 1
             elif kind == "demo_end":
-                put("/teach/kinesthetic", {"event": "demonstration_ended", "condition": cond, "task": task,
-                                           "demonstration": int(arg[0])})
+                put(KinestheticRecord.of(event="demonstration_ended", condition=cond, task=task,
+                                         demonstration=int(arg[0])))
             elif kind == "learned":
                 kfs = []
                 for k, nk in enumerate(spec.natural_keyframes):
@@ -193,7 +185,7 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
                     kfs.append(kf)
                     ev = {"event": "created", "index": len(kfs) - 1, "keyframe": kf.to_dict()}
                 elif j % 3 == 0:
-                    put("/teach/gui", {"event": "selected", **gbase, "index": 0, "keyframe": kfs[0].to_dict()})
+                    put(GuiRecord.of(event="selected", **gbase, index=0, keyframe=kfs[0].to_dict()))
                     counts.gui_events += 1
                     a = math.radians(20) / 2
                     kfs[0] = kfs[0].replace(rotation=[math.cos(a), 0, 0, math.sin(a)])
@@ -207,34 +199,30 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
                 else:
                     kfs[0] = kfs[0].replace(half_extents=kfs[0].half_extents * 1.5)
                     ev = {"event": "resized", "index": 0, "keyframe": kfs[0].to_dict()}
-                put("/teach/gui", {**ev, **gbase})
+                put(GuiRecord.of(**ev, **gbase))
                 counts.gui_events += 1
                 skill = skill.edited(kfs)
                 snapshot("edit")
             elif kind == "preview" and skill.keyframes:
-                put("/preview", {"event": "request", "condition": cond, "task": task,
-                                 "skill_hash": skill.content_hash(), "request_id": counts.previews})
-                put("/preview", {"event": "result", "condition": cond, "task": task,
-                                 "skill_hash": skill.content_hash(), "request_id": counts.previews,
-                                 "plan": plan_for(skill, task, arg[0] == "ok")}, 0.3)
+                asked = {"condition": cond, "task": task, "skill_hash": skill.content_hash(),
+                         "request_id": counts.previews}
+                put(PreviewRecord.of(event="request", **asked))
+                put(PreviewRecord.of(event="result", **asked, plan=plan_for(skill, task, arg[0] == "ok")), 0.3)
                 counts.previews += 1
         robot_until(t_stop, cond)
         clock.t = max(clock.t, t_stop)
         snapshot("final")
-        put("/phase", {"event": "exit", "phase": "teaching", **base, "teaching_time_s": teaching_s,
-                       "locked": False})
-        put("/phase", {"event": "enter", "phase": "survey", **base}, 0.5)
+        put(PhaseRecord.of(event="exit", phase="teaching", **base, teaching_time_s=teaching_s, locked=False))
+        put(PhaseRecord.of(event="enter", phase="survey", **base), 0.5)
         for i, qid in enumerate(("mental", "physical", "temporal")):
-            put("/survey", {"instrument": "nasa_tlx", "condition": cond, "question_id": qid,
-                            "question": f"How {qid}ly demanding was the task?", "answer": int(rng.integers(1, 21))},
-                2.0)
-        put("/phase", {"event": "exit", "phase": "survey", **base}, 1.0)
-    put("/phase", {"event": "enter", "phase": "final_survey", "condition": None, "position": None, "task": None},
-        0.5)
-    put("/survey", {"instrument": "preference", "condition": None, "question_id": "preference",
-                    "question": "Which mode of teaching would you choose?", "answer": order[-1]}, 3.0)
-    put("/experimenter", {"event": "note", "text": "participant liked the boxes"}, 1.0)
-    put("/session", {"event": "end", "participant": participant}, 1.0)
+            put(SurveyRecord.of(instrument="nasa_tlx", condition=cond, question_id=qid,
+                                question=f"How {qid}ly demanding was the task?", answer=int(rng.integers(1, 21))), 2.0)
+        put(PhaseRecord.of(event="exit", phase="survey", **base), 1.0)
+    put(PhaseRecord.of(event="enter", phase="final_survey", condition=None, position=None, task=None), 0.5)
+    put(SurveyRecord.of(instrument="preference", condition=None, question_id="preference",
+                        question="Which mode of teaching would you choose?", answer=order[-1]), 3.0)
+    put(ExperimenterRecord.of(event="note", text="participant liked the boxes"), 1.0)
+    put(SessionRecord.of(event="end", participant=participant), 1.0)
     counts.t_end = clock.t
     if close:
         w.close()

@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 
 from fuzz_settings import fuzz_settings
 from study.log import LogReadError, SessionHistory, SessionWriter, read_session
+from study.log.records import GuiRecord, SessionRecord, TimerRecord
 
 pytestmark = pytest.mark.fuzz
 
@@ -29,11 +30,11 @@ def _key(ch, m):
 def original(tmp_path_factory):
     folder = tmp_path_factory.mktemp("orig")
     w = SessionWriter(folder, chunk_size=1024)
-    w.write("/session", {"event": "start", "participant": "F1"})
+    w.write(SessionRecord.of(event="start", participant="F1"))
     for i in range(400):
-        w.write("/timer", {"event": "tick", "condition": "K", "elapsed_s": float(i), "remaining_s": 600.0 - i})
+        w.write(TimerRecord.of(event="tick", condition="K", elapsed_s=float(i), remaining_s=600.0 - i))
         if i % 25 == 0:
-            w.write("/teach/gui", {"event": "moved", "condition": "G", "task": "pour", "index": i, "keyframe": None})
+            w.write(GuiRecord.of(event="moved", condition="G", task="pour", index=i, keyframe=None))
     w.close()
     data = (folder / "session.mcap").read_bytes()
     log = read_session(folder)
