@@ -16,11 +16,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from study.export.errors import ExportError
+
+if TYPE_CHECKING:
+    from study.log.stages import Stage
 
 IDENTITY = (1.0, 0.0, 0.0, 0.0)
 
@@ -313,11 +316,6 @@ def read_timeline(path: str | Path) -> SessionTimeline:
     epoch = _epoch(h)
     assignment = start.assignment if start is not None and isinstance(start.assignment, dict) else {}
     order, tasks = list(assignment.get("order") or []), list(assignment.get("tasks") or [])
-    cond_task: dict[str, tuple[int | None, str]] = {}
-    # each condition's first teaching run (crossed tasks: several runs per condition, `runs`)
-    for i, run in enumerate(assignment.get("runs") or list(zip(order, tasks))):
-        if isinstance(run, (list, tuple)) and len(run) == 2:
-            cond_task.setdefault(run[0], (i + 1, run[1]))
     participant = (start.participant if start is not None and start.participant else
                    (path.name if path.is_dir() else path.stem))
     tl = SessionTimeline(str(path), str(participant), simulated, [])
@@ -330,33 +328,10 @@ def read_timeline(path: str | Path) -> SessionTimeline:
                    "epoch_unix_s": repr(epoch), "source": str(path)}
     tl.source_metadata = [(n, dict(m)) for n, m in h.metadata]
     tl.attachments = list(h.attachments)
-    stage: str | None = None
     t_prev = _num(h.records[0].t_mono) or 0.0
-
-    def stage_of(r, t: float, ns: int) -> str | None:
-        nonlocal stage
-        cond, task, pos = getattr(r, "condition", None), getattr(r, "task", None), getattr(r, "position", None)
-        if isinstance(cond, str) and isinstance(task, str):
-            if not isinstance(pos, int) and cond in cond_task:
-                pos = cond_task[cond][0]
-            cond_task[cond] = (pos if isinstance(pos, int) else None, task)
-        elif isinstance(cond, str) and cond in cond_task:
-            pos, task = cond_task[cond]
-        elif not (cond is None and isinstance(task, str)):
-            return stage
-        if isinstance(r, R.PhaseRecord) and r.phase in ("before_survey", "final_survey", "done", "introduction"):
-            return stage
-        key = (f"{pos}_{cond}_{task}" if isinstance(pos, int) else f"{cond}_{task}") if isinstance(cond, str) else task
-        if key != stage:
-            stage = key
-            if task not in tl.tasks:
-                tl.tasks.append(task)
-            tl.records.append(StageEntered(t, ns, key, task, cond if isinstance(cond, str) else None,
-                                           pos if isinstance(pos, int) else None))
-        return stage
-
+    entered: Stage | None = None
     last_ns = None
-    for r in h.records:
+    for r, fold in zip(h.records, h.stages()):
         t = _num(r.t_mono)
         t = t_prev if t is None else t
         t_prev = t
@@ -364,7 +339,12 @@ def read_timeline(path: str | Path) -> SessionTimeline:
         if last_ns is not None and ns < last_ns:  # keep the timeline ordered
             ns = last_ns
         last_ns = ns
-        st = stage_of(r, t, ns)
+        if fold is not None and fold is not entered:  # a new stage (SessionHistory.stages: the one fold)
+            entered = fold
+            if fold.task not in tl.tasks:
+                tl.tasks.append(fold.task)
+            tl.records.append(StageEntered(t, ns, fold.key, fold.task, fold.condition, fold.position))
+        st = fold.key if fold is not None else None
         if isinstance(r, R.RobotStateRecord):
             q = _vec(r.qpos, 6)
             if q is not None:

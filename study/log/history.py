@@ -7,7 +7,8 @@ simulated flag; per condition (by position) its practice and teaching runs (phas
 demonstrations with their keyframes, skill snapshots with reasons, GUI edits, previews, live
 feedback evaluations (/feedback), the timer,
 locks, pauses, resumes) and its survey answers; the final survey; the resumes and the segments'
-salvage reports; and the time-ordered list of records for replays and exports.
+salvage reports; and the time-ordered list of records for replays and exports, with the stage
+(practice, or a teaching run) each belongs to (`stages()`, study.log.stages).
 
 `SessionHistory.read_ends(folder)` reads only a session's start and end (for counting the orders
 in use: O(1) records per session, however long the sessions are).
@@ -29,9 +30,10 @@ from study.log.records import (ExperimenterRecord, FeedbackRecord, GuiRecord, Ki
                                Record, RobotStateRecord, SessionRecord, SkillRecord, SurveyRecord, TimerRecord,
                                decode)
 from study.log.runs import ConditionHistory, Demonstration, Pause, PhaseRun, SkillSnapshot, SurveyAnswers
+from study.log.stages import Stage, fold_stages
 
 __all__ = ["ConditionHistory", "Demonstration", "Pause", "PhaseRun", "Resume", "SessionEnds", "SessionHistory",
-           "SkillSnapshot", "SurveyAnswers"]
+           "SkillSnapshot", "Stage", "SurveyAnswers"]
 
 TEACHING_CHANNELS = ("/teach/kinesthetic", "/teach/gui", "/skill", "/robot/state", "/preview", "/feedback")
 
@@ -82,6 +84,7 @@ class SessionHistory:
         self.assignment = None
         self._current: PhaseRecord | None = None
         self._by_position: dict[int, ConditionHistory] = {}
+        self._stages: list[Stage | None] | None = None
 
     # -- construction -----------------------------------------------------------------------------
     @classmethod
@@ -488,6 +491,13 @@ class SessionHistory:
     def attachments(self) -> list:
         """The log files' attachments (e.g. the protocol): [(name, media_type, bytes)]."""
         return self.log.attachments if self.log is not None else []
+
+    def stages(self) -> list[Stage | None]:
+        """The stage (practice, or a teaching run) of each of `records`, in order: the one stage fold
+        that replays and exports draw by (study.log.stages)."""
+        if self._stages is None or len(self._stages) != len(self.records):
+            self._stages = fold_stages(self.records, self.start)
+        return self._stages
 
     def report(self) -> str:
         """A few lines on what was read: messages and segments, damage, missing fields."""

@@ -48,6 +48,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from study.log.history import SessionHistory
+from study.log.stages import Stage
 from study.log.records import (ExperimenterRecord, FeedbackRecord, GuiRecord, KinestheticRecord, PhaseRecord, PreviewRecord, Record,
                                RobotStateRecord, SessionRecord, SkillRecord, SurveyRecord, TimerRecord,
                                WorldObjectsRecord)
@@ -192,7 +193,8 @@ class _Converter:
         self.counts = {"robot_states": 0, "keyframes": 0, "box_rows": 0, "previews": 0, "text_rows": 0}
         self.stage: _Stage | None = None
         self.stages: dict[str, _Stage] = {}
-        self.cond_task: dict[str, tuple[int | None, str]] = {}
+        self._fold_record: Record | None = None  # the record being drawn and its stage (SessionHistory.stages)
+        self._fold_stage: Stage | None = None
         self.status = {"phase": None, "condition": None, "position": None, "task": None, "remaining": None,
                        "timer": None}
         # columns gathered for send_columns
@@ -265,24 +267,12 @@ class _Converter:
 
     # stages -------------------------------------------------------------------------------
     def stage_for(self, m: Record) -> _Stage | None:
-        cond, task, pos = getattr(m, "condition", None), getattr(m, "task", None), getattr(m, "position", None)
-        if isinstance(cond, str) and isinstance(task, str):
-            if pos is None and cond in self.cond_task:
-                pos = self.cond_task[cond][0]
-            self.cond_task[cond] = (pos, task)
-        elif isinstance(cond, str) and cond in self.cond_task:
-            pos, task = self.cond_task[cond]
-        elif cond is None and isinstance(task, str):
-            pass
-        else:
+        """The stage `m` belongs to (SessionHistory.stages(), the one stage fold); entering a new one
+        clears the previous one's boxes and preview and draws its objects."""
+        fold = self._fold_stage if m is self._fold_record else None
+        if fold is None:
             return self.stage
-        if isinstance(m, PhaseRecord) and m.phase in ("before_survey", "final_survey", "done", "introduction"):
-            return self.stage
-        if isinstance(cond, str):
-            key = f"{pos}_{cond}_{task}" if pos is not None else f"{cond}_{task}"
-        else:
-            key = task
-        key = slug(key)
+        key = slug(fold.key)
         if self.stage is not None and self.stage.key == key:
             return self.stage
         if self.stage is not None:
@@ -290,7 +280,7 @@ class _Converter:
             self.clear_ghost()
         st = self.stages.get(key)
         if st is None:
-            st = self.stages[key] = _Stage(key, cond if isinstance(cond, str) else None, pos, task)
+            st = self.stages[key] = _Stage(key, fold.condition, fold.position, fold.task)
         self.stage = st
         self.log_objects(st)
         if st.skill:  # a stage seen before (e.g. messages after a resume): show its boxes again
@@ -332,10 +322,6 @@ class _Converter:
         if ev == "start":
             a = m.assignment or {}
             order, tasks = a.get("order") or [], a.get("tasks") or []
-            # each condition's first teaching run (crossed tasks: several runs per condition, `runs`)
-            for i, run in enumerate(a.get("runs") or list(zip(order, tasks))):
-                if isinstance(run, (list, tuple)) and len(run) == 2:
-                    self.cond_task.setdefault(run[0], (i + 1, run[1]))
             sim = " (simulated)" if m.simulated else ""
             self.text_row("events/session", f"session start: participant {m.participant}{sim}, "
                                             f"order {'-'.join(order)}, tasks {', '.join(tasks)}")
@@ -677,7 +663,8 @@ class _Converter:
     def run(self) -> None:
         self.log_static()
         last_wall = None
-        for m in self.log.records:
+        for m, fold in zip(self.log.records, self.log.stages()):
+            self._fold_record, self._fold_stage = m, fold
             t = _num(m.t_mono)
             w = _num(m.t_wall)
             if t is None:
