@@ -175,6 +175,37 @@ class HeldCheck:
         return tool_pos + tool_rot @ p, tool_rot @ r
 
     # -- the check ------------------------------------------------------------------------------
+    def upright(self, q) -> bool:
+        """Whether the held cup is within the motion's tilt limit at arm angles q (True without
+        one): the arm's forward kinematics only, so the planner asks it before any collision check."""
+        if self.max_tilt is None or self.offset is None:
+            return True
+        kin = self.scene.kin
+        d = kin.data
+        d.qpos[kin.qpos_adr] = q
+        mujoco.mj_kinematics(kin.model, d)
+        return self.tilt(d.site_xmat[self._site]) <= self.max_tilt
+
+    def motion_upright(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Whether the straight joint motion a -> b keeps the held cup within the tilt limit: each
+        next point as far on as the angle still to spare allows (at least TILT_STEP rad of turn)."""
+        if self.max_tilt is None or self.offset is None:
+            return True
+        kin = self.scene.kin
+        d = kin.data
+        dq = np.asarray(b, float) - a
+        turn = float(np.abs(dq).sum())
+        t = 0.0
+        while True:
+            d.qpos[kin.qpos_adr] = a + t * dq
+            mujoco.mj_kinematics(kin.model, d)
+            spare = self.max_tilt - self.tilt(d.site_xmat[self._site])
+            if spare < 0.0:
+                return False
+            if t >= 1.0 or turn == 0.0:
+                return True
+            t = min(1.0, t + max(spare, TILT_STEP) / turn)
+
     def free(self, q) -> bool:
         """Whether the held cup clears the scene at arm angles q (True when nothing is held).
         Writes the scene data's arm joints and runs its kinematics."""

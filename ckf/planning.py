@@ -339,6 +339,9 @@ class Planner:
             counter.n_checks += 1
             return held.free(q)
         self._held_free = held_free
+
+        def upright(q) -> bool:  # a full held cup within its tilt limit (forward kinematics only: first)
+            return held is None or held.upright(q)
         if proof:
             def valid_arm(q) -> bool:  # a numpy row (motion checks) or a tuple
                 counter.n_checks += 1
@@ -346,14 +349,14 @@ class Planner:
                 return free(qb) or not contact(qb)
 
             def valid_q(q) -> bool:
-                return valid_arm(q) and held_free(qb)
+                return upright(q) and valid_arm(q) and held_free(qb)
         else:
             def valid_arm(q) -> bool:
                 counter.n_checks += 1
                 return not contact(q)
 
             def valid_q(q) -> bool:
-                return valid_arm(q) and held_free(q)
+                return upright(q) and valid_arm(q) and held_free(q)
 
         def valid(s) -> bool:  # an OMPL state
             return valid_q((s[0], s[1], s[2], s[3], s[4], s[5]))
@@ -583,6 +586,8 @@ class Planner:
         Like OMPL's DiscreteMotionValidator at the planner's resolution: b, then the interior
         points in bisection order (a collision is usually found after a few checks); a is assumed
         valid."""
+        if self.holding and not self.held.motion_upright(np.asarray(a, float), b):
+            return False  # (a tipped full cup: found by forward kinematics, before any collision check)
         if self._motion is not None:
             ok, checks = self._motion(np.ascontiguousarray(a, float), np.ascontiguousarray(b, float))
             self.n_checks += checks

@@ -124,8 +124,8 @@ def test_a_full_cup_is_carried_upright_until_the_pour(limited):
     saved = h.carry_tilt
     if not limited:
         h.carry_tilt = None
-    try:  # (seed 1: with seed 0 the limited RRTConnect runs out of its budget on the way over the bowl)
-        plan = plan_skill(skill_from_natural("pour"), scene, seed=1)
+    try:
+        plan = plan_skill(skill_from_natural("pour"), scene, seed=0)
     finally:
         h.carry_tilt = saved
     assert plan.success, plan.reason
