@@ -526,6 +526,8 @@ class Teacher:
     def _previews(self, runner: R.Runner, task: str, previews: int) -> None:
         if not self.preview:
             return
+        from ckf.planning import Plan  # (the runner's previews import it anyway)
+
         nks = self._natural(task)
         for _ in range(previews):
             if self.warned or not runner.view()["skill"]["keyframes"]:
@@ -534,11 +536,12 @@ class Teacher:
             runner.wait_preview()
             result = next((n.data for n in notices if n.kind == "preview_result"), None)
             self._wait(runner, 25)  # watching the robot move
-            plan = (result or {}).get("plan") or {}
+            planned = (result or {}).get("plan")
+            plan = Plan.from_dict(planned) if planned else None  # no plan (an error): not a failed one
             # what the page shows: a plan that reaches every keyframe but whose execution in the
             # physics does not do the task is a failed preview too (its keyframe is the one to fix)
             ex = (result or {}).get("execution")
-            done = plan.get("success", True) and (not isinstance(ex, dict) or bool(ex.get("done", True)))
+            done = (plan is None or plan.success) and (not isinstance(ex, dict) or bool(ex.get("done", True)))
             if runner.phase == "teaching":
                 view = runner.view()
                 exp = self._experience((view["condition"], view["position"]))
@@ -547,7 +550,7 @@ class Teacher:
                 self.effort += 0.0 if done else ACTION_EFFORT["FailedPreview"]
             if done or self.rng.random() > self.p.skill:
                 return
-            failed = next((k.get("index") for k in plan.get("keyframes", []) if not k.get("success")),
+            failed = next((k.index for k in (plan.keyframes if plan is not None else []) if not k.success),
                           ex.get("keyframe") if isinstance(ex, dict) else None)
             n_kf = len(runner.view()["skill"]["keyframes"])
             if failed is None or failed >= n_kf:

@@ -250,12 +250,12 @@ def _text(r) -> tuple[str, str]:
     if isinstance(r, R.PreviewRecord):
         if ev != "result":
             return f"preview {ev} (skill {r.skill_hash})", "info"
-        plan = r.plan if isinstance(r.plan, dict) else {}
-        if plan.get("success"):
+        plan = _plan(r.plan)
+        if plan is not None and plan.success:
             return "preview ok", "info"
-        fk = plan.get("failed_keyframe")
+        fk = plan.failed_keyframe if plan is not None else None
         return (f"preview failed at c-keyframe {fk + 1 if isinstance(fk, int) else '?'}: "
-                f"{plan.get('reason') or r.error or ''}"), "warning"
+                f"{(plan.reason if plan is not None else '') or r.error or ''}"), "warning"
     if isinstance(r, R.SurveyRecord):
         return f"{r.instrument} {r.question_id}: {r.answer!r}" + (f" ({r.condition})" if r.condition else ""), "info"
     if isinstance(r, (R.KinestheticRecord, R.GuiRecord)):
@@ -385,40 +385,38 @@ def read_timeline(path: str | Path) -> SessionTimeline:
                     tl.records.append(KeyframeRecorded(t, ns, st, d, p, _quat(kf.get("orientation")),
                                                        "closed" if hand == "closed" else "open"))
         elif isinstance(r, R.PreviewRecord) and r.event == "result" and isinstance(r.plan, dict):
-            plan = r.plan
-            try:
-                q = np.asarray(plan.get("qpos") or [], dtype=float).reshape(-1, 6)
-            except (TypeError, ValueError):
-                q = np.zeros((0, 6))
-            try:
-                times = np.asarray(plan.get("times") or [], dtype=float).reshape(-1)
-            except (TypeError, ValueError):
-                times = np.zeros(0)
+            from ckf.planning import hands_at  # lazily: ckf.planning imports MuJoCo
+
+            plan = _plan(r.plan)
+            q, times = plan.qpos, plan.times
             if len(times) != len(q) or not np.all(np.isfinite(times)):
                 times = np.arange(len(q)) * 0.1  # no usable times: a tenth of a second a sample
             keep = np.all(np.isfinite(q), axis=1)
             q, times = q[keep], times[keep]
             times = times - times[0] if len(times) else times
-            from ckf.planning import hands_at  # lazily: ckf.planning imports MuJoCo
-
-            hands = hands_at(times, plan.get("hand_events") or [])
-            fk = plan.get("failed_keyframe")
-            goals = []
-            for o in plan.get("keyframes") or []:
-                if isinstance(o, dict) and isinstance(o.get("index"), int):
-                    good = bool(o.get("success"))
-                    goals.append(PreviewGoal(o["index"], _vec(o.get("goal_position"), 3), good,
-                                             good or (isinstance(fk, int) and o["index"] == fk),
-                                             str(o.get("reason") or "")))
+            hands = hands_at(times, plan.hand_events)
+            fk = plan.failed_keyframe
+            goals = [PreviewGoal(o.index, _vec(o.goal_position, 3), o.success,
+                                 o.success or (isinstance(fk, int) and o.index == fk), o.reason)
+                     for o in plan.keyframes]
             ex = _execution(r.execution)
             if ex is not None:  # what the page played: the executed arm, and the objects with it
                 q, times, hands = ex["qpos"], ex["times"], ex["hands"]
-            tl.records.append(PreviewResult(t, ns, st, bool(plan.get("success")),
+            tl.records.append(PreviewResult(t, ns, st, plan.success,
                                             tuple(tuple(float(v) for v in row) for row in q), tuple(goals),
                                             tuple(float(x) for x in times), tuple(hands),
                                             ex["start"] if ex else (), ex["objects"] if ex else (),
                                             ex["summary"] if ex else ""))
     return tl
+
+
+def _plan(d: Any):
+    """A /preview result's plan as a ckf.planning.Plan (read tolerantly), or None without one."""
+    if not isinstance(d, dict):
+        return None
+    from ckf.planning import Plan  # lazily: ckf.planning imports MuJoCo
+
+    return Plan.from_dict(d)
 
 
 def _execution(ex: Any) -> dict | None:

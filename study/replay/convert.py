@@ -571,22 +571,19 @@ class _Converter:
         if ev != "result":
             self.text_row("events/preview", f"preview {ev} (skill {m.skill_hash})")
             return
-        plan = m.plan if isinstance(m.plan, dict) else None
-        if plan is None:
+        if not isinstance(m.plan, dict):
             self.text_row("events/preview", f"preview result without a plan: {m.error or 'no plan'}", "WARN")
             return
-        ok = bool(plan.get("success"))
-        fk = plan.get("failed_keyframe")
+        from ckf.planning import Plan, hands_at  # lazily: ckf.planning imports MuJoCo
+
+        plan = Plan.from_dict(m.plan)
+        ok, fk = plan.success, plan.failed_keyframe
         msg = ("preview ok" if ok else
-               f"preview failed at c-keyframe {fk + 1 if isinstance(fk, int) else '?'}: {plan.get('reason') or ''}")
+               f"preview failed at c-keyframe {fk + 1 if isinstance(fk, int) else '?'}: {plan.reason}")
         self.text_row("events/preview", msg, "INFO" if ok else "WARN")
         if st is None:
             return
-        try:
-            q = np.asarray(plan.get("qpos") or [], dtype=float).reshape(-1, 6)
-            times = np.asarray(plan.get("times") or [], dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            q, times = np.zeros((0, 6)), np.zeros(0)
+        q, times = plan.qpos, plan.times
         if len(times) != len(q):
             times = np.arange(len(q)) * 0.1
         root = f"{st.root}/preview"
@@ -596,20 +593,18 @@ class _Converter:
         else:
             self.out.clear(f"{root}/path")
         pts, colors, labels = [], [], []
-        for o in plan.get("keyframes") or []:
-            if not isinstance(o, dict):
-                continue
-            i = o.get("index")
-            g = _vec(o.get("goal_position"), 3)
-            if g is None and isinstance(i, int) and 0 <= i < len(st.skill):
+        for o in plan.keyframes:
+            i = o.index
+            g = _vec(o.goal_position, 3)
+            if g is None and 0 <= i < len(st.skill):
                 g = st.skill[i].center
             if g is None:
                 continue
-            good = bool(o.get("success"))
+            good = o.success
             tried = good or (isinstance(fk, int) and i == fk)
             pts.append(g)
             colors.append(OK_RGBA if good else FAIL_RGBA if tried else UNTRIED_RGBA)
-            labels.append(f"{(i or 0) + 1}: " + ("ok" if good else (o.get("reason") or "failed")))
+            labels.append(f"{i + 1}: " + ("ok" if good else (o.reason or "failed")))
         self.out.log(f"{root}/keyframes", rr.Points3D(np.array(pts).reshape(-1, 3), colors=colors, labels=labels,
                                                       radii=0.012))
         ex = m.execution if isinstance(m.execution, dict) else {}
@@ -633,9 +628,7 @@ class _Converter:
                     hands = [h if h in ("open", "closed") else "open" for h in (ex.get("hand") or [])]
                     hands = (hands + ["open"] * len(times))[:len(times)]
                 else:
-                    from ckf.planning import hands_at  # lazily: ckf.planning imports MuJoCo
-
-                    hands = hands_at(times, plan.get("hand_events") or [])
+                    hands = hands_at(times, plan.hand_events)
                 self.ghost.append((self.out.t + (times - t0), self.out.wall + (times - t0), q, hands))
                 end = self.out.t + float(times[-1] - t0) + 1.0
                 self.ghost_clears.append((end, self.out.wall + (end - self.out.t)))

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ckf.planning import hands_at
+from ckf.planning import Plan, hands_at
 
 #: the end pose is held this long (s) before the page goes back to the participant's arm
 HOLD_S = 1.5
@@ -26,10 +26,10 @@ class PreviewMotion:
 
     def __init__(self, request_id: int | None, plan: dict, t0: float):
         self.request_id = request_id
-        times, qpos = plan.get("times") or [], plan.get("qpos") or []
-        self.times = np.asarray(times, float)
-        self.qpos = np.asarray(qpos, float).reshape(len(times), -1) if len(times) else np.zeros((0, 6))
-        self.hands = hands_at(times, plan.get("hand_events") or []) if len(times) else []
+        p = Plan.from_dict(plan)  # the plan as the runner's notice carries it (Plan.to_dict())
+        self.times = p.times
+        self.qpos = p.qpos if len(p.times) else np.zeros((0, 6))
+        self.hands = hands_at(p.times, p.hand_events) if len(p.times) else []
         self.t0 = t0
         self.result: dict | None = None  # the /preview result (plan + execution) once it is here
         self.words: tuple[bool, int | None, str] | None = None

@@ -50,20 +50,18 @@ def preview_outcome(result: dict) -> tuple[bool, int | None, str]:
             return False, None, f"{s} {h}"
         return False, None, ("The preview could not be planned (a problem on the robot's side, not yours). "
                              "Try again; if it happens again, tell the experimenter.")
-    if plan.get("success"):
-        n = len(plan.get("keyframes") or [])
+    from ckf.planning import Plan
+
+    plan = Plan.from_dict(plan)
+    if plan.success:
+        n = len(plan.keyframes)
         ex = result.get("execution")
         if not isinstance(ex, dict):  # planned, but not executed (no physics): never called a success
             return False, None, ("The robot reached every keyframe, but the motion could not be tried in the "
                                  "simulation, so whether it does the task is unknown. Tell the experimenter.")
         return execution_outcome(ex, n)
-    idx = plan.get("failed_keyframe")
-    reason = plan.get("reason") or ""
-    for k in plan.get("keyframes") or []:
-        if isinstance(k, dict) and not k.get("success", True):
-            idx, reason = k.get("index", idx), k.get("reason") or reason
-            break
-    s, h = explain(reason, idx)
+    idx = plan.failed_keyframe  # the first c-keyframe that failed, and why
+    s, h = explain(plan.reason, idx)
     return False, idx, f"{s} {h}"
 
 
