@@ -135,6 +135,7 @@ class World:
             self._finger_of_geom = np.full(m.ngeom, -1, dtype=int)
             for k, b in enumerate(finger_ids):
                 self._finger_of_geom[m.geom_bodyid == b] = k // 2
+        self._views()
         self._q_ref = np.zeros(6)
         self._ref_kin = None
         self.hand = "open"
@@ -199,6 +200,39 @@ class World:
         return self.data.qpos[self.kin.finger_adr].copy()
 
     # -- stepping -------------------------------------------------------------------------------
+    def _views(self) -> None:
+        """Views into MjData's arrays and scratch buffers for the per-tick arithmetic: a control
+        tick runs in Python (~100 per simulated second), so it avoids index arrays and
+        temporaries (the same arithmetic, in the same order, as the plain expressions)."""
+        m, d, kin = self.model, self.data, self.kin
+
+        def part(arr, adr):
+            a = int(adr[0])
+            contiguous = list(adr) == list(range(a, a + len(adr)))
+            return arr[a:a + len(adr)] if contiguous else None
+
+        self._v_qarm = part(d.qpos, kin.qpos_adr)
+        self._v_qfing = part(d.qpos, kin.finger_adr)
+        self._v_ctrl_arm = part(d.ctrl, self._arm_act)
+        self._v_ctrl_fing = part(d.ctrl, self._finger_act)
+        self._v_applied = part(d.qfrc_applied, kin.dof_adr)
+        self._v_bias = part(d.qfrc_bias, kin.dof_adr)
+        self._fast = all(v is not None for v in (self._v_qarm, self._v_qfing, self._v_ctrl_arm, self._v_ctrl_fing,
+                                                 self._v_applied, self._v_bias))
+        self._buf6 = np.empty(6)
+        self._buf3 = np.empty(3)
+        self._zero6 = np.zeros(6)
+        if self.grasp is not None:
+            self._v_hand_xmat = d.xmat[self._hand_body]
+            self._v_hand_xquat = d.xquat[self._hand_body]
+            self._v_hand_xpos = d.xpos[self._hand_body]
+            self._v_cup_xquat = d.xquat[self._cup_body]
+            self._v_cup_xpos = d.xpos[self._cup_body]
+            if self._weld is not None:
+                self._v_eq_pos = m.eq_data[self._weld, 3:6]
+                self._v_eq_quat = m.eq_data[self._weld, 6:10]
+            self._want_p = np.empty(3)
+
     def tick(self, q_ref: Sequence[float], v_ref: Sequence[float] | None = None) -> None:
         """One control tick (CONTROL_DT): the arm's velocity actuators track `q_ref` (plus the
         feed-forward velocity `v_ref`), gravity compensated; the fingers go to the hand state;
@@ -206,14 +240,29 @@ class World:
         weld is stretched)."""
         m, d, kin = self.model, self.data, self.kin
         q_ref = np.asarray(q_ref, float)
-        v = np.zeros(6) if v_ref is None else np.asarray(v_ref, float)
-        q = d.qpos[kin.qpos_adr]
-        # (np.minimum/maximum: np.clip's wrappers cost more than the arithmetic here)
-        d.ctrl[self._arm_act] = np.minimum(np.maximum(v + 20.0 * (q_ref - q), self._lo), self._hi)
-        d.qfrc_applied[kin.dof_adr] = d.qfrc_bias[kin.dof_adr]
+        v = self._zero6 if v_ref is None else np.asarray(v_ref, float)
         target = robot.HAND_QPOS[self.hand]
-        d.ctrl[self._finger_act] = np.minimum(np.maximum(5.0 * (target - d.qpos[kin.finger_adr]), self._flo),
-                                              self._fhi)
+        if self._fast:
+            # ctrl = clip(v + 20 (q_ref - q)), fingers clip(5 (target - q)), gravity compensated
+            b = self._buf6
+            np.subtract(q_ref, self._v_qarm, out=b)
+            np.multiply(20.0, b, out=b)
+            np.add(v, b, out=b)
+            np.maximum(b, self._lo, out=b)
+            np.minimum(b, self._hi, out=self._v_ctrl_arm)
+            np.copyto(self._v_applied, self._v_bias)
+            f = self._buf3
+            np.subtract(target, self._v_qfing, out=f)
+            np.multiply(5.0, f, out=f)
+            np.maximum(f, self._flo, out=f)
+            np.minimum(f, self._fhi, out=self._v_ctrl_fing)
+        else:
+            q = d.qpos[kin.qpos_adr]
+            # (np.minimum/maximum: np.clip's wrappers cost more than the arithmetic here)
+            d.ctrl[self._arm_act] = np.minimum(np.maximum(v + 20.0 * (q_ref - q), self._lo), self._hi)
+            d.qfrc_applied[kin.dof_adr] = d.qfrc_bias[kin.dof_adr]
+            d.ctrl[self._finger_act] = np.minimum(np.maximum(5.0 * (target - d.qpos[kin.finger_adr]), self._flo),
+                                                  self._fhi)
         mujoco.mj_step(m, d, nstep=self.substeps)
         self.time += self.substeps * self.dt
         self._q_ref = q_ref
@@ -291,13 +340,14 @@ class World:
 
     def weld_stretch(self) -> tuple[float, float]:
         """How far (m, degrees) the held cup is from where the weld holds it."""
-        d, m = self.data, self.model
-        want_p = np.empty(3)
-        mujoco.mju_mulMatVec3(want_p, d.xmat[self._hand_body], m.eq_data[self._weld, 3:6])
+        want_p = self._want_p
+        mujoco.mju_mulMatVec3(want_p, self._v_hand_xmat, self._v_eq_pos)
         want_q = self._qbuf
-        mujoco.mju_mulQuat(want_q, d.xquat[self._hand_body], m.eq_data[self._weld, 6:10])
-        c = abs(float(want_q @ d.xquat[self._cup_body]))
-        e = d.xpos[self._cup_body] - d.xpos[self._hand_body] - want_p
+        mujoco.mju_mulQuat(want_q, self._v_hand_xquat, self._v_eq_quat)
+        c = abs(float(want_q @ self._v_cup_xquat))
+        e = self._buf3
+        np.subtract(self._v_cup_xpos, self._v_hand_xpos, out=e)
+        np.subtract(e, want_p, out=e)
         dist = math.sqrt(float(e @ e))
         return dist, math.degrees(2.0 * math.acos(min(1.0, c)))
 
@@ -475,16 +525,18 @@ def execute(plan, world: World, *, record: bool = True, settle_max_s: float = SE
     blocked: Event | None = None
     site = world.kin.site_id
     ends = _keyframe_ends(plan)
-    kf_at = np.minimum(np.searchsorted(ends, tick_t, side="left"), len(ends) - 1) if len(ends) else None
+    kf_at = np.minimum(np.searchsorted(ends, tick_t, side="left"), len(ends) - 1).tolist() if len(ends) else None
+    tool_now = world.data.site_xpos[site]  # (a view: the tool point after each tick)
+    e = np.empty(3)
     for k in range(n_ticks):
         t = k * CONTROL_DT
         while events and events[0][0] <= t + 1e-9:
             world.set_hand(events.pop(0)[1])
-        goal.keyframe = int(kf_at[k]) if kf_at is not None else None
+        goal.keyframe = kf_at[k] if kf_at is not None else None
         world.tick(q_at[k + 1], v_at[k])
         goal.observe(world)
         if blocked is None:
-            e = world.data.site_xpos[site] - tool_at[k + 1]
+            np.subtract(tool_now, tool_at[k + 1], out=e)
             off = math.sqrt(float(e @ e))
             if off > BLOCKED_DISTANCE:
                 k_ = goal.keyframe

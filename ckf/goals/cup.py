@@ -128,6 +128,7 @@ class HeldCup(Goal):
 
         self._arm_geom = np.array([m.body(m.geom_bodyid[g]).name.startswith(robot.ARM_PREFIX)
                                    for g in range(m.ngeom)])
+        self._v_vel = world.data.qvel[self._free_v:self._free_v + 3]  # (a view: the cup's linear velocity)
         self._bound = world
 
     def begin(self, world, plan) -> None:
@@ -160,43 +161,47 @@ class HeldCup(Goal):
         if self._bound is not world:
             self._bind(world)
         d = world.data
-        if self._was_held and not world.held and world.hand == "open":
+        held = world.held
+        if self._was_held and not held and world.hand == "open":
             self._event(world, "released", f"The hand let go of the {self.cup.name}{self._at()}.")
-        self._was_held = world.held
+        self._was_held = held
+        ncon = d.ncon
         # (cheap first: only a contact deeper than the deepest so far can change the record)
-        if world.held and d.ncon and -float(d.contact.dist[: d.ncon].min()) > self.max_penetration:
+        if held and ncon:
             c = d.contact
-            g = c.geom[: d.ncon]
-            mine = self._is_cup[g]
-            hit = (mine[:, 0] & ~self._ignore[g[:, 1]]) | (mine[:, 1] & ~self._ignore[g[:, 0]])
-            if hit.any():
-                dist = c.dist[: d.ncon][hit]
-                i = int(np.argmin(dist))
-                if -dist[i] > self.max_penetration:
-                    self.max_penetration = float(-dist[i])
-                    pair = g[hit][i]
-                    other = pair[1] if mine[hit][i, 0] else pair[0]
-                    self.penetration_with = self._geom_words(world, int(other))
-                    self.penetration_keyframe = self.keyframe
-        v = d.qvel[self._free_v:self._free_v + 3]
+            dist_all = c.dist
+            if -float(dist_all.min()) > self.max_penetration:
+                g = c.geom
+                mine = self._is_cup[g]
+                hit = (mine[:, 0] & ~self._ignore[g[:, 1]]) | (mine[:, 1] & ~self._ignore[g[:, 0]])
+                if hit.any():
+                    dist = dist_all[hit]
+                    i = int(np.argmin(dist))
+                    if -dist[i] > self.max_penetration:
+                        self.max_penetration = float(-dist[i])
+                        pair = g[hit][i]
+                        other = pair[1] if mine[hit][i, 0] else pair[0]
+                        self.penetration_with = self._geom_words(world, int(other))
+                        self.penetration_keyframe = self.keyframe
+        v = self._v_vel
         speed = math.sqrt(float(v @ v))
-        if world.held:
+        if held:
             self._rested = False
-        elif speed < 0.02:
+            return
+        if speed < 0.02:
             self._rested = True
-        if not world.held and self._rested and self.grasped_at is not None and not self._knocked and d.ncon:
+        if self._rested and self.grasped_at is not None and not self._knocked and ncon:
             # the arm touches the cup it let go of (and that had come to rest), and it moves: knocked
-            g = d.contact.geom[: d.ncon]
+            g = d.contact.geom
             mine = self._is_cup[g]
             arm = self._arm_geom[g]
             if ((mine[:, 0] & arm[:, 1]) | (mine[:, 1] & arm[:, 0])).any() and speed > 0.05:
                 self._knocked = True
                 self._event(world, "knocked", f"The arm knocked the {self.cup.name}{self._at()}.")
-        if not world.held:
-            vz = -float(d.qvel[self._free_v + 2])
-            if vz > self.max_fall_speed:
-                self.max_fall_speed = vz
-                self.fall_keyframe = self.keyframe
+        vz = -float(v[2])
+        if vz > self.max_fall_speed:
+            self.max_fall_speed = vz
+            self.fall_keyframe = self.keyframe
 
     @staticmethod
     def _geom_words(world, g: int) -> str:
