@@ -59,3 +59,21 @@ def test_move_arm_drives_the_arm_through_the_physics():
     w.settle(0.5)
     assert np.allclose(w.arm_qpos, q1, atol=0.02)
     assert set(w.poses()) == {"lid"}
+
+
+def test_the_pours_contents_settle_with_the_obstacles_that_reach_the_cup():
+    """The settled balls are keyed by what they depend on: an obstacle that reaches the cup gets its
+    own settle whichever world a process built first; one far away shares the empty scene's."""
+    from ckf.environments import load_environments
+    from ckf.goals import pour
+
+    envs = {e.name: e for e in load_environments("pour")}
+    near, far = envs["pour-04"].obstacles, envs["pour-01"].obstacles  # a blocker over the cup; none near
+    pour._INITIAL.clear()
+    first_near = World("pour", near)._initial.copy()
+    empty = World("pour")._initial
+    assert World("pour", far)._initial is empty
+    assert not np.array_equal(first_near, empty)  # the blocker moved the balls
+    pour._INITIAL.clear()
+    World("pour")
+    assert np.array_equal(World("pour", near)._initial, first_near)  # the same, built second

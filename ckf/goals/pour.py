@@ -35,6 +35,9 @@ SETTLE_CONTENTS_S = 0.6
 #: moving cup shakes them, so half that margin again: the natural pour's carried cup tilts up to
 #: 40 deg on its planned way to the bowl with every ball kept (pour-06).
 CARRY_TILT_DEG = 45.0
+#: An obstacle this far (m) beyond the cup's bounding sphere cannot touch the cup or its
+#: contents while they settle (contacts start at a few mm).
+SETTLE_REACH = 0.02
 
 _INITIAL: dict[tuple, np.ndarray] = {}
 
@@ -123,8 +126,10 @@ class Pour(HeldCup):
         return [self.cup.name] + ball_names()
 
     def initial_state(self, world):
-        """The balls settled in the standing cup (computed once per process and task)."""
-        key = (self.task.name,)
+        """The balls settled in the standing cup: computed once per process for each task and set
+        of obstacles near the cup (`settle_key`: an obstacle that reaches the cup or its contents
+        changes how they settle; one farther away does not touch them)."""
+        key = self.settle_key(world.obstacles)
         q = _INITIAL.get(key)
         if q is None:
             m, d = world.model, world.data
@@ -138,6 +143,15 @@ class Pour(HeldCup):
             q = _INITIAL[key] = d.qpos.copy()
             q.setflags(write=False)
         return q
+
+    def settle_key(self, obstacles) -> tuple:
+        """What the settled contents depend on: the task and the obstacles within SETTLE_REACH of
+        the cup's bounding sphere (which holds the balls)."""
+        c = np.asarray(self.cup.pos, float)
+        reach = self.cup.bounding_radius() + SETTLE_REACH
+        near = [repr(o.to_dict()) for o in obstacles
+                if float(np.linalg.norm(np.asarray(o.pos, float) - c)) <= o.bounding_radius() + reach]
+        return (self.task.name, tuple(near))
 
     def _bind(self, world) -> None:
         super()._bind(world)
