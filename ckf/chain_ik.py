@@ -150,10 +150,11 @@ def warm() -> None:
     chain.ik(target, quat, np.zeros(6), 1, 2e-3, 0.02, 1e-3, 0.5, 10, 0.9)
     chain.ik_in_box(target, quat, np.zeros(6), np.zeros(16), 1, 2e-3, 0.02, 1e-3, 0.5, 10, 0.9)
     chain.fk(np.zeros(6))
-    from ckf import _goal_kernel, clearance  # the collision checks' kernels and the goal search's too
+    from ckf import _goal_kernel, clearance, held  # the collision checks' kernels, the goal search's, the held cup's
 
     clearance.warm()
     _goal_kernel.warm()
+    held.warm()
     # numba's loading leaves cyclic garbage whose finalizers (llvmlite's ObjectRef.__del__) would
     # otherwise run at some later collection: a Ctrl-C landing in one of them is lost
     import gc

@@ -40,6 +40,11 @@ SLACK = 0.003
 REACH = 0.05
 #: A motion check of a tilt-limited cup looks again at least every this many radians of turn.
 TILT_STEP = 0.01
+#: A point is proved beyond REACH (or clear, for free()) without MuJoCo only with this much to
+#: spare (m): covers rounding between the compiled forward kinematics and MuJoCo's, and the spread
+#: of MuJoCo's cylinder-box distances (~0.2 mm between poses a rounding error apart, measured)
+#: many times.
+ALLOWANCE = 0.005
 
 
 class HeldCheck:
@@ -99,6 +104,57 @@ class HeldCheck:
         self.poured = False      # the pour keyframe was reached: nothing is kept upright any more
         self.max_tilt: float | None = None  # the limit on the current motion (rad; None: none)
         self._tips = False       # the c-keyframe planned now is the pour (limit_tilt)
+        # the compiled walk's geometry (ckf._held_kernel): the checked cup's box, the fixed geoms
+        self._box = np.array([0.0, 0.0, (SLACK + MARGIN) / 2, r + MARGIN, r + MARGIN, h + (MARGIN - SLACK) / 2])
+        self._boxes, self._planes = self._fixed_bounds()
+        self._consts: np.ndarray | None = None  # (per grasp: for the offset in self._consts_for)
+        self._consts_for = None
+        self._out = np.empty(9)
+        self._views = None  # (_measure's views into the MjData arrays, built on first use)
+        self._pose = np.empty(7)
+
+    def _fixed_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """Each fixed geom's bounding box (MuJoCo's geom_aabb, in the world: centre, rotation
+        row-major, half sizes) and each plane (a point, its unit normal), as ckf._held_kernel
+        packs them."""
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        cup = m.body("held").id
+        boxes, planes = [], []
+        for g in range(m.ngeom):
+            if m.geom_bodyid[g] == cup:
+                continue
+            rot = d.geom_xmat[g].reshape(3, 3)
+            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE:
+                planes.append([*d.geom_xpos[g], *rot[:, 2]])
+                continue
+            aabb = m.geom_aabb[g]
+            boxes.append([*(d.geom_xpos[g] + rot @ aabb[:3]), *rot.ravel(), *aabb[3:]])
+        return np.array(boxes, float).reshape(-1, 15), np.array(planes, float).reshape(-1, 6)
+
+    def _walker(self):
+        """(ckf._held_kernel, its packed chain, constants, boxes, planes) for the grasp now, or
+        None when CKF_CLEARANCE=off or a tilt limit holds (every point then goes to MuJoCo's check
+        of the arm's pose: a tilt's spare angle sets the next point too, and MuJoCo's kinematics
+        must give it)."""
+        from ckf import clearance
+
+        if self.max_tilt is not None or not clearance.enabled():
+            return None
+        if self._consts_for is not self.offset:
+            self._consts_for = self.offset
+            from ckf import _held_kernel
+
+            ch = self.scene.kin.chain
+            self._chain_rows = np.ascontiguousarray(np.column_stack(
+                [ch.body_pos, ch.body_quat, ch.jnt_axis, ch.jnt_pos, ch.joint.astype(float)]))
+            off_p, off_r = self.offset
+            q_off = np.empty(4)
+            mujoco.mju_mat2Quat(q_off, np.ascontiguousarray(off_r, float).ravel())
+            self._consts = np.concatenate([ch.qpos0, ch.site_pos, ch.site_quat, off_p, q_off,
+                                           np.asarray(off_r, float).ravel(), self._box])
+            self._kernel = _held_kernel
+        return self._kernel, self._chain_rows, self._consts, self._boxes, self._planes
 
     # -- the grasp ------------------------------------------------------------------------------
     def attaches(self, tool_pos: np.ndarray, cup_pos: np.ndarray, cup_rot: np.ndarray) -> bool:
@@ -207,9 +263,19 @@ class HeldCheck:
             t = min(1.0, t + max(spare, TILT_STEP) / turn)
 
     def free(self, q) -> bool:
-        """Whether the held cup clears the scene at arm angles q (True when nothing is held).
-        Writes the scene data's arm joints and runs its kinematics."""
-        return self.offset is None or self.clearance(q) >= 0.0
+        """Whether the held cup clears the scene at arm angles q (True when nothing is held):
+        proved by the compiled bound where the cup is clearly apart, else MuJoCo's check (which
+        writes the scene data's arm joints and runs its kinematics)."""
+        if self.offset is None:
+            return True
+        walker = self._walker()
+        if walker is None:
+            return self.clearance(q) >= 0.0
+        k, chain, consts, boxes, planes = walker
+        if k.lower_bound(chain, consts, boxes, planes, np.ascontiguousarray(q, float), self._pose) >= ALLOWANCE:
+            return True
+        return self.clearance(q) >= 0.0
+
 
     def motion_free(self, a: np.ndarray, b: np.ndarray, count=None) -> bool:
         """Whether the held cup clears the scene along the straight joint motion a -> b: from a,
@@ -217,11 +283,28 @@ class HeldCheck:
         `step`): |dq_j| times joint j's lever bounds the cup's travel. `count()` per check."""
         if self.offset is None:
             return True
+        a = np.ascontiguousarray(a, float)
         dq = np.asarray(b, float) - a
         rate = float(np.abs(dq) @ self.lever)  # m of cup travel per unit of the motion, at most
         turn = float(np.abs(dq).sum())  # rad the cup turns per unit of the motion, at most
         t = 0.0
+        walker = self._walker()
+        out = self._out
         while True:
+            if walker is not None:
+                # compiled: the points where the cup is provably beyond REACH (their clearance is
+                # REACH, as MuJoCo would answer), up to the first it cannot prove
+                k, chain, consts, boxes, planes = walker
+                status = k.walk(chain, consts, boxes, planes, a, dq, t, rate, self.step, REACH, ALLOWANCE, out)
+                t = float(out[0])
+                if count is not None:
+                    for _ in range(int(out[1])):
+                        count()
+                if status == k.FREE:
+                    return True
+            # MuJoCo's check where the cup may be near (on the arm's pose from MuJoCo's own
+            # kinematics: its distances jump by ~0.2 mm between poses a rounding error apart,
+            # and the next point depends on them)
             if count is not None:
                 count()
             c, spare = self._measure(a + t * dq)
@@ -244,25 +327,36 @@ class HeldCheck:
     def _measure(self, q) -> tuple[float, float]:
         """(clearance as `clearance` has it but for the tilt, rad the cup may still tip: inf when
         nothing limits it) at arm angles q."""
-        kin = self.scene.kin
-        d = kin.data
-        d.qpos[kin.qpos_adr] = q
-        mujoco.mj_kinematics(kin.model, d)
-        t_rot = d.site_xmat[self._site].reshape(3, 3)
-        pos, rot = self.cup_pose(d.site_xpos[self._site], t_rot)
+        if self._views is None:
+            kin = self.scene.kin
+            d = kin.data
+            a = int(kin.qpos_adr[0])
+            arm = d.qpos[a:a + 6] if list(kin.qpos_adr) == list(range(a, a + 6)) else None
+            self._views = (kin.model, d, arm, d.site_xpos[self._site], d.site_xmat[self._site].reshape(3, 3),
+                           self.data.qpos[0:3], self.data.qpos[3:7], np.empty(3), np.empty((3, 3)))
+        model, d, arm, t_pos, t_rot, cup_pos, cup_quat, pos, rot = self._views
+        if arm is not None:
+            arm[:] = q
+        else:
+            d.qpos[self.scene.kin.qpos_adr] = q
+        mujoco.mj_kinematics(model, d)
+        # the cup's pose: tool_pos + tool_rot @ p, tool_rot @ r (cup_pose's arithmetic)
+        p, r = self.offset
+        np.matmul(t_rot, p, out=pos)
+        np.add(t_pos, pos, out=cup_pos)
+        np.matmul(t_rot, r, out=rot)
         spare = np.inf
         if self.max_tilt is not None:
             spare = self.max_tilt - float(np.arccos(np.clip(rot[2, 2], -1.0, 1.0)))
-        hd = self.data
-        hd.qpos[0:3] = pos
         self._rot[:] = rot.ravel()
         mujoco.mju_mat2Quat(self._quat, self._rot)
-        hd.qpos[3:7] = self._quat
+        cup_quat[:] = self._quat
+        hd = self.data
         mujoco.mj_kinematics(self.model, hd)
         mujoco.mj_collision(self.model, hd)
         if hd.ncon == 0:
             return REACH, spare
-        return float(hd.contact.dist[: hd.ncon].min()), spare
+        return float(hd.contact.dist.min()), spare
 
 
 def held_check(scene) -> HeldCheck | None:
@@ -273,3 +367,18 @@ def held_check(scene) -> HeldCheck | None:
     if h is None:
         h = scene._held_check = HeldCheck(scene)
     return h
+
+
+def warm() -> None:
+    """Load (or compile) ckf._held_kernel with the argument types the real calls use (see
+    ckf.chain_ik.warm)."""
+    from ckf import _held_kernel as k
+
+    chain = np.zeros((1, 14))
+    chain[0, 3] = 1.0
+    consts = np.zeros(35)
+    consts[9] = consts[16] = 1.0
+    out = np.empty(9)
+    k.walk(chain, consts, np.zeros((0, 15)), np.zeros((0, 6)), np.zeros(6), np.zeros(6), 0.0, 0.0, 0.0015, REACH,
+           ALLOWANCE, out)
+    k.lower_bound(chain, consts, np.zeros((0, 15)), np.zeros((0, 6)), np.zeros(6), np.empty(7))

@@ -165,3 +165,34 @@ def test_the_tilt_limit_refuses_a_tipped_cup_and_frees_it_after_the_pour():
     h.limit_tilt(orientation_matrices(over), q_over, PlannerConfig().rot_tol)  # poured: nothing to keep in
     assert h.max_tilt is None
     h.release()
+
+
+@pytest.mark.parametrize("task", ["platter", "pour"])
+def test_the_compiled_walk_visits_the_points_and_answers_as_mujoco_alone(task):
+    """ckf._held_kernel proves only points MuJoCo finds clear beyond REACH: random carried motions
+    get the same verdicts and the same number of checks with it as with MuJoCo at every point,
+    and its bound never exceeds MuJoCo's distance where MuJoCo measures one."""
+    from ckf.held import REACH
+
+    scene = build_scene(task)
+    h = held_check(scene)
+    home = np.array(scene.home_qpos)
+    p, quat = scene.kin.fk(home)
+    h.hold(p, quat_matrix(quat), np.array(h.obj.pos), np.eye(3))
+    k, *packed = h._walker()
+    rng = np.random.default_rng(3)
+    proved = 0
+    for _ in range(120):
+        a = home + rng.normal(0, 0.4, 6)
+        b = a + rng.normal(0, 0.3, 6)
+        with_kernel, alone = [], []
+        v1 = h.motion_free(a, b, lambda: with_kernel.append(1))
+        h._walker = lambda: None
+        v2 = h.motion_free(a, b, lambda: alone.append(1))
+        del h._walker
+        assert (v1, len(with_kernel)) == (v2, len(alone))
+        lb = k.lower_bound(*packed, a, np.empty(7))
+        c = h.clearance(a)
+        assert c >= REACH or lb <= c + 1e-9
+        proved += lb >= REACH
+    assert proved > 10  # the proof does prove points
