@@ -92,6 +92,7 @@ def feedback_analysis(path: str | Path, cache_dir: str | Path | None = None, *, 
     env_task_successes, env_total) are used where the final skill is the same, so nothing is
     evaluated twice; the rest is evaluated through analysis.robustness's cache (`cache_dir`)."""
     from study.log import SessionHistory
+    from study.recorded import recorded_design
 
     path = Path(path)
     if not path.is_dir():
@@ -108,9 +109,10 @@ def feedback_analysis(path: str | Path, cache_dir: str | Path | None = None, *, 
         except Exception as e:  # one unreadable log must not lose the others (the report lists it)
             problems.append(f"{folder.name}: log unreadable for the feedback section ({type(e).__name__}: {e})")
             continue
-        if h.protocol is None:
+        protocol = recorded_design(h).protocol
+        if protocol is None:
             continue
-        conds = _protocol_conditions(h.protocol)
+        conds = _protocol_conditions(protocol)
         if not any(c["feedback"] == "robustness" for c in conds):
             continue
         if not conditions:

@@ -419,6 +419,7 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem], dict]:
 
     Reads the log once through `study.log.SessionHistory` (all segments, damage salvaged)."""
     from study.log import SessionHistory
+    from study.recorded import recorded_design
 
     name = pdir.name
     problems: list[Problem] = []
@@ -442,16 +443,18 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem], dict]:
     if h.design_record is None:
         problems.append(Problem("damaged_log", "no /session start message: the condition order "
                                 "comes from the teaching phases found", participant))
-    info = {"protocol": h.protocol, "order": tuple(h.order)}
-    if h.protocol is None and h.protocol_error and h.design_record is not None:
-        info["protocol_error"] = h.protocol_error
+    design = recorded_design(h)  # the Protocol the session recorded (the log reads it raw)
+    protocol = design.protocol
+    info = {"protocol": protocol, "order": tuple(h.order)}
+    if protocol is None and design.protocol_error and h.design_record is not None:
+        info["protocol_error"] = design.protocol_error
     order = list(h.order)
     order_text = "-".join(order)
 
     # preference: the last answer given (a resumed session may ask twice); mapped to a
     # condition id once the design is known (_fit_design)
     pref_raw = None
-    pref_asked = h.protocol is None or "preference" in h.protocol.surveys_final
+    pref_asked = protocol is None or "preference" in protocol.surveys_final
     if not h.final_survey.answered("preference") and not pref_asked:
         pass                          # a question the protocol does not ask is no problem
     elif not h.final_survey.answered("preference"):
@@ -465,12 +468,12 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem], dict]:
     # the protocol's own instruments asked once (before the first condition, at the end): the same
     # answers on each of the participant's rows, as the preference is
     once: dict[str, Any] = {}
-    if h.protocol is not None:
-        for survey_answers, names in ((h.before_survey, h.protocol.surveys_before),
-                                      (h.final_survey, h.protocol.surveys_final)):
+    if protocol is not None:
+        for survey_answers, names in ((h.before_survey, protocol.surveys_before),
+                                      (h.final_survey, protocol.surveys_final)):
             for n in names:
-                if n in h.protocol.own_instruments:
-                    inst = h.protocol.own_instruments[n]
+                if n in protocol.own_instruments:
+                    inst = protocol.own_instruments[n]
                     once.update(own_answers(inst, survey_answers, participant, None, problems,
                                             has_score(inst, "once")))
     final_comments = [r.answer for r in h.final_survey.records if r.instrument == "comments"]
@@ -498,7 +501,7 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem], dict]:
             problems.append(Problem("no_teaching_time", f"{what}{extra}; left out of the "
                                     "teaching-time tests", participant, c_name))
         diffs = [r.answer for r in c.survey.records if r.instrument == "difficulty"]
-        asked = h.protocol is None or "difficulty" in h.protocol.surveys_after_condition
+        asked = protocol is None or "difficulty" in protocol.surveys_after_condition
         row["difficulty"] = (_rating(diffs, "difficulty", participant, c_name, problems)
                              if diffs or asked else None)
         inst = c.survey.by_instrument
@@ -508,10 +511,10 @@ def _session_rows(pdir: Path) -> tuple[list[dict], list[Problem], dict]:
                 problems.append(Problem("blank_answer", "NASA-TLX incomplete (a subscale blank): "
                                         "no overall score", participant, c_name))
         row.update(once)
-        if h.protocol is not None:
-            for n in h.protocol.surveys_after_condition:
-                if n in h.protocol.own_instruments:
-                    row.update(own_answers(h.protocol.own_instruments[n], c.survey, participant, c_name, problems))
+        if protocol is not None:
+            for n in protocol.surveys_after_condition:
+                if n in protocol.own_instruments:
+                    row.update(own_answers(protocol.own_instruments[n], c.survey, participant, c_name, problems))
         if "sus" in inst:
             row.update({c: _item(inst["sus"].get(c)) for c in ITEM_COLUMNS})
             row["sus_score"] = sus_score(inst["sus"])

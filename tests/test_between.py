@@ -12,6 +12,7 @@ from study.cli import main
 from study.counterbalance import SessionSummary, assign
 from study.log import SessionHistory
 from study.protocol import parse_protocol
+from study.recorded import recorded_design
 
 BASE = (Path(__file__).resolve().parents[1] / "protocols" / "two-mode.toml").read_text()
 BASE = BASE.replace("teaching_limit_s = 300", "teaching_limit_s = 90").replace("warning_s = 240", "warning_s = 60")
@@ -112,7 +113,7 @@ def test_simulate_four_participants_then_analyze(tmp_path, capsys):
     for pid in ("S01", "S02", "S03", "S04"):
         h = SessionHistory.read(out / pid)
         assert h.done and h.group in ("novice", "expert")
-        assert h.start.group == h.group == h.assignment.group
+        assert h.start.group == h.group == recorded_design(h).assignment.group
         assert SessionHistory.read_ends(out / pid).group == h.group
         assert _session_metadata(out / pid)["group"] == h.group
         groups[pid] = (h.group, h.order)

@@ -7,6 +7,7 @@ import pytest
 
 from study.log import SessionHistory, read_session, segment_paths
 from study.log.records import SessionRecord
+from study.recorded import recorded_design
 from study.runner import (DemonstrationDiscarded, DemonstrationStarted, GuiCreate, GuiDelete, GuiMove, GuiResize,
                           KeyframeRecorded, Next, OpenEditor, Pause, Resume, Runner, SurveyAnswer)
 from tests.test_runner import Clock, demo
@@ -72,8 +73,10 @@ def test_complete_session(tmp_path):
     r = run_session(tmp_path)
     h = SessionHistory.read(tmp_path / "P01")
     assert h.participant == "P01" and h.order == ("K", "G", "KG") and h.done and h.completed
-    assert h.protocol is not None and h.protocol.condition_ids == ("K", "G", "KG")
-    assert h.protocol.teaching_limit_s == r.protocol.teaching_limit_s and h.simulated is False
+    design = recorded_design(h)  # the log reads the start record raw; the caller builds the design
+    assert design.protocol is not None and design.protocol.condition_ids == ("K", "G", "KG")
+    assert design.protocol.teaching_limit_s == r.protocol.teaching_limit_s and h.simulated is False
+    assert design.assignment == r.assignment and design.protocol_error == design.assignment_error == ""
     assert [c.condition for c in h.conditions] == ["K", "G", "KG"]
     assert [c.mode for c in h.conditions] == ["kinesthetic", "gui", "kgui"]
     k, g, kg = h.conditions
@@ -121,7 +124,7 @@ def test_resumed_session_matches_what_the_runner_restored(tmp_path):
     assert k.teaching.current is not None and k.teaching.current.index == 4
     assert before.last_phase.phase == "teaching" and ("teaching", 1) not in before.exited
     assert before.salvaged  # no footer: the writer never finished
-    spent = k.teaching.time_spent(before.protocol.teaching_limit_s)
+    spent = k.teaching.time_spent(recorded_design(before).protocol.teaching_limit_s)
 
     clock2 = Clock()
     r2 = Runner(None, "P01", tmp_path / "b", resume=True, clock=clock2, preview="off")
@@ -189,7 +192,7 @@ def test_fold_tolerates_odd_messages():
         ("/survey", {"instrument": "nasa_tlx", "condition": "B", "question_id": "effort", "answer": 60}),
         ("/future/channel", {"x": 1}),
     ])
-    assert h.order == ("A", "B") and h.protocol is None
+    assert h.order == ("A", "B") and recorded_design(h).protocol is None
     assert any("position" in p for p in h.problems)
     assert h.condition("B").survey.by_instrument == {"nasa_tlx": {"effort": 60}}
     assert h.records[-1].channel_name == "/future/channel"
@@ -260,3 +263,26 @@ def test_undo_snapshots_are_marked():
     snaps = h.condition(1).teaching.skills
     assert [(s.reason, s.undo, s.skill_hash) for s in snaps] == [("edit", False, "a"), ("edit", True, None)]
     assert [e.event for e in h.condition(1).teaching.gui_edits] == ["undo"]
+
+
+@pytest.mark.parametrize("assignment", [
+    {"order": ["G", "K"], "tasks": ["pour"]},                                              # fewer tasks than runs
+    {"order": ["K", "G"], "tasks": ["pour", "box", "pour", "box"], "task_assignment": "crossed",
+     "task_order": ["pour", "box"], "runs": [["K", "pour"], ["K", "box"], ["G", "pour"], ["G", "box"]]},
+    {"order": ["K", "G"], "tasks": ["box", "pour"], "task_assignment": "latin", "task_order": ["box", "pour"]},
+])
+def test_the_log_reads_the_runs_of_a_raw_assignment_as_the_study_design_does(assignment):
+    from study.counterbalance import Assignment
+    from study.log.history import recorded_runs
+
+    assert recorded_runs(assignment) == list(Assignment.from_dict(assignment).runs)
+    h = SessionHistory.fold([("/session", {"event": "start", "participant": "X", "t_mono": 0, "t_wall": 1.0,
+                                           "assignment": assignment})])
+    assert [(c.condition, c.task) for c in h.conditions] == recorded_runs(assignment)
+
+
+def test_an_unreadable_assignment_is_a_problem_not_an_exception():
+    h = SessionHistory.fold([("/session", {"event": "start", "participant": "X", "t_mono": 0, "t_wall": 1.0,
+                                           "assignment": {"tasks": ["pour"]}})])
+    assert h.assignment_record is None and h.order == () and any("assignment unreadable" in p for p in h.problems)
+    assert recorded_design(h).assignment is None

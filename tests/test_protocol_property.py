@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, given, settings
 
 from study.log import SessionHistory, read_session
 from study.protocol import parse_protocol
+from study.recorded import recorded_design
 from study.simulated import participant_ids, simulate_participant
 from tests.protocol_strategies import protocol_toml, valid_protocols
 
@@ -65,7 +66,7 @@ def test_logs_name_exactly_the_protocols_conditions_tasks_and_limits(tmp_path_fa
             assert exit_["locked"] == any(m["event"] == "locked" for m in timer)
             assert (root / pid / f"{order.index(c) + 1}_{c}_{tasks[order.index(c)]}.json").exists()
         h = SessionHistory.read(root / pid)  # the one reading of the log (C2) agrees
-        assert h.done and h.protocol.condition_ids == p.condition_ids and h.order == tuple(order)
+        assert h.done and recorded_design(h).protocol.condition_ids == p.condition_ids and h.order == tuple(order)
         assert [c.condition for c in h.conditions] == list(order) and [c.task for c in h.conditions] == tasks
         for c in h.conditions:
             assert c.mode == p.condition(c.condition).mode and c.teaching_time_s <= p.teaching_limit_s + 1e-6

@@ -7,6 +7,7 @@ import pytest
 
 from study.cli import main
 from study.log import read_session
+from study.recorded import recorded_design
 from study.simulated import SimClock, TeacherParams, simulate_participant
 
 VOLATILE = {"t_wall", "created", "software", "planning_time_s", "log_report", "resumed_t_wall", "gap_s",
@@ -138,10 +139,11 @@ def test_every_shipped_protocol_simulates_end_to_end(tmp_path, capsys, path):
     orders = set()
     for pid in [f"S{i + 1:02d}" for i in range(n)]:
         h = SessionHistory.read(out / pid)
-        assert h.done and h.protocol.name == proto.name
+        design = recorded_design(h)
+        assert h.done and design.protocol.name == proto.name
         orders.add(h.order)
         if proto.task_assignment == "crossed":  # every condition teaches every task (issue 23)
-            assert [c.task for c in h.conditions] == [t for _, t in h.assignment.runs]
+            assert [c.task for c in h.conditions] == [t for _, t in design.assignment.runs]
             for cid in proto.condition_ids:
                 assert sorted(c.task for c in h.conditions if c.condition == cid) == sorted(proto.tasks)
         else:

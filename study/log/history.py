@@ -2,11 +2,12 @@
 
 ``h = SessionHistory.read(folder_or_file)`` reads every segment (salvaging damage), decodes each
 message once into its typed record (study.log.records) and folds them, in log order, into:
-the participant, the recorded protocol (a study.protocol.Protocol), the assignment and order, the
-simulated flag; per condition (by position) its practice and teaching runs (phase times,
-demonstrations with their keyframes, skill snapshots with reasons, GUI edits, previews, live
-feedback evaluations (/feedback), the timer,
-locks, pauses, resumes) and its survey answers; the final survey; the resumes and the segments'
+the participant, the recorded protocol and assignment as the start record wrote them (raw: the
+log imports nothing of the study design; `study.recorded.recorded_design(h)` builds the
+Protocol and the Assignment), the order, the simulated flag; per condition (by position) its
+practice and teaching runs (phase times, demonstrations with their keyframes, skill snapshots
+with reasons, GUI edits, previews, live feedback evaluations (/feedback), the timer, locks,
+pauses, resumes) and its survey answers; the final survey; the resumes and the segments'
 salvage reports; and the time-ordered list of records for replays and exports, with the stage
 (practice, or a teaching run) each belongs to (`stages()`, study.log.stages).
 
@@ -79,9 +80,9 @@ class SessionHistory:
         self.final_survey_enters: list[PhaseRecord] = []
         self.notes: list[ExperimenterRecord] = []
         self.experimenter: list[ExperimenterRecord] = []
-        self.protocol = None
-        self.protocol_error: str = ""
-        self.assignment = None
+        #: the recorded assignment as the design record wrote it (a dict; None when unreadable): the log
+        #: reads it raw; a caller that needs the Assignment or the Protocol builds them (study.recorded)
+        self.assignment_record: dict | None = None
         self._current: PhaseRecord | None = None
         self._by_position: dict[int, ConditionHistory] = {}
         self._stages: list[Stage | None] | None = None
@@ -161,25 +162,16 @@ class SessionHistory:
             self.end = r
 
     def _set_design(self, r: SessionRecord) -> None:
-        from study.counterbalance import Assignment
-
-        if isinstance(r.assignment, dict) and self.assignment is None:
-            try:
-                self.assignment = Assignment.from_dict(r.assignment)
-            except (KeyError, TypeError, ValueError) as e:
-                self.problems.append(f"/session assignment unreadable ({type(e).__name__}: {e})")
-        if isinstance(r.protocol, dict) and self.protocol is None:
-            from study.protocol import ProtocolError, protocol_from_dict
-
-            try:
-                self.protocol = protocol_from_dict(r.protocol, r.protocol_path or "", r.protocol_sha256 or "")
-            except ProtocolError as e:
-                self.protocol_error = str(e)
-            except Exception as e:  # a protocol the validator chokes on must not stop the reading
-                self.protocol_error = f"{type(e).__name__}: {e}"
-        if self.assignment is not None:  # one entry per teaching run (crossed: several per condition)
-            for i, (cid, task) in enumerate(self.assignment.runs):
-                self._condition(i + 1, cid, task)
+        if not isinstance(r.assignment, dict) or self.assignment_record is not None:
+            return
+        try:
+            runs = recorded_runs(r.assignment)
+        except (KeyError, TypeError, ValueError) as e:
+            self.problems.append(f"/session assignment unreadable ({type(e).__name__}: {e})")
+            return
+        self.assignment_record = r.assignment
+        for i, (cid, task) in enumerate(runs):  # one entry per teaching run (crossed: several per condition)
+            self._condition(i + 1, cid, task)
 
     def _condition(self, position: int | None, cid: str | None, task: str | None = None) -> ConditionHistory | None:
         if position is None and cid is not None:
@@ -328,12 +320,9 @@ class SessionHistory:
             self.notes.append(r)
 
     def _finish(self) -> None:
-        if self.protocol is not None:
-            for c in self.conditions:
-                try:
-                    c.mode = self.protocol.condition(c.condition).mode
-                except KeyError:
-                    c.mode = None
+        modes = recorded_modes(self.design_record)
+        for c in self.conditions:
+            c.mode = modes.get(c.condition)
 
     # -- what readers ask -------------------------------------------------------------------------
     @property
@@ -355,15 +344,15 @@ class SessionHistory:
     @property
     def order(self) -> tuple[str, ...]:
         """The condition ids in the participant's order: the recorded assignment's, else as the log met them."""
-        if self.assignment is not None:
-            return tuple(self.assignment.order)
+        if self.assignment_record is not None:
+            return tuple(self.assignment_record["order"])
         return tuple(c.condition for c in self.conditions)
 
     @property
     def tasks(self) -> tuple[str, ...]:
         """The task of each position in the order: the recorded assignment's, else as the log met them."""
-        if self.assignment is not None:
-            return tuple(self.assignment.tasks)
+        if self.assignment_record is not None:
+            return tuple(self.assignment_record.get("tasks") or ())
         return tuple(c.task or "" for c in self.conditions)
 
     @property
@@ -510,6 +499,27 @@ _HANDLERS = {SessionRecord: SessionHistory._on_session, PhaseRecord: SessionHist
              RobotStateRecord: SessionHistory._on_robot, TimerRecord: SessionHistory._on_timer,
              SurveyRecord: SessionHistory._on_survey, ExperimenterRecord: SessionHistory._on_experimenter,
              FeedbackRecord: SessionHistory._on_feedback}
+
+
+def recorded_runs(assignment: dict) -> list[tuple[str, str | None]]:
+    """(condition, task) of each teaching run a start record's raw `assignment` names, in session
+    order, as study.counterbalance.Assignment.runs computes them (the log reads the record raw and
+    imports nothing of the study design); KeyError without `order`, TypeError if it is no list."""
+    order = assignment["order"]
+    if not isinstance(order, list):
+        raise TypeError(f"order is {type(order).__name__}, not a list")
+    if assignment.get("task_assignment") == "crossed":
+        return [(c, t) for c in order for t in assignment.get("task_order") or ()]
+    tasks = assignment.get("tasks") or ()
+    return [(c, tasks[i] if i < len(tasks) else None) for i, c in enumerate(order)]
+
+
+def recorded_modes(r: SessionRecord | None) -> dict[str, str]:
+    """condition id -> teaching mode, from the protocol table a start (or resume) record carries."""
+    protocol = r.protocol if r is not None and isinstance(r.protocol, dict) else {}
+    conditions = protocol.get("conditions")
+    return {c["id"]: c["mode"] for c in conditions if isinstance(c, dict) and isinstance(c.get("id"), str)
+            and isinstance(c.get("mode"), str)} if isinstance(conditions, list) else {}
 
 
 def _group(r: SessionRecord) -> str | None:

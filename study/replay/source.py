@@ -28,7 +28,9 @@ class StudyConstants:
     def of(cls, history: SessionHistory) -> "StudyConstants":
         """The constants of `history`'s session: from its recorded protocol, else the teaching limit a
         timer record implies (elapsed + remaining), else unknown."""
-        p = history.protocol
+        from study.recorded import recorded_design
+
+        p = recorded_design(history).protocol
         if p is not None:
             return cls(float(p.teaching_limit_s), len(p.conditions), "protocol")
         n = len(history.order) or None

@@ -18,6 +18,7 @@ from study.counterbalance import Assignment
 from study.log import SessionHistory, segment_paths
 from study.log.history import PhaseRun, SkillSnapshot
 from study.protocol import Protocol
+from study.recorded import recorded_design
 from study.session.events import NothingToResume
 from study.session.steps import Step, build_steps, mode_of, questions_for
 from study.session.teaching import editor as E
@@ -61,18 +62,19 @@ def read_resume_point(folder: Path, participant: str) -> ResumePoint:
         raise NothingToResume(f"participant {participant} has no session log in {folder}; "
                               "start it without --resume")
     h = SessionHistory.read(folder)
-    if h.design_record is None or h.assignment is None:
+    design = recorded_design(h)
+    if h.design_record is None or design.assignment is None:
         raise NothingToResume(f"{folder}: the log has no session start record (the session was "
                               "interrupted before its first record was saved), so there is nothing to "
                               f"resume. Fix: move the folder aside (e.g. to {folder.name}.unusable) and "
                               f"start the participant again without --resume. ({h.report()})")
     if h.done:
         raise NothingToResume(f"participant {participant}'s session is already complete")
-    if h.protocol is None:
-        raise NothingToResume(f"{folder}: the protocol recorded in the log cannot be read ({h.protocol_error}); "
+    if design.protocol is None:
+        raise NothingToResume(f"{folder}: the protocol recorded in the log cannot be read ({design.protocol_error}); "
                               "the session cannot be resumed with it. Fix: keep the folder as it is (its data "
                               "is intact) and start the participant under a new id.")
-    protocol, assignment = h.protocol, h.assignment
+    protocol, assignment = design.protocol, design.assignment
     steps = build_steps(protocol, assignment)
     exited = h.exited
     index = next(i for i, s in enumerate(steps) if (s.phase, s.position) not in exited)
