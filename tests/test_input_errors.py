@@ -94,10 +94,10 @@ def test_a_count_column_that_is_no_count_is_a_problem_naming_line_and_column(tmp
 def test_count_columns_cast_the_same_whatever_ran_before():
     import pandas as pd
 
-    from analysis.load import _as_int64
+    from analysis.tidy_data import as_int64
 
     for values in (["1e308", "3"], [10**25, 3], [2.5, 3.0], ["1e19", "3"], [float("inf"), 3], ["x", 3]):
-        out = _as_int64(pd.Series(values, dtype=object))
+        out = as_int64(pd.Series(values, dtype=object))
         assert str(out.dtype) == "Int64" and pd.isna(out.iloc[0]) and out.iloc[1] == 3, values
 
 
