@@ -71,19 +71,12 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from study import runner as R
+from study.session import modes as teaching_modes
 
-#: Comments a simulated teacher writes about each teaching mode it used (by mode, so any
-#: protocol's conditions get them; a condition's comment is prefixed with its name when the
-#: protocol has two conditions of one mode).
-COMMENTS = {
-    "kinesthetic": ["Kinesthetic seems more intuitive.", "Moving the arm is easy to learn.",
-                    "Kinesthetic shows me exactly what is required, but it is hard to be precise."],
-    "gui": ["The GUI gives more freedom but it is not that intuitive.", "Hard to move the camera and the boxes in 3D.",
-            "The GUI can be accurate but it is harder to teach with."],
-    "kgui": ["Easy to teach at first with the arm, then I could fix what looked wrong in the GUI.",
-             "Working in the GUI lets me tweak what I showed kinesthetically.",
-             "Combining both took longer but I trust the result more."],
-}
+#: Comments a simulated teacher writes about each teaching mode it used: each mode's own
+#: `simulated_comments` (study.session.modes), so any protocol's conditions get them; a condition's
+#: comment is prefixed with its name when the protocol has two conditions of one mode.
+COMMENTS = {name: list(m.simulated_comments) for name, m in teaching_modes.REGISTRY.items() if m.simulated_comments}
 
 
 #: Effort (arbitrary units) one action costs a teacher; spatial GUI actions scale with 1.5 - skill.
@@ -355,37 +348,38 @@ class Teacher:
                 break
 
     def _teach(self, runner: R.Runner, v: dict, practice: bool) -> None:
-        mode = v["mode"]
-        if practice:  # a short go at the mode on the practice task
+        if practice:  # a short go at each way the mode teaches, on the practice task
             self._wait(runner, 60)
-            if mode in ("kinesthetic", "kgui"):
+            if v["demonstrates"]:
                 self._demonstrations(runner, v["task"], 1)
-            if mode in ("gui", "kgui"):
+            if v["edits"]:
                 self._gui(runner, v["task"], budget=1, previews=0)
             return
         exp = self._experience((v["condition"], v["position"]))
         self.effort = 0.0
         t0 = self.clock()
         try:
-            self._teach_mode(runner, v, mode)
+            self._teach_mode(runner, v)
         finally:
             exp["effort"] += self.effort
             exp["minutes"] += (self.clock() - t0) / 60.0
             exp["warned"] = exp["warned"] or self.warned
 
-    def _teach_mode(self, runner: R.Runner, v: dict, mode: str) -> None:
-        if mode == "kinesthetic":
-            self._demonstrations(runner, v["task"], self.p.demonstrations - v["demonstrations"])
-        elif mode == "gui":
+    def _teach_mode(self, runner: R.Runner, v: dict) -> None:
+        """Teach as the mode's capabilities allow: demonstrate while demonstrations are taken (one
+        fewer when the editor follows), open the editor where the mode opens it on the learned
+        skill, then edit: corrections of a learned skill, else build the skill in the editor."""
+        if v["can_demonstrate"]:
+            wanted = max(1, self.p.demonstrations - 1) if v["can_open_editor"] else self.p.demonstrations
+            self._demonstrations(runner, v["task"], wanted - v["demonstrations"])
+        if v["can_open_editor"]:
+            self._act(runner, R.OpenEditor(), think=10)
+        if not v["edits"]:
+            return
+        if v["demonstrates"] and runner.view()["skill"]["keyframes"]:
+            self._kgui_edits(runner, v["task"])
+        else:  # nothing was learned (no demonstration kept), or no demonstrations: build it in the editor
             self._gui(runner, v["task"], budget=None, previews=self.p.previews)
-        elif mode == "kgui":
-            if not v["editor_open"]:
-                self._demonstrations(runner, v["task"], max(1, self.p.demonstrations - 1) - v["demonstrations"])
-                self._act(runner, R.OpenEditor(), think=10)
-            if runner.view()["skill"]["keyframes"]:
-                self._kgui_edits(runner, v["task"])
-            else:  # nothing was learned (no demonstration kept): build the skill in the editor
-                self._gui(runner, v["task"], budget=None, previews=self.p.previews)
 
     # -- kinesthetic ------------------------------------------------------------------------------
     def _demonstrations(self, runner: R.Runner, task: str, n: int) -> None:
@@ -702,14 +696,14 @@ class Teacher:
     def _preferred(self, choices: list[str], protocol) -> str:
         """The condition this teacher would choose again: the least difficult, weighed against how
         sure the teacher is the robot learned the right thing (seeing the skill and a preview succeed)."""
-        modes = {c.id: c.mode for c in protocol.conditions}
+        modes = {c.id: teaching_modes.get(c.mode) for c in protocol.conditions}
 
         def utility(c: str) -> float:
             e = self._of(c)
             if e is None:
                 return -np.inf
             sure = 0.0
-            if modes.get(c) in ("gui", "kgui"):  # the skill was shown; previews tell whether it works
+            if c in modes and modes[c].edits:  # the skill was shown; previews tell whether it works
                 sure = 0.15 + 0.1 * min(2, e["previews"] - e["failed_previews"])
             return -self._felt_difficulty(c, 0, 1) + sure + self.rng.normal(0, 0.25)
         return str(max(choices, key=utility))

@@ -54,6 +54,7 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
     from study.log.records import (ExperimenterRecord, GuiRecord, KinestheticRecord, PhaseRecord, PreviewRecord, Record,
                                    RobotStateRecord, SessionRecord, SkillRecord, SurveyRecord, TimerRecord)
     from study.protocol import Protocol, load_protocol
+    from study.session import modes as teaching_modes
 
     if not isinstance(protocol, Protocol):
         protocol = load_protocol(protocol or Path(__file__).resolve().parents[2] / "protocols" / "kurenkov2015.toml")
@@ -116,15 +117,15 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
         t_stop = t_start + teaching_s
         events: list[tuple[float, str]] = []
         # schedule: kinesthetic first (K, KG), then GUI (G, KG), previews throughout
-        mode = modes.get(cond, {"K": "kinesthetic", "G": "gui", "KG": "kgui"}.get(cond, "gui"))
-        if mode in ("kinesthetic", "kgui"):
+        mode = teaching_modes.get(modes.get(cond, {"K": "kinesthetic", "G": "gui", "KG": "kgui"}.get(cond, "gui")))
+        if mode.demonstrates:
             for d in range(2):
                 events += [(t_start + teaching_s * (0.05 + 0.2 * d), f"demo_start {d}")]
                 for k in range(len(spec.natural_keyframes)):
                     events.append((t_start + teaching_s * (0.07 + 0.2 * d + 0.04 * k), f"kf {d} {k}"))
                 events.append((t_start + teaching_s * (0.2 + 0.2 * d), f"demo_end {d}"))
             events.append((t_start + teaching_s * 0.42, "learned"))
-        if mode in ("gui", "kgui"):
+        if mode.edits:
             for j in range(6):
                 events.append((t_start + teaching_s * (0.45 + 0.06 * j), f"gui {j}"))
         events += [(t_start + teaching_s * 0.5, "preview ok"), (t_start + teaching_s * 0.85, "preview fail")]
@@ -172,13 +173,13 @@ def write_demo_session(folder: str | Path, participant: str = "P01", *, teaching
                                          orientation=list(nk.orientation), hand=nk.hand))
                 skill = Skill(f"{task}-{cond}", task, tuple(kfs), Provenance(kind="learned", method="kmeans"))
                 snapshot("learned")
-                if mode == "kgui":
+                if mode.opens_editor:  # the editor opens on the learned skill
                     snapshot("pre_edit")
             elif kind == "gui":
                 j = int(arg[0])
                 kfs = list(skill.keyframes)
                 gbase = {"condition": cond, "task": task}
-                if not kfs or (mode == "gui" and j < 3):
+                if not kfs or (not mode.demonstrates and j < 3):
                     nk = spec.natural_keyframes[min(j, len(spec.natural_keyframes) - 1)]
                     kf = CKeyframe(center=list(nk.position), rotation=[1, 0, 0, 0],
                                    half_extents=[0.03, 0.03, 0.03], orientation=list(nk.orientation), hand=nk.hand)

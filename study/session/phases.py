@@ -26,6 +26,7 @@ from study.log import SegmentLocked, SessionWriter, export_skill
 from study.log.records import (ExperimenterRecord, GuiRecord, KinestheticRecord, PhaseRecord, PreviewRecord, Record,
                                 RobotStateRecord, SessionRecord, SkillRecord, SurveyRecord, TimerRecord)
 from study.protocol import Protocol, load_protocol
+from study.session import modes as M
 from study.session import view as V
 from study.session.events import (GUI_EVENTS, KIN_EVENTS, PAUSED_MESSAGE, DemonstrationEnded, EventRejected,
                                   GuiSelect, GuiUndo, HandToggled, Next, Note, Notice, OpenEditor, Pause, PreviewRequest,
@@ -113,7 +114,7 @@ class Runner:
         """Import the learner (scikit-learn) and the planner in the background, so the first
         demonstration or preview does not freeze the session for seconds."""
         mods = []
-        if any(c.mode in ("kinesthetic", "kgui") for c in self.protocol.conditions):
+        if any(M.get(c.mode).demonstrates for c in self.protocol.conditions):
             mods.append("ckf.learn")
         if self.preview_mode != "off":
             mods.append("ckf.planning")
@@ -339,14 +340,11 @@ class Runner:
         t = self.teaching
         if t.demos.current is not None:
             self._kinesthetic(DemonstrationEnded())
-        if t.mode == "kinesthetic":
-            self._learn()
-        elif t.mode == "kgui" and not t.editor_open:
-            self._open_editor()
+        t.teaching_mode.finish(t, self._finishing())
         pos, cond, task = self.step.position, self.step.condition, self.step.task
         self._log_skill("final")
         export_skill(self.folder, pos, cond, task, t.skill.to_dict())
-        if t.mode == "kgui" and t.pre_edit is not None:
+        if t.pre_edit is not None:  # the learned skill as the editor opened on it (K-GUI)
             export_skill(self.folder, pos, cond, task, t.pre_edit.to_dict(), pre_edit=True)
 
     # -- timer ------------------------------------------------------------------------------------
@@ -467,38 +465,31 @@ class Runner:
 
     def _on_kinesthetic(self, ev: Any) -> None:
         t = self._teaching_allowed(ev)
-        if t.mode == "gui":
-            raise EventRejected("GUI teaching has no demonstrations")
-        if t.editor_open:
-            raise EventRejected("the K-GUI editor is open: demonstrations are over")
+        t.teaching_mode.check(ev, t)  # the mode says whether it takes demonstrations now
         self._kinesthetic(ev)
 
     def _on_editor(self, ev: Any) -> None:
         t = self._teaching_allowed(ev)
-        if t.mode == "kinesthetic":
-            raise EventRejected("kinesthetic teaching has no editor")
+        t.teaching_mode.check(ev, t)
         self._edit(ev)
 
     def _on_hand(self, ev: HandToggled) -> None:
         t = self._teaching_allowed(ev)
+        t.teaching_mode.check(ev, t)  # the editor's hand when it is open, else the demonstration's
         if t.editor_open:
             self._edit(ev)
         else:
-            self._on_kinesthetic(ev)
+            self._kinesthetic(ev)
 
     def _on_open_editor(self, ev: OpenEditor) -> None:
         t = self._teaching_allowed(ev)
-        if t.mode != "kgui":
-            raise EventRejected("OpenEditor is for K-GUI teaching")
-        if t.editor_open:
-            raise EventRejected("the editor is already open")
+        t.teaching_mode.check(ev, t)
         self._open_editor()
 
     def _on_preview(self, ev: PreviewRequest) -> None:
         t = self._teaching_allowed(ev)
         self.previewer.check()
-        if t.mode == "kgui" and not t.editor_open:
-            self._open_editor()
+        t.teaching_mode.before_preview(t, self._finishing())
         skill = t.skill
         req = self.previewer.request(skill, {**self._ctx(), "phase": self.phase}, ev.seed)
         self._log(PreviewRecord.of(**req))
@@ -563,6 +554,10 @@ class Runner:
             t.learned = skill
             self._log_skill("learned")
 
+    def _finishing(self) -> M.Finishing:
+        """What a mode may ask of this runner (learn, open the editor): study.session.modes."""
+        return M.Finishing(learn=self._learn, open_editor=self._open_editor)
+
     def _open_editor(self) -> None:
         t = self.teaching
         if t.demos.current is not None:
@@ -582,7 +577,7 @@ class Runner:
             if type(ev) is GuiUndo:  # K-GUI before the editor: nothing was edited
                 raise EventRejected("nothing to undo: no GUI edit of this skill yet")
             self._open_editor()  # K-GUI: the first edit opens the editor
-        out = E.apply(t.editor, ev, default=self.default_keyframe(), kgui=t.mode == "kgui")
+        out = E.apply(t.editor, ev, default=self.default_keyframe(), kgui=t.teaching_mode.opens_editor)
         t.editor = out.state
         self._log(GuiRecord.of(condition=self.step.condition, task=self.step.task, phase=self.phase,
                                **out.record()))

@@ -4,13 +4,16 @@ Keys (C1: keys may be added, never removed or renamed): participant, phase, cond
 position, task, order, instructions, elapsed_s, remaining_s, limit_s, warned, locked, paused,
 skill, selected, editor_open, can_undo, demonstrations, demonstration_keyframes,
 current_demonstration, hand, questions, answers, preview_pending, done, feedback, condition_name,
-feedback_result, feedback_pending, objects, objects_version, selected_orientation.
+feedback_result, feedback_pending, objects, objects_version, selected_orientation, and the mode's
+capabilities (study.session.modes): demonstrates, edits, can_demonstrate, editing, can_open_editor.
+Front ends decide what to show from the capabilities, never by comparing mode names.
 """
 
 from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any, TypedDict
 
+from study.session import modes
 from study.session.steps import questions_for
 
 if TYPE_CHECKING:
@@ -23,7 +26,7 @@ class View(TypedDict):
     participant: str
     phase: str  # introduction | before_survey | practice | teaching | survey | final_survey | done
     condition: str | None
-    mode: str | None  # kinesthetic | gui | kgui
+    mode: str | None  # the condition's mode (study.session.modes): shown, not compared
     position: int | None
     task: str | None
     order: list[str]
@@ -60,6 +63,13 @@ class View(TypedDict):
     # which of the selected c-keyframe's orientations the rings and typed roll/pitch/yaw turn (0-based; 0
     # with none selected)
     selected_orientation: int
+    # the mode's capabilities (study.session.modes.base.TeachingMode.capabilities): what the mode
+    # offers, and, while practising or teaching, what the participant can do now
+    demonstrates: bool  # the mode takes kinesthetic demonstrations
+    edits: bool  # the mode has the c-keyframe editor
+    can_demonstrate: bool  # demonstrations are taken now (K; K-GUI before its editor opens)
+    editing: bool  # the editor is open now (G; K-GUI once opened): editor events and box clicks
+    can_open_editor: bool  # the participant may open the editor on the learned skill (K-GUI)
 
 
 def _kf_copy(k: dict) -> dict:
@@ -124,4 +134,5 @@ def build_view(runner: "Runner") -> View:
         "feedback_result": runner.feedback.view(),
         "feedback_pending": runner.feedback.active() and runner.feedback.pending,
         "objects": dict(runner.world.poses), "objects_version": runner.world.version,
+        **modes.capabilities(runner.mode(), t),
     }

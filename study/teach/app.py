@@ -370,7 +370,7 @@ class Frontend:
         v = self.view
         if v.get("phase") not in ("practice", "teaching"):
             return
-        if v.get("mode") == "kinesthetic" or (v.get("mode") == "kgui" and not v.get("editor_open")):
+        if not v.get("editing"):
             return
         self.act(R.GuiSelect(index))
 
@@ -483,8 +483,7 @@ class Frontend:
             if not self.animating:
                 self.world.pose(self.world.qpos, v.get("hand") or "open")
                 self.objects.live(v)
-            editing = v.get("mode") == "gui" or (v.get("mode") == "kgui" and v.get("editor_open"))
-            self.boxes.draw(v if v["phase"] in ("practice", "teaching") else {}, clickable=editing)
+            self.boxes.draw(v if v["phase"] in ("practice", "teaching") else {}, clickable=bool(v.get("editing")))
             for p in list(self.pages.values()):
                 p.update(v)
             if self.exp_page is not None:

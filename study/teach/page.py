@@ -3,12 +3,13 @@
 It has no control that ends, skips, pauses or quits anything (those are the experimenter's:
 `experimenter.py`). What it shows follows the runner's view: the phase and the time left, the
 protocol's instructions plus a fixed line that names this page's own controls (so the page
-does not depend on the protocol's wording), and the controls of the current mode:
+does not depend on the protocol's wording), and the controls the mode's capabilities in the view
+call for (study.session.modes; the page never compares mode names):
 
-- kinesthetic (K, and K-GUI before the editor): the hand gizmo (`kinesthetic.HandGuide`) and the
+- `can_demonstrate` (K, and K-GUI before the editor): the hand gizmo (`kinesthetic.HandGuide`) and the
   buttons New demonstration, Record keyframe, Open/Close hand, End demonstration, Discard
-  (K-GUI also: Edit the keyframes);
-- GUI (G, and K-GUI's editor): the list of keyframes (a row selects, as does one click on a box),
+  (`can_open_editor`, K-GUI: also Edit the keyframes);
+- `editing` (G, and K-GUI's editor): the list of keyframes (a row selects, as does one click on a box),
   the selected box's gizmo and face handles (`editor.BoxEditor`), typed values (x/y/z and size in
   cm, the hand's roll/pitch/yaw in degrees about the world axes) with Apply, Create, Delete,
   Move up/down, Open/Close hand, Undo; the selected keyframe's hand orientations
@@ -38,12 +39,13 @@ from study.teach.surveys import SurveyForm
 if TYPE_CHECKING:  # pragma: no cover
     from study.teach.app import Frontend
 
+#: the page's own line for each set of controls: moving the arm, editing the boxes
 HOW_TO = {
-    "kinesthetic": ("**How to move the arm:** drag the coloured arrows on the robot's hand to move it, and the "
+    "arm": ("**How to move the arm:** drag the coloured arrows on the robot's hand to move it, and the "
                     "rings to turn it. Press **New demonstration**, then **Record keyframe** at each important "
                     "pose, and **End demonstration** when you are done. **Open hand / Close hand** opens or closes "
                     "the fingers."),
-    "gui": ("**How to edit:** click a box (or its row below) to select it. Drag its coloured squares to move it "
+    "editor": ("**How to edit:** click a box (or its row below) to select it. Drag its coloured squares to move it "
             "and its rings to turn it; drag the arrows on its faces to make it bigger or smaller. "
             "**Create keyframe** adds a box, **Preview** shows the robot trying the skill."),
 }
@@ -212,10 +214,10 @@ class ParticipantPage:
     # -- drawing the view ------------------------------------------------------------------------
     def update(self, v: dict) -> None:
         """Redraw the page from view `v` (only what changed): phase, mode, timer, controls, editor."""
-        phase, mode = v["phase"], v.get("mode")
+        phase = v["phase"]
         teaching = phase in ("practice", "teaching") and not v.get("locked")
-        editing = teaching and (mode == "gui" or (mode == "kgui" and v.get("editor_open")))
-        kin = teaching and mode in ("kinesthetic", "kgui") and not editing
+        editing = teaching and bool(v.get("editing"))
+        kin = teaching and bool(v.get("can_demonstrate"))
         paused = bool(v.get("paused"))
         key = (phase, v.get("position"), v.get("condition"), v.get("task"), editing, kin, bool(v.get("locked")))
         if key != self._key:
@@ -234,7 +236,7 @@ class ParticipantPage:
 
     def _enter(self, v: dict, editing: bool, kin: bool) -> None:
         phase = v["phase"]
-        howto = HOW_TO["gui"] if editing else (HOW_TO["kinesthetic"] if kin else "")
+        howto = HOW_TO["editor"] if editing else (HOW_TO["arm"] if kin else "")
         _show(self.text, _text_html(v.get("instructions") or "", howto))
         self.k_folder.visible = kin
         self._asking = False
@@ -312,14 +314,14 @@ class ParticipantPage:
         used to set End/Discard enabled, then disabled, every loop: 30-60 messages a second)."""
         paused = bool(v.get("paused"))
         cur = v.get("current_demonstration")
-        kgui = v.get("mode") == "kgui"
-        asking = self._asking and kgui
+        opens = bool(v.get("can_open_editor"))  # K-GUI: the editor opens on what was demonstrated
+        asking = self._asking and opens
         self.b_new.disabled = paused or cur is not None
         self.b_record.disabled = self.b_hand.disabled = paused
         self.b_end.disabled = self.b_discard.disabled = paused or cur is None
         # the editor opens on what was demonstrated: not before a finished demonstration
         self.b_edit.disabled = paused or cur is not None or not v.get("demonstrations")
-        self.b_edit.visible = kgui and not asking
+        self.b_edit.visible = opens and not asking
         self.edit_ask.visible = self.b_edit_yes.visible = self.b_edit_no.visible = asking
         self.b_edit_yes.disabled = paused
 
