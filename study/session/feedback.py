@@ -8,9 +8,10 @@ on /feedback (docs/log-format.md), announced as a "feedback_result" notice and s
 `view()["feedback_result"]`. Without the option nothing of this runs, logs or shows.
 
 `FeedbackMonitor` hangs on the runner's notices (it subscribes to "skill" and "phase"), so the
-runner's event handling is unchanged. Like previews it never blocks the event loop: in "thread"
-mode a worker thread evaluates one scene at a time and drops an evaluation as soon as a newer
-skill arrives (logged as "superseded"); "sync" evaluates inline (simulations: deterministic).
+runner's event handling is unchanged. It reads the runner's public state (`ports.SessionState`)
+and logs and notifies through a narrow port (`ports.SessionPort`: log, notify, lock, closed).
+Like previews it never blocks the event loop: in "thread" mode a worker thread evaluates one
+scene at a time and drops an evaluation as soon as a newer skill arrives (logged as "superseded"); "sync" evaluates inline (simulations: deterministic).
 The same skill always gets the same result (fixed seed; results are also memoised by skill hash).
 The `FeedbackLook(environment)` event (a participant opened a failing scene) is logged on
 /feedback too; its handler is registered in the runner's HANDLERS table through `HANDLERS` here.
@@ -21,14 +22,12 @@ from __future__ import annotations
 import dataclasses
 import threading
 import time
-from typing import TYPE_CHECKING, Any, Callable
+from typing import Any, Callable
 
 from ckf.skill import Skill
 from study.log.records import FeedbackRecord
 from study.session.events import EventRejected, Notice
-
-if TYPE_CHECKING:
-    from study.session.phases import Runner
+from study.session.ports import SessionPort, SessionState
 
 FEEDBACK_MODES = ("thread", "sync", "off")
 #: Skill snapshot reasons that trigger an evaluation ("final" repeats the last snapshot).
@@ -44,7 +43,7 @@ class FeedbackLook:
     environment: str
 
 
-def condition_feedback(runner: "Runner") -> str:
+def condition_feedback(runner: SessionState) -> str:
     """The current condition's feedback option ("none" outside conditions)."""
     s = runner.step
     if not s.condition:
@@ -98,10 +97,13 @@ class _Superseded(Exception):
 class FeedbackMonitor:
     """Evaluates the runner's skill after each change in feedback conditions (see module docstring)."""
 
-    def __init__(self, runner: "Runner", mode: str = "thread", seed: int = FEEDBACK_SEED, max_memo: int = 512):
+    def __init__(self, runner: SessionState, port: SessionPort, mode: str = "thread", seed: int = FEEDBACK_SEED,
+                 max_memo: int = 512):
+        """`runner`: the session read (step, skill, ...); `port`: how results are logged and announced."""
         if mode not in FEEDBACK_MODES:
             raise ValueError(f"feedback mode must be one of {', '.join(FEEDBACK_MODES)}, not {mode!r}")
         self.runner, self.mode, self.seed, self.max_memo = runner, mode, seed, max_memo
+        self.port = port
         self.count = 0  # evaluations requested in this run (request ids)
         self.latest: dict | None = None  # the last /feedback result of this phase
         self._evaluators: dict[str, Any] = {}
@@ -252,7 +254,7 @@ class FeedbackMonitor:
                 self._worker = threading.Thread(target=self._work, name="feedback", daemon=True)
                 self._worker.start()
             self._cv.notify_all()
-        r._notify("feedback_started", {"request_id": req["request_id"], "skill_hash": req["skill_hash"]})
+        self.port.notify("feedback_started", {"request_id": req["request_id"], "skill_hash": req["skill_hash"]})
         return req
 
     # -- evaluation ----------------------------------------------------------------------------
@@ -350,13 +352,13 @@ class FeedbackMonitor:
 
     def _evaluate(self, skill: Skill, req: dict, superseded: Callable[[], bool] | None = None) -> None:
         result, cached = self._compute(skill, req["task"], superseded)
-        r = self.runner
-        with r._lock:
-            if r._closed:
+        r, port = self.runner, self.port
+        with port.lock:
+            if port.closed():
                 return
             msg = {"event": "result", **_context(req), **result_fields(result), "cached": cached,
                    "latency_s": round(max(0.0, r.now() - req["t_request"]), 5)}
-            r._log(FeedbackRecord.of(**msg))
+            port.log(FeedbackRecord.of(**msg))
             if r.step_i != req["step_index"]:
                 return  # logged for the record, but the page has moved on to another phase
             with self._cv:  # this request is done: the page's next look must not say "checking"
@@ -364,21 +366,21 @@ class FeedbackMonitor:
                     self._busy = None
                     self._cv.notify_all()
             self.latest = msg
-            r._notify("feedback_result", {**msg, "view": self.view()})
+            port.notify("feedback_result", {**msg, "view": self.view()})
 
     def _log_superseded(self, req: dict, why: str) -> None:
-        r = self.runner
-        with r._lock:
-            if not r._closed:
-                r._log(FeedbackRecord.of(event="superseded", **_context(req), skill_hash=req["skill_hash"],
-                                         why=why))
+        port = self.port
+        with port.lock:
+            if not port.closed():
+                port.log(FeedbackRecord.of(event="superseded", **_context(req), skill_hash=req["skill_hash"],
+                                           why=why))
 
     def _log_error(self, req: dict, e: Exception) -> None:
-        r = self.runner
-        with r._lock:
-            if not r._closed:
-                r._log(FeedbackRecord.of(event="error", **_context(req), skill_hash=req["skill_hash"],
-                                         error=f"{type(e).__name__}: {e}"))
+        port = self.port
+        with port.lock:
+            if not port.closed():
+                port.log(FeedbackRecord.of(event="error", **_context(req), skill_hash=req["skill_hash"],
+                                           error=f"{type(e).__name__}: {e}"))
 
     # -- the look-at-a-scene event -------------------------------------------------------------
     def on_look(self, ev: FeedbackLook) -> None:
@@ -389,10 +391,10 @@ class FeedbackMonitor:
             raise EventRejected("there is no practice-scene feedback in this condition")
         scene = self.scene(str(ev.environment))  # KeyError -> rejected below
         s = r.step
-        r._log(FeedbackRecord.of(event="look", condition=s.condition, position=s.position, task=s.task,
-                                 phase=s.phase, environment=scene["name"],
-                                 skill_hash=r.skill.content_hash() if r.skill is not None else None))
-        r._notify("feedback_scene", {"environment": scene["name"], "scene": scene})
+        self.port.log(FeedbackRecord.of(event="look", condition=s.condition, position=s.position, task=s.task,
+                                        phase=s.phase, environment=scene["name"],
+                                        skill_hash=r.skill.content_hash() if r.skill is not None else None))
+        self.port.notify("feedback_scene", {"environment": scene["name"], "scene": scene})
 
 
 def _context(req: dict) -> dict:
@@ -400,7 +402,7 @@ def _context(req: dict) -> dict:
                                 "t_request")}
 
 
-def _on_look(runner: "Runner", ev: FeedbackLook) -> None:
+def _on_look(runner: SessionState, ev: FeedbackLook) -> None:
     try:
         runner.feedback.on_look(ev)
     except KeyError as e:
@@ -408,4 +410,4 @@ def _on_look(runner: "Runner", ev: FeedbackLook) -> None:
 
 
 #: Entries for the runner's HANDLERS table (study.session.phases adds them).
-HANDLERS: dict[type, Callable[["Runner", Any], None]] = {FeedbackLook: _on_look}
+HANDLERS: dict[type, Callable[[SessionState, Any], None]] = {FeedbackLook: _on_look}

@@ -33,6 +33,7 @@ from study.session.events import (GUI_EVENTS, KIN_EVENTS, PAUSED_MESSAGE, Demons
                                   Resume, RobotState, SessionExists, SessionInUse, SurveyAnswer, finite)
 from study.session.feedback import HANDLERS as FEEDBACK_HANDLERS
 from study.session.feedback import FeedbackMonitor
+from study.session.ports import SessionPort
 from study.session.preview import Previewer
 from study.session.signals import critical
 from study.session.resume import ResumePoint, read_resume_point
@@ -98,7 +99,9 @@ class Runner:
         self.world = LiveWorld(lambda rec: self._log(rec), enabled=physics)
         # live robustness feedback in conditions that ask for it (study.session.feedback); it follows
         # the preview mode unless told: inline in simulations, in the background for a browser
-        self.feedback = FeedbackMonitor(self, feedback_mode or ("sync" if preview == "sync" else "thread"))
+        self.feedback = FeedbackMonitor(self, SessionPort(log=self._log, notify=self._notify, lock=self._lock,
+                                                          closed=lambda: self._closed),
+                                        feedback_mode or ("sync" if preview == "sync" else "thread"))
         with critical():  # the session's first records are written whole
             if resume:
                 self._init_resume(protocol, background_flush)

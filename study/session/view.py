@@ -11,13 +11,11 @@ Front ends decide what to show from the capabilities, never by comparing mode na
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, TypedDict
+from typing import Any, TypedDict
 
 from study.session import modes
+from study.session.ports import SessionState
 from study.session.steps import questions_for
-
-if TYPE_CHECKING:
-    from study.session.phases import Runner
 
 
 class View(TypedDict):
@@ -77,7 +75,7 @@ def _kf_copy(k: dict) -> dict:
             "hand": k.get("hand")}
 
 
-def _question(runner: "Runner", instrument: str, q) -> dict:
+def _question(runner: SessionState, instrument: str, q) -> dict:
     """A survey question for a front end; a choice among conditions also gets `choice_labels`
     (condition id -> name), so the page shows "Kinesthetic", not "K"."""
     d = {"instrument": instrument, **q.to_dict()}
@@ -87,7 +85,7 @@ def _question(runner: "Runner", instrument: str, q) -> dict:
     return d
 
 
-def instructions(runner: "Runner") -> str:
+def instructions(runner: SessionState) -> str:
     """The participant's text for the runner's current step: the introduction, the practice's or the
     task's description with the condition's instructions, a survey prompt, or the closing words."""
     s, p = runner.step, runner.protocol
@@ -103,7 +101,7 @@ def instructions(runner: "Runner") -> str:
     return "Thank you: the session is complete."
 
 
-def build_view(runner: "Runner") -> View:
+def build_view(runner: SessionState) -> View:
     """The runner's state as the dict front ends draw (Runner.view()): phase, condition, mode, task, skill,
     editor, timer, previews, survey questions, live feedback."""
     s, t, timer = runner.step, runner.teaching, runner.timer

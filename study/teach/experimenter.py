@@ -10,13 +10,9 @@ Next asks for confirmation first), Pause / Resume of the teaching timer, and not
 from __future__ import annotations
 
 import html
-from typing import TYPE_CHECKING
-
 from study import runner as R
+from study.teach.host import ExperimenterHost
 from study.teach.page import fmt_time
-
-if TYPE_CHECKING:  # pragma: no cover
-    from study.teach.app import Frontend
 
 NEXT_LABELS = {"introduction": "Start: go to the first practice", "practice": "Next: start the timed teaching",
                "teaching": "Next: end teaching now…", "before_survey": "Next: go to the first practice",
@@ -27,7 +23,7 @@ NEXT_LABELS = {"introduction": "Start: go to the first practice", "practice": "N
 class ExperimenterPage:
     """The experimenter's controls and status on the token-guarded page (module docstring)."""
 
-    def __init__(self, server, fe: "Frontend"):
+    def __init__(self, server, fe: ExperimenterHost):
         self.fe = fe
         gui = server.gui
         self.gui = gui

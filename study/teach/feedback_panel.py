@@ -15,12 +15,8 @@ from __future__ import annotations
 
 import html
 import time
-from typing import TYPE_CHECKING
-
 from study.session.feedback import FeedbackLook
-
-if TYPE_CHECKING:  # pragma: no cover
-    from study.teach.app import Frontend
+from study.teach.host import FeedbackHost
 
 WAITING = "After your next change, this shows in how many practice scenes (with obstacles) your skill works."
 
@@ -56,7 +52,7 @@ class FeedbackPanel:
     """The participant page's live-feedback controls: the practice-scenes folder (score, 'Look at a
     failing scene', 'Hide the scene') and a notification with the latest score."""
 
-    def __init__(self, gui, fe: "Frontend", client=None):
+    def __init__(self, gui, fe: FeedbackHost, client=None):
         self.fe = fe
         self.client = client
         self.toast = None

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from study import runner as R
 from study.teach import geometry
+from study.teach.host import ActionHost
 
 #: as ckf.skill.MAX_ORIENTATIONS (the runner refuses more anyway)
 MAX_ORIENTATIONS = 8
@@ -26,7 +27,7 @@ class OrientationList:
     """The editor's folder listing the selected c-keyframe's hand orientations, with Add and Remove
     (module docstring); each action is a runner event."""
 
-    def __init__(self, gui, fe):
+    def __init__(self, gui, fe: ActionHost):
         self.gui, self.fe = gui, fe
         # closed at first, like the typed values: with 8 keyframes, the typed values open and a
         # preview's sentence, Preview and the camera buttons must still fit 1366x768 (issue 22)

@@ -23,7 +23,6 @@ Every action goes to the runner through `Frontend.act`, which shows a refusal as
 from __future__ import annotations
 
 import html
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -31,13 +30,11 @@ from study import runner as R
 from study.teach import geometry, layout
 from study.teach.editor import BoxEditor
 from study.teach.feedback_panel import FeedbackPanel
+from study.teach.host import PageHost
 from study.teach.kinesthetic import HandGuide
 from study.teach.orientations import OrientationList, orientations_of
 from study.session.steps import SURVEY_PHASES
 from study.teach.surveys import SurveyForm
-
-if TYPE_CHECKING:  # pragma: no cover
-    from study.teach.app import Frontend
 
 #: the page's own line for each set of controls: moving the arm, editing the boxes
 HOW_TO = {
@@ -69,7 +66,7 @@ class ParticipantPage:
     """The controls of the tab in control: instructions, the timer, kinesthetic buttons and hand gizmo,
     the c-keyframe editor, surveys and live feedback, drawn from the runner's view."""
 
-    def __init__(self, client, fe: "Frontend"):
+    def __init__(self, client, fe: PageHost):
         self.client = client
         self.fe = fe
         gui = client.gui
@@ -427,7 +424,7 @@ def _msg_html(text: str, kind: str) -> str:
 class SpectatorPage:
     """A second tab: sees the robot and the boxes, controls nothing."""
 
-    def __init__(self, client, fe: "Frontend"):
+    def __init__(self, client, fe: PageHost):
         self.client = client
         self.note = client.gui.add_markdown(
             "**This session is open in another tab.** This tab only shows the robot. To work here, close the "
