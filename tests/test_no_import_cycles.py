@@ -16,8 +16,6 @@ PACKAGES = ("ckf", "study", "analysis")
 #: design (protocol, counterbalance, recorded), replay, export, the CLI, and any circle that
 #: crosses from one scope into another. When a scope has no circle left, delete its entry.
 STILL_OPEN: dict[str, str] = {
-    "study.session.": "issue 25 step 2, helper i25modes: feedback <-> phases <-> view (FeedbackMonitor's port)",
-    "study.teach.": "issue 25 step 2, helper i25modes: app <-> page / experimenter / feedback_panel",
     "ckf.": "issue 25 step 4 (no helper yet; the physics helpers are changing these modules now): the goal "
             "modules, held, planning, world, task_check, scenes, robot, chain_ik call back into each other",
     "analysis.": "issue 25 step 4 (no helper yet): load <-> sidecar, stats <-> its tests, power <-> power_between",
