@@ -204,17 +204,13 @@ def _quat(x: Any) -> tuple:
     return tuple(v / n for v in q)
 
 
-def _box(d: Any) -> Box | None:
-    if not isinstance(d, dict):
-        return None
-    c, h = _vec(d.get("center"), 3), _vec(d.get("half_extents"), 3)
-    if c is None or h is None:
-        return None
-    o = _quat(d.get("orientation"))
-    more = d.get("orientations")
-    os_ = tuple(_quat(q) for q in more) if isinstance(more, list) and len(more) > 1 else ()
-    return Box(c, _quat(d.get("rotation")), tuple(abs(v) for v in h), os_[0] if os_ else o,
-               "closed" if d.get("hand") == "closed" else "open", os_)
+def _boxes(skill: Any) -> tuple[Box, ...]:
+    """The readable c-keyframes of a logged skill (study.log.payloads) as boxes to draw."""
+    from study.log.payloads import skill_boxes
+
+    return tuple(Box(b.center, b.rotation, b.half_extents, b.orientation, b.hand,
+                     b.orientations if len(b.orientations) > 1 else ())
+                 for b in skill_boxes(skill) or () if b is not None)
 
 
 def _brief(r) -> str:
@@ -366,23 +362,20 @@ def read_timeline(path: str | Path) -> SessionTimeline:
         if st is None:
             continue
         if isinstance(r, R.SkillRecord):
-            sk = r.skill if isinstance(r.skill, dict) else {}
-            raw = sk.get("keyframes") if isinstance(sk.get("keyframes"), list) else []
-            boxes = tuple(b for b in (_box(k) for k in raw) if b is not None)
-            tl.records.append(SkillSnapshot(t, ns, st, str(r.reason), boxes, str(r.skill_hash or "")))
+            tl.records.append(SkillSnapshot(t, ns, st, str(r.reason), _boxes(r.skill), str(r.skill_hash or "")))
         elif isinstance(r, R.GuiRecord) and r.event == "undo" and isinstance(r.skill, dict):
-            raw = r.skill.get("keyframes") if isinstance(r.skill.get("keyframes"), list) else []
-            tl.records.append(SkillSnapshot(t, ns, st, "undo", tuple(b for b in (_box(k) for k in raw) if b), ""))
+            tl.records.append(SkillSnapshot(t, ns, st, "undo", _boxes(r.skill), ""))
         elif isinstance(r, R.KinestheticRecord):
             d = r.demonstration if isinstance(r.demonstration, int) and not isinstance(r.demonstration, bool) else 0
             if r.event in ("demonstration_started", "demonstration_discarded"):
                 tl.records.append(DemonstrationCleared(t, ns, st, d))
             elif r.event == "keyframe_recorded":
-                kf = r.keyframe if isinstance(r.keyframe, dict) else {}
-                p = _vec(kf.get("position"), 3)
-                if p is not None:
-                    hand = kf.get("hand") or r.hand
-                    tl.records.append(KeyframeRecorded(t, ns, st, d, p, _quat(kf.get("orientation")),
+                from study.log.payloads import KeyframePose
+
+                kp = KeyframePose.from_dict(r.keyframe)
+                if kp is not None:
+                    hand = kp.hand or r.hand
+                    tl.records.append(KeyframeRecorded(t, ns, st, d, kp.position, kp.orientation,
                                                        "closed" if hand == "closed" else "open"))
         elif isinstance(r, R.PreviewRecord) and r.event == "result" and isinstance(r.plan, dict):
             from ckf.planning import hands_at  # lazily: ckf.planning imports MuJoCo

@@ -48,6 +48,7 @@ from typing import Any, Callable, Iterable
 import numpy as np
 
 from study.log.history import SessionHistory
+from study.log.payloads import BoxPayload, KeyframePose, skill_boxes
 from study.log.stages import Stage
 from study.log.records import (ExperimenterRecord, FeedbackRecord, GuiRecord, KinestheticRecord, PhaseRecord, PreviewRecord, Record,
                                RobotStateRecord, SessionRecord, SkillRecord, SurveyRecord, TimerRecord,
@@ -119,13 +120,6 @@ def _vec(x: Any, n: int) -> np.ndarray | None:
     return a if a.shape == (n,) and np.all(np.isfinite(a)) else None
 
 
-def _unit_quat(x: Any) -> np.ndarray | None:
-    q = _vec(x, 4)
-    if q is None or np.linalg.norm(q) < 1e-9:
-        return None
-    return q / np.linalg.norm(q)
-
-
 def _rotmat(q_wxyz: np.ndarray) -> np.ndarray:
     from study.replay.geometry import quat_matrix
 
@@ -158,18 +152,17 @@ class _Keyframe:
     orientations: tuple = ()
 
     @classmethod
+    def of(cls, b: BoxPayload | None) -> "_Keyframe | None":
+        """The c-keyframe of a logged one (study.log.payloads), as arrays to draw; None stays None."""
+        if b is None:
+            return None
+        return cls(np.array(b.center), np.array(b.rotation), np.array(b.half_extents), np.array(b.orientation),
+                   b.hand, tuple(np.array(o) for o in b.orientations))
+
+    @classmethod
     def parse(cls, d: Any) -> "_Keyframe | None":
-        if not isinstance(d, dict):
-            return None
-        c, h = _vec(d.get("center"), 3), _vec(d.get("half_extents"), 3)
-        r, o = _unit_quat(d.get("rotation")), _unit_quat(d.get("orientation"))
-        if c is None or h is None:
-            return None
-        o = o if o is not None else np.array([1.0, 0, 0, 0])
-        more = d.get("orientations")
-        os_ = tuple(q for q in (_unit_quat(x) for x in more) if q is not None) if isinstance(more, list) else ()
-        return cls(c, r if r is not None else np.array([1.0, 0, 0, 0]), np.abs(h), o, str(d.get("hand") or "open"),
-                   os_ if len(os_) > 1 else (o,))
+        """The c-keyframe of a `CKeyframe.to_dict()` as logged, or None when it cannot be read."""
+        return cls.of(BoxPayload.from_dict(d))
 
 
 class _Stage:
@@ -449,14 +442,11 @@ class _Converter:
             st.demos.pop(d, None)
             self.out.clear(root)
         elif ev == "keyframe_recorded":
-            kf = m.keyframe or {}
-            p = _vec(kf.get("position"), 3)
-            if p is None:
+            kp = KeyframePose.from_dict(m.keyframe)
+            if kp is None:
                 self.warn(f"keyframe_recorded at t_mono {self.out.t:.1f} s has no position; skipped")
                 return
-            o = _unit_quat(kf.get("orientation"))
-            st.demos.setdefault(d, []).append((p, o if o is not None else np.array([1.0, 0, 0, 0]),
-                                               kf.get("hand") or m.hand))
+            st.demos.setdefault(d, []).append((np.array(kp.position), np.array(kp.orientation), kp.hand or m.hand))
             kfs = st.demos[d]
             if self.out.in_range:
                 self.counts["keyframes"] += 1
@@ -482,9 +472,9 @@ class _Converter:
         if st is None:
             return
         if ev == "undo":  # the skill as it was before the undone edit
-            raw = (m.skill or {}).get("keyframes") if isinstance(m.skill, dict) else None
-            if isinstance(raw, list):
-                st.skill = [k for k in map(_Keyframe.parse, raw) if k is not None]
+            boxes = skill_boxes(m.skill)
+            if boxes is not None:
+                st.skill = [k for k in map(_Keyframe.of, boxes) if k is not None]
             st.selected = None
             self.log_skill(st)
             return
@@ -527,13 +517,11 @@ class _Converter:
     def on_skill(self, m: SkillRecord) -> None:
         st = self.stage_for(m)
         reason = m.reason
-        sk = m.skill if isinstance(m.skill, dict) else {}
-        raw = sk.get("keyframes") if isinstance(sk.get("keyframes"), list) else []
-        kfs = [_Keyframe.parse(k) for k in raw]
+        kfs = [_Keyframe.of(b) for b in skill_boxes(m.skill) or []]
         bad = sum(k is None for k in kfs)
         if bad:
             self.warn(f"/skill ({reason}) at t_mono {self.out.t:.1f} s: {bad} unreadable c-keyframe(s) skipped")
-        self.text_row("events/skill", f"skill {reason}: {len(raw)} c-keyframes (hash {m.skill_hash})")
+        self.text_row("events/skill", f"skill {reason}: {len(kfs)} c-keyframes (hash {m.skill_hash})")
         if st is None:
             return
         st.skill = [k for k in kfs if k is not None]
