@@ -2,21 +2,20 @@
 
 Kept apart from ckf.held so that importing that module does not import numba. `walk` visits the
 points HeldCheck.motion_free visits (the same stepping rule) and, at each, places the cup by the
-arm's forward kinematics (ckf._chain_kernel's, MuJoCo's composition). Where the checked cup's
+arm's forward kinematics (ckf._clearance_kernel's, MuJoCo's composition). Where the checked cup's
 oriented bounding box is provably farther than `reach` + `allowance` from every fixed geom, the
 point's clearance is `reach` (MuJoCo would find no contact within its margin) and the walk goes
-on; at the first point it cannot prove it stops and leaves the cup's pose for MuJoCo's check.
+on; at the first point it cannot prove it stops, for MuJoCo to check.
 
 The proof: every fixed geom is bounded by a box (MuJoCo's geom_aabb in the geom's frame) or is a
 plane; a separating axis's gap between two boxes (15 axes) and a box's height above a plane are
 lower bounds of the Euclidean distance (projections onto a unit axis are 1-Lipschitz).
 
 Packed arguments (few arguments: numba's dispatch costs ~0.3 us per argument):
-- chain (n, 14): body_pos (3), body_quat (4), hinge axis (3), hinge anchor (3), arm joint index
-  or -1 (1), as ckf.chain_ik.Chain;
-- consts (35,): qpos0 (6), site_pos (3), site_quat (4), the cup in the tool frame: offset (3),
-  quaternion (4), rotation (9, row-major); the checked box's centre in the cup frame (3) and its
-  half sizes (3);
+- chain (n, 15): the rows ckf._clearance_kernel._frames takes (body_pos, body_quat, hinge axis,
+  hinge anchor, arm joint index or -1, the joint's qpos0), the tool site's body last;
+- consts (30,): the tool site in its body (position 3, rotation 9 row-major), the cup in the tool
+  frame (offset 3, rotation 9), the checked box's centre in the cup frame (3), its half sizes (3);
 - boxes (k, 15): centre (3), rotation (9, row-major: axes as columns), half sizes (3);
 - planes (p, 6): a point (3), the unit normal (3).
 """
@@ -28,39 +27,12 @@ import math
 import numpy as np
 from numba import njit
 
-from ckf._chain_kernel import _child_frame, _hinge_turn, _mulquat, _quat2mat
+from ckf._clearance_kernel import _frames
 
 _JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 
 #: walk()'s answers
 NEED_CHECK, FREE = 0, 1
-
-
-@njit(**_JIT)
-def _tool(chain, consts, q, m):
-    """Tool position and quaternion at arm angles q (m: scratch 3x3)."""
-    px, py, pz = 0.0, 0.0, 0.0
-    w0, w1, w2, w3 = 1.0, 0.0, 0.0, 0.0
-    _quat2mat(w0, w1, w2, w3, m)
-    for k in range(chain.shape[0]):
-        px, py, pz, w0, w1, w2, w3 = _child_frame(px, py, pz, w0, w1, w2, w3, m, chain[k, 0], chain[k, 1],
-                                                  chain[k, 2], chain[k, 3], chain[k, 4], chain[k, 5], chain[k, 6])
-        j = int(chain[k, 13])
-        if j >= 0:
-            _quat2mat(w0, w1, w2, w3, m)
-            px, py, pz, w0, w1, w2, w3, _, _, _ = _hinge_turn(px, py, pz, w0, w1, w2, w3, m, chain[k, 7],
-                                                              chain[k, 8], chain[k, 9], chain[k, 10],
-                                                              chain[k, 11], chain[k, 12], q[j] - consts[j])
-        n = math.sqrt(w0 * w0 + w1 * w1 + w2 * w2 + w3 * w3)
-        w0, w1, w2, w3 = w0 / n, w1 / n, w2 / n, w3 / n
-        _quat2mat(w0, w1, w2, w3, m)
-    sx, sy, sz = consts[6], consts[7], consts[8]
-    tx = px + m[0, 0] * sx + m[0, 1] * sy + m[0, 2] * sz
-    ty = py + m[1, 0] * sx + m[1, 1] * sy + m[1, 2] * sz
-    tz = pz + m[2, 0] * sx + m[2, 1] * sy + m[2, 2] * sz
-    c0, c1, c2, c3 = _mulquat(w0, w1, w2, w3, consts[9], consts[10], consts[11], consts[12])
-    n = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2 + c3 * c3)
-    return tx, ty, tz, c0 / n, c1 / n, c2 / n, c3 / n
 
 
 @njit(**_JIT)
@@ -96,26 +68,28 @@ def _box_gap(c, ax, h, box):
 
 
 @njit(**_JIT)
-def _place(chain, consts, q, m, cr, c, pose):
-    """The held cup at arm angles q: its pose (position, quaternion) into pose[0:7], its rotation
-    into cr and its checked box's centre into c."""
-    tx, ty, tz, t0, t1, t2, t3 = _tool(chain, consts, q, m)
-    _quat2mat(t0, t1, t2, t3, m)
+def _place(chain, consts, q, xpos, xmat, cr, c):
+    """The held cup at arm angles q: its rotation into cr and its checked box's centre into c
+    (xpos, xmat: the chain's frames, scratch)."""
+    _frames(chain, q, xpos, xmat)
+    n = chain.shape[0] - 1
+    tr = np.empty((3, 3))  # the tool's rotation: the last body's times the site's
     for r in range(3):
         for k in range(3):
-            cr[r, k] = m[r, 0] * consts[20 + k] + m[r, 1] * consts[23 + k] + m[r, 2] * consts[26 + k]
-    pose[0] = tx + m[0, 0] * consts[13] + m[0, 1] * consts[14] + m[0, 2] * consts[15]
-    pose[1] = ty + m[1, 0] * consts[13] + m[1, 1] * consts[14] + m[1, 2] * consts[15]
-    pose[2] = tz + m[2, 0] * consts[13] + m[2, 1] * consts[14] + m[2, 2] * consts[15]
-    pose[3], pose[4], pose[5], pose[6] = _mulquat(t0, t1, t2, t3, consts[16], consts[17], consts[18], consts[19])
+            tr[r, k] = xmat[n, r, 0] * consts[3 + k] + xmat[n, r, 1] * consts[6 + k] + xmat[n, r, 2] * consts[9 + k]
     for r in range(3):
-        c[r] = pose[r] + cr[r, 0] * consts[29] + cr[r, 1] * consts[30] + cr[r, 2] * consts[31]
+        for k in range(3):
+            cr[r, k] = tr[r, 0] * consts[15 + k] + tr[r, 1] * consts[18 + k] + tr[r, 2] * consts[21 + k]
+    for r in range(3):
+        tool = xpos[n, r] + xmat[n, r, 0] * consts[0] + xmat[n, r, 1] * consts[1] + xmat[n, r, 2] * consts[2]
+        c[r] = (tool + tr[r, 0] * consts[12] + tr[r, 1] * consts[13] + tr[r, 2] * consts[14]
+                + cr[r, 0] * consts[24] + cr[r, 1] * consts[25] + cr[r, 2] * consts[26])
 
 
 @njit(**_JIT)
 def _bound(consts, boxes, planes, cr, c):
     """The lower bound of the checked box's (centre c, rotation cr) distance to every fixed geom."""
-    h = consts[32:35]
+    h = consts[27:30]
     best = 1e300
     for g in range(boxes.shape[0]):
         gap = _box_gap(c, cr, h, boxes[g])
@@ -133,13 +107,13 @@ def _bound(consts, boxes, planes, cr, c):
 
 
 @njit(**_JIT)
-def lower_bound(chain, consts, boxes, planes, q, pose):
-    """The lower bound (m) of the checked cup's distance to every fixed geom at arm angles q; the
-    cup's pose (position, w-x-y-z quaternion) into pose[0:7]."""
-    m = np.empty((3, 3))
+def lower_bound(chain, consts, boxes, planes, q):
+    """The lower bound (m) of the checked cup's distance to every fixed geom at arm angles q."""
+    xpos = np.empty((chain.shape[0], 3))
+    xmat = np.empty((chain.shape[0], 3, 3))
     cr = np.empty((3, 3))
     c = np.empty(3)
-    _place(chain, consts, q, m, cr, c, pose)
+    _place(chain, consts, q, xpos, xmat, cr, c)
     return _bound(consts, boxes, planes, cr, c)
 
 
@@ -147,19 +121,18 @@ def lower_bound(chain, consts, boxes, planes, q, pose):
 def walk(chain, consts, boxes, planes, a, dq, t, rate, step, reach, allowance, out):
     """From point t of the motion a + t dq, the points HeldCheck.motion_free visits while each is
     proved farther than reach + allowance from everything (its clearance is then `reach`).
-    out[0] = the first point not proved (t), out[1] = how many points were proved, out[2:9] the
-    cup's pose at the point not proved; returns FREE when the motion ended on proved points,
-    NEED_CHECK when point out[0] needs MuJoCo's check."""
+    out[0] = the first point not proved (t), out[1] = how many points were proved; returns FREE
+    when the motion ended on proved points, NEED_CHECK when point out[0] needs MuJoCo's check."""
     q = np.empty(6)
-    m = np.empty((3, 3))
+    xpos = np.empty((chain.shape[0], 3))
+    xmat = np.empty((chain.shape[0], 3, 3))
     cr = np.empty((3, 3))
     c = np.empty(3)
-    pose = out[2:9]
     n = 0
     while True:
         for j in range(6):
             q[j] = a[j] + t * dq[j]
-        _place(chain, consts, q, m, cr, c, pose)
+        _place(chain, consts, q, xpos, xmat, cr, c)
         if not _bound(consts, boxes, planes, cr, c) >= reach + allowance:
             out[0] = t
             out[1] = n

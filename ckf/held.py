@@ -109,9 +109,8 @@ class HeldCheck:
         self._boxes, self._planes = self._fixed_bounds()
         self._consts: np.ndarray | None = None  # (per grasp: for the offset in self._consts_for)
         self._consts_for = None
-        self._out = np.empty(9)
+        self._out = np.empty(2)
         self._views = None  # (_measure's views into the MjData arrays, built on first use)
-        self._pose = np.empty(7)
 
     def _fixed_bounds(self) -> tuple[np.ndarray, np.ndarray]:
         """Each fixed geom's bounding box (MuJoCo's geom_aabb, in the world: centre, rotation
@@ -146,13 +145,13 @@ class HeldCheck:
             from ckf import _held_kernel
 
             ch = self.scene.kin.chain
+            qpos0 = np.array([ch.qpos0[j] if j >= 0 else 0.0 for j in ch.joint])
             self._chain_rows = np.ascontiguousarray(np.column_stack(
-                [ch.body_pos, ch.body_quat, ch.jnt_axis, ch.jnt_pos, ch.joint.astype(float)]))
+                [ch.body_pos, ch.body_quat, ch.jnt_axis, ch.jnt_pos, ch.joint.astype(float), qpos0]))
+            site_rot = np.empty(9)
+            mujoco.mju_quat2Mat(site_rot, np.asarray(ch.site_quat, float))
             off_p, off_r = self.offset
-            q_off = np.empty(4)
-            mujoco.mju_mat2Quat(q_off, np.ascontiguousarray(off_r, float).ravel())
-            self._consts = np.concatenate([ch.qpos0, ch.site_pos, ch.site_quat, off_p, q_off,
-                                           np.asarray(off_r, float).ravel(), self._box])
+            self._consts = np.concatenate([ch.site_pos, site_rot, off_p, np.asarray(off_r, float).ravel(), self._box])
             self._kernel = _held_kernel
         return self._kernel, self._chain_rows, self._consts, self._boxes, self._planes
 
@@ -272,7 +271,7 @@ class HeldCheck:
         if walker is None:
             return self.clearance(q) >= 0.0
         k, chain, consts, boxes, planes = walker
-        if k.lower_bound(chain, consts, boxes, planes, np.ascontiguousarray(q, float), self._pose) >= ALLOWANCE:
+        if k.lower_bound(chain, consts, boxes, planes, np.ascontiguousarray(q, float)) >= ALLOWANCE:
             return True
         return self.clearance(q) >= 0.0
 
@@ -374,11 +373,9 @@ def warm() -> None:
     ckf.chain_ik.warm)."""
     from ckf import _held_kernel as k
 
-    chain = np.zeros((1, 14))
+    chain = np.zeros((1, 15))
     chain[0, 3] = 1.0
-    consts = np.zeros(35)
-    consts[9] = consts[16] = 1.0
-    out = np.empty(9)
-    k.walk(chain, consts, np.zeros((0, 15)), np.zeros((0, 6)), np.zeros(6), np.zeros(6), 0.0, 0.0, 0.0015, REACH,
-           ALLOWANCE, out)
-    k.lower_bound(chain, consts, np.zeros((0, 15)), np.zeros((0, 6)), np.zeros(6), np.empty(7))
+    consts = np.zeros(30)
+    boxes, planes = np.zeros((0, 15)), np.zeros((0, 6))
+    k.walk(chain, consts, boxes, planes, np.zeros(6), np.zeros(6), 0.0, 0.0, 0.0015, REACH, ALLOWANCE, np.empty(2))
+    k.lower_bound(chain, consts, boxes, planes, np.zeros(6))

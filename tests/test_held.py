@@ -191,7 +191,7 @@ def test_the_compiled_walk_visits_the_points_and_answers_as_mujoco_alone(task):
         v2 = h.motion_free(a, b, lambda: alone.append(1))
         del h._walker
         assert (v1, len(with_kernel)) == (v2, len(alone))
-        lb = k.lower_bound(*packed, a, np.empty(7))
+        lb = k.lower_bound(*packed, a)
         c = h.clearance(a)
         assert c >= REACH or lb <= c + 1e-9
         proved += lb >= REACH
