@@ -185,7 +185,7 @@ class LidGoal:
     centre of mass over the hinge) it falls under its own weight until something stops it: the
     box (closed, 90 degrees), an obstacle in its way, or the hand still in its sweep, where it
     rests on the hand; short of that angle it falls back open. It counts as closed when it
-    ends at rest at least `closed_deg` past upright (`ckf.task_check.LidChecker`)."""
+    ends at rest at least `closed_deg` past upright (`ckf.goals.lid_check.LidChecker`)."""
 
     object: str
     hinge: tuple[float, float]

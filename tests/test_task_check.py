@@ -6,6 +6,9 @@ import numpy as np
 import pytest
 
 from ckf import task_check as T
+from ckf.goals.lid_check import LidChecker
+from ckf.goals.place import PlaceChecker
+from ckf.goals.pour import PourChecker
 from ckf.tasks import DOWN, GRASP_Z, PUSH, SIDE, TASKS, get_task
 
 START = (0.3, 0.0, 0.35)  # about the tool position at the home pose
@@ -54,7 +57,7 @@ def test_grasp_only_when_the_hand_is_at_the_cup():
 
 def test_released_upright_vs_tilted():
     task = get_task("platter")
-    checker = T.PlaceChecker(task, task.goal)
+    checker = PlaceChecker(task, task.goal)
     cup = task.object("cup")
     centre = np.array([0.5, 0.2, 0.02 + 0.05])
     assert checker.judge(cup, centre, np.eye(3), 0).done
@@ -69,7 +72,7 @@ def test_pour_tilted_80_vs_120_degrees(tilt, poured):
     rot = rot_x(-tilt)  # top towards +y
     lip0 = T.lip_point(cup, np.zeros(3), rot)
     centre = np.array([0.5, -0.12, 0.16]) - lip0  # lip over the bowl's centre
-    v = T.PourChecker(task, task.goal).judge(cup, centre, rot, 2)
+    v = PourChecker(task, task.goal).judge(cup, centre, rot, 2)
     assert (v is None) if poured is None else v.done
 
 
@@ -78,7 +81,7 @@ def test_pour_with_the_lip_beside_the_bowl_spills():
     cup = task.object("cup")
     rot = rot_x(-110)
     centre = np.array([0.5, -0.12 - 0.2, 0.16]) - T.lip_point(cup, np.zeros(3), rot)
-    v = T.PourChecker(task, task.goal).judge(cup, centre, rot, 2)
+    v = PourChecker(task, task.goal).judge(cup, centre, rot, 2)
     assert not v.done and "spilled" in v.reason
 
 
@@ -174,7 +177,7 @@ def test_check_plans_of_many_scenes_at_once_equal_one_check_per_plan(task):
 
 def test_every_task_states_a_goal_with_a_checker():
     for t in TASKS.values():
-        assert t.goal is not None and t.goal.kind in T.GOAL_CHECKERS
+        assert t.goal is not None and T.checker_class(t.goal.kind)
         if t.grasp is not None:
             t.object(t.grasp.object)
 
@@ -282,7 +285,7 @@ def test_the_lids_fast_paths_give_the_step_by_step_answer(monkeypatch):
     (`FEW_SAMPLES`) ends as stepping one step at a time with numpy does."""
     fast = _lid_outcomes()
     monkeypatch.setattr(T, "FEW_SAMPLES", 0)
-    monkeypatch.setattr(T.LidChecker, "_chunk", lambda self, polar, reach, cols, dts, rows: np.zeros(len(rows), bool))
+    monkeypatch.setattr(LidChecker, "_chunk", lambda self, polar, reach, cols, dts, rows: np.zeros(len(rows), bool))
     slow = _lid_outcomes()
     assert any(o[0].any() for o in fast) and any((~o[0]).any() for o in fast)
     for (ok, code, kf, angle), (ok2, code2, kf2, angle2) in zip(fast, slow):

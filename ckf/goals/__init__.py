@@ -13,7 +13,7 @@ its behaviour by the goal module of its `kind`:
   closing sweep): a test environment's obstacle there would make the task impossible, or not
   the task, for every skill;
 - while it is carried, how far a held object with contents may tilt (`carry_tilt_deg`, ckf.held);
-- the fast kinematic check (`kinematic_checker`: the `ckf.task_check` class that follows the
+- the fast kinematic check (`kinematic_checker`: the class, in the goal's own module, that follows the
   goal through tool poses), used where speed matters (live feedback, `--measure kinematic`).
 
 A new task kind (a drawer to open) is one new module here registered with `register`, plus
@@ -128,10 +128,11 @@ class Goal:
 
     @property
     def kinematic_checker(self):
-        """The ckf.task_check checker class of this goal kind (the fast kinematic measure)."""
+        """The checker class of this goal kind (the fast kinematic measure, driven by
+        ckf.task_check): defined and registered by the goal's own module."""
         from ckf import task_check
 
-        return task_check.GOAL_CHECKERS[self.kind]
+        return task_check.checker_class(self.kind)
 
 
 GOALS: dict[str, type[Goal]] = {}
@@ -182,4 +183,4 @@ def _load() -> None:
     # always the import (Python's import lock makes another thread wait until the modules have
     # registered): testing `if not GOALS` let a second thread through while the first had
     # registered only the lid (the page and the preview build worlds on two threads at once)
-    from ckf.goals import lid, place, pour  # noqa: F401  (they register themselves)
+    from ckf.goals import lid, lid_check, place, pour  # noqa: F401  (they register themselves)

@@ -16,7 +16,8 @@ import numpy as np
 
 from ckf.goals import register
 from ckf.goals.cup import HeldCup
-from ckf.tasks import PlaceGoal
+from ckf.task_check import NEVER_RELEASED, STILL_HELD, GoalChecker, TaskVerdict, _half_height, register_goal_checker
+from ckf.tasks import PlaceGoal, SceneObject
 
 #: A cup at rest on a flat surface stands (tilt ~0) or lies (~90 degrees); this tells them apart.
 UPRIGHT_DEG = 10.0
@@ -81,4 +82,83 @@ class Place(HeldCup):
         return Outcome(True, "", None, f"The {cup} was carried to {g.target} and stands on it.", events, details)
 
 
+# -- the fast kinematic check (ckf.task_check, `--measure kinematic`) -------------------------------
+class PlaceChecker(GoalChecker):
+    """The place goal: the object released upright, inside the target, neither dropped from too high nor
+    pushed into the surface."""
+
+    goal: PlaceGoal
+    FAILURES = {
+        1: ("released the {obj} {v:.1f} cm outside {target}", "released the {obj} outside {target}"),
+        2: ("released the {obj} {v:.1f} cm off {target}", "released the {obj} off {target}"),
+        3: ("released the {obj} tilted {v:.0f} deg (upright is within {goal.max_tilt_deg:.0f} deg): it falls over",
+            "released the {obj} tilted: it falls over"),
+        4: ("released the {obj} {v:.1f} cm above {target} (at most {goal.max_drop:.2f} m): it falls over",
+            "released the {obj} too high above {target}"),
+        5: ("released the {obj} {v:.1f} cm below the top of {target}: the hand pushes it into the surface",
+            "released the {obj} too low (pushed into {target})"),
+    }
+
+    def __init__(self, task, goal, n=1):
+        super().__init__(task, goal, n)
+        self.released = np.zeros(n, bool)
+        self.rel_code = np.zeros(n, int)
+        self.rel_value = np.zeros(n)
+        self.rel_kf = np.full(n, -1)
+
+    def judge_many(self, obj: SceneObject, centre: np.ndarray, rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(failure code, its number) of objects released at centre (n,3) with rot (n,3,3); code 0 = ok."""
+        g = self.goal
+        base = centre - _half_height(obj) * rot[:, :, 2]
+        dx, dy = base[:, 0] - g.center[0], base[:, 1] - g.center[1]
+        code = np.zeros(len(centre), int)
+        value = np.zeros(len(centre))
+
+        def put(mask, c, v):
+            m = mask & (code == 0)
+            code[m] = c
+            value[m] = v[m] if np.ndim(v) else v
+
+        if g.radius is not None:
+            off = np.hypot(dx, dy) - g.radius
+            put(off > 0, 1, 100 * off)
+        if g.half is not None:
+            off = np.maximum(np.abs(dx) - g.half[0], np.abs(dy) - g.half[1])
+            put(off > 0, 2, 100 * off)
+        tilt = np.degrees(np.arccos(np.clip(rot[:, 2, 2], -1.0, 1.0)))
+        put(tilt > g.max_tilt_deg, 3, tilt)
+        h = base[:, 2] - g.surface_z
+        put(h > g.max_drop, 4, 100 * h)
+        put(h < -g.max_sink, 5, -100 * h)
+        return code, value
+
+    def judge(self, obj: SceneObject, centre, rot, i: int | None) -> TaskVerdict:
+        """The verdict on one object released at `centre` with rotation `rot` at keyframe i."""
+        code, value = self.judge_many(obj, np.atleast_2d(centre), np.asarray(rot).reshape(1, 3, 3))
+        self.code[:1], self.value[:1], self.kf[:1] = code[0], value[0], -1 if i is None else i
+        if code[0] == 0:
+            return TaskVerdict(True, "", i)
+        full, kind = self.text(0)
+        return TaskVerdict(False, full, i, kind)
+
+    def on_release(self, i, world, mask):
+        """Judge the released objects of the `mask` samples where the hands opened at c-keyframe i."""
+        code, value = self.judge_many(world.obj, world.obj_pos[mask], world.obj_rot[mask])
+        self.released[mask] = True
+        self.rel_code[mask], self.rel_value[mask], self.rel_kf[mask] = code, value, i
+
+    def finish(self, world):
+        """Samples still holding, never holding or never releasing the object fail; the others keep
+        their release's verdict."""
+        still = world.carried
+        self.code[still], self.kf[still] = STILL_HELD, -1
+        never = ~still & ~self.released
+        self._not_held(world, never)
+        self.code[never & world.grasped] = NEVER_RELEASED
+        rel = ~still & self.released
+        self.code[rel], self.value[rel], self.kf[rel] = self.rel_code[rel], self.rel_value[rel], self.rel_kf[rel]
+        self.ok = rel & (self.rel_code == 0)
+
+
 register("place", Place)
+register_goal_checker("place", PlaceChecker)

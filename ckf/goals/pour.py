@@ -19,6 +19,7 @@ import numpy as np
 
 from ckf.goals import register
 from ckf.goals.cup import WALL, HeldCup, add_ring
+from ckf.task_check import GoalChecker, TaskVerdict, lip_point, register_goal_checker
 from ckf.tasks import PourGoal, TaskSpec
 
 N_BALLS = 24
@@ -212,4 +213,69 @@ def _bowl_object(task: TaskSpec, g: PourGoal):
     raise ValueError(f"task {task.name!r}: no object stands at the pour goal's centre {g.center}")
 
 
+# -- the fast kinematic check (ckf.task_check, `--measure kinematic`) -------------------------------
+class PourChecker(GoalChecker):
+    """The pour goal: the held object tipped past its pouring angle with its lip over the target and
+    above its rim; decided at the first keyframe where it is tipped far enough."""
+
+    goal: PourGoal
+    FAILURES = {
+        1: ("tipped the {obj} with its lip {v:.1f} cm outside {target}: spilled",
+            "tipped the {obj} with its lip outside {target}"),
+        2: ("tipped the {obj} with its lip {v:.1f} cm below the rim of {target}",
+            "tipped the {obj} with its lip below the rim of {target}"),
+        3: ("never tipped the {obj} past its pouring angle ({goal.min_tilt_deg:.0f} deg; at most {v:.0f} deg)",
+            "never tipped the {obj} far enough to pour"),
+    }
+
+    def __init__(self, task, goal, n=1):
+        super().__init__(task, goal, n)
+        self.decided = np.zeros(n, bool)
+        self.max_tilt = np.zeros(n)
+
+    def judge_many(self, obj, centre, rot) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(tipped past the pouring angle, failure code (0 = poured), number) per object."""
+        g = self.goal
+        tilt = np.degrees(np.arccos(np.clip(rot[:, 2, 2], -1.0, 1.0)))
+        tipped = tilt >= g.min_tilt_deg
+        lip = lip_point(obj, centre, rot)
+        off = np.hypot(lip[:, 0] - g.center[0], lip[:, 1] - g.center[1]) - g.radius
+        code = np.where(off > 0, 1, np.where(lip[:, 2] <= g.top_z, 2, 0))
+        value = np.where(code == 1, 100 * off, 100 * (g.top_z - lip[:, 2]))
+        return tipped, code, value
+
+    def judge(self, obj, centre, rot, i) -> TaskVerdict | None:
+        """The verdict on one held object at keyframe i; None while it is not tipped far enough."""
+        tipped, code, value = self.judge_many(obj, np.atleast_2d(centre), np.asarray(rot).reshape(1, 3, 3))
+        if not tipped[0]:
+            return None
+        if code[0] == 0:
+            return TaskVerdict(True, "", i)
+        self.code[:1], self.value[:1], self.kf[:1] = code[0], value[0], i
+        full, kind = self.text(0)
+        return TaskVerdict(False, full, i, kind)
+
+    def on_keyframe(self, i, world):
+        """Judge each carried, undecided sample whose object is tipped past the pouring angle now."""
+        m = world.carried & ~self.decided
+        if not m.any():
+            return
+        idx = np.nonzero(m)[0]
+        tilt = np.degrees(np.arccos(np.clip(world.obj_rot[idx, 2, 2], -1.0, 1.0)))
+        self.max_tilt[idx] = np.maximum(self.max_tilt[idx], tilt)
+        tipped, code, value = self.judge_many(world.obj, world.obj_pos[idx], world.obj_rot[idx])
+        t = idx[tipped]
+        self.decided[t] = True
+        self.code[t], self.value[t], self.kf[t] = code[tipped], value[tipped], i
+        self.ok[t] = code[tipped] == 0
+
+    def finish(self, world):
+        """Samples never decided fail: never picked up, or never tipped far enough (their largest tilt)."""
+        und = ~self.decided
+        self._not_held(world, und)
+        m = und & world.grasped
+        self.code[m], self.value[m], self.kf[m] = 3, self.max_tilt[m], -1
+
+
 register("pour", Pour)
+register_goal_checker("pour", PourChecker)
