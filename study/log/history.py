@@ -11,8 +11,8 @@ pauses, resumes) and its survey answers; the final survey; the resumes and the s
 salvage reports; and the time-ordered list of records for replays and exports, with the stage
 (practice, or a teaching run) each belongs to (`stages()`, study.log.stages).
 
-`SessionHistory.read_ends(folder)` reads only a session's start and end (for counting the orders
-in use: O(1) records per session, however long the sessions are).
+`SessionHistory.read_ends(folder)` reads only a session's start and end (study.log.ends: for
+counting the orders in use, O(1) records per session, however long the sessions are).
 
 Demonstration indices (docs/log-format.md): numbered from 0 within one phase of one condition
 (practice and teaching count separately). A teaching phase never reuses an index, also across a
@@ -26,7 +26,8 @@ import dataclasses
 from pathlib import Path
 from typing import Iterable
 
-from study.log.reader import SegmentEnds, SessionLog, read_ends, read_session
+from study.log.ends import SessionEnds, read_session_ends, recorded_group
+from study.log.reader import SessionLog, read_session
 from study.log.records import (ExperimenterRecord, FeedbackRecord, GuiRecord, KinestheticRecord, PhaseRecord, PreviewRecord,
                                Record, RobotStateRecord, SessionRecord, SkillRecord, SurveyRecord, TimerRecord,
                                decode)
@@ -47,19 +48,6 @@ class Resume:
     t_mono: float | None
     t_wall: float | None
     gap: dict
-
-
-@dataclasses.dataclass(frozen=True)
-class SessionEnds:
-    """A session's start and whether it ended, read without the records between (`read_ends`)."""
-
-    path: str
-    participant: str | None
-    start: SessionRecord | None
-    order: tuple[str, ...] | None
-    completed: bool
-    records_read: int
-    group: str | None = None  # the between-subjects level the start recorded
 
 
 class SessionHistory:
@@ -105,32 +93,8 @@ class SessionHistory:
         h._finish()
         return h
 
-    @classmethod
-    def read_ends(cls, path: str | Path) -> SessionEnds:
-        """The start record and whether the session completed, reading O(1) records per session; falls
-        back to reading the last segment in full when it has no summary (its writer was killed)."""
-        ends: SegmentEnds = read_ends(path)
-        completed = ends.ended
-        if completed is None:
-            from study.log.paths import segment_paths
-            from study.log.reader import read_segment
-
-            p = Path(path)
-            files = segment_paths(p) if p.is_dir() else [p]
-            msgs, _, _ = read_segment(files[-1])
-            ends.records_read += len(msgs)
-            recs = [decode(ch, m) for ch, m in msgs]
-            completed = any((isinstance(r, SessionRecord) and r.event == "end")
-                            or (isinstance(r, PhaseRecord) and r.event == "enter" and r.phase == "done")
-                            for r in recs)
-        start = decode("/session", ends.start) if ends.start is not None else None
-        order = None
-        if isinstance(start, SessionRecord) and isinstance(start.assignment, dict):
-            order = tuple(str(c) for c in start.assignment.get("order") or ()) or None
-        group = _group(start) if isinstance(start, SessionRecord) else None
-        return SessionEnds(str(path), start.participant if isinstance(start, SessionRecord) else None,
-                           start if isinstance(start, SessionRecord) else None, order, bool(completed),
-                           ends.records_read, group)
+    #: the start record and whether the session completed, reading O(1) records (study.log.ends)
+    read_ends = staticmethod(read_session_ends)
 
     # -- the fold ---------------------------------------------------------------------------------
     def _add(self, r: Record) -> None:
@@ -359,7 +323,7 @@ class SessionHistory:
     def group(self) -> str | None:
         """The between-subjects level the session was assigned (None when the protocol declares none)."""
         r = self.design_record
-        return _group(r) if r is not None else None
+        return recorded_group(r) if r is not None else None
 
     @property
     def simulated(self) -> bool | dict:
@@ -415,16 +379,6 @@ class SessionHistory:
         if phase == "before_survey":
             return self.before_survey
         return self.final_survey if phase == "final_survey" else self.condition_survey(position or 0)
-
-    @property
-    def locks(self) -> list[ConditionHistory]:
-        """The conditions whose teaching the teaching limit ended."""
-        return [c for c in self.conditions if c.locked]
-
-    @property
-    def pauses(self) -> list[Pause]:
-        """Every pause of every condition's teaching, in order."""
-        return [p for c in self.conditions for p in c.teaching.pauses]
 
     # time
     def _times(self, attr: str) -> list[float]:
@@ -520,11 +474,3 @@ def recorded_modes(r: SessionRecord | None) -> dict[str, str]:
     conditions = protocol.get("conditions")
     return {c["id"]: c["mode"] for c in conditions if isinstance(c, dict) and isinstance(c.get("id"), str)
             and isinstance(c.get("mode"), str)} if isinstance(conditions, list) else {}
-
-
-def _group(r: SessionRecord) -> str | None:
-    """The level a start (or resume) record names: its `group` field, else its assignment's."""
-    if r.group is not None:
-        return str(r.group)
-    a = r.assignment if isinstance(r.assignment, dict) else {}
-    return str(a["group"]) if a.get("group") is not None else None
