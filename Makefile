@@ -18,7 +18,7 @@ demo: $(STAMP)
 	$(BIN)/study demo
 
 test: $(STAMP)
-	HOME=$$(mktemp -d) $(BIN)/python -m pytest -q --durations=15
+	HOME=$$(mktemp -d) $(BIN)/python -m pytest -q -n auto --durations=15
 
 clean:
 	rm -rf $(VENV) .pytest_cache

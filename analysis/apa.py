@@ -111,15 +111,6 @@ def result(t: dict[str, Any]) -> str:
         return (f"t({dfnum(t['df'])}) = {num(stat)}, {p(t['p_value'])}{adj}, "
                 f"mean difference = {num(t.get('estimate'))}{ci(t.get('estimate_ci'))}, "
                 f"d_z = {num(es)}{ci(t.get('ci95'))}")
-    if test == "cox":
-        from analysis import survival
-        return survival.apa(t)
-    if test == "gee_binomial":
-        from analysis import counts
-        return counts.apa(t)
-    if test in ("anova_rm2", "mixedlm_wald"):
-        from analysis import condition_task
-        return condition_task.apa(t)
     if test == "mixed_anova":  # every term of pingouin's table: the factor, condition, their interaction
         rows = t.get("details", {}).get("table") or []
         factor = next((str(r.get("Source")) for r in rows if r.get("Source") not in ("condition", "Interaction")),

@@ -30,6 +30,7 @@ import pandas as pd
 
 from analysis.design import Design
 from analysis.results import TestResult, clean
+from analysis.within import measure_tests
 
 #: the tests of independent groups (names as the analysis plan writes them)
 INDEPENDENT_TESTS = ("mannwhitney", "welch_t", "kruskal", "welch_anova")
@@ -304,8 +305,6 @@ def independent_tests(table: pd.DataFrame, measure: str, lay: Layout, seed: int 
 def level_tests(table: pd.DataFrame, measure: str, design: Design, lay: Layout, seed: int = 0,
                 extra: Sequence[str] = ()) -> list[TestResult]:
     """Each level's own conditions, tested within that level's participants."""
-    from analysis.stats import measure_tests
-
     out = []
     for lv, conds in lay.levels:
         sub_design = dataclasses.replace(design, conditions=tuple(c for c in design.conditions if c.id in conds))

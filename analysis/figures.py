@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from analysis.design import Design, Measure  # noqa: E402
-from analysis.stats import mean_ci, wilson_ci  # noqa: E402
+from analysis.estimates import mean_ci, wilson_ci  # noqa: E402
 from analysis.tables import table2_numeric  # noqa: E402
 
 WIDTHS = {"": 3.5, "_wide": 7.0}        # file suffix -> width in inches

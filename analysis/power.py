@@ -30,7 +30,7 @@ from scipy import stats as sps
 from analysis.design import Design, Measure
 from analysis.load import AnalysisInputError, complete_cases
 from analysis.preference import compositions
-from analysis.stats import wilson_ci
+from analysis.estimates import wilson_ci
 from analysis.within import friedman_statistic
 
 N_SIMS = 2000
@@ -279,11 +279,18 @@ class PowerResult:
 MIN_N = 2
 
 
+def level_power(wide: np.ndarray, test: str, sizes: dict[int, int], *args) -> dict[int, float]:
+    """Power at each N of one level's within-subject test, the level having sizes[N] of the N
+    participants (within_power at that size; under two participants: no test)."""
+    per = within_power(wide, test, sorted({k for k in sizes.values() if k >= 2}), *args)
+    return {n: per.get(k, 0.0) for n, k in sizes.items()}
+
+
 def _curve(kind: str, args: tuple) -> dict[int, float]:
     """One power curve (a job for a worker process): preference_power, within_power or
     (independent groups) analysis.power_between.independent_power."""
     if kind in ("independent", "level"):
-        from analysis.power_between import independent_power, level_power
+        from analysis.power_between import independent_power
         return (independent_power if kind == "independent" else level_power)(*args)
     return (preference_power if kind == "preference" else within_power)(*args)
 

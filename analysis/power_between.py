@@ -145,15 +145,6 @@ def level_test(planned: str, k: int) -> str:
     return "wilcoxon" if k == 2 else "friedman"
 
 
-def level_power(wide: np.ndarray, test: str, sizes: dict[int, int], *args) -> dict[int, float]:
-    """Power at each N of one level's within-subject test, the level having sizes[N] of the N
-    participants (analysis.power.within_power at that size; under two participants: no test)."""
-    from analysis.power import within_power
-
-    per = within_power(wide, test, sorted({k for k in sizes.values() if k >= 2}), *args)
-    return {n: per.get(k, 0.0) for n, k in sizes.items()}
-
-
 def independent_power(samples: Sequence[np.ndarray], test: str, sizes: dict[int, Sequence[int]],
                       alpha: float, method: str, rng: np.random.Generator, n_sims: int,
                       clip: Callable[[np.ndarray], np.ndarray] = lambda x: x) -> dict[int, float]:

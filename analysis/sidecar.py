@@ -36,7 +36,7 @@ def write(out: Path, design: Any, tidy_name: str = "tidy.csv", exclusions: dict 
 def protocol_beside(csv_path: Path):
     """(the Protocol, the measures analysed) of the design.json beside `csv_path` that names it,
     else None."""
-    from analysis.load import AnalysisInputError
+    from analysis.tidy_data import AnalysisInputError
     from study.protocol import ProtocolError, protocol_from_dict
 
     f = Path(csv_path).parent / FILE_NAME

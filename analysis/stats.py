@@ -20,17 +20,21 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable
 
 import numpy as np
 import pandas as pd
-from scipy import stats as sps
 
 from analysis import (apa, between, condition_task, counts, instruments, order, preference, reliability, survival,
                       within)
 from analysis.design import Design
-from analysis.load import complete_cases
+from analysis.estimates import mean_ci, wilson_ci
 from analysis.results import TestResult, clean
+from analysis.within import measure_tests
+
+#: tests whose own module writes their APA string (analysis.apa formats the common ones)
+OWN_APA = {"cox": survival.apa, "gee_binomial": counts.apa, "anova_rm2": condition_task.apa,
+           "mixedlm_wald": condition_task.apa}
 
 #: robustness measures (counts out of env_total), in report order: planning success first
 ROBUSTNESS = {"env_successes": "Planning successes",
@@ -48,14 +52,6 @@ def robustness_label(key: str, design: Design) -> str:
 # ---------------------------------------------------------------------------------------------
 # Descriptives
 # ---------------------------------------------------------------------------------------------
-def mean_ci(values: Sequence[float], level: float = 0.95) -> tuple[float, float]:
-    """t-based confidence interval of the mean (NaN for fewer than 2 values)."""
-    x = np.asarray([v for v in values if v is not None and np.isfinite(v)], float)
-    if len(x) < 2:
-        return (math.nan, math.nan)
-    m, se = x.mean(), x.std(ddof=1) / math.sqrt(len(x))
-    h = sps.t.ppf(0.5 + level / 2, len(x) - 1) * se
-    return (float(m - h), float(m + h))
 
 
 def describe(table: pd.DataFrame, column: str, conditions: Iterable[str],
@@ -77,16 +73,6 @@ def describe(table: pd.DataFrame, column: str, conditions: Iterable[str],
                   "min": float(x.min()) if has else math.nan,
                   "max": float(x.max()) if has else math.nan}
     return out
-
-
-def wilson_ci(successes: float, total: float, level: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval (statsmodels proportion_confint)."""
-    from statsmodels.stats.proportion import proportion_confint
-
-    if total <= 0:
-        return (math.nan, math.nan)
-    lo, hi = proportion_confint(successes, total, alpha=1 - level, method="wilson")
-    return (float(lo), float(hi))
 
 
 def robustness_totals(table: pd.DataFrame, conditions: Iterable[str], names: dict[str, str],
@@ -111,34 +97,6 @@ def has_data(table: pd.DataFrame, column: str) -> bool:
 # ---------------------------------------------------------------------------------------------
 # Tests of one measure
 # ---------------------------------------------------------------------------------------------
-def _excluded(table: pd.DataFrame, wide: pd.DataFrame) -> list[str]:
-    return sorted(set(table["participant"]) - set(wide.index))
-
-
-def measure_tests(table: pd.DataFrame, measure: str, design: Design, seed: int = 0,
-                  extra: Sequence[str] = ()) -> list[TestResult]:
-    """The omnibus tests and the pairs for one within-subject measure."""
-    ids = list(design.ids)
-    wide = complete_cases(table, measure, ids)
-    excl = _excluded(table, wide)
-    out: list[TestResult] = []
-    if design.k >= 3 or "friedman" in extra:
-        out.append(within.friedman(wide, measure, seed, excl))
-    if design.k >= 3 or "anova_rm" in extra:
-        out.append(within.anova_rm(wide, measure, seed, excl))
-    wil, tt = [], []
-    for a, b in design.pairs:
-        pw = complete_cases(table, measure, (a, b))
-        label = f"{design.cname(a)} vs {design.cname(b)}"
-        det = {"a": a, "b": b, "excluded_participants": _excluded(table, pw)}
-        wil.append(within.wilcoxon(pw[a], pw[b], f"{measure}: Wilcoxon {label}", measure, seed, det))
-        tt.append(within.paired_t(pw[a], pw[b], f"{measure}: paired t {label}", measure, dict(det)))
-    if design.k >= 3:
-        within.holm(wil)
-        within.holm(tt)
-    for r in wil + tt:
-        r.details["pairwise"] = design.k >= 3
-    return out + wil + tt
 
 
 def between_test(table: pd.DataFrame, measure: str, design: Design) -> TestResult | None:
@@ -334,7 +292,8 @@ def _analyze(table: pd.DataFrame, design: Design, seed: int, fits) -> dict[str, 
         if t.role == "primary" and p is not None and p.rationale:
             t.details["rationale"] = p.rationale
         d = t.to_dict()
-        t.apa = between.apa(d) or apa.result(d)
+        own = OWN_APA.get(d["test"])
+        t.apa = between.apa(d) or (own(d) if own is not None else apa.result(d))
     correct_primary(tests, plan.correction)
     out["plan"] = {"declared": plan.declared, "alpha": plan.alpha, "correction": plan.correction,
                    "primary": [{"measure": p.measure, "test": p.test, "alpha": p.alpha,

@@ -26,7 +26,9 @@ import pandas as pd
 from scipy import optimize
 from scipy import stats as sps
 
+from analysis.design import Design
 from analysis.results import TestResult
+from analysis.tidy_data import complete_cases
 
 N_BOOT = 2000
 MAX_EXACT_SIGNRANK_N = 800     # 2 ** n stays a float; beyond, the normal approximation
@@ -417,3 +419,33 @@ def holm(results: list[TestResult]) -> None:
     for r, p in zip(ran, adj):
         r.p_adjusted = float(p)
         r.details["correction"] = f"Holm over {len(ran)} comparisons"
+
+
+def _excluded(table: pd.DataFrame, wide: pd.DataFrame) -> list[str]:
+    return sorted(set(table["participant"]) - set(wide.index))
+
+
+def measure_tests(table: pd.DataFrame, measure: str, design: Design, seed: int = 0,
+                  extra: Sequence[str] = ()) -> list[TestResult]:
+    """The omnibus tests and the pairs for one within-subject measure."""
+    ids = list(design.ids)
+    wide = complete_cases(table, measure, ids)
+    excl = _excluded(table, wide)
+    out: list[TestResult] = []
+    if design.k >= 3 or "friedman" in extra:
+        out.append(friedman(wide, measure, seed, excl))
+    if design.k >= 3 or "anova_rm" in extra:
+        out.append(anova_rm(wide, measure, seed, excl))
+    wil, tt = [], []
+    for a, b in design.pairs:
+        pw = complete_cases(table, measure, (a, b))
+        label = f"{design.cname(a)} vs {design.cname(b)}"
+        det = {"a": a, "b": b, "excluded_participants": _excluded(table, pw)}
+        wil.append(wilcoxon(pw[a], pw[b], f"{measure}: Wilcoxon {label}", measure, seed, det))
+        tt.append(paired_t(pw[a], pw[b], f"{measure}: paired t {label}", measure, dict(det)))
+    if design.k >= 3:
+        holm(wil)
+        holm(tt)
+    for r in wil + tt:
+        r.details["pairwise"] = design.k >= 3
+    return out + wil + tt

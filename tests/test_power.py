@@ -194,9 +194,12 @@ def test_wilcoxon_p_per_study_with_ties_and_zeros_equals_scipys_own_test(n):
     # Likert-like answers: ties and zero differences in most studies, a few tie-free ones between
     # them; each study's p must be what scipy.stats.wilcoxon gives that study alone (the report's
     # test), whatever the other studies in the batch hold
+    # (scipy's own p of a tied study above n = 10 enumerates 2^n sign flips, ~0.5 s a study: fewer
+    # studies there keep the check without a minute of scipy)
     rng = np.random.default_rng(n)
-    x = rng.integers(1, 6, size=(60, n, 2)).astype(float)
-    x[::4] += rng.normal(size=(15, n, 2))
+    studies = 60 if n <= 10 else 16
+    x = rng.integers(1, 6, size=(studies, n, 2)).astype(float)
+    x[::4] += rng.normal(size=(studies // 4, n, 2))
     want = []
     for a in x:
         d = a[:, 0] - a[:, 1]
