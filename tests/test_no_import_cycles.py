@@ -18,7 +18,6 @@ PACKAGES = ("ckf", "study", "analysis")
 STILL_OPEN: dict[str, str] = {
     "ckf.": "issue 25 step 4 (no helper yet; the physics helpers are changing these modules now): the goal "
             "modules, held, planning, world, task_check, scenes, robot, chain_ik call back into each other",
-    "analysis.": "issue 25 step 4 (no helper yet): load <-> sidecar, stats <-> its tests, power <-> power_between",
 }
 
 
