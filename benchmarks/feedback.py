@@ -142,7 +142,7 @@ window.__frames = [];
 def measure_browser(n: int, root: Path) -> dict:
     from playwright.sync_api import sync_playwright
 
-    from browser_util import Live, button, launch, wait_for
+    from browser_util import Live, button, launch, open_tab, wait_for
     from study import runner as R
 
     r = _runner(root, "BB")
@@ -156,10 +156,7 @@ def measure_browser(n: int, root: Path) -> dict:
     try:
         with sync_playwright() as pw:
             ctx = launch(pw, root / "profile")
-            page = ctx.new_page()
-            page.add_init_script(SEEN)
-            page.goto(live.url)
-            button(page, "Create keyframe").wait_for(timeout=60000)
+            page = open_tab(ctx, live.url, "Create keyframe", init=(SEEN,))
             page.get_by_text("Your skill works in", exact=False).first.wait_for(timeout=30000)
             fe.act(R.GuiSelect(0))
             page.wait_for_timeout(500)

@@ -220,7 +220,7 @@ def main(argv=None) -> int:
 
     from playwright.sync_api import sync_playwright
 
-    from browser_util import Live, button, launch, project, wait_for
+    from browser_util import Live, button, launch, open_tab, project, wait_for
     from study import runner as R
     from study.teach import geometry
     from study.teach.app import RENDER_SCALE
@@ -236,11 +236,7 @@ def main(argv=None) -> int:
     try:
         with sync_playwright() as pw:
             ctx = launch(pw, tmp / "profile")
-            page = ctx.new_page()
-            page.add_init_script(DRAWN_COUNTER)
-            page.goto(live.url)
-            button(page, "New demonstration").wait_for(timeout=60000)
-            page.wait_for_timeout(1500)
+            page = open_tab(ctx, live.url, "New demonstration", init=(DRAWN_COUNTER,), settle_ms=1500)
             cam = live.client().camera
             canvas = page.evaluate("Array.from(document.querySelectorAll('canvas')).map(c => "
                                    "[c.clientWidth, c.clientHeight]).sort((a, b) => b[0] * b[1] - a[0] * a[1])[0]")

@@ -36,7 +36,7 @@ sys.path.insert(0, str(HERE.parent))
 def measure(task_order=("KG", "G", "K"), previews: int = 3, seconds: float = 3.0) -> dict:
     from playwright.sync_api import sync_playwright
 
-    from browser_util import FRAME_COUNTER, Live, button, launch, natural_skill, wait_for
+    from browser_util import FRAME_COUNTER, Live, button, launch, open_tab, natural_skill, wait_for
     from ckf.tasks import get_task
     from study import runner as R
 
@@ -52,11 +52,7 @@ def measure(task_order=("KG", "G", "K"), previews: int = 3, seconds: float = 3.0
     try:
         with sync_playwright() as pw:
             ctx = launch(pw, tmp / "profile")
-            page = ctx.new_page()
-            page.add_init_script(FRAME_COUNTER)
-            page.goto(live.url)
-            button(page, "New demonstration").wait_for(timeout=60000)
-            page.wait_for_timeout(1500)
+            page = open_tab(ctx, live.url, "New demonstration", init=(FRAME_COUNTER,), settle_ms=1500)
             button(page, "New demonstration").click()
             wait_for(lambda: runner.view()["current_demonstration"] is not None, 20, "the demonstration", page)
             guide = fe.controller_page().hand

@@ -60,6 +60,22 @@ def launch(pw, user_data_dir: Path):
                                                  args=ARGS, viewport=VIEWPORT, device_scale_factor=1)
 
 
+def open_tab(ctx, url: str, ready: str, *, init: tuple[str, ...] = (), settle_ms: int = 0, timeout_ms: int = 60000):
+    """A new tab of `ctx` at `url` once it shows `ready` (a button's name, or a Playwright selector
+    such as "text=Welcome"); the `init` scripts run before the page's own, `settle_ms` waited after."""
+    page = ctx.new_page()
+    for script in init:
+        page.add_init_script(script)
+    page.goto(url)
+    if ready.startswith("text="):
+        page.wait_for_selector(ready, timeout=timeout_ms)
+    else:
+        button(page, ready).wait_for(timeout=timeout_ms)
+    if settle_ms:
+        page.wait_for_timeout(settle_ms)
+    return page
+
+
 def project(camera, point, w: float = 1280.0, h: float = 800.0) -> tuple[float, float]:
     """Pixel of a world point in a tab whose camera is `camera` (viser: OpenCV frame, +z forward,
     +y down; `fov` is the vertical field of view)."""

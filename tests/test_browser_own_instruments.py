@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from browser_util import REACHABLE_BUTTONS, Live, button, failure_screenshot, have_chromium, launch, wait_for
+from browser_util import REACHABLE_BUTTONS, Live, button, failure_screenshot, have_chromium, launch, open_tab, wait_for
 
 pytestmark = [
     pytest.mark.browser, pytest.mark.slow,
@@ -49,9 +49,7 @@ def test_demographics_and_a_paged_own_survey_in_the_browser(tmp_path, monkeypatc
     try:
         with sync_playwright() as pw:
             ctx = launch(pw, tmp_path / "profile")
-            page = ctx.new_page()
-            page.goto(live.url)
-            page.wait_for_selector("text=Welcome", timeout=60000)
+            page = open_tab(ctx, live.url, "text=Welcome")
             assert live.fe.act_experimenter(R.Next())[0]
             page.wait_for_selector("text=How old are you (in years)?", timeout=20000)
             assert "First questions" in page.inner_text("body")

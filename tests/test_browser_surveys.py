@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from browser_util import Live, button, failure_screenshot, have_chromium, launch, wait_for
+from browser_util import Live, button, failure_screenshot, have_chromium, launch, open_tab, wait_for
 
 pytestmark = [
     pytest.mark.browser, pytest.mark.slow,
@@ -84,9 +84,7 @@ def test_surveys_warning_and_a_reopened_tab(tmp_path, monkeypatch):
     try:
         with sync_playwright() as pw:
             ctx = launch(pw, tmp_path / "profile")
-            page = ctx.new_page()
-            page.goto(live.url)
-            page.wait_for_selector("text=Welcome", timeout=60000)
+            page = open_tab(ctx, live.url, "text=Welcome")
             assert fe.act_experimenter(R.Next())[0]  # -> practice G
             # viser's "Software WebGL rendering detected" toast is not the participant's business
             assert page.locator("#webgl-software-rendering").count() <= 1

@@ -16,7 +16,7 @@ import time
 import numpy as np
 import pytest
 
-from browser_util import Live, button, have_chromium, launch, natural_skill, project, wait_for
+from browser_util import Live, button, have_chromium, launch, open_tab, natural_skill, project, wait_for
 
 pytestmark = [
     pytest.mark.browser, pytest.mark.slow,
@@ -53,10 +53,7 @@ def test_the_cup_follows_the_hand_and_a_dropping_preview_says_so(tmp_path, monke
     try:
         with sync_playwright() as pw:
             ctx = launch(pw, tmp_path / "profile")
-            page = ctx.new_page()
-            page.goto(live.url)
-            button(page, "New demonstration").wait_for(timeout=60000)
-            page.wait_for_timeout(1500)
+            page = open_tab(ctx, live.url, "New demonstration", settle_ms=1500)
             cam = live.client().camera
             page.screenshot(path=str(tmp_path / "world_start.png"))
             assert cup_pixels(page, cam, cup.pos) > 10  # drawn where the task starts it

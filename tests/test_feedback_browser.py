@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from browser_util import Live, button, have_chromium, launch, wait_for
+from browser_util import Live, button, have_chromium, launch, open_tab, wait_for
 
 pytestmark = [
     pytest.mark.browser, pytest.mark.slow,
@@ -54,9 +54,7 @@ def test_feedback_condition_in_the_browser(tmp_path, monkeypatch):
     try:
         with sync_playwright() as pw:
             ctx = launch(pw, tmp_path / "profile")
-            page = ctx.new_page()
-            page.goto(live.url)
-            button(page, "Create keyframe").wait_for(timeout=60000)
+            page = open_tab(ctx, live.url, "Create keyframe")
             page.get_by_text("Practice scenes", exact=True).first.wait_for(timeout=30000)
             wait_for(lambda: page.get_by_text(re.compile("Your skill works in")).count(), 30, "the meter", page)
             before, total = score_on_page(page)
