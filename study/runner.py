@@ -37,13 +37,17 @@ Public API (everything a front end needs)::
 
     notices = runner.handle(event)   # apply one event; returns [Notice]; raises EventRejected
     notices = runner.tick()          # advance timers (call a few times a second; events do it too)
-    runner.view()                    # dict: phase, condition, mode, position, task, instructions,
+    runner.view()                    # View (study.session.view: frozen, attributes, and read as a
+                                     #   dict: v["phase"], v.get(...), dict(v)): phase, condition,
+                                     #   mode, position, task, instructions,
                                      #   elapsed_s, remaining_s, warned, locked, paused, skill (dict),
                                      #   selected, demonstrations (count), demonstration_keyframes (the
                                      #   completed ones: [[{position, orientation, hand}]]),
                                      #   current_demonstration (its keyframes, or None), editor_open,
                                      #   questions (list of dicts), answers, preview_pending, done,
-                                     #   can_undo (GuiUndo would restore an earlier skill)
+                                     #   can_undo (GuiUndo would restore an earlier skill), and the
+                                     #   mode's capabilities: demonstrates, edits, can_demonstrate,
+                                     #   editing, can_open_editor (study.session.modes)
     runner.subscribe(fn)             # fn(notice) for every notice, incl. background preview results
     runner.phase, runner.done, runner.folder, runner.assignment, runner.skill, runner.segment,
     runner.participant, runner.protocol, runner.step (Step(phase, position, condition, task)), runner.steps

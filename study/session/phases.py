@@ -621,8 +621,9 @@ class Runner:
         """The text the participant reads in the current phase (from the protocol)."""
         return V.instructions(self)
 
-    def view(self) -> dict:
-        """Everything a front end draws, as a dict (study.session.view): phase, mode, skill, timer, editor."""
+    def view(self) -> V.View:
+        """Everything a front end draws, as a frozen View that reads as a dict too (study.session.view):
+        phase, mode, skill, timer, editor, the mode's capabilities."""
         return V.build_view(self)
 
     def close(self) -> None:

@@ -1,4 +1,8 @@
-"""What a front end shows: the runner's state as one plain dict (copies, so nothing leaks back).
+"""What a front end shows: the runner's state as one frozen `View` (copies, so nothing leaks back).
+
+`View` is typed (attributes: `v.phase`, `v.editing`) and is still read as the dict it used to
+be (`v["phase"]`, `v.get("skill")`, `dict(v)`: a read-only Mapping), so readers move to
+attributes one at a time.
 
 Keys (C1: keys may be added, never removed or renamed): participant, phase, condition, mode,
 position, task, order, instructions, elapsed_s, remaining_s, limit_s, warned, locked, paused,
@@ -11,15 +15,19 @@ Front ends decide what to show from the capabilities, never by comparing mode na
 
 from __future__ import annotations
 
-from typing import Any, TypedDict
+import dataclasses
+from collections.abc import Iterator, Mapping
+from typing import Any
 
 from study.session import modes
 from study.session.ports import SessionState
 from study.session.steps import questions_for
 
 
-class View(TypedDict):
-    """The view's keys and types (C1: keys may be added, never removed or renamed)."""
+@dataclasses.dataclass(frozen=True, eq=False)
+class View(Mapping):
+    """The view's keys and types (C1: keys may be added, never removed or renamed); a read-only
+    Mapping of them too (equal to a dict of the same items)."""
 
     participant: str
     phase: str  # introduction | before_survey | practice | teaching | survey | final_survey | done
@@ -37,6 +45,9 @@ class View(TypedDict):
     paused: bool
     skill: dict | None  # Skill.to_dict()
     selected: int | None
+    # which of the selected c-keyframe's orientations the rings and typed roll/pitch/yaw turn (0-based; 0
+    # with none selected)
+    selected_orientation: int
     editor_open: bool
     can_undo: bool
     demonstrations: int
@@ -58,9 +69,6 @@ class View(TypedDict):
     # {pos, quat (w-x-y-z)} as last logged, and a number that changes whenever they do
     objects: dict[str, dict]
     objects_version: int
-    # which of the selected c-keyframe's orientations the rings and typed roll/pitch/yaw turn (0-based; 0
-    # with none selected)
-    selected_orientation: int
     # the mode's capabilities (study.session.modes.base.TeachingMode.capabilities): what the mode
     # offers, and, while practising or teaching, what the participant can do now
     demonstrates: bool  # the mode takes kinesthetic demonstrations
@@ -68,6 +76,29 @@ class View(TypedDict):
     can_demonstrate: bool  # demonstrations are taken now (K; K-GUI before its editor opens)
     editing: bool  # the editor is open now (G; K-GUI once opened): editor events and box clicks
     can_open_editor: bool  # the participant may open the editor on the learned skill (K-GUI)
+
+    def __getitem__(self, key: str) -> Any:
+        if key not in _KEY_SET:
+            raise KeyError(key)
+        return getattr(self, key)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(_KEYS)
+
+    def __len__(self) -> int:
+        return len(_KEYS)
+
+    def __repr__(self) -> str:
+        return f"View({dict(self)!r})"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The view as a plain dict (the same items)."""
+        return dict(self)
+
+
+#: the view's keys, in the order of its fields
+_KEYS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(View))
+_KEY_SET = frozenset(_KEYS)
 
 
 def _kf_copy(k: dict) -> dict:
@@ -102,14 +133,14 @@ def instructions(runner: SessionState) -> str:
 
 
 def build_view(runner: SessionState) -> View:
-    """The runner's state as the dict front ends draw (Runner.view()): phase, condition, mode, task, skill,
-    editor, timer, previews, survey questions, live feedback."""
+    """The runner's state as the View front ends draw (Runner.view()): phase, condition, mode, task, skill,
+    editor, timer, previews, survey questions, live feedback, the mode's capabilities."""
     s, t, timer = runner.step, runner.teaching, runner.timer
     teaching = s.phase == "teaching"
     el = runner.elapsed() if teaching else 0.0
     ed = t.editor if t else None
     cond = runner.protocol.condition(s.condition) if s.condition else None
-    return {
+    return View(**{
         "participant": runner.participant, "phase": s.phase, "condition": s.condition, "mode": runner.mode(),
         "position": s.position, "task": s.task, "order": list(runner.assignment.order),
         "instructions": instructions(runner),
@@ -133,4 +164,4 @@ def build_view(runner: SessionState) -> View:
         "feedback_pending": runner.feedback.active() and runner.feedback.pending,
         "objects": dict(runner.world.poses), "objects_version": runner.world.version,
         **modes.capabilities(runner.mode(), t),
-    }
+    })

@@ -29,6 +29,7 @@ import numpy as np
 
 from study import runner as R
 from study.session.timer import time_phrase
+from study.session.view import View
 from study.teach import layout, security
 from study.teach.boxes import Boxes
 from study.teach.experimenter import ExperimenterPage
@@ -72,7 +73,7 @@ class Frontend:
         self.token = token or secrets.token_urlsafe(12)
         self.lock = threading.RLock()
         self.notices: collections.deque = collections.deque()
-        self.view: dict = runner.view()
+        self.view: View = runner.view()
         self.world: World | None = None
         self.boxes: Boxes | None = None
         self.pages: dict[int, Any] = {}
@@ -368,9 +369,9 @@ class Frontend:
         if client_id != self.controller:
             return
         v = self.view
-        if v.get("phase") not in ("practice", "teaching"):
+        if v.phase not in ("practice", "teaching"):
             return
-        if not v.get("editing"):
+        if not v.editing:
             return
         self.act(R.GuiSelect(index))
 
@@ -469,21 +470,21 @@ class Frontend:
             v = self.view
             while self.notices:
                 self._notice(self.notices.popleft())
-            if v.get("task") and self.world.task != v["task"]:
-                self._set_task(v["task"])
+            if v.task and self.world.task != v.task:
+                self._set_task(v.task)
                 self._anim = None
                 self.animating = False
             page = self.controller_page()
-            kin_ok = (v["phase"] in ("practice", "teaching") and not v.get("locked") and not v.get("paused")
+            kin_ok = (v.phase in ("practice", "teaching") and not v.locked and not v.paused
                       and not self.animating)
             if page is not None:
                 page.hand.enabled = kin_ok and page.k_folder.visible
                 page.hand.step(page.hand.enabled)
             self._animate()
             if not self.animating:
-                self.world.pose(self.world.qpos, v.get("hand") or "open")
+                self.world.pose(self.world.qpos, v.hand or "open")
                 self.objects.live(v)
-            self.boxes.draw(v if v["phase"] in ("practice", "teaching") else {}, clickable=bool(v.get("editing")))
+            self.boxes.draw(v if v.phase in ("practice", "teaching") else {}, clickable=bool(v.editing))
             for p in list(self.pages.values()):
                 p.update(v)
             if self.exp_page is not None:

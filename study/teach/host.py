@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING, Any, ContextManager, Protocol
 
 if TYPE_CHECKING:  # types only: none of these imports app
     from study.runner import Runner
+    from study.session.view import View
     from study.teach.boxes import Boxes
     from study.teach.world import World
 
@@ -19,7 +20,7 @@ class ActionHost(Protocol):
     """What any participant control uses: the runner's latest view and `act` (a refusal becomes
     the page's message)."""
 
-    view: dict
+    view: View
 
     def act(self, event: Any) -> bool: ...
 
@@ -69,7 +70,7 @@ class ExperimenterHost(Protocol):
     """What the experimenter's page uses: the view, its own actions, the participant's URL and tab."""
 
     runner: Runner
-    view: dict
+    view: View
     url: str
 
     def act_experimenter(self, event: Any) -> tuple[bool, str]: ...

@@ -34,6 +34,7 @@ from study.teach.host import PageHost
 from study.teach.kinesthetic import HandGuide
 from study.teach.orientations import OrientationList, orientations_of
 from study.session.steps import SURVEY_PHASES
+from study.session.view import View
 from study.teach.surveys import SurveyForm
 
 #: the page's own line for each set of controls: moving the arm, editing the boxes
@@ -169,7 +170,7 @@ class ParticipantPage:
 
     def _reorder(self, d: int) -> None:
         v = self.fe.view
-        sel = v.get("selected")
+        sel = v.selected
         if sel is None:
             self.fe.say("Select a keyframe first (click its box or its row).")
             return
@@ -179,8 +180,8 @@ class ParticipantPage:
         """Send what the participant changed: a field left as shown keeps its exact value (the
         fields show rounded values, which must not become edits of their own)."""
         v = self.fe.view
-        sel = v.get("selected")
-        kfs = (v.get("skill") or {}).get("keyframes") or []
+        sel = v.selected
+        kfs = (v.skill or {}).get("keyframes") or []
         if sel is None or sel >= len(kfs) or self._shown is None:
             self.fe.say("Select a keyframe first (click its box or its row).")
             return
@@ -194,7 +195,7 @@ class ParticipantPage:
 
         moved, center = typed(self.f_pos, shown_pos, k["center"], 100.0)
         resized, size = typed(self.f_size, shown_size, k["half_extents"], 200.0)
-        m = min(int(v.get("selected_orientation") or 0), len(orientations_of(k)) - 1)
+        m = min(int(v.selected_orientation or 0), len(orientations_of(k)) - 1)
         turned, rpy = typed(self.f_rpy, shown_rpy, geometry.rpy_deg(orientations_of(k)[m]), 1.0)
         done = False
         if moved:
@@ -209,14 +210,14 @@ class ParticipantPage:
         self._fields_key = ""
 
     # -- drawing the view ------------------------------------------------------------------------
-    def update(self, v: dict) -> None:
+    def update(self, v: View) -> None:
         """Redraw the page from view `v` (only what changed): phase, mode, timer, controls, editor."""
-        phase = v["phase"]
-        teaching = phase in ("practice", "teaching") and not v.get("locked")
-        editing = teaching and bool(v.get("editing"))
-        kin = teaching and bool(v.get("can_demonstrate"))
-        paused = bool(v.get("paused"))
-        key = (phase, v.get("position"), v.get("condition"), v.get("task"), editing, kin, bool(v.get("locked")))
+        phase = v.phase
+        teaching = phase in ("practice", "teaching") and not v.locked
+        editing = teaching and bool(v.editing)
+        kin = teaching and bool(v.can_demonstrate)
+        paused = bool(v.paused)
+        key = (phase, v.position, v.condition, v.task, editing, kin, bool(v.locked))
         if key != self._key:
             self._key = key
             self._enter(v, editing, kin)
@@ -231,10 +232,10 @@ class ParticipantPage:
             self._editor(v, paused)
         self.feedback.update(v)
 
-    def _enter(self, v: dict, editing: bool, kin: bool) -> None:
-        phase = v["phase"]
+    def _enter(self, v: View, editing: bool, kin: bool) -> None:
+        phase = v.phase
         howto = HOW_TO["editor"] if editing else (HOW_TO["arm"] if kin else "")
-        _show(self.text, _text_html(v.get("instructions") or "", howto))
+        _show(self.text, _text_html(v.instructions or "", howto))
         self.k_folder.visible = kin
         self._asking = False
         self.g_folder.visible = self.a_folder.visible = self.f_folder.visible = editing
@@ -249,8 +250,8 @@ class ParticipantPage:
         if phase in SURVEY_PHASES:
             names = {c.id: c.name for c in self.fe.runner.protocol.conditions}
             with self.s_folder:
-                self.survey = SurveyForm(self.gui, v.get("questions") or [], names, self.fe.answer,
-                                         v.get("answers") or {})
+                self.survey = SurveyForm(self.gui, v.questions or [], names, self.fe.answer,
+                                         v.answers or {})
         done = phase == "done"
         self.banner.visible = not done
         if done:
@@ -263,24 +264,24 @@ class ParticipantPage:
                 "<p>Please tell the experimenter that you have finished. You may close this page.</p></div>")
         self.hand.snap()
 
-    def _banner(self, v: dict) -> None:
-        phase = v["phase"]
+    def _banner(self, v: View) -> None:
+        phase = v.phase
         title = PHASE_TITLES.get(phase, phase)
-        cond = v.get("condition")
+        cond = v.condition
         name = self.fe.condition_name(cond) if cond else ""
         parts = [f"<b>{html.escape(title)}</b>"]
         if name and phase in ("practice", "teaching", "survey"):
             parts.append(f"mode: <b>{html.escape(name)}</b>")
-        if phase in ("practice", "teaching") and v.get("task"):
+        if phase in ("practice", "teaching") and v.task:
             parts.append(f"task: {html.escape(str(v['task']))}")
         color, extra = "#e8f0fe", ""
         if phase == "teaching":
             parts.append(f"time left: <b>{fmt_time(v.get('remaining_s'))}</b>")
-            if v.get("warned"):
+            if v.warned:
                 color, extra = "#fff3cd", "<br>Time is nearly up: please finish teaching."
-        if v.get("locked"):
+        if v.locked:
             color, extra = "#f8d7da", "<br>Time is up: teaching of this skill is over. The experimenter will go on."
-        if v.get("paused"):
+        if v.paused:
             color, extra = "#fff3cd", "<br>Paused by the experimenter: please wait."
         if phase == "introduction":
             extra = "<br>Please read this. The experimenter will start when you are ready."
@@ -293,9 +294,9 @@ class ParticipantPage:
             self._status = content
             self.banner.content = content
 
-    def _kin(self, v: dict, paused: bool) -> None:
-        cur = v.get("current_demonstration")
-        n = v.get("demonstrations", 0)
+    def _kin(self, v: View, paused: bool) -> None:
+        cur = v.current_demonstration
+        n = v.demonstrations
         if cur is not None:
             s = f"**Demonstration {n + 1}** in progress: {len(cur)} keyframe(s) recorded."
         else:
@@ -303,28 +304,28 @@ class ParticipantPage:
         if self.hand.unreachable and self.hand.dragging:
             s += "\n\nThe hand cannot reach there: the arm goes as far as it can."
         self.k_status.content = s
-        self.b_hand.label = "Open hand" if v.get("hand") == "closed" else "Close hand"
+        self.b_hand.label = "Open hand" if v.hand == "closed" else "Close hand"
         self._kin_buttons(v)
 
-    def _kin_buttons(self, v: dict) -> None:
+    def _kin_buttons(self, v: View) -> None:
         """Each button's state set once, to its final value (viser sends only a changed value; this
         used to set End/Discard enabled, then disabled, every loop: 30-60 messages a second)."""
-        paused = bool(v.get("paused"))
-        cur = v.get("current_demonstration")
-        opens = bool(v.get("can_open_editor"))  # K-GUI: the editor opens on what was demonstrated
+        paused = bool(v.paused)
+        cur = v.current_demonstration
+        opens = bool(v.can_open_editor)  # K-GUI: the editor opens on what was demonstrated
         asking = self._asking and opens
         self.b_new.disabled = paused or cur is not None
         self.b_record.disabled = self.b_hand.disabled = paused
         self.b_end.disabled = self.b_discard.disabled = paused or cur is None
         # the editor opens on what was demonstrated: not before a finished demonstration
-        self.b_edit.disabled = paused or cur is not None or not v.get("demonstrations")
+        self.b_edit.disabled = paused or cur is not None or not v.demonstrations
         self.b_edit.visible = opens and not asking
         self.edit_ask.visible = self.b_edit_yes.visible = self.b_edit_no.visible = asking
         self.b_edit_yes.disabled = paused
 
-    def _editor(self, v: dict, paused: bool) -> None:
-        kfs = (v.get("skill") or {}).get("keyframes") or []
-        sel = v.get("selected")
+    def _editor(self, v: View, paused: bool) -> None:
+        kfs = (v.skill or {}).get("keyframes") or []
+        sel = v.selected
         key = repr((kfs, sel))
         if key != self._list_key:
             self._list_key = key
@@ -350,12 +351,12 @@ class ParticipantPage:
         self.b_delete.disabled = self.b_khand.disabled = paused or not has
         self.b_up.disabled = paused or not has or sel == 0
         self.b_down.disabled = paused or not has or sel >= len(kfs) - 1
-        self.b_undo.disabled = paused or not v.get("can_undo", False)
+        self.b_undo.disabled = paused or not v.can_undo
         self.b_create.disabled = paused
-        self.b_preview.disabled = paused or not kfs or bool(v.get("preview_pending"))
-        self.b_preview.label = "Planning..." if v.get("preview_pending") else "Preview"
+        self.b_preview.disabled = paused or not kfs or bool(v.preview_pending)
+        self.b_preview.label = "Planning..." if v.preview_pending else "Preview"
         self.f_folder.visible = has
-        m = int(v.get("selected_orientation") or 0)
+        m = int(v.selected_orientation or 0)
         self.orient.update(kfs[sel] if has else None, m, paused)
         if has:
             k = kfs[sel]
