@@ -77,12 +77,12 @@ def test_the_log_says_which_orientation(editing):
 
 
 def test_replay_and_export_draw_every_orientation():
-    from study.export.timeline import _box
-    from study.replay.convert import _Keyframe
+    from study.export.timeline import _boxes
+    from study.replay.teaching import Keyframe
 
     d = {"center": [0.5, 0, 0.1], "rotation": [1, 0, 0, 0], "half_extents": [0.02] * 3, "orientation": [0, 1, 0, 0],
          "orientations": [[0, 1, 0, 0], TURNED], "hand": "open"}
-    assert len(_box(d).all_orientations) == 2 and len(_Keyframe.parse(d).orientations) == 2
+    assert len(_boxes({"keyframes": [d]})[0].all_orientations) == 2 and len(Keyframe.parse(d).orientations) == 2
     one = dict(d)
     del one["orientations"]
-    assert len(_box(one).all_orientations) == 1 and len(_Keyframe.parse(one).orientations) == 1
+    assert len(_boxes({"keyframes": [one]})[0].all_orientations) == 1 and len(Keyframe.parse(one).orientations) == 1
