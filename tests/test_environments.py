@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -35,17 +36,43 @@ def test_loading_is_stable():
     assert a == b
 
 
-#: The stored pour sets predate the carried cup in the planner's check (ckf.held, issue 21): in
-#: pour-04, -07, -10 (test) and pour-t01, -t04 (training) the lift blocker stands through the cup
-#: where it starts (the generator now rejects such candidates, ckf.environment_generator
-#: ._through_the_held_object), and in 4 more the pour blocker leaves a carried cup no room in the
-#: natural regions: the generous natural pour plans in 8 of 15. Regenerating them is the lead's
-#: call (results before and after would not be comparable).
-_STALE_SETS = pytest.mark.xfail(strict=True, reason="stored pour environments predate the held-cup check")
-
-
 @pytest.mark.parametrize("which", E.SETS)
-@pytest.mark.parametrize("task", [pytest.param(t, marks=_STALE_SETS) if t == "pour" else t for t in TASKS])
+@pytest.mark.parametrize("task", list(TASKS))
+def test_no_obstacle_reaches_into_a_region_the_goal_keeps_clear(task, which):
+    """The cup where it stands and the pour's column over the bowl are free in every stored
+    scene (the pour sets stored before 2026-12-22 had lift blockers through the cup and
+    blockers over the bowl: regenerated)."""
+    from ckf.goals import goal_for
+
+    regions = goal_for(task).keep_clear()
+    for e in E.load_environments(task, which=which):
+        for o in e.obstacles:
+            assert not any(r.meets_box(*G._aabb(o)) for r in regions), (e.name, o.name)
+
+
+def test_the_goals_regions_refuse_obstacles_in_the_cup_and_over_the_bowl():
+    from ckf.tasks import SceneObject, get_task
+
+    pour = get_task("pour")
+    cup, bowl = pour.object("cup"), pour.object("bowl")
+
+    def post(x, y, top, r=0.02):
+        return SceneObject("o", "cylinder", (r, top / 2), (x, y, top / 2))
+
+    r = cup.size[0] + 0.02  # a post's axis from the cup's, when they touch
+    assert G._in_a_clear_region(pour, [post(cup.pos[0] + r + 0.01, cup.pos[1], 0.3)])  # within the grasp's reach
+    assert not G._in_a_clear_region(pour, [post(cup.pos[0] + r + 0.02, cup.pos[1], 0.3)])
+    slab = SceneObject("s", "box", (0.02, 0.02, 0.01), (bowl.pos[0], bowl.pos[1], 0.4))
+    assert G._in_a_clear_region(pour, [slab])  # over the bowl, however high
+    assert not G._in_a_clear_region(get_task("platter"), [slab])
+    # a box turned about z reaches further than its half sizes: its footprint counts
+    turned = SceneObject("t", "box", (0.005, 0.06, 0.1), (cup.pos[0] + 0.07, cup.pos[1], 0.1),
+                         (float(np.cos(0.4)), 0.0, 0.0, float(np.sin(0.4))))
+    assert G._in_a_clear_region(pour, [turned])
+    assert not G._in_a_clear_region(pour, [SceneObject("t", "box", (0.005, 0.06, 0.1),
+                                                       (cup.pos[0] + 0.07, cup.pos[1], 0.1))])
+
+
 def test_generous_succeeds_and_tiny_fails(task, which):
     """The grading holds for planning success and for task-valid success (issue 16), in the
     test set and in the training set."""

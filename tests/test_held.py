@@ -97,8 +97,6 @@ _LIFT_SLAB = ({"name": "blocker", "kind": "box", "size": [0.020016, 0.02, 0.0199
 def _cup_tilts(plan, scene):
     """The held cup's tilt (deg) at each plan sample, with the sample's keyframe index (the
     keyframe the arm moves to), from the grasp on; the cup grasped standing upright."""
-    from ckf.tasks import SceneObject
-
     kt = np.asarray(plan.keyframe_times)
     t_grasp = [t for t, s in plan.hand_events if s == "closed"][0]
     rot0 = quat_matrix(scene.kin.fk(plan.qpos[np.searchsorted(plan.times, t_grasp)])[1])

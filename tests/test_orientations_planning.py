@@ -121,14 +121,26 @@ def test_incremental_equals_full_evaluation_with_orientation_edits(task, seq):
     check_edits(task, seq, PlannerConfig(), apply)
 
 
+#: the obstacles of pour-05 in the pour test set stored before 2026-12-22, where this was found
+_OLD_POUR_05 = (
+    {"name": "blocker", "kind": "box", "size": [0.02, 0.02, 0.01781589493313353],
+     "pos": [0.49643978808121514, -0.11960334312516732, 0.2035869230417805]},
+    {"name": "clutter_0", "kind": "cylinder", "size": [0.024806686889722367, 0.11389195244011747],
+     "pos": [0.6497689969727541, 0.0988569355700756, 0.11389195244011747]},
+    {"name": "clutter_1", "kind": "cylinder", "size": [0.04649247942711479, 0.07722404392225407],
+     "pos": [0.49025810790554536, 0.10284773321301952, 0.07722404392225407]},
+    {"name": "clutter_2", "kind": "box", "size": [0.022462682942180137, 0.03218112001790158, 0.08820083025678235],
+     "pos": [0.4109112014703644, 0.12507434965247097, 0.08820083025678235],
+     "quat": [0.9998893871217899, 0.0, 0.0, 0.01487324850903372]},
+)
+
+
 def test_a_later_failure_sends_the_plan_back_to_the_other_orientation():
     """The pour tipped to either side (the issue's example): in pour-05 the cup tipped the other
     way is the nearer goal, but from there the arm cannot get back to the last keyframe; the plan
     goes back and pours the natural way instead."""
-    from ckf.environments import load_environments
     from ckf.robustness import planning_seed
-
-    from ckf.tasks import POUR
+    from ckf.tasks import POUR, SceneObject
 
     # the pour as its natural keyframes stood before issue 21 (grasp, lift, pour, upright),
     # planned for the arm alone (no held cup, ckf.held): the scenario this test was found in
@@ -141,9 +153,8 @@ def test_a_later_failure_sends_the_plan_back_to_the_other_orientation():
     grasped = R.from_quat(k[1].orientation, scalar_first=True)
     tip = R.from_quat(k[2].orientation, scalar_first=True) * grasped.inv()
     other = (tip.inv() * grasped).as_quat(scalar_first=True)
-    envs = load_environments("pour")
-    i = [e.name for e in envs].index("pour-05")
-    scene = build_scene("pour", envs[i].obstacles)
+    i = 4  # pour-05 of the pour test set stored before 2026-12-22 (regenerated since)
+    scene = build_scene("pour", tuple(SceneObject.from_dict(o) for o in _OLD_POUR_05))
     get_planner(scene).held = None
 
     def plan(*orientations):

@@ -164,3 +164,18 @@ def test_an_execution_ends_where_the_arm_is_blocked():
     run = execute(plan, world_for("platter"), record=False)
     assert run.duration_s < 10
     assert "blocked on its way to keyframe 3" in run.outcome.reason and run.outcome.keyframe == 2
+
+
+@pytest.mark.parametrize("cheat", [pytest.param("poured beside the bowl", marks=pytest.mark.slow), "never lifted"])
+def test_a_pour_beside_the_bowl_or_without_a_lift_fills_nothing(cheat):
+    """The pour 15 cm short of the bowl, and the cup tipped where it was grasped (never
+    lifted): both plan (the carry tilt does not forbid a pour keyframe), neither fills the bowl."""
+    approach, grasp, lift, over, pour, upright = _pour()
+    if cheat == "never lifted":
+        kfs = (approach, grasp, pour.replace(center=grasp.center + [0, 0, 0.01], half_extents=SMALL * 2), upright)
+    else:
+        short = np.array([-0.15, 0.0, 0.0])
+        kfs = (approach, grasp, lift, over.replace(center=over.center + short),
+               pour.replace(center=pour.center + short), upright)
+    o = _run("pour", kfs).outcome
+    assert not o.done and o.reason.startswith("Only ") and o.details["in_bowl"] < math.ceil(0.7 * o.details["balls"])

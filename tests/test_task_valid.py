@@ -29,12 +29,7 @@ def misplaced(task):
     return Skill("misplaced", task, tuple(kfs))
 
 
-#: the stored pour environments predate the carried cup in the planner's check (ckf.held): the
-#: natural pour plans in 8 of 15 (tests/test_environments.py says why)
-_STALE_POUR = pytest.mark.xfail(strict=True, reason="stored pour environments predate the held-cup check")
-
-
-@pytest.mark.parametrize("task", [pytest.param(t, marks=_STALE_POUR) if t == "pour" else t for t in TASKS])
+@pytest.mark.parametrize("task", list(TASKS))
 def test_natural_does_the_task_giant_and_misplaced_do_not(task):
     nat = evaluate(skill_from_natural(task), n_jobs=1)
     big = evaluate(giant(task), n_jobs=1)
