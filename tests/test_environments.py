@@ -73,6 +73,8 @@ def test_the_goals_regions_refuse_obstacles_in_the_cup_and_over_the_bowl():
                                                        (cup.pos[0] + 0.07, cup.pos[1], 0.1))])
 
 
+@pytest.mark.parametrize("which", E.SETS)
+@pytest.mark.parametrize("task", list(TASKS))
 def test_generous_succeeds_and_tiny_fails(task, which):
     """The grading holds for planning success and for task-valid success (issue 16), in the
     test set and in the training set."""
