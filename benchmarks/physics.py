@@ -47,7 +47,7 @@ def _run(root: Path, args: list[str]) -> tuple[float, float, str]:
     wall = time.perf_counter() - t0
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if r.returncode != 0:
-        raise SystemExit(r.stderr)
+        raise SystemExit(f"{' '.join(args[:2])} in {root} exited with {r.returncode}:\n{r.stdout[-2000:]}\n{r.stderr[-4000:]}")
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime), r.stdout
 
 
