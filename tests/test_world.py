@@ -64,16 +64,20 @@ def test_move_arm_drives_the_arm_through_the_physics():
 def test_the_pours_contents_settle_with_the_obstacles_that_reach_the_cup():
     """The settled balls are keyed by what they depend on: an obstacle that reaches the cup gets its
     own settle whichever world a process built first; one far away shares the empty scene's."""
-    from ckf.environments import load_environments
     from ckf.goals import pour
+    from ckf.tasks import SceneObject, get_task
 
-    envs = {e.name: e for e in load_environments("pour")}
-    near, far = envs["pour-04"].obstacles, envs["pour-01"].obstacles  # a blocker over the cup; none near
+    task = get_task("pour")
+    cup = task.object(task.grasp.object)
+    x, y, z = cup.pos
+    # a box pressing into the cup's wall (it pushes the cup while the balls settle), and one far off
+    near = (SceneObject("blocker", "box", (0.01, 0.01, 0.02), (x + cup.size[0], y, z + 0.02)),)
+    far = (SceneObject("blocker", "box", (0.01, 0.01, 0.02), (x + 0.3, y + 0.3, z + 0.02)),)
     pour._INITIAL.clear()
     first_near = World("pour", near)._initial.copy()
     empty = World("pour")._initial
     assert World("pour", far)._initial is empty
-    assert not np.array_equal(first_near, empty)  # the blocker moved the balls
+    assert not np.array_equal(first_near, empty)  # the box moved the cup and its balls
     pour._INITIAL.clear()
     World("pour")
     assert np.array_equal(World("pour", near)._initial, first_near)  # the same, built second
