@@ -72,6 +72,7 @@ from scipy.spatial.transform import Rotation
 
 from study import runner as R
 from study.session import modes as teaching_modes
+from study.session.view import View
 
 #: Comments a simulated teacher writes about each teaching mode it used: each mode's own
 #: `simulated_comments` (study.session.modes), so any protocol's conditions get them; a condition's
@@ -319,12 +320,12 @@ class Teacher:
         """Go through the whole session on `runner` (introduction, practice, teaching, surveys) until it is done."""
         while not runner.done:
             v = runner.view()
-            phase = v["phase"]
+            phase = v.phase
             if phase == "introduction":
                 self._wait(runner, 90)
                 runner.handle(R.Next())
             elif phase in ("practice", "teaching"):
-                self.warned = v["warned"]
+                self.warned = v.warned
                 try:
                     self._teach(runner, v, practice=(phase == "practice"))
                 except _Stop:
@@ -334,8 +335,8 @@ class Teacher:
                     if runner.phase == phase:
                         runner.handle(R.Next())
             elif phase == "before_survey":  # the protocol's surveys.before (e.g. demographics)
-                for q in v["questions"]:
-                    if q["id"] not in v["answers"]:
+                for q in v.questions:
+                    if q["id"] not in v.answers:
                         self._wait(runner, 15)
                         runner.handle(R.SurveyAnswer(q["id"], self._item_answer(q, None)))
                 self._wait(runner, 5)
@@ -347,15 +348,15 @@ class Teacher:
             else:
                 break
 
-    def _teach(self, runner: R.Runner, v: dict, practice: bool) -> None:
+    def _teach(self, runner: R.Runner, v: View, practice: bool) -> None:
         if practice:  # a short go at each way the mode teaches, on the practice task
             self._wait(runner, 60)
-            if v["demonstrates"]:
-                self._demonstrations(runner, v["task"], 1)
-            if v["edits"]:
-                self._gui(runner, v["task"], budget=1, previews=0)
+            if v.demonstrates:
+                self._demonstrations(runner, v.task, 1)
+            if v.edits:
+                self._gui(runner, v.task, budget=1, previews=0)
             return
-        exp = self._experience((v["condition"], v["position"]))
+        exp = self._experience((v.condition, v.position))
         self.effort = 0.0
         t0 = self.clock()
         try:
@@ -365,21 +366,21 @@ class Teacher:
             exp["minutes"] += (self.clock() - t0) / 60.0
             exp["warned"] = exp["warned"] or self.warned
 
-    def _teach_mode(self, runner: R.Runner, v: dict) -> None:
+    def _teach_mode(self, runner: R.Runner, v: View) -> None:
         """Teach as the mode's capabilities allow: demonstrate while demonstrations are taken (one
         fewer when the editor follows), open the editor where the mode opens it on the learned
         skill, then edit: corrections of a learned skill, else build the skill in the editor."""
-        if v["can_demonstrate"]:
-            wanted = max(1, self.p.demonstrations - 1) if v["can_open_editor"] else self.p.demonstrations
-            self._demonstrations(runner, v["task"], wanted - v["demonstrations"])
-        if v["can_open_editor"]:
+        if v.can_demonstrate:
+            wanted = max(1, self.p.demonstrations - 1) if v.can_open_editor else self.p.demonstrations
+            self._demonstrations(runner, v.task, wanted - v.demonstrations)
+        if v.can_open_editor:
             self._act(runner, R.OpenEditor(), think=10)
-        if not v["edits"]:
+        if not v.edits:
             return
-        if v["demonstrates"] and runner.view()["skill"]["keyframes"]:
-            self._kgui_edits(runner, v["task"])
+        if v.demonstrates and runner.view().skill["keyframes"]:
+            self._kgui_edits(runner, v.task)
         else:  # nothing was learned (no demonstration kept), or no demonstrations: build it in the editor
-            self._gui(runner, v["task"], budget=None, previews=self.p.previews)
+            self._gui(runner, v.task, budget=None, previews=self.p.previews)
 
     # -- kinesthetic ------------------------------------------------------------------------------
     def _demonstrations(self, runner: R.Runner, task: str, n: int) -> None:
@@ -398,7 +399,7 @@ class Teacher:
             other = self._shows_other_way(runner, task)
             self._act(runner, R.DemonstrationStarted(), think=10)
             self.q = None  # each demonstration starts from the home pose
-            hand = runner.view()["hand"]
+            hand = runner.view().hand
             for j, nk in enumerate(nks):
                 if bad_kind == "skip" and j == bad_at:
                     continue
@@ -441,7 +442,7 @@ class Teacher:
             return {}
         if cid not in self.takes_ways:
             self.takes_ways[cid] = bool(self.ways_rng.random() < self.p.orientation_variety)
-        return ways if self.takes_ways[cid] and runner.view()["demonstrations"] % 2 == 1 else {}
+        return ways if self.takes_ways[cid] and runner.view().demonstrations % 2 == 1 else {}
 
     def _guide_arm(self, runner: R.Runner, task: str, pos: np.ndarray, quat: list[float]):
         """Move the arm by hand to the pose, as a person does before pressing Record.
@@ -460,7 +461,7 @@ class Teacher:
             raise _Stop
         move_s = float(np.clip(np.linalg.norm(goal - start) / 0.6, 1.0, 4.0))
         steps = int(move_s * ROBOT_STATE_HZ)
-        hand = runner.view()["hand"]
+        hand = runner.view().hand
         for i in range(1, steps + 1):
             self.clock.advance(1.0 / ROBOT_STATE_HZ)
             q = start + (goal - start) * (i / steps)
@@ -490,7 +491,7 @@ class Teacher:
     def _gui(self, runner: R.Runner, task: str, budget: int | None, previews: int) -> None:
         nks = self._natural(task)
         grasp_at = _grasp_keyframe(task)
-        existing = len(runner.view()["skill"]["keyframes"])
+        existing = len(runner.view().skill["keyframes"])
         for j, nk in enumerate(nks[:budget] if budget else nks):
             if j < existing:
                 continue
@@ -524,7 +525,7 @@ class Teacher:
 
         nks = self._natural(task)
         for _ in range(previews):
-            if self.warned or not runner.view()["skill"]["keyframes"]:
+            if self.warned or not runner.view().skill["keyframes"]:
                 return
             notices = self._act(runner, R.PreviewRequest(), think=8)
             runner.wait_preview()
@@ -538,7 +539,7 @@ class Teacher:
             done = (plan is None or plan.success) and (not isinstance(ex, dict) or bool(ex.get("done", True)))
             if runner.phase == "teaching":
                 view = runner.view()
-                exp = self._experience((view["condition"], view["position"]))
+                exp = self._experience((view.condition, view.position))
                 exp["previews"] += 1
                 exp["failed_previews"] += not done
                 self.effort += 0.0 if done else ACTION_EFFORT["FailedPreview"]
@@ -546,7 +547,7 @@ class Teacher:
                 return
             failed = next((k.index for k in (plan.keyframes if plan is not None else []) if not k.success),
                           ex.get("keyframe") if isinstance(ex, dict) else None)
-            n_kf = len(runner.view()["skill"]["keyframes"])
+            n_kf = len(runner.view().skill["keyframes"])
             if failed is None or failed >= n_kf:
                 return
             target = nks[min(failed, len(nks) - 1)]
@@ -555,7 +556,7 @@ class Teacher:
 
     def _kgui_edits(self, runner: R.Runner, task: str) -> None:
         nks = self._natural(task)
-        kfs = runner.view()["skill"]["keyframes"]
+        kfs = runner.view().skill["keyframes"]
         for i, kf in enumerate(kfs):
             if self.warned:
                 break
@@ -581,7 +582,7 @@ class Teacher:
         nearest it), most of the time: a learned skill whose hand never opens to release the
         cup, or never closes on it, is what a person trying to do the task corrects."""
         nks = self._natural(task)
-        for i, kf in enumerate(runner.view()["skill"]["keyframes"]):
+        for i, kf in enumerate(runner.view().skill["keyframes"]):
             if self.warned:
                 return
             nk = min(nks, key=lambda n: float(np.linalg.norm(np.asarray(n.position) - kf["center"])))
@@ -593,17 +594,17 @@ class Teacher:
     def _respond_to_feedback(self, runner: R.Runner, task: str) -> None:
         """Read the practice-scene meter and act on the c-keyframe it names (see the module docstring)."""
         v = runner.view()
-        if v.get("feedback") != "robustness" or v["phase"] != "teaching":
+        if v.feedback != "robustness" or v.phase != "teaching":
             return
-        exp = self._experience((v["condition"], v["position"]))
+        exp = self._experience((v.condition, v.position))
         nks = self._natural(task)
         for _ in range(max(0, self.p.feedback_edits)):
-            fb = runner.view().get("feedback_result")
+            fb = runner.view().feedback_result
             if fb is None or self.warned:
                 return
             self._wait(runner, 5)  # reading the message
             exp["feedback_read"] = exp.get("feedback_read", 0) + 1
-            kfs = runner.view()["skill"]["keyframes"]
+            kfs = runner.view().skill["keyframes"]
             k = (fb["worst_keyframe"] or 0) - 1
             if fb["n_ok"] >= fb["n_total"] or not 0 <= k < len(kfs) or self.rng.random() > self.p.feedback_response:
                 return  # all scenes work, nothing to point at, or the teacher moves on
@@ -624,15 +625,15 @@ class Teacher:
             think = self.p.time_per_action_s * (1.2 if isinstance(event, R.GuiResize) else 1.5)
             self._act(runner, event, think=think)
             exp["feedback_edits"] = exp.get("feedback_edits", 0) + 1
-            after = runner.view().get("feedback_result")
+            after = runner.view().feedback_result
             if after is not None and after["n_ok"] < fb["n_ok"] and self.rng.random() < self.p.skill:
                 self._act(runner, R.GuiUndo(), think=4)  # that made it worse: take it back
 
     # -- surveys ----------------------------------------------------------------------------------
-    def _survey(self, runner: R.Runner, v: dict) -> None:
-        run = (v["condition"], v["position"]) if v["condition"] is not None else None
-        for q in v["questions"]:
-            if q["id"] in v["answers"]:
+    def _survey(self, runner: R.Runner, v: View) -> None:
+        run = (v.condition, v.position) if v.condition is not None else None
+        for q in v.questions:
+            if q["id"] in v.answers:
                 continue
             if q["kind"] == "likert":
                 if q["instrument"] == "difficulty":
@@ -721,9 +722,9 @@ class Teacher:
                 picks.append(f"{c.name}: {text}" if modes.count(c.mode) > 1 else text)
         return " ".join(picks)
 
-    def _final(self, runner: R.Runner, v: dict) -> None:
-        for q in v["questions"]:
-            if q["id"] in v["answers"]:
+    def _final(self, runner: R.Runner, v: View) -> None:
+        for q in v.questions:
+            if q["id"] in v.answers:
                 continue
             if q["kind"] == "choice" and q["instrument"] == "preference":
                 choices = q["choices"]
