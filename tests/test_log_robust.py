@@ -17,7 +17,7 @@ from mcap.writer import CompressionType, Writer
 
 from study.log import (CHANNELS, LogReadError, LogWriteError, SessionHistory, SessionWriter, read_session,
                        segment_paths)
-from study.log.reader import MAX_NESTING, decode_json
+from study.log.mcap_scan import MAX_NESTING, decode_json
 from study.log.records import schema_bytes
 from study.replay.convert import ReplayError, load_session
 

@@ -8,7 +8,9 @@ once a second.
 - `study.log.records`: one frozen dataclass per channel; `decode`, `SCHEMAS`, `CHANNELS`.
 - `study.log.writer.SessionWriter`: writes one segment; it takes records only
   (`PhaseRecord.of(...)`, ...): the log is typed when written as when read.
-- `study.log.reader.read_session`: raw messages of all segments, salvaging truncation and damage.
+- `study.log.reader.read_session`: raw messages of all segments, salvaging truncation and damage;
+  `study.log.mcap_scan` the record, chunk and JSON decoding it shares with `study.log.peek`
+  (a session's start and end in O(1) records, `read_ends`).
 - `study.log.repair.repair`: a damaged file's salvage into a NEW file.
 - `study.log.history.SessionHistory`: the one fold of a session that every reader takes; what it
   folds into (PhaseRun, Demonstration, SkillSnapshot, SurveyAnswers, ...) is `study.log.runs`.
@@ -18,9 +20,10 @@ once a second.
 from study.log.errors import LogError, LogReadError, LogWriteError, SegmentLocked
 from study.log.history import (ConditionHistory, Demonstration, Pause, PhaseRun, Resume, SessionEnds,
                                SessionHistory, SkillSnapshot, SurveyAnswers)
-from study.log.paths import SEGMENT_RE, next_segment_path, segment_paths
-from study.log.reader import (MAGIC, SegmentReport, SessionLog, read_ends, read_segment, read_session,
-                              session_files)
+from study.log.mcap_scan import MAGIC
+from study.log.paths import SEGMENT_RE, next_segment_path, segment_paths, session_files
+from study.log.peek import read_ends
+from study.log.reader import SegmentReport, SessionLog, read_segment, read_session
 from study.log.records import CHANNELS, SCHEMAS, Record, decode, missing_fields, schema_bytes
 from study.log.repair import RepairReport, repair
 from study.log.skill_files import export_skill, skill_filename

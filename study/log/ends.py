@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-from study.log.reader import SegmentEnds, read_ends
+from study.log.peek import SegmentEnds, read_ends
 from study.log.records import PhaseRecord, SessionRecord, decode
 
 

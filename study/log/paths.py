@@ -34,3 +34,16 @@ def next_segment_path(folder: str | Path) -> tuple[int, Path]:
     m = SEGMENT_RE.match(segs[-1].name)
     k = int(m.group(1) or 0) + 1
     return k, Path(folder) / f"session.{k}.mcap"
+
+
+def session_files(path: str | Path) -> list[Path]:
+    """The log files of a participant folder (in order) or of one .mcap file; FileNotFoundError if none."""
+    path = Path(path)
+    if path.is_dir():
+        files = segment_paths(path)
+        if not files:
+            raise FileNotFoundError(f"{path}: no session.mcap in this folder")
+        return files
+    if path.is_file():
+        return [path]
+    raise FileNotFoundError(f"{path}: no such session folder or log file")

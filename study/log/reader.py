@@ -5,32 +5,27 @@ up to its last complete chunk; a damaged region is skipped by resynchronising on
 whose CRC checks. Nothing in a file can make it raise a traceback: bad JSON, bad UTF-8, nesting
 deeper than `MAX_NESTING`, records or chunks over the size limits each become a counted, named
 problem in the segment's report (docs/log-format.md, "Limits").
+
+Beside it: `mcap_scan` (one record, one chunk, one message's JSON: shared with `peek`), `peek` (a
+session's start and end in O(1) records), `paths` (which files are a session's segments).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import io
-import json
 import struct
 from pathlib import Path
 from typing import Any, Iterator
 
-from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
-from mcap.records import (Attachment, Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Message, Metadata, Schema,
-                          Statistics)
-from mcap.stream_reader import breakup_chunk
+from mcap.records import Attachment, Channel, Chunk, ChunkIndex, Footer, Header, Message, Metadata, Statistics
 
 from study.log.errors import LogReadError
-from study.log.paths import segment_paths
+from study.log.mcap_scan import MAGIC, VALID_OPCODES, chunk_records, decode_json, parse_record
+from study.log.paths import session_files
 from study.log.records import CHANNELS, missing_fields
 
-MAGIC = b"\x89MCAP0\r\n"
 MAX_FILE_BYTES = 4 << 30        # a log file larger than this is refused with a clear error
-MAX_CHUNK_BYTES = 256 << 20     # a chunk declaring more uncompressed bytes is treated as damage
-MAX_MESSAGE_BYTES = 64 << 20    # a message larger than this is dropped (and counted)
-MAX_NESTING = 64                # JSON nested deeper than this is dropped (ours nest at most ~6)
 
 
 @dataclasses.dataclass
@@ -163,28 +158,8 @@ def _per_channel(counts: dict) -> str:
     return ", ".join(f"{n} on {ch}" for ch, n in sorted(counts.items(), key=lambda kv: (-kv[1], kv[0])))
 
 
-_VALID_OPCODES = {int(o) for o in Opcode}
-_RECORD_TYPES = {Opcode.CHUNK: Chunk, Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel,
-                 Opcode.METADATA: Metadata, Opcode.STATISTICS: Statistics, Opcode.FOOTER: Footer,
-                 Opcode.DATA_END: DataEnd, Opcode.ATTACHMENT: Attachment, Opcode.CHUNK_INDEX: ChunkIndex,
-                 Opcode.HEADER: Header}
 #: yielded by `_records` after the last record of a chunk
 END_OF_CHUNK = object()
-
-
-def _parse_record(opcode: int, body: bytes):
-    """The record, or None for those the reader does not need (header, indexes, ...)."""
-    stream = ReadDataStream(io.BytesIO(body))
-    if opcode == Opcode.MESSAGE:
-        return Message.read(stream, len(body))
-    record_type = _RECORD_TYPES.get(opcode)
-    return record_type.read(stream) if record_type else None
-
-
-def _chunk_records(chunk: Chunk) -> list:
-    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
-        raise ValueError(f"chunk declares {chunk.uncompressed_size} bytes, over the {MAX_CHUNK_BYTES} limit")
-    return breakup_chunk(chunk, validate_crc=chunk.uncompressed_crc != 0)
 
 
 def _records(data: bytes, report: SegmentReport) -> Iterator[Any]:
@@ -208,15 +183,15 @@ def _records(data: bytes, report: SegmentReport) -> Iterator[Any]:
             opcode = data[pos]
             length = struct.unpack_from("<Q", data, pos + 1)[0]
             end = pos + 9 + length
-            if opcode in _VALID_OPCODES and end <= n and (start_damage is None or opcode == Opcode.CHUNK):
+            if opcode in VALID_OPCODES and end <= n and (start_damage is None or opcode == Opcode.CHUNK):
                 try:
-                    rec = _parse_record(opcode, data[pos + 9:end])
-                    inner = _chunk_records(rec) if isinstance(rec, Chunk) else None
+                    rec = parse_record(opcode, data[pos + 9:end])
+                    inner = chunk_records(rec) if isinstance(rec, Chunk) else None
                     ok = True
                 except Exception as e:  # damaged record (any parse failure of foreign bytes)
                     if start_damage is None:
                         report.errors.append(f"damaged record at byte {pos}: {type(e).__name__}")
-            elif start_damage is None and opcode in _VALID_OPCODES:
+            elif start_damage is None and opcode in VALID_OPCODES:
                 runs_past_end = True
             elif start_damage is None:
                 report.errors.append(f"unreadable bytes at byte {pos}")
@@ -252,45 +227,6 @@ def _records(data: bytes, report: SegmentReport) -> Iterator[Any]:
         report.truncated = True
     else:
         report.damaged_regions.append((start, n))
-
-
-def _too_deep(obj: Any, limit: int = MAX_NESTING) -> bool:
-    stack = [(obj, 1)]
-    while stack:
-        o, d = stack.pop()
-        if d > limit:
-            return True
-        if isinstance(o, dict):
-            stack.extend((v, d + 1) for v in o.values() if isinstance(v, (dict, list)))
-        elif isinstance(o, list):
-            stack.extend((v, d + 1) for v in o if isinstance(v, (dict, list)))
-    return False
-
-
-def _no_constants(name: str) -> None:
-    raise ValueError(f"{name} is not JSON")
-
-
-_DECODER = json.JSONDecoder(parse_constant=_no_constants)
-
-
-def decode_json(data: bytes) -> tuple[dict | None, str]:
-    """(message, "") or (None, why it is unreadable): never raises."""
-    if len(data) > MAX_MESSAGE_BYTES:
-        return None, f"a message of {len(data)} bytes, over the {MAX_MESSAGE_BYTES}-byte limit"
-    try:
-        msg = _DECODER.decode(data.decode("utf-8"))
-    except UnicodeDecodeError:
-        return None, "not UTF-8 text"
-    except RecursionError:
-        return None, f"JSON nested deeper than {MAX_NESTING} levels"
-    except ValueError as e:
-        return None, f"not JSON ({str(e)[:60]})"
-    if not isinstance(msg, dict):
-        return None, f"a JSON {type(msg).__name__}, not an object"
-    if data.count(b"[") + data.count(b"{") > MAX_NESTING and _too_deep(msg):
-        return None, f"JSON nested deeper than {MAX_NESTING} levels"
-    return msg, ""
 
 
 def _read_bytes(path: Path) -> bytes:
@@ -456,19 +392,6 @@ def _read_checked(path: Path) -> _Segment:
 LIBRARY_PREFIX = "ckf-study"
 
 
-def session_files(path: str | Path) -> list[Path]:
-    """The log files of a participant folder (in order) or of one .mcap file; FileNotFoundError if none."""
-    path = Path(path)
-    if path.is_dir():
-        files = segment_paths(path)
-        if not files:
-            raise FileNotFoundError(f"{path}: no session.mcap in this folder")
-        return files
-    if path.is_file():
-        return [path]
-    raise FileNotFoundError(f"{path}: no such session folder or log file")
-
-
 def read_session(path: str | Path) -> SessionLog:
     """Read a participant folder (all segments in order) or one MCAP file, salvaging damage.
 
@@ -507,138 +430,3 @@ def read_session(path: str | Path) -> SessionLog:
         if miss:
             log.missing.append((i, ch, miss))
     return log
-
-
-# -- reading only the ends of a session ------------------------------------------------------------
-@dataclasses.dataclass
-class SegmentEnds:
-    """What the head and tail of a log say, read without reading the rest (see `read_ends`)."""
-
-    start: dict | None = None       # the first /session message of the first segment
-    clock: dict | None = None       # the "clock" metadata of the first segment
-    ended: bool | None = None       # the last segment's last chunk holds the session's end (None: unknown)
-    session_id: str | None = None   # the "segment" metadata's session id of the first segment
-    records_read: int = 0           # MCAP records decoded to find these: O(1) per session
-
-
-def _head_records(path: Path, report: list) -> Iterator[Any]:
-    """Records from the front of a file, read lazily; stops quietly at anything odd."""
-    try:
-        f = open(path, "rb")
-    except OSError:
-        return
-    with f:
-        if f.read(8) != MAGIC:
-            return
-        while True:
-            head = f.read(9)
-            if len(head) < 9:
-                return
-            opcode, length = head[0], struct.unpack_from("<Q", head, 1)[0]
-            if opcode not in _VALID_OPCODES or length > MAX_CHUNK_BYTES:
-                return
-            body = f.read(length)
-            if len(body) < length:
-                return
-            report.append(1)
-            try:
-                rec = _parse_record(opcode, body)
-                inner = _chunk_records(rec) if isinstance(rec, Chunk) else [rec]
-            except Exception:
-                return
-            for r in inner:
-                if r is not None:
-                    yield r
-            if opcode == Opcode.DATA_END:
-                return
-
-
-def _head(path: Path, ends: SegmentEnds) -> None:
-    """The first /session message and the clock metadata at the front of a segment."""
-    counted: list = []
-    channels: dict[int, str] = {}
-    for rec in _head_records(path, counted):
-        if isinstance(rec, Channel):
-            channels[rec.id] = rec.topic
-        elif isinstance(rec, Metadata) and rec.name == "clock":
-            ends.clock = dict(rec.metadata)
-        elif isinstance(rec, Metadata) and rec.name == "segment" and rec.metadata.get("session_id"):
-            ends.session_id = str(rec.metadata["session_id"])
-        elif isinstance(rec, Message):
-            topic = channels.get(rec.channel_id)
-            msg, _ = decode_json(rec.data)
-            if topic == "/session" and msg is not None:
-                ends.start = msg
-                break
-            if ends.start is None and msg is not None and ends.clock is None:
-                ends.clock = {"first_message": msg}  # an older log: no clock record
-    ends.records_read += len(counted)
-
-
-def _tail_ended(path: Path, ends: SegmentEnds) -> None:
-    """Whether the last chunk (found through the summary) holds the /session end; None without a summary."""
-    from mcap.reader import make_reader
-
-    try:
-        with open(path, "rb") as f:
-            summary = make_reader(f).get_summary()
-            if summary is None or not summary.chunk_indexes:
-                return
-            last = max(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
-            topics = {c.id: c.topic for c in summary.channels.values()}
-            ends.records_read += 4  # footer, summary offsets, the summary section, one chunk
-            f.seek(last.chunk_start_offset)
-            head = f.read(9)
-            length = struct.unpack_from("<Q", head, 1)[0]
-            if head[0] != Opcode.CHUNK or length > MAX_CHUNK_BYTES:
-                return
-            chunk = _parse_record(Opcode.CHUNK, f.read(length))
-            ended = False
-            for rec in _chunk_records(chunk):
-                if isinstance(rec, Message) and topics.get(rec.channel_id) in ("/session", "/phase"):
-                    msg, _ = decode_json(rec.data)
-                    if msg and ((msg.get("event") == "end" and topics[rec.channel_id] == "/session")
-                                or (msg.get("event") == "enter" and msg.get("phase") == "done")):
-                        ended = True
-            ends.ended = ended
-    except Exception:  # no usable summary (a killed writer) or foreign bytes: unknown
-        return
-
-
-def read_ends(path: str | Path) -> SegmentEnds:
-    """The start record and whether the session ended, reading O(1) records per session: the front
-    of the first segment and, through its summary, the last chunk of the last segment. A last segment
-    without a summary (the writer was killed) leaves `ended` None: the caller reads it in full."""
-    files = session_files(path)
-    ends = SegmentEnds()
-    _head(files[0], ends)
-    _tail_ended(files[-1], ends)
-    return ends
-
-
-def recorded_session_id(folder: str | Path, before: Path | None = None) -> str | None:
-    """The session id the folder's first segment recorded (a resumed segment carries it on); None if none."""
-    files = [p for p in segment_paths(folder) if before is None or p != before]
-    if not files:
-        return None
-    ends = SegmentEnds()
-    _head(files[0], ends)
-    return ends.session_id
-
-
-def recorded_clock(folder: str | Path, before: Path | None = None) -> tuple[float, str] | None:
-    """(epoch, kind) of the clock the folder's first segment runs on, for a resumed segment to continue;
-    None when the folder has no earlier segment."""
-    files = [p for p in segment_paths(folder) if before is None or p != before]
-    if not files:
-        return None
-    ends = SegmentEnds()
-    _head(files[0], ends)
-    c = ends.clock or {}
-    try:
-        if "epoch_unix_s" in c:
-            return float(c["epoch_unix_s"]), str(c.get("kind", "wall"))
-        first = c.get("first_message") or ends.start or {}
-        return float(first["t_wall"]) - float(first["t_mono"]), "wall"
-    except (KeyError, TypeError, ValueError):
-        return None

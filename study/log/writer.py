@@ -113,7 +113,7 @@ def _session_id(folder: Path, path: Path) -> str:
     a reader knows a copied segment file from the next segment of the session (docs/log-format.md)."""
     import uuid
 
-    from study.log.reader import recorded_session_id
+    from study.log.peek import recorded_session_id
 
     return recorded_session_id(folder, before=path) or uuid.uuid4().hex
 
@@ -262,7 +262,7 @@ class SessionWriter:
     def _fix_clock(self, channel: str, msg: dict) -> None:
         kind = "given"
         if self._epoch is None:
-            from study.log.reader import recorded_clock
+            from study.log.peek import recorded_clock
 
             recorded = recorded_clock(self.folder, before=self.path)
             simulated = self._simulated
