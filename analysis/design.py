@@ -127,6 +127,15 @@ class Design:
         """The teaching mode of condition `cid` ("" when unknown, e.g. a design read off a CSV)."""
         return next((c.mode for c in self.conditions if c.id == cid), "")
 
+    def mode_has(self, cid: str, capability: str) -> bool:
+        """Whether condition `cid`'s teaching mode has `capability`, as the mode itself says
+        (`study.session.modes`: "demonstrates", "edits", "opens_editor"); False when the mode is
+        unknown (a design read off a CSV) or not registered."""
+        from study.session.modes import REGISTRY
+
+        mode = REGISTRY.get(self.mode(cid))
+        return bool(getattr(mode, capability)) if mode is not None else False
+
     def level_name(self, level: str) -> str:
         """A between-subjects level's name as the protocol gives it (the id when it gives none)."""
         return next((name for lid, name in self.between_levels if lid == level), str(level))

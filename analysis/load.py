@@ -212,7 +212,7 @@ def _fit_design(rows: list[dict], design: Design) -> tuple[list[dict], list[Prob
                                     f"protocol's ({', '.join(design.ids)}); left out",
                                     r["participant"], r["condition"]))
             continue
-        if r.pop("_pre_missing", False) and design.mode(r["condition"]) == "kgui":
+        if r.pop("_pre_missing", False) and design.mode_has(r["condition"], "opens_editor"):
             problems.append(Problem("no_skill", "no pre-edit skill (before the GUI edits); left out "
                                     "of the before/after comparison", r["participant"], r["condition"]))
         group = r.pop("_group", None)   # the recorded between-subjects level, in the factor's column

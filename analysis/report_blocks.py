@@ -396,7 +396,7 @@ def _orientation_blocks(data: StudyData, order: Sequence[str]) -> list:
 
     design = data.design
     counts = orientation_counts(data.table, order)
-    methods = {c.id: c.learn_method for c in design.conditions if c.learn_method and c.mode != "gui"}
+    methods = {c.id: c.learn_method for c in design.conditions if c.learn_method and design.mode_has(c.id, "demonstrates")}
     if not shown(counts, list(methods.values())):
         return []
     return [("h3", "Orientations per c-keyframe"),

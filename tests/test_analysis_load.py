@@ -300,7 +300,7 @@ def test_discarded_demonstrations_do_not_count(tmp_path):
 def test_two_folders_logging_the_same_participant_are_kept_apart_and_reported(tmp_path):
     """A copied folder (or an id typed twice) used to merge silently: the paired tests took one
     person's row for both and Table I crashed on the duplicate index."""
-    from analysis.stats import complete_cases
+    from analysis.load import complete_cases
     from analysis.tables import table1
 
     write_study(tmp_path, 3)
