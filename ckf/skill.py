@@ -19,7 +19,8 @@ exhaust memory or the stack, and every malformed file raises one `SkillFormatErr
 file, the field (or line) and the fix: at most MAX_FILE_BYTES (4 MiB) of a regular file, nesting at
 most MAX_NESTING (32) arrays/objects deep, numbers of at most MAX_NUMBER_DIGITS (40) digits, at most
 MAX_KEYFRAMES (1000) c-keyframes; every number finite, centres within MAX_CENTER_DISTANCE (10 m) of
-the origin, half-extents in (0, MAX_HALF_EXTENT = 2 m].
+the origin, half-extents in (0, MAX_HALF_EXTENT = 2 m]. The limits and the checks live in
+`ckf.skill_format`; `SkillFormatError` is importable from here too.
 """
 
 from __future__ import annotations
@@ -29,14 +30,15 @@ import datetime as _dt
 import hashlib
 import json
 import math
-import re
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ckf.errors import CkfError
+from ckf.skill_format import (MAX_CENTER_DISTANCE, MAX_FILE_BYTES, MAX_HALF_EXTENT, MAX_KEYFRAMES, MAX_NESTING,
+                              MAX_ORIENTATIONS, SkillFormatError, check_limits, checked_text, checked_unit_quaternion,
+                              checked_vector, first_non_finite, nesting_depth, parse_json_int, short_repr)
 
 SCHEMA = "ckf.skill"
 #: the newest version this module reads and writes: 2 adds a c-keyframe's "orientations"
@@ -46,103 +48,6 @@ SCHEMA_VERSION = 2
 READ_VERSIONS = (1, 2)
 HAND_STATES = ("open", "closed")
 PROVENANCE_KINDS = ("learned", "created", "edited")
-
-#: A half-extent above this (a box over 4 m across) is no constraint a person meant to teach.
-MAX_HALF_EXTENT = 2.0
-#: A centre farther than this from the world origin is outside any scene this platform builds.
-MAX_CENTER_DISTANCE = 10.0
-#: Quaternions whose norm is within this of 1 are normalised silently; others are rejected.
-QUAT_NORM_TOLERANCE = 0.05
-#: Limits a skill file must keep, checked before parsing (see the module docstring).
-MAX_FILE_BYTES = 4 * 1024 * 1024
-MAX_NESTING = 32
-MAX_NUMBER_DIGITS = 40
-MAX_KEYFRAMES = 1000
-#: orientations of one c-keyframe: each costs the planner's goal search once more
-MAX_ORIENTATIONS = 8
-
-
-class SkillFormatError(CkfError, ValueError):
-    """Bad skill data: says where (file), which field, what is wrong and how to fix it."""
-
-    def __init__(self, where: str, field: str, problem: str, fix: str):
-        self.where, self.field, self.problem, self.fix = where, field, problem, fix
-        # a place in the file ("(line 3, column 9)") rather than a field name is said as a place
-        at = field[1:-1] if field.startswith("(") and field.endswith(")") else f"field '{field}'"
-        super().__init__(f"{where}: {at}: {problem}. Fix: {fix}")
-
-
-def _vector(value: Any, n: int, where: str, field: str) -> np.ndarray:
-    if isinstance(value, (str, bytes, dict)) or (isinstance(value, (list, tuple))
-                                                  and any(isinstance(v, (bool, str)) for v in value)):
-        raise SkillFormatError(where, field, f"expected {n} numbers, got {_show(value)}",
-                               f"write a list of {n} numbers, e.g. [0.5, 0.0, 0.2]")
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError, OverflowError):
-        raise SkillFormatError(where, field, f"expected {n} numbers, got {_show(value)}",
-                               f"write a list of {n} numbers (each of at most {MAX_NUMBER_DIGITS} digits)") from None
-    if arr.shape != (n,):
-        raise SkillFormatError(where, field, f"expected {n} numbers, got shape {arr.shape}",
-                               f"write a list of exactly {n} numbers")
-    if not np.all(np.isfinite(arr)):
-        raise SkillFormatError(where, field, f"contains NaN, infinity or a number too large: {arr.tolist()}",
-                               "replace it with finite numbers in metres")
-    return arr
-
-
-def _show(value: Any, limit: int = 80) -> str:
-    """A short repr for an error message (a huge value must not flood the terminal)."""
-    try:
-        s = repr(value)
-    except (ValueError, RecursionError):  # e.g. an int over Python's str-conversion digit limit
-        s = f"<{type(value).__name__}>"
-    return s if len(s) <= limit else s[:limit - 3] + "..."
-
-
-def _text_field(value: Any, where: str, field: str, fix: str) -> str:
-    if not isinstance(value, str):
-        raise SkillFormatError(where, field, f"expected text, got {type(value).__name__} {_show(value)}", fix)
-    return value
-
-
-def _non_finite(value: Any) -> str | None:
-    """The path (e.g. ".a[2]") of the first NaN or infinite number in a JSON value, else None."""
-    stack = [(value, "")]
-    while stack:
-        v, path = stack.pop()
-        if isinstance(v, float) and not math.isfinite(v):
-            return path
-        if isinstance(v, dict):
-            stack.extend((x, f"{path}.{k}") for k, x in v.items())
-        elif isinstance(v, (list, tuple)):
-            stack.extend((x, f"{path}[{i}]") for i, x in enumerate(v))
-    return None
-
-
-def _depth(value: Any) -> int:
-    """How deep lists/dicts nest in `value` (iteratively: a deep value cannot overflow the stack)."""
-    best, stack = 0, [(value, 1)]
-    while stack:
-        v, d = stack.pop()
-        if isinstance(v, dict):
-            v = list(v.values())
-        if isinstance(v, (list, tuple)):
-            best = max(best, d)
-            if d <= MAX_NESTING:
-                stack.extend((x, d + 1) for x in v)
-    return best
-
-
-def _unit_quaternion(value: Any, where: str, field: str) -> np.ndarray:
-    q = _vector(value, 4, where, field)
-    norm = float(np.linalg.norm(q))
-    if abs(norm - 1.0) > QUAT_NORM_TOLERANCE:
-        raise SkillFormatError(
-            where, field, f"quaternion has length {norm:.4g}, far from 1",
-            "give a unit quaternion in w-x-y-z order, e.g. [1, 0, 0, 0] for no rotation")
-    # leave already-unit quaternions bit for bit as they are, so JSON round trips are exact
-    return q if abs(norm - 1.0) < 1e-12 else q / norm
 
 
 def _frozen(arr: np.ndarray) -> np.ndarray:
@@ -173,12 +78,12 @@ class CKeyframe:
     def validate(self, where: str, prefix: str = "") -> None:
         """Check and normalise the fields (finite, unit quaternions, positive sizes in metres, a known hand);
         SkillFormatError naming `where` and the field (with `prefix`) and the fix. Runs on construction."""
-        c = _vector(self.center, 3, where, prefix + "center")
+        c = checked_vector(self.center, 3, where, prefix + "center")
         if np.linalg.norm(c) > MAX_CENTER_DISTANCE:
             raise SkillFormatError(where, prefix + "center",
                                    f"{c.tolist()} is over {MAX_CENTER_DISTANCE} m from the origin",
                                    "give the box centre in metres in the world frame")
-        h = _vector(self.half_extents, 3, where, prefix + "half_extents")
+        h = checked_vector(self.half_extents, 3, where, prefix + "half_extents")
         if np.any(h <= 0):
             raise SkillFormatError(where, prefix + "half_extents",
                                    f"sizes must be positive, got {h.tolist()}",
@@ -187,11 +92,11 @@ class CKeyframe:
             raise SkillFormatError(where, prefix + "half_extents",
                                    f"{h.tolist()} is absurdly large (over {MAX_HALF_EXTENT} m)",
                                    "give half-extents in metres (half the box's side), not cm or mm")
-        r = _unit_quaternion(self.rotation, where, prefix + "rotation")
-        o = _unit_quaternion(self.orientation, where, prefix + "orientation")
+        r = checked_unit_quaternion(self.rotation, where, prefix + "rotation")
+        o = checked_unit_quaternion(self.orientation, where, prefix + "orientation")
         os_ = self._checked_orientations(o, where, prefix)
         if not isinstance(self.hand, str) or self.hand not in HAND_STATES:
-            raise SkillFormatError(where, prefix + "hand", f"unknown hand state {_show(self.hand)}",
+            raise SkillFormatError(where, prefix + "hand", f"unknown hand state {short_repr(self.hand)}",
                                    "write \"open\" or \"closed\"")
         object.__setattr__(self, "center", _frozen(c))
         object.__setattr__(self, "half_extents", _frozen(h))
@@ -206,12 +111,12 @@ class CKeyframe:
         if isinstance(given, np.ndarray) and given.ndim == 2:
             given = list(given)
         if isinstance(given, (str, bytes, dict)) or not isinstance(given, (tuple, list)):
-            raise SkillFormatError(where, prefix + "orientations", f"expected a list of quaternions, got {_show(given)}",
+            raise SkillFormatError(where, prefix + "orientations", f"expected a list of quaternions, got {short_repr(given)}",
                                    "write [[w, x, y, z], ...] with at least one unit quaternion")
         if len(given) > MAX_ORIENTATIONS:
             raise SkillFormatError(where, prefix + "orientations", f"{len(given)} orientations, more than the limit "
                                    f"of {MAX_ORIENTATIONS}", "keep the ways of holding the hand that matter")
-        qs = [_unit_quaternion(q, where, f"{prefix}orientations[{i}]") for i, q in enumerate(given)]
+        qs = [checked_unit_quaternion(q, where, f"{prefix}orientations[{i}]") for i, q in enumerate(given)]
         if not np.array_equal(qs[0], first):
             raise SkillFormatError(where, prefix + "orientations[0]",
                                    f"{qs[0].tolist()} differs from 'orientation' {first.tolist()}",
@@ -319,7 +224,7 @@ class CKeyframe:
         if several:
             given = d["orientations"]
             if not isinstance(given, list) or not given:
-                raise SkillFormatError(where, prefix + "orientations", f"expected a non-empty list, got {_show(given)}",
+                raise SkillFormatError(where, prefix + "orientations", f"expected a non-empty list, got {short_repr(given)}",
                                        "write [[w, x, y, z], ...] with at least one unit quaternion")
             if "orientation" not in d:
                 d = dict(d, orientation=given[0])
@@ -389,24 +294,24 @@ class Provenance:
                                    "write provenance as {\"kind\": \"created\", ...} or leave it out")
         unknown = set(d) - {f.name for f in dataclasses.fields(cls)}
         if unknown:
-            raise SkillFormatError(where, f"provenance.{_show(sorted(map(str, unknown))[0])}", "unknown field",
+            raise SkillFormatError(where, f"provenance.{short_repr(sorted(map(str, unknown))[0])}", "unknown field",
                                    "remove it; known fields: kind, source, created, method, parent, details")
         for key in ("kind", "source", "created", "method", "parent"):
             if key in d:
-                _text_field(d[key], where, f"provenance.{key}", "write it as a JSON string, or leave it out")
+                checked_text(d[key], where, f"provenance.{key}", "write it as a JSON string, or leave it out")
         if not isinstance(d.get("details", {}), dict):
-            raise SkillFormatError(where, "provenance.details", f"expected an object, got {_show(d['details'])}",
+            raise SkillFormatError(where, "provenance.details", f"expected an object, got {short_repr(d['details'])}",
                                    "write details as a JSON object, or leave it out")
-        if _depth(d.get("details", {})) > MAX_NESTING - 3:
+        if nesting_depth(d.get("details", {})) > MAX_NESTING - 3:
             raise SkillFormatError(where, "provenance.details", f"nested more than {MAX_NESTING - 3} levels deep",
                                    "flatten it, or leave details out")
-        bad = _non_finite(d.get("details", {}))
+        bad = first_non_finite(d.get("details", {}))
         if bad is not None:
             raise SkillFormatError(where, f"provenance.details{bad}", "a number JSON cannot hold (NaN, Infinity, "
                                    "or too large for a float)", "write it as a string, e.g. \"NaN\", or leave it out")
         p = cls(**d)
         if p.kind not in PROVENANCE_KINDS:
-            raise SkillFormatError(where, "provenance.kind", f"unknown kind {_show(p.kind)}",
+            raise SkillFormatError(where, "provenance.kind", f"unknown kind {short_repr(p.kind)}",
                                    "write one of " + ", ".join(PROVENANCE_KINDS))
         return p
 
@@ -474,7 +379,7 @@ class Skill:
             raise SkillFormatError(where, "(top level)", "expected a JSON object",
                                    "the file must hold one skill object as written by Skill.save")
         if d.get("schema", SCHEMA) != SCHEMA:
-            raise SkillFormatError(where, "schema", f"{_show(d.get('schema'))} is not a skill file",
+            raise SkillFormatError(where, "schema", f"{short_repr(d.get('schema'))} is not a skill file",
                                    f"write \"schema\": \"{SCHEMA}\"")
         if "version" not in d:
             raise SkillFormatError(where, "version", "missing",
@@ -483,10 +388,10 @@ class Skill:
         if isinstance(version, bool) or version not in READ_VERSIONS:
             newer = isinstance(version, (int, float)) and not isinstance(version, bool) and version > SCHEMA_VERSION
             raise SkillFormatError(
-                where, "version", f"unknown schema version {_show(version)}"
+                where, "version", f"unknown schema version {short_repr(version)}"
                 + (f" (written by a newer ckf-study than this one)" if newer else ""),
                 f"this ckf reads versions {', '.join(map(str, READ_VERSIONS))}; "
-                + (f"upgrade ckf-study to read version {_show(version)}" if newer else
+                + (f"upgrade ckf-study to read version {short_repr(version)}" if newer else
                    f"write \"version\": {READ_VERSIONS[0]} (or {SCHEMA_VERSION} for several orientations per c-keyframe)"))
         version = int(version)
         for key in ("name", "task", "keyframes"):
@@ -498,8 +403,8 @@ class Skill:
         if len(d["keyframes"]) > MAX_KEYFRAMES:
             raise SkillFormatError(where, "keyframes", f"{len(d['keyframes'])} c-keyframes, more than the "
                                    f"limit of {MAX_KEYFRAMES}", "split the skill, or check that this is a skill file")
-        name = _text_field(d["name"], where, "name", "write the skill's name as a JSON string")
-        task = _text_field(d["task"], where, "task", "write the task's name as a JSON string, e.g. \"platter\"")
+        name = checked_text(d["name"], where, "name", "write the skill's name as a JSON string")
+        task = checked_text(d["task"], where, "task", "write the task's name as a JSON string, e.g. \"platter\"")
         kfs = tuple(CKeyframe.from_dict(k, where, f"keyframes[{i}].", version) for i, k in enumerate(d["keyframes"]))
         prov = Provenance.from_dict(d.get("provenance", {}), where)
         return cls(name, task, kfs, prov)
@@ -511,11 +416,11 @@ class Skill:
         if not isinstance(text, str):
             raise SkillFormatError(where, "(file)", f"expected JSON text, got {type(text).__name__}",
                                    "pass the file's text (or use Skill.load with its path)")
-        _check_limits(text, where)
+        check_limits(text, where)
         try:
             # NaN/Infinity parse, then fail validation naming their field; long integers are
             # floats (inf if too large) so no int-to-float conversion can overflow later
-            d = json.loads(text, parse_int=_parse_int)
+            d = json.loads(text, parse_int=parse_json_int)
         except json.JSONDecodeError as e:
             raise SkillFormatError(where, f"(line {e.lineno}, column {e.colno})", f"not valid JSON: {e.msg}",
                                    "fix the JSON syntax") from None
@@ -573,39 +478,6 @@ class Skill:
             o = f"   {len(k.orientations)} orientations" if len(k.orientations) > 1 else ""
             lines.append(f"  {i + 1:2d}. centre [{c}] m   size {s} cm   hand {k.hand}{o}")
         return "\n".join(lines)
-
-
-_STRING = re.compile(r'"(?:[^"\\]|\\.)*"', re.S)
-_LONG_NUMBER = re.compile(r"\d{%d,}" % (MAX_NUMBER_DIGITS + 1))
-
-
-def _line_at(text: str, pos: int) -> int:
-    return text.count("\n", 0, pos) + 1
-
-
-def _check_limits(text: str, where: str) -> None:
-    """Size, nesting and number length, checked on the text before json.loads sees it."""
-    if len(text) > MAX_FILE_BYTES:
-        raise SkillFormatError(where, "(file)", f"is longer than {MAX_FILE_BYTES} characters",
-                               "check that this is a skill file; skills are a few KiB")
-    # strings blanked to same-length filler, so brackets and digits inside them do not count
-    bare = _STRING.sub(lambda m: '"' + " " * (len(m.group()) - 2) + '"', text)
-    long = _LONG_NUMBER.search(bare)
-    if long:
-        raise SkillFormatError(where, f"(line {_line_at(text, long.start())})",
-                               f"a number of {len(long.group())} digits (the limit is {MAX_NUMBER_DIGITS})",
-                               "write coordinates in metres with ordinary precision, e.g. 0.25")
-    depth = 0
-    for m in re.finditer(r"[\[\]{}]", bare):
-        depth += 1 if m.group() in "[{" else -1
-        if depth > MAX_NESTING:
-            raise SkillFormatError(where, f"(line {_line_at(text, m.start())})",
-                                   f"arrays/objects nested more than {MAX_NESTING} deep",
-                                   "a skill nests 4 levels (skill, keyframes, c-keyframe, numbers): check the file")
-
-
-def _parse_int(s: str) -> int | float:
-    return int(s) if len(s) <= 18 else float(s)
 
 
 def identity_quaternion() -> np.ndarray:

@@ -11,7 +11,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ckf.skill import MAX_KEYFRAMES, MAX_NESTING, Skill, SkillFormatError
+from ckf.skill import Skill, SkillFormatError
+from ckf.skill_format import MAX_KEYFRAMES, MAX_NESTING
 
 FUZZ = settings(derandomize=True, max_examples=250, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
