@@ -2,7 +2,9 @@
 
 `load_protocol(path)` returns a `Protocol` or raises `ProtocolError` listing every problem;
 `check_protocol(path)` returns the list of `Issue`s (line, field, message) without raising.
-Line numbers come from finding each key's line in the TOML text (tomllib gives none).
+Line numbers come from finding each key's line in the TOML text (tomllib gives none):
+`study.protocol_lines`. What a protocol is once read (Protocol, Condition, the vocabularies,
+Issue, ProtocolError) is `study.protocol_model`; its names are importable from here too.
 
 The check refuses what the runner cannot run (a protocol that passes it runs): times that are
 not finite positive numbers of seconds, a warning not before the limit, a tick interval outside
@@ -21,7 +23,6 @@ factor; each participant two or more conditions) or "between" (each participant 
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import math
 import re
@@ -29,23 +30,17 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from study import protocol_instruments, survey
-from study.errors import StudyError
+from study import protocol_instruments
+from study.protocol_lines import add_hint, field_name, key_lines, line_for
+from study.protocol_model import (COUNTERBALANCE_METHODS, DEFAULT_PROTOCOL, FEEDBACK, MODES, PRACTICE_BEFORE,
+                                  TASK_ASSIGNMENTS, BetweenFactor, Condition, Issue, Level, Protocol, ProtocolError,
+                                  design_kind, known_tasks)
 
-MODES = ("kinesthetic", "gui", "kgui")
-#: The study's tasks (ckf.tasks builds their scenes); used when ckf.tasks is not importable.
-KNOWN_TASKS = ("practice", "platter", "pour", "box")
-COUNTERBALANCE_METHODS = ("auto", "full", "latin")
-#: How tasks meet conditions (`[tasks] assignment`, issue 23): "by_position" (position i teaches
-#: tasks.order[i], the paper's design), "crossed" (every condition teaches every task, the task
-#: order counterbalanced) or "latin" (one task per condition, counterbalanced apart from the
-#: condition order).
-TASK_ASSIGNMENTS = ("by_position", "crossed", "latin")
-#: When a condition's practice comes (`[practice] before`): before its first teaching run, or before each.
-PRACTICE_BEFORE = ("condition", "each_run")
-DEFAULT_PROTOCOL = Path(__file__).resolve().parent.parent / "protocols" / "kurenkov2015.toml"
-#: Live feedback a condition can show while teaching (issue 13): none, or the training-scene robustness.
-FEEDBACK = ("none", "robustness")
+#: the model's names, importable from here as before (study.protocol is the protocol's public module)
+__all__ = ["COUNTERBALANCE_METHODS", "DEFAULT_PROTOCOL", "FEEDBACK", "MODES", "PRACTICE_BEFORE", "TASK_ASSIGNMENTS",
+           "BetweenFactor", "Condition", "Issue", "Level", "Protocol", "ProtocolError", "check_protocol",
+           "design_kind", "known_tasks", "load_protocol", "parse_protocol", "protocol_from_dict", "read_text"]
+
 #: Limits of what the runner can run (see the module docstring).
 MAX_FILE_BYTES = 1_000_000
 MIN_TICK_S, MAX_TICK_S = 0.1, 5.0  # the log contract's tick interval is at most 5 s
@@ -55,299 +50,19 @@ MAX_FULL_ORDERS_CONDITIONS = 6  # "full" counterbalancing of 7 conditions would 
 CONDITION_ID = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,15}")
 
 
-@dataclasses.dataclass(frozen=True)
-class Issue:
-    """One problem of a protocol file: its line (None when it has none), the field's path and what to fix."""
-
-    line: int | None
-    field: str
-    message: str
-
-    def __str__(self) -> str:
-        where = f"line {self.line}" if self.line else "(no line)"
-        return f"{where}: {self.field}: {self.message}"
-
-
-class ProtocolError(StudyError, ValueError):
-    """A protocol that cannot be run: `issues` lists every problem found, the message names the file."""
-
-    def __init__(self, path: str, issues: list[Issue]):
-        self.path, self.issues = path, issues
-        super().__init__(f"{path}: {len(issues)} problem(s):\n" + "\n".join(f"  {path}:{i}" for i in issues))
-
-
-@dataclasses.dataclass(frozen=True)
-class Condition:
-    """One condition of the study: its id (as logged), display name, teaching mode (one of MODES),
-    the participant's texts, its live feedback and the learning method."""
-
-    id: str
-    name: str
-    mode: str  # "kinesthetic" | "gui" | "kgui"
-    description: str = ""
-    instructions: str = ""
-    feedback: str = "none"  # one of FEEDBACK: what the teaching page shows after each edit
-    #: the ckf.learn method that learns the skill from demonstrations (kinesthetic and kgui
-    #: conditions): "paper", or e.g. "multi_orientation" (several orientations per c-keyframe)
-    learn_method: str = "paper"
-
-
-@dataclasses.dataclass(frozen=True)
-class Level:
-    """One level of a between-subjects factor: id, display name and the conditions its participants get."""
-
-    id: str
-    name: str
-    conditions: tuple[str, ...] = ()  # the conditions this level's participants get; () = all
-
-
-@dataclasses.dataclass(frozen=True)
-class BetweenFactor:
-    """A between-subjects factor (`[between]`): each participant is assigned one level, balanced."""
-
-    factor: str                  # the column the analysis names it by, e.g. "group"
-    levels: tuple[Level, ...]
-    measured: bool = False       # the experimenter records each participant's level (--level)
-
-    @property
-    def level_ids(self) -> tuple[str, ...]:
-        """The levels' ids, in the protocol's order."""
-        return tuple(lv.id for lv in self.levels)
-
-    def level(self, lid: str) -> Level:
-        """The level with id `lid`; KeyError naming the factor's levels if there is none."""
-        for lv in self.levels:
-            if lv.id == lid:
-                return lv
-        raise KeyError(f"no level {lid!r} of the between-subjects factor {self.factor!r} (levels: "
-                       f"{', '.join(self.level_ids)})")
-
-
-@dataclasses.dataclass(frozen=True)
-class Protocol:
-    """A validated study protocol (load_protocol / parse_protocol): conditions, tasks, counterbalancing,
-    the practice, the timing (seconds), the surveys and the optional between-subjects factor.
-    `raw` is the TOML as parsed (what the session log stores), `sha256` the file text's hash."""
-
-    name: str
-    title: str
-    participants: int | None
-    introduction: str
-    conditions: tuple[Condition, ...]
-    tasks: tuple[str, ...]
-    task_descriptions: dict
-    counterbalance_method: str
-    counterbalance_seed: int
-    practice_task: str
-    practice_description: str
-    practice_timed: bool
-    practice_instructions: dict
-    teaching_limit_s: float
-    warning_s: float
-    tick_s: float
-    surveys_after_condition: tuple[str, ...]
-    surveys_final: tuple[str, ...]
-    raw: dict
-    path: str = ""
-    sha256: str = ""
-    between: BetweenFactor | None = None
-    #: surveys.before (asked once before the first condition: own instruments, e.g. demographics)
-    surveys_before: tuple[str, ...] = ()
-    #: the protocol's own instruments ([[instruments]]), by id
-    own_instruments: dict = dataclasses.field(default_factory=dict)
-    #: [surveys.wording]: the built-in questions' words the protocol gives (difficulty, preference, comments)
-    wording: dict = dataclasses.field(default_factory=dict)
-    task_assignment: str = "by_position"   # one of TASK_ASSIGNMENTS
-    practice_before: str = "condition"     # one of PRACTICE_BEFORE
-
-    @property
-    def task_crossed(self) -> bool:
-        """Whether task is a factor apart from position (crossed or latin): the analysis models it."""
-        return self.task_assignment != "by_position"
-
-    @property
-    def condition_ids(self) -> tuple[str, ...]:
-        """The conditions' ids, in the protocol's order."""
-        return tuple(c.id for c in self.conditions)
-
-    def conditions_for(self, level: str | None) -> tuple[str, ...]:
-        """The condition ids a participant of this between-subjects level gets (all without one)."""
-        if level is None or self.between is None or level not in self.between.level_ids:
-            return self.condition_ids
-        return self.between.level(level).conditions or self.condition_ids
-
-    @property
-    def conditions_per_participant(self) -> int:
-        """How many conditions (hence teaching positions) the largest level's participants get."""
-        if self.between is None:
-            return len(self.conditions)
-        return max(len(self.conditions_for(lv)) for lv in self.between.level_ids)
-
-    @property
-    def design_kind(self) -> str:
-        """"within", "mixed" (a between factor, two or more conditions each) or "between"."""
-        return design_kind(self.condition_ids, self.between)
-
-    def condition(self, cid: str) -> Condition:
-        """The condition with id `cid`; KeyError if the protocol has none."""
-        for c in self.conditions:
-            if c.id == cid:
-                return c
-        raise KeyError(f"protocol {self.name!r} has no condition {cid!r}")
-
-    def instruments(self, scope: str, conditions: tuple[str, ...] | None = None) -> list[survey.Instrument]:
-        """The instruments of a survey ("before", "condition" or "final"); a choice among conditions
-        offers `conditions` (the ones the participant had; default all). Built-in questions come in
-        the protocol's words (`question_wording`)."""
-        names = {"before": self.surveys_before, "condition": self.surveys_after_condition}.get(scope,
-                                                                                              self.surveys_final)
-        words = self.question_wording
-        return [self.own_instruments[n] if n in self.own_instruments
-                else survey.worded(survey.get_instrument(n, conditions or self.condition_ids), words.get(n))
-                for n in names]
-
-    def instrument(self, name: str) -> survey.Instrument:
-        """An instrument the protocol can ask, own or built in (in the protocol's words)."""
-        if name in self.own_instruments:
-            return self.own_instruments[name]
-        return survey.worded(survey.get_instrument(name, self.condition_ids), self.question_wording.get(name))
-
-    @property
-    def all_instruments(self) -> tuple[str, ...]:
-        """Every instrument the protocol asks: before, after each condition, final."""
-        return self.surveys_before + self.surveys_after_condition + self.surveys_final
-
-    @property
-    def question_wording(self) -> dict[str, str]:
-        """The built-in questions' words: [surveys.wording], else today's words unless two conditions
-        share a teaching mode (then words that do not say "mode of teaching")."""
-        return {**survey.default_wording([c.mode for c in self.conditions]), **self.wording}
-
-    def to_dict(self) -> dict:
-        """The TOML as parsed (`raw`): what a session log records and protocol_from_dict reads back."""
-        return self.raw
-
-
-def design_kind(condition_ids: tuple[str, ...], between: BetweenFactor | None) -> str:
-    """"within" (no between factor), "between" (each level one condition) or "mixed"."""
-    if between is None:
-        return "within"
-    sizes = [len(lv.conditions or condition_ids) for lv in between.levels]
-    return "between" if max(sizes) == 1 else "mixed"
-
-
-def known_tasks() -> tuple[str, ...]:
-    """The task names a protocol may use: ckf.tasks' registry when it has one, else KNOWN_TASKS."""
-    try:  # the robot engineer's registry, when present
-        from ckf import tasks as _tasks  # type: ignore
-        names = getattr(_tasks, "TASKS", None) or getattr(_tasks, "TASK_NAMES", None)
-        if names:
-            return tuple(sorted(set(names) | set(KNOWN_TASKS)))
-    except Exception:
-        pass
-    return KNOWN_TASKS
-
-
-# -- line numbers ------------------------------------------------------------------------------
-_HEADER = re.compile(r"^\s*(\[\[?)\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
-_KEY = re.compile(r"^\s*([A-Za-z0-9_\-\".]+)\s*=")
-
-
-def _split_key(key: str) -> list[str]:
-    return [p.strip().strip('"') for p in key.split(".")]
-
-
-def key_lines(text: str) -> dict[tuple, int]:
-    """Map key paths (('conditions', 1, 'mode'), ('timing', 'warning_s'), ...) to 1-based lines."""
-    lines: dict[tuple, int] = {}
-    table: tuple = ()
-    array_counts: dict[tuple, int] = {}
-    in_multiline = None
-    for n, line in enumerate(text.splitlines(), 1):
-        if in_multiline:
-            if line.count(in_multiline) % 2 == 1:
-                in_multiline = None
-            continue
-        m = _HEADER.match(line)
-        if m and not _KEY.match(line):
-            parts = tuple(_split_key(m.group(2)))
-            if m.group(1) == "[[":
-                idx = array_counts.get(parts, -1) + 1
-                array_counts[parts] = idx
-                table = parts + (idx,)
-            else:
-                # a sub-table of the last element of an array of tables
-                resolved: tuple = ()
-                for p in parts:
-                    resolved = resolved + (p,)
-                    if resolved in array_counts:
-                        resolved = resolved + (array_counts[resolved],)
-                table = resolved
-            lines.setdefault(table, n)
-            continue
-        k = _KEY.match(line)
-        if k:
-            path = table + tuple(_split_key(k.group(1)))
-            lines.setdefault(path, n)
-            rest = line[k.end():]
-            for q in ('"""', "'''"):
-                if rest.count(q) % 2 == 1:
-                    in_multiline = q
-    return lines
-
-
-def _line_for(lines: dict[tuple, int], path: tuple) -> int | None:
-    while path:
-        if path in lines:
-            return lines[path]
-        path = path[:-1]
-    return None
-
-
-def _field_name(path: tuple) -> str:
-    out = ""
-    for p in path:
-        out += f"[{p}]" if isinstance(p, int) else (("." if out else "") + p)
-    return out or "(top level)"
-
-
-#: What a missing required field looks like, for the fix in the message.
-_EXAMPLES = {
-    "study": "[study] with name = \"my_study\"", "conditions": "[[conditions]] tables (id, mode, instructions)",
-    "tasks": "[tasks] with order = [\"platter\", \"pour\", \"box\"]",
-    "practice": "[practice] with task = \"practice\" and [practice.instructions]",
-    "timing": "[timing] with teaching_limit_s = 600 and warning_s = 540",
-    "surveys": "[surveys] with after_condition = [\"difficulty\"] and final = [\"preference\", \"comments\"]",
-    "name": "name = \"my_study\"", "id": "id = \"K\"", "mode": "mode = \"kinesthetic\" (or \"gui\", \"kgui\")",
-    "order": "order = [\"platter\", \"pour\", \"box\"]", "task": "task = \"practice\"",
-    "instructions": "a [practice.instructions] table with one text per mode, e.g. kinesthetic = \"...\"",
-    "teaching_limit_s": "teaching_limit_s = 600", "warning_s": "warning_s = 540",
-    "factor": "factor = \"group\"", "levels": "[[between.levels]] tables (id, name), two or more",
-}
-
-
-def _add_hint(path: tuple, key: str) -> str:
-    what = _EXAMPLES.get(key, f"{key} = ...")
-    if not path or "[" in what:
-        return f"add {what}"
-    if isinstance(path[-1], int):
-        return f"add {what} to the [[{_field_name(path[:-1])}]] table number {path[-1] + 1}"
-    return f"add {what} under [{_field_name(path)}]"
-
-
 # -- validation --------------------------------------------------------------------------------
 class _Checker:
     def __init__(self, lines: dict[tuple, int]):
         self.lines, self.issues = lines, []
 
     def err(self, path: tuple, message: str) -> None:
-        self.issues.append(Issue(_line_for(self.lines, path), _field_name(path), message))
+        self.issues.append(Issue(line_for(self.lines, path), field_name(path), message))
 
     def table(self, data: Any, path: tuple, allowed: dict[str, bool]) -> dict:
         """Check a table: unknown keys and missing required keys (allowed: key -> required)."""
         if not isinstance(data, dict):
             self.err(path, f"expected a table, got {type(data).__name__} {data!r:.40}. Fix: write it as a "
-                           f"[{_field_name(path)}] table (see protocols/kurenkov2015.toml)")
+                           f"[{field_name(path)}] table (see protocols/kurenkov2015.toml)")
             return {}
         for key in data:
             if key not in allowed:
@@ -355,7 +70,7 @@ class _Checker:
                                         f"{', '.join(allowed)})")
         for key, required in allowed.items():
             if required and key not in data:
-                self.err(path, f"missing required field '{key}'. Fix: {_add_hint(path, key)}")
+                self.err(path, f"missing required field '{key}'. Fix: {add_hint(path, key)}")
         return data
 
     def typed(self, data: dict, path: tuple, key: str, types: tuple, default: Any = None, what: str = "") -> Any:

@@ -7,7 +7,8 @@ import pytest
 
 from study import survey
 from study.cli import main
-from study.protocol import DEFAULT_PROTOCOL, ProtocolError, check_protocol, key_lines, load_protocol
+from study.protocol import DEFAULT_PROTOCOL, ProtocolError, check_protocol, load_protocol
+from study.protocol_lines import key_lines
 
 GOOD = DEFAULT_PROTOCOL.read_text()
 
