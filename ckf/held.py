@@ -40,6 +40,12 @@ SLACK = 0.003
 REACH = 0.05
 #: A motion check of a tilt-limited cup looks again at least every this many radians of turn.
 TILT_STEP = 0.01
+#: The standing cup (not yet grasped) is an obstacle for the arm: an arm geom may graze it by this
+#: much (m; the open fingers around it at the grasp, MuJoCo's distances to the Jaco's meshes), no
+#: more. Found: an approach that swept a finger tip 1 cm through it pushed it 4 cm in physics.
+STANDING_TOLERANCE = 0.003
+#: How far (m) the hand's geoms reach beyond the tool point (the levers of standing_motion_free).
+HAND_EXTENT = 0.1
 #: A point is proved beyond REACH (or clear, for free()) without MuJoCo only with this much to
 #: spare (m): covers rounding between the compiled forward kinematics and MuJoCo's, and the spread
 #: of MuJoCo's cylinder-box distances (~0.2 mm between poses a rounding error apart, measured)
@@ -104,6 +110,18 @@ class HeldCheck:
         self.poured = False      # the pour keyframe was reached: nothing is kept upright any more
         self.max_tilt: float | None = None  # the limit on the current motion (rad; None: none)
         self._tips = False       # the c-keyframe planned now is the pour (limit_tilt)
+        # the standing cup (an obstacle for the arm until the hand takes it): the scene's own cup
+        # geom (it collides with nothing there) and the arm's colliding geoms
+        names = [m.geom(g).name for g in range(m.ngeom)]
+        arm_bodies = {b for b in range(m.nbody) if m.body(b).name.startswith(robot.ARM_PREFIX)}
+        self._cup_geom = names.index(self.obj.name) if self.obj.name in names else None
+        self._arm_geoms = np.array([g for g in range(m.ngeom) if m.geom_bodyid[g] in arm_bodies
+                                    and (m.geom_contype[g] or m.geom_conaffinity[g])], dtype=int)
+        self._arm_rbound = m.geom_rbound[self._arm_geoms].copy()
+        self.standing = False    # checked between begin() and the first hold()
+        # (a solid cup only: a hollow one's inside is no obstacle, the fingers may reach into it)
+        if task.goal is not None and getattr(goal_for(task), "hollow", False):
+            self._cup_geom = None
         # the compiled walk's geometry (ckf._held_kernel): the checked cup's box, the fixed geoms
         self._box = np.array([0.0, 0.0, (SLACK + MARGIN) / 2, r + MARGIN, r + MARGIN, h + (MARGIN - SLACK) / 2])
         self._boxes, self._planes = self._fixed_bounds()
@@ -166,6 +184,7 @@ class HeldCheck:
 
     def hold(self, tool_pos, tool_rot, cup_pos, cup_rot) -> None:
         """The cup is held from now on, where it lies relative to the tool (pos, 3x3 rotations)."""
+        self.standing = False
         tool_rot = np.asarray(tool_rot, float).reshape(3, 3)
         self.offset = (tool_rot.T @ (np.asarray(cup_pos, float) - tool_pos), tool_rot.T @ np.asarray(cup_rot).reshape(3, 3))
         self.lever = self._chain + float(np.linalg.norm(self.offset[0])) + self._size
@@ -176,18 +195,57 @@ class HeldCheck:
         self.max_tilt, self._tips = None, False
 
     def begin(self) -> None:
-        """A plan starts: nothing held, the cup full."""
+        """A plan starts: nothing held, the cup full and standing where the task puts it."""
         self.release()
         self.poured = False
+        self.standing = self._cup_geom is not None
 
     def snapshot(self) -> tuple:
         """What a plan going back to an earlier c-keyframe restores (`restore`)."""
-        return self.offset, self.poured
+        return self.offset, self.poured, self.standing
 
     def restore(self, snap: tuple) -> None:
         """Back to a `snapshot`."""
-        self.offset, self.poured = snap
+        self.offset, self.poured, self.standing = snap
         self.max_tilt, self._tips = None, False
+
+    # -- the standing cup, before the hand takes it ------------------------------------------------
+    def standing_free(self, q) -> bool:
+        """Whether the arm at angles q keeps out of the standing cup (True once it was grasped, or
+        outside a plan): no arm geom more than STANDING_TOLERANCE into it."""
+        return not self.standing or self.standing_clearance(q) >= -STANDING_TOLERANCE
+
+    def standing_motion_free(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """standing_free along the straight joint motion a -> b: from a, each next point as far on
+        as the arm's distance to the cup lets any arm point move (at least `step`)."""
+        if not self.standing:
+            return True
+        a = np.asarray(a, float)
+        dq = np.asarray(b, float) - a
+        rate = float(np.abs(dq) @ (self._chain + HAND_EXTENT))
+        t = 0.0
+        while True:
+            c = self.standing_clearance(a + t * dq)
+            if c < -STANDING_TOLERANCE:
+                return False
+            if t >= 1.0 or rate == 0.0:
+                return True
+            t = min(1.0, t + max(c + STANDING_TOLERANCE, self.step) / rate)
+
+    def standing_clearance(self, q) -> float:
+        """How far (m, up to REACH; < 0: into it) the arm's nearest geom is from the standing cup at
+        arm angles q (MuJoCo's geom distance to the scene's cup geom, for geoms whose bounding
+        sphere comes within REACH). Writes the scene data's arm joints and runs its kinematics."""
+        kin = self.scene.kin
+        m, d = kin.model, kin.data
+        d.qpos[kin.qpos_adr] = q
+        mujoco.mj_kinematics(m, d)
+        cup = self._cup_geom
+        gap = np.linalg.norm(d.geom_xpos[self._arm_geoms] - d.geom_xpos[cup], axis=1) - self._arm_rbound
+        best = REACH
+        for g in self._arm_geoms[gap < m.geom_rbound[cup] + REACH]:
+            best = min(best, float(mujoco.mj_geomDistance(m, d, int(g), cup, REACH, None)))
+        return best
 
     def tilt(self, tool_rot) -> float:
         """The held cup's tilt from vertical (rad) at a tool rotation (3x3)."""

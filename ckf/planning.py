@@ -334,8 +334,10 @@ class Planner:
         self.held = held = held_check(scene)
 
         def held_free(q) -> bool:  # counted in the check budget: a failing query ends as soon
-            if held is None or held.offset is None:  # (held cups make RRTConnect's checks dearer)
+            if held is None:  # (held cups make RRTConnect's checks dearer)
                 return True
+            if held.offset is None:  # the cup still standing: in the arm's way (not counted)
+                return held.standing_free(q)
             counter.n_checks += 1
             return held.free(q)
         self._held_free = held_free
@@ -596,8 +598,10 @@ class Planner:
         # the arm is free: then a held cup, at points close enough that it cannot pass a solid
         # between two of them (ckf.held.HeldCheck.step; counted in the budget, as the arm's are,
         # with the proof and without alike)
-        if not ok or not self.holding:
+        if not ok or self.held is None:
             return ok
+        if not self.holding:  # the cup still standing is in the arm's way (not counted: ckf.held)
+            return self.held.standing_motion_free(a, b)
         return self.held.motion_free(np.asarray(a, float), b, self._count)
 
     def _count(self) -> None:
@@ -637,6 +641,12 @@ class Planner:
         """RRTConnect start -> any goal, simplified; waypoints (n, 6) or None on budget exhaustion."""
         ob, og, ou = _ompl_modules()
         cfg = self.config
+        if self.held is not None and self.held.offset is None and self.held.standing:
+            # goals in the standing cup are unreachable: left out here, or OMPL would wait for a
+            # valid goal until the wall-clock cap (these checks are not counted in the budget)
+            goals = [g for g in goals if self.held.standing_free(g)]
+            if not goals:
+                return None
         if cfg.direct_first:
             # a straight joint-space motion to one of the goals is often free (lift, place):
             # one motion check (a few dozen collision checks) instead of an RRTConnect query

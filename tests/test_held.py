@@ -194,3 +194,35 @@ def test_the_compiled_walk_visits_the_points_and_answers_as_mujoco_alone(task):
         assert c >= REACH or lb <= c + 1e-9
         proved += lb >= REACH
     assert proved > 10  # the proof does prove points
+
+
+def test_the_standing_cup_is_in_the_arms_way_until_the_hand_takes_it(monkeypatch):
+    """platter-07: the natural skill's approach used to sweep a finger tip ~1 cm through the
+    standing cup (physics: pushed 4 cm away, never grasped). With the standing cup an obstacle
+    (ckf.held.HeldCheck.standing_*) the approach keeps out of it and physics grasps and places."""
+    from ckf.environments import load_environments
+    from ckf.held import STANDING_TOLERANCE, HeldCheck
+    from ckf.robustness import planning_seed
+
+    envs = load_environments("platter")
+    i = [e.name for e in envs].index("platter-07")
+    skill = skill_from_natural("platter")
+
+    def deepest_before_grasp(plan, scene):
+        h = held_check(scene)
+        h.standing = True
+        scene.kin.set_hand("open")  # (as the approach is planned)
+        t_grasp = next(t for t, s in plan.hand_events if s == "closed")
+        return min(h.standing_clearance(q) for q, t in zip(plan.qpos, plan.times) if t <= t_grasp)
+
+    scene = build_scene("platter", envs[i].obstacles)
+    plan = plan_skill(skill, scene, seed=planning_seed(0, i))
+    assert plan.success, plan.reason
+    assert deepest_before_grasp(plan, scene) >= -STANDING_TOLERANCE - 1e-3
+    assert execute(plan, world_for("platter", envs[i].obstacles), record=False).outcome.done
+
+    monkeypatch.setattr(HeldCheck, "standing_free", lambda self, q: True)
+    monkeypatch.setattr(HeldCheck, "standing_motion_free", lambda self, a, b: True)
+    scene = build_scene("platter", envs[i].obstacles)
+    plan = plan_skill(skill, scene, seed=planning_seed(0, i))
+    assert deepest_before_grasp(plan, scene) < -0.005  # the sweep through the cup, as before
