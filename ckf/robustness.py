@@ -168,7 +168,8 @@ class RobustnessResult:
 #: the analysis' cache, and the libraries' versions below).
 _EVALUATOR_MODULES = ("planning", "robot", "chain_ik", "_chain_kernel", "clearance", "_clearance_kernel", "scenes",
                       "tasks", "robustness", "skill", "task_check", "environments", "kfgeom", "world", "held",
-                      "goals/__init__", "goals/cup", "goals/place", "goals/pour", "goals/lid")
+                      "goals/__init__", "goals/cup", "goals/place", "goals/pour", "goals/lid", "goals/lid_check",
+                      "_held_kernel", "_goal_kernel")
 
 
 def evaluator_fingerprint() -> str:
