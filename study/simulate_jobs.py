@@ -133,7 +133,7 @@ def _prepare(settings: Settings) -> None:
     learner and the planner (the runner imports them in the background) and each task's scene."""
     import importlib
 
-    from study.simulated import _scene
+    from study.simulated_tasks import task_scene as _scene
 
     for module in ("ckf.learn", "ckf.planning"):
         importlib.import_module(module)

@@ -71,13 +71,9 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from study import runner as R
-from study.session import modes as teaching_modes
 from study.session.view import View
-
-#: Comments a simulated teacher writes about each teaching mode it used: each mode's own
-#: `simulated_comments` (study.session.modes), so any protocol's conditions get them; a condition's
-#: comment is prefixed with its name when the protocol has two conditions of one mode.
-COMMENTS = {name: list(m.simulated_comments) for name, m in teaching_modes.REGISTRY.items() if m.simulated_comments}
+from study.simulated_answers import SurveyAnswers
+from study.simulated_tasks import angle_deg, grasp_keyframe, other_way, task_scene, tipping_keyframes
 
 
 #: Effort (arbitrary units) one action costs a teacher; spatial GUI actions scale with 1.5 - skill.
@@ -90,20 +86,8 @@ ACTION_EFFORT = {
     "FailedPreview": 1.0,
 }
 SPATIAL_GUI_ACTIONS = ("GuiMove", "GuiRotate", "GuiResize")
-#: Effort at which a condition feels 63 % of the way from the easiest to the hardest rating.
-EFFORT_SCALE = 20.0
 #: How often a guided arm's joint angles are logged (the log format asks for at least 30 Hz).
 ROBOT_STATE_HZ = 30
-
-_SCENES: dict = {}
-
-
-def _scene(task: str):
-    """One scene per task per process: building it compiles a MuJoCo model."""
-    if task not in _SCENES:
-        from ckf.scenes import build_scene
-        _SCENES[task] = build_scene(task)
-    return _SCENES[task]
 
 
 class SimClock:
@@ -164,62 +148,6 @@ def sample_params(rng: np.random.Generator) -> TeacherParams:
     )
 
 
-def _angle_deg(a, b) -> float:
-    """Angle (degrees) between two w-x-y-z orientations."""
-    qa, qb = np.asarray(a, float), np.asarray(b, float)
-    d = abs(float(qa @ qb)) / (np.linalg.norm(qa) * np.linalg.norm(qb))
-    return float(np.degrees(2 * np.arccos(min(1.0, d))))
-
-
-def _grasp_keyframe(task: str) -> int | None:
-    """The natural keyframe at which the hand closes on the object the task moves (None: none)."""
-    from ckf.tasks import get_task
-
-    t = get_task(task)
-    if t.grasp is None:
-        return None
-    return next((j for j, k in enumerate(t.natural_keyframes) if k.hand == "closed"), None)
-
-
-def _tipping_keyframes(task: str) -> set[int]:
-    """Natural keyframes that tip the held object (a pour goal: the hand stays closed and turns
-    more than 45 degrees further from how it grasped than at the keyframe before)."""
-    from ckf.tasks import get_task
-
-    t = get_task(task)
-    g = _grasp_keyframe(task)
-    if getattr(t.goal, "kind", "") != "pour" or g is None:
-        return set()
-    nks = t.natural_keyframes
-    away = [_angle_deg(k.orientation, nks[g].orientation) for k in nks]
-    return {j for j in range(g + 1, len(nks)) if nks[j].hand == nks[j - 1].hand == "closed"
-            and away[j] > away[j - 1] + 45}
-
-
-def _other_way(task: str) -> dict[int, tuple]:
-    """The task's other way of holding the hand (issue 27), per natural keyframe index: (the
-    orientation to show, the one before it for a tipping keyframe, else None); {} when the task
-    allows one way. See the module docstring for the model."""
-    from ckf.tasks import DOWN, get_task
-
-    t = get_task(task)
-    nks = t.natural_keyframes
-    kind = getattr(t.goal, "kind", "")
-    turn = Rotation.from_euler("z", 90, degrees=True)
-    if kind == "place" and t.grasp is not None and all(_angle_deg(k.orientation, DOWN) < 30 for k in nks):
-        return {j: ((turn * Rotation.from_quat(k.orientation, scalar_first=True)).as_quat(scalar_first=True), None)
-                for j, k in enumerate(nks)}
-    tips = _tipping_keyframes(task)
-    if not tips:
-        return {}
-    out = {}
-    for j in tips:
-        before = Rotation.from_quat(np.asarray(nks[j - 1].orientation, float), scalar_first=True)
-        tip = Rotation.from_quat(np.asarray(nks[j].orientation, float), scalar_first=True) * before.inv()
-        out[j] = ((tip.inv() * before).as_quat(scalar_first=True), nks[j - 1].orientation)
-    return out
-
-
 class _Stop(Exception):
     """Teaching ended under the teacher's feet (time locked)."""
 
@@ -237,6 +165,7 @@ class Teacher:
         #: per teaching run (condition id, position): effort, previews, failures, time pressure. A run's
         #: survey reads its run; the preference a condition's runs together (crossed tasks: several)
         self.experience: dict[tuple, dict] = {}
+        self.answers = SurveyAnswers(params, rng, self.experience)
         self.q: np.ndarray | None = None  # the arm's joint angles while guiding it
         # the other way of holding the hand (issue 27) draws on its own stream
         self.ways_rng = np.random.default_rng(rng.bit_generator.seed_seq.spawn(1)[0])
@@ -268,7 +197,7 @@ class Teacher:
             raise _Stop
         return notices
 
-    # -- experience: what the surveys are answered from -------------------------------------------
+    # -- effort: what the surveys are answered from (study.simulated_answers) --------------------
     def _spend(self, event: Any) -> None:
         """Add the effort an action costs this teacher. Placing, turning and sizing a box in 3D with
         a mouse costs more than pressing Record with the arm in hand, and more so for a less
@@ -277,23 +206,6 @@ class Teacher:
         if type(event).__name__ in SPATIAL_GUI_ACTIONS:
             cost *= 1.5 - self.p.skill
         self.effort += cost
-
-    def _experience(self, run: tuple) -> dict:
-        """The experience of one teaching run, (condition id, position)."""
-        return self.experience.setdefault(run, {"effort": 0.0, "previews": 0, "failed_previews": 0,
-                                                "warned": False, "minutes": 0.0})
-
-    def _of(self, what) -> dict | None:
-        """A run's experience (a (condition, position) key), or a condition's over its runs (an id;
-        None when it had none): one run per condition (by_position) gives that run's numbers."""
-        if isinstance(what, tuple):
-            return self.experience.get(what) or self._experience(what)
-        runs = [e for (c, _), e in self.experience.items() if c == what]
-        if not runs:
-            return None
-        return {"effort": sum((e["effort"] for e in runs), 0.0), "previews": sum(e["previews"] for e in runs),
-                "failed_previews": sum(e["failed_previews"] for e in runs),
-                "warned": any(e["warned"] for e in runs), "minutes": sum((e["minutes"] for e in runs), 0.0)}
 
     def _natural(self, task: str):
         from ckf.tasks import get_task
@@ -338,13 +250,13 @@ class Teacher:
                 for q in v.questions:
                     if q["id"] not in v.answers:
                         self._wait(runner, 15)
-                        runner.handle(R.SurveyAnswer(q["id"], self._item_answer(q, None)))
+                        runner.handle(R.SurveyAnswer(q["id"], self.answers.item(q, None)))
                 self._wait(runner, 5)
                 runner.handle(R.Next())
             elif phase == "survey":
-                self._survey(runner, v)
+                self.answers.survey(runner, v, self._wait)
             elif phase == "final_survey":
-                self._final(runner, v)
+                self.answers.final(runner, v, self._wait)
             else:
                 break
 
@@ -356,7 +268,7 @@ class Teacher:
             if v.edits:
                 self._gui(runner, v.task, budget=1, previews=0)
             return
-        exp = self._experience((v.condition, v.position))
+        exp = self.answers.run((v.condition, v.position))
         self.effort = 0.0
         t0 = self.clock()
         try:
@@ -386,7 +298,7 @@ class Teacher:
     def _demonstrations(self, runner: R.Runner, task: str, n: int) -> None:
         """Give `n` completed demonstrations; a discarded one is given again (at most two extra tries)."""
         nks = self._natural(task)
-        tips = _tipping_keyframes(task)
+        tips = tipping_keyframes(task)
         cover = 0.4 + 0.6 * self.p.skill  # how much of each spread the teacher explores
         completed = attempts = 0
         while completed < max(0, n) and attempts < max(0, n) + 2:
@@ -437,7 +349,7 @@ class Teacher:
             method = "paper"
         if method != "multi_orientation":
             return {}
-        ways = _other_way(task)
+        ways = other_way(task)
         if not ways:
             return {}
         if cid not in self.takes_ways:
@@ -451,7 +363,7 @@ class Teacher:
         keyframe recorded is where the arm really is: a guided arm can only be where it can be,
         so an unreachable intended pose becomes the nearest pose IK finds."""
         phase = runner.phase
-        scene = _scene(task)
+        scene = task_scene(task)
         start = np.asarray(scene.home_qpos if self.q is None else self.q, float)
         ik = scene.kin.ik(np.asarray(pos, float), np.asarray(quat, float), start)
         goal = scene.kin.wrap(ik.qpos)
@@ -490,7 +402,7 @@ class Teacher:
 
     def _gui(self, runner: R.Runner, task: str, budget: int | None, previews: int) -> None:
         nks = self._natural(task)
-        grasp_at = _grasp_keyframe(task)
+        grasp_at = grasp_keyframe(task)
         existing = len(runner.view().skill["keyframes"])
         for j, nk in enumerate(nks[:budget] if budget else nks):
             if j < existing:
@@ -506,7 +418,7 @@ class Teacher:
             # a hand that must turn far from the new box's default (pointing down: grasping a cup
             # from the side, tipping it, pushing a lid) is turned most of the time; a small
             # difference is often left as it is
-            turn = 0.85 + 0.15 * self.p.skill if _angle_deg(nk.orientation, R.DOWN) > 30 else 0.5 + 0.5 * self.p.skill
+            turn = 0.85 + 0.15 * self.p.skill if angle_deg(nk.orientation, R.DOWN) > 30 else 0.5 + 0.5 * self.p.skill
             if nk.orientation is not None and self.rng.random() < turn:
                 self._act(runner, R.GuiRotate(orientation=self._jitter_quat(nk.orientation, 8 * (1.2 - self.p.skill))))
             if nk.hand != "open":
@@ -539,7 +451,7 @@ class Teacher:
             done = (plan is None or plan.success) and (not isinstance(ex, dict) or bool(ex.get("done", True)))
             if runner.phase == "teaching":
                 view = runner.view()
-                exp = self._experience((view.condition, view.position))
+                exp = self.answers.run((view.condition, view.position))
                 exp["previews"] += 1
                 exp["failed_previews"] += not done
                 self.effort += 0.0 if done else ACTION_EFFORT["FailedPreview"]
@@ -596,7 +508,7 @@ class Teacher:
         v = runner.view()
         if v.feedback != "robustness" or v.phase != "teaching":
             return
-        exp = self._experience((v.condition, v.position))
+        exp = self.answers.run((v.condition, v.position))
         nks = self._natural(task)
         for _ in range(max(0, self.p.feedback_edits)):
             fb = runner.view().feedback_result
@@ -630,116 +542,6 @@ class Teacher:
                 self._act(runner, R.GuiUndo(), think=4)  # that made it worse: take it back
 
     # -- surveys ----------------------------------------------------------------------------------
-    def _survey(self, runner: R.Runner, v: View) -> None:
-        run = (v.condition, v.position) if v.condition is not None else None
-        for q in v.questions:
-            if q["id"] in v.answers:
-                continue
-            if q["kind"] == "likert":
-                if q["instrument"] == "difficulty":
-                    val = self._felt_difficulty(run, q["low"], q["high"])
-                    ans = int(np.clip(round(val + self.rng.normal(0, 0.7)), q["low"], q["high"]))
-                elif q["instrument"] in ("nasa_tlx", "sus"):
-                    ans = self._workload_answer(run, q)
-                else:
-                    ans = self._item_answer(q, run)
-            else:
-                ans = self._item_answer(q, run)
-            self._wait(runner, 10)
-            runner.handle(R.SurveyAnswer(q["id"], ans))
-        self._wait(runner, 5)
-        runner.handle(R.Next())
-
-    def _item_answer(self, q: dict, condition: tuple | None):
-        """An answer to any other item (a protocol's own instruments): a Likert item after a condition
-        reads as a positively worded view of it (agree more the easier it felt; a `reverse` item the
-        other way), elsewhere anywhere on its scale; a choice any option, a number anywhere within
-        its bounds (18-70 when open), a text a short remark."""
-        kind = q["kind"]
-        if kind == "likert":
-            lo, hi, step = q["low"], q["high"], q["step"]
-            if condition is None:
-                return lo + int(self.rng.integers(0, (hi - lo) // step + 1)) * step
-            felt = self._felt_difficulty(condition, 0, 1)
-            agree = felt if q.get("reverse") else 1.0 - felt
-            raw = lo + (hi - lo) * agree + self.rng.normal(0, 0.15 * (hi - lo))
-            return int(lo + round((np.clip(raw, lo, hi) - lo) / step) * step)
-        if kind == "choice":
-            return str(self.rng.choice(q["choices"]))
-        if kind == "number":
-            lo = q.get("minimum") if q.get("minimum") is not None else 18
-            hi = q.get("maximum") if q.get("maximum") is not None else max(lo, 70)
-            lo_i, hi_i = int(np.ceil(lo)), int(np.floor(hi))
-            return int(self.rng.integers(lo_i, hi_i + 1)) if hi_i >= lo_i else float(lo)
-        return "It was fine."
-
-    def _workload_answer(self, condition: tuple, q: dict) -> int:
-        """A NASA-TLX or SUS item from the same experience as the difficulty rating: workload items
-        (and SUS's negatively worded, even items) rise with the felt difficulty, SUS's positive items
-        fall with it; TLX "performance" (perfect .. failure) follows the failed previews."""
-        felt = self._felt_difficulty(condition, 0, 1)
-        if q["id"] == "tlx_performance":
-            e = self._of(condition)
-            felt = min(1.0, 0.2 + 0.25 * e["failed_previews"] + (0.2 if e["warned"] else 0.0))
-        if q["id"].startswith("sus_") and int(q["id"][4:]) % 2 == 1:
-            felt = 1.0 - felt
-        raw = q["low"] + (q["high"] - q["low"]) * felt + self.rng.normal(0, 0.1 * (q["high"] - q["low"]))
-        steps = round((np.clip(raw, q["low"], q["high"]) - q["low"]) / q["step"])
-        return int(q["low"] + steps * q["step"])
-
-    def _felt_difficulty(self, condition, low: int, high: int) -> float:
-        """Difficulty felt: saturates with the effort spent, plus failed previews and time pressure;
-        of a run ((condition, position)) or of a condition's runs together (its id)."""
-        e = self._of(condition)
-        felt = 1.0 - np.exp(-e["effort"] / EFFORT_SCALE) + 0.1 * e["failed_previews"] + (0.15 if e["warned"] else 0.0)
-        return low + (high - low) * float(np.clip(felt, 0.0, 1.0))
-
-    def _preferred(self, choices: list[str], protocol) -> str:
-        """The condition this teacher would choose again: the least difficult, weighed against how
-        sure the teacher is the robot learned the right thing (seeing the skill and a preview succeed)."""
-        modes = {c.id: teaching_modes.get(c.mode) for c in protocol.conditions}
-
-        def utility(c: str) -> float:
-            e = self._of(c)
-            if e is None:
-                return -np.inf
-            sure = 0.0
-            if c in modes and modes[c].edits:  # the skill was shown; previews tell whether it works
-                sure = 0.15 + 0.1 * min(2, e["previews"] - e["failed_previews"])
-            return -self._felt_difficulty(c, 0, 1) + sure + self.rng.normal(0, 0.25)
-        return str(max(choices, key=utility))
-
-    def _comments(self, protocol, had: tuple[str, ...] | None = None) -> str:
-        """The final comments: one per condition the participant had (`had`: its assigned order;
-        in a between or mixed design a subset of the protocol's), in the protocol's order."""
-        modes = [c.mode for c in protocol.conditions]
-        picks = []
-        for c in protocol.conditions:
-            if had is not None and c.id not in had:
-                continue
-            if c.mode in COMMENTS:
-                text = str(self.rng.choice(COMMENTS[c.mode]))
-                picks.append(f"{c.name}: {text}" if modes.count(c.mode) > 1 else text)
-        return " ".join(picks)
-
-    def _final(self, runner: R.Runner, v: View) -> None:
-        for q in v.questions:
-            if q["id"] in v.answers:
-                continue
-            if q["kind"] == "choice" and q["instrument"] == "preference":
-                choices = q["choices"]
-                pref = self.p.preference
-                if pref not in choices:
-                    pref = self._preferred(choices, runner.protocol)
-                ans = pref
-            elif q["kind"] == "text" and q["instrument"] == "comments":
-                ans = self._comments(runner.protocol, tuple(runner.assignment.order))
-            else:
-                ans = self._item_answer(q, None)
-            self._wait(runner, 40)
-            runner.handle(R.SurveyAnswer(q["id"], ans))
-        self._wait(runner, 5)
-        runner.handle(R.Next())
 
 
 def participant_ids(n: int) -> list[str]:

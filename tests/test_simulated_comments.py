@@ -4,7 +4,8 @@ conditions, and a comment on a mode it never used would be made-up data."""
 
 from __future__ import annotations
 
-from study.simulated import COMMENTS, simulate_participant
+from study.simulated import simulate_participant
+from study.simulated_answers import COMMENTS
 
 from tests.test_design_tests import BETWEEN_BASE, ONE_EACH, _proto
 

@@ -12,7 +12,7 @@ from analysis.orientations import orientation_counts, sentence, shown
 from ckf.skill import CKeyframe, Skill
 from study.protocol import parse_protocol
 from study.runner import DemonstrationEnded, DemonstrationStarted, KeyframeRecorded, Next, Runner
-from study.simulated import _other_way
+from study.simulated_tasks import other_way
 
 PROTOCOL = Path(__file__).resolve().parent.parent / "protocols" / "multi-orientation.toml"
 DOWN = [0.0, 1.0, 0.0, 0.0]
@@ -72,11 +72,11 @@ def test_the_runner_learns_with_the_conditions_method(tmp_path):
 
 
 def test_the_simulated_teachers_other_ways():
-    place = _other_way("platter")
+    place = other_way("platter")
     assert sorted(place) == [0, 1, 2]
     for q, before in place.values():
         assert before is None and abs(abs(np.dot(q, TURNED)) - 1) < 1e-9
-    (j, (q, before)), = _other_way("pour").items()
+    (j, (q, before)), = other_way("pour").items()
     from ckf.tasks import get_task
 
     nks = get_task("pour").natural_keyframes
@@ -84,7 +84,7 @@ def test_the_simulated_teachers_other_ways():
     tip = R.from_quat(nks[j].orientation, scalar_first=True) * R.from_quat(before, scalar_first=True).inv()
     back = R.from_quat(q, scalar_first=True) * R.from_quat(before, scalar_first=True).inv()
     assert np.allclose(back.as_rotvec(), -tip.as_rotvec())
-    assert _other_way("box") == {}
+    assert other_way("box") == {}
 
 
 def test_the_report_counts_c_keyframes_with_several_orientations():
