@@ -28,7 +28,7 @@ def _exception_classes(package):
 
 def test_every_error_of_ckf_is_a_ckf_error():
     found = dict(_exception_classes(ckf))
-    assert "ckf.skill.SkillFormatError" in found
+    assert "ckf.skill_format.SkillFormatError" in found
     stray = [n for n, c in found.items() if n not in SIGNALS and not issubclass(c, CkfError)]
     assert stray == []
 
@@ -37,7 +37,7 @@ def test_every_error_of_study_and_analysis_is_a_study_error():
     import analysis
 
     found = dict(_exception_classes(study)) | dict(_exception_classes(analysis))
-    assert "study.protocol.ProtocolError" in found and "analysis.load.AnalysisInputError" in found
+    assert "study.protocol_model.ProtocolError" in found and "analysis.tidy_data.AnalysisInputError" in found
     stray = [n for n, c in found.items() if n not in SIGNALS and not issubclass(c, StudyError)]
     assert stray == []
 
