@@ -11,8 +11,11 @@ from pathlib import Path
 
 from study import survey
 from study.errors import StudyError
+from study.session.modes import REGISTRY as _TEACHING_MODES
 
-MODES = ("kinesthetic", "gui", "kgui")
+#: The teaching modes a condition may name: the registered ones (study/session/modes/), so a new
+#: mode is its module there, never an edit here
+MODES = tuple(_TEACHING_MODES)
 #: The study's tasks (ckf.tasks builds their scenes); used when ckf.tasks is not importable.
 KNOWN_TASKS = ("practice", "platter", "pour", "box")
 COUNTERBALANCE_METHODS = ("auto", "full", "latin")

@@ -2,8 +2,9 @@
 
 `get(name)` is the mode a protocol's condition names (`Condition.mode`); the runner, the view,
 simulated teachers and fixtures ask it what the mode takes and offers instead of comparing
-names. A new mode is a module here with a `TeachingMode` subclass, one line in `_MODES`, its
-name in `study.protocol.MODES`, and its controls on the participant's page (study/teach/page.py).
+names. A new mode is a module here with a `TeachingMode` subclass and one line in `_MODES` (the
+protocol's check takes its names from REGISTRY), and its controls on the participant's page
+(study/teach/page.py).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from study.session.modes import gui, kgui, kinesthetic
 from study.session.modes.base import NO_CAPABILITIES, Finishing, TeachingMode, TeachingState
 
 _MODES: tuple[TeachingMode, ...] = (kinesthetic.MODE, gui.MODE, kgui.MODE)
-#: name -> mode, in the protocol's order of MODES
+#: name -> mode (study.protocol.MODES is its names, in this order)
 REGISTRY: dict[str, TeachingMode] = {m.name: m for m in _MODES}
 
 
