@@ -74,8 +74,15 @@ def test_the_page_fits_sends_little_and_keeps_every_word(tmp_path, monkeypatch):
         for w, h in screens:
             page.set_viewport_size({"width": w, "height": h})
             page.wait_for_timeout(500)
-            buttons = page.evaluate(REACHABLE_BUTTONS)
-            lost = [b["label"] for b in buttons if not b["reachable"] and "Keyframe " not in b["label"]]
+            # the panel's layout script refits after a resize or a new message; on a loaded machine
+            # (the suite on every core) that took longer than 500 ms once: what counts is the
+            # settled layout, within 3 s
+            for _ in range(10):
+                buttons = page.evaluate(REACHABLE_BUTTONS)
+                lost = [b["label"] for b in buttons if not b["reachable"] and "Keyframe " not in b["label"]]
+                if not lost:
+                    break
+                page.wait_for_timeout(250)
             page.screenshot(path=str(shots / f"teach_fit_{name}_{w}x{h}.png"))
             assert not lost, f"{name} at {w}x{h}: out of reach {lost} ({buttons})"
             banner = page.locator(".ckf-banner")

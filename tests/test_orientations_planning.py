@@ -16,12 +16,14 @@ from ckf.tasks import DOWN, SIDE, SceneObject, TASKS
 from test_incremental import apply as apply_plain
 from test_incremental import check_edits
 
-#: a slab 16 cm above the target: the arm cannot come down on it from above, but from the side
-SLAB = SceneObject("slab", "box", (0.06, 0.06, 0.02), (0.5, -0.2, 0.28))
+#: a slab 16 cm above the target: the arm cannot come down on it from above, but from the side.
+#: (At y = -0.2 the side approach no longer plans since the standing cup, 15 cm away at
+#: (0.35, -0.25), is an obstacle for the open hand: a pocket under the slab beside the cup.)
+SLAB = SceneObject("slab", "box", (0.06, 0.06, 0.02), (0.5, -0.1, 0.28))
 UP = np.array([1.0, 0.0, 0.0, 0.0])  # fingers up: the hand upside down under its wrist
 
 
-def grasp(*orientations, center=(0.5, -0.2, 0.12)):
+def grasp(*orientations, center=(0.5, -0.1, 0.12)):
     return CKeyframe(np.array(center, float), np.array([1.0, 0, 0, 0]), np.full(3, 0.02),
                      np.array(orientations[0], float), "open", tuple(np.array(q, float) for q in orientations))
 
