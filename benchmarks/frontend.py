@@ -77,7 +77,7 @@ def log_times(runner):
 def measure_viser(n_clicks: int = 9, n_drags: int = 3, frontend_kw: dict | None = None) -> dict:
     from playwright.sync_api import sync_playwright
 
-    from browser_util import FRAME_COUNTER, Live, button, launch, project, wait_for
+    from browser_util import FRAME_COUNTER, Live, button, edit_one_reachable_box, launch, project, wait_for
     from test_browser_e2e import plane_drag
     from study import runner as R
     from study.teach import geometry
@@ -179,15 +179,7 @@ def measure_viser(n_clicks: int = 9, n_drags: int = 3, frontend_kw: dict | None 
             res["button_to_callback_s"] = [c - t for t, c in zip(click_t, fe.metrics["record_click"][-len(click_t):])]
             button(page, "End demonstration").click()
             wait_for(lambda: runner.view()["demonstrations"] == 1, 30, "the demonstration", page)
-            button(page, "Edit the keyframes").click()
-            button(page, "Yes, edit the keyframes").click()  # (the page asks: the editor is one way)
-            wait_for(lambda: runner.view()["editor_open"], 30, "the editor", page)
-            # a box of our own, reachable: drag-to-log on it, then previews
-            fe.act(R.GuiCreate(center=[0.45, 0.0, 0.12], half_extents=[0.04] * 3))
-            for i in range(len(runner.skill.keyframes) - 1):
-                fe.act(R.GuiDelete(index=0))
-            fe.act(R.GuiSelect(0))
-            page.wait_for_timeout(1500)
+            edit_one_reachable_box(page, fe, runner)  # a box of our own: drags, then previews
             edit = []
             for k in range(n_drags):
                 kf = runner.skill.keyframes[0]

@@ -220,7 +220,7 @@ def main(argv=None) -> int:
 
     from playwright.sync_api import sync_playwright
 
-    from browser_util import Live, button, launch, open_tab, project, wait_for
+    from browser_util import Live, button, edit_one_reachable_box, launch, open_tab, project, wait_for
     from study import runner as R
     from study.teach import geometry
     from study.teach.app import RENDER_SCALE
@@ -300,14 +300,7 @@ def main(argv=None) -> int:
             button(page, "Record keyframe").click()
             button(page, "End demonstration").click()
             wait_for(lambda: runner.view()["demonstrations"] == 1, 30, "the demonstration's end", page)
-            button(page, "Edit the keyframes").click()
-            button(page, "Yes, edit the keyframes").click()
-            wait_for(lambda: runner.view()["editor_open"], 30, "the editor", page)
-            fe.act(R.GuiCreate(center=[0.45, 0.0, 0.12], half_extents=[0.04] * 3))
-            for _ in range(len(runner.skill.keyframes) - 1):
-                fe.act(R.GuiDelete(index=0))
-            fe.act(R.GuiSelect(0))
-            page.wait_for_timeout(1500)
+            edit_one_reachable_box(page, fe, runner)
 
             def preview() -> float:
                 wait_for(lambda: not fe.animating and not runner.view()["preview_pending"], 60, "idle", page)

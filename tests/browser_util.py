@@ -76,6 +76,21 @@ def open_tab(ctx, url: str, ready: str, *, init: tuple[str, ...] = (), settle_ms
     return page
 
 
+def edit_one_reachable_box(page, fe, runner) -> None:
+    """K-GUI after a demonstration: open the editor (and confirm: it is one way), then leave one 8 cm
+    box where the practice task plans (0.45, 0, 0.12), selected: what the benchmarks drag and preview."""
+    from study import runner as R
+
+    button(page, "Edit the keyframes").click()
+    button(page, "Yes, edit the keyframes").click()
+    wait_for(lambda: runner.view()["editor_open"], 30, "the editor", page)
+    fe.act(R.GuiCreate(center=[0.45, 0.0, 0.12], half_extents=[0.04] * 3))
+    for _ in range(len(runner.skill.keyframes) - 1):
+        fe.act(R.GuiDelete(index=0))
+    fe.act(R.GuiSelect(0))
+    page.wait_for_timeout(1500)
+
+
 def project(camera, point, w: float = 1280.0, h: float = 800.0) -> tuple[float, float]:
     """Pixel of a world point in a tab whose camera is `camera` (viser: OpenCV frame, +z forward,
     +y down; `fov` is the vertical field of view)."""
