@@ -125,40 +125,38 @@ class SurveyAnswers:
     def survey(self, runner: R.Runner, v: View, wait: Callable[[R.Runner, float], None]) -> None:
         """Answer a survey after a teaching run (`wait`: the teacher's time per answer), then go on."""
         run = (v.condition, v.position) if v.condition is not None else None
-        for q in v.questions:
-            if q["id"] in v.answers:
-                continue
-            if q["kind"] == "likert":
-                if q["instrument"] == "difficulty":
-                    val = self.felt_difficulty(run, q["low"], q["high"])
-                    ans = int(np.clip(round(val + self.rng.normal(0, 0.7)), q["low"], q["high"]))
-                elif q["instrument"] in ("nasa_tlx", "sus"):
-                    ans = self.workload(run, q)
-                else:
-                    ans = self.item(q, run)
-            else:
-                ans = self.item(q, run)
-            wait(runner, 10)
-            runner.handle(R.SurveyAnswer(q["id"], ans))
-        wait(runner, 5)
-        runner.handle(R.Next())
+
+        def answer(q: dict):
+            if q["kind"] != "likert":
+                return self.item(q, run)
+            if q["instrument"] == "difficulty":
+                val = self.felt_difficulty(run, q["low"], q["high"])
+                return int(np.clip(round(val + self.rng.normal(0, 0.7)), q["low"], q["high"]))
+            if q["instrument"] in ("nasa_tlx", "sus"):
+                return self.workload(run, q)
+            return self.item(q, run)
+        self._answer_all(runner, v, wait, answer, 10)
 
     def final(self, runner: R.Runner, v: View, wait: Callable[[R.Runner, float], None]) -> None:
         """Answer the final survey (preference, comments, the protocol's own items), then go on."""
+        def answer(q: dict):
+            if q["kind"] == "choice" and q["instrument"] == "preference":
+                pref = self.p.preference
+                return pref if pref in q["choices"] else self.preferred(q["choices"], runner.protocol)
+            if q["kind"] == "text" and q["instrument"] == "comments":
+                return self.comments(runner.protocol, tuple(runner.assignment.order))
+            return self.item(q, None)
+        self._answer_all(runner, v, wait, answer, 40)
+
+    @staticmethod
+    def _answer_all(runner: R.Runner, v: View, wait: Callable[[R.Runner, float], None], answer: Callable,
+                    think_s: float) -> None:
+        """Each unanswered question of the page: its answer drawn, `think_s` spent, sent; then Next."""
         for q in v.questions:
             if q["id"] in v.answers:
                 continue
-            if q["kind"] == "choice" and q["instrument"] == "preference":
-                choices = q["choices"]
-                pref = self.p.preference
-                if pref not in choices:
-                    pref = self.preferred(choices, runner.protocol)
-                ans = pref
-            elif q["kind"] == "text" and q["instrument"] == "comments":
-                ans = self.comments(runner.protocol, tuple(runner.assignment.order))
-            else:
-                ans = self.item(q, None)
-            wait(runner, 40)
+            ans = answer(q)
+            wait(runner, think_s)
             runner.handle(R.SurveyAnswer(q["id"], ans))
         wait(runner, 5)
         runner.handle(R.Next())
